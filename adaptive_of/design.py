@@ -1,0 +1,379 @@
+"""The symbolic design: named CasADi definitions, the closed-loop field and the proof claims."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType
+
+import casadi as ca
+
+from .errors import SpecError
+from .expr import parse_casadi
+from .roles import Role, SymbolTable, element_names
+from .spec import Spec, Unknown
+
+#: Kinds of definitions that are laws: printed by derive, overridable in [laws].
+LAW_KINDS = ("signal", "gain", "filter", "beta", "update", "control")
+#: Kinds the realizable check requires to be free of unmeasured signals.
+REALIZABLE_KINDS = ("gain", "filter", "beta", "update", "control")
+
+
+@dataclass(frozen=True, eq=False)
+class Definition:
+    """One named quantity: ``name := expr``, where expr may use earlier names' placeholders."""
+
+    name: str
+    kind: str
+    expr: ca.SX
+    placeholder: ca.SX
+    doc: str = ""
+
+    @property
+    def size(self) -> int | None:
+        """None for a scalar, else the vector length."""
+        return None if not self.is_vector else self.expr.numel()
+
+    @property
+    def is_vector(self) -> bool:
+        return self.placeholder.numel() > 1 or self.placeholder[0].name().endswith("[1]")
+
+
+@dataclass(frozen=True, eq=False)
+class EstimateClaim:
+    """``d/dt estimate == needed`` along the closed loop: what the Lyapunov argument requires."""
+
+    label: str
+    estimate: ca.SX
+    needed: ca.SX
+    source: str  # the report equation it stands for
+
+
+@dataclass(frozen=True, eq=False)
+class Decay:
+    """A vanishing signal: ``d/dt signal == -rate * signal`` along the closed loop."""
+
+    label: str
+    signal: ca.SX
+    rate: ca.SX
+
+
+@dataclass(frozen=True, eq=False)
+class Lyapunov:
+    """V, the claimed closed form of V-dot, and the decaying perturbation terms, if any.
+
+    The identity checked is ``dV/dt == claimed + perturbation``, with every ``Decay``
+    shown to vanish exponentially (so that the perturbation does too).
+    """
+
+    V: ca.SX
+    claimed: ca.SX
+    perturbation: ca.SX
+    decays: tuple[Decay, ...]
+    V_text: str
+    claimed_text: str
+
+
+@dataclass(frozen=True, eq=False)
+class NegSquare:
+    """The term ``-coef * |vec|^2``; nonpositive when coef > 0 over the known bounds."""
+
+    coef: ca.SX
+    vec: ca.SX
+
+
+@dataclass(frozen=True, eq=False)
+class QuadForm:
+    """The term ``-xi^T (A kron I_n) xi`` with xi = blocks stacked; A must be positive definite."""
+
+    A: tuple[tuple[ca.SX, ...], ...]
+    blocks: tuple[ca.SX, ...]
+    schur_label: str
+
+
+@dataclass(frozen=True, eq=False)
+class Sector:
+    """The term ``-gain * s * (tanh(A) + tanh(B))`` with ``A + B == slope * s``.
+
+    Nonpositive for gain >= 0 and slope > 0, since tanh A + tanh B = sinh(A+B)/(cosh A cosh B)
+    and s sinh(slope s) >= 0.
+    """
+
+    gain: ca.SX
+    s: ca.SX
+    A: ca.SX
+    B: ca.SX
+    slope: ca.SX
+
+
+SignTerm = NegSquare | QuadForm | Sector
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """One of the report's parameter conditions, evaluated on the spec's numbers."""
+
+    label: str
+    text: str
+    holds: bool
+    values: str
+
+
+@dataclass(frozen=True, eq=False)
+class Design:
+    """A complete symbolic design, ready for verification, printing and code generation."""
+
+    spec: Spec
+    symbols: SymbolTable
+    definitions: tuple[Definition, ...]
+    field: tuple[tuple[str, ca.SX], ...]
+    states: tuple[tuple[str, str], ...]
+    lyapunov: Lyapunov
+    estimates: tuple[EstimateClaim, ...]
+    certificate: tuple[SignTerm, ...]
+    constraints: tuple[Constraint, ...]
+    values: Mapping[str, float]
+    bounds: Mapping[str, tuple[float | None, float | None]]
+    notes: tuple[str, ...]
+    overridden: frozenset[str]
+    _expansions: Mapping[str, ca.SX] = field(repr=False)
+
+    def definition(self, name: str) -> Definition:
+        for d in self.definitions:
+            if d.name == name:
+                return d
+        raise KeyError(name)
+
+    def laws(self) -> list[Definition]:
+        """The definitions derive prints and [laws] may override, in dependency order."""
+        return [d for d in self.definitions if d.kind in LAW_KINDS]
+
+    def expand(self, expr: ca.SX) -> ca.SX:
+        """Replace every placeholder in ``expr`` by its definition in base symbols."""
+        if not self._expansions:
+            return expr
+        phs, vals = [], []
+        for d in self.definitions:
+            phs.append(d.placeholder)
+            vals.append(self._expansions[d.name])
+        return ca.substitute([expr], phs, vals)[0]
+
+    def expanded(self, name: str) -> ca.SX:
+        return self._expansions[name]
+
+    def owner(self, element: str) -> str | None:
+        """The definition a placeholder element belongs to, if any."""
+        for d in self.definitions:
+            if element in element_names(d.name, d.size):
+                return d.name
+        return None
+
+
+class DesignBuilder:
+    """Builds a Design step by step: symbols, definitions, the closed-loop field, claims."""
+
+    def __init__(self, spec: Spec):
+        self.spec = spec
+        self.symbols = SymbolTable()
+        self._defs: dict[str, Definition] = {}
+        self._owner: dict[str, str] = {}
+        self._field: dict[str, ca.SX] = {}
+        self._states: list[tuple[str, str]] = []
+        self._dcache: dict[str, ca.SX] = {}
+        self.values: dict[str, float] = {}
+        self.bounds: dict[str, tuple[float | None, float | None]] = {}
+        self.notes: list[str] = []
+
+    # symbols -----------------------------------------------------------------
+    def signal(self, name: str, role: Role, n: int | None = None) -> ca.SX:
+        return self.symbols.add(name, role, n)
+
+    def known(self, name: str, value: float | tuple[float, ...]) -> ca.SX:
+        """A known parameter with its numeric value (scalar or vector)."""
+        if isinstance(value, tuple):
+            sx = self.symbols.add(name, Role.KNOWN_PARAMETER, len(value))
+            for el, v in zip(element_names(name, len(value)), value, strict=True):
+                self.values[el] = float(v)
+        else:
+            sx = self.symbols.add(name, Role.KNOWN_PARAMETER)
+            self.values[name] = float(value)
+        return sx
+
+    def unknown(self, name: str, info: Unknown) -> ca.SX:
+        sx = self.symbols.add(name, Role.UNKNOWN_PARAMETER)
+        self.bounds[name] = (info.lower, info.upper)
+        return sx
+
+    def state(self, name: str, n: int | None = None) -> ca.SX:
+        return self.symbols.add(name, Role.CONTROLLER_STATE, n)
+
+    # definitions ---------------------------------------------------------------
+    def define(self, name: str, kind: str, expr: ca.SX, doc: str = "", vector: bool = False) -> ca.SX:
+        """Add ``name := expr`` and return its placeholder (used by later definitions)."""
+        if name in self._defs or name in self.symbols:
+            raise ValueError(f"name {name!r} defined twice")
+        expr = ca.SX(expr)
+        n = expr.numel() if (vector or expr.numel() > 1) else None
+        ph = ca.vertcat(*[ca.SX.sym(el) for el in element_names(name, n)])
+        for el in element_names(name, n):
+            self._owner[el] = name
+        self._defs[name] = Definition(name, kind, expr, ph, doc)
+        return ph
+
+    def has(self, name: str) -> bool:
+        return name in self._defs
+
+    def field_names(self) -> set[str]:
+        return set(self._field)
+
+    def field_of(self, element: str) -> ca.SX:
+        return self._field[element]
+
+    def placeholder(self, name: str) -> ca.SX:
+        return self._defs[name].placeholder
+
+    def dynamics(self, state: str, derivative: ca.SX, law: str | None = None) -> None:
+        """Register ``d/dt state = derivative`` (elementwise for vectors)."""
+        sx = self.symbols[state] if state in self.symbols else None
+        if sx is None:
+            raise ValueError(f"unknown state {state!r}")
+        derivative = ca.SX(derivative)
+        n = None if state not in self.symbols.vectors else sx.numel()
+        for i, el in enumerate(element_names(state, n)):
+            self._field[el] = derivative[i]
+        if law is not None:
+            self._states.append((state, law))
+
+    def table(self) -> dict[str, ca.SX]:
+        """Everything a law may refer to: symbols and defined names."""
+        table = self.symbols.groups()
+        table.update({n: d.placeholder for n, d in self._defs.items()})
+        return table
+
+    def vectors(self) -> frozenset[str]:
+        return self.symbols.vectors | {n for n, d in self._defs.items() if d.is_vector}
+
+    def D(self, expr: ca.SX) -> ca.SX:
+        """Time derivative along the closed loop, kept in terms of named placeholders.
+
+        ``D(e) = sum_v (d e / d v) * D(v)`` over the symbols and placeholders of ``e``,
+        where ``D(v)`` is the field for states and ``D(definition)`` for placeholders.
+        """
+        expr = ca.SX(expr)
+        out = ca.SX.zeros(expr.shape)
+        for v in ca.symvar(expr):
+            name = v.name()
+            if name in self._field:
+                dv = self._field[name]
+            elif name in self._owner:
+                dv = self._d_placeholder(name)
+            else:
+                continue
+            out += ca.jacobian(expr, v) * dv
+        return out
+
+    def _d_placeholder(self, element: str) -> ca.SX:
+        if element not in self._dcache:
+            self._dcache[element] = self.D(self._element_expr(element))
+        return self._dcache[element]
+
+    def expand(self, expr: ca.SX, keep: tuple[str, ...] = ()) -> ca.SX:
+        """Substitute definitions into ``expr`` until only symbols and ``keep`` names remain."""
+        expr = ca.SX(expr)
+        for _ in range(len(self._defs) + 1):
+            phs = [v for v in ca.symvar(expr) if v.name() in self._owner and self._owner[v.name()] not in keep]
+            if not phs:
+                return expr
+            vals = [self._element_expr(v.name()) for v in phs]
+            expr = ca.substitute([expr], phs, vals)[0]
+        raise ValueError("definitions refer to each other in a cycle")
+
+    def _element_expr(self, element: str) -> ca.SX:
+        d = self._defs[self._owner[element]]
+        return d.expr[element_names(d.name, d.size).index(element)]
+
+    def parse(self, text: str, context: str) -> ca.SX:
+        return parse_casadi(text, self.table(), context, self.vectors())
+
+    # finishing -----------------------------------------------------------------
+    def finish(
+        self,
+        lyapunov: Lyapunov,
+        estimates: tuple[EstimateClaim, ...],
+        certificate: tuple[SignTerm, ...],
+        constraints: tuple[Constraint, ...],
+    ) -> Design:
+        """Apply the spec's [laws] overrides, order the definitions and expand them."""
+        overridden = self._apply_overrides()
+        order = self._topological_order()
+        expansions: dict[str, ca.SX] = {}
+        phs: list[ca.SX] = []
+        vals: list[ca.SX] = []
+        for name in order:
+            d = self._defs[name]
+            expansions[name] = ca.substitute([d.expr], phs, vals)[0] if phs else d.expr
+            phs.append(d.placeholder)
+            vals.append(expansions[name])
+        return Design(
+            spec=self.spec,
+            symbols=self.symbols,
+            definitions=tuple(self._defs[n] for n in order),
+            field=tuple(self._field.items()),
+            states=tuple(self._states),
+            lyapunov=lyapunov,
+            estimates=estimates,
+            certificate=certificate,
+            constraints=constraints,
+            values=MappingProxyType(dict(self.values)),
+            bounds=MappingProxyType(dict(self.bounds)),
+            notes=tuple(self.notes),
+            overridden=frozenset(overridden),
+            _expansions=MappingProxyType(expansions),
+        )
+
+    def _apply_overrides(self) -> set[str]:
+        done = set()
+        source = self.spec.source
+        for name, text in self.spec.laws.items():
+            key = f"laws.{name}"
+            d = self._defs.get(name)
+            if d is None or d.kind not in LAW_KINDS:
+                names = ", ".join(n for n, dd in self._defs.items() if dd.kind in LAW_KINDS)
+                raise SpecError(f"no law named {name!r}; laws: {names}", source, key)
+            if d.is_vector != isinstance(text, tuple):
+                want = f"an array of {d.size} expressions" if d.is_vector else "one expression string"
+                raise SpecError(f"{name!r} needs {want}", source, key)
+            texts = text if isinstance(text, tuple) else (text,)
+            if d.is_vector and len(texts) != d.size:
+                raise SpecError(f"{name!r} has {d.size} entries, got {len(texts)}", source, key)
+            try:
+                expr = ca.vertcat(*[self.parse(t, f"laws.{name}") for t in texts])
+            except SpecError as exc:
+                raise exc.located(source, key) from None
+            self._defs[name] = Definition(name, d.kind, expr, d.placeholder, d.doc + " (from the spec's [laws])")
+            done.add(name)
+        return done
+
+    def _topological_order(self) -> list[str]:
+        deps = {
+            n: {self._owner[v.name()] for v in ca.symvar(d.expr) if v.name() in self._owner}
+            for n, d in self._defs.items()
+        }
+        order: list[str] = []
+        state: dict[str, int] = {}
+
+        def visit(n: str, path: list[str]) -> None:
+            if state.get(n) == 2:
+                return
+            if state.get(n) == 1:
+                cycle = " -> ".join(path[path.index(n):] + [n])
+                raise SpecError(f"the laws refer to each other in a cycle: {cycle}", self.spec.source, "laws")
+            state[n] = 1
+            for m in sorted(deps[n], key=list(self._defs).index):
+                visit(m, path + [n])
+            state[n] = 2
+            order.append(n)
+
+        for n in self._defs:
+            visit(n, [])
+        return order

@@ -1,0 +1,405 @@
+"""Read a design spec (TOML) into a frozen, validated Spec; the only reader of spec files."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .errors import SpecError
+
+DESIGNS_DIR = Path(__file__).parent / "designs"
+
+PLANT_CLASSES = ("scalar", "coupled", "rotor_friction")
+
+
+@dataclass(frozen=True)
+class Unknown:
+    """What is known of one unknown plant parameter.
+
+    ``lower``/``upper`` are bounds (``abs_bound = B`` gives ``-B..B``; ``sign`` gives a
+    bound at 0). ``true`` is used by simulation only, never by the design or its proof.
+    """
+
+    name: str
+    true: float | None = None
+    lower: float | None = None
+    upper: float | None = None
+    sign: int | None = None
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The reference: none (stabilization), r1 as an expression of t, or a velocity step."""
+
+    kind: str = "none"
+    r1: str | None = None
+    omega: float | None = None
+    omega_n: float | None = None
+    zeta: float | None = None
+
+
+@dataclass(frozen=True)
+class Target:
+    """The embedded target: loop rate, encoder resolution and actuator limit."""
+
+    rate_hz: float
+    counts_per_rev: int
+    u_max: float
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A validated design spec. Vectors are tuples; matrices are tuples of tuples."""
+
+    name: str
+    title: str
+    source: str
+    sha256: str
+    plant_class: str
+    plant: Mapping[str, Any]
+    unknowns: Mapping[str, Unknown | tuple[Unknown, ...]]
+    design: Mapping[str, float | tuple[float, ...]]
+    initial: Mapping[str, float | tuple[float, ...] | tuple[tuple[float, ...], ...]]
+    reference: Reference
+    target: Target | None
+    laws: Mapping[str, str | tuple[str, ...]]
+
+
+class _Table:
+    """A TOML table being consumed key by key; leftovers are unknown keys."""
+
+    def __init__(self, data: Any, source: str, path: str):
+        if not isinstance(data, dict):
+            raise SpecError(f"expected a table, got {type(data).__name__}", source, path or None)
+        self.data = dict(data)
+        self.source = source
+        self.path = path
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}" if self.path else name
+
+    def err(self, name: str, message: str) -> SpecError:
+        return SpecError(message, self.source, self.key(name))
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def raw(self, name: str, required: bool = True) -> Any:
+        if name not in self.data:
+            if required:
+                raise self.err(name, "missing key")
+            return None
+        return self.data.pop(name)
+
+    def table(self, name: str, required: bool = True) -> _Table | None:
+        value = self.raw(name, required)
+        if value is None:
+            return None
+        return _Table(value, self.source, self.key(name))
+
+    def string(self, name: str, required: bool = True) -> str | None:
+        value = self.raw(name, required)
+        if value is None:
+            return None
+        if not isinstance(value, str):
+            raise self.err(name, f"expected a string, got {type(value).__name__} {value!r}")
+        return value
+
+    def number(self, name: str, required: bool = True) -> float | None:
+        value = self.raw(name, required)
+        if value is None:
+            return None
+        return _number(value, self, name)
+
+    def integer(self, name: str, required: bool = True) -> int | None:
+        value = self.raw(name, required)
+        if value is None:
+            return None
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.err(name, f"expected a whole number, got {type(value).__name__} {value!r}")
+        return value
+
+    def numbers(self, name: str, length: int | None, required: bool = True) -> tuple[float, ...] | None:
+        value = self.raw(name, required)
+        if value is None:
+            return None
+        return _vector(value, length, self, name)
+
+    def done(self) -> None:
+        if self.data:
+            extra = sorted(self.data)
+            raise SpecError(f"unknown key {extra[0]!r}", self.source, self.key(extra[0]))
+
+
+def _number(value: Any, table: _Table, name: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise table.err(name, f"expected a number, got {type(value).__name__} {value!r}")
+    value = float(value)
+    if not math.isfinite(value):
+        raise table.err(name, f"non-finite number {value!r}")
+    return value
+
+
+def _vector(value: Any, length: int | None, table: _Table, name: str) -> tuple[float, ...]:
+    if not isinstance(value, list):
+        raise table.err(name, f"expected an array of numbers, got {type(value).__name__} {value!r}")
+    if length is not None and len(value) != length:
+        raise table.err(name, f"expected {length} values, got {len(value)}")
+    return tuple(_number(v, table, f"{name}[{i + 1}]") for i, v in enumerate(value))
+
+
+def _matrix(value: Any, rows: int, cols: int, table: _Table, name: str) -> tuple[tuple[float, ...], ...]:
+    if not isinstance(value, list) or len(value) != rows:
+        got = len(value) if isinstance(value, list) else type(value).__name__
+        raise table.err(name, f"expected {rows} arrays of {cols} numbers, got {got}")
+    return tuple(_vector(row, cols, table, f"{name}[{i + 1}]") for i, row in enumerate(value))
+
+
+def _unknown(name: str, data: Any, source: str, path: str) -> Unknown:
+    t = _Table(data, source, path)
+    true = t.number("true", required=False)
+    lower = t.number("lower", required=False)
+    upper = t.number("upper", required=False)
+    abs_bound = t.number("abs_bound", required=False)
+    sign_text = t.string("sign", required=False)
+    t.done()
+    sign = None
+    if sign_text is not None:
+        if sign_text not in ("positive", "negative"):
+            raise SpecError(f"sign must be 'positive' or 'negative', got {sign_text!r}", source, f"{path}.sign")
+        sign = 1 if sign_text == "positive" else -1
+        if sign > 0:
+            lower = 0.0 if lower is None else max(lower, 0.0)
+        else:
+            upper = 0.0 if upper is None else min(upper, 0.0)
+    if abs_bound is not None:
+        if abs_bound <= 0:
+            raise SpecError(f"abs_bound must be positive, got {abs_bound!r}", source, f"{path}.abs_bound")
+        lower = -abs_bound if lower is None else max(lower, -abs_bound)
+        upper = abs_bound if upper is None else min(upper, abs_bound)
+    if lower is not None and upper is not None and lower > upper:
+        raise SpecError(f"empty bounds: lower {lower!r} > upper {upper!r}", source, path)
+    if true is not None:
+        if (lower is not None and true < lower) or (upper is not None and true > upper):
+            raise SpecError(f"true value {true!r} violates its own known bounds [{lower}, {upper}]", source, path)
+    return Unknown(name, true, lower, upper, sign)
+
+
+def _unknown_list(t: _Table, name: str, length: int | None) -> tuple[Unknown, ...]:
+    value = t.raw(name)
+    if not isinstance(value, list) or not value:
+        raise t.err(name, f"expected a non-empty array of tables, got {value!r}")
+    if length is not None and len(value) != length:
+        raise t.err(name, f"expected {length} entries, got {len(value)}")
+    return tuple(_unknown(f"{name}_{i + 1}", v, t.source, f"{t.key(name)}[{i + 1}]") for i, v in enumerate(value))
+
+
+def _expressions(value: Any, t: _Table, name: str) -> tuple[tuple[str, ...], ...]:
+    if not isinstance(value, list) or not value:
+        raise t.err(name, f"expected an array of columns (arrays of expression strings), got {value!r}")
+    cols = []
+    for j, col in enumerate(value):
+        if not isinstance(col, list) or not all(isinstance(e, str) for e in col):
+            raise t.err(f"{name}[{j + 1}]", f"expected an array of expression strings, got {col!r}")
+        cols.append(tuple(col))
+    return tuple(cols)
+
+
+def _reference(t: _Table | None) -> Reference:
+    if t is None:
+        return Reference()
+    kind = t.string("kind")
+    if kind == "expression":
+        ref = Reference(kind, r1=t.string("r1"))
+    elif kind == "velocity_step":
+        ref = Reference(kind, omega=t.number("omega"), omega_n=t.number("omega_n"), zeta=t.number("zeta"))
+        if ref.omega_n <= 0 or ref.zeta <= 0:
+            raise SpecError(
+                f"omega_n and zeta must be positive, got {ref.omega_n!r} and {ref.zeta!r}", t.source, t.path
+            )
+    else:
+        raise t.err("kind", f"expected 'expression' or 'velocity_step', got {kind!r}")
+    t.done()
+    return ref
+
+
+def _target(t: _Table | None) -> Target | None:
+    if t is None:
+        return None
+    target = Target(t.number("rate_hz"), t.integer("counts_per_rev"), t.number("u_max"))
+    t.done()
+    for key, value in (("rate_hz", target.rate_hz), ("counts_per_rev", target.counts_per_rev), ("u_max", target.u_max)):
+        if value <= 0:
+            raise t.err(key, f"must be positive, got {value!r}")
+    return target
+
+
+def _positive(t: _Table, key: str, value: float | tuple[float, ...]) -> None:
+    for v in value if isinstance(value, tuple) else (value,):
+        if v <= 0:
+            raise t.err(key, f"must be positive, got {v!r}")
+
+
+def _laws(t: _Table | None) -> dict[str, str | tuple[str, ...]]:
+    if t is None:
+        return {}
+    laws: dict[str, str | tuple[str, ...]] = {}
+    for name in list(t.data):
+        value = t.raw(name)
+        if isinstance(value, str):
+            laws[name] = value
+        elif isinstance(value, list) and value and all(isinstance(v, str) for v in value):
+            laws[name] = tuple(value)
+        else:
+            raise t.err(name, f"expected an expression string or an array of them, got {value!r}")
+    return laws
+
+
+def _scalar(root: _Table, plant: _Table) -> tuple[dict, dict, dict, dict]:
+    f = plant.string("f")
+    unknowns_t = root.table("unknowns")
+    unknowns = {n: _unknown(n, unknowns_t.raw(n), root.source, f"unknowns.{n}") for n in ("theta_1", "theta_2")}
+    unknowns_t.done()
+    design_t = root.table("design")
+    design = {k: design_t.number(k) for k in ("alpha", "eta", "lambda")}
+    design["gamma"] = design_t.numbers("gamma", 2)
+    for k, v in design.items():
+        _positive(design_t, k, v)
+    design_t.done()
+    init_t = root.table("initial")
+    initial = {k: init_t.number(k) for k in ("x1", "x2", "z")}
+    initial["theta_hat"] = init_t.numbers("theta_hat", 2)
+    init_t.done()
+    return {"f": f}, unknowns, design, initial
+
+
+def _coupled(root: _Table, plant: _Table) -> tuple[dict, dict, dict, dict]:
+    n = plant.integer("n")
+    if n < 1:
+        raise plant.err("n", f"must be at least 1, got {n}")
+    U = _expressions(plant.raw("U"), plant, "U")
+    W = _expressions(plant.raw("W"), plant, "W")
+    for name, cols in (("U", U), ("W", W)):
+        for j, col in enumerate(cols):
+            if len(col) != n:
+                raise plant.err(f"{name}[{j + 1}]", f"expected {n} expressions (n = {n}), got {len(col)}")
+    p, q = len(U), len(W)
+    unknowns_t = root.table("unknowns")
+    unknowns = {"theta": _unknown_list(unknowns_t, "theta", p), "phi": _unknown_list(unknowns_t, "phi", q)}
+    unknowns_t.done()
+    design_t = root.table("design")
+    design: dict[str, Any] = {k: design_t.number(k) for k in ("alpha", "eta", "lambda", "nu")}
+    design["k"] = design_t.numbers("k", q)
+    design["gamma_theta"] = design_t.numbers("gamma_theta", p)
+    design["gamma_phi"] = design_t.numbers("gamma_phi", q)
+    for k, v in design.items():
+        _positive(design_t, k, v)
+    design_t.done()
+    init_t = root.table("initial")
+    initial: dict[str, Any] = {k: init_t.numbers(k, n) for k in ("x1", "x2", "y", "z")}
+    uf = init_t.raw("Uf", required=False)
+    initial["Uf"] = _matrix(uf, p, n, init_t, "Uf") if uf is not None else tuple((0.0,) * n for _ in range(p))
+    initial["W_hat"] = _matrix(init_t.raw("W_hat"), q, n, init_t, "W_hat")
+    initial["theta_hat"] = init_t.numbers("theta_hat", p)
+    initial["phi_hat"] = init_t.numbers("phi_hat", q)
+    init_t.done()
+    return {"n": n, "U": U, "W": W}, unknowns, design, initial
+
+
+def _rotor(root: _Table, plant: _Table) -> tuple[dict, dict, dict, dict]:
+    a = plant.number("a")
+    if a <= 0:
+        raise plant.err("a", f"the tanh slope must be positive, got {a!r}")
+    unknowns_t = root.table("unknowns")
+    unknowns = {n: _unknown(n, unknowns_t.raw(n), root.source, f"unknowns.{n}") for n in ("b", "c", "f")}
+    unknowns_t.done()
+    if unknowns["b"].sign is None:
+        raise SpecError("the sign of b must be known (sign = 'positive' or 'negative')", root.source, "unknowns.b")
+    design_t = root.table("design")
+    design = {k: design_t.number(k) for k in ("alpha", "eta", "lambda")}
+    design["gamma"] = design_t.numbers("gamma", 3)
+    for k, v in design.items():
+        _positive(design_t, k, v)
+    design_t.done()
+    init_t = root.table("initial")
+    initial = {k: init_t.number(k) for k in ("x1", "x2", "z")}
+    initial["theta_hat"] = init_t.numbers("theta_hat", 3)
+    init_t.done()
+    return {"a": a}, unknowns, design, initial
+
+
+_CLASS_READERS = {"scalar": _scalar, "coupled": _coupled, "rotor_friction": _rotor}
+
+
+def builtin_names() -> list[str]:
+    """Names of the designs shipped inside the package."""
+    return sorted(p.stem for p in DESIGNS_DIR.glob("*.toml"))
+
+
+def resolve_path(name_or_path: str) -> Path:
+    """The spec file for a built-in design name or a path to a TOML file."""
+    if name_or_path in builtin_names():
+        return DESIGNS_DIR / f"{name_or_path}.toml"
+    path = Path(name_or_path)
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise SpecError("no such spec file", str(path))
+        return path
+    raise SpecError(f"unknown design {name_or_path!r}; built-in designs: {', '.join(builtin_names())}")
+
+
+def parse_spec(text: str, source: str) -> Spec:
+    """Validate spec text (TOML) into a Spec; every problem raises SpecError naming the key."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise SpecError(f"TOML syntax error: {exc}", source) from None
+    root = _Table(data, source, "")
+    name = root.string("name")
+    title = root.string("title", required=False) or name
+    plant = root.table("plant")
+    plant_class = plant.string("class")
+    if plant_class not in _CLASS_READERS:
+        raise plant.err("class", f"expected one of {', '.join(PLANT_CLASSES)}, got {plant_class!r}")
+    plant_data, unknowns, design, initial = _CLASS_READERS[plant_class](root, plant)
+    plant.done()
+    reference = _reference(root.table("reference", required=False))
+    if plant_class == "coupled" and reference.kind != "none":
+        raise SpecError("tracking is not implemented for the coupled class", source, "reference")
+    target = _target(root.table("target", required=False))
+    laws = _laws(root.table("laws", required=False))
+    root.done()
+    return Spec(
+        name=name,
+        title=title,
+        source=source,
+        sha256=hashlib.sha256(text.encode()).hexdigest(),
+        plant_class=plant_class,
+        plant=plant_data,
+        unknowns=unknowns,
+        design=design,
+        initial=initial,
+        reference=reference,
+        target=target,
+        laws=laws,
+    )
+
+
+def load_spec(name_or_path: str) -> Spec:
+    """Read and validate a spec by built-in name or path."""
+    path = resolve_path(name_or_path)
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise SpecError(f"cannot read: {exc.strerror}", str(path)) from None
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError:
+        raise SpecError("not UTF-8 text", str(path)) from None
+    shown = path.name if path.parent == DESIGNS_DIR else str(path)
+    return parse_spec(text, shown)

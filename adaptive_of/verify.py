@@ -1,0 +1,355 @@
+"""The proofs: constraints, realizability, estimate derivatives, the V-dot identity and its sign."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import cache
+
+import casadi as ca
+import numpy as np
+import sympy as sp
+
+from .design import REALIZABLE_KINDS, Design, NegSquare, QuadForm, Sector
+from .roles import Role
+from .sympy_bridge import lncosh, symbol, to_sympy, to_text
+
+CHECKS = ("constraints", "realizable", "estimate_derivative", "lyapunov_identity", "lyapunov_sign")
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    """The verdict of one named check, with the reason."""
+
+    name: str
+    passed: bool
+    detail: str
+
+
+def _short(expr: sp.Expr, limit: int = 400) -> str:
+    text = to_text(expr) if not isinstance(expr, str) else expr
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def prove_zero(expr: sp.Expr) -> tuple[bool, sp.Expr]:
+    """Decide ``expr == 0`` identically by expansion, then over a common denominator.
+
+    Transcendental atoms (tanh, lncosh, sin, ...) are treated as independent symbols, so a
+    True answer is a proof; a False answer returns the simplified residual.
+    """
+    e = sp.expand(expr)
+    if e == 0:
+        return True, sp.S.Zero
+    num, _den = sp.fraction(sp.together(e))
+    num = sp.expand(num)
+    if num == 0:
+        return True, sp.S.Zero
+    return False, sp.factor_terms(sp.cancel(e))
+
+
+@cache
+def lemma_lncosh() -> bool:
+    r""":math:`|x| + \ln(1 + e^{-2|x|}) - \ln 2 = \ln\cosh x` for x > 0 and x < 0, and
+    :math:`\frac{d}{dx}\ln\cosh x = \tanh x` (so SymPy's ``lncosh`` may stand for the CasADi graph)."""
+    xp = sp.Symbol("x", positive=True)
+    xn = sp.Symbol("x", negative=True)
+    pos = sp.simplify((sp.exp(xp + sp.log(1 + sp.exp(-2 * xp)) - sp.log(2)) - sp.cosh(xp)).rewrite(sp.exp))
+    neg = sp.simplify((sp.exp(-xn + sp.log(1 + sp.exp(2 * xn)) - sp.log(2)) - sp.cosh(xn)).rewrite(sp.exp))
+    y = sp.Symbol("y", real=True)
+    der = sp.simplify(sp.diff(sp.log(sp.cosh(y)), y) - sp.tanh(y))
+    return pos == 0 and neg == 0 and der == 0
+
+
+@cache
+def lemma_tanh_sum() -> bool:
+    r""":math:`(\tanh A + \tanh B)\cosh A \cosh B = \sinh(A + B)` on plain symbols."""
+    A, B = sp.symbols("A B", real=True)
+    e = (sp.tanh(A) + sp.tanh(B)) * sp.cosh(A) * sp.cosh(B) - sp.sinh(A + B)
+    return sp.simplify(sp.expand(sp.expand_trig(e.rewrite(sp.sinh)))) == 0
+
+
+class Prover:
+    """SymPy and numeric views of one design's closed loop, shared by the checks."""
+
+    def __init__(self, design: Design, seed: int = 0):
+        self.design = design
+        names = [n for n, _ in design.field]
+        exprs = to_sympy([design.expand(e) for _, e in design.field])
+        self.field = {symbol(n): e for n, e in zip(names, exprs, strict=True)}
+        self.rng = np.random.default_rng(seed)
+        self._states = ca.vertcat(*[design.symbols.element(n).sx for n in names])
+        self._field_sx = ca.vertcat(*[design.expand(e) for _, e in design.field])
+
+    def sym(self, sx: ca.SX) -> list[sp.Expr]:
+        return to_sympy([self.design.expand(sx)])
+
+    def D(self, expr: sp.Expr) -> sp.Expr:
+        r"""Time derivative along the closed loop: :math:`\sum_v \partial_v e \cdot \dot v`."""
+        return sum((sp.diff(expr, v) * self.field[v] for v in expr.free_symbols if v in self.field), sp.S.Zero)
+
+    def D_sx(self, sx: ca.SX) -> ca.SX:
+        """The same derivative computed by CasADi alone (for the numeric cross-check)."""
+        e = self.design.expand(sx)
+        return ca.jtimes(e, self._states, self._field_sx)
+
+    def numeric_max(self, lhs: ca.SX, rhs: ca.SX, points: int = 100) -> float:
+        """Max over random points of |lhs - rhs| / (1 + |lhs| + |rhs|), evaluated by CasADi."""
+        lhs = ca.vec(self.design.expand(lhs))
+        rhs = ca.vec(self.design.expand(rhs))
+        syms = ca.symvar(ca.vertcat(lhs, rhs))
+        fun = ca.Function("crosscheck", syms, [lhs, rhs])
+        worst = 0.0
+        for _ in range(points):
+            args = [self._sample(s.name()) for s in syms]
+            a, b = (np.array(v).ravel() for v in fun(*args))
+            worst = max(worst, float(np.max(np.abs(a - b) / (1 + np.abs(a) + np.abs(b)))))
+        return worst
+
+    def _sample(self, name: str) -> float:
+        sym = self.design.symbols.element(name)
+        if sym.role is Role.KNOWN_PARAMETER:
+            value = self.design.values[name]
+            return value * self.rng.uniform(0.8, 1.25) if value not in (1.0, -1.0) or "sgn" not in name else value
+        if sym.role is Role.UNKNOWN_PARAMETER:
+            lo, hi = self.design.bounds[name]
+            if lo is not None and lo >= 0:
+                return self.rng.uniform(0.5, 2.0)
+            if hi is not None and hi <= 0:
+                return -self.rng.uniform(0.5, 2.0)
+            return self.rng.uniform(-2.0, 2.0)
+        return self.rng.uniform(-2.0, 2.0)
+
+
+def _identity(prover: Prover, lhs: sp.Expr, rhs: sp.Expr, lhs_sx: ca.SX, rhs_sx: ca.SX) -> tuple[bool, str]:
+    ok, residual = prove_zero(lhs - rhs)
+    num = prover.numeric_max(lhs_sx, rhs_sx)
+    if ok and num > 1e-8:
+        return False, f"SymPy proves it but CasADi disagrees numerically ({num:.2e}): converter fault"
+    if ok:
+        return True, f"numeric cross-check {num:.1e}"
+    hint = " (it contains the unmeasured x2)" if any(s.name.startswith("x2") for s in residual.free_symbols) else ""
+    return False, f"residual {_short(residual)}{hint}"
+
+
+def check_constraints(design: Design) -> CheckResult:
+    parts = [f"{c.label}: {c.text} [{c.values}] {'holds' if c.holds else 'VIOLATED'}" for c in design.constraints]
+    return CheckResult("constraints", all(c.holds for c in design.constraints), "; ".join(parts))
+
+
+def leak_path(design: Design, name: str) -> list[str] | None:
+    """The chain of definitions from ``name`` to an unavailable symbol, if there is one."""
+    by_name = {d.name: d for d in design.definitions}
+    seen: set[str] = set()
+
+    def walk(n: str) -> list[str] | None:
+        if n in seen:
+            return None
+        seen.add(n)
+        for v in ca.symvar(by_name[n].expr):
+            vname = v.name()
+            if design.symbols.has_element(vname):
+                if not design.symbols.element(vname).role.available:
+                    return [n, f"{vname} ({design.symbols.element(vname).role.value})"]
+                continue
+            owner = design.owner(vname)
+            if owner is not None:
+                sub = walk(owner)
+                if sub:
+                    return [n, *sub]
+        return None
+
+    return walk(name)
+
+
+def check_realizable(design: Design) -> CheckResult:
+    checked = [d for d in design.definitions if d.kind in REALIZABLE_KINDS or d.kind == "reference"]
+    leaks = []
+    for d in checked:
+        path = leak_path(design, d.name)
+        if path:
+            leaks.append(" <- ".join(path))
+    if leaks:
+        return CheckResult("realizable", False, "leak: " + "; ".join(leaks))
+    used: dict[str, set[str]] = {}
+    for d in checked:
+        for v in ca.symvar(design.expanded(d.name)):
+            sym = design.symbols.element(v.name())
+            used.setdefault(sym.role.value, set()).add(sym.group)
+    roles = "; ".join(f"{role}: {', '.join(sorted(g))}" for role, g in sorted(used.items()))
+    return CheckResult("realizable", True, f"{len(checked)} laws use only {roles}")
+
+
+def check_estimates(design: Design, prover: Prover) -> CheckResult:
+    parts, ok_all = [], True
+    for claim in design.estimates:
+        lhs_list = [prover.D(e) for e in prover.sym(claim.estimate)]
+        rhs_list = prover.sym(claim.needed)
+        ok, detail = True, ""
+        for lhs, rhs in zip(lhs_list, rhs_list, strict=True):
+            ok, detail = _identity(prover, lhs, rhs, prover.D_sx(claim.estimate), claim.needed)
+            if not ok:
+                break
+        ok_all &= ok
+        verdict = "holds" if ok else "FAILS"
+        parts.append(f"{claim.label} ({claim.source}) {verdict}: {detail}")
+    return CheckResult("estimate_derivative", ok_all, "; ".join(parts))
+
+
+def _uses_lncosh(exprs: list[sp.Expr]) -> bool:
+    return any(e.has(lncosh) for e in exprs)
+
+
+def check_identity(design: Design, prover: Prover) -> CheckResult:
+    L = design.lyapunov
+    (V,) = prover.sym(L.V)
+    (claimed,) = prover.sym(L.claimed)
+    (pert,) = prover.sym(L.perturbation)
+    Vdot = prover.D(V)
+    lemmas = ""
+    if _uses_lncosh([V, Vdot]):
+        if not lemma_lncosh():
+            return CheckResult("lyapunov_identity", False, "lemma ln cosh = stable form failed")
+        lemmas = "; lemma |x| + log1p(exp(-2|x|)) - ln 2 = ln cosh x, (ln cosh)' = tanh: proved"
+    ok, detail = _identity(prover, Vdot, claimed + pert, prover.D_sx(L.V), L.claimed + L.perturbation)
+    parts = [f"dV/dt - ({L.claimed_text}) {'== 0' if ok else 'is not 0'}: {detail}"]
+    for decay in L.decays:
+        sig = prover.sym(decay.signal)
+        (rate,) = prover.sym(decay.rate)
+        dok, ddetail = True, ""
+        for i, e in enumerate(sig):
+            dsx = prover.D_sx(decay.signal[i])
+            dok, ddetail = _identity(prover, prover.D(e), -rate * e, dsx, -decay.rate * decay.signal[i])
+            if not dok:
+                ddetail = f"component {i + 1}: {ddetail}"
+                break
+        ok &= dok
+        parts.append(f"{decay.label} {'holds' if dok else 'FAILS'}: {ddetail}")
+    return CheckResult("lyapunov_identity", ok, "; ".join(parts) + lemmas)
+
+
+def _lower_bound(design: Design, coef: sp.Expr) -> tuple[float | None, str]:
+    """Infimum of an expression affine in the unknown parameters, over their known bounds."""
+    values = {symbol(k): sp.Rational(repr(v)) for k, v in design.values.items()}
+    e = sp.expand(coef.subs(values))
+    unknowns = [s for s in e.free_symbols if s.name in design.bounds]
+    poly = sp.Poly(e, *unknowns) if unknowns else None
+    if poly is not None and poly.total_degree() > 1:
+        return None, f"{_short(coef)} is not affine in the unknowns"
+    if e.free_symbols - set(unknowns):
+        return None, f"{_short(coef)} depends on signals"
+    total = e.subs({u: 0 for u in unknowns})
+    why = []
+    for u in unknowns:
+        c = e.coeff(u)
+        lo, hi = design.bounds[u.name]
+        bound = lo if c > 0 else hi
+        if bound is None:
+            side = "lower" if c > 0 else "upper"
+            return None, f"{u.name} has no known {side} bound"
+        total += c * sp.Rational(repr(bound))
+        why.append(f"{u.name} {'>=' if c > 0 else '<='} {bound:g}")
+    return float(total), ", ".join(why)
+
+
+def check_sign(design: Design, prover: Prover) -> CheckResult:
+    (claimed,) = prover.sym(design.lyapunov.claimed)
+    total = sp.S.Zero
+    reasons, ok_all = [], True
+    for term in design.certificate:
+        if isinstance(term, NegSquare):
+            (coef,) = prover.sym(term.coef)
+            vec = prover.sym(term.vec)
+            total += -coef * sum(v**2 for v in vec)
+            low, why = _lower_bound(design, coef)
+            ok = low is not None and low > 0
+            reasons.append(
+                f"-({_short(coef)})*|{_short(vec[0]) if len(vec) == 1 else 'vec'}|^2 <= 0: coefficient >= "
+                f"{low:.6g} > 0 ({why})"
+                if ok
+                else f"square term not signed: {why if low is None else f'coefficient can be {low:.6g}'}"
+            )
+        elif isinstance(term, Sector):
+            (gain,) = prover.sym(term.gain)
+            (s,) = prover.sym(term.s)
+            (A,) = prover.sym(term.A)
+            (B,) = prover.sym(term.B)
+            (slope,) = prover.sym(term.slope)
+            total += -gain * s * (sp.tanh(A) + sp.tanh(B))
+            sum_ok, _ = prove_zero(A + B - slope * s)
+            low_gain, why_gain = _lower_bound(design, gain)
+            low_slope, _ = _lower_bound(design, slope)
+            ok = lemma_tanh_sum() and sum_ok and low_gain is not None and low_gain >= 0 and (low_slope or 0) > 0
+            reasons.append(
+                f"-{_short(gain)}*s*(tanh(A) + tanh(B)) = -{_short(gain)}*s*sinh({_short(slope)}*s)/(cosh A cosh B)"
+                f" <= 0: lemma tanh A + tanh B = sinh(A+B)/(cosh A cosh B) proved, A + B == {_short(slope)}*s "
+                f"{'proved' if sum_ok else 'FAILS'}, s*sinh(k s) >= 0 for k = {low_slope} > 0, "
+                f"gain >= {low_gain} ({why_gain})"
+            )
+        elif isinstance(term, QuadForm):
+            ok, reason, part = _quadform(design, prover, term)
+            total += part
+            reasons.append(reason)
+        ok_all &= ok
+    same, residual = prove_zero(claimed - total)
+    if not same:
+        return CheckResult("lyapunov_sign", False, f"the claimed V-dot is not the certified sum: {_short(residual)}")
+    return CheckResult("lyapunov_sign", ok_all, "V-dot <= 0: " + "; ".join(reasons))
+
+
+def _quadform(design: Design, prover: Prover, term: QuadForm) -> tuple[bool, str, sp.Expr]:
+    A = sp.Matrix([[prover.sym(a)[0] for a in row] for row in term.A])
+    blocks = [prover.sym(b) for b in term.blocks]
+    m = len(blocks)
+    part = -sum(A[i, j] * sum(x * y for x, y in zip(blocks[i], blocks[j], strict=True)) for i in range(m) for j in range(m))
+    q = m - 1
+    diag_ok = all(prove_zero(A[i, j])[0] for i in range(q) for j in range(q) if i != j)
+    sym_ok = all(prove_zero(A[i, j] - A[j, i])[0] for i in range(m) for j in range(m))
+    if not (diag_ok and sym_ok):
+        return False, "A is not symmetric with a diagonal leading block", part
+    mu = A[q, q] - sum(A[j, q] ** 2 / A[j, j] for j in range(q))
+    det_ok, _ = prove_zero(A.det() - mu * sp.prod([A[j, j] for j in range(q)]))
+    lows = [_lower_bound(design, A[j, j]) for j in range(q)]
+    k_ok = all(low is not None and low > 0 for low, _ in lows)
+    # mu is decreasing in each phi_j^2: its worst case is at |phi_j| = phi_bar_j.
+    values = {symbol(k): sp.Rational(repr(v)) for k, v in design.values.items()}
+    worst = mu.subs(values)
+    why = []
+    for s in sorted(worst.free_symbols, key=lambda s: s.name):
+        lo, hi = design.bounds.get(s.name, (None, None))
+        if lo is None or hi is None:
+            return False, f"{s.name} needs a known bound |{s.name}| <= bar for {term.schur_label}", part
+        bar = max(abs(lo), abs(hi))
+        if sp.expand(sp.diff(worst, s, 1).subs(s, 0)) != 0 or sp.diff(worst, s, 2).subs(values).free_symbols:
+            return False, f"Schur complement is not even in {s.name}", part
+        worst = worst.subs(s, sp.Rational(repr(bar)))
+        why.append(f"|{s.name}| <= {bar:g}")
+    mu_min = float(worst)
+    ok = k_ok and det_ok and mu_min > 0
+    reason = (
+        f"-xi^T (A kron I) xi <= 0 with A positive definite: k_j > 0, det A = mu * prod k_j "
+        f"{'proved' if det_ok else 'FAILS'} (3.53), Schur complement mu = {_short(mu)} >= {mu_min:.6g} > 0 "
+        f"({', '.join(why)}; {term.schur_label})"
+    )
+    return ok, reason, part
+
+
+def verify(design: Design) -> tuple[CheckResult, ...]:
+    """Run every check on a design, in the order of :data:`CHECKS`."""
+    prover = Prover(design)
+    return (
+        check_constraints(design),
+        check_realizable(design),
+        check_estimates(design, prover),
+        check_identity(design, prover),
+        check_sign(design, prover),
+    )
+
+
+def timed_verify(design: Design) -> tuple[tuple[CheckResult, ...], float]:
+    t0 = time.perf_counter()
+    results = verify(design)
+    return results, time.perf_counter() - t0
+
+
+__all__ = ["CHECKS", "CheckResult", "verify", "prove_zero", "math"]
