@@ -80,6 +80,7 @@ class NegSquare:
 
     coef: ca.SX
     vec: ca.SX
+    label: str = "s"
 
 
 @dataclass(frozen=True, eq=False)
@@ -238,6 +239,7 @@ class DesignBuilder:
         if sx is None:
             raise ValueError(f"unknown state {state!r}")
         derivative = ca.SX(derivative)
+        self._dcache.clear()  # cached derivatives may have used the old field
         n = None if state not in self.symbols.vectors else sx.numel()
         for i, el in enumerate(element_names(state, n)):
             self._field[el] = derivative[i]
@@ -366,7 +368,7 @@ class DesignBuilder:
             if state.get(n) == 2:
                 return
             if state.get(n) == 1:
-                cycle = " -> ".join(path[path.index(n):] + [n])
+                cycle = " -> ".join(path[path.index(n) :] + [n])
                 raise SpecError(f"the laws refer to each other in a cycle: {cycle}", self.spec.source, "laws")
             state[n] = 1
             for m in sorted(deps[n], key=list(self._defs).index):

@@ -171,9 +171,7 @@ class _Parser:
             self.take()
             if self.peek()[0] == "op" and self.peek()[1] == "(":
                 if val not in FUNCTIONS:
-                    raise ExprError(
-                        f"unknown function {val!r} in {self.text!r}; allowed: {', '.join(FUNCTIONS)}"
-                    )
+                    raise ExprError(f"unknown function {val!r} in {self.text!r}; allowed: {', '.join(FUNCTIONS)}")
                 self.take()
                 arg = self.expr()
                 self.expect(")")
@@ -265,9 +263,7 @@ def to_casadi(node: Node, resolve: Resolver) -> ca.SX:
     return left**right
 
 
-def table_resolver(
-    table: Mapping[str, ca.SX], context: str, vectors: frozenset[str] = frozenset()
-) -> Resolver:
+def table_resolver(table: Mapping[str, ca.SX], context: str, vectors: frozenset[str] = frozenset()) -> Resolver:
     """A resolver over a name -> SX table; names in ``vectors`` must be indexed from 1.
 
     Parameters
@@ -299,8 +295,6 @@ def table_resolver(
     return resolve
 
 
-def parse_casadi(
-    text: str, table: Mapping[str, ca.SX], context: str, vectors: frozenset[str] = frozenset()
-) -> ca.SX:
+def parse_casadi(text: str, table: Mapping[str, ca.SX], context: str, vectors: frozenset[str] = frozenset()) -> ca.SX:
     """Parse ``text`` and build it in CasADi against ``table``."""
     return to_casadi(parse(text), table_resolver(table, context, vectors))

@@ -64,4 +64,3 @@ def build_references(b: DesignBuilder) -> References:
     b.dynamics("r2", r3)
     b.dynamics("r3", r4)
     return References((r1, r2, r3, r4), True, ("r4",))
-

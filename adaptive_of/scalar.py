@@ -52,9 +52,7 @@ def split_estimate(b: DesignBuilder, name: str, needed: ca.SX, refs: References,
     table = {s.name: s.sx for s in b.symbols.elements()}
     table.update({n: b.placeholder(n) for n in ("e1", "zdot", "r1", "r2", "r3", "r4") if b.has(n)})
     beta = b.define(f"beta_{name}", "beta", to_casadi(split.beta, table), "I&I part of the estimate (split)")
-    b.define(
-        f"theta_hat_{name}_dot", "update", to_casadi(split.update, table), "update law: the velocity-free rest"
-    )
+    b.define(f"theta_hat_{name}_dot", "update", to_casadi(split.update, table), "update law: the velocity-free rest")
     return beta
 
 
@@ -141,7 +139,5 @@ def build(spec: Spec) -> Design:
         V_text="V = s^2/2 + sum_i theta_tilde_i^2 / (2 gamma_i)   (2.22)",
         claimed_text="V' = -(eta - alpha - theta_2) s^2   (2.39, 2.72)",
     )
-    estimates = tuple(
-        EstimateClaim(f"theta_{i + 1}", th_hat[i] + betas[i], needed[i], "2.30-2.31") for i in range(2)
-    )
+    estimates = tuple(EstimateClaim(f"theta_{i + 1}", th_hat[i] + betas[i], needed[i], "2.30-2.31") for i in range(2))
     return b.finish(lyap, estimates, (NegSquare(rate, s),), constraints(spec))

@@ -80,7 +80,7 @@ def tidy(expr: sp.Expr) -> sp.Expr:
     expr = sp.expand(expr)
     atoms = sorted(expr.atoms(sp.Function), key=sp.default_sort_key)
     if atoms:
-        expr = sp.collect(expr, atoms, func=sp.factor_terms)
+        expr = sp.collect(expr, atoms, func=sp.factor)
     return sp.factor_terms(expr)
 
 

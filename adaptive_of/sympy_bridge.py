@@ -38,7 +38,7 @@ class lncosh(sp.Function):  # noqa: N801 - a SymPy function is named as it print
         return sp.tanh(self.args[0])
 
     def _latex(self, printer) -> str:  # noqa: ANN001 - SymPy protocol
-        return r"\ln\cosh\left(%s\right)" % printer._print(self.args[0])
+        return rf"\ln\cosh\left({printer._print(self.args[0])}\right)"
 
 
 _SYMBOLS: dict[str, sp.Symbol] = {}
@@ -286,9 +286,12 @@ def latex_name(name: str) -> str:
         "xhat2": r"\hat x_2",
         "kp": "k_p",
         "kz": "k_z",
-        "sgn_b": r"\operatorname{sgn} b",
         "uf": "u_f",
+        "Omega": r"\Omega",
+        "omega_n": r"\omega_n",
+        "zeta": r"\zeta",
     }
+    subs: list[str] = []
     if name in special:
         body = special[name]
     else:
@@ -299,27 +302,29 @@ def latex_name(name: str) -> str:
         hat = "hat" in parts
         tilde = "tilde" in parts
         parts = [p for p in parts if p not in ("hat", "tilde")]
-        base = parts[0]
+        base, subs = parts[0], parts[1:]
         mm = re.fullmatch(r"([A-Za-z]+?)(\d+)", base)
-        sub = parts[1:]
         if mm and base not in _LATEX_BASES:
-            base, sub = mm.group(1), [mm.group(2), *sub]
-        body = _LATEX_BASES.get(base, base)
+            base, subs = mm.group(1), [mm.group(2), *subs]
         if base == "Uf":
             body = "U_f"
-        if base == "W" and hat:
-            body = r"\hat W_f"
-            hat = False
+        elif base == "W" and hat:
+            body, hat = r"\hat W_f", False
+        elif base == "W" and tilde:
+            body, tilde = r"\tilde W_f", False
+        else:
+            body = _LATEX_BASES.get(base, base)
         if hat:
             body = rf"\hat{{{body}}}"
         if tilde:
             body = rf"\tilde{{{body}}}"
         if dot:
             body = rf"\dot{{{body}}}"
-        if sub:
-            body = rf"{body}_{{{','.join(sub)}}}" if base != "Uf" else rf"U_{{f{','.join(sub)}}}"
+    subs = [_LATEX_BASES.get(x, x) for x in subs]
     if index is not None:
-        body = rf"{{{body}}}_{{[{index}]}}"
+        subs.append(index)
+    if subs:
+        body = rf"{{{body}}}_{{{','.join(subs)}}}"
     return body
 
 

@@ -27,7 +27,11 @@ def target_gains(alpha: ca.SX, eta: ca.SX, lam: ca.SX) -> tuple[ca.SX, ca.SX]:
     """
     e1, e2, zd, kp, kz = (ca.SX.sym(n) for n in ("e1", "e2", "zd", "kp", "kz"))
     s = e2 + alpha * e1 - zd
-    s_dot = e2 * ca.jacobian(s, e1) + (-kp * e1 - kz * zd) * ca.jacobian(s, e2) + (-lam * zd + eta * e2) * ca.jacobian(s, zd)
+    s_dot = (
+        e2 * ca.jacobian(s, e1)
+        + (-kp * e1 - kz * zd) * ca.jacobian(s, e2)
+        + (-lam * zd + eta * e2) * ca.jacobian(s, zd)
+    )
     rho = -ca.jacobian(s_dot, e2)
     residual = s_dot + rho * s
     coeffs = ca.jacobian(residual, ca.vertcat(e1, zd)).T  # affine in (kp, kz)

@@ -41,11 +41,11 @@ def prove_zero(expr: sp.Expr) -> tuple[bool, sp.Expr]:
     e = sp.expand(expr)
     if e == 0:
         return True, sp.S.Zero
-    num, _den = sp.fraction(sp.together(e))
+    num, den = sp.fraction(sp.together(e))
     num = sp.expand(num)
     if num == 0:
         return True, sp.S.Zero
-    return False, sp.factor_terms(sp.cancel(e))
+    return False, sp.factor_terms(num) / den
 
 
 @cache
@@ -264,8 +264,7 @@ def check_sign(design: Design, prover: Prover) -> CheckResult:
             low, why = _lower_bound(design, coef)
             ok = low is not None and low > 0
             reasons.append(
-                f"-({_short(coef)})*|{_short(vec[0]) if len(vec) == 1 else 'vec'}|^2 <= 0: coefficient >= "
-                f"{low:.6g} > 0 ({why})"
+                f"-({_short(coef)})*|{term.label}|^2 <= 0: coefficient >= {low:.6g} > 0 ({why})"
                 if ok
                 else f"square term not signed: {why if low is None else f'coefficient can be {low:.6g}'}"
             )
@@ -301,7 +300,9 @@ def _quadform(design: Design, prover: Prover, term: QuadForm) -> tuple[bool, str
     A = sp.Matrix([[prover.sym(a)[0] for a in row] for row in term.A])
     blocks = [prover.sym(b) for b in term.blocks]
     m = len(blocks)
-    part = -sum(A[i, j] * sum(x * y for x, y in zip(blocks[i], blocks[j], strict=True)) for i in range(m) for j in range(m))
+    part = -sum(
+        A[i, j] * sum(x * y for x, y in zip(blocks[i], blocks[j], strict=True)) for i in range(m) for j in range(m)
+    )
     q = m - 1
     diag_ok = all(prove_zero(A[i, j])[0] for i in range(q) for j in range(q) if i != j)
     sym_ok = all(prove_zero(A[i, j] - A[j, i])[0] for i in range(m) for j in range(m))

@@ -1,0 +1,50 @@
+"""Shared helpers: specs with [laws] overrides or edited values, and running the CLI in-process."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from adaptive_of.cli import main
+from adaptive_of.spec import DESIGNS_DIR
+
+BUILTINS = ("scalar_stabilization", "scalar_tracking", "coupled3", "cmg_rotor")
+SPECS = Path(__file__).parent / "specs"
+
+
+def spec_text(name: str, replace: dict[str, str] | None = None, laws: dict | None = None) -> str:
+    """A built-in spec's text with exact line replacements and an appended [laws] table."""
+    text = (DESIGNS_DIR / f"{name}.toml").read_text()
+    for old, new in (replace or {}).items():
+        assert old in text, old
+        text = text.replace(old, new)
+    if laws:
+        text += "\n[laws]\n" + "".join(f"{k} = {json.dumps(v)}\n" for k, v in laws.items())
+    return text
+
+
+@pytest.fixture
+def make_spec(tmp_path):
+    def make(name: str, replace: dict[str, str] | None = None, laws: dict | None = None) -> str:
+        path = tmp_path / f"{name}_variant.toml"
+        path.write_text(spec_text(name, replace, laws))
+        return str(path)
+
+    return make
+
+
+@pytest.fixture
+def cli(capsys):
+    """Run ``adaptive-of ARGS`` in-process: (exit code, stdout, stderr)."""
+
+    def run(*args: str) -> tuple[int, str, str]:
+        try:
+            rc = main(list(args))
+        except SystemExit as exc:  # argparse usage errors
+            rc = exc.code
+        out = capsys.readouterr()
+        return rc, out.out, out.err
+
+    return run

@@ -1,0 +1,150 @@
+"""The checker on known-bad laws: every one-law mutation, velocity leaks, report typos, broken bounds."""
+
+import json
+
+import pytest
+import sympy as sp
+
+from adaptive_of.pipeline import build_design, law_texts
+from adaptive_of.spec import load_spec
+from adaptive_of.verify import prove_zero
+
+from .conftest import BUILTINS, SPECS
+
+
+def _mutations():
+    for name in BUILTINS:
+        for law, text in law_texts(build_design(load_spec(name))).items():
+            for kind, fmt in (("x1.01", "1.01*({})"), ("negated", "-({})")):
+                new = [fmt.format(text[0]), *text[1:]] if isinstance(text, list) else fmt.format(text)
+                yield pytest.param(name, law, new, id=f"{name}-{law}-{kind}")
+
+
+@pytest.mark.parametrize("name, law, new", list(_mutations()))
+def test_every_one_law_mutation_fails_a_check(cli, make_spec, name, law, new):
+    rc, out, _ = cli("derive", make_spec(name, laws={law: new}), "--json")
+    report = json.loads(out)
+    failed = [c["name"] for c in report["checks"] if not c["passed"]]
+    assert rc == 1
+    assert failed and "constraints" not in failed
+    assert report["overridden"] == [law]
+
+
+def test_velocity_in_a_beta_is_named_with_its_path(cli, make_spec):
+    rc, out, _ = cli("derive", make_spec("scalar_stabilization", laws={"beta_1": "gamma_1*x1*x2"}))
+    assert rc == 1
+    line = next(line for line in out.splitlines() if "realizable" in line)
+    assert line.startswith("  FAIL")
+    assert "u <- beta_1 <- x2 (unmeasured)" in line
+
+
+def test_unknown_parameter_in_the_control_is_a_leak(cli, make_spec):
+    law = "-(theta_hat_1 + beta_1)*f - theta_2*xhat2 - kp*x1 - kz*zdot"
+    rc, out, _ = cli("derive", make_spec("scalar_stabilization", laws={"u": law}))
+    assert rc == 1 and "u <- theta_2 (unknown parameter)" in out
+
+
+def test_report_eq_2_55_as_printed_fails(cli):
+    rc, out, _ = cli("derive", str(SPECS / "report_eq_2_55.toml"), "--json")
+    failed = {c["name"] for c in json.loads(out)["checks"] if not c["passed"]}
+    assert rc == 1 and {"lyapunov_identity", "estimate_derivative"} <= failed
+
+
+def test_report_eq_3_63_as_printed_fails(cli):
+    rc, out, _ = cli("derive", str(SPECS / "report_eq_3_63.toml"), "--json")
+    failed = {c["name"] for c in json.loads(out)["checks"] if not c["passed"]}
+    assert rc == 1 and "lyapunov_identity" in failed
+
+
+def test_report_eqs_4_35_to_4_40_as_printed_verify(cli):
+    rc, out, _ = cli("derive", str(SPECS / "report_eqs_4_35_4_40.toml"), "--json")
+    report = json.loads(out)
+    assert rc == 0, report["checks"]
+    assert len(report["overridden"]) == 6
+
+
+def test_report_scalar_laws_as_printed_verify(cli, make_spec):
+    # 2.35-2.38 (stabilization) and 2.67-2.70 (tracking, 2.68 read as theta_hat_2 dot)
+    stab = {
+        "theta_hat_1_dot": "gamma_1*(alpha*x1 - zdot)*f",
+        "theta_hat_2_dot": "gamma_2*(lambda*x1*zdot - (alpha*x1 - zdot)**2)",
+        "beta_1": "gamma_1*x1**2/2",
+        "beta_2": "gamma_2*x1*(-(alpha + eta)/2*x1 + zdot)",
+    }
+    track = {
+        "theta_hat_1_dot": "gamma_1*(alpha*e1 - zdot - r2)*f",
+        "theta_hat_2_dot": "gamma_2*(e1*(-r3 + lambda*zdot) + (alpha*e1 - zdot)*(r2 - alpha*e1 + zdot))",
+        "beta_1": "gamma_1*x1**2/2",
+        "beta_2": "gamma_2*e1*(r2 - (alpha + eta)/2*e1 + zdot)",
+    }
+    assert cli("derive", make_spec("scalar_stabilization", laws=stab))[0] == 0
+    assert cli("derive", make_spec("scalar_tracking", laws=track))[0] == 0
+
+
+def test_report_eq_3_71_reconstruction_verifies(cli, make_spec):
+    u = [
+        f"-(theta_hat_1_dot*Uf_1[{i}] + theta_hat_1*Uf_1_dot[{i}] + nu*theta_hat_1*Uf_1[{i}])"
+        f" - (phi_hat_1_dot*W_hat_1[{i}] + phi_hat_1*W_hat_1_dot[{i}] + nu*phi_hat_1*W_hat_1[{i}])"
+        f" - kp*x1[{i}] - kz*(eta*ydot[{i}] + (nu - lambda)*zdot[{i}])"
+        for i in (1, 2, 3)
+    ]
+    rc, out, _ = cli("derive", make_spec("coupled3", laws={"u": u}), "--json")
+    assert rc == 0, json.loads(out)["checks"]
+
+
+def test_bound_too_loose_breaks_the_sign(cli, make_spec):
+    spec = make_spec("scalar_stabilization", {"upper = 3.0": "upper = 5.0"})
+    rc, out, _ = cli("derive", spec, "--json")
+    checks = {c["name"]: c for c in json.loads(out)["checks"]}
+    assert rc == 1
+    assert not checks["constraints"]["passed"] and not checks["lyapunov_sign"]["passed"]
+    assert "coefficient can be -1" in checks["lyapunov_sign"]["detail"]
+    assert checks["lyapunov_identity"]["passed"]  # the identity does not depend on the numbers
+
+
+def test_missing_bound_is_named(cli, make_spec):
+    spec = make_spec("scalar_stabilization", {"theta_2 = { true = 2.0, upper = 3.0 }": "theta_2 = { true = 2.0 }"})
+    rc, out, _ = cli("derive", spec, "--json")
+    checks = {c["name"]: c for c in json.loads(out)["checks"]}
+    assert rc == 1 and "theta_2 has no known upper bound" in checks["lyapunov_sign"]["detail"]
+
+
+def test_schur_condition_3_54(cli, make_spec):
+    spec = make_spec("coupled3", {"abs_bound = 2.0": "abs_bound = 4.0"})
+    rc, out, _ = cli("derive", spec, "--json")
+    checks = {c["name"]: c for c in json.loads(out)["checks"]}
+    assert rc == 1
+    assert not checks["lyapunov_sign"]["passed"] and "-0.333333" in checks["lyapunov_sign"]["detail"]
+    assert not checks["constraints"]["passed"]
+
+
+def test_friction_of_unknown_sign_cannot_be_signed(cli, make_spec):
+    spec = make_spec("cmg_rotor", {'f = { true = 1799.3, sign = "positive" }': "f = { true = 1799.3 }"})
+    rc, out, _ = cli("derive", spec, "--json")
+    checks = {c["name"]: c for c in json.loads(out)["checks"]}
+    assert rc == 1 and not checks["lyapunov_sign"]["passed"] and checks["lyapunov_identity"]["passed"]
+
+
+@pytest.mark.parametrize(
+    "laws, fragment",
+    [
+        ({"beta_1": "u"}, "cycle"),
+        ({"nope": "x1"}, "no law named 'nope'"),
+        ({"u": "x1 +"}, "laws.u"),
+        ({"zdot": ["x1", "x1"]}, "one expression string"),
+        ({"u": "theta_hat_9"}, "unknown symbol 'theta_hat_9'"),
+    ],
+)
+def test_bad_overrides_are_spec_errors(cli, make_spec, laws, fragment):
+    rc, out, err = cli("derive", make_spec("scalar_stabilization", laws=laws))
+    assert rc == 2 and out == ""
+    assert fragment in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_prove_zero_decides_and_refuses():
+    x, a, b = sp.symbols("x a b", real=True)
+    assert prove_zero((x + 1) ** 2 - x**2 - 2 * x - 1)[0]
+    assert prove_zero(a * x / (a - b) - b * x / (a - b) - x)[0]
+    ok, residual = prove_zero(sp.sin(x) - x)
+    assert not ok and residual != 0
+    assert not prove_zero(x * (a - b) - x * a)[0]

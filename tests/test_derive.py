@@ -1,0 +1,81 @@
+"""derive on the report's designs and on a user's plant: every check passes, laws print and parse back."""
+
+import hashlib
+import json
+
+import casadi as ca
+import numpy as np
+import pytest
+import sympy as sp
+
+from adaptive_of.expr import parse_casadi
+from adaptive_of.pipeline import build_design, law_texts
+from adaptive_of.spec import DESIGNS_DIR, load_spec
+from adaptive_of.verify import CHECKS
+
+from .conftest import BUILTINS
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_builtin_design_passes_every_check(cli, name):
+    rc, out, err = cli("derive", name, "--json")
+    report = json.loads(out)
+    assert rc == 0, [c for c in report["checks"] if not c["passed"]]
+    assert err == ""
+    assert report["design"] == name
+    assert [c["name"] for c in report["checks"]] == list(CHECKS)
+    assert all(c["passed"] for c in report["checks"])
+    assert report["constraints"] and all(c["holds"] for c in report["constraints"])
+    assert "u" in report["laws"]
+
+
+def test_user_scalar_plant_with_only_its_f(cli, tmp_path):
+    spec = (DESIGNS_DIR / "scalar_stabilization.toml").read_text().replace('f = "x1"', 'f = "sin(x1) + x1**3"')
+    path = tmp_path / "mine.toml"
+    path.write_text(spec.replace('name = "scalar_stabilization"', 'name = "mine"'))
+    rc, out, _ = cli("derive", str(path), "--json")
+    report = json.loads(out)
+    assert rc == 0, report["checks"]
+    # independently of the verifier: d beta_1 / d x1 must be gamma_1 f(x1) (report 2.32, 2.37)
+    x1, g1 = sp.symbols("x1 gamma_1")
+    beta_1 = sp.parse_expr(report["laws"]["beta_1"], local_dict={"x1": x1, "gamma_1": g1})
+    assert sp.simplify(sp.diff(beta_1, x1) - g1 * (sp.sin(x1) + x1**3)) == 0
+    assert beta_1.subs(x1, 0) == 0
+
+
+@pytest.mark.parametrize("name", BUILTINS)
+def test_law_texts_parse_back_to_the_same_function(name):
+    design = build_design(load_spec(name))
+    table = design.symbols.groups()
+    table.update({d.name: d.placeholder for d in design.definitions})
+    vectors = design.symbols.vectors | {d.name for d in design.definitions if d.is_vector}
+    rng = np.random.default_rng(3)
+    for law_name, text in law_texts(design).items():
+        law = design.definition(law_name)
+        texts = text if isinstance(text, list) else [text]
+        parsed = ca.vertcat(*[parse_casadi(t, table, law_name, vectors) for t in texts])
+        a, b = design.expand(law.expr), design.expand(parsed)
+        syms = ca.symvar(ca.vertcat(a, b))
+        f = ca.Function("f", syms, [a - b, a])
+        for _ in range(5):
+            diff, val = (np.array(v) for v in f(*rng.uniform(0.5, 1.5, len(syms))))
+            assert np.all(np.abs(diff) <= 1e-12 * (1 + np.abs(val))), law_name
+
+
+def test_markdown_report_has_its_parts(cli, tmp_path):
+    out = tmp_path / "cmg.md"
+    rc, _, _ = cli("derive", "cmg_rotor", "--report", str(out))
+    assert rc == 0
+    md = out.read_text()
+    for part in ("## Plant", "## Laws", "$$", "## Lyapunov function", "## Verdicts", "Provenance"):
+        assert part in md
+    sha = hashlib.sha256((DESIGNS_DIR / "cmg_rotor.toml").read_bytes()).hexdigest()
+    assert sha in md
+    assert f"casadi {ca.__version__}" in md and f"sympy {sp.__version__}" in md
+    assert md.count("| pass |") == 5
+
+
+def test_coupled_reports_the_integrability_obstacle(cli):
+    rc, out, _ = cli("derive", "coupled3", "--json")
+    notes = json.loads(out)["notes"]
+    assert rc == 0 and any("no direct I&I split" in n and "U[1]" in n for n in notes)
