@@ -11,7 +11,7 @@ import sympy as sp
 from . import __version__
 from .pipeline import Derivation
 from .roles import Role
-from .sympy_bridge import to_latex, to_sympy, to_text
+from .sympy_bridge import latex_name, to_latex, to_sympy, to_text
 
 
 def _plant_lines(d: Derivation) -> list[tuple[str, sp.Expr]]:
