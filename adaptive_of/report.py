@@ -115,11 +115,7 @@ def markdown(d: Derivation) -> str:
     out.append(f"Plant class `{d.spec.plant_class}`.")
     out.append("")
     out.append("$$")
-    out.append(
-        r" \\ ".join(
-            rf"\dot{{{name.replace('[', '_{').replace(']', '}')}}} = {to_latex(rhs)}" for name, rhs in _plant_lines(d)
-        )
-    )
+    out.append(r" \\ ".join(rf"\dot{{{latex_name(name)}}} = {to_latex(rhs)}" for name, rhs in _plant_lines(d)))
     out.append("$$")
     out.append("")
     out.append("| role | symbols |")
