@@ -37,6 +37,46 @@ def _derive(args: argparse.Namespace) -> int:
     return 0 if d.passed else 1
 
 
+def _codegen(args: argparse.Namespace) -> int:
+    from .codegen import generate
+    from .discrete import build_step
+    from .fsio import replace_dir_atomic
+    from .pipeline import build_design
+    from .spec import load_spec
+    from .verify import verify
+
+    spec = load_spec(args.design)
+    design = build_design(spec)
+    step = build_step(design)
+    if not args.no_verify:
+        failed = [c.name for c in verify(design) if not c.passed]
+        if failed:
+            print(f"adaptive-of: refusing to generate code for a law that fails {', '.join(failed)}", file=sys.stderr)
+            return 1
+    reals = [args.real] if args.real else ["double", "float"]
+    outputs = [generate(step, spec, real) for real in reals]
+    out = Path(args.out)
+    if args.check:
+        stale = []
+        for g in outputs:
+            folder = out / g.folder
+            have = {p.name for p in folder.iterdir() if p.is_file()} if folder.is_dir() else set()
+            for name, text in sorted(g.files.items()):
+                path = folder / name
+                if name not in have or path.read_text(encoding="utf-8") != text:
+                    stale.append(str(path))
+            stale += [str(folder / n) for n in sorted(have - set(g.files))]
+        if stale:
+            print(f"adaptive-of: stale generated code: {', '.join(stale)}", file=sys.stderr)
+            return 1
+        print(f"generated code in {out} is up to date ({sum(len(g.files) for g in outputs)} files)")
+        return 0
+    for g in outputs:
+        replace_dir_atomic(out / g.folder, g.files)
+        print(f"wrote {out / g.folder}: {', '.join(sorted(g.files))}")
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="adaptive-of",
@@ -52,6 +92,13 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--json", action="store_true", help="print a machine-readable report")
     v.add_argument("--report", metavar="FILE.md", help="also write a Markdown derivation report")
     v.set_defaults(run=_derive)
+    c = sub.add_parser("codegen", help="generate the C controller step (verified first)")
+    c.add_argument("design", metavar="NAME|PATH", help="a built-in design name or a path to a TOML spec")
+    c.add_argument("--out", default="generated", metavar="DIR", help="output folder (default: generated)")
+    c.add_argument("--real", choices=("double", "float"), help="one precision only (default: both)")
+    c.add_argument("--check", action="store_true", help="fail, naming the file, if DIR is stale")
+    c.add_argument("--no-verify", action="store_true", help="skip the proofs before generating")
+    c.set_defaults(run=_codegen)
     return p
 
 
