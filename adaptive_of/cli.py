@@ -77,6 +77,155 @@ def _codegen(args: argparse.Namespace) -> int:
     return 0
 
 
+def _run_outputs(traj, prefix: str = "") -> dict[str, str | bytes]:  # noqa: ANN001 - Trajectory
+    import json
+
+    from . import plots
+    from .simulate import to_csv
+    from .summary import summarize
+
+    files: dict[str, str | bytes] = {
+        f"{prefix}trajectory.csv": to_csv(traj),
+        f"{prefix}summary.json": json.dumps(summarize(traj), indent=2) + "\n",
+    }
+    for name, fig in plots.figures(traj).items():
+        files[prefix + name] = plots.png_bytes(fig)
+    return files
+
+
+def _simulate(args: argparse.Namespace) -> int:
+    import json
+
+    from . import plots
+    from .fsio import write_files
+    from .pipeline import build_design
+    from .simulate import MODES, simulate
+    from .spec import load_spec
+    from .summary import summarize
+
+    if not (args.t_end > 0 and args.t_end < 1e6):
+        raise SpecError(f"--t-end must be a positive number of seconds below 1e6, got {args.t_end!r}")
+    spec = load_spec(args.design)
+    design = build_design(spec)
+    modes = list(MODES) if args.mode == "all" else [args.mode]
+    runs = [simulate(design, mode, args.t_end) for mode in modes]
+    files: dict[str, str | bytes] = {}
+    if len(runs) == 1:
+        files.update(_run_outputs(runs[0]))
+    else:
+        for traj in runs:
+            files.update(_run_outputs(traj, f"{traj.mode}/"))
+        files["modes.png"] = plots.png_bytes(plots.modes_figure(runs))
+        files["agreement.json"] = json.dumps(_agreement(runs, [summarize(r) for r in runs]), indent=2) + "\n"
+    write_files(args.out, files)
+    for traj in runs:
+        s = summarize(traj)
+        held = sum(c["holds"] for c in s["claims"])
+        print(
+            f"{spec.name} {traj.mode}: {s['samples']} samples to t = {s['t_end']:g} s, peak |u| {s['peak_abs_u']:.6g}, "
+            f"saturated {s['saturated_samples']}, V monotone {s['V_monotone']}, claims held {held}/{len(s['claims'])}"
+        )
+        for c in s["claims"]:
+            print(f"  {'holds' if c['holds'] else 'FAILS'}: {c['claim']}: {c['value']}")
+    print(f"wrote {args.out}: {', '.join(sorted(files))}")
+    return 0
+
+
+def _compare(args: argparse.Namespace) -> int:
+    import json
+
+    from . import baselines, plots
+    from .fsio import write_files
+    from .pipeline import build_design
+    from .simulate import Progress, _truth
+    from .spec import load_spec
+
+    if not (args.t_end > baselines.TRANSIENT_S and args.t_end < 1e5):
+        raise SpecError(f"--t-end must be more than {baselines.TRANSIENT_S:g} s (the transient), got {args.t_end!r}")
+    spec = load_spec(args.design)
+    if spec.plant_class != "rotor_friction" or spec.target is None or spec.reference.kind != "velocity_step":
+        raise SpecError(
+            "compare runs the report's baselines on a rotor_friction design with a [target] and a velocity step"
+        )
+    design = build_design(spec)
+    truth = list(_truth(design).values())
+    runs, rows = {}, {}
+    for name, make in baselines.controllers(design).items():
+        prog = Progress(f"compare: {name}", args.t_end, args.t_end * 0.05)
+        runs[name] = baselines.run(make(), spec, args.t_end, prog.update)
+        rows[name] = baselines.metrics(runs[name], truth, spec.target.u_max)
+    table = baselines.table_markdown(rows, args.t_end)
+    files = {
+        "comparison.md": table,
+        "comparison.json": json.dumps({"t_end": args.t_end, "controllers": rows}, indent=2) + "\n",
+        "comparison.png": plots.png_bytes(baselines.figure(runs)),
+    }
+    write_files(args.out, files)
+    print(table, end="")
+    free = rows["velocity_free (this design)"]["chatter_rms_du"]
+    bd = rows["CE, backward difference"]["chatter_rms_du"]
+    print(f"chatter of the backward-difference CE baseline / this design: {bd / free:.3g}")
+    print(f"wrote {args.out}: {', '.join(sorted(files))}")
+    return 0
+
+
+def _run(args: argparse.Namespace) -> int:
+    """The main job: derive and prove, generate the C, simulate (continuous, discrete, C loop), plot."""
+    import json
+
+    from . import plots, report
+    from .codegen import generate
+    from .discrete import build_step
+    from .fsio import write_files
+    from .pipeline import derive
+    from .simulate import simulate
+    from .summary import summarize
+
+    d = derive(args.design)
+    print(report.text(d))
+    if not d.passed:
+        print("adaptive-of: the law fails its proof; no code generated, nothing simulated", file=sys.stderr)
+        return 1
+    files: dict[str, str | bytes] = {"derivation.md": report.markdown(d), "derivation.json": report.json_text(d) + "\n"}
+    modes = ["continuous"]
+    if d.spec.target is not None:
+        step = build_step(d.design)
+        for real in ("double", "float"):
+            g = generate(step, d.spec, real)
+            files.update({f"generated/{g.folder}/{n}": t for n, t in g.files.items()})
+        if d.spec.plant_class == "rotor_friction":
+            modes += ["discrete", "c"]
+    runs = [simulate(d.design, mode, args.t_end) for mode in modes]
+    for traj in runs:
+        files.update(_run_outputs(traj, f"simulation/{traj.mode}/"))
+        s = summarize(traj)
+        held = sum(c["holds"] for c in s["claims"])
+        print(f"simulated {traj.mode}: peak |u| {s['peak_abs_u']:.6g}, saturated {s['saturated_samples']}, "
+              f"claims held {held}/{len(s['claims'])}")  # fmt: skip
+    if len(runs) > 1:
+        files["simulation/modes.png"] = plots.png_bytes(plots.modes_figure(runs))
+        files["simulation/agreement.json"] = json.dumps(_agreement(runs, [summarize(r) for r in runs]), indent=2) + "\n"
+    write_files(args.out, files)
+    print(f"wrote {args.out}: derivation.md, generated/, simulation/ ({len(files)} files)")
+    return 0
+
+
+def _agreement(runs, summaries) -> dict:  # noqa: ANN001
+    """How far the modes are apart: peaks and final estimates relative to the continuous run."""
+    base = summaries[0]
+    out = {"reference_mode": runs[0].mode, "modes": {}}
+    for traj, s in zip(runs[1:], summaries[1:], strict=True):
+        est = {
+            k: abs(v["estimate"] - base["final_estimates"][k]["estimate"]) / abs(base["final_estimates"][k]["estimate"])
+            for k, v in s["final_estimates"].items()
+        }
+        out["modes"][traj.mode] = {
+            "peak_abs_u_rel_diff": abs(s["peak_abs_u"] - base["peak_abs_u"]) / base["peak_abs_u"],
+            "final_estimate_rel_diff": est,
+        }
+    return out
+
+
 def parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="adaptive-of",
@@ -99,6 +248,22 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--check", action="store_true", help="fail, naming the file, if DIR is stale")
     c.add_argument("--no-verify", action="store_true", help="skip the proofs before generating")
     c.set_defaults(run=_codegen)
+    s = sub.add_parser("simulate", help="simulate the closed loop, write CSV, summary and plots")
+    s.add_argument("design", metavar="NAME|PATH", help="a built-in design name or a path to a TOML spec")
+    s.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    s.add_argument("--mode", choices=("continuous", "discrete", "c", "all"), default="continuous")
+    s.add_argument("--t-end", type=float, default=20.0, metavar="T", help="simulated seconds (default 20)")
+    s.set_defaults(run=_simulate)
+    k = sub.add_parser("compare", help="run the report's baseline controllers beside the design")
+    k.add_argument("design", metavar="NAME|PATH", help="a rotor_friction design (cmg_rotor)")
+    k.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    k.add_argument("--t-end", type=float, default=300.0, metavar="T", help="simulated seconds (default 300)")
+    k.set_defaults(run=_compare)
+    r = sub.add_parser("run", help="the main job: derive, prove, generate C, simulate all modes, plot")
+    r.add_argument("design", metavar="NAME|PATH", help="a built-in design name or a path to a TOML spec")
+    r.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    r.add_argument("--t-end", type=float, default=20.0, metavar="T", help="simulated seconds (default 20)")
+    r.set_defaults(run=_run)
     return p
 
 

@@ -307,6 +307,7 @@ typedef {p}_real aof_real;
 #define AOF_NX {P}_NX
 #define AOF_U_MAX {P}_U_MAX
 #define AOF_THETA_HAT_INDEX {{{", ".join(map(str, th))}}}
+#define AOF_XC_NAMES {{{", ".join(f'"{n}"' for n in step.state_names)}}}
 #define AOF_R2_INDEX {r2}   /* xc[AOF_R2_INDEX] is r2 - AOF_R2_OFFSET */
 #define AOF_R2_OFFSET {step.r2_offset!r}
 #define AOF_RATE_HZ {P}_RATE_HZ

@@ -59,7 +59,10 @@ def _initial(design: Design, name: str) -> float:
         return float(value)
     m = re.fullmatch(r"(.+)_(\d+)", group)
     if m and m.group(1) in spec.initial:
-        return float(spec.initial[m.group(1)][int(m.group(2)) - 1])
+        value = spec.initial[m.group(1)][int(m.group(2)) - 1]
+        if isinstance(value, tuple):  # a matrix row: Uf_1[2] is Uf[1][2]
+            return float(value[int(name[name.index("[") + 1 : -1]) - 1])
+        return float(value)
     raise SpecError(f"no initial value for {name}", spec.source, "initial")
 
 

@@ -42,3 +42,32 @@ def replace_dir_atomic(target: str | Path, files: dict[str, str]) -> None:
         raise
     if old is not None:
         shutil.rmtree(old, ignore_errors=True)
+
+
+def write_files(folder: str | Path, files: dict[str, str | bytes]) -> None:
+    """Write every file of a result into ``folder``, all at the end and each one atomically.
+
+    A new folder is filled beside its final place and renamed into it; in an existing
+    folder each file is written to a temporary name and renamed over its target.
+    Subfolders are given as ``"sub/name"``.
+    """
+    folder = Path(folder)
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{folder.name}.", dir=folder.parent))
+    try:
+        for name, content in files.items():
+            path = tmp / name
+            path.parent.mkdir(parents=True, exist_ok=True)
+            if isinstance(content, bytes):
+                path.write_bytes(content)
+            else:
+                path.write_text(content, encoding="utf-8")
+        if not folder.exists():
+            os.replace(tmp, folder)
+            return
+        for name in files:
+            target = folder / name
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(tmp / name, target)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)

@@ -7,6 +7,7 @@ codegen/plant.c and codegen/loop.c do it, so that the two agree sample by sample
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -65,7 +66,14 @@ def rotor_plant(spec: Spec) -> RotorPlant:
 COLUMNS = ("t", "counts", "x1", "x2", "u", "u_cmd", "u_unsat")
 
 
-def run(step: Step, spec: Spec, t_end: float, every: int = 1, quantize: bool = True) -> dict[str, np.ndarray]:
+def run(
+    step: Step,
+    spec: Spec,
+    t_end: float,
+    every: int = 1,
+    quantize: bool = True,
+    progress: Callable[[float], None] | None = None,
+) -> dict[str, np.ndarray]:
     """Run the loop; the columns of codegen/loop.c's CSV as arrays.
 
     ``quantize=False`` feeds the true position (rounded to the nearest integer count is
@@ -81,10 +89,13 @@ def run(step: Step, spec: Spec, t_end: float, every: int = 1, quantize: bool = T
     rows = []
     for k in range(n + 1):
         t = k / rate
+        if progress is not None and k % 1000 == 0:
+            progress(t)
         counts = math.floor(plant.x1)
         raw = ((counts & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000
         r1, r2 = ctl.reference()  # the sample's reference and estimates, before the step
         th = [ctl.xc[i] for i in th_idx]
+        xc = list(ctl.xc)
         if quantize:
             cmd = ctl.step(raw)
             u = dac(cmd, dac_max)
@@ -93,10 +104,12 @@ def run(step: Step, spec: Spec, t_end: float, every: int = 1, quantize: bool = T
             u = min(max(cmd, -dac_max), dac_max)
         if k % every == 0:
             rows.append(
-                [t, counts, plant.x1, plant.x2, u, cmd, ctl.u, *ctl.est, *th, *ctl.beta, r1, r2, float(ctl.fault)]
+                [t, counts, plant.x1, plant.x2, u, cmd, ctl.u, *ctl.est, *th, *ctl.beta, r1, r2, float(ctl.fault), *xc]
             )
         plant.step(u, 1.0 / rate)
     names = [*COLUMNS, *[f"est_{i + 1}" for i in range(nest)], *[f"theta_hat_{i + 1}" for i in range(nest)]]
-    names += [*[f"beta_{i + 1}" for i in range(nest)], "r1", "r2", "fault"]
+    names += [*[f"beta_{i + 1}" for i in range(nest)], "r1", "r2", "fault", *[f"xc_{n}" for n in step.state_names]]
+    if progress is not None:
+        progress(t_end)
     data = np.array(rows)
     return {name: data[:, i] for i, name in enumerate(names)}

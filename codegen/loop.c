@@ -40,6 +40,7 @@ int main(int argc, char **argv) {
   long every = 1, n_samples, k, saturated = 0;
   int i;
   static const int theta_index[AOF_NEST] = AOF_THETA_HAT_INDEX;
+  static const char *const xc_names[AOF_NX] = AOF_XC_NAMES;
   aof_state ctl;
   rotor_plant plant;
   for (i = 1; i < argc; ++i) {
@@ -69,7 +70,9 @@ int main(int argc, char **argv) {
   for (i = 0; i < AOF_NEST; ++i) printf(",est_%d", i + 1);
   for (i = 0; i < AOF_NEST; ++i) printf(",theta_hat_%d", i + 1);
   for (i = 0; i < AOF_NEST; ++i) printf(",beta_%d", i + 1);
-  printf(",r1,r2,fault\n");
+  printf(",r1,r2,fault");
+  for (i = 0; i < AOF_NX; ++i) printf(",xc_%s", xc_names[i]);
+  printf("\n");
   for (k = 0; k <= n_samples; ++k) {
     double t = (double)k / AOF_RATE_HZ;
     int64_t counts;
@@ -77,10 +80,11 @@ int main(int argc, char **argv) {
     /* the sample's reference and estimates, before the step advances them */
     double r1 = (double)ctl.r1_int + (double)ctl.r1_frac;
     double r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + (double)ctl.xc[AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0] : 0.0;
-    double theta_hat[AOF_NEST];
+    double theta_hat[AOF_NEST], xc[AOF_NX];
     aof_real cmd;
     double u;
     for (i = 0; i < AOF_NEST; ++i) theta_hat[i] = (double)ctl.xc[theta_index[i]];
+    for (i = 0; i < AOF_NX; ++i) xc[i] = (double)ctl.xc[i];
     cmd = aof_step(&ctl, raw);
     u = write_dac((double)cmd);
     if (fabs((double)ctl.u) > (double)AOF_U_MAX) ++saturated;
@@ -92,7 +96,9 @@ int main(int argc, char **argv) {
       for (i = 0; i < AOF_NEST; ++i) printf(",%.17g", (double)ctl.est[i]);
       for (i = 0; i < AOF_NEST; ++i) printf(",%.17g", theta_hat[i]);
       for (i = 0; i < AOF_NEST; ++i) printf(",%.17g", (double)ctl.beta[i]);
-      printf(",%.17g,%.17g,%u\n", r1, r2, (unsigned)ctl.fault);
+      printf(",%.17g,%.17g,%u", r1, r2, (unsigned)ctl.fault);
+      for (i = 0; i < AOF_NX; ++i) printf(",%.17g", xc[i]);
+      printf("\n");
     }
     rotor_plant_step(&plant, u, 1.0 / AOF_RATE_HZ, SUBSTEPS);
   }

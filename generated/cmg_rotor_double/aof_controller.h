@@ -19,6 +19,7 @@ typedef cmg_rotor_real aof_real;
 #define AOF_NX CMG_ROTOR_NX
 #define AOF_U_MAX CMG_ROTOR_U_MAX
 #define AOF_THETA_HAT_INDEX {1, 2, 3}
+#define AOF_XC_NAMES {"z", "theta_hat_1", "theta_hat_2", "theta_hat_3", "r2_dev", "r3"}
 #define AOF_R2_INDEX 4   /* xc[AOF_R2_INDEX] is r2 - AOF_R2_OFFSET */
 #define AOF_R2_OFFSET 30000.0
 #define AOF_RATE_HZ CMG_ROTOR_RATE_HZ
