@@ -210,6 +210,16 @@ def _run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _bench(args: argparse.Namespace) -> int:
+    import json
+
+    from . import bench
+
+    results = bench.run()
+    print(json.dumps(results, indent=2) if args.json else bench.table(results), end="\n" if args.json else "")
+    return 0
+
+
 def _agreement(runs, summaries) -> dict:  # noqa: ANN001
     """How far the modes are apart: peaks and final estimates relative to the continuous run."""
     base = summaries[0]
@@ -264,6 +274,9 @@ def parser() -> argparse.ArgumentParser:
     r.add_argument("--out", required=True, metavar="DIR", help="output folder")
     r.add_argument("--t-end", type=float, default=20.0, metavar="T", help="simulated seconds (default 20)")
     r.set_defaults(run=_run)
+    b = sub.add_parser("bench", help="measure the generated step, derive and codegen against the alternatives")
+    b.add_argument("--json", action="store_true", help="print one JSON object")
+    b.set_defaults(run=_bench)
     return p
 
 

@@ -24,6 +24,7 @@ from .roles import Role
 #: Names of the step Function's inputs and outputs: these are the C API of the law.
 INPUTS = ("y", "xc")
 OUTPUTS = ("u", "u_sat", "xc_next", "est", "beta", "dr1")
+FLUSH = 1e-30  # smaller states are set to 0; above float's smallest normal number, 1.2e-38
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,7 +127,11 @@ def build_step(design: Design) -> Step:
         raise SpecError(f"the discrete step still depends on {sorted(leftover)}", spec.source)
     u_max = spec.target.u_max
     u_sat = ca.fmin(ca.fmax(u, -u_max), u_max)
+    # Flush states below 1e-30 to 0: decaying states (r2 - Omega, r3) would otherwise enter
+    # the subnormal range, where each operation costs ~100 cycles (measured: 54 -> 290 ns/step).
     xc_next = xc + dt * rates
+    # (a product with the comparison, not if_else: no ?: or ! on doubles in the C, and NaN stays NaN)
+    xc_next = ca.vertcat(*[xc_next[i] * (ca.fabs(xc_next[i]) >= FLUSH) for i in range(xc.numel())])
     name = f"{spec.name}_law"
     fun = ca.Function(name, [y, xc], [u, u_sat, xc_next, est, beta, dr1], list(INPUTS), list(OUTPUTS))
     est_names = tuple(c.label for c in design.estimates)

@@ -15,7 +15,7 @@ import numpy as np
 from .discrete import Controller, Step
 from .spec import Spec
 
-SUBSTEPS = 10  # as codegen/loop.c
+SUBSTEPS = 4  # as codegen/loop.c
 
 
 @dataclass

@@ -79,6 +79,7 @@ _UNARY = {
     ca.OP_LOG1P: lambda x: sp.log(1 + x),
     ca.OP_EXPM1: lambda x: sp.exp(x) - 1,
     ca.OP_ASSIGN: lambda x: x,
+    ca.OP_NOT: lambda x: sp.Piecewise((1, sp.Eq(x, 0)), (0, True)),
 }
 _BINARY = {
     ca.OP_ADD: lambda x, y: x + y,
@@ -87,6 +88,12 @@ _BINARY = {
     ca.OP_DIV: lambda x, y: x / y,
     ca.OP_POW: lambda x, y: x**y,
     ca.OP_CONSTPOW: lambda x, y: x**y,
+    # saturation and the flush of tiny states (the discrete step only; never in a proof)
+    ca.OP_FMIN: sp.Min,
+    ca.OP_FMAX: sp.Max,
+    ca.OP_LT: lambda x, y: sp.Piecewise((1, x < y), (0, True)),
+    ca.OP_LE: lambda x, y: sp.Piecewise((1, x <= y), (0, True)),
+    ca.OP_IF_ELSE_ZERO: lambda c, x: sp.Piecewise((x, sp.Ne(c, 0)), (0, True)),
 }
 
 

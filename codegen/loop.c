@@ -13,7 +13,7 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define SUBSTEPS 10 /* RK4 substeps of the plant per sample */
+#define SUBSTEPS 4 /* RK4 substeps of the plant per sample: 0.25 ms, at rounding level (README) */
 
 /* The optical encoder: the floor of the true position in counts, as a wrapping 32-bit counter. */
 static int32_t read_encoder(const rotor_plant *p, int64_t *counts) {

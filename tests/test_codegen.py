@@ -279,3 +279,14 @@ def test_valgrind_reports_nothing_over_60_s(loops):
     )  # fmt: skip
     assert res.returncode == 0, res.stderr
     assert res.stderr == ""
+
+
+def test_op_counts_match_the_generated_c():
+    """bench's transcendental count (from CasADi's instructions) against the calls in the C text."""
+    from adaptive_of.bench import op_counts
+
+    counts = op_counts(build_step(build_design(load_spec("cmg_rotor"))).function)["transcendental_calls"]
+    code = (GEN / "cmg_rotor_double" / "cmg_rotor_law.c").read_text()
+    body = code[code.index("static int casadi_f0") :]
+    for name, n in counts.items():
+        assert len(re.findall(rf"\b{name}\(", body)) == n, name

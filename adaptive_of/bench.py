@@ -1,0 +1,240 @@
+"""Benchmarks (printed numbers, never tests): the generated step against the alternatives, in one run."""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import re
+import shutil
+import statistics
+import subprocess
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import sympy as sp
+
+from . import loop
+from .codegen import generate
+from .discrete import build_step
+from .errors import AdaptiveOfError
+from .pipeline import build_design, derive
+from .simulate import codegen_dir
+from .spec import builtin_names, load_spec
+from .sympy_bridge import symbol, to_sympy
+
+STEPS, REPS = 1_000_000, 7
+TRANSCENDENTAL = {ca.OP_TANH, ca.OP_EXP, ca.OP_LOG, ca.OP_LOG1P, ca.OP_SQRT, ca.OP_SIN, ca.OP_COS, ca.OP_TAN,
+                  ca.OP_SINH, ca.OP_COSH, ca.OP_POW, ca.OP_EXPM1}  # fmt: skip
+STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2"]
+
+
+def machine() -> dict[str, Any]:
+    """What the numbers were measured on."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "casadi": ca.__version__,
+        "gcc": gcc[0] if gcc else None,
+    }
+
+
+def op_counts(fun: ca.Function) -> dict[str, Any]:
+    names = {getattr(ca, n): n[3:].lower() for n in dir(ca) if n.startswith("OP_")}
+    counts = Counter(fun.instruction_id(k) for k in range(fun.n_instructions()))
+    skip = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST}
+    ops = sum(v for k, v in counts.items() if k not in skip)
+    trans = {names[k]: v for k, v in counts.items() if k in TRANSCENDENTAL}
+    return {"operations": ops, "transcendentals": sum(trans.values()), "transcendental_calls": trans}
+
+
+def _median_ns(call, n: int, reps: int = 5) -> float:  # noqa: ANN001 - a callable
+    per = []
+    for _ in range(reps):
+        t0 = time.perf_counter_ns()
+        for _ in range(n):
+            call()
+        per.append((time.perf_counter_ns() - t0) / n)
+    return statistics.median(per)
+
+
+def _run(cmd: list[str], **kw: Any) -> str:
+    res = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    if res.returncode != 0:
+        raise AdaptiveOfError(f"{Path(cmd[0]).name} failed: {res.stderr.strip()[:300]}")
+    return res.stdout
+
+
+def _value(text: str, key: str) -> float:
+    m = re.search(rf"^{key} (\S+)$", text, re.M)
+    if not m:
+        raise AdaptiveOfError(f"no {key} in the benchmark output")
+    return float(m.group(1))
+
+
+def _stack(su_files: list[Path], names: tuple[str, ...]) -> dict[str, int]:
+    out = {}
+    for su in su_files:
+        for line in su.read_text().splitlines():
+            parts = line.split()
+            fn = parts[0].rsplit(":", 1)[-1]
+            if fn in names:
+                out[fn] = int(parts[1])
+    return out
+
+
+def run(progress: bool = True) -> dict[str, Any]:
+    """Every measurement of ``adaptive-of bench`` (about a minute on 2 cores)."""
+    if shutil.which("gcc") is None or shutil.which("make") is None:
+        raise AdaptiveOfError("bench needs gcc and make")
+
+    def say(msg: str) -> None:
+        if progress:
+            print(f"bench: {msg}", file=__import__("sys").stderr, flush=True)
+
+    results: dict[str, Any] = {"machine": machine()}
+    say("derive, with all checks, per design")
+    results["derive_s"] = {}
+    for name in builtin_names():
+        results["derive_s"][name] = round(derive(name).seconds, 3)
+    results["derive_s"]["total"] = round(sum(results["derive_s"].values()), 3)
+
+    spec = load_spec("cmg_rotor")
+    design = build_design(spec)
+    step = build_step(design)
+    results["step_ops"] = op_counts(step.function)
+    say("the operating point: 20 s of the closed loop")
+    d = loop.run(step, spec, 20.0)
+    point = [float(d["x1"][-1] - d["r1"][-1])] + [float(d[f"xc_{n}"][-1]) for n in step.state_names]
+    args = [repr(v) for v in point]
+    src = codegen_dir()
+    with tempfile.TemporaryDirectory() as tmp_:
+        tmp = Path(tmp_)
+        say("codegen plus compile")
+        t0 = time.perf_counter()
+        gens = {real: generate(build_step(design), spec, real) for real in ("double", "float")}
+        for g in gens.values():
+            folder = tmp / g.folder
+            folder.mkdir()
+            for name, text in g.files.items():
+                (folder / name).write_text(text)
+            for c in ("cmg_rotor.c", "cmg_rotor_law.c"):
+                _run(["gcc", *STRICT, "-fstack-usage", "-c", str(folder / c), "-o", str(folder / (c + ".o"))],
+                     cwd=folder)  # fmt: skip
+        results["codegen_compile_s"] = round(time.perf_counter() - t0, 3)
+        results["stack_bytes"] = {}
+        for real, g in gens.items():
+            folder = tmp / g.folder
+            su = _stack(sorted(folder.glob("*.su")), ("cmg_rotor_step", "cmg_rotor_law", "cmg_rotor_law_f0"))
+            su["call_chain"] = sum(su.values())
+            results["stack_bytes"][real] = su
+        say("the generated step in a tight C loop")
+        for real, g in gens.items():
+            folder = tmp / g.folder
+            exe = tmp / f"bench_{real}"
+            _run(["gcc", *STRICT, f"-I{folder}", "-o", str(exe), str(src / "bench.c"), str(folder / "cmg_rotor.c"),
+                  str(folder / "cmg_rotor_law.c"), "-lm"])  # fmt: skip
+            out = _run([str(exe), str(STEPS), str(REPS), *args])
+            results[f"step_ns_{real}"] = round(_value(out, "ns_per_step_median"), 2)
+            results[f"static_ram_bytes_{real}"] = int(_value(out, "state_bytes"))
+        say("casadi.Function called from Python")
+        fun = step.function
+        xc = ca.DM(point[1:])  # prebuilt: the fastest way to call it, fair to the alternative
+        results["casadi_function_ns"] = round(_median_ns(lambda: fun(point[0], xc), 20000), 1)
+        say("CasADi's virtual machine from C++")
+        results["casadi_vm_ns"] = _vm(fun, tmp, src, args)
+        say("SymPy lambdify")
+        results["sympy_lambdify_ns"] = _lambdify_ns(step, point)
+        say("closed-loop real-time factor of the C loop (one simulated hour)")
+        build = tmp / "build"
+        gen = tmp
+        _run(["make", "-C", str(src), "-s", f"GEN={gen}", f"BUILD={build}", f"{build}/cmg_rotor_loop"])
+        walls = []
+        for _ in range(3):
+            t0 = time.perf_counter()
+            _run([str(build / "cmg_rotor_loop"), "--t-end", "3600", "--every", "1000000000"])
+            walls.append(time.perf_counter() - t0)
+        results["realtime_factor"] = round(3600.0 / statistics.median(walls), 1)
+    base = results["step_ns_double"]
+    results["ratios"] = {
+        "casadi_function_over_generated": round(results["casadi_function_ns"] / base, 1),
+        "casadi_vm_over_generated": None
+        if results["casadi_vm_ns"] is None
+        else round(results["casadi_vm_ns"] / base, 1),
+        "sympy_lambdify_over_generated": round(results["sympy_lambdify_ns"] / base, 1),
+        "float_over_double": round(results["step_ns_float"] / base, 2),
+    }
+    return results
+
+
+def _vm(fun: ca.Function, tmp: Path, src: Path, args: list[str]) -> float | None:
+    if shutil.which("g++") is None:
+        return None
+    root = Path(ca.__file__).parent
+    if not (root / "include" / "casadi" / "casadi.hpp").is_file():
+        return None
+    path = tmp / "law.casadi"
+    fun.save(str(path))
+    exe = tmp / "bench_vm"
+    _run(["g++", "-O2", "-std=c++17", f"-I{root / 'include'}", "-o", str(exe), str(src / "bench_vm.cpp"),
+          f"-L{root}", "-lcasadi", f"-Wl,-rpath,{root}"])  # fmt: skip
+    out = _run([str(exe), str(path), str(STEPS // 4), str(REPS), *args])
+    return round(_value(out, "ns_per_call_median"), 1)
+
+
+def _lambdify_ns(step: Any, point: list[float]) -> float:
+    fun = step.function
+    outs = [fun.sx_out(i) for i in range(fun.n_out())]
+    y, xc = fun.sx_in(0), fun.sx_in(1)
+    exprs = to_sympy([fun.call([y, xc])[i] for i in range(len(outs))])
+    syms = [symbol(y.name())] + [symbol(xc[i].name()) for i in range(xc.numel())]
+    f = sp.lambdify(
+        syms, exprs, modules=[{"lncosh": lambda v: abs(v) + math.log1p(math.exp(-2 * abs(v))) - math.log(2)}, "math"]
+    )
+    return round(_median_ns(lambda: f(*point), 5000), 1)
+
+
+def table(r: dict[str, Any]) -> str:
+    """The README table."""
+    m = r["machine"]
+    ratios = r["ratios"]
+    vm = "skipped (no g++ or no CasADi headers)" if r["casadi_vm_ns"] is None else f"{r['casadi_vm_ns']:.1f} ns"
+    ops = r["step_ops"]
+    trans = ", ".join(f"{k} {v}" for k, v in sorted(ops["transcendental_calls"].items()))
+    trans = f"{ops['operations']} / {ops['transcendentals']} ({trans})"
+    fn = f"{r['casadi_function_ns']:.0f} ns ({ratios['casadi_function_over_generated']}x)"
+    lam = f"{r['sympy_lambdify_ns']:.0f} ns ({ratios['sympy_lambdify_over_generated']}x)"
+    rows = [
+        ("generated C step, double (-O2, 10^6 steps, median of 7)", f"{r['step_ns_double']:.1f} ns"),
+        ("generated C step, float", f"{r['step_ns_float']:.1f} ns ({ratios['float_over_double']}x double)"),
+        ("casadi.Function called from Python", fn),
+        ("CasADi virtual machine from C++ (libcasadi)", f"{vm} ({ratios['casadi_vm_over_generated']}x)"),
+        ("SymPy lambdify (math module)", lam),
+        ("step: operations / transcendental calls", trans),
+        ("closed-loop C real-time factor (1 kHz, plant included)", f"{r['realtime_factor']:.0f}"),
+        ("derive, all checks: " + ", ".join(f"{k} {v:.2f} s" for k, v in r["derive_s"].items() if k != "total"),
+         f"{r['derive_s']['total']:.2f} s total"),
+        ("codegen (double + float) plus gcc -O2 -c", f"{r['codegen_compile_s']:.2f} s"),
+        ("static RAM of the controller state (double / float)",
+         f"{r['static_ram_bytes_double']} / {r['static_ram_bytes_float']} bytes"),
+        ("stack of step -> law -> f0 (double / float, -fstack-usage)",
+         f"{r['stack_bytes']['double']['call_chain']} / {r['stack_bytes']['float']['call_chain']} bytes"),
+    ]  # fmt: skip
+    out = [f"Measured on {m['cpu']}, {m['cores']} cores, {m['gcc']}, Python {m['python']}, casadi {m['casadi']}.", "",
+           "| measurement | result |", "|---|---|"]  # fmt: skip
+    out += [f"| {a} | {b} |" for a, b in rows]
+    return "\n".join(out) + "\n"
