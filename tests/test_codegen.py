@@ -289,4 +289,4 @@ def test_op_counts_match_the_generated_c():
     code = (GEN / "cmg_rotor_double" / "cmg_rotor_law.c").read_text()
     body = code[code.index("static int casadi_f0") :]
     for name, n in counts.items():
-        assert len(re.findall(rf"\b{name}\(", body)) == n, name
+        assert len(re.findall(rf"\b(?:casadi_)?{name}\(", body)) == n, name
