@@ -34,6 +34,7 @@ def _derive(args: argparse.Namespace) -> int:
     print(report.json_text(d) if args.json else report.text(d))
     if args.report:
         write_text_atomic(args.report, report.markdown(d))
+    d.design.require_constraints()  # numbers that violate the report's conditions: an invalid spec, exit 2
     return 0 if d.passed else 1
 
 
@@ -47,6 +48,7 @@ def _codegen(args: argparse.Namespace) -> int:
 
     spec = load_spec(args.design)
     design = build_design(spec)
+    design.require_constraints()
     step = build_step(design)
     if not args.no_verify:
         failed = [c.name for c in verify(design) if not c.passed]
@@ -107,6 +109,7 @@ def _simulate(args: argparse.Namespace) -> int:
         raise SpecError(f"--t-end must be a positive number of seconds below 1e6, got {args.t_end!r}")
     spec = load_spec(args.design)
     design = build_design(spec)
+    design.require_constraints()
     modes = list(MODES) if args.mode == "all" else [args.mode]
     runs = [simulate(design, mode, args.t_end) for mode in modes]
     files: dict[str, str | bytes] = {}
@@ -148,6 +151,7 @@ def _compare(args: argparse.Namespace) -> int:
             "compare runs the report's baselines on a rotor_friction design with a [target] and a velocity step"
         )
     design = build_design(spec)
+    design.require_constraints()
     truth = list(_truth(design).values())
     runs, rows = {}, {}
     for name, make in baselines.controllers(design).items():
@@ -183,6 +187,7 @@ def _run(args: argparse.Namespace) -> int:
 
     d = derive(args.design)
     print(report.text(d))
+    d.design.require_constraints()
     if not d.passed:
         print("adaptive-of: the law fails its proof; no code generated, nothing simulated", file=sys.stderr)
         return 1
@@ -286,13 +291,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.run(args)
     except SpecError as exc:
-        print(f"adaptive-of: error: {exc.one_line()}", file=sys.stderr)
+        _say(f"error: {exc.one_line()}")
         return 2
     except DesignError as exc:
-        print(f"adaptive-of: design fails: {exc}", file=sys.stderr)
+        _say(f"design fails: {exc}")
         return 1
     except (VerificationError, AdaptiveOfError) as exc:
-        print(f"adaptive-of: error: {exc}", file=sys.stderr)
+        _say(f"error: {exc}")
         return 1
     except KeyboardInterrupt:
         return 130
+    except Exception as exc:  # a bug: still one line, and an exit code no valid outcome uses
+        _say(f"internal error ({type(exc).__name__}: {exc}); please report it")
+        return 3
+
+
+def _say(message: str) -> None:
+    """One line on stderr, whatever the message holds."""
+    print("adaptive-of: " + " ".join(message.split()), file=sys.stderr)

@@ -12,7 +12,7 @@ import casadi as ca
 import numpy as np
 
 from . import __version__
-from .discrete import Step
+from .discrete import FLUSH, Step
 from .spec import Spec
 
 FLOAT_FUNCS = (
@@ -145,6 +145,11 @@ typedef {real} {p}_real;
 #define {P}_U_MAX {c_literal(step.u_max, real)} /* actuator limit, counts */
 {idx}
 
+/* Width of the hardware encoder counter: the step unwraps differences modulo 2^bits. */
+#ifndef {P}_COUNTER_MASK
+#define {P}_COUNTER_MASK 0xFFFFFFFFu /* 32-bit; 0xFFFFu for a 16-bit counter */
+#endif
+
 /* Fault flags (latched until {p}_init). */
 #define {P}_FAULT_NONFINITE 1u
 
@@ -154,6 +159,7 @@ typedef struct {{
   {p}_real xc[{P}_NX];        /* {xc_doc} */
   int64_t position;          /* unwrapped encoder position, counts */
   int32_t last_counts;       /* last raw counter value */
+  uint32_t counter_mask;     /* {P}_COUNTER_MASK, or set after init */
   int started;               /* 0 until the first sample */
   int64_t r1_int;            /* position reference: integer counts ... */
   {p}_real r1_frac;           /* ... plus a fraction in [0, 1) */
@@ -162,8 +168,13 @@ typedef struct {{
   {p}_real beta[{P}_NEST];    /* beta_i, last sample */
   uint32_t fault;            /* {P}_FAULT_* bits */
   /* outputs and work of the CasADi law */
+  {p}_real comp[{P}_NX];      /* Kahan compensation of each state */
   {p}_real u_sat;
+  {p}_real dxc[{P}_NX];       /* Euler increments T * f(xc, y) */
+  {p}_real xc_lo[{P}_NX];
+  {p}_real xc_hi[{P}_NX];
   {p}_real xc_next[{P}_NX];
+  {p}_real comp_next[{P}_NX];
   {p}_real dr1;
   const {p}_real *arg[{max(sz["arg"], 1)}];
   {p}_real *res[{max(sz["res"], 1)}];
@@ -174,7 +185,7 @@ typedef struct {{
 /* Load the spec's initial conditions and clear the fault flags. */
 void {p}_init({p}_state *s);
 
-/* One sample: takes the raw 32-bit encoder counter (it may wrap), returns the saturated
+/* One sample: takes the raw encoder counter (it may wrap), returns the saturated
  * command in counts. On a non-finite result the command is 0 and the fault is latched. */
 {p}_real {p}_step({p}_state *s, int32_t counts);
 
@@ -185,6 +196,7 @@ void {p}_init({p}_state *s);
 def api_source(step: Step, spec: Spec, real: str) -> str:
     P, p = step.prefix.upper(), step.prefix
     floor = "floorf" if real == "float" else "floor"
+    flush = c_literal(FLUSH, real)
     pairs = enumerate(zip(step.state_names, step.x0, strict=True))
     init_xc = "\n".join(f"  s->xc[{i}] = {c_literal(v, real)}; /* {n} */" for i, (n, v) in pairs)
     if step.r1_tracked:
@@ -209,6 +221,7 @@ void {p}_init({p}_state *s) {{
 {init_xc}
   s->position = {step.position0};
   s->last_counts = 0;
+  s->counter_mask = {P}_COUNTER_MASK;
   s->started = 0;
   s->r1_int = 0;
   s->r1_frac = 0;
@@ -220,15 +233,18 @@ void {p}_init({p}_state *s) {{
     s->est[i] = 0;
     s->beta[i] = 0;
   }}
+  for (i = 0; i < {P}_NX; ++i) s->comp[i] = 0;
 }}
 
 {p}_real {p}_step({p}_state *s, int32_t counts) {{
   {p}_real y;
   int i, ok;
   if (s->started) {{
-    /* unwrap the counter in integers: the difference modulo 2^32, as a signed step */
-    uint32_t d = (uint32_t)counts - (uint32_t)s->last_counts;
-    s->position += d >= 0x80000000u ? (int64_t)d - (int64_t)0x100000000LL : (int64_t)d;
+    /* unwrap the counter in integers: the difference modulo 2^bits, as a signed step */
+    uint32_t d = ((uint32_t)counts - (uint32_t)s->last_counts) & s->counter_mask;
+    int64_t delta = (int64_t)d;
+    if (d > (s->counter_mask >> 1)) delta -= (int64_t)s->counter_mask + 1;
+    s->position += delta;
   }}
   s->started = 1;
   s->last_counts = counts;
@@ -239,18 +255,42 @@ void {p}_init({p}_state *s) {{
   s->arg[1] = s->xc;
   s->res[0] = &s->u;
   s->res[1] = &s->u_sat;
-  s->res[2] = s->xc_next;
+  s->res[2] = s->dxc;
   s->res[3] = s->est;
   s->res[4] = s->beta;
   s->res[5] = &s->dr1;
+  s->res[6] = s->xc_lo;
+  s->res[7] = s->xc_hi;
   {p}_law(s->arg, s->res, s->iw, s->w, 0);
+  /* xc + dxc by compensated (Kahan) summation, clamped, tiny values flushed (adaptive_of.discrete.integrate) */
+  for (i = 0; i < {P}_NX; ++i) {{
+    {p}_real d = s->dxc[i] - s->comp[i];
+    {p}_real t = s->xc[i] + d;
+    {p}_real c = (t - s->xc[i]) - d;
+    if (t < s->xc_lo[i]) {{
+      t = s->xc_lo[i];
+      c = 0;
+    }} else if (t > s->xc_hi[i]) {{
+      t = s->xc_hi[i];
+      c = 0;
+    }}
+    if (t > -{flush} && t < {flush}) {{
+      t = 0;
+      c = 0;
+    }}
+    s->xc_next[i] = t;
+    s->comp_next[i] = c;
+  }}
   ok = isfinite(s->u) && isfinite(s->dr1);
   for (i = 0; i < {P}_NX; ++i) ok = ok && isfinite(s->xc_next[i]);
   if (!ok) {{
     s->fault |= {P}_FAULT_NONFINITE;
     return 0;
   }}
-  for (i = 0; i < {P}_NX; ++i) s->xc[i] = s->xc_next[i];
+  for (i = 0; i < {P}_NX; ++i) {{
+    s->xc[i] = s->xc_next[i];
+    s->comp[i] = s->comp_next[i];
+  }}
 {r1_update}
   return s->u_sat;
 }}

@@ -51,9 +51,13 @@ def constraints(spec: Spec) -> tuple[Constraint, ...]:
     for u in spec.unknowns["phi"]:
         bars.append(None if u.lower is None or u.upper is None else max(abs(u.lower), abs(u.upper)))
     out = [
-        Constraint("3.38", "eta > alpha", eta > alpha, f"eta = {eta:g}, alpha = {alpha:g}"),
+        Constraint("3.38", "eta > alpha", eta > alpha, f"eta = {eta:g}, alpha = {alpha:g}", "design.eta, design.alpha"),
         Constraint(
-            "3.39", "lambda > eta - alpha", lam > eta - alpha, f"lambda = {lam:g}, eta - alpha = {eta - alpha:g}"
+            "3.39",
+            "lambda > eta - alpha",
+            lam > eta - alpha,
+            f"lambda = {lam:g}, eta - alpha = {eta - alpha:g}",
+            "design.lambda, design.eta, design.alpha",
         ),
     ]
     if any(b is None for b in bars):
@@ -63,6 +67,7 @@ def constraints(spec: Spec) -> tuple[Constraint, ...]:
                 "eta - alpha > sum_j phi_bar_j^2 / (4 k_j)",
                 False,
                 "a bound |phi_j| <= phi_bar_j is missing (unknowns.phi[j].abs_bound)",
+                "unknowns.phi",
             )
         )
     else:
@@ -73,6 +78,7 @@ def constraints(spec: Spec) -> tuple[Constraint, ...]:
                 "eta - alpha > sum_j phi_bar_j^2 / (4 k_j)",
                 eta - alpha > rhs,
                 f"eta - alpha = {eta - alpha:g}, sum = {rhs:.6g}",
+                "design.eta, design.alpha, design.k, unknowns.phi",
             )
         )
     return tuple(out)

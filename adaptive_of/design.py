@@ -118,6 +118,7 @@ class Constraint:
     text: str
     holds: bool
     values: str
+    keys: str = "design"  # the spec keys the inequality is made of
 
 
 @dataclass(frozen=True, eq=False)
@@ -138,6 +139,12 @@ class Design:
     notes: tuple[str, ...]
     overridden: frozenset[str]
     _expansions: Mapping[str, ca.SX] = field(repr=False)
+
+    def require_constraints(self) -> None:
+        """Raise a SpecError naming the first of the report's conditions the numbers violate."""
+        for c in self.constraints:
+            if not c.holds:
+                raise SpecError(f"constraint {c.label} violated: {c.text} with {c.values}", self.spec.source, c.keys)
 
     def definition(self, name: str) -> Definition:
         for d in self.definitions:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import math
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import casadi as ca
 
@@ -23,7 +23,8 @@ from .roles import Role
 
 #: Names of the step Function's inputs and outputs: these are the C API of the law.
 INPUTS = ("y", "xc")
-OUTPUTS = ("u", "u_sat", "xc_next", "est", "beta", "dr1")
+OUTPUTS = ("u", "u_sat", "dxc", "est", "beta", "dr1", "xc_lo", "xc_hi")
+BIG = 3.0e38  # "no bound" for xc_lo / xc_hi: finite in float (FLT_MAX 3.4e38)
 FLUSH = 1e-30  # smaller states are set to 0; above float's smallest normal number, 1.2e-38
 
 
@@ -68,7 +69,11 @@ def _initial(design: Design, name: str) -> float:
 
 
 def build_step(design: Design) -> Step:
-    """The named CasADi Function ``<prefix>_law: (y, xc) -> (u, u_sat, xc_next, est, beta, dr1)``.
+    """The named CasADi Function ``<prefix>_law: (y, xc) -> (u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi)``.
+
+    ``dxc = T * f(xc, y)`` is the Euler increment; the caller adds it with compensated
+    (Kahan) summation, clamps to ``[xc_lo, xc_hi]`` and flushes tiny states (:class:`Controller`
+    and the generated C do the same, operation for operation).
 
     ``y`` is the position error e1 when r1 is tracked in integer counts (velocity-step
     reference), else the position x1. Every parameter is replaced by its number.
@@ -104,7 +109,9 @@ def build_step(design: Design) -> Step:
     est = ca.vertcat(*[design.expand(c.estimate) for c in design.estimates[:n_est]])
     betas = [d for d in design.definitions if d.kind == "beta"]
     beta = ca.vertcat(*[design.expand(d.placeholder) for d in betas]) if betas else ca.SX.zeros(0, 1)
-    dr1 = dt * design.expand(field["r1"]) if r1_tracked else ca.SX(0)
+    # r2 / rate, not T * r2: 1/1000 is inexact in float, and T * 30000 would put r1 ahead of r2
+    # by 1.4e-6 counts a sample, a ramp that the adaptation integrates into drift.
+    dr1 = design.expand(field["r1"]) / spec.target.rate_hz if r1_tracked else ca.SX(0)
     outs = [u, rates, est, beta, dr1]
     outs = ca.substitute(outs, subs_from, subs_to)
     params = [s.sx for s in design.symbols.elements() if s.role is Role.KNOWN_PARAMETER]
@@ -126,19 +133,60 @@ def build_step(design: Design) -> Step:
     if leftover:
         raise SpecError(f"the discrete step still depends on {sorted(leftover)}", spec.source)
     u_max = spec.target.u_max
+    box = spec.design.get("projection")
+    if box is not None:
+        # Projection (beyond the report): the law uses each estimate clamped to its box,
+        # Theta_i = clip(theta_hat_i + beta_i, lo_i, hi_i) ...
+        clipped = []
+        for i, (lo, hi) in enumerate(box):
+            th = state_sx[states.index(f"theta_hat_{i + 1}")]
+            clipped.append(ca.fmin(ca.fmax(th + beta[i], lo), hi) - beta[i])
+        ths = [state_sx[states.index(f"theta_hat_{i + 1}")] for i in range(len(box))]
+        u = ca.substitute([u], ths, clipped)[0]
+        est = ca.vertcat(*[clipped[i] + beta[i] for i in range(len(box))])
     u_sat = ca.fmin(ca.fmax(u, -u_max), u_max)
-    # Flush states below 1e-30 to 0: decaying states (r2 - Omega, r3) would otherwise enter
-    # the subnormal range, where each operation costs ~100 cycles (measured: 54 -> 290 ns/step).
-    xc_next = xc + dt * rates
-    # (a product with the comparison, not if_else: no ?: or ! on doubles in the C, and NaN stays NaN)
-    xc_next = ca.vertcat(*[xc_next[i] * (ca.fabs(xc_next[i]) >= FLUSH) for i in range(xc.numel())])
+    dxc = dt * rates
+    lo = [-BIG] * len(states)
+    hi = [BIG] * len(states)
+    if box is not None:
+        # ... and theta_hat is kept where theta_hat + beta is in the box after its Euler step
+        # (with this sample's beta), so that it cannot wind up while the actuator saturates.
+        for i, (b_lo, b_hi) in enumerate(box):
+            j = states.index(f"theta_hat_{i + 1}")
+            lo[j], hi[j] = b_lo - beta[i], b_hi - beta[i]
+    xc_lo, xc_hi = ca.vertcat(*lo), ca.vertcat(*hi)
     name = f"{spec.name}_law"
-    fun = ca.Function(name, [y, xc], [u, u_sat, xc_next, est, beta, dr1], list(INPUTS), list(OUTPUTS))
+    fun = ca.Function(name, [y, xc], [u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi], list(INPUTS), list(OUTPUTS))
     est_names = tuple(c.label for c in design.estimates)
     x0 = tuple(_initial(design, n) - (r2_offset if n == "r2_dev" else 0.0) for n in states)
     return Step(
         spec.name, fun, tuple(states), x0, est_names, dt, u_max, math.floor(spec.initial["x1"]), r1_tracked, r2_offset
     )
+
+
+def integrate(
+    xc: list[float], comp: list[float], dxc: list[float], lo: list[float], hi: list[float]
+) -> tuple[list[float], list[float]]:
+    """x + dx by compensated (Kahan) summation, clamped to [lo, hi], tiny values flushed to 0.
+
+    The generated C performs exactly these operations in this order. Kahan summation keeps
+    increments far below one ulp of a state (T * theta_hat_dot against theta_hat) from being
+    rounded away, which in float made the estimates drift.
+    """
+    xn, cn = [], []
+    for x, c, d, a, b in zip(xc, comp, dxc, lo, hi, strict=True):
+        y = float(d) - c
+        t = x + y
+        c = (t - x) - y
+        if t < a:
+            t, c = float(a), 0.0
+        elif t > b:
+            t, c = float(b), 0.0
+        if -FLUSH < t < FLUSH:
+            t, c = 0.0, 0.0
+        xn.append(t)
+        cn.append(c)
+    return xn, cn
 
 
 @dataclass
@@ -147,27 +195,34 @@ class Controller:
 
     step_: Step
     xc: list[float]
+    comp: list[float] = field(default_factory=list)  # Kahan compensation of each state
     position: int = 0
     last_counts: int = 0
     started: bool = False
     r1_int: int = 0
     r1_frac: float = 0.0
     fault: bool = False
+    counter_mask: int = 0xFFFFFFFF  # 0xFFFF for a 16-bit counter
     u: float = 0.0
     est: tuple[float, ...] = ()
     beta: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if not self.comp:
+            self.comp = [0.0] * len(self.xc)
 
     @classmethod
     def start(cls, step: Step) -> Controller:
         return cls(step, list(step.x0), position=step.position0)
 
     def step(self, counts: int) -> float:
-        """One sample: unwrap the 32-bit counter, form e1 in integers, evaluate, Euler update."""
+        """One sample: unwrap the hardware counter, form e1 in integers, evaluate, Euler update."""
         if not self.started:
             self.started = True
         else:
-            d = (counts - self.last_counts) & 0xFFFFFFFF
-            self.position += d - (1 << 32) if d >= 1 << 31 else d
+            mask = self.counter_mask
+            d = (counts - self.last_counts) & mask
+            self.position += d - (mask + 1) if d > mask >> 1 else d
         self.last_counts = counts
         s = self.step_
         if s.r1_tracked:
@@ -178,15 +233,15 @@ class Controller:
 
     def _evaluate(self, y: float) -> float:
         s = self.step_
-        u, u_sat, xc_next, est, beta, dr1 = s.function(y, self.xc)
+        u, u_sat, dxc, est, beta, dr1, lo, hi = s.function(y, self.xc)
         self.u = float(u)
         self.est = tuple(float(v) for v in est.full().ravel())
         self.beta = tuple(float(v) for v in beta.full().ravel())
-        xn = [float(v) for v in xc_next.full().ravel()]
+        xn, cn = integrate(self.xc, self.comp, dxc.full().ravel(), lo.full().ravel(), hi.full().ravel())
         if self.fault or not all(math.isfinite(v) for v in [self.u, *xn, float(dr1)]):
             self.fault = True
             return 0.0
-        self.xc = xn
+        self.xc, self.comp = xn, cn
         if s.r1_tracked:
             frac = self.r1_frac + float(dr1)
             k = math.floor(frac)

@@ -296,5 +296,14 @@ def table_resolver(table: Mapping[str, ca.SX], context: str, vectors: frozenset[
 
 
 def parse_casadi(text: str, table: Mapping[str, ca.SX], context: str, vectors: frozenset[str] = frozenset()) -> ca.SX:
-    """Parse ``text`` and build it in CasADi against ``table``."""
-    return to_casadi(parse(text), table_resolver(table, context, vectors))
+    """Parse ``text`` and build it in CasADi against ``table``.
+
+    Raises
+    ------
+    ExprError
+        Also when the expression folds to a non-finite constant, such as ``1/0``.
+    """
+    expr = to_casadi(parse(text), table_resolver(table, context, vectors))
+    if not ca.symvar(expr) and not math.isfinite(float(ca.evalf(expr))):
+        raise ExprError(f"{text!r} in {context} evaluates to a non-finite constant")
+    return expr

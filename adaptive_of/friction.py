@@ -17,9 +17,13 @@ def constraints(spec: Spec) -> tuple[Constraint, ...]:
     d = spec.design
     alpha, eta, lam = d["alpha"], d["eta"], d["lambda"]
     return (
-        Constraint("4.28", "eta > alpha", eta > alpha, f"eta = {eta:g}, alpha = {alpha:g}"),
+        Constraint("4.28", "eta > alpha", eta > alpha, f"eta = {eta:g}, alpha = {alpha:g}", "design.eta, design.alpha"),
         Constraint(
-            "4.29", "lambda > eta - alpha", lam > eta - alpha, f"lambda = {lam:g}, eta - alpha = {eta - alpha:g}"
+            "4.29",
+            "lambda > eta - alpha",
+            lam > eta - alpha,
+            f"lambda = {lam:g}, eta - alpha = {eta - alpha:g}",
+            "design.lambda, design.eta, design.alpha",
         ),
     )
 

@@ -69,13 +69,17 @@ def constraints(spec: Spec) -> tuple[Constraint, ...]:
     d = spec.design
     alpha, eta, lam = d["alpha"], d["eta"], d["lambda"]
     upper = spec.unknowns["theta_2"].upper
-    c1 = Constraint("2.24", "eta > alpha > 0", eta > alpha > 0, f"eta = {eta:g}, alpha = {alpha:g}")
+    c1 = Constraint(
+        "2.24", "eta > alpha > 0", eta > alpha > 0, f"eta = {eta:g}, alpha = {alpha:g}", "design.eta, design.alpha"
+    )
+    keys = "design.lambda, design.eta, design.alpha, unknowns.theta_2.upper"
     if upper is None:
         c2 = Constraint(
             "2.25",
             "lambda > eta - alpha > max(theta_2_bar, 0)",
             False,
             "no upper bound on theta_2 is given (unknowns.theta_2.upper)",
+            keys,
         )
     else:
         c2 = Constraint(
@@ -83,6 +87,7 @@ def constraints(spec: Spec) -> tuple[Constraint, ...]:
             "lambda > eta - alpha > max(theta_2_bar, 0)",
             lam > eta - alpha > max(upper, 0.0),
             f"lambda = {lam:g}, eta - alpha = {eta - alpha:g}, theta_2_bar = {upper:g}",
+            keys,
         )
     return (c1, c2)
 

@@ -245,6 +245,18 @@ def _positive(t: _Table, key: str, value: float | tuple[float, ...]) -> None:
             raise t.err(key, f"must be positive, got {v!r}")
 
 
+def _projection(t: _Table, design: dict, n: int) -> None:
+    """Optional ``projection = [[lo, hi], ...]``: a box per estimate, beyond the report."""
+    value = t.raw("projection", required=False)
+    if value is None:
+        return
+    box = _matrix(value, n, 2, t, "projection")
+    for i, (lo, hi) in enumerate(box):
+        if not lo < hi:
+            raise t.err(f"projection[{i + 1}]", f"needs lower < upper, got [{lo!r}, {hi!r}]")
+    design["projection"] = box
+
+
 def _laws(t: _Table | None) -> dict[str, str | tuple[str, ...]]:
     if t is None:
         return {}
@@ -270,6 +282,7 @@ def _scalar(root: _Table, plant: _Table) -> tuple[dict, dict, dict, dict]:
     design["gamma"] = design_t.numbers("gamma", 2)
     for k, v in design.items():
         _positive(design_t, k, v)
+    _projection(design_t, design, 2)
     design_t.done()
     init_t = root.table("initial")
     initial = {k: init_t.number(k) for k in ("x1", "x2", "z")}
@@ -325,6 +338,7 @@ def _rotor(root: _Table, plant: _Table) -> tuple[dict, dict, dict, dict]:
     design["gamma"] = design_t.numbers("gamma", 3)
     for k, v in design.items():
         _positive(design_t, k, v)
+    _projection(design_t, design, 3)
     design_t.done()
     init_t = root.table("initial")
     initial = {k: init_t.number(k) for k in ("x1", "x2", "z")}

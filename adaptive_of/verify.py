@@ -103,7 +103,11 @@ class Prover:
         for _ in range(points):
             args = [self._sample(s.name()) for s in syms]
             a, b = (np.array(v).ravel() for v in fun(*args))
-            worst = max(worst, float(np.max(np.abs(a - b) / (1 + np.abs(a) + np.abs(b)))))
+            with np.errstate(all="ignore"):  # inf - inf at an extreme spec: nan, reported below
+                rel = np.abs(a - b) / (1 + np.abs(a) + np.abs(b))
+            if not np.all(np.isfinite(rel)):
+                return math.inf
+            worst = max(worst, float(np.max(rel)))
         return worst
 
     def _sample(self, name: str) -> float:
@@ -124,6 +128,8 @@ class Prover:
 def _identity(prover: Prover, lhs: sp.Expr, rhs: sp.Expr, lhs_sx: ca.SX, rhs_sx: ca.SX) -> tuple[bool, str]:
     ok, residual = prove_zero(lhs - rhs)
     num = prover.numeric_max(lhs_sx, rhs_sx)
+    if ok and math.isinf(num):
+        return False, "SymPy proves it, but at the spec's numbers CasADi evaluates it to inf or nan"
     if ok and num > 1e-8:
         return False, f"SymPy proves it but CasADi disagrees numerically ({num:.2e}): converter fault"
     if ok:

@@ -15,10 +15,11 @@
 
 #define SUBSTEPS 4 /* RK4 substeps of the plant per sample: 0.25 ms, at rounding level (README) */
 
-/* The optical encoder: the floor of the true position in counts, as a wrapping 32-bit counter. */
-static int32_t read_encoder(const rotor_plant *p, int64_t *counts) {
+/* The optical encoder: the floor of the true position in counts, as a wrapping hardware
+ * counter of the given mask (32 or 16 bits) that starts at an arbitrary offset. */
+static int32_t read_encoder(const rotor_plant *p, int64_t *counts, uint32_t mask, int64_t offset) {
   *counts = (int64_t)floor(p->x1);
-  return (int32_t)(uint32_t)((uint64_t)*counts & 0xFFFFFFFFu);
+  return (int32_t)((uint32_t)((uint64_t)(*counts + offset)) & mask);
 }
 
 /* The 16-bit DAC: round to the nearest count, saturate at +-AOF_DAC_MAX. */
@@ -31,13 +32,16 @@ static double write_dac(double u) {
 }
 
 static int usage(const char *prog) {
-  fprintf(stderr, "usage: %s [--t-end SECONDS] [--every N] [--stats-after SECONDS]\n", prog);
+  fprintf(stderr, "usage: %s [--t-end SECONDS] [--every N] [--stats-after SECONDS] [--counter-bits 16|32]"
+          " [--counter-offset N]\n", prog);
   return 2;
 }
 
 int main(int argc, char **argv) {
   double t_end = 20.0, stats_after = -1.0, max_err = 0.0, max_u = 0.0;
   long every = 1, n_samples, k, saturated = 0;
+  uint32_t mask = 0xFFFFFFFFu;
+  int64_t offset = 0;
   int i;
   static const int theta_index[AOF_NEST] = AOF_THETA_HAT_INDEX;
   static const char *const xc_names[AOF_NX] = AOF_XC_NAMES;
@@ -51,6 +55,13 @@ int main(int argc, char **argv) {
     } else if (strcmp(argv[i], "--stats-after") == 0 && i + 1 < argc) {
       stats_after = strtod(argv[++i], &end);
       if (*end != '\0' || !(stats_after >= 0.0)) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--counter-bits") == 0 && i + 1 < argc) {
+      long bits = strtol(argv[++i], &end, 10);
+      if (*end != '\0' || (bits != 16 && bits != 32)) return usage(argv[0]);
+      mask = bits == 16 ? 0xFFFFu : 0xFFFFFFFFu;
+    } else if (strcmp(argv[i], "--counter-offset") == 0 && i + 1 < argc) {
+      offset = (int64_t)strtoll(argv[++i], &end, 10);
+      if (*end != '\0') return usage(argv[0]);
     } else if (strcmp(argv[i], "--every") == 0 && i + 1 < argc) {
       every = strtol(argv[++i], &end, 10);
       if (*end != '\0' || every < 1) return usage(argv[0]);
@@ -59,6 +70,7 @@ int main(int argc, char **argv) {
     }
   }
   aof_init(&ctl);
+  ctl.counter_mask = mask;
   plant.x1 = AOF_X1_0;
   plant.x2 = AOF_X2_0;
   plant.a = AOF_PLANT_A;
@@ -76,7 +88,7 @@ int main(int argc, char **argv) {
   for (k = 0; k <= n_samples; ++k) {
     double t = (double)k / AOF_RATE_HZ;
     int64_t counts;
-    int32_t raw = read_encoder(&plant, &counts);
+    int32_t raw = read_encoder(&plant, &counts, mask, offset);
     /* the sample's reference and estimates, before the step advances them */
     double r1 = (double)ctl.r1_int + (double)ctl.r1_frac;
     double r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + (double)ctl.xc[AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0] : 0.0;

@@ -96,7 +96,7 @@ def test_bound_too_loose_breaks_the_sign(cli, make_spec):
     spec = make_spec("scalar_stabilization", {"upper = 3.0": "upper = 5.0"})
     rc, out, _ = cli("derive", spec, "--json")
     checks = {c["name"]: c for c in json.loads(out)["checks"]}
-    assert rc == 1
+    assert rc == 2  # numbers that violate 2.25: an invalid spec
     assert not checks["constraints"]["passed"] and not checks["lyapunov_sign"]["passed"]
     assert "coefficient can be -1" in checks["lyapunov_sign"]["detail"]
     assert checks["lyapunov_identity"]["passed"]  # the identity does not depend on the numbers
@@ -106,14 +106,14 @@ def test_missing_bound_is_named(cli, make_spec):
     spec = make_spec("scalar_stabilization", {"theta_2 = { true = 2.0, upper = 3.0 }": "theta_2 = { true = 2.0 }"})
     rc, out, _ = cli("derive", spec, "--json")
     checks = {c["name"]: c for c in json.loads(out)["checks"]}
-    assert rc == 1 and "theta_2 has no known upper bound" in checks["lyapunov_sign"]["detail"]
+    assert rc == 2 and "theta_2 has no known upper bound" in checks["lyapunov_sign"]["detail"]
 
 
 def test_schur_condition_3_54(cli, make_spec):
     spec = make_spec("coupled3", {"abs_bound = 2.0": "abs_bound = 4.0"})
     rc, out, _ = cli("derive", spec, "--json")
     checks = {c["name"]: c for c in json.loads(out)["checks"]}
-    assert rc == 1
+    assert rc == 2  # 3.54 is violated: an invalid spec
     assert not checks["lyapunov_sign"]["passed"] and "-0.333333" in checks["lyapunov_sign"]["detail"]
     assert not checks["constraints"]["passed"]
 

@@ -18,6 +18,7 @@ void cmg_rotor_init(cmg_rotor_state *s) {
   s->xc[5] = 0.0f; /* r3 */
   s->position = 0;
   s->last_counts = 0;
+  s->counter_mask = CMG_ROTOR_COUNTER_MASK;
   s->started = 0;
   s->r1_int = 0;
   s->r1_frac = 0;
@@ -29,15 +30,18 @@ void cmg_rotor_init(cmg_rotor_state *s) {
     s->est[i] = 0;
     s->beta[i] = 0;
   }
+  for (i = 0; i < CMG_ROTOR_NX; ++i) s->comp[i] = 0;
 }
 
 cmg_rotor_real cmg_rotor_step(cmg_rotor_state *s, int32_t counts) {
   cmg_rotor_real y;
   int i, ok;
   if (s->started) {
-    /* unwrap the counter in integers: the difference modulo 2^32, as a signed step */
-    uint32_t d = (uint32_t)counts - (uint32_t)s->last_counts;
-    s->position += d >= 0x80000000u ? (int64_t)d - (int64_t)0x100000000LL : (int64_t)d;
+    /* unwrap the counter in integers: the difference modulo 2^bits, as a signed step */
+    uint32_t d = ((uint32_t)counts - (uint32_t)s->last_counts) & s->counter_mask;
+    int64_t delta = (int64_t)d;
+    if (d > (s->counter_mask >> 1)) delta -= (int64_t)s->counter_mask + 1;
+    s->position += delta;
   }
   s->started = 1;
   s->last_counts = counts;
@@ -48,18 +52,42 @@ cmg_rotor_real cmg_rotor_step(cmg_rotor_state *s, int32_t counts) {
   s->arg[1] = s->xc;
   s->res[0] = &s->u;
   s->res[1] = &s->u_sat;
-  s->res[2] = s->xc_next;
+  s->res[2] = s->dxc;
   s->res[3] = s->est;
   s->res[4] = s->beta;
   s->res[5] = &s->dr1;
+  s->res[6] = s->xc_lo;
+  s->res[7] = s->xc_hi;
   cmg_rotor_law(s->arg, s->res, s->iw, s->w, 0);
+  /* xc + dxc by compensated (Kahan) summation, clamped, tiny values flushed (adaptive_of.discrete.integrate) */
+  for (i = 0; i < CMG_ROTOR_NX; ++i) {
+    cmg_rotor_real d = s->dxc[i] - s->comp[i];
+    cmg_rotor_real t = s->xc[i] + d;
+    cmg_rotor_real c = (t - s->xc[i]) - d;
+    if (t < s->xc_lo[i]) {
+      t = s->xc_lo[i];
+      c = 0;
+    } else if (t > s->xc_hi[i]) {
+      t = s->xc_hi[i];
+      c = 0;
+    }
+    if (t > -1e-30f && t < 1e-30f) {
+      t = 0;
+      c = 0;
+    }
+    s->xc_next[i] = t;
+    s->comp_next[i] = c;
+  }
   ok = isfinite(s->u) && isfinite(s->dr1);
   for (i = 0; i < CMG_ROTOR_NX; ++i) ok = ok && isfinite(s->xc_next[i]);
   if (!ok) {
     s->fault |= CMG_ROTOR_FAULT_NONFINITE;
     return 0;
   }
-  for (i = 0; i < CMG_ROTOR_NX; ++i) s->xc[i] = s->xc_next[i];
+  for (i = 0; i < CMG_ROTOR_NX; ++i) {
+    s->xc[i] = s->xc_next[i];
+    s->comp[i] = s->comp_next[i];
+  }
   {
     cmg_rotor_real frac = s->r1_frac + s->dr1;
     cmg_rotor_real k = floorf(frac);

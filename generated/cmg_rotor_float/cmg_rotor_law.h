@@ -36,7 +36,7 @@ const casadi_int* cmg_rotor_law_sparsity_out(casadi_int i);
 int cmg_rotor_law_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int cmg_rotor_law_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 #define cmg_rotor_law_SZ_ARG 2
-#define cmg_rotor_law_SZ_RES 6
+#define cmg_rotor_law_SZ_RES 8
 #define cmg_rotor_law_SZ_IW 0
 #define cmg_rotor_law_SZ_W 0
 void cmg_rotor_law_casadi_version(int* major, int* minor, int* patch);

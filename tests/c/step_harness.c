@@ -22,6 +22,7 @@ int main(void) {
     for (i = 0; i < AOF_NX; ++i) {
       if (scanf("%lf", &x) != 1) return 1;
       s.xc[i] = (aof_real)x;
+      s.comp[i] = 0; /* each line is a fresh state: no compensation carried over */
     }
     out = aof_step(&s, (int32_t)counts);
     printf("%.17g %.17g %lld %lld %.17g %u", (double)out, (double)s.u, (long long)s.position, (long long)s.r1_int,
