@@ -272,22 +272,28 @@ def _laws(t: _Table | None) -> dict[str, str | tuple[str, ...]]:
     return laws
 
 
-def _scalar(root: _Table, plant: _Table) -> tuple[dict, dict, dict, dict]:
-    f = plant.string("f")
+def _one_position(root: _Table, names: tuple[str, ...]) -> tuple[dict, dict, dict]:
+    """[unknowns], [design] and [initial] of a plant with one position and len(names) estimates."""
     unknowns_t = root.table("unknowns")
-    unknowns = {n: _unknown(n, unknowns_t.raw(n), root.source, f"unknowns.{n}") for n in ("theta_1", "theta_2")}
+    unknowns = {n: _unknown(n, unknowns_t.raw(n), root.source, f"unknowns.{n}") for n in names}
     unknowns_t.done()
     design_t = root.table("design")
-    design = {k: design_t.number(k) for k in ("alpha", "eta", "lambda")}
-    design["gamma"] = design_t.numbers("gamma", 2)
+    design: dict[str, Any] = {k: design_t.number(k) for k in ("alpha", "eta", "lambda")}
+    design["gamma"] = design_t.numbers("gamma", len(names))
     for k, v in design.items():
         _positive(design_t, k, v)
-    _projection(design_t, design, 2)
+    _projection(design_t, design, len(names))
     design_t.done()
     init_t = root.table("initial")
-    initial = {k: init_t.number(k) for k in ("x1", "x2", "z")}
-    initial["theta_hat"] = init_t.numbers("theta_hat", 2)
+    initial: dict[str, Any] = {k: init_t.number(k) for k in ("x1", "x2", "z")}
+    initial["theta_hat"] = init_t.numbers("theta_hat", len(names))
     init_t.done()
+    return unknowns, design, initial
+
+
+def _scalar(root: _Table, plant: _Table) -> tuple[dict, dict, dict, dict]:
+    f = plant.string("f")
+    unknowns, design, initial = _one_position(root, ("theta_1", "theta_2"))
     return {"f": f}, unknowns, design, initial
 
 
@@ -328,22 +334,9 @@ def _rotor(root: _Table, plant: _Table) -> tuple[dict, dict, dict, dict]:
     a = plant.number("a")
     if a <= 0:
         raise plant.err("a", f"the tanh slope must be positive, got {a!r}")
-    unknowns_t = root.table("unknowns")
-    unknowns = {n: _unknown(n, unknowns_t.raw(n), root.source, f"unknowns.{n}") for n in ("b", "c", "f")}
-    unknowns_t.done()
+    unknowns, design, initial = _one_position(root, ("b", "c", "f"))
     if unknowns["b"].sign is None:
         raise SpecError("the sign of b must be known (sign = 'positive' or 'negative')", root.source, "unknowns.b")
-    design_t = root.table("design")
-    design = {k: design_t.number(k) for k in ("alpha", "eta", "lambda")}
-    design["gamma"] = design_t.numbers("gamma", 3)
-    for k, v in design.items():
-        _positive(design_t, k, v)
-    _projection(design_t, design, 3)
-    design_t.done()
-    init_t = root.table("initial")
-    initial = {k: init_t.number(k) for k in ("x1", "x2", "z")}
-    initial["theta_hat"] = init_t.numbers("theta_hat", 3)
-    init_t.done()
     return {"a": a}, unknowns, design, initial
 
 
