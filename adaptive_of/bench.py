@@ -221,7 +221,7 @@ def table(r: dict[str, Any]) -> str:
     rows = [
         ("generated C step, double (-O2, 10^6 steps, median of 7)", f"{r['step_ns_double']:.1f} ns"),
         ("generated C step, float", f"{r['step_ns_float']:.1f} ns ({ratios['float_over_double']}x double)"),
-        ("casadi.Function called from Python", fn),
+        ("casadi.Function called from Python (x slower than the generated step)", fn),
         ("CasADi virtual machine from C++ (libcasadi)", f"{vm} ({ratios['casadi_vm_over_generated']}x)"),
         ("SymPy lambdify (math module)", lam),
         ("step: operations / transcendental calls", trans),
@@ -231,7 +231,7 @@ def table(r: dict[str, Any]) -> str:
         ("codegen (double + float) plus gcc -O2 -c", f"{r['codegen_compile_s']:.2f} s"),
         ("static RAM of the controller state (double / float)",
          f"{r['static_ram_bytes_double']} / {r['static_ram_bytes_float']} bytes"),
-        ("stack of step -> law -> f0 (double / float, -fstack-usage)",
+        ("stack of step + law (double / float, -fstack-usage; CasADi's f0 is inlined)",
          f"{r['stack_bytes']['double']['call_chain']} / {r['stack_bytes']['float']['call_chain']} bytes"),
     ]  # fmt: skip
     out = [f"Measured on {m['cpu']}, {m['cores']} cores, {m['gcc']}, Python {m['python']}, casadi {m['casadi']}.", "",
