@@ -48,7 +48,7 @@ class Step:
         return len(self.state_names)
 
 
-def _initial(design: Design, name: str) -> float:
+def initial_value(design: Design, name: str) -> float:
     """The spec's initial value of a controller state element (``theta_hat_2`` -> theta_hat[2])."""
     spec = design.spec
     group = design.symbols.element(name.replace("_dev", "")).group
@@ -158,7 +158,7 @@ def build_step(design: Design) -> Step:
     name = f"{spec.name}_law"
     fun = ca.Function(name, [y, xc], [u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi], list(INPUTS), list(OUTPUTS))
     est_names = tuple(c.label for c in design.estimates)
-    x0 = tuple(_initial(design, n) - (r2_offset if n == "r2_dev" else 0.0) for n in states)
+    x0 = tuple(initial_value(design, n) - (r2_offset if n == "r2_dev" else 0.0) for n in states)
     return Step(
         spec.name, fun, tuple(states), x0, est_names, dt, u_max, math.floor(spec.initial["x1"]), r1_tracked, r2_offset
     )

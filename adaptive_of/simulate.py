@@ -16,7 +16,7 @@ import numpy as np
 from . import loop
 from .codegen import generate
 from .design import Design
-from .discrete import Controller, Step, _initial, build_step
+from .discrete import Step, build_step, initial_value
 from .errors import AdaptiveOfError, SpecError
 from .roles import Role
 
@@ -195,7 +195,7 @@ def continuous(design: Design, t_end: float, dt_out: float | None = None) -> Tra
             value = spec.initial[sym.group]
             x0.append(float(value[int(name[name.index("[") + 1 : -1]) - 1]) if isinstance(value, tuple) else value)
         else:
-            x0.append(_initial(design, name))
+            x0.append(initial_value(design, name))
     opts = {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 1000000}
     integ = ca.integrator("closed_loop", "cvodes", {"x": X, "ode": F}, 0.0, grid[1:], opts)
     prog = Progress(f"simulate {spec.name} continuous", 1.0, t_end / 50.0)
@@ -331,6 +331,3 @@ def to_csv(traj: Trajectory) -> str:
     lines = [",".join(names)]
     lines += [",".join(f"{v:.17g}" for v in row) for row in data]
     return "\n".join(lines) + "\n"
-
-
-__all__ = ["MODES", "Trajectory", "simulate", "continuous", "discrete", "c_loop", "to_csv", "Controller"]

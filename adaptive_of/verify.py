@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
 from functools import cache
 
@@ -114,7 +113,7 @@ class Prover:
         sym = self.design.symbols.element(name)
         if sym.role is Role.KNOWN_PARAMETER:
             value = self.design.values[name]
-            return value * self.rng.uniform(0.8, 1.25) if value not in (1.0, -1.0) or "sgn" not in name else value
+            return value * self.rng.uniform(0.8, 1.25)  # identities hold for all values; stay near the spec's
         if sym.role is Role.UNKNOWN_PARAMETER:
             lo, hi = self.design.bounds[name]
             if lo is not None and lo >= 0:
@@ -351,12 +350,3 @@ def verify(design: Design) -> tuple[CheckResult, ...]:
         check_identity(design, prover),
         check_sign(design, prover),
     )
-
-
-def timed_verify(design: Design) -> tuple[tuple[CheckResult, ...], float]:
-    t0 = time.perf_counter()
-    results = verify(design)
-    return results, time.perf_counter() - t0
-
-
-__all__ = ["CHECKS", "CheckResult", "verify", "prove_zero", "math"]
