@@ -2,6 +2,7 @@
 
 import hashlib
 import json
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -79,3 +80,13 @@ def test_coupled_reports_the_integrability_obstacle(cli):
     rc, out, _ = cli("derive", "coupled3", "--json")
     notes = json.loads(out)["notes"]
     assert rc == 0 and any("no direct I&I split" in n and "U[1]" in n for n in notes)
+
+
+def test_the_readme_spec_example_verifies(cli, tmp_path):
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
+    block = readme[readme.index("```toml") + len("```toml") :]
+    path = tmp_path / "example.toml"
+    path.write_text(block[: block.index("```")])
+    rc, out, err = cli("derive", str(path), "--json")
+    assert rc == 0, (err, [c for c in json.loads(out)["checks"] if not c["passed"]])
+    assert json.loads(out)["overridden"] == ["theta_hat_2_dot"]
