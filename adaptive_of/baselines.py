@@ -23,8 +23,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import loop
 from .design import Design
-from .discrete import Controller, build_step
+from .discrete import build_step
 from .loop import dac, rotor_plant
 from .spec import Spec
 
@@ -36,19 +37,20 @@ TRANSIENT_S = 20.0
 
 @dataclass
 class Reference:
-    """The eq 4.42 velocity step, forward Euler, as the generated step integrates it."""
+    """The eq 4.42 velocity step, forward Euler with r1 advanced by r2 / rate, as in the generated step."""
 
     omega: float
     wn: float
     zeta: float
-    dt: float
+    rate: float
     r1: float = 0.0
     r2: float = 0.0
     r3: float = 0.0
 
     def advance(self) -> None:
+        dt = 1.0 / self.rate
         r4 = -2 * self.zeta * self.wn * self.r3 - self.wn**2 * (self.r2 - self.omega)
-        self.r1, self.r2, self.r3 = self.r1 + self.dt * self.r2, self.r2 + self.dt * self.r3, self.r3 + self.dt * r4
+        self.r1, self.r2, self.r3 = self.r1 + self.r2 / self.rate, self.r2 + dt * self.r3, self.r3 + dt * r4
 
 
 @dataclass
@@ -70,6 +72,9 @@ class CE:
 
     def estimates(self) -> tuple[float, ...]:
         return tuple(self.theta)
+
+    def applied(self, u: float) -> None:
+        """The command the DAC applied (the CE laws do not need it)."""
 
     def command(self, counts: int, x2: float, ref: Reference, dt: float) -> float:
         if self.velocity == "true":
@@ -104,6 +109,10 @@ class Observer:
     def estimates(self) -> tuple[float, ...]:
         return ()
 
+    def applied(self, u: float) -> None:
+        """The observer integrates the plant model with the command the DAC applied."""
+        self.u_last = u
+
     def command(self, counts: int, x2: float, ref: Reference, dt: float) -> float:
         u_ = self.spec.unknowns
         a, b, c, f = self.spec.plant["a"], u_["b"].true, u_["c"].true, u_["f"].true
@@ -119,30 +128,17 @@ class Observer:
         return u
 
 
-@dataclass
-class Design_:
-    """The velocity-free design through its generated step (Python twin)."""
-
-    ctl: Controller
-    u_unsat: float = 0.0
-
-    def estimates(self) -> tuple[float, ...]:
-        return self.ctl.est
-
-    def command(self, counts: int, x2: float, ref: Reference, dt: float) -> float:
-        raw = ((counts & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000
-        u = self.ctl.step(raw)
-        self.u_unsat = self.ctl.u
-        return u
+Baseline = CE | Observer
+Progress = Callable[[float], None] | None
 
 
-def run(controller, spec: Spec, t_end: float, progress: Callable[[float], None] | None = None) -> dict[str, np.ndarray]:  # noqa: ANN001
-    """One controller in the quantised loop; returns t, x2, r2, u, u_unsat and the estimates."""
+def run(controller: Baseline, spec: Spec, t_end: float, progress: Progress = None) -> dict[str, np.ndarray]:
+    """One baseline in the quantised loop; returns t, x2, r2, u, u_unsat and the estimates."""
     plant = rotor_plant(spec)
     rate = spec.target.rate_hz
     dt = 1.0 / rate
     r = spec.reference
-    ref = Reference(r.omega, r.omega_n, r.zeta, dt)
+    ref = Reference(r.omega, r.omega_n, r.zeta, rate)
     u_max = spec.target.u_max
     n = int(math.floor(t_end * rate + 0.5))
     rows = []
@@ -153,13 +149,9 @@ def run(controller, spec: Spec, t_end: float, progress: Callable[[float], None] 
         cmd = controller.command(counts, plant.x2, ref, dt)
         cmd = min(max(cmd, -u_max), u_max) if math.isfinite(cmd) else 0.0
         u = dac(cmd, float(int(u_max)))
-        if isinstance(controller, Observer):
-            controller.u_last = u
+        controller.applied(u)
         rows.append([k * dt, plant.x2, ref.r2, u, controller.u_unsat, *controller.estimates()])
-        if not isinstance(controller, Design_):
-            ref.advance()
-        else:
-            ref.r2 = controller.ctl.reference()[1]
+        ref.advance()
         plant.step(u, dt)
     if progress is not None:
         progress(t_end)
@@ -170,17 +162,29 @@ def run(controller, spec: Spec, t_end: float, progress: Callable[[float], None] 
     return cols
 
 
-def controllers(design: Design) -> dict[str, Callable[[], object]]:
-    """The five controllers of the comparison, as factories."""
+Runner = Callable[[float, Progress], dict[str, np.ndarray]]
+
+
+def runners(design: Design) -> dict[str, Runner]:
+    """The five controllers of the comparison, each as ``run(t_end, progress) -> columns``.
+
+    The design runs through the generated step's twin, ``loop.run``, the very loop the C is
+    held to; the baselines through :func:`run`, with the same plant, encoder and DAC.
+    """
     spec = design.spec
     step = build_step(design)
-    return {
-        "velocity_free (this design)": lambda: Design_(Controller.start(step)),
+    baselines: dict[str, Callable[[], Baseline]] = {
         "observer (2.2-2.5, known parameters)": lambda: Observer(spec),
         "CE full state (2.6-2.13), true velocity": lambda: CE(spec, "true"),
         "CE, backward difference": lambda: CE(spec, "backward"),
         "CE, dirty derivative (tau 20 ms)": lambda: CE(spec, "dirty"),
     }
+    out: dict[str, Runner] = {
+        "velocity_free (this design)": lambda t_end, progress: loop.run(step, spec, t_end, progress=progress)
+    }
+    for name, make in baselines.items():
+        out[name] = lambda t_end, progress, make=make: run(make(), spec, t_end, progress)
+    return out
 
 
 def metrics(cols: dict[str, np.ndarray], truth: list[float], u_max: float) -> dict[str, float | int | None]:

@@ -79,31 +79,12 @@ def _codegen(args: argparse.Namespace) -> int:
     return 0
 
 
-def _run_outputs(traj, prefix: str = "") -> dict[str, str | bytes]:  # noqa: ANN001 - Trajectory
-    import json
-
-    from . import plots
-    from .simulate import to_csv
-    from .summary import summarize
-
-    files: dict[str, str | bytes] = {
-        f"{prefix}trajectory.csv": to_csv(traj),
-        f"{prefix}summary.json": json.dumps(summarize(traj), indent=2) + "\n",
-    }
-    for name, fig in plots.figures(traj).items():
-        files[prefix + name] = plots.png_bytes(fig)
-    return files
-
-
 def _simulate(args: argparse.Namespace) -> int:
-    import json
-
-    from . import plots
     from .fsio import write_files
     from .pipeline import build_design
+    from .results import run_files
     from .simulate import MODES, simulate
     from .spec import load_spec
-    from .summary import summarize
 
     if not (args.t_end > 0 and args.t_end < 1e6):
         raise SpecError(f"--t-end must be a positive number of seconds below 1e6, got {args.t_end!r}")
@@ -112,17 +93,9 @@ def _simulate(args: argparse.Namespace) -> int:
     design.require_constraints()
     modes = list(MODES) if args.mode == "all" else [args.mode]
     runs = [simulate(design, mode, args.t_end) for mode in modes]
-    files: dict[str, str | bytes] = {}
-    if len(runs) == 1:
-        files.update(_run_outputs(runs[0]))
-    else:
-        for traj in runs:
-            files.update(_run_outputs(traj, f"{traj.mode}/"))
-        files["modes.png"] = plots.png_bytes(plots.modes_figure(runs))
-        files["agreement.json"] = json.dumps(_agreement(runs, [summarize(r) for r in runs]), indent=2) + "\n"
+    files, summaries = run_files(runs)
     write_files(args.out, files)
-    for traj in runs:
-        s = summarize(traj)
+    for traj, s in zip(runs, summaries, strict=True):
         held = sum(c["holds"] for c in s["claims"])
         print(
             f"{spec.name} {traj.mode}: {s['samples']} samples to t = {s['t_end']:g} s, peak |u| {s['peak_abs_u']:.6g}, "
@@ -154,9 +127,9 @@ def _compare(args: argparse.Namespace) -> int:
     design.require_constraints()
     truth = list(_truth(design).values())
     runs, rows = {}, {}
-    for name, make in baselines.controllers(design).items():
+    for name, runner in baselines.runners(design).items():
         prog = Progress(f"compare: {name}", args.t_end, args.t_end * 0.05)
-        runs[name] = baselines.run(make(), spec, args.t_end, prog.update)
+        runs[name] = runner(args.t_end, prog.update)
         rows[name] = baselines.metrics(runs[name], truth, spec.target.u_max)
     table = baselines.table_markdown(rows, args.t_end)
     files = {
@@ -175,15 +148,13 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     """The main job: derive and prove, generate the C, simulate (continuous, discrete, C loop), plot."""
-    import json
-
-    from . import plots, report
+    from . import report
     from .codegen import generate
     from .discrete import build_step
     from .fsio import write_files
     from .pipeline import derive
+    from .results import run_files
     from .simulate import simulate
-    from .summary import summarize
 
     d = derive(args.design)
     print(report.text(d))
@@ -201,15 +172,12 @@ def _run(args: argparse.Namespace) -> int:
         if d.spec.plant_class == "rotor_friction":
             modes += ["discrete", "c"]
     runs = [simulate(d.design, mode, args.t_end) for mode in modes]
-    for traj in runs:
-        files.update(_run_outputs(traj, f"simulation/{traj.mode}/"))
-        s = summarize(traj)
+    sim_files, summaries = run_files(runs, "simulation/")
+    files.update(sim_files)
+    for traj, s in zip(runs, summaries, strict=True):
         held = sum(c["holds"] for c in s["claims"])
         print(f"simulated {traj.mode}: peak |u| {s['peak_abs_u']:.6g}, saturated {s['saturated_samples']}, "
               f"claims held {held}/{len(s['claims'])}")  # fmt: skip
-    if len(runs) > 1:
-        files["simulation/modes.png"] = plots.png_bytes(plots.modes_figure(runs))
-        files["simulation/agreement.json"] = json.dumps(_agreement(runs, [summarize(r) for r in runs]), indent=2) + "\n"
     write_files(args.out, files)
     print(f"wrote {args.out}: derivation.md, generated/, simulation/ ({len(files)} files)")
     return 0
@@ -223,22 +191,6 @@ def _bench(args: argparse.Namespace) -> int:
     results = bench.run()
     print(json.dumps(results, indent=2) if args.json else bench.table(results), end="\n" if args.json else "")
     return 0
-
-
-def _agreement(runs, summaries) -> dict:  # noqa: ANN001
-    """How far the modes are apart: peaks and final estimates relative to the continuous run."""
-    base = summaries[0]
-    out = {"reference_mode": runs[0].mode, "modes": {}}
-    for traj, s in zip(runs[1:], summaries[1:], strict=True):
-        est = {
-            k: abs(v["estimate"] - base["final_estimates"][k]["estimate"]) / abs(base["final_estimates"][k]["estimate"])
-            for k, v in s["final_estimates"].items()
-        }
-        out["modes"][traj.mode] = {
-            "peak_abs_u_rel_diff": abs(s["peak_abs_u"] - base["peak_abs_u"]) / base["peak_abs_u"],
-            "final_estimate_rel_diff": est,
-        }
-    return out
 
 
 def parser() -> argparse.ArgumentParser:

@@ -105,8 +105,7 @@ def build_step(design: Design) -> Step:
         subs_from, subs_to = [x1], [y]
     u = design.expand(design.definition("u").placeholder)
     rates = ca.vertcat(*[design.expand(field[n]) for n in states])
-    n_est = len(design.estimates)
-    est = ca.vertcat(*[design.expand(c.estimate) for c in design.estimates[:n_est]])
+    est = ca.vertcat(*[design.expand(c.estimate) for c in design.estimates])
     betas = [d for d in design.definitions if d.kind == "beta"]
     beta = ca.vertcat(*[design.expand(d.placeholder) for d in betas]) if betas else ca.SX.zeros(0, 1)
     # r2 / rate, not T * r2: 1/1000 is inexact in float, and T * 30000 would put r1 ahead of r2
@@ -133,27 +132,25 @@ def build_step(design: Design) -> Step:
     if leftover:
         raise SpecError(f"the discrete step still depends on {sorted(leftover)}", spec.source)
     u_max = spec.target.u_max
-    box = spec.design.get("projection")
-    if box is not None:
-        # Projection (beyond the report): the law uses each estimate clamped to its box,
-        # Theta_i = clip(theta_hat_i + beta_i, lo_i, hi_i) ...
-        clipped = []
-        for i, (lo, hi) in enumerate(box):
-            th = state_sx[states.index(f"theta_hat_{i + 1}")]
-            clipped.append(ca.fmin(ca.fmax(th + beta[i], lo), hi) - beta[i])
-        ths = [state_sx[states.index(f"theta_hat_{i + 1}")] for i in range(len(box))]
-        u = ca.substitute([u], ths, clipped)[0]
-        est = ca.vertcat(*[clipped[i] + beta[i] for i in range(len(box))])
-    u_sat = ca.fmin(ca.fmax(u, -u_max), u_max)
-    dxc = dt * rates
     lo = [-BIG] * len(states)
     hi = [BIG] * len(states)
+    box = spec.design.get("projection")
     if box is not None:
-        # ... and theta_hat is kept where theta_hat + beta is in the box after its Euler step
-        # (with this sample's beta), so that it cannot wind up while the actuator saturates.
-        for i, (b_lo, b_hi) in enumerate(box):
-            j = states.index(f"theta_hat_{i + 1}")
+        # Projection (beyond the report): the law uses each estimate clipped to its box,
+        # Theta_i = clip(theta_hat_i + beta_i, lo_i, hi_i), and theta_hat_i is clamped after its
+        # Euler step to keep theta_hat_i + beta_i (this sample's beta) in the box: no wind-up
+        # while the actuator saturates.
+        idx = [states.index(f"theta_hat_{i + 1}") for i in range(len(box))]
+        clipped = [
+            ca.fmin(ca.fmax(state_sx[j] + beta[i], b_lo), b_hi)
+            for i, (j, (b_lo, b_hi)) in enumerate(zip(idx, box, strict=True))
+        ]
+        u = ca.substitute([u], [state_sx[j] for j in idx], [c - beta[i] for i, c in enumerate(clipped)])[0]
+        est = ca.vertcat(*clipped)
+        for i, (j, (b_lo, b_hi)) in enumerate(zip(idx, box, strict=True)):
             lo[j], hi[j] = b_lo - beta[i], b_hi - beta[i]
+    u_sat = ca.fmin(ca.fmax(u, -u_max), u_max)
+    dxc = dt * rates
     xc_lo, xc_hi = ca.vertcat(*lo), ca.vertcat(*hi)
     name = f"{spec.name}_law"
     fun = ca.Function(name, [y, xc], [u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi], list(INPUTS), list(OUTPUTS))

@@ -23,8 +23,8 @@ from .sympy_bridge import symbol, to_casadi, to_sympy1
 from .target import target_gains
 
 
-def split_estimate(b: DesignBuilder, name: str, needed: ca.SX, refs: References, zdot: ca.SX) -> None:
-    """Construct ``beta_<name>`` and ``theta_hat_<name>_dot`` from the needed derivative.
+def split_estimate(b: DesignBuilder, name: str, needed: ca.SX, refs: References, zdot: ca.SX) -> ca.SX:
+    """Construct ``beta_<name>`` and ``theta_hat_<name>_dot`` from the needed derivative; return beta's placeholder.
 
     The split is computed in SymPy (antiderivative and chain rule) and converted to SX,
     written in e1 and zdot where those names exist; verification re-derives it independently.

@@ -47,7 +47,6 @@ def errors(traj: Trajectory) -> dict[str, np.ndarray]:
 
 def _claims(traj: Trajectory, summary: dict[str, Any]) -> list[dict[str, Any]]:
     c, t = traj.columns, traj.columns["t"]
-    spec = traj.design
     claims: list[dict[str, Any]] = []
     final_rel = {k: v["rel_error"] for k, v in summary["final_estimates"].items()}
     if traj.tracking and traj.u_max is None:
@@ -123,7 +122,6 @@ def _claims(traj: Trajectory, summary: dict[str, Any]) -> list[dict[str, Any]]:
                     f"max |x2 - r2| over the last second {final_err:.3g} counts/s",
                 )
             )
-    del spec
     return claims
 
 
