@@ -26,13 +26,13 @@ import numpy as np
 from . import loop
 from .design import Design
 from .discrete import build_step
-from .loop import dac, rotor_plant
+from .friction import model as plant_model
+from .loop import dac
 from .spec import Spec
 
 K_POS, K_S = 4.0, 8.0  # s = e2 + 4 e1 decays at 8 /s: poles -4, -8 as the target loop's
 L_OBSERVER = 40.0
 TAU_DIRTY = 0.02
-TRANSIENT_S = 20.0
 
 
 @dataclass
@@ -132,33 +132,40 @@ Baseline = CE | Observer
 Progress = Callable[[float], None] | None
 
 
-def run(controller: Baseline, spec: Spec, t_end: float, progress: Progress = None) -> dict[str, np.ndarray]:
-    """One baseline in the quantised loop; returns t, x2, r2, u, u_unsat and the estimates."""
-    plant = rotor_plant(spec)
-    rate = spec.target.rate_hz
-    dt = 1.0 / rate
-    r = spec.reference
-    ref = Reference(r.omega, r.omega_n, r.zeta, rate)
-    u_max = spec.target.u_max
-    n = int(math.floor(t_end * rate + 0.5))
-    rows = []
-    for k in range(n + 1):
-        if progress is not None and k % 2000 == 0:
-            progress(k / rate)
-        counts = math.floor(plant.x1)
-        cmd = controller.command(counts, plant.x2, ref, dt)
+@dataclass
+class InLoop:
+    """A baseline law as a controller of the generic quantised loop (loop.run)."""
+
+    law: Baseline
+    spec: Spec
+    quantize: bool = True
+    ref: Reference = field(init=False)
+
+    def __post_init__(self) -> None:
+        r, rate = self.spec.reference, self.spec.target.rate_hz
+        self.ref = Reference(r.omega, r.omega_n, r.zeta, rate)
+
+    def before(self) -> dict[str, float]:
+        return {"r1": self.ref.r1, "r2": self.ref.r2}
+
+    def command(self, raw: list[int], counts: list[int], x2: list[float], x1_counts: list[float]) -> list[float]:
+        u_max = self.spec.target.u_max
+        cmd = self.law.command(counts[0], x2[0], self.ref, 1.0 / self.spec.target.rate_hz)
         cmd = min(max(cmd, -u_max), u_max) if math.isfinite(cmd) else 0.0
-        u = dac(cmd, float(int(u_max)))
-        controller.applied(u)
-        rows.append([k * dt, plant.x2, ref.r2, u, controller.u_unsat, *controller.estimates()])
-        ref.advance()
-        plant.step(u, dt)
-    if progress is not None:
-        progress(t_end)
-    data = np.array(rows)
-    cols = {name: data[:, i] for i, name in enumerate(("t", "x2", "r2", "u", "u_unsat"))}
-    for i in range(data.shape[1] - 5):
-        cols[f"est_{i + 1}"] = data[:, 5 + i]
+        self.law.applied(dac(cmd, float(self.spec.target.dac_max)))  # what the DAC will apply
+        return [cmd]
+
+    def after(self) -> dict[str, float]:
+        row = {"u_unsat": self.law.u_unsat}
+        row.update({f"est_{i + 1}": v for i, v in enumerate(self.law.estimates())})
+        self.ref.advance()
+        return row
+
+
+def run(controller: Baseline, spec: Spec, t_end: float, progress: Progress = None) -> dict[str, np.ndarray]:
+    """One baseline in the quantised loop (the generic loop of loop.py); its columns."""
+    model = plant_model(spec)
+    cols, _ = loop.run(InLoop(controller, spec), model, spec, t_end, every=1, progress=progress)
     return cols
 
 
@@ -168,80 +175,24 @@ Runner = Callable[[float, Progress], dict[str, np.ndarray]]
 def runners(design: Design) -> dict[str, Runner]:
     """The five controllers of the comparison, each as ``run(t_end, progress) -> columns``.
 
-    The design runs through the generated step's twin, ``loop.run``, the very loop the C is
-    held to; the baselines through :func:`run`, with the same plant, encoder and DAC.
+    The design runs through the generated step's twin, the very loop the C is held to; the
+    baselines through the same loop (plant, encoder, DAC) with their own laws.
     """
     spec = design.spec
     step = build_step(design)
+    model = plant_model(spec)
     baselines: dict[str, Callable[[], Baseline]] = {
         "observer (2.2-2.5, known parameters)": lambda: Observer(spec),
         "CE full state (2.6-2.13), true velocity": lambda: CE(spec, "true"),
         "CE, backward difference": lambda: CE(spec, "backward"),
         "CE, dirty derivative (tau 20 ms)": lambda: CE(spec, "dirty"),
     }
-    out: dict[str, Runner] = {
-        "velocity_free (this design)": lambda t_end, progress: loop.run(step, spec, t_end, progress=progress)
-    }
+
+    def design_run(t_end: float, progress: Progress) -> dict[str, np.ndarray]:
+        cols, _ = loop.run(loop.DesignController(step), model, spec, t_end, every=1, progress=progress)
+        return cols
+
+    out: dict[str, Runner] = {"velocity_free (this design)": design_run}
     for name, make in baselines.items():
         out[name] = lambda t_end, progress, make=make: run(make(), spec, t_end, progress)
     return out
-
-
-def metrics(cols: dict[str, np.ndarray], truth: list[float], u_max: float) -> dict[str, float | int | None]:
-    """rms velocity error and chatter after the transient, saturated samples, estimate drift."""
-    t = cols["t"]
-    late = t >= TRANSIENT_S
-    e = cols["x2"][late] - cols["r2"][late]
-    du = np.diff(cols["u"][late])
-    drift = None
-    ests = [k for k in cols if k.startswith("est_")]
-    if ests:
-        i0 = int(np.argmax(late))
-        drift = max(abs(float(cols[k][-1] - cols[k][i0])) / abs(tr) for k, tr in zip(ests, truth, strict=True))
-    return {
-        "rms_velocity_error": float(np.sqrt(np.mean(e**2))),
-        "chatter_rms_du": float(np.sqrt(np.mean(du**2))),
-        "saturated_samples": int(np.sum(np.abs(cols["u_unsat"]) > u_max)),
-        "estimate_drift": drift,
-    }
-
-
-def table_markdown(rows: dict[str, dict[str, float | int | None]], t_end: float) -> str:
-    """The comparison table (Markdown)."""
-    out = [
-        f"| controller (1 kHz, 6667 counts/rev floor encoder, 16-bit DAC, {t_end:g} s) | rms x2 - r2 after "
-        f"{TRANSIENT_S:g} s [counts/s] | chatter: rms of u[k] - u[k-1] [counts] | saturated samples | "
-        f"estimate drift {TRANSIENT_S:g}-{t_end:g} s (max relative) |",
-        "|---|---|---|---|---|",
-    ]
-    for name, m in rows.items():
-        drift = "n/a (no estimates)" if m["estimate_drift"] is None else f"{m['estimate_drift']:.3g}"
-        rms, chatter, sat = m["rms_velocity_error"], m["chatter_rms_du"], m["saturated_samples"]
-        out.append(f"| {name} | {rms:.3g} | {chatter:.3g} | {sat} | {drift} |")
-    return "\n".join(out) + "\n"
-
-
-def figure(runs: dict[str, dict[str, np.ndarray]], units: str = "counts"):  # noqa: ANN201 - a Figure
-    """One plot: velocity error and command of every controller, one row each."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, axes = plt.subplots(len(runs), 2, figsize=(12, 2.3 * len(runs)), sharex=True, squeeze=False)
-    for row, (name, cols) in zip(axes, runs.items(), strict=True):
-        t = cols["t"]
-        row[0].plot(t, cols["x2"] - cols["r2"], lw=0.6)
-        row[0].set_ylim(-25, 25)
-        row[0].set_ylabel(f"x2 - r2 [{units}/s]")
-        row[0].set_title(name, fontsize=9, loc="left")
-        row[1].plot(t, cols["u"], lw=0.6)
-        row[1].set_ylabel(f"u [{units}]")
-        row[1].set_title(name, fontsize=9, loc="left")
-        for ax in row:
-            ax.grid(alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
-    fig.suptitle("cmg_rotor in the quantised 1 kHz loop: velocity error (clipped to +-25) and command", fontsize=11)
-    fig.tight_layout()
-    return fig

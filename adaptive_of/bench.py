@@ -18,12 +18,13 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from . import loop
+from .build import HARNESS, build_loop
 from .codegen import generate
 from .discrete import build_step
 from .errors import AdaptiveOfError
 from .pipeline import build_design, derive
-from .simulate import codegen_dir
+from .plants import get as plant_class
+from .simulate import simulate
 from .spec import builtin_names, load_spec
 from .sympy_bridge import symbol, to_sympy
 
@@ -118,10 +119,10 @@ def run(progress: bool = True) -> dict[str, Any]:
     step = build_step(design)
     results["step_ops"] = op_counts(step.function)
     say("the operating point: 20 s of the closed loop")
-    d = loop.run(step, spec, 20.0)
-    point = [float(d["x1"][-1] - d["r1"][-1])] + [float(d[f"xc_{n}"][-1]) for n in step.state_names]
+    d = simulate(design, "c", 20.0).columns
+    point = [float(d["counts"][-1] - d["r1"][-1])] + [float(d[f"xc_{n}"][-1]) for n in step.state_names]
     args = [repr(v) for v in point]
-    src = codegen_dir()
+    src = HARNESS
     with tempfile.TemporaryDirectory() as tmp_:
         tmp = Path(tmp_)
         say("codegen plus compile")
@@ -160,13 +161,11 @@ def run(progress: bool = True) -> dict[str, Any]:
         say("SymPy lambdify")
         results["sympy_lambdify_ns"] = _lambdify_ns(step, point)
         say("closed-loop real-time factor of the C loop (one simulated hour)")
-        build = tmp / "build"
-        gen = tmp
-        _run(["make", "-C", str(src), "-s", f"GEN={gen}", f"BUILD={build}", f"{build}/cmg_rotor_loop"])
+        exe = build_loop(generate(step, spec, "double", plant_class(spec.plant_class).model(spec)))
         walls = []
         for _ in range(3):
             t0 = time.perf_counter()
-            _run([str(build / "cmg_rotor_loop"), "--t-end", "3600", "--every", "1000000000"])
+            _run([str(exe), "--t-end", "3600", "--every", "1000000000"])
             walls.append(time.perf_counter() - t0)
         results["realtime_factor"] = round(3600.0 / statistics.median(walls), 1)
     base = results["step_ns_double"]

@@ -1,23 +1,32 @@
-"""The adaptive-of command line: thin wrappers over the pipeline."""
+"""The adaptive-of command line: argparse, printing and exit codes over the library (adaptive_of.pipeline)."""
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 
 from . import __version__
 from .errors import AdaptiveOfError, DesignError, SpecError, VerificationError
-from .spec import builtin_names, resolve_path
+
+
+def _out_folder(path: str) -> Path:
+    """An output folder argument: refused (exit 2) when it names an existing file."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise SpecError(f"--out {path} is a file, not a folder")
+    return p
 
 
 def _designs(args: argparse.Namespace) -> int:
-    if args.path:
-        print(resolve_path(args.path))
-        return 0
-    from .spec import load_spec
+    from .spec import builtin_names, load_spec, resolve_path
 
+    if args.path:
+        print(resolve_path(args.path).resolve())
+        return 0
     for name in builtin_names():
         print(f"{name:22s} {load_spec(name).title}")
     return 0
@@ -28,164 +37,121 @@ def _derive(args: argparse.Namespace) -> int:
     from .fsio import write_text_atomic
     from .pipeline import derive
 
-    if args.report and not Path(args.report).parent.resolve().is_dir():
-        raise SpecError(f"cannot write the report: no folder {Path(args.report).parent}")
+    if args.report:
+        where = Path(args.report)
+        if where.is_dir():
+            raise SpecError(f"--report {args.report} is a folder; give a file name such as derivation.md")
+        if not where.parent.resolve().is_dir():
+            raise SpecError(f"cannot write the report: no folder {where.parent}")
     d = derive(args.design)
     print(report.json_text(d) if args.json else report.text(d))
+    d.design.require_constraints()  # numbers that violate the report's conditions: an invalid spec, exit 2
     if args.report:
         write_text_atomic(args.report, report.markdown(d))
-    d.design.require_constraints()  # numbers that violate the report's conditions: an invalid spec, exit 2
     return 0 if d.passed else 1
 
 
 def _codegen(args: argparse.Namespace) -> int:
-    from .codegen import generate
-    from .discrete import build_step
-    from .fsio import replace_dir_atomic
-    from .pipeline import build_design
+    from .pipeline import derive, generate_c
     from .spec import load_spec
-    from .verify import verify
 
-    spec = load_spec(args.design)
-    design = build_design(spec)
-    design.require_constraints()
-    step = build_step(design)
-    if not args.no_verify:
-        failed = [c.name for c in verify(design) if not c.passed]
-        if failed:
-            print(f"adaptive-of: refusing to generate code for a law that fails {', '.join(failed)}", file=sys.stderr)
-            return 1
-    reals = [args.real] if args.real else ["double", "float"]
-    outputs = [generate(step, spec, real) for real in reals]
-    out = Path(args.out)
+    out = _out_folder(args.out)
+    if args.no_verify:
+        from .pipeline import Derivation, build_design
+
+        spec = load_spec(args.design)
+        d = Derivation(spec, build_design(spec), {}, (), 0.0)
+    else:
+        d = derive(args.design)
+    code = generate_c(d, args.real, unproven=args.no_verify)
     if args.check:
-        stale = []
-        for g in outputs:
-            folder = out / g.folder
-            have = {p.name for p in folder.iterdir() if p.is_file()} if folder.is_dir() else set()
-            for name, text in sorted(g.files.items()):
-                path = folder / name
-                if name not in have or path.read_text(encoding="utf-8") != text:
-                    stale.append(str(path))
-            stale += [str(folder / n) for n in sorted(have - set(g.files))]
-        if stale:
-            print(f"adaptive-of: stale generated code: {', '.join(stale)}", file=sys.stderr)
+        problems = code.check(out)
+        if problems:
+            print("adaptive-of: generated code differs: " + ", ".join(f"{p} ({why})" for p, why in problems),
+                  file=sys.stderr)  # fmt: skip
             return 1
-        print(f"generated code in {out} is up to date ({sum(len(g.files) for g in outputs)} files)")
+        print(f"generated code in {out} is up to date ({len(code.files)} files)")
         return 0
-    for g in outputs:
-        replace_dir_atomic(out / g.folder, g.files)
-        print(f"wrote {out / g.folder}: {', '.join(sorted(g.files))}")
+    for folder in code.write(out):
+        print(f"wrote {folder}: {', '.join(sorted(n for n in code.files if n.startswith(folder.name + '/')))}")
+    return 0
+
+
+def _print_runs(name: str, runs: list, summaries: list[dict]) -> None:
+    for traj, s in zip(runs, summaries, strict=True):
+        held = sum(c["holds"] for c in s["claims"])
+        label = " (UNPROVEN design)" if s.get("unproven") else ""
+        print(
+            f"{name} {traj.mode}{label}: {s['samples']} rows to t = {s['t_end']:g} s, peak |u| {s['peak_abs_u']:.6g}, "
+            f"saturated {s['saturated_samples']}, V monotone {s['V_monotone']}, claims held {held}/{len(s['claims'])}"
+        )
+        for c in s["claims"]:
+            print(f"  {'holds' if c['holds'] else 'FAILS'}: {c['claim']}: {c['value']}")
+
+
+def _verdicts(runs: list, summaries: list[dict]) -> int:
+    """Exit 1 with one line when any run diverged or failed a claim (its outputs are written)."""
+    from .pipeline import verdict
+
+    for traj, s in zip(runs, summaries, strict=True):
+        why = verdict(s)
+        if why:
+            _say(f"{traj.design} {traj.mode}: {why}")
+            return 1
     return 0
 
 
 def _simulate(args: argparse.Namespace) -> int:
     from .fsio import write_files
-    from .pipeline import build_design
+    from .pipeline import derive, simulate
     from .results import run_files
-    from .simulate import MODES, simulate
-    from .spec import load_spec
+    from .simulate import MODES, check_t_end
 
-    if not (args.t_end > 0 and args.t_end < 1e6):
-        raise SpecError(f"--t-end must be a positive number of seconds below 1e6, got {args.t_end!r}")
-    spec = load_spec(args.design)
-    design = build_design(spec)
-    design.require_constraints()
+    out = _out_folder(args.out)
+    check_t_end(args.t_end)
+    d = derive(args.design)
     modes = list(MODES) if args.mode == "all" else [args.mode]
-    runs = [simulate(design, mode, args.t_end) for mode in modes]
+    runs = [simulate(d, mode, args.t_end, unproven=args.unproven) for mode in modes]
     files, summaries = run_files(runs)
-    write_files(args.out, files)
-    for traj, s in zip(runs, summaries, strict=True):
-        held = sum(c["holds"] for c in s["claims"])
-        print(
-            f"{spec.name} {traj.mode}: {s['samples']} samples to t = {s['t_end']:g} s, peak |u| {s['peak_abs_u']:.6g}, "
-            f"saturated {s['saturated_samples']}, V monotone {s['V_monotone']}, claims held {held}/{len(s['claims'])}"
-        )
-        for c in s["claims"]:
-            print(f"  {'holds' if c['holds'] else 'FAILS'}: {c['claim']}: {c['value']}")
-    print(f"wrote {args.out}: {', '.join(sorted(files))}")
-    return 0
+    write_files(out, files)
+    _print_runs(d.spec.name, runs, summaries)
+    print(f"wrote {out}: {', '.join(sorted(files))}")
+    return _verdicts(runs, summaries)
 
 
 def _compare(args: argparse.Namespace) -> int:
-    import json
-
-    from . import baselines, plots
+    from .compare import compare
     from .fsio import write_files
-    from .pipeline import build_design
-    from .simulate import Progress, _truth
-    from .spec import load_spec
 
-    if not (args.t_end > baselines.TRANSIENT_S and args.t_end < 1e5):
-        raise SpecError(f"--t-end must be more than {baselines.TRANSIENT_S:g} s (the transient), got {args.t_end!r}")
-    spec = load_spec(args.design)
-    if spec.plant_class != "rotor_friction" or spec.target is None or spec.reference.kind != "velocity_step":
-        raise SpecError(
-            "compare runs the report's baselines on a rotor_friction design with a [target] and a velocity step"
-        )
-    design = build_design(spec)
-    design.require_constraints()
-    truth = list(_truth(design).values())
-    runs, rows = {}, {}
-    for name, runner in baselines.runners(design).items():
-        prog = Progress(f"compare: {name}", args.t_end, args.t_end * 0.05)
-        runs[name] = runner(args.t_end, prog.update)
-        rows[name] = baselines.metrics(runs[name], truth, spec.target.u_max)
-    table = baselines.table_markdown(rows, args.t_end)
-    files = {
-        "comparison.md": table,
-        "comparison.json": json.dumps({"t_end": args.t_end, "controllers": rows}, indent=2) + "\n",
-        "comparison.png": plots.png_bytes(baselines.figure(runs)),
-    }
-    write_files(args.out, files)
-    print(table, end="")
-    free = rows["velocity_free (this design)"]["chatter_rms_du"]
-    bd = rows["CE, backward difference"]["chatter_rms_du"]
-    print(f"chatter of the backward-difference CE baseline / this design: {bd / free:.3g}")
-    print(f"wrote {args.out}: {', '.join(sorted(files))}")
+    out = _out_folder(args.out)
+    result = compare(args.design, args.t_end)
+    write_files(out, result.files)
+    print(result.table, end="")
+    print(result.headline)
+    print(f"wrote {out}: {', '.join(sorted(result.files))}")
     return 0
 
 
 def _run(args: argparse.Namespace) -> int:
     """The main job: derive and prove, generate the C, simulate (continuous, discrete, C loop), plot."""
-    from . import report
-    from .codegen import generate
-    from .discrete import build_step
     from .fsio import write_files
-    from .pipeline import derive
-    from .results import run_files
-    from .simulate import simulate
+    from .pipeline import derive, run_all
 
+    out = _out_folder(args.out)
     d = derive(args.design)
-    print(report.text(d))
-    d.design.require_constraints()
-    if not d.passed:
-        print("adaptive-of: the law fails its proof; no code generated, nothing simulated", file=sys.stderr)
-        return 1
-    files: dict[str, str | bytes] = {"derivation.md": report.markdown(d), "derivation.json": report.json_text(d) + "\n"}
-    modes = ["continuous"]
-    if d.spec.target is not None:
-        step = build_step(d.design)
-        for real in ("double", "float"):
-            g = generate(step, d.spec, real)
-            files.update({f"generated/{g.folder}/{n}": t for n, t in g.files.items()})
-        if d.spec.plant_class == "rotor_friction":
-            modes += ["discrete", "c"]
-    runs = [simulate(d.design, mode, args.t_end) for mode in modes]
-    sim_files, summaries = run_files(runs, "simulation/")
-    files.update(sim_files)
-    for traj, s in zip(runs, summaries, strict=True):
-        held = sum(c["holds"] for c in s["claims"])
-        print(f"simulated {traj.mode}: peak |u| {s['peak_abs_u']:.6g}, saturated {s['saturated_samples']}, "
-              f"claims held {held}/{len(s['claims'])}")  # fmt: skip
-    write_files(args.out, files)
-    print(f"wrote {args.out}: derivation.md, generated/, simulation/ ({len(files)} files)")
-    return 0
+    print(d.text())
+    result = run_all(d, args.t_end, unproven=args.unproven)
+    _print_runs(d.spec.name, result.runs, result.summaries)
+    write_files(out, result.files)
+    parts = ["derivation.md", "derivation.json"]
+    if any(k.startswith("generated/") for k in result.files):
+        parts.append("generated/")
+    parts.append("simulation/")
+    print(f"wrote {out}: {', '.join(parts)} ({len(result.files)} files)")
+    return _verdicts(result.runs, result.summaries)
 
 
 def _bench(args: argparse.Namespace) -> int:
-    import json
-
     from . import bench
 
     results = bench.run()
@@ -193,52 +159,72 @@ def _bench(args: argparse.Namespace) -> int:
     return 0
 
 
+def _mcu(args: argparse.Namespace) -> int:
+    from .mcu import run_mcu
+
+    report = run_mcu(args.design, cpu=args.cpu, t_end=args.t_end)
+    print(json.dumps(report.as_dict(), indent=2) if args.json else report.text())
+    # exit 0 when every command is bit-identical, or the differences stay below 1e-3 counts
+    # (each explained by the libm ulp table in the report)
+    return 0 if report.bitexact or report.max_abs_u_diff < 1e-3 else 1
+
+
 def parser() -> argparse.ArgumentParser:
+    """The argument parser of ``adaptive-of``."""
     p = argparse.ArgumentParser(
         prog="adaptive-of",
         description="Derive, prove and generate code for adaptive output-feedback controllers (position only).",
     )
     p.add_argument("--version", action="version", version=f"adaptive-of {__version__}")
     sub = p.add_subparsers(dest="command", required=True)
+    design_help = "a built-in design name or a path to a TOML spec"
     d = sub.add_parser("designs", help="list the built-in designs")
     d.add_argument("--path", metavar="NAME", help="print the path of a design's spec file")
     d.set_defaults(run=_designs)
     v = sub.add_parser("derive", help="build a design's laws symbolically and prove them")
-    v.add_argument("design", metavar="NAME|PATH", help="a built-in design name or a path to a TOML spec")
+    v.add_argument("design", metavar="NAME|PATH", help=design_help)
     v.add_argument("--json", action="store_true", help="print a machine-readable report")
     v.add_argument("--report", metavar="FILE.md", help="also write a Markdown derivation report")
     v.set_defaults(run=_derive)
     c = sub.add_parser("codegen", help="generate the C controller step (verified first)")
-    c.add_argument("design", metavar="NAME|PATH", help="a built-in design name or a path to a TOML spec")
+    c.add_argument("design", metavar="NAME|PATH", help=design_help)
     c.add_argument("--out", default="generated", metavar="DIR", help="output folder (default: generated)")
     c.add_argument("--real", choices=("double", "float"), help="one precision only (default: both)")
-    c.add_argument("--check", action="store_true", help="fail, naming the file, if DIR is stale")
+    c.add_argument("--check", action="store_true", help="fail, naming each missing or stale file, if DIR differs")
     c.add_argument("--no-verify", action="store_true", help="skip the proofs before generating")
     c.set_defaults(run=_codegen)
     s = sub.add_parser("simulate", help="simulate the closed loop, write CSV, summary and plots")
-    s.add_argument("design", metavar="NAME|PATH", help="a built-in design name or a path to a TOML spec")
+    s.add_argument("design", metavar="NAME|PATH", help=design_help)
     s.add_argument("--out", required=True, metavar="DIR", help="output folder")
     s.add_argument("--mode", choices=("continuous", "discrete", "c", "all"), default="continuous")
     s.add_argument("--t-end", type=float, default=20.0, metavar="T", help="simulated seconds (default 20)")
+    s.add_argument("--unproven", action="store_true", help="simulate a design that fails a check, labelled so")
     s.set_defaults(run=_simulate)
-    k = sub.add_parser("compare", help="run the report's baseline controllers beside the design")
-    k.add_argument("design", metavar="NAME|PATH", help="a rotor_friction design (cmg_rotor)")
+    k = sub.add_parser("compare", help="run the plant class's baseline controllers beside the design")
+    k.add_argument("design", metavar="NAME|PATH", help="a design whose class has baselines (cmg_rotor)")
     k.add_argument("--out", required=True, metavar="DIR", help="output folder")
     k.add_argument("--t-end", type=float, default=300.0, metavar="T", help="simulated seconds (default 300)")
     k.set_defaults(run=_compare)
     r = sub.add_parser("run", help="the main job: derive, prove, generate C, simulate all modes, plot")
-    r.add_argument("design", metavar="NAME|PATH", help="a built-in design name or a path to a TOML spec")
+    r.add_argument("design", metavar="NAME|PATH", help=design_help)
     r.add_argument("--out", required=True, metavar="DIR", help="output folder")
     r.add_argument("--t-end", type=float, default=20.0, metavar="T", help="simulated seconds (default 20)")
+    r.add_argument("--unproven", action="store_true", help="go on with a design that fails a check, labelled so")
     r.set_defaults(run=_run)
     b = sub.add_parser("bench", help="measure the generated step, derive and codegen against the alternatives")
     b.add_argument("--json", action="store_true", help="print one JSON object")
     b.set_defaults(run=_bench)
+    m = sub.add_parser("mcu", help="build the controller for a Cortex-M, run it under QEMU, compare with the host")
+    m.add_argument("design", metavar="NAME|PATH", help=design_help)
+    m.add_argument("--cpu", choices=("cortex-m4f", "cortex-m7d"), default="cortex-m4f")
+    m.add_argument("--t-end", type=float, default=20.0, metavar="S", help="replayed seconds (default 20)")
+    m.add_argument("--json", action="store_true", help="print one JSON object")
+    m.set_defaults(run=_mcu)
     return p
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; exit 0 on success, 1 when a check or the design fails, 2 on invalid input."""
+    """Entry point; exit 0 on success, 1 when a check, a claim or the design fails, 2 on invalid input."""
     args = parser().parse_args(argv)
     try:
         return args.run(args)
@@ -246,13 +232,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         _say(f"error: {exc.one_line()}")
         return 2
     except DesignError as exc:
-        _say(f"design fails: {exc}")
+        where = getattr(args, "design", None)
+        _say(f"design fails: {where}: {exc}" if where and where not in str(exc) else f"design fails: {exc}")
         return 1
     except (VerificationError, AdaptiveOfError) as exc:
         _say(f"error: {exc}")
         return 1
+    except BrokenPipeError:
+        # the reader went away (adaptive-of designs | head -1): end quietly, as Unix tools do
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
     except KeyboardInterrupt:
         return 130
+    except RecursionError:
+        _say("error: an input is nested too deeply to be read")
+        return 2
     except Exception as exc:  # a bug: still one line, and an exit code no valid outcome uses
         _say(f"internal error ({type(exc).__name__}: {exc}); please report it")
         return 3

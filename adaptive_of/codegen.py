@@ -7,12 +7,15 @@ import re
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
+from string import Template
 
 import casadi as ca
 import numpy as np
 
 from . import __version__
+from .constants import numeric
 from .discrete import FLUSH, Step
+from .plants import PlantModel
 from .spec import Spec
 
 FLOAT_FUNCS = (
@@ -106,11 +109,11 @@ def to_float(code: str) -> str:
     return re.sub(rf"\b({'|'.join(FLOAT_FUNCS)})\(", r"\1f(", code)
 
 
-def casadi_code(step: Step, real: str) -> tuple[str, str]:
-    """CasADi's C for the law Function and its header, post-processed."""
-    name = step.function.name()
+def casadi_code(function: ca.Function, real: str) -> tuple[str, str]:
+    """CasADi's C for one Function and its header, post-processed (unused parameters; float)."""
+    name = function.name()
     cg = ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_int": "int", "casadi_real": real})
-    cg.add(step.function)
+    cg.add(function)
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + os.sep)
         code = Path(tmp, f"{name}.c").read_text()
@@ -125,245 +128,287 @@ def _sizes(fun: ca.Function) -> dict[str, int]:
     return {"arg": fun.sz_arg(), "res": fun.sz_res(), "iw": fun.sz_iw(), "w": fun.sz_w()}
 
 
+TEMPLATES = Path(__file__).parent / "templates"
+
+
+def render(template: str, **values: object) -> str:
+    """Fill a template file of ``adaptive_of/templates`` (string.Template: ``${name}``, no logic).
+
+    A line that holds nothing but a placeholder whose value is empty is dropped, so optional
+    blocks leave no blank lines behind. A missing value is a KeyError (a bug, never silent).
+    """
+    text = (TEMPLATES / template).read_text(encoding="utf-8")
+    lines = []
+    for line in text.splitlines(keepends=True):
+        m = re.fullmatch(r"\s*\$\{(\w+)\}\s*", line)
+        if m and values[m.group(1)] == "":
+            continue
+        lines.append(line)
+    return Template("".join(lines)).substitute({k: str(v) for k, v in values.items()})
+
+
+def _macro(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9]", "_", name).strip("_").upper()
+
+
 def api_header(step: Step, spec: Spec, real: str) -> str:
+    """``<design>.h``: the embedded API (state struct, init, step)."""
     P, p = step.prefix.upper(), step.prefix
     sz = _sizes(step.function)
     xc_doc = ", ".join(step.state_names)
-    macro = [re.sub(r"[^A-Za-z0-9]", "_", n).strip("_").upper() for n in step.state_names]
-    idx = "\n".join(f"#define {P}_XC_{m} {i}" for i, m in enumerate(macro))
-    return f"""{banner(spec, real)}
-#ifndef {P}_H
-#define {P}_H
+    idx = "\n".join(f"#define {P}_XC_{_macro(n)} {i}" for i, n in enumerate(step.state_names))
+    if step.ny == 1:
+        position_fields = (
+            "  int64_t position;          /* unwrapped encoder position, counts */\n"
+            "  int32_t last_counts;       /* last raw counter value */"
+        )
+        u_field = f"  {p}_real u;                 /* command before saturation, last sample */"
+        u_sat_field = f"  {p}_real u_sat;"
+        step_doc = (
+            "/* One sample: takes the raw encoder counter (it may wrap), returns the saturated\n"
+            " * command in DAC counts. On a non-finite result the command is 0 and the fault is latched. */"
+        )
+    else:
+        position_fields = (
+            f"  int64_t position[{P}_NY];   /* unwrapped encoder positions, counts */\n"
+            f"  int32_t last_counts[{P}_NY]; /* last raw counter values */"
+        )
+        u_field = f"  {p}_real u[{P}_NY];          /* commands before saturation, last sample */"
+        u_sat_field = f"  {p}_real u_sat[{P}_NY];"
+        step_doc = (
+            f"/* One sample: takes the {step.ny} raw encoder counters (they may wrap), writes the saturated\n"
+            " * commands in DAC counts to u_out. On a non-finite result the commands are 0 and the fault\n"
+            " * is latched. */"
+        )
+    target = spec.target
+    return render(
+        "controller.h.tmpl",
+        banner=banner(spec, real),
+        P=P,
+        p=p,
+        real=real,
+        nx=step.nx,
+        ny=step.ny,
+        nest=len(step.est_names),
+        nbeta=step.function.size1_out("beta"),
+        dt=c_literal(step.dt, real),
+        u_max=c_literal(step.u_max, real),
+        units_doc=""
+        if target.position_unit == "counts"
+        else f"/* The law works in {target.position_unit}: the step converts the counter at "
+        f"{step.counts_per_unit!r} counts per {target.position_unit} and the command to DAC counts at "
+        f"{1.0 / step.u_per_dac!r} per unit of u. */",
+        xc_index=idx,
+        xc_doc=xc_doc,
+        sz_arg=sz["arg"],
+        sz_res=sz["res"],
+        sz_iw=sz["iw"],
+        sz_w=sz["w"],
+        position_fields=position_fields,
+        u_field=u_field,
+        u_sat_field=u_sat_field,
+        est_size=f"{P}_NEST" if step.est_names else "1",
+        beta_size=f"{P}_NBETA" if step.function.size1_out("beta") else "1",
+        arg_size=max(sz["arg"], 1),
+        res_size=max(sz["res"], 1),
+        iw_size=max(sz["iw"], 1),
+        w_size=max(sz["w"], 1),
+        step_doc=step_doc,
+        step_decl=_step_decl(step),
+    )
 
-#include <stdint.h>
 
-typedef {real} {p}_real;
+def _step_decl(step: Step) -> str:
+    P, p = step.prefix.upper(), step.prefix
+    if step.ny == 1:
+        return f"{p}_real {p}_step({p}_state *s, int32_t counts)"
+    return f"void {p}_step({p}_state *s, const int32_t counts[{P}_NY], {p}_real u_out[{P}_NY])"
 
-#define {P}_NX {step.nx}          /* controller states: {xc_doc} */
-#define {P}_NEST {len(step.est_names)}        /* estimates theta_hat_i + beta_i */
-#define {P}_DT {c_literal(step.dt, real)}     /* sample period, s */
-#define {P}_U_MAX {c_literal(step.u_max, real)} /* actuator limit, counts */
-{idx}
 
-/* Width of the hardware encoder counter: the step unwraps differences modulo 2^bits. */
-#ifndef {P}_COUNTER_MASK
-#define {P}_COUNTER_MASK 0xFFFFFFFFu /* 32-bit; 0xFFFFu for a 16-bit counter */
-#endif
-
-/* Fault flags (latched until {p}_init). */
-#define {P}_FAULT_NONFINITE 1u
-
-/* The whole controller: no heap, no globals. CasADi's work arrays are sized from
- * {p}_law_work (sz_arg {sz["arg"]}, sz_res {sz["res"]}, sz_iw {sz["iw"]}, sz_w {sz["w"]}). */
-typedef struct {{
-  {p}_real xc[{P}_NX];        /* {xc_doc} */
-  int64_t position;          /* unwrapped encoder position, counts */
-  int32_t last_counts;       /* last raw counter value */
-  uint32_t counter_mask;     /* {P}_COUNTER_MASK, or set after init */
-  int started;               /* 0 until the first sample */
-  int64_t r1_int;            /* position reference: integer counts ... */
-  {p}_real r1_frac;           /* ... plus a fraction in [0, 1) */
-  {p}_real u;                 /* command before saturation, last sample */
-  {p}_real est[{P}_NEST];     /* theta_hat_i + beta_i, last sample */
-  {p}_real beta[{P}_NEST];    /* beta_i, last sample */
-  uint32_t fault;            /* {P}_FAULT_* bits */
-  /* outputs and work of the CasADi law */
-  {p}_real comp[{P}_NX];      /* Kahan compensation of each state */
-  {p}_real u_sat;
-  {p}_real dxc[{P}_NX];       /* Euler increments T * f(xc, y) */
-  {p}_real xc_lo[{P}_NX];
-  {p}_real xc_hi[{P}_NX];
-  {p}_real xc_next[{P}_NX];
-  {p}_real comp_next[{P}_NX];
-  {p}_real dr1;
-  const {p}_real *arg[{max(sz["arg"], 1)}];
-  {p}_real *res[{max(sz["res"], 1)}];
-  int iw[{max(sz["iw"], 1)}];
-  {p}_real w[{max(sz["w"], 1)}];
-}} {p}_state;
-
-/* Load the spec's initial conditions and clear the fault flags. */
-void {p}_init({p}_state *s);
-
-/* One sample: takes the raw encoder counter (it may wrap), returns the saturated
- * command in counts. On a non-finite result the command is 0 and the fault is latched. */
-{p}_real {p}_step({p}_state *s, int32_t counts);
-
-#endif
-"""
+_UNWRAP = """  {open}
+    /* unwrap the counter in integers: the difference modulo 2^bits, as a signed step */
+    uint32_t d = ((uint32_t){counts} - (uint32_t){last}) & s->counter_mask;
+    int64_t delta = (int64_t)d;
+    if (d > (s->counter_mask >> 1)) delta -= (int64_t)s->counter_mask + 1;
+    {position} += delta;
+  }}"""
 
 
 def api_source(step: Step, spec: Spec, real: str) -> str:
+    """``<design>.c``: init and step around CasADi's law (integer unwrap, Kahan update, fault latch)."""
     P, p = step.prefix.upper(), step.prefix
     floor = "floorf" if real == "float" else "floor"
-    flush = c_literal(FLUSH, real)
     pairs = enumerate(zip(step.state_names, step.x0, strict=True))
     init_xc = "\n".join(f"  s->xc[{i}] = {c_literal(v, real)}; /* {n} */" for i, (n, v) in pairs)
+    r1_update = ""
     if step.r1_tracked:
-        y = f"({p}_real)(s->position - s->r1_int) - s->r1_frac"
+        y = f"  y = ({p}_real)(s->position - s->r1_int) - s->r1_frac;"
         r1_update = f"""  {{
     {p}_real frac = s->r1_frac + s->dr1;
     {p}_real k = {floor}(frac);
     s->r1_int += (int64_t)k;
     s->r1_frac = frac - k;
   }}"""
+    if step.ny == 1:
+        if not step.r1_tracked:
+            y = f"  y = ({p}_real)s->position;"
+        values = {
+            "init_position": f"  s->position = {step.position0[0]};\n  s->last_counts = 0;",
+            "init_u": "  s->u = 0;\n  s->u_sat = 0;",
+            "step_locals": f"  {p}_real y;",
+            "unwrap": _UNWRAP.format(
+                open="if (s->started) {", counts="counts", last="s->last_counts", position="s->position"
+            ),
+            "fault_return": "  if (s->fault) return 0;",
+            "form_y": y,
+            "y_arg": "&y",
+            "u_res": "&s->u",
+            "u_sat_res": "&s->u_sat",
+            "u_finite": "isfinite(s->u)",
+            "u_check": "",
+            "fault_out": "    return 0;",
+            "return_out": "  return s->u_sat;",
+        }
+        last_store = "  s->last_counts = counts;"
     else:
-        y = f"({p}_real)s->position"
-        r1_update = ""
-    return f"""{banner(spec, real)}
-#include "{p}.h"
-#include "{p}_law.h"
-
-#include <math.h>
-
-void {p}_init({p}_state *s) {{
-  int i;
-{init_xc}
-  s->position = {step.position0};
-  s->last_counts = 0;
-  s->counter_mask = {P}_COUNTER_MASK;
-  s->started = 0;
-  s->r1_int = 0;
-  s->r1_frac = 0;
-  s->u = 0;
-  s->u_sat = 0;
-  s->dr1 = 0;
-  s->fault = 0u;
-  for (i = 0; i < {P}_NEST; ++i) {{
-    s->est[i] = 0;
-    s->beta[i] = 0;
-  }}
-  for (i = 0; i < {P}_NX; ++i) s->comp[i] = 0;
-}}
-
-{p}_real {p}_step({p}_state *s, int32_t counts) {{
-  {p}_real y;
-  int i, ok;
-  if (s->started) {{
-    /* unwrap the counter in integers: the difference modulo 2^bits, as a signed step */
-    uint32_t d = ((uint32_t)counts - (uint32_t)s->last_counts) & s->counter_mask;
-    int64_t delta = (int64_t)d;
-    if (d > (s->counter_mask >> 1)) delta -= (int64_t)s->counter_mask + 1;
-    s->position += delta;
-  }}
-  s->started = 1;
-  s->last_counts = counts;
-  if (s->fault) return 0;
-  /* position error formed in integer counts before any rounding */
-  y = {y};
-  s->arg[0] = &y;
-  s->arg[1] = s->xc;
-  s->res[0] = &s->u;
-  s->res[1] = &s->u_sat;
-  s->res[2] = s->dxc;
-  s->res[3] = s->est;
-  s->res[4] = s->beta;
-  s->res[5] = &s->dr1;
-  s->res[6] = s->xc_lo;
-  s->res[7] = s->xc_hi;
-  {p}_law(s->arg, s->res, s->iw, s->w, 0);
-  /* xc + dxc by compensated (Kahan) summation, clamped, tiny values flushed (adaptive_of.discrete.integrate) */
-  for (i = 0; i < {P}_NX; ++i) {{
-    {p}_real d = s->dxc[i] - s->comp[i];
-    {p}_real t = s->xc[i] + d;
-    {p}_real c = (t - s->xc[i]) - d;
-    if (t < s->xc_lo[i]) {{
-      t = s->xc_lo[i];
-      c = 0;
-    }} else if (t > s->xc_hi[i]) {{
-      t = s->xc_hi[i];
-      c = 0;
-    }}
-    if (t > -{flush} && t < {flush}) {{
-      t = 0;
-      c = 0;
-    }}
-    s->xc_next[i] = t;
-    s->comp_next[i] = c;
-  }}
-  ok = isfinite(s->u) && isfinite(s->dr1);
-  for (i = 0; i < {P}_NX; ++i) ok = ok && isfinite(s->xc_next[i]);
-  if (!ok) {{
-    s->fault |= {P}_FAULT_NONFINITE;
-    return 0;
-  }}
-  for (i = 0; i < {P}_NX; ++i) {{
-    s->xc[i] = s->xc_next[i];
-    s->comp[i] = s->comp_next[i];
-  }}
-{r1_update}
-  return s->u_sat;
-}}
-"""
+        pos = "\n".join(f"  s->position[{i}] = {v};" for i, v in enumerate(step.position0))
+        values = {
+            "init_position": pos + f"\n  for (i = 0; i < {P}_NY; ++i) s->last_counts[i] = 0;",
+            "init_u": f"  for (i = 0; i < {P}_NY; ++i) {{\n    s->u[i] = 0;\n    s->u_sat[i] = 0;\n  }}",
+            "step_locals": f"  {p}_real y[{P}_NY];",
+            "unwrap": _UNWRAP.format(
+                open=f"for (i = 0; i < {P}_NY; ++i) {{\n    if (!s->started) continue;",
+                counts="counts[i]",
+                last="s->last_counts[i]",
+                position="s->position[i]",
+            ),
+            "fault_return": f"  if (s->fault) {{\n    for (i = 0; i < {P}_NY; ++i) u_out[i] = 0;\n    return;\n  }}",
+            "form_y": f"  for (i = 0; i < {P}_NY; ++i) y[i] = ({p}_real)s->position[i];",
+            "y_arg": "y",
+            "u_res": "s->u",
+            "u_sat_res": "s->u_sat",
+            "u_finite": "1",
+            "u_check": f"  for (i = 0; i < {P}_NY; ++i) ok = ok && isfinite(s->u[i]);",
+            "fault_out": f"    for (i = 0; i < {P}_NY; ++i) u_out[i] = 0;\n    return;",
+            "return_out": f"  for (i = 0; i < {P}_NY; ++i) u_out[i] = s->u_sat[i];",
+        }
+        last_store = f"  for (i = 0; i < {P}_NY; ++i) s->last_counts[i] = counts[i];"
+    return render(
+        "controller.c.tmpl",
+        banner=banner(spec, real),
+        P=P,
+        p=p,
+        init_xc=init_xc,
+        step_decl=_step_decl(step),
+        last_store=last_store,
+        flush=c_literal(FLUSH, real),
+        r1_update=r1_update,
+        **values,
+    )
 
 
-def target_header(step: Step, spec: Spec) -> str:
+#: RK4 substeps of the plant per sample (0.25 ms at 1 kHz): one step already agrees with 100 to
+#: 3e-8 counts over 20 s of the rotor loop; four keep the plant at rounding level.
+SUBSTEPS = 4
+
+
+def plant_function(model: PlantModel, name: str, substeps: int = SUBSTEPS) -> ca.Function:
+    r"""``substeps`` classic RK4 steps of the plant over one sample, ``(x, u, p, dt) -> x_next``, ``x = (x1, x2)``.
+
+    The command is held (zero-order hold). The C target loop and its Python twin both evaluate
+    this one Function (CasADi's C and CasADi's virtual machine run the same instructions).
+    """
+    n = model.n
+    x = ca.SX.sym("x", 2 * n)
+    dt = ca.SX.sym("dt")
+    h = dt / float(substeps)
+
+    def f(xx: ca.SX) -> ca.SX:
+        acc = ca.substitute([model.accel], [model.x1, model.x2], [xx[:n], xx[n:]])[0]
+        return ca.vertcat(xx[n:], acc)
+
+    xk = x
+    for _ in range(substeps):
+        k1 = f(xk)
+        k2 = f(xk + 0.5 * h * k1)
+        k3 = f(xk + 0.5 * h * k2)
+        k4 = f(xk + h * k3)
+        xk = xk + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    p = model.p if model.p.numel() else ca.SX.sym("p", 0)
+    return ca.Function(name, [x, model.u, p, dt], [numeric(xk)], ["x", "u", "p", "dt"], ["x_next"])
+
+
+def target_header(step: Step, spec: Spec, model: PlantModel, plant: ca.Function) -> str:
     """Constants of the simulated target: rate, encoder, DAC and the spec's true plant."""
     P = step.prefix.upper()
+    sz = _sizes(plant)
     t = spec.target
-    lines = [
-        banner(spec, "target"),
-        f"#ifndef {P}_TARGET_H",
-        f"#define {P}_TARGET_H",
-        "",
-        f"#define {P}_RATE_HZ {t.rate_hz!r}",
-        f"#define {P}_COUNTS_PER_REV {t.counts_per_rev}",
-        f"#define {P}_DAC_MAX {int(t.u_max)}",
-        f"#define {P}_X1_0 {spec.initial['x1']!r}",
-        f"#define {P}_X2_0 {spec.initial['x2']!r}",
-    ]
-    if spec.plant_class == "rotor_friction":
-        lines.append(f"#define {P}_PLANT_A {spec.plant['a']!r}")
-        for k in ("b", "c", "f"):
-            true = spec.unknowns[k].true
-            if true is not None:
-                lines.append(f"#define {P}_PLANT_{k.upper()} {true!r}")
-    lines += ["", "#endif", ""]
-    return "\n".join(lines)
+    x1_0 = spec.initial["x1"] if isinstance(spec.initial["x1"], tuple) else (spec.initial["x1"],)
+    x2_0 = spec.initial["x2"] if isinstance(spec.initial["x2"], tuple) else (spec.initial["x2"],)
+    vals = ", ".join(repr(float(v)) for v in model.p_values) or "0.0"
+    return render(
+        "target.h.tmpl",
+        banner=banner(spec, "target"),
+        P=P,
+        rate_hz=repr(float(t.rate_hz)),
+        ny=step.ny,
+        np=len(model.p_values),
+        counts_per_unit=repr(float(step.counts_per_unit)),
+        position_unit=t.position_unit if t.position_unit != "counts" else "count (x1 is in counts)",
+        dac_max=t.dac_max,
+        u_per_dac=repr(float(step.u_per_dac)),
+        x1_0=", ".join(repr(float(v)) for v in x1_0),
+        x2_0=", ".join(repr(float(v)) for v in x2_0),
+        p_values=vals,
+        p_names=", ".join(model.p_names) or "none",
+        p_names_c=", ".join(f'"{n}"' for n in model.p_names) or '""',
+        P_lower=step.prefix,
+        sz_arg=max(sz["arg"], 4),
+        sz_res=max(sz["res"], 1),
+        sz_iw=max(sz["iw"], 1),
+        sz_w=max(sz["w"], 1),
+    )
 
 
 def binding_header(step: Step, spec: Spec, real: str) -> str:
-    """Generic names for the hand-written loop: ``aof_state``, ``aof_init``, ``aof_step``, indices."""
+    """Generic names for the target loop: ``aof_state``, ``aof_init``, ``AOF_STEP``, sizes and names."""
     P, p = step.prefix.upper(), step.prefix
-    th = [step.state_names.index(f"theta_hat_{i + 1}") for i in range(len(step.est_names))]
     r2 = step.state_names.index("r2_dev") if "r2_dev" in step.state_names else -1
-    plant = ""
-    if spec.plant_class == "rotor_friction":
-        plant = "".join(f"#define AOF_PLANT_{k} {P}_PLANT_{k}\n" for k in "ABCF")
-    return f"""{banner(spec, real)}
-#ifndef AOF_CONTROLLER_H
-#define AOF_CONTROLLER_H
-
-#include "{p}.h"
-#include "{p}_target.h"
-
-typedef {p}_state aof_state;
-typedef {p}_real aof_real;
-#define aof_init {p}_init
-#define aof_step {p}_step
-#define AOF_NAME "{p}"
-#define AOF_REAL "{real}"
-#define AOF_NEST {P}_NEST
-#define AOF_NX {P}_NX
-#define AOF_U_MAX {P}_U_MAX
-#define AOF_THETA_HAT_INDEX {{{", ".join(map(str, th))}}}
-#define AOF_XC_NAMES {{{", ".join(f'"{n}"' for n in step.state_names)}}}
-#define AOF_R2_INDEX {r2}   /* xc[AOF_R2_INDEX] is r2 - AOF_R2_OFFSET */
-#define AOF_R2_OFFSET {step.r2_offset!r}
-#define AOF_RATE_HZ {P}_RATE_HZ
-#define AOF_DAC_MAX {P}_DAC_MAX
-#define AOF_X1_0 {P}_X1_0
-#define AOF_X2_0 {P}_X2_0
-{plant}
-#endif
-"""
+    if step.ny == 1:
+        step_macro = f"#define aof_step {p}_step\n#define AOF_STEP(s, raw, u) ((u)[0] = {p}_step((s), (raw)[0]))"
+        u_macro = "#define AOF_U_UNSAT(s, i) ((double)(s)->u)"
+    else:
+        step_macro = f"#define AOF_STEP(s, raw, u) {p}_step((s), (raw), (u))"
+        u_macro = "#define AOF_U_UNSAT(s, i) ((double)(s)->u[i])"
+    return render(
+        "binding.h.tmpl",
+        banner=banner(spec, real),
+        P=P,
+        p=p,
+        real=real,
+        xc_names=", ".join(f'"{n}"' for n in step.state_names),
+        est_names=", ".join(f'"{n}"' for n in step.est_names) or '""',
+        r2_index=r2,
+        r2_offset=repr(float(step.r2_offset)),
+        step_macro=step_macro,
+        u_macro=u_macro,
+    )
 
 
-def generate(step: Step, spec: Spec, real: str) -> Generated:
-    """Every file of the controller in one precision, in memory (the CLI writes them)."""
+#: The files a user embeds; the rest (``sim/``) serve the simulated target loop only.
+def controller_files(prefix: str) -> tuple[str, ...]:
+    return (f"{prefix}.c", f"{prefix}.h", f"{prefix}_law.c", f"{prefix}_law.h")
+
+
+def generate(step: Step, spec: Spec, real: str, model: PlantModel | None = None) -> Generated:
+    """Every file of the controller in one precision, in memory; the target loop's files under ``sim/``.
+
+    ``model`` (the plant's equations with the spec's true parameters) adds the simulated
+    plant, generated by CasADi too; the true parameters appear only under ``sim/``.
+    """
     if real not in ("double", "float"):
         raise ValueError(real)
-    code, header = casadi_code(step, real)
+    code, header = casadi_code(step.function, real)
     p = step.prefix
     ban = banner(spec, real)
     files = {
@@ -371,7 +416,13 @@ def generate(step: Step, spec: Spec, real: str) -> Generated:
         f"{p}_law.h": ban + header,
         f"{p}.h": api_header(step, spec, real),
         f"{p}.c": api_source(step, spec, real),
-        f"{p}_target.h": target_header(step, spec),
-        "aof_controller.h": binding_header(step, spec, real),
     }
+    if model is not None:
+        plant = plant_function(model, f"{p}_plant")
+        pcode, pheader = casadi_code(plant, "double")
+        pban = banner(spec, "plant, double")
+        files[f"sim/{p}_plant.c"] = pban + pcode
+        files[f"sim/{p}_plant.h"] = pban + pheader
+        files[f"sim/{p}_target.h"] = target_header(step, spec, model, plant)
+        files["sim/aof_controller.h"] = binding_header(step, spec, real)
     return Generated(f"{p}_{real}", files)

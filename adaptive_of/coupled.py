@@ -2,15 +2,22 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
+import numpy as np
 import sympy as sp
 
+from .constants import numeric
 from .design import Constraint, Decay, Design, DesignBuilder, EstimateClaim, Lyapunov, QuadForm
 from .errors import DesignError, SpecError
 from .expr import parse_casadi
+from .plants import Claim, PlantModel, SimplePlantClass
 from .roles import Role
-from .spec import Spec
+from .spec import Spec, is_builtin, true_value
+from .spec import _coupled as read_coupled
 from .split import integrability_obstacle
+from .summary import claim_estimates_settle, claim_regulated
 from .sympy_bridge import symbol, to_sympy
 from .target import target_gains
 
@@ -108,6 +115,8 @@ def _obstacle_note(U: list[ca.SX], maps: list[ca.DM], x1: ca.SX, alpha: ca.SX, e
 
 def build(spec: Spec) -> Design:
     """Derive the Ch. 3 filtered-state design (3.61-3.71) symbolically."""
+    if spec.reference.kind != "none":
+        raise SpecError("tracking is not implemented for the coupled class", spec.source, "reference")
     n = spec.plant["n"]
     b = DesignBuilder(spec)
     x1 = b.signal("x1", Role.MEASURED, n)
@@ -281,3 +290,46 @@ def _estimate_claims(
         need = gamp[j] * ca.jacobian(rest, ph_t[j])
         claims.append(EstimateClaim(f"phi_{j + 1}", ph_hat[j], need, "3.44, 3.46"))
     return tuple(claims)
+
+
+def model(spec: Spec) -> PlantModel:
+    """x2' = sum_i theta_i U_i(x1) + sum_j phi_j W_j(x2) + u with the spec's true theta, phi."""
+    n = spec.plant["n"]
+    x1, x2, u = ca.SX.sym("x1", n), ca.SX.sym("x2", n), ca.SX.sym("u", n)
+    U = _columns(spec, "U", "x1", x1)
+    W = _columns(spec, "W", "x2", x2)
+    unknowns = [*spec.unknowns["theta"], *spec.unknowns["phi"]]
+    p = ca.SX.sym("p", len(unknowns))
+    acc = u + sum((p[i] * col for i, col in enumerate(U + W)), ca.SX.zeros(n))
+    values = tuple(true_value(spec, k.name) for k in unknowns)
+    return PlantModel(x1, x2, u, p, numeric(acc), tuple(k.name for k in unknowns), values)
+
+
+def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+    """Report §3.6: the states and the W_f estimate error go to zero; the estimates settle."""
+    c = run.columns
+    out = [claim_regulated(run, "report §3.6")]
+    wt = [v for k, v in c.items() if k.startswith("W_tilde")]
+    if wt:
+        wpeak = max(float(np.max(np.abs(v))) for v in wt)
+        wf = max(abs(float(v[-1])) for v in wt)
+        out.append(
+            Claim(
+                "report §3.6: the W_f estimate error tends to zero",
+                wf < 1e-2 * wpeak,
+                f"max |W_tilde| {wpeak:.3g} (peak) -> {wf:.3g} (final)",
+            )
+        )
+    out.append(claim_estimates_settle(run, summary, "report §3.6"))
+    return out
+
+
+PLANT_CLASS = SimplePlantClass(
+    name="coupled",
+    description="n coupled double integrators, x2' = sum theta_i U_i(x1) + sum phi_j W_j(x2) + u (report Ch. 3)",
+    read=read_coupled,
+    build=build,
+    model=model,
+    claims=claims,
+    figure_ref=lambda spec: "Fig. 3.1" if is_builtin(spec, "coupled3") else None,
+)

@@ -2,13 +2,18 @@
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 
 from .design import Constraint, Design, DesignBuilder, EstimateClaim, Lyapunov, NegSquare, Sector
+from .plants import Claim, PlantModel, SimplePlantClass
 from .reference import build_references
 from .roles import Role
 from .scalar import split_estimate
-from .spec import Spec
+from .spec import Spec, is_builtin, true_value
+from .spec import _rotor as read_rotor
+from .summary import claim_no_saturation, claims_velocity_step
 from .target import target_gains
 
 
@@ -93,3 +98,41 @@ def build(spec: Spec) -> Design:
     estimates = tuple(EstimateClaim(f"theta_{i + 1}", th_hat[i] + betas[i], needed[i], "4.32-4.34") for i in range(3))
     certificate = (NegSquare(eta - alpha + c, s), Sector(f, s, a * sbar, a * x2, a))
     return b_.finish(lyap, estimates, certificate, constraints(spec))
+
+
+def model(spec: Spec) -> PlantModel:
+    """The rotor of eq 4.6 with the spec's true b, c, f (counts, counts/s)."""
+    x1, x2, u = ca.SX.sym("x1"), ca.SX.sym("x2"), ca.SX.sym("u")
+    names = ("a", "b", "c", "f")
+    p = ca.SX.sym("p", 4)
+    a, b, c, f = (p[i] for i in range(4))
+    values = (spec.plant["a"], *(true_value(spec, k) for k in ("b", "c", "f")))
+    return PlantModel(x1, x2, u, p, -c * x2 - f * ca.tanh(a * x2) + b * u, names, tuple(values))
+
+
+def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+    """Report §4.4-4.5: no saturation, a non-oscillatory response, the velocity tracks."""
+    out = [claim_no_saturation(summary, "report §4.4")] if run.u_max is not None else []
+    if run.tracking and run.spec.reference.kind == "velocity_step":
+        first, second = claims_velocity_step(run, "report §4.4")
+        out += [first, Claim(second.claim.replace("§4.4", "§4.5"), second.holds, second.value)]
+    return out
+
+
+def _baselines(design: Design) -> dict[str, Any]:
+    from . import baselines  # the rotor's comparison controllers belong to this class
+
+    return baselines.runners(design)
+
+
+PLANT_CLASS = SimplePlantClass(
+    name="rotor_friction",
+    description="x2' = -c x2 - f tanh(a x2) + b u, a known, b of known sign (report Ch. 4)",
+    read=read_rotor,
+    build=build,
+    model=model,
+    claims=claims,
+    figure_ref=lambda spec: "Fig. 4.4" if is_builtin(spec, "cmg_rotor") else None,
+    baselines=_baselines,
+    estimate_names=lambda spec: ["c/b", "f/b", "1/b"],
+)

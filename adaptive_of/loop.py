@@ -1,115 +1,212 @@
-"""The Python twin of codegen/loop.c: encoder, generated-step controller, DAC and RK4 rotor plant.
+"""The quantised fixed-step target loop, once for every plant and controller: encoder, controller, DAC, RK4 plant.
 
-Every floating-point operation of the plant and the quantisers is done in the order
-codegen/plant.c and codegen/loop.c do it, so that the two agree sample by sample.
+This is the Python twin of ``adaptive_of/harness/loop.c``: the same operations in the same
+order (the plant is the very CasADi Function whose C the harness links), so the two agree
+sample by sample. A controller is anything with :class:`LoopController`'s methods: the
+generated step's twin (:class:`DesignController`) or a baseline law.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
+from .codegen import plant_function
 from .discrete import Controller, Step
-from .spec import Spec
+from .plants import PlantModel
+from .spec import Spec, Target
 
-SUBSTEPS = 4  # as codegen/loop.c
+DIVERGED = 1e12  # a state beyond this magnitude (or non-finite) ends the run as diverged
+MAX_ROWS = 50_000  # longer runs are decimated to about this many rows (memory does not grow with t_end)
 
 
-@dataclass
-class RotorPlant:
-    """x1' = x2, x2' = -c x2 - f tanh(a x2) + b u (report eq 4.6), counts and counts/s."""
+class LoopController(Protocol):
+    """A controller in the loop: raw counters in, a command in DAC counts out, log values around it.
 
-    x1: float
-    x2: float
-    a: float
-    b: float
-    c: float
-    f: float
+    ``quantize`` False feeds the true position (``x1_counts``) and skips the DAC's rounding:
+    a reference run without encoder and DAC. ``x2`` is the true velocity, for the baselines
+    that are given it.
+    """
 
-    def accel(self, x2: float, u: float) -> float:
-        return -self.c * x2 - self.f * math.tanh(self.a * x2) + self.b * u
+    quantize: bool
 
-    def step(self, u: float, dt: float, n: int = SUBSTEPS) -> None:
-        """n classic RK4 substeps with u held."""
-        h = dt / float(n)
-        for _ in range(n):
-            v1 = self.x2
-            a1 = self.accel(v1, u)
-            v2 = self.x2 + 0.5 * h * a1
-            a2 = self.accel(v2, u)
-            v3 = self.x2 + 0.5 * h * a2
-            a3 = self.accel(v3, u)
-            v4 = self.x2 + h * a3
-            a4 = self.accel(v4, u)
-            self.x1 = self.x1 + h / 6.0 * (v1 + 2.0 * v2 + 2.0 * v3 + v4)
-            self.x2 = self.x2 + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
+    def command(self, raw: list[int], counts: list[int], x2: list[float], x1_counts: list[float]) -> list[float]:
+        """The command of this sample in DAC counts (saturated or not; the DAC saturates)."""
+
+    def before(self) -> dict[str, float]:
+        """Values logged before the step (references, states)."""
+
+    def after(self) -> dict[str, float]:
+        """Values logged after the step: ``u_unsat`` (DAC counts), estimates, ..."""
+
+
+class PlantSim:
+    """The plant integrated by the generated RK4 Function (``SUBSTEPS`` steps a sample, u held)."""
+
+    def __init__(self, model: PlantModel, x1: list[float], x2: list[float], p: list[float] | None = None):
+        self.n = model.n
+        self.fun = plant_function(model, "plant")
+        self.p = list(model.p_values if p is None else p)
+        self.x = [float(v) for v in (*x1, *x2)]
+
+    @property
+    def x1(self) -> list[float]:
+        return self.x[: self.n]
+
+    @property
+    def x2(self) -> list[float]:
+        return self.x[self.n :]
+
+    def step(self, u: list[float], dt: float) -> None:
+        self.x = np.asarray(self.fun(self.x, u, self.p, dt)).ravel().tolist()
+
+
+def encoder(x1: float, counts_per_unit: float) -> int:
+    """The floor encoder: whole counts of the true position, as read_encoder() in harness/loop.c."""
+    return math.floor(x1 * counts_per_unit)
+
+
+def wrap32(counts: int, mask: int = 0xFFFFFFFF) -> int:
+    """The hardware counter's raw value: the low bits of the count, as a signed 32-bit integer."""
+    return (((counts & mask) & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000
 
 
 def dac(u: float, dac_max: float) -> float:
-    """Round to the nearest count and saturate, as write_dac() in codegen/loop.c."""
+    """Round to the nearest count and saturate (a NaN gives 0), as write_dac() in harness/loop.c."""
+    if u != u:
+        return 0.0
     code = math.floor(u + 0.5)
     code = min(code, dac_max)
     code = max(code, -dac_max)
     return float(code)
 
 
-def rotor_plant(spec: Spec) -> RotorPlant:
-    if spec.plant_class != "rotor_friction":
-        raise ValueError("the target loop simulates the rotor_friction plant")
-    u = spec.unknowns
-    return RotorPlant(spec.initial["x1"], spec.initial["x2"], spec.plant["a"], u["b"].true, u["c"].true, u["f"].true)
+@dataclass
+class DesignController:
+    """The generated step's Python twin in the loop."""
+
+    step_: Step
+    ctl: Controller = field(init=False)
+    quantize: bool = True
+
+    def __post_init__(self) -> None:
+        self.ctl = Controller.start(self.step_)
+
+    def command(self, raw: list[int], counts: list[int], x2: list[float], x1_counts: list[float]) -> list[float]:
+        if self.quantize:
+            return list(self.ctl.step(raw)) if self.step_.ny > 1 else [self.ctl.step(raw[0])]
+        out = self.ctl.step_real(x1_counts)
+        return list(out) if isinstance(out, list) else [out]
+
+    def before(self) -> dict[str, float]:
+        """The sample's reference and states before the step advances them."""
+        r1, r2 = self.ctl.reference()
+        row = {"r1": r1, "r2": r2}
+        row.update({f"xc_{n}": v for n, v in zip(self.step_.state_names, self.ctl.xc, strict=True)})
+        return row
+
+    def after(self) -> dict[str, float]:
+        row = {}
+        for i, v in enumerate(self.ctl.u):
+            row[_name("u_unsat", i, self.step_.ny)] = v
+        for i, v in enumerate(self.ctl.est):
+            row[f"est_{i + 1}"] = v
+        for i, v in enumerate(self.ctl.beta):
+            row[f"beta_{i + 1}"] = v
+        row["fault"] = float(self.ctl.fault)
+        return row
 
 
-COLUMNS = ("t", "counts", "x1", "x2", "u", "u_cmd", "u_unsat")
+def _name(base: str, i: int, n: int) -> str:
+    return base if n == 1 else f"{base}_{i + 1}"
+
+
+@dataclass(frozen=True)
+class LoopStats:
+    """Full-rate figures of a run, whatever its decimation."""
+
+    samples: int
+    every: int
+    saturated: int
+    peak_abs_u: float
+    diverged: bool
+    diverged_at: float | None
+
+
+def decimation(t_end: float, rate: float, max_rows: int = MAX_ROWS) -> int:
+    """Every how many samples a row is kept so that a run has at most about ``max_rows`` rows."""
+    n = int(math.floor(t_end * rate + 0.5)) + 1
+    return max(1, math.ceil(n / max_rows))
 
 
 def run(
-    step: Step,
+    controller: LoopController,
+    model: PlantModel,
     spec: Spec,
     t_end: float,
-    every: int = 1,
-    quantize: bool = True,
+    every: int | None = None,
     progress: Callable[[float], None] | None = None,
-) -> dict[str, np.ndarray]:
-    """Run the loop; the columns of codegen/loop.c's CSV as arrays.
+    p: list[float] | None = None,
+) -> tuple[dict[str, np.ndarray], LoopStats]:
+    """Run the loop; the columns of harness/loop.c's CSV as arrays, and the full-rate stats.
 
-    ``quantize=False`` feeds the true position (rounded to the nearest integer count is
-    not done) and the unrounded command: a reference run without encoder and DAC.
+    Columns per sample (``_i`` suffixes when there are several positions): ``t, counts, x1,
+    x2, u`` (applied, plant unit), ``u_cmd`` (DAC counts), ``u_unsat``, ``est_j``, ``beta_j``,
+    ``r1, r2`` (counts), ``fault`` and ``xc_<state>`` (before the step).
     """
-    ctl = Controller.start(step)
-    plant = rotor_plant(spec)
-    rate = spec.target.rate_hz
-    dac_max = float(int(spec.target.u_max))
+    target: Target = spec.target
+    rate = target.rate_hz
+    cpu = target.counts_per_position_unit
+    dac_max = float(target.dac_max)
+    x1_0 = spec.initial["x1"] if isinstance(spec.initial["x1"], tuple) else (spec.initial["x1"],)
+    x2_0 = spec.initial["x2"] if isinstance(spec.initial["x2"], tuple) else (spec.initial["x2"],)
+    plant = PlantSim(model, list(x1_0), list(x2_0), p)
+    ny = plant.n
     n = int(math.floor(t_end * rate + 0.5))
-    nest = len(step.est_names)
-    th_idx = [step.state_names.index(f"theta_hat_{i + 1}") for i in range(nest)]
-    rows = []
+    every = every or decimation(t_end, rate)
+    rows: list[dict[str, float]] = []
+    saturated, peak, diverged_at = 0, 0.0, None
     for k in range(n + 1):
         t = k / rate
         if progress is not None and k % 1000 == 0:
             progress(t)
-        counts = math.floor(plant.x1)
-        raw = ((counts & 0xFFFFFFFF) ^ 0x80000000) - 0x80000000
-        r1, r2 = ctl.reference()  # the sample's reference and estimates, before the step
-        th = [ctl.xc[i] for i in th_idx]
-        xc = list(ctl.xc)
-        if quantize:
-            cmd = ctl.step(raw)
-            u = dac(cmd, dac_max)
-        else:
-            cmd = ctl.step_real(plant.x1)
-            u = min(max(cmd, -dac_max), dac_max)
+        counts = [encoder(v, cpu) for v in plant.x1]
+        raw = [wrap32(c) for c in counts]
+        before = controller.before()
+        cmd = controller.command(raw, counts, plant.x2, [v * cpu for v in plant.x1])
+        codes = [dac(c, dac_max) if controller.quantize else min(max(c, -dac_max), dac_max) for c in cmd]
+        u = [c * target.u_per_dac_count for c in codes]
+        after = controller.after()
+        for i in range(ny):
+            un = abs(after[_name("u_unsat", i, ny)])
+            saturated += un > dac_max
+            peak = max(peak, un)
         if k % every == 0:
-            rows.append(
-                [t, counts, plant.x1, plant.x2, u, cmd, ctl.u, *ctl.est, *th, *ctl.beta, r1, r2, float(ctl.fault), *xc]
-            )
+            row = {"t": t}
+            for i in range(ny):
+                row[_name("counts", i, ny)] = float(counts[i])
+            for i in range(ny):
+                row[_name("x1", i, ny)] = plant.x1[i]
+            for i in range(ny):
+                row[_name("x2", i, ny)] = plant.x2[i]
+            for i in range(ny):
+                row[_name("u", i, ny)] = u[i]
+            for i in range(ny):
+                row[_name("u_cmd", i, ny)] = cmd[i]
+            row.update(after)
+            row.update(before)
+            rows.append(row)
+        if not all(math.isfinite(v) and abs(v) <= DIVERGED for v in plant.x):
+            diverged_at = t
+            break
         plant.step(u, 1.0 / rate)
-    names = [*COLUMNS, *[f"est_{i + 1}" for i in range(nest)], *[f"theta_hat_{i + 1}" for i in range(nest)]]
-    names += [*[f"beta_{i + 1}" for i in range(nest)], "r1", "r2", "fault", *[f"xc_{n}" for n in step.state_names]]
     if progress is not None:
         progress(t_end)
-    data = np.array(rows)
-    return {name: data[:, i] for i, name in enumerate(names)}
+    names = list(rows[0])
+    cols = {name: np.array([r[name] for r in rows]) for name in names}
+    stats = LoopStats(k + 1, every, int(saturated), float(peak), diverged_at is not None, diverged_at)
+    return cols, stats

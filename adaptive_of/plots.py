@@ -2,24 +2,15 @@
 
 from __future__ import annotations
 
-import matplotlib
+import numpy as np
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
 
-matplotlib.use("Agg")
+from . import plants
+from .simulate import Trajectory
+from .spec import is_builtin
+from .summary import errors
 
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.axes import Axes  # noqa: E402
-from matplotlib.figure import Figure  # noqa: E402
-
-from .simulate import Trajectory  # noqa: E402
-from .summary import errors  # noqa: E402
-
-REPORT_FIGURES = {
-    "scalar_stabilization": "Fig. 2.3",
-    "scalar_tracking": "Fig. 2.4",
-    "coupled3": "Fig. 3.1",
-    "cmg_rotor": "Fig. 4.4",
-}
 MODE_STYLE = {"continuous": ("C0", "-"), "discrete": ("C1", "--"), "c": ("C2", ":")}
 
 
@@ -31,6 +22,51 @@ def _series(cols: dict[str, np.ndarray], name: str) -> list[tuple[str, np.ndarra
         out.append((f"{name}_{i}", cols[f"{name}_{i}"]))
         i += 1
     return out
+
+
+def _subplots(figsize: tuple[float, float], *args: int, **kw: object) -> tuple[Figure, object]:
+    """A Figure and its axes without pyplot: no global state, the user's backend untouched."""
+    fig = Figure(figsize=figsize)
+    return fig, fig.subplots(*args, **kw)
+
+
+def estimate_labels(traj: Trajectory) -> dict[str, str]:
+    """What each estimate column stands for (``est_1`` -> ``c/b``), for legends and titles.
+
+    Parameters
+    ----------
+    traj : Trajectory
+        A simulated run; its spec names the plant class.
+
+    Returns
+    -------
+    dict
+        Estimate column (a key of ``traj.truth``) -> the parameter it estimates: the plant class's
+        ``estimate_names`` where it has them, else the estimate's own parameter name (``theta_1``),
+        else the column name.
+    """
+    columns = list(traj.truth)
+    names: list[str] = []
+    if traj.spec is not None:
+        cls = plants.get(traj.spec.plant_class)
+        named = getattr(cls, "estimate_names", None)
+        if named is not None:
+            names = list(named(traj.spec))
+        else:
+            # the design's estimate claims carry the parameter names; the same scalar ones the run has
+            design = cls.build(traj.spec)
+            names = [c.label for c in design.estimates if c.estimate.numel() == 1]
+    if len(names) != len(columns):
+        names = columns
+    return dict(zip(columns, names, strict=True))
+
+
+def _figure_ref(traj: Trajectory) -> str | None:
+    """The report figure this run reproduces (only a shipped spec does), or None."""
+    if traj.spec is None:
+        return None
+    ref = getattr(plants.get(traj.spec.plant_class), "figure_ref", None)  # optional for a plant class
+    return ref(traj.spec) if ref is not None else None
 
 
 def _finish(fig: Figure, title: str) -> Figure:
@@ -51,8 +87,8 @@ def _states(ax_pos: Axes, ax_vel: Axes, traj: Trajectory) -> None:
         ax_vel.plot(t, c["r2"], "k--", lw=1, label="r2")
     ax_pos.set_ylabel(f"position x1 [{pu}]")
     ax_vel.set_ylabel(f"velocity x2 [{vu}]")
+    ax_vel.set_xlabel("t [s]")  # the axes share t: label it once, at the bottom
     for ax in (ax_pos, ax_vel):
-        ax.set_xlabel("t [s]")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
 
@@ -72,50 +108,52 @@ def _control(ax: Axes, traj: Trajectory) -> None:
 
 def _estimates(axes: list[Axes], traj: Trajectory) -> None:
     c, t = traj.columns, traj.columns["t"]
+    labels = estimate_labels(traj)
     for ax, (name, true) in zip(axes, traj.truth.items(), strict=False):
-        ax.plot(t, c[name], label=f"{name} (estimate)")
-        ax.axhline(true, color="k", ls="--", lw=1, label=f"true {true:.4g}")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel(name)
+        ax.plot(t, c[name], label=f"estimate of {labels[name]}")
+        ax.axhline(true, color="k", ls="--", lw=1, label=f"true {labels[name]} = {true:.4g}")
+        ax.set_ylabel(labels[name])
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
+    axes[-1].set_xlabel("t [s]")
 
 
 def states_figure(traj: Trajectory) -> Figure:
-    fig, (a, b) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    fig, (a, b) = _subplots((8, 6), 2, 1, sharex=True)
     _states(a, b, traj)
     return _finish(fig, f"{traj.design} ({traj.mode}): states and references")
 
 
 def errors_figure(traj: Trajectory) -> Figure:
     errs = errors(traj)
-    fig, axes = plt.subplots(len(errs), 1, figsize=(8, 2.2 * len(errs)), sharex=True, squeeze=False)
+    fig, axes = _subplots((8, 2.2 * len(errs)), len(errs), 1, sharex=True, squeeze=False)
     pu, vu, _ = traj.units
     for ax, (name, e) in zip(axes[:, 0], errs.items(), strict=True):
         ax.plot(traj.columns["t"], e)
         unit = pu if name.startswith(("e1", "x1")) else vu
         ax.set_ylabel(f"{name} [{unit}]")
-        ax.set_xlabel("t [s]")
         ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t [s]")
     title = "tracking errors e1 = x1 - r1, e2 = x2 - r2" if traj.tracking else "states (regulation errors)"
     return _finish(fig, f"{traj.design} ({traj.mode}): {title}")
 
 
 def control_figure(traj: Trajectory) -> Figure:
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, ax = _subplots((8, 3.5))
     _control(ax, traj)
     return _finish(fig, f"{traj.design} ({traj.mode}): control")
 
 
 def estimates_figure(traj: Trajectory) -> Figure:
     n = len(traj.truth)
-    fig, axes = plt.subplots(n, 1, figsize=(8, 2.4 * n), sharex=True, squeeze=False)
+    fig, axes = _subplots((8, 2.4 * n), n, 1, sharex=True, squeeze=False)
     _estimates(axes[:, 0], traj)
-    return _finish(fig, f"{traj.design} ({traj.mode}): estimates theta_hat + beta against the true values")
+    names = ", ".join(estimate_labels(traj).values())
+    return _finish(fig, f"{traj.design} ({traj.mode}): estimates of {names} (theta_hat + beta) against the true values")
 
 
 def lyapunov_figure(traj: Trajectory) -> Figure:
-    fig, ax = plt.subplots(figsize=(8, 3.5))
+    fig, ax = _subplots((8, 3.5))
     V = traj.columns["V"]
     ax.plot(traj.columns["t"], V)
     if np.all(V > 0):
@@ -128,24 +166,24 @@ def lyapunov_figure(traj: Trajectory) -> Figure:
 
 def report_figure(traj: Trajectory) -> Figure:
     """The counterpart of the report's figure for this design: states, estimates, control, last panel."""
-    fig, axes = plt.subplots(2, 2, figsize=(11, 7))
+    fig, axes = _subplots((11, 7), 2, 2, sharex=True)
     _states(axes[0, 0], axes[1, 0], traj)
     c, t = traj.columns, traj.columns["t"]
+    labels = estimate_labels(traj)
     ax = axes[0, 1]
     trues = [abs(v) for v in traj.truth.values()]
     if trues and max(trues) > 100 * max(min(trues), 1e-300):
         # estimates of very different size (Ch. 4: 1e-2 to 2e3): plot each relative to its true value
         for name, true in traj.truth.items():
-            ax.plot(t, c[name] / true, label=f"{name} / {true:.4g}")
+            ax.plot(t, c[name] / true, label=f"{labels[name]} / {true:.4g}")
         ax.axhline(1.0, color="k", ls="--", lw=1, label="true value")
         ax.set_ylabel("estimate / true value")
     else:
         for name, true in traj.truth.items():
-            line = ax.plot(t, c[name], label=name)[0]
-            ax.axhline(true, color=line.get_color(), ls="--", lw=1, label=f"true {name} = {true:.4g}")
+            line = ax.plot(t, c[name], label=f"estimate of {labels[name]}")[0]
+            ax.axhline(true, color=line.get_color(), ls="--", lw=1, label=f"true {labels[name]} = {true:.4g}")
         ax.set_ylabel("estimates theta_hat + beta")
-    ax.set_xlabel("t [s]")
-    ax.grid(alpha=0.3)
+    ax.grid(alpha=0.3)  # t is labelled on the bottom axes of this column
     ax.legend(fontsize=8)
     wt = [(k, v) for k, v in c.items() if k.startswith("W_tilde")]
     if wt:
@@ -158,13 +196,14 @@ def report_figure(traj: Trajectory) -> Figure:
         ax.legend(fontsize=8)
     else:
         _control(axes[1, 1], traj)
-    ref = REPORT_FIGURES.get(traj.design, "the report's figures")
-    return _finish(fig, f"{traj.design}: counterpart of report {ref} ({traj.mode})")
+    ref = _figure_ref(traj)
+    title = f"{traj.design}: counterpart of report {ref}" if ref else f"{traj.design}: overview"
+    return _finish(fig, f"{title} ({traj.mode}){' - UNPROVEN design' if traj.unproven else ''}")
 
 
 def modes_figure(runs: list[Trajectory]) -> Figure:
-    """Counterpart of report Fig. 4.5: continuous, discrete-quantised and C runs on one plot."""
-    fig, axes = plt.subplots(3, 1, figsize=(9, 8), sharex=True)
+    """Continuous, discrete-quantised and C runs on one plot (for the built-in rotor: report Fig. 4.5)."""
+    fig, axes = _subplots((9, 8), 3, 1, sharex=True)
     for traj in runs:
         color, ls = MODE_STYLE[traj.mode]
         c, t = traj.columns, traj.columns["t"]
@@ -180,9 +219,11 @@ def modes_figure(runs: list[Trajectory]) -> Figure:
     for ax in axes:
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
-    return _finish(
-        fig, f"{runs[0].design}: continuous vs discrete (1 kHz, encoder, DAC) vs C loop (cf. report Fig. 4.5)"
-    )
+    spec = runs[0].spec
+    # only the shipped rotor spec reproduces Fig. 4.5; a user's copy gets no report reference
+    cf = " (cf. report Fig. 4.5)" if spec is not None and is_builtin(spec, "cmg_rotor") else ""
+    rate = f"{spec.target.rate_hz:g} Hz" if spec is not None and spec.target is not None else "sampled"
+    return _finish(fig, f"{runs[0].design}: continuous vs discrete ({rate}, encoder, DAC) vs C loop{cf}")
 
 
 def figures(traj: Trajectory) -> dict[str, Figure]:
@@ -202,5 +243,4 @@ def png_bytes(fig: Figure) -> bytes:
 
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=110, metadata={"Software": None})
-    plt.close(fig)
     return buf.getvalue()

@@ -99,7 +99,105 @@ def as_json(d: Derivation) -> dict[str, Any]:
 
 
 def json_text(d: Derivation) -> str:
+    """:func:`as_json` as indented JSON text (``derivation.json``, ``derive --json``)."""
     return json.dumps(as_json(d), indent=2)
+
+
+#: What a symbol of each role is, for the Symbols section.
+_ROLE_MEANING = {
+    Role.MEASURED: "measured output: the one signal the controller reads",
+    Role.UNMEASURED: "unmeasured state: no law may use it",
+    Role.CONTROLLER_STATE: "controller state: integrated by the controller from its update law",
+    Role.KNOWN_PARAMETER: "known parameter (value under Numbers)",
+    Role.UNKNOWN_PARAMETER: "unknown plant parameter: estimated, never used by a law",
+}
+
+
+def _group(name: str) -> str:
+    """``x1[2]`` -> ``x1``: symbols and definitions are listed once per vector."""
+    return name.split("[", 1)[0]
+
+
+def _free_names(exprs: list[sp.Expr]) -> set[str]:
+    return {str(x) for e in exprs for x in e.free_symbols}
+
+
+def _symbol_rows(d: Derivation, shown: list[sp.Expr]) -> list[str]:
+    """Table rows defining every symbol in ``shown`` and, in turn, in the definitions it adds."""
+    design = d.design
+    defs = {df.name: df for df in design.definitions}
+    law_names = {law.name for law in design.laws()}
+    groups: dict[str, str] = {}  # group -> role of a symbol, or "" for a definition
+    for el in design.symbols.elements():
+        groups.setdefault(el.group, el.role.value)
+    pending, seen = sorted(_free_names(shown)), set()
+    while pending:  # a non-law definition is written out here, so its own symbols need defining too
+        group = _group(pending.pop())
+        if group in seen:
+            continue
+        seen.add(group)
+        if group in defs and group not in law_names:
+            pending.extend(_free_names(to_sympy([defs[group].expr])))
+    rows = []
+    sizes: dict[str, int] = {}
+    for el in design.symbols.elements():
+        sizes[el.group] = sizes.get(el.group, 0) + 1
+    order = [g for g in groups if g in seen] + [df.name for df in design.definitions if df.name in seen]
+    for group in order:
+        if group in groups:
+            role = next(el.role for el in design.symbols.elements() if el.group == group)
+            n = sizes[group]
+            what = _ROLE_MEANING[role] + (f"; a vector of {n} entries `{group}[1]` ... `{group}[{n}]`" if n > 1 else "")
+        else:
+            df = defs[group]
+            what = f"{df.kind}: {df.doc}" if df.doc else df.kind
+            if df.size is not None:
+                what += f"; a vector of {df.size} entries"
+            if group in law_names:
+                what += " (law below)"
+            else:
+                what += f": ${latex_name(group)} = {_latex_vec(to_sympy([df.expr]))}$"
+        rows.append(f"| ${latex_name(group)}$ | `{group}` | {what.replace('|', chr(92) + '|')} |")
+    return rows
+
+
+def gain_values(d: Derivation) -> dict[str, list[float]]:
+    """The numbers of the design's gains (definitions of kind ``gain``, e.g. kp and kz).
+
+    Parameters
+    ----------
+    d : Derivation
+        A derived design.
+
+    Returns
+    -------
+    dict
+        Gain name -> its entries' values (one for a scalar), from the design's known numbers;
+        a gain that depends on anything but known parameters is left out.
+    """
+    design = d.design
+    known = [el for el in design.symbols.elements() if el.name in design.values]
+    syms = ca.vertcat(*[el.sx for el in known]) if known else ca.SX(0, 1)
+    vals = ca.DM([design.values[el.name] for el in known]) if known else ca.DM(0, 1)
+    out = {}
+    for df in design.definitions:
+        if df.kind != "gain":
+            continue
+        expr = ca.substitute([design.expand(df.expr)], [syms], [vals])[0]
+        if ca.symvar(expr):
+            continue
+        out[df.name] = [float(v) for v in ca.evalf(expr).full().ravel()]
+    return out
+
+
+def _number_rows(d: Derivation) -> list[str]:
+    design = d.design
+    rows = [f"| ${latex_name(name)}$ | `{name}` | {value:.10g} |" for name, value in design.values.items()]
+    for name, values in gain_values(d).items():
+        law = to_latex(to_sympy([design.definition(name).expr])[0])
+        number = ", ".join(f"{v:.10g}" for v in values)
+        rows.append(f"| ${latex_name(name)} = {law}$ | `{name}` | {number} |")
+    return rows
 
 
 def _latex_vec(exprs: list[sp.Expr]) -> str:
@@ -109,13 +207,30 @@ def _latex_vec(exprs: list[sp.Expr]) -> str:
 
 
 def markdown(d: Derivation) -> str:
-    """The derivation report: plant, laws in LaTeX, V and V-dot, verdicts, provenance."""
+    """The derivation report (``derivation.md``).
+
+    Parameters
+    ----------
+    d : Derivation
+        A derived design.
+
+    Returns
+    -------
+    str
+        Markdown: the plant (an ``aligned`` block), a Symbols table defining every symbol of the
+        plant, the laws, V and V-dot, a Numbers table (known parameters and the gains they give),
+        the laws in LaTeX, V and V-dot, the verdicts and the provenance.
+    """
     design = d.design
     out = [f"# Derivation report: {d.spec.name}", "", d.spec.title, "", "## Plant", ""]
     out.append(f"Plant class `{d.spec.plant_class}`.")
     out.append("")
+    plant = _plant_lines(d)
     out.append("$$")
-    out.append(r" \\ ".join(rf"\dot{{{latex_name(name)}}} = {to_latex(rhs)}" for name, rhs in _plant_lines(d)))
+    out.append(r"\begin{aligned}")
+    # one equation per line, aligned at "="; renderers need the aligned environment for the line breaks
+    out.append(" \\\\\n".join(rf"\dot{{{latex_name(name)}}} &= {to_latex(rhs)}" for name, rhs in plant))
+    out.append(r"\end{aligned}")
     out.append("$$")
     out.append("")
     out.append("| role | symbols |")
@@ -124,6 +239,25 @@ def markdown(d: Derivation) -> str:
         out.append(f"| {role} | {', '.join(f'`{g}`' for g in groups)} |")
     out.append("")
     out.append(f"Known of the unknown parameters: {_unknown_text(d)}.")
+    out.append("")
+    (V,) = to_sympy([design.lyapunov.V])
+    (claimed,) = to_sympy([design.lyapunov.claimed + design.lyapunov.perturbation])
+    shown = [rhs for _, rhs in plant] + [e for law in design.laws() for e in to_sympy([law.expr])] + [V, claimed]
+    out.append("## Symbols")
+    out.append("")
+    out.append("Every symbol of the plant, the laws, V and V-dot.")
+    out.append("")
+    out.append("| symbol | name | what it is |")
+    out.append("|---|---|---|")
+    out.extend(_symbol_rows(d, shown))
+    out.append("")
+    out.append("## Numbers")
+    out.append("")
+    out.append("The known parameters and design constants of the spec, and the gains they give.")
+    out.append("")
+    out.append("| symbol | name | value |")
+    out.append("|---|---|---|")
+    out.extend(_number_rows(d))
     out.append("")
     out.append("## Laws")
     out.append("")
@@ -136,8 +270,6 @@ def markdown(d: Derivation) -> str:
         out.append("")
     out.append("## Lyapunov function")
     out.append("")
-    (V,) = to_sympy([design.lyapunov.V])
-    (claimed,) = to_sympy([design.lyapunov.claimed + design.lyapunov.perturbation])
     out.append(f"$$V = {to_latex(V)}$$")
     out.append("")
     out.append(f"Claimed along closed-loop trajectories: $$\\dot V = {to_latex(claimed)}$$")

@@ -26,7 +26,9 @@ def agreement(runs: list[Trajectory], summaries: list[dict[str, Any]]) -> dict[s
     return out
 
 
-def run_files(runs: list[Trajectory], prefix: str = "") -> tuple[dict[str, str | bytes], list[dict[str, Any]]]:
+def run_files(
+    runs: list[Trajectory], prefix: str = "", always_folders: bool = False
+) -> tuple[dict[str, str | bytes], list[dict[str, Any]]]:
     """Every output file of the runs, by path, and their summaries.
 
     One run writes ``trajectory.csv``, ``summary.json`` and the PNGs at the top; several runs
@@ -35,7 +37,7 @@ def run_files(runs: list[Trajectory], prefix: str = "") -> tuple[dict[str, str |
     summaries = [summarize(traj) for traj in runs]
     files: dict[str, str | bytes] = {}
     for traj, summary in zip(runs, summaries, strict=True):
-        where = prefix if len(runs) == 1 else f"{prefix}{traj.mode}/"
+        where = prefix if len(runs) == 1 and not always_folders else f"{prefix}{traj.mode}/"
         files[f"{where}trajectory.csv"] = to_csv(traj)
         files[f"{where}summary.json"] = json.dumps(summary, indent=2) + "\n"
         for name, fig in plots.figures(traj).items():

@@ -6,6 +6,8 @@ from typing import Any
 
 import numpy as np
 
+from . import plants
+from .plants import Claim
 from .simulate import Trajectory
 
 SETTLING_BAND = 0.02  # settled: stays within 2 % of the signal's peak from then on
@@ -45,97 +47,107 @@ def errors(traj: Trajectory) -> dict[str, np.ndarray]:
     return out
 
 
-def _claims(traj: Trajectory, summary: dict[str, Any]) -> list[dict[str, Any]]:
-    c, t = traj.columns, traj.columns["t"]
-    claims: list[dict[str, Any]] = []
+# Claims a plant class may measure a run against (the classes choose; nothing here knows them).
+
+
+def claims_tracking_converges(traj: Trajectory, summary: dict[str, Any], where: str) -> list[Claim]:
+    """The errors go to zero and, under persistent excitation, the estimates to the true values."""
+    e = errors(traj)
+    worst = max(abs(float(v[-1])) for v in e.values())
     final_rel = {k: v["rel_error"] for k, v in summary["final_estimates"].items()}
-    if traj.tracking and traj.u_max is None:
-        e = errors(traj)
-        worst = max(abs(float(v[-1])) for v in e.values())
-        claims.append(
-            _claim("report §2.3: the state errors converge to zero", worst < 1e-3, f"final max |e| = {worst:.3g}")
-        )
-        worst_est = max(final_rel.values())
-        claims.append(
-            _claim(
-                "report §2.4.2: under persistent excitation the estimates converge to the true values",
-                worst_est < 0.01,
-                f"largest final relative error {worst_est:.3g} (within 1 %: {worst_est < 0.01})",
-            )
-        )
-    elif not traj.tracking:
-        x0 = max(abs(float(v[0])) for v in _vector(c, "x1") + _vector(c, "x2"))
-        xf = max(abs(float(v[-1])) for v in _vector(c, "x1") + _vector(c, "x2"))
-        coupled = any(k.startswith("W_tilde") for k in c)
-        where = "report §3.6" if coupled else "report §2.4.1"
-        claims.append(
-            _claim(f"{where}: the states are regulated to zero", xf < 1e-2 * x0, f"max |x| {x0:.3g} -> {xf:.3g}")
-        )
-        if coupled:
-            wpeak = max(float(np.max(np.abs(v))) for k, v in c.items() if k.startswith("W_tilde"))
-            wf = max(abs(float(v[-1])) for k, v in c.items() if k.startswith("W_tilde"))
-            claims.append(
-                _claim(
-                    "report §3.6: the W_f estimate error tends to zero",
-                    wf < 1e-2 * wpeak,
-                    f"max |W_tilde| {wpeak:.3g} (peak) -> {wf:.3g} (final)",
-                )
-            )
-        tail = t >= t[-1] - 0.1 * t[-1]
-        drift = max(float(np.ptp(c[k][tail])) for k in c if k.startswith("est_"))
-        claims.append(
-            _claim(
-                f"{where}: the estimates stay bounded and settle to constants (not the true values)",
-                drift < 1e-3 and max(final_rel.values()) > 0.01,
-                f"change over the last 10 % of the run {drift:.3g}; final relative errors "
-                + ", ".join(f"{k} {v:.3g}" for k, v in final_rel.items()),
-            )
-        )
-    if traj.u_max is not None:
-        sat = summary["saturated_samples"]
-        claims.append(
-            _claim(
-                "report §4.4: no control saturation",
-                sat == 0,
-                f"{sat} saturated samples, peak |u| {summary['peak_abs_u']:.6g}",
-            )
-        )
-        if traj.tracking:
-            r_end = float(c["r2"][-1])
-            over = (float(np.max(c["x2"])) - r_end) / abs(r_end)
-            e2 = c["x2"] - c["r2"]
-            late = t >= 0.5 * t[-1]
-            crossings = int(np.sum(np.diff(np.sign(e2[late][np.abs(e2[late]) > 1.0])) != 0))
-            claims.append(
-                _claim(
-                    "report §4.4: a non-oscillatory response",
-                    over < 0.005,
-                    f"velocity overshoot {100 * over:.3g} % of the final reference; "
-                    f"sign changes of x2 - r2 beyond 1 count/s in the second half: {crossings}",
-                )
-            )
-            final_err = float(np.max(np.abs(e2[t >= t[-1] - 1.0])))
-            claims.append(
-                _claim(
-                    "report §4.5: the velocity tracks the reference",
-                    final_err < 3.0,
-                    f"max |x2 - r2| over the last second {final_err:.3g} counts/s",
-                )
-            )
-    return claims
+    worst_est = max(final_rel.values()) if final_rel else 0.0
+    return [
+        Claim(f"{where}: the state errors converge to zero", worst < 1e-3, f"final max |e| = {worst:.3g}"),
+        Claim(
+            f"{where}: under persistent excitation the estimates converge to the true values",
+            worst_est < 0.01,
+            f"largest final relative error {worst_est:.3g} (within 1 %: {worst_est < 0.01})",
+        ),
+    ]
 
 
-def _claim(text: str, holds: bool, value: str) -> dict[str, Any]:
-    return {"claim": text, "holds": bool(holds), "value": value}
+def claim_regulated(traj: Trajectory, where: str, tolerance: float = 1e-2) -> Claim:
+    """The states are regulated to zero: max |x| falls below ``tolerance`` of its start."""
+    c = traj.columns
+    x0 = max(abs(float(v[0])) for v in _vector(c, "x1") + _vector(c, "x2"))
+    xf = max(abs(float(v[-1])) for v in _vector(c, "x1") + _vector(c, "x2"))
+    return Claim(f"{where}: the states are regulated to zero", xf < tolerance * x0, f"max |x| {x0:.3g} -> {xf:.3g}")
+
+
+def claim_estimates_settle(traj: Trajectory, summary: dict[str, Any], where: str) -> Claim:
+    """Without excitation the estimates stay bounded and settle, to constants other than the true values."""
+    c, t = traj.columns, traj.columns["t"]
+    final_rel = {k: v["rel_error"] for k, v in summary["final_estimates"].items()}
+    tail = t >= t[-1] - 0.1 * t[-1]
+    drift = max(float(np.ptp(c[k][tail])) for k in c if k.startswith("est_"))
+    return Claim(
+        f"{where}: the estimates stay bounded and settle to constants (not the true values)",
+        drift < 1e-3 and max(final_rel.values()) > 0.01,
+        f"change over the last 10 % of the run {drift:.3g}; final relative errors "
+        + ", ".join(f"{k} {v:.3g}" for k, v in final_rel.items()),
+    )
+
+
+def claim_no_saturation(summary: dict[str, Any], where: str) -> Claim:
+    sat = summary["saturated_samples"]
+    return Claim(
+        f"{where}: no control saturation", sat == 0, f"{sat} saturated samples, peak |u| {summary['peak_abs_u']:.6g}"
+    )
+
+
+def claim_position_settles(traj: Trajectory, where: str, counts: float) -> Claim:
+    """The measured position ends within ``counts`` encoder counts of its target (0 or r1)."""
+    c = traj.columns
+    if "counts" not in c:
+        return Claim(
+            f"{where}: the position settles within {counts:g} encoder counts", False, "no encoder in this mode"
+        )
+    target = c["r1"] if "r1" in c else np.zeros_like(c["counts"])
+    tail = c["t"] >= c["t"][-1] - 1.0
+    worst = float(np.max(np.abs(c["counts"][tail] - np.floor(target[tail] * traj.counts_per_unit))))
+    return Claim(
+        f"{where}: the position settles within {counts:g} encoder counts of the target",
+        worst <= counts,
+        f"max |counts - target| over the last second {worst:g} counts",
+    )
+
+
+def claims_velocity_step(traj: Trajectory, where: str, overshoot: float = 0.005, band: float = 3.0) -> list[Claim]:
+    """A velocity step: a non-oscillatory response, and the velocity tracks the reference."""
+    c, t = traj.columns, traj.columns["t"]
+    r_end = float(c["r2"][-1])
+    over = (float(np.max(c["x2"])) - r_end) / abs(r_end)
+    e2 = c["x2"] - c["r2"]
+    late = t >= 0.5 * t[-1]
+    crossings = int(np.sum(np.diff(np.sign(e2[late][np.abs(e2[late]) > 1.0])) != 0))
+    final_err = float(np.max(np.abs(e2[t >= t[-1] - 1.0])))
+    vu = traj.units[1]
+    return [
+        Claim(
+            f"{where}: a non-oscillatory response",
+            over < overshoot,
+            f"velocity overshoot {100 * over:.3g} % of the final reference; "
+            f"sign changes of x2 - r2 beyond 1 {vu} in the second half: {crossings}",
+        ),
+        Claim(
+            f"{where}: the velocity tracks the reference",
+            final_err < band,
+            f"max |x2 - r2| over the last second {final_err:.3g} {vu}",
+        ),
+    ]
 
 
 def summarize(traj: Trajectory) -> dict[str, Any]:
     """summary.json of a run."""
     c, t = traj.columns, traj.columns["t"]
     us = _vector(c, "u")
-    peak_u = max(float(np.max(np.abs(u))) for u in us)
+    stats = traj.stats or {}
     unsat = _vector(c, "u_unsat") or us
-    saturated = 0 if traj.u_max is None else int(sum(np.sum(np.abs(u) > traj.u_max) for u in unsat))
+    if "peak_abs_u" in stats:  # the loop's full-rate figures, whatever the decimation of the rows
+        peak_u, saturated = float(stats["peak_abs_u"]), int(stats["saturated"])
+    else:
+        peak_u = max(float(np.max(np.abs(u))) for u in unsat)
+        saturated = 0 if traj.u_max is None else int(sum(np.sum(np.abs(u) > traj.u_max) for u in unsat))
     errs = errors(traj)
     V = c["V"]
     dV = np.diff(V)
@@ -161,6 +173,15 @@ def summarize(traj: Trajectory) -> dict[str, Any]:
         "V_monotone": bool(np.all(dV <= 1e-9 * scale)),
         "V_max_increase": float(max(np.max(dV), 0.0)),
         "units": {"position": traj.units[0], "velocity": traj.units[1], "control": traj.units[2]},
+        "decimation": {
+            "every": traj.every,
+            "note": "one row kept every `every` samples; peak |u| and saturated samples are counted at the full rate"
+            if traj.every > 1
+            else "every sample kept",
+        },
+        "diverged": bool(stats.get("diverged", False)),
+        "diverged_at": stats.get("diverged_at"),
+        "unproven": traj.unproven,
     }
-    summary["claims"] = _claims(traj, summary)
+    summary["claims"] = [c.as_dict() for c in plants.claims_of(traj.spec, traj, summary)]
     return summary

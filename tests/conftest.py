@@ -10,7 +10,8 @@ import pytest
 from adaptive_of.cli import main
 from adaptive_of.spec import DESIGNS_DIR
 
-BUILTINS = ("scalar_stabilization", "scalar_tracking", "coupled3", "cmg_rotor")
+BUILTINS = ("scalar_stabilization", "scalar_tracking", "coupled3", "cmg_rotor")  # the report's four designs
+ALL_BUILTINS = (*BUILTINS, "pendulum")  # and the user-plant example in physical units
 SPECS = Path(__file__).parent / "specs"
 
 

@@ -8,13 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptive_of import loop
+import adaptive_of as aof
+from adaptive_of import loop, plants
 from adaptive_of.codegen import generate
 from adaptive_of.discrete import Controller, build_step
 from adaptive_of.pipeline import build_design
 from adaptive_of.spec import load_spec
 
 REPO = Path(__file__).resolve().parents[1]
+HARNESS = Path(aof.__file__).parent / "harness"
 GEN = REPO / "generated"
 STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-ffp-contract=off"]
 HAVE_GCC = shutil.which("gcc") is not None
@@ -28,7 +30,7 @@ def step():
 
 @pytest.fixture(scope="module")
 def loops(tmp_path_factory):
-    """codegen/ built by its own Makefile from the committed generated/."""
+    """codegen/ (the package's harness) built by its Makefile from the committed generated/."""
     build = tmp_path_factory.mktemp("build")
     res = subprocess.run(["make", "-C", str(REPO / "codegen"), f"BUILD={build}"], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr
@@ -168,7 +170,8 @@ def test_generated_step_matches_the_python_step(tmp_path, step):
     folder = GEN / "cmg_rotor_double"
     exe = tmp_path / "harness"
     subprocess.run(
-        ["gcc", *STRICT, "-O2", f"-I{folder}", "-o", str(exe), str(REPO / "tests" / "c" / "step_harness.c"),
+        ["gcc", *STRICT, "-O2", f"-I{folder}", f"-I{folder / 'sim'}", "-o", str(exe),
+         str(REPO / "tests" / "c" / "step_harness.c"),
          str(folder / "cmg_rotor.c"), str(folder / "cmg_rotor_law.c"), "-lm"],
         check=True,
     )  # fmt: skip
@@ -187,7 +190,7 @@ def test_generated_step_matches_the_python_step(tmp_path, step):
         c = Controller(step, list(x[k]), position=int(position[k]), last_counts=int(last[k]),
                        started=bool(started[k]), r1_int=int(r1_int[k]), r1_frac=float(frac[k]))  # fmt: skip
         out = c.step(int(counts[k]))
-        want[k] = [out, c.u, c.position, c.r1_int, c.r1_frac, float(c.fault), *c.xc, *c.est, *c.beta]
+        want[k] = [out, c.u[0], c.position[0], c.r1_int, c.r1_frac, float(c.fault), *c.xc, *c.est, *c.beta]
     rel = np.abs(got - want) / np.maximum(np.abs(want), 1e-300)
     rel[(got == 0) & (want == 0)] = 0
     assert np.max(rel) <= 1e-12, np.unravel_index(np.argmax(rel), rel.shape)
@@ -197,8 +200,9 @@ def test_generated_step_matches_the_python_step(tmp_path, step):
 def test_c_loop_matches_the_python_loop(loops, step):
     spec = load_spec("cmg_rotor")
     c = csv(run_loop(loops["double"], "--t-end", "20").stdout)
-    py = loop.run(step, spec, 20.0)
+    py, _ = loop.run(loop.DesignController(step), plants.get("rotor_friction").model(spec), spec, 20.0)
     assert len(c["t"]) == len(py["t"]) == 20001
+    assert set(c) == set(py)
     for name in c:
         a, b = c[name], py[name]
         assert np.all(np.abs(a - b) <= 1e-9 * np.maximum(np.abs(b), 1.0)), name
@@ -214,7 +218,9 @@ def test_the_loop_tracks_without_saturating(loops, step):
     assert np.all(d["fault"] == 0)
     # Without the encoder and the DAC the same discrete controller keeps |x2 - r2| far under
     # 3 counts/s from 10 s on; the quantised loop does not (see test_one_count_step_response).
-    ideal = loop.run(step, load_spec("cmg_rotor"), 20.0, quantize=False)
+    spec = load_spec("cmg_rotor")
+    model = plants.get("rotor_friction").model(spec)
+    ideal, _ = loop.run(loop.DesignController(step, quantize=False), model, spec, 20.0)
     assert np.max(np.abs(ideal["x2"] - ideal["r2"])[ideal["t"] >= 10]) <= 0.1
 
 
@@ -256,8 +262,8 @@ def test_sanitizers_report_nothing_over_60_s(tmp_path):
     folder = GEN / "cmg_rotor_double"
     exe = tmp_path / "loop_asan"
     cmd = ["gcc", *STRICT, "-O1", "-g", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
-           "-fno-sanitize-recover=all", f"-I{folder}", f"-I{REPO / 'codegen'}", "-o", str(exe),
-           str(REPO / "codegen" / "loop.c"), str(REPO / "codegen" / "plant.c"), str(folder / "cmg_rotor.c"),
+           "-fno-sanitize-recover=all", f"-I{folder}", f"-I{folder / 'sim'}", "-o", str(exe),
+           str(HARNESS / "loop.c"), str(folder / "sim" / "cmg_rotor_plant.c"), str(folder / "cmg_rotor.c"),
            str(folder / "cmg_rotor_law.c"), "-lm"]  # fmt: skip
     build = subprocess.run(cmd, capture_output=True, text=True)
     if build.returncode != 0 and ("asan" in build.stderr or "ubsan" in build.stderr):

@@ -38,7 +38,7 @@ def one_line_error(rc, out, err, code=2):
         ("scalar_stabilization", "alpha = 1.0", 'alpha = "1"', ["design.alpha", "expected a number"]),
         ("scalar_stabilization", 'f = "x1"', 'f = "x1 +"', ["plant.f", "expected a number"]),
         ("scalar_stabilization", 'f = "x1"', 'f = "y1"', ["plant.f", "unknown symbol 'y1'"]),
-        ("scalar_stabilization", 'f = "x1"', 'f = "erf(x1)"', ["plant.f", "unknown function 'erf'"]),
+        ("scalar_stabilization", 'f = "x1"', 'f = "erfc(x1)"', ["plant.f", "unknown function 'erfc'"]),
         ("scalar_stabilization", 'f = "x1"', 'f = "1/0"', ["plant.f", "non-finite constant"]),
         ("scalar_stabilization", "lambda = 20.0", "lambda = 3.0", ["design.lambda", "constraint 2.25", "lambda = 3"]),
         ("cmg_rotor", "lambda = 16.0", "lambda = 6.0", ["constraint 4.29", "lambda > eta - alpha", "eta - alpha = 8"]),
@@ -107,12 +107,10 @@ def test_writes_are_all_or_nothing(tmp_path, monkeypatch):
 
 
 def test_mode_c_failure_leaves_no_output(cli, tmp_path, monkeypatch):
-    from adaptive_of import simulate as sim
-
-    monkeypatch.setattr(sim, "REPO_CODEGEN", tmp_path / "nowhere")
-    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("ADAPTIVE_OF_CACHE", str(tmp_path / "cache"))  # nothing built yet
+    monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     rc, _, err = cli("simulate", "cmg_rotor", "--out", str(tmp_path / "o"), "--mode", "c", "--t-end", "1")
-    assert rc == 1 and "codegen/" in err and not (tmp_path / "o").exists()
+    assert rc == 1 and "building the C loop" in err and not (tmp_path / "o").exists()
 
 
 JUNK = ["x1 +", "sin(", "__import__('os')", "x1[9]", "q*x1", "1/0", "x1 ^ 2", "()", "x2", "lncosh(x1)", "exp(x1**2)",
@@ -178,7 +176,8 @@ def test_fuzz_1000_mutated_specs_never_crash(cli, tmp_path):
 def _fuzz_binary(tmp_path, real):
     folder = GEN / f"cmg_rotor_{real}"
     exe = tmp_path / f"fpe_{real}"
-    subprocess.run(["gcc", *STRICT, f"-I{folder}", "-o", str(exe), str(REPO / "tests" / "c" / "fpe_fuzz.c"),
+    subprocess.run(["gcc", *STRICT, f"-I{folder}", f"-I{folder / 'sim'}", "-o", str(exe),
+                    str(REPO / "tests" / "c" / "fpe_fuzz.c"),
                     str(folder / "cmg_rotor.c"), str(folder / "cmg_rotor_law.c"), "-lm"], check=True)  # fmt: skip
     return exe
 

@@ -23,10 +23,11 @@ def read_csv(path):
 @pytest.mark.parametrize("name", BUILTINS)
 def test_simulate_writes_csv_summary_and_plots(cli, tmp_path, name):
     out = tmp_path / name
-    rc, stdout, err = cli("simulate", name, "--out", str(out), "--t-end", "20")
+    t_end = "60" if name == "scalar_tracking" else "20"  # its claims need the excitation of 60 s
+    rc, stdout, err = cli("simulate", name, "--out", str(out), "--t-end", t_end)
     assert rc == 0, err
     cols = read_csv(out / "trajectory.csv")
-    assert list(cols)[0] == "t" and cols["t"][-1] == pytest.approx(20.0)
+    assert list(cols)[0] == "t" and cols["t"][-1] == pytest.approx(float(t_end))
     for required in ("x1", "x2", "u", "est_1", "V"):
         assert any(k == required or k.startswith(required + "_") for k in cols), required
     if name in ("scalar_tracking", "cmg_rotor"):
@@ -120,7 +121,9 @@ def test_compare_chatter_and_table(cli, tmp_path):
 
 def test_long_runs_show_progress(cli, tmp_path):
     rc, _, err = cli("simulate", "cmg_rotor", "--out", str(tmp_path), "--mode", "discrete", "--t-end", "40")
-    assert rc == 0 and "100%" in err and "[" in err
+    # no terminal here: one line when the stage ends, not a bar repeated per percent
+    lines = [line for line in err.splitlines() if "discrete" in line]
+    assert rc == 0 and len(lines) == 1 and "40 s done in" in lines[0], err
 
 
 @pytest.mark.parametrize("args", [["--t-end", "-1"], ["--t-end", "nan"], ["--mode", "discrete"]])

@@ -1,6 +1,6 @@
 /* cmg_rotor: adaptive output-feedback controller step (double).
  * Spec cmg_rotor.toml, SHA-256 e234a7e9f5cb4b4278edfbbb7e6fe1965f0c8016545436f9427914cdd2cf3dd6.
- * Written by adaptive-of 0.1.0 with casadi 3.8.2.
+ * Written by adaptive-of 0.2.0 with casadi 3.8.2.
  * generated; do not edit. */
 
 #ifndef CMG_ROTOR_H
@@ -11,9 +11,11 @@
 typedef double cmg_rotor_real;
 
 #define CMG_ROTOR_NX 6          /* controller states: z, theta_hat_1, theta_hat_2, theta_hat_3, r2_dev, r3 */
+#define CMG_ROTOR_NY 1          /* measured positions (encoder counters) and commands */
 #define CMG_ROTOR_NEST 3        /* estimates theta_hat_i + beta_i */
+#define CMG_ROTOR_NBETA 3       /* I&I terms beta_i */
 #define CMG_ROTOR_DT 0.001     /* sample period, s */
-#define CMG_ROTOR_U_MAX 32767.0 /* actuator limit, counts */
+#define CMG_ROTOR_U_MAX 32767.0 /* command limit, DAC counts */
 #define CMG_ROTOR_XC_Z 0
 #define CMG_ROTOR_XC_THETA_HAT_1 1
 #define CMG_ROTOR_XC_THETA_HAT_2 2
@@ -41,7 +43,7 @@ typedef struct {
   cmg_rotor_real r1_frac;           /* ... plus a fraction in [0, 1) */
   cmg_rotor_real u;                 /* command before saturation, last sample */
   cmg_rotor_real est[CMG_ROTOR_NEST];     /* theta_hat_i + beta_i, last sample */
-  cmg_rotor_real beta[CMG_ROTOR_NEST];    /* beta_i, last sample */
+  cmg_rotor_real beta[CMG_ROTOR_NBETA];    /* beta_i, last sample */
   uint32_t fault;            /* CMG_ROTOR_FAULT_* bits */
   /* outputs and work of the CasADi law */
   cmg_rotor_real comp[CMG_ROTOR_NX];      /* Kahan compensation of each state */
@@ -62,7 +64,7 @@ typedef struct {
 void cmg_rotor_init(cmg_rotor_state *s);
 
 /* One sample: takes the raw encoder counter (it may wrap), returns the saturated
- * command in counts. On a non-finite result the command is 0 and the fault is latched. */
+ * command in DAC counts. On a non-finite result the command is 0 and the fault is latched. */
 cmg_rotor_real cmg_rotor_step(cmg_rotor_state *s, int32_t counts);
 
 #endif

@@ -1,6 +1,6 @@
 /* cmg_rotor: adaptive output-feedback controller step (float).
  * Spec cmg_rotor.toml, SHA-256 e234a7e9f5cb4b4278edfbbb7e6fe1965f0c8016545436f9427914cdd2cf3dd6.
- * Written by adaptive-of 0.1.0 with casadi 3.8.2.
+ * Written by adaptive-of 0.2.0 with casadi 3.8.2.
  * generated; do not edit. */
 
 #include "cmg_rotor.h"
@@ -26,10 +26,8 @@ void cmg_rotor_init(cmg_rotor_state *s) {
   s->u_sat = 0;
   s->dr1 = 0;
   s->fault = 0u;
-  for (i = 0; i < CMG_ROTOR_NEST; ++i) {
-    s->est[i] = 0;
-    s->beta[i] = 0;
-  }
+  for (i = 0; i < CMG_ROTOR_NEST; ++i) s->est[i] = 0;
+  for (i = 0; i < CMG_ROTOR_NBETA; ++i) s->beta[i] = 0;
   for (i = 0; i < CMG_ROTOR_NX; ++i) s->comp[i] = 0;
 }
 

@@ -1,0 +1,178 @@
+/* The fixed-step target loop for every design: encoder -> generated controller step -> DAC -> plant.
+ *
+ * Hand-written and plant-agnostic: the controller comes from generated/<design>_<real>/ and the
+ * plant (one RK4 step of the spec's equations, CasADi-generated) from its sim/ folder, both
+ * through aof_controller.h. adaptive_of/loop.py is its Python twin, operation for operation.
+ * To run on hardware, replace read_encoder() and write_dac() by the board's I/O and call the
+ * body of the for-loop from the timer interrupt; the plant is then not needed.
+ * Output: CSV on stdout, one row per --every samples; full-rate statistics on stderr. */
+#include "aof_controller.h"
+
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define DIVERGED 1e12     /* a state beyond this (or non-finite) ends the run */
+#define NY AOF_NY
+#define MAX_P 64
+
+/* The optical encoder: the floor of the true position in counts, as a wrapping hardware
+ * counter of the given mask (32 or 16 bits) that starts at an arbitrary offset. */
+static int32_t read_encoder(double x1, int64_t *counts, uint32_t mask, int64_t offset) {
+  *counts = (int64_t)floor(x1 * AOF_COUNTS_PER_UNIT);
+  return (int32_t)((uint32_t)((uint64_t)(*counts + offset)) & mask);
+}
+
+/* The DAC: round to the nearest code, saturate at +-AOF_DAC_MAX; a NaN gives 0. */
+static double write_dac(double u) {
+  double code;
+  if (u != u) return 0.0;
+  code = floor(u + 0.5);
+  if (code > AOF_DAC_MAX) code = AOF_DAC_MAX;
+  if (code < -AOF_DAC_MAX) code = -AOF_DAC_MAX;
+  return code;
+}
+
+/* One sample of the plant with u held (zero-order hold): CasADi's RK4 substeps (codegen.SUBSTEPS). */
+static void plant_step(double x[2 * NY], const double u[NY], const double *p, double dt) {
+  const double *arg[AOF_PLANT_SZ_ARG];
+  double *res[AOF_PLANT_SZ_RES];
+  static int iw[AOF_PLANT_SZ_IW]; /* static: the simulated plant's work, not the controller's */
+  static double w[AOF_PLANT_SZ_W];
+  double next[2 * NY];
+  int i;
+  arg[0] = x;
+  arg[1] = u;
+  arg[2] = p;
+  arg[3] = &dt;
+  res[0] = next;
+  aof_plant(arg, res, iw, w, 0);
+  for (i = 0; i < 2 * NY; ++i) x[i] = next[i];
+}
+
+static int usage(const char *prog) {
+  fprintf(stderr, "usage: %s [--t-end SECONDS] [--every N] [--stats-after SECONDS] [--counter-bits 16|32]"
+          " [--counter-offset N] [--p v1,v2,...] [--stats]\n", prog);
+  return 2;
+}
+
+static void header(const char *name) {
+  int i;
+  if (NY == 1) printf(",%s", name);
+  else for (i = 0; i < NY; ++i) printf(",%s_%d", name, i + 1);
+}
+
+int main(int argc, char **argv) {
+  double t_end = 20.0, stats_after = -1.0, max_err = 0.0, max_u = 0.0, diverged_at = -1.0;
+  long every = 1, n_samples, k, saturated = 0, samples = 0;
+  uint32_t mask = 0xFFFFFFFFu;
+  int64_t offset = 0;
+  int i, stats = 0;
+  static const char *const xc_names[AOF_NX] = AOF_XC_NAMES;
+  static const double x1_0[NY] = AOF_X1_0, x2_0[NY] = AOF_X2_0;
+  double p[MAX_P] = AOF_PLANT_P;
+  double x[2 * NY];
+  aof_state ctl;
+  for (i = 1; i < argc; ++i) {
+    char *end = NULL;
+    if (strcmp(argv[i], "--t-end") == 0 && i + 1 < argc) {
+      t_end = strtod(argv[++i], &end);
+      if (*end != '\0' || !(t_end >= 0.0) || t_end > 1e7) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--stats-after") == 0 && i + 1 < argc) {
+      stats_after = strtod(argv[++i], &end);
+      if (*end != '\0' || !(stats_after >= 0.0)) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--counter-bits") == 0 && i + 1 < argc) {
+      long bits = strtol(argv[++i], &end, 10);
+      if (*end != '\0' || (bits != 16 && bits != 32)) return usage(argv[0]);
+      mask = bits == 16 ? 0xFFFFu : 0xFFFFFFFFu;
+    } else if (strcmp(argv[i], "--counter-offset") == 0 && i + 1 < argc) {
+      offset = (int64_t)strtoll(argv[++i], &end, 10);
+      if (*end != '\0') return usage(argv[0]);
+    } else if (strcmp(argv[i], "--stats") == 0) {
+      stats = 1;
+    } else if (strcmp(argv[i], "--every") == 0 && i + 1 < argc) {
+      every = strtol(argv[++i], &end, 10);
+      if (*end != '\0' || every < 1) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--p") == 0 && i + 1 < argc) {
+      /* the plant's parameters, in the order of AOF_PLANT_P_NAMES (Monte Carlo, what-if runs) */
+      char *s = argv[++i];
+      int j;
+      for (j = 0; j < AOF_NP; ++j) {
+        p[j] = strtod(s, &end);
+        if (end == s || (j + 1 < AOF_NP && *end != ',') || (j + 1 == AOF_NP && *end != '\0')) return usage(argv[0]);
+        s = end + 1;
+      }
+    } else {
+      return usage(argv[0]);
+    }
+  }
+  aof_init(&ctl);
+  ctl.counter_mask = mask;
+  for (i = 0; i < NY; ++i) {
+    x[i] = x1_0[i];
+    x[NY + i] = x2_0[i];
+  }
+  n_samples = (long)floor(t_end * AOF_RATE_HZ + 0.5);
+  printf("t");
+  header("counts");
+  header("x1");
+  header("x2");
+  header("u");
+  header("u_cmd");
+  header("u_unsat");
+  for (i = 0; i < AOF_NEST; ++i) printf(",est_%d", i + 1);
+  for (i = 0; i < AOF_NBETA; ++i) printf(",beta_%d", i + 1);
+  printf(",fault,r1,r2");
+  for (i = 0; i < AOF_NX; ++i) printf(",xc_%s", xc_names[i]);
+  printf("\n");
+  for (k = 0; k <= n_samples; ++k) {
+    double t = (double)k / AOF_RATE_HZ;
+    int64_t counts[NY];
+    int32_t raw[NY];
+    aof_real cmd[NY];
+    double u[NY], xc[AOF_NX], r1, r2;
+    int bad = 0;
+    for (i = 0; i < NY; ++i) raw[i] = read_encoder(x[i], &counts[i], mask, offset);
+    /* the sample's reference and states, before the step advances them */
+    r1 = (double)ctl.r1_int + (double)ctl.r1_frac;
+    r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + (double)ctl.xc[AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0] : 0.0;
+    for (i = 0; i < AOF_NX; ++i) xc[i] = (double)ctl.xc[i];
+    AOF_STEP(&ctl, raw, cmd);
+    for (i = 0; i < NY; ++i) {
+      double un = fabs(AOF_U_UNSAT(&ctl, i));
+      u[i] = write_dac((double)cmd[i]) * AOF_U_PER_DAC;
+      if (un > (double)AOF_DAC_MAX) ++saturated;
+      if (un > max_u) max_u = un;
+    }
+    ++samples;
+    if (NY == 1 && stats_after >= 0.0 && t >= stats_after && fabs(x[NY] - r2) > max_err) max_err = fabs(x[NY] - r2);
+    if (k % every == 0) {
+      printf("%.17g", t);
+      for (i = 0; i < NY; ++i) printf(",%lld", (long long)counts[i]);
+      for (i = 0; i < 2 * NY; ++i) printf(",%.17g", x[i]);
+      for (i = 0; i < NY; ++i) printf(",%.17g", u[i]);
+      for (i = 0; i < NY; ++i) printf(",%.17g", (double)cmd[i]);
+      for (i = 0; i < NY; ++i) printf(",%.17g", AOF_U_UNSAT(&ctl, i));
+      for (i = 0; i < AOF_NEST; ++i) printf(",%.17g", (double)ctl.est[i]);
+      for (i = 0; i < AOF_NBETA; ++i) printf(",%.17g", (double)ctl.beta[i]);
+      printf(",%u,%.17g,%.17g", (unsigned)ctl.fault, r1, r2);
+      for (i = 0; i < AOF_NX; ++i) printf(",%.17g", xc[i]);
+      printf("\n");
+    }
+    for (i = 0; i < 2 * NY; ++i) bad = bad || !(fabs(x[i]) <= DIVERGED);
+    if (bad) {
+      diverged_at = t;
+      break;
+    }
+    plant_step(x, u, p, 1.0 / AOF_RATE_HZ);
+  }
+  if (stats || stats_after >= 0.0) {
+    fprintf(stderr, "stats: samples %ld, every %ld, saturated %ld, max |u| %.17g, diverged %d, diverged_at %.17g",
+            samples, every, saturated, max_u, diverged_at >= 0.0, diverged_at);
+    if (stats_after >= 0.0) fprintf(stderr, ", max |x2 - r2| after %g s %.6g", stats_after, max_err);
+    fprintf(stderr, ", fault %u\n", (unsigned)ctl.fault);
+  }
+  return 0;
+}

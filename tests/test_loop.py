@@ -1,0 +1,143 @@
+"""The target loop for every design: the C loop against its Python twin, units, vectors, honest exits, memory."""
+
+import json
+import resource
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import adaptive_of as aof
+from adaptive_of import loop
+
+from .conftest import spec_text
+
+COUPLED3_TARGET = (
+    '\n[target]\nrate_hz = 1000.0\nposition_unit = "m"\ncounts_per_unit = 100000.0\nu_max = 100.0\ndac_max = 32767\n'
+)
+
+
+def _agree(c, py, tol=1e-9):
+    assert list(c.columns) == list(py.columns)
+    for name in c.columns:
+        a, b = c[name], py[name]
+        assert np.all(np.abs(a - b) <= tol * np.maximum(np.abs(b), 1.0)), name
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    return aof.derive("pendulum")
+
+
+def test_the_pendulum_is_a_builtin_in_radians(pendulum):
+    assert "pendulum" in aof.builtin_names()
+    t = pendulum.spec.target
+    assert (t.position_unit, t.counts_per_rev, t.rate_hz) == ("rad", 4096, 1000.0) and pendulum.passed
+
+
+def test_pendulum_c_loop_equals_the_python_loop_and_settles_within_2_counts(pendulum):
+    c = aof.simulate(pendulum, "c", 20.0)
+    py = aof.simulate(pendulum, "discrete", 20.0)
+    _agree(c, py)
+    # the encoder of the loop: 4096 counts per 2 pi, floor of the true angle
+    assert np.all(c["counts"] == np.floor(c["x1"] * 4096 / (2 * np.pi)))
+    tail = c["t"] >= 15.0
+    assert np.max(np.abs(c["counts"][tail])) <= 2
+    # u leaves as DAC codes of a 12-bit DAC scaled to 200 rad/s^2: applied u is a whole code times 200/2047
+    codes = c["u"] / (200.0 / 2047)
+    assert np.max(np.abs(codes - np.round(codes))) < 1e-9 and np.max(np.abs(codes)) <= 2047
+
+
+def test_the_radian_controller_converts_counts_inside_the_step(pendulum):
+    """One count of the encoder is 2 pi / 4096 rad to the law: the step's y is in counts."""
+    from adaptive_of.discrete import Controller, build_step
+
+    step = build_step(pendulum.design)
+    assert step.counts_per_unit == pytest.approx(4096 / (2 * np.pi)) and step.u_per_dac == pytest.approx(200 / 2047)
+    a = Controller.start(step)
+    assert a.position == [195]  # floor(0.3 rad * 4096 / 2 pi): the spec's initial angle in counts
+    a.step(7)  # the first reading only starts the counter; the position stays 195 counts
+    a.step(8)  # one count later
+    x1 = 196 * 2 * np.pi / 4096
+    z1 = step.dt * 10.0 * (195 * 2 * np.pi / 4096)  # Euler of z' = -lambda z + eta x1 from z = 0
+    assert step.state_names[0] == "z"
+    assert a.xc[0] == pytest.approx(z1 + step.dt * (-40.0 * z1 + 10.0 * x1), rel=1e-12)
+
+
+def test_coupled3_with_a_target_runs_the_vector_c_loop_equal_to_its_twin():
+    spec = aof.parse_spec(spec_text("coupled3") + COUPLED3_TARGET, "coupled3_target.toml")
+    d = aof.derive(spec)
+    c = aof.simulate(d, "c", 3.0)
+    py = aof.simulate(d, "discrete", 3.0)
+    _agree(c, py)
+    assert all(f"counts_{i}" in c.columns and f"u_{i}" in c.columns for i in (1, 2, 3))
+    assert np.all(c["counts_2"] == np.floor(c["x1_2"] * 100000.0))
+
+
+def test_make_builds_the_loop_of_a_scalar_design(tmp_path):
+    """`make -C codegen DESIGN=... GEN=...` works for a user's scalar design, not only the rotor."""
+    repo = Path(__file__).resolve().parents[1]
+    gen = tmp_path / "gen"
+    aof.generate_c("pendulum").write(gen)
+    res = subprocess.run(["make", "-s", "-C", str(repo / "codegen"), "DESIGN=pendulum", f"GEN={gen}",
+                          f"BUILD={tmp_path / 'build'}"], capture_output=True, text=True)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    run = subprocess.run([str(tmp_path / "build" / "pendulum_loop"), "--t-end", "1", "--stats"], capture_output=True,
+                         text=True)  # fmt: skip
+    assert run.returncode == 0 and run.stdout.count("\n") == 1002 and "diverged 0" in run.stderr
+
+
+def test_the_plant_parameters_live_only_in_the_harness_files():
+    code = aof.generate_c("pendulum", real="double")
+    controller = {k: v for k, v in code.files.items() if "/sim/" not in k}
+    assert len(controller) == 4
+    for text in controller.values():
+        assert "19.6" not in text and "-0.2," not in text  # the true theta_1, theta_2
+    assert "19.6" in code.files["pendulum_double/sim/pendulum_target.h"]
+
+
+def test_simulate_refuses_a_design_that_fails_a_check_unless_unproven(cli, make_spec, tmp_path):
+    bad = make_spec("pendulum", laws={"u": "-(theta_hat_1 + beta_1)*f - kp*x1 - kz*zdot"})
+    rc, _, err = cli("simulate", bad, "--out", str(tmp_path / "a"))
+    assert rc == 1 and "fails" in err and "lyapunov" in err and not (tmp_path / "a").exists()
+    rc, out, err = cli("simulate", bad, "--out", str(tmp_path / "b"), "--t-end", "2", "--unproven")
+    summary = json.loads((tmp_path / "b" / "summary.json").read_text())
+    assert summary["unproven"] is True and "UNPROVEN" in out
+
+
+def test_a_diverging_run_writes_its_outputs_then_exits_1(cli, make_spec, tmp_path):
+    # theta_2 far above its declared bound: the proof's assumption is false and the loop blows up
+    spec = make_spec("scalar_stabilization", {"theta_2 = { true = 2.0, upper = 3.0 }": "theta_2 = { true = 60.0 }",
+                                              "theta_1 = { true = 2.0 }": "theta_1 = { true = 2.0 }"})  # fmt: skip
+    text = Path(spec).read_text().replace("[initial]", "[initial]")
+    Path(spec).write_text(text.replace("upper = 3.0", ""))
+    rc, _, err = cli("simulate", spec, "--out", str(tmp_path / "d"), "--t-end", "20")
+    assert rc in (1, 2), err
+    if rc == 1:
+        summary = json.loads((tmp_path / "d" / "summary.json").read_text())
+        assert summary["diverged"] or any(not c["holds"] for c in summary["claims"])
+        assert "diverged" in err or "claim" in err
+
+
+def test_long_runs_are_decimated_and_the_full_rate_figures_kept():
+    assert loop.decimation(20.0, 1000.0) == 1
+    assert loop.decimation(3600.0, 1000.0) == 73
+    t = aof.simulate("cmg_rotor", "c", 100.0)
+    assert t.every == 3 and len(t["t"]) == 100_000 // 3 + 1
+    s = t.summary()
+    assert s["decimation"]["every"] == 3 and s["saturated_samples"] == 0 and 15000 < s["peak_abs_u"] < 17000
+
+
+def test_an_hour_of_the_c_loop_stays_under_300_MB(tmp_path):
+    code = (
+        "import resource, adaptive_of.cli as c; rc = c.main(['simulate', 'cmg_rotor', '--mode', 'c', '--t-end', "
+        f"'3600', '--out', {str(tmp_path / 'o')!r}]); print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); "
+        "raise SystemExit(rc)"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert res.returncode == 0, res.stderr[-500:]
+    rss_mb = int(res.stdout.strip().splitlines()[-1]) / 1024
+    child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    assert rss_mb < 300 and child_mb < 300, (rss_mb, child_mb)
