@@ -1,0 +1,189 @@
+"""The controller on an emulated Cortex-M: bit for bit against the host build, with its size and cost."""
+
+import importlib
+import json
+import math
+import shutil
+
+import numpy as np
+import pytest
+
+from adaptive_of import mcu
+from adaptive_of.errors import AdaptiveOfError, SpecError
+from adaptive_of.mcu import HARNESS, HARNESS_FILES, McuError, ToolchainError, compare, run_mcu
+
+T_END = 2.0  # 2001 samples: the start-up transient, where the libm arguments vary most
+TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm", "qemu-system-arm", "gcc")
+KEYS = {
+    "cpu",
+    "machine",
+    "steps",
+    "u_bitexact_steps",
+    "max_abs_u_diff",
+    "flash_bytes_controller",
+    "flash_bytes_image",
+    "ram_bytes",
+    "stack_bytes",
+    "insns_per_step",
+    "fraction_of_1ms_at_168mhz",
+    "libm_ulps",
+}
+
+
+@pytest.fixture(scope="module")
+def toolchain():
+    missing = [t for t in TOOLS if shutil.which(t) is None]
+    if missing:
+        pytest.skip(f"{', '.join(missing)} not installed: apt-get install -y {mcu.DEBIAN_PACKAGES} (.ci/run does)")
+
+
+@pytest.fixture(scope="module")
+def m4f(toolchain):
+    return run_mcu("cmg_rotor", "cortex-m4f", T_END)
+
+
+@pytest.fixture(scope="module")
+def m7d(toolchain):
+    return run_mcu("cmg_rotor", "cortex-m7d", T_END)
+
+
+@pytest.fixture(params=["m4f", "m7d"])
+def report(request):
+    return request.getfixturevalue(request.param)
+
+
+def test_harness_is_package_data():
+    for name in HARNESS_FILES:
+        assert (HARNESS / name).is_file(), name
+
+
+def test_every_command_is_bit_identical_to_the_host(report):
+    assert report.steps == 2001
+    assert report.u_bitexact_steps == report.steps
+    assert report.max_abs_u_diff == 0.0 and report.first_diff_step is None
+    assert report.fault == 0
+
+
+def test_the_target_and_precision_are_the_ones_asked_for(m4f, m7d):
+    assert (m4f.cpu, m4f.machine, m4f.real) == ("cortex-m4f", "mps2-an386", "float")
+    assert (m7d.cpu, m7d.machine, m7d.real) == ("cortex-m7d", "mps2-an500", "double")
+    assert {"tanhf", "expf", "log1pf"} <= set(m4f.libm_calls)
+    assert {"tanh", "exp", "log1p"} <= set(m7d.libm_calls)
+    # the double state holds twice the bytes per real
+    assert m7d.state_bytes > m4f.state_bytes
+
+
+def test_libm_is_compared_on_the_arguments_of_the_run(report):
+    """glibc and newlib may differ in the last bit; the table names each function and the ulps."""
+    assert set(report.libm_ulps) == set(report.libm_calls)
+    for f in ("tanh", "exp", "log1p"):
+        row = report.libm_ulps[f + "f" if report.real == "float" else f]
+        assert row["target_calls"] == row["host_calls"] > 0
+        assert 0 < row["compared"] <= row["target_calls"]
+        assert row["max_ulp"] <= 2 and row["differing"] <= row["compared"]
+    assert "ulp" in report.text()
+
+
+def test_libm_table_counts_ulps_across_zero():
+    host = [(0 << 96) | (1 << 64) | (0 << 32) | 0x80000001, (0 << 96) | (2 << 64) | 0x3F800000]
+    target = [(0 << 96) | (1 << 64) | (0 << 32) | 0x00000001, (0 << 96) | (3 << 64) | 0x3F800000]
+    row = mcu._libm_table(["tanhf"], host, target, "float")["tanhf"]
+    # -tiny vs +tiny is 2 ulps; the second target call has arguments the host never saw
+    assert row == {"target_calls": 2, "host_calls": 2, "compared": 1, "differing": 1, "max_ulp": 2}
+
+
+def test_report_keys_and_json(report):
+    d = report.as_dict()
+    assert KEYS <= set(d)
+    assert set(d["insns_per_step"]) >= {"min", "median", "max"}
+    assert set(d["stack_bytes"]) == {"painted", "su"}
+    json.dumps(d)  # JSON-ready
+    text = report.text()
+    assert f"{report.u_bitexact_steps}/{report.steps} bit-identical" in text
+    assert "assuming one instruction per cycle" in text and "subtracted" in text
+
+
+def test_flash_ram_and_stack_figures_are_consistent(report):
+    assert 0 < report.flash_bytes_controller < report.flash_bytes_image
+    assert report.flash_bytes_counts == 4 * report.steps
+    parts = report.flash_bytes_controller + report.flash_bytes_libm + report.flash_bytes_counts
+    assert report.flash_bytes_image > parts  # plus the harness and newlib's stdio
+    assert report.flash_bytes_libm > 0
+    st = report.stack_bytes
+    # the painted high-water includes libm's frames, -fstack-usage only the controller's
+    assert 0 < st["su"] <= st["painted"] < 4096
+    assert report.ram_bytes == report.state_bytes + st["painted"]
+
+
+def test_instruction_counts_are_plausible(report):
+    ins = report.insns_per_step
+    assert report.insns_per_tick == 40.0  # 25 MHz SysTick, 1 ns per instruction
+    assert 100 < ins["min"] <= ins["median"] <= ins["max"] < 10000
+    assert ins["min"] <= ins["mean"] <= ins["max"]
+    assert report.overhead_insns > 0
+    assert math.isclose(report.fraction_of_1ms_at_168mhz["median"], ins["median"] / 168000)
+
+
+def test_counts_from_the_python_twin_outside_a_checkout(toolchain, monkeypatch):
+    """Where the C loop cannot be built the counts come from its Python twin, and still replay bit-exactly."""
+    sim = importlib.import_module("adaptive_of.simulate")  # the module, whatever the package re-exports
+    real_simulate = sim.simulate
+
+    def no_c_loop(design, mode, t_end):
+        if mode == "c":
+            raise AdaptiveOfError("mode c needs make and a C compiler")
+        return real_simulate(design, mode, t_end)
+
+    monkeypatch.setattr(sim, "simulate", no_c_loop)
+    r = run_mcu("cmg_rotor", "cortex-m4f", 0.5)
+    assert "Python twin" in r.counts_source
+    assert r.steps == 501 and r.u_bitexact_steps == r.steps
+
+
+def test_compare_detects_one_ulp():
+    u = np.array([0.0, 15920.0, -3.25, 1e-3], dtype=np.float32)
+    bits = u.view(np.uint32).tolist()
+    assert compare(bits, bits, "float") == (4, 0.0, None)
+    bad = list(bits)
+    bad[2] += 1  # the next float after -3.25 in magnitude
+    equal, diff, first = compare(bits, bad, "float")
+    assert (equal, first) == (3, 2)
+    assert diff == pytest.approx(float(np.spacing(np.float32(3.25))))
+    d = np.array([1.0, 2.0]).view(np.uint64).tolist()
+    assert compare(d, [d[0], d[1] ^ 1], "double")[0] == 1
+    with pytest.raises(McuError):
+        compare(bits, bits[:-1], "float")
+
+
+@pytest.mark.parametrize("cpu", ["cortex-m3", "m4f", ""])
+def test_bad_cpu(cpu):
+    with pytest.raises(SpecError, match="unknown cpu"):
+        run_mcu("cmg_rotor", cpu)
+
+
+@pytest.mark.parametrize("t_end", [0.0, -1.0, math.nan, math.inf, 51.0])
+def test_bad_t_end(t_end):
+    with pytest.raises(SpecError, match="t_end"):
+        run_mcu("cmg_rotor", "cortex-m4f", t_end)
+
+
+def test_a_design_without_target_or_unknown_is_a_spec_error():
+    with pytest.raises(SpecError, match=r"\[target\]"):
+        run_mcu("scalar_stabilization")
+    with pytest.raises(SpecError):
+        run_mcu("no_such_design")
+
+
+def test_missing_toolchain_names_the_packages(monkeypatch):
+    monkeypatch.setattr(mcu.shutil, "which", lambda name: None)
+    with pytest.raises(ToolchainError, match="gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm") as exc:
+        run_mcu("cmg_rotor")
+    assert "\n" not in str(exc.value)
+
+
+def test_refuses_a_design_failing_verification(toolchain, monkeypatch):
+    ver = importlib.import_module("adaptive_of.verify")
+    failing = (ver.CheckResult("lyapunov_sign", False, "x"),)
+    monkeypatch.setattr(ver, "verify", lambda design: failing)
+    with pytest.raises(McuError, match="refusing .* lyapunov_sign"):
+        run_mcu("cmg_rotor", "cortex-m4f", 0.1)
