@@ -19,7 +19,7 @@ import casadi as ca
 import sympy as sp
 
 from .build import HARNESS, build_loop
-from .codegen import generate
+from .codegen import Generated, banner, casadi_code, generate, plant_function, target_header
 from .discrete import build_step
 from .errors import AdaptiveOfError
 from .pipeline import build_design, derive
@@ -127,11 +127,13 @@ def run(progress: bool = True) -> dict[str, Any]:
         tmp = Path(tmp_)
         say("codegen plus compile")
         t0 = time.perf_counter()
-        gens = {real: generate(build_step(design), spec, real) for real in ("double", "float")}
+        model = plant_class(spec.plant_class).model(spec)
+        gens = {real: generate(build_step(design), spec, real, model) for real in ("double", "float")}
         for g in gens.values():
             folder = tmp / g.folder
             folder.mkdir()
             for name, text in g.files.items():
+                (folder / name).parent.mkdir(parents=True, exist_ok=True)
                 (folder / name).write_text(text)
             for c in ("cmg_rotor.c", "cmg_rotor_law.c"):
                 _run(["gcc", *STRICT, "-fstack-usage", "-c", str(folder / c), "-o", str(folder / (c + ".o"))],
@@ -147,7 +149,8 @@ def run(progress: bool = True) -> dict[str, Any]:
         for real, g in gens.items():
             folder = tmp / g.folder
             exe = tmp / f"bench_{real}"
-            _run(["gcc", *STRICT, f"-I{folder}", "-o", str(exe), str(src / "bench.c"), str(folder / "cmg_rotor.c"),
+            _run(["gcc", *STRICT, f"-I{folder}", f"-I{folder / 'sim'}", "-o", str(exe), str(src / "bench.c"),
+                  str(folder / "cmg_rotor.c"),
                   str(folder / "cmg_rotor_law.c"), "-lm"])  # fmt: skip
             out = _run([str(exe), str(STEPS), str(REPS), *args])
             results[f"step_ns_{real}"] = round(_value(out, "ns_per_step_median"), 2)
@@ -162,12 +165,14 @@ def run(progress: bool = True) -> dict[str, Any]:
         results["sympy_lambdify_ns"] = _lambdify_ns(step, point)
         say("closed-loop real-time factor of the C loop (one simulated hour)")
         exe = build_loop(generate(step, spec, "double", plant_class(spec.plant_class).model(spec)))
-        walls = []
-        for _ in range(3):
-            t0 = time.perf_counter()
-            _run([str(exe), "--t-end", "3600", "--every", "1000000000"])
-            walls.append(time.perf_counter() - t0)
-        results["realtime_factor"] = round(3600.0 / statistics.median(walls), 1)
+        results["realtime_factor"] = _realtime_factor(exe)
+        say("the C loop with one RK4 substep of the plant a sample instead of four")
+        model = plant_class(spec.plant_class).model(spec)
+        exe1 = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, 1))
+        results["realtime_factor_1_substep"] = _realtime_factor(exe1)
+        results["substeps_1_vs_4_20s"] = _agreement(exe, exe1)
+    say("Monte Carlo batch runner on Dask: 1 worker, then 2")
+    results.update(_montecarlo())
     base = results["step_ns_double"]
     results["ratios"] = {
         "casadi_function_over_generated": round(results["casadi_function_ns"] / base, 1),
@@ -178,6 +183,70 @@ def run(progress: bool = True) -> dict[str, Any]:
         "float_over_double": round(results["step_ns_float"] / base, 2),
     }
     return results
+
+
+def _realtime_factor(exe: Path, seconds: float = 3600.0) -> float:
+    """Simulated over wall seconds of the C loop without per-step output (median of 3)."""
+    walls = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        _run([str(exe), "--t-end", repr(seconds), "--every", "1000000000"])
+        walls.append(time.perf_counter() - t0)
+    return round(seconds / statistics.median(walls), 1)
+
+
+def _with_substeps(g: Generated, step: Any, spec: Any, model: Any, substeps: int) -> Generated:
+    """The generated files with the simulated plant integrated by ``substeps`` RK4 steps a sample."""
+    p = step.prefix
+    plant = plant_function(model, f"{p}_plant", substeps=substeps)
+    code, header = casadi_code(plant, "double")
+    ban = banner(spec, f"plant, double, {substeps} RK4 substeps")
+    files = dict(g.files)
+    files[f"sim/{p}_plant.c"] = ban + code
+    files[f"sim/{p}_plant.h"] = ban + header
+    files[f"sim/{p}_target.h"] = target_header(step, spec, model, plant)
+    return Generated(g.folder, files)
+
+
+def _agreement(exe: Path, other: Path, seconds: float = 20.0) -> dict[str, float]:
+    """Largest differences of position (counts), velocity (counts/s) and command between two loops."""
+    from .simulate import run_c
+
+    a, _ = run_c(exe, seconds, 1)
+    b, _ = run_c(other, seconds, 1)
+    return {
+        "max_abs_x1_counts": float(max(abs(a["x1"] - b["x1"]))),
+        "max_abs_x2": float(max(abs(a["x2"] - b["x2"]))),
+        "max_abs_u": float(max(abs(a["u"] - b["u"]))),
+        "count_readings_differing": int(sum(a["counts"] != b["counts"])),
+    }
+
+
+def _montecarlo(runs: int = 80, t_end: float = 10.0) -> dict[str, float]:
+    """Closed-loop steps per second per core of the batch runner, and its throughput on 2 workers over 1.
+
+    Each cluster is warmed up first (worker start, the design built in each worker), so the
+    figures are of the runs alone: the C loop, reading its rows, the metrics and claims.
+    """
+    from distributed import Client, LocalCluster
+
+    from .montecarlo import CampaignSpec, run_campaign
+
+    d = derive("cmg_rotor")
+    cs = CampaignSpec("cmg_rotor", runs, (("b", 30.0), ("c", 50.0), ("f", 30.0)), seed=1, t_end=t_end)
+    rate = {}
+    for n in (1, 2):
+        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          dashboard_address=None, silence_logs=40) as cluster, Client(cluster) as client:  # fmt: skip
+            warm = CampaignSpec("cmg_rotor", 4 * n, t_end=1.0)
+            run_campaign(warm, client=client, progress=False, derivation=d)
+            rate[n] = run_campaign(cs, client=client, progress=False, derivation=d).summary["timing"]
+    return {
+        "mc_steps_per_s_per_core": round(rate[1]["steps_per_s_per_worker"], 1),
+        "mc_runs_per_s_1_worker": rate[1]["runs_per_s"],
+        "mc_runs_per_s_2_workers": rate[2]["runs_per_s"],
+        "mc_scaling_2_workers": round(rate[2]["runs_per_s"] / rate[1]["runs_per_s"], 3),
+    }
 
 
 def _vm(fun: ca.Function, tmp: Path, src: Path, args: list[str]) -> float | None:
@@ -224,7 +293,13 @@ def table(r: dict[str, Any]) -> str:
         ("CasADi virtual machine from C++ (libcasadi)", f"{vm} ({ratios['casadi_vm_over_generated']}x)"),
         ("SymPy lambdify (math module)", lam),
         ("step: operations / transcendental calls", trans),
-        ("closed-loop C real-time factor (1 kHz, plant included)", f"{r['realtime_factor']:.0f}"),
+        ("closed-loop C real-time factor (1 kHz, plant of 4 RK4 substeps, no per-step output)",
+         f"{r['realtime_factor']:.0f}"),
+        ("the same with 1 RK4 substep (max |x1| difference over 20 s)",
+         f"{r['realtime_factor_1_substep']:.0f} ({r['substeps_1_vs_4_20s']['max_abs_x1_counts']:.2g} counts)"),
+        ("Monte Carlo batch runner: closed-loop steps/s per core (C loop, rows, metrics, claims)",
+         f"{r['mc_steps_per_s_per_core']:.3g}"),
+        ("Monte Carlo throughput, 2 workers over 1", f"{r['mc_scaling_2_workers']:.2f}x"),
         ("derive, all checks: " + ", ".join(f"{k} {v:.2f} s" for k, v in r["derive_s"].items() if k != "total"),
          f"{r['derive_s']['total']:.2f} s total"),
         ("codegen (double + float) plus gcc -O2 -c", f"{r['codegen_compile_s']:.2f} s"),

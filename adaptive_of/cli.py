@@ -152,10 +152,10 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from . import bench
+    from .bench import run, table  # the module (adaptive_of.bench is the API function)
 
-    results = bench.run()
-    print(json.dumps(results, indent=2) if args.json else bench.table(results), end="\n" if args.json else "")
+    results = run()
+    print(json.dumps(results, indent=2) if args.json else table(results), end="\n" if args.json else "")
     return 0
 
 
@@ -167,6 +167,30 @@ def _mcu(args: argparse.Namespace) -> int:
     # exit 0 when every command is bit-identical, or the differences stay below 1e-3 counts
     # (each explained by the libm ulp table in the report)
     return 0 if report.bitexact or report.max_abs_u_diff < 1e-3 else 1
+
+
+def _montecarlo(args: argparse.Namespace) -> int:
+    from .fsio import write_files
+    from .montecarlo import CampaignSpec, parse_vary, run_campaign, text
+
+    out = _out_folder(args.out)
+    cs = CampaignSpec(
+        args.design,
+        args.runs,
+        tuple(parse_vary(v) for v in args.vary),
+        args.noise_counts,
+        args.delay_samples,
+        args.controller,
+        args.seed,
+        args.t_end,
+        args.workers,
+        args.scheduler,
+    )
+    result = run_campaign(cs, argv=sys.argv[1:])
+    write_files(out, result.files)
+    print(json.dumps(result.summary, indent=2) if args.json else text(result) + f"\nwrote {out}: "
+          + ", ".join(sorted(result.files)))  # fmt: skip
+    return 0
 
 
 def parser() -> argparse.ArgumentParser:
@@ -220,6 +244,23 @@ def parser() -> argparse.ArgumentParser:
     m.add_argument("--t-end", type=float, default=20.0, metavar="S", help="replayed seconds (default 20)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(run=_mcu)
+    o = sub.add_parser("montecarlo", help="run a Monte Carlo campaign of sampled plants on Dask")
+    o.add_argument("design", metavar="NAME|PATH", help=design_help)
+    o.add_argument("--runs", type=int, required=True, metavar="N", help="number of sampled plants")
+    o.add_argument("--out", required=True, metavar="DIR", help="output folder (runs.csv, summary.json, plots)")
+    o.add_argument("--vary", action="append", default=[], metavar="KEY=P%",
+                   help="draw KEY's true value uniformly within +-P %% of the spec's (repeatable)")  # fmt: skip
+    o.add_argument("--noise-counts", type=float, default=0.0, metavar="SIGMA", help="Gaussian encoder noise, counts")
+    o.add_argument("--delay-samples", type=int, default=0, metavar="K", help="apply each command K samples late")
+    o.add_argument("--controller", default="design", metavar="NAME",
+                   help="design (C loop) or a baseline: backward_difference, dirty_derivative, observer")  # fmt: skip
+    o.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the sampling and the noise (default 0)")
+    o.add_argument("--t-end", type=float, default=20.0, metavar="T", help="simulated seconds per run (default 20)")
+    where = o.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="W", help="local Dask worker processes (default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
+    o.add_argument("--json", action="store_true", help="print the summary as JSON")
+    o.set_defaults(run=_montecarlo)
     return p
 
 

@@ -8,7 +8,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from .constants import numeric
+from .constants import numeric, value_of
 from .design import Constraint, Decay, Design, DesignBuilder, EstimateClaim, Lyapunov, QuadForm
 from .errors import DesignError, SpecError
 from .expr import parse_casadi
@@ -35,18 +35,23 @@ def _columns(spec: Spec, key: str, var: str, sx: ca.SX) -> list[ca.SX]:
     return cols
 
 
-def _linear_maps(spec: Spec, W: list[ca.SX], x2: ca.SX) -> list[ca.DM]:
-    """W_j(x2) = M_j x2 with a constant matrix M_j (report 3.3-3.4), or a SpecError."""
+def _linear_maps(spec: Spec, W: list[ca.SX], x2: ca.SX) -> list[ca.SX]:
+    """W_j(x2) = M_j x2 with a constant matrix M_j (report 3.3-3.4), or a SpecError.
+
+    M_j is kept as SX so that exact constants (0.3 is 3/10) stay exact in the proof; it may hold
+    no symbol but those constants.
+    """
     maps = []
     zero = ca.DM.zeros(x2.shape)
     for j, col in enumerate(W):
         M = ca.jacobian(col, x2)
-        at0 = ca.substitute(col, x2, zero)
-        if ca.symvar(M) or ca.symvar(at0) or float(ca.norm_inf(ca.evalf(at0))) != 0.0:
+        at0 = numeric(ca.substitute(col, x2, zero))
+        free = [v for v in ca.symvar(M) if value_of(v.name()) is None]
+        if free or ca.symvar(at0) or float(ca.norm_inf(ca.evalf(at0))) != 0.0:
             raise SpecError(
                 f"W[{j + 1}] must be linear in x2, W(x2) = M x2; got {col}", spec.source, f"plant.W[{j + 1}]"
             )
-        maps.append(ca.DM(ca.evalf(M)))
+        maps.append(M)
     return maps
 
 
@@ -91,7 +96,7 @@ def constraints(spec: Spec) -> tuple[Constraint, ...]:
     return tuple(out)
 
 
-def _obstacle_note(U: list[ca.SX], maps: list[ca.DM], x1: ca.SX, alpha: ca.SX, eta: ca.SX) -> str:
+def _obstacle_note(U: list[ca.SX], maps: list[ca.SX], x1: ca.SX, alpha: ca.SX, eta: ca.SX) -> str:
     """Report why the Ch. 2 split fails on the vector plant (the integrability obstacle)."""
     xs = [symbol(x1[i].name()) for i in range(x1.numel())]
     reasons = []

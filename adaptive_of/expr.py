@@ -7,10 +7,16 @@ Grammar (precedence from low to high)::
     unary   := ('-' | '+') unary | power
     power   := postfix ('**' unary)?          # right associative, -x**2 == -(x**2)
     postfix := primary ('[' INTEGER ']')?     # 1-based indexing of vector signals
-    primary := NUMBER | NAME | NAME '(' expr ')' | '(' expr ')'
+    primary := NUMBER | 'pi' | NAME | NAME '(' expr ')' | '(' expr ')'
 
 Strings are tokenized and parsed here; nothing ever reaches ``eval``, ``exec`` or
-``sympify``.
+``sympify``. Numbers are exact: the literal ``0.3`` is the rational 3/10, and a constant
+subexpression such as ``1/3`` or ``sqrt(pi)`` is folded exactly and enters CasADi through
+:func:`adaptive_of.constants.exact` (rounded to a double only where numbers are written).
+
+An expression is bounded before anything is built from it: at most :data:`MAX_TOKENS`
+tokens, nesting depth :data:`MAX_DEPTH`, integer exponents up to :data:`MAX_EXPONENT` and
+an estimated :data:`MAX_TERMS` terms after expansion.
 """
 
 from __future__ import annotations
@@ -19,12 +25,46 @@ import math
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
+from fractions import Fraction
 
 import casadi as ca
+import sympy as sp
 
+from .constants import exact, numeric, value_of
 from .errors import ExprError
 
-FUNCTIONS = ("sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "sinh", "cosh", "abs", "lncosh")
+FUNCTIONS = (
+    "sin",
+    "cos",
+    "tan",
+    "exp",
+    "log",
+    "sqrt",
+    "tanh",
+    "sinh",
+    "cosh",
+    "abs",
+    "lncosh",
+    "erf",
+    "atan",
+    "asinh",
+)
+#: Named constants of the syntax (exact).
+CONSTANTS = {"pi": sp.pi}
+
+#: At most this many tokens in one expression.
+MAX_TOKENS = 2000
+#: At most this deep a nesting of parentheses, function calls, signs and powers.
+MAX_DEPTH = 100
+#: Integer exponents (written or folded) are at most this in absolute value.
+MAX_EXPONENT = 1000
+#: At most this many terms after expansion, estimated on the syntax tree before anything expands.
+MAX_TERMS = 5000
+#: A numeric literal has at most this many characters and a decimal exponent of at most this size.
+MAX_LITERAL_CHARS = 100
+MAX_LITERAL_EXPONENT = 400
+#: A folded exact constant has at most this many bits in its numerator and denominator.
+MAX_CONSTANT_BITS = 20000
 
 _TOKEN = re.compile(
     r"\s*(?:(?P<num>(?:\d+\.?\d*|\.\d+)(?:[eE][+-]?\d+)?)"
@@ -33,36 +73,82 @@ _TOKEN = re.compile(
 )
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Num:
-    value: float
+    """A numeric literal: its exact value (``0.3`` is 3/10) and its text."""
+
+    value: Fraction
+    text: str = ""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
+class Const:
+    """A named constant of the syntax, such as ``pi``."""
+
+    name: str
+
+
+@dataclass(frozen=True, eq=False)
 class Name:
     name: str
     index: int | None = None  # 1-based, as written
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Call:
     func: str
     arg: Node
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class BinOp:
     op: str
     left: Node
     right: Node
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class Neg:
     operand: Node
 
 
-Node = Num | Name | Call | BinOp | Neg
+# eq=False everywhere: the default __eq__/__repr__ would recurse as deep as the tree.
+Node = Num | Const | Name | Call | BinOp | Neg
+
+
+def _children(node: Node) -> tuple[Node, ...]:
+    if isinstance(node, BinOp):
+        return (node.left, node.right)
+    if isinstance(node, Call):
+        return (node.arg,)
+    if isinstance(node, Neg):
+        return (node.operand,)
+    return ()
+
+
+def _postorder(root: Node) -> list[Node]:
+    """Every node, children before parents, without Python recursion (sums are deep left chains)."""
+    out: list[Node] = []
+    stack: list[tuple[Node, bool]] = [(root, False)]
+    while stack:
+        node, seen = stack.pop()
+        if seen:
+            out.append(node)
+            continue
+        stack.append((node, True))
+        stack.extend((c, False) for c in reversed(_children(node)))
+    return out
+
+
+def _literal(text: str, expr_text: str) -> Fraction:
+    if len(text) > MAX_LITERAL_CHARS:
+        raise ExprError(f"number {text[:20]}... is longer than {MAX_LITERAL_CHARS} characters in {expr_text[:80]!r}")
+    if not math.isfinite(float(text)):
+        raise ExprError(f"non-finite number {text!r} in {expr_text!r}")
+    m = re.search(r"[eE]([+-]?\d+)$", text)
+    if m and abs(int(m.group(1))) > MAX_LITERAL_EXPONENT:
+        raise ExprError(f"exponent of {text!r} is beyond +-{MAX_LITERAL_EXPONENT} (MAX_LITERAL_EXPONENT)")
+    return Fraction(text)  # exact: "0.3" is 3/10, "1e-3" is 1/1000
 
 
 def _tokenize(text: str) -> list[tuple[str, str, int]]:
@@ -75,9 +161,11 @@ def _tokenize(text: str) -> list[tuple[str, str, int]]:
             bad = text[pos:].lstrip()[:1]
             col = len(text) - len(text[pos:].lstrip())
             hint = " (use ** for powers)" if bad == "^" else ""
-            raise ExprError(f"unexpected character {bad!r} at column {col + 1} in {text!r}{hint}")
+            raise ExprError(f"unexpected character {bad!r} at column {col + 1} in {text[:200]!r}{hint}")
         kind = m.lastgroup
         tokens.append((kind, m.group(kind), m.start(kind)))
+        if len(tokens) > MAX_TOKENS:
+            raise ExprError(f"expression has more than {MAX_TOKENS} tokens (limit MAX_TOKENS): {text[:60]!r}...")
         pos = m.end()
     tokens.append(("end", "", len(text)))
     return tokens
@@ -88,6 +176,7 @@ class _Parser:
         self.text = text
         self.tokens = _tokenize(text)
         self.i = 0
+        self.depth = 0
 
     def peek(self) -> tuple[str, str, int]:
         return self.tokens[self.i]
@@ -100,7 +189,14 @@ class _Parser:
     def fail(self, what: str) -> ExprError:
         kind, val, pos = self.peek()
         found = "end of expression" if kind == "end" else repr(val)
-        return ExprError(f"{what}, found {found} at column {pos + 1} in {self.text!r}")
+        return ExprError(f"{what}, found {found} at column {pos + 1} in {self.text[:200]!r}")
+
+    def deeper(self) -> None:
+        # Bounds the recursion of the descent (a few Python frames per level) and of every later walk.
+        self.depth += 1
+        if self.depth > MAX_DEPTH:
+            pos = self.peek()[2]
+            raise ExprError(f"expression nests deeper than {MAX_DEPTH} levels (limit MAX_DEPTH) at column {pos + 1}")
 
     def expect(self, op: str) -> None:
         kind, val, _ = self.peek()
@@ -134,7 +230,9 @@ class _Parser:
         kind, val, _ = self.peek()
         if kind == "op" and val in "+-":
             self.take()
+            self.deeper()
             operand = self.unary()
+            self.depth -= 1
             return Neg(operand) if val == "-" else operand
         return self.power()
 
@@ -142,7 +240,10 @@ class _Parser:
         base = self.postfix()
         if self.peek()[0] == "op" and self.peek()[1] == "**":
             self.take()
-            return BinOp("**", base, self.unary())
+            self.deeper()
+            node = BinOp("**", base, self.unary())
+            self.depth -= 1
+            return node
         return base
 
     def postfix(self) -> Node:
@@ -152,7 +253,7 @@ class _Parser:
                 raise self.fail("only a signal name can be indexed")
             self.take()
             kind, val, _ = self.peek()
-            if kind != "num" or not re.fullmatch(r"\d+", val) or int(val) < 1:
+            if kind != "num" or not re.fullmatch(r"\d{1,9}", val) or int(val) < 1:
                 raise self.fail("expected a whole index from 1")
             self.take()
             self.expect("]")
@@ -163,52 +264,121 @@ class _Parser:
         kind, val, _ = self.peek()
         if kind == "num":
             self.take()
-            value = float(val)
-            if not math.isfinite(value):
-                raise ExprError(f"non-finite number {val!r} in {self.text!r}")
-            return Num(value)
+            return Num(_literal(val, self.text), val)
         if kind == "name":
             self.take()
             if self.peek()[0] == "op" and self.peek()[1] == "(":
                 if val not in FUNCTIONS:
-                    raise ExprError(f"unknown function {val!r} in {self.text!r}; allowed: {', '.join(FUNCTIONS)}")
+                    raise ExprError(f"unknown function {val!r} in {self.text[:200]!r}; allowed: {', '.join(FUNCTIONS)}")
                 self.take()
+                self.deeper()
                 arg = self.expr()
+                self.depth -= 1
                 self.expect(")")
                 return Call(val, arg)
+            if val in CONSTANTS:
+                return Const(val)
             return Name(val)
         if kind == "op" and val == "(":
             self.take()
+            self.deeper()
             node = self.expr()
+            self.depth -= 1
             self.expect(")")
             return node
         raise self.fail("expected a number, a name or '('")
 
 
-def parse(text: str) -> Node:
-    """Parse an expression string into an AST.
+def _big(q: Fraction) -> bool:
+    return max(abs(q.numerator).bit_length(), q.denominator.bit_length()) > MAX_CONSTANT_BITS
+
+
+def check_limits(root: Node, text: str = "") -> None:
+    """Refuse an expression whose expansion or constants would be too large, before building anything.
+
+    Integer exponents (as written or as folded from a rational constant) are at most
+    :data:`MAX_EXPONENT`; the number of terms after full expansion, estimated bottom-up (a
+    sum adds, a product multiplies, a power n of a k-term sum gives the multinomial count
+    C(n + k - 1, k - 1)), is at most :data:`MAX_TERMS` at every node.
 
     Raises
     ------
     ExprError
-        On any syntax error, unknown function or non-finite literal.
+        Naming the limit.
+    """
+    terms: dict[int, int] = {}
+    const: dict[int, Fraction | None] = {}
+    where = f" in {text[:80]!r}" if text else ""
+    for node in _postorder(root):
+        k = id(node)
+        c: Fraction | None = None
+        t = 1
+        if isinstance(node, Num):
+            c = node.value
+        elif isinstance(node, Neg):
+            t = terms[id(node.operand)]
+            inner = const[id(node.operand)]
+            c = None if inner is None else -inner
+        elif isinstance(node, BinOp):
+            tl, tr = terms[id(node.left)], terms[id(node.right)]
+            cl, cr = const[id(node.left)], const[id(node.right)]
+            if node.op in "+-":
+                t = tl + tr
+                if cl is not None and cr is not None:
+                    c = cl + cr if node.op == "+" else cl - cr
+            elif node.op == "*":
+                t = tl * tr
+                if cl is not None and cr is not None:
+                    c = cl * cr
+            elif node.op == "/":
+                t = tl  # the denominator expands on its own (checked as its own node)
+                if cl is not None and cr is not None and cr != 0:
+                    c = cl / cr
+            else:  # '**'
+                if cr is not None and cr.denominator == 1:
+                    n = abs(cr.numerator)
+                    if n > MAX_EXPONENT:
+                        raise ExprError(
+                            f"exponent {cr.numerator} is beyond +-{MAX_EXPONENT} (limit MAX_EXPONENT){where}"
+                        )
+                    expanded = math.comb(n + tl - 1, tl - 1) if n and tl > 1 else 1
+                    if expanded > MAX_TERMS:
+                        raise ExprError(
+                            f"expression expands to about {expanded} terms, "
+                            f"more than {MAX_TERMS} (limit MAX_TERMS){where}"
+                        )
+                    t = expanded if cr >= 0 else 1
+                    if cl is not None and not (cl == 0 and cr < 0):
+                        bits = max(abs(cl.numerator).bit_length(), cl.denominator.bit_length()) * n
+                        if bits > MAX_CONSTANT_BITS:
+                            raise ExprError(f"constant power too large (over {MAX_CONSTANT_BITS} bits){where}")
+                        c = cl**cr
+        if t > MAX_TERMS:
+            raise ExprError(f"expression expands to about {t} terms, more than {MAX_TERMS} (limit MAX_TERMS){where}")
+        if c is not None and _big(c):
+            raise ExprError(f"constant too large (over {MAX_CONSTANT_BITS} bits){where}")
+        terms[k], const[k] = t, c
+
+
+def parse(text: str) -> Node:
+    """Parse an expression string into an AST and check its size limits.
+
+    Raises
+    ------
+    ExprError
+        On any syntax error, unknown function, non-finite literal, or an expression beyond
+        :data:`MAX_TOKENS`, :data:`MAX_DEPTH`, :data:`MAX_EXPONENT` or :data:`MAX_TERMS`.
     """
     if not isinstance(text, str):
-        raise ExprError(f"expected an expression string, got {type(text).__name__} {text!r}")
-    return _Parser(text).parse()
+        raise ExprError(f"expected an expression string, got {type(text).__name__} {str(text)[:80]!r}")
+    node = _Parser(text).parse()
+    check_limits(node, text)
+    return node
 
 
 def names_in(node: Node) -> set[tuple[str, int | None]]:
     """All (name, index) pairs an AST refers to."""
-    if isinstance(node, Name):
-        return {(node.name, node.index)}
-    if isinstance(node, Call):
-        return names_in(node.arg)
-    if isinstance(node, BinOp):
-        return names_in(node.left) | names_in(node.right)
-    if isinstance(node, Neg):
-        return names_in(node.operand)
-    return set()
+    return {(n.name, n.index) for n in _postorder(node) if isinstance(n, Name)}
 
 
 def lncosh(x: ca.SX) -> ca.SX:
@@ -232,35 +402,106 @@ _CASADI_FUNCS: dict[str, Callable[[ca.SX], ca.SX]] = {
     "cosh": ca.cosh,
     "abs": ca.fabs,
     "lncosh": lncosh,
+    "erf": ca.erf,
+    "atan": ca.atan,
+    "asinh": ca.asinh,
+}
+
+# The same functions on exact constants (folded in SymPy, from the tree, never from text).
+_SYMPY_FUNCS: dict[str, Callable[[sp.Expr], sp.Expr]] = {
+    "sin": sp.sin,
+    "cos": sp.cos,
+    "tan": sp.tan,
+    "exp": sp.exp,
+    "log": sp.log,
+    "sqrt": sp.sqrt,
+    "tanh": sp.tanh,
+    "sinh": sp.sinh,
+    "cosh": sp.cosh,
+    "abs": sp.Abs,
+    "lncosh": lambda u: sp.log(sp.cosh(u)),
+    "erf": sp.erf,
+    "atan": sp.atan,
+    "asinh": sp.asinh,
 }
 
 
 Resolver = Callable[[str, int | None], ca.SX]
 
 
-def to_casadi(node: Node, resolve: Resolver) -> ca.SX:
-    """Build the CasADi SX of an AST, resolving names through ``resolve(name, index)``."""
+def _fold(node: Node, vals: list[sp.Expr]) -> sp.Expr:
+    """The exact value of a constant node from its children's exact values."""
     if isinstance(node, Num):
-        return ca.SX(node.value)
-    if isinstance(node, Name):
-        return resolve(node.name, node.index)
+        return sp.Rational(node.value.numerator, node.value.denominator)
+    if isinstance(node, Const):
+        return CONSTANTS[node.name]
     if isinstance(node, Neg):
-        return -to_casadi(node.operand, resolve)
+        return -vals[0]
     if isinstance(node, Call):
-        return _CASADI_FUNCS[node.func](to_casadi(node.arg, resolve))
-    left = to_casadi(node.left, resolve)
-    right = to_casadi(node.right, resolve)
+        return _SYMPY_FUNCS[node.func](vals[0])
+    a, b = vals
     if node.op == "+":
-        return left + right
+        return a + b
     if node.op == "-":
-        return left - right
+        return a - b
     if node.op == "*":
-        return left * right
+        return a * b
     if node.op == "/":
-        return left / right
-    if isinstance(node.right, Num) and float(node.right.value).is_integer():
-        return left ** int(node.right.value)
-    return left**right
+        return a / b  # 1/0 is zoo, refused by _exact_sx
+    return a**b
+
+
+def _exact_sx(value: sp.Expr, text: str) -> ca.SX:
+    shown = str(value)
+    shown = shown if len(shown) <= 60 else shown[:57] + "..."
+    if value.has(sp.zoo, sp.oo, -sp.oo, sp.nan) or value.is_real is False:
+        raise ExprError(f"{text[:200]!r} has a non-finite constant subexpression ({shown})")
+    try:
+        return exact(value)
+    except (ValueError, TypeError):
+        raise ExprError(f"{text[:200]!r} has a non-finite constant subexpression ({shown}, beyond a double)") from None
+
+
+def to_casadi(root: Node, resolve: Resolver, text: str = "") -> ca.SX:
+    """Build the CasADi SX of an AST, resolving names through ``resolve(name, index)``.
+
+    Constant subtrees are folded exactly in SymPy and enter as :func:`adaptive_of.constants.exact`.
+    """
+    # Each node becomes ("c", exact SymPy value) or ("x", SX); built bottom-up without recursion.
+    built: dict[int, tuple[str, object]] = {}
+
+    def sx(n: Node) -> ca.SX:
+        kind, v = built[id(n)]
+        return _exact_sx(v, text) if kind == "c" else v
+
+    for node in _postorder(root):
+        kids = _children(node)
+        if isinstance(node, Name):
+            built[id(node)] = ("x", resolve(node.name, node.index))
+            continue
+        if all(built[id(k)][0] == "c" for k in kids):
+            built[id(node)] = ("c", _fold(node, [built[id(k)][1] for k in kids]))
+            continue
+        if isinstance(node, Neg):
+            r = -sx(node.operand)
+        elif isinstance(node, Call):
+            r = _CASADI_FUNCS[node.func](sx(node.arg))
+        elif node.op == "**" and built[id(node.right)][0] == "c" and built[id(node.right)][1].is_Integer:
+            r = sx(node.left) ** int(built[id(node.right)][1])
+        else:
+            left, right = sx(node.left), sx(node.right)
+            if node.op == "+":
+                r = left + right
+            elif node.op == "-":
+                r = left - right
+            elif node.op == "*":
+                r = left * right
+            elif node.op == "/":
+                r = left / right
+            else:
+                r = left**right
+        built[id(node)] = ("x", r)
+    return sx(root)
 
 
 def table_resolver(table: Mapping[str, ca.SX], context: str, vectors: frozenset[str] = frozenset()) -> Resolver:
@@ -303,7 +544,8 @@ def parse_casadi(text: str, table: Mapping[str, ca.SX], context: str, vectors: f
     ExprError
         Also when the expression folds to a non-finite constant, such as ``1/0``.
     """
-    expr = to_casadi(parse(text), table_resolver(table, context, vectors))
-    if not ca.symvar(expr) and not math.isfinite(float(ca.evalf(expr))):
-        raise ExprError(f"{text!r} in {context} evaluates to a non-finite constant")
+    expr = to_casadi(parse(text), table_resolver(table, context, vectors), text)
+    if all(value_of(v.name()) is not None for v in ca.symvar(expr)):
+        if not math.isfinite(float(ca.evalf(numeric(expr)))):
+            raise ExprError(f"{text[:200]!r} in {context} evaluates to a non-finite constant")
     return expr

@@ -1,10 +1,19 @@
-"""Design procedure of report Ch. 2: the scalar plant x2' = theta_1 f(x1) + theta_2 x2 + u."""
+"""Design procedure of report Ch. 2: the scalar plant x2' = theta_1 f(x1) + theta_2 x2 + u.
+
+With several regressors, ``f = [f_1, ..., f_m]``, the plant is
+x2' = theta_1 f_1(x1) + ... + theta_m f_m(x1) + theta_(m+1) x2 + u: the report's construction
+applies term by term (one estimate, beta and update law per unknown), and theta_(m+1) of the
+velocity keeps the role of the report's theta_2 in V-dot and in constraint 2.25.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 import casadi as ca
 import sympy as sp
 
+from .constants import numeric
 from .design import (
     Constraint,
     Design,
@@ -13,12 +22,15 @@ from .design import (
     Lyapunov,
     NegSquare,
 )
-from .errors import SpecError
+from .errors import DesignError, SpecError
 from .expr import parse_casadi
+from .plants import Claim, PlantModel, SimplePlantClass
 from .reference import References, build_references
 from .roles import Role
-from .spec import Spec
+from .spec import Spec, is_builtin, true_value
+from .spec import _scalar as read_scalar
 from .split import scalar_split
+from .summary import claim_estimates_settle, claim_position_settles, claim_regulated, claims_tracking_converges
 from .sympy_bridge import symbol, to_casadi, to_sympy1
 from .target import target_gains
 
@@ -48,7 +60,10 @@ def split_estimate(b: DesignBuilder, name: str, needed: ca.SX, refs: References,
         zd_expr = zd_expr.subs(x1, symbol("e1") + r1)
     (z_of_zdot,) = sp.solve(sp.Eq(symbol("zdot"), zd_expr), symbol("z"))
     pretty[symbol("z")] = z_of_zdot
-    split = scalar_split(N, x1, x2, r1, derivs, pretty)
+    try:
+        split = scalar_split(N, x1, x2, r1, derivs, pretty)
+    except DesignError as exc:  # say which file and which estimate, on one line
+        raise DesignError(f"{b.spec.source}: beta_{name}: {exc}") from None
     table = {s.name: s.sx for s in b.symbols.elements()}
     table.update({n: b.placeholder(n) for n in ("e1", "zdot", "r1", "r2", "r3", "r4") if b.has(n)})
     beta = b.define(f"beta_{name}", "beta", to_casadi(split.beta, table), "I&I part of the estimate (split)")
@@ -56,37 +71,37 @@ def split_estimate(b: DesignBuilder, name: str, needed: ca.SX, refs: References,
     return beta
 
 
-def _parse_f(spec: Spec, x1: ca.SX) -> ca.SX:
-    try:
-        f = parse_casadi(spec.plant["f"], {"x1": x1}, "plant.f")
-    except SpecError as exc:
-        raise exc.located(spec.source, "plant.f") from None
-    return f
+def _parse_f(spec: Spec, x1: ca.SX) -> list[ca.SX]:
+    texts = _regressor_texts(spec)
+    out = []
+    for i, text in enumerate(texts):
+        key = "plant.f" if isinstance(spec.plant["f"], str) else f"plant.f[{i + 1}]"
+        try:
+            out.append(parse_casadi(text, {"x1": x1}, key))
+        except SpecError as exc:
+            raise exc.located(spec.source, key) from None
+    return out
 
 
 def constraints(spec: Spec) -> tuple[Constraint, ...]:
-    """Report eqs 2.24-2.25 on the spec's numbers."""
+    """Report eqs 2.24-2.25 on the spec's numbers (theta_(m+1), of the velocity, in 2.25)."""
     d = spec.design
     alpha, eta, lam = d["alpha"], d["eta"], d["lambda"]
-    upper = spec.unknowns["theta_2"].upper
+    v = f"theta_{len(_regressor_texts(spec)) + 1}"
+    upper = spec.unknowns[v].upper
     c1 = Constraint(
         "2.24", "eta > alpha > 0", eta > alpha > 0, f"eta = {eta:g}, alpha = {alpha:g}", "design.eta, design.alpha"
     )
-    keys = "design.lambda, design.eta, design.alpha, unknowns.theta_2.upper"
+    keys = f"design.lambda, design.eta, design.alpha, unknowns.{v}.upper"
+    text = f"lambda > eta - alpha > max({v}_bar, 0)"
     if upper is None:
-        c2 = Constraint(
-            "2.25",
-            "lambda > eta - alpha > max(theta_2_bar, 0)",
-            False,
-            "no upper bound on theta_2 is given (unknowns.theta_2.upper)",
-            keys,
-        )
+        c2 = Constraint("2.25", text, False, f"no upper bound on {v} is given (unknowns.{v}.upper)", keys)
     else:
         c2 = Constraint(
             "2.25",
-            "lambda > eta - alpha > max(theta_2_bar, 0)",
+            text,
             lam > eta - alpha > max(upper, 0.0),
-            f"lambda = {lam:g}, eta - alpha = {eta - alpha:g}, theta_2_bar = {upper:g}",
+            f"lambda = {lam:g}, eta - alpha = {eta - alpha:g}, {v}_bar = {upper:g}",
             keys,
         )
     return (c1, c2)
@@ -98,16 +113,22 @@ def build(spec: Spec) -> Design:
     x1 = b.signal("x1", Role.MEASURED)
     x2 = b.signal("x2", Role.UNMEASURED)
     z = b.state("z")
-    th_hat = [b.state(f"theta_hat_{i}") for i in (1, 2)]
+    fs_sx = _parse_f(spec, x1)
+    m = len(fs_sx)
+    n = m + 1  # unknowns: theta_1..theta_m of the regressors, theta_(m+1) of the velocity
+    th_hat = [b.state(f"theta_hat_{i}") for i in range(1, n + 1)]
     alpha = b.known("alpha", spec.design["alpha"])
     eta = b.known("eta", spec.design["eta"])
     lam = b.known("lambda", spec.design["lambda"])
     gam = [b.known(f"gamma_{i + 1}", g) for i, g in enumerate(spec.design["gamma"])]
-    th = [b.unknown(f"theta_{i}", spec.unknowns[f"theta_{i}"]) for i in (1, 2)]
+    th = [b.unknown(f"theta_{i}", spec.unknowns[f"theta_{i}"]) for i in range(1, n + 1)]
     refs = build_references(b)
     r1, r2, r3, _ = refs.r
 
-    f = b.define("f", "plant", _parse_f(spec, x1), "regressor f(x1) of the plant")
+    if m == 1:  # one regressor keeps today's name "f"
+        fs = [b.define("f", "plant", fs_sx[0], "regressor f(x1) of the plant")]
+    else:
+        fs = [b.define(f"f_{i + 1}", "plant", e, f"regressor f_{i + 1}(x1) of the plant") for i, e in enumerate(fs_sx)]
     e1 = b.define("e1", "signal", x1 - r1, "position error (2.60)") if refs.tracking else x1
     zdot = b.define("zdot", "filter", -lam * z + eta * e1, "position filter z' (2.16, 2.63)")
     kp_sx, kz_sx = target_gains(alpha, eta, lam)
@@ -116,33 +137,84 @@ def build(spec: Spec) -> Design:
     xhat2 = b.define("xhat2", "signal", r2 - alpha * e1 + zdot, "velocity replacement (2.28)")
     s = b.define("s", "signal", x2 - r2 + alpha * e1 - zdot, "auxiliary variable s = e2 + alpha e1 - zdot (2.21)")
     b.dynamics("z", zdot, "zdot")
-    regressors = (f, xhat2)
-    needed = [gam[i] * s * regressors[i] for i in range(2)]
-    betas = [split_estimate(b, str(i + 1), needed[i], refs, zdot) for i in range(2)]
-    u = b.define(
-        "u",
-        "control",
-        -(th_hat[0] + betas[0]) * f - (th_hat[1] + betas[1]) * xhat2 + r3 - kp * e1 - kz * zdot,
-        "control law (2.54, 2.65)",
-    )
+    regressors = (*fs, xhat2)
+    needed = [gam[i] * s * regressors[i] for i in range(n)]
+    betas = [split_estimate(b, str(i + 1), needed[i], refs, zdot) for i in range(n)]
+    certainty = sum(((th_hat[i] + betas[i]) * regressors[i] for i in range(n)), ca.SX(0))
+    u = b.define("u", "control", -certainty + r3 - kp * e1 - kz * zdot, "control law (2.54, 2.65)")
     b.dynamics("x1", x2)
-    b.dynamics("x2", th[0] * f + th[1] * x2 + u)
-    for i in (1, 2):
+    b.dynamics("x2", sum((th[i] * fs[i] for i in range(m)), ca.SX(0)) + th[m] * x2 + u)
+    for i in range(1, n + 1):
         b.dynamics(f"theta_hat_{i}", b.placeholder(f"theta_hat_{i}_dot"), f"theta_hat_{i}_dot")
 
     tilde = [
         b.define(f"theta_tilde_{i + 1}", "analysis", th_hat[i] + betas[i] - th[i], "estimate error (2.20)")
-        for i in range(2)
+        for i in range(n)
     ]
-    V = 0.5 * s**2 + sum(tilde[i] ** 2 / (2 * gam[i]) for i in range(2))
-    rate = eta - alpha - th[1]
+    V = 0.5 * s**2 + sum(tilde[i] ** 2 / (2 * gam[i]) for i in range(n))
+    rate = eta - alpha - th[m]
     lyap = Lyapunov(
         V=V,
         claimed=-rate * s**2,
         perturbation=ca.SX(0),
         decays=(),
         V_text="V = s^2/2 + sum_i theta_tilde_i^2 / (2 gamma_i)   (2.22)",
-        claimed_text="V' = -(eta - alpha - theta_2) s^2   (2.39, 2.72)",
+        claimed_text=f"V' = -(eta - alpha - theta_{n}) s^2   (2.39, 2.72)",
     )
-    estimates = tuple(EstimateClaim(f"theta_{i + 1}", th_hat[i] + betas[i], needed[i], "2.30-2.31") for i in range(2))
+    estimates = tuple(EstimateClaim(f"theta_{i + 1}", th_hat[i] + betas[i], needed[i], "2.30-2.31") for i in range(n))
     return b.finish(lyap, estimates, (NegSquare(rate, s),), constraints(spec))
+
+
+# The plant class (plugin) --------------------------------------------------------------------
+
+
+def _regressor_texts(spec: Spec) -> tuple[str, ...]:
+    f = spec.plant["f"]
+    return (f,) if isinstance(f, str) else tuple(f)
+
+
+def model(spec: Spec) -> PlantModel:
+    """x2' = sum_i theta_i f_i(x1) + theta_(m+1) x2 + u with the spec's true thetas."""
+    x1, x2, u = ca.SX.sym("x1"), ca.SX.sym("x2"), ca.SX.sym("u")
+    fs = []
+    for i, text in enumerate(_regressor_texts(spec)):
+        try:
+            fs.append(parse_casadi(text, {"x1": x1}, "plant.f"))
+        except SpecError as exc:
+            raise exc.located(spec.source, "plant.f" if len(fs) == 0 and i == 0 else f"plant.f[{i + 1}]") from None
+    names = tuple(f"theta_{i + 1}" for i in range(len(fs) + 1))
+    p = ca.SX.sym("p", len(names))
+    acc = sum((p[i] * f for i, f in enumerate(fs)), ca.SX(0)) + p[len(fs)] * x2 + u
+    return PlantModel(x1, x2, u, p, numeric(acc), names, tuple(true_value(spec, n) for n in names))
+
+
+def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+    """Report §2.3-2.4: tracking errors and (excited) estimates converge; or regulation and settling."""
+    where = "report §2.4.2" if run.tracking else "report §2.4.1"
+    if run.tracking:
+        return claims_tracking_converges(run, summary, where)
+    out = [claim_regulated(run, where)]
+    if run.mode == "continuous":
+        out.append(claim_estimates_settle(run, summary, where))
+    else:  # quantised: the encoder's resolution bounds the regulation
+        out.append(claim_position_settles(run, "the quantised loop", 2.0))
+    return out
+
+
+def _figure_ref(spec: Spec) -> str | None:
+    if is_builtin(spec, "scalar_stabilization"):
+        return "Fig. 2.3"
+    if is_builtin(spec, "scalar_tracking"):
+        return "Fig. 2.4"
+    return None
+
+
+PLANT_CLASS = SimplePlantClass(
+    name="scalar",
+    description="x2' = theta_1 f_1(x1) + ... + theta_m f_m(x1) + theta_(m+1) x2 + u (report Ch. 2)",
+    read=read_scalar,
+    build=build,
+    model=model,
+    claims=claims,
+    figure_ref=_figure_ref,
+)

@@ -2,19 +2,21 @@
 
 from __future__ import annotations
 
+import difflib
 import hashlib
+import json
 import math
+import re
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from . import plants
 from .errors import SpecError
 
 DESIGNS_DIR = Path(__file__).parent / "designs"
-
-PLANT_CLASSES = ("scalar", "coupled", "rotor_friction")
 
 
 @dataclass(frozen=True)
@@ -43,13 +45,39 @@ class Reference:
     zeta: float | None = None
 
 
+POSITION_UNITS = ("counts", "rad", "m")
+
+
 @dataclass(frozen=True)
 class Target:
-    """The embedded target: loop rate, encoder resolution and actuator limit."""
+    """The embedded target: loop rate, encoder, actuator limit and DAC, in the plant's own units.
+
+    ``position_unit`` is what x1 is measured in: ``counts`` (the encoder count is the unit),
+    ``rad`` (``counts_per_rev`` counts make 2 pi) or ``m`` (``counts_per_unit`` counts make one
+    metre). ``u_max`` is the actuator limit in the plant's unit of u, reached at DAC code
+    ``dac_max``. ``counter_bits`` is the width of the hardware counter the step unwraps.
+    """
 
     rate_hz: float
-    counts_per_rev: int
+    counts_per_rev: int | None
     u_max: float
+    position_unit: str = "counts"
+    counts_per_unit: float | None = None
+    dac_max: int = 32767
+
+    @property
+    def counts_per_position_unit(self) -> float:
+        """Encoder counts per unit of x1 (1 for counts; counts_per_rev / 2 pi for rad)."""
+        if self.position_unit == "counts":
+            return 1.0
+        if self.position_unit == "rad":
+            return self.counts_per_rev / (2.0 * math.pi)
+        return float(self.counts_per_unit)
+
+    @property
+    def u_per_dac_count(self) -> float:
+        """The plant's u per DAC count (1 when u is in DAC counts, as for cmg_rotor)."""
+        return self.u_max / self.dac_max
 
 
 @dataclass(frozen=True)
@@ -92,6 +120,10 @@ class _Table:
     def raw(self, name: str, required: bool = True) -> Any:
         if name not in self.data:
             if required:
+                # a misspelt key is the likelier mistake than a forgotten one: name it
+                close = difflib.get_close_matches(name, [k for k in self.data if isinstance(k, str)], 1, 0.6)
+                if close:
+                    raise self.err(close[0], f"unknown key {close[0]!r} (did you mean {name!r}?)")
                 raise self.err(name, "missing key")
             return None
         return self.data.pop(name)
@@ -231,12 +263,31 @@ def _reference(t: _Table | None) -> Reference:
 def _target(t: _Table | None) -> Target | None:
     if t is None:
         return None
-    target = Target(t.number("rate_hz"), t.integer("counts_per_rev"), t.number("u_max"))
-    t.done()
-    for key, value in (("rate_hz", target.rate_hz), ("counts_per_rev", target.counts_per_rev), ("u_max", target.u_max)):
-        if value <= 0:
+    rate = t.number("rate_hz")
+    unit = t.string("position_unit", required=False) or "counts"
+    if unit not in POSITION_UNITS:
+        raise t.err("position_unit", f"expected one of {', '.join(POSITION_UNITS)}, got {unit!r}")
+    cpr = t.integer("counts_per_rev", required=unit == "rad")
+    cpu = t.number("counts_per_unit", required=unit == "m")
+    if unit != "m" and cpu is not None:
+        raise t.err("counts_per_unit", f"goes with position_unit = 'm', not {unit!r}")
+    u_max = t.number("u_max")
+    dac = t.integer("dac_max", required=False)
+    for key, value in (("rate_hz", rate), ("counts_per_rev", cpr), ("counts_per_unit", cpu), ("u_max", u_max)):
+        if value is not None and value <= 0:
             raise t.err(key, f"must be positive, got {value!r}")
-    return target
+    if dac is None:
+        if unit != "counts" or u_max != int(u_max) or u_max > 2**31 - 1:
+            raise t.err(
+                "dac_max",
+                "missing key (the DAC full scale in counts; it may be left out only "
+                "when u is in counts with a whole u_max)",
+            )
+        dac = int(u_max)
+    if not 1 <= dac <= 2**31 - 1:
+        raise t.err("dac_max", f"must be a whole number from 1 to 2^31 - 1, got {dac!r}")
+    t.done()
+    return Target(rate, cpr, u_max, unit, cpu, dac)
 
 
 def _positive(t: _Table, key: str, value: float | tuple[float, ...]) -> None:
@@ -292,8 +343,18 @@ def _one_position(root: _Table, names: tuple[str, ...]) -> tuple[dict, dict, dic
 
 
 def _scalar(root: _Table, plant: _Table) -> tuple[dict, dict, dict, dict]:
-    f = plant.string("f")
-    unknowns, design, initial = _one_position(root, ("theta_1", "theta_2"))
+    """``f`` is one regressor (a string) or several (an array): theta_1..theta_m, theta_(m+1) of x2."""
+    value = plant.raw("f")
+    if isinstance(value, str):
+        f: str | tuple[str, ...] = value
+        m = 1
+    elif isinstance(value, list) and value and all(isinstance(v, str) for v in value):
+        f = tuple(value)
+        m = len(f)
+    else:
+        got = f"{type(value).__name__} {str(value)[:200]}"
+        raise plant.err("f", f"expected a string (an expression) or a non-empty array of expression strings, got {got}")
+    unknowns, design, initial = _one_position(root, tuple(f"theta_{i}" for i in range(1, m + 2)))
     return {"f": f}, unknowns, design, initial
 
 
@@ -340,7 +401,28 @@ def _rotor(root: _Table, plant: _Table) -> tuple[dict, dict, dict, dict]:
     return {"a": a}, unknowns, design, initial
 
 
-_CLASS_READERS = {"scalar": _scalar, "coupled": _coupled, "rotor_friction": _rotor}
+def true_value(spec: Spec, name: str) -> float:
+    """The true value of an unknown (``theta_1``, ``b``, ``phi_2``), which simulation needs.
+
+    Raises
+    ------
+    SpecError
+        Naming the key when the spec does not give it.
+    """
+    for key, value in spec.unknowns.items():
+        for u in value if isinstance(value, tuple) else (value,):
+            if u.name == name:
+                if u.true is None:
+                    where = key if not isinstance(value, tuple) else f"{key}[{value.index(u) + 1}]"
+                    raise SpecError(f"simulation needs the true value of {name}", spec.source, f"unknowns.{where}.true")
+                return u.true
+    raise KeyError(name)
+
+
+def is_builtin(spec: Spec, name: str) -> bool:
+    """Is this spec the built-in design ``name`` as shipped (so that it reproduces the report)?"""
+    path = DESIGNS_DIR / f"{name}.toml"
+    return spec.name == name and path.is_file() and hashlib.sha256(path.read_bytes()).hexdigest() == spec.sha256
 
 
 def builtin_names() -> list[str]:
@@ -353,6 +435,8 @@ def resolve_path(name_or_path: str) -> Path:
     if name_or_path in builtin_names():
         return DESIGNS_DIR / f"{name_or_path}.toml"
     path = Path(name_or_path)
+    if path.is_dir():
+        raise SpecError("is a folder, not a spec file", str(path))
     if path.suffix == ".toml" or path.exists():
         if not path.is_file():
             raise SpecError("no such spec file", str(path))
@@ -360,24 +444,74 @@ def resolve_path(name_or_path: str) -> Path:
     raise SpecError(f"unknown design {name_or_path!r}; built-in designs: {', '.join(builtin_names())}")
 
 
-def parse_spec(text: str, source: str) -> Spec:
-    """Validate spec text (TOML) into a Spec; every problem raises SpecError naming the key."""
+def parse_spec(text: str, source: str = "<string>") -> Spec:
+    """Validate spec text (TOML) into a Spec; every problem raises SpecError naming the key.
+
+    Parameters
+    ----------
+    text : str
+        The TOML text of a spec.
+    source : str
+        Where it came from, for messages (a file name).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> text = open(aof.designs_path("scalar_stabilization")).read()
+    >>> aof.parse_spec(text).plant_class
+    'scalar'
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise SpecError(f"TOML syntax error: {exc}", source) from None
+    return spec_from_dict(data, source, hashlib.sha256(text.encode()).hexdigest())
+
+
+_C_IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,47}")
+
+
+def spec_from_dict(data: Mapping[str, Any], source: str = "<dict>", sha256: str | None = None) -> Spec:
+    """Validate a spec given as a dict (the parsed TOML tables) into a Spec.
+
+    Parameters
+    ----------
+    data : mapping
+        The tables and keys of a spec file, e.g. ``tomllib.loads(text)``.
+    source : str
+        Where it came from, for messages.
+    sha256 : str, optional
+        The digest of the source text; by default that of the dict's canonical JSON.
+
+    Raises
+    ------
+    SpecError
+        Naming the key, on any problem.
+    """
+    if sha256 is None:
+        try:
+            canonical = json.dumps(data, sort_keys=True, separators=(",", ":"), allow_nan=False)
+        except (TypeError, ValueError) as exc:
+            raise SpecError(f"not a spec: {exc}", source) from None
+        sha256 = hashlib.sha256(canonical.encode()).hexdigest()
     root = _Table(data, source, "")
     name = root.string("name")
+    if not _C_IDENTIFIER.fullmatch(name) or name.lower().startswith("aof_"):
+        raise root.err(
+            "name",
+            f"must be a C identifier of at most 48 characters (letters, digits, _; a letter first; "
+            f"not aof_...), since it prefixes the generated C; got {name!r}",
+        )
     title = root.string("title", required=False) or name
     plant = root.table("plant")
     plant_class = plant.string("class")
-    if plant_class not in _CLASS_READERS:
-        raise plant.err("class", f"expected one of {', '.join(PLANT_CLASSES)}, got {plant_class!r}")
-    plant_data, unknowns, design, initial = _CLASS_READERS[plant_class](root, plant)
+    try:
+        cls = plants.get(plant_class)
+    except SpecError as exc:
+        raise exc.located(source) from None
+    plant_data, unknowns, design, initial = cls.read(root, plant)
     plant.done()
     reference = _reference(root.table("reference", required=False))
-    if plant_class == "coupled" and reference.kind != "none":
-        raise SpecError("tracking is not implemented for the coupled class", source, "reference")
     target = _target(root.table("target", required=False))
     laws = _laws(root.table("laws", required=False))
     root.done()
@@ -385,7 +519,7 @@ def parse_spec(text: str, source: str) -> Spec:
         name=name,
         title=title,
         source=source,
-        sha256=hashlib.sha256(text.encode()).hexdigest(),
+        sha256=sha256,
         plant_class=plant_class,
         plant=plant_data,
         unknowns=unknowns,

@@ -11,6 +11,7 @@ import casadi as ca
 import sympy as sp
 from sympy.printing.str import StrPrinter
 
+from .constants import exact, value_of
 from .errors import VerificationError
 from .expr import lncosh as lncosh_sx
 
@@ -70,6 +71,9 @@ _UNARY = {
     ca.OP_SINH: sp.sinh,
     ca.OP_COSH: sp.cosh,
     ca.OP_TANH: sp.tanh,
+    ca.OP_ERF: sp.erf,
+    ca.OP_ATAN: sp.atan,
+    ca.OP_ASINH: sp.asinh,
     ca.OP_FABS: sp.Abs,
     ca.OP_SIGN: sp.sign,
     ca.OP_NEG: lambda x: -x,
@@ -101,7 +105,8 @@ def to_sympy(exprs: Sequence[ca.SX] | ca.SX) -> list[sp.Expr]:
     """Convert SX expressions to SymPy, element by element (column-major), sharing work.
 
     The overflow-free ln cosh graph built by :func:`adaptive_of.expr.lncosh` is
-    recognised instruction by instruction and becomes :class:`lncosh`.
+    recognised instruction by instruction and becomes :class:`lncosh`. An exact-constant
+    symbol (:mod:`adaptive_of.constants`) becomes its exact value.
     """
     if isinstance(exprs, ca.SX):
         exprs = [exprs]
@@ -120,7 +125,9 @@ def to_sympy(exprs: Sequence[ca.SX] | ca.SX) -> list[sp.Expr]:
         outs = fun.instruction_output(k)
         if op == ca.OP_INPUT:
             slot = outs[0]
-            work[slot] = symbol(inputs[ins[0]].name())
+            name = inputs[ins[0]].name()
+            known = value_of(name)
+            work[slot] = symbol(name) if known is None else known
             tags[slot] = None
             consts.pop(slot, None)
             continue
@@ -180,6 +187,9 @@ _SP_FUNCS = {
     sp.exp: ca.exp,
     sp.log: ca.log,
     sp.tanh: ca.tanh,
+    sp.erf: ca.erf,
+    sp.atan: ca.atan,
+    sp.asinh: ca.asinh,
     sp.sinh: ca.sinh,
     sp.cosh: ca.cosh,
     sp.Abs: ca.fabs,
@@ -188,8 +198,22 @@ _SP_FUNCS = {
 }
 
 
+def _number(e: sp.Expr) -> ca.SX:
+    """An exact number as SX: a plain constant where a double holds it, else an exact-constant symbol."""
+    if e.is_Float:
+        return ca.SX(float(e))
+    try:
+        return exact(e)
+    except ValueError as exc:
+        raise VerificationError(f"cannot write the constant {e} in CasADi: {exc}") from None
+
+
 def to_casadi(expr: sp.Expr, table: Mapping[str, ca.SX]) -> ca.SX:
-    """Convert a SymPy expression back to SX, looking symbols up by name in ``table``."""
+    """Convert a SymPy expression back to SX, looking symbols up by name in ``table``.
+
+    Numbers stay exact (:func:`adaptive_of.constants.exact`): the constant factor of a
+    product and the constant term of a sum, such as ``sqrt(pi)/2``, each become one constant.
+    """
     cache: dict[sp.Expr, ca.SX] = {}
 
     def conv(e: sp.Expr) -> ca.SX:
@@ -199,16 +223,19 @@ def to_casadi(expr: sp.Expr, table: Mapping[str, ca.SX]) -> ca.SX:
             if e.name not in table:
                 raise VerificationError(f"symbol {e.name!r} has no CasADi counterpart")
             r = table[e.name]
-        elif e.is_Number:
-            r = ca.SX(float(e))
-        elif e.is_Add:
-            r = ca.SX(0)
-            for a in e.args:
-                r = r + conv(a)
-        elif e.is_Mul:
-            r = ca.SX(1)
-            for a in e.args:
-                r = r * conv(a)
+        elif e.is_number:
+            r = _number(e)
+        elif e.is_Add or e.is_Mul:
+            nums = [a for a in e.args if a.is_number]
+            rest = [a for a in e.args if not a.is_number]
+            if e.is_Add:
+                r = _number(sp.Add(*nums)) if nums else ca.SX(0)
+                for a in rest:
+                    r = r + conv(a)
+            else:
+                r = _number(sp.Mul(*nums)) if nums else ca.SX(1)
+                for a in rest:
+                    r = r * conv(a)
         elif e.is_Pow:
             base, ex = e.args
             if ex.is_Integer:
@@ -225,6 +252,10 @@ def to_casadi(expr: sp.Expr, table: Mapping[str, ca.SX]) -> ca.SX:
         return r
 
     return conv(sp.sympify(expr))
+
+
+# SymPy function names that the expression syntax spells the same way.
+_SPELLED = ("sin", "cos", "tan", "exp", "log", "tanh", "sinh", "cosh", "lncosh", "sqrt", "erf", "atan", "asinh")
 
 
 class _SpecPrinter(StrPrinter):
@@ -250,6 +281,14 @@ class _SpecPrinter(StrPrinter):
                 return text
         return f"{expr.p}/{expr.q}"
 
+    def _print_Exp1(self, expr: sp.Expr) -> str:
+        return "exp(1)"
+
+    def _print_NumberSymbol(self, expr: sp.Expr) -> str:
+        if expr == sp.pi:
+            return "pi"
+        raise VerificationError(f"constant {expr} has no spelling in the spec syntax")
+
     def _print_Float(self, expr: sp.Float) -> str:
         return repr(float(expr))
 
@@ -258,7 +297,7 @@ class _SpecPrinter(StrPrinter):
 
     def _print_Function(self, expr: sp.Function) -> str:
         name = expr.func.__name__
-        if name not in ("sin", "cos", "tan", "exp", "log", "tanh", "sinh", "cosh", "lncosh", "sqrt"):
+        if name not in _SPELLED:
             raise VerificationError(f"function {name!r} has no spelling in the spec syntax")
         return f"{name}({self._print(expr.args[0])})"
 

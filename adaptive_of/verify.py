@@ -10,8 +10,10 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from .constants import nearest_double, value_of
 from .design import REALIZABLE_KINDS, Design, NegSquare, QuadForm, Sector
 from .roles import Role
+from .split import sign_as_abs, zero_by_exponentials
 from .sympy_bridge import lncosh, symbol, to_sympy, to_text
 
 CHECKS = ("constraints", "realizable", "estimate_derivative", "lyapunov_identity", "lyapunov_sign")
@@ -35,14 +37,16 @@ def prove_zero(expr: sp.Expr) -> tuple[bool, sp.Expr]:
     """Decide ``expr == 0`` identically by expansion, then over a common denominator.
 
     Transcendental atoms (tanh, lncosh, sin, ...) are treated as independent symbols, so a
-    True answer is a proof; a False answer returns the simplified residual.
+    True answer is a proof; a False answer returns the simplified residual. A residual with
+    trigonometric atoms is retried with them written as exponentials. ``sign(u)`` is
+    read as ``|u|/u`` (the derivative of ``u|u|/2``, equal away from u = 0 and by continuity).
     """
-    e = sp.expand(expr)
+    e = sp.expand(sign_as_abs(expr))
     if e == 0:
         return True, sp.S.Zero
     num, den = sp.fraction(sp.together(e))
     num = sp.expand(num)
-    if num == 0:
+    if num == 0 or zero_by_exponentials(num):
         return True, sp.S.Zero
     return False, sp.factor_terms(num) / den
 
@@ -66,6 +70,67 @@ def lemma_tanh_sum() -> bool:
     A, B = sp.symbols("A B", real=True)
     e = (sp.tanh(A) + sp.tanh(B)) * sp.cosh(A) * sp.cosh(B) - sp.sinh(A + B)
     return sp.simplify(sp.expand(sp.expand_trig(e.rewrite(sp.sinh)))) == 0
+
+
+def magnitude(exprs: list[ca.SX]) -> list[ca.SX]:
+    r"""A bound on the size of the numbers double evaluation of each expression goes through.
+
+    Built instruction by instruction beside the graph: :math:`M(a \pm b) = M(a) + M(b)`,
+    :math:`M(ab) = M(a) M(b)`, :math:`M(a/b) = M(a)/|b| + |a| M(b)/b^2` and, for a function,
+    :math:`M(h(a)) = |h(a)| + |h'(a)| M(a)`. The rounding error of the evaluation is a small
+    multiple of machine epsilon times M, so the numeric cross-check measures disagreement
+    against M: an identity with large cancelling terms (a high-degree polynomial beta) is not
+    mistaken for a converter fault.
+    """
+    flat = [e for e in exprs]
+    inputs = ca.symvar(ca.vertcat(*flat))
+    fun = ca.Function("magnitude", inputs, flat)
+    val: dict[int, ca.SX] = {}
+    mag: dict[int, ca.SX] = {}
+    out: list[ca.SX] = [ca.SX(0)] * len(flat)
+    t, w = ca.SX.sym("t"), ca.SX.sym("w")
+    for k in range(fun.n_instructions()):
+        op = fun.instruction_id(k)
+        ins = fun.instruction_input(k)
+        outs = fun.instruction_output(k)
+        if op == ca.OP_INPUT:
+            v = inputs[ins[0]]
+            val[outs[0]], mag[outs[0]] = v, ca.fabs(v)
+            continue
+        if op == ca.OP_OUTPUT:
+            out[outs[0]] = mag[ins[0]]
+            continue
+        if op == ca.OP_CONST:
+            c = ca.SX(float(fun.instruction_constant(k)))
+            val[outs[0]], mag[outs[0]] = c, ca.fabs(c)
+            continue
+        a = ins[0]
+        if len(ins) == 1 or op in (ca.OP_NEG, ca.OP_SQ, ca.OP_TWICE, ca.OP_INV, ca.OP_ASSIGN):
+            v = ca.SX.unary(op, val[a])
+            if op in (ca.OP_NEG, ca.OP_ASSIGN):
+                m = mag[a]
+            else:
+                h = ca.jacobian(ca.SX.unary(op, t), t)
+                m = ca.fabs(v) + ca.fabs(ca.substitute(h, t, val[a])) * mag[a]
+        else:
+            b = ins[1]
+            va, vb, ma, mb = val[a], val[b], mag[a], mag[b]
+            v = ca.SX.binary(op, va, vb)
+            if op in (ca.OP_ADD, ca.OP_SUB):
+                m = ma + mb
+            elif op == ca.OP_MUL:
+                m = ma * mb
+            elif op == ca.OP_DIV:
+                m = ma / ca.fabs(vb) + ca.fabs(va) * mb / vb**2
+            else:
+                h = ca.SX.binary(op, t, w)
+                da = ca.substitute([ca.jacobian(h, t)], [t, w], [va, vb])[0]
+                db = ca.substitute([ca.jacobian(h, w)], [t, w], [va, vb])[0]
+                m = ca.fabs(v) + ca.fabs(da) * ma
+                if op != ca.OP_CONSTPOW:  # d/dw t**w = t**w log t: nan for t < 0, and w is exact anyway
+                    m = m + ca.fabs(db) * mb
+        val[outs[0]], mag[outs[0]] = v, m
+    return out
 
 
 class Prover:
@@ -93,23 +158,34 @@ class Prover:
         return ca.jtimes(e, self._states, self._field_sx)
 
     def numeric_max(self, lhs: ca.SX, rhs: ca.SX, points: int = 100) -> float:
-        """Max over random points of |lhs - rhs| / (1 + |lhs| + |rhs|), evaluated by CasADi."""
+        """Max over random points of |lhs - rhs| / (1 + |lhs| + |rhs| + M), evaluated by CasADi.
+
+        M (:func:`magnitude`) bounds the intermediate numbers of both evaluations, so that
+        rounding in cancelling terms is not read as disagreement.
+        """
         lhs = ca.vec(self.design.expand(lhs))
         rhs = ca.vec(self.design.expand(rhs))
-        syms = ca.symvar(ca.vertcat(lhs, rhs))
-        fun = ca.Function("crosscheck", syms, [lhs, rhs])
+        n = lhs.numel()
+        mags = magnitude([lhs[i] for i in range(n)] + [rhs[i] for i in range(n)])
+        size = ca.vertcat(*mags[:n]) + ca.vertcat(*mags[n:])
+        syms = ca.symvar(ca.vertcat(lhs, rhs, size))
+        fun = ca.Function("crosscheck", syms, [lhs, rhs, size])
         worst = 0.0
         for _ in range(points):
             args = [self._sample(s.name()) for s in syms]
-            a, b = (np.array(v).ravel() for v in fun(*args))
+            a, b, m = (np.array(v).ravel() for v in fun(*args))
+            m = np.where(np.isfinite(m), m, 0.0)  # no bound (overflow): fall back to the values alone
             with np.errstate(all="ignore"):  # inf - inf at an extreme spec: nan, reported below
-                rel = np.abs(a - b) / (1 + np.abs(a) + np.abs(b))
+                rel = np.abs(a - b) / (1 + np.abs(a) + np.abs(b) + m)
             if not np.all(np.isfinite(rel)):
                 return math.inf
             worst = max(worst, float(np.max(rel)))
         return worst
 
     def _sample(self, name: str) -> float:
+        known = value_of(name)
+        if known is not None:  # an exact constant: its double, never perturbed
+            return nearest_double(known)
         sym = self.design.symbols.element(name)
         if sym.role is Role.KNOWN_PARAMETER:
             value = self.design.values[name]
@@ -153,6 +229,8 @@ def leak_path(design: Design, name: str) -> list[str] | None:
         seen.add(n)
         for v in ca.symvar(by_name[n].expr):
             vname = v.name()
+            if value_of(vname) is not None:  # an exact constant, not a signal
+                continue
             if design.symbols.has_element(vname):
                 if not design.symbols.element(vname).role.available:
                     return [n, f"{vname} ({design.symbols.element(vname).role.value})"]
@@ -179,6 +257,8 @@ def check_realizable(design: Design) -> CheckResult:
     used: dict[str, set[str]] = {}
     for d in checked:
         for v in ca.symvar(design.expanded(d.name)):
+            if value_of(v.name()) is not None:
+                continue
             sym = design.symbols.element(v.name())
             used.setdefault(sym.role.value, set()).add(sym.group)
     roles = "; ".join(f"{role}: {', '.join(sorted(g))}" for role, g in sorted(used.items()))

@@ -35,3 +35,15 @@ def test_derivation_shows_itself():
     d = aof.derive("scalar_stabilization")
     assert d.passed and "5 checks passed" in repr(d)
     assert "$$" in d._repr_markdown_()
+
+
+def test_the_cli_reaches_the_modules_behind_the_api_names(cli, monkeypatch):
+    """aof.bench is a function; the CLI must still find the bench module (it once did not)."""
+    import sys
+
+    bench_module = sys.modules["adaptive_of.bench"]  # `import adaptive_of.bench` would give the function
+
+    monkeypatch.setattr(bench_module, "run", lambda progress=True: {"stub": 1})
+    monkeypatch.setattr(bench_module, "table", lambda r: "table\n")
+    rc, out, err = cli("bench")
+    assert rc == 0 and out == "table\n", err

@@ -148,3 +148,20 @@ def test_prove_zero_decides_and_refuses():
     ok, residual = prove_zero(sp.sin(x) - x)
     assert not ok and residual != 0
     assert not prove_zero(x * (a - b) - x * a)[0]
+
+
+def test_a_rounded_coefficient_is_not_the_exact_one(cli, make_spec):
+    # f = x1**2: beta_1 = gamma_1 x1**3/3 exactly; the double nearest 1/3 is a different law
+    replace = {'f = "x1"': 'f = "x1**2"'}
+    rc, _, _ = cli("derive", make_spec("scalar_stabilization", replace, laws={"beta_1": "gamma_1*x1**3/3"}))
+    assert rc == 0
+    rounded = {"beta_1": f"{1 / 3!r}*gamma_1*x1**3"}
+    rc, out, _ = cli("derive", make_spec("scalar_stabilization", replace, laws=rounded), "--json")
+    failed = {c["name"] for c in json.loads(out)["checks"] if not c["passed"]}
+    assert rc == 1 and "estimate_derivative" in failed
+
+
+def test_exact_constants_are_not_leaks(cli, make_spec):
+    rc, out, _ = cli("derive", make_spec("scalar_stabilization", {'f = "x1"': 'f = "sin(0.3*x1)/3"'}), "--json")
+    realizable = next(c for c in json.loads(out)["checks"] if c["name"] == "realizable")
+    assert rc == 0 and realizable["passed"] and "#" not in realizable["detail"]

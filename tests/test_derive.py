@@ -90,3 +90,17 @@ def test_the_readme_spec_example_verifies(cli, tmp_path):
     rc, out, err = cli("derive", str(path), "--json")
     assert rc == 0, (err, [c for c in json.loads(out)["checks"] if not c["passed"]])
     assert json.loads(out)["overridden"] == ["theta_hat_2_dot"]
+
+
+def test_coupled_w_with_a_decimal_coefficient_proves_exactly():
+    """0.3 is 3/10: the W map of the coupled class stays exact in the proof (it once read 'not linear')."""
+    import adaptive_of as aof
+
+    from .conftest import spec_text
+
+    text = spec_text("coupled3").replace(
+        'W = [["x2[2]", "-x2[1]", "0.5*x2[3]"]]', 'W = [["0.3*x2[2]", "-x2[1]", "0.5*x2[3]"]]'
+    )
+    d = aof.derive(aof.parse_spec(text, "coupled_decimal.toml"))
+    assert d.passed, [c for c in d.checks if not c.passed]
+    assert "3*ydot[2]/10" in d.laws["W_tilde_1"][0]  # exact, not 0.29999999999999999

@@ -4,7 +4,14 @@ import pytest
 import sympy as sp
 
 from adaptive_of.errors import DesignError
-from adaptive_of.split import antiderivative, integrability_obstacle, scalar_split
+from adaptive_of.split import (
+    antiderivative,
+    identically_zero,
+    integrability_obstacle,
+    scalar_split,
+    sign_as_abs,
+    zero_by_exponentials,
+)
 from adaptive_of.sympy_bridge import lncosh
 
 e, c, q, x1, x2, z, lam, eta, g = sp.symbols("e c q x1 x2 z lambda eta gamma", real=True)
@@ -63,3 +70,57 @@ def test_integrability_obstacle():
     a, b = sp.symbols("a b", real=True)
     assert integrability_obstacle(sp.Matrix([b, a]), [a, b]) is None  # gradient of a*b
     assert "differs" in integrability_obstacle(sp.Matrix([2 * sp.sin(b), 4 * sp.sin(a)]), [a, b])
+
+
+@pytest.mark.parametrize(
+    "h",
+    [
+        sp.exp(-(e**2)),  # sqrt(pi)/2 erf
+        1 / (1 + e**2),  # atan
+        1 / sp.sqrt(1 + e**2),  # asinh
+        sp.Abs(e),
+        e * sp.Abs(e),
+        e**2 * sp.Abs(3 * e - 2),
+        sp.Rational(1, 3) * e**2 + sp.Rational(3, 10) * sp.sin(sp.Rational(3, 10) * e),
+    ],
+)
+def test_new_antiderivatives_differentiate_back_at_exact_points(h):
+    F = antiderivative(h, e)
+    assert F.subs(e, 0) == 0
+    for p in (sp.Rational(-5, 4), sp.Rational(1, 3), sp.Rational(7, 3)):
+        assert abs(sp.N((sp.diff(F, e) - h).subs(e, p), 50)) < 1e-40
+
+
+def test_coefficients_stay_rational():
+    F = antiderivative(e**2 + sp.sin(sp.Rational(3, 10) * e), e)
+    assert not F.has(sp.Float)
+    assert sp.expand(F - (e**3 / 3 + sp.Rational(10, 3) * (1 - sp.cos(sp.Rational(3, 10) * e)))) == 0
+
+
+def test_erf_is_allowed_but_erfi_is_not():
+    assert antiderivative(sp.exp(-(e**2)), e).has(sp.erf)
+    with pytest.raises(DesignError, match="no closed-form"):
+        antiderivative(sp.sin(e) / e, e)  # Si
+
+
+def test_antiderivative_infinite_at_zero_is_a_design_error():
+    with pytest.raises(DesignError, match="not finite at 0"):
+        antiderivative(1 / e, e)
+
+
+def test_abs_split_cancels_the_velocity():
+    # f = |x1|: beta_1 = gamma x1|x1|/2 and d beta/d x1 = gamma |x1| needs sign(x1) x1 = |x1|
+    zdot = -lam * z + eta * x1
+    alpha = sp.Symbol("alpha", real=True)
+    s = x2 + alpha * x1 - zdot
+    split = scalar_split(g * s * sp.Abs(2 * x1 - 1), x1, x2, sp.S.Zero, {z: zdot}, {})
+    assert not split.update.has(x2)
+    assert sign_as_abs(sp.sign(2 * x1 - 1) * (2 * x1 - 1)) == sp.Abs(2 * x1 - 1)
+
+
+def test_trigonometric_identities_are_recognised():
+    assert identically_zero(sp.sin(x1) ** 2 + sp.cos(x1) ** 2 - 1)
+    assert identically_zero(sp.cosh(3 * x1) ** 2 - sp.sinh(3 * x1) ** 2 - 1)
+    assert identically_zero(x1 / (1 + x1**2) - 1 / (x1 + 1 / x1))
+    assert not identically_zero(sp.sin(x1) ** 2 - sp.cos(x1) ** 2)
+    assert not zero_by_exponentials(x1 + 1)  # no trigonometric atom: not tried

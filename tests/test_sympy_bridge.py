@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
+from adaptive_of.constants import exact, numeric
 from adaptive_of.expr import lncosh, parse_casadi
 from adaptive_of.sympy_bridge import lncosh as sp_lncosh
 from adaptive_of.sympy_bridge import symbol, to_casadi, to_sympy1, to_text
@@ -22,7 +23,7 @@ CASES = [
 
 
 def evaluate_sx(e, pts):
-    f = ca.Function("f", [x, y], [e])
+    f = ca.Function("f", [x, y], [numeric(e)])  # exact constants rounded where evaluated
     return np.array([float(f(a, b)) for a, b in pts])
 
 
@@ -69,3 +70,42 @@ def test_decimal_constants_are_exact():
     assert to_sympy1(1.01 * x) == sp.Rational(101, 100) * symbol("x")
     text = to_text(to_sympy1(1.01 * x))
     assert float(ca.Function("f", [x], [parse_casadi(text, {"x": x}, "t")])(1.0)) == 1.01
+
+
+def test_exact_constant_symbols_become_their_values():
+    third = exact(sp.Rational(1, 3))
+    e = to_sympy1(third * x + exact(sp.sqrt(sp.pi)) * y)
+    assert sp.expand(e - (symbol("x") / 3 + sp.sqrt(sp.pi) * symbol("y"))) == 0
+
+
+@pytest.mark.parametrize(
+    "e",
+    [
+        symbol("x") / 3 + sp.Rational(3, 10),
+        sp.sqrt(sp.pi) / 2 * sp.erf(symbol("x")),
+        sp.pi * symbol("x") ** 2 - sp.E * symbol("y"),
+        sp.atan(symbol("x") / 7) + sp.asinh(sp.Rational(2, 3) * symbol("y")),
+        symbol("x") * sp.Abs(symbol("x")) / 2,
+    ],
+)
+def test_to_casadi_and_text_keep_numbers_exact(e):
+    table = {"x": x, "y": y}
+    back = to_sympy1(to_casadi(e, table))
+    assert sp.simplify(back - e) == 0  # exactly, not to 1e-16
+    text = to_text(e)
+    assert sp.simplify(to_sympy1(parse_casadi(text, table, "t")) - e) == 0, text
+
+
+def test_dyadic_numbers_stay_plain_constants():
+    # today's designs (dyadic numbers only) build the same graphs, hence the same C
+    sx = to_casadi(symbol("x") / 4 + sp.Rational(3, 2), {"x": x})
+    assert not [v for v in ca.symvar(sx) if v.name() != "x"]
+
+
+def test_erf_maps_both_ways_and_prints_for_c():
+    assert to_sympy1(ca.erf(x)) == sp.erf(symbol("x"))
+    f = ca.Function("f", [x], [ca.erf(x)])
+    cg = ca.CodeGenerator("erf_check")
+    cg.add(f)
+    assert "erf(" in cg.dump()
+    assert to_text(sp.erf(symbol("x"))) == "erf(x)"
