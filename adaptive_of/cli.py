@@ -43,7 +43,14 @@ def _derive(args: argparse.Namespace) -> int:
             raise SpecError(f"--report {args.report} is a folder; give a file name such as derivation.md")
         if not where.parent.resolve().is_dir():
             raise SpecError(f"cannot write the report: no folder {where.parent}")
-    d = derive(args.design)
+    try:
+        d = derive(args.design)
+    except DesignError as exc:
+        # a plant the method does not cover: --json still gets a structured answer (the class's
+        # obstruction: equation, term, assumption), then the one-line error and exit 1
+        if args.json and hasattr(exc, "as_dict"):
+            print(json.dumps({"design": getattr(exc, "design", None), "obstruction": exc.as_dict()}, indent=2))
+        raise
     print(report.json_text(d) if args.json else report.text(d))
     d.design.require_constraints()  # numbers that violate the report's conditions: an invalid spec, exit 2
     if args.report:

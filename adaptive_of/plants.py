@@ -132,6 +132,7 @@ BUILTIN_MODULES = {
     "scalar": "adaptive_of.scalar",
     "coupled": "adaptive_of.coupled",
     "rotor_friction": "adaptive_of.friction",
+    "equations": "adaptive_of.equations",
 }
 
 _REGISTRY: dict[str, Any] = {}

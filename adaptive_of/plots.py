@@ -204,16 +204,27 @@ def report_figure(traj: Trajectory) -> Figure:
 def modes_figure(runs: list[Trajectory]) -> Figure:
     """Continuous, discrete-quantised and C runs on one plot (for the built-in rotor: report Fig. 4.5)."""
     fig, axes = _subplots((9, 8), 3, 1, sharex=True)
+    velocity = all("r2" in traj.columns for traj in runs)  # tracking a velocity; else the position
     for traj in runs:
         color, ls = MODE_STYLE[traj.mode]
         c, t = traj.columns, traj.columns["t"]
-        axes[0].plot(t, c["x2"], color=color, ls=ls, label=traj.mode)
-        axes[1].plot(t, c["x2"] - c["r2"], color=color, ls=ls, lw=0.8, label=traj.mode)
-        axes[2].plot(t, c["u"], color=color, ls=ls, lw=0.8, label=traj.mode)
+        for name, v in _series(c, "x2" if velocity else "x1"):
+            axes[0].plot(t, v, color=color, ls=ls, label=f"{traj.mode} {name}")
+        if velocity:
+            axes[1].plot(t, c["x2"] - c["r2"], color=color, ls=ls, lw=0.8, label=traj.mode)
+        else:
+            for name, v in _series(c, "x2"):
+                axes[1].plot(t, v, color=color, ls=ls, lw=0.8, label=f"{traj.mode} {name}")
+        for name, v in _series(c, "u"):
+            axes[2].plot(t, v, color=color, ls=ls, lw=0.8, label=f"{traj.mode} {name}")
     pu, vu, cu = runs[0].units
-    axes[0].set_ylabel(f"x2 [{vu}]")
-    axes[1].set_ylabel(f"x2 - r2 [{vu}]")
-    axes[1].set_ylim(-20, 20)
+    if velocity:
+        axes[0].set_ylabel(f"x2 [{vu}]")
+        axes[1].set_ylabel(f"x2 - r2 [{vu}]")
+        axes[1].set_ylim(-20, 20)
+    else:
+        axes[0].set_ylabel(f"x1 [{pu}]")
+        axes[1].set_ylabel(f"x2 [{vu}]")
     axes[2].set_ylabel(f"u [{cu}]")
     axes[2].set_xlabel("t [s]")
     for ax in axes:

@@ -8,7 +8,7 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from . import __version__
+from . import __version__, plants
 from .pipeline import Derivation
 from .roles import Role
 from .sympy_bridge import latex_name, to_latex, to_sympy, to_text
@@ -84,8 +84,11 @@ def text(d: Derivation) -> str:
 
 
 def as_json(d: Derivation) -> dict[str, Any]:
-    """The machine-readable report of ``derive --json``."""
-    return {
+    """The machine-readable report of ``derive --json``.
+
+    A plant class may add a ``classification`` (the equations class: procedure, regressors).
+    """
+    out = {
         "design": d.spec.name,
         "checks": [{"name": c.name, "passed": c.passed, "detail": c.detail} for c in d.checks],
         "laws": d.laws,
@@ -96,6 +99,10 @@ def as_json(d: Derivation) -> dict[str, Any]:
         "overridden": sorted(d.design.overridden),
         "seconds": round(d.seconds, 3),
     }
+    classify = getattr(plants.get(d.spec.plant_class), "classification", None)
+    if classify is not None:
+        out["classification"] = classify(d.spec)
+    return out
 
 
 def json_text(d: Derivation) -> str:

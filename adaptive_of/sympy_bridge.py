@@ -172,7 +172,8 @@ def to_sympy(exprs: Sequence[ca.SX] | ca.SX) -> list[sp.Expr]:
         work[slot] = value
         tags[slot] = tag
         consts.pop(slot, None)
-    return [sp.sympify(v) for v in out]
+    # an entry CasADi knows to be structurally zero has no instruction: it is 0
+    return [sp.S.Zero if v is None else sp.sympify(v) for v in out]
 
 
 def to_sympy1(expr: ca.SX) -> sp.Expr:

@@ -11,7 +11,9 @@ from adaptive_of.cli import main
 from adaptive_of.spec import DESIGNS_DIR
 
 BUILTINS = ("scalar_stabilization", "scalar_tracking", "coupled3", "cmg_rotor")  # the report's four designs
-ALL_BUILTINS = (*BUILTINS, "pendulum")  # and the user-plant example in physical units
+# and the user plants: the pendulum in radians, the equations-class examples that design
+ALL_BUILTINS = (*BUILTINS, "pendulum", "pendulum_eq", "mass_spring_damper")
+EXIT_1_BUILTINS = ("attitude", "two_link_arm")  # equations the method does not cover: the term is named
 SPECS = Path(__file__).parent / "specs"
 
 

@@ -7,19 +7,22 @@ import pytest
 
 from adaptive_of.codegen import c_literal, mark_unused_parameters, render, to_float
 
-CASADI_LIKE = """static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+CASADI_LIKE = (
+    "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, "
+    + """int m) {
   casadi_real a0;
   a0=arg[0] ? arg[0][0] : 0;
   if (res[0]!=0) res[0][0]=tanh(a0)*0.1;
   return 0;
 }
 """
+)
 
 
 def test_patch_1_marks_exactly_the_unused_parameters():
     out = mark_unused_parameters(CASADI_LIKE)
-    assert re.findall(r"\(void\)(\w+);", out) == ["iw", "w", "mem"]  # arg and res are used
-    assert out.replace("\n  (void)iw;\n  (void)w;\n  (void)mem;", "") == CASADI_LIKE
+    assert re.findall(r"\(void\)(\w+);", out) == ["iw", "w", "m"]  # arg and res are used
+    assert out.replace("\n  (void)iw;\n  (void)w;\n  (void)m;", "") == CASADI_LIKE
 
 
 def test_patch_2_float_rounds_each_literal_once_and_calls_float_libm():

@@ -108,17 +108,14 @@ def test_simulate_refuses_a_design_that_fails_a_check_unless_unproven(cli, make_
 
 
 def test_a_diverging_run_writes_its_outputs_then_exits_1(cli, make_spec, tmp_path):
-    # theta_2 far above its declared bound: the proof's assumption is false and the loop blows up
-    spec = make_spec("scalar_stabilization", {"theta_2 = { true = 2.0, upper = 3.0 }": "theta_2 = { true = 60.0 }",
-                                              "theta_1 = { true = 2.0 }": "theta_1 = { true = 2.0 }"})  # fmt: skip
-    text = Path(spec).read_text().replace("[initial]", "[initial]")
-    Path(spec).write_text(text.replace("upper = 3.0", ""))
-    rc, _, err = cli("simulate", spec, "--out", str(tmp_path / "d"), "--t-end", "20")
-    assert rc in (1, 2), err
-    if rc == 1:
-        summary = json.loads((tmp_path / "d" / "summary.json").read_text())
-        assert summary["diverged"] or any(not c["holds"] for c in summary["claims"])
-        assert "diverged" in err or "claim" in err
+    # positive feedback instead of the proven law: unproven, and the loop blows up
+    bad = make_spec("scalar_stabilization", laws={"u": "kp*x1 + kz*zdot + 10*x1"})
+    rc, out, err = cli("simulate", bad, "--out", str(tmp_path / "d"), "--t-end", "20", "--unproven")
+    summary = json.loads((tmp_path / "d" / "summary.json").read_text())
+    assert rc == 1 and "diverged" in err and len(err.strip().splitlines()) == 1, err
+    assert summary["diverged"] and 0 < summary["diverged_at"] < 20 and summary["unproven"]
+    cols = (tmp_path / "d" / "trajectory.csv").read_text().strip().splitlines()
+    assert 1 < len(cols) < 2001  # written up to where it diverged
 
 
 def test_long_runs_are_decimated_and_the_full_rate_figures_kept():
@@ -141,3 +138,12 @@ def test_an_hour_of_the_c_loop_stays_under_300_MB(tmp_path):
     rss_mb = int(res.stdout.strip().splitlines()[-1]) / 1024
     child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
     assert rss_mb < 300 and child_mb < 300, (rss_mb, child_mb)
+
+
+def test_the_main_job_runs_a_stabilization_design_in_every_mode(cli, tmp_path):
+    """run on the pendulum: all three modes and the modes figure (a stabilization has no r2)."""
+    rc, out, err = cli("run", "pendulum", "--out", str(tmp_path / "o"))
+    assert rc == 0, err
+    sim = tmp_path / "o" / "simulation"
+    assert all((sim / m / "summary.json").is_file() for m in ("continuous", "discrete", "c"))
+    assert (sim / "modes.png").read_bytes()[:4] == b"\x89PNG" and (tmp_path / "o" / "generated").is_dir()

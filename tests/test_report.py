@@ -10,10 +10,12 @@ from adaptive_of.report import markdown
 from adaptive_of.spec import DESIGNS_DIR
 from adaptive_of.sympy_bridge import to_sympy
 
+from .conftest import ALL_BUILTINS  # the built-ins that design (attitude, two_link_arm exit 1)
+
 
 @pytest.fixture(scope="module")
 def derived():
-    return {name: aof.derive(name) for name in aof.builtin_names()}
+    return {name: aof.derive(name) for name in ALL_BUILTINS}
 
 
 def _section(md: str, title: str) -> str:
@@ -37,7 +39,7 @@ def _names(exprs) -> set[str]:
     return {str(s).split("[")[0] for e in exprs for s in e.free_symbols}
 
 
-@pytest.mark.parametrize("name", aof.builtin_names())
+@pytest.mark.parametrize("name", ALL_BUILTINS)
 def test_every_symbol_of_the_laws_and_V_is_defined(derived, name):
     d = derived[name]
     defined = _table(_section(markdown(d), "Symbols"))
@@ -69,7 +71,7 @@ def test_rotor_numbers_list_gains_and_parameters(derived):
     assert expected["kp"] == 8 and expected["kz"] == 8  # the report's numbers
 
 
-@pytest.mark.parametrize("name", aof.builtin_names())
+@pytest.mark.parametrize("name", ALL_BUILTINS)
 def test_gains_are_numbers_in_every_design(derived, name):
     d = derived[name]
     rows = _table(_section(markdown(d), "Numbers"))
@@ -87,7 +89,7 @@ def _display_blocks(md: str) -> list[str]:
     return re.findall(r"\$\$(.*?)\$\$", md, flags=re.S)
 
 
-@pytest.mark.parametrize("name", aof.builtin_names())
+@pytest.mark.parametrize("name", ALL_BUILTINS)
 def test_multi_line_equations_are_aligned(derived, name):
     md = markdown(derived[name])
     blocks = _display_blocks(md)

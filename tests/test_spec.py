@@ -7,11 +7,11 @@ import pytest
 from adaptive_of.errors import SpecError
 from adaptive_of.spec import DESIGNS_DIR, builtin_names, load_spec, parse_spec
 
-from .conftest import ALL_BUILTINS, BUILTINS, spec_text
+from .conftest import ALL_BUILTINS, BUILTINS, EXIT_1_BUILTINS, spec_text
 
 
 def test_builtins_are_the_four_report_designs_and_the_pendulum():
-    assert sorted(builtin_names()) == sorted(ALL_BUILTINS)
+    assert sorted(builtin_names()) == sorted(ALL_BUILTINS + EXIT_1_BUILTINS)
 
 
 @pytest.mark.parametrize("name", BUILTINS)
