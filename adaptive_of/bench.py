@@ -21,7 +21,7 @@ import sympy as sp
 from .build import HARNESS, build_loop
 from .codegen import Generated, banner, casadi_code, generate, plant_function, target_header
 from .discrete import build_step
-from .errors import AdaptiveOfError
+from .errors import AdaptiveOfError, DesignError
 from .pipeline import build_design, derive
 from .plants import get as plant_class
 from .simulate import simulate
@@ -111,7 +111,10 @@ def run(progress: bool = True) -> dict[str, Any]:
     say("derive, with all checks, per design")
     results["derive_s"] = {}
     for name in builtin_names():
-        results["derive_s"][name] = round(derive(name).seconds, 3)
+        try:
+            results["derive_s"][name] = round(derive(name).seconds, 3)
+        except DesignError:  # a built-in that names the term the method cannot treat (attitude, ...)
+            continue
     results["derive_s"]["total"] = round(sum(results["derive_s"].values()), 3)
 
     spec = load_spec("cmg_rotor")
@@ -173,6 +176,8 @@ def run(progress: bool = True) -> dict[str, Any]:
         results["substeps_1_vs_4_20s"] = _agreement(exe, exe1)
     say("Monte Carlo batch runner on Dask: 1 worker, then 2")
     results.update(_montecarlo())
+    say("the float controller on a Cortex-M4F under QEMU (20 s replayed)")
+    results.update(_mcu())
     base = results["step_ns_double"]
     results["ratios"] = {
         "casadi_function_over_generated": round(results["casadi_function_ns"] / base, 1),
@@ -249,6 +254,22 @@ def _montecarlo(runs: int = 80, t_end: float = 10.0) -> dict[str, float]:
     }
 
 
+def _mcu() -> dict[str, Any]:
+    """insns_per_step and flash_bytes_controller of cmg_rotor float on Cortex-M4F (None without the toolchain)."""
+    from .mcu import run_mcu
+
+    try:
+        r = run_mcu("cmg_rotor", "cortex-m4f", 20.0)
+    except AdaptiveOfError as exc:  # no cross toolchain or QEMU here: say so in the numbers
+        return {"insns_per_step": None, "flash_bytes_controller": None, "mcu_skipped": str(exc)}
+    return {
+        "insns_per_step": r.insns_per_step,
+        "flash_bytes_controller": r.flash_bytes_controller,
+        "mcu_ram_bytes": r.ram_bytes,
+        "mcu_u_bitexact": r.bitexact,
+    }
+
+
 def _vm(fun: ca.Function, tmp: Path, src: Path, args: list[str]) -> float | None:
     if shutil.which("g++") is None:
         return None
@@ -300,6 +321,11 @@ def table(r: dict[str, Any]) -> str:
         ("Monte Carlo batch runner: closed-loop steps/s per core (C loop, rows, metrics, claims)",
          f"{r['mc_steps_per_s_per_core']:.3g}"),
         ("Monte Carlo throughput, 2 workers over 1", f"{r['mc_scaling_2_workers']:.2f}x"),
+        ("cmg_rotor float on Cortex-M4F (QEMU): instructions per step min / median / max",
+         "skipped" if r.get("insns_per_step") is None else
+         " / ".join(f"{r['insns_per_step'][k]:.0f}" for k in ("min", "median", "max"))),
+        ("cmg_rotor float on Cortex-M4F: controller flash", "skipped" if r.get("flash_bytes_controller") is None
+         else f"{r['flash_bytes_controller']} bytes"),
         ("derive, all checks: " + ", ".join(f"{k} {v:.2f} s" for k, v in r["derive_s"].items() if k != "total"),
          f"{r['derive_s']['total']:.2f} s total"),
         ("codegen (double + float) plus gcc -O2 -c", f"{r['codegen_compile_s']:.2f} s"),

@@ -9,7 +9,10 @@ generated step's twin (:class:`DesignController`) or a baseline law.
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections import deque
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -21,6 +24,8 @@ from .plants import PlantModel
 from .spec import Spec, Target
 
 DIVERGED = 1e12  # a state beyond this magnitude (or non-finite) ends the run as diverged
+MASK64 = 0xFFFFFFFFFFFFFFFF
+TWO_PI = 6.283185307179586  # the literal of harness/loop.c, so that both round the same product
 MAX_ROWS = 50_000  # longer runs are decimated to about this many rows (memory does not grow with t_end)
 
 
@@ -68,6 +73,65 @@ class PlantSim:
 def encoder(x1: float, counts_per_unit: float) -> int:
     """The floor encoder: whole counts of the true position, as read_encoder() in harness/loop.c."""
     return math.floor(x1 * counts_per_unit)
+
+
+class Noise:
+    """Encoder noise of harness/loop.c, draw for draw: splitmix64 and Box-Muller (cosine branch).
+
+    The integer arithmetic is masked to 64 bits as C's ``uint64_t`` wraps, and the doubles go
+    through the same operations in the same order (``math.log``/``math.cos`` call the same C
+    library the loop links), so that a noisy run of the twin equals the C loop's bit for bit.
+    """
+
+    def __init__(self, sigma: float, seed: int = 0):
+        self.sigma = float(sigma)
+        self.state = int(seed) & MASK64
+
+    def _next(self) -> int:
+        self.state = (self.state + 0x9E3779B97F4A7C15) & MASK64
+        z = self.state
+        z = ((z ^ (z >> 30)) * 0xBF58476D1CE4E5B9) & MASK64
+        z = ((z ^ (z >> 27)) * 0x94D049BB133111EB) & MASK64
+        return z ^ (z >> 31)
+
+    def gauss(self) -> float:
+        """One standard normal draw: u1 in (0, 1] (log(u1) finite), u2 in [0, 1)."""
+        u1 = float((self._next() >> 11) + 1) * 2.0**-53
+        u2 = float(self._next() >> 11) * 2.0**-53
+        return math.sqrt(-2.0 * math.log(u1)) * math.cos(TWO_PI * u2)
+
+    def counts(self) -> int:
+        """The noise of one reading, rounded to whole counts (0 without noise, and no draw)."""
+        if self.sigma > 0.0:
+            return math.floor(self.sigma * self.gauss() + 0.5)
+        return 0
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """Plant parameters, encoder noise and command delay for every :func:`run` inside :func:`disturbed`.
+
+    For callers that reach the loop through code that does not pass them on: a plant class's
+    baseline runners (``run(t_end, progress)``) in a Monte Carlo campaign.
+    """
+
+    p: tuple[float, ...] | None = None
+    noise_counts: float = 0.0
+    delay_samples: int = 0
+    seed: int = 0
+
+
+_DISTURBANCE: ContextVar[Disturbance | None] = ContextVar("adaptive_of_loop_disturbance", default=None)
+
+
+@contextmanager
+def disturbed(disturbance: Disturbance) -> Iterator[None]:
+    """Run the loops of this block with ``disturbance`` where :func:`run`'s caller leaves the defaults."""
+    token = _DISTURBANCE.set(disturbance)
+    try:
+        yield
+    finally:
+        _DISTURBANCE.reset(token)
 
 
 def wrap32(counts: int, mask: int = 0xFFFFFFFF) -> int:
@@ -151,8 +215,17 @@ def run(
     every: int | None = None,
     progress: Callable[[float], None] | None = None,
     p: list[float] | None = None,
+    noise_counts: float = 0.0,
+    delay_samples: int = 0,
+    seed: int = 0,
 ) -> tuple[dict[str, np.ndarray], LoopStats]:
     """Run the loop; the columns of harness/loop.c's CSV as arrays, and the full-rate stats.
+
+    ``noise_counts`` (standard deviation, counts) adds Gaussian noise rounded to whole counts
+    to each encoder reading (the ``counts`` column is the noisy reading), ``delay_samples``
+    applies each command that many samples late (zero before; the ``u`` column is what the
+    plant gets), and ``seed`` seeds the noise: harness/loop.c's ``--noise-counts``,
+    ``--delay-samples`` and ``--seed``, with the same draws. Both off: the loop of before.
 
     Columns per sample (``_i`` suffixes when there are several positions): ``t, counts, x1,
     x2, u`` (applied, plant unit), ``u_cmd`` (DAC counts), ``u_unsat``, ``est_j``, ``beta_j``,
@@ -164,22 +237,35 @@ def run(
     dac_max = float(target.dac_max)
     x1_0 = spec.initial["x1"] if isinstance(spec.initial["x1"], tuple) else (spec.initial["x1"],)
     x2_0 = spec.initial["x2"] if isinstance(spec.initial["x2"], tuple) else (spec.initial["x2"],)
+    ctx = _DISTURBANCE.get()
+    if ctx is not None:  # a disturbed block: its values where the call left the defaults
+        p = list(ctx.p) if p is None and ctx.p is not None else p
+        noise_counts = noise_counts or ctx.noise_counts
+        delay_samples = delay_samples or ctx.delay_samples
+        seed = seed or ctx.seed
     plant = PlantSim(model, list(x1_0), list(x2_0), p)
     ny = plant.n
     n = int(math.floor(t_end * rate + 0.5))
     every = every or decimation(t_end, rate)
+    if not (noise_counts >= 0.0 and math.isfinite(noise_counts)) or delay_samples < 0:
+        raise ValueError(f"noise_counts {noise_counts!r} and delay_samples {delay_samples!r} must be >= 0")
+    noise = Noise(noise_counts, seed)
+    pending = deque([[0.0] * ny for _ in range(delay_samples)])  # commands on their way to the plant
     rows: list[dict[str, float]] = []
     saturated, peak, diverged_at = 0, 0.0, None
     for k in range(n + 1):
         t = k / rate
         if progress is not None and k % 1000 == 0:
             progress(t)
-        counts = [encoder(v, cpu) for v in plant.x1]
+        counts = [encoder(v, cpu) + noise.counts() for v in plant.x1]
         raw = [wrap32(c) for c in counts]
         before = controller.before()
         cmd = controller.command(raw, counts, plant.x2, [v * cpu for v in plant.x1])
         codes = [dac(c, dac_max) if controller.quantize else min(max(c, -dac_max), dac_max) for c in cmd]
         u = [c * target.u_per_dac_count for c in codes]
+        if delay_samples:
+            pending.append(u)
+            u = pending.popleft()
         after = controller.after()
         for i in range(ny):
             un = abs(after[_name("u_unsat", i, ny)])

@@ -9,6 +9,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -319,6 +320,18 @@ def _tracking(design: Design) -> bool:
     return design.spec.reference.kind != "none"
 
 
+_V_FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _v_function(design: Design) -> tuple[ca.Function, list[ca.SX]]:
+    """V of a design as a Function of its symbols, built once per design (campaigns run many loops)."""
+    if design not in _V_FUNCTIONS:
+        V = _subs_numbers(design, design.expand(design.lyapunov.V))
+        inputs = ca.symvar(V)
+        _V_FUNCTIONS[design] = (ca.Function("V", inputs, [V]), inputs)
+    return _V_FUNCTIONS[design]
+
+
 def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The loop's columns in the plant's units, plus theta_hat and V from the sampled states."""
     target = design.spec.target
@@ -336,11 +349,10 @@ def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dic
     for k in list(cols):
         if k.startswith("xc_theta_hat_") or k.startswith("xc_phi_hat_"):
             cols[k[3:]] = cols[k]
-    V = _subs_numbers(design, design.expand(design.lyapunov.V))
-    inputs, data = [], []
-    for v in ca.symvar(V):
+    fun, inputs = _v_function(design)
+    data = []
+    for v in inputs:
         name = _column(v.name())
-        inputs.append(v)
         if name in ("r1", "r2") and step.r1_tracked:
             data.append(cols[name])
         elif name in cols and not name.startswith(("theta_hat", "phi_hat")):
@@ -353,7 +365,6 @@ def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dic
             data.append(cols["t"])
         else:
             data.append(cols[name])
-    fun = ca.Function("V", inputs, [V])
     n = len(cols["t"])
     cols["V"] = np.array(fun.map(n)(*[np.asarray(d).reshape(1, -1) for d in data])).ravel()
     if target is not None and design.spec.reference.kind == "expression":

@@ -1,7 +1,6 @@
 """The target loop for every design: the C loop against its Python twin, units, vectors, honest exits, memory."""
 
 import json
-import resource
 import subprocess
 import sys
 from pathlib import Path
@@ -128,16 +127,18 @@ def test_long_runs_are_decimated_and_the_full_rate_figures_kept():
 
 
 def test_an_hour_of_the_c_loop_stays_under_300_MB(tmp_path):
+    """The Python process and its children (the C loop; the build if not cached), measured by the kernel."""
     code = (
         "import resource, adaptive_of.cli as c; rc = c.main(['simulate', 'cmg_rotor', '--mode', 'c', '--t-end', "
-        f"'3600', '--out', {str(tmp_path / 'o')!r}]); print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss); "
+        f"'3600', '--out', {str(tmp_path / 'o')!r}]); "
+        "r = resource.getrusage; print(r(resource.RUSAGE_SELF).ru_maxrss, r(resource.RUSAGE_CHILDREN).ru_maxrss); "
         "raise SystemExit(rc)"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-500:]
-    rss_mb = int(res.stdout.strip().splitlines()[-1]) / 1024
-    child_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-    assert rss_mb < 300 and child_mb < 300, (rss_mb, child_mb)
+    self_kb, children_kb = (int(v) for v in res.stdout.strip().splitlines()[-1].split())
+    assert self_kb / 1024 < 300 and children_kb / 1024 < 300, (self_kb, children_kb)
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["decimation"]["every"] == 73
 
 
 def test_the_main_job_runs_a_stabilization_design_in_every_mode(cli, tmp_path):

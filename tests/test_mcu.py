@@ -187,3 +187,18 @@ def test_refuses_a_design_failing_verification(toolchain, monkeypatch):
     monkeypatch.setattr(ver, "verify", lambda design: failing)
     with pytest.raises(McuError, match="refusing .* lyapunov_sign"):
         run_mcu("cmg_rotor", "cortex-m4f", 0.1)
+
+
+def test_the_pendulum_in_radians_on_cortex_m4f(toolchain, cli):
+    """A user's plant in its own units on the M4F: every command bit-identical, or each difference
+    below 1e-3 DAC codes with the libm functions that differ named in the table (newlib's sinf and
+    cosf against glibc's, measured: 1 ulp)."""
+    r = run_mcu("pendulum", "cortex-m4f", T_END)
+    assert r.steps == 2001 and r.real == "float"
+    if not r.bitexact:
+        assert r.max_abs_u_diff < 1e-3
+        differing = {f for f, row in r.libm_ulps.items() if row["differing"]}
+        assert differing and differing <= {"sinf", "cosf", "sincosf", "expf", "log1pf", "tanhf"}, r.libm_ulps
+    rc, out, err = cli("mcu", "pendulum", "--t-end", "1", "--json")
+    assert rc == 0, err
+    assert json.loads(out)["cpu"] == "cortex-m4f"

@@ -5,9 +5,15 @@
  * through aof_controller.h. adaptive_of/loop.py is its Python twin, operation for operation.
  * To run on hardware, replace read_encoder() and write_dac() by the board's I/O and call the
  * body of the for-loop from the timer interrupt; the plant is then not needed.
- * Output: CSV on stdout, one row per --every samples; full-rate statistics on stderr. */
+ * Output: CSV on stdout, one row per --every samples (or, with --binary, the CSV header line and then
+ * the rows as native doubles, for the Monte Carlo batch runner); full-rate statistics on stderr.
+ * Disturbances for robustness campaigns: --noise-counts SIGMA adds Gaussian noise, rounded to whole
+ * counts, to each counter reading; --delay-samples K applies each command K samples late (zero before);
+ * --seed S seeds the noise. The generator is splitmix64 and Box-Muller, integer arithmetic and the same
+ * double operations in the same order as loop.py, so that the Python twin draws the very same noise. */
 #include "aof_controller.h"
 
+#include <limits.h>
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
@@ -17,11 +23,30 @@
 #define DIVERGED 1e12     /* a state beyond this (or non-finite) ends the run */
 #define NY AOF_NY
 #define MAX_P 64
+#define MAX_DELAY 1000000L /* samples (1000 s at 1 kHz) */
+#define TWO_PI 6.283185307179586
 
-/* The optical encoder: the floor of the true position in counts, as a wrapping hardware
- * counter of the given mask (32 or 16 bits) that starts at an arbitrary offset. */
-static int32_t read_encoder(double x1, int64_t *counts, uint32_t mask, int64_t offset) {
-  *counts = (int64_t)floor(x1 * AOF_COUNTS_PER_UNIT);
+/* splitmix64 (Steele, Lea, Flood 2014): a 64-bit state, one add and three xor-shift-multiplies a draw. */
+static uint64_t splitmix64(uint64_t *state) {
+  uint64_t z = (*state += 0x9E3779B97F4A7C15ull);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+/* One standard normal draw by Box-Muller (the cosine branch only): u1 in (0, 1] so that log(u1) is
+ * finite, u2 in [0, 1); 53-bit integers times 2^-53 are exact doubles. */
+static double gauss(uint64_t *state) {
+  double u1 = (double)((splitmix64(state) >> 11) + 1u) * 0x1.0p-53;
+  double u2 = (double)(splitmix64(state) >> 11) * 0x1.0p-53;
+  return sqrt(-2.0 * log(u1)) * cos(TWO_PI * u2);
+}
+
+/* The optical encoder: the floor of the true position in counts plus the reading's noise (whole
+ * counts), as a wrapping hardware counter of the given mask (32 or 16 bits) that starts at an
+ * arbitrary offset. */
+static int32_t read_encoder(double x1, int64_t noise, int64_t *counts, uint32_t mask, int64_t offset) {
+  *counts = (int64_t)floor(x1 * AOF_COUNTS_PER_UNIT) + noise;
   return (int32_t)((uint32_t)((uint64_t)(*counts + offset)) & mask);
 }
 
@@ -54,7 +79,8 @@ static void plant_step(double x[2 * NY], const double u[NY], const double *p, do
 
 static int usage(const char *prog) {
   fprintf(stderr, "usage: %s [--t-end SECONDS] [--every N] [--stats-after SECONDS] [--counter-bits 16|32]"
-          " [--counter-offset N] [--p v1,v2,...] [--stats]\n", prog);
+          " [--counter-offset N] [--p v1,v2,...] [--stats] [--binary] [--noise-counts SIGMA]"
+          " [--delay-samples K] [--seed S]\n", prog);
   return 2;
 }
 
@@ -65,11 +91,13 @@ static void header(const char *name) {
 }
 
 int main(int argc, char **argv) {
-  double t_end = 20.0, stats_after = -1.0, max_err = 0.0, max_u = 0.0, diverged_at = -1.0;
-  long every = 1, n_samples, k, saturated = 0, samples = 0;
+  double t_end = 20.0, stats_after = -1.0, max_err = 0.0, max_u = 0.0, diverged_at = -1.0, sigma = 0.0;
+  long every = 1, n_samples, k, saturated = 0, samples = 0, delay = 0, next_row = 0;
   uint32_t mask = 0xFFFFFFFFu;
   int64_t offset = 0;
-  int i, stats = 0;
+  uint64_t rng = 0;
+  int i, stats = 0, binary = 0;
+  double *pending = NULL; /* the last `delay` commands, a ring indexed by k % delay */
   static const char *const xc_names[AOF_NX] = AOF_XC_NAMES;
   static const double x1_0[NY] = AOF_X1_0, x2_0[NY] = AOF_X2_0;
   double p[MAX_P] = AOF_PLANT_P;
@@ -92,6 +120,18 @@ int main(int argc, char **argv) {
       if (*end != '\0') return usage(argv[0]);
     } else if (strcmp(argv[i], "--stats") == 0) {
       stats = 1;
+    } else if (strcmp(argv[i], "--binary") == 0) {
+      binary = 1;
+    } else if (strcmp(argv[i], "--noise-counts") == 0 && i + 1 < argc) {
+      sigma = strtod(argv[++i], &end);
+      if (*end != '\0' || !(sigma >= 0.0) || sigma > 1e9) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--delay-samples") == 0 && i + 1 < argc) {
+      delay = strtol(argv[++i], &end, 10);
+      if (*end != '\0' || delay < 0 || delay > MAX_DELAY) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--seed") == 0 && i + 1 < argc) {
+      if (argv[i + 1][0] == '-') return usage(argv[0]);
+      rng = (uint64_t)strtoull(argv[++i], &end, 10);
+      if (*end != '\0') return usage(argv[0]);
     } else if (strcmp(argv[i], "--every") == 0 && i + 1 < argc) {
       every = strtol(argv[++i], &end, 10);
       if (*end != '\0' || every < 1) return usage(argv[0]);
@@ -107,6 +147,17 @@ int main(int argc, char **argv) {
     } else {
       return usage(argv[0]);
     }
+  }
+  if (delay > 0) {
+    pending = calloc((size_t)delay * NY, sizeof(double));
+    if (pending == NULL) {
+      fprintf(stderr, "%s: no memory for %ld delayed samples\n", argv[0], delay);
+      return 1;
+    }
+  }
+  if (binary) {
+    static char buf[1 << 16];
+    setvbuf(stdout, buf, _IOFBF, sizeof buf);
   }
   aof_init(&ctl);
   ctl.counter_mask = mask;
@@ -134,7 +185,10 @@ int main(int argc, char **argv) {
     aof_real cmd[NY];
     double u[NY], xc[AOF_NX], r1, r2;
     int bad = 0;
-    for (i = 0; i < NY; ++i) raw[i] = read_encoder(x[i], &counts[i], mask, offset);
+    for (i = 0; i < NY; ++i) {
+      int64_t noise = sigma > 0.0 ? (int64_t)floor(sigma * gauss(&rng) + 0.5) : 0;
+      raw[i] = read_encoder(x[i], noise, &counts[i], mask, offset);
+    }
     /* the sample's reference and states, before the step advances them */
     r1 = (double)ctl.r1_int + (double)ctl.r1_frac;
     r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + (double)ctl.xc[AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0] : 0.0;
@@ -146,9 +200,36 @@ int main(int argc, char **argv) {
       if (un > (double)AOF_DAC_MAX) ++saturated;
       if (un > max_u) max_u = un;
     }
+    if (delay > 0) { /* the plant gets the command of sample k - delay (0 before the first) */
+      double *slot = pending + (size_t)(k % delay) * NY;
+      for (i = 0; i < NY; ++i) {
+        double late = slot[i];
+        slot[i] = u[i];
+        u[i] = late;
+      }
+    }
     ++samples;
     if (NY == 1 && stats_after >= 0.0 && t >= stats_after && fabs(x[NY] - r2) > max_err) max_err = fabs(x[NY] - r2);
-    if (k % every == 0) {
+    /* a row every `every` samples (k % every == 0) by the index of the next row: no division a sample */
+    int keep = k == next_row;
+    if (keep) next_row = every > LONG_MAX - next_row ? LONG_MAX : next_row + every;
+    if (keep && binary) {
+      double row[1 + 6 * NY + AOF_NEST + AOF_NBETA + 3 + AOF_NX];
+      int m = 0;
+      row[m++] = t;
+      for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
+      for (i = 0; i < 2 * NY; ++i) row[m++] = x[i];
+      for (i = 0; i < NY; ++i) row[m++] = u[i];
+      for (i = 0; i < NY; ++i) row[m++] = (double)cmd[i];
+      for (i = 0; i < NY; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
+      for (i = 0; i < AOF_NEST; ++i) row[m++] = (double)ctl.est[i];
+      for (i = 0; i < AOF_NBETA; ++i) row[m++] = (double)ctl.beta[i];
+      row[m++] = (double)ctl.fault;
+      row[m++] = r1;
+      row[m++] = r2;
+      for (i = 0; i < AOF_NX; ++i) row[m++] = xc[i];
+      fwrite(row, sizeof(double), (size_t)m, stdout);
+    } else if (keep) {
       printf("%.17g", t);
       for (i = 0; i < NY; ++i) printf(",%lld", (long long)counts[i]);
       for (i = 0; i < 2 * NY; ++i) printf(",%.17g", x[i]);
@@ -174,5 +255,6 @@ int main(int argc, char **argv) {
     if (stats_after >= 0.0) fprintf(stderr, ", max |x2 - r2| after %g s %.6g", stats_after, max_err);
     fprintf(stderr, ", fault %u\n", (unsigned)ctl.fault);
   }
+  free(pending);
   return 0;
 }

@@ -1,0 +1,246 @@
+"""Monte Carlo campaigns: encoder noise and command delay in both loops, sampling, metrics, Dask (local only)."""
+
+import json
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import adaptive_of as aof
+from adaptive_of import loop, montecarlo, plants
+from adaptive_of.cli import main
+from adaptive_of.discrete import build_step
+from adaptive_of.simulate import c_program, run_c
+from adaptive_of.summary import settling_time
+
+# a dashboard port taken by another cluster on this machine is only a warning (the HTTP server moves)
+pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore:Port .* is already in use")]
+NOISY = ["--noise-counts", "2.5", "--delay-samples", "3", "--seed", "12345678901234567890"]
+
+
+@pytest.fixture(scope="module")
+def rotor():
+    return aof.derive("cmg_rotor")
+
+
+@pytest.fixture(scope="module")
+def client():
+    """One local worker process on 127.0.0.1, shared by the campaigns of this module."""
+    from distributed import Client, LocalCluster
+
+    cluster = LocalCluster(n_workers=1, threads_per_worker=1, processes=True, host="127.0.0.1",
+                           dashboard_address=None, silence_logs=40)  # fmt: skip
+    c = Client(cluster)
+    try:
+        yield c
+    finally:
+        c.close()
+        cluster.close()
+
+
+def test_splitmix64_is_the_reference_generator():
+    """The first outputs of splitmix64 from state 0, as published with the algorithm."""
+    n = loop.Noise(1.0, 0)
+    assert [n._next(), n._next()] == [0xE220A8397B1DCDAF, 0x6E789E6AA1B965F4]
+
+
+def test_noise_and_delay_c_loop_equals_the_python_loop_bit_for_bit(rotor):
+    spec, step = rotor.spec, build_step(rotor.design)
+    exe = c_program(rotor.design)
+    c, stats = run_c(exe, 2.0, 1, *NOISY)
+    model = plants.get(spec.plant_class).model(spec)
+    py, pstats = loop.run(loop.DesignController(step), model, spec, 2.0, every=1, noise_counts=2.5,
+                          delay_samples=3, seed=12345678901234567890)  # fmt: skip
+    assert list(c) == list(py) and len(c["t"]) == 2001
+    for name in c:
+        assert np.array_equal(c[name], py[name]), name
+    assert stats["peak_abs_u"] == pstats.peak_abs_u and stats["saturated"] == pstats.saturated
+    # the noise: whole counts around the floor encoder, standard deviation 2.5 (2001 draws: within 10 %)
+    noise = c["counts"] - np.floor(c["x1"])
+    assert np.all(noise == np.round(noise)) and abs(np.std(noise) - 2.5) < 0.25 and abs(np.mean(noise)) < 0.2
+    # the delay: the plant gets the DAC code of the command three samples before, zero at first
+    codes = np.clip(np.floor(c["u_cmd"] + 0.5), -32767, 32767)
+    assert np.all(c["u"][:3] == 0.0) and np.array_equal(c["u"][3:], codes[:-3])
+    again, _ = run_c(exe, 2.0, 1, *NOISY[:-1], "7")
+    assert not np.array_equal(again["counts"], c["counts"])  # another seed, other noise
+
+
+def test_the_twin_draws_the_same_noise_in_radians():
+    """The pendulum (4096 counts per 2 pi, DAC of 12 bits): noise and delay in C and Python agree too."""
+    d = aof.derive("pendulum")
+    c, _ = run_c(c_program(d.design), 1.0, 1, "--noise-counts", "0.8", "--delay-samples", "1", "--seed", "99")
+    model = plants.get(d.spec.plant_class).model(d.spec)
+    py, _ = loop.run(loop.DesignController(build_step(d.design)), model, d.spec, 1.0, every=1, noise_counts=0.8,
+                     delay_samples=1, seed=99)  # fmt: skip
+    assert all(np.array_equal(c[k], py[k]) for k in c)
+    assert np.any(c["counts"] != np.floor(c["x1"] * 4096 / (2 * np.pi)))
+
+
+def test_sampling_is_uniform_within_the_band_and_reproducible():
+    names, values = ("a", "b", "c", "f"), (0.003, 0.8065, 0.0096, 1799.3)
+    vary = (("b", 30.0), ("f", 10.0))
+    p, seeds = montecarlo.sample(names, values, vary, 2000, 11)
+    q, seeds2 = montecarlo.sample(names, values, vary, 2000, 11)
+    assert np.array_equal(p, q) and np.array_equal(seeds, seeds2)
+    assert np.all(p[:, 0] == 0.003) and np.all(p[:, 2] == 0.0096)
+    rel_b, rel_f = p[:, 1] / 0.8065 - 1, p[:, 3] / 1799.3 - 1
+    assert np.all(np.abs(rel_b) <= 0.3) and np.all(np.abs(rel_f) <= 0.1)
+    # uniform: about a quarter of the draws in each quarter of the band, a mean near 0
+    counts = np.histogram(rel_b, bins=4, range=(-0.3, 0.3))[0]
+    assert np.all(np.abs(counts - 500) < 90) and abs(np.mean(rel_f)) < 0.01
+    other, _ = montecarlo.sample(names, values, vary, 2000, 12)
+    assert not np.array_equal(other, p)
+
+
+def test_rank_correlation_against_a_closed_form():
+    """Spearman's rho of untied ranks is 1 - 6 sum d^2 / (n (n^2 - 1))."""
+    x = np.array([3.0, 1.0, 4.0, 1.5, 5.0, 9.0, 2.0, 6.0])
+    y = np.array([2.0, 7.0, 1.0, 8.0, 2.5, 0.5, 9.0, 3.0])
+    rx, ry = np.argsort(np.argsort(x)), np.argsort(np.argsort(y))
+    n = len(x)
+    rho = 1 - 6 * np.sum((rx - ry) ** 2) / (n * (n**2 - 1))
+    assert montecarlo.rank_correlation(x, y) == pytest.approx(rho, abs=1e-12)
+    assert montecarlo.rank_correlation(x, np.ones(n)) == 0.0
+    assert montecarlo.rank_correlation(np.array([1.0, 2.0, 2.0, 3.0]), np.array([1.0, 2.0, 3.0, 4.0])) == (
+        pytest.approx(np.corrcoef([1, 2.5, 2.5, 4], [1, 2, 3, 4])[0, 1])
+    )
+
+
+@pytest.mark.parametrize(
+    "args, words",
+    [
+        (["--vary", "zz=10%"], ["--vary zz", "allowed: a, b, c, f"]),
+        (["--vary", "b=150%"], ["--vary 'b=150%'", "0 <= P < 100"]),
+        (["--vary", "b=3%", "--vary", "b=5%"], ["twice: b"]),
+        (["--controller", "pid"], ["--controller pid", "backward_difference"]),
+        (["--runs", "0"], ["--runs must be"]),
+        (["--t-end", "0"], ["--t-end"]),
+        (["--noise-counts", "-1"], ["--noise-counts"]),
+    ],
+)
+def test_bad_input_is_one_line_exit_2_and_writes_nothing(tmp_path, capsys, args, words):
+    out = tmp_path / "mc"
+    argv = ["montecarlo", "cmg_rotor", "--out", str(out), *([] if "--runs" in args else ["--runs", "2"]), *args]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and all(w in err for w in words), err
+    assert not out.exists()
+
+
+def test_the_nominal_run_is_the_c_simulation(rotor, client):
+    """Without --vary every run is the spec's plant: the campaign's run equals `simulate --mode c`."""
+    camp = montecarlo.run_campaign(montecarlo.CampaignSpec("cmg_rotor", 2, t_end=3.0), client=client,
+                                   progress=False, derivation=rotor)  # fmt: skip
+    ref = aof.simulate(rotor, "c", 3.0)
+    s = ref.summary()
+    traj = camp.trajectory(0)
+    assert list(traj.columns) == list(ref.columns)
+    for name in ref.columns:
+        a, b = traj[name], ref[name]
+        assert np.all(np.abs(a - b) <= 1e-9 * np.maximum(np.abs(b), 1.0)), name
+    e2 = ref["x2"] - ref["r2"]
+    settle = settling_time(ref["t"], e2)
+    for row in camp.runs:
+        assert row["peak_abs_u"] == s["peak_abs_u"] and row["saturated_samples"] == s["saturated_samples"]
+        assert row["settling_time_s"] == settle == s["settling_time_s"]["e2"]
+        assert row["max_abs_e_after_settling"] == np.max(np.abs(e2[ref["t"] >= settle]))
+        assert row["final_error"] == np.max(np.abs(e2[ref["t"] >= 2.0]))
+        for k, v in s["final_estimates"].items():
+            assert row[k] == v["estimate"] and row[f"{k}_true"] == pytest.approx(v["true"], rel=1e-14)
+        assert row["pass"] == all(c["holds"] for c in s["claims"]) and not row["diverged"]
+
+
+def test_a_campaign_is_reproducible_and_writes_its_files(rotor, client, tmp_path):
+    cs = montecarlo.CampaignSpec("cmg_rotor", 5, (("b", 30.0), ("c", 50.0), ("f", 30.0)), noise_counts=1.0,
+                                 delay_samples=2, seed=3, t_end=2.0)  # fmt: skip
+    one = montecarlo.run_campaign(cs, client=client, progress=False, derivation=rotor)
+    two = montecarlo.run_campaign(cs, client=client, progress=False, derivation=rotor)
+    assert one.files["runs.csv"] == two.files["runs.csv"]
+    lines = one.files["runs.csv"].splitlines()
+    assert len(lines) == 6 and lines[0].startswith("run,noise_seed,p_a,p_b,p_c,p_f,peak_abs_u")
+    s = json.loads(one.files["summary.json"])
+    assert s["runs"] == 5 and s["pass_fraction"] == np.mean([r["pass"] for r in one.runs]) and s["seed"] == 3
+    assert set(s["percentiles"]["peak_abs_u"]) >= {"p5", "p50", "p95"} and set(s["rank_correlation_with_final_error"])
+    assert all(one.files[f][:8] == b"\x89PNG\r\n\x1a\n" for f in ("histograms.png", "pass_fail.png"))
+    claims = [c["column"] for c in s["claims"]]
+    assert len(claims) == 3 and all(r["pass"] == all(r[k] for k in claims) for r in one.runs)
+    # run 2 again by hand: the C loop with its sampled plant, its noise seed and the delay
+    row = one.runs[2]
+    p = ",".join(repr(row[f"p_{n}"]) for n in "abcf")
+    _, stats = run_c(c_program(rotor.design), 2.0, 1, "--p", p, "--noise-counts", "1.0", "--seed",
+                     str(row["noise_seed"]), "--delay-samples", "2")  # fmt: skip
+    assert row["peak_abs_u"] == stats["peak_abs_u"]
+    # the estimates are measured against the sampled plant: theta* = (c/b, f/b, 1/b)
+    assert row["est_3_true"] == pytest.approx(1 / row["p_b"], rel=1e-12)
+    assert row["est_2_true"] == pytest.approx(row["p_f"] / row["p_b"], rel=1e-12)
+    other = montecarlo.run_campaign(cs.__class__(**{**cs.__dict__, "seed": 4}), client=client, progress=False,
+                                    derivation=rotor)  # fmt: skip
+    assert other.files["runs.csv"] != one.files["runs.csv"]
+
+
+def test_a_baseline_campaign_runs_the_python_loop_with_the_sampled_plant(rotor, client):
+    from adaptive_of.baselines import CE, InLoop
+
+    cs = montecarlo.CampaignSpec("cmg_rotor", 2, (("b", 20.0),), controller="backward_difference", seed=2,
+                                 t_end=2.0, noise_counts=0.5)  # fmt: skip
+    camp = montecarlo.run_campaign(cs, client=client, progress=False, derivation=rotor)
+    assert "slower" in camp.summary["timing"]["note"] and "backward difference" in camp.summary["loop"]
+    spec = rotor.spec
+    model = plants.get(spec.plant_class).model(spec)
+    for row in camp.runs:
+        p = [row[f"p_{n}"] for n in "abcf"]
+        cols, _ = loop.run(InLoop(CE(spec, "backward"), spec), model, spec, 2.0, every=1, p=p, noise_counts=0.5,
+                           seed=row["noise_seed"])  # fmt: skip
+        assert row["peak_abs_u"] == np.max(np.abs(cols["u_unsat"]))
+        assert row["est_1"] == cols["est_1"][-1] and row["samples"] == 2001
+    assert camp.runs[0]["p_b"] != camp.runs[1]["p_b"]
+
+
+def _wait_for(path: Path, seconds: float) -> None:
+    end = time.monotonic() + seconds
+    while not path.is_file() or not path.read_text().strip():
+        if time.monotonic() > end:
+            raise TimeoutError(path)
+        time.sleep(0.2)
+
+
+def test_the_cli_runs_a_campaign_on_an_existing_scheduler(rotor, client, tmp_path, capsys):
+    """A scheduler and one worker as local processes on 127.0.0.1, reached through --scheduler."""
+    dask = str(Path(sys.executable).parent / "dask")
+    sched_file = tmp_path / "scheduler.json"
+    procs = []
+    try:
+        procs.append(subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                       "--scheduler-file", str(sched_file)], stderr=subprocess.DEVNULL))  # fmt: skip
+        _wait_for(sched_file, 60)
+        procs.append(subprocess.Popen([dask, "worker", "--scheduler-file", str(sched_file), "--nthreads", "1",
+                                       "--nworkers", "1", "--host", "127.0.0.1", "--no-dashboard"],
+                                      stderr=subprocess.DEVNULL))  # fmt: skip
+        address = json.loads(sched_file.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        from distributed import Client
+
+        with Client(address, timeout="30s") as c:
+            c.wait_for_workers(1, timeout=60)
+        out = tmp_path / "mc"
+        argv = ["montecarlo", "cmg_rotor", "--runs", "4", "--t-end", "2", "--vary", "b=30%", "--vary", "f=30%",
+                "--seed", "5", "--scheduler", address, "--out", str(out), "--json"]  # fmt: skip
+        assert main(argv) == 0
+        s = json.loads(capsys.readouterr().out)
+        assert s["runs"] == 4 and s["workers"] == 1 and s["options"]["scheduler"] == address
+        text = (out / "runs.csv").read_text()
+        assert len(text.splitlines()) == 5
+    finally:
+        for p in reversed(procs):
+            p.terminate()
+        for p in procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                p.kill()
+    # the same campaign on the module's local cluster: the same rows
+    cs = montecarlo.CampaignSpec("cmg_rotor", 4, (("b", 30.0), ("f", 30.0)), seed=5, t_end=2.0)
+    assert montecarlo.run_campaign(cs, client=client, progress=False, derivation=rotor).files["runs.csv"] == text
