@@ -45,7 +45,24 @@ def bench(progress: bool = True) -> dict:
     return _bench_module.run(progress)
 
 
+_LAZY = {  # heavier parts (Dask, the cross toolchain) imported on first use
+    "CampaignSpec": ("montecarlo", "CampaignSpec"),
+    "run_campaign": ("montecarlo", "run_campaign"),
+    "run_mcu": ("mcu", "run_mcu"),
+}
+
+
+def __getattr__(name: str):  # noqa: ANN202 - module attributes on demand (PEP 562)
+    if name in _LAZY:
+        import importlib
+
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(f".{module}", __name__), attr)
+    raise AttributeError(f"module 'adaptive_of' has no attribute {name!r}")
+
+
 __all__ = [
+    "CampaignSpec",
     "AdaptiveOfError",
     "Claim",
     "Derivation",
@@ -72,6 +89,8 @@ __all__ = [
     "plants",
     "register_plant_class",
     "run_all",
+    "run_campaign",
+    "run_mcu",
     "simulate",
     "spec_from_dict",
     "verdict",
