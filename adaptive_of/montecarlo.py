@@ -200,7 +200,7 @@ def _truth(ctx: dict[str, Any], built: dict[str, Any], p: list[float]) -> list[f
 
 def _run_c_binary(exe: str, t_end: float, every: int, args: list[str]) -> tuple[dict[str, np.ndarray], dict]:
     """The C loop with ``--binary`` rows: the same numbers as its CSV, without printing and parsing text."""
-    from .simulate import _STATS
+    from .simulate import loop_stats
 
     res = subprocess.run([exe, "--t-end", repr(float(t_end)), "--every", str(every), "--stats", "--binary", *args],
                          capture_output=True)  # fmt: skip
@@ -210,18 +210,7 @@ def _run_c_binary(exe: str, t_end: float, every: int, args: list[str]) -> tuple[
     header, _, body = res.stdout.partition(b"\n")
     names = header.decode().split(",")
     data = np.frombuffer(body, dtype=np.float64).reshape(-1, len(names))
-    m = _STATS.search(err)
-    if m is None:
-        raise AdaptiveOfError(f"the C loop printed no statistics: {err.strip()[:200]}")
-    stats = {
-        "samples": int(m.group(1)),
-        "every": int(m.group(2)),
-        "saturated": int(m.group(3)),
-        "peak_abs_u": float(m.group(4)),
-        "diverged": m.group(5) == "1",
-        "diverged_at": float(m.group(6)) if m.group(5) == "1" else None,
-    }
-    return {n: data[:, i].copy() for i, n in enumerate(names)}, stats
+    return {n: data[:, i].copy() for i, n in enumerate(names)}, loop_stats(err)
 
 
 def _baseline_columns(step: Any, cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:

@@ -420,10 +420,15 @@ def run_c(exe: Path, t_end: float, every: int, *args: str) -> tuple[dict[str, np
         out.seek(0)
         names = out.readline().strip().split(",")
         data = np.loadtxt(out, delimiter=",", ndmin=2)
-    m = _STATS.search(res.stderr)
+    return {n: data[:, i] for i, n in enumerate(names)}, loop_stats(res.stderr)
+
+
+def loop_stats(stderr: str) -> dict:
+    """The full-rate statistics line a C loop run with ``--stats`` prints on stderr, as a dict."""
+    m = _STATS.search(stderr)
     if m is None:
-        raise AdaptiveOfError(f"the C loop printed no statistics: {res.stderr.strip()[:200]}")
-    stats = {
+        raise AdaptiveOfError(f"the C loop printed no statistics: {stderr.strip()[:200]}")
+    return {
         "samples": int(m.group(1)),
         "every": int(m.group(2)),
         "saturated": int(m.group(3)),
@@ -431,7 +436,6 @@ def run_c(exe: Path, t_end: float, every: int, *args: str) -> tuple[dict[str, np
         "diverged": m.group(5) == "1",
         "diverged_at": float(m.group(6)) if m.group(5) == "1" else None,
     }
-    return {n: data[:, i] for i, n in enumerate(names)}, stats
 
 
 def c_loop(design: Design, t_end: float) -> Trajectory:
