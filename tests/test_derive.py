@@ -104,3 +104,13 @@ def test_coupled_w_with_a_decimal_coefficient_proves_exactly():
     d = aof.derive(aof.parse_spec(text, "coupled_decimal.toml"))
     assert d.passed, [c for c in d.checks if not c.passed]
     assert "3*ydot[2]/10" in d.laws["W_tilde_1"][0]  # exact, not 0.29999999999999999
+
+
+def test_a_structurally_zero_w_entry_converts_to_zero():
+    """CasADi emits no instruction for an entry it knows is 0; the bridge once returned None (exit 3)."""
+    import adaptive_of as aof
+
+    from .conftest import spec_text
+
+    old, new = 'W = [["x2[2]", "-x2[1]", "0.5*x2[3]"]]', 'W = [["0", "-x2[1]", "0.5*x2[3]"]]'
+    assert aof.derive(aof.parse_spec(spec_text("coupled3").replace(old, new), "coupled_zero.toml")).passed
