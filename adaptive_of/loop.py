@@ -26,7 +26,8 @@ from .spec import Spec, Target
 DIVERGED = 1e12  # a state beyond this magnitude (or non-finite) ends the run as diverged
 MASK64 = 0xFFFFFFFFFFFFFFFF
 TWO_PI = 6.283185307179586  # the literal of harness/loop.c, so that both round the same product
-MAX_ROWS = 50_000  # longer runs are decimated to about this many rows (memory does not grow with t_end)
+# longer runs are decimated to about this many rows (memory does not grow with t_end); 20 s at 1 kHz stay whole
+MAX_ROWS = 25_000
 
 
 class LoopController(Protocol):

@@ -237,16 +237,24 @@ def modes_figure(runs: list[Trajectory]) -> Figure:
     return _finish(fig, f"{runs[0].design}: continuous vs discrete ({rate}, encoder, DAC) vs C loop{cf}")
 
 
+FIGURES = {
+    "states.png": states_figure,
+    "errors.png": errors_figure,
+    "control.png": control_figure,
+    "estimates.png": estimates_figure,
+    "lyapunov.png": lyapunov_figure,
+    "report_figure.png": report_figure,
+}
+
+
 def figures(traj: Trajectory) -> dict[str, Figure]:
     """Every figure of one run, by file name."""
-    return {
-        "states.png": states_figure(traj),
-        "errors.png": errors_figure(traj),
-        "control.png": control_figure(traj),
-        "estimates.png": estimates_figure(traj),
-        "lyapunov.png": lyapunov_figure(traj),
-        "report_figure.png": report_figure(traj),
-    }
+    return {name: make(traj) for name, make in FIGURES.items()}
+
+
+def pngs(traj: Trajectory) -> dict[str, bytes]:
+    """Every figure of one run as PNG bytes, rendered one at a time (a long run's figures are large)."""
+    return {name: png_bytes(make(traj)) for name, make in FIGURES.items()}
 
 
 def png_bytes(fig: Figure) -> bytes:

@@ -40,8 +40,8 @@ def run_files(
         where = prefix if len(runs) == 1 and not always_folders else f"{prefix}{traj.mode}/"
         files[f"{where}trajectory.csv"] = to_csv(traj)
         files[f"{where}summary.json"] = json.dumps(summary, indent=2) + "\n"
-        for name, fig in plots.figures(traj).items():
-            files[where + name] = plots.png_bytes(fig)
+        for name, png in plots.pngs(traj).items():
+            files[where + name] = png
     if len(runs) > 1:
         files[f"{prefix}modes.png"] = plots.png_bytes(plots.modes_figure(runs))
         files[f"{prefix}agreement.json"] = json.dumps(agreement(runs, summaries), indent=2) + "\n"

@@ -119,11 +119,11 @@ def test_a_diverging_run_writes_its_outputs_then_exits_1(cli, make_spec, tmp_pat
 
 def test_long_runs_are_decimated_and_the_full_rate_figures_kept():
     assert loop.decimation(20.0, 1000.0) == 1
-    assert loop.decimation(3600.0, 1000.0) == 73
+    assert loop.decimation(3600.0, 1000.0) == 145  # 3,600,001 samples to about 25,000 rows
     t = aof.simulate("cmg_rotor", "c", 100.0)
-    assert t.every == 3 and len(t["t"]) == 100_000 // 3 + 1
+    assert t.every == 5 and len(t["t"]) == 100_000 // 5 + 1
     s = t.summary()
-    assert s["decimation"]["every"] == 3 and s["saturated_samples"] == 0 and 15000 < s["peak_abs_u"] < 17000
+    assert s["decimation"]["every"] == 5 and s["saturated_samples"] == 0 and 15000 < s["peak_abs_u"] < 17000
 
 
 def test_an_hour_of_the_c_loop_stays_under_300_MB(tmp_path):
@@ -138,7 +138,7 @@ def test_an_hour_of_the_c_loop_stays_under_300_MB(tmp_path):
     assert res.returncode == 0, res.stderr[-500:]
     self_kb, children_kb = (int(v) for v in res.stdout.strip().splitlines()[-1].split())
     assert self_kb / 1024 < 300 and children_kb / 1024 < 300, (self_kb, children_kb)
-    assert json.loads((tmp_path / "o" / "summary.json").read_text())["decimation"]["every"] == 73
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["decimation"]["every"] == 145
 
 
 def test_the_main_job_runs_a_stabilization_design_in_every_mode(cli, tmp_path):
