@@ -3,20 +3,22 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 
 import casadi as ca
+import sympy as sp
 
-from .errors import SpecError
+from .errors import DesignError, SpecError
 from .expr import parse_casadi
 from .roles import Role, SymbolTable, element_names
 from .spec import Spec, Unknown
+from .sympy_bridge import symbol, to_casadi, to_sympy1
 
 #: Kinds of definitions that are laws: printed by derive, overridable in [laws].
 LAW_KINDS = ("signal", "gain", "filter", "beta", "update", "control")
 #: Kinds the realizable check requires to be free of unmeasured signals.
-REALIZABLE_KINDS = ("gain", "filter", "beta", "update", "control")
+REALIZABLE_KINDS = ("gain", "filter", "beta", "update", "control", "switch")
 
 
 @dataclass(frozen=True, eq=False)
@@ -72,6 +74,56 @@ class Lyapunov:
     decays: tuple[Decay, ...]
     V_text: str
     claimed_text: str
+    leakage: ca.SX = field(default_factory=lambda: ca.SX(0))  # the part of claimed a robust term adds: not signed
+
+
+@dataclass(frozen=True, eq=False)
+class Robust:
+    r"""A robust modification of the update laws (beyond the report), for the ``lyapunov_bound`` check.
+
+    ``kind`` is ``sigma`` (leakage: :math:`\tfrac{d}{dt}(\hat\theta_i + \beta_i) = N_i - \sigma
+    (\hat\theta_i + \beta_i - \theta_{0,i})`) or ``dead_zone`` (:math:`\dot{\hat\theta} = 0` while
+    :math:`|e_1| \le W`, through the switch definition ``switch``). ``weights`` are the
+    :math:`w_i` of V's parameter part :math:`\tfrac12 \sum_i w_i \tilde\theta_i^2`; ``true`` the
+    :math:`\theta^*_i` in the unknowns.
+    """
+
+    kind: str
+    estimates: tuple[ca.SX, ...]
+    tildes: tuple[ca.SX, ...]
+    true: tuple[ca.SX, ...]
+    weights: tuple[ca.SX, ...]
+    updates: tuple[str, ...]
+    betas: tuple[str, ...]
+    sigma: ca.SX | None = None
+    theta_0: ca.SX | None = None
+    switch: str | None = None
+    clip: str | None = None
+    width: ca.SX | None = None
+    edge: ca.SX | None = None
+    signal: ca.SX | None = None
+    width_text: str = ""
+
+    def leak(self, i: int) -> ca.SX:
+        """The leakage of estimate i in its derivative (0 for a dead zone)."""
+        if self.kind != "sigma":
+            return ca.SX(0)
+        return -self.sigma * (self.estimates[i] - self.theta_0[i])
+
+    @property
+    def leakage(self) -> ca.SX:
+        r"""What the leakage adds to V-dot.
+
+        :math:`-\sigma \sum_i w_i \tilde\theta_i (\hat\theta_i + \beta_i - \theta_{0,i})`.
+        """
+        return sum((self.weights[i] * self.tildes[i] * self.leak(i) for i in range(len(self.tildes))), ca.SX(0))
+
+    @property
+    def claimed_text(self) -> str:
+        """The leakage in V-dot, as text to append to the claimed form."""
+        if self.kind != "sigma":
+            return ""
+        return " - sigma sum_i w_i theta_tilde_i (theta_hat_i + beta_i - theta_0_i)"
 
 
 @dataclass(frozen=True, eq=False)
@@ -110,6 +162,27 @@ class Sector:
 SignTerm = NegSquare | QuadForm | Sector
 
 
+def robust_constraints(spec: Spec) -> tuple[Constraint, ...]:
+    """The discretisation condition of a sigma-modification: sigma T < 0.5 at the target's rate.
+
+    Forward Euler multiplies theta_hat by 1 - sigma T each step; below 0.5 it stays well away
+    from the sign flip at 1 (a constant sigma, unlike an |s|-scaled leakage, cannot grow past it).
+    """
+    cfg = spec.design.get("robust")
+    if cfg is None or cfg["kind"] != "sigma" or spec.target is None:
+        return ()
+    sigma, rate = cfg["sigma"], spec.target.rate_hz
+    return (
+        Constraint(
+            "Euler leakage",
+            "sigma * T < 0.5 (forward Euler factor 1 - sigma T stays positive)",
+            sigma / rate < 0.5,
+            f"sigma = {sigma:g}, T = {1.0 / rate:g}, sigma T = {sigma / rate:g}",
+            "design.robust.sigma, target.rate_hz",
+        ),
+    )
+
+
 @dataclass(frozen=True)
 class Constraint:
     """One of the report's parameter conditions, evaluated on the spec's numbers."""
@@ -139,6 +212,24 @@ class Design:
     notes: tuple[str, ...]
     overridden: frozenset[str]
     _expansions: Mapping[str, ca.SX] = field(repr=False)
+    robust: Robust | None = None
+
+    def switched(self, values: Mapping[str, float | ca.SX]) -> Design:
+        """The design with each named switch definition replaced by a value (one branch of it).
+
+        The proofs of a dead-zone design run on ``switched({"adapt": 1, "e1_dz": e1_edge})``: the
+        laws outside the dead zone, exactly as the controller runs them there. A value may use
+        earlier definitions' placeholders.
+        """
+        expansions: dict[str, ca.SX] = {}
+        phs: list[ca.SX] = []
+        vals: list[ca.SX] = []
+        for d in self.definitions:  # already in dependency order
+            expr = ca.SX(values[d.name]) if d.name in values else d.expr
+            expansions[d.name] = ca.substitute([expr], phs, vals)[0] if phs else expr
+            phs.append(d.placeholder)
+            vals.append(expansions[d.name])
+        return replace(self, _expansions=MappingProxyType(expansions))
 
     def require_constraints(self) -> None:
         """Raise a SpecError naming the first of the report's conditions the numbers violate."""
@@ -304,6 +395,117 @@ class DesignBuilder:
     def parse(self, text: str, context: str) -> ca.SX:
         return parse_casadi(text, self.table(), context, self.vectors())
 
+    # robust modifications (beyond the report) -------------------------------------
+    def robust(
+        self,
+        theta_hat: list[ca.SX],
+        betas: list[ca.SX],
+        true: tuple[ca.SX, ...],
+        weights: list[ca.SX],
+        tildes: list[ca.SX],
+        e1: ca.SX,
+        origin: ca.SX,
+    ) -> Robust | None:
+        """Apply the spec's ``[design] robust`` to the update laws ``theta_hat_<i>_dot``; None without one.
+
+        ``sigma``: ``theta_hat_i_dot = (velocity-free law) - sigma (theta_hat_i + beta_i - theta_0_i)``,
+        leakage on the estimate in use (computable: beta is measured). ``dead_zone``: the switch
+        ``adapt = 1 if |e1| > width else 0`` multiplies every update law and each beta is taken
+        minus its value at ``e1_dz = clip(e1, -width, width)``, so that the estimate in use, not
+        only theta_hat, stops inside the zone. The switch is on the measured position error
+        ``e1 = x1 - origin``, since a switch on s would need the velocity.
+
+        Raises
+        ------
+        SpecError
+            For ``width_counts`` without a [target] to convert the counts.
+        """
+        cfg = self.spec.design.get("robust")
+        if cfg is None:
+            return None
+        n = len(theta_hat)
+        names = tuple(f"theta_hat_{i + 1}_dot" for i in range(n))
+        common = {
+            "estimates": tuple(theta_hat[i] + betas[i] for i in range(n)),
+            "tildes": tuple(tildes),
+            "true": tuple(true),
+            "weights": tuple(weights),
+            "updates": names,
+            "betas": tuple(f"beta_{i + 1}" for i in range(n)),
+        }
+        if cfg["kind"] == "sigma":
+            sigma = self.known("sigma", cfg["sigma"])
+            theta_0 = self.known("theta_0", tuple(cfg["theta_0"]))
+            rob = Robust("sigma", sigma=sigma, theta_0=theta_0, **common)
+            for i, name in enumerate(names):
+                d = self._defs[name]
+                doc = d.doc + "; sigma-modification: leakage toward theta_0 (beyond the report)"
+                self._defs[name] = Definition(name, d.kind, d.expr + rob.leak(i), d.placeholder, doc)
+            theta_0_text = ", ".join(f"{v:g}" for v in cfg["theta_0"])
+            what = f"sigma = {cfg['sigma']:g}, theta_0 = [{theta_0_text}]"
+            self.notes.append(f"robust: sigma-modification (beyond the report), {what}")
+            return rob
+        if "width_counts" in cfg:
+            if self.spec.target is None:
+                raise SpecError("width_counts needs [target] to convert counts", self.spec.source, "design.robust")
+            value = cfg["width_counts"] / self.spec.target.counts_per_position_unit
+            text = f"{cfg['width_counts']:g} counts"
+            if self.spec.target.position_unit != "counts":
+                text += f" = {value:.6g} {self.spec.target.position_unit}"
+        else:
+            value = cfg["width"]
+            text = f"{value:g}"
+        width = self.known("width", value)
+        edge = self.known("e1_edge", value)  # proofs only: e1_dz outside the zone, a constant (+-width)
+        adapt = self.define(
+            "adapt", "switch", ca.if_else(ca.fabs(e1) > width, 1, 0), "dead zone: 0 while |e1| <= width, else 1"
+        )
+        e1_dz = self.define("e1_dz", "switch", ca.fmin(ca.fmax(e1, -width), width), "e1 clipped to the dead zone")
+        x1, c = symbol("x1"), ca.SX.sym("e1_const")
+        keep = tuple(r for r in ("r1", "r2", "r3", "r4") if r in self._defs)  # an expression reference
+        table = {el.name: el.sx for el in self.symbols.elements()}
+        pretty = keep + tuple(n for n in ("e1", "zdot") if n in self._defs)  # for the printed law only
+        table.update({r: self._defs[r].placeholder for r in pretty})
+        table["e1_const"] = e1_dz
+        # beta meets the position error as e1 (x1 without a reference) and through zdot
+        src, dst = [e1], [c]
+        if "zdot" in self._defs:
+            zd = self._defs["zdot"]
+            src.append(zd.placeholder)
+            dst.append(ca.substitute([zd.expr], [e1], [c])[0])
+        for i, name in enumerate(names):
+            # beta_dz(e1) = beta(e1) - beta(clip(e1)) = integral of adapt * g de1: 0 inside the zone
+            # (the same graph at the same number: exactly 0 in the step), and outside, where
+            # clip(e1) = +-width is constant, d/dt(theta_hat + beta_dz) = N exactly.
+            bname = common["betas"][i]
+            bd = self._defs[bname]
+            at_c = ca.substitute([bd.expr], src, dst)[0]
+            at_edge = to_sympy1(self.expand(at_c, keep))
+            if x1 in at_edge.free_symbols:
+                raise DesignError(f"{self.spec.source}: {bname} meets x1 other than through e1 and zdot: no dead zone")
+            d_edge = sp.S.Zero  # its time derivative with e1_const held constant, in SymPy (lncosh' = tanh)
+            for v in at_edge.free_symbols:
+                if v.name in self._field:
+                    d_edge += sp.diff(at_edge, v) * to_sympy1(self.expand(self._field[v.name], pretty))
+                elif v.name in keep[:-1]:
+                    d_edge += sp.diff(at_edge, v) * symbol(f"r{int(v.name[1]) + 1}")
+            doc = bd.doc + " minus its value at e1_dz (dead zone: 0 for |e1| <= width)"
+            beta_dz = bd.expr - ca.substitute([at_c], [c], [e1_dz])[0]
+            self._defs[bname] = Definition(bname, bd.kind, beta_dz, bd.placeholder, doc)
+            d = self._defs[name]
+            doc = d.doc + "; frozen in the dead zone |e1| <= width (beyond the report)"
+            law = adapt * (d.expr + to_casadi(d_edge, table))
+            self._defs[name] = Definition(name, d.kind, law, d.placeholder, doc)
+        self.notes.append(
+            f"robust: dead zone on the position error (beyond the report), width = {text}: adapt = 1 if |e1| > width "
+            f"else 0 multiplies every update law and beta_i is taken minus its value at e1_dz = clip(e1, -width, "
+            f"width), so the estimate in use is frozen for |e1| <= width (adapt and e1_dz are no laws of the spec "
+            f"syntax)"
+        )
+        return Robust(
+            "dead_zone", switch="adapt", clip="e1_dz", width=width, edge=edge, signal=e1, width_text=text, **common
+        )
+
     # finishing -----------------------------------------------------------------
     def finish(
         self,
@@ -311,6 +513,7 @@ class DesignBuilder:
         estimates: tuple[EstimateClaim, ...],
         certificate: tuple[SignTerm, ...],
         constraints: tuple[Constraint, ...],
+        robust: Robust | None = None,
     ) -> Design:
         """Apply the spec's [laws] overrides, order the definitions and expand them."""
         overridden = self._apply_overrides()
@@ -338,6 +541,7 @@ class DesignBuilder:
             notes=tuple(self.notes),
             overridden=frozenset(overridden),
             _expansions=MappingProxyType(expansions),
+            robust=robust,
         )
 
     def _apply_overrides(self) -> set[str]:

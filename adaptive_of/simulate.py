@@ -435,7 +435,14 @@ def loop_stats(stderr: str) -> dict:
         "peak_abs_u": float(m.group(4)),
         "diverged": m.group(5) == "1",
         "diverged_at": float(m.group(6)) if m.group(5) == "1" else None,
+        **_after(stderr),
     }
+
+
+def _after(stderr: str) -> dict:
+    """``--stats-after S``: the largest |x2 - r2| from S seconds on, at the full rate."""
+    m = re.search(r"max \|x2 - r2\| after (\S+) s (\S+?),", stderr)
+    return {"stats_after_s": float(m.group(1)), "max_abs_e2_after": float(m.group(2))} if m else {}
 
 
 def c_loop(design: Design, t_end: float) -> Trajectory:

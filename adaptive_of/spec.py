@@ -11,6 +11,7 @@ import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from . import plants
@@ -323,6 +324,35 @@ def _laws(t: _Table | None) -> dict[str, str | tuple[str, ...]]:
     return laws
 
 
+ROBUST_KINDS = ("sigma", "dead_zone")
+
+
+def _robust(t: _Table, n: int) -> Mapping[str, Any]:
+    """Optional ``robust = {kind = "sigma", sigma, theta_0}`` or ``{kind = "dead_zone", width | width_counts}``.
+
+    Beyond the report: a modification of the update laws against parameter drift. The
+    counts of ``width_counts`` are converted with [target] by the design, which sees it.
+    """
+    kind = t.string("kind")
+    if kind not in ROBUST_KINDS:
+        raise t.err("kind", f"expected one of {', '.join(repr(k) for k in ROBUST_KINDS)}, got {kind!r}")
+    out: dict[str, Any] = {"kind": kind}
+    if kind == "sigma":
+        out["sigma"] = t.number("sigma")
+        _positive(t, "sigma", out["sigma"])
+        out["theta_0"] = t.numbers("theta_0", n)
+    else:
+        width = t.number("width", required=False)
+        counts = t.number("width_counts", required=False)
+        if (width is None) == (counts is None):
+            raise t.err("width", "give exactly one of width (in the position's unit) and width_counts")
+        key = "width" if counts is None else "width_counts"
+        _positive(t, key, width if counts is None else counts)
+        out[key] = width if counts is None else counts
+    t.done()
+    return MappingProxyType(out)
+
+
 def _one_position(root: _Table, names: tuple[str, ...]) -> tuple[dict, dict, dict]:
     """[unknowns], [design] and [initial] of a plant with one position and len(names) estimates."""
     unknowns_t = root.table("unknowns")
@@ -334,6 +364,9 @@ def _one_position(root: _Table, names: tuple[str, ...]) -> tuple[dict, dict, dic
     for k, v in design.items():
         _positive(design_t, k, v)
     _projection(design_t, design, len(names))
+    robust_t = design_t.table("robust", required=False)
+    if robust_t is not None:
+        design["robust"] = _robust(robust_t, len(names))
     design_t.done()
     init_t = root.table("initial")
     initial: dict[str, Any] = {k: init_t.number(k) for k in ("x1", "x2", "z")}

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from fractions import Fraction
 from functools import cache
 
 import casadi as ca
@@ -17,6 +18,8 @@ from .split import sign_as_abs, zero_by_exponentials
 from .sympy_bridge import lncosh, symbol, to_sympy, to_text
 
 CHECKS = ("constraints", "realizable", "estimate_derivative", "lyapunov_identity", "lyapunov_sign")
+#: The sixth check, run only for a design with a robust modification (``[design] robust``).
+BOUND_CHECK = "lyapunov_bound"
 
 
 @dataclass(frozen=True)
@@ -338,7 +341,7 @@ def _lower_bound(design: Design, coef: sp.Expr) -> tuple[float | None, str]:
 
 
 def check_sign(design: Design, prover: Prover) -> CheckResult:
-    (claimed,) = prover.sym(design.lyapunov.claimed)
+    (claimed,) = prover.sym(design.lyapunov.claimed - design.lyapunov.leakage)
     total = sp.S.Zero
     reasons, ok_all = [], True
     for term in design.certificate:
@@ -378,7 +381,10 @@ def check_sign(design: Design, prover: Prover) -> CheckResult:
     same, residual = prove_zero(claimed - total)
     if not same:
         return CheckResult("lyapunov_sign", False, f"the claimed V-dot is not the certified sum: {_short(residual)}")
-    return CheckResult("lyapunov_sign", ok_all, "V-dot <= 0: " + "; ".join(reasons))
+    head = "V-dot <= 0: "
+    if not design.lyapunov.leakage.is_zero():  # structurally: no robust term (a proof is not needed to label it)
+        head = "V-dot = (certified terms <= 0) + the leakage term, which has no sign (lyapunov_bound bounds it): "
+    return CheckResult("lyapunov_sign", ok_all, head + "; ".join(reasons))
 
 
 def _quadform(design: Design, prover: Prover, term: QuadForm) -> tuple[bool, str, sp.Expr]:
@@ -420,13 +426,215 @@ def _quadform(design: Design, prover: Prover, term: QuadForm) -> tuple[bool, str
     return ok, reason, part
 
 
-def verify(design: Design) -> tuple[CheckResult, ...]:
-    """Run every check on a design, in the order of :data:`CHECKS`."""
-    prover = Prover(design)
-    return (
-        check_constraints(design),
-        check_realizable(design),
-        check_estimates(design, prover),
-        check_identity(design, prover),
-        check_sign(design, prover),
+# Robust modifications: the sixth check ---------------------------------------------------
+
+Interval = tuple[sp.Expr, sp.Expr]
+
+
+def _imul(a: Interval, b: Interval) -> Interval:
+    # 0 * oo = 0: the endpoints of closed intervals of reals (an exact 0 times any real is 0)
+    prods = [sp.S.Zero if (x == 0 or y == 0) else x * y for x in a for y in b]
+    return min(prods), max(prods)
+
+
+def interval(expr: sp.Expr, box: dict[sp.Symbol, Interval]) -> Interval | None:
+    """An enclosure ``[lo, hi]`` of ``expr`` over ``box`` by exact interval arithmetic; None if unsupported.
+
+    Symbols not in ``box`` range over all reals. Rationals stay exact; tanh, sin, cos and erf
+    are enclosed in [-1, 1]. The enclosure is an upper bound of the range, not always tight.
+    """
+    if expr.is_number:
+        v = sp.nsimplify(expr) if expr.is_Float else expr
+        return (v, v) if v.is_real else None
+    if expr.is_Symbol:
+        return box.get(expr, (-sp.oo, sp.oo))
+    parts = [interval(a, box) for a in expr.args]
+    if any(p is None for p in parts):
+        return None
+    if expr.is_Add:
+        return sum((p[0] for p in parts), sp.S.Zero), sum((p[1] for p in parts), sp.S.Zero)
+    if expr.is_Mul:
+        out: Interval = (sp.S.One, sp.S.One)
+        for p in parts:
+            out = _imul(out, p)
+        return out
+    if expr.is_Pow:
+        (lo, hi), n = parts[0], expr.args[1]
+        if not n.is_Integer:
+            return None
+        if n < 0:
+            if lo <= 0 <= hi:
+                return None  # 1/x over an interval containing 0
+            lo, hi, n = 1 / hi, 1 / lo, -n
+        cands = [lo**n, hi**n]
+        if n % 2 == 0 and lo <= 0 <= hi:
+            return sp.S.Zero, max(cands)
+        return min(cands), max(cands)
+    if expr.func in (sp.tanh, sp.sin, sp.cos, sp.erf):
+        return sp.S.NegativeOne, sp.S.One
+    if isinstance(expr, sp.Abs):
+        lo, hi = parts[0]
+        if lo <= 0 <= hi:
+            return sp.S.Zero, max(-lo, hi)
+        return min(abs(lo), abs(hi)), max(abs(lo), abs(hi))
+    return None
+
+
+def _unknown_box(design: Design, exprs: list[sp.Expr]) -> tuple[dict[sp.Symbol, Interval], list[str]]:
+    """Exact intervals of the unknowns in ``exprs`` from the spec's bounds, and the missing bound keys."""
+    box: dict[sp.Symbol, Interval] = {}
+    missing: list[str] = []
+    for sym_ in sorted(set().union(*(e.free_symbols for e in exprs)), key=lambda v: v.name):
+        if sym_.name not in design.bounds:
+            continue
+        lo, hi = design.bounds[sym_.name]
+        missing += [f"unknowns.{sym_.name}.{side}" for side, v in (("lower", lo), ("upper", hi)) if v is None]
+        if lo is not None and hi is not None:
+            box[sym_] = (sp.Rational(repr(lo)), sp.Rational(repr(hi)))
+    return box, missing
+
+
+def _known_values(design: Design) -> dict[sp.Symbol, sp.Expr]:
+    return {symbol(k): sp.Rational(repr(v)) for k, v in design.values.items()}
+
+
+def _s_rate(design: Design) -> tuple[float | None, str]:
+    """k_min: the lower bound of the coefficient of -s^2 in the certificate."""
+    for term in design.certificate:
+        if isinstance(term, NegSquare) and term.label == "s":
+            (coef,) = to_sympy([design.expand(term.coef)])
+            return _lower_bound(design, coef)
+    return None, "no -k s^2 term in the certificate"
+
+
+def _up(x: Fraction, root: bool = False, digits: int = 6) -> str:
+    """The smallest decimal of ``digits`` significant digits >= x (or >= sqrt(x)): a printed upper bound."""
+    if x <= 0:
+        return "0"
+    guess = math.sqrt(x) if root else float(x)
+    exp = math.floor(math.log10(guess)) - digits + 1
+    unit = Fraction(10) ** exp
+    n = math.ceil(Fraction(guess) / unit) - 1  # start just below, then step up until it bounds x exactly
+    while (n * unit) ** (2 if root else 1) < x:
+        n += 1
+    return f"{float(n * unit):.{digits}g}"
+
+
+def check_bound_sigma(design: Design, prover: Prover) -> CheckResult:
+    r"""V-dot <= -k s^2 [- sector] - (sigma/2)|theta_tilde|_w^2 + (sigma/2)|theta* - theta_0|_w^2, and its numbers.
+
+    The difference is exhibited as :math:`-\tfrac{\sigma}{2}\sum_i w_i (\hat\theta_i + \beta_i -
+    \theta_{0,i})^2` and proved identical; each coefficient is shown >= 0 over the bounds.
+    """
+    r, L = design.robust, design.lyapunov
+    n = len(r.tildes)
+    half = r.sigma / 2
+    d = [r.true[i] - r.theta_0[i] for i in range(n)]
+    nominal = L.claimed - L.leakage
+    bound_sx = (
+        nominal
+        - half * sum((r.weights[i] * r.tildes[i] ** 2 for i in range(n)), ca.SX(0))
+        + half * sum((r.weights[i] * d[i] ** 2 for i in range(n)), ca.SX(0))
     )
+    cert_sx = -half * sum((r.weights[i] * (r.estimates[i] - r.theta_0[i]) ** 2 for i in range(n)), ca.SX(0))
+    (lhs,) = prover.sym(L.claimed)
+    (rhs,) = prover.sym(bound_sx + cert_sx)
+    ok, detail = _identity(prover, lhs, rhs, L.claimed, bound_sx + cert_sx)
+    parts = [
+        "V-dot = -k s^2 [- sector] - (sigma/2)|theta_tilde|_w^2 + (sigma/2)|theta* - theta_0|_w^2"
+        f" - (sigma/2) sum_i w_i (theta_hat_i + beta_i - theta_0_i)^2 {'proved' if ok else 'FAILS'} ({detail})"
+    ]
+    for i in range(n):
+        (coef,) = prover.sym(half * r.weights[i])
+        low, why = _lower_bound(design, coef)
+        good = low is not None and low >= 0
+        ok &= good
+        parts.append(
+            f"coefficient (sigma/2) w_{i + 1} >= {low:.6g} ({why})" if good else f"w_{i + 1} not signed: {why}"
+        )
+    known = _known_values(design)
+    terms = [sp.together((prover.sym(r.weights[i])[0] * prover.sym(d[i])[0] ** 2).subs(known)) for i in range(n)]
+    box, missing = _unknown_box(design, terms)
+    k_min, why_k = _s_rate(design)
+    if missing:
+        parts.append(f"no number: the bound D^2 needs {', '.join(missing)}")
+        return CheckResult(BOUND_CHECK, False, "; ".join(parts))
+    hulls = [interval(t, box) for t in terms]
+    if any(h is None for h in hulls) or k_min is None or k_min <= 0:
+        parts.append(f"no number: {'interval arithmetic failed' if k_min else why_k}")
+        return CheckResult(BOUND_CHECK, False, "; ".join(parts))
+    D2 = Fraction(str(sum((h[1] for h in hulls), sp.S.Zero)))  # exact
+    sigma = Fraction(repr(design.values["sigma"]))
+    k = Fraction(k_min)
+    c_star = max(D2 / 2, sigma * D2 / (4 * k))
+    names = ", ".join(f"{k} in [{lo:g}, {hi:g}]" for k, (lo, hi) in sorted(design.bounds.items()) if symbol(k) in box)
+    parts.append(
+        f"D^2 = max |theta* - theta_0|_w^2 <= {_up(D2)} (exact interval arithmetic over {names}; printed bounds "
+        f"rounded up); k_min = {k_min:.6g} ({why_k}); so V-dot < 0 outside E = {{k_min s^2 + (sigma/2)"
+        f"|theta_tilde|_w^2 <= (sigma/2) D^2}}, and E lies in |s| <= sqrt(sigma D^2/(2 k_min)) = "
+        f"{_up(sigma * D2 / (2 * k), root=True)}, |theta_tilde|_w <= D = {_up(D2, root=True)}; uniformly "
+        f"ultimately bounded: the solutions enter and stay in V <= c* = max(D^2/2, sigma D^2/(4 k_min)) = "
+        f"{_up(c_star)}, i.e. |s| <= {_up(2 * c_star, root=True)} and |theta_tilde|_w <= "
+        f"{_up(2 * c_star, root=True)} ultimately"
+    )
+    w_low = [_lower_bound(design, prover.sym(w)[0])[0] for w in r.weights]
+    if all(w is not None and w > 0 for w in w_low):  # in each estimate's own unit: w_i >= w_i,min
+        each = ", ".join(
+            f"|theta_tilde_{i + 1}| <= {_up(2 * c_star / Fraction(w), root=True)}" for i, w in enumerate(w_low)
+        )
+        parts.append(f"per estimate (w_i >= its lower bound): {each}")
+    return CheckResult(BOUND_CHECK, ok, "; ".join(parts))
+
+
+def check_bound_dead_zone(design: Design) -> CheckResult:
+    """Outside the dead zone the law is the proven one; inside, the estimate is frozen and V-dot's rest has no sign.
+
+    Outside (``adapt = 1``, ``e1_dz`` the constant ``e1_edge``) is where the five checks ran.
+    Inside (``adapt = 0``, ``e1_dz = e1``) every beta_i is proved to be 0 and
+    ``V-dot = claimed - sum_i w_i theta_tilde_i N_i`` (N_i the needed derivative) is proved.
+    """
+    r, L = design.robust, design.lyapunov
+    n = len(r.tildes)
+    parts = [
+        f"outside the dead zone (|e1| > width = {r.width_text}) {r.switch} = 1 and {r.clip} = +-width is constant: "
+        f"there the laws are exactly the ones the five checks proved (with {r.clip} an arbitrary constant), so "
+        f"V-dot = claimed <= 0 for |e1| > width (proved)"
+    ]
+    inside = design.switched({r.switch: 0, r.clip: r.signal})
+    pin = Prover(inside)
+    zero = [prove_zero(to_sympy([inside.expanded(b)])[0])[0] for b in r.betas]
+    (V,) = pin.sym(L.V)
+    needed = [c.needed for c in design.estimates]  # N_i: no switch in it
+    rest = inside.expand(L.claimed - sum((r.weights[i] * r.tildes[i] * needed[i] for i in range(n)), ca.SX(0)))
+    (rhs,) = to_sympy([rest])
+    ok, detail = _identity(pin, pin.D(V), rhs, pin.D_sx(L.V), rest)
+    ok &= all(zero)
+    frozen = "proved" if all(zero) else f"FAILS for {', '.join(b for b, z in zip(r.betas, zero, strict=True) if not z)}"
+    parts.append(
+        f"inside (|e1| <= width) theta_hat_dot = 0 and beta_i = 0 ({frozen}), so every estimate in use is frozen "
+        f"and V-dot = claimed - sum_i w_i theta_tilde_i N_i {'proved' if ok else 'FAILS'} ({detail}); that rest "
+        f"has no sign: V-dot <= 0 inside the zone is NOT proven, only that the estimates stay where they entered it"
+    )
+    return CheckResult(BOUND_CHECK, ok, "; ".join(parts))
+
+
+def verify(design: Design) -> tuple[CheckResult, ...]:
+    """Run every check on a design, in the order of :data:`CHECKS`, then :data:`BOUND_CHECK` if robust.
+
+    A dead-zone design is proved on its laws outside the zone (the switch at 1); realizability
+    is checked on the laws as they run, switch included.
+    """
+    rob = design.robust
+    proof = design.switched({rob.switch: 1, rob.clip: rob.edge}) if rob is not None and rob.switch else design
+    prover = Prover(proof)
+    out = [
+        check_constraints(proof),
+        check_realizable(design),
+        check_estimates(proof, prover),
+        check_identity(proof, prover),
+        check_sign(proof, prover),
+    ]
+    if rob is not None:
+        sigma = rob.kind == "sigma"
+        out.append(check_bound_sigma(proof, prover) if sigma else check_bound_dead_zone(design))
+    return tuple(out)

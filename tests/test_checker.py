@@ -6,10 +6,10 @@ import pytest
 import sympy as sp
 
 from adaptive_of.pipeline import build_design, law_texts
-from adaptive_of.spec import load_spec
+from adaptive_of.spec import load_spec, parse_spec
 from adaptive_of.verify import prove_zero
 
-from .conftest import BUILTINS, SPECS
+from .conftest import BUILTINS, SPECS, spec_text
 
 
 def _mutations():
@@ -27,6 +27,39 @@ def test_every_one_law_mutation_fails_a_check(cli, make_spec, name, law, new):
     failed = [c["name"] for c in report["checks"] if not c["passed"]]
     assert rc == 1
     assert failed and "constraints" not in failed
+    assert report["overridden"] == [law]
+
+
+ROBUST_LINE = 'robust = { kind = "sigma", sigma = 3e-3, theta_0 = [0.0, 2000.0, 1.0] }'
+ROBUST_VARIANTS = {"sigma": {}, "dead_zone": {ROBUST_LINE: 'robust = { kind = "dead_zone", width_counts = 2 }'}}
+
+
+def _robust_mutations():
+    """The laws a robust modification changes, mutated as above and in the modification itself."""
+    for kind, replace in ROBUST_VARIANTS.items():
+        texts = law_texts(build_design(parse_spec(spec_text("cmg_rotor_robust", replace))))
+        changed = [f"theta_hat_{i}_dot" for i in (1, 2, 3)] + (
+            [f"beta_{i}" for i in (1, 2, 3)] if kind == "dead_zone" else []
+        )
+        for law in changed:
+            text = texts[law]
+            for what, new in (("x1.01", f"1.01*({text})"), ("negated", f"-({text})")):
+                yield pytest.param(kind, law, new, id=f"{kind}-{law}-{what}")
+            if kind == "sigma":  # the leakage's sign flipped: theta_hat_dot = ... + sigma (...)
+                flipped = text.replace("-sigma*", "sigma*").replace("- sigma*", "+ sigma*")
+                assert text.count("sigma*") == 1 and flipped != text, text
+                yield pytest.param(kind, law, flipped, id=f"{kind}-{law}-leak-sign")
+            elif law.startswith("beta"):  # theta_hat frozen but beta not: the estimate keeps moving inside
+                plain = law_texts(build_design(parse_spec(spec_text("cmg_rotor_robust", {ROBUST_LINE: ""}))))[law]
+                yield pytest.param(kind, law, plain, id=f"{kind}-{law}-unswitched")
+
+
+@pytest.mark.parametrize("kind, law, new", list(_robust_mutations()))
+def test_every_mutation_of_a_robust_law_fails_a_check(cli, make_spec, kind, law, new):
+    rc, out, _ = cli("derive", make_spec("cmg_rotor_robust", ROBUST_VARIANTS[kind], laws={law: new}), "--json")
+    report = json.loads(out)
+    failed = [c["name"] for c in report["checks"] if not c["passed"]]
+    assert rc == 1 and failed and "constraints" not in failed
     assert report["overridden"] == [law]
 
 
