@@ -205,6 +205,9 @@ def api_header(step: Step, spec: Spec, real: str) -> str:
         sz_iw=sz["iw"],
         sz_w=sz["w"],
         position_fields=position_fields,
+        clamp_fields=f"  {p}_real xc_lo[{P}_NX];       /* projection box of each state */\n  {p}_real xc_hi[{P}_NX];"
+        if step.clamped
+        else "",
         u_field=u_field,
         u_sat_field=u_sat_field,
         est_size=f"{P}_NEST" if step.est_names else "1",
@@ -232,6 +235,15 @@ _UNWRAP = """  {open}
     if (d > (s->counter_mask >> 1)) delta -= (int64_t)s->counter_mask + 1;
     {position} += delta;
   }}"""
+
+
+_CLAMP = """    if (t < s->xc_lo[i]) {
+      t = s->xc_lo[i];
+      c = 0;
+    } else if (t > s->xc_hi[i]) {
+      t = s->xc_hi[i];
+      c = 0;
+    }"""
 
 
 def api_source(step: Step, spec: Spec, real: str) -> str:
@@ -303,6 +315,10 @@ def api_source(step: Step, spec: Spec, real: str) -> str:
         last_store=last_store,
         flush=c_literal(FLUSH, real),
         r1_update=r1_update,
+        # without projection the law's bounds are not computed (a null res pointer: CasADi skips them)
+        res_lo="s->xc_lo" if step.clamped else "0",
+        res_hi="s->xc_hi" if step.clamped else "0",
+        clamp=_CLAMP if step.clamped else "",
         **values,
     )
 

@@ -52,6 +52,7 @@ class Step:
     r2_offset: float  # the state "r2_dev" is r2 - r2_offset
     counts_per_unit: float = 1.0  # encoder counts per unit of x1
     u_per_dac: float = 1.0  # the plant's u per DAC count
+    clamped: bool = False  # projection: states clamped to [xc_lo, xc_hi] (else the C keeps no bounds)
 
     @property
     def nx(self) -> int:
@@ -202,27 +203,30 @@ def build_step(design: Design) -> Step:
     x1_0 = x1_0 if isinstance(x1_0, tuple) else (x1_0,)
     position0 = tuple(math.floor(v * cpu) for v in x1_0)
     return Step(
-        spec.name, fun, tuple(states), x0, est_names, dt, u_max, position0, r1_tracked, r2_offset, cpu, u_per_dac
-    )
+        spec.name, fun, tuple(states), x0, est_names, dt, u_max, position0, r1_tracked, r2_offset, cpu, u_per_dac,
+        box is not None,
+    )  # fmt: skip
 
 
 def integrate(
-    xc: list[float], comp: list[float], dxc: list[float], lo: list[float], hi: list[float]
+    xc: list[float], comp: list[float], dxc: list[float], lo: list[float] | None, hi: list[float] | None
 ) -> tuple[list[float], list[float]]:
-    """x + dx by compensated (Kahan) summation, clamped to [lo, hi], tiny values flushed to 0.
+    """x + dx by compensated (Kahan) summation, clamped to [lo, hi] (None: no clamp), tiny values flushed to 0.
 
     The generated C performs exactly these operations in this order. Kahan summation keeps
     increments far below one ulp of a state (T * theta_hat_dot against theta_hat) from being
     rounded away, which in float made the estimates drift.
     """
     xn, cn = [], []
-    for x, c, d, a, b in zip(xc, comp, dxc, lo, hi, strict=True):
+    n = len(xc)
+    for x, c, d, a, b in zip(xc, comp, dxc, lo if lo is not None else [None] * n, hi if hi is not None else [None] * n,
+                             strict=True):  # fmt: skip
         y = float(d) - c
         t = x + y
         c = (t - x) - y
-        if t < a:
+        if a is not None and t < a:
             t, c = float(a), 0.0
-        elif t > b:
+        elif b is not None and t > b:
             t, c = float(b), 0.0
         if -FLUSH < t < FLUSH:
             t, c = 0.0, 0.0
@@ -294,7 +298,11 @@ class Controller:
         self.u = [float(v) for v in np.asarray(u).ravel()]
         self.est = tuple(float(v) for v in np.asarray(est).ravel())
         self.beta = tuple(float(v) for v in np.asarray(beta).ravel())
-        xn, cn = integrate(self.xc, self.comp, np.asarray(dxc).ravel(), np.asarray(lo).ravel(), np.asarray(hi).ravel())
+        if s.clamped:
+            lo_, hi_ = np.asarray(lo).ravel().tolist(), np.asarray(hi).ravel().tolist()
+        else:  # no projection: the generated C keeps no bounds and clamps nothing
+            lo_ = hi_ = None
+        xn, cn = integrate(self.xc, self.comp, np.asarray(dxc).ravel(), lo_, hi_)
         if self.fault or not all(math.isfinite(v) for v in [*self.u, *xn, float(dr1)]):
             self.fault = True
             return [0.0] * s.ny

@@ -127,12 +127,13 @@ def test_long_runs_are_decimated_and_the_full_rate_figures_kept():
 
 
 def test_an_hour_of_the_c_loop_stays_under_300_MB(tmp_path):
-    """The Python process and its children (the C loop; the build if not cached), measured by the kernel."""
+    """The simulating process's peak resident memory (VmHWM: reset at exec, unlike ru_maxrss, which
+    would count the forked copy of this test process), and its children's (the C loop)."""
     code = (
         "import resource, adaptive_of.cli as c; rc = c.main(['simulate', 'cmg_rotor', '--mode', 'c', '--t-end', "
         f"'3600', '--out', {str(tmp_path / 'o')!r}]); "
-        "r = resource.getrusage; print(r(resource.RUSAGE_SELF).ru_maxrss, r(resource.RUSAGE_CHILDREN).ru_maxrss); "
-        "raise SystemExit(rc)"
+        "hwm = [line for line in open('/proc/self/status') if line.startswith('VmHWM')][0].split()[1]; "
+        "print(hwm, resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss); raise SystemExit(rc)"
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-500:]

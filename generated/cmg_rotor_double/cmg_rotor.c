@@ -54,21 +54,14 @@ cmg_rotor_real cmg_rotor_step(cmg_rotor_state *s, int32_t counts) {
   s->res[3] = s->est;
   s->res[4] = s->beta;
   s->res[5] = &s->dr1;
-  s->res[6] = s->xc_lo;
-  s->res[7] = s->xc_hi;
+  s->res[6] = 0;
+  s->res[7] = 0;
   cmg_rotor_law(s->arg, s->res, s->iw, s->w, 0);
   /* xc + dxc by compensated (Kahan) summation, clamped, tiny values flushed (adaptive_of.discrete.integrate) */
   for (i = 0; i < CMG_ROTOR_NX; ++i) {
     cmg_rotor_real d = s->dxc[i] - s->comp[i];
     cmg_rotor_real t = s->xc[i] + d;
     cmg_rotor_real c = (t - s->xc[i]) - d;
-    if (t < s->xc_lo[i]) {
-      t = s->xc_lo[i];
-      c = 0;
-    } else if (t > s->xc_hi[i]) {
-      t = s->xc_hi[i];
-      c = 0;
-    }
     if (t > -1e-30 && t < 1e-30) {
       t = 0;
       c = 0;

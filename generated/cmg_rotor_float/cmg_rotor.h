@@ -49,8 +49,6 @@ typedef struct {
   cmg_rotor_real comp[CMG_ROTOR_NX];      /* Kahan compensation of each state */
   cmg_rotor_real u_sat;
   cmg_rotor_real dxc[CMG_ROTOR_NX];       /* Euler increments T * f(xc, y) */
-  cmg_rotor_real xc_lo[CMG_ROTOR_NX];
-  cmg_rotor_real xc_hi[CMG_ROTOR_NX];
   cmg_rotor_real xc_next[CMG_ROTOR_NX];
   cmg_rotor_real comp_next[CMG_ROTOR_NX];
   cmg_rotor_real dr1;
