@@ -316,7 +316,7 @@ def table(r: dict[str, Any]) -> str:
         ("step: operations / transcendental calls", trans),
         ("closed-loop C real-time factor (1 kHz, plant of 4 RK4 substeps, no per-step output)",
          f"{r['realtime_factor']:.0f}"),
-        ("the same with 1 RK4 substep (max |x1| difference over 20 s)",
+        ("the same with 1 RK4 substep (largest x1 difference over 20 s)",
          f"{r['realtime_factor_1_substep']:.0f} ({r['substeps_1_vs_4_20s']['max_abs_x1_counts']:.2g} counts)"),
         ("Monte Carlo batch runner: closed-loop steps/s per core (C loop, rows, metrics, claims)",
          f"{r['mc_steps_per_s_per_core']:.3g}"),
