@@ -126,6 +126,42 @@ class Robust:
         return " - sigma sum_i w_i theta_tilde_i (theta_hat_i + beta_i - theta_0_i)"
 
 
+def claims_with(
+    rob: Robust | None,
+    V: ca.SX,
+    V_text: str,
+    claimed: ca.SX,
+    claimed_text: str,
+    equations: str,
+    weights_text: str,
+    estimates: list[tuple[str, ca.SX, ca.SX, str]],
+) -> tuple[Lyapunov, tuple[EstimateClaim, ...]]:
+    """The Lyapunov and estimate claims of a design, with what a robust modification adds to them.
+
+    ``estimates`` holds (label, estimate, needed derivative, report equations) per estimate; with
+    a sigma-modification each needed derivative gains its leakage and V-dot the sum of them.
+    """
+    leakage = rob.leakage if rob is not None else ca.SX(0)
+    suffix = f"{rob.claimed_text}, w_i = {weights_text}" if rob is not None and rob.claimed_text else ""
+    lyap = Lyapunov(
+        V=V,
+        claimed=claimed + leakage,
+        perturbation=ca.SX(0),
+        decays=(),
+        V_text=V_text,
+        claimed_text=f"{claimed_text}{suffix}   ({equations})",
+        leakage=leakage,
+    )
+    leaky = rob is not None and rob.kind == "sigma"
+    claims = tuple(
+        EstimateClaim(
+            label, est, needed + (rob.leak(i) if rob is not None else 0), src + (" with leakage" if leaky else "")
+        )
+        for i, (label, est, needed, src) in enumerate(estimates)
+    )
+    return lyap, claims
+
+
 @dataclass(frozen=True, eq=False)
 class NegSquare:
     """The term ``-coef * |vec|^2``; nonpositive when coef > 0 over the known bounds."""

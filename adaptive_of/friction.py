@@ -10,10 +10,9 @@ from .design import (
     Constraint,
     Design,
     DesignBuilder,
-    EstimateClaim,
-    Lyapunov,
     NegSquare,
     Sector,
+    claims_with,
     robust_constraints,
 )
 from .plants import Claim, PlantModel, SimplePlantClass
@@ -98,26 +97,15 @@ def build(spec: Spec) -> Design:
     rob = b_.robust(th_hat, betas, th_star, weights, tilde, e1, r1 if refs.tracking else ca.SX(0))
     V = 0.5 * (s**2 + abs_b * sum(tilde[i] ** 2 / gam[i] for i in range(3)))
     claimed = -(eta - alpha + c) * s**2 - f * s * (ca.tanh(a * sbar) + ca.tanh(a * x2))
-    leakage = rob.leakage if rob is not None else ca.SX(0)
-    lyap = Lyapunov(
-        V=V,
-        claimed=claimed + leakage,
-        perturbation=ca.SX(0),
-        decays=(),
-        V_text="V = (s^2 + |b| sum_i theta_tilde_i^2 / gamma_i) / 2   (4.24)",
-        claimed_text="V' = -(eta - alpha + c) s^2 - f s (tanh(a sbar) + tanh(a x2))"
-        + (f"{rob.claimed_text}, w_i = |b|/gamma_i" if rob is not None and rob.claimed_text else "")
-        + "   (4.30-4.31)",
-        leakage=leakage,
-    )
-    estimates = tuple(
-        EstimateClaim(
-            f"theta_{i + 1}",
-            th_hat[i] + betas[i],
-            needed[i] + (rob.leak(i) if rob is not None else 0),
-            "4.32-4.34" + (" with leakage" if rob is not None and rob.kind == "sigma" else ""),
-        )
-        for i in range(3)
+    lyap, estimates = claims_with(
+        rob,
+        V,
+        "V = (s^2 + |b| sum_i theta_tilde_i^2 / gamma_i) / 2   (4.24)",
+        claimed,
+        "V' = -(eta - alpha + c) s^2 - f s (tanh(a sbar) + tanh(a x2))",
+        "4.30-4.31",
+        "|b|/gamma_i",
+        [(f"theta_{i + 1}", th_hat[i] + betas[i], needed[i], "4.32-4.34") for i in range(3)],
     )
     certificate = (NegSquare(eta - alpha + c, s), Sector(f, s, a * sbar, a * x2, a))
     return b_.finish(lyap, estimates, certificate, constraints(spec) + robust_constraints(spec), rob)

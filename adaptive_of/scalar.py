@@ -18,9 +18,8 @@ from .design import (
     Constraint,
     Design,
     DesignBuilder,
-    EstimateClaim,
-    Lyapunov,
     NegSquare,
+    claims_with,
     robust_constraints,
 )
 from .errors import DesignError, SpecError
@@ -157,26 +156,15 @@ def build(spec: Spec) -> Design:
     )
     V = 0.5 * s**2 + sum(tilde[i] ** 2 / (2 * gam[i]) for i in range(n))
     rate = eta - alpha - th[m]
-    leakage = rob.leakage if rob is not None else ca.SX(0)
-    lyap = Lyapunov(
-        V=V,
-        claimed=-rate * s**2 + leakage,
-        perturbation=ca.SX(0),
-        decays=(),
-        V_text="V = s^2/2 + sum_i theta_tilde_i^2 / (2 gamma_i)   (2.22)",
-        claimed_text=f"V' = -(eta - alpha - theta_{n}) s^2"
-        + (f"{rob.claimed_text}, w_i = 1/gamma_i" if rob is not None and rob.claimed_text else "")
-        + "   (2.39, 2.72)",
-        leakage=leakage,
-    )
-    estimates = tuple(
-        EstimateClaim(
-            f"theta_{i + 1}",
-            th_hat[i] + betas[i],
-            needed[i] + (rob.leak(i) if rob is not None else 0),
-            "2.30-2.31" + (" with leakage" if rob is not None and rob.kind == "sigma" else ""),
-        )
-        for i in range(n)
+    lyap, estimates = claims_with(
+        rob,
+        V,
+        "V = s^2/2 + sum_i theta_tilde_i^2 / (2 gamma_i)   (2.22)",
+        -rate * s**2,
+        f"V' = -(eta - alpha - theta_{n}) s^2",
+        "2.39, 2.72",
+        "1/gamma_i",
+        [(f"theta_{i + 1}", th_hat[i] + betas[i], needed[i], "2.30-2.31") for i in range(n)],
     )
     return b.finish(lyap, estimates, (NegSquare(rate, s),), constraints(spec) + robust_constraints(spec), rob)
 
