@@ -32,7 +32,7 @@ from . import plants
 from .constants import exact
 from .design import Design
 from .errors import DesignError, ExprError, SpecError
-from .expr import FUNCTIONS, BinOp, Call, Const, Name, Neg, Node, Num, names_in, parse, to_casadi
+from .expr import FUNCTIONS, BinOp, Call, Const, Name, Neg, Node, Num, names_in, parse, postorder, to_casadi
 from .plants import Claim, PlantModel, SimplePlantClass
 from .spec import Spec, Unknown, _Table, _unknown
 from .sympy_bridge import symbol, to_sympy, to_text
@@ -149,20 +149,7 @@ class _Problem:
 def _ast_text(node: Node) -> str:
     """Spec-syntax text of a syntax tree, parenthesised so that it parses back to the same tree."""
     out: dict[int, str] = {}
-    stack: list[tuple[Node, bool]] = [(node, False)]
-    while stack:
-        n, seen = stack.pop()
-        kids = (
-            (n.left, n.right)
-            if isinstance(n, BinOp)
-            else (n.arg,)
-            if isinstance(n, Call)
-            else ((n.operand,) if isinstance(n, Neg) else ())
-        )
-        if not seen and kids:
-            stack.append((n, True))
-            stack.extend((k, False) for k in kids)
-            continue
+    for n in postorder(node):  # children first, without Python recursion
         if isinstance(n, Num):
             out[id(n)] = n.text or str(n.value)
         elif isinstance(n, Const):
@@ -181,20 +168,7 @@ def _ast_text(node: Node) -> str:
 def _substitute_constants(node: Node, constants: dict[str, Fraction]) -> Node:
     """The tree with every named constant replaced by its number (a fresh tree; the input is kept)."""
     memo: dict[int, Node] = {}
-    stack: list[tuple[Node, bool]] = [(node, False)]
-    while stack:
-        n, seen = stack.pop()
-        kids = (
-            (n.left, n.right)
-            if isinstance(n, BinOp)
-            else (n.arg,)
-            if isinstance(n, Call)
-            else ((n.operand,) if isinstance(n, Neg) else ())
-        )
-        if not seen and kids:
-            stack.append((n, True))
-            stack.extend((k, False) for k in kids)
-            continue
+    for n in postorder(node):  # children first, without Python recursion
         if isinstance(n, Name) and n.name in constants and n.index is None:
             v = constants[n.name]
             memo[id(n)] = Num(v, _fraction_text(v))

@@ -126,7 +126,7 @@ def _children(node: Node) -> tuple[Node, ...]:
     return ()
 
 
-def _postorder(root: Node) -> list[Node]:
+def postorder(root: Node) -> list[Node]:
     """Every node, children before parents, without Python recursion (sums are deep left chains)."""
     out: list[Node] = []
     stack: list[tuple[Node, bool]] = [(root, False)]
@@ -309,7 +309,7 @@ def check_limits(root: Node, text: str = "") -> None:
     terms: dict[int, int] = {}
     const: dict[int, Fraction | None] = {}
     where = f" in {text[:80]!r}" if text else ""
-    for node in _postorder(root):
+    for node in postorder(root):
         k = id(node)
         c: Fraction | None = None
         t = 1
@@ -378,7 +378,7 @@ def parse(text: str) -> Node:
 
 def names_in(node: Node) -> set[tuple[str, int | None]]:
     """All (name, index) pairs an AST refers to."""
-    return {(n.name, n.index) for n in _postorder(node) if isinstance(n, Name)}
+    return {(n.name, n.index) for n in postorder(node) if isinstance(n, Name)}
 
 
 def lncosh(x: ca.SX) -> ca.SX:
@@ -474,7 +474,7 @@ def to_casadi(root: Node, resolve: Resolver, text: str = "") -> ca.SX:
         kind, v = built[id(n)]
         return _exact_sx(v, text) if kind == "c" else v
 
-    for node in _postorder(root):
+    for node in postorder(root):
         kids = _children(node)
         if isinstance(node, Name):
             built[id(node)] = ("x", resolve(node.name, node.index))
