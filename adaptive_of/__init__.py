@@ -3,23 +3,25 @@
 The library is the way in; the ``adaptive-of`` command line prints what it returns::
 
     import adaptive_of as aof
-    spec = aof.load_spec("cmg_rotor")        # a built-in name or a path; also parse_spec, spec_from_dict
+    spec = aof.load_spec("pendulum")         # a built-in name or a path; also parse_spec, spec_from_dict
     d = aof.derive(spec)                      # Derivation: .passed, .checks, .laws, .markdown()
     code = aof.generate_c(d, real="float")    # GeneratedCode: .files, .write(folder), .check(folder)
     t = aof.simulate(d, mode="discrete", t_end=20)   # Trajectory: t["x1"], .to_csv(), .summary(), .plot()
+
+The layers, bottom to top: ``core`` (errors, exact constants, expression language, roles, the
+SymPy bridge), ``spec`` (the spec as data and its reader), ``design`` (the symbolic design and
+the I&I construction), ``proof`` (the prover), ``plants`` (the plugin protocol, the registry and
+the built-in classes), ``codegen`` (the controller step, C, the toolchain), ``sim`` (runs and
+their summaries and figures), ``output`` (reports and files), ``pipeline`` (the library's steps)
+and ``studies`` (comparison, Monte Carlo, benchmarks, the microcontroller). No module imports
+one of a layer above it.
 """
 
-__version__ = "0.2.0"
-
-# The modules named like the API's functions are imported first, so that the functions below
-# are what ``aof.simulate``, ``aof.compare`` and ``aof.bench`` name (a submodule imported
-# later would otherwise replace the package attribute).
-from . import bench as _bench_module  # noqa: E402, F401
-from . import compare as _compare_module  # noqa: E402, F401
-from . import plants  # noqa: E402
-from . import simulate as _simulate_module  # noqa: E402, F401
-from .errors import AdaptiveOfError, DesignError, ExprError, SpecError, VerificationError  # noqa: E402
-from .pipeline import (  # noqa: E402
+from . import plants  # noqa: F401 - aof.plants: the protocol and the registry
+from .core.errors import AdaptiveOfError, DesignError, ExprError, SpecError, VerificationError
+from .core.version import __version__
+from .pipeline.loading import load_spec, parse_spec, spec_from_dict
+from .pipeline.steps import (
     Derivation,
     GeneratedCode,
     ProofError,
@@ -27,28 +29,22 @@ from .pipeline import (  # noqa: E402
     derive,
     generate_c,
     run_all,
-    simulate,  # noqa: E402
+    simulate,
     verdict,
 )
-from .plants import Claim, PlantClass, PlantModel, SimplePlantClass, register_plant_class  # noqa: E402
-from .spec import Spec, builtin_names, load_spec, parse_spec, spec_from_dict  # noqa: E402
-from .spec import resolve_path as designs_path  # noqa: E402
-
-
-def compare(design, t_end: float = 300.0):  # noqa: ANN001, ANN201 - see adaptive_of.compare.compare
-    """Run the design beside its plant class's baseline controllers (see :func:`adaptive_of.compare.compare`)."""
-    return _compare_module.compare(design, t_end)
-
-
-def bench(progress: bool = True) -> dict:
-    """Every measurement of ``adaptive-of bench`` as a dict (see :mod:`adaptive_of.bench`)."""
-    return _bench_module.run(progress)
-
+from .plants import Claim, PlantClass, PlantModel, SimplePlantClass, register_plant_class
+from .plants import get as plant_class
+from .sim.trajectory import Trajectory
+from .spec.model import Spec
+from .spec.reader import builtin_names
+from .spec.reader import resolve_path as designs_path
+from .studies.benchmarks import bench
+from .studies.comparison import compare
 
 _LAZY = {  # heavier parts (Dask, the cross toolchain) imported on first use
-    "CampaignSpec": ("montecarlo", "CampaignSpec"),
-    "run_campaign": ("montecarlo", "run_campaign"),
-    "run_mcu": ("mcu", "run_mcu"),
+    "CampaignSpec": ("studies.montecarlo", "CampaignSpec"),
+    "run_campaign": ("studies.montecarlo", "run_campaign"),
+    "run_mcu": ("studies.mcu", "run_mcu"),
 }
 
 
@@ -76,6 +72,7 @@ __all__ = [
     "SimplePlantClass",
     "Spec",
     "SpecError",
+    "Trajectory",
     "VerificationError",
     "__version__",
     "bench",
@@ -86,7 +83,7 @@ __all__ = [
     "generate_c",
     "load_spec",
     "parse_spec",
-    "plants",
+    "plant_class",
     "register_plant_class",
     "run_all",
     "run_campaign",

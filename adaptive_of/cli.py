@@ -9,8 +9,8 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from . import __version__
-from .errors import AdaptiveOfError, DesignError, SpecError, VerificationError
+from .core.errors import AdaptiveOfError, DesignError, SpecError, VerificationError
+from .core.version import __version__
 
 
 def _out_folder(path: str) -> Path:
@@ -22,7 +22,8 @@ def _out_folder(path: str) -> Path:
 
 
 def _designs(args: argparse.Namespace) -> int:
-    from .spec import builtin_names, load_spec, resolve_path
+    from .pipeline.loading import load_spec
+    from .spec.reader import builtin_names, resolve_path
 
     if args.path:
         print(resolve_path(args.path).resolve())
@@ -33,9 +34,9 @@ def _designs(args: argparse.Namespace) -> int:
 
 
 def _derive(args: argparse.Namespace) -> int:
-    from . import report
-    from .fsio import write_text_atomic
-    from .pipeline import derive
+    from .output import report
+    from .output.fsio import write_text_atomic
+    from .pipeline.steps import derive
 
     if args.report:
         where = Path(args.report)
@@ -59,12 +60,12 @@ def _derive(args: argparse.Namespace) -> int:
 
 
 def _codegen(args: argparse.Namespace) -> int:
-    from .pipeline import derive, generate_c
-    from .spec import load_spec
+    from .pipeline.loading import load_spec
+    from .pipeline.steps import derive, generate_c
 
     out = _out_folder(args.out)
     if args.no_verify:
-        from .pipeline import Derivation, build_design
+        from .pipeline.steps import Derivation, build_design
 
         spec = load_spec(args.design)
         d = Derivation(spec, build_design(spec), {}, (), 0.0)
@@ -98,7 +99,7 @@ def _print_runs(name: str, runs: list, summaries: list[dict]) -> None:
 
 def _verdicts(runs: list, summaries: list[dict]) -> int:
     """Exit 1 with one line when any run diverged or failed a claim (its outputs are written)."""
-    from .pipeline import verdict
+    from .pipeline.steps import verdict
 
     for traj, s in zip(runs, summaries, strict=True):
         why = verdict(s)
@@ -109,10 +110,10 @@ def _verdicts(runs: list, summaries: list[dict]) -> int:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from .fsio import write_files
-    from .pipeline import derive, simulate
-    from .results import run_files
-    from .simulate import MODES, check_t_end
+    from .output.files import run_files
+    from .output.fsio import write_files
+    from .pipeline.steps import derive, simulate
+    from .sim.runs import MODES, check_t_end
 
     out = _out_folder(args.out)
     check_t_end(args.t_end)
@@ -127,8 +128,8 @@ def _simulate(args: argparse.Namespace) -> int:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .compare import compare
-    from .fsio import write_files
+    from .output.fsio import write_files
+    from .studies.comparison import compare
 
     out = _out_folder(args.out)
     result = compare(args.design, args.t_end)
@@ -141,8 +142,8 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     """The main job: derive and prove, generate the C, simulate (continuous, discrete, C loop), plot."""
-    from .fsio import write_files
-    from .pipeline import derive, run_all
+    from .output.fsio import write_files
+    from .pipeline.steps import derive, run_all
 
     out = _out_folder(args.out)
     d = derive(args.design)
@@ -159,15 +160,15 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .bench import run, table  # the module (adaptive_of.bench is the API function)
+    from .studies.benchmarks import bench, table
 
-    results = run()
+    results = bench()
     print(json.dumps(results, indent=2) if args.json else table(results), end="\n" if args.json else "")
     return 0
 
 
 def _mcu(args: argparse.Namespace) -> int:
-    from .mcu import run_mcu
+    from .studies.mcu import run_mcu
 
     report = run_mcu(args.design, cpu=args.cpu, t_end=args.t_end)
     print(json.dumps(report.as_dict(), indent=2) if args.json else report.text())
@@ -177,8 +178,8 @@ def _mcu(args: argparse.Namespace) -> int:
 
 
 def _montecarlo(args: argparse.Namespace) -> int:
-    from .fsio import write_files
-    from .montecarlo import CampaignSpec, parse_vary, run_campaign, text
+    from .output.fsio import write_files
+    from .studies.montecarlo import CampaignSpec, parse_vary, run_campaign, text
 
     out = _out_folder(args.out)
     cs = CampaignSpec(
@@ -232,7 +233,7 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("--unproven", action="store_true", help="simulate a design that fails a check, labelled so")
     s.set_defaults(run=_simulate)
     k = sub.add_parser("compare", help="run the plant class's baseline controllers beside the design")
-    k.add_argument("design", metavar="NAME|PATH", help="a design whose class has baselines (cmg_rotor)")
+    k.add_argument("design", metavar="NAME|PATH", help="a design whose plant class has baseline controllers")
     k.add_argument("--out", required=True, metavar="DIR", help="output folder")
     k.add_argument("--t-end", type=float, default=300.0, metavar="T", help="simulated seconds (default 300)")
     k.set_defaults(run=_compare)
@@ -260,7 +261,7 @@ def parser() -> argparse.ArgumentParser:
     o.add_argument("--noise-counts", type=float, default=0.0, metavar="SIGMA", help="Gaussian encoder noise, counts")
     o.add_argument("--delay-samples", type=int, default=0, metavar="K", help="apply each command K samples late")
     o.add_argument("--controller", default="design", metavar="NAME",
-                   help="design (C loop) or a baseline: backward_difference, dirty_derivative, observer")  # fmt: skip
+                   help="design (the compiled C loop, default) or a baseline of the plant class")  # fmt: skip
     o.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the sampling and the noise (default 0)")
     o.add_argument("--t-end", type=float, default=20.0, metavar="T", help="simulated seconds per run (default 20)")
     where = o.add_mutually_exclusive_group()

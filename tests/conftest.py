@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 
 from adaptive_of.cli import main
-from adaptive_of.spec import DESIGNS_DIR
+from adaptive_of.spec.reader import DESIGNS_DIR
 
 BUILTINS = ("scalar_stabilization", "scalar_tracking", "coupled3", "cmg_rotor")  # the report's four designs
 # and the user plants: the pendulum in radians, the equations-class examples that design

@@ -37,13 +37,12 @@ def test_derivation_shows_itself():
     assert "$$" in d._repr_markdown_()
 
 
-def test_the_cli_reaches_the_modules_behind_the_api_names(cli, monkeypatch):
-    """aof.bench is a function; the CLI must still find the bench module (it once did not)."""
-    import sys
+def test_the_cli_runs_the_library_function_behind_bench(cli, monkeypatch):
+    """aof.bench is a function of the benchmarks module, which the CLI calls (no module shares its name)."""
+    from adaptive_of.studies import benchmarks as bench_module
 
-    bench_module = sys.modules["adaptive_of.bench"]  # `import adaptive_of.bench` would give the function
-
-    monkeypatch.setattr(bench_module, "run", lambda progress=True: {"stub": 1})
+    assert aof.bench is bench_module.bench
+    monkeypatch.setattr(bench_module, "bench", lambda progress=True: {"stub": 1})
     monkeypatch.setattr(bench_module, "table", lambda r: "table\n")
     rc, out, err = cli("bench")
     assert rc == 0 and out == "table\n", err

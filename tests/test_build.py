@@ -4,9 +4,9 @@ import pytest
 
 import adaptive_of as aof
 from adaptive_of import plants
-from adaptive_of.build import BuildError, build_loop
-from adaptive_of.codegen import generate
-from adaptive_of.discrete import build_step
+from adaptive_of.codegen.sources import generate
+from adaptive_of.codegen.step import build_step
+from adaptive_of.codegen.toolchain import BuildError, build_loop
 
 
 @pytest.fixture

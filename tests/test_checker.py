@@ -1,15 +1,23 @@
-"""The checker on known-bad laws: every one-law mutation, velocity leaks, report typos, broken bounds."""
-
-import json
+"""The checker on known-bad laws, through the library: every one-law mutation, leaks, report typos, broken bounds."""
 
 import pytest
 import sympy as sp
 
-from adaptive_of.pipeline import build_design, law_texts
-from adaptive_of.spec import load_spec, parse_spec
-from adaptive_of.verify import prove_zero
+import adaptive_of as aof
+from adaptive_of.pipeline.loading import load_spec, parse_spec
+from adaptive_of.pipeline.steps import build_design, law_texts
+from adaptive_of.proof.prover import prove_zero
 
 from .conftest import BUILTINS, SPECS, spec_text
+
+
+def _derive(name, replace=None, laws=None):
+    """derive of a built-in spec with line replacements and [laws] overrides."""
+    return aof.derive(aof.parse_spec(spec_text(name, replace, laws), f"{name}_variant.toml"))
+
+
+def _checks(d):
+    return {c.name: c for c in d.checks}
 
 
 def _mutations():
@@ -21,13 +29,10 @@ def _mutations():
 
 
 @pytest.mark.parametrize("name, law, new", list(_mutations()))
-def test_every_one_law_mutation_fails_a_check(cli, make_spec, name, law, new):
-    rc, out, _ = cli("derive", make_spec(name, laws={law: new}), "--json")
-    report = json.loads(out)
-    failed = [c["name"] for c in report["checks"] if not c["passed"]]
-    assert rc == 1
-    assert failed and "constraints" not in failed
-    assert report["overridden"] == [law]
+def test_every_one_law_mutation_fails_a_check(name, law, new):
+    d = _derive(name, laws={law: new})
+    assert d.failed and "constraints" not in d.failed
+    assert d.design.overridden == {law}
 
 
 ROBUST_LINE = 'robust = { kind = "sigma", sigma = 3e-3, theta_0 = [0.0, 2000.0, 1.0] }'
@@ -55,48 +60,40 @@ def _robust_mutations():
 
 
 @pytest.mark.parametrize("kind, law, new", list(_robust_mutations()))
-def test_every_mutation_of_a_robust_law_fails_a_check(cli, make_spec, kind, law, new):
-    rc, out, _ = cli("derive", make_spec("cmg_rotor_robust", ROBUST_VARIANTS[kind], laws={law: new}), "--json")
-    report = json.loads(out)
-    failed = [c["name"] for c in report["checks"] if not c["passed"]]
-    assert rc == 1 and failed and "constraints" not in failed
-    assert report["overridden"] == [law]
+def test_every_mutation_of_a_robust_law_fails_a_check(kind, law, new):
+    d = _derive("cmg_rotor_robust", ROBUST_VARIANTS[kind], laws={law: new})
+    assert d.failed and "constraints" not in d.failed
+    assert d.design.overridden == {law}
 
 
-def test_velocity_in_a_beta_is_named_with_its_path(cli, make_spec):
-    rc, out, _ = cli("derive", make_spec("scalar_stabilization", laws={"beta_1": "gamma_1*x1*x2"}))
-    assert rc == 1
-    line = next(line for line in out.splitlines() if "realizable" in line)
-    assert line.startswith("  FAIL")
-    assert "u <- beta_1 <- x2 (unmeasured)" in line
+def test_velocity_in_a_beta_is_named_with_its_path():
+    realizable = _checks(_derive("scalar_stabilization", laws={"beta_1": "gamma_1*x1*x2"}))["realizable"]
+    assert not realizable.passed and "u <- beta_1 <- x2 (unmeasured)" in realizable.detail
 
 
-def test_unknown_parameter_in_the_control_is_a_leak(cli, make_spec):
+def test_unknown_parameter_in_the_control_is_a_leak():
     law = "-(theta_hat_1 + beta_1)*f - theta_2*xhat2 - kp*x1 - kz*zdot"
-    rc, out, _ = cli("derive", make_spec("scalar_stabilization", laws={"u": law}))
-    assert rc == 1 and "u <- theta_2 (unknown parameter)" in out
+    realizable = _checks(_derive("scalar_stabilization", laws={"u": law}))["realizable"]
+    assert not realizable.passed and "u <- theta_2 (unknown parameter)" in realizable.detail
 
 
-def test_report_eq_2_55_as_printed_fails(cli):
-    rc, out, _ = cli("derive", str(SPECS / "report_eq_2_55.toml"), "--json")
-    failed = {c["name"] for c in json.loads(out)["checks"] if not c["passed"]}
-    assert rc == 1 and {"lyapunov_identity", "estimate_derivative"} <= failed
+def test_report_eq_2_55_as_printed_fails():
+    failed = set(aof.derive(str(SPECS / "report_eq_2_55.toml")).failed)
+    assert {"lyapunov_identity", "estimate_derivative"} <= failed and "constraints" not in failed
 
 
-def test_report_eq_3_63_as_printed_fails(cli):
-    rc, out, _ = cli("derive", str(SPECS / "report_eq_3_63.toml"), "--json")
-    failed = {c["name"] for c in json.loads(out)["checks"] if not c["passed"]}
-    assert rc == 1 and "lyapunov_identity" in failed
+def test_report_eq_3_63_as_printed_fails():
+    failed = set(aof.derive(str(SPECS / "report_eq_3_63.toml")).failed)
+    assert "lyapunov_identity" in failed and "constraints" not in failed
 
 
-def test_report_eqs_4_35_to_4_40_as_printed_verify(cli):
-    rc, out, _ = cli("derive", str(SPECS / "report_eqs_4_35_4_40.toml"), "--json")
-    report = json.loads(out)
-    assert rc == 0, report["checks"]
-    assert len(report["overridden"]) == 6
+def test_report_eqs_4_35_to_4_40_as_printed_verify():
+    d = aof.derive(str(SPECS / "report_eqs_4_35_4_40.toml"))
+    assert d.passed, d.checks
+    assert len(d.design.overridden) == 6
 
 
-def test_report_scalar_laws_as_printed_verify(cli, make_spec):
+def test_report_scalar_laws_as_printed_verify():
     # 2.35-2.38 (stabilization) and 2.67-2.70 (tracking, 2.68 read as theta_hat_2 dot)
     stab = {
         "theta_hat_1_dot": "gamma_1*(alpha*x1 - zdot)*f",
@@ -110,52 +107,44 @@ def test_report_scalar_laws_as_printed_verify(cli, make_spec):
         "beta_1": "gamma_1*x1**2/2",
         "beta_2": "gamma_2*e1*(r2 - (alpha + eta)/2*e1 + zdot)",
     }
-    assert cli("derive", make_spec("scalar_stabilization", laws=stab))[0] == 0
-    assert cli("derive", make_spec("scalar_tracking", laws=track))[0] == 0
+    assert _derive("scalar_stabilization", laws=stab).passed
+    assert _derive("scalar_tracking", laws=track).passed
 
 
-def test_report_eq_3_71_reconstruction_verifies(cli, make_spec):
+def test_report_eq_3_71_reconstruction_verifies():
     u = [
         f"-(theta_hat_1_dot*Uf_1[{i}] + theta_hat_1*Uf_1_dot[{i}] + nu*theta_hat_1*Uf_1[{i}])"
         f" - (phi_hat_1_dot*W_hat_1[{i}] + phi_hat_1*W_hat_1_dot[{i}] + nu*phi_hat_1*W_hat_1[{i}])"
         f" - kp*x1[{i}] - kz*(eta*ydot[{i}] + (nu - lambda)*zdot[{i}])"
         for i in (1, 2, 3)
     ]
-    rc, out, _ = cli("derive", make_spec("coupled3", laws={"u": u}), "--json")
-    assert rc == 0, json.loads(out)["checks"]
+    d = _derive("coupled3", laws={"u": u})
+    assert d.passed, d.checks
 
 
-def test_bound_too_loose_breaks_the_sign(cli, make_spec):
-    spec = make_spec("scalar_stabilization", {"upper = 3.0": "upper = 5.0"})
-    rc, out, _ = cli("derive", spec, "--json")
-    checks = {c["name"]: c for c in json.loads(out)["checks"]}
-    assert rc == 2  # numbers that violate 2.25: an invalid spec
-    assert not checks["constraints"]["passed"] and not checks["lyapunov_sign"]["passed"]
-    assert "coefficient can be -1" in checks["lyapunov_sign"]["detail"]
-    assert checks["lyapunov_identity"]["passed"]  # the identity does not depend on the numbers
+def test_bound_too_loose_breaks_the_sign():
+    checks = _checks(_derive("scalar_stabilization", {"upper = 3.0": "upper = 5.0"}))
+    assert not checks["constraints"].passed and not checks["lyapunov_sign"].passed  # 2.25 violated
+    assert "coefficient can be -1" in checks["lyapunov_sign"].detail
+    assert checks["lyapunov_identity"].passed  # the identity does not depend on the numbers
 
 
-def test_missing_bound_is_named(cli, make_spec):
-    spec = make_spec("scalar_stabilization", {"theta_2 = { true = 2.0, upper = 3.0 }": "theta_2 = { true = 2.0 }"})
-    rc, out, _ = cli("derive", spec, "--json")
-    checks = {c["name"]: c for c in json.loads(out)["checks"]}
-    assert rc == 2 and "theta_2 has no known upper bound" in checks["lyapunov_sign"]["detail"]
+def test_missing_bound_is_named():
+    d = _derive("scalar_stabilization", {"theta_2 = { true = 2.0, upper = 3.0 }": "theta_2 = { true = 2.0 }"})
+    checks = _checks(d)
+    assert not checks["constraints"].passed and "theta_2 has no known upper bound" in checks["lyapunov_sign"].detail
 
 
-def test_schur_condition_3_54(cli, make_spec):
-    spec = make_spec("coupled3", {"abs_bound = 2.0": "abs_bound = 4.0"})
-    rc, out, _ = cli("derive", spec, "--json")
-    checks = {c["name"]: c for c in json.loads(out)["checks"]}
-    assert rc == 2  # 3.54 is violated: an invalid spec
-    assert not checks["lyapunov_sign"]["passed"] and "-0.333333" in checks["lyapunov_sign"]["detail"]
-    assert not checks["constraints"]["passed"]
+def test_schur_condition_3_54():
+    checks = _checks(_derive("coupled3", {"abs_bound = 2.0": "abs_bound = 4.0"}))
+    assert not checks["lyapunov_sign"].passed and "-0.333333" in checks["lyapunov_sign"].detail
+    assert not checks["constraints"].passed  # 3.54 is violated
 
 
-def test_friction_of_unknown_sign_cannot_be_signed(cli, make_spec):
-    spec = make_spec("cmg_rotor", {'f = { true = 1799.3, sign = "positive" }': "f = { true = 1799.3 }"})
-    rc, out, _ = cli("derive", spec, "--json")
-    checks = {c["name"]: c for c in json.loads(out)["checks"]}
-    assert rc == 1 and not checks["lyapunov_sign"]["passed"] and checks["lyapunov_identity"]["passed"]
+def test_friction_of_unknown_sign_cannot_be_signed():
+    checks = _checks(_derive("cmg_rotor", {'f = { true = 1799.3, sign = "positive" }': "f = { true = 1799.3 }"}))
+    assert checks["constraints"].passed
+    assert not checks["lyapunov_sign"].passed and checks["lyapunov_identity"].passed
 
 
 @pytest.mark.parametrize(
@@ -168,10 +157,15 @@ def test_friction_of_unknown_sign_cannot_be_signed(cli, make_spec):
         ({"u": "theta_hat_9"}, "unknown symbol 'theta_hat_9'"),
     ],
 )
-def test_bad_overrides_are_spec_errors(cli, make_spec, laws, fragment):
-    rc, out, err = cli("derive", make_spec("scalar_stabilization", laws=laws))
-    assert rc == 2 and out == ""
-    assert fragment in err and len(err.strip().splitlines()) == 1 and "Traceback" not in err
+def test_bad_overrides_are_spec_errors(laws, fragment):
+    with pytest.raises(aof.SpecError) as exc:
+        _derive("scalar_stabilization", laws=laws)
+    assert fragment in exc.value.one_line() and "\n" not in exc.value.one_line()
+
+
+def test_a_bad_override_exits_2_from_the_command_line(cli, make_spec):
+    rc, out, err = cli("derive", make_spec("scalar_stabilization", laws={"u": "x1 +"}))
+    assert rc == 2 and out == "" and "laws.u" in err and len(err.strip().splitlines()) == 1
 
 
 def test_prove_zero_decides_and_refuses():
@@ -183,18 +177,14 @@ def test_prove_zero_decides_and_refuses():
     assert not prove_zero(x * (a - b) - x * a)[0]
 
 
-def test_a_rounded_coefficient_is_not_the_exact_one(cli, make_spec):
+def test_a_rounded_coefficient_is_not_the_exact_one():
     # f = x1**2: beta_1 = gamma_1 x1**3/3 exactly; the double nearest 1/3 is a different law
     replace = {'f = "x1"': 'f = "x1**2"'}
-    rc, _, _ = cli("derive", make_spec("scalar_stabilization", replace, laws={"beta_1": "gamma_1*x1**3/3"}))
-    assert rc == 0
+    assert _derive("scalar_stabilization", replace, laws={"beta_1": "gamma_1*x1**3/3"}).passed
     rounded = {"beta_1": f"{1 / 3!r}*gamma_1*x1**3"}
-    rc, out, _ = cli("derive", make_spec("scalar_stabilization", replace, laws=rounded), "--json")
-    failed = {c["name"] for c in json.loads(out)["checks"] if not c["passed"]}
-    assert rc == 1 and "estimate_derivative" in failed
+    assert "estimate_derivative" in _derive("scalar_stabilization", replace, laws=rounded).failed
 
 
-def test_exact_constants_are_not_leaks(cli, make_spec):
-    rc, out, _ = cli("derive", make_spec("scalar_stabilization", {'f = "x1"': 'f = "sin(0.3*x1)/3"'}), "--json")
-    realizable = next(c for c in json.loads(out)["checks"] if c["name"] == "realizable")
-    assert rc == 0 and realizable["passed"] and "#" not in realizable["detail"]
+def test_exact_constants_are_not_leaks():
+    d = _derive("scalar_stabilization", {'f = "x1"': 'f = "sin(0.3*x1)/3"'})
+    assert d.passed and "#" not in _checks(d)["realizable"].detail

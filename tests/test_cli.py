@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from adaptive_of.spec import DESIGNS_DIR, builtin_names
+from adaptive_of.spec.reader import DESIGNS_DIR, builtin_names
 
 from .conftest import BUILTINS
 

@@ -8,17 +8,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import adaptive_of as aof
-from adaptive_of import loop, plants
-from adaptive_of.codegen import generate
-from adaptive_of.discrete import Controller, build_step
-from adaptive_of.pipeline import build_design
-from adaptive_of.spec import load_spec
+from adaptive_of import plants
+from adaptive_of.codegen import flags
+from adaptive_of.codegen.sources import generate
+from adaptive_of.codegen.step import Controller, build_step
+from adaptive_of.pipeline.loading import load_spec
+from adaptive_of.pipeline.steps import build_design
+from adaptive_of.sim import twin as loop
 
 REPO = Path(__file__).resolve().parents[1]
-HARNESS = Path(aof.__file__).parent / "harness"
+HARNESS = flags.HARNESS
 GEN = REPO / "generated"
-STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-ffp-contract=off"]
+STRICT = list(flags.STRICT)
 HAVE_GCC = shutil.which("gcc") is not None
 needs_gcc = pytest.mark.skipif(not HAVE_GCC, reason="gcc is not installed")
 
@@ -289,7 +290,7 @@ def test_valgrind_reports_nothing_over_60_s(loops):
 
 def test_op_counts_match_the_generated_c():
     """bench's transcendental count (from CasADi's instructions) against the calls in the C text."""
-    from adaptive_of.bench import op_counts
+    from adaptive_of.studies.benchmarks import op_counts
 
     counts = op_counts(build_step(build_design(load_spec("cmg_rotor"))).function)["transcendental_calls"]
     code = (GEN / "cmg_rotor_double" / "cmg_rotor_law.c").read_text()

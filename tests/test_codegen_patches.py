@@ -5,7 +5,7 @@ import re
 import numpy as np
 import pytest
 
-from adaptive_of.codegen import c_literal, mark_unused_parameters, render, to_float
+from adaptive_of.codegen.sources import c_literal, mark_unused_parameters, render, to_float
 
 CASADI_LIKE = (
     "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, "
@@ -36,7 +36,7 @@ def test_patch_2_float_rounds_each_literal_once_and_calls_float_libm():
 
 
 def test_render_drops_empty_optional_lines_and_refuses_a_missing_value(tmp_path, monkeypatch):
-    from adaptive_of import codegen
+    from adaptive_of.codegen import sources as codegen
 
     (tmp_path / "t.tmpl").write_text("a ${x}\n${opt}\nb\n")
     monkeypatch.setattr(codegen, "TEMPLATES", tmp_path)

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import adaptive_of as aof
-from adaptive_of.compare import TRANSIENT_S, metrics
+from adaptive_of.studies.comparison import TRANSIENT_S, metrics
 
 
 def test_metrics_against_closed_forms():

@@ -3,7 +3,7 @@
 import casadi as ca
 import sympy as sp
 
-from adaptive_of.constants import exact, numeric, value_of
+from adaptive_of.core.constants import exact, numeric, value_of
 
 
 def test_a_dyadic_number_stays_a_plain_constant():

@@ -16,11 +16,11 @@ import mpmath
 import pytest
 import sympy as sp
 
-from adaptive_of.constants import numeric
-from adaptive_of.expr import parse_casadi
-from adaptive_of.pipeline import derive
-from adaptive_of.spec import DESIGNS_DIR
-from adaptive_of.sympy_bridge import lncosh, symbol, to_sympy1
+from adaptive_of.core.constants import numeric
+from adaptive_of.core.expr import parse_casadi
+from adaptive_of.core.sympy_bridge import lncosh, symbol, to_sympy1
+from adaptive_of.pipeline.steps import derive
+from adaptive_of.spec.reader import DESIGNS_DIR
 
 from .conftest import spec_text
 

@@ -9,10 +9,11 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from adaptive_of.expr import parse_casadi
-from adaptive_of.pipeline import build_design, law_texts
-from adaptive_of.spec import DESIGNS_DIR, load_spec
-from adaptive_of.verify import CHECKS
+from adaptive_of.core.expr import parse_casadi
+from adaptive_of.pipeline.loading import load_spec
+from adaptive_of.pipeline.steps import build_design, law_texts
+from adaptive_of.proof.prover import CHECKS
+from adaptive_of.spec.reader import DESIGNS_DIR
 
 from .conftest import BUILTINS
 

@@ -3,7 +3,7 @@
 import numpy as np
 
 import adaptive_of as aof
-from adaptive_of.discrete import FLUSH, Controller, build_step, integrate
+from adaptive_of.codegen.step import FLUSH, Controller, build_step, integrate
 
 
 def test_kahan_summation_keeps_increments_below_one_ulp():

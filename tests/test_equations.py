@@ -7,13 +7,14 @@ import re
 from functools import cache
 from pathlib import Path
 
+import numpy as np
 import pytest
 import sympy as sp
 
 import adaptive_of as aof
-from adaptive_of.equations import Obstruction, rest_of
-from adaptive_of.errors import DesignError
-from adaptive_of.spec import DESIGNS_DIR
+from adaptive_of.core.errors import DesignError
+from adaptive_of.plants.equations import Obstruction, rest_of
+from adaptive_of.spec.reader import DESIGNS_DIR
 
 from .conftest import SPECS
 
@@ -98,8 +99,16 @@ def test_twin_derives_the_same_laws_and_the_same_c(builtin, tmp_module):
 
     na, nb = norm(ca_, builtin), norm(cb, TWINS[builtin])
     assert sorted(na) == sorted(nb)
-    for k in na:
-        assert na[k] == nb[k], k
+    for k in na:  # the controller a user embeds: the same bytes
+        if "/sim/" not in k:
+            assert na[k] == nb[k], k
+    # the simulated plant is the user's own equations in the user's parameters (sim/): the same
+    # plant all the same, so the quantised loops agree
+    if ref.spec.target is not None:
+        ta = aof.simulate(ref, mode="discrete", t_end=2.0)
+        tb = aof.simulate(eq, mode="discrete", t_end=2.0)
+        for xa, xb in zip(ta.series("x1"), tb.series("x1"), strict=True):
+            assert float(np.max(np.abs(xa - xb))) <= 1e-9 * (float(np.max(np.abs(xa))) + 1.0)
 
 
 def test_a_law_that_differs_is_seen(tmp_module):
@@ -135,10 +144,10 @@ def test_attitude_obstruction_object_and_rest():
     assert d["rest"]["checks_passed"] == 5 and d["rest"]["checks"] == 5
     json.dumps(d)  # JSON-ready
     rest = rest_of(aof.load_spec("attitude"))
-    assert rest.derivation.passed and len(rest.derivation.checks) == 5
+    assert rest.passed and len(rest.checks) == 5
     assert rest.removed == ("p_1*x2[2]*x2[3]", "p_2*x2[1]*x2[3]", "p_3*x2[1]*x2[2]")
     assert rest.message.startswith("the rest designs and proves: 5/5 without")
-    notes = rest.derivation.as_dict()["notes"]
+    notes = list(rest.design.notes)
     assert any("procedure report Ch. 3" in n for n in notes)
     assert any("U_1 = [-363*x1[1]/100000000, 0, 0]" in n for n in notes), notes
 

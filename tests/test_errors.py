@@ -1,6 +1,6 @@
 """errors: one line naming the file and the key, filled in where it was unknown."""
 
-from adaptive_of.errors import AdaptiveOfError, ExprError, SpecError
+from adaptive_of.core.errors import AdaptiveOfError, ExprError, SpecError
 
 
 def test_one_line_names_file_and_key():

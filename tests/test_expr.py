@@ -8,11 +8,11 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from adaptive_of import expr
-from adaptive_of.constants import exact, numeric, value_of
-from adaptive_of.errors import ExprError
-from adaptive_of.expr import Num, lncosh, parse, parse_casadi
-from adaptive_of.sympy_bridge import to_sympy1
+from adaptive_of.core import expr
+from adaptive_of.core.constants import exact, numeric, value_of
+from adaptive_of.core.errors import ExprError
+from adaptive_of.core.expr import Num, lncosh, parse, parse_casadi
+from adaptive_of.core.sympy_bridge import to_sympy1
 
 
 def value(text: str, **env: float) -> float:

@@ -2,7 +2,7 @@
 
 import os
 
-from adaptive_of import fsio
+from adaptive_of.output import fsio
 
 
 def test_replace_dir_atomic_writes_subfolders_and_removes_the_rest(tmp_path):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import adaptive_of as aof
-from adaptive_of import loop
+from adaptive_of.sim import twin as loop
 
 from .conftest import spec_text
 
@@ -51,7 +51,7 @@ def test_pendulum_c_loop_equals_the_python_loop_and_settles_within_2_counts(pend
 
 def test_the_radian_controller_converts_counts_inside_the_step(pendulum):
     """One count of the encoder is 2 pi / 4096 rad to the law: the step's y is in counts."""
-    from adaptive_of.discrete import Controller, build_step
+    from adaptive_of.codegen.step import Controller, build_step
 
     step = build_step(pendulum.design)
     assert step.counts_per_unit == pytest.approx(4096 / (2 * np.pi)) and step.u_per_dac == pytest.approx(200 / 2047)

@@ -8,9 +8,9 @@ import shutil
 import numpy as np
 import pytest
 
-from adaptive_of import mcu
-from adaptive_of.errors import AdaptiveOfError, SpecError
-from adaptive_of.mcu import HARNESS, HARNESS_FILES, McuError, ToolchainError, compare, run_mcu
+from adaptive_of.core.errors import AdaptiveOfError, SpecError
+from adaptive_of.studies import mcu
+from adaptive_of.studies.mcu import HARNESS, HARNESS_FILES, McuError, ToolchainError, compare, run_mcu
 
 T_END = 2.0  # 2001 samples: the start-up transient, where the libm arguments vary most
 TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm", "qemu-system-arm", "gcc")
@@ -65,8 +65,13 @@ def test_every_command_is_bit_identical_to_the_host(report):
 
 
 def test_the_target_and_precision_are_the_ones_asked_for(m4f, m7d):
-    assert (m4f.cpu, m4f.machine, m4f.real) == ("cortex-m4f", "mps2-an386", "float")
-    assert (m7d.cpu, m7d.machine, m7d.real) == ("cortex-m7d", "mps2-an500", "double")
+    # read from the images by binutils (the build attributes), not from the tool's own table
+    assert 'Tag_CPU_name: "7E-M"' in m4f.elf_attributes and 'Tag_CPU_name: "7E-M"' in m7d.elf_attributes
+    assert "Tag_FP_arch: VFPv4-D16" in m4f.elf_attributes and "Tag_ABI_HardFP_use: SP only" in m4f.elf_attributes
+    assert "Tag_FP_arch: FPv5/FP-D16 for ARMv8" in m7d.elf_attributes
+    assert "Tag_ABI_HardFP_use" not in m7d.elf_attributes  # single and double precision in hardware
+    assert "Tag_ABI_VFP_args: VFP registers" in m4f.elf_attributes  # the hard-float ABI
+    assert (m4f.real, m7d.real) == ("float", "double")
     assert {"tanhf", "expf", "log1pf"} <= set(m4f.libm_calls)
     assert {"tanh", "exp", "log1p"} <= set(m7d.libm_calls)
     # the double state holds twice the bytes per real
@@ -126,7 +131,7 @@ def test_instruction_counts_are_plausible(report):
 
 def test_counts_from_the_python_twin_outside_a_checkout(toolchain, monkeypatch):
     """Where the C loop cannot be built the counts come from its Python twin, and still replay bit-exactly."""
-    sim = importlib.import_module("adaptive_of.simulate")  # the module, whatever the package re-exports
+    sim = importlib.import_module("adaptive_of.sim.runs")  # the module, whatever the package re-exports
     real_simulate = sim.simulate
 
     def no_c_loop(design, mode, t_end):
@@ -182,7 +187,7 @@ def test_missing_toolchain_names_the_packages(monkeypatch):
 
 
 def test_refuses_a_design_failing_verification(toolchain, monkeypatch):
-    ver = importlib.import_module("adaptive_of.verify")
+    ver = importlib.import_module("adaptive_of.proof.prover")
     failing = (ver.CheckResult("lyapunov_sign", False, "x"),)
     monkeypatch.setattr(ver, "verify", lambda design: failing)
     with pytest.raises(McuError, match="refusing .* lyapunov_sign"):

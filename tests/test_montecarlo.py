@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 import adaptive_of as aof
-from adaptive_of import loop, montecarlo, plants
+from adaptive_of import plants
 from adaptive_of.cli import main
-from adaptive_of.discrete import build_step
-from adaptive_of.simulate import c_program, run_c
-from adaptive_of.summary import settling_time
+from adaptive_of.codegen.step import build_step
+from adaptive_of.sim import twin as loop
+from adaptive_of.sim.runs import c_program, run_c
+from adaptive_of.sim.summary import settling_time
+from adaptive_of.studies import montecarlo
 
 # a dashboard port taken by another cluster on this machine is only a warning (the HTTP server moves)
 pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore:Port .* is already in use")]
@@ -57,7 +59,7 @@ def test_noise_and_delay_c_loop_equals_the_python_loop_bit_for_bit(rotor):
     assert list(c) == list(py) and len(c["t"]) == 2001
     for name in c:
         assert np.array_equal(c[name], py[name]), name
-    assert stats["peak_abs_u"] == pstats.peak_abs_u and stats["saturated"] == pstats.saturated
+    assert stats.peak_abs_u == pstats.peak_abs_u and stats.saturated == pstats.saturated
     # the noise: whole counts around the floor encoder, standard deviation 2.5 (2001 draws: within 10 %)
     noise = c["counts"] - np.floor(c["x1"])
     assert np.all(noise == np.round(noise)) and abs(np.std(noise) - 2.5) < 0.25 and abs(np.mean(noise)) < 0.2
@@ -172,7 +174,7 @@ def test_a_campaign_is_reproducible_and_writes_its_files(rotor, client, tmp_path
     p = ",".join(repr(row[f"p_{n}"]) for n in "abcf")
     _, stats = run_c(c_program(rotor.design), 2.0, 1, "--p", p, "--noise-counts", "1.0", "--seed",
                      str(row["noise_seed"]), "--delay-samples", "2")  # fmt: skip
-    assert row["peak_abs_u"] == stats["peak_abs_u"]
+    assert row["peak_abs_u"] == stats.peak_abs_u
     # the estimates are measured against the sampled plant: theta* = (c/b, f/b, 1/b)
     assert row["est_3_true"] == pytest.approx(1 / row["p_b"], rel=1e-12)
     assert row["est_2_true"] == pytest.approx(row["p_f"] / row["p_b"], rel=1e-12)
@@ -182,7 +184,7 @@ def test_a_campaign_is_reproducible_and_writes_its_files(rotor, client, tmp_path
 
 
 def test_a_baseline_campaign_runs_the_python_loop_with_the_sampled_plant(rotor, client):
-    from adaptive_of.baselines import CE, InLoop
+    from adaptive_of.plants.rotor_friction.baselines import CE, InLoop
 
     cs = montecarlo.CampaignSpec("cmg_rotor", 2, (("b", 20.0),), controller="backward_difference", seed=2,
                                  t_end=2.0, noise_counts=0.5)  # fmt: skip

@@ -7,7 +7,7 @@ from collections import Counter
 import pytest
 
 import adaptive_of as aof
-from adaptive_of.spec import DESIGNS_DIR
+from adaptive_of.spec.reader import DESIGNS_DIR
 
 
 @pytest.fixture(scope="module")
@@ -69,7 +69,7 @@ def test_making_figures_keeps_the_backend_and_avoids_pyplot():
         "matplotlib.use('pdf')\n"
         "before = matplotlib.get_backend()\n"
         "import adaptive_of as aof\n"
-        "from adaptive_of import plots\n"
+        "from adaptive_of.sim import figures as plots\n"
         "figs = aof.simulate('scalar_stabilization', t_end=2.0).plot()\n"
         "assert all(plots.png_bytes(f).startswith(b'\\x89PNG') for f in figs.values())\n"
         "assert matplotlib.get_backend() == before == 'pdf', matplotlib.get_backend()\n"

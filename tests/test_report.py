@@ -6,9 +6,9 @@ import tomllib
 import pytest
 
 import adaptive_of as aof
-from adaptive_of.report import markdown
-from adaptive_of.spec import DESIGNS_DIR
-from adaptive_of.sympy_bridge import to_sympy
+from adaptive_of.core.sympy_bridge import to_sympy
+from adaptive_of.output.report import markdown
+from adaptive_of.spec.reader import DESIGNS_DIR
 
 from .conftest import ALL_BUILTINS  # the built-ins that design (attitude, two_link_arm exit 1)
 

@@ -2,8 +2,11 @@
 
 import json
 
+import numpy as np
+import pytest
+
 import adaptive_of as aof
-from adaptive_of.results import run_files
+from adaptive_of.output.files import run_files
 
 
 def test_files_of_several_modes_and_their_agreement():
@@ -14,9 +17,15 @@ def test_files_of_several_modes_and_their_agreement():
         files
     )
     agree = json.loads(files["sim/agreement.json"])["modes"]["discrete"]
-    base, disc = summaries
-    want = abs(disc["peak_abs_u"] - base["peak_abs_u"]) / base["peak_abs_u"]  # independent of results.agreement
-    assert agree["peak_abs_u_rel_diff"] == want
+    # from the runs themselves, not from their summaries: the continuous peak of |u| from its rows, the
+    # quantised loop's peak from its full-rate count, the final estimates from the last rows
+    cont, disc = runs
+    peak_c = float(np.max(np.abs(cont["u"])))
+    peak_d = float(disc.stats.peak_abs_u)
+    assert agree["peak_abs_u_rel_diff"] == pytest.approx(abs(peak_d - peak_c) / peak_c, rel=1e-12)
+    for k, rel in agree["final_estimate_rel_diff"].items():
+        assert rel == pytest.approx(abs(disc[k][-1] - cont[k][-1]) / abs(cont[k][-1]), rel=1e-12), k
+    assert set(agree["final_estimate_rel_diff"]) == {"est_1", "est_2"}
 
 
 def test_one_run_writes_at_the_top():

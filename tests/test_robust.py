@@ -16,13 +16,14 @@ import pytest
 import sympy as sp
 
 import adaptive_of as aof
-from adaptive_of.design import Definition
-from adaptive_of.discrete import build_step
-from adaptive_of.pipeline import build_design
-from adaptive_of.spec import load_spec
-from adaptive_of.verify import BOUND_CHECK, CHECKS, _up, check_realizable, interval
+from adaptive_of.codegen import flags
+from adaptive_of.codegen.step import build_step
+from adaptive_of.design.model import Definition
+from adaptive_of.pipeline.loading import load_spec
+from adaptive_of.pipeline.steps import build_design
+from adaptive_of.proof.prover import BOUND_CHECK, CHECKS, _up, check_realizable, interval
 
-simulate = importlib.import_module("adaptive_of.simulate")
+simulate = importlib.import_module("adaptive_of.sim.runs")
 
 SIGMA = 'robust = { kind = "sigma", sigma = 3e-3, theta_0 = [0.0, 2000.0, 1.0] }'
 DEAD_ZONE = 'robust = { kind = "dead_zone", width_counts = 2 }'
@@ -245,7 +246,7 @@ def test_24_hours_at_1khz_no_drift_and_tracking_within_the_unmodified():
     assert max_err < UNMODIFIED_MAX_ERR
 
 
-STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-ffp-contract=off", "-O2", "-c"]
+STRICT = [*flags.STRICT, "-O2", "-c"]
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="needs gcc")

@@ -10,16 +10,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from adaptive_of import fsio
-from adaptive_of.pipeline import build_design
-from adaptive_of.simulate import simulate
-from adaptive_of.spec import DESIGNS_DIR, load_spec
+from adaptive_of.codegen import flags
+from adaptive_of.output import fsio
+from adaptive_of.pipeline.loading import load_spec
+from adaptive_of.pipeline.steps import build_design
+from adaptive_of.sim.runs import simulate
+from adaptive_of.spec.reader import DESIGNS_DIR
 
 from .conftest import spec_text
 
 REPO = Path(__file__).resolve().parents[1]
 GEN = REPO / "generated"
-STRICT = ["-std=c99", "-pedantic", "-Wall", "-Wextra", "-Werror", "-O2"]
+STRICT = [*flags.STRICT, "-O2"]
 needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
 
 

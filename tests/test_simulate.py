@@ -6,9 +6,10 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from adaptive_of.pipeline import build_design
-from adaptive_of.simulate import continuous
-from adaptive_of.spec import load_spec
+import adaptive_of as aof
+from adaptive_of.pipeline.loading import load_spec
+from adaptive_of.pipeline.steps import build_design
+from adaptive_of.sim.runs import continuous
 
 from .conftest import BUILTINS
 
@@ -81,14 +82,32 @@ def test_scalar_tracking_estimates_converge_within_1_percent_in_60_s(cli, tmp_pa
         assert abs(cols[k][-1] - 2.0) / 2.0 < 0.01
 
 
-def test_continuous_v_is_nonincreasing_where_the_proof_says_so(cli, tmp_path):
+def _v_by_sympy(design, traj):
+    """V along a run, evaluated by SymPy from the design's V (a second path beside the run's CasADi column)."""
+    import sympy as sp
+
+    from adaptive_of.core.sympy_bridge import to_sympy
+
+    (V,) = to_sympy([design.numeric(design.lyapunov.V)])
+    syms = sorted(V.free_symbols, key=lambda s: s.name)
+    lncosh = {"lncosh": lambda x: np.logaddexp(x, -x) - np.log(2.0)}  # ln cosh, overflow-free, by numpy
+    f = sp.lambdify(syms, V, [lncosh, "numpy"])
+    cols = [traj[s.name.replace("[", "_").replace("]", "")] for s in syms]
+    return np.broadcast_to(f(*cols), traj["t"].shape)
+
+
+def test_continuous_v_is_nonincreasing_where_the_proof_says_so():
     for name in ("scalar_stabilization", "scalar_tracking", "cmg_rotor"):
-        cli("simulate", name, "--out", str(tmp_path / name), "--t-end", "20")
-        assert json.loads((tmp_path / name / "summary.json").read_text())["V_monotone"], name
+        d = aof.derive(name)
+        traj = aof.simulate(d, "continuous", 20.0)
+        V = _v_by_sympy(d.design, traj)
+        assert np.max(np.abs(V - traj["V"])) <= 1e-9 * np.max(np.abs(V)), name  # the run's V column is V
+        assert np.all(np.diff(V) <= 1e-9 * np.max(np.abs(V))), name
+        assert V[-1] < V[0], name
     # Ch. 3: V' = -xi'(A kron I)xi + eps-terms; with the report's initial eps != 0, V may rise at first
-    cli("simulate", "coupled3", "--out", str(tmp_path / "c3"), "--t-end", "20")
-    s = json.loads((tmp_path / "c3" / "summary.json").read_text())
-    assert s["V_final"] < 0.5 * s["V_initial"]
+    d = aof.derive("coupled3")
+    V = _v_by_sympy(d.design, aof.simulate(d, "continuous", 20.0))
+    assert V[-1] < 0.5 * V[0]
 
 
 def test_cmg_modes_agree(cli, tmp_path):

@@ -4,8 +4,9 @@ import hashlib
 
 import pytest
 
-from adaptive_of.errors import SpecError
-from adaptive_of.spec import DESIGNS_DIR, builtin_names, load_spec, parse_spec
+from adaptive_of.core.errors import SpecError
+from adaptive_of.pipeline.loading import load_spec, parse_spec
+from adaptive_of.spec.reader import DESIGNS_DIR, builtin_names
 
 from .conftest import ALL_BUILTINS, BUILTINS, EXIT_1_BUILTINS, spec_text
 

@@ -3,8 +3,9 @@
 import pytest
 import sympy as sp
 
-from adaptive_of.errors import DesignError
-from adaptive_of.split import (
+from adaptive_of.core.errors import DesignError
+from adaptive_of.core.sympy_bridge import lncosh
+from adaptive_of.design.split import (
     antiderivative,
     identically_zero,
     integrability_obstacle,
@@ -12,7 +13,6 @@ from adaptive_of.split import (
     sign_as_abs,
     zero_by_exponentials,
 )
-from adaptive_of.sympy_bridge import lncosh
 
 e, c, q, x1, x2, z, lam, eta, g = sp.symbols("e c q x1 x2 z lambda eta gamma", real=True)
 

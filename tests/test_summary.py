@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import adaptive_of as aof
-from adaptive_of.summary import SETTLING_BAND, settling_time
+from adaptive_of.sim.summary import SETTLING_BAND, settling_time
 
 
 def test_settling_time_of_an_exponential_is_its_closed_form():

@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from adaptive_of.constants import exact, numeric
-from adaptive_of.expr import lncosh, parse_casadi
-from adaptive_of.sympy_bridge import lncosh as sp_lncosh
-from adaptive_of.sympy_bridge import symbol, to_casadi, to_sympy1, to_text
+from adaptive_of.core.constants import exact, numeric
+from adaptive_of.core.expr import lncosh, parse_casadi
+from adaptive_of.core.sympy_bridge import lncosh as sp_lncosh
+from adaptive_of.core.sympy_bridge import symbol, to_casadi, to_sympy1, to_text
 
 x, y = ca.SX.sym("x"), ca.SX.sym("y")
 CASES = [

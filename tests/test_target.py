@@ -4,7 +4,7 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from adaptive_of.target import target_gains
+from adaptive_of.design.gains import target_gains
 
 
 @pytest.mark.parametrize("alpha, eta, lam", [(1.0, 5.0, 20.0), (1.0, 9.0, 16.0), (0.3, 2.0, 7.5)])

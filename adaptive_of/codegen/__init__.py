@@ -1,0 +1,1 @@
+"""Code generation: the controller step as one CasADi Function, its C from templates, the C toolchain."""

@@ -1,0 +1,34 @@
+# Build the fixed-step target loop around a generated controller, with the strict flags.
+#   make -C <this folder> DESIGN=mine GEN=/path/to/generated [BUILD=...]
+# GEN holds <design>_double/ and <design>_float/ as `adaptive-of codegen` writes them.
+DESIGN ?= cmg_rotor
+GEN ?= ../generated
+BUILD ?= build
+HARNESS ?= .
+CC ?= gcc
+# the strict flags, defined once for the Makefile and the Python tools alike
+STRICT := $(shell cat $(HARNESS)/strict.flags)
+CFLAGS ?= -O2
+LDLIBS = -lm
+
+DOUBLE_DIR = $(GEN)/$(DESIGN)_double
+FLOAT_DIR = $(GEN)/$(DESIGN)_float
+LOOP = $(HARNESS)/loop.c
+
+all: $(BUILD)/$(DESIGN)_loop $(BUILD)/$(DESIGN)_loop_float
+
+$(BUILD):
+	mkdir -p $(BUILD)
+
+$(BUILD)/$(DESIGN)_loop: $(LOOP) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_DIR)/sim/*) | $(BUILD)
+	$(CC) $(STRICT) $(CFLAGS) -I$(DOUBLE_DIR) -I$(DOUBLE_DIR)/sim -o $@ $(LOOP) \
+	  $(DOUBLE_DIR)/$(DESIGN).c $(DOUBLE_DIR)/$(DESIGN)_law.c $(DOUBLE_DIR)/sim/$(DESIGN)_plant.c $(LDLIBS)
+
+$(BUILD)/$(DESIGN)_loop_float: $(LOOP) $(wildcard $(FLOAT_DIR)/* $(FLOAT_DIR)/sim/*) | $(BUILD)
+	$(CC) $(STRICT) -Wdouble-promotion $(CFLAGS) -I$(FLOAT_DIR) -I$(FLOAT_DIR)/sim -o $@ $(LOOP) \
+	  $(FLOAT_DIR)/$(DESIGN).c $(FLOAT_DIR)/$(DESIGN)_law.c $(FLOAT_DIR)/sim/$(DESIGN)_plant.c $(LDLIBS)
+
+clean:
+	rm -rf $(BUILD)
+
+.PHONY: all clean

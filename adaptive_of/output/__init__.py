@@ -1,0 +1,1 @@
+"""Output: derivation reports (text, JSON, Markdown) and the files of runs, written atomically."""

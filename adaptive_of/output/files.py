@@ -1,0 +1,48 @@
+"""The files of simulated runs (CSV, summary, plots, the modes' agreement), each summary computed once."""
+
+from __future__ import annotations
+
+import json
+from typing import Any
+
+from ..sim import figures as plots
+from ..sim.summary import summarize
+from ..sim.trajectory import Trajectory, to_csv
+
+
+def agreement(runs: list[Trajectory], summaries: list[dict[str, Any]]) -> dict[str, Any]:
+    """How far the modes are apart: peaks and final estimates relative to the first (continuous) run."""
+    base = summaries[0]
+    out: dict[str, Any] = {"reference_mode": runs[0].mode, "modes": {}}
+    for traj, s in zip(runs[1:], summaries[1:], strict=True):
+        est = {
+            k: abs(v["estimate"] - base["final_estimates"][k]["estimate"]) / abs(base["final_estimates"][k]["estimate"])
+            for k, v in s["final_estimates"].items()
+        }
+        out["modes"][traj.mode] = {
+            "peak_abs_u_rel_diff": abs(s["peak_abs_u"] - base["peak_abs_u"]) / base["peak_abs_u"],
+            "final_estimate_rel_diff": est,
+        }
+    return out
+
+
+def run_files(
+    runs: list[Trajectory], prefix: str = "", always_folders: bool = False
+) -> tuple[dict[str, str | bytes], list[dict[str, Any]]]:
+    """Every output file of the runs, by path, and their summaries.
+
+    One run writes ``trajectory.csv``, ``summary.json`` and the PNGs at the top; several runs
+    each write them in a folder named by the mode, plus ``modes.png`` and ``agreement.json``.
+    """
+    summaries = [summarize(traj) for traj in runs]
+    files: dict[str, str | bytes] = {}
+    for traj, summary in zip(runs, summaries, strict=True):
+        where = prefix if len(runs) == 1 and not always_folders else f"{prefix}{traj.mode}/"
+        files[f"{where}trajectory.csv"] = to_csv(traj)
+        files[f"{where}summary.json"] = json.dumps(summary, indent=2) + "\n"
+        for name, png in plots.pngs(traj).items():
+            files[where + name] = png
+    if len(runs) > 1:
+        files[f"{prefix}modes.png"] = plots.png_bytes(plots.modes_figure(runs))
+        files[f"{prefix}agreement.json"] = json.dumps(agreement(runs, summaries), indent=2) + "\n"
+    return files, summaries

@@ -1,0 +1,331 @@
+"""The library's steps: read a spec -> derive and prove -> generate C -> simulate; the CLI only prints them."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import sympy as sp
+
+from .. import plants
+from ..codegen.sources import Generated, generate
+from ..codegen.step import build_step
+from ..core.errors import AdaptiveOfError, SpecError
+from ..core.sympy_bridge import to_sympy, to_text
+from ..design.model import Design
+from ..output.fsio import replace_dir_atomic
+from ..proof.prover import CheckResult, verify
+from ..spec.model import Spec
+from .loading import as_spec
+
+
+class ProofError(AdaptiveOfError):
+    """A design that fails a check was asked to be generated or simulated (exit 1).
+
+    Parameters
+    ----------
+    failed : tuple of str
+        The names of the failing checks.
+    """
+
+    def __init__(self, message: str, failed: tuple[str, ...]):
+        self.failed = failed
+        super().__init__(message)
+
+
+@dataclass(frozen=True, eq=False)
+class Derivation:
+    """Everything derive reports: the design, its laws as text, the verdicts and the time taken.
+
+    Attributes
+    ----------
+    spec : Spec
+    design : Design
+    laws : dict
+        Each law in the spec's expression syntax (a list of strings for vector laws).
+    checks : tuple of CheckResult
+        The verdicts, in the order of :data:`adaptive_of.verify.CHECKS`.
+    seconds : float
+        Time taken by build and proof.
+    """
+
+    spec: Spec
+    design: Design
+    laws: dict[str, str | list[str]]
+    checks: tuple[CheckResult, ...]
+    seconds: float
+
+    @property
+    def passed(self) -> bool:
+        """True when every check passed."""
+        return all(c.passed for c in self.checks)
+
+    @property
+    def failed(self) -> tuple[str, ...]:
+        """Names of the failing checks."""
+        return tuple(c.name for c in self.checks if not c.passed)
+
+    def text(self) -> str:
+        """The terminal report of ``adaptive-of derive``."""
+        from ..output import report
+
+        return report.text(self)
+
+    def markdown(self) -> str:
+        """The Markdown derivation report (laws in LaTeX, V, V-dot, verdicts, provenance)."""
+        from ..output import report
+
+        return report.markdown(self)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The JSON object of ``adaptive-of derive --json``."""
+        from ..output import report
+
+        return report.as_json(self)
+
+    def _repr_markdown_(self) -> str:
+        return self.markdown()
+
+    def __repr__(self) -> str:
+        verdict = "passed" if self.passed else f"FAILED {', '.join(self.failed)}"
+        return f"<Derivation {self.spec.name}: {len(self.checks)} checks {verdict}, {len(self.laws)} laws>"
+
+
+def build_design(spec: Spec) -> Design:
+    """The symbolic design of a spec, by its plant class."""
+    return plants.get(spec.plant_class).build(spec)
+
+
+def law_texts(design: Design) -> dict[str, str | list[str]]:
+    """Each law in the spec's expression syntax (a list for vector laws)."""
+    out: dict[str, str | list[str]] = {}
+    for d in design.laws():
+        texts = [to_text(e) for e in to_sympy([d.expr])]
+        out[d.name] = texts if d.is_vector else texts[0]
+    return out
+
+
+def sympy_of(expr: ca.SX) -> list[sp.Expr]:
+    """SymPy of an SX expression as written (placeholders kept), for display."""
+    return to_sympy([expr])
+
+
+def derive(spec: Spec | str | Path) -> Derivation:
+    """Build a design's laws symbolically and prove them.
+
+    Parameters
+    ----------
+    spec : Spec or str
+        A Spec, a built-in design name or a path to a TOML spec.
+
+    Returns
+    -------
+    Derivation
+        ``.passed``, ``.checks``, ``.laws``, ``.markdown()``.
+
+    Raises
+    ------
+    SpecError
+        For an invalid spec; DesignError when the procedure cannot be carried out.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> aof.derive("scalar_stabilization").passed
+    True
+    """
+    t0 = time.perf_counter()
+    spec = as_spec(spec)
+    design = build_design(spec)
+    checks = verify(design)
+    laws = law_texts(design)
+    return Derivation(spec, design, laws, checks, time.perf_counter() - t0)
+
+
+@dataclass(frozen=True)
+class GeneratedCode:
+    """The generated C of one design in one or more precisions, in memory.
+
+    ``files`` maps ``<design>_<real>/<name>`` to the text; the embeddable controller is the four
+    files at the top of each folder, the ``sim/`` files serve the simulated target loop only.
+    """
+
+    design: str
+    folders: tuple[Generated, ...]
+    unproven: bool = False
+
+    @property
+    def files(self) -> dict[str, str]:
+        return {f"{g.folder}/{n}": t for g in self.folders for n, t in g.files.items()}
+
+    def write(self, folder: str | Path) -> list[Path]:
+        """Write each ``<design>_<real>/`` folder under ``folder``, swapped in whole by a rename."""
+        folder = Path(folder)
+        if folder.exists() and not folder.is_dir():
+            raise SpecError(f"--out {folder} is a file, not a folder")
+        out = []
+        for g in self.folders:
+            replace_dir_atomic(folder / g.folder, g.files)
+            out.append(folder / g.folder)
+        return out
+
+    def check(self, folder: str | Path) -> list[tuple[str, str]]:
+        """What differs from ``folder``: a list of (path, ``missing`` | ``stale`` | ``extra``)."""
+        folder = Path(folder)
+        problems = []
+        for g in self.folders:
+            where = folder / g.folder
+            have = (
+                {p.relative_to(where).as_posix() for p in where.rglob("*") if p.is_file()} if where.is_dir() else set()
+            )
+            for name, text in sorted(g.files.items()):
+                path = where / name
+                if name not in have:
+                    problems.append((str(path), "missing"))
+                elif path.read_text(encoding="utf-8") != text:
+                    problems.append((str(path), "stale"))
+            problems += [(str(where / n), "extra") for n in sorted(have - set(g.files))]
+        return problems
+
+    def __repr__(self) -> str:
+        return f"<GeneratedCode {self.design}: {len(self.files)} files in {', '.join(g.folder for g in self.folders)}>"
+
+
+def _derivation(d: Derivation | Spec | str | Path) -> Derivation:
+    return d if isinstance(d, Derivation) else derive(d)
+
+
+def require_proof(d: Derivation, what: str) -> None:
+    """Raise ProofError unless every check passed (and a SpecError for violated conditions)."""
+    d.design.require_constraints()
+    if not d.passed:
+        raise ProofError(
+            f"{d.spec.source}: refusing to {what} a design that fails {', '.join(d.failed)}"
+            " (--unproven to do it anyway, labelled unproven)",
+            d.failed,
+        )
+
+
+def generate_c(
+    d: Derivation | Spec | str | Path, real: str | None = None, unproven: bool = False, plant: bool = True
+) -> GeneratedCode:
+    """Generate the controller's C (verified first) in one precision or both.
+
+    Parameters
+    ----------
+    d : Derivation, Spec or str
+        A derivation (proved), or what :func:`derive` accepts.
+    real : {"double", "float"}, optional
+        One precision; both by default.
+    unproven : bool
+        Generate even if a check fails (the result is marked unproven).
+    plant : bool
+        Also generate the simulated target's files (``sim/``).
+
+    Raises
+    ------
+    ProofError
+        If a check fails and ``unproven`` is False.
+    SpecError
+        If the spec has no [target].
+    """
+    d = _derivation(d)
+    if not unproven:
+        require_proof(d, "generate code for")
+    else:
+        d.design.require_constraints()
+    if real not in (None, "double", "float"):
+        raise SpecError(f"real must be 'double' or 'float', got {real!r}")
+    step = build_step(d.design)
+    model = plants.get(d.spec.plant_class).model(d.spec) if plant else None
+    reals = [real] if real else ["double", "float"]
+    return GeneratedCode(d.spec.name, tuple(generate(step, d.spec, r, model) for r in reals), unproven and not d.passed)
+
+
+def simulate(d: Derivation | Spec | str | Path, mode: str = "continuous", t_end: float = 20.0, unproven: bool = False):  # noqa: ANN201
+    """Simulate the closed loop: ``continuous`` (CVODES), ``discrete`` (Python twin) or ``c`` (the C loop).
+
+    Parameters
+    ----------
+    d : Derivation, Spec or str
+        A derivation, or what :func:`derive` accepts.
+    mode : str
+        ``continuous``, ``discrete`` or ``c``.
+    t_end : float
+        Simulated seconds.
+    unproven : bool
+        Simulate a design that fails a check (its outputs are labelled unproven).
+
+    Returns
+    -------
+    Trajectory
+        Columns as numpy arrays (``t["x1"]``), ``.to_csv()``, ``.summary()``, ``.plot()``.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> t = aof.simulate("scalar_stabilization", t_end=1.0)
+    >>> float(t["t"][-1])
+    1.0
+    """
+    from dataclasses import replace
+
+    from ..sim.runs import simulate as run_mode
+
+    d = _derivation(d)
+    if not unproven:
+        require_proof(d, "simulate")
+    else:
+        d.design.require_constraints()
+    traj = run_mode(d.design, mode, t_end)
+    return replace(traj, unproven=not d.passed)
+
+
+def verdict(summary: dict[str, Any]) -> str | None:
+    """One line saying why a run failed (diverged, claims that fail), or None if it did not."""
+    if summary.get("diverged"):
+        return f"the run diverged at t = {summary.get('diverged_at')} s (a state non-finite or beyond 1e12)"
+    failed = [c["claim"] for c in summary["claims"] if not c["holds"]]
+    if failed:
+        return f"{len(failed)} claim(s) fail: " + "; ".join(failed)
+    return None
+
+
+@dataclass(frozen=True)
+class RunResult:
+    """The main job's outputs: the derivation, the files to write, the runs and their summaries."""
+
+    derivation: Derivation
+    files: dict[str, str | bytes]
+    runs: list[Any] = field(default_factory=list)
+    summaries: list[dict[str, Any]] = field(default_factory=list)
+
+
+def run_all(d: Derivation | Spec | str | Path, t_end: float = 20.0, unproven: bool = False) -> RunResult:
+    """The main job: derive and prove, generate the C, simulate every mode the spec allows, plot.
+
+    One layout for every design: ``derivation.md``, ``derivation.json``, ``generated/`` (when
+    the spec has a [target]) and ``simulation/<mode>/`` (continuous always; discrete and c
+    with a [target]) plus ``simulation/modes.png`` and ``agreement.json`` for several modes.
+    """
+    from ..output import report
+    from ..output.files import run_files
+    from ..sim.runs import MODES, check_t_end
+
+    d = _derivation(d)
+    check_t_end(t_end, d.spec.target.rate_hz if d.spec.target else None)
+    if not unproven:
+        require_proof(d, "run")
+    files: dict[str, str | bytes] = {"derivation.md": report.markdown(d), "derivation.json": report.json_text(d) + "\n"}
+    modes = ["continuous"]
+    if d.spec.target is not None:
+        code = generate_c(d, unproven=unproven)
+        files.update({f"generated/{k}": v for k, v in code.files.items()})
+        modes = list(MODES)
+    runs = [simulate(d, mode, t_end, unproven) for mode in modes]
+    sim_files, summaries = run_files(runs, "simulation/", always_folders=True)
+    files.update(sim_files)
+    return RunResult(d, files, runs, summaries)

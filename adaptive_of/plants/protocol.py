@@ -1,0 +1,169 @@
+"""The plant-class protocol: what a plugin provides, and the typed data it hands to the generic layers.
+
+The generic layers (spec reading, codegen, simulation, summaries, plots, reports, studies) know
+a plant class only through :class:`PlantClass`; :mod:`adaptive_of.plants.registry` finds a class
+by its name. Every hook is declared here; :class:`SimplePlantClass` gives the optional ones
+their defaults.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
+
+import casadi as ca
+
+if TYPE_CHECKING:  # annotations only: the protocol module stays a leaf
+    from ..design.model import Design
+    from ..spec.model import Spec
+    from ..spec.tables import Table
+
+#: The figures a class may name a report figure for: one run's overview, and the modes compared.
+FIGURES = ("run", "modes")
+
+
+@dataclass(frozen=True, eq=False)
+class PlantModel:
+    r"""The plant's own equations for simulation: :math:`\dot x_1 = x_2,\ \dot x_2 = a(x_1, x_2, u, p)`.
+
+    Parameters
+    ----------
+    x1, x2, u : casadi.SX
+        Column symbols of the position, velocity and input (``n`` each).
+    p : casadi.SX
+        Column of the plant parameters (possibly empty); their values are ``p_values``.
+    accel : casadi.SX
+        The acceleration, ``n`` entries, in ``x1, x2, u, p``.
+    p_names, p_values : tuple
+        Name and the spec's true value of each entry of ``p``.
+    unknowns : mapping
+        Each unknown parameter of the design, by name, as an expression of ``p``: what an
+        estimate's true value is for a sampled plant (``c/b`` of the rotor's p, or ``theta_1 =
+        k/m`` of a user's m and k).
+    """
+
+    x1: ca.SX
+    x2: ca.SX
+    u: ca.SX
+    p: ca.SX
+    accel: ca.SX
+    p_names: tuple[str, ...] = ()
+    p_values: tuple[float, ...] = ()
+    unknowns: Mapping[str, ca.SX] = field(default_factory=dict)
+
+    @property
+    def n(self) -> int:
+        return int(self.x1.numel())
+
+
+@dataclass(frozen=True)
+class Claim:
+    """One claim of a run (the report's, or the user's), whether it holds and the number behind it."""
+
+    claim: str
+    holds: bool
+    value: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"claim": self.claim, "holds": bool(self.holds), "value": self.value}
+
+
+@dataclass(frozen=True)
+class Baseline:
+    """A comparison controller of a plant class: its title for tables, and a maker of its loop controller.
+
+    ``controller()`` returns a fresh controller of the generic quantised loop (the interface of
+    :class:`adaptive_of.sim.twin.DesignController`: ``before``, ``command``, ``after``, ``quantize``).
+    """
+
+    title: str
+    controller: Callable[[], Any]
+
+
+@runtime_checkable
+class PlantClass(Protocol):
+    """What a plant class provides: its spec tables, its design, its equations, its claims, its extras.
+
+    Attributes
+    ----------
+    name : str
+        The ``[plant] class`` value.
+    description : str
+        One line for listings.
+    """
+
+    name: str
+    description: str
+
+    def read(self, root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
+        """Consume the class's keys: returns (plant data, unknowns, design numbers, initial values)."""
+
+    def build(self, spec: Spec) -> Design:
+        """The symbolic design (laws, field, Lyapunov claims, constraints, estimates with their truths)."""
+
+    def model(self, spec: Spec) -> PlantModel:
+        """The plant's equations with its parameters, for the simulated target."""
+
+    def claims(self, run: Any, summary: dict[str, Any]) -> list[Claim]:
+        """The claims a run is measured against (may be empty)."""
+
+    def figure_ref(self, spec: Spec, figure: str) -> str | None:
+        """The report figure a shipped spec reproduces in ``figure`` (one of :data:`FIGURES`), else None."""
+
+    def baselines(self, design: Design) -> Mapping[str, Baseline]:
+        """Comparison controllers by identifier (``observer``, ...); empty when the class has none."""
+
+    def classification(self, spec: Spec) -> dict[str, Any] | None:
+        """A JSON-ready classification of the spec's plant for reports, or None."""
+
+
+def _no_claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+    return []
+
+
+def _no_figure(spec: Any, figure: str) -> str | None:
+    return None
+
+
+def _no_baselines(design: Any) -> dict[str, Any]:
+    return {}
+
+
+def _no_classification(spec: Any) -> dict[str, Any] | None:
+    return None
+
+
+@dataclass(frozen=True)
+class SimplePlantClass:
+    """A plant class made of plain functions (the built-in classes are instances).
+
+    Parameters
+    ----------
+    name, description : str
+        The class name used in specs, and one line for listings.
+    read, build, model : callable
+        See :class:`PlantClass`.
+    claims : callable, optional
+        ``(run, summary) -> list[Claim]``; none by default.
+    figure_ref : callable, optional
+        ``(spec, figure) -> str | None``; None by default.
+    baselines : callable, optional
+        ``design -> {identifier: Baseline}``; none by default.
+    classification : callable, optional
+        ``spec -> dict | None``; None by default.
+    """
+
+    name: str
+    description: str
+    read: Callable[..., tuple[dict, dict, dict, dict]]
+    build: Callable[..., Any]
+    model: Callable[..., PlantModel]
+    claims: Callable[..., list[Claim]] = field(default=_no_claims)
+    figure_ref: Callable[..., str | None] = field(default=_no_figure)
+    baselines: Callable[..., Mapping[str, Baseline]] = field(default=_no_baselines)
+    classification: Callable[..., dict[str, Any] | None] = field(default=_no_classification)
+
+
+#: The hooks every plant class has (checked when a class is registered).
+HOOKS = ("read", "build", "model", "claims", "figure_ref", "baselines", "classification")

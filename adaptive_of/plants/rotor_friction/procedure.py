@@ -1,0 +1,203 @@
+"""Design procedure of report Ch. 4: the rotor x2' = -c x2 - f tanh(a x2) + b u (CMG speed tracking)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import casadi as ca
+
+from ...core.errors import SpecError
+from ...core.roles import Role
+from ...design.gains import target_gains
+from ...design.model import (
+    Constraint,
+    Design,
+    DesignBuilder,
+    NegSquare,
+    Sector,
+    claims_with,
+    robust_constraints,
+)
+from ...design.reference import build_references
+from ...spec.model import Spec, true_value
+from ...spec.reader import is_builtin
+from ...spec.tables import Table, one_position
+from ..claims import claim_no_saturation, claims_velocity_step
+from ..protocol import Claim, PlantModel, SimplePlantClass
+from ..scalar import split_estimate
+from . import baselines
+
+
+def read(root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
+    a = plant.number("a")
+    if a <= 0:
+        raise plant.err("a", f"the tanh slope must be positive, got {a!r}")
+    unknowns, design, initial = one_position(root, ("b", "c", "f"))
+    if unknowns["b"].sign is None:
+        raise SpecError("the sign of b must be known (sign = 'positive' or 'negative')", root.source, "unknowns.b")
+    return {"a": a}, unknowns, design, initial
+
+
+def constraints(spec: Spec) -> tuple[Constraint, ...]:
+    """Report eqs 4.28-4.29 on the spec's numbers."""
+    d = spec.design
+    alpha, eta, lam = d["alpha"], d["eta"], d["lambda"]
+    return (
+        Constraint("4.28", "eta > alpha", eta > alpha, f"eta = {eta:g}, alpha = {alpha:g}", "design.eta, design.alpha"),
+        Constraint(
+            "4.29",
+            "lambda > eta - alpha",
+            lam > eta - alpha,
+            f"lambda = {lam:g}, eta - alpha = {eta - alpha:g}",
+            "design.lambda, design.eta, design.alpha",
+        ),
+    )
+
+
+def build(spec: Spec) -> Design:
+    r"""Derive the Ch. 4 design (4.17-4.19, 4.26-4.27, 4.35-4.40) symbolically.
+
+    The unknowns enter as :math:`\theta^* = (c/b, f/b, 1/b)` (4.14-4.16); the known sign of b
+    is a number in the laws, so that :math:`\operatorname{sgn}(b)|b| = b` holds exactly.
+    """
+    return build_divided(spec, spec.plant["a"], True, (), ("c/b", "f/b", "1/b"))
+
+
+def build_divided(
+    spec: Spec,
+    a_value: float | None,
+    has_c: bool,
+    rho: tuple[Callable[[ca.SX], ca.SX], ...],
+    meanings: tuple[str, ...],
+) -> Design:
+    r"""Ch. 4's division by the unknown input gain b, with optional position regressors: the one builder.
+
+    The plant :math:`x_2' = -c x_2 - f\tanh(a x_2) + \sum_j \kappa_j \rho_j(x_1) + b u` (the
+    ``c`` term when ``has_c``, the friction when ``a_value`` is given, one ``rho_j`` per entry of
+    ``rho``: a function of the x1 symbol), divided by b as in report 4.14-4.16: the estimates are
+    of :math:`c/b`, :math:`f/b`, :math:`\kappa_j/b` and :math:`1/b`, in this order, each split as in
+    4.32-4.40; a position regressor's split is the one of Ch. 2's f. V and the claimed V-dot are
+    those of 4.24 and 4.30-4.31; a robust modification of the spec applies to every update law.
+    """
+    b_ = DesignBuilder(spec)
+    x1 = b_.signal("x1", Role.MEASURED)
+    x2 = b_.signal("x2", Role.UNMEASURED)
+    z = b_.state("z")
+    rho_sx = [b_.define(f"rho_{j}", "plant", r(x1), f"position regressor rho_{j}(x1)") for j, r in enumerate(rho, 1)]
+    N = int(has_c) + int(a_value is not None) + len(rho_sx) + 1
+    th_hat = [b_.state(f"theta_hat_{i}") for i in range(1, N + 1)]
+    alpha = b_.known("alpha", spec.design["alpha"])
+    eta = b_.known("eta", spec.design["eta"])
+    lam = b_.known("lambda", spec.design["lambda"])
+    gam = [b_.known(f"gamma_{i + 1}", g) for i, g in enumerate(spec.design["gamma"])]
+    a = b_.known("a", a_value) if a_value is not None else None
+    b = b_.unknown("b", spec.unknowns["b"])
+    c = b_.unknown("c", spec.unknowns["c"]) if has_c else ca.SX(0)
+    f = b_.unknown("f", spec.unknowns["f"]) if a is not None else ca.SX(0)
+    kap = [b_.unknown(f"kappa_{j}", spec.unknowns[f"kappa_{j}"]) for j in range(1, len(rho_sx) + 1)]
+    sgn_b = float(spec.unknowns["b"].sign)
+    refs = build_references(b_)
+    r1, r2, r3, _ = refs.r
+
+    e1 = b_.define("e1", "signal", x1 - r1, "position error (4.9)") if refs.tracking else x1
+    zdot = b_.define("zdot", "filter", -lam * z + eta * e1, "position filter z' (4.12)")
+    b_.dynamics("z", zdot, "zdot")
+    kp_sx, kz_sx = target_gains(alpha, eta, lam)
+    kp = b_.define("kp", "gain", kp_sx, "4.26")
+    kz = b_.define("kz", "gain", kz_sx, "4.27")
+    sbar = b_.define("sbar", "signal", -r2 + alpha * e1 - zdot, "s - x2, free of velocity (4.18)")
+    w = b_.define("w", "signal", kp * e1 + kz * zdot - r3, f"regressor of theta_{N}: kp e1 + kz zdot - r3")
+    s = b_.define("s", "signal", x2 - r2 + alpha * e1 - zdot, "auxiliary variable s = e2 + alpha e1 - zdot (4.17)")
+    regressors: list[ca.SX] = []
+    th_star: list[ca.SX] = []
+    if has_c:
+        regressors.append(sbar)
+        th_star.append(c / b)
+    if a is not None:
+        regressors.append(ca.tanh(a * sbar))
+        th_star.append(f / b)
+    for j, r in enumerate(rho_sx):
+        regressors.append(r)
+        th_star.append(kap[j] / b)
+    regressors.append(w)
+    th_star.append(1 / b)
+    needed = [gam[i] * sgn_b * s * regressors[i] for i in range(N)]
+    betas = [split_estimate(b_, str(i + 1), needed[i], refs, zdot) for i in range(N)]
+    u = b_.define(
+        "u",
+        "control",
+        -sum((th_hat[i] + betas[i]) * regressors[i] for i in range(N)),
+        "control law (4.19), before saturation",
+    )
+    b_.dynamics("x1", x2)
+    fric = -f * ca.tanh(a * x2) if a is not None else ca.SX(0)
+    b_.dynamics("x2", -c * x2 + fric + sum((kap[j] * rho_sx[j] for j in range(len(rho_sx))), ca.SX(0)) + b * u)
+    for i in range(1, N + 1):
+        b_.dynamics(f"theta_hat_{i}", b_.placeholder(f"theta_hat_{i}_dot"), f"theta_hat_{i}_dot")
+
+    tilde = [
+        b_.define(f"theta_tilde_{i + 1}", "analysis", th_hat[i] + betas[i] - th_star[i], "estimate error (4.21-4.23)")
+        for i in range(N)
+    ]
+    abs_b = sgn_b * b
+    weights = [abs_b / gam[i] for i in range(N)]  # V's parameter part is sum_i w_i tilde_i^2 / 2
+    rob = b_.robust(th_hat, betas, tuple(th_star), weights, tilde, e1, r1 if refs.tracking else ca.SX(0))
+    V = 0.5 * (s**2 + abs_b * sum(tilde[i] ** 2 / gam[i] for i in range(N)))
+    claimed = -(eta - alpha + c) * s**2
+    claimed_text = "V' = -(eta - alpha + c) s^2"
+    certificate: tuple = (NegSquare(eta - alpha + c, s),)
+    if a is not None:
+        claimed = claimed - f * s * (ca.tanh(a * sbar) + ca.tanh(a * x2))
+        claimed_text += " - f s (tanh(a sbar) + tanh(a x2))"
+        certificate += (Sector(f, s, a * sbar, a * x2, a),)
+    lyap, estimates = claims_with(
+        rob,
+        V,
+        "V = (s^2 + |b| sum_i theta_tilde_i^2 / gamma_i) / 2   (4.24)",
+        claimed,
+        claimed_text,
+        "4.30-4.31",
+        "|b|/gamma_i",
+        [(f"theta_{i + 1}", th_hat[i] + betas[i], needed[i], "4.32-4.34", th_star[i], meanings[i]) for i in range(N)],
+    )
+    return b_.finish(lyap, estimates, certificate, constraints(spec) + robust_constraints(spec), rob)
+
+
+def model(spec: Spec) -> PlantModel:
+    """The rotor of eq 4.6 with the spec's true b, c, f (counts, counts/s)."""
+    x1, x2, u = ca.SX.sym("x1"), ca.SX.sym("x2"), ca.SX.sym("u")
+    names = ("a", "b", "c", "f")
+    p = ca.SX.sym("p", 4)
+    a, b, c, f = (p[i] for i in range(4))
+    values = (spec.plant["a"], *(true_value(spec, k) for k in ("b", "c", "f")))
+    accel = -c * x2 - f * ca.tanh(a * x2) + b * u
+    return PlantModel(x1, x2, u, p, accel, names, tuple(values), {"b": b, "c": c, "f": f})
+
+
+def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+    """Report §4.4-4.5: no saturation, a non-oscillatory response, the velocity tracks."""
+    out = [claim_no_saturation(summary, "report §4.4")] if run.u_max is not None else []
+    if run.tracking and run.spec.reference.kind == "velocity_step":
+        first, second = claims_velocity_step(run, "report §4.4")
+        out += [first, Claim(second.claim.replace("§4.4", "§4.5"), second.holds, second.value)]
+    return out
+
+
+def _figure_ref(spec: Spec, figure: str) -> str | None:
+    """The shipped rotor reproduces Fig. 4.4 (one run) and Fig. 4.5 (the modes); a user's copy none."""
+    if not is_builtin(spec, "cmg_rotor"):
+        return None
+    return {"run": "Fig. 4.4", "modes": "Fig. 4.5"}.get(figure)
+
+
+PLANT_CLASS = SimplePlantClass(
+    name="rotor_friction",
+    description="x2' = -c x2 - f tanh(a x2) + b u, a known, b of known sign (report Ch. 4)",
+    read=read,
+    build=build,
+    model=model,
+    claims=claims,
+    figure_ref=_figure_ref,
+    baselines=baselines.runners,
+)

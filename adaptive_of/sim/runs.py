@@ -1,0 +1,334 @@
+"""Closed-loop simulation: continuous (CVODES on the proven field), discrete (the Python twin), c (codegen/)."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import tempfile
+import weakref
+from collections.abc import Mapping
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from .. import plants
+from ..codegen.sources import generate
+from ..codegen.step import Step, build_step, initial_value
+from ..codegen.toolchain import build_loop
+from ..core.errors import AdaptiveOfError, SpecError
+from ..core.progress import Progress
+from ..core.roles import Role
+from ..design.model import Design, EstimateClaim
+from . import twin as loop
+from .schema import LoopStats, column, state_column
+from .trajectory import Trajectory
+
+MODES = ("continuous", "discrete", "c")
+MAX_T_END = 1e6  # seconds; with decimation a run's memory does not grow with t_end
+
+
+def _units(design: Design) -> tuple[str, str, str]:
+    t = design.spec.target
+    if t is None:
+        return "-", "1/s", "-"
+    pos = t.position_unit
+    return pos, f"{pos}/s", "counts" if pos == "counts" else "plant unit"
+
+
+def estimates(design: Design) -> list[EstimateClaim]:
+    """The scalar parameter estimates of a design (those with a true value), in the order of ``est_1 ..``."""
+    return [c for c in design.estimates if c.truth is not None and c.estimate.numel() == 1]
+
+
+def observables(design: Design) -> tuple[list[str], ca.SX]:
+    """Names and expanded SX of every column derived from the closed-loop state."""
+    names, exprs = [], []
+
+    def add(name: str, expr: ca.SX) -> None:
+        expr = design.expand(ca.SX(expr))
+        if expr.numel() == 1:
+            names.append(name)
+            exprs.append(expr)
+        else:
+            for i in range(expr.numel()):
+                names.append(f"{name}_{i + 1}")
+                exprs.append(expr[i])
+
+    add("u", design.definition("u").placeholder)
+    for i, claim in enumerate(estimates(design)):
+        add(f"est_{i + 1}", claim.estimate)
+    for d in design.definitions:
+        if d.kind == "beta":
+            add(d.name, d.placeholder)
+    for n in ("r1", "r2"):
+        if design.symbols.has_element(n):
+            add(n, design.symbols.element(n).sx)
+        elif any(d.name == n for d in design.definitions):
+            add(n, design.definition(n).placeholder)
+    for name, expr in design.monitors:
+        add(name, expr)
+    add("V", design.lyapunov.V)
+    return names, ca.vertcat(*exprs)
+
+
+def truth(design: Design, unknowns: Mapping[str, float] | None = None) -> dict[str, float]:
+    """The true value of each estimate column (``est_1`` ..), for the spec's unknowns or the given ones."""
+    return {f"est_{i + 1}": float(ca.evalf(design.numeric(c.truth, unknowns))) for i, c in enumerate(estimates(design))}
+
+
+def _labels(design: Design) -> dict[str, str]:
+    return {f"est_{i + 1}": c.shown for i, c in enumerate(estimates(design))}
+
+
+def _monitor_columns(design: Design) -> tuple[str, ...]:
+    out: list[str] = []
+    for name, expr in design.monitors:
+        n = ca.SX(expr).numel()
+        out += [name] if n == 1 else [f"{name}_{i + 1}" for i in range(n)]
+    return tuple(out)
+
+
+def _state_columns(names: list[str], xs: np.ndarray) -> dict[str, np.ndarray]:
+    return {column(n): xs[i] for i, n in enumerate(names)}
+
+
+def _ordered(design: Design, cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """t, x1.., x2.., u.., est.., the controller states, beta.., r1, r2 first; the rest after."""
+    first = ["t"]
+    first += [k for k in cols if k == "x1" or k.startswith("x1_")]
+    first += [k for k in cols if k == "x2" or k.startswith("x2_")]
+    first += [k for k in cols if k == "u" or k.startswith("u_")]
+    first += sorted((k for k in cols if k.startswith("est_")), key=lambda k: int(k.split("_")[1]))
+    first += [column(s.name) for s in design.symbols.of_role(Role.CONTROLLER_STATE) if column(s.name) in cols]
+    first += [k for k in cols if k.startswith("beta_")]
+    first += [k for k in ("r1", "r2") if k in cols]
+    return {k: cols[k] for k in first} | {k: v for k, v in cols.items() if k not in first}
+
+
+def check_t_end(t_end: float, rate: float | None = None) -> None:
+    """A run length the tool can carry out: positive, finite, below MAX_T_END, at least one sample.
+
+    Raises
+    ------
+    SpecError
+        Naming the value.
+    """
+    if not (isinstance(t_end, (int, float)) and math.isfinite(t_end) and 0 < t_end < MAX_T_END):
+        raise SpecError(f"--t-end must be a positive number of seconds below {MAX_T_END:g}, got {t_end!r}")
+    step = 1.0 / rate if rate else 0.01
+    if t_end < step:
+        raise SpecError(f"--t-end {t_end!r} is shorter than one sample ({step:g} s)")
+
+
+def trajectory(design: Design, mode: str, cols: dict[str, np.ndarray], **extra: object) -> Trajectory:
+    spec = design.spec
+    t = spec.target
+    return Trajectory(
+        spec.name,
+        mode,
+        _ordered(design, cols),
+        truth(design),
+        t.u_max if t else None,
+        _tracking(design),
+        _units(design),
+        spec=spec,
+        counts_per_unit=t.counts_per_position_unit if t else 1.0,
+        labels=_labels(design),
+        monitors=_monitor_columns(design),
+        **extra,
+    )
+
+
+def continuous(design: Design, t_end: float, dt_out: float | None = None) -> Trajectory:
+    r"""Integrate the closed loop (plant with the true parameters, filters, laws, reference).
+
+    CVODES (BDF, Newton) at reltol = abstol = 1e-10 on the very field the proof used. With a
+    [target], the plant sees the command saturated at u_max, as the hardware would. The run
+    is integrated in chunks (progress in the integration time); a state beyond 1e12 or a
+    failing integrator ends it early, marked diverged. Long runs keep about
+    ``loop.MAX_ROWS`` output points.
+    """
+    spec = design.spec
+    check_t_end(t_end)
+    names = [n for n, _ in design.field]
+    X = ca.vertcat(*[design.symbols.element(n).sx for n in names])
+    u_ph = design.definition("u").placeholder
+    field = []
+    for _, e in design.field:
+        if spec.target is not None:
+            e = ca.substitute([e], [u_ph], [ca.fmin(ca.fmax(u_ph, -spec.target.u_max), spec.target.u_max)])[0]
+        field.append(design.expand(e))
+    F = design.numeric(ca.vertcat(*field))
+    dt_out = dt_out or (1.0 / spec.target.rate_hz if spec.target else 0.01)
+    every = max(1, math.ceil(t_end / dt_out / loop.MAX_ROWS))
+    dt_out *= every
+    n = int(round(t_end / dt_out))
+    grid = np.linspace(0.0, n * dt_out, n + 1)
+    x0 = []
+    for name in names:
+        sym = design.symbols.element(name)
+        if sym.role in (Role.MEASURED, Role.UNMEASURED) and sym.group != "t":
+            value = spec.initial[sym.group]
+            x0.append(float(value[int(name[name.index("[") + 1 : -1]) - 1]) if isinstance(value, tuple) else value)
+        else:
+            x0.append(initial_value(design, name))
+    opts = {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 1000000}
+    chunks = max(1, min(50, n))
+    bounds = np.linspace(0, n, chunks + 1).astype(int)
+    prog = Progress(f"simulate {spec.name} continuous", float(grid[-1]), t_end / 50.0)
+    xs = [np.array(x0, dtype=float).reshape(-1, 1)]
+    diverged_at = None
+    for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        integ = ca.integrator("closed_loop", "cvodes", {"x": X, "ode": F}, float(grid[a]), grid[a + 1 : b + 1], opts)
+        try:
+            part = np.array(integ(x0=xs[-1][:, -1])["xf"])
+        except RuntimeError:  # CVODES gave up: the run diverged (finite-time escape or stiffness blow-up)
+            diverged_at = float(grid[a])
+            break
+        bad = ~np.all(np.isfinite(part) & (np.abs(part) <= loop.DIVERGED), axis=0)
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            xs.append(part[:, :k])
+            diverged_at = float(grid[a + 1 + k])
+            break
+        xs.append(part)
+        prog.update(float(grid[b]))
+    xs = np.hstack(xs)
+    grid = grid[: xs.shape[1]]
+    onames, oexpr = observables(design)
+    obs = ca.Function("observe", [X], [design.numeric(oexpr)])
+    values = np.array(obs.map(xs.shape[1])(xs))
+    states = _state_columns(names, xs)
+    states.pop("t", None)  # the clock state of an r1(t) reference is the time grid itself
+    cols = {"t": grid} | states | {k: values[i] for i, k in enumerate(onames)}
+    stats = LoopStats(len(grid), every, diverged=diverged_at is not None, diverged_at=diverged_at)
+    return trajectory(design, "continuous", cols, stats=stats, every=every)
+
+
+def _tracking(design: Design) -> bool:
+    return design.spec.reference.kind != "none"
+
+
+_V_FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _v_function(design: Design) -> tuple[ca.Function, list[ca.SX]]:
+    """V of a design as a Function of its symbols, built once per design (campaigns run many loops)."""
+    if design not in _V_FUNCTIONS:
+        V = design.numeric(design.expand(design.lyapunov.V))
+        inputs = ca.symvar(V)
+        _V_FUNCTIONS[design] = (ca.Function("V", inputs, [V]), inputs)
+    return _V_FUNCTIONS[design]
+
+
+def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The loop's columns in the plant's units, plus V from the sampled states."""
+    target = design.spec.target
+    cols = {column(k): v for k, v in raw.items() if k != "u_cmd" and not k.startswith("u_cmd_")}
+    cpu, per_dac = step.counts_per_unit, step.u_per_dac
+    for k in list(cols):
+        if k == "u_unsat" or k.startswith("u_unsat_"):
+            cols[k] = cols[k] * per_dac  # DAC counts -> the plant's unit of u
+    if "r1" in cols:
+        cols["r1"] = cols["r1"] / cpu if step.r1_tracked else cols["r1"]
+        cols["r2"] = cols["r2"] / cpu if step.r1_tracked else cols["r2"]
+    if not step.r1_tracked:
+        cols.pop("r1", None)
+        cols.pop("r2", None)
+    fun, inputs = _v_function(design)
+    data = []
+    for v in inputs:
+        name = column(v.name())
+        if name in ("r1", "r2") and step.r1_tracked:
+            data.append(cols[name])
+        elif name in cols:
+            data.append(cols[name])
+        elif state_column(name) in cols:
+            data.append(cols[state_column(name)])
+        elif name == "r2" and state_column("r2_dev") in cols:
+            data.append(step.r2_offset + cols[state_column("r2_dev")])
+        elif name == "t" and "t" in cols:
+            data.append(cols["t"])
+        else:
+            data.append(cols[name])
+    n = len(cols["t"])
+    cols["V"] = np.array(fun.map(n)(*[np.asarray(d).reshape(1, -1) for d in data])).ravel()
+    if target is not None and design.spec.reference.kind == "expression":
+        r = [design.expand(design.definition(k).placeholder) for k in ("r1", "r2")]
+        fr = ca.Function("ref", [design.symbols.element("t").sx], [design.numeric(ca.vertcat(*r))])
+        rv = np.array(fr.map(n)(cols["t"].reshape(1, -1)))
+        cols["r1"], cols["r2"] = rv[0], rv[1]
+    return cols
+
+
+def loop_trajectory(design: Design, step: Step, mode: str, raw: dict, stats: LoopStats) -> Trajectory:
+    """A run of the quantised loop (the C one or its twin) from its raw columns and its statistics."""
+    cols = _loop_columns(design, step, raw)
+    return trajectory(design, mode, cols, stats=stats.scaled(step.u_per_dac), every=stats.every)
+
+
+def discrete(design: Design, t_end: float) -> Trajectory:
+    """The generated step's Python twin at the target rate, with encoder, DAC and the RK4 plant."""
+    spec = design.spec
+    step = build_step(design)
+    check_t_end(t_end, spec.target.rate_hz)
+    model = plants.get(spec.plant_class).model(spec)
+    prog = Progress(f"simulate {spec.name} discrete", t_end, t_end * spec.target.rate_hz * 1e-4)
+    raw, stats = loop.run(loop.DesignController(step), model, spec, t_end, progress=prog.update)
+    return loop_trajectory(design, step, "discrete", raw, stats)
+
+
+def c_program(design: Design, real: str = "double") -> Path:
+    """The built C target loop of a design (generated, compiled once and cached)."""
+    spec = design.spec
+    step = build_step(design)
+    model = plants.get(spec.plant_class).model(spec)
+    return build_loop(generate(step, spec, real, model))
+
+
+def run_c(exe: Path, t_end: float, every: int, *args: str) -> tuple[dict[str, np.ndarray], LoopStats]:
+    """Run a built C loop; its CSV columns (read from a file, not held as text) and its stats."""
+    with tempfile.TemporaryFile("w+") as out:
+        res = subprocess.run(
+            [str(exe), "--t-end", repr(float(t_end)), "--every", str(every), "--stats", *args],
+            stdout=out,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        if res.returncode != 0:
+            raise AdaptiveOfError(f"the C loop failed: {res.stderr.strip()}")
+        out.seek(0)
+        names = out.readline().strip().split(",")
+        data = np.loadtxt(out, delimiter=",", ndmin=2)
+    return {n: data[:, i] for i, n in enumerate(names)}, LoopStats.from_c(res.stderr)
+
+
+def c_loop(design: Design, t_end: float) -> Trajectory:
+    """Generate the C, build the package's target loop around it (cached), run it and read its CSV."""
+    spec = design.spec
+    step = build_step(design)
+    check_t_end(t_end, spec.target.rate_hz)
+    exe = c_program(design)
+    raw, stats = run_c(exe, t_end, loop.decimation(t_end, spec.target.rate_hz))
+    return loop_trajectory(design, step, "c", raw, stats)
+
+
+def simulate(design: Design, mode: str, t_end: float) -> Trajectory:
+    """Run one mode (``continuous``, ``discrete`` or ``c``) of a design.
+
+    Raises
+    ------
+    SpecError
+        For a bad t_end, or a loop mode on a spec without [target].
+    """
+    if mode == "continuous":
+        return continuous(design, t_end)
+    if mode in ("discrete", "c") and design.spec.target is None:
+        raise SpecError(f"mode {mode} simulates the embedded target: the spec needs a [target] table",
+                        design.spec.source, "target")  # fmt: skip
+    if mode == "discrete":
+        return discrete(design, t_end)
+    if mode == "c":
+        return c_loop(design, t_end)
+    raise SpecError(f"unknown mode {mode!r}; modes: {', '.join(MODES)}")

@@ -1,0 +1,73 @@
+"""Numbers of a simulated run: peaks, saturation, settling, final errors and estimates, and the report's claims."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from .. import plants
+
+SETTLING_BAND = 0.02  # settled: stays within 2 % of the signal's peak from then on
+
+
+def settling_time(t: np.ndarray, e: np.ndarray, band: float = SETTLING_BAND) -> float | None:
+    """Last time |e| leaves the band ``band * max|e|`` (None if it never settles before the end)."""
+    peak = float(np.max(np.abs(e)))
+    if peak == 0.0:
+        return 0.0
+    outside = np.nonzero(np.abs(e) > band * peak)[0]
+    if len(outside) == 0:
+        return float(t[0])
+    last = outside[-1]
+    return None if last == len(t) - 1 else float(t[last + 1])
+
+
+def summarize(traj: Any) -> dict[str, Any]:
+    """summary.json of a run."""
+    c, t = traj.columns, traj.columns["t"]
+    us = traj.series("u")
+    stats = traj.stats
+    unsat = traj.series("u_unsat") or us
+    if stats is not None and stats.peak_abs_u is not None:  # the loop's full-rate figures, whatever the decimation
+        peak_u, saturated = float(stats.peak_abs_u), int(stats.saturated)
+    else:
+        peak_u = max(float(np.max(np.abs(u))) for u in unsat)
+        saturated = 0 if traj.u_max is None else int(sum(np.sum(np.abs(u) > traj.u_max) for u in unsat))
+    errs = traj.errors()
+    V = c["V"]
+    dV = np.diff(V)
+    scale = max(float(np.max(np.abs(V))), 1e-300)
+    finals = {}
+    for k, true in traj.truth.items():
+        est = float(c[k][-1])
+        finals[k] = {"estimate": est, "true": true, "rel_error": abs(est - true) / max(abs(true), 1e-300)}
+    summary: dict[str, Any] = {
+        "design": traj.design,
+        "mode": traj.mode,
+        "t_end": float(t[-1]),
+        "samples": len(t),
+        "peak_abs_u": peak_u,
+        "saturated_samples": saturated,
+        "u_max": traj.u_max,
+        "settling_time_s": {k: settling_time(t, v) for k, v in errs.items()},
+        "settling_band": SETTLING_BAND,
+        "final_errors": {k: float(v[-1]) for k, v in errs.items()},
+        "final_estimates": finals,
+        "V_initial": float(V[0]),
+        "V_final": float(V[-1]),
+        "V_monotone": bool(np.all(dV <= 1e-9 * scale)),
+        "V_max_increase": float(max(np.max(dV), 0.0)),
+        "units": {"position": traj.units[0], "velocity": traj.units[1], "control": traj.units[2]},
+        "decimation": {
+            "every": traj.every,
+            "note": "one row kept every `every` samples; peak |u| and saturated samples are counted at the full rate"
+            if traj.every > 1
+            else "every sample kept",
+        },
+        "diverged": bool(stats is not None and stats.diverged),
+        "diverged_at": None if stats is None else stats.diverged_at,
+        "unproven": traj.unproven,
+    }
+    summary["claims"] = [c.as_dict() for c in plants.claims_of(traj.spec, traj, summary)]
+    return summary

@@ -1,0 +1,99 @@
+"""One simulated run as data: named columns on a time grid, its truth, units and full-rate statistics."""
+
+from __future__ import annotations
+
+import io
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..spec.model import Spec
+from .schema import LoopStats
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """One simulated run: named columns (numpy arrays) sampled on ``t``, and what they are measured against.
+
+    ``t["x1"]`` is a column; :meth:`to_csv`, :meth:`summary` and :meth:`plot` give the files a
+    run writes. ``stats`` holds full-rate figures of the quantised loop (peak command,
+    saturated samples, divergence) where rows were decimated (``every`` > 1).
+    """
+
+    design: str
+    mode: str
+    columns: dict[str, np.ndarray]
+    truth: dict[str, float]
+    u_max: float | None
+    tracking: bool
+    units: tuple[str, str, str]  # position, velocity, control
+    spec: Spec | None = None
+    stats: LoopStats | None = None
+    every: int = 1
+    unproven: bool = False
+    counts_per_unit: float = 1.0
+    labels: dict[str, str] = field(default_factory=dict)  # est_1 -> what it estimates (c/b)
+    monitors: tuple[str, ...] = ()  # columns of the design's error signals (Ch. 3's W_tilde)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.columns
+
+    def to_csv(self) -> str:
+        """trajectory.csv: a header row, then one row per (kept) sample."""
+        return to_csv(self)
+
+    def series(self, name: str) -> list[np.ndarray]:
+        """The column ``name`` of a scalar signal, or ``name_1 .. name_n`` of a vector one, as a list."""
+        if name in self.columns:
+            return [self.columns[name]]
+        out, i = [], 1
+        while f"{name}_{i}" in self.columns:
+            out.append(self.columns[f"{name}_{i}"])
+            i += 1
+        return out
+
+    def errors(self) -> dict[str, np.ndarray]:
+        """The tracking errors (e1 = x1 - r1, e2 = x2 - r2), or the states for stabilization."""
+        c = self.columns
+        if self.tracking:
+            return {"e1": c["x1"] - c["r1"], "e2": c["x2"] - c["r2"]}
+        out = {}
+        for name in ("x1", "x2"):
+            for i, v in enumerate(self.series(name)):
+                out[name if name in c else f"{name}_{i + 1}"] = v
+        return out
+
+    def summary(self) -> dict[str, Any]:
+        """summary.json of the run (peaks, settling, estimates, claims)."""
+        from .summary import summarize
+
+        return summarize(self)
+
+    def plot(self) -> dict[str, Any]:
+        """The run's figures, by file name (matplotlib Figures, no pyplot state)."""
+        from .figures import figures
+
+        return figures(self)
+
+    def _repr_markdown_(self) -> str:
+        s = self.summary()
+        lines = [f"**{self.design}** ({self.mode}{', UNPROVEN' if self.unproven else ''}): "
+                 f"{s['samples']} samples to t = {s['t_end']:g} s, peak |u| {s['peak_abs_u']:.6g}", "",
+                 "| claim | holds | value |", "|---|---|---|"]  # fmt: skip
+        lines += [f"| {c['claim']} | {'yes' if c['holds'] else 'NO'} | {c['value']} |" for c in s["claims"]]
+        return "\n".join(lines)
+
+
+def to_csv(traj: Trajectory) -> str:
+    """trajectory.csv: a header row, then one row per sample."""
+    names = list(traj.columns)
+    buf = io.StringIO()
+    buf.write(",".join(names) + "\n")
+    data = np.column_stack([traj.columns[n] for n in names])
+    for k in range(0, len(data), 4096):  # in blocks: the text of a long run is built once, not twice
+        np.savetxt(buf, data[k : k + 4096], fmt="%.17g", delimiter=",")
+    return buf.getvalue()

@@ -1,0 +1,107 @@
+"""The validated spec as frozen data: Spec, Unknown, Reference, Target."""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Any
+
+from ..core.errors import SpecError
+
+
+@dataclass(frozen=True)
+class Unknown:
+    """What is known of one unknown plant parameter.
+
+    ``lower``/``upper`` are bounds (``abs_bound = B`` gives ``-B..B``; ``sign`` gives a
+    bound at 0). ``true`` is used by simulation only, never by the design or its proof.
+    """
+
+    name: str
+    true: float | None = None
+    lower: float | None = None
+    upper: float | None = None
+    sign: int | None = None
+
+
+@dataclass(frozen=True)
+class Reference:
+    """The reference: none (stabilization), r1 as an expression of t, or a velocity step."""
+
+    kind: str = "none"
+    r1: str | None = None
+    omega: float | None = None
+    omega_n: float | None = None
+    zeta: float | None = None
+
+
+POSITION_UNITS = ("counts", "rad", "m")
+
+
+@dataclass(frozen=True)
+class Target:
+    """The embedded target: loop rate, encoder, actuator limit and DAC, in the plant's own units.
+
+    ``position_unit`` is what x1 is measured in: ``counts`` (the encoder count is the unit),
+    ``rad`` (``counts_per_rev`` counts make 2 pi) or ``m`` (``counts_per_unit`` counts make one
+    metre). ``u_max`` is the actuator limit in the plant's unit of u, reached at DAC code
+    ``dac_max``. ``counter_bits`` is the width of the hardware counter the step unwraps.
+    """
+
+    rate_hz: float
+    counts_per_rev: int | None
+    u_max: float
+    position_unit: str = "counts"
+    counts_per_unit: float | None = None
+    dac_max: int = 32767
+
+    @property
+    def counts_per_position_unit(self) -> float:
+        """Encoder counts per unit of x1 (1 for counts; counts_per_rev / 2 pi for rad)."""
+        if self.position_unit == "counts":
+            return 1.0
+        if self.position_unit == "rad":
+            return self.counts_per_rev / (2.0 * math.pi)
+        return float(self.counts_per_unit)
+
+    @property
+    def u_per_dac_count(self) -> float:
+        """The plant's u per DAC count (1 when u is in DAC counts, as for cmg_rotor)."""
+        return self.u_max / self.dac_max
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A validated design spec. Vectors are tuples; matrices are tuples of tuples."""
+
+    name: str
+    title: str
+    source: str
+    sha256: str
+    plant_class: str
+    plant: Mapping[str, Any]
+    unknowns: Mapping[str, Unknown | tuple[Unknown, ...]]
+    design: Mapping[str, float | tuple[float, ...]]
+    initial: Mapping[str, float | tuple[float, ...] | tuple[tuple[float, ...], ...]]
+    reference: Reference
+    target: Target | None
+    laws: Mapping[str, str | tuple[str, ...]]
+
+
+def true_value(spec: Spec, name: str) -> float:
+    """The true value of an unknown (``theta_1``, ``b``, ``phi_2``), which simulation needs.
+
+    Raises
+    ------
+    SpecError
+        Naming the key when the spec does not give it.
+    """
+    for key, value in spec.unknowns.items():
+        for u in value if isinstance(value, tuple) else (value,):
+            if u.name == name:
+                if u.true is None:
+                    where = key if not isinstance(value, tuple) else f"{key}[{value.index(u) + 1}]"
+                    raise SpecError(f"simulation needs the true value of {name}", spec.source, f"unknowns.{where}.true")
+                return u.true
+    raise KeyError(name)

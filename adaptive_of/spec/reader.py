@@ -1,0 +1,168 @@
+"""Read a design spec: the generic tables ([reference], [target], [laws], name, title) and the built-in spec files.
+
+The tables of the plant class (``[plant]``, ``[unknowns]``, ``[design]``, ``[initial]``) are read
+by the class itself (:meth:`adaptive_of.plants.PlantClass.read`), which :func:`read_spec` is given:
+this module knows no class.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import re
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+from ..core.errors import SpecError
+from .model import POSITION_UNITS, Reference, Spec, Target
+from .tables import Table
+
+DESIGNS_DIR = Path(__file__).resolve().parents[1] / "designs"
+
+#: What a plant class's ``read`` returns: (plant data, unknowns, design numbers, initial values).
+ClassTables = tuple[dict, dict, dict, dict]
+
+_C_IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,47}")
+
+
+def _reference(t: Table | None) -> Reference:
+    if t is None:
+        return Reference()
+    kind = t.string("kind")
+    if kind == "expression":
+        ref = Reference(kind, r1=t.string("r1"))
+    elif kind == "velocity_step":
+        ref = Reference(kind, omega=t.number("omega"), omega_n=t.number("omega_n"), zeta=t.number("zeta"))
+        if ref.omega_n <= 0 or ref.zeta <= 0:
+            raise SpecError(
+                f"omega_n and zeta must be positive, got {ref.omega_n!r} and {ref.zeta!r}", t.source, t.path
+            )
+    else:
+        raise t.err("kind", f"expected 'expression' or 'velocity_step', got {kind!r}")
+    t.done()
+    return ref
+
+
+def _target(t: Table | None) -> Target | None:
+    if t is None:
+        return None
+    rate = t.number("rate_hz")
+    unit = t.string("position_unit", required=False) or "counts"
+    if unit not in POSITION_UNITS:
+        raise t.err("position_unit", f"expected one of {', '.join(POSITION_UNITS)}, got {unit!r}")
+    cpr = t.integer("counts_per_rev", required=unit == "rad")
+    cpu = t.number("counts_per_unit", required=unit == "m")
+    if unit != "m" and cpu is not None:
+        raise t.err("counts_per_unit", f"goes with position_unit = 'm', not {unit!r}")
+    u_max = t.number("u_max")
+    dac = t.integer("dac_max", required=False)
+    for key, value in (("rate_hz", rate), ("counts_per_rev", cpr), ("counts_per_unit", cpu), ("u_max", u_max)):
+        if value is not None and value <= 0:
+            raise t.err(key, f"must be positive, got {value!r}")
+    if dac is None:
+        if unit != "counts" or u_max != int(u_max) or u_max > 2**31 - 1:
+            raise t.err(
+                "dac_max",
+                "missing key (the DAC full scale in counts; it may be left out only "
+                "when u is in counts with a whole u_max)",
+            )
+        dac = int(u_max)
+    if not 1 <= dac <= 2**31 - 1:
+        raise t.err("dac_max", f"must be a whole number from 1 to 2^31 - 1, got {dac!r}")
+    t.done()
+    return Target(rate, cpr, u_max, unit, cpu, dac)
+
+
+def _laws(t: Table | None) -> dict[str, str | tuple[str, ...]]:
+    if t is None:
+        return {}
+    laws: dict[str, str | tuple[str, ...]] = {}
+    for name in list(t.data):
+        value = t.raw(name)
+        if isinstance(value, str):
+            laws[name] = value
+        elif isinstance(value, list) and value and all(isinstance(v, str) for v in value):
+            laws[name] = tuple(value)
+        else:
+            raise t.err(name, f"expected an expression string or an array of them, got {value!r}")
+    return laws
+
+
+def is_builtin(spec: Spec, name: str) -> bool:
+    """Is this spec the built-in design ``name`` as shipped (so that it reproduces the report)?"""
+    path = DESIGNS_DIR / f"{name}.toml"
+    return spec.name == name and path.is_file() and hashlib.sha256(path.read_bytes()).hexdigest() == spec.sha256
+
+
+def builtin_names() -> list[str]:
+    """Names of the designs shipped inside the package."""
+    return sorted(p.stem for p in DESIGNS_DIR.glob("*.toml"))
+
+
+def resolve_path(name_or_path: str) -> Path:
+    """The spec file for a built-in design name or a path to a TOML file."""
+    if name_or_path in builtin_names():
+        return DESIGNS_DIR / f"{name_or_path}.toml"
+    path = Path(name_or_path)
+    if path.is_dir():
+        raise SpecError("is a folder, not a spec file", str(path))
+    if path.suffix == ".toml" or path.exists():
+        if not path.is_file():
+            raise SpecError("no such spec file", str(path))
+        return path
+    raise SpecError(f"unknown design {name_or_path!r}; built-in designs: {', '.join(builtin_names())}")
+
+
+def read_spec(
+    data: Mapping[str, Any],
+    source: str,
+    sha256: str,
+    read_class: Callable[[str], Callable[[Table, Table], ClassTables]],
+) -> Spec:
+    """Validate the tables of a spec into a Spec; the class's own tables are read by ``read_class(name)``.
+
+    Raises
+    ------
+    SpecError
+        Naming the key, on any problem.
+    """
+    root = Table(data, source, "")
+    name = root.string("name")
+    if not _C_IDENTIFIER.fullmatch(name) or name.lower().startswith("aof_"):
+        raise root.err(
+            "name",
+            f"must be a C identifier of at most 48 characters (letters, digits, _; a letter first; "
+            f"not aof_...), since it prefixes the generated C; got {name!r}",
+        )
+    title = root.string("title", required=False) or name
+    plant = root.table("plant")
+    plant_class = plant.string("class")
+    try:
+        read = read_class(plant_class)
+    except SpecError as exc:
+        raise exc.located(source) from None
+    plant_data, unknowns, design, initial = read(root, plant)
+    plant.done()
+    reference = _reference(root.table("reference", required=False))
+    target = _target(root.table("target", required=False))
+    laws = _laws(root.table("laws", required=False))
+    root.done()
+    return Spec(
+        name=name,
+        title=title,
+        source=source,
+        sha256=sha256,
+        plant_class=plant_class,
+        plant=plant_data,
+        unknowns=unknowns,
+        design=design,
+        initial=initial,
+        reference=reference,
+        target=target,
+        laws=laws,
+    )
+
+
+def shown_name(path: Path) -> str:
+    """How messages name a spec file: a built-in by its file name, any other by its path."""
+    return path.name if path.parent == DESIGNS_DIR else str(path)

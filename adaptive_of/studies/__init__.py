@@ -1,0 +1,1 @@
+"""Studies over designs: baselines compared, Monte Carlo campaigns, benchmarks, the microcontroller replay."""

@@ -1,0 +1,349 @@
+"""Benchmarks (printed numbers, never tests): the generated step against the alternatives, in one run."""
+
+from __future__ import annotations
+
+import math
+import os
+import platform
+import re
+import shutil
+import statistics
+import subprocess
+import tempfile
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import sympy as sp
+
+from ..codegen import flags
+from ..codegen.flags import HARNESS
+from ..codegen.sources import Generated, banner, casadi_code, generate, plant_function, target_header
+from ..codegen.step import build_step
+from ..codegen.toolchain import build_loop
+from ..core.errors import AdaptiveOfError, DesignError
+from ..core.sympy_bridge import symbol, to_sympy
+from ..pipeline.loading import load_spec
+from ..pipeline.steps import build_design, derive
+from ..plants import HEADLINE_DESIGN
+from ..plants import get as plant_class
+from ..sim.runs import simulate
+from ..sim.schema import state_column
+from ..spec.reader import builtin_names
+
+STEPS, REPS = 1_000_000, 7
+TRANSCENDENTAL = {ca.OP_TANH, ca.OP_EXP, ca.OP_LOG, ca.OP_LOG1P, ca.OP_SQRT, ca.OP_SIN, ca.OP_COS, ca.OP_TAN,
+                  ca.OP_SINH, ca.OP_COSH, ca.OP_POW, ca.OP_EXPM1}  # fmt: skip
+STRICT = [*flags.STRICT, "-O2"]
+
+
+def machine() -> dict[str, Any]:
+    """What the numbers were measured on."""
+    model = platform.processor() or platform.machine()
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    gcc = subprocess.run(["gcc", "--version"], capture_output=True, text=True).stdout.splitlines()
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "python": platform.python_version(),
+        "casadi": ca.__version__,
+        "gcc": gcc[0] if gcc else None,
+    }
+
+
+def op_counts(fun: ca.Function) -> dict[str, Any]:
+    names = {getattr(ca, n): n[3:].lower() for n in dir(ca) if n.startswith("OP_")}
+    counts = Counter(fun.instruction_id(k) for k in range(fun.n_instructions()))
+    skip = {ca.OP_INPUT, ca.OP_OUTPUT, ca.OP_CONST}
+    ops = sum(v for k, v in counts.items() if k not in skip)
+    trans = {names[k]: v for k, v in counts.items() if k in TRANSCENDENTAL}
+    return {"operations": ops, "transcendentals": sum(trans.values()), "transcendental_calls": trans}
+
+
+def _median_ns(call, n: int, reps: int = 5) -> float:  # noqa: ANN001 - a callable
+    per = []
+    for _ in range(reps):
+        t0 = time.perf_counter_ns()
+        for _ in range(n):
+            call()
+        per.append((time.perf_counter_ns() - t0) / n)
+    return statistics.median(per)
+
+
+def _run(cmd: list[str], **kw: Any) -> str:
+    res = subprocess.run(cmd, capture_output=True, text=True, **kw)
+    if res.returncode != 0:
+        raise AdaptiveOfError(f"{Path(cmd[0]).name} failed: {res.stderr.strip()[:300]}")
+    return res.stdout
+
+
+def _value(text: str, key: str) -> float:
+    m = re.search(rf"^{key} (\S+)$", text, re.M)
+    if not m:
+        raise AdaptiveOfError(f"no {key} in the benchmark output")
+    return float(m.group(1))
+
+
+def _stack(su_files: list[Path], names: tuple[str, ...]) -> dict[str, int]:
+    out = {}
+    for su in su_files:
+        for line in su.read_text().splitlines():
+            parts = line.split()
+            fn = parts[0].rsplit(":", 1)[-1]
+            if fn in names:
+                out[fn] = int(parts[1])
+    return out
+
+
+def bench(progress: bool = True) -> dict[str, Any]:
+    """Every measurement of ``adaptive-of bench`` (about a minute on 2 cores)."""
+    if shutil.which("gcc") is None or shutil.which("make") is None:
+        raise AdaptiveOfError("bench needs gcc and make")
+
+    def say(msg: str) -> None:
+        if progress:
+            print(f"bench: {msg}", file=__import__("sys").stderr, flush=True)
+
+    results: dict[str, Any] = {"machine": machine()}
+    say("derive, with all checks, per design")
+    results["derive_s"] = {}
+    for name in builtin_names():
+        try:
+            results["derive_s"][name] = round(derive(name).seconds, 3)
+        except DesignError:  # a built-in that names the term the method cannot treat (attitude, ...)
+            continue
+    results["derive_s"]["total"] = round(sum(results["derive_s"].values()), 3)
+
+    name = HEADLINE_DESIGN
+    spec = load_spec(name)
+    design = build_design(spec)
+    step = build_step(design)
+    results["step_ops"] = op_counts(step.function)
+    say("the operating point: 20 s of the closed loop")
+    d = simulate(design, "c", 20.0).columns
+    point = [float(d["counts"][-1] - d["r1"][-1])] + [float(d[state_column(n)][-1]) for n in step.state_names]
+    args = [repr(v) for v in point]
+    src = HARNESS
+    with tempfile.TemporaryDirectory() as tmp_:
+        tmp = Path(tmp_)
+        say("codegen plus compile")
+        t0 = time.perf_counter()
+        model = plant_class(spec.plant_class).model(spec)
+        gens = {real: generate(build_step(design), spec, real, model) for real in ("double", "float")}
+        for g in gens.values():
+            folder = tmp / g.folder
+            folder.mkdir()
+            for name, text in g.files.items():
+                (folder / name).parent.mkdir(parents=True, exist_ok=True)
+                (folder / name).write_text(text)
+            for c in (f"{name}.c", f"{name}_law.c"):
+                _run(["gcc", *STRICT, "-fstack-usage", "-c", str(folder / c), "-o", str(folder / (c + ".o"))],
+                     cwd=folder)  # fmt: skip
+        results["codegen_compile_s"] = round(time.perf_counter() - t0, 3)
+        results["stack_bytes"] = {}
+        for real, g in gens.items():
+            folder = tmp / g.folder
+            su = _stack(sorted(folder.glob("*.su")), (f"{name}_step", f"{name}_law", f"{name}_law_f0"))
+            su["call_chain"] = sum(su.values())
+            results["stack_bytes"][real] = su
+        say("the generated step in a tight C loop")
+        for real, g in gens.items():
+            folder = tmp / g.folder
+            exe = tmp / f"bench_{real}"
+            _run(["gcc", *STRICT, f"-I{folder}", f"-I{folder / 'sim'}", "-o", str(exe), str(src / "bench.c"),
+                  str(folder / f"{name}.c"),
+                  str(folder / f"{name}_law.c"), "-lm"])  # fmt: skip
+            out = _run([str(exe), str(STEPS), str(REPS), *args])
+            results[f"step_ns_{real}"] = round(_value(out, "ns_per_step_median"), 2)
+            results[f"static_ram_bytes_{real}"] = int(_value(out, "state_bytes"))
+        say("casadi.Function called from Python")
+        fun = step.function
+        xc = ca.DM(point[1:])  # prebuilt: the fastest way to call it, fair to the alternative
+        results["casadi_function_ns"] = round(_median_ns(lambda: fun(point[0], xc), 20000), 1)
+        say("CasADi's virtual machine from C++")
+        results["casadi_vm_ns"] = _vm(fun, tmp, src, args)
+        say("SymPy lambdify")
+        results["sympy_lambdify_ns"] = _lambdify_ns(step, point)
+        say("closed-loop real-time factor of the C loop (one simulated hour)")
+        exe = build_loop(generate(step, spec, "double", plant_class(spec.plant_class).model(spec)))
+        results["realtime_factor"] = _realtime_factor(exe)
+        say("the C loop with one RK4 substep of the plant a sample instead of four")
+        model = plant_class(spec.plant_class).model(spec)
+        exe1 = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, 1))
+        results["realtime_factor_1_substep"] = _realtime_factor(exe1)
+        results["substeps_1_vs_4_20s"] = _agreement(exe, exe1)
+    say("Monte Carlo batch runner on Dask: 1 worker, then 2")
+    results.update(_montecarlo())
+    say("the float controller on a Cortex-M4F under QEMU (20 s replayed)")
+    results.update(_mcu())
+    base = results["step_ns_double"]
+    results["ratios"] = {
+        "casadi_function_over_generated": round(results["casadi_function_ns"] / base, 1),
+        "casadi_vm_over_generated": None
+        if results["casadi_vm_ns"] is None
+        else round(results["casadi_vm_ns"] / base, 1),
+        "sympy_lambdify_over_generated": round(results["sympy_lambdify_ns"] / base, 1),
+        "float_over_double": round(results["step_ns_float"] / base, 2),
+    }
+    return results
+
+
+def _realtime_factor(exe: Path, seconds: float = 3600.0) -> float:
+    """Simulated over wall seconds of the C loop without per-step output (median of 3)."""
+    walls = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        _run([str(exe), "--t-end", repr(seconds), "--every", "1000000000"])
+        walls.append(time.perf_counter() - t0)
+    return round(seconds / statistics.median(walls), 1)
+
+
+def _with_substeps(g: Generated, step: Any, spec: Any, model: Any, substeps: int) -> Generated:
+    """The generated files with the simulated plant integrated by ``substeps`` RK4 steps a sample."""
+    p = step.prefix
+    plant = plant_function(model, f"{p}_plant", substeps=substeps)
+    code, header = casadi_code(plant, "double")
+    ban = banner(spec, f"plant, double, {substeps} RK4 substeps")
+    files = dict(g.files)
+    files[f"sim/{p}_plant.c"] = ban + code
+    files[f"sim/{p}_plant.h"] = ban + header
+    files[f"sim/{p}_target.h"] = target_header(step, spec, model, plant)
+    return Generated(g.folder, files)
+
+
+def _agreement(exe: Path, other: Path, seconds: float = 20.0) -> dict[str, float]:
+    """Largest differences of position (counts), velocity (counts/s) and command between two loops."""
+    from ..sim.runs import run_c
+
+    a, _ = run_c(exe, seconds, 1)
+    b, _ = run_c(other, seconds, 1)
+    return {
+        "max_abs_x1_counts": float(max(abs(a["x1"] - b["x1"]))),
+        "max_abs_x2": float(max(abs(a["x2"] - b["x2"]))),
+        "max_abs_u": float(max(abs(a["u"] - b["u"]))),
+        "count_readings_differing": int(sum(a["counts"] != b["counts"])),
+    }
+
+
+def _montecarlo(runs: int = 80, t_end: float = 10.0) -> dict[str, float]:
+    """Closed-loop steps per second per core of the batch runner, and its throughput on 2 workers over 1.
+
+    Each cluster is warmed up first (worker start, the design built in each worker), so the
+    figures are of the runs alone: the C loop, reading its rows, the metrics and claims.
+    """
+    from distributed import Client, LocalCluster
+
+    from .montecarlo import CampaignSpec, run_campaign
+
+    d = derive(HEADLINE_DESIGN)
+    model = plant_class(d.spec.plant_class).model(d.spec)
+    unknown = {u.name for v in d.spec.unknowns.values() for u in (v if isinstance(v, tuple) else (v,))}
+    vary = tuple((n, 30.0) for n in model.p_names if n in unknown)  # every unknown of the plant, +-30 %
+    cs = CampaignSpec(HEADLINE_DESIGN, runs, vary, seed=1, t_end=t_end)
+    rate = {}
+    for n in (1, 2):
+        with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                          dashboard_address=None, silence_logs=40) as cluster, Client(cluster) as client:  # fmt: skip
+            warm = CampaignSpec(HEADLINE_DESIGN, 4 * n, t_end=1.0)
+            run_campaign(warm, client=client, progress=False, derivation=d)
+            rate[n] = run_campaign(cs, client=client, progress=False, derivation=d).summary["timing"]
+    return {
+        "mc_steps_per_s_per_core": round(rate[1]["steps_per_s_per_worker"], 1),
+        "mc_runs_per_s_1_worker": rate[1]["runs_per_s"],
+        "mc_runs_per_s_2_workers": rate[2]["runs_per_s"],
+        "mc_scaling_2_workers": round(rate[2]["runs_per_s"] / rate[1]["runs_per_s"], 3),
+    }
+
+
+def _mcu() -> dict[str, Any]:
+    """insns_per_step and flash_bytes_controller of the headline design in float on Cortex-M4F (None without QEMU)."""
+    from .mcu import run_mcu
+
+    try:
+        r = run_mcu(HEADLINE_DESIGN, "cortex-m4f", 20.0)
+    except AdaptiveOfError as exc:  # no cross toolchain or QEMU here: say so in the numbers
+        return {"insns_per_step": None, "flash_bytes_controller": None, "mcu_skipped": str(exc)}
+    return {
+        "insns_per_step": r.insns_per_step,
+        "flash_bytes_controller": r.flash_bytes_controller,
+        "mcu_ram_bytes": r.ram_bytes,
+        "mcu_u_bitexact": r.bitexact,
+    }
+
+
+def _vm(fun: ca.Function, tmp: Path, src: Path, args: list[str]) -> float | None:
+    if shutil.which("g++") is None:
+        return None
+    root = Path(ca.__file__).parent
+    if not (root / "include" / "casadi" / "casadi.hpp").is_file():
+        return None
+    path = tmp / "law.casadi"
+    fun.save(str(path))
+    exe = tmp / "bench_vm"
+    _run(["g++", "-O2", "-std=c++17", f"-I{root / 'include'}", "-o", str(exe), str(src / "bench_vm.cpp"),
+          f"-L{root}", "-lcasadi", f"-Wl,-rpath,{root}"])  # fmt: skip
+    out = _run([str(exe), str(path), str(STEPS // 4), str(REPS), *args])
+    return round(_value(out, "ns_per_call_median"), 1)
+
+
+def _lambdify_ns(step: Any, point: list[float]) -> float:
+    fun = step.function
+    outs = [fun.sx_out(i) for i in range(fun.n_out())]
+    y, xc = fun.sx_in(0), fun.sx_in(1)
+    exprs = to_sympy([fun.call([y, xc])[i] for i in range(len(outs))])
+    syms = [symbol(y.name())] + [symbol(xc[i].name()) for i in range(xc.numel())]
+    f = sp.lambdify(
+        syms, exprs, modules=[{"lncosh": lambda v: abs(v) + math.log1p(math.exp(-2 * abs(v))) - math.log(2)}, "math"]
+    )
+    return round(_median_ns(lambda: f(*point), 5000), 1)
+
+
+def table(r: dict[str, Any]) -> str:
+    """The README table."""
+    m = r["machine"]
+    ratios = r["ratios"]
+    vm = "skipped (no g++ or no CasADi headers)" if r["casadi_vm_ns"] is None else f"{r['casadi_vm_ns']:.1f} ns"
+    ops = r["step_ops"]
+    trans = ", ".join(f"{k} {v}" for k, v in sorted(ops["transcendental_calls"].items()))
+    trans = f"{ops['operations']} / {ops['transcendentals']} ({trans})"
+    fn = f"{r['casadi_function_ns']:.0f} ns ({ratios['casadi_function_over_generated']}x)"
+    lam = f"{r['sympy_lambdify_ns']:.0f} ns ({ratios['sympy_lambdify_over_generated']}x)"
+    rows = [
+        ("generated C step, double (-O2, 10^6 steps, median of 7)", f"{r['step_ns_double']:.1f} ns"),
+        ("generated C step, float", f"{r['step_ns_float']:.1f} ns ({ratios['float_over_double']}x double)"),
+        ("casadi.Function called from Python (x slower than the generated step)", fn),
+        ("CasADi virtual machine from C++ (libcasadi)", f"{vm} ({ratios['casadi_vm_over_generated']}x)"),
+        ("SymPy lambdify (math module)", lam),
+        ("step: operations / transcendental calls", trans),
+        ("closed-loop C real-time factor (1 kHz, plant of 4 RK4 substeps, no per-step output)",
+         f"{r['realtime_factor']:.0f}"),
+        ("the same with 1 RK4 substep (largest x1 difference over 20 s)",
+         f"{r['realtime_factor_1_substep']:.0f} ({r['substeps_1_vs_4_20s']['max_abs_x1_counts']:.2g} counts)"),
+        ("Monte Carlo batch runner: closed-loop steps/s per core (C loop, rows, metrics, claims)",
+         f"{r['mc_steps_per_s_per_core']:.3g}"),
+        ("Monte Carlo throughput, 2 workers over 1", f"{r['mc_scaling_2_workers']:.2f}x"),
+        (f"{HEADLINE_DESIGN} float on Cortex-M4F (QEMU): instructions per step min / median / max",
+         "skipped" if r.get("insns_per_step") is None else
+         " / ".join(f"{r['insns_per_step'][k]:.0f}" for k in ("min", "median", "max"))),
+        (f"{HEADLINE_DESIGN} float on Cortex-M4F: controller flash",
+         "skipped" if r.get("flash_bytes_controller") is None else f"{r['flash_bytes_controller']} bytes"),
+        ("derive, all checks: " + ", ".join(f"{k} {v:.2f} s" for k, v in r["derive_s"].items() if k != "total"),
+         f"{r['derive_s']['total']:.2f} s total"),
+        ("codegen (double + float) plus gcc -O2 -c", f"{r['codegen_compile_s']:.2f} s"),
+        ("static RAM of the controller state (double / float)",
+         f"{r['static_ram_bytes_double']} / {r['static_ram_bytes_float']} bytes"),
+        ("stack of step + law (double / float, -fstack-usage; CasADi's f0 is inlined)",
+         f"{r['stack_bytes']['double']['call_chain']} / {r['stack_bytes']['float']['call_chain']} bytes"),
+    ]  # fmt: skip
+    out = [f"Measured on {m['cpu']}, {m['cores']} cores, {m['gcc']}, Python {m['python']}, casadi {m['casadi']}.", "",
+           "| measurement | result |", "|---|---|"]  # fmt: skip
+    out += [f"| {a} | {b} |" for a, b in rows]
+    return "\n".join(out) + "\n"

@@ -1,0 +1,132 @@
+"""The design beside its plant class's baseline controllers, in the same quantised loop: runs, table, figure."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .. import plants
+from ..codegen.step import build_step
+from ..core.errors import SpecError
+from ..core.progress import Progress
+from ..pipeline.steps import Derivation, derive, require_proof
+from ..sim import twin as loop
+from ..sim.figures import png_bytes
+from ..sim.runs import truth as estimate_truth
+from ..spec.model import Spec
+
+TRANSIENT_S = 20.0  # metrics are taken after this
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """The comparison's metrics per controller, its Markdown table, one headline and the files."""
+
+    rows: dict[str, dict[str, Any]]
+    table: str
+    headline: str
+    files: dict[str, str | bytes]
+
+
+def compare(d: Derivation | Spec | str | Path, t_end: float = 300.0) -> Comparison:
+    """Run the design and its class's baselines (same plant, encoder, DAC, reference) for ``t_end`` s.
+
+    Raises
+    ------
+    SpecError
+        If the class has no baselines, the spec no [target] or velocity step, or t_end is too short.
+    """
+    if not (isinstance(t_end, (int, float)) and TRANSIENT_S < t_end < 1e5):
+        raise SpecError(f"--t-end must be more than {TRANSIENT_S:g} s (the transient) and below 1e5, got {t_end!r}")
+    d = d if isinstance(d, Derivation) else derive(d)
+    spec = d.spec
+    baselines = plants.get(spec.plant_class).baselines(d.design)
+    if not baselines:
+        raise SpecError(f"the plant class {spec.plant_class!r} has no baseline controllers to compare with")
+    if spec.target is None or spec.reference.kind != "velocity_step":
+        raise SpecError("compare runs the baselines on a design with a [target] and a velocity step reference")
+    require_proof(d, "compare")
+    truth = list(estimate_truth(d.design).values())
+    runs, rows = {}, {}
+    step = build_step(d.design)
+    model = plants.get(spec.plant_class).model(spec)
+    controllers = {"velocity_free (this design)": lambda: loop.DesignController(step)}
+    controllers.update({b.title: b.controller for b in baselines.values()})
+    for name, make in controllers.items():
+        prog = Progress(f"compare: {name}", t_end, t_end * 0.03)
+        runs[name], _ = loop.run(make(), model, spec, t_end, every=1, progress=prog.update)
+        rows[name] = metrics(runs[name], truth, float(spec.target.dac_max))
+    table = table_markdown(rows, t_end, spec)
+    names = list(rows)
+    free, worst = rows[names[0]]["chatter_rms_du"], max(names[1:], key=lambda n: rows[n]["chatter_rms_du"])
+    headline = f"chatter of {worst} / this design: {rows[worst]['chatter_rms_du'] / free:.3g}"
+    files = {
+        "comparison.md": table,
+        "comparison.json": json.dumps({"t_end": t_end, "controllers": rows}, indent=2) + "\n",
+        "comparison.png": png_bytes(figure(runs, spec.name, spec.target.position_unit)),
+    }
+    return Comparison(rows, table, headline, files)
+
+
+def metrics(cols: dict[str, np.ndarray], truth: list[float], u_max: float) -> dict[str, float | int | None]:
+    """rms velocity error and chatter after the transient, saturated samples, estimate drift."""
+    t = cols["t"]
+    late = t >= TRANSIENT_S
+    e = cols["x2"][late] - cols["r2"][late]
+    du = np.diff(cols["u"][late])
+    drift = None
+    ests = [k for k in cols if k.startswith("est_")]
+    if ests:
+        i0 = int(np.argmax(late))
+        drift = max(abs(float(cols[k][-1] - cols[k][i0])) / abs(tr) for k, tr in zip(ests, truth, strict=True))
+    return {
+        "rms_velocity_error": float(np.sqrt(np.mean(e**2))),
+        "chatter_rms_du": float(np.sqrt(np.mean(du**2))),
+        "saturated_samples": int(np.sum(np.abs(cols["u_unsat"]) > u_max)),
+        "estimate_drift": drift,
+    }
+
+
+def table_markdown(rows: dict[str, dict[str, float | int | None]], t_end: float, spec: Spec) -> str:
+    """The comparison table (Markdown)."""
+    t = spec.target
+    loop_text = f"{t.rate_hz:g} Hz, floor encoder, DAC +-{t.dac_max}, {t_end:g} s"
+    out = [
+        f"| controller ({loop_text}) | rms x2 - r2 after "
+        f"{TRANSIENT_S:g} s [counts/s] | chatter: rms of u[k] - u[k-1] [counts] | saturated samples | "
+        f"estimate drift {TRANSIENT_S:g}-{t_end:g} s (max relative) |",
+        "|---|---|---|---|---|",
+    ]
+    for name, m in rows.items():
+        drift = "n/a (no estimates)" if m["estimate_drift"] is None else f"{m['estimate_drift']:.3g}"
+        rms, chatter, sat = m["rms_velocity_error"], m["chatter_rms_du"], m["saturated_samples"]
+        out.append(f"| {name} | {rms:.3g} | {chatter:.3g} | {sat} | {drift} |")
+    return "\n".join(out) + "\n"
+
+
+def figure(runs: dict[str, dict[str, np.ndarray]], name: str, units: str = "counts"):  # noqa: ANN201 - a Figure
+    """One plot: velocity error and command of every controller, one row each."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(12, 2.3 * len(runs)))
+    axes = fig.subplots(len(runs), 2, sharex=True, squeeze=False)
+    for row, (name, cols) in zip(axes, runs.items(), strict=True):
+        t = cols["t"]
+        row[0].plot(t, cols["x2"] - cols["r2"], lw=0.6)
+        row[0].set_ylim(-25, 25)
+        row[0].set_ylabel(f"x2 - r2 [{units}/s]")
+        row[0].set_title(name, fontsize=9, loc="left")
+        row[1].plot(t, cols["u"], lw=0.6)
+        row[1].set_ylabel(f"u [{units}]")
+        row[1].set_title(name, fontsize=9, loc="left")
+        for ax in row:
+            ax.grid(alpha=0.3)
+    for ax in axes[-1]:
+        ax.set_xlabel("t [s]")
+    fig.suptitle(f"{name} in the quantised loop: velocity error (clipped to +-25) and command", fontsize=11)
+    fig.tight_layout()
+    return fig
