@@ -82,9 +82,10 @@ def test_coupled_reports_the_integrability_obstacle(cli):
     assert rc == 0 and any("no direct I&I split" in n and "U[1]" in n for n in notes)
 
 
-def test_the_readme_spec_example_verifies(cli, tmp_path):
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text()
-    block = readme[readme.index("```toml") + len("```toml") :]
+def test_the_documented_spec_example_verifies(cli, tmp_path):
+    """The spec example of the docs' Spec format page (moved there from the README) proves as written."""
+    page = (Path(__file__).resolve().parents[1] / "docs" / "guide" / "spec-format.md").read_text()
+    block = page[page.index("```toml") + len("```toml") :]
     path = tmp_path / "example.toml"
     path.write_text(block[: block.index("```")])
     rc, out, err = cli("derive", str(path), "--json")

@@ -1,9 +1,11 @@
 """The API reference is generated from ``adaptive_of.__all__``: a public name can't be missed.
 
-``api.md`` groups the public names under headings with one directive per group::
+``api.rst`` groups the public names under headings with one directive per group::
 
-    ```{aof-api} derive generate_c simulate
-    ```
+    .. aof-api:: derive generate_c simulate
+
+(an reStructuredText page: the autodoc directives it expands to, and the numpydoc docstrings,
+are reStructuredText; inside a MyST page they would be read as Markdown).
 
 The directive documents each name as what it is at build time (a class with autoclass, a
 function with autofunction, a module with automodule, anything else with autodata), always as
@@ -64,8 +66,14 @@ class AofApi(SphinxDirective):
             seen[name] = env.docname
             if name not in aof.__all__:
                 raise self.error(f"adaptive_of.{name} is not in adaptive_of.__all__")
-            directive, options = _directive_for(getattr(aof, name))
+            obj = getattr(aof, name)
+            directive, options = _directive_for(obj)
             source = self.get_source_info()[0]
+            if directive == "autodata":  # a plain value: its type's docstring would say nothing
+                what = "The package's version." if name == "__version__" else f"A ``{type(obj).__name__}``."
+                for line in (f".. py:data:: adaptive_of.{name}", f"   :value: {obj!r}", "", f"   {what}", ""):
+                    lines.append(line, source)
+                continue
             lines.append(f".. {directive}:: adaptive_of.{name}", source)
             for option in options:
                 lines.append(f"   {option}", source)
@@ -82,7 +90,7 @@ def _check_complete(app: Sphinx, env: object) -> None:
     missing = [n for n in aof.__all__ if n not in documented]
     if missing:
         raise ApiIncompleteError(
-            f"docs/api.md does not document these names of adaptive_of.__all__: {', '.join(missing)}"
+            f"docs/api.rst does not document these names of adaptive_of.__all__: {', '.join(missing)}"
         )
 
 

@@ -1,0 +1,63 @@
+"""The documentation's sources: a short README, an API page with every public name, clean notebooks.
+
+The docs themselves are built (notebooks executed, warnings as errors) by ``.ci/run``, not here.
+"""
+
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+import adaptive_of as aof
+
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
+NOTEBOOKS = sorted(p for p in DOCS.rglob("*.ipynb") if not {"_build", ".ipynb_checkpoints"} & set(p.parts))
+
+
+def api_names() -> list[str]:
+    """The names the API page documents: the arguments of its ``aof-api`` directives."""
+    text = (DOCS / "api.rst").read_text()
+    return [name for line in re.findall(r"^\.\. aof-api::(.*)$", text, re.M) for name in line.split()]
+
+
+def test_the_readme_is_at_most_300_lines():
+    assert len((ROOT / "README.md").read_text().splitlines()) <= 300
+
+
+def test_the_api_page_documents_every_public_name_once():
+    names = api_names()
+    assert sorted(set(names)) == sorted(aof.__all__), set(aof.__all__) ^ set(names)
+    assert len(names) == len(set(names)), [n for n in names if names.count(n) > 1]
+
+
+def test_the_api_page_refers_to_public_names_only():
+    text = (DOCS / "api.rst").read_text()
+    assert not re.search(r"adaptive_of\.[a-z_]+\.", text)  # no adaptive_of.<module>.<name>
+
+
+def test_there_are_notebooks():
+    assert {p.name for p in NOTEBOOKS} >= {"pendulum.ipynb", "equations.ipynb", "montecarlo.ipynb", "mcu.ipynb"}
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebooks_are_valid_and_have_no_stored_outputs(path):
+    nb = json.loads(path.read_text())
+    assert nb["nbformat"] == 4 and isinstance(nb["cells"], list) and nb["cells"]
+    assert nb["metadata"]["kernelspec"]["language"] == "python"
+    for cell in nb["cells"]:
+        assert cell["cell_type"] in {"code", "markdown", "raw"}
+        assert isinstance(cell["source"], str | list)
+        if cell["cell_type"] == "code":
+            assert cell["outputs"] == [] and cell["execution_count"] is None, (path.name, cell["source"][:80])
+
+
+@pytest.mark.parametrize("path", NOTEBOOKS, ids=[p.name for p in NOTEBOOKS])
+def test_notebooks_use_the_public_api(path):
+    """``from adaptive_of.<module> import`` only with a ``# internal:`` note, for the package move."""
+    for cell in json.loads(path.read_text())["cells"]:
+        source = "".join(cell["source"])
+        for line in source.splitlines():
+            if re.search(r"(from|import)\s+adaptive_of\.\w+", line):
+                assert "# internal:" in line, (path.name, line)
