@@ -41,6 +41,7 @@ nb_execution_raise_on_error = True
 nb_execution_timeout = 300
 nb_execution_show_tb = True
 nb_merge_streams = True
+nb_render_markdown_format = "myst"  # a Derivation's Markdown (tables, $$ math) is rendered like the pages
 
 # autodoc and numpydoc: the public names as the user imports them
 autodoc_member_order = "bysource"
