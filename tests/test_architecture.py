@@ -204,3 +204,11 @@ def test_every_module_says_its_job_in_one_line(module):
     doc = ast.get_docstring(ast.parse(_modules()[module].read_text()))
     assert doc and doc.strip() and doc.strip() != ".", module
     assert len(doc.strip().splitlines()[0]) <= 120, module
+
+
+def test_the_tests_mirror_the_layers():
+    tests = Path(__file__).parent
+    for layer in LAYERS:
+        assert sorted((tests / layer).glob("test_*.py")), f"tests/{layer}/ has no test module"
+    loose = {p.name for p in tests.glob("test_*.py")}
+    assert loose <= {"test_api.py", "test_architecture.py", "test_cli.py", "test_docs.py", "test_robustness.py"}, loose

@@ -47,7 +47,7 @@ class Derivation:
     laws : dict
         Each law in the spec's expression syntax (a list of strings for vector laws).
     checks : tuple of CheckResult
-        The verdicts, in the order of :data:`adaptive_of.verify.CHECKS`.
+        The verdicts, in the order of :data:`adaptive_of.proof.prover.CHECKS`.
     seconds : float
         Time taken by build and proof.
     """

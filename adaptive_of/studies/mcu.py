@@ -292,13 +292,13 @@ def _counts(design: Any, t_end: float) -> tuple[np.ndarray, str]:
 
     try:
         counts = simulate(design, "c", t_end).columns["counts"]
-        source = "the host C loop (adaptive_of.simulate mode c)"
+        source = "the host C loop (aof.simulate, mode c)"
     except (AdaptiveOfError, KeyError) as exc:
         if isinstance(exc, SpecError):
             raise
         # Where the C loop cannot be built, its Python twin, tested equal to it to the last bit.
         counts = simulate(design, "discrete", t_end).columns["counts"]
-        source = "the Python twin of the host loop (adaptive_of.simulate mode discrete; the C loop failed here)"
+        source = "the Python twin of the host loop (aof.simulate, mode discrete; the C loop failed here)"
     c = np.asarray(counts, dtype=np.float64)
     n = int(math.floor(t_end * design.spec.target.rate_hz + 0.5)) + 1
     if len(c) != n:
@@ -313,7 +313,7 @@ def _counts(design: Any, t_end: float) -> tuple[np.ndarray, str]:
 def _counts_source(counts: np.ndarray) -> tuple[str, str]:
     n = len(counts)
     header = (
-        "/* Encoder counts recorded by the host loop; written by adaptive_of.mcu. */\n"
+        "/* Encoder counts recorded by the host loop; written by adaptive-of (studies.mcu). */\n"
         "#ifndef AOF_REPLAY_COUNTS_H\n#define AOF_REPLAY_COUNTS_H\n#include <stdint.h>\n"
         f"#define AOF_N_COUNTS {n}\nextern const int32_t aof_counts[AOF_N_COUNTS];\n#endif\n"
     )
@@ -647,7 +647,8 @@ def _libm_logs(d: Path, tools: _Tools, target: Cpu, build: _Build, timeout: floa
     if sincos in _undefined(shutil.which("nm") or "nm", build.host_objs, d) and {sin, cos} <= set(names):
         listing += f"#ifdef AOF_LOG_SINCOS\nAOF_WRAP_SINCOS({names.index(sin)}, {names.index(cos)}, {sincos})\n#endif\n"
         host_wrap += ["-DAOF_LOG_SINCOS", f"-Wl,--wrap={sincos}"]
-    (d / "libm_wrap_list.h").write_text("/* The wrapped libm functions; written by adaptive_of.mcu. */\n" + listing)
+    header = "/* The wrapped libm functions; written by adaptive-of (studies.mcu). */\n"
+    (d / "libm_wrap_list.h").write_text(header + listing)
     _run([tools.host_cc, *build.strict, *host_wrap, "-I.", "-o", "host_libm", "replay.c", "libm_log.c",
           "replay_counts.c", *build.host_objs, "-lm"], d, "the host libm-log build")  # fmt: skip
     _run([*build.arm, *wrap, "-o", "libm.elf", "startup.c", "replay.c", "libm_log.c", "replay_counts.c", *build.objs,

@@ -270,7 +270,7 @@ def _settle_signal(traj: Any) -> tuple[str, np.ndarray, np.ndarray]:
 def metrics(traj: Any, summary: dict[str, Any]) -> dict[str, Any]:
     """The per-run numbers of a campaign, from a run and its summary.
 
-    ``settling_time_s`` is :func:`adaptive_of.summary.settling_time` of the velocity error for a
+    ``settling_time_s`` is :func:`adaptive_of.sim.summary.settling_time` of the velocity error for a
     velocity step (of e1 for other tracking, of the position for stabilization), None if it does
     not settle; ``max_abs_e_after_settling`` the largest |velocity error| from then on (|x2|
     for stabilization); ``final_error`` the largest |settling signal| over the last second, the

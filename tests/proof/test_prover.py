@@ -8,7 +8,7 @@ from adaptive_of.pipeline.loading import load_spec, parse_spec
 from adaptive_of.pipeline.steps import build_design, law_texts
 from adaptive_of.proof.prover import prove_zero
 
-from .conftest import BUILTINS, SPECS, spec_text
+from ..conftest import BUILTINS, SPECS, spec_text
 
 
 def _derive(name, replace=None, laws=None):

@@ -11,7 +11,7 @@ import pytest
 import adaptive_of as aof
 from adaptive_of.sim import twin as loop
 
-from .conftest import spec_text
+from ..conftest import spec_text
 
 COUPLED3_TARGET = (
     '\n[target]\nrate_hz = 1000.0\nposition_unit = "m"\ncounts_per_unit = 100000.0\nu_max = 100.0\ndac_max = 32767\n'
@@ -77,7 +77,7 @@ def test_coupled3_with_a_target_runs_the_vector_c_loop_equal_to_its_twin():
 
 def test_make_builds_the_loop_of_a_scalar_design(tmp_path):
     """`make -C codegen DESIGN=... GEN=...` works for a user's scalar design, not only the rotor."""
-    repo = Path(__file__).resolve().parents[1]
+    repo = Path(__file__).resolve().parents[2]
     gen = tmp_path / "gen"
     aof.generate_c("pendulum").write(gen)
     res = subprocess.run(["make", "-s", "-C", str(repo / "codegen"), "DESIGN=pendulum", f"GEN={gen}",

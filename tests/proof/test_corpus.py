@@ -22,7 +22,7 @@ from adaptive_of.core.sympy_bridge import lncosh, symbol, to_sympy1
 from adaptive_of.pipeline.steps import derive
 from adaptive_of.spec.reader import DESIGNS_DIR
 
-from .conftest import spec_text
+from ..conftest import spec_text
 
 x = symbol("x1")
 R = sp.Rational

@@ -16,7 +16,7 @@ from adaptive_of.core.errors import DesignError
 from adaptive_of.plants.equations import Obstruction, rest_of
 from adaptive_of.spec.reader import DESIGNS_DIR
 
-from .conftest import SPECS
+from ..conftest import SPECS
 
 #: built-in design -> its twin written as equations (tests/specs/eq_*.toml)
 TWINS = {name: f"eq_{name}" for name in ("scalar_stabilization", "scalar_tracking", "coupled3", "cmg_rotor")}

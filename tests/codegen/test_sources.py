@@ -16,7 +16,7 @@ from adaptive_of.pipeline.loading import load_spec
 from adaptive_of.pipeline.steps import build_design
 from adaptive_of.sim import twin as loop
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parents[2]
 HARNESS = flags.HARNESS
 GEN = REPO / "generated"
 STRICT = list(flags.STRICT)

@@ -8,7 +8,7 @@ from adaptive_of.core.errors import SpecError
 from adaptive_of.pipeline.loading import load_spec, parse_spec
 from adaptive_of.spec.reader import DESIGNS_DIR, builtin_names
 
-from .conftest import ALL_BUILTINS, BUILTINS, EXIT_1_BUILTINS, spec_text
+from ..conftest import ALL_BUILTINS, BUILTINS, EXIT_1_BUILTINS, spec_text
 
 
 def test_builtins_are_the_four_report_designs_and_the_pendulum():

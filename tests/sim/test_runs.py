@@ -11,7 +11,7 @@ from adaptive_of.pipeline.loading import load_spec
 from adaptive_of.pipeline.steps import build_design
 from adaptive_of.sim.runs import continuous
 
-from .conftest import BUILTINS
+from ..conftest import BUILTINS
 
 
 def read_csv(path):

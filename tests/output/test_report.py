@@ -10,7 +10,7 @@ from adaptive_of.core.sympy_bridge import to_sympy
 from adaptive_of.output.report import markdown
 from adaptive_of.spec.reader import DESIGNS_DIR
 
-from .conftest import ALL_BUILTINS  # the built-ins that design (attitude, two_link_arm exit 1)
+from ..conftest import ALL_BUILTINS  # the built-ins that design (attitude, two_link_arm exit 1)
 
 
 @pytest.fixture(scope="module")

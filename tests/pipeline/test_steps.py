@@ -15,7 +15,7 @@ from adaptive_of.pipeline.steps import build_design, law_texts
 from adaptive_of.proof.prover import CHECKS
 from adaptive_of.spec.reader import DESIGNS_DIR
 
-from .conftest import BUILTINS
+from ..conftest import BUILTINS
 
 
 @pytest.mark.parametrize("name", BUILTINS)
@@ -85,7 +85,7 @@ def test_coupled_reports_the_integrability_obstacle(cli):
 
 def test_the_documented_spec_example_verifies(cli, tmp_path):
     """The spec example of the docs' Spec format page (moved there from the README) proves as written."""
-    page = (Path(__file__).resolve().parents[1] / "docs" / "guide" / "spec-format.md").read_text()
+    page = (Path(__file__).resolve().parents[2] / "docs" / "guide" / "spec-format.md").read_text()
     block = page[page.index("```toml") + len("```toml") :]
     path = tmp_path / "example.toml"
     path.write_text(block[: block.index("```")])
@@ -98,7 +98,7 @@ def test_coupled_w_with_a_decimal_coefficient_proves_exactly():
     """0.3 is 3/10: the W map of the coupled class stays exact in the proof (it once read 'not linear')."""
     import adaptive_of as aof
 
-    from .conftest import spec_text
+    from ..conftest import spec_text
 
     text = spec_text("coupled3").replace(
         'W = [["x2[2]", "-x2[1]", "0.5*x2[3]"]]', 'W = [["0.3*x2[2]", "-x2[1]", "0.5*x2[3]"]]'
@@ -112,7 +112,7 @@ def test_a_structurally_zero_w_entry_converts_to_zero():
     """CasADi emits no instruction for an entry it knows is 0; the bridge once returned None (exit 3)."""
     import adaptive_of as aof
 
-    from .conftest import spec_text
+    from ..conftest import spec_text
 
     old, new = 'W = [["x2[2]", "-x2[1]", "0.5*x2[3]"]]', 'W = [["0", "-x2[1]", "0.5*x2[3]"]]'
     assert aof.derive(aof.parse_spec(spec_text("coupled3").replace(old, new), "coupled_zero.toml")).passed
