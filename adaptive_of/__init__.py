@@ -45,6 +45,8 @@ _LAZY = {  # heavier parts (Dask, the cross toolchain) imported on first use
     "CampaignSpec": ("studies.montecarlo", "CampaignSpec"),
     "run_campaign": ("studies.montecarlo", "run_campaign"),
     "run_mcu": ("studies.mcu", "run_mcu"),
+    "TuneSpec": ("studies.tuning", "TuneSpec"),
+    "tune": ("studies.tuning", "tune"),
 }
 
 
@@ -73,6 +75,7 @@ __all__ = [
     "Spec",
     "SpecError",
     "Trajectory",
+    "TuneSpec",
     "VerificationError",
     "__version__",
     "bench",
@@ -90,5 +93,6 @@ __all__ = [
     "run_mcu",
     "simulate",
     "spec_from_dict",
+    "tune",
     "verdict",
 ]

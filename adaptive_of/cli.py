@@ -87,25 +87,30 @@ def _codegen(args: argparse.Namespace) -> int:
 
 def _print_runs(name: str, runs: list, summaries: list[dict]) -> None:
     for traj, s in zip(runs, summaries, strict=True):
-        held = sum(c["holds"] for c in s["claims"])
+        held = sum(c["status"] == "holds" for c in s["claims"])
         label = " (UNPROVEN design)" if s.get("unproven") else ""
+        met = sum(r["held"] for r in s["requirements"])
         print(
             f"{name} {traj.mode}{label}: {s['samples']} rows to t = {s['t_end']:g} s, peak |u| {s['peak_abs_u']:.6g}, "
-            f"saturated {s['saturated_samples']}, V monotone {s['V_monotone']}, claims held {held}/{len(s['claims'])}"
+            f"saturated {s['saturated_samples']}, requirements met {met}/{len(s['requirements'])}, "
+            f"claims held {held}/{len(s['claims'])}"
         )
+        for r in s["requirements"]:
+            print(f"  requirement {r['text']}")
         for c in s["claims"]:
-            print(f"  {'holds' if c['holds'] else 'FAILS'}: {c['claim']}: {c['value']}")
+            print(f"  {c['status'].upper() if c['status'] == 'fails' else c['status']}: {c['claim']}: {c['value']}")
 
 
 def _verdicts(runs: list, summaries: list[dict]) -> int:
-    """Exit 1 with one line when any run diverged or failed a claim (its outputs are written)."""
+    """Exit 1 with one line naming every mode that diverged, missed a requirement or failed a claim."""
     from .pipeline.steps import verdict
 
-    for traj, s in zip(runs, summaries, strict=True):
-        why = verdict(s)
-        if why:
-            _say(f"{traj.design} {traj.mode}: {why}")
-            return 1
+    failing = [
+        f"{traj.design} {traj.mode}: {why}" for traj, s in zip(runs, summaries, strict=True) if (why := verdict(s))
+    ]
+    if failing:
+        _say(" | ".join(failing))
+        return 1
     return 0
 
 
@@ -201,6 +206,21 @@ def _montecarlo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _tune(args: argparse.Namespace) -> int:
+    from .output.fsio import write_files
+    from .studies.montecarlo import parse_vary
+    from .studies.tuning import TuneSpec, text, tune
+
+    out = _out_folder(args.out)
+    ts = TuneSpec(args.design, args.runs, tuple(parse_vary(v) for v in args.vary), args.budget_s, args.t_end,
+                  args.seed, args.workers, args.scheduler)  # fmt: skip
+    result = tune(ts, progress=sys.stderr.isatty())
+    write_files(out, result.files)
+    print(json.dumps(result.summary, indent=2) if args.json else text(result) + f"\nwrote {out}: "
+          + ", ".join(sorted(result.files)))  # fmt: skip
+    return 0 if result.met else 1
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``adaptive-of``."""
     p = argparse.ArgumentParser(
@@ -269,6 +289,20 @@ def parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
     o.add_argument("--json", action="store_true", help="print the summary as JSON")
     o.set_defaults(run=_montecarlo)
+    u = sub.add_parser("tune", help="search the design numbers to meet the requirements on the C loop")
+    u.add_argument("design", metavar="NAME|PATH", help=design_help)
+    u.add_argument("--out", required=True, metavar="DIR", help="output folder (tuned.toml, tuning.json, plot)")
+    u.add_argument("--runs", type=int, default=0, metavar="N", help="sampled plants besides the nominal one")
+    u.add_argument("--vary", action="append", default=[], metavar="KEY=P%",
+                   help="sample KEY's true value within +-P %% (repeatable, with --runs)")  # fmt: skip
+    u.add_argument("--budget-s", type=float, default=120.0, metavar="S", help="wall-clock budget (default 120)")
+    u.add_argument("--t-end", type=float, default=20.0, metavar="T", help="seconds of each C-loop run (default 20)")
+    u.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the search and the sampling")
+    where = u.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, metavar="W", help="local Dask worker processes (default: one per core)")
+    where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
+    u.add_argument("--json", action="store_true", help="print the summary as JSON")
+    u.set_defaults(run=_tune)
     return p
 
 

@@ -285,13 +285,37 @@ def simulate(d: Derivation | Spec | str | Path, mode: str = "continuous", t_end:
 
 
 def verdict(summary: dict[str, Any]) -> str | None:
-    """One line saying why a run failed (diverged, claims that fail), or None if it did not."""
+    """One line saying why a run failed, or None if it did not.
+
+    A run fails when it diverged (a plant or controller state, or the command, non-finite or
+    beyond 1e12), when a requirement is not met (named with its limit and the measured value, in
+    the spec's units), or when the run contradicts a claim (status ``fails``); a claim that is not
+    applicable or not yet met in a finite run does not fail it.
+    """
+    reasons = []
     if summary.get("diverged"):
-        return f"the run diverged at t = {summary.get('diverged_at')} s (a state non-finite or beyond 1e12)"
-    failed = [c["claim"] for c in summary["claims"] if not c["holds"]]
+        what = summary.get("diverged_signal")
+        reasons.append(
+            f"the run diverged at t = {summary.get('diverged_at')} s"
+            + (f" ({what} non-finite or beyond 1e12)" if what else " (a state non-finite or beyond 1e12)")
+        )
+    failed = [r for r in summary.get("requirements", ()) if not r["held"]]
     if failed:
-        return f"{len(failed)} claim(s) fail: " + "; ".join(failed)
-    return None
+        reasons.append(
+            f"{len(failed)} requirement(s) not met: "
+            + "; ".join(
+                f"{r['requirement']} {r['limit']:g} {r['unit']}, measured {r['measured']:.4g} {r['unit']}"
+                if r["measured"] is not None
+                else f"{r['requirement']} {r['limit']:g} {r['unit']}, never met"
+                for r in failed
+            )  # fmt: skip
+        )
+    contradicted = [
+        c["claim"] for c in summary["claims"] if c.get("status", "holds" if c["holds"] else "fails") == "fails"
+    ]
+    if contradicted:
+        reasons.append(f"{len(contradicted)} claim(s) fail: " + "; ".join(contradicted))
+    return "; ".join(reasons) if reasons else None
 
 
 @dataclass(frozen=True)

@@ -13,41 +13,131 @@ import numpy as np
 from .protocol import Claim
 
 
+def _position_counts(traj: Any) -> np.ndarray:
+    """|position error| per row in encoder counts: what the encoder reads in a loop, the true error scaled
+    in the continuous run (the tracking error, or the position itself when regulating)."""
+    c = traj.columns
+    ref = c["r1"] if "r1" in c else np.zeros_like(c["t"])
+    if "counts" in c:
+        return np.abs(c["counts"] - np.floor(ref * traj.counts_per_unit))
+    return np.max(np.abs(np.vstack([x - ref for x in traj.series("x1")])), axis=0) * traj.counts_per_unit
+
+
+def _band_counts(traj: Any, summary: dict[str, Any]) -> float | None:
+    """The position band the run is held to, in counts: the requirement's, else two counts of a [target]."""
+    for r in summary.get("requirements", ()):
+        if r["requirement"] == "position_band_counts":
+            return float(r["limit"])
+        if r["requirement"] == "position_band":
+            return float(r["limit"]) * traj.counts_per_unit
+    return 2.0 if traj.spec is not None and traj.spec.target is not None else None
+
+
+def _tail(t: np.ndarray) -> np.ndarray:
+    return t >= t[-1] - min(1.0, 0.5 * (t[-1] - t[0]))
+
+
+def _shrinking(t: np.ndarray, err: np.ndarray) -> bool:
+    """Is the error's envelope shrinking: its largest value over the last quarter of the run below 0.9 of
+    that over the quarter before (an asymptotic claim on its way in a finite run)?"""
+    span = t[-1] - t[0]
+    last = err[t >= t[-1] - 0.25 * span]
+    before = err[(t >= t[-1] - 0.5 * span) & (t < t[-1] - 0.25 * span)]
+    if len(last) == 0 or len(before) == 0 or not np.all(np.isfinite(err)):
+        return False
+    return float(np.max(last)) < 0.9 * float(np.max(before))
+
+
+def _converges(claim: str, t: np.ndarray, err: np.ndarray, band: float, unit: str) -> Claim:
+    """Holds within the band over the last second; not yet met where the error still shrinks; else fails."""
+    worst = float(np.max(err[_tail(t)]))
+    value = f"max {worst:.3g} {unit} over the last second (band {band:g} {unit})"
+    if worst <= band:
+        return Claim(claim, True, value)
+    if _shrinking(t, err):
+        return Claim(claim, False, value + "; still shrinking at the end of the run", "not yet met")
+    return Claim(claim, False, value)
+
+
+def _position_claim(traj: Any, summary: dict[str, Any], claim: str) -> Claim:
+    t = traj.columns["t"]
+    band = _band_counts(traj, summary)
+    if band is not None:
+        return _converges(claim, t, _position_counts(traj), band, "counts")
+    # no encoder: within 1 % of the initial error, in the plant's unit
+    err = _position_counts(traj)
+    x0 = max(float(err[0]), max(abs(float(v[0])) for v in traj.series("x2")))
+    return _converges(claim, t, err, 1e-2 * x0 if x0 > 0 else 1e-9, traj.units[0])
+
+
+def excited(summary: dict[str, Any]) -> tuple[bool, str]:
+    """Is the run persistently exciting, by the measure of its summary, and the numbers saying so."""
+    pe = summary.get("excitation") or {}
+    measure, threshold = pe.get("measure"), pe.get("threshold")
+    if measure is None:
+        return False, "no regressor measure for this design"
+    text = (
+        f"excitation sqrt(lambda_min) of the scaled regressors' Gram matrix over the last {pe['window_s']:.3g} s "
+        f"= {measure:.3g} against {threshold:.3g} (what the actuator resolves)"
+    )
+    return measure > threshold, text
+
+
+def claim_estimates_converge(traj: Any, summary: dict[str, Any], where: str) -> Claim:
+    """Under persistent excitation the estimates converge to the true values; not applicable without it."""
+    claim = f"{where}: under persistent excitation the estimates converge to the true values"
+    ok, why = excited(summary)
+    if not ok:
+        return Claim(claim, False, f"not persistently exciting: {why}", "not applicable")
+    c, t = traj.columns, traj.columns["t"]
+    rel = {k: np.abs(c[k] - v) / max(abs(v), 1e-300) for k, v in traj.truth.items() if k in c}
+    worst = np.max(np.vstack(list(rel.values())), axis=0) if rel else np.zeros_like(t)
+    final = float(worst[-1])
+    value = f"largest final relative error {final:.3g} (within 1 %: {final < 0.01}); {why}"
+    if final < 0.01:
+        return Claim(claim, True, value)
+    if _shrinking(t, worst):
+        return Claim(claim, False, value + "; still shrinking", "not yet met")
+    return Claim(claim, False, value)
+
+
 def claims_tracking_converges(traj: Any, summary: dict[str, Any], where: str) -> list[Claim]:
-    """The errors go to zero and, under persistent excitation, the estimates to the true values."""
-    e = traj.errors()
-    worst = max(abs(float(v[-1])) for v in e.values())
-    final_rel = {k: v["rel_error"] for k, v in summary["final_estimates"].items()}
-    worst_est = max(final_rel.values()) if final_rel else 0.0
+    """The position error goes to zero (within the position band) and, under persistent excitation, the
+    estimates to the true values."""
     return [
-        Claim(f"{where}: the state errors converge to zero", worst < 1e-3, f"final max |e| = {worst:.3g}"),
-        Claim(
-            f"{where}: under persistent excitation the estimates converge to the true values",
-            worst_est < 0.01,
-            f"largest final relative error {worst_est:.3g} (within 1 %: {worst_est < 0.01})",
-        ),
+        _position_claim(traj, summary, f"{where}: the tracking error converges to zero"),
+        claim_estimates_converge(traj, summary, where),
     ]
 
 
-def claim_regulated(traj: Any, where: str, tolerance: float = 1e-2) -> Claim:
-    """The states are regulated to zero: max |x| falls below ``tolerance`` of its start."""
-    x0 = max(abs(float(v[0])) for v in traj.series("x1") + traj.series("x2"))
-    xf = max(abs(float(v[-1])) for v in traj.series("x1") + traj.series("x2"))
-    return Claim(f"{where}: the states are regulated to zero", xf < tolerance * x0, f"max |x| {x0:.3g} -> {xf:.3g}")
+def claim_regulated(traj: Any, summary: dict[str, Any], where: str) -> Claim:
+    """The states are regulated to zero: the position within the band (2 counts with a target; 1 % of the
+    initial state without), the velocity reported."""
+    out = _position_claim(traj, summary, f"{where}: the states are regulated to zero")
+    v = max(abs(float(x[-1])) for x in traj.series("x2"))
+    return Claim(out.claim, out.holds, f"{out.value}; final |x2| {v:.3g} {traj.units[1]}", out.status)
 
 
 def claim_estimates_settle(traj: Any, summary: dict[str, Any], where: str) -> Claim:
-    """Without excitation the estimates stay bounded and settle, to constants other than the true values."""
+    """The estimates stay bounded and settle (without excitation, to constants that need not be the truth)."""
     c, t = traj.columns, traj.columns["t"]
     final_rel = {k: v["rel_error"] for k, v in summary["final_estimates"].items()}
-    tail = t >= t[-1] - 0.1 * t[-1]
-    drift = max(float(np.ptp(c[k][tail])) for k in c if k.startswith("est_"))
-    return Claim(
-        f"{where}: the estimates stay bounded and settle to constants (not the true values)",
-        drift < 1e-3 and max(final_rel.values()) > 0.01,
-        f"change over the last 10 % of the run {drift:.3g}; final relative errors "
-        + ", ".join(f"{k} {v:.3g}" for k, v in final_rel.items()),
+    names = [k for k in c if k.startswith("est_")]
+    if not names:
+        return Claim(f"{where}: the estimates stay bounded and settle", False, "no estimates", "not applicable")
+    scale = {k: max(float(np.max(np.abs(c[k]))), 1e-300) for k in names}
+    change = np.max(np.vstack([np.abs(np.gradient(c[k], t)) / scale[k] for k in names]), axis=0)
+    tail = t >= t[-1] - 0.1 * (t[-1] - t[0])
+    drift = max(float(np.ptp(c[k][tail])) / scale[k] for k in names)
+    value = f"relative change over the last 10 % of the run {drift:.3g}; final relative errors " + ", ".join(
+        f"{k} {v:.3g}" for k, v in final_rel.items()
     )
+    claim = f"{where}: the estimates stay bounded and settle"
+    if drift < 1e-3:
+        return Claim(claim, True, value)
+    if _shrinking(t, change):
+        return Claim(claim, False, value + "; still slowing down", "not yet met")
+    return Claim(claim, False, value)
 
 
 def claim_no_saturation(summary: dict[str, Any], where: str) -> Claim:

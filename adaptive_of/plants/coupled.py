@@ -70,11 +70,18 @@ def read(root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
     unknowns_t = root.table("unknowns")
     unknowns = {"theta": unknown_list(unknowns_t, "theta", p), "phi": unknown_list(unknowns_t, "phi", q)}
     unknowns_t.done()
+    design, initial = read_numbers(root, n, p, q)
+    return {"n": n, "U": U, "W": W}, unknowns, design, initial
+
+
+def read_numbers(root: Table, n: int, p: int, q: int) -> tuple[dict, dict]:
+    """[design] and [initial] of the Ch. 3 procedure for n positions, p U columns and q W columns (p or q may be 0:
+    the equations class plans plants without one of them)."""
     design_t = root.table("design")
     design: dict[str, Any] = {k: design_t.number(k) for k in ("alpha", "eta", "lambda", "nu")}
-    design["k"] = design_t.numbers("k", q)
-    design["gamma_theta"] = design_t.numbers("gamma_theta", p)
-    design["gamma_phi"] = design_t.numbers("gamma_phi", q)
+    design["k"] = design_t.numbers("k", q) if q or design_t.has("k") else ()
+    design["gamma_theta"] = design_t.numbers("gamma_theta", p) if p or design_t.has("gamma_theta") else ()
+    design["gamma_phi"] = design_t.numbers("gamma_phi", q) if q or design_t.has("gamma_phi") else ()
     for k, v in design.items():
         positive(design_t, k, v)
     design_t.done()
@@ -82,11 +89,12 @@ def read(root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
     initial: dict[str, Any] = {k: init_t.numbers(k, n) for k in ("x1", "x2", "y", "z")}
     uf = init_t.raw("Uf", required=False)
     initial["Uf"] = matrix(uf, p, n, init_t, "Uf") if uf is not None else tuple((0.0,) * n for _ in range(p))
-    initial["W_hat"] = matrix(init_t.raw("W_hat"), q, n, init_t, "W_hat")
-    initial["theta_hat"] = init_t.numbers("theta_hat", p)
-    initial["phi_hat"] = init_t.numbers("phi_hat", q)
+    wh = init_t.raw("W_hat", required=q > 0)
+    initial["W_hat"] = matrix(wh, q, n, init_t, "W_hat") if wh is not None else ()
+    initial["theta_hat"] = init_t.numbers("theta_hat", p) if p or init_t.has("theta_hat") else ()
+    initial["phi_hat"] = init_t.numbers("phi_hat", q) if q or init_t.has("phi_hat") else ()
     init_t.done()
-    return {"n": n, "U": U, "W": W}, unknowns, design, initial
+    return design, initial
 
 
 def constraints(spec: Spec) -> tuple[Constraint, ...]:
@@ -349,18 +357,21 @@ def model(spec: Spec) -> PlantModel:
 def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     """Report §3.6: the states and the W_f estimate error go to zero; the estimates settle."""
     c = run.columns
-    out = [claim_regulated(run, "report §3.6")]
+    out = [claim_regulated(run, summary, "report §3.6")]
     wt = [v for k, v in c.items() if k.startswith("W_tilde")]
     if wt:
         wpeak = max(float(np.max(np.abs(v))) for v in wt)
         wf = max(abs(float(v[-1])) for v in wt)
-        out.append(
-            Claim(
-                "report §3.6: the W_f estimate error tends to zero",
-                wf < 1e-2 * wpeak,
-                f"max |W_tilde| {wpeak:.3g} (peak) -> {wf:.3g} (final)",
-            )
-        )
+        value = f"max |W_tilde| {wpeak:.3g} (peak) -> {wf:.3g} (final)"
+        claim = "report §3.6: the W_f estimate error tends to zero"
+        if wf < 1e-2 * wpeak:
+            out.append(Claim(claim, True, value))
+        else:
+            t = c["t"]
+            envelope = np.max(np.abs(np.vstack(wt)), axis=0)
+            late, before = envelope[t >= 0.9 * t[-1]], envelope[(t >= 0.8 * t[-1]) & (t < 0.9 * t[-1])]
+            on_its_way = len(before) > 0 and float(np.max(late)) < 0.5 * float(np.max(before))
+            out.append(Claim(claim, False, value, "not yet met" if on_its_way else "fails"))
     out.append(claim_estimates_settle(run, summary, "report §3.6"))
     return out
 

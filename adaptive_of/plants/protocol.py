@@ -59,14 +59,37 @@ class PlantModel:
 
 @dataclass(frozen=True)
 class Claim:
-    """One claim of a run (the report's, or the user's), whether it holds and the number behind it."""
+    """One claim of a run (the report's, or the user's), its verdict and the number behind it.
+
+    ``status`` is one of :data:`STATUSES`: ``holds``; ``fails`` (the run contradicts the claim: the
+    only verdict that fails a run); ``not applicable`` (its premise is absent, e.g. convergence of
+    the estimates without persistent excitation); ``not yet met`` (an asymptotic claim whose trend
+    is right in a finite run). Given only ``holds``, the status is ``holds`` or ``fails``.
+    """
 
     claim: str
     holds: bool
     value: str
+    status: str = ""
+
+    def __post_init__(self) -> None:
+        status = self.status or ("holds" if self.holds else "fails")
+        if status not in STATUSES:
+            raise ValueError(f"a claim's status is one of {', '.join(STATUSES)}, got {status!r}")
+        object.__setattr__(self, "status", status)
+        object.__setattr__(self, "holds", status == "holds")
+
+    @property
+    def failed(self) -> bool:
+        """Does the run contradict the claim?"""
+        return self.status == "fails"
 
     def as_dict(self) -> dict[str, Any]:
-        return {"claim": self.claim, "holds": bool(self.holds), "value": self.value}
+        return {"claim": self.claim, "holds": bool(self.holds), "status": self.status, "value": self.value}
+
+
+#: The verdicts of a claim, see :class:`Claim`.
+STATUSES = ("holds", "fails", "not applicable", "not yet met")
 
 
 @dataclass(frozen=True)
@@ -117,6 +140,9 @@ class PlantClass(Protocol):
     def classification(self, spec: Spec) -> dict[str, Any] | None:
         """A JSON-ready classification of the spec's plant for reports, or None."""
 
+    def requirements(self, spec: Spec) -> Mapping[str, float]:
+        """The class's default requirements of a spec without ``[requirements]`` (keys of that table)."""
+
 
 def _no_claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     return []
@@ -132,6 +158,10 @@ def _no_baselines(design: Any) -> dict[str, Any]:
 
 def _no_classification(spec: Any) -> dict[str, Any] | None:
     return None
+
+
+def _no_requirements(spec: Any) -> dict[str, float]:
+    return {}
 
 
 @dataclass(frozen=True)
@@ -152,6 +182,8 @@ class SimplePlantClass:
         ``design -> {identifier: Baseline}``; none by default.
     classification : callable, optional
         ``spec -> dict | None``; None by default.
+    requirements : callable, optional
+        ``spec -> {key: value}`` of default requirements; none by default (the target's apply).
     """
 
     name: str
@@ -163,7 +195,8 @@ class SimplePlantClass:
     figure_ref: Callable[..., str | None] = field(default=_no_figure)
     baselines: Callable[..., Mapping[str, Baseline]] = field(default=_no_baselines)
     classification: Callable[..., dict[str, Any] | None] = field(default=_no_classification)
+    requirements: Callable[..., Mapping[str, float]] = field(default=_no_requirements)
 
 
 #: The hooks every plant class has (checked when a class is registered).
-HOOKS = ("read", "build", "model", "claims", "figure_ref", "baselines", "classification")
+HOOKS = ("read", "build", "model", "claims", "figure_ref", "baselines", "classification", "requirements")

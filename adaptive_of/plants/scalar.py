@@ -32,7 +32,7 @@ from ..design.split import scalar_split
 from ..spec.model import Spec, true_value
 from ..spec.reader import is_builtin
 from ..spec.tables import Table, one_position
-from .claims import claim_estimates_settle, claim_position_settles, claim_regulated, claims_tracking_converges
+from .claims import claim_estimates_settle, claim_regulated, claims_tracking_converges
 from .protocol import Claim, PlantModel, SimplePlantClass
 
 
@@ -215,12 +215,7 @@ def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     where = "report §2.4.2" if run.tracking else "report §2.4.1"
     if run.tracking:
         return claims_tracking_converges(run, summary, where)
-    out = [claim_regulated(run, where)]
-    if run.mode == "continuous":
-        out.append(claim_estimates_settle(run, summary, where))
-    else:  # quantised: the encoder's resolution bounds the regulation
-        out.append(claim_position_settles(run, "the quantised loop", 2.0))
-    return out
+    return [claim_regulated(run, summary, where), claim_estimates_settle(run, summary, where)]
 
 
 def _figure_ref(spec: Spec, figure: str) -> str | None:

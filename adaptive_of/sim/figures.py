@@ -62,9 +62,9 @@ def _states(ax_pos: Axes, ax_vel: Axes, traj: Any) -> None:
     c, t = traj.columns, traj.columns["t"]
     pu, vu, _ = traj.units
     for name, v in _series(c, "x1"):
-        ax_pos.plot(t, v, label=name)
+        ax_pos.plot(t, _clipped(v), label=name)
     for name, v in _series(c, "x2"):
-        ax_vel.plot(t, v, label=name)
+        ax_vel.plot(t, _clipped(v), label=name)
     if traj.tracking:
         ax_pos.plot(t, c["r1"], "k--", lw=1, label="r1")
         ax_vel.plot(t, c["r2"], "k--", lw=1, label="r2")
@@ -79,7 +79,7 @@ def _states(ax_pos: Axes, ax_vel: Axes, traj: Any) -> None:
 def _control(ax: Axes, traj: Any) -> None:
     c, t = traj.columns, traj.columns["t"]
     for name, v in _series(c, "u"):
-        ax.plot(t, v, lw=0.8, label=name)
+        ax.plot(t, _clipped(v), lw=0.8, label=name)
     if traj.u_max is not None:
         for sign in (1, -1):
             ax.axhline(sign * traj.u_max, color="r", ls="--", lw=1, label="saturation" if sign > 0 else None)
@@ -93,7 +93,7 @@ def _estimates(axes: list[Axes], traj: Any) -> None:
     c, t = traj.columns, traj.columns["t"]
     labels = estimate_labels(traj)
     for ax, (name, true) in zip(axes, traj.truth.items(), strict=False):
-        ax.plot(t, c[name], label=f"estimate of {labels[name]}")
+        ax.plot(t, _clipped(c[name]), label=f"estimate of {labels[name]}")
         ax.axhline(true, color="k", ls="--", lw=1, label=f"true {labels[name]} = {true:.4g}")
         ax.set_ylabel(labels[name])
         ax.grid(alpha=0.3)
@@ -112,7 +112,7 @@ def errors_figure(traj: Any) -> Figure:
     fig, axes = _subplots((8, 2.2 * len(errs)), len(errs), 1, sharex=True, squeeze=False)
     pu, vu, _ = traj.units
     for ax, (name, e) in zip(axes[:, 0], errs.items(), strict=True):
-        ax.plot(traj.columns["t"], e)
+        ax.plot(traj.columns["t"], _clipped(e))
         unit = pu if name.startswith(("e1", "x1")) else vu
         ax.set_ylabel(f"{name} [{unit}]")
         ax.grid(alpha=0.3)
@@ -138,8 +138,8 @@ def estimates_figure(traj: Any) -> Figure:
 def lyapunov_figure(traj: Any) -> Figure:
     fig, ax = _subplots((8, 3.5))
     V = traj.columns["V"]
-    ax.plot(traj.columns["t"], V)
-    if np.all(V > 0):
+    ax.plot(traj.columns["t"], _clipped(V))
+    if np.all(np.isfinite(V) & (V > 0)):
         ax.set_yscale("log")
     ax.set_xlabel("t [s]")
     ax.set_ylabel("V (true parameters)")
@@ -158,12 +158,12 @@ def report_figure(traj: Any) -> Figure:
     if trues and max(trues) > 100 * max(min(trues), 1e-300):
         # estimates of very different size (Ch. 4: 1e-2 to 2e3): plot each relative to its true value
         for name, true in traj.truth.items():
-            ax.plot(t, c[name] / true, label=f"{labels[name]} / {true:.4g}")
+            ax.plot(t, _clipped(c[name] / true), label=f"{labels[name]} / {true:.4g}")
         ax.axhline(1.0, color="k", ls="--", lw=1, label="true value")
         ax.set_ylabel("estimate / true value")
     else:
         for name, true in traj.truth.items():
-            line = ax.plot(t, c[name], label=f"estimate of {labels[name]}")[0]
+            line = ax.plot(t, _clipped(c[name]), label=f"estimate of {labels[name]}")[0]
             ax.axhline(true, color=line.get_color(), ls="--", lw=1, label=f"true {labels[name]} = {true:.4g}")
         ax.set_ylabel("estimates theta_hat + beta")
     ax.grid(alpha=0.3)  # t is labelled on the bottom axes of this column
@@ -172,7 +172,7 @@ def report_figure(traj: Any) -> Figure:
     if monitored:  # the design's own error signals (Ch. 3: W_hat_f - W_f) take the last panel
         ax = axes[1, 1]
         for k, v in monitored:
-            ax.plot(t, v, label=k)
+            ax.plot(t, _clipped(v), label=k)
         ax.set_xlabel("t [s]")
         ax.set_ylabel("error signals")
         ax.grid(alpha=0.3)
@@ -184,30 +184,57 @@ def report_figure(traj: Any) -> Figure:
     return _finish(fig, f"{title} ({traj.mode}){' - UNPROVEN design' if traj.unproven else ''}")
 
 
+def _tracks_velocity(traj: Any) -> bool:
+    """Is the task velocity tracking (only a velocity band asked), so that the velocity error is the one shown?"""
+    from .requirements import asked
+
+    if traj.spec is None:
+        return False
+    wanted, _, _ = asked(traj.spec, dict(plants.get(traj.spec.plant_class).requirements(traj.spec)))
+    return "velocity_band" in wanted and not {"position_band", "position_band_counts"} & set(wanted)
+
+
+def _clipped(v: np.ndarray) -> np.ndarray:
+    """Finite values for plotting: a diverged run's huge or non-finite samples drawn at +-1e12 (or left out)."""
+    return np.clip(np.where(np.isfinite(v), v, np.nan), -1e12, 1e12)
+
+
+def _limits_after_transient(ax: Axes, t: np.ndarray, series: list[np.ndarray]) -> None:
+    """The y axis from the data after the first tenth of the run, so that the start does not flatten the rest."""
+    late = t >= t[0] + 0.1 * (t[-1] - t[0])
+    vals = np.concatenate([np.abs(_clipped(v)[late]) for v in series]) if series else np.array([])
+    vals = vals[np.isfinite(vals)]
+    if len(vals):
+        top = max(float(np.max(vals)) * 1.2, 1e-12)
+        ax.set_ylim(-top, top)
+
+
 def modes_figure(runs: list[Any]) -> Figure:
-    """Continuous, discrete-quantised and C runs on one plot (for the built-in rotor: report Fig. 4.5)."""
+    """Continuous, discrete-quantised and C runs on one plot: the tracked signal, its error and the command."""
     fig, axes = _subplots((9, 8), 3, 1, sharex=True)
-    velocity = all("r2" in traj.columns for traj in runs)  # tracking a velocity; else the position
+    velocity = _tracks_velocity(runs[0])  # the velocity error for velocity tracking, else the position's
+    shown = []
     for traj in runs:
         color, ls = MODE_STYLE[traj.mode]
         c, t = traj.columns, traj.columns["t"]
         for name, v in _series(c, "x2" if velocity else "x1"):
-            axes[0].plot(t, v, color=color, ls=ls, label=f"{traj.mode} {name}")
-        if velocity:
-            axes[1].plot(t, c["x2"] - c["r2"], color=color, ls=ls, lw=0.8, label=traj.mode)
-        else:
-            for name, v in _series(c, "x2"):
-                axes[1].plot(t, v, color=color, ls=ls, lw=0.8, label=f"{traj.mode} {name}")
+            axes[0].plot(t, _clipped(v), color=color, ls=ls, label=f"{traj.mode} {name}")
+        errs = traj.errors()
+        key = ("e2" if velocity else "e1") if traj.tracking else ("x2" if velocity else "x1")
+        for name, e in errs.items():
+            if name == key or name.startswith(key + "_"):
+                axes[1].plot(t, _clipped(e), color=color, ls=ls, lw=0.8, label=f"{traj.mode} {name}")
+                shown.append((t, e))
         for name, v in _series(c, "u"):
-            axes[2].plot(t, v, color=color, ls=ls, lw=0.8, label=f"{traj.mode} {name}")
+            axes[2].plot(t, _clipped(v), color=color, ls=ls, lw=0.8, label=f"{traj.mode} {name}")
     pu, vu, cu = runs[0].units
-    if velocity:
-        axes[0].set_ylabel(f"x2 [{vu}]")
-        axes[1].set_ylabel(f"x2 - r2 [{vu}]")
-        axes[1].set_ylim(-20, 20)
-    else:
-        axes[0].set_ylabel(f"x1 [{pu}]")
-        axes[1].set_ylabel(f"x2 [{vu}]")
+    unit = vu if velocity else pu
+    signal = "x2" if velocity else "x1"
+    axes[0].set_ylabel(f"{signal} [{unit}]")
+    what = ("x2 - r2" if velocity else "x1 - r1") if runs[0].tracking else signal
+    axes[1].set_ylabel(f"{what} [{unit}]")
+    if shown:
+        _limits_after_transient(axes[1], shown[0][0], [e for _, e in shown if len(e) == len(shown[0][0])])
     axes[2].set_ylabel(f"u [{cu}]")
     axes[2].set_xlabel("t [s]")
     for ax in axes:

@@ -121,7 +121,63 @@ def check_t_end(t_end: float, rate: float | None = None) -> None:
         raise SpecError(f"--t-end {t_end!r} is shorter than one sample ({step:g} s)")
 
 
-def trajectory(design: Design, mode: str, cols: dict[str, np.ndarray], **extra: object) -> Trajectory:
+def excitation(design: Design, cols: dict[str, np.ndarray], step: Step | None = None) -> dict[str, float | None]:
+    r"""How persistently the run excites the estimates, over its last quarter (at least one second).
+
+    The regressor of estimate i is :math:`\phi_i = \partial u / \partial \hat\theta_i` (what the
+    estimate multiplies in the command), scaled by the parameter's true value so that each column
+    is what the parameter contributes to u. The measure is :math:`\sqrt{\lambda_{min}(G)}`, in u's
+    unit, of the Gram matrix :math:`G = \overline{\Theta\phi^T\phi\Theta}` over the window; the
+    estimates can converge only where it is above what the actuator resolves: one DAC code with a
+    [target], and at least 1e-3 of the run's peak command.
+    """
+    claims = estimates(design)
+    t = cols["t"]
+    out: dict[str, float | None] = {"measure": None, "threshold": None, "window_s": None, "lambda_max": None}
+    adapted = {s for s, law in design.states if design.definition(law).kind == "update"}  # estimates' own states
+    states = []
+    for claim in claims:
+        own = [v for v in ca.symvar(design.expand(claim.estimate)) if v.name() in adapted]
+        if len(own) != 1:
+            return out  # an estimate without one adapted state of its own: no regressor to measure
+        states.append(own[0])
+    if not states or len(t) < 4:
+        return out
+    u = design.expand(design.definition("u").placeholder)
+    scale = [float(ca.evalf(design.numeric(c.truth))) for c in claims]
+    phi = design.numeric(ca.jacobian(u, ca.vertcat(*states)) @ ca.diag(ca.DM(scale)))
+    inputs = ca.symvar(phi)
+    window = t >= max(t[0], t[-1] - max(1.0, 0.25 * (t[-1] - t[0])))
+    try:
+        data = [np.broadcast_to(d, t.shape)[window] for d in symbol_columns(inputs, cols, step)] if inputs else []
+    except KeyError:  # a run of another controller (a baseline): the design's regressors are not in it
+        return out
+    f = ca.Function("phi", inputs, [ca.vec(phi.T)])
+    n_u, m = phi.shape
+    k = int(np.sum(window))
+    values = np.array(f.map(k)(*[np.asarray(d).reshape(1, -1) for d in data])) if inputs else np.tile(
+        np.array(ca.evalf(ca.vec(phi.T))), (1, k))  # fmt: skip
+    G = np.zeros((m, m))
+    for j in range(k):
+        P = values[:, j].reshape(n_u, m)
+        G += P.T @ P
+    G /= k
+    if not np.all(np.isfinite(G)):
+        return out
+    eig = np.linalg.eigvalsh(G)
+    us = [cols[c] for c in cols if c == "u" or (c.startswith("u_") and c[2:].isdigit())]
+    peak = max((float(np.max(np.abs(x))) for x in us), default=0.0)
+    target = design.spec.target
+    threshold = max(target.u_per_dac_count if target is not None else 0.0, 1e-3 * peak)
+    out.update(measure=float(np.sqrt(max(eig[0], 0.0))), threshold=float(threshold),
+               window_s=float(t[window][-1] - t[window][0]), lambda_max=float(eig[-1]))  # fmt: skip
+    return out
+
+
+def trajectory(
+    design: Design, mode: str, cols: dict[str, np.ndarray], step: Step | None = None, **extra: object
+) -> Trajectory:
+    """A run of a design: its columns ordered, with the truth, units, labels and excitation of the design."""
     spec = design.spec
     t = spec.target
     return Trajectory(
@@ -136,6 +192,7 @@ def trajectory(design: Design, mode: str, cols: dict[str, np.ndarray], **extra: 
         counts_per_unit=t.counts_per_position_unit if t else 1.0,
         labels=_labels(design),
         monitors=_monitor_columns(design),
+        excitation=excitation(design, cols, step),
         **extra,
     )
 
@@ -222,6 +279,25 @@ def _v_function(design: Design) -> tuple[ca.Function, list[ca.SX]]:
     return _V_FUNCTIONS[design]
 
 
+def symbol_columns(inputs: list[ca.SX], cols: dict[str, np.ndarray], step: Step | None) -> list[np.ndarray]:
+    """The column each scalar symbol of a design is sampled in: a plant column, a controller state of
+    the loop (``xc_<name>``), the velocity reference held as a deviation, or the clock."""
+    data = []
+    for v in inputs:
+        name = column(v.name())
+        if step is not None and name in ("r1", "r2") and step.r1_tracked:
+            data.append(cols[name])
+        elif name in cols:
+            data.append(cols[name])
+        elif state_column(name) in cols:
+            data.append(cols[state_column(name)])
+        elif step is not None and name == "r2" and state_column("r2_dev") in cols:
+            data.append(step.r2_offset + cols[state_column("r2_dev")])
+        else:
+            data.append(cols[name])
+    return data
+
+
 def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The loop's columns in the plant's units, plus V from the sampled states."""
     target = design.spec.target
@@ -237,21 +313,7 @@ def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dic
         cols.pop("r1", None)
         cols.pop("r2", None)
     fun, inputs = _v_function(design)
-    data = []
-    for v in inputs:
-        name = column(v.name())
-        if name in ("r1", "r2") and step.r1_tracked:
-            data.append(cols[name])
-        elif name in cols:
-            data.append(cols[name])
-        elif state_column(name) in cols:
-            data.append(cols[state_column(name)])
-        elif name == "r2" and state_column("r2_dev") in cols:
-            data.append(step.r2_offset + cols[state_column("r2_dev")])
-        elif name == "t" and "t" in cols:
-            data.append(cols["t"])
-        else:
-            data.append(cols[name])
+    data = symbol_columns(inputs, cols, step)
     n = len(cols["t"])
     cols["V"] = np.array(fun.map(n)(*[np.asarray(d).reshape(1, -1) for d in data])).ravel()
     if target is not None and design.spec.reference.kind == "expression":
@@ -265,7 +327,7 @@ def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dic
 def loop_trajectory(design: Design, step: Step, mode: str, raw: dict, stats: LoopStats) -> Trajectory:
     """A run of the quantised loop (the C one or its twin) from its raw columns and its statistics."""
     cols = _loop_columns(design, step, raw)
-    return trajectory(design, mode, cols, stats=stats.scaled(step.u_per_dac), every=stats.every)
+    return trajectory(design, mode, cols, step, stats=stats.scaled(step.u_per_dac), every=stats.every)
 
 
 def discrete(design: Design, t_end: float) -> Trajectory:

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
 
 from .. import plants
+from . import requirements
+from .twin import DIVERGED
 
 SETTLING_BAND = 0.02  # settled: stays within 2 % of the signal's peak from then on
 
@@ -67,7 +70,34 @@ def summarize(traj: Any) -> dict[str, Any]:
         },
         "diverged": bool(stats is not None and stats.diverged),
         "diverged_at": None if stats is None else stats.diverged_at,
+        "excitation": dict(traj.excitation),
         "unproven": traj.unproven,
     }
+    _divergence(traj, summary)
+    wanted, source, saturation = requirements.asked(
+        traj.spec, dict(plants.get(traj.spec.plant_class).requirements(traj.spec))
+    )
+    summary["requirements_source"] = source
+    summary["requirements"] = requirements.evaluate(traj, summary, wanted, saturation)
     summary["claims"] = [c.as_dict() for c in plants.claims_of(traj.spec, traj, summary)]
     return summary
+
+
+def _divergence(traj: Any, summary: dict[str, Any]) -> None:
+    """A run diverged when a state, of the plant or of the controller, or the command is non-finite or
+    beyond 1e12 (the loops stop on the plant's; a command of 5e230 behind a saturated DAC counts too)."""
+    if summary["diverged"]:
+        return
+    peak = summary["peak_abs_u"]
+    bad = [k for k, v in traj.columns.items() if k != "V" and not np.all(np.isfinite(v) & (np.abs(v) <= DIVERGED))]
+    if not math.isfinite(peak) or peak > DIVERGED or bad:
+        what = bad[0] if bad else "the unsaturated command"
+        t = traj.columns["t"]
+        at = (
+            float(t[np.argmax(~(np.isfinite(traj.columns[what]) & (np.abs(traj.columns[what]) <= DIVERGED)))])
+            if bad
+            else None
+        )
+        summary["diverged"] = True
+        summary["diverged_at"] = at
+        summary["diverged_signal"] = what

@@ -35,6 +35,7 @@ class Trajectory:
     counts_per_unit: float = 1.0
     labels: dict[str, str] = field(default_factory=dict)  # est_1 -> what it estimates (c/b)
     monitors: tuple[str, ...] = ()  # columns of the design's error signals (Ch. 3's W_tilde)
+    excitation: dict[str, float | None] = field(default_factory=dict)  # see adaptive_of.sim.runs.excitation
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]

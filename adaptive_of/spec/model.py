@@ -71,6 +71,33 @@ class Target:
         return self.u_max / self.dac_max
 
 
+#: The keys of [requirements], each in the spec's own units.
+REQUIREMENT_KEYS = (
+    "settling_time",  # s: the error enters its band by then and stays
+    "position_band",  # x1's unit: the position error from then on (or over the last second)
+    "position_band_counts",  # encoder counts: the same band, counted by the encoder
+    "velocity_band",  # x1's unit per second: the velocity error
+    "peak_command",  # u's unit: the largest command (at most u_max)
+    "overshoot",  # percent of the step (set-points and stabilization)
+)
+
+
+@dataclass(frozen=True)
+class Requirements:
+    """What the user asks of the loop, in the spec's own units (None: not asked)."""
+
+    settling_time: float | None = None
+    position_band: float | None = None
+    position_band_counts: float | None = None
+    velocity_band: float | None = None
+    peak_command: float | None = None
+    overshoot: float | None = None
+
+    def given(self) -> dict[str, float]:
+        """The requirements that are set, by key."""
+        return {k: getattr(self, k) for k in REQUIREMENT_KEYS if getattr(self, k) is not None}
+
+
 @dataclass(frozen=True)
 class Spec:
     """A validated design spec. Vectors are tuples; matrices are tuples of tuples."""
@@ -87,6 +114,7 @@ class Spec:
     reference: Reference
     target: Target | None
     laws: Mapping[str, str | tuple[str, ...]]
+    requirements: Requirements | None = None  # None: the class's and the target's defaults
 
 
 def true_value(spec: Spec, name: str) -> float:

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.errors import SpecError
-from .model import POSITION_UNITS, Reference, Spec, Target
+from .model import POSITION_UNITS, REQUIREMENT_KEYS, Reference, Requirements, Spec, Target
 from .tables import Table
 
 DESIGNS_DIR = Path(__file__).resolve().parents[1] / "designs"
@@ -113,6 +113,29 @@ def resolve_path(name_or_path: str) -> Path:
     raise SpecError(f"unknown design {name_or_path!r}; built-in designs: {', '.join(builtin_names())}")
 
 
+def _requirements(t: Table | None, target: Target | None) -> Requirements | None:
+    """``[requirements]``: every key a positive number in the spec's units (overshoot may be 0)."""
+    if t is None:
+        return None
+    values = {}
+    for key in REQUIREMENT_KEYS:
+        value = t.number(key, required=False)
+        if value is None:
+            continue
+        if value < 0 or (value == 0 and key != "overshoot"):
+            raise t.err(key, f"must be positive, got {value!r}")
+        values[key] = value
+    t.done()
+    if "position_band" in values and "position_band_counts" in values:
+        raise t.err("position_band_counts", "give one of position_band and position_band_counts, not both")
+    if "position_band_counts" in values and target is None:
+        raise t.err("position_band_counts", "counts need the encoder of a [target] table")
+    peak = values.get("peak_command")
+    if peak is not None and target is not None and peak > target.u_max:
+        raise t.err("peak_command", f"{peak!r} is above the actuator's limit u_max = {target.u_max!r}")
+    return Requirements(**values)
+
+
 def read_spec(
     data: Mapping[str, Any],
     source: str,
@@ -146,6 +169,7 @@ def read_spec(
     reference = _reference(root.table("reference", required=False))
     target = _target(root.table("target", required=False))
     laws = _laws(root.table("laws", required=False))
+    requirements = _requirements(root.table("requirements", required=False), target)
     root.done()
     return Spec(
         name=name,
@@ -160,6 +184,7 @@ def read_spec(
         reference=reference,
         target=target,
         laws=laws,
+        requirements=requirements,
     )
 
 

@@ -393,20 +393,33 @@ def _context(cs: CampaignSpec, d: Any) -> dict[str, Any]:
 
 
 def _client(cs: CampaignSpec) -> tuple[Any, Any, int]:
-    """A Dask client: of an existing scheduler, or of a local cluster, one process a worker, one thread each."""
+    return connect(cs.workers, cs.scheduler)
+
+
+def connect(workers: int | None, scheduler: str | None) -> tuple[Any, Any, int]:
+    """A Dask client, its local cluster (None for an existing scheduler) and the number of workers.
+
+    Of an existing scheduler at ``scheduler``, or of a local cluster of ``workers`` processes (one
+    per core by default), one thread each, on 127.0.0.1 without a dashboard.
+
+    Raises
+    ------
+    SpecError
+        When the scheduler cannot be reached or has no workers.
+    """
     from distributed import Client, LocalCluster
 
-    if cs.scheduler:
+    if scheduler:
         try:
-            client = Client(cs.scheduler, timeout="20s")
+            client = Client(scheduler, timeout="20s")
         except (OSError, TimeoutError, ValueError) as exc:
-            raise SpecError(f"--scheduler {cs.scheduler}: cannot connect ({type(exc).__name__}: {exc})") from exc
+            raise SpecError(f"--scheduler {scheduler}: cannot connect ({type(exc).__name__}: {exc})") from exc
         n = len(client.scheduler_info()["workers"])
         if n == 0:
             client.close()
-            raise SpecError(f"--scheduler {cs.scheduler}: the scheduler has no workers")
+            raise SpecError(f"--scheduler {scheduler}: the scheduler has no workers")
         return client, None, n
-    n = cs.workers or os.cpu_count() or 1
+    n = workers or os.cpu_count() or 1
     # 127.0.0.1 only, and no dashboard: a campaign opens nothing to the network
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address=None, silence_logs=40)  # fmt: skip

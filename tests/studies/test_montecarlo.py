@@ -246,3 +246,23 @@ def test_the_cli_runs_a_campaign_on_an_existing_scheduler(rotor, client, tmp_pat
     # the same campaign on the module's local cluster: the same rows
     cs = montecarlo.CampaignSpec("cmg_rotor", 4, (("b", 30.0), ("f", 30.0)), seed=5, t_end=2.0)
     assert montecarlo.run_campaign(cs, client=client, progress=False, derivation=rotor).files["runs.csv"] == text
+
+
+@pytest.mark.parametrize(
+    ("design", "vary", "truths"),
+    [
+        # m x'' = -k x - c x' + u: b = 1/m, so the estimates are c/b = c, kappa/b = -k and 1/b = m
+        ("mass_spring_damper", (("m", 30.0), ("c", 20.0), ("k", 20.0)),
+         {"est_1": lambda p: p["c"], "est_2": lambda p: -p["k"], "est_3": lambda p: p["m"]}),
+        # the pendulum written as equations, g p sin(x1) - d x2: theta_1 = p of the regressor g sin(x1), theta_2 = -d
+        ("pendulum_eq", (("p", 30.0), ("d", 30.0)), {"est_1": lambda p: p["p"], "est_2": lambda p: -p["d"]}),
+    ],
+)  # fmt: skip
+def test_an_equations_campaign_reports_the_sampled_truth_of_every_estimate(design, vary, truths):
+    cs = aof.CampaignSpec(design, runs=4, vary=vary, t_end=1.0, workers=1, seed=5)
+    result = aof.run_campaign(cs, progress=False)
+    for row in result.runs:
+        p = {name: row[f"p_{name}"] for name, _ in vary}
+        for est, truth in truths.items():
+            assert row[f"{est}_true"] == pytest.approx(truth(p), rel=1e-12), (est, p)
+    assert len({row["p_" + vary[0][0]] for row in result.runs}) == 4  # the parameters were sampled

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from typing import Any
 
@@ -179,9 +180,19 @@ def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     """Report §4.4-4.5: no saturation, a non-oscillatory response, the velocity tracks."""
     out = [claim_no_saturation(summary, "report §4.4")] if run.u_max is not None else []
     if run.tracking and run.spec.reference.kind == "velocity_step":
-        first, second = claims_velocity_step(run, "report §4.4")
-        out += [first, Claim(second.claim.replace("§4.4", "§4.5"), second.holds, second.value)]
+        band = next((r["limit"] for r in summary.get("requirements", ()) if r["requirement"] == "velocity_band"), None)
+        first, second = claims_velocity_step(run, "report §4.4", band=VELOCITY_BAND if band is None else band)
+        out += [first, dataclasses.replace(second, claim=second.claim.replace("§4.4", "§4.5"))]
     return out
+
+
+#: The velocity band of report §4.5's claim, counts/s: the task's default requirement.
+VELOCITY_BAND = 3.0
+
+
+def requirements(spec: Spec) -> dict[str, float]:
+    """Tracking a velocity: the velocity error within the band of §4.5; else the target's defaults."""
+    return {"velocity_band": VELOCITY_BAND} if spec.reference.kind == "velocity_step" else {}
 
 
 def _figure_ref(spec: Spec, figure: str) -> str | None:
@@ -200,4 +211,5 @@ PLANT_CLASS = SimplePlantClass(
     claims=claims,
     figure_ref=_figure_ref,
     baselines=baselines.runners,
+    requirements=requirements,
 )

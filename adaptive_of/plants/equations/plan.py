@@ -1,0 +1,294 @@
+"""The classified plant planned onto a report procedure: its parameters, their bounds, or the problems."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import sympy as sp
+
+from ...core.errors import SpecError
+from ...core.sympy_bridge import to_text
+from ...proof.interval import interval
+from ...spec.model import Unknown
+from .classify import Plant, Term, classify_terms, input_gains
+from .obstruction import GAIN_CH4, INPUT, LINEAR_VELOCITY, SCALAR_VELOCITY, Problem
+from .syntax import ast_text, sum_nodes
+
+#: The procedures and the built-in class each one is carried out by.
+PROCEDURES = {
+    "scalar": "report Ch. 2: x2' = theta_1 f_1(x1) + ... + theta_(m+1) x2 + u, I&I split (class scalar)",
+    "coupled": "report Ch. 3: filtered states for n coupled plants, x2' = theta U(x1) + phi W(x2) + u (class coupled)",
+    "rotor_friction": (
+        "report Ch. 4: x2' = -c x2 - f tanh(a x2) + b u divided by b, theta* = (c/b, f/b, 1/b) (class rotor_friction)"
+    ),
+    "gain": (
+        "report Ch. 4's division by the unknown input gain b, extended by this tool to position regressors: "
+        "x2' = -c x2 [- f tanh(a x2)] + sum_j kappa_j rho_j(x1) + b u, theta* = (c/b, [f/b,] kappa_j/b, 1/b); "
+        "beyond the report, proved by the tool's own checks"
+    ),
+}
+
+# Derived parameters: bounds and true values ------------------------------------------------------
+
+
+def _derived(p: Plant, name: str, e: sp.Expr) -> Unknown:
+    """What is known of a parameter that is a function ``e`` of the user's unknowns."""
+    p.derived[name] = e
+    box = {}
+    trues = {}
+    for k, u in p.unknowns.items():
+        lower = -sp.oo if u.lower is None else sp.Rational(repr(u.lower))
+        box[p.syms[k]] = (lower, sp.oo if u.upper is None else sp.Rational(repr(u.upper)))
+        if u.true is not None:
+            trues[p.syms[k]] = u.true
+    enclosure = interval(e, box, zero_ends_open=True)
+    lo, hi = (-math.inf, math.inf) if enclosure is None else (float(enclosure[0]), float(enclosure[1]))
+    true = None
+    if e.free_symbols <= set(trues):
+        true = float(e.subs(trues))
+    sign = None
+    if lo >= 0:
+        sign = 1
+    elif hi <= 0:
+        sign = -1
+    return Unknown(
+        name,
+        true,
+        None if lo == -math.inf else float(lo),
+        None if hi == math.inf else float(hi),
+        sign,
+    )
+
+
+# Step 4: the procedure ---------------------------------------------------------------------------
+
+
+@dataclass
+class _Plan:
+    """The classified plant translated into a built-in class's spec data."""
+
+    procedure: str
+    plant: dict
+    unknowns: dict
+    regressors: list[str]  # one line per estimate, for the notes
+    estimate_names: list[str]
+    derived: dict[str, sp.Expr] = field(default_factory=dict)  # each parameter in the user's unknowns
+
+
+def _grouped(terms: list[Term], kinds: tuple[str, ...], order: list[sp.Symbol]) -> list[tuple[sp.Expr, list[Term]]]:
+    """Terms of these kinds grouped by parameter, parameters in the order the unknowns were declared."""
+    groups: dict[sp.Expr, list[Term]] = {}
+    for t in terms:
+        if t.kind in kinds:
+            groups.setdefault(t.param, []).append(t)
+
+    def key(e: sp.Expr) -> tuple:
+        return (sorted(order.index(s) for s in e.free_symbols), sp.srepr(e))
+
+    return [(e, groups[e]) for e in sorted(groups, key=key)]
+
+
+def _plan(p: Plant, gains: list[sp.Expr], terms: list[Term]) -> tuple[_Plan | None, list[Problem]]:
+    """The procedure for the classified terms, with each of its parameters in the user's unknowns."""
+    p.derived.clear()
+    plan, problems = _plan_for(p, gains, terms)
+    if plan is not None:
+        plan = dataclasses.replace(plan, derived=dict(p.derived))
+    return plan, problems
+
+
+def _plan_for(p: Plant, gains: list[sp.Expr], terms: list[Term]) -> tuple[_Plan | None, list[Problem]]:
+    order = list(p.syms.values())
+    kinds = {t.kind for t in terms}
+    unit = all(g == 1 for g in gains)
+    if p.n > 1:
+        if not unit:
+            i = next(i for i, g in enumerate(gains) if g != 1)
+            reason = f"has the input gain {to_text(gains[i])}; Ch. 3 takes a unit input gain"
+            return None, [Problem(i, to_text(gains[i] * p.u[i]), reason, INPUT, False)]
+        return _plan_coupled(p, terms, order), []
+    g = gains[0]
+    if unit and "sector" not in kinds:
+        return _plan_scalar(p, terms, order), []
+    if not g.free_symbols and g != 1:
+        reason = (
+            f"has the known input gain {to_text(g)}; Ch. 2 takes x2' = ... + u: write the plant in ({to_text(g)})*u"
+        )
+        return None, [Problem(0, to_text(g * p.u[0]), reason, GAIN_CH4, False)]
+    return _plan_rotor(p, g, terms, order)
+
+
+def _param_unknown(p: Plant, name: str, e: sp.Expr) -> Unknown:
+    """The known bounds of parameter ``e``: the user's own where it is one unknown, else derived."""
+    p.derived[name] = e
+    for k, s in p.syms.items():
+        if e == s:
+            return dataclasses.replace(p.unknowns[k], name=name)
+    return _derived(p, name, e)
+
+
+def _plan_scalar(p: Plant, terms: list[Term], order: list[sp.Symbol]) -> _Plan:
+    texts, unknowns, lines, names = [], {}, [], []
+    for e, ts in _grouped(terms, ("position",), order):
+        k = len(texts) + 1
+        texts.append(ast_text(sum_nodes([t.node for t in ts])))
+        unknowns[f"theta_{k}"] = _param_unknown(p, f"theta_{k}", e)
+        lines.append(
+            f"theta_{k} estimates {to_text(e)}, regressor f_{k} = {to_text(sum(t.state for t in ts))} (position only)"
+        )
+        names.append(to_text(e))
+    if not texts:  # the scalar class has at least one position regressor: a zero one
+        texts.append("0")
+        unknowns["theta_1"] = Unknown("theta_1", 0.0, 0.0, 0.0, None)
+        lines.append("theta_1 of f_1 = 0: no position term in the plant (true value 0)")
+        names.append("0")
+    # the velocity: theta_(m+1) = sum of kappa * param over the terms kappa * param * x2
+    v = sp.expand(sum((t.param * (t.state / p.x2[0]) for t in terms if t.kind == "velocity"), sp.S.Zero))
+    k = len(texts) + 1
+    if v == 0:
+        unknowns[f"theta_{k}"] = Unknown(f"theta_{k}", 0.0, 0.0, 0.0, None)
+        lines.append(f"theta_{k} of x2: no velocity term in the plant (true value 0, known bound 0)")
+        names.append("0")
+    else:
+        unknowns[f"theta_{k}"] = _param_unknown(p, f"theta_{k}", v)
+        lines.append(f"theta_{k} estimates {to_text(v)}, regressor x2 (linear in velocity)")
+        names.append(to_text(v))
+    f: str | tuple[str, ...] = texts[0] if len(texts) == 1 else tuple(texts)
+    return _Plan("scalar", {"f": f}, unknowns, lines, names)
+
+
+def _plan_coupled(p: Plant, terms: list[Term], order: list[sp.Symbol]) -> _Plan:
+    U, W, th, ph, lines, names = [], [], [], [], [], []
+    for kinds, cols, unks, base in ((("position",), U, th, "theta"), (("velocity",), W, ph, "phi")):
+        for e, ts in _grouped(terms, kinds, order):
+            k = len(cols) + 1
+            col = []
+            for i in range(p.n):
+                nodes = [t.node for t in ts if t.eq == i]
+                col.append(ast_text(sum_nodes(nodes)) if nodes else "0")
+            cols.append(tuple(col))
+            unks.append(_param_unknown(p, f"{base}_{k}", e))
+            what = "U" if base == "theta" else "W"
+            state = [to_text(sum((t.state for t in ts if t.eq == i), sp.S.Zero)) for i in range(p.n)]
+            kind = "position only" if base == "theta" else "linear in velocity"
+            lines.append(f"{base}_{k} estimates {to_text(e)}, regressor {what}_{k} = [{', '.join(state)}] ({kind})")
+            names.append(to_text(e))
+    return _Plan(
+        "coupled",
+        {"n": p.n, "U": tuple(U), "W": tuple(W)},
+        {"theta": tuple(th), "phi": tuple(ph)},
+        lines,
+        names,
+    )
+
+
+def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol]) -> tuple[_Plan | None, list[Problem]]:
+    """Ch. 4 (the rotor class) for -c x2 - f tanh(a x2) + b u; with position terms, or without the
+    friction tanh, the tool's extension of Ch. 4 (procedure ``gain``)."""
+    c = sp.S.Zero
+    f = sp.S.Zero
+    slopes = set()
+    for t in terms:
+        if t.kind == "velocity":
+            c -= t.param * (t.state / p.x2[0])
+        elif t.kind == "sector":
+            coef, th = t.state.as_independent(p.x2[0], as_Add=False)
+            slopes.add(th.args[0] / p.x2[0])
+            f -= t.param * coef
+    if len(slopes) > 1:
+        text = ", ".join(sorted(to_text(sp.tanh(s * p.x2[0])) for s in slopes))
+        return None, [Problem(0, text, "are several friction slopes; Ch. 4 has one", GAIN_CH4, False)]
+    b = _derived(p, "b", g)
+    if g == 1:
+        b = Unknown("b", 1.0, 1.0, 1.0, 1)
+    if b.sign is None:
+        reason = "has an input gain of unknown sign"
+        return None, [
+            Problem(0, to_text(g * p.u[0]), reason, "report Ch. 4 needs the sign of b (§4.1, eq 4.14)", False)
+        ]
+    c, f = sp.expand(c), sp.expand(f)
+    sgn = "positive" if b.sign > 0 else "negative"
+    positions = _grouped(terms, ("position",), order)
+    if not positions and slopes and c != 0:
+        (a,) = slopes
+        unknowns = {"b": b, "c": _derived(p, "c", c), "f": _derived(p, "f", f)}
+        lines = [
+            f"b = {to_text(g)}: the input gain (sign {sgn}); theta_3 estimates 1/b",
+            f"c = {to_text(c)}, regressor -x2 (linear in velocity); theta_1 estimates c/b",
+            f"f = {to_text(f)}, regressor -tanh({to_text(a)}*x2) (odd, sector-bounded velocity); theta_2 estimates f/b",
+        ]
+        names = [to_text(sp.simplify(c / g)), to_text(sp.simplify(f / g)), to_text(sp.simplify(1 / g))]
+        return _Plan("rotor_friction", {"a": float(a)}, unknowns, lines, names), []
+    unknowns: dict[str, Unknown] = {"b": b}
+    lines = [f"b = {to_text(g)}: the input gain (sign {sgn})"]
+    names: list[str] = []
+    k = 0
+    if c != 0:
+        k += 1
+        unknowns["c"] = _derived(p, "c", c)
+        lines.append(f"theta_{k} = c/b = {to_text(sp.simplify(c / g))} of sbar = s - x2 (c = {to_text(c)} of -x2)")
+        names.append(to_text(sp.simplify(c / g)))
+    a = None
+    if slopes:
+        (a,) = slopes
+        k += 1
+        unknowns["f"] = _derived(p, "f", f)
+        lines.append(
+            f"theta_{k} = f/b = {to_text(sp.simplify(f / g))} of tanh(a sbar) (f = {to_text(f)}, a = {to_text(a)})"
+        )
+        names.append(to_text(sp.simplify(f / g)))
+    rho = []
+    for j, (e, ts) in enumerate(positions, start=1):
+        k += 1
+        rho.append(ast_text(sum_nodes([t.node for t in ts])))
+        unknowns[f"kappa_{j}"] = _derived(p, f"kappa_{j}", e)
+        state = to_text(sum((t.state for t in ts), sp.S.Zero))
+        lines.append(f"theta_{k} = kappa_{j}/b = {to_text(sp.simplify(e / g))} of rho_{j} = {state} (position only)")
+        names.append(to_text(sp.simplify(e / g)))
+    k += 1
+    lines.append(f"theta_{k} = 1/b = {to_text(sp.simplify(1 / g))} of w = kp e1 + kz zdot - r3")
+    names.append(to_text(sp.simplify(1 / g)))
+    plant = {"a": None if a is None else float(a), "rho": tuple(rho), "has_c": c != 0}
+    return _Plan("gain", plant, unknowns, lines, names), []
+
+
+@dataclass
+class _Analysis:
+    plan: _Plan | None
+    problems: list[Problem]
+
+
+def analyse(p: Plant) -> tuple[_Analysis, _Analysis | None, list[str]]:
+    """The analysis of the whole plant, of the rest without the removable offending terms, and the removed terms."""
+    gains, problems = input_gains(p)
+    terms, tproblems = classify_terms(p, gains)
+    problems += tproblems
+    for t in terms:
+        if t.kind == "other":
+            assumption = LINEAR_VELOCITY if p.n > 1 else SCALAR_VELOCITY
+            problems.append(Problem(t.eq, t.text(), t.why, assumption, True))
+        if t.kind == "sector" and p.n > 1:
+            problems.append(
+                Problem(t.eq, t.text(), "is the friction tanh of Ch. 4, which is scalar", LINEAR_VELOCITY, True)
+            )
+    used = set()
+    for F in p.F:
+        used |= F.free_symbols
+    for name, s in p.syms.items():
+        if s not in used:
+            raise SpecError(f"the unknown {name!r} appears in no equation", p.source, f"unknowns.{name}")
+    if any(not q.removable for q in problems):
+        return _Analysis(None, problems), None, []
+    good = [t for t in terms if t.kind in ("position", "velocity", "sector") and not (t.kind == "sector" and p.n > 1)]
+    plan, pproblems = _plan(p, gains, good)
+    whole = _Analysis(plan if not problems else None, problems + pproblems)
+    if not whole.problems:
+        return whole, None, []
+    removed = [q.term for q in whole.problems if q.removable]
+    if any(not q.removable for q in whole.problems):
+        return whole, None, removed
+    kept = [t for t in good if not any(q.term == t.text() and q.eq == t.eq for q in pproblems)]
+    plan2, problems2 = _plan(p, gains, kept)
+    return whole, _Analysis(plan2, problems2), removed

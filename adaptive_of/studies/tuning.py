@@ -1,0 +1,390 @@
+"""Gain tuning: search a design's numbers, within the proof's constraints, to meet its requirements on the C loop.
+
+The search is CMA-ES (the ``cma`` package) over the logarithms of the design numbers of
+``[design]`` (alpha, eta, lambda, nu, k, the learning rates ...). Why CMA-ES: the objective is
+the quantised, saturated C loop, whose cost is piecewise constant in the gains (encoder counts,
+DAC codes) and has no useful gradient; with a handful of numbers CMA-ES converges in tens of
+evaluations, is invariant to the scale of each number (it adapts a covariance), and needs no
+derivative. Every candidate is a full design: it must derive with every check passing and the
+report's parameter conditions holding, else it is infeasible (the proof's constraints are hard
+constraints); a feasible candidate runs the C target loop on the nominal plant and on the
+sampled plants of a campaign (``--vary``, the same sampling as Monte Carlo), in parallel on Dask.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import re
+import time
+import tomllib
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from ..core.errors import AdaptiveOfError, DesignError, SpecError
+from ..core.progress import Progress
+from ..spec.model import Spec
+from ..spec.reader import resolve_path
+
+MAX_EVALUATIONS = 10_000
+INFEASIBLE = 1e6  # the cost of a candidate that does not derive, violates a condition or diverges
+FACTOR = 100.0  # each number is searched within a factor of 100 of the spec's
+
+
+@dataclass(frozen=True)
+class TuneSpec:
+    """What a tuning searches.
+
+    Parameters
+    ----------
+    design : str
+        A built-in design name or a spec path (the spec needs a [target]).
+    runs : int
+        Sampled plants besides the nominal one.
+    vary : tuple of (str, float)
+        ``(name, percent)`` of the plant parameters sampled (as ``montecarlo --vary``).
+    budget_s : float
+        Wall-clock budget of the search, seconds.
+    t_end : float
+        Seconds of each C-loop run.
+    seed : int
+        Seed of the search and of the sampling.
+    workers, scheduler
+        The Dask cluster, as for a campaign.
+    """
+
+    design: str
+    runs: int = 0
+    vary: tuple[tuple[str, float], ...] = ()
+    budget_s: float = 120.0
+    t_end: float = 20.0
+    seed: int = 0
+    workers: int | None = None
+    scheduler: str | None = None
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """A finished search: the best numbers, before/after per requirement, the files to write."""
+
+    spec: TuneSpec
+    met: bool
+    numbers: dict[str, float | list[float]]
+    summary: dict[str, Any]
+    files: dict[str, str | bytes] = field(repr=False)
+
+
+def _tunable(spec: Spec) -> list[tuple[str, int | None, float]]:
+    """(key, index or None, value) of every positive design number a search may change."""
+    out = []
+    for key, value in spec.design.items():
+        if isinstance(value, float):
+            out.append((key, None, value))
+        elif isinstance(value, tuple) and value and all(isinstance(v, float) for v in value):
+            out += [(key, i, v) for i, v in enumerate(value)]
+    return out
+
+
+def _numbers(base: dict[str, Any], names: list[tuple[str, int | None, float]], x: np.ndarray) -> dict[str, Any]:
+    """The [design] table of a candidate: each tunable number times exp(x_i)."""
+    design = copy.deepcopy(base)
+    for (key, index, v0), xi in zip(names, x, strict=True):
+        value = float(v0 * math.exp(float(np.clip(xi, -math.log(FACTOR), math.log(FACTOR)))))
+        if index is None:
+            design[key] = value
+        else:
+            design[key][index] = value
+    return design
+
+
+def _cost(summaries: list[dict[str, Any]]) -> tuple[float, int]:
+    """The sum over runs of each requirement's shortfall (log of measured over limit, where above), and
+    how many runs meet every requirement; a tie-break of 1e-3 of the margins pulls below the limits."""
+    total, passed = 0.0, 0
+    for s in summaries:
+        if s["diverged"]:
+            total += INFEASIBLE / 10
+            continue
+        ok = True
+        for r in s["requirements"]:
+            limit, measured = r["limit"], r["measured"]
+            if measured is None:  # never settled
+                total += 10.0
+                ok = False
+                continue
+            if r["requirement"] == "no_saturation":
+                total += math.log1p(measured)
+                ok &= measured == 0
+                continue
+            ratio = (measured + 1e-12) / max(limit, 1e-12)
+            total += max(0.0, math.log(ratio)) + 1e-3 * math.log(ratio)
+            ok &= r["held"]
+        passed += ok
+    return total, passed
+
+
+def evaluate(data: dict[str, Any], source: str, p_sets: list[list[float]], t_end: float) -> dict[str, Any]:
+    """One candidate, in a worker: derive it (every check), build its C loop, run it on every plant.
+
+    Returns
+    -------
+    dict
+        ``feasible``, ``why`` (when not), ``cost``, ``passed`` (runs meeting every requirement),
+        and the nominal run's requirements (``requirements``).
+    """
+    from ..pipeline.loading import spec_from_dict
+    from ..pipeline.steps import derive
+    from ..sim import runs as sim_runs
+    from ..sim.twin import decimation
+
+    try:
+        spec = spec_from_dict(data, source)
+        d = derive(spec)
+        d.design.require_constraints()
+    except (SpecError, DesignError) as exc:
+        return {"feasible": False, "why": str(exc), "cost": INFEASIBLE, "passed": 0}
+    if not d.passed:
+        return {"feasible": False, "why": f"fails {', '.join(d.failed)}", "cost": INFEASIBLE, "passed": 0}
+    from ..codegen.step import build_step
+
+    step = build_step(d.design)
+    exe = sim_runs.c_program(d.design)
+    every = decimation(t_end, spec.target.rate_hz)
+    summaries = []
+    for p in p_sets:
+        args = ["--p", ",".join(repr(float(v)) for v in p)] if p else []
+        raw, stats = sim_runs.run_c(exe, t_end, every, *args)
+        traj = sim_runs.loop_trajectory(d.design, step, "c", raw, stats)
+        summaries.append(traj.summary())
+    cost, passed = _cost(summaries)
+    return {"feasible": True, "cost": cost, "passed": passed, "requirements": summaries[0]["requirements"],
+            "claims": summaries[0]["claims"]}  # fmt: skip
+
+
+def _check(ts: TuneSpec) -> None:
+    if not (isinstance(ts.budget_s, (int, float)) and math.isfinite(ts.budget_s) and ts.budget_s > 0):
+        raise SpecError(f"--budget-s must be a positive number of seconds, got {ts.budget_s!r}")
+    if not (isinstance(ts.runs, int) and 0 <= ts.runs <= 1000):
+        raise SpecError(f"--runs must be a whole number from 0 to 1000, got {ts.runs!r}")
+    if not (isinstance(ts.t_end, (int, float)) and math.isfinite(ts.t_end) and 0 < ts.t_end <= 3600):
+        raise SpecError(f"--t-end must be a positive number of seconds up to 3600, got {ts.t_end!r}")
+    if ts.vary and ts.runs == 0:
+        raise SpecError("--vary samples plants: give --runs N as well")
+
+
+def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
+    """Search the design numbers of a spec to meet its requirements on the quantised C loop.
+
+    Parameters
+    ----------
+    ts : TuneSpec
+        The spec, the sampled plants, the budget.
+    client : distributed.Client, optional
+        An existing Dask client; else one is made from ``ts.workers`` / ``ts.scheduler``.
+    progress : bool
+        A progress bar on a terminal (stderr).
+
+    Returns
+    -------
+    Tuning
+        ``met`` is True when the best numbers meet every requirement on the nominal plant.
+
+    Raises
+    ------
+    SpecError
+        For bad options or a spec without [target]; ProofError-like refusal is a feasible search
+        that never finds a candidate (``met`` False).
+    """
+    import cma
+
+    from .. import plants
+    from ..pipeline.loading import load_spec
+    from .montecarlo import connect, sample
+
+    _check(ts)
+    spec = load_spec(ts.design)
+    if spec.target is None:
+        raise SpecError("tune runs the C target loop: the spec needs a [target] table", spec.source, "target")
+    path = resolve_path(ts.design)
+    text = path.read_text(encoding="utf-8")
+    data = tomllib.loads(text)
+    names = _tunable(spec)
+    if not names:
+        raise SpecError("the spec's [design] has no number to tune", spec.source, "design")
+    model = plants.get(spec.plant_class).model(spec)
+    for name, _ in ts.vary:
+        if name not in model.p_names:
+            raise SpecError(f"--vary {name}: no such plant parameter; allowed: {', '.join(model.p_names)}")
+    p, _ = sample(tuple(model.p_names), tuple(model.p_values), ts.vary, ts.runs, ts.seed) if ts.runs else ([], None)
+    p_sets = [list(model.p_values)] + [list(map(float, row)) for row in p]
+    base = {k: (list(v) if isinstance(v, list) else v) for k, v in data["design"].items()}
+    t0 = time.perf_counter()
+    own = client is None
+    cluster = None
+    if own:
+        client, cluster, n_workers = connect(ts.workers, ts.scheduler)
+    else:
+        n_workers = max(1, len(client.scheduler_info()["workers"]))
+    history: list[dict[str, Any]] = []
+    try:
+
+        def run(xs: list[np.ndarray]) -> list[dict[str, Any]]:
+            cands = [dict(data, design=_numbers(base, names, x)) for x in xs]
+            futures = client.map(evaluate, cands, [spec.source] * len(cands), [p_sets] * len(cands),
+                                 [float(ts.t_end)] * len(cands), pure=False)  # fmt: skip
+            try:
+                return client.gather(futures)
+            except AdaptiveOfError:
+                raise
+            except Exception as exc:  # a worker that fails: one line
+                raise AdaptiveOfError(f"a tuning task failed on a Dask worker: {type(exc).__name__}: {exc}") from exc
+
+        start = run([np.zeros(len(names))])[0]
+        history.append({"x": [0.0] * len(names), **start})
+        bar = Progress(f"tune {spec.name}", float(ts.budget_s), float(ts.budget_s) if progress else 0.0)
+        popsize = max(4, 2 * n_workers)
+        es = cma.CMAEvolutionStrategy(
+            np.zeros(len(names)), 0.7,
+            {"seed": ts.seed + 1, "popsize": popsize, "bounds": [-math.log(FACTOR), math.log(FACTOR)], "verbose": -9},
+        )  # fmt: skip
+        done = _met(start, len(p_sets))
+        while not done and time.perf_counter() - t0 < ts.budget_s and len(history) < MAX_EVALUATIONS:
+            xs = es.ask()
+            results = run(xs)
+            es.tell(xs, [r["cost"] for r in results])
+            for x, r in zip(xs, results, strict=True):
+                history.append({"x": [float(v) for v in x], **r})
+            bar.update(min(time.perf_counter() - t0, float(ts.budget_s)))
+            done = any(_met(r, len(p_sets)) for r in results)
+        bar.update(float(ts.budget_s))
+    finally:
+        if own:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    wall = time.perf_counter() - t0
+    best = min(history, key=lambda h: (not _met(h, len(p_sets)), not _met(h, 1), h["cost"]))
+    design = _numbers(base, names, np.array(best["x"]))
+    tuned = tuned_toml(text, design, base)
+    met = _met(best, 1) and best["feasible"]
+    summary = {
+        "design": spec.name,
+        "met_on_nominal": met,
+        "pass_fraction": best["passed"] / len(p_sets) if best["feasible"] else 0.0,
+        "plants": len(p_sets),
+        "evaluations": len(history),
+        "feasible_evaluations": sum(h["feasible"] for h in history),
+        "wall_s": round(wall, 3),
+        "workers": n_workers,
+        "optimizer": "CMA-ES (cma) over log(design numbers), every candidate derived and proved",
+        "numbers_before": {k: base[k] for k, _, _ in names},
+        "numbers_after": {k: design[k] for k, _, _ in names},
+        "requirements_before": start.get("requirements", []),
+        "requirements_after": best.get("requirements", []),
+        "cost_before": start["cost"],
+        "cost_after": best["cost"],
+        "history": [{"evaluation": i, "cost": h["cost"], "feasible": h["feasible"]} for i, h in enumerate(history)],
+    }
+    files = {
+        "tuned.toml": tuned,
+        "tuning.json": json.dumps(summary, indent=2, allow_nan=False, default=str) + "\n",
+        "convergence.png": _figure(summary),
+    }
+    return Tuning(ts, met, {k: design[k] for k, _, _ in names}, summary, files)
+
+
+def _met(result: dict[str, Any], plants_needed: int) -> bool:
+    """Does a candidate meet every requirement on the nominal plant (and on ``plants_needed`` plants)?"""
+    if not result.get("feasible"):
+        return False
+    nominal = all(r["held"] for r in result.get("requirements", []))
+    return nominal and result["passed"] >= plants_needed
+
+
+def _format(value: float | list[float]) -> str:
+    """TOML of a number or an array, to the last bit (the rewritten spec is the one evaluated)."""
+    if isinstance(value, list):
+        return "[" + ", ".join(repr(float(v)) for v in value) + "]"
+    return repr(float(value))
+
+
+def tuned_toml(text: str, design: dict[str, Any], before: dict[str, Any]) -> str:
+    """The spec's text with the [design] numbers replaced, each changed line saying what it was.
+
+    Raises
+    ------
+    AdaptiveOfError
+        When a number's line cannot be found (a layout this rewrite does not handle).
+    """
+    lines = text.splitlines()
+    start = next((i for i, ln in enumerate(lines) if ln.strip() == "[design]"), None)
+    if start is None:
+        raise AdaptiveOfError("tune writes tuned.toml from the spec's [design] table, which it did not find")
+    end = next((i for i in range(start + 1, len(lines)) if lines[i].lstrip().startswith("[")), len(lines))
+    for key, value in design.items():
+        if value == before.get(key) or not isinstance(value, (float, list)):
+            continue
+        pattern = re.compile(rf"^(\s*){re.escape(key)}\s*=\s*([^#]*?)\s*(#.*)?$")
+        for i in range(start + 1, end):
+            m = pattern.match(lines[i])
+            if m:
+                lines[i] = f"{m.group(1)}{key} = {_format(value)}  # tuned by adaptive-of tune; was {m.group(2)}"
+                break
+        else:
+            raise AdaptiveOfError(f"tune cannot find the line of design.{key} to rewrite")
+    out = "\n".join(lines) + "\n"
+    check = tomllib.loads(out)["design"]
+    for key, value in design.items():
+        if isinstance(value, (float, list)) and check[key] != value:
+            raise AdaptiveOfError(f"tune's rewrite of design.{key} does not read back")
+    return out
+
+
+def _figure(summary: dict[str, Any]) -> bytes:
+    from matplotlib.figure import Figure
+
+    from ..sim.figures import png_bytes
+
+    fig = Figure(figsize=(7, 4))
+    ax = fig.subplots()
+    hist = summary["history"]
+    feasible = [(h["evaluation"], h["cost"]) for h in hist if h["feasible"]]
+    best, run = [], math.inf
+    for h in hist:
+        run = min(run, h["cost"])
+        best.append(run)
+    if feasible:
+        ax.scatter(*zip(*feasible, strict=True), s=10, c="C0", label="candidate (feasible)")
+    ax.plot(range(len(best)), best, "C3-", label="best so far")
+    ax.set_yscale("symlog", linthresh=1e-3)
+    ax.set_xlabel("evaluation")
+    ax.set_ylabel("cost (sum of requirement shortfalls)")
+    ax.set_title(f"{summary['design']}: tuning, {summary['evaluations']} evaluations in {summary['wall_s']:.0f} s",
+                 fontsize=10)  # fmt: skip
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return png_bytes(fig)
+
+
+def text(result: Tuning) -> str:
+    """The tuning's few lines for a terminal: the numbers and each requirement before and after."""
+    s = result.summary
+    lines = [
+        f"{s['design']} tune: {'meets' if result.met else 'does NOT meet'} every requirement on the nominal plant; "
+        f"pass {s['pass_fraction']:.3g} of {s['plants']} plants; {s['evaluations']} evaluations "
+        f"({s['feasible_evaluations']} feasible) in {s['wall_s']:.1f} s on {s['workers']} workers",
+    ]
+    for k, v in s["numbers_after"].items():
+        lines.append(f"  {k}: {_format(s['numbers_before'][k])} -> {_format(v)}")
+    before = {r["requirement"]: r for r in s["requirements_before"]}
+    for r in s["requirements_after"]:
+        b = before.get(r["requirement"])
+        was = "n/a" if b is None or b["measured"] is None else f"{b['measured']:.4g}"
+        now = "n/a" if r["measured"] is None else f"{r['measured']:.4g}"
+        verdict = "holds" if r["held"] else "FAILS"
+        lines.append(f"  {r['requirement']} <= {r['limit']:g} {r['unit']}: {was} -> {now} ({verdict})")
+    return "\n".join(lines)
