@@ -396,7 +396,9 @@ class DesignBuilder:
         """Add ``name := expr`` and return its placeholder (used by later definitions)."""
         if name in self._defs or name in self.symbols:
             raise ValueError(f"name {name!r} defined twice")
-        expr = ca.SX(expr)
+        # dense: a structurally zero entry (the derivative of a constant) cannot be substituted for
+        # the placeholder, whose one entry is a symbol; densified, it is an explicit 0
+        expr = ca.densify(ca.SX(expr))
         n = expr.numel() if (vector or expr.numel() > 1) else None
         ph = ca.vertcat(*[ca.SX.sym(el) for el in element_names(name, n)])
         for el in element_names(name, n):
