@@ -3,10 +3,11 @@
 Discretisation (documented in the README): at sample k the law is evaluated on the
 measured position and the states, then ``x_c[k+1] = x_c[k] + T * f_c(x_c[k], y[k])`` for the
 filter z, the estimates theta_hat and the reference generator. The estimate in use is
-``theta_hat[k] + beta(y[k], ...)``. The position reference r1 of a velocity-step reference is
-kept outside the Function as integer counts plus a fraction (``dr1 = T * r2`` is an output),
-so that the position error ``e1 = (counts - r1_int) - r1_frac`` is formed in integer
-arithmetic before any rounding to floating point.
+``theta_hat[k] + beta(y[k], ...)``. The position reference r1 of a velocity reference (a
+``velocity_step`` or a ``step`` of the velocity) is kept outside the Function as integer counts
+plus a fraction (``dr1 = T * r2`` is an output), so that the position error
+``e1 = (counts - r1_int) - r1_frac`` is formed in integer arithmetic before any rounding to
+floating point; the position step's generator states (r1 included) are states of the Function.
 """
 
 from __future__ import annotations
@@ -29,6 +30,8 @@ INPUTS = ("y", "xc")
 OUTPUTS = ("u", "u_sat", "dxc", "est", "beta", "dr1", "xc_lo", "xc_hi")
 BIG = 3.0e38  # "no bound" for xc_lo / xc_hi: finite in float (FLT_MAX 3.4e38)
 FLUSH = 1e-30  # smaller states are set to 0; above float's smallest normal number, 1.2e-38
+#: The states a reference generator may have (r1..r7: a velocity step of order 6), all starting at rest.
+GENERATOR = tuple(f"r{k}" for k in range(1, 8))
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,7 +71,7 @@ def initial_value(design: Design, name: str) -> float:
     """The spec's initial value of a controller state element (``theta_hat_2`` -> theta_hat[2])."""
     spec = design.spec
     group = design.symbols.element(name.replace("_dev", "")).group
-    if group in ("r1", "r2", "r3", "t"):
+    if group in GENERATOR or group == "t":
         return 0.0  # the reference generator and the clock start at rest (report §4.4)
     if group in spec.initial:
         value = spec.initial[group]
@@ -97,6 +100,21 @@ def _realizable_estimates(design: Design) -> list[tuple[str, ca.SX]]:
     return out
 
 
+def _r1_only_in_e1(design: Design, x1: ca.SX, y_unit: ca.SX) -> bool:
+    """Does the law of a velocity reference meet r1 only through e1 = x1 - r1 (then r1 may be held in counts)?
+
+    The rotor's laws do; a plant nonlinear in the position (the pendulum's ``cos(r1)`` in beta)
+    needs r1 itself, which then stays a state of the Function.
+    """
+    r1 = design.symbols.element("r1").sx
+    field = dict(design.field)
+    names = [s.name for s in design.symbols.elements() if s.role is Role.CONTROLLER_STATE and s.name != "r1"]
+    exprs = [design.expand(design.definition("u").placeholder)] + [design.expand(field[n]) for n in names]
+    exprs += [e for _, e in _realizable_estimates(design)]
+    exprs += [design.expand(d.placeholder) for d in design.definitions if d.kind == "beta"]
+    return not ca.depends_on(ca.substitute([ca.vertcat(*exprs)], [x1], [y_unit + r1])[0], r1)
+
+
 def build_step(design: Design) -> Step:
     """The named CasADi Function ``<prefix>_law: (y, xc) -> (u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi)``.
 
@@ -105,7 +123,7 @@ def build_step(design: Design) -> Step:
     and the generated C do the same, operation for operation).
 
     ``y`` is in encoder counts: the position error e1 when r1 is tracked in integer counts
-    (velocity-step reference), else the position (a vector for several positions). The
+    (a velocity reference), else the position (a vector for several positions). The
     position enters the law as ``y / counts_per_unit`` and the command leaves as
     ``u / u_per_dac`` DAC counts, saturated at ``dac_max``. Every parameter is replaced by
     its number and every exact constant rounded, here, once.
@@ -123,16 +141,17 @@ def build_step(design: Design) -> Step:
     x1 = design.symbols["x1"]
     ny = int(x1.numel())
     field = dict(design.field)
+    cpu = target.counts_per_position_unit
+    per_count = 1.0 / cpu  # rounded once; counts (1.0) multiply exactly
+    y = ca.SX.sym("y", ny)
+    y_unit = y if cpu == 1.0 else y * per_count
+    velocity = spec.reference.velocity
+    r1_tracked = velocity and _r1_only_in_e1(design, x1, y_unit)
     states = [
         s.name
         for s in design.symbols.elements()
-        if (s.role is Role.CONTROLLER_STATE or s.name == "t") and s.name != "r1"
+        if (s.role is Role.CONTROLLER_STATE or s.name == "t") and not (r1_tracked and s.name == "r1")
     ]
-    cpu = target.counts_per_position_unit
-    per_count = 1.0 / cpu  # rounded once; counts (1.0) multiply exactly
-    r1_tracked = spec.reference.kind == "velocity_step"
-    y = ca.SX.sym("y", ny)
-    y_unit = y if cpu == 1.0 else y * per_count
     if r1_tracked:
         r1 = design.symbols.element("r1").sx
         subs_from, subs_to = [x1], [y_unit + r1]
@@ -158,10 +177,10 @@ def build_step(design: Design) -> Step:
     outs = [numeric(o) for o in outs]
     state_sx = [design.symbols.element(n).sx for n in states]
     r2_offset = 0.0
-    if r1_tracked:
+    if velocity:
         # The velocity reference is held as its deviation r2 - Omega, which decays to 0 with
         # full relative precision; r2 itself would stall short of Omega in float (ulp 2e-3).
-        r2_offset = float(spec.reference.omega)
+        r2_offset = float(spec.reference.setpoint)
         r2_dev = ca.SX.sym("r2_dev")
         outs = ca.substitute(outs, [state_sx[states.index("r2")]], [r2_offset + r2_dev])
         state_sx[states.index("r2")] = r2_dev

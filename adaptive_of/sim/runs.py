@@ -230,12 +230,17 @@ def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dic
     for k in list(cols):
         if k == "u_unsat" or k.startswith("u_unsat_"):
             cols[k] = cols[k] * per_dac  # DAC counts -> the plant's unit of u
-    if "r1" in cols:
-        cols["r1"] = cols["r1"] / cpu if step.r1_tracked else cols["r1"]
-        cols["r2"] = cols["r2"] / cpu if step.r1_tracked else cols["r2"]
+    if "r1" in cols and step.r1_tracked:
+        cols["r1"] = cols["r1"] / cpu  # integer counts plus a fraction; r2 (offset + r2_dev) is in x1's unit already
     if not step.r1_tracked:
         cols.pop("r1", None)
         cols.pop("r2", None)
+        if state_column("r1") in cols:  # a step's generator states: r1 is a state of the Function
+            cols["r1"] = cols[state_column("r1")]
+            if state_column("r2_dev") in cols:
+                cols["r2"] = step.r2_offset + cols[state_column("r2_dev")]
+            else:
+                cols["r2"] = cols[state_column("r2")]
     fun, inputs = _v_function(design)
     data = []
     for v in inputs:

@@ -25,15 +25,43 @@ class Unknown:
     sign: int | None = None
 
 
+#: Kinds of [reference]: none (stabilization), r1(t), report eq 4.42's velocity step, a prefiltered step.
+REFERENCE_KINDS = ("expression", "velocity_step", "step")
+#: The least prefilter order of a step of the position and of the velocity (so that r1..r4 exist), and the most.
+STEP_MIN_ORDER = {"position": 3, "velocity": 2}
+STEP_MAX_ORDER = 6
+
+
 @dataclass(frozen=True)
 class Reference:
-    """The reference: none (stabilization), r1 as an expression of t, or a velocity step."""
+    """The reference: none (stabilization), r1 as an expression of t, a velocity step, or a step.
+
+    ``velocity_step`` is report eq 4.42 (``omega``, ``omega_n``, ``zeta``). ``step`` is a set-point
+    ``value`` of the position or of the velocity (``of``) through the critically damped prefilter
+    ``bandwidth^order / (s + bandwidth)^order``, whose states start at rest.
+    """
 
     kind: str = "none"
     r1: str | None = None
     omega: float | None = None
     omega_n: float | None = None
     zeta: float | None = None
+    value: float | None = None
+    of: str = "position"
+    order: int | None = None
+    bandwidth: float | None = None
+
+    @property
+    def velocity(self) -> bool:
+        """A velocity set-point: r2 tends to a constant and r1, its integral, grows without bound."""
+        return self.kind == "velocity_step" or (self.kind == "step" and self.of == "velocity")
+
+    @property
+    def setpoint(self) -> float | None:
+        """The constant r2 (velocity) or r1 (position) a generated reference tends to; None for r1(t)."""
+        if self.kind == "velocity_step":
+            return self.omega
+        return self.value if self.kind == "step" else None
 
 
 POSITION_UNITS = ("counts", "rad", "m")

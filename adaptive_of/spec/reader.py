@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from ..core.errors import SpecError
-from .model import POSITION_UNITS, Reference, Spec, Target
+from .model import POSITION_UNITS, REFERENCE_KINDS, STEP_MAX_ORDER, STEP_MIN_ORDER, Reference, Spec, Target
 from .tables import Table
 
 DESIGNS_DIR = Path(__file__).resolve().parents[1] / "designs"
@@ -37,8 +37,27 @@ def _reference(t: Table | None) -> Reference:
             raise SpecError(
                 f"omega_n and zeta must be positive, got {ref.omega_n!r} and {ref.zeta!r}", t.source, t.path
             )
+    elif kind == "step":
+        value = t.number("value")
+        of = t.string("of", required=False) or "position"
+        if of not in STEP_MIN_ORDER:
+            raise t.err("of", f"expected 'position' or 'velocity', got {of!r}")
+        order = t.integer("order")
+        low = STEP_MIN_ORDER[of]
+        if not low <= order <= STEP_MAX_ORDER:
+            why = "r1..r4 must exist" if of == "position" else "r2..r4 must exist"
+            raise t.err(
+                "order",
+                f"a {of} step's prefilter order must be a whole number from {low} to {STEP_MAX_ORDER} ({why}), "
+                f"got {order!r}",
+            )
+        bandwidth = t.number("bandwidth")
+        if bandwidth <= 0:
+            raise t.err("bandwidth", f"must be positive (rad/s), got {bandwidth!r}")
+        ref = Reference(kind, value=value, of=of, order=order, bandwidth=bandwidth)
     else:
-        raise t.err("kind", f"expected 'expression' or 'velocity_step', got {kind!r}")
+        kinds = ", ".join(repr(k) for k in REFERENCE_KINDS)
+        raise t.err("kind", f"expected one of {kinds}, got {kind!r}")
     t.done()
     return ref
 

@@ -178,7 +178,7 @@ def model(spec: Spec) -> PlantModel:
 def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     """Report §4.4-4.5: no saturation, a non-oscillatory response, the velocity tracks."""
     out = [claim_no_saturation(summary, "report §4.4")] if run.u_max is not None else []
-    if run.tracking and run.spec.reference.kind == "velocity_step":
+    if run.tracking and run.spec.reference.velocity:
         first, second = claims_velocity_step(run, "report §4.4")
         out += [first, Claim(second.claim.replace("§4.4", "§4.5"), second.holds, second.value)]
     return out
