@@ -201,6 +201,8 @@ class Prover:
             if hi is not None and hi <= 0:
                 return -self.rng.uniform(0.5, 2.0)
             return self.rng.uniform(-2.0, 2.0)
+        if name == "t":  # the clock of an r1(t) reference: a reference is smooth on t >= 0 only (sqrt(1 + t))
+            return self.rng.uniform(0.0, 2.0)
         return self.rng.uniform(-2.0, 2.0)
 
 

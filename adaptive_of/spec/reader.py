@@ -8,6 +8,7 @@ this module knows no class.
 from __future__ import annotations
 
 import hashlib
+import math
 import re
 from collections.abc import Callable, Mapping
 from pathlib import Path
@@ -54,6 +55,12 @@ def _reference(t: Table | None) -> Reference:
         bandwidth = t.number("bandwidth")
         if bandwidth <= 0:
             raise t.err("bandwidth", f"must be positive (rad/s), got {bandwidth!r}")
+        try:
+            top = abs(value) * bandwidth**order  # the step's first push on the prefilter's last state
+        except OverflowError:
+            top = math.inf
+        if not math.isfinite(top):
+            raise t.err("bandwidth", f"|value| * bandwidth^order = {abs(value):g} * {bandwidth:g}^{order} overflows a double")
         ref = Reference(kind, value=value, of=of, order=order, bandwidth=bandwidth)
     else:
         kinds = ", ".join(repr(k) for k in REFERENCE_KINDS)
