@@ -60,7 +60,8 @@ def _reference(t: Table | None) -> Reference:
         except OverflowError:
             top = math.inf
         if not math.isfinite(top):
-            raise t.err("bandwidth", f"|value| * bandwidth^order = {abs(value):g} * {bandwidth:g}^{order} overflows a double")
+            what = f"{abs(value):g} * {bandwidth:g}^{order}"
+            raise t.err("bandwidth", f"|value| * bandwidth^order = {what} overflows a double")
         ref = Reference(kind, value=value, of=of, order=order, bandwidth=bandwidth)
     else:
         kinds = ", ".join(repr(k) for k in REFERENCE_KINDS)

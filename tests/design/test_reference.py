@@ -189,7 +189,8 @@ def test_a_non_finite_or_foreign_reference_is_exit_2_on_one_line(cli, tmp_path, 
 
 def test_an_unsmooth_reference_is_exit_2_on_one_line(cli, tmp_path):
     path = tmp_path / "bad.toml"
-    path.write_text(spec_text("pendulum").replace("[initial]", '[reference]\nkind = "expression"\nr1 = "sqrt(t)"\n\n[initial]'))
+    ref = '[reference]\nkind = "expression"\nr1 = "sqrt(t)"\n\n[initial]'
+    path.write_text(spec_text("pendulum").replace("[initial]", ref))
     rc, out, err = cli("simulate", str(path), "--out", str(tmp_path / "out"))
     assert rc == 2 and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert "reference.r1" in err and not (tmp_path / "out").exists()
@@ -198,7 +199,9 @@ def test_an_unsmooth_reference_is_exit_2_on_one_line(cli, tmp_path):
 # the step through a critically damped prefilter ------------------------------------------------------
 
 
-@pytest.mark.parametrize("of, order", [("position", 3), ("position", 4), ("position", 6), ("velocity", 2), ("velocity", 5)])
+@pytest.mark.parametrize(
+    "of, order", [("position", 3), ("position", 4), ("position", 6), ("velocity", 2), ("velocity", 5)]
+)
 def test_the_generator_is_the_prefilter_of_its_order(of, order):
     """Exactly, in SymPy: the generator's matrix has the characteristic polynomial (s + bandwidth)^order, and its
     rest point is the set-point."""
@@ -239,7 +242,7 @@ def test_a_velocity_step_follows_the_closed_form():
 
 
 def test_a_velocity_step_of_order_2_is_the_velocity_step_bit_for_bit():
-    """kind = "step", of = "velocity", order 2, bandwidth omega_n reproduces eq 4.42 with zeta = 1: the same Function."""
+    """A velocity step of order 2, bandwidth omega_n, reproduces eq 4.42 with zeta = 1: the same Function."""
     a = build_step(aof.derive("cmg_rotor").design)
     b = build_step(aof.derive(with_reference("cmg_rotor", step(3.0e4, 2, 1.0, "velocity"))).design)
     assert (a.state_names, a.x0, a.r1_tracked, a.r2_offset) == (b.state_names, b.x0, b.r1_tracked, b.r2_offset)

@@ -88,3 +88,77 @@ def test_unknown_builtin_or_missing_file():
         load_spec("nope")
     with pytest.raises(SpecError, match="no such spec file"):
         load_spec("/nonexistent/x.toml")
+
+
+# [reference] kind = "step": the set-point through a critically damped prefilter ---------------------
+
+TRACKING_REF = 'kind = "expression"\nr1 = "sin(t)"'
+
+
+def step_ref(**keys: object) -> str:
+    body = {"value": "1.0", "order": "3", "bandwidth": "2.0"} | {k: str(v) for k, v in keys.items()}
+    return 'kind = "step"\n' + "\n".join(f"{k} = {v}" for k, v in body.items() if v != "None")
+
+
+def test_a_step_reference_is_read_with_its_defaults():
+    spec = parse_spec(spec_text("scalar_tracking", {TRACKING_REF: step_ref()}), "ok.toml")
+    ref = spec.reference
+    assert (ref.kind, ref.value, ref.of, ref.order, ref.bandwidth) == ("step", 1.0, "position", 3, 2.0)
+    assert not ref.velocity and ref.setpoint == 1.0
+    vel = parse_spec(spec_text("scalar_tracking", {TRACKING_REF: step_ref(of='"velocity"', order=2)}), "ok.toml")
+    assert vel.reference.velocity and vel.reference.order == 2
+    cmg = load_spec("cmg_rotor").reference
+    assert cmg.velocity and cmg.setpoint == 3.0e4
+
+
+@pytest.mark.parametrize(
+    "keys, fragment",
+    [
+        ({"bandwidth": "-2.0"}, "reference.bandwidth: must be positive"),
+        ({"bandwidth": "0"}, "reference.bandwidth: must be positive"),
+        ({"bandwidth": '"fast"'}, "reference.bandwidth: expected a number"),
+        ({"bandwidth": "None"}, "reference.bandwidth: missing key"),
+        ({"order": "2"}, "reference.order: a position step's prefilter order must be a whole number from 3 to 6"),
+        ({"order": "7"}, "reference.order: a position step's prefilter order must be a whole number from 3 to 6"),
+        ({"order": "1", "of": '"velocity"'}, "reference.order: a velocity step's prefilter order"),
+        ({"order": "-3"}, "reference.order"),
+        ({"order": "3.0"}, "reference.order: expected a whole number, got float"),
+        ({"order": "true"}, "reference.order: expected a whole number, got bool"),
+        ({"value": '"one"'}, "reference.value: expected a number, got str"),
+        ({"value": "nan"}, "reference.value: non-finite"),
+        ({"value": "inf"}, "reference.value: non-finite"),
+        ({"value": "None"}, "reference.value: missing key"),
+        ({"value": "1e308"}, "reference.bandwidth: |value| * bandwidth^order"),
+        ({"bandwidth": "1e200", "order": "6"}, "overflows a double"),
+        ({"of": '"acceleration"'}, "reference.of: expected 'position' or 'velocity'"),
+        ({"gain": "1.0"}, "reference.gain: unknown key"),
+        ({"omega": "1.0"}, "reference.omega: unknown key"),
+        ({"bandwith": "2.0", "bandwidth": "None"}, "reference.bandwith: unknown key 'bandwith' (did you mean"),
+    ],
+)
+def test_bad_step_keys_name_the_key(keys, fragment):
+    message = bad("scalar_tracking", TRACKING_REF, step_ref(**keys))
+    assert message.startswith("bad.toml") and fragment in message
+
+
+@pytest.mark.parametrize(
+    "ref, fragment",
+    [
+        ('kind = "ramp"', "reference.kind: expected one of 'expression', 'velocity_step', 'step'"),
+        (TRACKING_REF + "\nvalue = 1.0", "reference.value: unknown key"),
+        ('kind = "velocity_step"\nomega = 1.0\nomega_n = 1.0\nzeta = 1.0\norder = 2', "reference.order: unknown key"),
+    ],
+)
+def test_keys_of_another_kind_are_refused(ref, fragment):
+    assert fragment in bad("scalar_tracking", TRACKING_REF, ref)
+
+
+@pytest.mark.parametrize("keys", [{"bandwidth": "-1.0"}, {"order": "9"}, {"value": '"x"'}, {"speed": "1"}])
+def test_bad_step_input_is_exit_2_on_one_line_and_writes_nothing(cli, tmp_path, keys):
+    path = tmp_path / "bad.toml"
+    path.write_text(spec_text("scalar_tracking", {TRACKING_REF: step_ref(**keys)}))
+    for args in (("derive", str(path)), ("simulate", str(path), "--out", str(tmp_path / "out"))):
+        rc, out, err = cli(*args)
+        assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1, (args, err)
+        assert "reference." in err and "Traceback" not in err
+    assert not (tmp_path / "out").exists()
