@@ -51,8 +51,8 @@ class Step:
     dt: float
     u_max: float  # the command limit in DAC counts (the generated C's U_MAX)
     position0: tuple[int, ...]
-    r1_tracked: bool  # r1 kept as integer + fraction (counts) outside the Function
-    r2_offset: float  # the state "r2_dev" is r2 - r2_offset
+    r1_tracked: bool  # r1 kept as integer + fraction (counts) outside the Function (a velocity reference met via e1)
+    r2_offset: float  # the state "r2_dev" is r2 - r2_offset (any velocity reference; 0.0 without one)
     counts_per_unit: float = 1.0  # encoder counts per unit of x1
     u_per_dac: float = 1.0  # the plant's u per DAC count
     clamped: bool = False  # projection: states clamped to [xc_lo, xc_hi] (else the C keeps no bounds)
