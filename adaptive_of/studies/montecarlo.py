@@ -258,7 +258,7 @@ def _settle_signal(traj: Any) -> tuple[str, np.ndarray, np.ndarray]:
 
     e = traj.errors()
     if traj.tracking:
-        name = "e2" if traj.spec.reference.kind == "velocity_step" else "e1"
+        name = "e2" if traj.spec.reference.velocity else "e1"
         return name, e[name], e["e2"]
     first = [k for k in e if k.startswith("x1")]
     second = [k for k in e if k.startswith("x2")]
