@@ -21,17 +21,8 @@ from . import plants  # noqa: F401 - aof.plants: the protocol and the registry
 from .core.errors import AdaptiveOfError, DesignError, ExprError, SpecError, VerificationError
 from .core.version import __version__
 from .pipeline.loading import load_spec, parse_spec, spec_from_dict
-from .pipeline.steps import (
-    Derivation,
-    GeneratedCode,
-    ProofError,
-    RunResult,
-    derive,
-    generate_c,
-    run_all,
-    simulate,
-    verdict,
-)
+from .pipeline.results import Derivation, GeneratedCode, ProofError, RunResult
+from .pipeline.steps import derive, generate_c, run_all, simulate, verdict
 from .plants import Claim, PlantClass, PlantModel, SimplePlantClass, register_plant_class
 from .plants import get as plant_class
 from .sim.trajectory import Trajectory

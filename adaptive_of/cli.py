@@ -65,7 +65,8 @@ def _codegen(args: argparse.Namespace) -> int:
 
     out = _out_folder(args.out)
     if args.no_verify:
-        from .pipeline.steps import Derivation, build_design
+        from .pipeline.results import Derivation
+        from .pipeline.steps import build_design
 
         spec = load_spec(args.design)
         d = Derivation(spec, build_design(spec), {}, (), 0.0)

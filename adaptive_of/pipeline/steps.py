@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -11,87 +10,15 @@ import casadi as ca
 import sympy as sp
 
 from .. import plants
-from ..codegen.sources import Generated, generate
+from ..codegen.sources import generate
 from ..codegen.step import build_step
-from ..core.errors import AdaptiveOfError, SpecError
+from ..core.errors import SpecError
 from ..core.sympy_bridge import to_sympy, to_text
 from ..design.model import Design
-from ..output.fsio import replace_dir_atomic
-from ..proof.prover import CheckResult, verify
+from ..proof.prover import verify
 from ..spec.model import Spec
 from .loading import as_spec
-
-
-class ProofError(AdaptiveOfError):
-    """A design that fails a check was asked to be generated or simulated (exit 1).
-
-    Parameters
-    ----------
-    failed : tuple of str
-        The names of the failing checks.
-    """
-
-    def __init__(self, message: str, failed: tuple[str, ...]):
-        self.failed = failed
-        super().__init__(message)
-
-
-@dataclass(frozen=True, eq=False)
-class Derivation:
-    """Everything derive reports: the design, its laws as text, the verdicts and the time taken.
-
-    Attributes
-    ----------
-    spec : Spec
-    design : Design
-    laws : dict
-        Each law in the spec's expression syntax (a list of strings for vector laws).
-    checks : tuple of CheckResult
-        The verdicts, in the order of :data:`adaptive_of.proof.prover.CHECKS`.
-    seconds : float
-        Time taken by build and proof.
-    """
-
-    spec: Spec
-    design: Design
-    laws: dict[str, str | list[str]]
-    checks: tuple[CheckResult, ...]
-    seconds: float
-
-    @property
-    def passed(self) -> bool:
-        """True when every check passed."""
-        return all(c.passed for c in self.checks)
-
-    @property
-    def failed(self) -> tuple[str, ...]:
-        """Names of the failing checks."""
-        return tuple(c.name for c in self.checks if not c.passed)
-
-    def text(self) -> str:
-        """The terminal report of ``adaptive-of derive``."""
-        from ..output import report
-
-        return report.text(self)
-
-    def markdown(self) -> str:
-        """The Markdown derivation report (laws in LaTeX, V, V-dot, verdicts, provenance)."""
-        from ..output import report
-
-        return report.markdown(self)
-
-    def as_dict(self) -> dict[str, Any]:
-        """The JSON object of ``adaptive-of derive --json``."""
-        from ..output import report
-
-        return report.as_json(self)
-
-    def _repr_markdown_(self) -> str:
-        return self.markdown()
-
-    def __repr__(self) -> str:
-        verdict = "passed" if self.passed else f"FAILED {', '.join(self.failed)}"
-        return f"<Derivation {self.spec.name}: {len(self.checks)} checks {verdict}, {len(self.laws)} laws>"
+from .results import Derivation, GeneratedCode, ProofError, RunResult
 
 
 def build_design(spec: Spec) -> Design:
@@ -143,55 +70,6 @@ def derive(spec: Spec | str | Path) -> Derivation:
     checks = verify(design)
     laws = law_texts(design)
     return Derivation(spec, design, laws, checks, time.perf_counter() - t0)
-
-
-@dataclass(frozen=True)
-class GeneratedCode:
-    """The generated C of one design in one or more precisions, in memory.
-
-    ``files`` maps ``<design>_<real>/<name>`` to the text; the embeddable controller is the four
-    files at the top of each folder, the ``sim/`` files serve the simulated target loop only.
-    """
-
-    design: str
-    folders: tuple[Generated, ...]
-    unproven: bool = False
-
-    @property
-    def files(self) -> dict[str, str]:
-        return {f"{g.folder}/{n}": t for g in self.folders for n, t in g.files.items()}
-
-    def write(self, folder: str | Path) -> list[Path]:
-        """Write each ``<design>_<real>/`` folder under ``folder``, swapped in whole by a rename."""
-        folder = Path(folder)
-        if folder.exists() and not folder.is_dir():
-            raise SpecError(f"--out {folder} is a file, not a folder")
-        out = []
-        for g in self.folders:
-            replace_dir_atomic(folder / g.folder, g.files)
-            out.append(folder / g.folder)
-        return out
-
-    def check(self, folder: str | Path) -> list[tuple[str, str]]:
-        """What differs from ``folder``: a list of (path, ``missing`` | ``stale`` | ``extra``)."""
-        folder = Path(folder)
-        problems = []
-        for g in self.folders:
-            where = folder / g.folder
-            have = (
-                {p.relative_to(where).as_posix() for p in where.rglob("*") if p.is_file()} if where.is_dir() else set()
-            )
-            for name, text in sorted(g.files.items()):
-                path = where / name
-                if name not in have:
-                    problems.append((str(path), "missing"))
-                elif path.read_text(encoding="utf-8") != text:
-                    problems.append((str(path), "stale"))
-            problems += [(str(where / n), "extra") for n in sorted(have - set(g.files))]
-        return problems
-
-    def __repr__(self) -> str:
-        return f"<GeneratedCode {self.design}: {len(self.files)} files in {', '.join(g.folder for g in self.folders)}>"
 
 
 def _derivation(d: Derivation | Spec | str | Path) -> Derivation:
@@ -316,16 +194,6 @@ def verdict(summary: dict[str, Any]) -> str | None:
     if contradicted:
         reasons.append(f"{len(contradicted)} claim(s) fail: " + "; ".join(contradicted))
     return "; ".join(reasons) if reasons else None
-
-
-@dataclass(frozen=True)
-class RunResult:
-    """The main job's outputs: the derivation, the files to write, the runs and their summaries."""
-
-    derivation: Derivation
-    files: dict[str, str | bytes]
-    runs: list[Any] = field(default_factory=list)
-    summaries: list[dict[str, Any]] = field(default_factory=list)
 
 
 def run_all(d: Derivation | Spec | str | Path, t_end: float = 20.0, unproven: bool = False) -> RunResult:

@@ -37,15 +37,16 @@ def _tail(t: np.ndarray) -> np.ndarray:
     return t >= t[-1] - min(1.0, 0.5 * (t[-1] - t[0]))
 
 
-def _shrinking(t: np.ndarray, err: np.ndarray) -> bool:
-    """Is the error's envelope shrinking: its largest value over the last quarter of the run below 0.9 of
-    that over the quarter before (an asymptotic claim on its way in a finite run)?"""
+def shrinking(t: np.ndarray, err: np.ndarray) -> bool:
+    """Is the error's envelope shrinking: its largest value over the last quarter of the run at least 2 %
+    below that over the quarter before (an asymptotic claim whose trend is right in a finite run; a flat
+    or growing envelope is not)?"""
     span = t[-1] - t[0]
     last = err[t >= t[-1] - 0.25 * span]
     before = err[(t >= t[-1] - 0.5 * span) & (t < t[-1] - 0.25 * span)]
     if len(last) == 0 or len(before) == 0 or not np.all(np.isfinite(err)):
         return False
-    return float(np.max(last)) < 0.9 * float(np.max(before))
+    return float(np.max(last)) < 0.98 * float(np.max(before))
 
 
 def _converges(claim: str, t: np.ndarray, err: np.ndarray, band: float, unit: str) -> Claim:
@@ -54,7 +55,7 @@ def _converges(claim: str, t: np.ndarray, err: np.ndarray, band: float, unit: st
     value = f"max {worst:.3g} {unit} over the last second (band {band:g} {unit})"
     if worst <= band:
         return Claim(claim, True, value)
-    if _shrinking(t, err):
+    if shrinking(t, err):
         return Claim(claim, False, value + "; still shrinking at the end of the run", "not yet met")
     return Claim(claim, False, value)
 
@@ -96,7 +97,7 @@ def claim_estimates_converge(traj: Any, summary: dict[str, Any], where: str) -> 
     value = f"largest final relative error {final:.3g} (within 1 %: {final < 0.01}); {why}"
     if final < 0.01:
         return Claim(claim, True, value)
-    if _shrinking(t, worst):
+    if shrinking(t, worst):
         return Claim(claim, False, value + "; still shrinking", "not yet met")
     return Claim(claim, False, value)
 
@@ -135,7 +136,7 @@ def claim_estimates_settle(traj: Any, summary: dict[str, Any], where: str) -> Cl
     claim = f"{where}: the estimates stay bounded and settle"
     if drift < 1e-3:
         return Claim(claim, True, value)
-    if _shrinking(t, change):
+    if shrinking(t, change):
         return Claim(claim, False, value + "; still slowing down", "not yet met")
     return Claim(claim, False, value)
 

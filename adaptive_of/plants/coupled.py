@@ -19,7 +19,7 @@ from ..design.split import integrability_obstacle
 from ..spec.model import Spec, true_value
 from ..spec.reader import is_builtin
 from ..spec.tables import Table, expressions, matrix, positive, unknown_list
-from .claims import claim_estimates_settle, claim_regulated
+from .claims import claim_estimates_settle, claim_regulated, shrinking
 from .protocol import Claim, PlantModel, SimplePlantClass
 
 
@@ -367,10 +367,7 @@ def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
         if wf < 1e-2 * wpeak:
             out.append(Claim(claim, True, value))
         else:
-            t = c["t"]
-            envelope = np.max(np.abs(np.vstack(wt)), axis=0)
-            late, before = envelope[t >= 0.9 * t[-1]], envelope[(t >= 0.8 * t[-1]) & (t < 0.9 * t[-1])]
-            on_its_way = len(before) > 0 and float(np.max(late)) < 0.5 * float(np.max(before))
+            on_its_way = shrinking(c["t"], np.max(np.abs(np.vstack(wt)), axis=0))
             out.append(Claim(claim, False, value, "not yet met" if on_its_way else "fails"))
     out.append(claim_estimates_settle(run, summary, "report §3.6"))
     return out

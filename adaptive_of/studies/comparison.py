@@ -13,7 +13,8 @@ from .. import plants
 from ..codegen.step import build_step
 from ..core.errors import SpecError
 from ..core.progress import Progress
-from ..pipeline.steps import Derivation, derive, require_proof
+from ..pipeline.results import Derivation
+from ..pipeline.steps import derive, require_proof
 from ..sim import twin as loop
 from ..sim.figures import png_bytes
 from ..sim.runs import truth as estimate_truth
