@@ -305,3 +305,13 @@ def test_a_rotor_velocity_step_in_rad_logs_r2_in_rad_per_s():
     t = aof.simulate(d, "discrete", 3.0)
     assert np.max(np.abs(t["r2"] - closed_form(30.0, 3, 1.0, t["t"]))) < 0.05
     assert np.max(np.abs(t["r1"] - closed_form_integral(30.0, 3, 1.0, t["t"]))) < 0.05
+
+
+@pytest.mark.parametrize(
+    ("name", "of", "order", "value"),
+    [("pendulum_eq", "position", 3, 0.5), ("mass_spring_damper", "position", 4, 0.01), ("cmg_rotor", "velocity", 2,
+     3.0e4), ("cmg_rotor", "velocity", 3, 1.0e4)],
+)  # fmt: skip
+def test_a_step_set_point_derives_for_the_equations_and_rotor_classes(name, of, order, value):
+    d = aof.derive(with_reference(name, step(value, order, 2.0, of)))
+    assert d.passed and len(d.checks) == 5, d.failed
