@@ -17,22 +17,36 @@ and ``studies`` (comparison, Monte Carlo, benchmarks, the microcontroller). No m
 one of a layer above it.
 """
 
-from . import plants  # noqa: F401 - aof.plants: the protocol and the registry
 from .core.errors import AdaptiveOfError, DesignError, ExprError, SpecError, VerificationError
 from .core.version import __version__
-from .pipeline.loading import load_spec, parse_spec, spec_from_dict
-from .pipeline.results import Derivation, GeneratedCode, ProofError, RunResult
-from .pipeline.steps import derive, generate_c, run_all, simulate, verdict
-from .plants import Claim, PlantClass, PlantModel, SimplePlantClass, register_plant_class
-from .plants import get as plant_class
-from .sim.trajectory import Trajectory
-from .spec.model import Spec
-from .spec.reader import builtin_names
-from .spec.reader import resolve_path as designs_path
-from .studies.benchmarks import bench
-from .studies.comparison import compare
 
-_LAZY = {  # heavier parts (Dask, the cross toolchain) imported on first use
+# Every other public name is imported on first use (PEP 562): ``import adaptive_of`` and the
+# commands that need neither CasADi nor SymPy (--version, --help, designs) stay fast.
+_LAZY = {
+    "load_spec": ("pipeline.loading", "load_spec"),
+    "parse_spec": ("pipeline.loading", "parse_spec"),
+    "spec_from_dict": ("pipeline.loading", "spec_from_dict"),
+    "Derivation": ("pipeline.results", "Derivation"),
+    "GeneratedCode": ("pipeline.results", "GeneratedCode"),
+    "ProofError": ("pipeline.results", "ProofError"),
+    "RunResult": ("pipeline.results", "RunResult"),
+    "derive": ("pipeline.steps", "derive"),
+    "generate_c": ("pipeline.steps", "generate_c"),
+    "run_all": ("pipeline.steps", "run_all"),
+    "simulate": ("pipeline.steps", "simulate"),
+    "verdict": ("pipeline.steps", "verdict"),
+    "Claim": ("plants", "Claim"),
+    "PlantClass": ("plants", "PlantClass"),
+    "PlantModel": ("plants", "PlantModel"),
+    "SimplePlantClass": ("plants", "SimplePlantClass"),
+    "register_plant_class": ("plants", "register_plant_class"),
+    "plant_class": ("plants", "get"),
+    "Trajectory": ("sim.trajectory", "Trajectory"),
+    "Spec": ("spec.model", "Spec"),
+    "builtin_names": ("spec.reader", "builtin_names"),
+    "designs_path": ("spec.reader", "resolve_path"),
+    "bench": ("studies.benchmarks", "bench"),
+    "compare": ("studies.comparison", "compare"),
     "CampaignSpec": ("studies.montecarlo", "CampaignSpec"),
     "run_campaign": ("studies.montecarlo", "run_campaign"),
     "run_mcu": ("studies.mcu", "run_mcu"),
@@ -42,12 +56,20 @@ _LAZY = {  # heavier parts (Dask, the cross toolchain) imported on first use
 
 
 def __getattr__(name: str):  # noqa: ANN202 - module attributes on demand (PEP 562)
-    if name in _LAZY:
-        import importlib
+    import importlib
 
+    if name in _LAZY:
         module, attr = _LAZY[name]
-        return getattr(importlib.import_module(f".{module}", __name__), attr)
+        value = getattr(importlib.import_module(f".{module}", __name__), attr)
+        globals()[name] = value  # once imported, an ordinary attribute
+        return value
+    if name == "plants":  # the plugin package: protocol and registry
+        return importlib.import_module(".plants", __name__)
     raise AttributeError(f"module 'adaptive_of' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY) | {"plants"})
 
 
 __all__ = [

@@ -22,14 +22,18 @@ def _out_folder(path: str) -> Path:
 
 
 def _designs(args: argparse.Namespace) -> int:
-    from .pipeline.loading import load_spec
+    # titles read straight from the shipped files (tests validate every one): a listing needs
+    # neither CasADi nor SymPy, so it starts at once
+    import tomllib
+
     from .spec.reader import builtin_names, resolve_path
 
     if args.path:
         print(resolve_path(args.path).resolve())
         return 0
     for name in builtin_names():
-        print(f"{name:22s} {load_spec(name).title}")
+        data = tomllib.loads(resolve_path(name).read_text(encoding="utf-8"))
+        print(f"{name:22s} {data.get('title', name)}")
     return 0
 
 

@@ -216,3 +216,14 @@ def test_version_prints_the_version(cli):
 
     rc, out, _ = cli("--version")
     assert rc == 0 and out.strip() == f"adaptive-of {__version__}"
+
+
+@pytest.mark.parametrize("argv", [["--version"], ["designs"], ["designs", "--path", "pendulum"], ["--help"]])
+def test_commands_that_need_no_math_import_neither_casadi_nor_sympy(argv):
+    code = (
+        "import sys\nfrom adaptive_of.cli import main\n"
+        f"try:\n    main({argv!r})\nexcept SystemExit:\n    pass\n"
+        "print('casadi' in sys.modules, 'sympy' in sys.modules)"
+    )
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert res.stdout.strip().splitlines()[-1] == "False False", res.stdout
