@@ -49,7 +49,7 @@ def _derive(args: argparse.Namespace) -> int:
         if not where.parent.resolve().is_dir():
             raise SpecError(f"cannot write the report: no folder {where.parent}")
     try:
-        d = derive(args.design)
+        d = derive(args.design, args.max_seconds)
     except DesignError as exc:
         # a plant the method does not cover: --json still gets a structured answer (the class's
         # obstruction: equation, term, assumption), then the one-line error and exit 1
@@ -242,6 +242,8 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("design", metavar="NAME|PATH", help=design_help)
     v.add_argument("--json", action="store_true", help="print a machine-readable report")
     v.add_argument("--report", metavar="FILE.md", help="also write a Markdown derivation report")
+    v.add_argument("--max-seconds", type=float, metavar="S",
+                   help="CPU budget of the derive (default $ADAPTIVE_OF_MAX_SECONDS, else 30; 0: none)")  # fmt: skip
     v.set_defaults(run=_derive)
     c = sub.add_parser("codegen", help="generate the C controller step (verified first)")
     c.add_argument("design", metavar="NAME|PATH", help=design_help)

@@ -12,6 +12,7 @@ import sympy as sp
 from .. import plants
 from ..codegen.sources import generate
 from ..codegen.step import build_step
+from ..core.budget import budget, limit
 from ..core.errors import SpecError
 from ..core.sympy_bridge import to_sympy, to_text
 from ..design.model import Design
@@ -40,13 +41,16 @@ def sympy_of(expr: ca.SX) -> list[sp.Expr]:
     return to_sympy([expr])
 
 
-def derive(spec: Spec | str | Path) -> Derivation:
+def derive(spec: Spec | str | Path, max_seconds: float | None = None) -> Derivation:
     """Build a design's laws symbolically and prove them.
 
     Parameters
     ----------
     spec : Spec or str
         A Spec, a built-in design name or a path to a TOML spec.
+    max_seconds : float, optional
+        The CPU budget of build and proof (default ``$ADAPTIVE_OF_MAX_SECONDS``, else 30 s; 0 for
+        none): a spec within the expression limits that would take longer is a SpecError.
 
     Returns
     -------
@@ -66,9 +70,10 @@ def derive(spec: Spec | str | Path) -> Derivation:
     """
     t0 = time.perf_counter()
     spec = as_spec(spec)
-    design = build_design(spec)
-    checks = verify(design)
-    laws = law_texts(design)
+    with budget(limit(max_seconds), f"derive of {spec.source}"):
+        design = build_design(spec)
+        checks = verify(design)
+        laws = law_texts(design)
     return Derivation(spec, design, laws, checks, time.perf_counter() - t0)
 
 

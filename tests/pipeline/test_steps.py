@@ -116,3 +116,25 @@ def test_a_structurally_zero_w_entry_converts_to_zero():
 
     old, new = 'W = [["x2[2]", "-x2[1]", "0.5*x2[3]"]]', 'W = [["0", "-x2[1]", "0.5*x2[3]"]]'
     assert aof.derive(aof.parse_spec(spec_text("coupled3").replace(old, new), "coupled_zero.toml")).passed
+
+
+def test_a_derive_beyond_its_cpu_budget_exits_2_naming_the_limit(cli, tmp_path):
+    import time
+
+    from ..conftest import spec_text
+
+    path = tmp_path / "big.toml"
+    path.write_text(spec_text("scalar_stabilization", {'f = "x1"': 'f = "(x1+1)**1000"'}))  # minutes of SymPy
+    t0 = time.perf_counter()
+    rc, out, err = cli("derive", str(path), "--max-seconds", "2")
+    assert rc == 2 and "too expensive" in err and "2 s" in err and len(err.strip().splitlines()) == 1
+    assert time.perf_counter() - t0 < 30.0  # it stopped at its limit, not minutes later
+    import adaptive_of as aof
+
+    assert aof.derive("scalar_stabilization", max_seconds=30.0).passed  # a budget that suffices changes nothing
+
+
+def test_the_budget_from_the_environment_must_be_a_number(cli, monkeypatch):
+    monkeypatch.setenv("ADAPTIVE_OF_MAX_SECONDS", "soon")
+    rc, _, err = cli("derive", "scalar_stabilization")
+    assert rc == 2 and "ADAPTIVE_OF_MAX_SECONDS" in err
