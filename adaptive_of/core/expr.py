@@ -407,8 +407,8 @@ _CASADI_FUNCS: dict[str, Callable[[ca.SX], ca.SX]] = {
     "asinh": ca.asinh,
 }
 
-# The same functions on exact constants (folded in SymPy, from the tree, never from text).
-_SYMPY_FUNCS: dict[str, Callable[[sp.Expr], sp.Expr]] = {
+#: The same functions in SymPy: exact constants are folded with them (from the tree, never from text).
+SYMPY_FUNCTIONS: dict[str, Callable[[sp.Expr], sp.Expr]] = {
     "sin": sp.sin,
     "cos": sp.cos,
     "tan": sp.tan,
@@ -438,7 +438,7 @@ def _fold(node: Node, vals: list[sp.Expr]) -> sp.Expr:
     if isinstance(node, Neg):
         return -vals[0]
     if isinstance(node, Call):
-        return _SYMPY_FUNCS[node.func](vals[0])
+        return SYMPY_FUNCTIONS[node.func](vals[0])
     a, b = vals
     if node.op == "+":
         return a + b

@@ -10,7 +10,7 @@ import sympy as sp
 
 from ..core.constants import numeric
 from ..core.errors import SpecError
-from ..core.expr import CONSTANTS, BinOp, Call, Const, Name, Neg, Num, parse, parse_casadi, postorder
+from ..core.expr import CONSTANTS, SYMPY_FUNCTIONS, BinOp, Call, Const, Name, Neg, Num, parse, parse_casadi, postorder
 from ..core.roles import Role
 from ..core.sympy_bridge import symbol
 from .model import DesignBuilder
@@ -41,22 +41,7 @@ ENTIRE = frozenset({"sin", "cos", "exp", "tanh", "sinh", "cosh", "erf", "atan", 
 
 _T = sp.Symbol("t", nonnegative=True)
 
-_SYMPY = {
-    "sin": sp.sin,
-    "cos": sp.cos,
-    "tan": sp.tan,
-    "exp": sp.exp,
-    "log": sp.log,
-    "sqrt": sp.sqrt,
-    "tanh": sp.tanh,
-    "sinh": sp.sinh,
-    "cosh": sp.cosh,
-    "abs": sp.Abs,
-    "lncosh": lambda u: sp.log(sp.cosh(u)),
-    "erf": sp.erf,
-    "atan": sp.atan,
-    "asinh": sp.asinh,
-}
+_SYMPY = SYMPY_FUNCTIONS
 
 
 def _sign(e: sp.Expr) -> int:

@@ -321,6 +321,14 @@ def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     return list(_INNER["scalar" if procedure == "gain" else procedure].claims(run, summary))
 
 
+def requirements(spec: Spec) -> dict[str, float]:
+    """The default requirements of the procedure's class for the task (the rotor's velocity band ...)."""
+    procedure = spec.plant["procedure"]
+    if procedure in (None, "gain"):
+        return {}
+    return dict(_INNER[procedure].requirements(_inner(spec)))
+
+
 #: The classes whose procedures this class carries out, by procedure name.
 _INNER = {c.name: c for c in (scalar.PLANT_CLASS, coupled.PLANT_CLASS, rotor_friction.PLANT_CLASS)}
 
@@ -333,4 +341,5 @@ PLANT_CLASS = SimplePlantClass(
     model=model,
     claims=claims,
     classification=classification,
+    requirements=requirements,
 )
