@@ -1,0 +1,583 @@
+"""The sampled-data certificate of a design's target loop: largest safe period, quantisation bounds, marginal estimates.
+
+Method. The one-period map of what the C runs is built symbolically in CasADi: the generated
+controller step (:func:`adaptive_of.codegen.step.build_step`, forward Euler ``x_c + dx_c``, the
+integer position error, the saturation), the quantisers as additive errors (encoder: floor, an
+error ``q_enc`` in [0, 1) count subtracted from the position in counts; DAC: round, ``q_dac`` in
+[-1/2, 1/2] code added to the command) and the plant over one period under zero-order hold (the
+very RK4 Function the loop integrates, :func:`adaptive_of.codegen.sources.plant_function`). The
+period ``T`` is a symbol: the step's increments are scaled by ``T / T_spec`` (the step is linear
+in its period: ``dx_c = T f_c``, ``dr1 = T r2``).
+
+* ``estimate_box``: the estimates (the controller states ``theta_hat_i``) held by the nominal
+  quantised C loop from :data:`SETTLE_S` to :data:`BOX_RUN_S` s, widened on each side by
+  :data:`BOX_MARGIN` of their magnitude plus their range.
+* ``max_period_s``: with the estimates frozen at each of the box's ``3^p`` grid points (corners,
+  edge midpoints, centre), the frozen error loop's fixed point (Newton on the one-period map, no
+  quantisation) and the spectral radius of its Jacobian; the smallest over the grid of the first
+  period, on a geometric grid of ratio :data:`T_RATIO` from ``T_spec / 16``, at which the radius
+  reaches 1, refined by bisection.
+* ``bounds``: the full adaptive loop (estimates free) linearised at the settled operating point
+  and at the points of its equilibrium manifold (the marginal directions) inside the box; the
+  response to the quantisation errors, ``0.5 |sum h_enc| + 0.5 sum |h_enc| + 0.5 sum |h_dac|``
+  (the encoder's mean 1/2 and its +-1/2 variation, the DAC's +-1/2), the largest over the points.
+* ``marginal``: eigenvalues of the full loop's one-period Jacobian whose decay rate
+  ``-ln|lambda| / T`` is below :data:`MARGINAL_RATE`; their left eigenvectors ``w`` move, per
+  sample, by at most ``|w^T B| q + 1/2 d^T |H_w| d`` (``H_w`` the Hessian of ``w^T`` map, ``d``
+  the state and quantiser bounds): ``drift_per_hour`` of each estimate is that, times the
+  samples of an hour, through the right eigenvectors.
+
+The argument is local (a linearisation; the second-order drift term is the only nonlinear one),
+stated as such in ``region``.
+"""
+
+from __future__ import annotations
+
+import itertools
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from ..codegen.sources import plant_function
+from ..codegen.step import Step, build_step
+from ..core.errors import DesignError, SpecError
+from ..pipeline.loading import load_spec
+from ..pipeline.steps import Derivation, derive
+from ..plants.registry import get as plant_class
+from ..sim.runs import simulate as run_mode
+from ..spec.model import Spec
+
+BOX_RUN_S = 3600.0  # seconds of the nominal C run whose estimates make the box (an hour of the C loop: ~1 s)
+SETTLE_S = 60.0  # the estimates from this time on (after the error transient) make the box
+BOX_MARGIN = 0.10  # each side: 10 % of the estimate's magnitude plus its settled range
+T_RATIO = 1.25  # geometric grid of periods before the bisection
+T_MAX_FACTOR = 1.0e4  # periods are searched up to this many times the spec's (then "at least")
+BISECTION_REL = 1.0e-4  # relative width the bisection stops at
+MARGINAL_RATE = 1.0e-6  # 1/s: an estimate mode slower than this (time constant > 11 days) is marginal
+IMPULSE_MAX = 2_000_000  # samples of impulse response at most
+IMPULSE_TAIL = 1.0e-9  # the response is summed until its state has decayed by this factor
+
+
+@dataclass(frozen=True)
+class Certificate:
+    """A design's sampled-data certificate; :meth:`as_dict` is ``certify --json``.
+
+    Parameters
+    ----------
+    design : str
+        The spec's name.
+    period_s, max_period_s, margin : float
+        The spec's period, the largest certified one, their ratio ``max_period_s / period_s``.
+    bounds : dict
+        ``position_counts``, ``velocity`` (position unit / s), ``command`` (the plant's u):
+        the ultimate bounds on the deviations from the operating point that the quantisers
+        leave (``inf`` when the linearised loop does not settle).
+    region : dict
+        Where the bounds hold (a local argument: the kind, the operating point, the box).
+    estimate_box : dict
+        Estimate name -> ``[lo, hi]`` of the controller state theta_hat_i, and how it was made.
+    marginal : tuple of str
+        The estimates with a component in an unexcited (eigenvalue 1) direction.
+    drift_per_hour : dict
+        Estimate name -> bound on how far the quantisation moves it in an hour.
+    method : str
+        One line.
+    seconds : float
+        Wall-clock time of the certificate.
+    passed : bool
+        The spec's period is within the certified one and every bound is finite.
+    reason : str
+        Why not (empty when passed).
+    details : dict
+        The operating point, spectral radii, marginal eigenvalues and directions.
+    """
+
+    design: str
+    period_s: float
+    max_period_s: float
+    margin: float
+    bounds: dict[str, float]
+    region: dict[str, Any]
+    estimate_box: dict[str, Any]
+    marginal: tuple[str, ...]
+    drift_per_hour: dict[str, float]
+    method: str
+    seconds: float
+    passed: bool
+    reason: str = ""
+    details: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready (infinite numbers as the string ``"inf"``)."""
+        return _json_ready({
+            "design": self.design,
+            "period_s": self.period_s,
+            "max_period_s": self.max_period_s,
+            "margin": self.margin,
+            "bounds": self.bounds,
+            "region": self.region,
+            "estimate_box": self.estimate_box,
+            "marginal": list(self.marginal),
+            "drift_per_hour": self.drift_per_hour,
+            "method": self.method,
+            "seconds": self.seconds,
+            "passed": self.passed,
+            "reason": self.reason,
+            "details": self.details,
+        })  # fmt: skip
+
+    def text(self) -> str:
+        """A few lines for the terminal."""
+        b = self.bounds
+        lines = [
+            f"{self.design}: period {self.period_s:.6g} s, certified up to {self.max_period_s:.6g} s "
+            f"(margin {self.margin:.3g})",
+            f"  quantisation bounds: position {b['position_counts']:.4g} counts, velocity {b['velocity']:.4g} "
+            f"{self.region.get('velocity_unit', 'unit/s')}, command {b['command']:.4g} "
+            f"{self.region.get('command_unit', '')}".rstrip(),
+            "  estimate box (theta_hat): "
+            + ", ".join(f"{k} [{v[0]:.6g}, {v[1]:.6g}]" for k, v in self.estimate_box["bounds"].items()),
+            "  marginal: "
+            + (
+                ", ".join(f"{m} (drift <= {self.drift_per_hour[m]:.3g} per hour)" for m in self.marginal)
+                or "none (every estimate direction decays)"
+            ),  # fmt: skip
+            f"  region: {self.region['kind']}",
+            f"  method: {self.method}",
+            f"  {'certified' if self.passed else 'NOT certified: ' + self.reason} ({self.seconds:.1f} s)",
+        ]
+        return "\n".join(lines)
+
+
+def _json_ready(v: Any) -> Any:
+    if isinstance(v, dict):
+        return {str(k): _json_ready(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json_ready(x) for x in v]
+    if isinstance(v, (float, np.floating)):
+        f = float(v)
+        return f if math.isfinite(f) else ("inf" if f > 0 else "-inf" if f < 0 else "nan")
+    if isinstance(v, np.integer):
+        return int(v)
+    return v
+
+
+@dataclass(frozen=True, eq=False)
+class LoopMap:
+    """The one-period map of the target loop, symbolic in the period and the quantisation errors.
+
+    The state is ``X = (pos, x2, x_c)``: ``pos`` the position in counts (the position error
+    ``x1 * cpu - r1`` when r1 is tracked), ``x2`` the plant's velocity, ``x_c`` the controller
+    states of the step. ``phi(X, T, q)`` with ``q = (q_enc, q_dac)`` is the state a period
+    later; ``u(X, q)`` the applied command in the plant's unit.
+    """
+
+    step: Step
+    phi: ca.Function
+    u: ca.Function
+    increment: ca.Function  # the step's own dx_c at the spec's period (q_enc included)
+    names: tuple[str, ...]
+    ny: int
+    est_index: tuple[int, ...]  # indices in X of the theta_hat states
+    cpu: float
+
+
+def loop_map(d: Derivation) -> LoopMap:
+    """The symbolic one-period map of ``d``'s target loop (see :class:`LoopMap`).
+
+    Raises
+    ------
+    SpecError
+        If the spec has no [target].
+    DesignError
+        If the loop has no constant operating point (a clock state, a plant that depends on the
+        position while r1 ramps).
+    """
+    spec = d.spec
+    step = build_step(d.design)  # raises SpecError without [target]
+    model = plant_class(spec.plant_class).model(spec)
+    if "t" in step.state_names:
+        raise DesignError("certify needs a constant operating point; this loop has a clock state t")
+    n = step.ny
+    nx = step.nx
+    cpu = step.counts_per_unit
+    pos = ca.SX.sym("pos", n)
+    x2 = ca.SX.sym("x2", n)
+    xc = ca.SX.sym("xc", nx)
+    T = ca.SX.sym("T")
+    qe = ca.SX.sym("q_enc", n)
+    qd = ca.SX.sym("q_dac", n)
+    out = step.function(pos - qe, xc)
+    u_sat, dxc, dr1 = out[1], out[2], out[5]
+    scale = T / step.dt
+    u_plant = (u_sat + qd) * step.u_per_dac
+    plant = plant_function(model, "plant")
+    p = ca.DM(list(model.p_values)) if model.p_values else ca.DM.zeros(0, 1)
+    x1_abs = pos / cpu
+    if step.r1_tracked and ca.depends_on(model.accel, model.x1):
+        raise DesignError("certify: the plant depends on the position while the reference ramps; no operating point")
+    xn = plant(ca.vertcat(x1_abs, x2), u_plant, p, T)
+    if step.r1_tracked:
+        pos_next = pos + (xn[:n] - x1_abs) * cpu - dr1 * scale
+    else:
+        pos_next = xn[:n] * cpu
+    X = ca.vertcat(pos, x2, xc)
+    q = ca.vertcat(qe, qd)
+    X_next = ca.vertcat(pos_next, xn[n:], xc + dxc * scale)
+    phi = ca.Function("phi", [X, T, q], [X_next], ["X", "T", "q"], ["X_next"])
+    ufun = ca.Function("u", [X, q], [u_plant], ["X", "q"], ["u"])
+    inc = ca.Function("inc", [X, q], [dxc], ["X", "q"], ["dxc"])
+    names = (*[f"pos_{i + 1}" for i in range(n)], *[f"x2_{i + 1}" for i in range(n)], *step.state_names)
+    est_index = tuple(2 * n + i for i, s in enumerate(step.state_names) if s.startswith("theta_hat"))
+    return LoopMap(step, phi, ufun, inc, names, n, est_index, cpu)
+
+
+def _settled(d: Derivation, lm: LoopMap, t_end: float, settle_s: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The last state of the nominal quantised C run and the settled part of its estimates."""
+    traj = run_mode(d.design, "c", t_end)
+    cols = traj.columns
+    n = lm.ny
+    if traj.stats is not None and traj.stats.diverged:
+        raise DesignError(f"certify: the nominal C loop diverges within {t_end:g} s; nothing to certify")
+    t = cols["t"]
+    settled = t >= min(settle_s, 0.5 * t[-1])
+
+    def col(name: str, i: int) -> np.ndarray:
+        return cols[name if n == 1 else f"{name}_{i + 1}"]
+
+    state = []
+    for i in range(n):
+        x1c = col("x1", i) * lm.cpu
+        state.append((x1c - cols["r1"]) if lm.step.r1_tracked else x1c)
+    state += [col("x2", i) for i in range(n)]
+    state += [cols[f"xc_{s}"] for s in lm.step.state_names]
+    last = np.array([float(s[-1]) for s in state])
+    est = {lm.names[j]: np.asarray(state[j])[settled] for j in lm.est_index}
+    return last, est
+
+
+class _Frozen:
+    """The frozen-estimate error loop: the map of the other states with theta_hat held as a parameter."""
+
+    def __init__(self, lm: LoopMap):
+        self.lm = lm
+        nX = len(lm.names)
+        self.free = [j for j in range(nX) if j not in lm.est_index]
+        w = ca.SX.sym("w", len(self.free))
+        th = ca.SX.sym("th", len(lm.est_index))
+        T = ca.SX.sym("T")
+        X = [None] * nX
+        for k, j in enumerate(self.free):
+            X[j] = w[k]
+        for k, j in enumerate(lm.est_index):
+            X[j] = th[k]
+        Xv = ca.vertcat(*X)
+        q0 = ca.DM.zeros(2 * lm.ny)
+        nxt = lm.phi(Xv, T, q0)
+        w_next = ca.vertcat(*[nxt[j] for j in self.free])
+        g = (w_next - w) / T
+        self.g = ca.Function("g", [w, th, T], [g, ca.jacobian(g, w)])
+        self.jac = ca.Function("J", [w, th, T], [ca.jacobian(w_next, w)])
+
+    def fixed_point(self, w0: np.ndarray, th: np.ndarray, T: float) -> np.ndarray | None:
+        """Newton on (map - identity) / T; None when it does not converge."""
+        w = np.array(w0, dtype=float)
+        for _ in range(60):
+            g, J = self.g(w, th, T)
+            g = np.asarray(g).ravel()
+            try:
+                dw = np.linalg.solve(np.asarray(J), -g)
+            except np.linalg.LinAlgError:
+                return None
+            w = w + dw
+            if np.all(np.abs(dw) <= 1e-10 * (1.0 + np.abs(w))):
+                return w
+        return None
+
+    def radius(self, w: np.ndarray, th: np.ndarray, T: float) -> float:
+        return float(np.max(np.abs(np.linalg.eigvals(np.asarray(self.jac(w, th, T))))))
+
+
+def _max_period(fr: _Frozen, w: np.ndarray, th: np.ndarray, T0: float) -> float:
+    """The first period at which the spectral radius reaches 1 (grid from T0/16, then bisection)."""
+    lo = T0 / 16.0
+    if fr.radius(w, th, lo) >= 1.0:
+        return 0.0
+    hi = lo
+    while True:
+        nxt = hi * T_RATIO
+        if nxt > T0 * T_MAX_FACTOR:
+            return hi  # still stable at the end of the search: "at least"
+        if fr.radius(w, th, nxt) >= 1.0:
+            lo, hi = hi, nxt
+            break
+        hi = nxt
+    while hi - lo > BISECTION_REL * lo:
+        mid = 0.5 * (lo + hi)
+        if fr.radius(w, th, mid) >= 1.0:
+            hi = mid
+        else:
+            lo = mid
+    return lo
+
+
+def _grid(box: list[tuple[float, float]]) -> list[np.ndarray]:
+    axes = [(a, 0.5 * (a + b), b) for a, b in box]
+    return [np.array(p) for p in itertools.product(*axes)]
+
+
+def _impulse_bounds(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, q_half: np.ndarray,
+                    enc: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Per output: 0.5|sum h| (encoder mean) + sum |h| q_half, h the impulse response of (A, B, C, D); inf if no decay.
+
+    ``q_half`` is the half-width of each quantiser input, ``enc`` marks the encoder inputs (mean 1/2).
+    """
+    total = np.abs(D) @ q_half
+    dc = D @ (0.5 * enc)
+    S = B.copy()  # A^k B
+    peak = np.max(np.abs(S)) + 1e-300
+    block = 1000
+    k = 0
+    while k < IMPULSE_MAX:
+        for _ in range(block):
+            H = C @ S
+            total = total + np.abs(H) @ q_half
+            dc = dc + H @ (0.5 * enc)
+            S = A @ S
+        k += block
+        size = np.max(np.abs(S))
+        if not np.isfinite(size):
+            return np.full(C.shape[0], math.inf)
+        if size <= IMPULSE_TAIL * peak:
+            return np.abs(dc) + total
+        block = min(block * 2, 100_000)
+    return np.full(C.shape[0], math.inf)
+
+
+@dataclass(frozen=True)
+class _Analysis:
+    state_bound: np.ndarray
+    command: float
+    marginal: list[str]
+    drift: dict[str, float]
+    unstable: list[complex]
+    modes: list[dict[str, Any]]
+    directions: list[np.ndarray]  # theta_hat parts of the marginal right eigenvectors (real, unit)
+
+
+class _Full:
+    """The full adaptive loop's one-period map at the spec's period: Jacobians, Hessians of its modes."""
+
+    def __init__(self, lm: LoopMap, T0: float):
+        self.lm, self.T0 = lm, T0
+        n = lm.ny
+        self.X = ca.SX.sym("X", len(lm.names))
+        self.q = ca.SX.sym("q", 2 * n)
+        self.nxt = lm.phi(self.X, T0, self.q)
+        u = lm.u(self.X, self.q)
+        jac = [
+            ca.jacobian(self.nxt, self.X),
+            ca.jacobian(self.nxt, self.q),
+            ca.jacobian(u, self.X),
+            ca.jacobian(u, self.q),
+        ]
+        self.jacs = ca.Function("jacs", [self.X, self.q], jac)
+        self.wv = ca.SX.sym("wv", len(lm.names))
+        Z = ca.vertcat(self.X, self.q)
+        self.hess = ca.Function("H", [self.X, self.q, self.wv], [ca.hessian(ca.dot(self.wv, self.nxt), Z)[0]])
+
+    def analyse(self, X0: np.ndarray, est_names: list[str], box: list[tuple[float, float]]) -> _Analysis:
+        lm, T0, n = self.lm, self.T0, self.lm.ny
+        q0 = np.zeros(2 * n)
+        A, B, Cu, Du = (np.asarray(m) for m in self.jacs(X0, q0))
+        lam, V = np.linalg.eig(A)
+        rate = -np.log(np.maximum(np.abs(lam), 1e-300)) / T0
+        marg = [int(i) for i in np.where(rate < MARGINAL_RATE)[0]]
+        unstable = [complex(lam[i]) for i in marg if np.abs(lam[i]) > 1.0 + 1e-9]
+        W = np.linalg.inv(V)  # rows: left eigenvectors, W V = I
+        widths = np.array([b - a for a, b in box])
+        est = list(lm.est_index)
+        names, modes, directions = set(), [], []
+        for i in marg:
+            v = np.real(V[:, i])
+            scaled = np.abs(v[est]) / widths  # the share of each estimate, in box widths
+            names |= {est_names[k] for k in range(len(est)) if scaled[k] > 1e-6 * np.max(scaled)}
+            d = v[est] / (np.linalg.norm(v[est]) or 1.0)
+            directions.append(d)
+            modes.append({"eigenvalue": [float(lam[i].real), float(lam[i].imag)], "rate_per_s": float(rate[i]),
+                          "direction": {k: float(x) for k, x in zip(est_names, d, strict=True)}})  # fmt: skip
+        keep = [i for i in range(len(lam)) if i not in set(marg)]
+        P = np.real(V[:, keep] @ W[keep, :])  # projector onto the decaying modes (commutes with A)
+        q_half = np.full(2 * n, 0.5)
+        enc = np.array([1.0] * n + [0.0] * n)
+        C = np.vstack([np.eye(len(lm.names)), Cu])
+        D = np.vstack([np.zeros((len(lm.names), 2 * n)), Du])
+        r = _impulse_bounds(A @ P, P @ B, C, D, q_half, enc)
+        state_bound = r[: len(lm.names)]
+        # drift of each marginal mode per sample: its linear drive |w^T B| q plus 1/2 d^T |H_w| d
+        delta = np.concatenate([state_bound, 2.0 * q_half])
+        per_mode = []
+        for i in marg:
+            wv = np.real(W[i, :])
+            lin = float(np.abs(wv @ B) @ (2.0 * q_half))
+            H = np.abs(np.asarray(self.hess(X0, q0, wv)))
+            quad = 0.5 * float(delta @ H @ delta) if np.all(np.isfinite(delta)) else math.inf
+            per_mode.append((lin + quad) * 3600.0 / T0)
+        drift = {}
+        for k, j in enumerate(est):
+            if est_names[k] in names:
+                drift[est_names[k]] = float(sum(abs(np.real(V[j, i])) * m for i, m in zip(marg, per_mode, strict=True)))
+        return _Analysis(state_bound, float(np.max(r[len(lm.names) :])), [m for m in est_names if m in names], drift,
+                         unstable, modes, directions)  # fmt: skip
+
+
+def _to_faces(th0: np.ndarray, v: np.ndarray, box: list[tuple[float, float]]) -> list[float]:
+    """The two steps c (one negative, one positive) that take th0 + c v to the box's faces."""
+    lo = [(a - t) / x if x > 0 else (b - t) / x for t, x, (a, b) in zip(th0, v, box, strict=True) if abs(x) > 1e-12]
+    hi = [(b - t) / x if x > 0 else (a - t) / x for t, x, (a, b) in zip(th0, v, box, strict=True) if abs(x) > 1e-12]
+    return [max(lo), min(hi)] if lo else []
+
+
+def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, settle_s: float = SETTLE_S) -> Certificate:
+    """The sampled-data certificate of a design's quantised target loop.
+
+    Parameters
+    ----------
+    d : Derivation, Spec, str or Path
+        A derivation, or what :func:`adaptive_of.derive` accepts; the spec needs a [target].
+    box_run_s : float
+        Seconds of the nominal C run whose estimates make ``estimate_box``.
+    settle_s : float
+        The estimates held from this time of that run on make the box (before: the error transient).
+
+    Returns
+    -------
+    Certificate
+        ``max_period_s``, ``margin``, ``bounds``, ``marginal``, ``drift_per_hour`` and the rest.
+
+    Raises
+    ------
+    SpecError
+        If the spec has no [target].
+    DesignError
+        If the loop has no constant operating point or its nominal run diverges.
+    """
+    t_start = time.perf_counter()
+    if not isinstance(d, Derivation):
+        spec = d if isinstance(d, Spec) else load_spec(d)
+        if spec.target is None:
+            raise SpecError("certify needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
+        d = derive(spec)
+    spec = d.spec
+    if spec.target is None:
+        raise SpecError("certify needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
+    lm = loop_map(d)
+    step = lm.step
+    T0 = step.dt
+    n = lm.ny
+    last, est_settled = _settled(d, lm, box_run_s, settle_s)
+    est_names = [lm.names[j] for j in lm.est_index]
+    box = []
+    for name in est_names:
+        v = est_settled[name]
+        lo_, hi_ = float(np.min(v)), float(np.max(v))
+        pad = BOX_MARGIN * max(abs(lo_), abs(hi_)) + (hi_ - lo_)
+        box.append((lo_ - pad, hi_ + pad))
+    fr = _Frozen(lm)
+    th_settled = np.array([last[j] for j in lm.est_index])
+    w_settled = fr.fixed_point(np.array([last[j] for j in fr.free]), th_settled, T0)
+    if w_settled is None:
+        raise DesignError("certify: no fixed point of the frozen loop near the settled state")
+    # --- largest period, frozen estimates over the box grid
+    periods, radii = [], []
+    failed_points = []
+    for th in _grid(box):
+        w = fr.fixed_point(w_settled, th, T0)
+        if w is None:
+            failed_points.append(th.tolist())
+            periods.append(0.0)
+            continue
+        radii.append(fr.radius(w, th, T0))
+        periods.append(_max_period(fr, w, th, T0))
+    max_period = float(min(periods))
+    # --- the full adaptive loop (estimates free) at the settled operating point, then along its
+    # marginal directions to the box's faces: the bounds and drifts are the largest over these points
+    X0 = last.copy()
+    for k, j in enumerate(fr.free):
+        X0[j] = w_settled[k]
+    full = _Full(lm, T0)
+    first = full.analyse(X0, est_names, box)
+    points = [X0]
+    for v in first.directions:
+        th0 = X0[list(lm.est_index)]
+        for c in _to_faces(th0, v, box):
+            th = th0 + c * v
+            w = fr.fixed_point(w_settled, th, T0)
+            if w is None:
+                failed_points.append(th.tolist())
+                continue
+            X = X0.copy()
+            X[list(lm.est_index)] = th
+            X[fr.free] = w
+            points.append(X)
+    results = [first] + [full.analyse(X, est_names, box) for X in points[1:]]
+    state_bound = np.max([r.state_bound for r in results], axis=0)
+    bounds = {
+        "position_counts": float(np.max(state_bound[:n])),
+        "velocity": float(np.max(state_bound[n : 2 * n])),
+        "command": float(max(r.command for r in results)),
+    }
+    marginal_names = first.marginal
+    drift = {nm: float(max(r.drift.get(nm, 0.0) for r in results)) for nm in marginal_names}
+    unstable = [u for r in results for u in r.unstable]
+    modes = first.modes
+    x2_op = X0[n : 2 * n]
+    q0 = np.zeros(2 * n)
+    # --- verdict
+    reasons = []
+    if failed_points:
+        reasons.append(f"no fixed point of the frozen loop at {len(failed_points)} box points")
+    if T0 > max_period:
+        reasons.append(f"the period {T0:.6g} s exceeds the certified {max_period:.6g} s")
+    if not all(math.isfinite(v) for v in bounds.values()):
+        reasons.append("a quantisation bound is infinite (the linearised loop does not settle)")
+    if unstable:
+        reasons.append(f"the adaptive loop has {len(unstable)} growing modes")
+    region = {
+        "kind": "local: the loop linearised about its operating point (initial errors small enough for the "
+        "linearisation), estimates in estimate_box; bounds are ultimate (after the transients decay), at the samples",
+        "operating_point": {nm: float(v) for nm, v in zip(lm.names, X0, strict=True)},
+        "velocity_unit": f"{spec.target.position_unit}/s",
+        "command_unit": "u (the plant's unit)",
+    }
+    details = {
+        "spectral_radius_frozen_at_period": [
+            float(min(radii)) if radii else math.nan,
+            float(max(radii)) if radii else math.nan,
+        ],
+        "max_period_per_box_point_s": [float(min(periods)), float(max(periods))],
+        "box_points": len(periods),
+        "marginal_modes": modes,
+        "state_bounds": {nm: float(v) for nm, v in zip(lm.names, state_bound, strict=True)},
+        "x2_operating": [float(v) for v in x2_op],
+        "u_operating": [float(v) for v in np.asarray(lm.u(X0, q0)).ravel()],
+    }
+    method = ("CasADi one-period map of the generated step + RK4 ZOH plant, quantisers as additive errors; "
+              f"max period: frozen-estimate Jacobian spectral radius on the box's 3^{len(box)} grid, geometric grid "
+              "+ bisection; bounds: l1 norm of the full loop's linearised impulse response (marginal modes removed); "
+              "drift: second-order update of the marginal modes on those bounds")  # fmt: skip
+    return Certificate(
+        spec.name, T0, max_period, max_period / T0, bounds, region,
+        {"bounds": {nm: [a, b] for nm, (a, b) in zip(est_names, box, strict=True)},
+         "from": f"theta_hat held by the nominal quantised C loop from {settle_s:g} s to {box_run_s:g} s, widened on "
+                 f"each side by {BOX_MARGIN:.0%} of its magnitude plus its range"},
+        tuple(marginal_names), drift, method, time.perf_counter() - t_start, not reasons, "; ".join(reasons), details,
+    )  # fmt: skip
+
+
+__all__ = ["Certificate", "LoopMap", "certify", "loop_map"]
