@@ -43,6 +43,7 @@ from .studies.comparison import compare
 
 _LAZY = {  # heavier parts (Dask, the cross toolchain) imported on first use
     "CampaignSpec": ("studies.montecarlo", "CampaignSpec"),
+    "certify": ("studies.certify", "certify"),
     "run_campaign": ("studies.montecarlo", "run_campaign"),
     "run_mcu": ("studies.mcu", "run_mcu"),
     "TuneSpec": ("studies.tuning", "TuneSpec"),
@@ -80,6 +81,7 @@ __all__ = [
     "__version__",
     "bench",
     "builtin_names",
+    "certify",
     "compare",
     "derive",
     "designs_path",

@@ -221,6 +221,24 @@ def _tune(args: argparse.Namespace) -> int:
     return 0 if result.met else 1
 
 
+def _certify(args: argparse.Namespace) -> int:
+    from .output.fsio import write_files
+    from .studies.certify import certify
+
+    out = _out_folder(args.out) if args.out else None
+    cert = certify(args.design)
+    body = json.dumps(cert.as_dict(), indent=2)
+    print(body if args.json else cert.text())
+    if out is not None:
+        write_files(out, {"certificate.json": body + "\n", "certificate.txt": cert.text() + "\n"})
+        if not args.json:
+            print(f"wrote {out}: certificate.json, certificate.txt")
+    if not cert.passed:
+        _say(f"not certified: {cert.design}: {cert.reason}")
+        return 1
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``adaptive-of``."""
     p = argparse.ArgumentParser(
@@ -303,6 +321,11 @@ def parser() -> argparse.ArgumentParser:
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
     u.add_argument("--json", action="store_true", help="print the summary as JSON")
     u.set_defaults(run=_tune)
+    f = sub.add_parser("certify", help="certify the sampled, quantised loop: largest safe period, error bounds, drift")
+    f.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
+    f.add_argument("--json", action="store_true", help="print one JSON object")
+    f.add_argument("--out", metavar="DIR", help="also write certificate.json and certificate.txt into DIR")
+    f.set_defaults(run=_certify)
     return p
 
 

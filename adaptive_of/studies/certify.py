@@ -36,7 +36,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -46,6 +46,7 @@ import numpy as np
 from ..codegen.sources import plant_function
 from ..codegen.step import Step, build_step
 from ..core.errors import DesignError, SpecError
+from ..design.model import Design
 from ..pipeline.loading import load_spec
 from ..pipeline.steps import Derivation, derive
 from ..plants.registry import get as plant_class
@@ -53,7 +54,8 @@ from ..sim.runs import simulate as run_mode
 from ..spec.model import Spec
 
 BOX_RUN_S = 3600.0  # seconds of the nominal C run whose estimates make the box (an hour of the C loop: ~1 s)
-SETTLE_S = 60.0  # the estimates from this time on (after the error transient) make the box
+SETTLE_S = 360.0  # the estimates from this time on (a tenth of the hour: the sigma-modified ones settle in ~1/sigma) make the box
+FALLBACK_RATE_HZ = 1000.0  # the box run's rate when the spec's loop does not settle
 BOX_MARGIN = 0.10  # each side: 10 % of the estimate's magnitude plus its settled range
 T_RATIO = 1.25  # geometric grid of periods before the bisection
 T_MAX_FACTOR = 1.0e4  # periods are searched up to this many times the spec's (then "at least")
@@ -237,9 +239,9 @@ def loop_map(d: Derivation) -> LoopMap:
     return LoopMap(step, phi, ufun, inc, names, n, est_index, cpu)
 
 
-def _settled(d: Derivation, lm: LoopMap, t_end: float, settle_s: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+def _settled(design: Design, lm: LoopMap, t_end: float, settle_s: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """The last state of the nominal quantised C run and the settled part of its estimates."""
-    traj = run_mode(d.design, "c", t_end)
+    traj = run_mode(design, "c", t_end)
     cols = traj.columns
     n = lm.ny
     if traj.stats is not None and traj.stats.diverged:
@@ -397,8 +399,8 @@ class _Full:
         A, B, Cu, Du = (np.asarray(m) for m in self.jacs(X0, q0))
         lam, V = np.linalg.eig(A)
         rate = -np.log(np.maximum(np.abs(lam), 1e-300)) / T0
-        marg = [int(i) for i in np.where(rate < MARGINAL_RATE)[0]]
-        unstable = [complex(lam[i]) for i in marg if np.abs(lam[i]) > 1.0 + 1e-9]
+        marg = [int(i) for i in np.where(np.abs(rate) < MARGINAL_RATE)[0]]
+        unstable = [complex(lam[i]) for i in np.where(rate <= -MARGINAL_RATE)[0]]
         W = np.linalg.inv(V)  # rows: left eigenvectors, W V = I
         widths = np.array([b - a for a, b in box])
         est = list(lm.est_index)
@@ -417,7 +419,7 @@ class _Full:
         enc = np.array([1.0] * n + [0.0] * n)
         C = np.vstack([np.eye(len(lm.names)), Cu])
         D = np.vstack([np.zeros((len(lm.names), 2 * n)), Du])
-        r = _impulse_bounds(A @ P, P @ B, C, D, q_half, enc)
+        r = _impulse_bounds(A @ P, P @ B, C, D, q_half, enc) if not unstable else np.full(C.shape[0], math.inf)
         state_bound = r[: len(lm.names)]
         # drift of each marginal mode per sample: its linear drive |w^T B| q plus 1/2 d^T |H_w| d
         delta = np.concatenate([state_bound, 2.0 * q_half])
@@ -480,7 +482,24 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
     step = lm.step
     T0 = step.dt
     n = lm.ny
-    last, est_settled = _settled(d, lm, box_run_s, settle_s)
+    fr = _Frozen(lm)
+    # the box and the operating point come from the loop at the spec's rate; when that loop does
+    # not settle (a period beyond the certified one), from the loop at FALLBACK_RATE_HZ
+    rates = [spec.target.rate_hz] + ([FALLBACK_RATE_HZ] if spec.target.rate_hz < FALLBACK_RATE_HZ else [])
+    for box_rate in rates:
+        design = d.design
+        if box_rate != spec.target.rate_hz:
+            design = replace(d.design, spec=replace(spec, target=replace(spec.target, rate_hz=box_rate)))
+        try:
+            last, est_settled = _settled(design, lm, box_run_s, settle_s)
+        except DesignError:
+            continue
+        T_fp = 1.0 / box_rate  # the fixed point does not depend on the period; Newton at one that settles
+        w_settled = fr.fixed_point(np.array([last[j] for j in fr.free]), last[list(lm.est_index)], T_fp)
+        if w_settled is not None:
+            break
+    else:
+        raise DesignError(f"certify: the nominal C loop does not settle at {' or '.join(f'{r:g}' for r in rates)} Hz")
     est_names = [lm.names[j] for j in lm.est_index]
     box = []
     for name in est_names:
@@ -488,16 +507,11 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         lo_, hi_ = float(np.min(v)), float(np.max(v))
         pad = BOX_MARGIN * max(abs(lo_), abs(hi_)) + (hi_ - lo_)
         box.append((lo_ - pad, hi_ + pad))
-    fr = _Frozen(lm)
-    th_settled = np.array([last[j] for j in lm.est_index])
-    w_settled = fr.fixed_point(np.array([last[j] for j in fr.free]), th_settled, T0)
-    if w_settled is None:
-        raise DesignError("certify: no fixed point of the frozen loop near the settled state")
     # --- largest period, frozen estimates over the box grid
     periods, radii = [], []
     failed_points = []
     for th in _grid(box):
-        w = fr.fixed_point(w_settled, th, T0)
+        w = fr.fixed_point(w_settled, th, T_fp)
         if w is None:
             failed_points.append(th.tolist())
             periods.append(0.0)
@@ -517,7 +531,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         th0 = X0[list(lm.est_index)]
         for c in _to_faces(th0, v, box):
             th = th0 + c * v
-            w = fr.fixed_point(w_settled, th, T0)
+            w = fr.fixed_point(w_settled, th, T_fp)
             if w is None:
                 failed_points.append(th.tolist())
                 continue
@@ -574,7 +588,9 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
     return Certificate(
         spec.name, T0, max_period, max_period / T0, bounds, region,
         {"bounds": {nm: [a, b] for nm, (a, b) in zip(est_names, box, strict=True)},
-         "from": f"theta_hat held by the nominal quantised C loop from {settle_s:g} s to {box_run_s:g} s, widened on "
+         "rate_hz": box_rate,
+         "from": f"theta_hat held by the nominal quantised C loop at {box_rate:g} Hz from {settle_s:g} s to "
+                 f"{box_run_s:g} s, widened on "
                  f"each side by {BOX_MARGIN:.0%} of its magnitude plus its range"},
         tuple(marginal_names), drift, method, time.perf_counter() - t_start, not reasons, "; ".join(reasons), details,
     )  # fmt: skip

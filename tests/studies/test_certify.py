@@ -1,0 +1,161 @@
+"""The sampled-data certificate, checked against the quantised C loop it certifies: sound and not vacuous."""
+
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+
+import adaptive_of as aof
+from adaptive_of.codegen.step import build_step
+from adaptive_of.sim import runs
+from adaptive_of.studies.certify import certify
+
+from ..conftest import spec_text
+
+TARGETS = ("pendulum", "cmg_rotor", "cmg_rotor_robust", "mass_spring_damper")
+SETTLE = 60.0  # s: the errors' transient is over (the certified bounds are ultimate bounds)
+KEYS = {"period_s", "max_period_s", "margin", "bounds", "region", "estimate_box", "marginal", "drift_per_hour",
+        "method", "seconds"}  # fmt: skip
+
+
+@pytest.fixture(scope="module")
+def certs():
+    cache = {}
+
+    def get(name: str):
+        if name not in cache:
+            cache[name] = certify(name)
+        return cache[name]
+
+    return get
+
+
+def at_rate(name: str, rate_hz: float) -> aof.Spec:
+    """The built-in spec with only ``rate_hz`` changed, read back from its text."""
+    text = re.sub(r"(?m)^rate_hz\s*=.*$", f"rate_hz = {rate_hz!r}", spec_text(name))
+    return aof.parse_spec(text, f"{name}.toml")
+
+
+def errors(t: aof.Trajectory, cert, since: float) -> dict[str, float]:
+    """The run's largest deviations from the certificate's operating point from ``since`` on (all rows)."""
+    op = cert.region["operating_point"]
+    cpu = t.counts_per_unit
+    m = t["t"] >= since
+    tracked = "r1" in t
+    pos = t["x1"] * cpu - (t["r1"] * cpu if tracked else 0.0)
+    vel = t["x2"] - t["r2"] if tracked else t["x2"] - op["x2_1"]
+    return {
+        "position_counts": float(np.max(np.abs(pos[m] - op["pos_1"]))),
+        "velocity": float(np.max(np.abs(vel[m]))),
+        "command": float(np.max(np.abs(t["u"][m] - cert.details["u_operating"][0]))),
+    }
+
+
+def converges(name: str, rate_hz: float, t_end: float = 300.0) -> bool:
+    """The C loop at ``rate_hz`` settles: no divergence, and over the last tenth of the run the velocity
+    error within 1 % of the reference speed (tracking), or the position within 5 % of its initial
+    offset or 10 counts (stabilisation)."""
+    spec = at_rate(name, rate_hz)
+    t = aof.simulate(spec, mode="c", t_end=t_end)
+    if t.stats.diverged or not np.all(np.isfinite(t["x1"])):
+        return False
+    m = t["t"] >= 0.9 * t_end
+    if "r1" in t:
+        return bool(np.max(np.abs(t["x2"][m] - t["r2"][m])) <= 0.01 * spec.reference.omega)
+    cpu = t.counts_per_unit
+    pos = np.abs(t["x1"][m] * cpu)
+    return bool(np.max(pos) <= max(0.05 * abs(spec.initial["x1"]) * cpu, 10.0))
+
+
+def test_json_keys_and_exit_codes(cli, tmp_path):
+    rc, out, err = cli("certify", "cmg_rotor", "--json", "--out", str(tmp_path / "c"))
+    assert rc == 0, err
+    data = json.loads(out)
+    assert KEYS <= set(data)
+    assert set(data["bounds"]) == {"position_counts", "velocity", "command"}
+    assert data["margin"] == pytest.approx(data["max_period_s"] / data["period_s"])
+    assert data["marginal"] and set(data["drift_per_hour"]) == set(data["marginal"])
+    assert json.loads((tmp_path / "c" / "certificate.json").read_text())["max_period_s"] == data["max_period_s"]
+    rc, out, err = cli("certify", "scalar_stabilization")
+    assert rc == 2 and "[target]" in err and "Traceback" not in err
+    slow = tmp_path / "slow.toml"
+    slow.write_text(re.sub(r"(?m)^rate_hz\s*=.*$", "rate_hz = 8.0", spec_text("cmg_rotor")))
+    rc, out, err = cli("certify", str(slow))
+    assert rc == 1 and "exceeds the certified" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("name", TARGETS)
+def test_the_600_s_c_loop_stays_within_every_bound_and_the_position_bound_is_not_vacuous(name, certs):
+    cert = certs(name)
+    assert cert.passed, cert.reason
+    assert all(math.isfinite(v) and v > 0 for v in cert.bounds.values())
+    d = aof.derive(name)
+    raw, stats = runs.run_c(runs.c_program(d.design), 600.0, 1)  # every sample, not a decimated row
+    t = runs.loop_trajectory(d.design, build_step(d.design), "c", raw, stats)
+    assert len(t["t"]) == 600_001 and not stats.diverged
+    measured = errors(t, cert, SETTLE)
+    for key, bound in cert.bounds.items():
+        assert measured[key] <= bound, (key, measured[key], bound)
+    assert cert.bounds["position_counts"] <= max(10.0 * measured["position_counts"], 10.0), measured
+
+
+@pytest.mark.parametrize("name", TARGETS)
+def test_the_box_holds_the_estimates_of_a_two_hour_run(name, certs):
+    box = certs(name).estimate_box["bounds"]
+    t = aof.simulate(name, mode="c", t_end=7200.0)
+    m = t["t"] >= 360.0  # the box's own settling time (SETTLE_S)
+    for est, (lo, hi) in box.items():
+        v = t[f"xc_{est}"][m]
+        assert lo <= v.min() and v.max() <= hi, (est, v.min(), v.max(), lo, hi)
+
+
+@pytest.mark.parametrize("name", TARGETS)
+def test_the_loop_converges_at_0_9_max_period_and_stops_within_3_max_period(name, certs):
+    t_max = certs(name).max_period_s
+    assert converges(name, 1.0 / (0.9 * t_max))
+    # bisection on the period between 0.9 max (converges) and 3 max (must not): the measured loss of
+    # convergence is then at most 3 max_period_s, i.e. max_period_s >= 1/3 of it
+    lo, hi = 0.9 * t_max, 3.0 * t_max
+    assert not converges(name, 1.0 / hi), "the loop still converges at 3 x max_period_s"
+    for _ in range(4):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if converges(name, 1.0 / mid) else (lo, mid)
+    print(f"{name}: max_period_s {t_max:.5g}, loss of convergence in ({lo:.5g}, {hi:.5g}] s")
+    assert t_max >= hi / 3.0
+
+
+def test_the_unmodified_rotor_names_its_marginal_estimates_and_its_hour_stays_within_their_drift(certs):
+    cert = certs("cmg_rotor")
+    assert set(cert.marginal) >= {"theta_hat_3"}  # the friction estimate f/b: constant speed does not excite it
+    assert all(math.isfinite(cert.drift_per_hour[m]) and cert.drift_per_hour[m] > 0 for m in cert.marginal)
+    t = aof.simulate("cmg_rotor", mode="c", t_end=3960.0)  # the hour after the box's settling time
+    i0 = int(np.searchsorted(t["t"], 360.0))
+    for est in cert.marginal:
+        v = t[f"xc_{est}"]
+        assert abs(v[-1] - v[i0]) <= cert.drift_per_hour[est], (est, v[-1] - v[i0], cert.drift_per_hour[est])
+
+
+def test_the_sigma_modified_rotor_has_no_marginal_direction(certs):
+    cert = certs("cmg_rotor_robust")
+    assert cert.marginal == () and cert.drift_per_hour == {}
+    assert cert.passed and all(math.isfinite(v) for v in cert.bounds.values())
+
+
+def test_the_certified_period_is_where_the_frozen_loop_loses_stability(certs):
+    """Just below max_period_s every box point's one-period Jacobian has spectral radius < 1, just above one has not."""
+    from adaptive_of.studies.certify import _Frozen, _grid, loop_map  # noqa: PLC0415 - internals under test
+
+    cert = certs("pendulum")
+    lm = loop_map(aof.derive("pendulum"))
+    fr = _Frozen(lm)
+    box = list(cert.estimate_box["bounds"].values())
+    op = np.array(list(cert.region["operating_point"].values()))
+    w0 = op[fr.free]
+    below, above = [], []
+    for th in _grid([tuple(b) for b in box]):
+        w = fr.fixed_point(w0, th, cert.period_s)
+        below.append(fr.radius(w, th, cert.max_period_s * (1 - 1e-3)))
+        above.append(fr.radius(w, th, cert.max_period_s * (1 + 1e-3)))
+    assert max(below) < 1.0 <= max(above)
