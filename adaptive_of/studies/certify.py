@@ -54,7 +54,7 @@ from ..sim.runs import simulate as run_mode
 from ..spec.model import Spec
 
 BOX_RUN_S = 3600.0  # seconds of the nominal C run whose estimates make the box (an hour of the C loop: ~1 s)
-SETTLE_S = 360.0  # the estimates from this time on (a tenth of the hour: the sigma-modified ones settle in ~1/sigma) make the box
+SETTLE_S = 360.0  # the estimates from then on make the box (sigma-modified ones settle in ~1/sigma = 333 s)
 FALLBACK_RATE_HZ = 1000.0  # the box run's rate when the spec's loop does not settle
 BOX_MARGIN = 0.10  # each side: 10 % of the estimate's magnitude plus its settled range
 T_RATIO = 1.25  # geometric grid of periods before the bisection

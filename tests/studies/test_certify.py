@@ -3,6 +3,7 @@
 import json
 import math
 import re
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -21,12 +22,12 @@ KEYS = {"period_s", "max_period_s", "margin", "bounds", "region", "estimate_box"
 
 
 @pytest.fixture(scope="module")
-def certs():
+def certs(derivations):
     cache = {}
 
     def get(name: str):
         if name not in cache:
-            cache[name] = certify(name)
+            cache[name] = certify(derivations[name])
         return cache[name]
 
     return get
@@ -36,6 +37,11 @@ def at_rate(name: str, rate_hz: float) -> aof.Spec:
     """The built-in spec with only ``rate_hz`` changed, read back from its text."""
     text = re.sub(r"(?m)^rate_hz\s*=.*$", f"rate_hz = {rate_hz!r}", spec_text(name))
     return aof.parse_spec(text, f"{name}.toml")
+
+
+@pytest.fixture(scope="module")
+def derivations():
+    return {name: aof.derive(name) for name in TARGETS}
 
 
 def errors(t: aof.Trajectory, cert, since: float) -> dict[str, float]:
@@ -53,20 +59,30 @@ def errors(t: aof.Trajectory, cert, since: float) -> dict[str, float]:
     }
 
 
-def converges(name: str, rate_hz: float, t_end: float = 300.0) -> bool:
-    """The C loop at ``rate_hz`` settles: no divergence, and over the last tenth of the run the velocity
-    error within 1 % of the reference speed (tracking), or the position within 5 % of its initial
-    offset or 10 counts (stabilisation)."""
-    spec = at_rate(name, rate_hz)
-    t = aof.simulate(spec, mode="c", t_end=t_end)
+def converges(d, period_s: float, t_end: float = 200.0) -> bool:
+    """The C loop of ``d`` with only its period changed settles: no divergence, and over the last tenth of
+    the run the velocity error within 1 % of the reference speed (tracking) or the position within 10
+    counts (stabilisation). The derivation does not depend on the rate, so only the target is replaced."""
+    spec = d.spec
+    design = replace(d.design, spec=replace(spec, target=replace(spec.target, rate_hz=1.0 / period_s)))
+    t = runs.simulate(design, "c", t_end)
     if t.stats.diverged or not np.all(np.isfinite(t["x1"])):
         return False
     m = t["t"] >= 0.9 * t_end
     if "r1" in t:
         return bool(np.max(np.abs(t["x2"][m] - t["r2"][m])) <= 0.01 * spec.reference.omega)
-    cpu = t.counts_per_unit
-    pos = np.abs(t["x1"][m] * cpu)
-    return bool(np.max(pos) <= max(0.05 * abs(spec.initial["x1"]) * cpu, 10.0))
+    return bool(np.max(np.abs(t["x1"][m] * t.counts_per_unit)) <= 10.0)
+
+
+def test_a_rate_edited_in_the_text_is_the_rate_the_loop_runs(derivations):
+    spec = at_rate("cmg_rotor", 12.5)
+    assert spec.target.rate_hz == 12.5
+    t = aof.simulate(spec, mode="c", t_end=2.0)
+    assert np.allclose(np.diff(t["t"]), 0.08)
+    d = derivations["cmg_rotor"]
+    again = runs.simulate(replace(d.design, spec=replace(d.spec, target=replace(d.spec.target, rate_hz=12.5))),
+                          "c", 2.0)  # fmt: skip
+    assert np.array_equal(again["x2"], t["x2"])
 
 
 def test_json_keys_and_exit_codes(cli, tmp_path):
@@ -87,11 +103,11 @@ def test_json_keys_and_exit_codes(cli, tmp_path):
 
 
 @pytest.mark.parametrize("name", TARGETS)
-def test_the_600_s_c_loop_stays_within_every_bound_and_the_position_bound_is_not_vacuous(name, certs):
+def test_the_600_s_c_loop_stays_within_every_bound_and_the_position_bound_is_not_vacuous(name, certs, derivations):
     cert = certs(name)
     assert cert.passed, cert.reason
     assert all(math.isfinite(v) and v > 0 for v in cert.bounds.values())
-    d = aof.derive(name)
+    d = derivations[name]
     raw, stats = runs.run_c(runs.c_program(d.design), 600.0, 1)  # every sample, not a decimated row
     t = runs.loop_trajectory(d.design, build_step(d.design), "c", raw, stats)
     assert len(t["t"]) == 600_001 and not stats.diverged
@@ -112,17 +128,27 @@ def test_the_box_holds_the_estimates_of_a_two_hour_run(name, certs):
 
 
 @pytest.mark.parametrize("name", TARGETS)
-def test_the_loop_converges_at_0_9_max_period_and_stops_within_3_max_period(name, certs):
-    t_max = certs(name).max_period_s
-    assert converges(name, 1.0 / (0.9 * t_max))
-    # bisection on the period between 0.9 max (converges) and 3 max (must not): the measured loss of
-    # convergence is then at most 3 max_period_s, i.e. max_period_s >= 1/3 of it
-    lo, hi = 0.9 * t_max, 3.0 * t_max
-    assert not converges(name, 1.0 / hi), "the loop still converges at 3 x max_period_s"
-    for _ in range(4):
+def test_the_loop_converges_at_0_9_max_period_and_stops_within_3_max_period(name, certs, derivations):
+    d, t_max = derivations[name], certs(name).max_period_s
+    assert converges(d, 0.9 * t_max)
+    # the measured loss of convergence: the first period, up from 0.9 max on a geometric grid (ratio
+    # 1.005 to 1.1 max, 1.05 beyond), at which the loop does not converge, then bisected between the
+    # last converging period and it. Convergence is not monotone in the period (mass_spring_damper
+    # fails at 1.0 max, converges at 1.005 max, fails in bursts near 1.05 max and converges at 10 Hz
+    # and below), hence the fine grid near max_period_s. It must come before 3 max: max_period_s >= 1/3 of it.
+    lo, hi = 0.9 * t_max, None
+    while lo < 3.0 * t_max:
+        nxt = min(lo * (1.005 if lo < 1.1 * t_max else 1.05), 3.0 * t_max)
+        if not converges(d, nxt):
+            hi = nxt
+            break
+        lo = nxt
+    assert hi is not None, "the loop still converges at every period up to 3 x max_period_s"
+    for _ in range(3):
         mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if converges(name, 1.0 / mid) else (lo, mid)
-    print(f"{name}: max_period_s {t_max:.5g}, loss of convergence in ({lo:.5g}, {hi:.5g}] s")
+        lo, hi = (mid, hi) if converges(d, mid) else (lo, mid)
+    print(f"\n{name}: max_period_s {t_max:.5g}, loss of convergence in ({lo:.5g}, {hi:.5g}] s = "
+          f"({lo / t_max:.4f}, {hi / t_max:.4f}] x max_period_s")  # fmt: skip
     assert t_max >= hi / 3.0
 
 
