@@ -119,6 +119,23 @@ def _verdicts(runs: list, summaries: list[dict]) -> int:
     return 0
 
 
+def _certificate(d: object) -> object:
+    """The design's certificate for its quantised runs, or None (no target, or a loop that does not settle)."""
+    from .studies.certify import certify
+
+    if d.spec.target is None or not d.passed:
+        return None
+    try:
+        cert = certify(d)
+    except DesignError as exc:  # a loop with no operating point to certify: the runs say the rest
+        print(f"certificate: none ({exc})")
+        return None
+    print(f"certificate: period {cert.period_s:.6g} s, certified up to {cert.max_period_s:.6g} s; bounds "
+          + ", ".join(f"{k} {v:.4g}" for k, v in cert.bounds.items()) + ("" if cert.passed else f"; NOT certified: "
+          f"{cert.reason}"))  # fmt: skip
+    return cert
+
+
 def _simulate(args: argparse.Namespace) -> int:
     from .output.files import run_files
     from .output.fsio import write_files
@@ -129,7 +146,9 @@ def _simulate(args: argparse.Namespace) -> int:
     check_t_end(args.t_end)
     d = derive(args.design)
     modes = list(MODES) if args.mode == "all" else [args.mode]
-    runs = [simulate(d, mode, args.t_end, unproven=args.unproven) for mode in modes]
+    cert = _certificate(d) if set(modes) - {"continuous"} else None
+    check = cert.check() if cert is not None else None
+    runs = [simulate(d, mode, args.t_end, unproven=args.unproven, certificate=check) for mode in modes]
     files, summaries = run_files(runs)
     write_files(out, files)
     _print_runs(d.spec.name, runs, summaries)
@@ -158,7 +177,8 @@ def _run(args: argparse.Namespace) -> int:
     out = _out_folder(args.out)
     d = derive(args.design)
     print(d.text())
-    result = run_all(d, args.t_end, unproven=args.unproven)
+    cert = _certificate(d)
+    result = run_all(d, args.t_end, unproven=args.unproven, certificate=cert)
     _print_runs(d.spec.name, result.runs, result.summaries)
     write_files(out, result.files)
     parts = ["derivation.md", "derivation.json"]

@@ -302,3 +302,30 @@ def markdown(d: Any) -> str:
     )
     out.append("")
     return "\n".join(out)
+
+
+def certificate_markdown(cert: dict[str, Any]) -> str:
+    """The section of ``derivation.md`` on the sampled, quantised loop (``adaptive-of certify``)."""
+    b = cert["bounds"]
+    unit = cert["region"].get("velocity_unit", "unit/s")
+    box = ", ".join(f"{k} [{v[0]:.6g}, {v[1]:.6g}]" for k, v in cert["estimate_box"]["bounds"].items())
+    rows = [
+        "",
+        "## The sampled, quantised loop (certificate)",
+        "",
+        f"- period {cert['period_s']:.6g} s, certified up to **{cert['max_period_s']:.6g} s** "
+        f"(margin {cert['margin']:.3g})",
+        f"- ultimate bounds the encoder and the DAC leave: position {b['position_counts']:.4g} counts, velocity "
+        f"{b['velocity']:.4g} {unit}, command {b['command']:.4g} (the plant's unit of u)",
+        f"- estimate box: {box} ({cert['estimate_box']['from']})",
+        "- marginal estimate directions: "
+        + (
+            ", ".join(f"{m} (drift at most {cert['drift_per_hour'][m]:.3g} per hour)" for m in cert["marginal"])
+            or "none (every estimate direction decays)"
+        ),  # fmt: skip
+        f"- region: {cert['region']['kind']}",
+        f"- method: {cert['method']}",
+        f"- verdict: {'certified' if cert['passed'] else 'NOT certified: ' + cert['reason']}",
+        "",
+    ]
+    return "\n".join(rows)

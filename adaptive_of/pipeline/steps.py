@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 from typing import Any
@@ -128,7 +129,13 @@ def generate_c(
     return GeneratedCode(d.spec.name, tuple(generate(step, d.spec, r, model) for r in reals), unproven and not d.passed)
 
 
-def simulate(d: Derivation | Spec | str | Path, mode: str = "continuous", t_end: float = 20.0, unproven: bool = False):  # noqa: ANN201
+def simulate(  # noqa: ANN201 - a Trajectory
+    d: Derivation | Spec | str | Path,
+    mode: str = "continuous",
+    t_end: float = 20.0,
+    unproven: bool = False,
+    certificate: dict[str, Any] | None = None,
+):
     """Simulate the closed loop: ``continuous`` (CVODES), ``discrete`` (Python twin) or ``c`` (the C loop).
 
     Parameters
@@ -141,6 +148,9 @@ def simulate(d: Derivation | Spec | str | Path, mode: str = "continuous", t_end:
         Simulated seconds.
     unproven : bool
         Simulate a design that fails a check (its outputs are labelled unproven).
+    certificate : dict, optional
+        ``aof.certify(d).check()``: a quantised run (``discrete``, ``c``) is then also checked
+        against the certified bounds (a claim of its summary).
 
     Returns
     -------
@@ -164,7 +174,7 @@ def simulate(d: Derivation | Spec | str | Path, mode: str = "continuous", t_end:
     else:
         d.design.require_constraints()
     traj = run_mode(d.design, mode, t_end)
-    return replace(traj, unproven=not d.passed)
+    return replace(traj, unproven=not d.passed, certificate=certificate if mode != "continuous" else None)
 
 
 def verdict(summary: dict[str, Any]) -> str | None:
@@ -201,12 +211,19 @@ def verdict(summary: dict[str, Any]) -> str | None:
     return "; ".join(reasons) if reasons else None
 
 
-def run_all(d: Derivation | Spec | str | Path, t_end: float = 20.0, unproven: bool = False) -> RunResult:
+def run_all(
+    d: Derivation | Spec | str | Path,
+    t_end: float = 20.0,
+    unproven: bool = False,
+    certificate: Any = None,
+) -> RunResult:
     """The main job: derive and prove, generate the C, simulate every mode the spec allows, plot.
 
     One layout for every design: ``derivation.md``, ``derivation.json``, ``generated/`` (when
     the spec has a [target]) and ``simulation/<mode>/`` (continuous always; discrete and c
     with a [target]) plus ``simulation/modes.png`` and ``agreement.json`` for several modes.
+    With a ``certificate`` (``aof.certify(d)``): ``certificate.json``, a section of
+    ``derivation.md``, and the quantised runs checked against it.
     """
     from ..output import report
     from ..output.files import run_files
@@ -216,13 +233,19 @@ def run_all(d: Derivation | Spec | str | Path, t_end: float = 20.0, unproven: bo
     check_t_end(t_end, d.spec.target.rate_hz if d.spec.target else None)
     if not unproven:
         require_proof(d, "run")
-    files: dict[str, str | bytes] = {"derivation.md": report.markdown(d), "derivation.json": report.json_text(d) + "\n"}
+    markdown = report.markdown(d)
+    if certificate is not None:
+        markdown += report.certificate_markdown(certificate.as_dict())
+    files: dict[str, str | bytes] = {"derivation.md": markdown, "derivation.json": report.json_text(d) + "\n"}
+    if certificate is not None:
+        files["certificate.json"] = json.dumps(certificate.as_dict(), indent=2) + "\n"
+    check = certificate.check() if certificate is not None else None
     modes = ["continuous"]
     if d.spec.target is not None:
         code = generate_c(d, unproven=unproven)
         files.update({f"generated/{k}": v for k, v in code.files.items()})
         modes = list(MODES)
-    runs = [simulate(d, mode, t_end, unproven) for mode in modes]
+    runs = [simulate(d, mode, t_end, unproven, check) for mode in modes]
     sim_files, summaries = run_files(runs, "simulation/", always_folders=True)
     files.update(sim_files)
     return RunResult(d, files, runs, summaries)

@@ -8,6 +8,8 @@ from typing import Any
 import numpy as np
 
 from .. import plants
+from ..plants.claims import shrinking
+from ..plants.protocol import Claim
 from . import requirements
 from .twin import DIVERGED
 
@@ -79,8 +81,44 @@ def summarize(traj: Any) -> dict[str, Any]:
     )
     summary["requirements_source"] = source
     summary["requirements"] = requirements.evaluate(traj, summary, wanted, saturation)
-    summary["claims"] = [c.as_dict() for c in plants.claims_of(traj.spec, traj, summary)]
+    claims = plants.claims_of(traj.spec, traj, summary)
+    if traj.certificate is not None and "counts" in traj.columns:  # the quantised loops: what was certified
+        claims.append(certificate_claim(traj))
+    summary["claims"] = [c.as_dict() for c in claims]
     return summary
+
+
+def certificate_claim(traj: Any) -> Claim:
+    """The run stays within its certificate's bounds (position counts, velocity, command) after settling.
+
+    Measured over the run's last quarter as deviations from the certified operating point; a
+    bound exceeded is a failed claim, unless the deviation is still shrinking (not yet met: the
+    run is shorter than its transient).
+    """
+    cert = traj.certificate
+    t = traj.columns["t"]
+    late = t >= t[-1] - 0.25 * (t[-1] - t[0])
+    c, cpu = traj.columns, traj.counts_per_unit
+    ref1 = c["r1"] * cpu if "r1" in c else 0.0
+    pos = np.max(np.vstack([np.abs(x * cpu - ref1 - cert["pos_operating"][i])
+                            for i, x in enumerate(traj.series("x1"))]), axis=0)  # fmt: skip
+    vel = np.max(np.vstack([np.abs(x - (c["r2"] if "r2" in c else cert["x2_operating"][i]))
+                            for i, x in enumerate(traj.series("x2"))]), axis=0)  # fmt: skip
+    cmd = np.max(np.vstack([np.abs(u - cert["u_operating"][i]) for i, u in enumerate(traj.series("u"))]), axis=0)
+    bounds = cert["bounds"]
+    measured = {"position_counts": pos, "velocity": vel, "command": cmd}
+    parts, over, shrinking_all = [], [], True
+    for key, series in measured.items():
+        m = float(np.max(series[late]))
+        parts.append(f"{key} {m:.4g} / {bounds[key]:.4g}")
+        if not m <= bounds[key]:
+            over.append(key)
+            shrinking_all &= shrinking(t, series)
+    claim = "the quantised loop stays within its certified bounds (measured / certified, over the last quarter)"
+    value = ", ".join(parts)
+    if not over:
+        return Claim(claim, True, value)
+    return Claim(claim, False, value + f"; beyond: {', '.join(over)}", "not yet met" if shrinking_all else "fails")
 
 
 def _divergence(traj: Any, summary: dict[str, Any]) -> None:

@@ -36,6 +36,7 @@ class Trajectory:
     labels: dict[str, str] = field(default_factory=dict)  # est_1 -> what it estimates (c/b)
     monitors: tuple[str, ...] = ()  # columns of the design's error signals (Ch. 3's W_tilde)
     excitation: dict[str, float | None] = field(default_factory=dict)  # see adaptive_of.sim.runs.excitation
+    certificate: dict[str, Any] | None = None  # certify's bounds and operating point, to check the run against
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]

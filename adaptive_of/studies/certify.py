@@ -113,6 +113,7 @@ class Certificate:
     passed: bool
     reason: str = ""
     details: dict[str, Any] = field(default_factory=dict)
+    notes: tuple[str, ...] = ()
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready (infinite numbers as the string ``"inf"``)."""
@@ -130,8 +131,20 @@ class Certificate:
             "seconds": self.seconds,
             "passed": self.passed,
             "reason": self.reason,
+            "notes": list(self.notes),
             "details": self.details,
         })  # fmt: skip
+
+    def check(self) -> dict[str, Any]:
+        """What a run is checked against (``Trajectory.certificate``): the bounds and the operating point."""
+        op = self.region["operating_point"]
+        n = len(self.details["u_operating"])
+        return {
+            "bounds": dict(self.bounds),
+            "pos_operating": [op[f"pos_{i + 1}"] if f"pos_{i + 1}" in op else 0.0 for i in range(n)],
+            "x2_operating": list(self.details["x2_operating"]),
+            "u_operating": list(self.details["u_operating"]),
+        }
 
     def text(self) -> str:
         """A few lines for the terminal."""
@@ -151,6 +164,7 @@ class Certificate:
             ),  # fmt: skip
             f"  region: {self.region['kind']}",
             f"  method: {self.method}",
+            *(f"  note: {n}" for n in self.notes),
             f"  {'certified' if self.passed else 'NOT certified: ' + self.reason} ({self.seconds:.1f} s)",
         ]
         return "\n".join(lines)
@@ -235,7 +249,8 @@ def loop_map(d: Derivation) -> LoopMap:
     ufun = ca.Function("u", [X, q], [u_plant], ["X", "q"], ["u"])
     inc = ca.Function("inc", [X, q], [dxc], ["X", "q"], ["dxc"])
     names = (*[f"pos_{i + 1}" for i in range(n)], *[f"x2_{i + 1}" for i in range(n)], *step.state_names)
-    est_index = tuple(2 * n + i for i, s in enumerate(step.state_names) if s.startswith("theta_hat"))
+    adapted = {s for s, law in d.design.states if d.design.definition(law).kind == "update"}  # the estimates' states
+    est_index = tuple(2 * n + i for i, s in enumerate(step.state_names) if s in adapted)
     return LoopMap(step, phi, ufun, inc, names, n, est_index, cpu)
 
 
@@ -562,6 +577,20 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         reasons.append("a quantisation bound is infinite (the linearised loop does not settle)")
     if unstable:
         reasons.append(f"the adaptive loop has {len(unstable)} growing modes")
+    # the DAC's resolution against the command change one count of position asks for
+    notes = []
+    Xs = ca.SX.sym("X", len(X0))
+    gain = np.abs(np.array(ca.evalf(ca.substitute(ca.jacobian(lm.u(Xs, ca.DM.zeros(2 * n, 1)), Xs[:n]), Xs,
+                                                  ca.DM(X0)))))  # fmt: skip
+    code = step.u_per_dac
+    for i in range(n):
+        per_count = float(gain[i, i])  # d u / d pos, pos in counts: the command one count of position asks for
+        if per_count < code:
+            notes.append(
+                f"the DAC is too coarse for the task: one code is {code:.4g} (u's unit) but one count of position "
+                f"asks for a command change of {per_count:.4g}: the command moves in steps of more than a count's "
+                "worth, and the bounds above carry it"
+            )
     region = {
         "kind": "local: the loop linearised about its operating point (initial errors small enough for the "
         "linearisation), estimates in estimate_box; bounds are ultimate (after the transients decay), at the samples",
@@ -593,6 +622,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
                  f"{box_run_s:g} s, widened on "
                  f"each side by {BOX_MARGIN:.0%} of its magnitude plus its range"},
         tuple(marginal_names), drift, method, time.perf_counter() - t_start, not reasons, "; ".join(reasons), details,
+        tuple(notes),
     )  # fmt: skip
 
 

@@ -185,3 +185,39 @@ def test_the_certified_period_is_where_the_frozen_loop_loses_stability(certs):
         below.append(fr.radius(w, th, cert.max_period_s * (1 - 1e-3)))
         above.append(fr.radius(w, th, cert.max_period_s * (1 + 1e-3)))
     assert max(below) < 1.0 <= max(above)
+
+
+def test_a_dac_too_coarse_for_the_task_says_so():
+    from ..conftest import spec_text
+
+    coarse = aof.parse_spec(spec_text("pendulum", {"dac_max = 2047": "dac_max = 15"}), "coarse.toml")
+    cert = aof.certify(coarse)
+    fine = aof.certify("pendulum")
+    assert any("DAC is too coarse" in n for n in cert.notes) and not fine.notes
+    assert cert.bounds["position_counts"] > fine.bounds["position_counts"]
+
+
+def test_the_main_job_writes_the_certificate_and_checks_its_runs_against_it(cli, tmp_path):
+    rc, out, err = cli("run", "pendulum", "--out", str(tmp_path / "o"), "--t-end", "20")
+    assert rc == 0, err
+    data = json.loads((tmp_path / "o" / "certificate.json").read_text())
+    assert (
+        data["passed"]
+        and "## The sampled, quantised loop (certificate)" in (tmp_path / "o" / "derivation.md").read_text()
+    )
+    for mode in ("discrete", "c"):
+        s = json.loads((tmp_path / "o" / "simulation" / mode / "summary.json").read_text())
+        claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
+        assert claim["status"] == "holds" and "position_counts" in claim["value"]
+    cont = json.loads((tmp_path / "o" / "simulation" / "continuous" / "summary.json").read_text())
+    assert not any("certified bounds" in c["claim"] for c in cont["claims"])  # no quantisers there
+
+
+def test_a_run_beyond_a_certified_bound_fails_its_claim():
+    d = aof.derive("pendulum")
+    check = aof.certify(d).check()
+    check["bounds"] = {k: v / 1000.0 for k, v in check["bounds"].items()}  # a certificate the run must break
+    s = aof.simulate(d, "c", 10.0, certificate=check).summary()
+    claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
+    assert claim["status"] == "fails" and "beyond" in claim["value"]
+    assert "certified bounds" in aof.verdict(s)
