@@ -22,10 +22,12 @@ an estimated :data:`MAX_TERMS` terms after expansion.
 from __future__ import annotations
 
 import math
+import operator
 import re
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from fractions import Fraction
+from typing import Any
 
 import casadi as ca
 import sympy as sp
@@ -407,6 +409,15 @@ _CASADI_FUNCS: dict[str, Callable[[ca.SX], ca.SX]] = {
     "asinh": ca.asinh,
 }
 
+#: The binary operators of the language, on any operands (CasADi SX, SymPy, numbers).
+BINARY: dict[str, Callable[[Any, Any], Any]] = {
+    "+": operator.add,
+    "-": operator.sub,
+    "*": operator.mul,
+    "/": operator.truediv,
+    "**": operator.pow,
+}
+
 #: The same functions in SymPy: exact constants are folded with them (from the tree, never from text).
 SYMPY_FUNCTIONS: dict[str, Callable[[sp.Expr], sp.Expr]] = {
     "sin": sp.sin,
@@ -489,17 +500,7 @@ def to_casadi(root: Node, resolve: Resolver, text: str = "") -> ca.SX:
         elif node.op == "**" and built[id(node.right)][0] == "c" and built[id(node.right)][1].is_Integer:
             r = sx(node.left) ** int(built[id(node.right)][1])
         else:
-            left, right = sx(node.left), sx(node.right)
-            if node.op == "+":
-                r = left + right
-            elif node.op == "-":
-                r = left - right
-            elif node.op == "*":
-                r = left * right
-            elif node.op == "/":
-                r = left / right
-            else:
-                r = left**right
+            r = BINARY[node.op](sx(node.left), sx(node.right))
         built[id(node)] = ("x", r)
     return sx(root)
 

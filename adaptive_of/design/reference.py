@@ -10,7 +10,20 @@ import sympy as sp
 
 from ..core.constants import numeric
 from ..core.errors import SpecError
-from ..core.expr import CONSTANTS, SYMPY_FUNCTIONS, BinOp, Call, Const, Name, Neg, Num, parse, parse_casadi, postorder
+from ..core.expr import (
+    BINARY,
+    CONSTANTS,
+    SYMPY_FUNCTIONS,
+    BinOp,
+    Call,
+    Const,
+    Name,
+    Neg,
+    Num,
+    parse,
+    parse_casadi,
+    postorder,
+)
 from ..core.roles import Role
 from ..core.sympy_bridge import symbol
 from .model import DesignBuilder
@@ -121,16 +134,7 @@ def smoothness_violation(text: str) -> str | None:
                         return f"the base {_text(a)} of a negative power is not proved nonzero for every t >= 0"
                 elif _sign(a) != 1:
                     return f"the base {_text(a)} of the power {_text(a**b)} is not proved positive for every t >= 0"
-            if node.op == "+":
-                v = a + b
-            elif node.op == "-":
-                v = a - b
-            elif node.op == "*":
-                v = a * b
-            elif node.op == "/":
-                v = a / b
-            else:
-                v = a**b
+            v = BINARY[node.op](a, b)
         else:  # pragma: no cover - the parser builds no other node
             raise TypeError(type(node).__name__)
         values[id(node)], has_t[id(node)] = v, dep
