@@ -94,7 +94,7 @@ def _realizable_estimates(design: Design) -> list[tuple[str, ca.SX]]:
         expr = design.expand(claim.estimate)
         roles = {design.symbols.element(v.name()).role for v in ca.symvar(expr) if design.symbols.has_element(v.name())}
         if roles & {Role.UNKNOWN_PARAMETER, Role.UNMEASURED}:
-            continue  # an error signal such as W_tilde: analysis only
+            continue  # an error signal (an estimate error of Ch. 3): analysis only
         n = expr.numel()
         out += [(claim.label if n == 1 else f"{claim.label}[{i + 1}]", expr[i]) for i in range(n)]
     return out

@@ -47,7 +47,7 @@ class EstimateClaim:
     """``d/dt estimate == needed`` along the closed loop: what the Lyapunov argument requires.
 
     ``truth`` is the value the estimate stands for, in the unknown parameters (``c/b``), or None
-    for an error signal that should vanish (Ch. 3's ``W_tilde``); ``meaning`` names it for
+    for an error signal that should vanish (Ch. 3's filtered W estimate error); ``meaning`` names it for
     legends and reports.
     """
 
@@ -268,7 +268,7 @@ class Design:
     overridden: frozenset[str]
     _expansions: Mapping[str, ca.SX] = field(repr=False)
     robust: Robust | None = None
-    monitors: tuple[tuple[str, ca.SX], ...] = ()  # error signals a run logs and plots (Ch. 3's W_tilde)
+    monitors: tuple[tuple[str, ca.SX], ...] = ()  # error signals a run logs and plots (Ch. 3's W estimate error)
 
     def numeric(self, expr: ca.SX, unknowns: Mapping[str, ca.SX | float] | None = None) -> ca.SX:
         """``expr`` in numbers: known parameters by their values, unknowns by ``unknowns`` (default: the

@@ -34,7 +34,7 @@ class Trajectory:
     unproven: bool = False
     counts_per_unit: float = 1.0
     labels: dict[str, str] = field(default_factory=dict)  # est_1 -> what it estimates (c/b)
-    monitors: tuple[str, ...] = ()  # columns of the design's error signals (Ch. 3's W_tilde)
+    monitors: tuple[str, ...] = ()  # columns of the design's error signals (Ch. 3's W estimate error)
     excitation: dict[str, float | None] = field(default_factory=dict)  # see adaptive_of.sim.runs.excitation
     certificate: dict[str, Any] | None = None  # certify's bounds and operating point, to check the run against
 

@@ -95,7 +95,7 @@ class Target:
 
     @property
     def u_per_dac_count(self) -> float:
-        """The plant's u per DAC count (1 when u is in DAC counts, as for cmg_rotor)."""
+        """The plant's u per DAC count (1 when u is in DAC counts, as for the report's rotor)."""
         return self.u_max / self.dac_max
 
 
