@@ -8,6 +8,10 @@
 
 #include <stdint.h>
 
+#ifdef __cplusplus
+extern "C" { /* the controller is C; a C++ loop links it as such */
+#endif
+
 typedef double cmg_rotor_real;
 
 #define CMG_ROTOR_NX 6          /* controller states: z, theta_hat_1, theta_hat_2, theta_hat_3, r2_dev, r3 */
@@ -64,5 +68,9 @@ void cmg_rotor_init(cmg_rotor_state *s);
 /* One sample: takes the raw encoder counter (it may wrap), returns the saturated
  * command in DAC counts. On a non-finite result the command is 0 and the fault is latched. */
 cmg_rotor_real cmg_rotor_step(cmg_rotor_state *s, int32_t counts);
+
+#ifdef __cplusplus
+}
+#endif
 
 #endif

@@ -297,3 +297,27 @@ def test_op_counts_match_the_generated_c():
     body = code[code.index("static int casadi_f0") :]
     for name, n in counts.items():
         assert len(re.findall(rf"\b(?:casadi_)?{name}\(", body)) == n, name
+
+
+@pytest.mark.skipif(shutil.which("g++") is None, reason="no C++ compiler")
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_the_header_compiles_as_cpp_and_links_the_c_controller(tmp_path, real):
+    """A C++ loop includes the header (extern "C") and links the C step: one call, the command back."""
+    folder = REPO / "generated" / f"cmg_rotor_{real}"
+    main = tmp_path / "main.cpp"
+    main.write_text(
+        '#include "cmg_rotor.h"\n#include <cstdio>\n'
+        "int main() { cmg_rotor_state s; cmg_rotor_init(&s); cmg_rotor_real u = cmg_rotor_step(&s, 0);\n"
+        '  std::printf("%g %u\\n", (double)u, (unsigned)s.fault); return 0; }\n'
+    )
+    objs = []
+    for c in ("cmg_rotor.c", "cmg_rotor_law.c"):
+        obj = tmp_path / (c + ".o")
+        subprocess.run(["gcc", *flags.strict(real), "-O2", "-c", str(folder / c), "-o", str(obj)], check=True)
+        objs.append(str(obj))
+    exe = tmp_path / "cpp_loop"
+    res = subprocess.run(["g++", "-std=c++17", "-Wall", "-Werror", "-Wextra", "-pedantic", f"-I{folder}", str(main),
+                          *objs, "-lm", "-o", str(exe)], capture_output=True, text=True)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    out = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    assert out[1] == "0" and float(out[0]) == float(out[0])  # a finite command, no fault
