@@ -121,6 +121,34 @@ def check_t_end(t_end: float, rate: float | None = None) -> None:
         raise SpecError(f"--t-end {t_end!r} is shorter than one sample ({step:g} s)")
 
 
+_REGRESSORS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _regressor_function(design: Design) -> tuple[ca.Function, list[ca.SX], tuple[int, int]] | None:
+    """The scaled regressors du/dtheta_hat of a design as a Function of its symbols, built once per design
+    (a campaign measures many runs of one design); None when an estimate has no adapted state of its own."""
+    if design in _REGRESSORS:
+        return _REGRESSORS[design]
+    claims = estimates(design)
+    adapted = {s for s, law in design.states if design.definition(law).kind == "update"}  # estimates' own states
+    states = []
+    for claim in claims:
+        own = [v for v in ca.symvar(design.expand(claim.estimate)) if v.name() in adapted]
+        if len(own) != 1:
+            states = []
+            break
+        states.append(own[0])
+    result = None
+    if states:
+        u = design.expand(design.definition("u").placeholder)
+        scale = [float(ca.evalf(design.numeric(c.truth))) for c in claims]
+        phi = design.numeric(ca.jacobian(u, ca.vertcat(*states)) @ ca.diag(ca.DM(scale)))
+        inputs = ca.symvar(phi)
+        result = (ca.Function("phi", inputs, [ca.vec(phi.T)]), inputs, phi.shape)
+    _REGRESSORS[design] = result
+    return result
+
+
 def excitation(design: Design, cols: dict[str, np.ndarray], step: Step | None = None) -> dict[str, float | None]:
     r"""How persistently the run excites the estimates, over its last quarter (at least one second).
 
@@ -131,37 +159,22 @@ def excitation(design: Design, cols: dict[str, np.ndarray], step: Step | None = 
     estimates can converge only where it is above what the actuator resolves: one DAC code with a
     [target], and at least 1e-3 of the run's peak command.
     """
-    claims = estimates(design)
     t = cols["t"]
     out: dict[str, float | None] = {"measure": None, "threshold": None, "window_s": None, "lambda_max": None}
-    adapted = {s for s, law in design.states if design.definition(law).kind == "update"}  # estimates' own states
-    states = []
-    for claim in claims:
-        own = [v for v in ca.symvar(design.expand(claim.estimate)) if v.name() in adapted]
-        if len(own) != 1:
-            return out  # an estimate without one adapted state of its own: no regressor to measure
-        states.append(own[0])
-    if not states or len(t) < 4:
+    regressors = _regressor_function(design)
+    if regressors is None or len(t) < 4:
         return out
-    u = design.expand(design.definition("u").placeholder)
-    scale = [float(ca.evalf(design.numeric(c.truth))) for c in claims]
-    phi = design.numeric(ca.jacobian(u, ca.vertcat(*states)) @ ca.diag(ca.DM(scale)))
-    inputs = ca.symvar(phi)
+    f, inputs, (n_u, m) = regressors
     window = t >= max(t[0], t[-1] - max(1.0, 0.25 * (t[-1] - t[0])))
     try:
-        data = [np.broadcast_to(d, t.shape)[window] for d in symbol_columns(inputs, cols, step)] if inputs else []
+        data = [np.broadcast_to(d, t.shape)[window] for d in symbol_columns(inputs, cols, step)]
     except KeyError:  # a run of another controller (a baseline): the design's regressors are not in it
         return out
-    f = ca.Function("phi", inputs, [ca.vec(phi.T)])
-    n_u, m = phi.shape
     k = int(np.sum(window))
     values = np.array(f.map(k)(*[np.asarray(d).reshape(1, -1) for d in data])) if inputs else np.tile(
-        np.array(ca.evalf(ca.vec(phi.T))), (1, k))  # fmt: skip
-    G = np.zeros((m, m))
-    for j in range(k):
-        P = values[:, j].reshape(n_u, m)
-        G += P.T @ P
-    G /= k
+        np.array(f.call([])[0]), (1, k))  # fmt: skip
+    P = values.T.reshape(k, n_u, m)  # one n_u x m regressor matrix per sample
+    G = np.einsum("kij,kil->jl", P, P) / k
     if not np.all(np.isfinite(G)):
         return out
     eig = np.linalg.eigvalsh(G)
