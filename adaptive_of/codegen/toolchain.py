@@ -29,7 +29,7 @@ def cache_root() -> Path:
 
 def _digest(generated: list[Generated], extra: str) -> str:
     h = hashlib.sha256(extra.encode())
-    for name in ("loop.c", "Makefile", "strict.flags"):
+    for name in ("loop.c", "batch.c", "Makefile", "strict.flags"):
         h.update((HARNESS / name).read_bytes())
     for g in generated:
         for name, text in sorted(g.files.items()):
@@ -38,7 +38,7 @@ def _digest(generated: list[Generated], extra: str) -> str:
     return h.hexdigest()[:20]
 
 
-def build_loop(generated: Generated, cc: str | None = None) -> Path:
+def build_loop(generated: Generated, cc: str | None = None, program: str = "loop") -> Path:
     """The target-loop executable for one generated controller (built once, then reused).
 
     Parameters
@@ -47,6 +47,9 @@ def build_loop(generated: Generated, cc: str | None = None) -> Path:
         The controller's files with their ``sim/`` part (``generate(..., model=...)``).
     cc : str, optional
         The C compiler (default: ``$CC``, else gcc, else cc).
+    program : str
+        ``loop`` (harness/loop.c, one run) or ``batch`` (harness/batch.c, the runs of a Monte
+        Carlo task with their metrics).
 
     Returns
     -------
@@ -64,10 +67,12 @@ def build_loop(generated: Generated, cc: str | None = None) -> Path:
     if shutil.which("make") is None or cc is None:
         raise BuildError("the C loop needs make and a C compiler (gcc or cc)")
     prefix, real = generated.folder.rsplit("_", 1)
-    key = _digest([generated], f"{cc}\0{real}")
+    if program not in ("loop", "batch"):
+        raise ValueError(f"program must be loop or batch, got {program!r}")
+    key = _digest([generated], f"{cc}\0{real}\0{program}")
     root = cache_root()
     final = root / key
-    exe = final / (f"{prefix}_loop" + ("_float" if real == "float" else ""))
+    exe = final / (f"{prefix}_{program}" + ("_float" if real == "float" else ""))
     if exe.is_file():
         return exe
     root.mkdir(parents=True, exist_ok=True)

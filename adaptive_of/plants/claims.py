@@ -174,17 +174,38 @@ def claims_velocity_step(traj: Any, where: str, overshoot: float = 0.005, band: 
     late = t >= 0.5 * t[-1]
     crossings = int(np.sum(np.diff(np.sign(e2[late][np.abs(e2[late]) > 1.0])) != 0))
     final_err = float(np.max(np.abs(e2[t >= t[-1] - 1.0])))
-    vu = traj.units[1]
+    return velocity_step_claims(where, over, crossings, final_err, traj.units[1], overshoot, band)
+
+
+def velocity_step_claims(where: str, over: float, crossings: int, final_err: float, unit: str,
+                         overshoot: float = 0.005, band: float = 3.0) -> list[Claim]:  # fmt: skip
+    """The two claims of :func:`claims_velocity_step` from its numbers (a campaign's batch measures them in C).
+
+    Parameters
+    ----------
+    where : str
+        The report's section.
+    over : float
+        Velocity overshoot, a fraction of the final reference: ``(max x2 - r2_end) / |r2_end|``.
+    crossings : int
+        Sign changes of x2 - r2 beyond 1 velocity unit in the second half of the run.
+    final_err : float
+        Largest |x2 - r2| over the last second.
+    unit : str
+        The velocity's unit.
+    overshoot, band : float
+        The limits of the two claims.
+    """
     return [
         Claim(
             f"{where}: a non-oscillatory response",
             over < overshoot,
             f"velocity overshoot {100 * over:.3g} % of the final reference; "
-            f"sign changes of x2 - r2 beyond 1 {vu} in the second half: {crossings}",
+            f"sign changes of x2 - r2 beyond 1 {unit} in the second half: {crossings}",
         ),
         Claim(
             f"{where}: the velocity tracks the reference",
             final_err < band,
-            f"max |x2 - r2| over the last second {final_err:.3g} {vu}",
+            f"max |x2 - r2| over the last second {final_err:.3g} {unit}",
         ),
     ]

@@ -184,6 +184,11 @@ class SimplePlantClass:
         ``spec -> dict | None``; None by default.
     requirements : callable, optional
         ``spec -> {key: value}`` of default requirements; none by default (the target's apply).
+    campaign_claims : callable, optional
+        ``(spec, numbers) -> list[Claim]``: :attr:`claims` from the numbers a Monte Carlo batch
+        measures in C (peaks, saturation, the velocity step's overshoot, sign changes and final
+        error), so that a campaign needs no trajectory per run; None (the default): a campaign
+        reads every run's rows and calls :attr:`claims`.
     """
 
     name: str
@@ -196,6 +201,7 @@ class SimplePlantClass:
     baselines: Callable[..., Mapping[str, Baseline]] = field(default=_no_baselines)
     classification: Callable[..., dict[str, Any] | None] = field(default=_no_classification)
     requirements: Callable[..., Mapping[str, float]] = field(default=_no_requirements)
+    campaign_claims: Callable[..., list[Claim]] | None = None
 
 
 #: The hooks every plant class has (checked when a class is registered).

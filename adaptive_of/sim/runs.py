@@ -359,12 +359,12 @@ def discrete(design: Design, t_end: float) -> Trajectory:
     return loop_trajectory(design, step, "discrete", raw, stats)
 
 
-def c_program(design: Design, real: str = "double") -> Path:
-    """The built C target loop of a design (generated, compiled once and cached)."""
+def c_program(design: Design, real: str = "double", program: str = "loop") -> Path:
+    """The built C target loop (or ``program="batch"``: the Monte Carlo batch) of a design, compiled once and cached."""
     spec = design.spec
     step = build_step(design)
     model = plants.get(spec.plant_class).model(spec)
-    return build_loop(generate(step, spec, real, model))
+    return build_loop(generate(step, spec, real, model), program=program)
 
 
 def run_c(exe: Path, t_end: float, every: int, *args: str) -> tuple[dict[str, np.ndarray], LoopStats]:

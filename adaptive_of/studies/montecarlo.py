@@ -23,6 +23,11 @@ from ..sim.schema import LoopStats
 from ..spec.model import Spec
 
 TASKS_PER_WORKER = 4  # chunks per worker: few enough that a task's overhead is small, enough for a progress bar
+TASK_S = 0.5  # a task is at least about this much work (the batch's own start and Dask's per-task cost are ~ms)
+BATCH_STEPS_PER_S = 5e6  # closed-loop samples per second of the C batch, for sizing tasks (measured: 4.6e6 to 6e6)
+#: The numbers of a run's record from harness/batch.c, in order (its enum; then the final estimates).
+BATCH_FIELDS = ("samples", "saturated", "peak_u_counts", "stopped", "stopped_at", "bad", "bad_at", "rows", "t_last",
+                "settle", "after", "final", "overshoot", "crossings", "tail_abs_e2")  # fmt: skip
 MAX_RUNS = 1_000_000
 MAX_VARY_PERCENT = 100.0  # below: a sampled parameter keeps the sign the design knows
 TAIL_S = 1.0  # the failure score is the worst error over the last second (the rotor's tracking claim)
@@ -306,8 +311,99 @@ def metrics(traj: Any, summary: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
+def _fast_row(ctx: dict[str, Any], built: dict[str, Any], p: list[float], rec: np.ndarray) -> dict[str, Any]:
+    """:func:`metrics` of a run from its batch record: the same numbers, measured in C on the same rows."""
+    from ..sim.twin import DIVERGED
+
+    v = dict(zip(BATCH_FIELDS, (float(x) for x in rec[: len(BATCH_FIELDS)]), strict=True))
+    peak = v["peak_u_counts"] * ctx["u_per_dac"]
+    diverged = bool(v["stopped"]) or not (math.isfinite(peak) and peak <= DIVERGED) or bool(v["bad"])
+    settle = None if math.isnan(v["settle"]) else v["settle"]
+    out: dict[str, Any] = {
+        "peak_abs_u": peak,
+        "saturated_samples": int(v["saturated"]),
+        "settling_time_s": settle,
+        "max_abs_e_after_settling": None if settle is None else v["after"],
+        "final_error": math.inf if diverged else v["final"],
+        "diverged": diverged,
+    }
+    for i, true in enumerate(_truth(built, p)):
+        est = float(rec[len(BATCH_FIELDS) + i])
+        out[f"est_{i + 1}"] = est
+        out[f"est_{i + 1}_true"] = true
+        out[f"est_{i + 1}_rel_error"] = abs(est - true) / max(abs(true), 1e-300)
+    numbers = dict(ctx["numbers"], saturated_samples=int(v["saturated"]), peak_abs_u=peak, overshoot=v["overshoot"],
+                   crossings=v["crossings"], tail_abs_e2=v["tail_abs_e2"])  # fmt: skip
+    claims = plants.get(ctx["spec"].plant_class).campaign_claims(ctx["spec"], numbers)
+    for i, c in enumerate(claims):
+        out[f"claim_{i + 1}"] = bool(c.holds)
+    out["claims_failed"] = sum(not c.holds for c in claims)
+    out["pass"] = not diverged and not out["claims_failed"]
+    out["samples"] = int(v["samples"])
+    out["_claims"] = [c.claim for c in claims]
+    return out
+
+
+def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], want: bool | None = None,
+              ) -> list[tuple[np.ndarray, dict[str, np.ndarray] | None]]:  # fmt: skip
+    """The runs of one task in one process of harness/batch.c: per run its record and (when wanted) its rows.
+
+    Parameters
+    ----------
+    ctx : dict
+        The campaign's context (:func:`_context`).
+    items : list of (int, list of float, int)
+        Run index, plant parameters and noise seed of each run.
+    want : bool, optional
+        Return every run's rows (default: when the claims are not measured by the batch).
+
+    Raises
+    ------
+    AdaptiveOfError
+        When the batch fails.
+    """
+    from ..sim.runs import c_program
+
+    want = (not ctx["fast"]) if want is None else want
+    exe = ctx["batch_exe"]
+    if not Path(exe).is_file():  # a worker on another file system: build it there (cached)
+        exe = str(c_program(_built(ctx["spec"], ctx["plant_class"])["design"], program="batch"))
+    payload = b"".join(np.asarray(p, dtype=np.float64).tobytes() + np.array([seed, want], dtype=np.uint64).tobytes()
+                       for _, p, seed in items) if items else b""  # fmt: skip
+    args = ["--t-end", repr(ctx["t_end"]), "--every", str(ctx["every"]), "--band", repr(ctx["band"]), *ctx["batch_args"]]
+    if ctx["noise_counts"] > 0:
+        args += ["--noise-counts", repr(float(ctx["noise_counts"]))]
+    if ctx["delay_samples"] > 0:
+        args += ["--delay-samples", str(ctx["delay_samples"])]
+    res = subprocess.run([exe, *args], input=payload, capture_output=True)
+    if res.returncode != 0:
+        raise AdaptiveOfError(f"the C batch failed: {res.stderr.decode(errors='replace').strip()[:200]}")
+    header, _, body = res.stdout.partition(b"\n")
+    names = header.decode().split(",")
+    data = np.frombuffer(body, dtype=np.float64)
+    n_rec = len(BATCH_FIELDS) + ctx["n_est"]
+    out, at = [], 0
+    for _ in items:
+        rec = data[at : at + n_rec]
+        at += n_rec
+        rows = None
+        if want:
+            n = int(data[at])
+            block = data[at + 1 : at + 1 + n * len(names)].reshape(n, len(names))
+            at += 1 + n * len(names)
+            rows = {k: block[:, i].copy() for i, k in enumerate(names)}
+        out.append((rec, rows))
+    return out
+
+
 def _chunk(ctx: dict[str, Any], items: list[tuple[int, list[float], int]]) -> list[dict[str, Any]]:
-    """A Dask task: several runs one after the other, so that a task's overhead is spread over them."""
+    """A Dask task: several runs one after the other, so that a task's overhead is spread over them.
+
+    The design's runs go to one process of the C batch (harness/batch.c) that returns per-run
+    metrics; a baseline's runs through the Python loop, one after the other.
+    """
+    if ctx["controller"] == "design":
+        return _chunk_batch(ctx, items)
     out = []
     for index, p, noise_seed in items:
         traj, wall = _one(ctx, p, noise_seed)
@@ -320,6 +416,48 @@ def _chunk(ctx: dict[str, Any], items: list[tuple[int, list[float], int]]) -> li
         row["_claims"] = [c["claim"] for c in summary["claims"]]
         out.append(row)
     return out
+
+
+def _chunk_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]]) -> list[dict[str, Any]]:
+    """A task of the design's runs in one C batch process: rows built from its metrics (or its rows)."""
+    from ..sim.runs import loop_trajectory
+
+    cls = ctx["plant_class"]
+    if cls.name not in plants.names():
+        plants.register_plant_class(cls)
+    built = _built(ctx["spec"], cls)
+    t0 = time.perf_counter()
+    results = run_batch(ctx, items)
+    wall = (time.perf_counter() - t0) / max(1, len(items))
+    out = []
+    for (index, p, noise_seed), (rec, raw) in zip(items, results, strict=True):
+        row: dict[str, Any] = {"run": index, "noise_seed": noise_seed}
+        row.update({f"p_{n}": v for n, v in zip(ctx["p_names"], p, strict=True)})
+        if raw is None:
+            row.update(_fast_row(ctx, built, p, rec))
+        else:
+            traj = loop_trajectory(built["design"], built["step"], "c", raw, _batch_stats(ctx, rec))
+            truth = dict(zip(traj.truth, _truth(built, p), strict=True))
+            traj = replace(traj, truth={k: v for k, v in truth.items() if k in traj.columns})
+            summary = traj.summary()
+            row.update(metrics(traj, summary))
+            row["samples"] = int(traj.stats.samples)
+            row["_claims"] = [c["claim"] for c in summary["claims"]]
+        samples = row.pop("samples")
+        claims = row.pop("_claims")
+        row["samples"] = samples
+        row["_loop_s"] = wall
+        row["_claims"] = claims
+        out.append(row)
+    return out
+
+
+def _batch_stats(ctx: dict[str, Any], rec: np.ndarray) -> LoopStats:
+    """The full-rate statistics of a batch run, as the C loop's ``--stats`` line gives them."""
+    v = dict(zip(BATCH_FIELDS, (float(x) for x in rec[: len(BATCH_FIELDS)]), strict=True))
+    stopped = bool(v["stopped"])
+    return LoopStats(int(v["samples"]), ctx["every"], int(v["saturated"]), v["peak_u_counts"], stopped,
+                     v["stopped_at"] if stopped else None)  # fmt: skip
 
 
 # --- the campaign ---------------------------------------------------------------------------------
@@ -382,6 +520,8 @@ def _context(cs: CampaignSpec, d: Any) -> dict[str, Any]:
     }
     if cs.controller == "design":
         ctx["exe"] = str(c_program(d.design))
+        ctx["batch_exe"] = str(c_program(d.design, program="batch"))
+        ctx.update(_batch_options(d.design, ctx))
         return ctx
     names = [k for k in plants.get(spec.plant_class).baselines(d.design) if k != "design"]
     if cs.controller not in names:
@@ -390,6 +530,51 @@ def _context(cs: CampaignSpec, d: Any) -> dict[str, Any]:
     ctx["baseline"] = cs.controller
     ctx["title"] = plants.get(spec.plant_class).baselines(d.design)[cs.controller].title
     return ctx
+
+
+def _batch_options(design: Any, ctx: dict[str, Any]) -> dict[str, Any]:
+    """How harness/batch.c measures a design's runs: its options, and whether the claims come from its numbers.
+
+    The settling signal is the velocity error of a velocity step, the position error of other
+    tracking, max |x1_i| when regulating (as :func:`_settle_signal`); the references as the run's
+    columns have them (``sim.runs``: the loop's counts reference in the plant's unit, or the
+    generator's states). ``fast``: the plant class measures its claims from the batch's numbers
+    (``campaign_claims``) and the reference is not an expression of t, so that no run's rows are
+    read; otherwise every run's rows come back and the metrics are computed from them.
+    """
+    from ..codegen.step import build_step
+    from ..sim import requirements
+    from ..sim.summary import SETTLING_BAND
+    from ..sim.runs import _tracking as tracking_of
+    from ..sim.runs import _units as units_of
+
+    spec: Spec = design.spec
+    step = build_step(design)
+    tracking = tracking_of(design)
+    mode = (0 if spec.reference.velocity else 1) if tracking else 2
+    names = list(step.state_names)
+    r1_index, r2_index, r2_offset, known = -1, -1, 0.0, True
+    if not step.r1_tracked:
+        r1_index = names.index("r1") if "r1" in names else -1
+        if "r2_dev" in names:
+            r2_index, r2_offset = names.index("r2_dev"), float(step.r2_offset)
+        elif "r2" in names:
+            r2_index = names.index("r2")
+        known = not tracking or (r1_index >= 0 and r2_index >= 0)
+    cls = plants.get(spec.plant_class)
+    hook = getattr(cls, "campaign_claims", None)
+    wanted, _, _ = requirements.asked(spec, dict(cls.requirements(spec)))
+    args = ["--mode", str(mode), "--r1-index", str(r1_index), "--r2-index", str(r2_index),
+            "--r2-offset", repr(r2_offset), "--tail", repr(TAIL_S)]  # fmt: skip
+    return {
+        "batch_args": args,
+        "fast": hook is not None and known and spec.reference.kind != "expression",
+        "numbers": {"tracking": tracking, "u_max": spec.target.u_max, "velocity_unit": units_of(design)[1],
+                    "requirements": dict(wanted)},  # fmt: skip
+        "u_per_dac": float(step.u_per_dac),
+        "n_est": len(step.est_names),
+        "band": float(SETTLING_BAND),
+    }
 
 
 def _client(cs: CampaignSpec) -> tuple[Any, Any, int]:
@@ -424,6 +609,16 @@ def connect(workers: int | None, scheduler: str | None) -> tuple[Any, Any, int]:
     cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                            dashboard_address=None, silence_logs=40)  # fmt: skip
     return Client(cluster), cluster, n
+
+
+def task_size(runs: int, workers: int, samples: float, batch: bool) -> int:
+    """Runs per Dask task: about TASKS_PER_WORKER tasks a worker, but (for the C batch) at least TASK_S
+    seconds of work a task at BATCH_STEPS_PER_S, and no fewer tasks than workers while there are runs."""
+    size = math.ceil(runs / (TASKS_PER_WORKER * workers))
+    if batch:
+        size = max(size, math.ceil(TASK_S * BATCH_STEPS_PER_S / max(samples, 1.0)))
+        size = min(size, math.ceil(runs / workers))
+    return max(1, size)
 
 
 def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
@@ -478,7 +673,7 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
         n_workers = max(1, len(client.scheduler_info()["workers"]))
     t_cluster = time.perf_counter() - t0
     try:
-        size = max(1, math.ceil(cs.runs / (TASKS_PER_WORKER * n_workers)))
+        size = task_size(cs.runs, n_workers, cs.t_end * d.spec.target.rate_hz, cs.controller == "design")
         chunks = [items[k : k + size] for k in range(0, len(items), size)]
         t1 = time.perf_counter()
         # the context is a few kB (the spec, the loop's path, the options): sent with each task

@@ -24,7 +24,7 @@ from ...design.reference import build_references
 from ...spec.model import Spec, true_value
 from ...spec.reader import is_builtin
 from ...spec.tables import Table, one_position
-from ..claims import claim_no_saturation, claims_velocity_step
+from ..claims import claim_no_saturation, claims_velocity_step, velocity_step_claims
 from ..protocol import Claim, PlantModel, SimplePlantClass
 from ..scalar import split_estimate
 from . import baselines
@@ -186,6 +186,22 @@ def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     return out
 
 
+def campaign_claims(spec: Spec, numbers: dict[str, Any]) -> list[Claim]:
+    """:func:`claims` of a run from the numbers a campaign's batch measures in C (no trajectory).
+
+    ``numbers`` holds ``tracking``, ``u_max``, ``velocity_unit``, ``requirements`` (the requirements
+    asked of the spec's runs), ``saturated_samples``, ``peak_abs_u``, ``overshoot``, ``crossings`` and
+    ``tail_abs_e2`` (see :func:`adaptive_of.plants.claims.velocity_step_claims`).
+    """
+    out = [claim_no_saturation(numbers, "report §4.4")] if numbers["u_max"] is not None else []
+    if numbers["tracking"] and spec.reference.velocity:
+        band = numbers["requirements"].get("velocity_band", VELOCITY_BAND)
+        first, second = velocity_step_claims("report §4.4", numbers["overshoot"], int(numbers["crossings"]),
+                                             numbers["tail_abs_e2"], numbers["velocity_unit"], band=band)  # fmt: skip
+        out += [first, dataclasses.replace(second, claim=second.claim.replace("§4.4", "§4.5"))]
+    return out
+
+
 #: The velocity band of report §4.5's claim, counts/s: the task's default requirement.
 VELOCITY_BAND = 3.0
 
@@ -212,4 +228,5 @@ PLANT_CLASS = SimplePlantClass(
     figure_ref=_figure_ref,
     baselines=baselines.runners,
     requirements=requirements,
+    campaign_claims=campaign_claims,
 )

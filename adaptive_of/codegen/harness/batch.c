@@ -1,0 +1,378 @@
+/* The Monte Carlo batch: many closed-loop runs of one generated controller in one process, metrics in C.
+ *
+ * Hand-written and plant-agnostic, like loop.c, whose sample it repeats operation for operation
+ * (encoder with noise, the step through aof_controller.h, DAC, delay, plant), so that a run here
+ * is the very run `loop --binary` makes. It reads the runs from stdin and writes, per run, one
+ * record of metrics as native doubles (BATCH_FIXED numbers, then the AOF_NEST final estimates),
+ * followed, for a run asked for with want = 1, by its row count (one double) and its rows in the
+ * layout of loop.c's --binary rows (the CSV header line of those columns is the first line written).
+ *
+ * Input, per run: AOF_NP doubles (the plant's parameters), then two 64-bit integers (the noise
+ * seed and want). Options: --t-end S --every N --noise-counts SIGMA --delay-samples K
+ * --mode 0|1|2 (settling signal: 0 the velocity error x2 - r2, 1 the position error x1 - r1,
+ * 2 stabilization: max |x1_i|, with max |x2_i| the second signal) --r1-index I (-1: r1 is the
+ * loop's counts reference over AOF_COUNTS_PER_UNIT, else xc[I]) --r2-index J --r2-offset X
+ * (-1: r2 is the loop's, else X + xc[J]) --band B (settling band, a fraction of the peak)
+ * --tail S (seconds of the final error).
+ * The metrics are those adaptive_of/studies/montecarlo.py computes from a run's rows (kept rows,
+ * k % every == 0); the same operations on the same doubles, so the numbers agree exactly. */
+#include "aof_controller.h"
+
+#include <limits.h>
+#include <math.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#define DIVERGED 1e12 /* a state beyond this (or non-finite) ends the run */
+#define NY AOF_NY
+#define MAX_DELAY 1000000L
+#define TWO_PI 6.283185307179586
+#define NCOL (1 + 6 * NY + AOF_NEST + AOF_NBETA + 3 + AOF_NX)
+
+/* The numbers of a run's record, in order (montecarlo.BATCH_FIELDS names them). */
+enum {
+  B_SAMPLES,       /* samples simulated (full rate) */
+  B_SATURATED,     /* samples whose |unsaturated command| exceeds the DAC's range */
+  B_PEAK_U,        /* largest |unsaturated command|, DAC counts */
+  B_STOPPED,       /* 1 when the plant's state left the finite range (the loop stopped) */
+  B_STOPPED_AT,    /* its time, else -1 */
+  B_BAD,           /* 1 when a kept row has a non-finite column or one beyond DIVERGED */
+  B_BAD_AT,        /* the first such row's time, else -1 */
+  B_ROWS,          /* kept rows */
+  B_T_LAST,        /* time of the last kept row */
+  B_SETTLE,        /* settling time of the signal, NaN when it does not settle */
+  B_AFTER,         /* largest |second signal| from then on, NaN without settling */
+  B_FINAL,         /* largest |signal| over the last --tail seconds */
+  B_OVERSHOOT,     /* (max x2 - r2_end) / |r2_end| (first axis) */
+  B_CROSSINGS,     /* sign changes of x2 - r2 beyond 1 in the second half */
+  B_TAIL_E2,       /* largest |x2 - r2| over the last second */
+  BATCH_FIXED
+};
+
+/* splitmix64 (Steele, Lea, Flood 2014), as loop.c. */
+static uint64_t splitmix64(uint64_t *state) {
+  uint64_t z = (*state += 0x9E3779B97F4A7C15ull);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+/* One standard normal draw by Box-Muller (the cosine branch), as loop.c. */
+static double gauss(uint64_t *state) {
+  double u1 = (double)((splitmix64(state) >> 11) + 1u) * 0x1.0p-53;
+  double u2 = (double)(splitmix64(state) >> 11) * 0x1.0p-53;
+  return sqrt(-2.0 * log(u1)) * cos(TWO_PI * u2);
+}
+
+static int32_t read_encoder(double x1, int64_t noise, int64_t *counts, uint32_t mask, int64_t offset) {
+  *counts = (int64_t)floor(x1 * AOF_COUNTS_PER_UNIT) + noise;
+  return (int32_t)((uint32_t)((uint64_t)(*counts + offset)) & mask);
+}
+
+static double write_dac(double u) {
+  double code;
+  if (u != u) return 0.0;
+  code = floor(u + 0.5);
+  if (code > AOF_DAC_MAX) code = AOF_DAC_MAX;
+  if (code < -AOF_DAC_MAX) code = -AOF_DAC_MAX;
+  return code;
+}
+
+static void plant_step(double x[2 * NY], const double u[NY], const double *p, double dt) {
+  const double *arg[AOF_PLANT_SZ_ARG];
+  double *res[AOF_PLANT_SZ_RES];
+  static int iw[AOF_PLANT_SZ_IW];
+  static double w[AOF_PLANT_SZ_W];
+  double next[2 * NY];
+  int i;
+  arg[0] = x;
+  arg[1] = u;
+  arg[2] = p;
+  arg[3] = &dt;
+  res[0] = next;
+  aof_plant(arg, res, iw, w, 0);
+  for (i = 0; i < 2 * NY; ++i) x[i] = next[i];
+}
+
+/* numpy's max: NaN as soon as one value is NaN. */
+static double nanmax(double a, double b) {
+  if (a != a || b != b) return a + b;
+  return b > a ? b : a;
+}
+
+typedef struct {
+  double t_end, sigma, band, tail, r2_offset;
+  long every, delay;
+  int mode, r1_index, r2_index;
+} options;
+
+typedef struct { /* the kept rows' signals of one run */
+  double *t, *sig, *e2, *vel;
+  double *rows; /* the full rows of a run asked for */
+} buffers;
+
+static int usage(const char *prog) {
+  fprintf(stderr, "usage: %s [--t-end S] [--every N] [--noise-counts SIGMA] [--delay-samples K] [--mode 0|1|2]"
+          " [--r1-index I] [--r2-index J] [--r2-offset X] [--band B] [--tail S] < runs\n", prog);
+  return 2;
+}
+
+static void header(const char *name) {
+  int i;
+  if (NY == 1) printf(",%s", name);
+  else for (i = 0; i < NY; ++i) printf(",%s_%d", name, i + 1);
+}
+
+/* One run: the loop of loop.c, the kept rows' signals in b, the record in out. */
+static void run(const options *o, const double *p, uint64_t rng, int want, double *pending, buffers *b,
+                double out[BATCH_FIXED + AOF_NEST]) {
+  static const double x1_0[NY] = AOF_X1_0, x2_0[NY] = AOF_X2_0;
+  long n_samples = (long)floor(o->t_end * AOF_RATE_HZ + 0.5), k, next_row = 0, rows = 0, saturated = 0;
+  long samples = 0, j, last, first_late = -1;
+  double x[2 * NY], max_u = 0.0, stopped_at = -1.0, bad_at = -1.0, peak, settle, after, final, t_last;
+  double over, tail_e2, x2_max = -INFINITY, r2_end = 0.0, prev_sign = 0.0, crossings = 0.0, est[AOF_NEST + 1] = {0.0};
+  aof_state ctl;
+  int i;
+  aof_init(&ctl);
+  for (i = 0; i < NY; ++i) {
+    x[i] = x1_0[i];
+    x[NY + i] = x2_0[i];
+  }
+  if (o->delay > 0) memset(pending, 0, (size_t)o->delay * NY * sizeof(double));
+  for (k = 0; k <= n_samples; ++k) {
+    double t = (double)k / AOF_RATE_HZ;
+    int64_t counts[NY];
+    int32_t raw[NY];
+    aof_real cmd[NY];
+    double u[NY], xc[AOF_NX], r1, r2;
+    int bad = 0, keep;
+    for (i = 0; i < NY; ++i) {
+      int64_t noise = o->sigma > 0.0 ? (int64_t)floor(o->sigma * gauss(&rng) + 0.5) : 0;
+      raw[i] = read_encoder(x[i], noise, &counts[i], 0xFFFFFFFFu, 0);
+    }
+    r1 = (double)ctl.r1_int + (double)ctl.r1_frac;
+    r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + (double)ctl.xc[AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0] : 0.0;
+    for (i = 0; i < AOF_NX; ++i) xc[i] = (double)ctl.xc[i];
+    AOF_STEP(&ctl, raw, cmd);
+    for (i = 0; i < NY; ++i) {
+      double un = fabs(AOF_U_UNSAT(&ctl, i));
+      u[i] = write_dac((double)cmd[i]) * AOF_U_PER_DAC;
+      if (un > (double)AOF_DAC_MAX) ++saturated;
+      if (un > max_u) max_u = un;
+    }
+    if (o->delay > 0) {
+      double *slot = pending + (size_t)(k % o->delay) * NY;
+      for (i = 0; i < NY; ++i) {
+        double late = slot[i];
+        slot[i] = u[i];
+        u[i] = late;
+      }
+    }
+    ++samples;
+    keep = k == next_row;
+    if (keep) next_row = o->every > LONG_MAX - next_row ? LONG_MAX : next_row + o->every;
+    if (keep) {
+      double row[NCOL], r1c, r2c, s, e;
+      int m = 0, c;
+      row[m++] = t;
+      for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
+      for (i = 0; i < 2 * NY; ++i) row[m++] = x[i];
+      for (i = 0; i < NY; ++i) row[m++] = u[i];
+      for (i = 0; i < NY; ++i) row[m++] = (double)cmd[i];
+      for (i = 0; i < NY; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
+      for (i = 0; i < AOF_NEST; ++i) row[m++] = (double)ctl.est[i];
+      for (i = 0; i < AOF_NBETA; ++i) row[m++] = (double)ctl.beta[i];
+      row[m++] = (double)ctl.fault;
+      row[m++] = r1;
+      row[m++] = r2;
+      for (i = 0; i < AOF_NX; ++i) row[m++] = xc[i];
+      /* the columns as the trajectory has them: r1 in the plant's unit, u_unsat in the plant's unit */
+      r1c = o->r1_index < 0 ? r1 / AOF_COUNTS_PER_UNIT : xc[o->r1_index];
+      r2c = o->r2_index < 0 ? r2 : o->r2_offset + xc[o->r2_index];
+      if (bad_at < 0.0) {
+        int cbad = !(fabs(r1c) <= DIVERGED) || !(fabs(r2c) <= DIVERGED);
+        for (c = 1; c < m; ++c) {
+          double v = row[c];
+          if (c >= 1 + 5 * NY && c < 1 + 6 * NY) v *= AOF_U_PER_DAC; /* u_unsat */
+          if (c >= 1 + 4 * NY && c < 1 + 5 * NY) continue;           /* u_cmd: not a column of the run */
+          if (c == m - AOF_NX - 2 || c == m - AOF_NX - 1) continue;  /* r1, r2: checked as the run has them */
+          cbad = cbad || !(fabs(v) <= DIVERGED);
+        }
+        if (cbad) bad_at = t;
+      }
+      if (o->mode == 2) {
+        s = 0.0;
+        e = 0.0;
+        for (i = 0; i < NY; ++i) {
+          s = nanmax(s, fabs(x[i]));
+          e = nanmax(e, fabs(x[NY + i]));
+        }
+      } else {
+        e = x[NY] - r2c;
+        s = o->mode == 0 ? e : x[0] - r1c;
+      }
+      b->t[rows] = t;
+      b->sig[rows] = s;
+      b->e2[rows] = e;
+      b->vel[rows] = x[NY] - r2c;
+      if (want) memcpy(b->rows + (size_t)rows * NCOL, row, sizeof row);
+      ++rows;
+      x2_max = nanmax(x2_max, x[NY]);
+      r2_end = r2c;
+      for (i = 0; i < AOF_NEST; ++i) est[i] = (double)ctl.est[i];
+    }
+    for (i = 0; i < 2 * NY; ++i) bad = bad || !(fabs(x[i]) <= DIVERGED);
+    if (bad) {
+      stopped_at = t;
+      break;
+    }
+    plant_step(x, u, p, 1.0 / AOF_RATE_HZ);
+  }
+  t_last = b->t[rows - 1];
+  /* settling (sim.summary.settling_time): the last row outside band * peak */
+  peak = 0.0;
+  for (j = 0; j < rows; ++j) peak = nanmax(peak, fabs(b->sig[j]));
+  last = -1;
+  for (j = 0; j < rows; ++j)
+    if (fabs(b->sig[j]) > o->band * peak) last = j;
+  if (peak == 0.0) settle = 0.0;
+  else if (last < 0) settle = b->t[0];
+  else if (last == rows - 1) settle = NAN;
+  else settle = b->t[last + 1];
+  after = NAN;
+  if (settle == settle) {
+    after = -INFINITY;
+    for (j = 0; j < rows; ++j)
+      if (b->t[j] >= settle) after = nanmax(after, fabs(b->e2[j]));
+  }
+  final = -INFINITY;
+  tail_e2 = -INFINITY;
+  for (j = 0; j < rows; ++j) {
+    if (b->t[j] >= t_last - o->tail) final = nanmax(final, fabs(b->sig[j]));
+    if (b->t[j] >= t_last - 1.0) tail_e2 = nanmax(tail_e2, fabs(b->vel[j]));
+    if (first_late < 0 && b->t[j] >= 0.5 * t_last) first_late = j;
+  }
+  over = (x2_max - r2_end) / fabs(r2_end);
+  for (j = first_late < 0 ? rows : first_late; j < rows; ++j) {
+    double v = b->vel[j], sgn;
+    if (!(fabs(v) > 1.0)) continue;
+    sgn = v > 0.0 ? 1.0 : -1.0;
+    if (prev_sign != 0.0 && sgn != prev_sign) crossings += 1.0;
+    prev_sign = sgn;
+  }
+  out[B_SAMPLES] = (double)samples;
+  out[B_SATURATED] = (double)saturated;
+  out[B_PEAK_U] = max_u;
+  out[B_STOPPED] = stopped_at >= 0.0 ? 1.0 : 0.0;
+  out[B_STOPPED_AT] = stopped_at;
+  out[B_BAD] = bad_at >= 0.0 ? 1.0 : 0.0;
+  out[B_BAD_AT] = bad_at;
+  out[B_ROWS] = (double)rows;
+  out[B_T_LAST] = t_last;
+  out[B_SETTLE] = settle;
+  out[B_AFTER] = after;
+  out[B_FINAL] = final;
+  out[B_OVERSHOOT] = over;
+  out[B_CROSSINGS] = crossings;
+  out[B_TAIL_E2] = tail_e2;
+  for (i = 0; i < AOF_NEST; ++i) out[BATCH_FIXED + i] = est[i];
+}
+
+int main(int argc, char **argv) {
+  options o = {20.0, 0.0, 0.02, 1.0, 0.0, 1, 0, 0, -1, -1};
+  static const char *const xc_names[AOF_NX] = AOF_XC_NAMES;
+  double p[AOF_NP + 1], *pending = NULL, out[BATCH_FIXED + AOF_NEST];
+  long n_rows, runs = 0;
+  buffers b;
+  int i;
+  for (i = 1; i < argc; ++i) {
+    char *end = NULL;
+    if (i + 1 >= argc) return usage(argv[0]);
+    if (strcmp(argv[i], "--t-end") == 0) {
+      o.t_end = strtod(argv[++i], &end);
+      if (*end != '\0' || !(o.t_end >= 0.0) || o.t_end > 1e7) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--every") == 0) {
+      o.every = strtol(argv[++i], &end, 10);
+      if (*end != '\0' || o.every < 1) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--noise-counts") == 0) {
+      o.sigma = strtod(argv[++i], &end);
+      if (*end != '\0' || !(o.sigma >= 0.0) || o.sigma > 1e9) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--delay-samples") == 0) {
+      o.delay = strtol(argv[++i], &end, 10);
+      if (*end != '\0' || o.delay < 0 || o.delay > MAX_DELAY) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--mode") == 0) {
+      o.mode = (int)strtol(argv[++i], &end, 10);
+      if (*end != '\0' || o.mode < 0 || o.mode > 2) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--r1-index") == 0) {
+      o.r1_index = (int)strtol(argv[++i], &end, 10);
+      if (*end != '\0' || o.r1_index < -1 || o.r1_index >= AOF_NX) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--r2-index") == 0) {
+      o.r2_index = (int)strtol(argv[++i], &end, 10);
+      if (*end != '\0' || o.r2_index < -1 || o.r2_index >= AOF_NX) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--r2-offset") == 0) {
+      o.r2_offset = strtod(argv[++i], &end);
+      if (*end != '\0') return usage(argv[0]);
+    } else if (strcmp(argv[i], "--band") == 0) {
+      o.band = strtod(argv[++i], &end);
+      if (*end != '\0' || !(o.band >= 0.0)) return usage(argv[0]);
+    } else if (strcmp(argv[i], "--tail") == 0) {
+      o.tail = strtod(argv[++i], &end);
+      if (*end != '\0' || !(o.tail >= 0.0)) return usage(argv[0]);
+    } else {
+      return usage(argv[0]);
+    }
+  }
+  n_rows = (long)floor(o.t_end * AOF_RATE_HZ + 0.5) / o.every + 1;
+  b.t = malloc((size_t)n_rows * sizeof(double));
+  b.sig = malloc((size_t)n_rows * sizeof(double));
+  b.e2 = malloc((size_t)n_rows * sizeof(double));
+  b.vel = malloc((size_t)n_rows * sizeof(double));
+  b.rows = malloc((size_t)n_rows * NCOL * sizeof(double));
+  if (o.delay > 0) pending = malloc((size_t)o.delay * NY * sizeof(double));
+  if (!b.t || !b.sig || !b.e2 || !b.vel || !b.rows || (o.delay > 0 && !pending)) {
+    fprintf(stderr, "%s: no memory for %ld rows\n", argv[0], n_rows);
+    return 1;
+  }
+  {
+    static char buf[1 << 16];
+    setvbuf(stdout, buf, _IOFBF, sizeof buf);
+  }
+  printf("t");
+  header("counts");
+  header("x1");
+  header("x2");
+  header("u");
+  header("u_cmd");
+  header("u_unsat");
+  for (i = 0; i < AOF_NEST; ++i) printf(",est_%d", i + 1);
+  for (i = 0; i < AOF_NBETA; ++i) printf(",beta_%d", i + 1);
+  printf(",fault,r1,r2");
+  for (i = 0; i < AOF_NX; ++i) printf(",xc_%s", xc_names[i]);
+  printf("\n");
+  for (;;) {
+    uint64_t seed_want[2];
+    if (fread(p, sizeof(double), AOF_NP, stdin) != (size_t)AOF_NP) break;
+    if (fread(seed_want, sizeof(uint64_t), 2, stdin) != 2) {
+      fprintf(stderr, "%s: a run's record is cut short\n", argv[0]);
+      return 1;
+    }
+    run(&o, p, o.sigma > 0.0 ? seed_want[0] : 0u, seed_want[1] != 0u, pending, &b, out);
+    fwrite(out, sizeof(double), BATCH_FIXED + AOF_NEST, stdout);
+    if (seed_want[1] != 0u) {
+      double rows = out[B_ROWS];
+      fwrite(&rows, sizeof(double), 1, stdout);
+      fwrite(b.rows, sizeof(double), (size_t)out[B_ROWS] * NCOL, stdout);
+    }
+    ++runs;
+  }
+  fprintf(stderr, "batch: runs %ld\n", runs);
+  free(b.t);
+  free(b.sig);
+  free(b.e2);
+  free(b.vel);
+  free(b.rows);
+  free(pending);
+  return 0;
+}
