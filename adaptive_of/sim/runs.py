@@ -280,6 +280,16 @@ def _tracking(design: Design) -> bool:
     return design.spec.reference.kind != "none"
 
 
+def tracking_of(design: Design) -> bool:
+    """Does the design track a reference (its runs' errors are x - r), rather than regulate?"""
+    return _tracking(design)
+
+
+def units_of(design: Design) -> tuple[str, str, str]:
+    """The units of a design's runs: position, velocity, control."""
+    return _units(design)
+
+
 _V_FUNCTIONS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 
 

@@ -181,7 +181,7 @@ def bench(progress: bool = True) -> dict[str, Any]:
         results["realtime_factor_1_substep"] = _realtime_factor(exe1)
         results["substeps_1_vs_4_20s"] = _agreement(exe, exe1)
     say("Monte Carlo batch runner on Dask: 1 worker, then 2")
-    results.update(_montecarlo())
+    results.update(_montecarlo(results["realtime_factor"] * spec.target.rate_hz))
     say("the float controller on a Cortex-M4F under QEMU (20 s replayed)")
     results.update(_mcu())
     base = results["step_ns_double"]
@@ -233,11 +233,12 @@ def _agreement(exe: Path, other: Path, seconds: float = 20.0) -> dict[str, float
     }
 
 
-def _montecarlo(runs: int = 80, t_end: float = 10.0) -> dict[str, float]:
+def _montecarlo(loop_steps_per_s: float, runs: int = 1200, t_end: float = 10.0) -> dict[str, Any]:
     """Closed-loop steps per second per core of the batch runner, and its throughput on 2 workers over 1.
 
-    Each cluster is warmed up first (worker start, the design built in each worker), so the
-    figures are of the runs alone: the C loop, reading its rows, the metrics and claims.
+    Each cluster is warmed up first (worker start, the design and its C batch built in each worker),
+    so that the figures are of the runs alone: the C batch, its per-run metrics and claims, Dask.
+    ``loop_steps_per_s`` is the single C loop's rate in the same bench (``realtime_factor`` x rate).
     """
     from distributed import Client, LocalCluster
 
@@ -252,14 +253,19 @@ def _montecarlo(runs: int = 80, t_end: float = 10.0) -> dict[str, float]:
     for n in (1, 2):
         with LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
                           dashboard_address=None, silence_logs=40) as cluster, Client(cluster) as client:  # fmt: skip
-            warm = CampaignSpec(HEADLINE_DESIGN, 4 * n, t_end=1.0)
+            warm = CampaignSpec(HEADLINE_DESIGN, 2 * n, t_end=5.0)
             run_campaign(warm, client=client, progress=False, derivation=d)
             rate[n] = run_campaign(cs, client=client, progress=False, derivation=d).summary["timing"]
+    per_core = rate[1]["steps_per_s_per_worker"]
     return {
-        "mc_steps_per_s_per_core": round(rate[1]["steps_per_s_per_worker"], 1),
+        "mc_steps_per_s_per_core": round(per_core, 1),
+        "mc_over_single_loop": round(per_core / loop_steps_per_s, 3),
         "mc_runs_per_s_1_worker": rate[1]["runs_per_s"],
         "mc_runs_per_s_2_workers": rate[2]["runs_per_s"],
         "mc_scaling_2_workers": round(rate[2]["runs_per_s"] / rate[1]["runs_per_s"], 3),
+        "mc_steps_per_batch_cpu_s": rate[1]["steps_per_batch_cpu_s"],  # what the machine's load does not change
+        "mc_load_average": round(os.getloadavg()[0], 2),
+        "mc_campaign": f"{runs} runs of {t_end:g} s, +-30 % on {', '.join(n for n, _ in vary)}",
     }
 
 

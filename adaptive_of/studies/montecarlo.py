@@ -7,6 +7,7 @@ import io
 import json
 import math
 import os
+import resource
 import subprocess
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -369,8 +370,9 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
     if not Path(exe).is_file():  # a worker on another file system: build it there (cached)
         exe = str(c_program(_built(ctx["spec"], ctx["plant_class"])["design"], program="batch"))
     payload = b"".join(np.asarray(p, dtype=np.float64).tobytes() + np.array([seed, want], dtype=np.uint64).tobytes()
-                       for _, p, seed in items) if items else b""  # fmt: skip
-    args = ["--t-end", repr(ctx["t_end"]), "--every", str(ctx["every"]), "--band", repr(ctx["band"]), *ctx["batch_args"]]
+                       for _, p, seed in items)  # fmt: skip
+    args = ["--t-end", repr(ctx["t_end"]), "--every", str(ctx["every"]), "--band", repr(ctx["band"]),
+            *ctx["batch_args"]]  # fmt: skip
     if ctx["noise_counts"] > 0:
         args += ["--noise-counts", repr(float(ctx["noise_counts"]))]
     if ctx["delay_samples"] > 0:
@@ -425,10 +427,14 @@ def _chunk_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]])
     cls = ctx["plant_class"]
     if cls.name not in plants.names():
         plants.register_plant_class(cls)
-    built = _built(ctx["spec"], cls)
+    # the measured runs need only the truth Function (sent with the task); the rows' path the design
+    built = {"truth": ctx["truth"]} if ctx["fast"] else _built(ctx["spec"], cls)
     t0 = time.perf_counter()
+    cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     results = run_batch(ctx, items)
+    cpu1 = resource.getrusage(resource.RUSAGE_CHILDREN)
     wall = (time.perf_counter() - t0) / max(1, len(items))
+    cpu = (cpu1.ru_utime - cpu0.ru_utime + cpu1.ru_stime - cpu0.ru_stime) / max(1, len(items))
     out = []
     for (index, p, noise_seed), (rec, raw) in zip(items, results, strict=True):
         row: dict[str, Any] = {"run": index, "noise_seed": noise_seed}
@@ -447,6 +453,7 @@ def _chunk_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]])
         claims = row.pop("_claims")
         row["samples"] = samples
         row["_loop_s"] = wall
+        row["_cpu_s"] = cpu
         row["_claims"] = claims
         out.append(row)
     return out
@@ -544,9 +551,8 @@ def _batch_options(design: Any, ctx: dict[str, Any]) -> dict[str, Any]:
     """
     from ..codegen.step import build_step
     from ..sim import requirements
+    from ..sim.runs import tracking_of, units_of
     from ..sim.summary import SETTLING_BAND
-    from ..sim.runs import _tracking as tracking_of
-    from ..sim.runs import _units as units_of
 
     spec: Spec = design.spec
     step = build_step(design)
@@ -569,10 +575,15 @@ def _batch_options(design: Any, ctx: dict[str, Any]) -> dict[str, Any]:
     return {
         "batch_args": args,
         "fast": hook is not None and known and spec.reference.kind != "expression",
-        "numbers": {"tracking": tracking, "u_max": spec.target.u_max, "velocity_unit": units_of(design)[1],
-                    "requirements": dict(wanted)},  # fmt: skip
+        "numbers": {
+            "tracking": tracking,
+            "u_max": spec.target.u_max,
+            "velocity_unit": units_of(design)[1],
+            "requirements": dict(wanted),
+        },  # fmt: skip
         "u_per_dac": float(step.u_per_dac),
         "n_est": len(step.est_names),
+        "truth": _truth_function(design, plants.get(spec.plant_class).model(spec)),
         "band": float(SETTLING_BAND),
     }
 
@@ -612,12 +623,13 @@ def connect(workers: int | None, scheduler: str | None) -> tuple[Any, Any, int]:
 
 
 def task_size(runs: int, workers: int, samples: float, batch: bool) -> int:
-    """Runs per Dask task: about TASKS_PER_WORKER tasks a worker, but (for the C batch) at least TASK_S
-    seconds of work a task at BATCH_STEPS_PER_S, and no fewer tasks than workers while there are runs."""
+    """Runs per Dask task: about TASKS_PER_WORKER tasks a worker, but (for the C batch) about TASK_S seconds
+    of work a task at BATCH_STEPS_PER_S, in a whole number of tasks per worker (no worker idle at the end)."""
     size = math.ceil(runs / (TASKS_PER_WORKER * workers))
     if batch:
         size = max(size, math.ceil(TASK_S * BATCH_STEPS_PER_S / max(samples, 1.0)))
-        size = min(size, math.ceil(runs / workers))
+        tasks = math.ceil(math.ceil(runs / size) / workers) * workers  # a whole number of tasks per worker
+        size = math.ceil(runs / tasks)
     return max(1, size)
 
 
@@ -699,6 +711,7 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
                 cluster.close()
     rows.sort(key=lambda r: r["run"])
     loop_s = [r.pop("_loop_s") for r in rows]
+    cpu_s = sum(r.pop("_cpu_s", 0.0) for r in rows)  # the C batch processes' CPU time (the design's runs)
     claims = [r.pop("_claims") for r in rows][0]  # the plant class's claims, the same for every run
     n = len(rows)
     summary = _summary(cs, ctx, rows, n_workers, size, argv)
@@ -715,9 +728,11 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
         "steps_per_s": round(samples / t_runs, 1),
         "steps_per_s_per_worker": round(samples / t_runs / n_workers, 1),
         "loop_s_median": round(float(np.median(loop_s)), 6),
+        "batch_cpu_s": round(cpu_s, 3),
+        "steps_per_batch_cpu_s": round(samples / cpu_s, 1) if cpu_s > 0 else None,
         "note": "the Python loop with the baseline law: much slower than the compiled C loop of the design"
         if cs.controller != "design"
-        else "the compiled C target loop, built once",
+        else "the compiled C batch (harness/batch.c): one process per task, metrics in C",
     }
     files: dict[str, str | bytes] = {
         "runs.csv": runs_csv(rows),

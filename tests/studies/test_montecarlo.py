@@ -266,3 +266,51 @@ def test_an_equations_campaign_reports_the_sampled_truth_of_every_estimate(desig
         for est, truth in truths.items():
             assert row[f"{est}_true"] == pytest.approx(truth(p), rel=1e-12), (est, p)
     assert len({row["p_" + vary[0][0]] for row in result.runs}) == 4  # the parameters were sampled
+
+
+def _python_metrics(ctx, p, seed):
+    """The metrics of a run from its full trajectory (`loop --binary`, one process for the run) in Python."""
+    traj, _ = montecarlo._one(ctx, p, seed)
+    summary = traj.summary()
+    out = montecarlo.metrics(traj, summary)
+    return out, [c["claim"] for c in summary["claims"]], int(traj.stats.samples)
+
+
+@pytest.mark.parametrize("options", [{"noise_counts": 1.5, "delay_samples": 3}, {}])
+def test_the_c_batch_metrics_are_the_python_metrics_of_the_full_trajectory(rotor, options):
+    """harness/batch.c measures each run in C; the same numbers from the run's trajectory in Python."""
+    cs = montecarlo.CampaignSpec("cmg_rotor", 4, (("b", 40.0), ("c", 60.0), ("f", 40.0)), seed=11, t_end=3.0,
+                                 **options)  # fmt: skip
+    ctx = montecarlo._context(cs, rotor)
+    assert ctx["fast"]  # the rotor's claims come from the batch's numbers: no rows are read
+    p, seeds = montecarlo.sample(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed)
+    items = [(i, [float(v) for v in p[i]], int(seeds[i])) for i in range(cs.runs)]
+    rows = montecarlo._chunk(ctx, items)
+    for (_, pi, seed), row in zip(items, rows, strict=True):
+        want, claims, samples = _python_metrics(ctx, pi, seed)
+        assert row["_claims"] == claims and row["samples"] == samples == 3001
+        for k, v in want.items():
+            assert row[k] == v, (k, row[k], v)
+    # the rows of the batch are the loop's: the trajectory path of the batch gives the same numbers
+    slow = montecarlo._chunk(dict(ctx, fast=False), items)
+    assert [{k: v for k, v in r.items() if k not in ("_loop_s", "_cpu_s")} for r in slow] == [
+        {k: v for k, v in r.items() if k not in ("_loop_s", "_cpu_s")} for r in rows
+    ]
+    raw = montecarlo.run_batch(ctx, items[:1], want=True)[0][1]
+    ref, _ = montecarlo._run_c_binary(
+        ctx["exe"],
+        3.0,
+        1,
+        ["--p", ",".join(repr(v) for v in items[0][1])]
+        + (["--noise-counts", "1.5", "--seed", str(items[0][2]), "--delay-samples", "3"] if options else []),
+    )
+    assert raw.keys() == ref.keys() and all(np.array_equal(raw[k], ref[k]) for k in ref)
+
+
+def test_tasks_are_half_a_second_of_batch_work_and_no_fewer_than_workers():
+    size = montecarlo.task_size(10_000, 2, 20_000.0, batch=True)
+    tasks = -(-10_000 // size)
+    assert size * 20_000 / montecarlo.BATCH_STEPS_PER_S >= 0.9 * montecarlo.TASK_S and tasks % 2 == 0
+    assert montecarlo.task_size(1200, 2, 10_001.0, batch=True) == 200  # 250 would be 5 tasks: 6 of 200
+    assert montecarlo.task_size(80, 2, 20_000.0, batch=True) == 40  # two workers, two tasks
+    assert montecarlo.task_size(80, 2, 20_000.0, batch=False) == 10  # the Python loop: 4 tasks a worker
