@@ -323,9 +323,101 @@ def api_source(step: Step, spec: Spec, real: str) -> str:
     )
 
 
-#: RK4 substeps of the plant per sample (0.25 ms at 1 kHz): one step already agrees with 100 to
-#: 3e-8 counts over 20 s of the rotor loop; four keep the plant at rounding level.
+#: RK4 substeps of the plant per sample without a spec to choose them by (see :func:`plant_substeps`).
 SUBSTEPS = 4
+#: The simulated plant's substeps are the fewest of these whose error bound stays within RK4_TOL_COUNTS.
+SUBSTEP_CHOICES = (1, 2, 4, 8, 16, 32)
+#: Largest position error, in encoder counts, the RK4 integration may add over RK4_HORIZON_S seconds.
+RK4_TOL_COUNTS = 1e-3
+RK4_HORIZON_S = 20.0
+RK4_POINTS = 256  # states and commands drawn in the spec's operating box for the error estimate
+
+
+@dataclass(frozen=True)
+class Substeps:
+    """The plant's RK4 substeps per sample, chosen by step doubling, and the error bound they keep.
+
+    ``local_counts`` is the largest one-sample position error of ``n`` substeps (the difference to
+    ``2 n`` times 16/15, Richardson's estimate for a fourth-order method) over ``points`` states and
+    commands in the operating box; ``bound_counts`` that error summed over the samples of
+    ``horizon_s`` seconds (the errors of successive samples added, none damped), in counts;
+    ``local_x2`` the same one-sample estimate of the velocity.
+    """
+
+    n: int
+    local_counts: float
+    local_x2: float
+    bound_counts: float
+    horizon_s: float
+    points: int
+
+    def text(self) -> str:
+        """One line for the generated plant's banner and the bench."""
+        return (f"{self.n} RK4 substeps a sample, chosen by step doubling: position error <= "
+                f"{self.bound_counts:.2g} counts over {self.horizon_s:g} s "
+                f"(local {self.local_counts:.2g} counts)")  # fmt: skip
+
+
+_SUBSTEPS: dict[tuple, Substeps] = {}
+
+
+def _operating_box(model: PlantModel, spec: Spec) -> tuple[np.ndarray, np.ndarray, float]:
+    """Half-widths of the states' box (x1, x2 per axis) and of the command, where the error is estimated:
+    1.5 times the largest of the initial state, the reference's set-point and one unit; the command
+    within the actuator's limit."""
+    n = model.n
+    x1_0 = spec.initial["x1"] if isinstance(spec.initial["x1"], tuple) else (spec.initial["x1"],)
+    x2_0 = spec.initial["x2"] if isinstance(spec.initial["x2"], tuple) else (spec.initial["x2"],)
+    sp = spec.reference.setpoint if spec.reference.kind != "none" else None
+    vel = bool(spec.reference.velocity)
+    sp = abs(float(sp)) if sp is not None else 0.0
+    x1 = np.array([1.5 * max(abs(float(v)), 0.0 if vel else sp, 1.0) for v in x1_0] * (n // len(x1_0)))
+    x2 = np.array([1.5 * max(abs(float(v)), sp if vel else 0.0, 1.0) for v in x2_0] * (n // len(x2_0)))
+    return x1, x2, float(spec.target.u_max)
+
+
+def plant_substeps(model: PlantModel, spec: Spec) -> Substeps:
+    """The fewest RK4 substeps (of SUBSTEP_CHOICES) whose position error bound stays within RK4_TOL_COUNTS.
+
+    Step doubling at RK4_POINTS states and commands drawn (a fixed seed) in the operating box of
+    the spec, at the sample period and the spec's true parameters (a campaign's sampled plants
+    are integrated with the same substeps); when none keeps it (rounding dominates), the largest
+    with its bound; without a [target], SUBSTEPS. Cached per spec and parameters.
+    """
+    if spec.target is None:
+        return Substeps(SUBSTEPS, float("nan"), float("nan"), float("nan"), RK4_HORIZON_S, 0)
+    # everything the choice depends on (a spec edited in memory keeps its text's hash)
+    key = (spec.sha256, spec.source, repr(spec.target), repr(spec.initial), repr(spec.reference),
+           tuple(model.p_names), tuple(float(v) for v in model.p_values), model.n, str(model.accel))  # fmt: skip
+    if key in _SUBSTEPS:
+        return _SUBSTEPS[key]
+    n = model.n
+    x1, x2, umax = _operating_box(model, spec)
+    rng = np.random.default_rng(0)
+    X = np.vstack([rng.uniform(-x1[:, None], x1[:, None], (n, RK4_POINTS)),
+                   rng.uniform(-x2[:, None], x2[:, None], (n, RK4_POINTS))])  # fmt: skip
+    U = rng.uniform(-umax, umax, (n, RK4_POINTS))
+    p = np.tile(np.asarray(model.p_values, dtype=float).reshape(-1, 1), (1, RK4_POINTS))
+    dt = 1.0 / float(spec.target.rate_hz)
+    cpu = float(spec.target.counts_per_position_unit)
+    samples = RK4_HORIZON_S * float(spec.target.rate_hz)
+    prev = None
+    chosen = None
+    for m in (*SUBSTEP_CHOICES, 2 * SUBSTEP_CHOICES[-1]):
+        fun = plant_function(model, "plant", substeps=m).map(RK4_POINTS)
+        args = [X, U] + ([p] if model.p_values else [np.zeros((0, RK4_POINTS))]) + [dt]
+        xn = np.array(fun(*args))
+        if prev is not None:
+            diff = np.abs(prev[1] - xn) * 16.0 / 15.0
+            local1 = float(np.max(diff[:n])) * cpu
+            local2 = float(np.max(diff[n:]))
+            chosen = Substeps(prev[0], local1, local2, local1 * samples, RK4_HORIZON_S, RK4_POINTS)
+            if not chosen.bound_counts > RK4_TOL_COUNTS:  # within the tolerance (NaN: a bad box, take the next)
+                break
+        prev = (m, xn)
+    assert chosen is not None
+    _SUBSTEPS[key] = chosen
+    return chosen
 
 
 def plant_function(model: PlantModel, name: str, substeps: int = SUBSTEPS) -> ca.Function:
@@ -434,9 +526,10 @@ def generate(step: Step, spec: Spec, real: str, model: PlantModel | None = None)
         f"{p}.c": api_source(step, spec, real),
     }
     if model is not None:
-        plant = plant_function(model, f"{p}_plant")
+        sub = plant_substeps(model, spec)
+        plant = plant_function(model, f"{p}_plant", substeps=sub.n)
         pcode, pheader = casadi_code(plant, "double")
-        pban = banner(spec, "plant, double")
+        pban = banner(spec, "plant, double").replace(" * generated;", f" * {sub.text()}.\n * generated;")
         files[f"sim/{p}_plant.c"] = pban + pcode
         files[f"sim/{p}_plant.h"] = pban + pheader
         files[f"sim/{p}_target.h"] = target_header(step, spec, model, plant)

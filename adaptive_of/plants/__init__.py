@@ -15,4 +15,12 @@ __all__ = [
     "get",
     "names",
     "register_plant_class",
+    "scaling_spec_text",
 ]
+
+
+def scaling_spec_text(n: int) -> str:
+    """A generated spec of ``n`` coupled axes (the Ch. 3 class), for measuring derive against the number of axes."""
+    from .coupled import scaling_spec_text as text
+
+    return text(n)

@@ -382,3 +382,30 @@ PLANT_CLASS = SimplePlantClass(
     claims=claims,
     figure_ref=lambda spec, figure: "Fig. 3.1" if figure == "run" and is_builtin(spec, "coupled3") else None,
 )
+
+
+def scaling_spec_text(n: int) -> str:
+    """A spec of n coupled axes in the form of the shipped three (sin couplings across, W a rotation), for
+    measuring derive's cost against the number of axes (bench's ``derive_scaling``)."""
+    mirror = [n - 1 - i for i in range(n)]  # axis i couples to axis n - 1 - i
+    u = ", ".join(f'"2*sin(x1[{mirror[i] + 1}])"' for i in range(n))
+    w = []
+    for i in range(n):
+        j = mirror[i]
+        w.append(f'"x2[{j + 1}]"' if i < j else (f'"-x2[{j + 1}]"' if i > j else f'"0.5*x2[{i + 1}]"'))
+    x1 = [float(i % 3 - 1) for i in range(n)]
+    x2 = [float(2 * (i % 2) - 1) for i in range(n)]
+
+    def vec(v: list[float]) -> str:
+        return "[" + ", ".join(repr(x) for x in v) + "]"
+
+    zeros = vec([0.0] * n)
+    return "\n".join([
+        f'name = "coupled_n{n}"', f'title = "{n} coupled double integrators (generated)"', "[plant]",
+        'class = "coupled"', f"n = {n}", f"U = [[{u}]]", f"W = [[{', '.join(w)}]]", "[unknowns]",
+        "theta = [{ true = 2.0 }]", "phi = [{ true = 1.0, abs_bound = 2.0 }]", "[design]", "alpha = 1.0",
+        "eta = 2.0", "lambda = 5.0", "nu = 5.0", "k = [3.0]", "gamma_theta = [1.0]", "gamma_phi = [1.0]",
+        "[initial]", f"x1 = {vec(x1)}", f"x2 = {vec(x2)}", f"y = {vec([0.2 * v for v in x1])}",
+        f"z = {vec([0.08 * v for v in x1])}", f"Uf = [{zeros}]", f"W_hat = [{zeros}]", "theta_hat = [3.0]",
+        "phi_hat = [0.0]", "",
+    ])  # fmt: skip

@@ -18,7 +18,7 @@ from typing import Protocol
 
 import numpy as np
 
-from ..codegen.sources import plant_function
+from ..codegen.sources import SUBSTEPS, plant_function, plant_substeps
 from ..codegen.step import Controller, Step
 from ..core.quantize import dac
 from ..plants.protocol import PlantModel
@@ -53,11 +53,12 @@ class LoopController(Protocol):
 
 
 class PlantSim:
-    """The plant integrated by the generated RK4 Function (``SUBSTEPS`` steps a sample, u held)."""
+    """The plant integrated by the generated RK4 Function (``substeps`` steps a sample, u held), as the C loop's."""
 
-    def __init__(self, model: PlantModel, x1: list[float], x2: list[float], p: list[float] | None = None):
+    def __init__(self, model: PlantModel, x1: list[float], x2: list[float], p: list[float] | None = None,
+                 substeps: int = SUBSTEPS):  # fmt: skip
         self.n = model.n
-        self.fun = plant_function(model, "plant")
+        self.fun = plant_function(model, "plant", substeps=substeps)
         self.p = list(model.p_values if p is None else p)
         self.x = [float(v) for v in (*x1, *x2)]
 
@@ -220,7 +221,7 @@ def run(
         noise_counts = noise_counts or ctx.noise_counts
         delay_samples = delay_samples or ctx.delay_samples
         seed = seed or ctx.seed
-    plant = PlantSim(model, list(x1_0), list(x2_0), p)
+    plant = PlantSim(model, list(x1_0), list(x2_0), p, plant_substeps(model, spec).n)
     ny = plant.n
     n = int(math.floor(t_end * rate + 0.5))
     every = every or decimation(t_end, rate)

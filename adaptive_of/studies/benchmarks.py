@@ -6,6 +6,7 @@ import math
 import os
 import platform
 import re
+import resource
 import shutil
 import statistics
 import subprocess
@@ -20,12 +21,12 @@ import sympy as sp
 
 from ..codegen import flags
 from ..codegen.flags import HARNESS
-from ..codegen.sources import Generated, banner, casadi_code, generate, plant_function, target_header
+from ..codegen.sources import Generated, banner, casadi_code, generate, plant_function, plant_substeps, target_header
 from ..codegen.step import build_step
 from ..codegen.toolchain import build_loop
 from ..core.errors import AdaptiveOfError, DesignError
 from ..core.sympy_bridge import symbol, to_sympy
-from ..pipeline.loading import load_spec
+from ..pipeline.loading import load_spec, parse_spec
 from ..pipeline.steps import build_design, derive
 from ..plants import HEADLINE_DESIGN
 from ..plants import get as plant_class
@@ -34,6 +35,8 @@ from ..sim.schema import state_column
 from ..spec.reader import builtin_names
 
 STEPS, REPS = 1_000_000, 7
+FINE_SUBSTEPS = 64  # the reference the loop's plant integration is measured against
+DERIVE_AXES = (4, 8, 16, 32)  # generated coupled plants of derive_scaling
 TRANSCENDENTAL = {ca.OP_TANH, ca.OP_EXP, ca.OP_LOG, ca.OP_LOG1P, ca.OP_SQRT, ca.OP_SIN, ca.OP_COS, ca.OP_TAN,
                   ca.OP_SINH, ca.OP_COSH, ca.OP_POW, ca.OP_EXPM1}  # fmt: skip
 STRICT = [*flags.STRICT, "-O2"]
@@ -121,6 +124,8 @@ def bench(progress: bool = True) -> dict[str, Any]:
         except DesignError:  # a built-in that names the term the method cannot treat (attitude, ...)
             continue
     results["derive_s"]["total"] = round(sum(results["derive_s"].values()), 3)
+    say(f"derive of generated coupled plants of {', '.join(map(str, DERIVE_AXES))} axes")
+    results["derive_scaling"] = _derive_scaling()
 
     name = HEADLINE_DESIGN
     spec = load_spec(name)
@@ -173,13 +178,17 @@ def bench(progress: bool = True) -> dict[str, Any]:
         say("SymPy lambdify")
         results["sympy_lambdify_ns"] = _lambdify_ns(step, point)
         say("closed-loop real-time factor of the C loop (one simulated hour)")
-        exe = build_loop(generate(step, spec, "double", plant_class(spec.plant_class).model(spec)))
-        results["realtime_factor"] = _realtime_factor(exe)
-        say("the C loop with one RK4 substep of the plant a sample instead of four")
         model = plant_class(spec.plant_class).model(spec)
-        exe1 = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, 1))
-        results["realtime_factor_1_substep"] = _realtime_factor(exe1)
-        results["substeps_1_vs_4_20s"] = _agreement(exe, exe1)
+        exe = build_loop(generate(step, spec, "double", model))
+        results["realtime_factor"], results["realtime_factor_cpu"] = _realtime_factor(exe)
+        sub = plant_substeps(model, spec)
+        results["plant_substeps"] = {"n": sub.n, "bound_counts_20s": sub.bound_counts, "local_counts": sub.local_counts}
+        say(f"the plant's {sub.n} RK4 substeps against a fine reference of {FINE_SUBSTEPS} (20 s)")
+        fine = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, FINE_SUBSTEPS))
+        results["accuracy_vs_fine_20s"] = _agreement(exe, fine)
+        say("the C loop with the former fixed 4 RK4 substeps")
+        exe4 = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, 4))
+        results["realtime_factor_4_substeps"], _ = _realtime_factor(exe4)
     say("Monte Carlo batch runner on Dask: 1 worker, then 2")
     results.update(_montecarlo(results["realtime_factor"] * spec.target.rate_hz))
     say("the float controller on a Cortex-M4F under QEMU (20 s replayed)")
@@ -196,14 +205,39 @@ def bench(progress: bool = True) -> dict[str, Any]:
     return results
 
 
-def _realtime_factor(exe: Path, seconds: float = 3600.0) -> float:
-    """Simulated over wall seconds of the C loop without per-step output (median of 3)."""
-    walls = []
+def _derive_scaling() -> dict[str, Any]:
+    """Seconds of derive (all checks) of generated coupled plants of DERIVE_AXES axes, and n = 32 over the
+    headline design's derive in the same run (a derive beyond the CPU budget is recorded as its error)."""
+    from ..core.errors import AdaptiveOfError as Failed
+    from ..plants import scaling_spec_text
+
+    out: dict[str, Any] = {}
+    for n in DERIVE_AXES:
+        t0 = time.perf_counter()
+        try:
+            d = derive(parse_spec(scaling_spec_text(n), f"axes_{n}.toml"))
+            out[str(n)] = round(d.seconds, 3)
+        except Failed as exc:
+            out[str(n)] = f"{type(exc).__name__} after {time.perf_counter() - t0:.1f} s: {str(exc)[:120]}"
+    head = derive(HEADLINE_DESIGN).seconds
+    out["headline_s"] = round(head, 3)
+    last = out[str(DERIVE_AXES[-1])]
+    out["n32_over_headline"] = round(last / head, 2) if isinstance(last, float) else None
+    return out
+
+
+def _realtime_factor(exe: Path, seconds: float = 3600.0) -> tuple[float, float]:
+    """Simulated over wall seconds of the C loop without per-step output (median of 3), and over its CPU
+    seconds (user + system of the process: what a machine shared with other jobs does not change)."""
+    walls, cpus = [], []
     for _ in range(3):
         t0 = time.perf_counter()
+        r0 = resource.getrusage(resource.RUSAGE_CHILDREN)
         _run([str(exe), "--t-end", repr(seconds), "--every", "1000000000"])
+        r1 = resource.getrusage(resource.RUSAGE_CHILDREN)
         walls.append(time.perf_counter() - t0)
-    return round(seconds / statistics.median(walls), 1)
+        cpus.append(r1.ru_utime - r0.ru_utime + r1.ru_stime - r0.ru_stime)
+    return round(seconds / statistics.median(walls), 1), round(seconds / max(statistics.median(cpus), 1e-9), 1)
 
 
 def _with_substeps(g: Generated, step: Any, spec: Any, model: Any, substeps: int) -> Generated:

@@ -5,7 +5,8 @@ controller step (:func:`adaptive_of.codegen.step.build_step`, forward Euler ``x_
 integer position error, the saturation), the quantisers as additive errors (encoder: floor, an
 error ``q_enc`` in [0, 1) count subtracted from the position in counts; DAC: round, ``q_dac`` in
 [-1/2, 1/2] code added to the command) and the plant over one period under zero-order hold (the
-very RK4 Function the loop integrates, :func:`adaptive_of.codegen.sources.plant_function`). The
+very RK4 Function the loop integrates, :func:`adaptive_of.codegen.sources.plant_function`, with the
+substeps of :func:`adaptive_of.codegen.sources.plant_substeps`). The
 period ``T`` is a symbol: the step's increments are scaled by ``T / T_spec`` (the step is linear
 in its period: ``dx_c = T f_c``, ``dr1 = T r2``).
 
@@ -43,7 +44,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..codegen.sources import plant_function
+from ..codegen.sources import plant_function, plant_substeps
 from ..codegen.step import Step, build_step
 from ..core.errors import DesignError, SpecError
 from ..design.model import Design
@@ -232,7 +233,7 @@ def loop_map(d: Derivation) -> LoopMap:
     u_sat, dxc, dr1 = out[1], out[2], out[5]
     scale = T / step.dt
     u_plant = (u_sat + qd) * step.u_per_dac
-    plant = plant_function(model, "plant")
+    plant = plant_function(model, "plant", substeps=plant_substeps(model, spec).n)
     p = ca.DM(list(model.p_values)) if model.p_values else ca.DM.zeros(0, 1)
     x1_abs = pos / cpu
     if step.r1_tracked and ca.depends_on(model.accel, model.x1):
