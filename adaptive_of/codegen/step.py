@@ -24,6 +24,7 @@ from ..core.constants import numeric
 from ..core.errors import SpecError
 from ..core.roles import Role
 from ..design.model import Design
+from .shared_exp import share_exp
 
 #: Names of the step Function's inputs and outputs: these are the C API of the law.
 INPUTS = ("y", "xc")
@@ -216,6 +217,7 @@ def build_step(design: Design) -> Step:
     xc_lo, xc_hi = ca.vertcat(*lo), ca.vertcat(*hi)
     name = f"{spec.name}_law"
     fun = ca.Function(name, [y, xc], [u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi], list(INPUTS), list(OUTPUTS))
+    fun = share_exp(fun)  # tanh and ln cosh of one argument: one expm1 (the twin evaluates this Function too)
     est_names = tuple(n for n, _ in estimates)
     x0 = tuple(initial_value(design, n) - (r2_offset if n == "r2_dev" else 0.0) for n in states)
     x1_0 = spec.initial["x1"]

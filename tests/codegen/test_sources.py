@@ -136,7 +136,7 @@ def test_freestanding_no_heap_no_stdio_no_globals(tmp_path, real):
                 undefined.add(parts[-1])
     forbidden = {"malloc", "calloc", "realloc", "free", "printf", "fprintf", "puts", "putchar", "fopen", "fwrite"}
     assert not undefined & forbidden
-    math = {"tanh", "exp", "log1p", "fmax", "fmin", "floor", "fabs"}
+    math = {"tanh", "exp", "expm1", "log1p", "fmax", "fmin", "floor", "fabs"}  # expm1: tanh and ln cosh share it
     allowed = {f + "f" for f in math} if real == "float" else math
     assert undefined - {"cmg_rotor_law"} <= allowed, undefined
     assert not kinds & set("DdBbCG"), f"writable data in the objects: {kinds}"
