@@ -174,36 +174,49 @@ class Prover:
         size = ca.vertcat(*mags[:n]) + ca.vertcat(*mags[n:])
         syms = ca.symvar(ca.vertcat(lhs, rhs, size))
         fun = ca.Function("crosscheck", syms, [lhs, rhs, size])
-        worst = 0.0
-        for _ in range(points):
-            args = [self._sample(s.name()) for s in syms]
-            a, b, m = (np.array(v).ravel() for v in fun(*args))
-            m = np.where(np.isfinite(m), m, 0.0)  # no bound (overflow): fall back to the values alone
-            with np.errstate(all="ignore"):  # inf - inf at an extreme spec: nan, reported below
-                rel = np.abs(a - b) / (1 + np.abs(a) + np.abs(b) + m)
-            if not np.all(np.isfinite(rel)):
-                return math.inf
-            worst = max(worst, float(np.max(rel)))
-        return worst
+        # every point's draws in the order of one point after the other (the stream of _sample, one
+        # double per drawn symbol), then all points in one mapped call
+        kinds = [self._sampler(s.name()) for s in syms]
+        drawn = [i for i, (fixed, _, _, _) in enumerate(kinds) if fixed is None]
+        u = self.rng.random((points, len(drawn)))
+        args = []
+        col = {i: j for j, i in enumerate(drawn)}
+        for i, (fixed, lo, width, scale) in enumerate(kinds):
+            if fixed is not None:
+                args.append(np.full((1, points), fixed))
+            else:
+                args.append((scale * (lo + width * u[:, col[i]])).reshape(1, -1))
+        a, b, m = (np.array(v) for v in fun.map(points)(*args))
+        m = np.where(np.isfinite(m), m, 0.0)  # no bound (overflow): fall back to the values alone
+        with np.errstate(all="ignore"):  # inf - inf at an extreme spec: nan, reported below
+            rel = np.abs(a - b) / (1 + np.abs(a) + np.abs(b) + m)
+        if not np.all(np.isfinite(rel)):
+            return math.inf
+        return float(np.max(rel)) if rel.size else 0.0
 
-    def _sample(self, name: str) -> float:
+    def _sampler(self, name: str) -> tuple[float | None, float, float, float]:
+        """How a point draws ``name``: (a fixed value, else None; low, width, scale): scale * U(low, low + width).
+
+        An exact constant is its double, never perturbed; a known parameter stays near the spec's
+        value (identities hold for all values); an unknown one has the sign the spec knows; the
+        clock of an r1(t) reference is drawn from t >= 0 (a reference is smooth there only).
+        """
         known = value_of(name)
-        if known is not None:  # an exact constant: its double, never perturbed
-            return nearest_double(known)
+        if known is not None:
+            return nearest_double(known), 0.0, 0.0, 1.0
         sym = self.design.symbols.element(name)
         if sym.role is Role.KNOWN_PARAMETER:
-            value = self.design.values[name]
-            return value * self.rng.uniform(0.8, 1.25)  # identities hold for all values; stay near the spec's
+            return None, 0.8, 1.25 - 0.8, self.design.values[name]
         if sym.role is Role.UNKNOWN_PARAMETER:
             lo, hi = self.design.bounds[name]
             if lo is not None and lo >= 0:
-                return self.rng.uniform(0.5, 2.0)
+                return None, 0.5, 2.0 - 0.5, 1.0
             if hi is not None and hi <= 0:
-                return -self.rng.uniform(0.5, 2.0)
-            return self.rng.uniform(-2.0, 2.0)
-        if name == "t":  # the clock of an r1(t) reference: a reference is smooth on t >= 0 only (sqrt(1 + t))
-            return self.rng.uniform(0.0, 2.0)
-        return self.rng.uniform(-2.0, 2.0)
+                return None, 0.5, 2.0 - 0.5, -1.0
+            return None, -2.0, 2.0 - -2.0, 1.0
+        if name == "t":
+            return None, 0.0, 2.0, 1.0
+        return None, -2.0, 2.0 - -2.0, 1.0
 
 
 def _identity(prover: Prover, lhs: sp.Expr, rhs: sp.Expr, lhs_sx: ca.SX, rhs_sx: ca.SX) -> tuple[bool, str]:

@@ -146,9 +146,9 @@ def bench(progress: bool = True) -> dict[str, Any]:
         for g in gens.values():
             folder = tmp / g.folder
             folder.mkdir()
-            for name, text in g.files.items():
-                (folder / name).parent.mkdir(parents=True, exist_ok=True)
-                (folder / name).write_text(text)
+            for file, text in g.files.items():  # not `name`: the design's, used below
+                (folder / file).parent.mkdir(parents=True, exist_ok=True)
+                (folder / file).write_text(text)
             for c in (f"{name}.c", f"{name}_law.c"):
                 _run(["gcc", *STRICT, "-fstack-usage", "-c", str(folder / c), "-o", str(folder / (c + ".o"))],
                      cwd=folder)  # fmt: skip
@@ -185,7 +185,7 @@ def bench(progress: bool = True) -> dict[str, Any]:
         results["plant_substeps"] = {"n": sub.n, "bound_counts_20s": sub.bound_counts, "local_counts": sub.local_counts}
         say(f"the plant's {sub.n} RK4 substeps against a fine reference of {FINE_SUBSTEPS} (20 s)")
         fine = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, FINE_SUBSTEPS))
-        results["accuracy_vs_fine_20s"] = _agreement(exe, fine)
+        results["accuracy_vs_fine_20s"] = _agreement(exe, fine, spec.target.counts_per_position_unit)
         say("the C loop with the former fixed 4 RK4 substeps")
         exe4 = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, 4))
         results["realtime_factor_4_substeps"], _ = _realtime_factor(exe4)
@@ -253,14 +253,14 @@ def _with_substeps(g: Generated, step: Any, spec: Any, model: Any, substeps: int
     return Generated(g.folder, files)
 
 
-def _agreement(exe: Path, other: Path, seconds: float = 20.0) -> dict[str, float]:
-    """Largest differences of position (counts), velocity (counts/s) and command between two loops."""
+def _agreement(exe: Path, other: Path, cpu: float, seconds: float = 20.0) -> dict[str, float]:
+    """Largest differences of position (counts), velocity and command between two loops (x1 times ``cpu``)."""
     from ..sim.runs import run_c
 
     a, _ = run_c(exe, seconds, 1)
     b, _ = run_c(other, seconds, 1)
     return {
-        "max_abs_x1_counts": float(max(abs(a["x1"] - b["x1"]))),
+        "max_abs_x1_counts": float(max(abs(a["x1"] - b["x1"]))) * cpu,
         "max_abs_x2": float(max(abs(a["x2"] - b["x2"]))),
         "max_abs_u": float(max(abs(a["u"] - b["u"]))),
         "count_readings_differing": int(sum(a["counts"] != b["counts"])),
@@ -363,13 +363,19 @@ def table(r: dict[str, Any]) -> str:
         ("CasADi virtual machine from C++ (libcasadi)", f"{vm} ({ratios['casadi_vm_over_generated']}x)"),
         ("SymPy lambdify (math module)", lam),
         ("step: operations / transcendental calls", trans),
-        ("closed-loop C real-time factor (1 kHz, plant of 4 RK4 substeps, no per-step output)",
-         f"{r['realtime_factor']:.0f}"),
-        ("the same with 1 RK4 substep (largest x1 difference over 20 s)",
-         f"{r['realtime_factor_1_substep']:.0f} ({r['substeps_1_vs_4_20s']['max_abs_x1_counts']:.2g} counts)"),
-        ("Monte Carlo batch runner: closed-loop steps/s per core (C loop, rows, metrics, claims)",
-         f"{r['mc_steps_per_s_per_core']:.3g}"),
-        ("Monte Carlo throughput, 2 workers over 1", f"{r['mc_scaling_2_workers']:.2f}x"),
+        (f"closed-loop C real-time factor (1 kHz, plant of {r['plant_substeps']['n']} RK4 substep(s), no per-step "
+         "output; wall / CPU time)", f"{r['realtime_factor']:.0f} / {r['realtime_factor_cpu']:.0f}"),
+        (f"its accuracy: largest x1 difference to {FINE_SUBSTEPS} substeps over 20 s (bound from step doubling)",
+         f"{r['accuracy_vs_fine_20s']['max_abs_x1_counts']:.2g} counts "
+         f"(<= {r['plant_substeps']['bound_counts_20s']:.2g})"),
+        ("the same loop with the former fixed 4 RK4 substeps (wall)", f"{r['realtime_factor_4_substeps']:.0f}"),
+        ("Monte Carlo (C batch per Dask task, metrics and claims in C): closed-loop steps/s per core "
+         "(x the single loop's)", f"{r['mc_steps_per_s_per_core']:.3g} ({r['mc_over_single_loop']:.2f}x)"),
+        ("Monte Carlo throughput, 2 workers over 1 (load average during the bench)",
+         f"{r['mc_scaling_2_workers']:.2f}x (load {r['mc_load_average']:.1f})"),
+        ("derive of generated coupled plants, n = " + ", ".join(k for k in r["derive_scaling"] if k.isdigit()),
+         ", ".join(f"{v:.1f} s" if isinstance(v, float) else "over budget" for k, v in r["derive_scaling"].items()
+                   if k.isdigit())),
         (f"{HEADLINE_DESIGN} float on Cortex-M4F (QEMU): instructions per step min / median / max",
          "skipped" if r.get("insns_per_step") is None else
          " / ".join(f"{r['insns_per_step'][k]:.0f}" for k in ("min", "median", "max"))),
