@@ -3,8 +3,10 @@
 ln cosh x is built as ``|x| + log1p(exp(-2|x|)) - ln 2`` (overflow-free). Where the law also
 takes ``tanh`` of the same x, both are written with one ``m = expm1(-2|x|)``:
 ``exp(-2|x|) = m + 1`` and ``tanh x = sign(x) * (-m / (2 + m))`` (exact identities; the
-rounding differs from libm's by a few ulp). The rewritten Function is what the C is generated
-from and what the Python twin evaluates, so the two stay bit-exact.
+rounding differs from libm's by a few ulp). So that equal values still give equal results (a
+dead zone's ``beta(y) - beta(edge)`` is exactly 0 inside), a law with one such pair has every
+tanh and every ln cosh written this way, paired or not. The rewritten Function is what the C is
+generated from and what the Python twin evaluates, so the two stay bit-exact.
 """
 
 from __future__ import annotations
@@ -52,8 +54,8 @@ def share_exp(fun: ca.Function) -> ca.Function:
     """``fun`` (an SX Function) with tanh and ln cosh of the same argument sharing one expm1.
 
     The outputs' common subexpressions are merged first (:func:`casadi.cse`, the same values),
-    so that equal arguments built twice are one node. A Function without such a pair is
-    returned as it was.
+    so that equal arguments built twice are one node. With a pair, every tanh and every
+    ``exp(-2|x|)`` is rewritten (see the module); a Function without a pair is returned as it was.
     """
     ins = [fun.sx_in(i) for i in range(fun.n_in())]
     f = ca.Function(fun.name(), ins, ca.cse(fun.call(ins)), fun.name_in(), fun.name_out())
@@ -85,10 +87,10 @@ def share_exp(fun: ca.Function) -> ca.Function:
         else:
             args = [w[s] for s in i]
             a = _exp_arg(f, prod, k)
-            if op == ca.OP_TANH and prod[k][0] in shared:
+            if op == ca.OP_TANH and prod[k][0] >= 0:
                 m = expm1_of(prod[k][0])
                 val = ca.sign(args[0]) * (-m / (2.0 + m))
-            elif a is not None and a in shared:
+            elif a is not None:
                 val = expm1_of(a) + 1.0
             elif len(args) == 1:
                 val = ca.SX.unary(op, args[0])

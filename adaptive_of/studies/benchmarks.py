@@ -125,7 +125,7 @@ def bench(progress: bool = True) -> dict[str, Any]:
             continue
     results["derive_s"]["total"] = round(sum(results["derive_s"].values()), 3)
     say(f"derive of generated coupled plants of {', '.join(map(str, DERIVE_AXES))} axes")
-    results["derive_scaling"] = _derive_scaling()
+    results["derive_scaling"] = _derive_scaling(results["derive_s"][HEADLINE_DESIGN])
 
     name = HEADLINE_DESIGN
     spec = load_spec(name)
@@ -205,9 +205,10 @@ def bench(progress: bool = True) -> dict[str, Any]:
     return results
 
 
-def _derive_scaling() -> dict[str, Any]:
-    """Seconds of derive (all checks) of generated coupled plants of DERIVE_AXES axes, and n = 32 over the
-    headline design's derive in the same run (a derive beyond the CPU budget is recorded as its error)."""
+def _derive_scaling(headline_s: float) -> dict[str, Any]:
+    """Seconds of derive (all checks) of generated coupled plants of DERIVE_AXES axes, and the largest over
+    ``headline_s``, the headline design's first derive in the same run (a derive beyond the CPU budget is
+    recorded as its error)."""
     from ..core.errors import AdaptiveOfError as Failed
     from ..plants import scaling_spec_text
 
@@ -219,10 +220,9 @@ def _derive_scaling() -> dict[str, Any]:
             out[str(n)] = round(d.seconds, 3)
         except Failed as exc:
             out[str(n)] = f"{type(exc).__name__} after {time.perf_counter() - t0:.1f} s: {str(exc)[:120]}"
-    head = derive(HEADLINE_DESIGN).seconds
-    out["headline_s"] = round(head, 3)
+    out["headline_s"] = headline_s
     last = out[str(DERIVE_AXES[-1])]
-    out["n32_over_headline"] = round(last / head, 2) if isinstance(last, float) else None
+    out[f"n{DERIVE_AXES[-1]}_over_headline"] = round(last / headline_s, 2) if isinstance(last, float) else None
     return out
 
 
@@ -373,9 +373,10 @@ def table(r: dict[str, Any]) -> str:
          "(x the single loop's)", f"{r['mc_steps_per_s_per_core']:.3g} ({r['mc_over_single_loop']:.2f}x)"),
         ("Monte Carlo throughput, 2 workers over 1 (load average during the bench)",
          f"{r['mc_scaling_2_workers']:.2f}x (load {r['mc_load_average']:.1f})"),
-        ("derive of generated coupled plants, n = " + ", ".join(k for k in r["derive_scaling"] if k.isdigit()),
+        ("derive of generated coupled plants, n = " + ", ".join(k for k in r["derive_scaling"] if k.isdigit())
+         + f" (n = {DERIVE_AXES[-1]} over {HEADLINE_DESIGN}'s derive)",
          ", ".join(f"{v:.1f} s" if isinstance(v, float) else "over budget" for k, v in r["derive_scaling"].items()
-                   if k.isdigit())),
+                   if k.isdigit()) + f" ({r['derive_scaling'][f'n{DERIVE_AXES[-1]}_over_headline']}x)"),
         (f"{HEADLINE_DESIGN} float on Cortex-M4F (QEMU): instructions per step min / median / max",
          "skipped" if r.get("insns_per_step") is None else
          " / ".join(f"{r['insns_per_step'][k]:.0f}" for k in ("min", "median", "max"))),

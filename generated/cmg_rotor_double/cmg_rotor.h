@@ -36,7 +36,7 @@ typedef double cmg_rotor_real;
 #define CMG_ROTOR_FAULT_NONFINITE 1u
 
 /* The whole controller: no heap, no globals. CasADi's work arrays are sized from
- * cmg_rotor_law_work (sz_arg 2, sz_res 8, sz_iw 0, sz_w 28). */
+ * cmg_rotor_law_work (sz_arg 2, sz_res 8, sz_iw 0, sz_w 29). */
 typedef struct {
   cmg_rotor_real xc[CMG_ROTOR_NX];        /* z, theta_hat_1, theta_hat_2, theta_hat_3, r2_dev, r3 */
   int64_t position;          /* unwrapped encoder position, counts */
@@ -59,7 +59,7 @@ typedef struct {
   const cmg_rotor_real *arg[2];
   cmg_rotor_real *res[8];
   int iw[1];
-  cmg_rotor_real w[28];
+  cmg_rotor_real w[29];
 } cmg_rotor_state;
 
 /* Load the spec's initial conditions and clear the fault flags. */

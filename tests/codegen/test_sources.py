@@ -58,7 +58,7 @@ def test_committed_generated_code_is_fresh(cli):
 def test_check_names_the_stale_file(cli, tmp_path):
     shutil.copytree(GEN, tmp_path / "gen")
     law = tmp_path / "gen" / "cmg_rotor_float" / "cmg_rotor_law.c"
-    law.write_text(law.read_text().replace("tanhf(", "tanh(", 1))
+    law.write_text(law.read_text().replace("expm1f(", "expm1(", 1))  # a double call in the float law
     (tmp_path / "gen" / "cmg_rotor_double" / "cmg_rotor.h").unlink()
     rc, _, err = cli("codegen", "cmg_rotor", "--check", "--out", str(tmp_path / "gen"))
     assert rc == 1
