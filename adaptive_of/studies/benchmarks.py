@@ -37,6 +37,7 @@ from ..spec.reader import builtin_names
 STEPS, REPS = 1_000_000, 7
 FINE_SUBSTEPS = 64  # the reference the loop's plant integration is measured against
 DERIVE_AXES = (4, 8, 16, 32)  # generated coupled plants of derive_scaling
+MC_REPEATS = 3  # campaigns per cluster size, the fastest kept
 TRANSCENDENTAL = {ca.OP_TANH, ca.OP_EXP, ca.OP_LOG, ca.OP_LOG1P, ca.OP_SQRT, ca.OP_SIN, ca.OP_COS, ca.OP_TAN,
                   ca.OP_SINH, ca.OP_COSH, ca.OP_POW, ca.OP_EXPM1}  # fmt: skip
 STRICT = [*flags.STRICT, "-O2"]
@@ -271,7 +272,8 @@ def _montecarlo(loop_steps_per_s: float, runs: int = 1200, t_end: float = 10.0) 
     """Closed-loop steps per second per core of the batch runner, and its throughput on 2 workers over 1.
 
     Each cluster is warmed up first (worker start, the design and its C batch built in each worker),
-    so that the figures are of the runs alone: the C batch, its per-run metrics and claims, Dask.
+    so that the figures are of the runs alone: the C batch, its per-run metrics and claims, Dask;
+    the fastest of MC_REPEATS campaigns per cluster size.
     ``loop_steps_per_s`` is the single C loop's rate in the same bench (``realtime_factor`` x rate).
     """
     from distributed import Client, LocalCluster
@@ -289,7 +291,10 @@ def _montecarlo(loop_steps_per_s: float, runs: int = 1200, t_end: float = 10.0) 
                           dashboard_address=None, silence_logs=40) as cluster, Client(cluster) as client:  # fmt: skip
             warm = CampaignSpec(HEADLINE_DESIGN, 2 * n, t_end=5.0)
             run_campaign(warm, client=client, progress=False, derivation=d)
-            rate[n] = run_campaign(cs, client=client, progress=False, derivation=d).summary["timing"]
+            # the best of MC_REPEATS: on a machine shared with other jobs, the least disturbed one
+            tries = [run_campaign(cs, client=client, progress=False, derivation=d).summary["timing"]
+                     for _ in range(MC_REPEATS)]  # fmt: skip
+            rate[n] = max(tries, key=lambda t: t["runs_per_s"])
     per_core = rate[1]["steps_per_s_per_worker"]
     return {
         "mc_steps_per_s_per_core": round(per_core, 1),
