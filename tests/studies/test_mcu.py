@@ -72,8 +72,9 @@ def test_the_target_and_precision_are_the_ones_asked_for(m4f, m7d):
     assert "Tag_ABI_HardFP_use" not in m7d.elf_attributes  # single and double precision in hardware
     assert "Tag_ABI_VFP_args: VFP registers" in m4f.elf_attributes  # the hard-float ABI
     assert (m4f.real, m7d.real) == ("float", "double")
-    assert {"tanhf", "expf", "log1pf"} <= set(m4f.libm_calls)
-    assert {"tanh", "exp", "log1p"} <= set(m7d.libm_calls)
+    # tanh and ln cosh of the law through one expm1 (codegen.shared_exp): no tanh, no exp left
+    assert {"expm1f", "log1pf"} <= set(m4f.libm_calls) and not {"tanhf", "expf"} & set(m4f.libm_calls)
+    assert {"expm1", "log1p"} <= set(m7d.libm_calls) and not {"tanh", "exp"} & set(m7d.libm_calls)
     # the double state holds twice the bytes per real
     assert m7d.state_bytes > m4f.state_bytes
 
@@ -81,7 +82,7 @@ def test_the_target_and_precision_are_the_ones_asked_for(m4f, m7d):
 def test_libm_is_compared_on_the_arguments_of_the_run(report):
     """glibc and newlib may differ in the last bit; the table names each function and the ulps."""
     assert set(report.libm_ulps) == set(report.libm_calls)
-    for f in ("tanh", "exp", "log1p"):
+    for f in ("expm1", "log1p"):  # the law's libm calls (tanh and ln cosh share expm1)
         row = report.libm_ulps[f + "f" if report.real == "float" else f]
         assert row["target_calls"] == row["host_calls"] > 0
         assert 0 < row["compared"] <= row["target_calls"]
