@@ -345,7 +345,7 @@ def _fast_row(ctx: dict[str, Any], built: dict[str, Any], p: list[float], rec: n
     return out
 
 
-def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], want: bool | None = None,
+def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], want: bool | set[int] | None = None,
               ) -> list[tuple[np.ndarray, dict[str, np.ndarray] | None]]:  # fmt: skip
     """The runs of one task in one process of harness/batch.c: per run its record and (when wanted) its rows.
 
@@ -355,8 +355,9 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
         The campaign's context (:func:`_context`).
     items : list of (int, list of float, int)
         Run index, plant parameters and noise seed of each run.
-    want : bool, optional
-        Return every run's rows (default: when the claims are not measured by the batch).
+    want : bool or set of int, optional
+        Whose rows come back: every run's (True), none (False), the runs of these indices (a set);
+        default: every run's when the claims are not measured by the batch, else none.
 
     Raises
     ------
@@ -366,11 +367,12 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
     from ..sim.runs import c_program
 
     want = (not ctx["fast"]) if want is None else want
+    wanted = [bool(want) if isinstance(want, bool) else index in want for index, _, _ in items]
     exe = ctx["batch_exe"]
     if not Path(exe).is_file():  # a worker on another file system: build it there (cached)
         exe = str(c_program(_built(ctx["spec"], ctx["plant_class"])["design"], program="batch"))
-    payload = b"".join(np.asarray(p, dtype=np.float64).tobytes() + np.array([seed, want], dtype=np.uint64).tobytes()
-                       for _, p, seed in items)  # fmt: skip
+    payload = b"".join(np.asarray(p, dtype=np.float64).tobytes() + np.array([seed, w], dtype=np.uint64).tobytes()
+                       for (_, p, seed), w in zip(items, wanted, strict=True))  # fmt: skip
     args = ["--t-end", repr(ctx["t_end"]), "--every", str(ctx["every"]), "--band", repr(ctx["band"]),
             *ctx["batch_args"]]  # fmt: skip
     if ctx["noise_counts"] > 0:
@@ -385,11 +387,11 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
     data = np.frombuffer(body, dtype=np.float64)
     n_rec = len(BATCH_FIELDS) + ctx["n_est"]
     out, at = [], 0
-    for _ in items:
+    for w in wanted:
         rec = data[at : at + n_rec]
         at += n_rec
         rows = None
-        if want:
+        if w:
             n = int(data[at])
             block = data[at + 1 : at + 1 + n * len(names)].reshape(n, len(names))
             at += 1 + n * len(names)

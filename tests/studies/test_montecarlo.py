@@ -296,6 +296,10 @@ def test_the_c_batch_metrics_are_the_python_metrics_of_the_full_trajectory(rotor
     assert [{k: v for k, v in r.items() if k not in ("_loop_s", "_cpu_s")} for r in slow] == [
         {k: v for k, v in r.items() if k not in ("_loop_s", "_cpu_s")} for r in rows
     ]
+    picked = montecarlo.run_batch(ctx, items, want={2})  # the rows of run 2 only
+    assert [rows is not None for _, rows in picked] == [False, False, True, False]
+    same = zip(picked, montecarlo.run_batch(ctx, items), strict=True)
+    assert all(np.array_equal(a[0], b[0], equal_nan=True) for a, b in same)  # NaN: a run that never settles
     raw = montecarlo.run_batch(ctx, items[:1], want=True)[0][1]
     ref, _ = montecarlo._run_c_binary(
         ctx["exe"],
