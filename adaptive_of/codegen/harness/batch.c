@@ -174,33 +174,52 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
     keep = k == next_row;
     if (keep) next_row = o->every > LONG_MAX - next_row ? LONG_MAX : next_row + o->every;
     if (keep) {
-      double row[NCOL], r1c, r2c, s, e;
-      int m = 0, c;
-      row[m++] = t;
-      for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
-      for (i = 0; i < 2 * NY; ++i) row[m++] = x[i];
-      for (i = 0; i < NY; ++i) row[m++] = u[i];
-      for (i = 0; i < NY; ++i) row[m++] = (double)cmd[i];
-      for (i = 0; i < NY; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
-      for (i = 0; i < AOF_NEST; ++i) row[m++] = (double)ctl.est[i];
-      for (i = 0; i < AOF_NBETA; ++i) row[m++] = (double)ctl.beta[i];
-      row[m++] = (double)ctl.fault;
-      row[m++] = r1;
-      row[m++] = r2;
-      for (i = 0; i < AOF_NX; ++i) row[m++] = xc[i];
+      double r1c, r2c, s, e;
+      int ok = 1;
+      if (want) { /* the row of loop.c's --binary output */
+        double *row = b->rows + (size_t)rows * NCOL;
+        int m = 0;
+        row[m++] = t;
+        for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
+        for (i = 0; i < 2 * NY; ++i) row[m++] = x[i];
+        for (i = 0; i < NY; ++i) row[m++] = u[i];
+        for (i = 0; i < NY; ++i) row[m++] = (double)cmd[i];
+        for (i = 0; i < NY; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
+        for (i = 0; i < AOF_NEST; ++i) row[m++] = (double)ctl.est[i];
+        for (i = 0; i < AOF_NBETA; ++i) row[m++] = (double)ctl.beta[i];
+        row[m++] = (double)ctl.fault;
+        row[m++] = r1;
+        row[m++] = r2;
+        for (i = 0; i < AOF_NX; ++i) row[m++] = xc[i];
+      }
       /* the columns as the trajectory has them: r1 in the plant's unit, u_unsat in the plant's unit */
       r1c = o->r1_index < 0 ? r1 / AOF_COUNTS_PER_UNIT : xc[o->r1_index];
       r2c = o->r2_index < 0 ? r2 : o->r2_offset + xc[o->r2_index];
-      if (bad_at < 0.0) {
-        int cbad = !(fabs(r1c) <= DIVERGED) || !(fabs(r2c) <= DIVERGED);
-        for (c = 1; c < m; ++c) {
-          double v = row[c];
-          if (c >= 1 + 5 * NY && c < 1 + 6 * NY) v *= AOF_U_PER_DAC; /* u_unsat */
-          if (c >= 1 + 4 * NY && c < 1 + 5 * NY) continue;           /* u_cmd: not a column of the run */
-          if (c == m - AOF_NX - 2 || c == m - AOF_NX - 1) continue;  /* r1, r2: checked as the run has them */
-          cbad = cbad || !(fabs(v) <= DIVERGED);
+      if (bad_at < 0.0) { /* every column of the run finite and within DIVERGED (u_cmd is not one) */
+        /* a sum of magnitudes is at least each of them (rounding is monotonic) and NaN or inf with any:
+         * within DIVERGED, every column is; beyond it, each column is checked */
+        double acc = fabs(r1c) + fabs(r2c);
+        for (i = 0; i < NY; ++i)
+          acc += fabs((double)counts[i]) + fabs(x[i]) + fabs(x[NY + i]) + fabs(u[i]) +
+                 fabs(AOF_U_UNSAT(&ctl, i) * AOF_U_PER_DAC);
+        for (i = 0; i < AOF_NEST; ++i) acc += fabs((double)ctl.est[i]);
+        for (i = 0; i < AOF_NBETA; ++i) acc += fabs((double)ctl.beta[i]);
+        for (i = 0; i < AOF_NX; ++i) acc += fabs(xc[i]);
+        if (!(acc <= DIVERGED)) {
+          ok &= fabs(r1c) <= DIVERGED;
+          ok &= fabs(r2c) <= DIVERGED;
+          for (i = 0; i < NY; ++i) {
+            ok &= fabs((double)counts[i]) <= DIVERGED;
+            ok &= fabs(x[i]) <= DIVERGED;
+            ok &= fabs(x[NY + i]) <= DIVERGED;
+            ok &= fabs(u[i]) <= DIVERGED;
+            ok &= fabs(AOF_U_UNSAT(&ctl, i) * AOF_U_PER_DAC) <= DIVERGED;
+          }
+          for (i = 0; i < AOF_NEST; ++i) ok &= fabs((double)ctl.est[i]) <= DIVERGED;
+          for (i = 0; i < AOF_NBETA; ++i) ok &= fabs((double)ctl.beta[i]) <= DIVERGED;
+          for (i = 0; i < AOF_NX; ++i) ok &= fabs(xc[i]) <= DIVERGED;
+          if (!ok) bad_at = t;
         }
-        if (cbad) bad_at = t;
       }
       if (o->mode == 2) {
         s = 0.0;
@@ -217,7 +236,6 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
       b->sig[rows] = s;
       b->e2[rows] = e;
       b->vel[rows] = x[NY] - r2c;
-      if (want) memcpy(b->rows + (size_t)rows * NCOL, row, sizeof row);
       ++rows;
       x2_max = nanmax(x2_max, x[NY]);
       r2_end = r2c;
