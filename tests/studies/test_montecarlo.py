@@ -318,3 +318,19 @@ def test_tasks_are_half_a_second_of_batch_work_and_no_fewer_than_workers():
     assert montecarlo.task_size(1200, 2, 10_001.0, batch=True) == 200  # 250 would be 5 tasks: 6 of 200
     assert montecarlo.task_size(80, 2, 20_000.0, batch=True) == 40  # two workers, two tasks
     assert montecarlo.task_size(80, 2, 20_000.0, batch=False) == 10  # the Python loop: 4 tasks a worker
+
+
+def test_a_class_without_campaign_claims_reads_the_batch_rows_and_gets_the_python_metrics():
+    """mass_spring_damper (class equations): every run's rows come back from the batch, the metrics and
+    claims computed from them equal those of the run's own `loop --binary` trajectory."""
+    d = aof.derive("mass_spring_damper")
+    cs = montecarlo.CampaignSpec("mass_spring_damper", 2, (("m", 30.0), ("k", 20.0)), seed=4, t_end=2.0,
+                                 noise_counts=0.8, delay_samples=1)  # fmt: skip
+    ctx = montecarlo._context(cs, d)
+    assert not ctx["fast"]
+    p, seeds = montecarlo.sample(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed)
+    items = [(i, [float(v) for v in p[i]], int(seeds[i])) for i in range(cs.runs)]
+    for (_, pi, seed), row in zip(items, montecarlo._chunk(ctx, items), strict=True):
+        want, claims, samples = _python_metrics(ctx, pi, seed)
+        assert row["_claims"] == claims and row["samples"] == samples
+        assert {k: row[k] for k in want} == want
