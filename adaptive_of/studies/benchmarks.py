@@ -192,6 +192,10 @@ def bench(progress: bool = True) -> dict[str, Any]:
         results["realtime_factor_4_substeps"], _ = _realtime_factor(exe4)
     say("Monte Carlo batch runner on Dask: 1 worker, then 2")
     results.update(_montecarlo(results["realtime_factor"] * spec.target.rate_hz))
+    # per CPU second, batch over single loop: what the other jobs on a shared machine do not change
+    results["mc_cpu_over_single_loop_cpu"] = round(
+        results["mc_steps_per_batch_cpu_s"] / (results["realtime_factor_cpu"] * spec.target.rate_hz), 3
+    )
     say("the float controller on a Cortex-M4F under QEMU (20 s replayed)")
     results.update(_mcu())
     base = results["step_ns_double"]
@@ -375,7 +379,9 @@ def table(r: dict[str, Any]) -> str:
          f"(<= {r['plant_substeps']['bound_counts_20s']:.2g})"),
         ("the same loop with the former fixed 4 RK4 substeps (wall)", f"{r['realtime_factor_4_substeps']:.0f}"),
         ("Monte Carlo (C batch per Dask task, metrics and claims in C): closed-loop steps/s per core "
-         "(x the single loop's)", f"{r['mc_steps_per_s_per_core']:.3g} ({r['mc_over_single_loop']:.2f}x)"),
+         "(x the single loop's); per CPU second of the batch", f"{r['mc_steps_per_s_per_core']:.3g} "
+         f"({r['mc_over_single_loop']:.2f}x); {r['mc_steps_per_batch_cpu_s']:.3g} "
+         f"({r['mc_cpu_over_single_loop_cpu']:.2f}x)"),
         ("Monte Carlo throughput, 2 workers over 1 (load average during the bench)",
          f"{r['mc_scaling_2_workers']:.2f}x (load {r['mc_load_average']:.1f})"),
         ("derive of generated coupled plants, n = " + ", ".join(k for k in r["derive_scaling"] if k.isdigit())
