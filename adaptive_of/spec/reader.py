@@ -11,6 +11,7 @@ import hashlib
 import math
 import re
 from collections.abc import Callable, Mapping
+from fractions import Fraction
 from pathlib import Path
 from typing import Any
 
@@ -78,6 +79,40 @@ def _reference(t: Table | None) -> Reference:
         raise t.err("kind", f"expected one of {kinds}, got {kind!r}")
     t.done()
     return ref
+
+
+def _check_reference_rate(ref: Reference, target: Target | None, source: str) -> None:
+    """Refuse a reference generator that the loop's Euler step at ``rate_hz`` makes unstable.
+
+    The C and its twin integrate the generator's states by Euler at T = 1 / rate_hz: a continuous
+    pole s becomes 1 + T s. The step prefilter's poles are all -bandwidth (stable iff bandwidth T < 2);
+    the velocity step's polynomial in z is z^2 + (2 zeta a - 2) z + (1 - 2 zeta a + a^2), a = omega_n T,
+    checked by Jury's conditions. Exact: the floats as fractions.
+    """
+    if target is None or ref.kind not in ("step", "velocity_step"):
+        return
+    T = 1 / Fraction(target.rate_hz)
+    if ref.kind == "step":
+        a = Fraction(ref.bandwidth) * T
+        if a >= 2:
+            raise SpecError(
+                f"bandwidth = {ref.bandwidth:g} rad/s at rate_hz = {target.rate_hz:g} makes the prefilter's Euler "
+                f"step unstable (bandwidth / rate_hz = {float(a):.4g}, must be below 2): lower the bandwidth or raise "
+                "the rate",
+                source,
+                "reference.bandwidth",
+            )
+        return
+    a, zeta = Fraction(ref.omega_n) * T, Fraction(ref.zeta)
+    a0, a1 = 1 - 2 * zeta * a + a * a, 2 * zeta * a - 2
+    if not (abs(a0) < 1 and 1 + a1 + a0 > 0 and 1 - a1 + a0 > 0):
+        raise SpecError(
+            f"omega_n = {ref.omega_n:g} rad/s, zeta = {ref.zeta:g} at rate_hz = {target.rate_hz:g} make the reference "
+            f"generator's Euler step unstable (omega_n / rate_hz = {float(a):.4g}; it must be below 2 zeta and below "
+            "2 / (zeta + sqrt(zeta^2 - 1)) when zeta > 1): lower omega_n or raise the rate",
+            source,
+            "reference.omega_n",
+        )
 
 
 def _target(t: Table | None) -> Target | None:
@@ -205,6 +240,7 @@ def read_spec(
     plant.done()
     reference = _reference(root.table("reference", required=False))
     target = _target(root.table("target", required=False))
+    _check_reference_rate(reference, target, source)
     laws = _laws(root.table("laws", required=False))
     requirements = _requirements(root.table("requirements", required=False), target)
     root.done()

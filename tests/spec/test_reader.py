@@ -1,11 +1,14 @@
 """The spec reader: built-ins load, and each kind of malformed spec names its file and key."""
 
 import hashlib
+from dataclasses import replace
 
+import numpy as np
 import pytest
 
 from adaptive_of.core.errors import SpecError
 from adaptive_of.pipeline.loading import load_spec, parse_spec
+from adaptive_of.pipeline.steps import simulate
 from adaptive_of.spec.reader import DESIGNS_DIR, builtin_names
 
 from ..conftest import ALL_BUILTINS, BUILTINS, EXIT_1_BUILTINS, spec_text
@@ -162,3 +165,53 @@ def test_bad_step_input_is_exit_2_on_one_line_and_writes_nothing(cli, tmp_path, 
         assert rc == 2 and out == "" and len(err.strip().splitlines()) == 1, (args, err)
         assert "reference." in err and "Traceback" not in err
     assert not (tmp_path / "out").exists()
+
+
+# A reference generator the loop's Euler step makes unstable --------------------------------------
+
+CMG_REF = 'kind = "velocity_step"\nomega = 3.0e4\nomega_n = 1.0\nzeta = 1.0'
+CMG_RATE = "rate_hz = 1000.0"
+
+
+def _euler_radius(poly: list[float], T: float) -> float:
+    """Largest |1 + T s| over the roots s of the continuous generator's polynomial (numpy, floats)."""
+    return float(np.max(np.abs(1.0 + T * np.roots(poly))))
+
+
+@pytest.mark.parametrize(
+    "omega_n, zeta, rate_hz",
+    [(1.0, 1.0, 1000.0), (1500.0, 1.0, 1000.0), (2100.0, 1.0, 1000.0), (900.0, 0.3, 1000.0),
+     (500.0, 0.3, 1000.0), (300.0, 3.0, 1000.0), (450.0, 3.0, 1000.0), (40.0, 0.7, 20.0), (60.0, 0.7, 20.0)],
+)  # fmt: skip
+def test_a_velocity_step_generator_is_refused_exactly_when_its_euler_step_is_unstable(omega_n, zeta, rate_hz):
+    text = spec_text("cmg_rotor", {CMG_REF: f"kind = \"velocity_step\"\nomega = 3.0e4\nomega_n = {omega_n!r}\n"
+                                            f"zeta = {zeta!r}", CMG_RATE: f"rate_hz = {rate_hz!r}"})  # fmt: skip
+    radius = _euler_radius([1.0, 2.0 * zeta * omega_n, omega_n**2], 1.0 / rate_hz)
+    assert abs(radius - 1.0) > 1e-3  # the cases stay clear of the boundary, where floats could differ
+    if radius < 1.0:
+        assert parse_spec(text, "ok.toml").reference.omega_n == omega_n
+    else:
+        with pytest.raises(SpecError, match=r"reference\.omega_n: .*Euler step unstable"):
+            parse_spec(text, "bad.toml")
+
+
+def test_a_step_prefilter_is_refused_from_bandwidth_twice_the_rate_on_and_the_refused_one_diverges():
+    def text(bandwidth: float) -> str:
+        return spec_text(
+            "pendulum", {"[target]": f"[reference]\n{step_ref(value=0.1, bandwidth=bandwidth)}\n\n[target]"}
+        )
+
+    rate = load_spec("pendulum").target.rate_hz
+    assert parse_spec(text(0.999 * 2 * rate), "ok.toml").reference.bandwidth == 0.999 * 2 * rate
+    for factor in (1.0, 1.5):
+        with pytest.raises(SpecError, match=r"reference\.bandwidth: .*bandwidth / rate_hz = .*must be below 2"):
+            parse_spec(text(factor * 2 * rate), "bad.toml")
+    # the loop itself (the Python twin of the C, the same Euler step): the refused bandwidth's
+    # reference grows, the accepted one's settles on the set-point
+    ok = parse_spec(text(0.95 * 2 * rate), "ok.toml")
+    for factor, grows in ((0.95, False), (1.05, True)):
+        spec = replace(ok, reference=replace(ok.reference, bandwidth=factor * 2 * rate))
+        r1 = simulate(spec, mode="discrete", t_end=0.2)["r1"]
+        assert (not np.all(np.isfinite(r1)) or np.max(np.abs(r1)) > 10.0) == grows, (factor, r1[-5:])
+        if not grows:
+            assert r1[-1] == pytest.approx(0.1, rel=1e-3)  # a triple pole at -0.9: k^2 0.9^k
