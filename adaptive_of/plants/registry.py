@@ -67,5 +67,10 @@ def get(name: str) -> PlantClass:
 
 
 def claims_of(spec: Any, run: Any, summary: dict[str, Any]) -> list[Claim]:
-    """The claims of a run, from its plant class."""
+    """The claims of a run, from its plant class; a run that ended at its first sample has one, failed."""
+    t = run.columns["t"]
+    if len(t) < 2:  # the integrator failed at once: no trend, no tail to measure a class's claims on
+        at = float(t[0]) if len(t) else summary.get("diverged_at")
+        why = "the integrator failed at the first step: a finite-time escape or a non-finite field"
+        return [Claim("the run gets past its first sample", False, f"it ended at t = {at} ({why})")]
     return list(get(spec.plant_class).claims(run, summary))

@@ -155,7 +155,7 @@ def report_figure(traj: Any) -> Figure:
     labels = estimate_labels(traj)
     ax = axes[0, 1]
     trues = [abs(v) for v in traj.truth.values()]
-    if trues and max(trues) > 100 * max(min(trues), 1e-300):
+    if trues and min(trues) > 0.0 and max(trues) > 100 * min(trues):  # a true value of 0 has no ratio
         # estimates of very different size (Ch. 4: 1e-2 to 2e3): plot each relative to its true value
         for name, true in traj.truth.items():
             ax.plot(t, _clipped(c[name] / true), label=f"{labels[name]} / {true:.4g}")

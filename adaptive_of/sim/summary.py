@@ -62,7 +62,7 @@ def summarize(traj: Any) -> dict[str, Any]:
         "V_initial": float(V[0]),
         "V_final": float(V[-1]),
         "V_monotone": bool(np.all(dV <= 1e-9 * scale)),
-        "V_max_increase": float(max(np.max(dV), 0.0)),
+        "V_max_increase": float(max(np.max(dV), 0.0)) if dV.size else 0.0,  # one row: a run that failed at once
         "units": {"position": traj.units[0], "velocity": traj.units[1], "control": traj.units[2]},
         "decimation": {
             "every": traj.every,

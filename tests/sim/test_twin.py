@@ -149,3 +149,18 @@ def test_the_main_job_runs_a_stabilization_design_in_every_mode(cli, tmp_path):
     sim = tmp_path / "o" / "simulation"
     assert all((sim / m / "summary.json").is_file() for m in ("continuous", "discrete", "c"))
     assert (sim / "modes.png").read_bytes()[:4] == b"\x89PNG" and (tmp_path / "o" / "generated").is_dir()
+
+
+def test_a_continuous_run_whose_integrator_fails_at_the_first_step_is_exit_1_not_an_internal_error(cli, tmp_path):
+    # exp(700) is finite, its growth is not: CVODES fails on its first call
+    path = tmp_path / "escape.toml"
+    path.write_text(
+        'name = "escape"\n[plant]\nclass = "equations"\nx2_dot = "p*exp(x1) + u"\n'
+        "[unknowns]\np = { true = 2.0, lower = 0.5, upper = 4.0 }\n"
+        "[design]\nalpha = 2.0\neta = 10.0\nlambda = 40.0\ngamma = [0.02, 0.5]\n"
+        "[initial]\nx1 = 700.0\nx2 = 0.0\nz = 0.0\ntheta_hat = [1.0, 0.0]\n"
+    )
+    rc, _, err = cli("simulate", str(path), "--mode", "continuous", "--t-end", "1", "--out", str(tmp_path / "o"))
+    assert rc == 1 and "internal error" not in err and "diverged at t = 0" in err, err
+    summary = json.loads((tmp_path / "o" / "summary.json").read_text())
+    assert summary["samples"] == 1 and [c["status"] for c in summary["claims"]] == ["fails"]
