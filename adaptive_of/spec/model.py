@@ -126,6 +126,27 @@ class Requirements:
         return {k: getattr(self, k) for k in REQUIREMENT_KEYS if getattr(self, k) is not None}
 
 
+#: The keys of [envelope] besides controller state names (each state: ``name = [lo, hi]``).
+ENVELOPE_KEYS = ("position_counts", "speed", "horizon_s")
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """``[envelope]``: ranges the user declares for ``prove-c`` (beyond the report).
+
+    ``states`` maps a controller state of the step (``theta_hat_2``, ``z``, ``r2_dev``) to
+    ``(lo, hi)``; ``position_counts`` is the position, or the position error of a velocity
+    reference, in encoder counts; ``speed`` bounds ``|x2|`` in x1's unit per second (it sets the
+    encoder's per-sample change); ``horizon_s`` is how long the derived part of the envelope's
+    nominal C run lasts. What is not declared is derived (:func:`adaptive_of.studies.prove_c.envelope`).
+    """
+
+    states: Mapping[str, tuple[float, float]]
+    position_counts: tuple[float, float] | None = None
+    speed: float | None = None
+    horizon_s: float | None = None
+
+
 @dataclass(frozen=True)
 class Spec:
     """A validated design spec. Vectors are tuples; matrices are tuples of tuples."""
@@ -143,6 +164,7 @@ class Spec:
     target: Target | None
     laws: Mapping[str, str | tuple[str, ...]]
     requirements: Requirements | None = None  # None: the class's and the target's defaults
+    envelope: Envelope | None = None  # None: prove-c derives the whole envelope
 
 
 def true_value(spec: Spec, name: str) -> float:

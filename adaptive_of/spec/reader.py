@@ -12,10 +12,12 @@ import math
 import re
 from collections.abc import Callable, Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from ..core.errors import SpecError
 from .model import (
+    ENVELOPE_KEYS,
     POSITION_UNITS,
     REFERENCE_KINDS,
     REQUIREMENT_KEYS,
@@ -23,10 +25,11 @@ from .model import (
     STEP_MIN_ORDER,
     Reference,
     Requirements,
+    Envelope,
     Spec,
     Target,
 )
-from .tables import Table
+from .tables import Table, vector
 
 DESIGNS_DIR = Path(__file__).resolve().parents[1] / "designs"
 
@@ -173,6 +176,31 @@ def _requirements(t: Table | None, target: Target | None) -> Requirements | None
     return Requirements(**values)
 
 
+def _envelope(t: Table | None) -> Envelope | None:
+    """``[envelope]``: ``name = [lo, hi]`` per controller state, ``position_counts``, ``speed``, ``horizon_s``.
+
+    The state names are checked against the design by ``prove-c`` (the reader knows no design).
+    """
+    if t is None:
+        return None
+    speed = t.number("speed", required=False)
+    horizon = t.number("horizon_s", required=False)
+    for key, value in (("speed", speed), ("horizon_s", horizon)):
+        if value is not None and value <= 0:
+            raise t.err(key, f"must be positive, got {value!r}")
+    ranges = {}
+    for name in list(t.data):
+        if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name):
+            raise t.err(str(name), "expected a controller state name, position_counts, speed or horizon_s")
+        lo, hi = vector(t.raw(name), 2, t, name)
+        if not lo < hi:
+            raise t.err(name, f"needs lower < upper, got [{lo!r}, {hi!r}]")
+        ranges[name] = (lo, hi)
+    t.done()
+    position = ranges.pop(ENVELOPE_KEYS[0], None)
+    return Envelope(MappingProxyType(ranges), position, speed, horizon)
+
+
 def read_spec(
     data: Mapping[str, Any],
     source: str,
@@ -207,6 +235,7 @@ def read_spec(
     target = _target(root.table("target", required=False))
     laws = _laws(root.table("laws", required=False))
     requirements = _requirements(root.table("requirements", required=False), target)
+    envelope = _envelope(root.table("envelope", required=False))
     root.done()
     return Spec(
         name=name,
@@ -222,6 +251,7 @@ def read_spec(
         target=target,
         laws=laws,
         requirements=requirements,
+        envelope=envelope,
     )
 
 
