@@ -264,6 +264,23 @@ def _certify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _prove_c(args: argparse.Namespace) -> int:
+    from .pipeline.loading import load_spec
+    from .studies.prove_c import prove_c
+
+    out = _out_folder(args.out)
+    spec = load_spec(args.design)
+    if spec.target is None:  # before any derive: exit 2 at once
+        raise SpecError("prove-c needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
+    result = prove_c(spec, args.real, out / f"{spec.name}_{args.real}")
+    print(json.dumps(result.as_dict(), indent=2) if args.json else result.text())
+    if result.alarms:
+        _say(f"prove-c: {spec.name} ({args.real}): {len(result.alarms)} alarm(s), first "
+             f"{result.alarms[0].file}:{result.alarms[0].line}: {result.alarms[0].kind}")  # fmt: skip
+        return 1
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``adaptive-of``."""
     p = argparse.ArgumentParser(
@@ -353,6 +370,13 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--json", action="store_true", help="print one JSON object")
     f.add_argument("--out", metavar="DIR", help="also write certificate.json and certificate.txt into DIR")
     f.set_defaults(run=_certify)
+    pc = sub.add_parser("prove-c", help="prove the generated step free of run-time errors (NaN, inf) with Frama-C Eva")
+    pc.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
+    pc.add_argument("--real", choices=("double", "float"), default="double", help="precision (default double)")
+    pc.add_argument("--out", default="prove-c", metavar="DIR",
+                    help="folder of the harness and generated files (default: prove-c; in DIR/NAME_REAL/)")  # fmt: skip
+    pc.add_argument("--json", action="store_true", help="print one JSON object")
+    pc.set_defaults(run=_prove_c)
     return p
 
 

@@ -23,9 +23,9 @@ from .model import (
     REQUIREMENT_KEYS,
     STEP_MAX_ORDER,
     STEP_MIN_ORDER,
+    Envelope,
     Reference,
     Requirements,
-    Envelope,
     Spec,
     Target,
 )

@@ -1,4 +1,4 @@
-"""The generated step proven free of run-time errors over its operating envelope (Frama-C Eva, NaN and infinity included).
+"""The generated step proven free of run-time errors over its operating envelope (Frama-C Eva; NaN, infinity).
 
 Method. A harness (``codegen/templates/prove_c.c.tmpl``) calls the generated step once from
 every state of the **envelope**: each controller state in ``[lo, hi]``, its Kahan compensation
@@ -409,8 +409,11 @@ def _split(lo: float, hi: float, pieces: int) -> list[tuple[float, float]]:
     return list(itertools.pairwise(edges))
 
 
-def sub_boxes(env: Envelope, step: Step, pieces: int) -> list[tuple[dict[str, tuple[float, float]], list[tuple[int, int]]]]:
-    """The envelope as ``pieces``-way splits of the first position and of its relatively widest state (their union is it)."""
+Box = tuple[dict[str, tuple[float, float]], list[tuple[int, int]]]
+
+
+def sub_boxes(env: Envelope, step: Step, pieces: int) -> list[Box]:
+    """The envelope as ``pieces``-way splits of the first position and of its relatively widest state (a cover)."""
     if pieces == 1:
         return [(dict(env.states), list(env.position))]
     widest = max(env.states, key=lambda k: (env.states[k][1] - env.states[k][0])
