@@ -481,12 +481,13 @@ _COVERAGE = re.compile(r"(\d+) functions? analyzed \(out of (\d+)\).*?\n.*?(\d+)
 
 def parse_alarms(log: str) -> list[Alarm]:
     """Eva's ``[eva:alarm]`` messages as Alarm records (file, line, kind, text)."""
-    out = []
+    out = {}
     for m in _ALARM.finditer(log):
         text = " ".join(m.group("text").split())
         kind = next((k for key, k in _KINDS if key in text), "other")
-        out.append(Alarm(m.group("file"), int(m.group("line")), kind, text))
-    return out
+        alarm = Alarm(m.group("file"), int(m.group("line")), kind, text)
+        out[(alarm.file, alarm.line, alarm.text)] = alarm  # once each, however many sub-boxes raise it
+    return [out[k] for k in sorted(out)]
 
 
 def parse_coverage(log: str) -> dict[str, Any]:
