@@ -266,12 +266,13 @@ def _certify(args: argparse.Namespace) -> int:
 
 def _prove_c(args: argparse.Namespace) -> int:
     from .pipeline.loading import load_spec
-    from .studies.prove_c import prove_c
+    from .studies.prove_c import frama_c, prove_c
 
     out = _out_folder(args.out)
     spec = load_spec(args.design)
-    if spec.target is None:  # before any derive: exit 2 at once
+    if spec.target is None:  # before any derive: an invalid input (exit 2) ...
         raise SpecError("prove-c needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
+    frama_c()  # ... then a missing analyser (exit 1)
     result = prove_c(spec, args.real, out / f"{spec.name}_{args.real}")
     print(json.dumps(result.as_dict(), indent=2) if args.json else result.text())
     if result.alarms:

@@ -51,6 +51,7 @@ from ..pipeline.loading import load_spec
 from ..pipeline.steps import Derivation, derive
 from ..plants.registry import get as plant_class
 from ..sim.runs import simulate as run_mode
+from ..sim.schema import state_column
 from ..spec.model import Spec
 
 BOX_RUN_S = 3600.0  # seconds of the nominal C run whose estimates make the box (an hour of the C loop: ~1 s)
@@ -272,7 +273,7 @@ def _settled(design: Design, lm: LoopMap, t_end: float, settle_s: float) -> tupl
         x1c = col("x1", i) * lm.cpu
         state.append((x1c - cols["r1"]) if lm.step.r1_tracked else x1c)
     state += [col("x2", i) for i in range(n)]
-    state += [cols[f"xc_{s}"] for s in lm.step.state_names]
+    state += [cols[state_column(s)] for s in lm.step.state_names]
     last = np.array([float(s[-1]) for s in state])
     est = {lm.names[j]: np.asarray(state[j])[settled] for j in lm.est_index}
     return last, est

@@ -47,6 +47,7 @@ from ..core.errors import AdaptiveOfError, DesignError, SpecError
 from ..pipeline.loading import load_spec
 from ..pipeline.steps import Derivation, derive, require_proof
 from ..sim.runs import simulate as run_mode
+from ..sim.schema import state_column
 from ..spec.model import Spec
 
 ANALYZER = "Frama-C Eva"
@@ -313,7 +314,7 @@ def envelope(d: Derivation | Spec | str | Path, horizon_s: float | None = None) 
 
     for name, x0 in zip(step.state_names, step.x0, strict=True):
         take(name, [x0], "the initial state")
-        take(name, cols[f"xc_{name}"], run)
+        take(name, cols[state_column(name)], run)
     positions, speeds = [], []
     for i in range(n):
         counts = _col(cols, "counts", i, n)
@@ -539,9 +540,9 @@ def prove_c(
     """
     if real not in ("double", "float"):
         raise SpecError(f"real must be 'double' or 'float', got {real!r}")
+    exe = frama_c()  # before any derive: a missing analyser is said at once
     d = _derivation(d)
     require_proof(d, "prove the C of")
-    exe = frama_c()
     version = analyzer_version()
     step = build_step(d.design)
     env = env if env is not None else envelope(d)
