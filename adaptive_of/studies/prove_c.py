@@ -107,6 +107,7 @@ class Envelope:
             "position_counts": [list(p) for p in self.position],
             "max_change_counts_per_sample": list(self.max_change),
             "r1_int": self.r1_int,
+            "last_counts": "0 (the raw counter before the sample; a negative change wraps it below 0)",
             "kahan_compensation": "each state's within 2 eps |state| (eps of the precision)",
             "r1_frac": [0.0, 1.0],
             "horizon_s": self.horizon_s,

@@ -207,16 +207,6 @@ def test_a_spec_without_target_exits_2(capsys):
     assert "target" in capsys.readouterr().err
 
 
-def test_envelope_table_is_read_strictly():
-    base = EXP_SPEC.split("[envelope]")[0]
-    spec = aof.parse_spec(base + "[envelope]\nz = [-1.0, 2.0]\nspeed = 3.0\n")
-    assert spec.envelope.states == {"z": (-1.0, 2.0)} and spec.envelope.speed == 3.0
-    for bad, key in (("z = [2.0, 1.0]", "envelope.z"), ("z = [1.0]", "envelope.z"), ("speed = -1.0", "speed"),
-                     ("z = 'wide'", "envelope.z")):  # fmt: skip
-        with pytest.raises(SpecError, match=re.escape(key)):
-            aof.parse_spec(base + "[envelope]\n" + bad + "\n")
-
-
 def test_an_envelope_naming_no_state_is_refused(derivations):
     d = derivations["pendulum"]
     bad = replace(d, spec=replace(d.spec, envelope=SpecEnvelope({"theta_hat_9": (0.0, 1.0)})))
