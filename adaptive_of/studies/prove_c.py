@@ -57,7 +57,6 @@ MARGIN_RANGE = 0.25  # each side of a derived range: a quarter of its width ...
 MARGIN_MAGNITUDE = 0.05  # ... plus 5 % of its magnitude
 #: Analyses tried in turn until one raises no alarm: (-eva-precision, -eva-subdivide-non-linear, pieces per split axis).
 ATTEMPTS = ((1, 0, 1), (3, 20, 1), (3, 20, 2), (5, 40, 4))
-SPLIT_AXES = 2  # the position and the widest controller state are split into the pieces above
 #: What the ACSL contracts of aof_libm_acsl.h assume of the libm (double and float forms alike).
 LIBM_ASSUMPTIONS = (
     "tanh(x), tanhf(x): for finite x the result is finite and in [-1, 1]",
@@ -414,7 +413,7 @@ def _split(lo: float, hi: float, pieces: int) -> list[tuple[float, float]]:
 Box = tuple[dict[str, tuple[float, float]], list[tuple[int, int]]]
 
 
-def sub_boxes(env: Envelope, step: Step, pieces: int) -> list[Box]:
+def sub_boxes(env: Envelope, pieces: int) -> list[Box]:
     """The envelope as ``pieces``-way splits of the first position and of its relatively widest state (a cover)."""
     if pieces == 1:
         return [(dict(env.states), list(env.position))]
@@ -433,7 +432,7 @@ def sub_boxes(env: Envelope, step: Step, pieces: int) -> list[Box]:
 
 def harness(step: Step, spec: Spec, real: str, env: Envelope, pieces: int, command: str) -> str:
     """The harness C file (``codegen/templates/prove_c.c.tmpl``) over the envelope split ``pieces`` ways."""
-    boxes = sub_boxes(env, step, pieces)
+    boxes = sub_boxes(env, pieces)
     eps = float(np.finfo(np.float32 if real == "float" else np.float64).eps)
 
     def rows(which: int) -> str:
@@ -571,7 +570,7 @@ def prove_c(
             raise AnalyzerError(f"frama-c failed on {folder / harness_name}: {last.strip()}")
         alarms = parse_alarms(log)
         tried.append({"eva_precision": precision, "subdivide_non_linear": subdivide,
-                      "boxes": len(sub_boxes(env, step, pieces)), "alarms": len(alarms)})  # fmt: skip
+                      "boxes": len(sub_boxes(env, pieces)), "alarms": len(alarms)})  # fmt: skip
         if not alarms:
             break
     seconds = time.perf_counter() - t0

@@ -177,13 +177,12 @@ def test_an_overflowing_law_reports_its_alarm_and_exits_1(tmp_path, capsys):
     assert len(report["precision"]["attempts"]) > 1
 
 
-def test_sub_boxes_cover_the_envelope(envelopes, derivations):
+def test_sub_boxes_cover_the_envelope(envelopes):
     """Every point of the envelope lies in some sub-box of a split (random points, checked one by one)."""
     env = envelopes["cmg_rotor"]
-    step = build_step(derivations["cmg_rotor"].design)
     rng = np.random.default_rng(1)
     for pieces in (2, 4):
-        boxes = sub_boxes(env, step, pieces)
+        boxes = sub_boxes(env, pieces)
         assert len(boxes) == pieces**2
         for _ in range(300):
             x = {k: rng.uniform(lo, hi) for k, (lo, hi) in env.states.items()}
