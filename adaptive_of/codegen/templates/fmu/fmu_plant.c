@@ -1,0 +1,104 @@
+/* The simulated plant as an FMU model: the spec's equations with its true parameters, integrated by
+ * the generated RK4 Function (its substeps over each communication step, the command held), behind
+ * the DAC (round to a code, saturate, scale) and the floor encoder of the C target loop
+ * (adaptive_of/codegen/harness/loop.c), operation for operation.
+ *
+ * Hand-written and design-agnostic: every generated name comes from aof_fmu_binding.h. */
+#include "aof_fmu_model.h"
+#include "aof_fmu_binding.h"
+
+#include <math.h>
+
+#define NY AOF_FMU_NY
+#define NP AOF_FMU_NP
+
+struct aof_model {
+  double x[2 * NY]; /* x1 then x2 */
+  double u[NY];     /* the command, DAC counts */
+  double p[NP > 0 ? NP : 1];
+  int iw[AOF_FMU_PLANT_SZ_IW];
+  double w[AOF_FMU_PLANT_SZ_W];
+};
+
+const char *const aof_model_token = AOF_FMU_TOKEN;
+
+size_t aof_model_size(void) { return sizeof(aof_model); }
+
+void aof_model_init(aof_model *m) {
+  static const double x1_0[NY] = AOF_FMU_X1_0, x2_0[NY] = AOF_FMU_X2_0;
+  static const double p0[NP > 0 ? NP : 1] = AOF_FMU_PLANT_P;
+  int i;
+  for (i = 0; i < NY; ++i) {
+    m->x[i] = x1_0[i];
+    m->x[NY + i] = x2_0[i];
+    m->u[i] = 0.0;
+  }
+  for (i = 0; i < NP; ++i) m->p[i] = p0[i];
+}
+
+/* The DAC of loop.c: round to the nearest code, saturate at +-DAC_MAX; a NaN gives 0. */
+static double dac(double u) {
+  double code;
+  if (u != u) return 0.0;
+  code = floor(u + 0.5);
+  if (code > AOF_FMU_DAC_MAX) code = AOF_FMU_DAC_MAX;
+  if (code < -AOF_FMU_DAC_MAX) code = -AOF_FMU_DAC_MAX;
+  return code;
+}
+
+int aof_model_get_float(aof_model *m, uint32_t vr, double *value) {
+  if (vr >= AOF_FMU_VR_X && vr < AOF_FMU_VR_X + 2 * NY) {
+    *value = m->x[vr - AOF_FMU_VR_X];
+  } else if (vr >= AOF_FMU_VR_U && vr < AOF_FMU_VR_U + NY) {
+    *value = m->u[vr - AOF_FMU_VR_U];
+  } else if (vr >= AOF_FMU_VR_P && vr < AOF_FMU_VR_P + NP) {
+    *value = m->p[vr - AOF_FMU_VR_P];
+  } else {
+    return -1;
+  }
+  return 0;
+}
+
+int aof_model_set_float(aof_model *m, uint32_t vr, double value) {
+  if (vr >= AOF_FMU_VR_U && vr < AOF_FMU_VR_U + NY) {
+    m->u[vr - AOF_FMU_VR_U] = value;
+  } else if (vr >= AOF_FMU_VR_P && vr < AOF_FMU_VR_P + NP) {
+    m->p[vr - AOF_FMU_VR_P] = value;
+  } else {
+    return -1;
+  }
+  return 0;
+}
+
+/* The encoder of loop.c: the floor of the position in counts, as a 32-bit hardware counter. */
+int aof_model_get_int(aof_model *m, uint32_t vr, int32_t *value) {
+  int64_t counts;
+  if (vr < AOF_FMU_VR_COUNTS || vr >= AOF_FMU_VR_COUNTS + NY) return -1;
+  counts = (int64_t)floor(m->x[vr - AOF_FMU_VR_COUNTS] * AOF_FMU_COUNTS_PER_UNIT);
+  *value = (int32_t)(uint32_t)(uint64_t)counts;
+  return 0;
+}
+
+int aof_model_set_int(aof_model *m, uint32_t vr, int32_t value) {
+  (void)m;
+  (void)vr;
+  (void)value;
+  return -1;
+}
+
+int aof_model_do_step(aof_model *m, double h) {
+  const double *arg[AOF_FMU_PLANT_SZ_ARG];
+  double *res[AOF_FMU_PLANT_SZ_RES];
+  double next[2 * NY], u[NY];
+  int i;
+  if (!(h > 0.0)) return -1;
+  for (i = 0; i < NY; ++i) u[i] = dac(m->u[i]) * AOF_FMU_U_PER_DAC;
+  arg[0] = m->x;
+  arg[1] = u;
+  arg[2] = m->p;
+  arg[3] = &h;
+  res[0] = next;
+  AOF_FMU_PLANT(arg, res, m->iw, m->w, 0);
+  for (i = 0; i < 2 * NY; ++i) m->x[i] = next[i];
+  return 0;
+}
