@@ -9,7 +9,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .core.errors import AdaptiveOfError, DesignError, SpecError, VerificationError
+from .core.errors import AdaptiveOfError, DesignError, MissingExtraError, SpecError, VerificationError
 from .core.version import __version__
 
 
@@ -87,6 +87,15 @@ def _codegen(args: argparse.Namespace) -> int:
         return 0
     for folder in code.write(out):
         print(f"wrote {folder}: {', '.join(sorted(n for n in code.files if n.startswith(folder.name + '/')))}")
+    return 0
+
+
+def _fmu(args: argparse.Namespace) -> int:
+    from .pipeline.steps import export_fmu
+
+    out = _out_folder(args.out)
+    for path in export_fmu(args.design, out, args.real, args.fmi, args.plant, args.unproven):
+        print(f"wrote {path} (FMI {args.fmi}.0 co-simulation)")
     return 0
 
 
@@ -290,6 +299,14 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--check", action="store_true", help="fail, naming each missing or stale file, if DIR differs")
     c.add_argument("--no-verify", action="store_true", help="skip the proofs before generating")
     c.set_defaults(run=_codegen)
+    f = sub.add_parser("fmu", help="build a co-simulation FMU of the controller (and of the plant)")
+    f.add_argument("design", metavar="NAME|PATH", help=design_help)
+    f.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    f.add_argument("--real", choices=("double", "float"), default="double", help="precision (default: double)")
+    f.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default: 2)")
+    f.add_argument("--plant", action="store_true", help="also the plant FMU (the spec's true plant, DAC, encoder)")
+    f.add_argument("--unproven", action="store_true", help="build for a design that fails a check, labelled so")
+    f.set_defaults(run=_fmu)
     s = sub.add_parser("simulate", help="simulate the closed loop, write CSV, summary and plots")
     s.add_argument("design", metavar="NAME|PATH", help=design_help)
     s.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -363,6 +380,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.run(args)
     except SpecError as exc:
         _say(f"error: {exc.one_line()}")
+        return 2
+    except MissingExtraError as exc:  # an optional dependency to install: invalid use, not a failed design
+        _say(f"error: {exc}")
         return 2
     except DesignError as exc:
         where = getattr(args, "design", None)

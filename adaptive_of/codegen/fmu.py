@@ -24,7 +24,7 @@ from xml.sax.saxutils import quoteattr
 
 import casadi as ca
 
-from ..core.errors import AdaptiveOfError
+from ..core.errors import require
 from ..core.version import __version__
 from ..plants.protocol import PlantModel
 from ..spec.model import Spec
@@ -45,22 +45,6 @@ FMI_HEADERS = {
     2: ("fmi2Functions.h", "fmi2FunctionTypes.h", "fmi2TypesPlatform.h"),
     3: ("fmi3Functions.h", "fmi3FunctionTypes.h", "fmi3PlatformTypes.h"),
 }
-
-
-class MissingExtraError(AdaptiveOfError):
-    """An optional dependency is not installed: the message names the extra to install."""
-
-
-def require(module: str, extra: str) -> object:
-    """Import an optional dependency, or raise :class:`MissingExtraError` naming ``pip install 'adaptive-of[extra]'``."""
-    import importlib
-
-    try:
-        return importlib.import_module(module)
-    except ImportError:
-        raise MissingExtraError(
-            f"{module} is not installed: pip install 'adaptive-of[{extra}]' (or pip install -e '.[{extra}]')"
-        ) from None
 
 
 @dataclass(frozen=True)

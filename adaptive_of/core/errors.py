@@ -46,3 +46,25 @@ class DesignError(AdaptiveOfError):
 
 class VerificationError(AdaptiveOfError):
     """The verifier met an expression it cannot reason about (an unsupported operation)."""
+
+
+class MissingExtraError(AdaptiveOfError):
+    """An optional dependency is not installed; the message names the extra to install (exit 2)."""
+
+
+def require(module: str, extra: str) -> object:
+    """Import an optional dependency, or raise MissingExtraError naming ``pip install 'adaptive-of[extra]'``.
+
+    Raises
+    ------
+    MissingExtraError
+        When ``module`` cannot be imported.
+    """
+    import importlib
+
+    try:
+        return importlib.import_module(module)
+    except ImportError:
+        raise MissingExtraError(
+            f"{module} is not installed: pip install 'adaptive-of[{extra}]' (from a checkout: pip install -e '.[{extra}]')"
+        ) from None

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..codegen.fmu import require
+from ..core.errors import require
 
 
 class _Instance:

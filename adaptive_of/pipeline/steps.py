@@ -129,6 +129,65 @@ def generate_c(
     return GeneratedCode(d.spec.name, tuple(generate(step, d.spec, r, model) for r in reals), unproven and not d.passed)
 
 
+def export_fmu(
+    d: Derivation | Spec | str | Path,
+    out: str | Path,
+    real: str = "double",
+    fmi: int = 2,
+    plant: bool = False,
+    unproven: bool = False,
+) -> list[Path]:
+    """Build the controller's co-simulation FMU (and with ``plant`` the simulated plant's) into ``out``.
+
+    Parameters
+    ----------
+    d : Derivation, Spec or str
+        A derivation (proved), or what :func:`derive` accepts.
+    out : str or Path
+        The folder the ``.fmu`` files are written to (created).
+    real : {"double", "float"}
+        The controller's precision.
+    fmi : {2, 3}
+        The FMI version (co-simulation).
+    plant : bool
+        Also the plant FMU: the spec's equations with its true parameters, the DAC and the encoder.
+    unproven : bool
+        Build even if a check fails (the description says so).
+
+    Returns
+    -------
+    list of Path
+        The FMU files written: ``<name>_controller.fmu`` (``_float`` in float), ``<name>_plant.fmu``.
+
+    Raises
+    ------
+    ProofError
+        If a check fails and ``unproven`` is False.
+    SpecError
+        For a bad precision or version, or a spec without [target].
+    MissingExtraError
+        Without FMPy (``pip install 'adaptive-of[fmu]'``).
+    """
+    from ..codegen.fmu import FMI_VERSIONS, build_fmu
+    from ..core.errors import require
+
+    if real not in ("double", "float"):
+        raise SpecError(f"real must be 'double' or 'float', got {real!r}")
+    if fmi not in FMI_VERSIONS:
+        raise SpecError(f"fmi must be 2 or 3, got {fmi!r}")
+    require("fmpy", "fmu")
+    d = _derivation(d)
+    if not unproven:
+        require_proof(d, "build an FMU of")
+    else:
+        d.design.require_constraints()
+    step = build_step(d.design)
+    model = plants.get(d.spec.plant_class).model(d.spec)
+    verdict_ = "proved: every check passed" if d.passed else f"UNPROVEN: fails {', '.join(d.failed)}"
+    kinds = ("controller", "plant") if plant else ("controller",)
+    return [build_fmu(step, d.spec, model, k, real, fmi, verdict_).write(out) for k in kinds]
+
+
 def simulate(  # noqa: ANN201 - a Trajectory
     d: Derivation | Spec | str | Path,
     mode: str = "continuous",
