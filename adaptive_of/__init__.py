@@ -11,9 +11,9 @@ The library is the way in; the ``adaptive-of`` command line prints what it retur
 The layers, bottom to top: ``core`` (errors, exact constants, expression language, roles, the
 SymPy bridge), ``spec`` (the spec as data and its reader), ``design`` (the symbolic design and
 the I&I construction), ``proof`` (the prover), ``plants`` (the plugin protocol, the registry and
-the built-in classes), ``codegen`` (the controller step, C, the toolchain), ``sim`` (runs and
-their summaries and figures), ``output`` (reports and files), ``pipeline`` (the library's steps)
-and ``studies`` (comparison, Monte Carlo, benchmarks, the microcontroller). No module imports
+the built-in classes), ``codegen`` (the controller step, C, the toolchain, FMUs), ``sim`` (runs
+and their summaries and figures), ``interop`` (FMUs in FMPy, python-control systems), ``output``
+(reports and files), ``pipeline`` (the library's steps) and ``studies`` (comparison, Monte Carlo, benchmarks, the microcontroller). No module imports
 one of a layer above it.
 """
 
@@ -32,6 +32,10 @@ _LAZY = {
     "RunResult": ("pipeline.results", "RunResult"),
     "derive": ("pipeline.steps", "derive"),
     "generate_c": ("pipeline.steps", "generate_c"),
+    "export_fmu": ("pipeline.steps", "export_fmu"),
+    "to_control": ("pipeline.steps", "to_control"),
+    "ControlSystems": ("interop.control", "ControlSystems"),
+    "MissingExtraError": ("core.errors", "MissingExtraError"),
     "run_all": ("pipeline.steps", "run_all"),
     "simulate": ("pipeline.steps", "simulate"),
     "verdict": ("pipeline.steps", "verdict"),
@@ -77,9 +81,11 @@ __all__ = [
     "CampaignSpec",
     "AdaptiveOfError",
     "Claim",
+    "ControlSystems",
     "Derivation",
     "DesignError",
     "ExprError",
+    "MissingExtraError",
     "GeneratedCode",
     "PlantClass",
     "PlantModel",
@@ -98,6 +104,7 @@ __all__ = [
     "compare",
     "derive",
     "designs_path",
+    "export_fmu",
     "generate_c",
     "load_spec",
     "parse_spec",
@@ -108,6 +115,7 @@ __all__ = [
     "run_mcu",
     "simulate",
     "spec_from_dict",
+    "to_control",
     "tune",
     "verdict",
 ]

@@ -13,7 +13,7 @@ import adaptive_of as aof
 
 PACKAGE = Path(aof.__file__).parent
 #: Sub-packages, bottom to top: a module may import its own layer or a lower one.
-LAYERS = ("core", "spec", "design", "proof", "plants", "codegen", "sim", "output", "pipeline", "studies")
+LAYERS = ("core", "spec", "design", "proof", "plants", "codegen", "sim", "interop", "output", "pipeline", "studies")
 TOP = ("__init__", "__main__", "cli")  # the library's face and the command line, above every layer
 
 

@@ -205,7 +205,7 @@ def controller_binding(step: Step, spec: Spec, real: str, token: str, variables:
 
 
 def plant_binding(step: Step, spec: Spec, token: str, variables: tuple[Variable, ...]) -> str:
-    """``aof_fmu_binding.h`` of a plant FMU: the generated plant's names, the target's constants, the value references."""
+    """``aof_fmu_binding.h`` of a plant FMU: the generated plant's names, the target's constants, value references."""
     first = _first_vr(variables)
     return render(
         "fmu/plant_binding.h.tmpl",
@@ -257,7 +257,9 @@ def _token(files: dict[str, str], description: str) -> str:
     return "{" + str(uuid.UUID(h.hexdigest()[:32])) + "}"
 
 
-def compile_library(sources: dict[str, str], headers: dict[str, bytes], real: str, out: Path, cc: str | None = None) -> None:
+def compile_library(
+    sources: dict[str, str], headers: dict[str, bytes], real: str, out: Path, cc: str | None = None
+) -> None:
     """Compile the FMU's C into a shared library with the strict flags (the FMI headers as system headers).
 
     Raises

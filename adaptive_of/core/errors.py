@@ -66,5 +66,5 @@ def require(module: str, extra: str) -> object:
         return importlib.import_module(module)
     except ImportError:
         raise MissingExtraError(
-            f"{module} is not installed: pip install 'adaptive-of[{extra}]' (from a checkout: pip install -e '.[{extra}]')"
+            f"{module} is not installed: pip install 'adaptive-of[{extra}]' (a checkout: pip install -e '.[{extra}]')"
         ) from None

@@ -188,6 +188,39 @@ def export_fmu(
     return [build_fmu(step, d.spec, model, k, real, fmi, verdict_).write(out) for k in kinds]
 
 
+def to_control(d: Derivation | Design | Spec | str | Path):  # noqa: ANN201 - a ControlSystems
+    """The design's loop as python-control systems: plant, continuous controller, closed loop, sampled controller.
+
+    Parameters
+    ----------
+    d : Derivation, Design, Spec or str
+        A derivation or a design, or a spec, a built-in name or a path (built, not proved).
+
+    Returns
+    -------
+    ControlSystems
+        ``.plant`` and ``.controller`` (continuous ``NonlinearIOSystem``, signals ``u`` and ``y``),
+        ``.closed_loop`` (their ``control.interconnect``) and its initial state ``.x0``; with a
+        [target], ``.sampled_controller`` (discrete time, ``dt = 1 / rate_hz``: raw counters in,
+        the saturated command in DAC counts out), ``.sampled_plant``, ``.sampled_loop`` and
+        ``.sampled_x0``.
+
+    Raises
+    ------
+    MissingExtraError
+        Without python-control (``pip install 'adaptive-of[control]'``).
+    """
+    from ..interop.control import to_control as systems
+
+    if isinstance(d, Derivation):
+        design = d.design
+    elif isinstance(d, Design):
+        design = d
+    else:
+        design = build_design(as_spec(d))
+    return systems(design)
+
+
 def simulate(  # noqa: ANN201 - a Trajectory
     d: Derivation | Spec | str | Path,
     mode: str = "continuous",
