@@ -13,8 +13,8 @@ SymPy bridge), ``spec`` (the spec as data and its reader), ``design`` (the symbo
 the I&I construction), ``proof`` (the prover), ``plants`` (the plugin protocol, the registry and
 the built-in classes), ``codegen`` (the controller step, C, the toolchain, FMUs), ``sim`` (runs
 and their summaries and figures), ``interop`` (FMUs in FMPy, python-control systems), ``output``
-(reports and files), ``pipeline`` (the library's steps) and ``studies`` (comparison, Monte Carlo, benchmarks, the microcontroller). No module imports
-one of a layer above it.
+(reports and files), ``pipeline`` (the library's steps) and ``studies`` (comparison, Monte Carlo,
+benchmarks, the microcontroller). No module imports one of a layer above it.
 """
 
 from .core.errors import AdaptiveOfError, DesignError, ExprError, SpecError, VerificationError

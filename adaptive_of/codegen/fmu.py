@@ -97,8 +97,9 @@ def controller_variables(step: Step) -> tuple[Variable, ...]:
         Variable(f"xc_{n}", vr_xc + i, "Real", "output", "discrete", f"controller state {n} at this sample", "xc")
         for i, n in enumerate(step.state_names)
     ]
-    out.append(Variable("fault", vr_fault, "Integer", "output", "discrete", "fault flags (latched)", "fault",
-                        depends=counts))
+    out.append(
+        Variable("fault", vr_fault, "Integer", "output", "discrete", "fault flags (latched)", "fault", depends=counts)
+    )
     return tuple(out)
 
 

@@ -74,8 +74,14 @@ def _instances(*paths: str | Path) -> Iterator[list[_Instance]]:
 
 
 def _names(inst: _Instance, base: str) -> list[str]:
-    return [base] if base in inst.vr else sorted((n for n in inst.vr if n.startswith(base + "_") and
-                                                  n[len(base) + 1 :].isdigit()), key=lambda n: int(n.rsplit("_", 1)[1]))
+    return (
+        [base]
+        if base in inst.vr
+        else sorted(
+            (n for n in inst.vr if n.startswith(base + "_") and n[len(base) + 1 :].isdigit()),
+            key=lambda n: int(n.rsplit("_", 1)[1]),
+        )
+    )
 
 
 def run_controller(path: str | Path, raw: np.ndarray) -> dict[str, np.ndarray]:
