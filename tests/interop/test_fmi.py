@@ -46,9 +46,8 @@ def built(tmp_path_factory):
                 f = build_fmu(step, design.spec, model, kind, "double", fmi)
                 paths[(name, kind, fmi, "double")] = f.write(out / f"{Path(name).stem}{fmi}")
     design, step, model = _parts("cmg_rotor")
-    paths[("cmg_rotor", "controller", 2, "float")] = build_fmu(step, design.spec, model, "controller", "float", 2).write(
-        out / "float"
-    )
+    fmu = build_fmu(step, design.spec, model, "controller", "float", 2)  # float: -Wdouble-promotion too
+    paths[("cmg_rotor", "controller", 2, "float")] = fmu.write(out / "float")
     return paths
 
 
