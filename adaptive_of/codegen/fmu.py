@@ -182,10 +182,7 @@ def model_description(
 def controller_binding(step: Step, spec: Spec, real: str, token: str, variables: tuple[Variable, ...]) -> str:
     """``aof_fmu_binding.h`` of a controller FMU: every generated name the glue uses, and the value references."""
     P, p = step.prefix.upper(), step.prefix
-    if step.ny == 1:
-        step_macro = f"#define AOF_FMU_STEP(s, raw, u) ((u)[0] = {p}_step((s), (raw)[0]))"
-    else:
-        step_macro = f"#define AOF_FMU_STEP(s, raw, u) {p}_step((s), (raw), (u))"
+    step_macro = render("fmu/step_scalar.h.tmpl" if step.ny == 1 else "fmu/step_vector.h.tmpl", p=p).rstrip("\n")
     first = _first_vr(variables)
     return render(
         "fmu/controller_binding.h.tmpl",

@@ -12,7 +12,6 @@ encoder of the C loop) it makes the quantised loop of ``simulate --mode discrete
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -184,11 +183,9 @@ def _sampled(design: Design, step: Step, ct: Any) -> tuple[Any, Any, Any, np.nda
         return output(x, u)
 
     c0 = Controller.start(step)
-    nx = step.nx
     states = [*(f"xc_{n}" for n in step.state_names), *(f"comp_{n}" for n in step.state_names),
               *(f"position_{i + 1}" for i in range(ny)), *(f"last_counts_{i + 1}" for i in range(ny)),
               "started", "r1_int", "r1_frac", "fault"]  # fmt: skip
-    assert len(states) == 2 * nx + 2 * ny + 4
     controller = ct.nlsys(ctrl_update, ctrl_output, inputs=counts, outputs=u_names, states=states, dt=dt,
                           name="sampled_controller")  # fmt: skip
     model = plants.get(spec.plant_class).model(spec)
@@ -210,8 +207,6 @@ def _sampled(design: Design, step: Step, ct: Any) -> tuple[Any, Any, Any, np.nda
                      name="sampled_plant")  # fmt: skip
     loop = ct.interconnect([plant, controller], inputs=[], outputs=[*counts, *u_names], dt=dt, name="sampled_loop")
     x0 = np.concatenate([np.array([*x1_0, *x2_0], dtype=float), _pack(c0)])
-    if not math.isfinite(float(np.sum(x0))):
-        raise DesignError("the sampled loop's initial state is not finite")
     return controller, plant, loop, x0
 
 

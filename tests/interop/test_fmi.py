@@ -18,7 +18,7 @@ from adaptive_of.codegen.fmu import build_fmu, compile_library, platform_folder 
 from adaptive_of.codegen.step import build_step  # noqa: E402
 from adaptive_of.codegen.toolchain import BuildError  # noqa: E402
 from adaptive_of.interop.fmi import cosimulate, run_controller  # noqa: E402
-from adaptive_of.pipeline.loading import load_spec  # noqa: E402
+from adaptive_of.pipeline.loading import load_spec, parse_spec  # noqa: E402
 from adaptive_of.pipeline.steps import build_design  # noqa: E402
 from adaptive_of.sim.runs import c_program, run_c  # noqa: E402
 
@@ -142,3 +142,20 @@ def test_without_fmpy_the_cli_names_the_extra(cli, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "fmpy", None)  # import fmpy now raises ImportError
     rc, _, err = cli("fmu", "cmg_rotor", "--out", str(tmp_path / "o"))
     assert rc == 2 and "adaptive-of[fmu]" in err and len(err.strip().splitlines()) == 1
+
+
+def test_three_positions_make_vector_signals_that_close_the_c_loop(tmp_path):
+    from ..conftest import spec_text
+    from ..sim.test_twin import COUPLED3_TARGET
+
+    spec = parse_spec(spec_text("coupled3") + COUPLED3_TARGET, "coupled3_target.toml")
+    design = build_design(spec)
+    step, model = build_step(design), plants.get(spec.plant_class).model(spec)
+    c = build_fmu(step, spec, model, "controller", "double", 3).write(tmp_path)
+    p = build_fmu(step, spec, model, "plant", "double", 2).write(tmp_path)  # FMI 2 and 3 FMUs in one loop
+    assert validate_fmu(str(c)) == [] and validate_fmu(str(p)) == []
+    raw = run_c(c_program(design), 2.0, 1)[0]
+    got = cosimulate(c, p, 2.0)
+    for i in (1, 2, 3):
+        assert np.array_equal(got[f"counts_{i}"], raw[f"counts_{i}"]) and np.array_equal(got[f"x1_{i}"], raw[f"x1_{i}"])
+        assert np.array_equal(got[f"u_{i}"], raw[f"u_cmd_{i}"])
