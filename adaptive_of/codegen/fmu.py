@@ -182,7 +182,7 @@ def model_description(
 def controller_binding(step: Step, spec: Spec, real: str, token: str, variables: tuple[Variable, ...]) -> str:
     """``aof_fmu_binding.h`` of a controller FMU: every generated name the glue uses, and the value references."""
     P, p = step.prefix.upper(), step.prefix
-    step_macro = render("fmu/step_scalar.h.tmpl" if step.ny == 1 else "fmu/step_vector.h.tmpl", p=p).rstrip("\n")
+    step_macro = render("fmu/step_one.h.tmpl" if step.ny == 1 else "fmu/step_many.h.tmpl", p=p).rstrip("\n")
     first = _first_vr(variables)
     return render(
         "fmu/controller_binding.h.tmpl",
