@@ -204,7 +204,7 @@ def test_a_million_inputs_raise_no_floating_point_exception(tmp_path, real):
 def test_the_stable_ln_cosh_survives_codegen():
     for real in ("double", "float"):
         code = (GEN / f"cmg_rotor_{real}" / "cmg_rotor_law.c").read_text()
-        body = code[code.index("static int casadi_f0") :]
+        body = code[code.index("_law_f0(const") :]
         assert "log1p" in body and "exp" in body
         assert not re.search(r"\bcosh[f]?\(|\blog[f]?\(", body)
 

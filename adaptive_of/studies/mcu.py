@@ -486,6 +486,8 @@ def run_mcu(design_name_or_path: str, cpu: str = "cortex-m4f", t_end: float = 20
     if failed:
         raise McuError(f"{spec.name}: refusing to build a controller that fails {', '.join(failed)}")
     step = build_step(design)
+    if step.ny != 1:
+        raise SpecError(f"{spec.name}: the MCU replay feeds one encoder counter; the design has {step.ny}")
     counts, source = _counts(design, float(t_end))
     gen = generate(step, spec, target.real)
     with tempfile.TemporaryDirectory(prefix="adaptive-of-mcu-") as tmp:
@@ -555,7 +557,8 @@ def _write_sources(d: Path, files: dict[str, str], prefix: str, counts: np.ndarr
             (d / name).write_text(text)
     for name in HARNESS_FILES:
         shutil.copyfile(HARNESS / name, d / name)
-    binding = string.Template((HARNESS / "controller.h.tmpl").read_text()).substitute(prefix=prefix)
+    binding = string.Template((HARNESS / "controller.h.tmpl").read_text())
+    binding = binding.substitute(prefix=prefix, PREFIX=prefix.upper())
     (d / "replay_controller.h").write_text(binding)
     header, source_c = _counts_source(counts)
     (d / "replay_counts.h").write_text(header)

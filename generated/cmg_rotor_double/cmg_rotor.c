@@ -3,87 +3,118 @@
  * Written by adaptive-of 0.2.0 with casadi 3.8.2.
  * generated; do not edit. */
 
+#include <math.h>
+#include <stddef.h>
+
 #include "cmg_rotor.h"
 #include "cmg_rotor_law.h"
 
-#include <math.h>
-
 void cmg_rotor_init(cmg_rotor_state *s) {
-  int i;
-  s->xc[0] = 0.0; /* z */
-  s->xc[1] = 0.0; /* theta_hat_1 */
-  s->xc[2] = 2000.0; /* theta_hat_2 */
-  s->xc[3] = 1.0; /* theta_hat_3 */
-  s->xc[4] = -30000.0; /* r2_dev */
-  s->xc[5] = 0.0; /* r3 */
-  s->position = 0;
-  s->last_counts = 0;
-  s->counter_mask = CMG_ROTOR_COUNTER_MASK;
-  s->started = 0;
+  int32_t i;
+  s->xc[CMG_ROTOR_XC_Z] = 0.0;
+  s->xc[CMG_ROTOR_XC_THETA_HAT_1] = 0.0;
+  s->xc[CMG_ROTOR_XC_THETA_HAT_2] = 2000.0;
+  s->xc[CMG_ROTOR_XC_THETA_HAT_3] = 1.0;
+  s->xc[CMG_ROTOR_XC_R2_DEV] = -30000.0;
+  s->xc[CMG_ROTOR_XC_R3] = 0.0;
+  s->position[0] = 0;
+  for (i = 0; i < CMG_ROTOR_NY; ++i) {
+    s->last_counts[i] = 0;
+    s->u[i] = 0.0;
+  }
+  for (i = 0; i < CMG_ROTOR_NX; ++i) {
+    s->comp[i] = 0.0;
+  }
+  for (i = 0; i < CMG_ROTOR_NEST; ++i) {
+    s->est[i] = 0.0;
+  }
+  for (i = 0; i < CMG_ROTOR_NBETA; ++i) {
+    s->beta[i] = 0.0;
+  }
   s->r1_int = 0;
-  s->r1_frac = 0;
-  s->u = 0;
-  s->u_sat = 0;
-  s->dr1 = 0;
+  s->r1_frac = 0.0;
+  s->counter_mask = CMG_ROTOR_COUNTER_MASK;
+  s->started = 0u;
   s->fault = 0u;
-  for (i = 0; i < CMG_ROTOR_NEST; ++i) s->est[i] = 0;
-  for (i = 0; i < CMG_ROTOR_NBETA; ++i) s->beta[i] = 0;
-  for (i = 0; i < CMG_ROTOR_NX; ++i) s->comp[i] = 0;
 }
 
-cmg_rotor_real cmg_rotor_step(cmg_rotor_state *s, int32_t counts) {
-  cmg_rotor_real y;
-  int i, ok;
-  if (s->started) {
-    /* unwrap the counter in integers: the difference modulo 2^bits, as a signed step */
-    uint32_t d = ((uint32_t)counts - (uint32_t)s->last_counts) & s->counter_mask;
-    int64_t delta = (int64_t)d;
-    if (d > (s->counter_mask >> 1)) delta -= (int64_t)s->counter_mask + 1;
-    s->position += delta;
-  }
-  s->started = 1;
-  s->last_counts = counts;
-  if (s->fault) return 0;
-  /* position error formed in integer counts before any rounding */
-  y = (cmg_rotor_real)(s->position - s->r1_int) - s->r1_frac;
-  s->arg[0] = &y;
-  s->arg[1] = s->xc;
-  s->res[0] = &s->u;
-  s->res[1] = &s->u_sat;
-  s->res[2] = s->dxc;
-  s->res[3] = s->est;
-  s->res[4] = s->beta;
-  s->res[5] = &s->dr1;
-  s->res[6] = 0;
-  s->res[7] = 0;
-  cmg_rotor_law(s->arg, s->res, s->iw, s->w, 0);
-  /* xc + dxc by compensated (Kahan) summation, clamped, tiny values flushed (adaptive_of.discrete.integrate) */
-  for (i = 0; i < CMG_ROTOR_NX; ++i) {
-    cmg_rotor_real d = s->dxc[i] - s->comp[i];
-    cmg_rotor_real t = s->xc[i] + d;
-    cmg_rotor_real c = (t - s->xc[i]) - d;
-    if (t > -1e-30 && t < 1e-30) {
-      t = 0;
-      c = 0;
+void cmg_rotor_step(cmg_rotor_state *s, const int32_t counts[CMG_ROTOR_NY], cmg_rotor_real u[CMG_ROTOR_NY]) {
+  cmg_rotor_work w;
+  int32_t i;
+  uint32_t ok = 1u;
+  for (i = 0; i < CMG_ROTOR_NY; ++i) {
+    if (s->started != 0u) {
+      /* unwrap the counter in integers: the difference modulo 2^bits, as a signed step */
+      uint32_t d = ((uint32_t)counts[i] - (uint32_t)s->last_counts[i]) & s->counter_mask;
+      int64_t delta = (int64_t)d;
+      if (d > (s->counter_mask >> 1u)) {
+        delta -= (int64_t)s->counter_mask;
+        delta -= 1;
+      }
+      s->position[i] += delta;
     }
-    s->xc_next[i] = t;
-    s->comp_next[i] = c;
+    s->last_counts[i] = counts[i];
+    u[i] = 0.0;
   }
-  ok = isfinite(s->u) && isfinite(s->dr1);
-  for (i = 0; i < CMG_ROTOR_NX; ++i) ok = ok && isfinite(s->xc_next[i]);
-  if (!ok) {
-    s->fault |= CMG_ROTOR_FAULT_NONFINITE;
-    return 0;
+  s->started = 1u;
+  if (s->fault == 0u) {
+    {
+      /* the position error formed in integer counts before any rounding */
+      int64_t e = s->position[0] - s->r1_int;
+      w.y[0] = (cmg_rotor_real)e - s->r1_frac;
+    }
+    w.arg[0] = w.y;
+    w.arg[1] = s->xc;
+    w.res[0] = s->u;
+    w.res[1] = u;
+    w.res[2] = w.xc_next; /* dxc, turned into the next states in place below */
+    w.res[3] = s->est;
+    w.res[4] = s->beta;
+    w.res[5] = &w.dr1;
+    w.dr1 = 0.0; /* the law writes it; set first so that no path reads it unset */
+    w.res[6] = NULL;
+    w.res[7] = NULL;
+    (void)cmg_rotor_law(w.arg, w.res, NULL, NULL, 0);
+    /* xc + dxc by compensated (Kahan) summation, clamped, tiny values flushed (codegen.step.integrate) */
+    for (i = 0; i < CMG_ROTOR_NX; ++i) {
+      cmg_rotor_real d = w.xc_next[i] - s->comp[i];
+      cmg_rotor_real t = s->xc[i] + d;
+      cmg_rotor_real c = (t - s->xc[i]) - d;
+      if ((t > -1e-30) && (t < 1e-30)) {
+        t = 0.0;
+        c = 0.0;
+      }
+      w.xc_next[i] = t;
+      w.comp_next[i] = c;
+      if (isfinite(t) == 0) {
+        ok = 0u;
+      }
+    }
+    for (i = 0; i < CMG_ROTOR_NY; ++i) {
+      if (isfinite(s->u[i]) == 0) {
+        ok = 0u;
+      }
+    }
+    if (isfinite(w.dr1) == 0) {
+      ok = 0u;
+    }
+    if (ok != 0u) {
+      for (i = 0; i < CMG_ROTOR_NX; ++i) {
+        s->xc[i] = w.xc_next[i];
+        s->comp[i] = w.comp_next[i];
+      }
+      {
+        /* the position reference advances by dr1 counts: the integer part carried into r1_int */
+        cmg_rotor_real frac = s->r1_frac + w.dr1;
+        cmg_rotor_real k = floor(frac);
+        s->r1_int += (int64_t)k;
+        s->r1_frac = frac - k;
+      }
+    } else {
+      s->fault |= CMG_ROTOR_FAULT_NONFINITE;
+      for (i = 0; i < CMG_ROTOR_NY; ++i) {
+        u[i] = 0.0;
+      }
+    }
   }
-  for (i = 0; i < CMG_ROTOR_NX; ++i) {
-    s->xc[i] = s->xc_next[i];
-    s->comp[i] = s->comp_next[i];
-  }
-  {
-    cmg_rotor_real frac = s->r1_frac + s->dr1;
-    cmg_rotor_real k = floor(frac);
-    s->r1_int += (int64_t)k;
-    s->r1_frac = frac - k;
-  }
-  return s->u_sat;
 }

@@ -6,6 +6,27 @@
 #ifndef CMG_ROTOR_H
 #define CMG_ROTOR_H
 
+/* The cmg_rotor controller, the only header an application includes.
+ *
+ *   cmg_rotor_state s;                 every byte the controller keeps between samples: no heap, no globals
+ *   cmg_rotor_init(&s);                the spec's initial conditions; the fault flags cleared
+ *   cmg_rotor_step(&s, counts, u);     one sample, every CMG_ROTOR_DT s:
+ *       counts[CMG_ROTOR_NY]  in: the raw encoder counters (int32_t; they may wrap, see CMG_ROTOR_COUNTER_MASK)
+ *       u[CMG_ROTOR_NY]       out: the commands, DAC counts, saturated to [-CMG_ROTOR_U_MAX, CMG_ROTOR_U_MAX]
+ *
+ * The same signature for one position or several. The step cannot fail: when a result is not finite
+ * the commands are 0, the states keep their last finite values and CMG_ROTOR_FAULT_NONFINITE is latched in
+ * s.fault; from then on the step only follows the counters and writes 0 until cmg_rotor_init. s.xc (indices
+ * CMG_ROTOR_XC_*), s.est, s.beta and s.u are the last sample's values, for logging; s.counter_mask may be set
+ * after init for a narrower counter. The step's scratch, cmg_rotor_work (CasADi's arguments and results),
+ * lives on the step's own stack, never in the state.
+ *
+ * Sizes (a test compiles sizeof against these numbers):
+ *   sizeof(cmg_rotor_state) = 112 B on LP64 (x86-64, AArch64), 112 B on ILP32 (Cortex-M, arm-none-eabi)
+ *   sizeof(cmg_rotor_work)  = 136 B on LP64, 96 B on ILP32
+ * cmg_rotor_work is sized from CasADi's cmg_rotor_law_SZ_*: SZ_ARG 2, SZ_RES 8, SZ_IW 0, SZ_W 0
+ * (a size of 0 declares no array). */
+
 #include <stdint.h>
 
 #ifdef __cplusplus
@@ -35,39 +56,37 @@ typedef float cmg_rotor_real;
 /* Fault flags (latched until cmg_rotor_init). */
 #define CMG_ROTOR_FAULT_NONFINITE 1u
 
-/* The whole controller: no heap, no globals. CasADi's work arrays are sized from
- * cmg_rotor_law_work (sz_arg 2, sz_res 8, sz_iw 0, sz_w 21). */
+/* The controller's state: what it keeps from one sample to the next. */
 typedef struct {
-  cmg_rotor_real xc[CMG_ROTOR_NX];        /* z, theta_hat_1, theta_hat_2, theta_hat_3, r2_dev, r3 */
-  int64_t position;          /* unwrapped encoder position, counts */
-  int32_t last_counts;       /* last raw counter value */
-  uint32_t counter_mask;     /* CMG_ROTOR_COUNTER_MASK, or set after init */
-  int started;               /* 0 until the first sample */
-  int64_t r1_int;            /* position reference: integer counts ... */
-  cmg_rotor_real r1_frac;           /* ... plus a fraction in [0, 1) */
-  cmg_rotor_real u;                 /* command before saturation, last sample */
-  cmg_rotor_real est[CMG_ROTOR_NEST];     /* theta_hat_i + beta_i, last sample */
-  cmg_rotor_real beta[CMG_ROTOR_NBETA];    /* beta_i, last sample */
-  uint32_t fault;            /* CMG_ROTOR_FAULT_* bits */
-  /* outputs and work of the CasADi law */
-  cmg_rotor_real comp[CMG_ROTOR_NX];      /* Kahan compensation of each state */
-  cmg_rotor_real u_sat;
-  cmg_rotor_real dxc[CMG_ROTOR_NX];       /* Euler increments T * f(xc, y) */
-  cmg_rotor_real xc_next[CMG_ROTOR_NX];
-  cmg_rotor_real comp_next[CMG_ROTOR_NX];
-  cmg_rotor_real dr1;
-  const cmg_rotor_real *arg[2];
-  cmg_rotor_real *res[8];
-  int iw[1];
-  cmg_rotor_real w[21];
+  int64_t position[CMG_ROTOR_NY];       /* unwrapped encoder positions, counts */
+  int64_t r1_int;                       /* position reference: integer counts ... */
+  int32_t last_counts[CMG_ROTOR_NY];    /* last raw counter values */
+  uint32_t counter_mask;                /* CMG_ROTOR_COUNTER_MASK, or set after init */
+  uint32_t started;                     /* 0 until the first sample */
+  uint32_t fault;                       /* CMG_ROTOR_FAULT_* bits, latched until init */
+  cmg_rotor_real xc[CMG_ROTOR_NX];      /* z, theta_hat_1, theta_hat_2, theta_hat_3, r2_dev, r3 */
+  cmg_rotor_real comp[CMG_ROTOR_NX];    /* Kahan compensation of each state */
+  cmg_rotor_real r1_frac;               /* ... plus a fraction in [0, 1) */
+  cmg_rotor_real u[CMG_ROTOR_NY];       /* commands before saturation, DAC counts, last sample */
+  cmg_rotor_real est[CMG_ROTOR_NEST];   /* theta_hat_i + beta_i, last sample */
+  cmg_rotor_real beta[CMG_ROTOR_NBETA]; /* beta_i, last sample */
 } cmg_rotor_state;
+
+/* The step's scratch, on its stack: meaningless between calls. */
+typedef struct {
+  const cmg_rotor_real *arg[2];           /* CasADi's inputs: y, xc */
+  cmg_rotor_real *res[8];                 /* CasADi's outputs: u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi */
+  cmg_rotor_real y[CMG_ROTOR_NY];         /* the law's input: position error or positions, counts */
+  cmg_rotor_real xc_next[CMG_ROTOR_NX];   /* the law's increments dxc, then the next states */
+  cmg_rotor_real comp_next[CMG_ROTOR_NX]; /* the next Kahan compensations */
+  cmg_rotor_real dr1;                     /* the position reference's advance this sample, counts */
+} cmg_rotor_work;
 
 /* Load the spec's initial conditions and clear the fault flags. */
 void cmg_rotor_init(cmg_rotor_state *s);
 
-/* One sample: takes the raw encoder counter (it may wrap), returns the saturated
- * command in DAC counts. On a non-finite result the command is 0 and the fault is latched. */
-cmg_rotor_real cmg_rotor_step(cmg_rotor_state *s, int32_t counts);
+/* One sample: unwrap the counters, evaluate the law, write the saturated commands to u. */
+void cmg_rotor_step(cmg_rotor_state *s, const int32_t counts[CMG_ROTOR_NY], cmg_rotor_real u[CMG_ROTOR_NY]);
 
 #ifdef __cplusplus
 }

@@ -9,126 +9,70 @@
  *   3) user code: owned by the user
  *
  */
-#ifdef __cplusplus
-extern "C" {
-#endif
 
-/* How to prefix internal symbols */
-#ifdef CASADI_CODEGEN_PREFIX
-  #define CASADI_NAMESPACE_CONCAT(NS, ID) _CASADI_NAMESPACE_CONCAT(NS, ID)
-  #define _CASADI_NAMESPACE_CONCAT(NS, ID) NS ## ID
-  #define CASADI_PREFIX(ID) CASADI_NAMESPACE_CONCAT(CODEGEN_PREFIX, ID)
-#else
-  #define CASADI_PREFIX(ID) cmg_rotor_law_ ## ID
-#endif
-
+/* Kept from CasADi's output: the law's evaluation and the helpers it calls. The rest of CasADi's
+ * interface (sparsity, names, work-size and reference-counting queries) is not emitted. */
 #include <math.h>
+#include <stddef.h>
 
-#ifndef casadi_real
-#define casadi_real float
-#endif
+#include "cmg_rotor_law.h"
 
-#ifndef casadi_int
-#define casadi_int int
-#endif
-
-/* Add prefix to internal symbols */
-#define casadi_f0 CASADI_PREFIX(f0)
-#define casadi_fabs CASADI_PREFIX(fabs)
-#define casadi_fmax CASADI_PREFIX(fmax)
-#define casadi_fmin CASADI_PREFIX(fmin)
-#define casadi_log1p CASADI_PREFIX(log1p)
-#define casadi_s0 CASADI_PREFIX(s0)
-#define casadi_s1 CASADI_PREFIX(s1)
-#define casadi_s2 CASADI_PREFIX(s2)
-#define casadi_sq CASADI_PREFIX(sq)
-
-/* Symbol visibility in DLLs */
-#ifndef CASADI_SYMBOL_EXPORT
-  #if defined(_WIN32) || defined(__WIN32__) || defined(__CYGWIN__)
-    #if defined(STATIC_LINKED)
-      #define CASADI_SYMBOL_EXPORT
-    #else
-      #define CASADI_SYMBOL_EXPORT __declspec(dllexport)
-    #endif
-  #elif defined(__GNUC__) && defined(GCC_HASCLASSVISIBILITY)
-    #define CASADI_SYMBOL_EXPORT __attribute__ ((visibility ("default")))
-  #else
-    #define CASADI_SYMBOL_EXPORT
-  #endif
-#endif
-
-casadi_real casadi_fabs(casadi_real x) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>0 ? x : -x;
-#else
+static casadi_real cmg_rotor_law_fabs(casadi_real x) {
   return fabsf(x);
-#endif
 }
 
-casadi_real casadi_log1p(casadi_real x) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return logf(1+x);
-#else
+static casadi_real cmg_rotor_law_log1p(casadi_real x) {
   return log1pf(x);
-#endif
 }
 
-casadi_real casadi_fmax(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x>y ? x : y;
-#else
+static casadi_real cmg_rotor_law_fmax(casadi_real x, casadi_real y) {
   return fmaxf(x, y);
-#endif
 }
 
-casadi_real casadi_fmin(casadi_real x, casadi_real y) {
-/* Pre-c99 compatibility */
-#if __STDC_VERSION__ < 199901L
-  return x<y ? x : y;
-#else
+static casadi_real cmg_rotor_law_fmin(casadi_real x, casadi_real y) {
   return fminf(x, y);
-#endif
 }
 
-casadi_real casadi_sq(casadi_real x) { return x*x;}
+static casadi_real cmg_rotor_law_sq(casadi_real x) { return x*x;}
 
-/* Configuration this file was compiled with */
-CASADI_SYMBOL_EXPORT void cmg_rotor_law_casadi_version(int* major, int* minor, int* patch) {
-  *major = 3;
-  *minor = 8;
-  *patch = 2;
-}
-CASADI_SYMBOL_EXPORT int cmg_rotor_law_casadi_int_size(void) { return (int) sizeof(casadi_int); }
-CASADI_SYMBOL_EXPORT int cmg_rotor_law_casadi_real_size(void) { return (int) sizeof(casadi_real); }
-
-static const casadi_int casadi_s0[3] = {1, 1, 1};
-static const casadi_int casadi_s1[3] = {6, 1, 1};
-static const casadi_int casadi_s2[3] = {3, 1, 1};
-
-/* cmg_rotor_law:(y,xc[6])->(u,u_sat,dxc[6],est[3],beta[3],dr1,xc_lo[6],xc_hi[6]) */
-static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+static int cmg_rotor_law_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   (void)iw;
   (void)w;
   (void)mem;
-  casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
-  casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20;
-  a00=arg[1]? arg[1][1] : 0;
+  casadi_real a00;
+  casadi_real a01;
+  casadi_real a02;
+  casadi_real a03;
+  casadi_real a04;
+  casadi_real a05;
+  casadi_real a06;
+  casadi_real a07;
+  casadi_real a08;
+  casadi_real a09;
+  casadi_real a10;
+  casadi_real a11;
+  casadi_real a12;
+  casadi_real a13;
+  casadi_real a14;
+  casadi_real a15;
+  casadi_real a16;
+  casadi_real a17;
+  casadi_real a18;
+  casadi_real a19;
+  casadi_real a20;
+  a00=arg[1][1];
   a01=1.00000001e-07f;
-  a02=arg[0]? arg[0][0] : 0;
+  a02=arg[0][0];
   a01=(a01*a02);
   a03=0.5f;
   a03=(a03*a02);
   a04=30000.0f;
-  a05=arg[1]? arg[1][4] : 0;
+  a05=arg[1][4];
   a04=(a04+a05);
   a06=9.0f;
   a07=(a06*a02);
   a08=16.0f;
-  a09=arg[1]? arg[1][0] : 0;
+  a09=arg[1][0];
   a09=(a08*a09);
   a07=(a07-a09);
   a09=(a04+a07);
@@ -141,17 +85,17 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a09=(a02-a04);
   a09=(a09-a07);
   a03=(a03*a09);
-  a10=arg[1]? arg[1][2] : 0;
+  a10=arg[1][2];
   a11=-416.666656f;
   a12=0.00300000003f;
   a13=(a04+a07);
   a13=(a13-a02);
   a13=(a12*a13);
-  a13=casadi_fabs(a13);
+  a13=cmg_rotor_law_fabs(a13);
   a14=-2.0f;
   a15=(a14*a13);
   a15=expf(a15);
-  a15=casadi_log1p(a15);
+  a15=cmg_rotor_law_log1p(a15);
   a13=(a13+a15);
   a15=0.693147182f;
   a13=(a13-a15);
@@ -159,10 +103,10 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a17=(a06*a02);
   a16=(a16-a17);
   a16=(a12*a16);
-  a16=casadi_fabs(a16);
+  a16=cmg_rotor_law_fabs(a16);
   a17=(a14*a16);
   a17=expf(a17);
-  a17=casadi_log1p(a17);
+  a17=cmg_rotor_law_log1p(a17);
   a16=(a16+a17);
   a16=(a16-a15);
   a13=(a13-a16);
@@ -172,10 +116,10 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a09=tanhf(a09);
   a13=(a13*a09);
   a03=(a03+a13);
-  a13=arg[1]? arg[1][3] : 0;
+  a13=arg[1][3];
   a09=9.99999997e-07f;
   a09=(a09*a02);
-  a16=arg[1]? arg[1][5] : 0;
+  a16=arg[1][5];
   a15=(a07-a16);
   a17=(a08*a07);
   a15=(a15+a17);
@@ -201,22 +145,22 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a15=(a15*a17);
   a03=(a03+a15);
   a03=(-a03);
-  if (res[0]!=0) res[0][0]=a03;
+  if (res[0] != NULL) { res[0][0]=a03; }
   a15=-32767.0f;
-  a03=casadi_fmax(a03,a15);
+  a03=cmg_rotor_law_fmax(a03,a15);
   a15=32767.0f;
-  a03=casadi_fmin(a03,a15);
-  if (res[1]!=0) res[1][0]=a03;
+  a03=cmg_rotor_law_fmin(a03,a15);
+  if (res[1] != NULL) { res[1][0]=a03; }
   a03=0.00100000005f;
   a15=(a03*a07);
-  if (res[2]!=0) res[2][0]=a15;
+  if (res[2] != NULL) { res[2][0]=a15; }
   a15=1.00000001e-10f;
-  a17=casadi_sq(a07);
+  a17=cmg_rotor_law_sq(a07);
   a18=(a02*a16);
   a17=(a17+a18);
   a18=(a04*a07);
   a17=(a17+a18);
-  a18=casadi_sq(a02);
+  a18=cmg_rotor_law_sq(a02);
   a17=(a17+a18);
   a18=(a02*a04);
   a17=(a17-a18);
@@ -227,7 +171,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a18=(a18*a07);
   a17=(a17+a18);
   a15=(a15*a17);
-  if (res[2]!=0) res[2][1]=a15;
+  if (res[2] != NULL) { res[2][1]=a15; }
   a15=-0.00124999997f;
   a17=(a08*a07);
   a18=(a16-a17);
@@ -251,12 +195,12 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a19=(a19*a12);
   a18=(a18-a19);
   a15=(a15*a18);
-  if (res[2]!=0) res[2][2]=a15;
+  if (res[2] != NULL) { res[2][2]=a15; }
   a15=9.99999972e-10f;
   a14=(a14*a16);
   a14=(a14-a05);
   a05=(a02*a14);
-  a18=casadi_sq(a07);
+  a18=cmg_rotor_law_sq(a07);
   a19=(a06*a18);
   a05=(a05+a19);
   a19=(a16*a07);
@@ -264,7 +208,7 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a05=(a05-a18);
   a08=(a08*a18);
   a05=(a05-a08);
-  a08=casadi_sq(a02);
+  a08=cmg_rotor_law_sq(a02);
   a05=(a05-a08);
   a18=256.0f;
   a19=(a02*a07);
@@ -290,129 +234,40 @@ static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a06=(a06*a07);
   a05=(a05+a06);
   a15=(a15*a05);
-  if (res[2]!=0) res[2][3]=a15;
+  if (res[2] != NULL) { res[2][3]=a15; }
   a16=(a03*a16);
-  if (res[2]!=0) res[2][4]=a16;
+  if (res[2] != NULL) { res[2][4]=a16; }
   a03=(a03*a14);
-  if (res[2]!=0) res[2][5]=a03;
+  if (res[2] != NULL) { res[2][5]=a03; }
   a00=(a00+a01);
-  if (res[3]!=0) res[3][0]=a00;
+  if (res[3] != NULL) { res[3][0]=a00; }
   a10=(a10+a11);
-  if (res[3]!=0) res[3][1]=a10;
+  if (res[3] != NULL) { res[3][1]=a10; }
   a13=(a13+a09);
-  if (res[3]!=0) res[3][2]=a13;
-  if (res[4]!=0) res[4][0]=a01;
-  if (res[4]!=0) res[4][1]=a11;
-  if (res[4]!=0) res[4][2]=a09;
+  if (res[3] != NULL) { res[3][2]=a13; }
+  if (res[4] != NULL) { res[4][0]=a01; }
+  if (res[4] != NULL) { res[4][1]=a11; }
+  if (res[4] != NULL) { res[4][2]=a09; }
   a09=1000.0f;
   a04=(a04/a09);
-  if (res[5]!=0) res[5][0]=a04;
+  if (res[5] != NULL) { res[5][0]=a04; }
   a04=-3.00000001e+38f;
-  if (res[6]!=0) res[6][0]=a04;
-  if (res[6]!=0) res[6][1]=a04;
-  if (res[6]!=0) res[6][2]=a04;
-  if (res[6]!=0) res[6][3]=a04;
-  if (res[6]!=0) res[6][4]=a04;
-  if (res[6]!=0) res[6][5]=a04;
+  if (res[6] != NULL) { res[6][0]=a04; }
+  if (res[6] != NULL) { res[6][1]=a04; }
+  if (res[6] != NULL) { res[6][2]=a04; }
+  if (res[6] != NULL) { res[6][3]=a04; }
+  if (res[6] != NULL) { res[6][4]=a04; }
+  if (res[6] != NULL) { res[6][5]=a04; }
   a04=3.00000001e+38f;
-  if (res[7]!=0) res[7][0]=a04;
-  if (res[7]!=0) res[7][1]=a04;
-  if (res[7]!=0) res[7][2]=a04;
-  if (res[7]!=0) res[7][3]=a04;
-  if (res[7]!=0) res[7][4]=a04;
-  if (res[7]!=0) res[7][5]=a04;
+  if (res[7] != NULL) { res[7][0]=a04; }
+  if (res[7] != NULL) { res[7][1]=a04; }
+  if (res[7] != NULL) { res[7][2]=a04; }
+  if (res[7] != NULL) { res[7][3]=a04; }
+  if (res[7] != NULL) { res[7][4]=a04; }
+  if (res[7] != NULL) { res[7][5]=a04; }
   return 0;
 }
 
-CASADI_SYMBOL_EXPORT int cmg_rotor_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
-  return casadi_f0(arg, res, iw, w, mem);
+int cmg_rotor_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return cmg_rotor_law_f0(arg, res, iw, w, mem);
 }
-
-CASADI_SYMBOL_EXPORT int cmg_rotor_law_checkout(void) {
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT void cmg_rotor_law_release(int mem) {
-  (void)mem;
-}
-
-CASADI_SYMBOL_EXPORT void cmg_rotor_law_incref(void) {
-}
-
-CASADI_SYMBOL_EXPORT void cmg_rotor_law_decref(void) {
-}
-
-CASADI_SYMBOL_EXPORT casadi_int cmg_rotor_law_n_in(void) { return 2;}
-
-CASADI_SYMBOL_EXPORT casadi_int cmg_rotor_law_n_out(void) { return 8;}
-
-CASADI_SYMBOL_EXPORT casadi_real cmg_rotor_law_default_in(casadi_int i) {
-  switch (i) {
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* cmg_rotor_law_name_in(casadi_int i) {
-  switch (i) {
-    case 0: return "y";
-    case 1: return "xc";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const char* cmg_rotor_law_name_out(casadi_int i) {
-  switch (i) {
-    case 0: return "u";
-    case 1: return "u_sat";
-    case 2: return "dxc";
-    case 3: return "est";
-    case 4: return "beta";
-    case 5: return "dr1";
-    case 6: return "xc_lo";
-    case 7: return "xc_hi";
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* cmg_rotor_law_sparsity_in(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT const casadi_int* cmg_rotor_law_sparsity_out(casadi_int i) {
-  switch (i) {
-    case 0: return casadi_s0;
-    case 1: return casadi_s0;
-    case 2: return casadi_s1;
-    case 3: return casadi_s2;
-    case 4: return casadi_s2;
-    case 5: return casadi_s0;
-    case 6: return casadi_s1;
-    case 7: return casadi_s1;
-    default: return 0;
-  }
-}
-
-CASADI_SYMBOL_EXPORT int cmg_rotor_law_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 2;
-  if (sz_res) *sz_res = 8;
-  if (sz_iw) *sz_iw = 0;
-  if (sz_w) *sz_w = 0;
-  return 0;
-}
-
-CASADI_SYMBOL_EXPORT int cmg_rotor_law_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
-  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
-  if (sz_res) *sz_res = 8*sizeof(casadi_real*);
-  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
-  if (sz_w) *sz_w = 0*sizeof(casadi_real);
-  return 0;
-}
-
-
-#ifdef __cplusplus
-} /* extern "C" */
-#endif

@@ -9,6 +9,10 @@
  *   3) user code: owned by the user
  *
  */
+
+#ifndef CMG_ROTOR_LAW_H
+#define CMG_ROTOR_LAW_H
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -21,27 +25,13 @@ extern "C" {
 #define casadi_int int
 #endif
 
+/* The law (CasADi's calling convention): arg[0] = y, arg[1] = xc, neither NULL; res[k] receives
+ * output k (u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi), or nothing where res[k] is NULL. Work sizes (cmg_rotor_law_SZ_*):
+ * arg 2, res 8, iw 0, w 0; iw or w may be NULL where its size is 0. Returns 0. */
 int cmg_rotor_law(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int cmg_rotor_law_checkout(void);
-void cmg_rotor_law_release(int mem);
-void cmg_rotor_law_incref(void);
-void cmg_rotor_law_decref(void);
-casadi_int cmg_rotor_law_n_in(void);
-casadi_int cmg_rotor_law_n_out(void);
-casadi_real cmg_rotor_law_default_in(casadi_int i);
-const char* cmg_rotor_law_name_in(casadi_int i);
-const char* cmg_rotor_law_name_out(casadi_int i);
-const casadi_int* cmg_rotor_law_sparsity_in(casadi_int i);
-const casadi_int* cmg_rotor_law_sparsity_out(casadi_int i);
-int cmg_rotor_law_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int cmg_rotor_law_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define cmg_rotor_law_SZ_ARG 2
-#define cmg_rotor_law_SZ_RES 8
-#define cmg_rotor_law_SZ_IW 0
-#define cmg_rotor_law_SZ_W 0
-void cmg_rotor_law_casadi_version(int* major, int* minor, int* patch);
-int cmg_rotor_law_casadi_int_size(void);
-int cmg_rotor_law_casadi_real_size(void);
+
 #ifdef __cplusplus
-} /* extern "C" */
+}
+#endif
+
 #endif

@@ -20,6 +20,13 @@ static double uniform(void) { /* xorshift64*, in [0, 1) */
   return (double)((rng_state * 2685821657736338717ULL) >> 11) / 9007199254740992.0;
 }
 
+/* One sample of a one-position controller: its command. */
+static aof_real step1(aof_state *s, int32_t counts) {
+  aof_real u[AOF_NY];
+  aof_step(s, &counts, u);
+  return u[0];
+}
+
 static double sym(double scale) { return (2.0 * uniform() - 1.0) * scale; }
 
 /* log-uniform magnitude in [lo, hi] with a random sign */
@@ -40,13 +47,13 @@ static int fuzz(long n) {
     aof_init(&s);
     for (i = 0; i < AOF_NX; ++i) s.xc[i] = (aof_real)(extreme ? wide(1e-6, 1e9) : sym(OPERATING[i]));
     err = extreme ? (int64_t)wide(1.0, 2147483647.0) : (int64_t)sym(200.0);
-    s.started = 1;
-    s.last_counts = (int32_t)(int64_t)sym(2147483647.0);
-    s.position = (int64_t)sym(4.0e18);
-    s.r1_int = s.position - err;
+    s.started = 1u;
+    s.last_counts[0] = (int32_t)(int64_t)sym(2147483647.0);
+    s.position[0] = (int64_t)sym(4.0e18);
+    s.r1_int = s.position[0] - err;
     s.r1_frac = (aof_real)uniform();
     feclearexcept(FE_ALL_EXCEPT);
-    (void)aof_step(&s, s.last_counts + (int32_t)sym(1000.0));
+    (void)step1(&s, s.last_counts[0] + (int32_t)sym(1000.0));
     if (fetestexcept(FE_OVERFLOW | FE_INVALID | FE_DIVBYZERO)) {
       if (bad < 3) {
         fprintf(stderr, "exception at input %ld (extreme %d): err %lld xc", k, extreme, (long long)err);
@@ -67,22 +74,22 @@ static int fault(void) {
   const double poison[2] = {NAN, INFINITY};
   for (i = 0; i < 2; ++i) {
     aof_init(&s);
-    (void)aof_step(&s, 0);
+    (void)step1(&s, 0);
     s.xc[0] = (aof_real)poison[i];
-    u = aof_step(&s, 30);
+    u = step1(&s, 30);
     if (u != 0 || s.fault == 0u) return printf("poisoned state not caught\n"), 1;
     s.xc[0] = 0;
-    u = aof_step(&s, 60);
+    u = step1(&s, 60);
     if (u != 0 || s.fault == 0u) return printf("fault not latched\n"), 1;
     aof_init(&s);
-    (void)aof_step(&s, 0);
-    u = aof_step(&s, 30);
+    (void)step1(&s, 0);
+    u = step1(&s, 30);
     if (s.fault != 0u || !isfinite(u)) return printf("init does not clear the fault\n"), 1;
   }
   aof_init(&s);
-  (void)aof_step(&s, 0);
+  (void)step1(&s, 0);
   s.r1_frac = (aof_real)NAN; /* a corrupt reference makes the position error NaN */
-  u = aof_step(&s, 30);
+  u = step1(&s, 30);
   if (u != 0 || s.fault == 0u) return printf("NaN position error not caught\n"), 1;
   printf("fault handling ok\n");
   return 0;
@@ -93,9 +100,9 @@ static int probe(double value) {
   int i;
   aof_init(&s);
   for (i = 0; i < AOF_NX; ++i) s.xc[i] = (aof_real)value;
-  s.started = 1;
+  s.started = 1u;
   feclearexcept(FE_ALL_EXCEPT);
-  (void)aof_step(&s, 0);
+  (void)step1(&s, 0);
   printf("raised %d\n", fetestexcept(FE_OVERFLOW | FE_INVALID | FE_DIVBYZERO) != 0);
   return 0;
 }

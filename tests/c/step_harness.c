@@ -13,9 +13,10 @@ int main(void) {
   aof_init(&s);
   while (scanf("%lld %lld %d %lld %lld %lf", &counts, &last, &started, &position, &r1_int, &r1_frac) == 6) {
     aof_real out;
-    s.last_counts = (int32_t)last;
-    s.started = started;
-    s.position = (int64_t)position;
+    int32_t raw = (int32_t)counts;
+    s.last_counts[0] = (int32_t)last;
+    s.started = (uint32_t)started;
+    s.position[0] = (int64_t)position;
     s.r1_int = (int64_t)r1_int;
     s.r1_frac = (aof_real)r1_frac;
     s.fault = 0u;
@@ -24,8 +25,8 @@ int main(void) {
       s.xc[i] = (aof_real)x;
       s.comp[i] = 0; /* each line is a fresh state: no compensation carried over */
     }
-    out = aof_step(&s, (int32_t)counts);
-    printf("%.17g %.17g %lld %lld %.17g %u", (double)out, (double)s.u, (long long)s.position, (long long)s.r1_int,
+    aof_step(&s, &raw, &out);
+    printf("%.17g %.17g %lld %lld %.17g %u", (double)out, (double)s.u[0], (long long)s.position[0], (long long)s.r1_int,
            (double)s.r1_frac, (unsigned)s.fault);
     for (i = 0; i < AOF_NX; ++i) printf(" %.17g", (double)s.xc[i]);
     for (i = 0; i < AOF_NEST; ++i) printf(" %.17g", (double)s.est[i]);

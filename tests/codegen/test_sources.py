@@ -144,7 +144,7 @@ def test_freestanding_no_heap_no_stdio_no_globals(tmp_path, real):
 
 def test_float_code_is_float_throughout():
     code = (GEN / "cmg_rotor_float" / "cmg_rotor_law.c").read_text()
-    body = code[code.index("static int casadi_f0") :]
+    body = code[code.index("_law_f0(const") :]
     literals = re.findall(r"(?<![\w.])(\d+\.\d*(?:e[-+]?\d+)?|\d+e[-+]?\d+)(f?)(?![\w.])", body)
     assert literals and all(suffix == "f" for _, suffix in literals)
     assert not re.search(r"\b(tanh|exp|log1p|fabs|log)\(", body)
@@ -294,9 +294,9 @@ def test_op_counts_match_the_generated_c():
 
     counts = op_counts(build_step(build_design(load_spec("cmg_rotor"))).function)["transcendental_calls"]
     code = (GEN / "cmg_rotor_double" / "cmg_rotor_law.c").read_text()
-    body = code[code.index("static int casadi_f0") :]
+    body = code[code.index("_law_f0(const") :]
     for name, n in counts.items():
-        assert len(re.findall(rf"\b(?:casadi_)?{name}\(", body)) == n, name
+        assert len(re.findall(rf"\b(?:\w+_law_)?{name}\(", body)) == n, name
 
 
 @pytest.mark.skipif(shutil.which("g++") is None, reason="no C++ compiler")
@@ -307,8 +307,9 @@ def test_the_header_compiles_as_cpp_and_links_the_c_controller(tmp_path, real):
     main = tmp_path / "main.cpp"
     main.write_text(
         '#include "cmg_rotor.h"\n#include <cstdio>\n'
-        "int main() { cmg_rotor_state s; cmg_rotor_init(&s); cmg_rotor_real u = cmg_rotor_step(&s, 0);\n"
-        '  std::printf("%g %u\\n", (double)u, (unsigned)s.fault); return 0; }\n'
+        "int main() { cmg_rotor_state s; cmg_rotor_init(&s);\n"
+        "  const int32_t counts[CMG_ROTOR_NY] = {0}; cmg_rotor_real u[CMG_ROTOR_NY]; cmg_rotor_step(&s, counts, u);\n"
+        '  std::printf("%g %u\\n", (double)u[0], (unsigned)s.fault); return 0; }\n'
     )
     objs = []
     for c in ("cmg_rotor.c", "cmg_rotor_law.c"):

@@ -261,7 +261,7 @@ def test_the_modified_law_compiles_strict_in_both_precisions(tmp_path, make_spec
         if robust == DEAD_ZONE:  # the switch and the clip reach the C
             assert ("fabsf(" if real == "float" else "fabs(") in law
         if real == "float":
-            assert not re.search(r"\b(tanh|exp|log1p|fabs|fmin|fmax)\(", law[law.index("static int casadi_f0") :])
+            assert not re.search(r"\b(tanh|exp|log1p|fabs|fmin|fmax)\(", law[law.index("_law_f0(const") :])
         extra = ["-Wdouble-promotion"] if real == "float" else []
         for src in ("cmg_rotor_robust.c", "cmg_rotor_robust_law.c"):
             res = subprocess.run(

@@ -36,18 +36,20 @@ int main(int argc, char **argv) {
   aof_init(&start);
   for (i = 0; i < AOF_NX; ++i) start.xc[i] = (aof_real)strtod(argv[4 + i], NULL);
   start.started = 1;
-  start.position = 0;
-  start.last_counts = 0;
+  start.position[0] = 0;
+  start.last_counts[0] = 0;
   start.r1_int = -(int64_t)strtod(argv[3], NULL); /* position error y at the first sample */
   start.r1_frac = 0;
   for (r = 0; r < reps; ++r) {
     double t0, t1;
-    int32_t counts = 0;
+    int32_t counts[AOF_NY] = {0};
+    aof_real u[AOF_NY];
     memcpy(&s, &start, sizeof s);
     t0 = now_ns();
     for (k = 0; k < steps; ++k) {
-      counts += 30; /* 30000 counts/s at 1 kHz */
-      sink += (double)aof_step(&s, counts);
+      counts[0] += 30; /* 30000 counts/s at 1 kHz */
+      aof_step(&s, counts, u);
+      sink += (double)u[0];
     }
     t1 = now_ns();
     per[r] = (t1 - t0) / (double)steps;

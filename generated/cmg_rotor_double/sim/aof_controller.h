@@ -42,8 +42,8 @@ typedef cmg_rotor_real aof_real;
 #define AOF_PLANT_SZ_W CMG_ROTOR_PLANT_SZ_W
 /* One sample of the controller: raw counters in, saturated commands (DAC counts) out. */
 #define aof_step cmg_rotor_step
-#define AOF_STEP(s, raw, u) ((u)[0] = cmg_rotor_step((s), (raw)[0]))
-/* The command before saturation and the position reference, for logging. */
-#define AOF_U_UNSAT(s, i) ((double)(s)->u)
+#define AOF_STEP(s, raw, u) cmg_rotor_step((s), (raw), (u))
+/* The command before saturation, for logging. */
+#define AOF_U_UNSAT(s, i) ((double)(s)->u[i])
 
 #endif

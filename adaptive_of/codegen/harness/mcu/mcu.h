@@ -12,11 +12,11 @@
 #define AOF_SYST_CVR (*(volatile uint32_t *)0xE000E018u)
 #define AOF_SYST_MASK 0x00FFFFFFu
 
-typedef aof_real (*aof_step_fn)(aof_state *s, int32_t counts);
+typedef void (*aof_step_fn)(aof_state *s, const int32_t counts[AOF_NY], aof_real u[AOF_NY]);
 
 void aof_exit(int ok);
 /* Same signature as the step and does nothing: the calibration of the measurement. */
-aof_real aof_empty_step(aof_state *s, int32_t counts);
+void aof_empty_step(aof_state *s, const int32_t counts[AOF_NY], aof_real u[AOF_NY]);
 /* Exactly 2 * n instructions (subs + bne per turn): the instructions-per-tick check. */
 void aof_spin(uint32_t n);
 

@@ -2,10 +2,10 @@
  * compiler cannot inline them into the measured call site. */
 #include "mcu.h"
 
-aof_real aof_empty_step(aof_state *s, int32_t counts) {
+void aof_empty_step(aof_state *s, const int32_t counts[AOF_NY], aof_real u[AOF_NY]) {
   (void)s;
   (void)counts;
-  return 0;
+  u[0] = 0;
 }
 
 void aof_spin(uint32_t n) {

@@ -81,10 +81,11 @@ static void put_hex(char tag, const void *data, size_t bytes, size_t n) {
 static uint32_t measure(aof_step_fn f, int32_t counts) {
   uint32_t t0, t1;
   int r;
+  aof_real u[AOF_NY];
   t0 = AOF_SYST_CVR;
   for (r = 0; r < AOF_REPS; ++r) {
     scratch = ctl;
-    (void)f(&scratch, counts);
+    f(&scratch, &counts, u);
   }
   t1 = AOF_SYST_CVR;
   return (t0 - t1) & AOF_SYST_MASK; /* a down-counter; the mask handles the reload */
@@ -113,7 +114,7 @@ int main(void) {
 #ifdef AOF_LIBM_LOG
   aof_log_on = 1;
 #endif
-  for (k = 0; k < AOF_N_COUNTS; ++k) u_out[k] = aof_step(&ctl, aof_counts[k]);
+  for (k = 0; k < AOF_N_COUNTS; ++k) aof_step(&ctl, &aof_counts[k], &u_out[k]);
 #ifdef AOF_LIBM_LOG
   aof_log_on = 0;
   aof_log_end();
@@ -126,8 +127,9 @@ int main(void) {
   for (k = 0; k < AOF_CAL; ++k) empty_ticks[k] = measure(empty_fn, aof_counts[k % AOF_N_COUNTS]);
   aof_init(&ctl);
   for (k = 0; k < AOF_N_COUNTS; ++k) {
+    aof_real u[AOF_NY];
     ticks[k] = measure(step_fn, aof_counts[k]);
-    (void)aof_step(&ctl, aof_counts[k]);
+    aof_step(&ctl, &aof_counts[k], u);
   }
   printf("k stack_used %lu\n", (unsigned long)(sp - (uintptr_t)p));
   printf("k stack_size %lu\n", (unsigned long)(sp - (uintptr_t)__stack_bottom));
