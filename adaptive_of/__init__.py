@@ -51,6 +51,7 @@ _LAZY = {
     "certify": ("studies.certify", "certify"),
     "run_campaign": ("studies.montecarlo", "run_campaign"),
     "run_mcu": ("studies.mcu", "run_mcu"),
+    "misra_report": ("studies.misra", "misra_report"),
     "TuneSpec": ("studies.tuning", "TuneSpec"),
     "tune": ("studies.tuning", "tune"),
 }
@@ -100,6 +101,7 @@ __all__ = [
     "designs_path",
     "generate_c",
     "load_spec",
+    "misra_report",
     "parse_spec",
     "plant_class",
     "register_plant_class",

@@ -207,6 +207,17 @@ def _mcu(args: argparse.Namespace) -> int:
     return 0 if report.bitexact or report.max_abs_u_diff < 1e-3 else 1
 
 
+def _misra(args: argparse.Namespace) -> int:
+    from .studies.misra import misra_report
+
+    report = misra_report(args.design, args.real)
+    print(json.dumps(report.as_dict(), indent=2) if args.json else report.text())
+    if not report.passed:
+        _say(f"MISRA C:2012 rules without a written deviation: {', '.join(report.undeviated)}")
+        return 1
+    return 0
+
+
 def _montecarlo(args: argparse.Namespace) -> int:
     from .output.fsio import write_files
     from .studies.montecarlo import CampaignSpec, parse_vary, run_campaign, text
@@ -317,6 +328,11 @@ def parser() -> argparse.ArgumentParser:
     m.add_argument("--t-end", type=float, default=20.0, metavar="S", help="replayed seconds (default 20)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(run=_mcu)
+    x = sub.add_parser("misra", help="MISRA C:2012 report of the generated C (cppcheck), each rule's deviation")
+    x.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
+    x.add_argument("--real", choices=("double", "float"), help="one precision (default: both)")
+    x.add_argument("--json", action="store_true", help="print one JSON object")
+    x.set_defaults(run=_misra)
     o = sub.add_parser("montecarlo", help="run a Monte Carlo campaign of sampled plants on Dask")
     o.add_argument("design", metavar="NAME|PATH", help=design_help)
     o.add_argument("--runs", type=int, required=True, metavar="N", help="number of sampled plants")

@@ -41,7 +41,6 @@ void cmg_rotor_init(cmg_rotor_state *s) {
 void cmg_rotor_step(cmg_rotor_state *s, const int32_t counts[CMG_ROTOR_NY], cmg_rotor_real u[CMG_ROTOR_NY]) {
   cmg_rotor_work w;
   int32_t i;
-  uint32_t ok = 1u;
   for (i = 0; i < CMG_ROTOR_NY; ++i) {
     if (s->started != 0u) {
       /* unwrap the counter in integers: the difference modulo 2^bits, as a signed step */
@@ -58,6 +57,7 @@ void cmg_rotor_step(cmg_rotor_state *s, const int32_t counts[CMG_ROTOR_NY], cmg_
   }
   s->started = 1u;
   if (s->fault == 0u) {
+    uint32_t ok = 1u;
     {
       /* the position error formed in integer counts before any rounding */
       int64_t e = s->position[0] - s->r1_int;

@@ -258,21 +258,38 @@ def test_float_build_holds_for_an_hour(loops):
     assert last["counts"][-1] > 1.07e8  # one hour at 270 rpm
 
 
+@pytest.fixture(scope="module")
+def pendulum_gen(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pendulum")
+    import adaptive_of as aof
+
+    aof.generate_c("pendulum").write(out)
+    return out
+
+
 @needs_gcc
-def test_sanitizers_report_nothing_over_60_s(tmp_path):
-    folder = GEN / "cmg_rotor_double"
+@pytest.mark.parametrize(
+    "design, real, seconds", [("cmg_rotor", "double", 60), ("cmg_rotor", "float", 20), ("pendulum", "double", 20),
+                              ("pendulum", "float", 20)]
+)  # fmt: skip
+def test_sanitizers_report_nothing(tmp_path, request, design, real, seconds):
+    """ASan and UBSan (no recovery) on the C loop: the loop, the generated step and the plant, run cleanly."""
+    folder = (GEN if design == "cmg_rotor" else request.getfixturevalue("pendulum_gen")) / f"{design}_{real}"
     exe = tmp_path / "loop_asan"
-    cmd = ["gcc", *STRICT, "-O1", "-g", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
+    cmd = ["gcc", *flags.strict(real), "-O1", "-g", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
            "-fno-sanitize-recover=all", f"-I{folder}", f"-I{folder / 'sim'}", "-o", str(exe),
-           str(HARNESS / "loop.c"), str(folder / "sim" / "cmg_rotor_plant.c"), str(folder / "cmg_rotor.c"),
-           str(folder / "cmg_rotor_law.c"), "-lm"]  # fmt: skip
+           str(HARNESS / "loop.c"), str(folder / "sim" / f"{design}_plant.c"), str(folder / f"{design}.c"),
+           str(folder / f"{design}_law.c"), "-lm"]  # fmt: skip
     build = subprocess.run(cmd, capture_output=True, text=True)
     if build.returncode != 0 and ("asan" in build.stderr or "ubsan" in build.stderr):
         pytest.skip(f"sanitizer runtime missing: {build.stderr.strip()[:200]}")
     assert build.returncode == 0, build.stderr
-    res = subprocess.run([str(exe), "--t-end", "60", "--every", "1000"], capture_output=True, text=True)
+    res = subprocess.run([str(exe), "--t-end", str(seconds), "--every", "1000", "--stats"], capture_output=True,
+                         text=True)  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert res.stderr == ""
+    assert res.stderr.startswith("stats: ") and res.stderr.count("\n") == 1, res.stderr  # nothing but the stats
+    assert "diverged 0" in res.stderr and "fault 0" in res.stderr
+    assert res.stdout.count("\n") == seconds + 2  # header, t = 0 .. seconds
 
 
 @needs_gcc
