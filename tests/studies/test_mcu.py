@@ -3,7 +3,9 @@
 import importlib
 import json
 import math
+import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -118,6 +120,14 @@ def test_flash_ram_and_stack_figures_are_consistent(report):
     # the painted high-water includes libm's frames, -fstack-usage only the controller's
     assert 0 < st["su"] <= st["painted"] < 4096
     assert report.ram_bytes == report.state_bytes + st["painted"]
+
+
+def test_the_m4f_state_is_the_header_s_ilp32_size_and_the_ram_within_420_bytes(m4f):
+    """sizeof on the target (printed by the image) is the ILP32 size the float header states; RAM budget 420 B."""
+    header = (Path(__file__).resolve().parents[2] / "generated" / "cmg_rotor_float" / "cmg_rotor.h").read_text()
+    stated = re.search(r"sizeof\(cmg_rotor_state\) = \d+ B on LP64.*?, (\d+) B on ILP32", header)
+    assert stated and m4f.state_bytes == int(stated.group(1))
+    assert m4f.ram_bytes <= 420, (m4f.state_bytes, m4f.stack_bytes)
 
 
 def test_instruction_counts_are_plausible(report):
