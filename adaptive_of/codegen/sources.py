@@ -308,8 +308,8 @@ def _work_fields(step: Step, sizes: dict[str, int]) -> list[layout.Field]:
     ]
     if step.clamped:
         fields += [
-            f(real, "xc_lo", "projection box of each state", f"{P}_NX", nx),
-            f(real, "xc_hi", "", f"{P}_NX", nx),
+            f(real, "xc_lo", "the projection box: lower bounds of the states ...", f"{P}_NX", nx),
+            f(real, "xc_hi", "... and its upper bounds", f"{P}_NX", nx),
         ]
     fields.append(f(real, "dr1", "the position reference's advance this sample, counts"))
     return fields
