@@ -56,6 +56,7 @@ _LAZY = {
     "prove_c": ("studies.prove_c", "prove_c"),
     "run_campaign": ("studies.montecarlo", "run_campaign"),
     "run_mcu": ("studies.mcu", "run_mcu"),
+    "misra_report": ("studies.misra", "misra_report"),
     "TuneSpec": ("studies.tuning", "TuneSpec"),
     "tune": ("studies.tuning", "tune"),
 }
@@ -108,6 +109,7 @@ __all__ = [
     "export_fmu",
     "generate_c",
     "load_spec",
+    "misra_report",
     "parse_spec",
     "plant_class",
     "prove_c",

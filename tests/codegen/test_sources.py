@@ -144,7 +144,7 @@ def test_freestanding_no_heap_no_stdio_no_globals(tmp_path, real):
 
 def test_float_code_is_float_throughout():
     code = (GEN / "cmg_rotor_float" / "cmg_rotor_law.c").read_text()
-    body = code[code.index("static int casadi_f0") :]
+    body = code[code.index("_law_f0(const") :]
     literals = re.findall(r"(?<![\w.])(\d+\.\d*(?:e[-+]?\d+)?|\d+e[-+]?\d+)(f?)(?![\w.])", body)
     assert literals and all(suffix == "f" for _, suffix in literals)
     assert not re.search(r"\b(tanh|exp|log1p|fabs|log)\(", body)
@@ -258,21 +258,38 @@ def test_float_build_holds_for_an_hour(loops):
     assert last["counts"][-1] > 1.07e8  # one hour at 270 rpm
 
 
+@pytest.fixture(scope="module")
+def pendulum_gen(tmp_path_factory):
+    out = tmp_path_factory.mktemp("pendulum")
+    import adaptive_of as aof
+
+    aof.generate_c("pendulum").write(out)
+    return out
+
+
 @needs_gcc
-def test_sanitizers_report_nothing_over_60_s(tmp_path):
-    folder = GEN / "cmg_rotor_double"
+@pytest.mark.parametrize(
+    "design, real, seconds", [("cmg_rotor", "double", 60), ("cmg_rotor", "float", 20), ("pendulum", "double", 20),
+                              ("pendulum", "float", 20)]
+)  # fmt: skip
+def test_sanitizers_report_nothing(tmp_path, request, design, real, seconds):
+    """ASan and UBSan (no recovery) on the C loop: the loop, the generated step and the plant, run cleanly."""
+    folder = (GEN if design == "cmg_rotor" else request.getfixturevalue("pendulum_gen")) / f"{design}_{real}"
     exe = tmp_path / "loop_asan"
-    cmd = ["gcc", *STRICT, "-O1", "-g", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
+    cmd = ["gcc", *flags.strict(real), "-O1", "-g", "-fsanitize=address,undefined", "-fno-omit-frame-pointer",
            "-fno-sanitize-recover=all", f"-I{folder}", f"-I{folder / 'sim'}", "-o", str(exe),
-           str(HARNESS / "loop.c"), str(folder / "sim" / "cmg_rotor_plant.c"), str(folder / "cmg_rotor.c"),
-           str(folder / "cmg_rotor_law.c"), "-lm"]  # fmt: skip
+           str(HARNESS / "loop.c"), str(folder / "sim" / f"{design}_plant.c"), str(folder / f"{design}.c"),
+           str(folder / f"{design}_law.c"), "-lm"]  # fmt: skip
     build = subprocess.run(cmd, capture_output=True, text=True)
     if build.returncode != 0 and ("asan" in build.stderr or "ubsan" in build.stderr):
         pytest.skip(f"sanitizer runtime missing: {build.stderr.strip()[:200]}")
     assert build.returncode == 0, build.stderr
-    res = subprocess.run([str(exe), "--t-end", "60", "--every", "1000"], capture_output=True, text=True)
+    res = subprocess.run([str(exe), "--t-end", str(seconds), "--every", "1000", "--stats"], capture_output=True,
+                         text=True)  # fmt: skip
     assert res.returncode == 0, res.stderr
-    assert res.stderr == ""
+    assert res.stderr.startswith("stats: ") and res.stderr.count("\n") == 1, res.stderr  # nothing but the stats
+    assert "diverged 0" in res.stderr and "fault 0" in res.stderr
+    assert res.stdout.count("\n") == seconds + 2  # header, t = 0 .. seconds
 
 
 @needs_gcc
@@ -294,9 +311,9 @@ def test_op_counts_match_the_generated_c():
 
     counts = op_counts(build_step(build_design(load_spec("cmg_rotor"))).function)["transcendental_calls"]
     code = (GEN / "cmg_rotor_double" / "cmg_rotor_law.c").read_text()
-    body = code[code.index("static int casadi_f0") :]
+    body = code[code.index("_law_f0(const") :]
     for name, n in counts.items():
-        assert len(re.findall(rf"\b(?:casadi_)?{name}\(", body)) == n, name
+        assert len(re.findall(rf"\b(?:\w+_law_)?{name}\(", body)) == n, name
 
 
 @pytest.mark.skipif(shutil.which("g++") is None, reason="no C++ compiler")
@@ -307,8 +324,9 @@ def test_the_header_compiles_as_cpp_and_links_the_c_controller(tmp_path, real):
     main = tmp_path / "main.cpp"
     main.write_text(
         '#include "cmg_rotor.h"\n#include <cstdio>\n'
-        "int main() { cmg_rotor_state s; cmg_rotor_init(&s); cmg_rotor_real u = cmg_rotor_step(&s, 0);\n"
-        '  std::printf("%g %u\\n", (double)u, (unsigned)s.fault); return 0; }\n'
+        "int main() { cmg_rotor_state s; cmg_rotor_init(&s);\n"
+        "  const int32_t counts[CMG_ROTOR_NY] = {0}; cmg_rotor_real u[CMG_ROTOR_NY]; cmg_rotor_step(&s, counts, u);\n"
+        '  std::printf("%g %u\\n", (double)u[0], (unsigned)s.fault); return 0; }\n'
     )
     objs = []
     for c in ("cmg_rotor.c", "cmg_rotor_law.c"):
