@@ -182,7 +182,6 @@ def model_description(
 def controller_binding(step: Step, spec: Spec, real: str, token: str, variables: tuple[Variable, ...]) -> str:
     """``aof_fmu_binding.h`` of a controller FMU: every generated name the glue uses, and the value references."""
     P, p = step.prefix.upper(), step.prefix
-    step_macro = render("fmu/step_one.h.tmpl" if step.ny == 1 else "fmu/step_many.h.tmpl", p=p).rstrip("\n")
     first = _first_vr(variables)
     return render(
         "fmu/controller_binding.h.tmpl",
@@ -193,7 +192,6 @@ def controller_binding(step: Step, spec: Spec, real: str, token: str, variables:
         nest=len(step.est_names),
         rate_hz=c_literal(float(spec.target.rate_hz), "double"),
         counts0=", ".join(str(v) for v in step.position0),
-        step_macro=step_macro,
         vr_counts=first["counts"],
         vr_u=first["u"],
         vr_est=first.get("est", first["xc"]),

@@ -33,7 +33,9 @@ void aof_model_init(aof_model *m) {
   m->fresh = 0;
 }
 
-/* This sample's step on a copy of the controller: the copy becomes the state at doStep. */
+/* This sample's step on a copy of the controller: the copy becomes the state at doStep. The state is
+ * plain data holding no pointer (the step's scratch is on its own stack), so the copy is the
+ * controller itself and the state at the sample is untouched until doStep commits. */
 static void sample(aof_model *m) {
   if (m->fresh) return;
   m->next = m->s;
