@@ -219,19 +219,20 @@ class CProof:
 def api_names(step: Step) -> dict[str, str]:
     """Every name of the generated C API the harness uses, in one place (the template's only source of names)."""
     p = step.prefix
-    one = step.ny == 1
     return {
         "p": p,
         "P": p.upper(),
         "header": f"{p}.h",
         "state_t": f"{p}_state",
+        "real_t": f"{p}_real",
+        "work_t": f"{p}_work",  # the step's scratch, on its own stack: not in the state, not set by the harness
         "init": f"{p}_init",
-        "step_call": f"((u)[0] = {p}_step((s), (counts)[0]))" if one else f"{p}_step((s), (counts), (u))",
+        "step": f"{p}_step",  # void NAME_step(NAME_state *s, const int32_t counts[NAME_NY], NAME_real u[NAME_NY])
         "xc": "xc",
         "comp": "comp",
         "started": "started",
-        "position": "((s)->position)" if one else "((s)->position[i])",
-        "last_counts": "((s)->last_counts)" if one else "((s)->last_counts[i])",
+        "position": "position",  # int64_t position[NAME_NY], for one position as for several
+        "last_counts": "last_counts",  # int32_t last_counts[NAME_NY]
         "r1_int": "r1_int",
         "r1_frac": "r1_frac",
     }
@@ -450,7 +451,6 @@ def harness(step: Step, spec: Spec, real: str, env: Envelope, pieces: int, comma
         HARNESS,
         banner=banner(spec, real),
         command=command,
-        real=real,
         interval="Frama_C_float_interval" if real == "float" else "Frama_C_double_interval",
         nbox=len(boxes),
         state_doc=", ".join(step.state_names),

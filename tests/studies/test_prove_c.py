@@ -15,19 +15,26 @@ import pytest
 
 import adaptive_of as aof
 from adaptive_of.cli import main
-from adaptive_of.codegen.sources import TEMPLATES
+from adaptive_of.codegen.sources import TEMPLATES, generate, render
 from adaptive_of.codegen.step import build_step
 from adaptive_of.core.errors import SpecError
 from adaptive_of.sim import runs
 from adaptive_of.sim.schema import state_column
 from adaptive_of.spec.model import Envelope as SpecEnvelope
-from adaptive_of.studies.prove_c import envelope, prove_c, sub_boxes
+from adaptive_of.studies.prove_c import CONTRACTS, envelope, harness, prove_c, sub_boxes
 
 FRAMA_C = shutil.which("frama-c")
 needs_frama_c = pytest.mark.skipif(FRAMA_C is None, reason="frama-c not installed (apt-get install -y frama-c-base)")
 DESIGNS = ("cmg_rotor", "pendulum")
 KEYS = {"analyzer", "version", "envelope", "alarms", "coverage", "seconds", "harness"}
 EVERY = 7  # the containment run keeps every 7th sample: rows the envelope's own run (every 25th) never saw
+CC = shutil.which("gcc") or shutil.which("cc")
+#: Frama-C's builtins as plain C for a compiler: each interval gives its midpoint.
+FC_BUILTIN_STUB = """#include <stdint.h>
+static inline int Frama_C_interval(int lo, int hi) { return lo + (hi - lo) / 2; }
+static inline double Frama_C_double_interval(double lo, double hi) { return lo + (hi - lo) / 2; }
+static inline float Frama_C_float_interval(float lo, float hi) { return lo + (hi - lo) / 2; }
+"""
 
 EXP_SPEC = """
 name = "exp_law"
@@ -139,6 +146,28 @@ def test_the_harness_covers_the_envelope_outwards_in_float(proofs):
     for k, (name, (lo, hi)) in enumerate(r.envelope.states.items()):
         assert rows["XC_LO"][k] <= lo and rows["XC_HI"][k] >= hi, name
         assert np.float32(rows["XC_LO"][k]) == rows["XC_LO"][k]  # a float the C can hold exactly
+
+
+@pytest.mark.skipif(CC is None, reason="no C compiler")
+@pytest.mark.parametrize("name", DESIGNS)
+@pytest.mark.parametrize("real", ("double", "float"))
+def test_the_harness_compiles_against_the_generated_header(derivations, envelopes, name, real, tmp_path):
+    """Without Frama-C too: the harness, with its builtins stubbed, builds warning-free against the header and runs."""
+    d = derivations[name]
+    step = build_step(d.design)
+    for file, text in generate(step, d.spec, real).files.items():
+        (tmp_path / file).parent.mkdir(parents=True, exist_ok=True)
+        (tmp_path / file).write_text(text)
+    (tmp_path / CONTRACTS).write_text(render("libm_acsl.h.tmpl", banner=""))
+    (tmp_path / "__fc_builtin.h").write_text(FC_BUILTIN_STUB)
+    (tmp_path / "h.c").write_text(harness(step, d.spec, real, envelopes[name], 2, "frama-c -eva"))
+    p = step.prefix
+    exe = tmp_path / "h"
+    res = subprocess.run([CC, "-std=c99", "-Wall", "-Wextra", "-Werror", "-I", str(tmp_path), "-o", str(exe),
+                          str(tmp_path / "h.c"), str(tmp_path / f"{p}.c"), str(tmp_path / f"{p}_law.c"), "-lm"],
+                         capture_output=True, text=True)  # fmt: skip
+    assert res.returncode == 0, res.stderr
+    assert subprocess.run([str(exe)], capture_output=True).returncode == 0
 
 
 @pytest.mark.parametrize("name", DESIGNS)
