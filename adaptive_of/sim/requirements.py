@@ -113,21 +113,26 @@ def evaluate(traj: Any, summary: dict[str, Any], wanted: dict[str, float], satur
                     "text": text})  # fmt: skip
 
     where = f"from {start:g} s on" if start is not None else "over the last second"
+
+    def band(key: str, limit: float, unit: str, err: np.ndarray, scale: float = 1.0) -> None:
+        if not np.any(win):  # settling_time at or beyond the run's end: no sample to hold the band on
+            text = f"{key}: not measured (the run ends at {float(t[-1]):g} s, before settling_time = {start:g} s)"
+            out.append({"requirement": key, "limit": limit, "unit": unit, "measured": None, "held": True,
+                        "text": text})  # fmt: skip
+            return
+        worst = float(np.max(err[win])) / scale
+        put(key, limit, unit, worst, worst <= limit, where)
+
     band_counts = None
     if "position_band_counts" in wanted:
         band_counts = wanted["position_band_counts"]
-        worst = float(np.max(e_counts[win]))
-        put("position_band_counts", band_counts, "counts", worst, worst <= band_counts, where)
+        band("position_band_counts", band_counts, "counts", e_counts)
     if "position_band" in wanted:
-        band = wanted["position_band"]
-        band_counts = band * cpu
-        worst = float(np.max(e_counts[win])) / cpu
-        put("position_band", band, pos_unit, worst, worst <= band, where)
+        band_counts = wanted["position_band"] * cpu
+        band("position_band", wanted["position_band"], pos_unit, e_counts, cpu)
     e_vel = velocity_error(traj)
     if "velocity_band" in wanted:
-        band = wanted["velocity_band"]
-        worst = float(np.max(e_vel[win]))
-        put("velocity_band", band, vel_unit, worst, worst <= band, where)
+        band("velocity_band", wanted["velocity_band"], vel_unit, e_vel)
     if "settling_time" in wanted:
         if band_counts is not None or "velocity_band" not in wanted:
             band = band_counts if band_counts is not None else DEFAULT_BAND_COUNTS

@@ -94,7 +94,7 @@ def test_twin_derives_the_same_laws_and_the_same_c(builtin, tmp_module):
         for k, v in files.items():
             lines = [ln for ln in v.splitlines() if not ln.startswith(" * Spec ")]
             text = "\n".join(lines).replace(name, "NAME").replace(name.upper(), "NAME")
-            out[k.replace(name, "NAME")] = text
+            out[k.replace(name, "NAME")] = re.sub(r" {2,}", " ", text)  # the comments' column follows the name's length
         return out
 
     na, nb = norm(ca_, builtin), norm(cb, TWINS[builtin])

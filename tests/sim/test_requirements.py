@@ -102,3 +102,17 @@ def test_a_command_that_runs_away_behind_the_dac_is_a_divergence(cli, tmp_path):
     assert rc == 1 and "diverged" in err, err
     s = json.loads((tmp_path / "o" / "summary.json").read_text())
     assert s["diverged"]
+
+
+def test_a_settling_time_beyond_the_run_leaves_the_bands_unmeasured_not_an_error():
+    counts = np.concatenate([np.linspace(40.0, 1.0, 150), np.full(151, 1.0)])  # 3.01 s at 100 Hz
+    run = _Run(counts)
+    summary = {"peak_abs_u": 7.0, "saturated_samples": 0}
+    wanted = {"position_band_counts": 2.0, "velocity_band": 1.0, "settling_time": 40.0}
+    out = {r["requirement"]: r for r in requirements.evaluate(run, summary, wanted, False)}
+    for key in ("position_band_counts", "velocity_band"):
+        assert out[key]["measured"] is None and "not measured" in out[key]["text"] and "40 s" in out[key]["text"]
+    # settling_time itself is measured: in the 2-count band for good from where the ramp reaches 2
+    assert out["settling_time"]["held"] and out["settling_time"]["measured"] == pytest.approx(
+        float(run.columns["t"][np.argmax(counts <= 2.0)])
+    )
