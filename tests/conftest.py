@@ -13,7 +13,7 @@ from adaptive_of.spec.reader import DESIGNS_DIR
 BUILTINS = ("scalar_stabilization", "scalar_tracking", "coupled3", "cmg_rotor")  # the report's four designs
 # and the user plants: the pendulum in radians, the equations-class examples that design
 # and the rotor with the sigma-modification (six checks: lyapunov_bound besides the five)
-ALL_BUILTINS = (*BUILTINS, "pendulum", "pendulum_eq", "mass_spring_damper", "cmg_rotor_robust")
+ALL_BUILTINS = (*BUILTINS, "pendulum", "pendulum_eq", "mass_spring_damper", "cmg_rotor_robust", "attitude_ratefree")
 EXIT_1_BUILTINS = ("attitude", "two_link_arm")  # equations the method does not cover: the term is named
 SPECS = Path(__file__).parent / "specs"
 

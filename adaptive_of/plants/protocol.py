@@ -30,7 +30,8 @@ class PlantModel:
     Parameters
     ----------
     x1, x2, u : casadi.SX
-        Column symbols of the position, velocity and input (``n`` each).
+        Column symbols of the position, velocity and input (``n`` each; with ``rate`` given they
+        may differ in length: a quaternion x1 of 4, a body rate x2 and a torque u of 3).
     p : casadi.SX
         Column of the plant parameters (possibly empty); their values are ``p_values``.
     accel : casadi.SX
@@ -41,6 +42,10 @@ class PlantModel:
         Each unknown parameter of the design, by name, as an expression of ``p``: what an
         estimate's true value is for a sampled plant (``c/b`` of the rotor's p, or ``theta_1 =
         k/m`` of a user's m and k).
+    rate : casadi.SX, optional
+        :math:`\dot x_1` in ``x1, x2`` when it is not ``x2`` (attitude kinematics); None: ``x2``.
+    unit_norm : bool
+        The loops normalise x1 to unit length after every sample (a quaternion integrated by RK4).
     """
 
     x1: ca.SX
@@ -51,10 +56,23 @@ class PlantModel:
     p_names: tuple[str, ...] = ()
     p_values: tuple[float, ...] = ()
     unknowns: Mapping[str, ca.SX] = field(default_factory=dict)
+    rate: ca.SX | None = None
+    unit_norm: bool = False
 
     @property
     def n(self) -> int:
+        """Number of positions (measured channels)."""
         return int(self.x1.numel())
+
+    @property
+    def n2(self) -> int:
+        """Number of velocities (x2)."""
+        return int(self.x2.numel())
+
+    @property
+    def nu(self) -> int:
+        """Number of inputs (commands)."""
+        return int(self.u.numel())
 
 
 @dataclass(frozen=True)

@@ -8,10 +8,11 @@ from ..core.errors import SpecError
 from .coupled import PLANT_CLASS as _COUPLED
 from .equations import PLANT_CLASS as _EQUATIONS
 from .protocol import HOOKS, Claim, PlantClass
+from .rigid_body import PLANT_CLASS as _RIGID_BODY
 from .rotor_friction import PLANT_CLASS as _ROTOR_FRICTION
 from .scalar import PLANT_CLASS as _SCALAR
 
-_REGISTRY: dict[str, PlantClass] = {c.name: c for c in (_SCALAR, _COUPLED, _ROTOR_FRICTION, _EQUATIONS)}
+_REGISTRY: dict[str, PlantClass] = {c.name: c for c in (_SCALAR, _COUPLED, _ROTOR_FRICTION, _EQUATIONS, _RIGID_BODY)}
 
 #: The shipped design that bench and the documentation measure (a velocity-tracking rotor at 1 kHz).
 HEADLINE_DESIGN = "cmg_rotor"

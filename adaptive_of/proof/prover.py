@@ -284,6 +284,8 @@ def check_estimates(design: Design, prover: Prover) -> CheckResult:
         ok_all &= ok
         verdict = "holds" if ok else "FAILS"
         parts.append(f"{claim.label} ({claim.source}) {verdict}: {detail}")
+    if not design.estimates:  # a law with nothing adapted (an unknown the law does not need)
+        parts.append("no parameter estimates: the design adapts nothing, so there is no update law to check")
     return CheckResult("estimate_derivative", ok_all, "; ".join(parts))
 
 

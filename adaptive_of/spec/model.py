@@ -64,7 +64,7 @@ class Reference:
         return self.value if self.kind == "step" else None
 
 
-POSITION_UNITS = ("counts", "rad", "m")
+POSITION_UNITS = ("counts", "rad", "m", "1")  # "1": dimensionless (quaternion components)
 
 
 @dataclass(frozen=True)
@@ -72,8 +72,9 @@ class Target:
     """The embedded target: loop rate, encoder, actuator limit and DAC, in the plant's own units.
 
     ``position_unit`` is what x1 is measured in: ``counts`` (the encoder count is the unit),
-    ``rad`` (``counts_per_rev`` counts make 2 pi) or ``m`` (``counts_per_unit`` counts make one
-    metre). ``u_max`` is the actuator limit in the plant's unit of u, reached at DAC code
+    ``rad`` (``counts_per_rev`` counts make 2 pi), ``m`` (``counts_per_unit`` counts make one
+    metre) or ``1`` (dimensionless, ``counts_per_unit`` counts make 1: a star tracker's
+    quaternion). ``u_max`` is the actuator limit in the plant's unit of u, reached at DAC code
     ``dac_max``. ``counter_bits`` is the width of the hardware counter the step unwraps.
     """
 

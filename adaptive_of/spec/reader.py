@@ -123,8 +123,8 @@ def _target(t: Table | None) -> Target | None:
     if unit not in POSITION_UNITS:
         raise t.err("position_unit", f"expected one of {', '.join(POSITION_UNITS)}, got {unit!r}")
     cpr = t.integer("counts_per_rev", required=unit == "rad")
-    cpu = t.number("counts_per_unit", required=unit == "m")
-    if unit != "m" and cpu is not None:
+    cpu = t.number("counts_per_unit", required=unit in ("m", "1"))
+    if unit not in ("m", "1") and cpu is not None:
         raise t.err("counts_per_unit", f"goes with position_unit = 'm', not {unit!r}")
     u_max = t.number("u_max")
     dac = t.integer("dac_max", required=False)

@@ -1,0 +1,119 @@
+"""The rigid-body class (Tayebi 2008, set-point form): the proof, an independent V-dot by hand, mutations, no rate."""
+
+import casadi as ca
+import numpy as np
+import pytest
+import sympy as sp
+
+import adaptive_of as aof
+from adaptive_of.pipeline.steps import law_texts
+from adaptive_of.proof.prover import CHECKS
+
+from ..conftest import spec_text
+
+NAME = "attitude_ratefree"
+
+
+@pytest.fixture(scope="module")
+def derived():
+    return aof.derive(NAME)
+
+
+def test_derive_passes_every_check(derived):
+    assert derived.passed, [(c.name, c.detail) for c in derived.checks]
+    assert [c.name for c in derived.checks] == list(CHECKS)
+    identity = next(c for c in derived.checks if c.name == "lyapunov_identity")
+    assert identity.detail.count("holds") == 2  # the two conserved norms, besides the V-dot identity
+
+
+def test_the_laws_read_no_rate_and_no_inertia(derived):
+    d = derived.design
+    for law in ("u", "b_dot", "Omega"):
+        names = {v.name() for v in ca.symvar(d.expanded(law))}
+        assert not any(n.startswith("x2") or n.startswith("J_") for n in names), (law, names)
+        assert any(n.startswith("x1") for n in names) or law != "u"
+
+
+def _qmul(p, q):
+    """The Hamilton product written out once more, in SymPy (scalar part first)."""
+    p0, pv, q0, qv = p[0], sp.Matrix(p[1:]), q[0], sp.Matrix(q[1:])
+    return [p0 * q0 - pv.dot(qv), *list(p0 * qv + q0 * pv + pv.cross(qv))]
+
+
+def test_v_dot_by_hand_is_minus_kd_gamma_bbar_v_squared_for_any_symmetric_inertia():
+    # independent of the class: J w' = -w x J w + tau is used as it stands (J w' needs no inverse), the
+    # kinematics q' = q (x) (0, w)/2 and b' = b (x) (0, Omega)/2 in SymPy's own algebra, no unit norm assumed
+    q, b, qd = sp.symbols("q0:4", real=True), sp.symbols("b0:4", real=True), sp.symbols("d0:4", real=True)
+    w = sp.Matrix(sp.symbols("w1:4", real=True))
+    j = sp.symbols("j11 j22 j33 j12 j13 j23", real=True)
+    J = sp.Matrix([[j[0], j[3], j[4]], [j[3], j[1], j[5]], [j[4], j[5], j[2]]])
+    kp, kd, g = sp.symbols("kp kd gamma", positive=True)
+    conj = lambda x: [x[0], -x[1], -x[2], -x[3]]  # noqa: E731
+    qe = _qmul(conj(qd), q)
+    be = _qmul(conj(b), qe)
+    tau = -kp * sp.Matrix(qe[1:]) - kd * sp.Matrix(be[1:])
+    Omega = g * sp.Matrix(be[1:])
+    qdot = [x / 2 for x in _qmul(q, [0, *w])]
+    bdot = [x / 2 for x in _qmul(b, [0, *Omega])]
+    V_rest = 2 * kp * (1 - qe[0]) + 2 * kd * (1 - be[0])
+    Vdot = w.dot(-w.cross(J * w) + tau) + sum(sp.diff(V_rest, s) * v for s, v in zip(q + b, qdot + bdot, strict=True))
+    assert sp.expand(Vdot + kd * g * sum(x**2 for x in be[1:])) == 0
+    # and the law the class generated is this one: same torque at a random point
+    d = aof.derive(NAME).design
+    vals = {"x1": [0.7, 0.1, -0.5, 0.5], "b": [0.9, -0.3, 0.2, 0.25]}
+    syms = [s.sx for s in d.symbols.elements() if s.group in vals]
+    nums = [vals[s.group][int(s.name[-2]) - 1] for s in d.symbols.elements() if s.group in vals]
+    got = ca.evalf(ca.substitute(d.numeric(d.expanded("u")), ca.vertcat(*syms), ca.DM(nums)))
+    spec = d.spec.design
+    sub = {kp: spec["kp"], kd: spec["kd"]}
+    for syms_, values in ((q, vals["x1"]), (b, vals["b"]), (qd, spec["q_d"])):
+        sub.update(zip(syms_, values, strict=True))
+    want = [float(x.subs(sub)) for x in tau]
+    assert [float(v) for v in got.full().ravel()] == pytest.approx(want, rel=1e-12, abs=1e-18)
+
+
+def _mutated(law, text):
+    return aof.derive(aof.parse_spec(spec_text(NAME, None, {law: text}), f"{NAME}_variant.toml"))
+
+
+MUTATED_COMPONENT = {"q_err": 1, "bbar": 1, "Omega": 0, "b_dot": 0, "u": 0}  # the component changed (0-based)
+
+
+@pytest.mark.parametrize("law", sorted(MUTATED_COMPONENT))
+def test_a_mutation_of_each_law_fails_the_lyapunov_identity(derived, law):
+    texts = law_texts(derived.design)
+    assert set(texts) == set(MUTATED_COMPONENT)
+    new = list(texts[law])
+    i = MUTATED_COMPONENT[law]
+    new[i] = f"-({new[i]})"
+    d = _mutated(law, new)
+    assert d.failed == ("lyapunov_identity",) and d.design.overridden == {law}
+
+
+def test_bbar_0_is_read_by_no_law(derived):
+    # why the scalar part of bbar is not among the mutations: negating it changes neither law
+    texts = law_texts(derived.design)
+    new = [f"-({texts['bbar'][0]})", *texts["bbar"][1:]]
+    d = _mutated("bbar", new)
+    rng = np.random.default_rng(1)
+    point = {n: rng.uniform(-1, 1) for n in [f"x1[{i}]" for i in range(1, 5)] + [f"b[{i}]" for i in range(1, 5)]}
+    for law in ("u", "b_dot"):
+        values = []
+        for design in (d.design, derived.design):
+            e = design.numeric(design.expanded(law))
+            syms = ca.symvar(e)
+            values.append(ca.Function("f", syms, [e])(*[point[v.name()] for v in syms]).full().ravel())
+        assert values[0] == pytest.approx(values[1], rel=1e-14, abs=1e-300)
+    assert d.passed
+
+
+def test_bad_inputs_are_named():
+    with pytest.raises(aof.SpecError, match="unit quaternion"):
+        aof.parse_spec(spec_text(NAME, {"x1 = [1.0, 0.0, 0.0, 0.0]   # the attitude q (scalar part first)":
+                                        "x1 = [1.0, 0.1, 0.0, 0.0]"}))  # fmt: skip
+    with pytest.raises(aof.SpecError, match="positive definite"):
+        aof.parse_spec(spec_text(NAME, {"J_12 = { true = 0.002 }": "J_12 = { true = 0.2 }"}))
+    big = spec_text(NAME, {"kd = 2.5e-3      # N m per unit of bbar_v (kp + kd = 4 mN m < 5 mN m: the wheels "
+                           "never saturate)": "kd = 4.0e-3"})  # fmt: skip
+    d = aof.derive(aof.parse_spec(big))
+    assert d.failed == ("constraints",)
