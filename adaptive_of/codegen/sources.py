@@ -169,14 +169,15 @@ def api_header(step: Step, spec: Spec, real: str) -> str:
             " * command in DAC counts. On a non-finite result the command is 0 and the fault is latched. */"
         )
     else:
+        NU = _nu(step)
         position_fields = (
             f"  int64_t position[{P}_NY];   /* unwrapped encoder positions, counts */\n"
             f"  int32_t last_counts[{P}_NY]; /* last raw counter values */"
         )
-        u_field = f"  {p}_real u[{P}_NY];          /* commands before saturation, last sample */"
-        u_sat_field = f"  {p}_real u_sat[{P}_NY];"
+        u_field = f"  {p}_real u[{NU}];          /* commands before saturation, last sample */"
+        u_sat_field = f"  {p}_real u_sat[{NU}];"
         step_doc = (
-            f"/* One sample: takes the {step.ny} raw encoder counters (they may wrap), writes the saturated\n"
+            f"/* One sample: takes the {step.ny} raw encoder counters (they may wrap), writes the {step.nu} saturated\n"
             " * commands in DAC counts to u_out. On a non-finite result the commands are 0 and the fault\n"
             " * is latched. */"
         )
@@ -189,6 +190,7 @@ def api_header(step: Step, spec: Spec, real: str) -> str:
         real=real,
         nx=step.nx,
         ny=step.ny,
+        nu_define="" if step.nu == step.ny else f"#define {P}_NU {step.nu}          /* commands */",
         nest=len(step.est_names),
         nbeta=step.function.size1_out("beta"),
         dt=c_literal(step.dt, real),
@@ -221,11 +223,16 @@ def api_header(step: Step, spec: Spec, real: str) -> str:
     )
 
 
+def _nu(step: Step) -> str:
+    """The C name of the number of commands: ``<P>_NY`` unless the commands are not one per position."""
+    return f"{step.prefix.upper()}_{'NY' if step.nu == step.ny else 'NU'}"
+
+
 def _step_decl(step: Step) -> str:
     P, p = step.prefix.upper(), step.prefix
-    if step.ny == 1:
+    if step.ny == 1 and step.nu == 1:
         return f"{p}_real {p}_step({p}_state *s, int32_t counts)"
-    return f"void {p}_step({p}_state *s, const int32_t counts[{P}_NY], {p}_real u_out[{P}_NY])"
+    return f"void {p}_step({p}_state *s, const int32_t counts[{P}_NY], {p}_real u_out[{_nu(step)}])"
 
 
 _UNWRAP = """  {open}
@@ -283,10 +290,11 @@ def api_source(step: Step, spec: Spec, real: str) -> str:
         }
         last_store = "  s->last_counts = counts;"
     else:
+        NU = _nu(step)
         pos = "\n".join(f"  s->position[{i}] = {v};" for i, v in enumerate(step.position0))
         values = {
             "init_position": pos + f"\n  for (i = 0; i < {P}_NY; ++i) s->last_counts[i] = 0;",
-            "init_u": f"  for (i = 0; i < {P}_NY; ++i) {{\n    s->u[i] = 0;\n    s->u_sat[i] = 0;\n  }}",
+            "init_u": f"  for (i = 0; i < {NU}; ++i) {{\n    s->u[i] = 0;\n    s->u_sat[i] = 0;\n  }}",
             "step_locals": f"  {p}_real y[{P}_NY];",
             "unwrap": _UNWRAP.format(
                 open=f"for (i = 0; i < {P}_NY; ++i) {{\n    if (!s->started) continue;",
@@ -294,15 +302,15 @@ def api_source(step: Step, spec: Spec, real: str) -> str:
                 last="s->last_counts[i]",
                 position="s->position[i]",
             ),
-            "fault_return": f"  if (s->fault) {{\n    for (i = 0; i < {P}_NY; ++i) u_out[i] = 0;\n    return;\n  }}",
+            "fault_return": f"  if (s->fault) {{\n    for (i = 0; i < {NU}; ++i) u_out[i] = 0;\n    return;\n  }}",
             "form_y": f"  for (i = 0; i < {P}_NY; ++i) y[i] = ({p}_real)s->position[i];",
             "y_arg": "y",
             "u_res": "s->u",
             "u_sat_res": "s->u_sat",
             "u_finite": "1",
-            "u_check": f"  for (i = 0; i < {P}_NY; ++i) ok = ok && isfinite(s->u[i]);",
-            "fault_out": f"    for (i = 0; i < {P}_NY; ++i) u_out[i] = 0;\n    return;",
-            "return_out": f"  for (i = 0; i < {P}_NY; ++i) u_out[i] = s->u_sat[i];",
+            "u_check": f"  for (i = 0; i < {NU}; ++i) ok = ok && isfinite(s->u[i]);",
+            "fault_out": f"    for (i = 0; i < {NU}; ++i) u_out[i] = 0;\n    return;",
+            "return_out": f"  for (i = 0; i < {NU}; ++i) u_out[i] = s->u_sat[i];",
         }
         last_store = f"  for (i = 0; i < {P}_NY; ++i) s->last_counts[i] = counts[i];"
     return render(
@@ -332,16 +340,19 @@ def plant_function(model: PlantModel, name: str, substeps: int = SUBSTEPS) -> ca
     r"""``substeps`` classic RK4 steps of the plant over one sample, ``(x, u, p, dt) -> x_next``, ``x = (x1, x2)``.
 
     The command is held (zero-order hold). The C target loop and its Python twin both evaluate
-    this one Function (CasADi's C and CasADi's virtual machine run the same instructions).
+    this one Function (CasADi's C and CasADi's virtual machine run the same instructions). With
+    ``model.rate`` the kinematics are :math:`\dot x_1` = rate instead of x2, and with
+    ``model.unit_norm`` x1 is divided by its length after the sample (a quaternion).
     """
     n = model.n
-    x = ca.SX.sym("x", 2 * n)
+    x = ca.SX.sym("x", n + model.n2)
     dt = ca.SX.sym("dt")
     h = dt / float(substeps)
+    rate = model.x2 if model.rate is None else model.rate
 
     def f(xx: ca.SX) -> ca.SX:
-        acc = ca.substitute([model.accel], [model.x1, model.x2], [xx[:n], xx[n:]])[0]
-        return ca.vertcat(xx[n:], acc)
+        out = ca.substitute([rate, model.accel], [model.x1, model.x2], [xx[:n], xx[n:]])
+        return ca.vertcat(*out)
 
     xk = x
     for _ in range(substeps):
@@ -350,6 +361,8 @@ def plant_function(model: PlantModel, name: str, substeps: int = SUBSTEPS) -> ca
         k3 = f(xk + 0.5 * h * k2)
         k4 = f(xk + h * k3)
         xk = xk + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    if model.unit_norm:
+        xk = ca.vertcat(xk[:n] / ca.norm_2(xk[:n]), xk[n:])
     p = model.p if model.p.numel() else ca.SX.sym("p", 0)
     return ca.Function(name, [x, model.u, p, dt], [numeric(xk)], ["x", "u", "p", "dt"], ["x_next"])
 
@@ -390,6 +403,11 @@ def binding_header(step: Step, spec: Spec, real: str) -> str:
     """Generic names for the target loop: ``aof_state``, ``aof_init``, ``AOF_STEP``, sizes and names."""
     P, p = step.prefix.upper(), step.prefix
     r2 = step.state_names.index("r2_dev") if "r2_dev" in step.state_names else -1
+    x2_0 = spec.initial["x2"]
+    nv = len(x2_0) if isinstance(x2_0, tuple) else 1
+    shape = ""  # the loop's defaults are one command and one velocity per position
+    if (step.nu, nv) != (step.ny, step.ny):
+        shape = f"#define AOF_NU {_nu(step)} /* commands */\n#define AOF_NV {nv} /* velocities of the plant */"
     if step.ny == 1:
         step_macro = f"#define aof_step {p}_step\n#define AOF_STEP(s, raw, u) ((u)[0] = {p}_step((s), (raw)[0]))"
         u_macro = "#define AOF_U_UNSAT(s, i) ((double)(s)->u)"
@@ -408,6 +426,7 @@ def binding_header(step: Step, spec: Spec, real: str) -> str:
         r2_offset=repr(float(step.r2_offset)),
         step_macro=step_macro,
         u_macro=u_macro,
+        shape=shape,
     )
 
 

@@ -56,6 +56,7 @@ class Step:
     counts_per_unit: float = 1.0  # encoder counts per unit of x1
     u_per_dac: float = 1.0  # the plant's u per DAC count
     clamped: bool = False  # projection: states clamped to [xc_lo, xc_hi] (else the C keeps no bounds)
+    commands: int | None = None  # number of commands when it is not ny (a quaternion measured, 3 torques)
 
     @property
     def nx(self) -> int:
@@ -63,8 +64,13 @@ class Step:
 
     @property
     def ny(self) -> int:
-        """Number of measured positions (and commands)."""
+        """Number of measured positions (and, unless ``commands`` says otherwise, of commands)."""
         return len(self.position0)
+
+    @property
+    def nu(self) -> int:
+        """Number of commands."""
+        return self.ny if self.commands is None else self.commands
 
 
 def initial_value(design: Design, name: str) -> float:
@@ -221,9 +227,10 @@ def build_step(design: Design) -> Step:
     x1_0 = spec.initial["x1"]
     x1_0 = x1_0 if isinstance(x1_0, tuple) else (x1_0,)
     position0 = tuple(math.floor(v * cpu) for v in x1_0)
+    nu = int(u.numel())
     return Step(
         spec.name, fun, tuple(states), x0, est_names, dt, u_max, position0, r1_tracked, r2_offset, cpu, u_per_dac,
-        box is not None,
+        box is not None, None if nu == ny else nu,
     )  # fmt: skip
 
 
@@ -286,7 +293,7 @@ class Controller:
             self.last_counts = [self.last_counts]
         self.position = list(self.position) or list(self.step_.position0)
         self.last_counts = list(self.last_counts) or [0] * ny
-        self.u = list(self.u) or [0.0] * ny
+        self.u = list(self.u) or [0.0] * self.step_.nu
 
     @classmethod
     def start(cls, step: Step) -> Controller:
@@ -324,7 +331,7 @@ class Controller:
         xn, cn = integrate(self.xc, self.comp, np.asarray(dxc).ravel(), lo_, hi_)
         if self.fault or not all(math.isfinite(v) for v in [*self.u, *xn, float(dr1)]):
             self.fault = True
-            return [0.0] * s.ny
+            return [0.0] * s.nu
         self.xc, self.comp = xn, cn
         if s.r1_tracked:
             frac = self.r1_frac + float(dr1)

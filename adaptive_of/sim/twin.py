@@ -56,7 +56,7 @@ class PlantSim:
     """The plant integrated by the generated RK4 Function (``SUBSTEPS`` steps a sample, u held)."""
 
     def __init__(self, model: PlantModel, x1: list[float], x2: list[float], p: list[float] | None = None):
-        self.n = model.n
+        self.n, self.nu = model.n, model.nu
         self.fun = plant_function(model, "plant")
         self.p = list(model.p_values if p is None else p)
         self.x = [float(v) for v in (*x1, *x2)]
@@ -169,7 +169,7 @@ class DesignController:
     def after(self) -> dict[str, float]:
         row = {}
         for i, v in enumerate(self.ctl.u):
-            row[indexed("u_unsat", i, self.step_.ny)] = v
+            row[indexed("u_unsat", i, self.step_.nu)] = v
         for i, v in enumerate(self.ctl.est):
             row[f"est_{i + 1}"] = v
         for i, v in enumerate(self.ctl.beta):
@@ -221,13 +221,13 @@ def run(
         delay_samples = delay_samples or ctx.delay_samples
         seed = seed or ctx.seed
     plant = PlantSim(model, list(x1_0), list(x2_0), p)
-    ny = plant.n
+    ny, nu = plant.n, plant.nu
     n = int(math.floor(t_end * rate + 0.5))
     every = every or decimation(t_end, rate)
     if not (noise_counts >= 0.0 and math.isfinite(noise_counts)) or delay_samples < 0:
         raise ValueError(f"noise_counts {noise_counts!r} and delay_samples {delay_samples!r} must be >= 0")
     noise = Noise(noise_counts, seed)
-    pending = deque([[0.0] * ny for _ in range(delay_samples)])  # commands on their way to the plant
+    pending = deque([[0.0] * nu for _ in range(delay_samples)])  # commands on their way to the plant
     rows: list[dict[str, float]] = []
     saturated, peak, diverged_at = 0, 0.0, None
     for k in range(n + 1):
@@ -244,8 +244,8 @@ def run(
             pending.append(u)
             u = pending.popleft()
         after = controller.after()
-        for i in range(ny):
-            un = abs(after[indexed("u_unsat", i, ny)])
+        for i in range(nu):
+            un = abs(after[indexed("u_unsat", i, nu)])
             saturated += un > dac_max
             peak = max(peak, un)
         if k % every == 0:
@@ -254,12 +254,12 @@ def run(
                 row[indexed("counts", i, ny)] = float(counts[i])
             for i in range(ny):
                 row[indexed("x1", i, ny)] = plant.x1[i]
-            for i in range(ny):
-                row[indexed("x2", i, ny)] = plant.x2[i]
-            for i in range(ny):
-                row[indexed("u", i, ny)] = u[i]
-            for i in range(ny):
-                row[indexed("u_cmd", i, ny)] = cmd[i]
+            for i, v in enumerate(plant.x2):
+                row[indexed("x2", i, len(plant.x2))] = v
+            for i in range(nu):
+                row[indexed("u", i, nu)] = u[i]
+            for i in range(nu):
+                row[indexed("u_cmd", i, nu)] = cmd[i]
             row.update(after)
             row.update(before)
             rows.append(row)

@@ -113,7 +113,47 @@ def test_bad_inputs_are_named():
                                         "x1 = [1.0, 0.1, 0.0, 0.0]"}))  # fmt: skip
     with pytest.raises(aof.SpecError, match="positive definite"):
         aof.parse_spec(spec_text(NAME, {"J_12 = { true = 0.002 }": "J_12 = { true = 0.2 }"}))
-    big = spec_text(NAME, {"kd = 2.5e-3      # N m per unit of bbar_v (kp + kd = 4 mN m < 5 mN m: the wheels "
+    big = spec_text(NAME, {"kd = 3.5e-3      # N m per unit of bbar_v (kp + kd = 4.5 mN m < 5 mN m: the wheels "
                            "never saturate)": "kd = 4.0e-3"})  # fmt: skip
     d = aof.derive(aof.parse_spec(big))
     assert d.failed == ("constraints",)
+
+
+SLEW_T = 300.0  # s: the 40 deg slew settles by about 120 s at 10 Hz
+
+
+@pytest.fixture(scope="module")
+def loops(derived):
+    return {mode: aof.simulate(derived, mode, t_end=SLEW_T) for mode in ("discrete", "c")}
+
+
+def _error(q, qd):
+    """q_d^* (x) q per row, written out with numpy (independent of the class's helper)."""
+    d0, dv = qd[0], -np.asarray(qd[1:])
+    e0 = d0 * q[:, 0] - q[:, 1:] @ dv
+    ev = d0 * q[:, 1:] + np.outer(q[:, 0], dv) + np.cross(np.broadcast_to(dv, q[:, 1:].shape), q[:, 1:])
+    return e0, ev
+
+
+def test_the_c_loop_slews_and_settles_within_ten_star_tracker_counts_without_saturating(derived, loops):
+    spec = derived.spec
+    c = loops["c"].columns
+    q = np.column_stack([c[f"x1_{i}"] for i in range(1, 5)])
+    assert np.max(np.abs(np.linalg.norm(q, axis=1) - 1.0)) < 1e-14  # the plant's quaternion is renormalised
+    e0, ev = _error(q, spec.design["q_d"])
+    angle = np.degrees(2 * np.arctan2(np.linalg.norm(ev, axis=1), np.abs(e0)))
+    assert angle[0] >= 30.0
+    resolution = 1.0 / spec.target.counts_per_position_unit
+    late = c["t"] >= 200.0
+    assert np.max(np.abs(ev[late])) <= 10 * resolution
+    u = np.column_stack([c[f"u_unsat_{i}"] for i in range(1, 4)])
+    assert np.max(np.abs(u)) <= spec.design["kp"] + spec.design["kd"] < spec.target.u_max
+    assert loops["c"].stats.saturated == 0
+    assert all(s["status"] == "holds" for s in loops["c"].summary()["claims"])
+
+
+def test_the_python_twin_agrees_with_the_c_loop_to_the_last_bit(loops):
+    a, b = loops["discrete"].columns, loops["c"].columns
+    assert set(a) == set(b) and len(a["t"]) == int(SLEW_T * 10) + 1
+    for k in a:
+        assert np.array_equal(a[k], b[k]), k

@@ -22,6 +22,14 @@
 
 #define DIVERGED 1e12     /* a state beyond this (or non-finite) ends the run */
 #define NY AOF_NY
+#ifndef AOF_NU /* one command and one velocity per position, unless the binding says otherwise */
+#define AOF_NU AOF_NY
+#endif
+#ifndef AOF_NV
+#define AOF_NV AOF_NY
+#endif
+#define NU AOF_NU
+#define NV AOF_NV
 #define MAX_P 64
 #define MAX_DELAY 1000000L /* samples (1000 s at 1 kHz) */
 #define TWO_PI 6.283185307179586
@@ -61,12 +69,12 @@ static double write_dac(double u) {
 }
 
 /* One sample of the plant with u held (zero-order hold): CasADi's RK4 substeps (codegen.SUBSTEPS). */
-static void plant_step(double x[2 * NY], const double u[NY], const double *p, double dt) {
+static void plant_step(double x[NY + NV], const double u[NU], const double *p, double dt) {
   const double *arg[AOF_PLANT_SZ_ARG];
   double *res[AOF_PLANT_SZ_RES];
   static int iw[AOF_PLANT_SZ_IW]; /* static: the simulated plant's work, not the controller's */
   static double w[AOF_PLANT_SZ_W];
-  double next[2 * NY];
+  double next[NY + NV];
   int i;
   arg[0] = x;
   arg[1] = u;
@@ -74,7 +82,7 @@ static void plant_step(double x[2 * NY], const double u[NY], const double *p, do
   arg[3] = &dt;
   res[0] = next;
   aof_plant(arg, res, iw, w, 0);
-  for (i = 0; i < 2 * NY; ++i) x[i] = next[i];
+  for (i = 0; i < NY + NV; ++i) x[i] = next[i];
 }
 
 static int usage(const char *prog) {
@@ -84,10 +92,10 @@ static int usage(const char *prog) {
   return 2;
 }
 
-static void header(const char *name) {
+static void header(const char *name, int n) {
   int i;
-  if (NY == 1) printf(",%s", name);
-  else for (i = 0; i < NY; ++i) printf(",%s_%d", name, i + 1);
+  if (n == 1) printf(",%s", name);
+  else for (i = 0; i < n; ++i) printf(",%s_%d", name, i + 1);
 }
 
 int main(int argc, char **argv) {
@@ -99,9 +107,9 @@ int main(int argc, char **argv) {
   int i, stats = 0, binary = 0;
   double *pending = NULL; /* the last `delay` commands, a ring indexed by k % delay */
   static const char *const xc_names[AOF_NX] = AOF_XC_NAMES;
-  static const double x1_0[NY] = AOF_X1_0, x2_0[NY] = AOF_X2_0;
+  static const double x1_0[NY] = AOF_X1_0, x2_0[NV] = AOF_X2_0;
   double p[MAX_P] = AOF_PLANT_P;
-  double x[2 * NY];
+  double x[NY + NV];
   aof_state ctl;
   for (i = 1; i < argc; ++i) {
     char *end = NULL;
@@ -149,7 +157,7 @@ int main(int argc, char **argv) {
     }
   }
   if (delay > 0) {
-    pending = calloc((size_t)delay * NY, sizeof(double));
+    pending = calloc((size_t)delay * NU, sizeof(double));
     if (pending == NULL) {
       fprintf(stderr, "%s: no memory for %ld delayed samples\n", argv[0], delay);
       return 1;
@@ -161,18 +169,16 @@ int main(int argc, char **argv) {
   }
   aof_init(&ctl);
   ctl.counter_mask = mask;
-  for (i = 0; i < NY; ++i) {
-    x[i] = x1_0[i];
-    x[NY + i] = x2_0[i];
-  }
+  for (i = 0; i < NY; ++i) x[i] = x1_0[i];
+  for (i = 0; i < NV; ++i) x[NY + i] = x2_0[i];
   n_samples = (long)floor(t_end * AOF_RATE_HZ + 0.5);
   printf("t");
-  header("counts");
-  header("x1");
-  header("x2");
-  header("u");
-  header("u_cmd");
-  header("u_unsat");
+  header("counts", NY);
+  header("x1", NY);
+  header("x2", NV);
+  header("u", NU);
+  header("u_cmd", NU);
+  header("u_unsat", NU);
   for (i = 0; i < AOF_NEST; ++i) printf(",est_%d", i + 1);
   for (i = 0; i < AOF_NBETA; ++i) printf(",beta_%d", i + 1);
   printf(",fault,r1,r2");
@@ -182,8 +188,8 @@ int main(int argc, char **argv) {
     double t = (double)k / AOF_RATE_HZ;
     int64_t counts[NY];
     int32_t raw[NY];
-    aof_real cmd[NY];
-    double u[NY], xc[AOF_NX], r1, r2;
+    aof_real cmd[NU];
+    double u[NU], xc[AOF_NX], r1, r2;
     int bad = 0;
     for (i = 0; i < NY; ++i) {
       int64_t noise = sigma > 0.0 ? (int64_t)floor(sigma * gauss(&rng) + 0.5) : 0;
@@ -194,15 +200,15 @@ int main(int argc, char **argv) {
     r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + (double)ctl.xc[AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0] : 0.0;
     for (i = 0; i < AOF_NX; ++i) xc[i] = (double)ctl.xc[i];
     AOF_STEP(&ctl, raw, cmd);
-    for (i = 0; i < NY; ++i) {
+    for (i = 0; i < NU; ++i) {
       double un = fabs(AOF_U_UNSAT(&ctl, i));
       u[i] = write_dac((double)cmd[i]) * AOF_U_PER_DAC;
       if (un > (double)AOF_DAC_MAX) ++saturated;
       if (un > max_u) max_u = un;
     }
     if (delay > 0) { /* the plant gets the command of sample k - delay (0 before the first) */
-      double *slot = pending + (size_t)(k % delay) * NY;
-      for (i = 0; i < NY; ++i) {
+      double *slot = pending + (size_t)(k % delay) * NU;
+      for (i = 0; i < NU; ++i) {
         double late = slot[i];
         slot[i] = u[i];
         u[i] = late;
@@ -214,14 +220,14 @@ int main(int argc, char **argv) {
     int keep = k == next_row;
     if (keep) next_row = every > LONG_MAX - next_row ? LONG_MAX : next_row + every;
     if (keep && binary) {
-      double row[1 + 6 * NY + AOF_NEST + AOF_NBETA + 3 + AOF_NX];
+      double row[1 + 2 * NY + NV + 3 * NU + AOF_NEST + AOF_NBETA + 3 + AOF_NX];
       int m = 0;
       row[m++] = t;
       for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
-      for (i = 0; i < 2 * NY; ++i) row[m++] = x[i];
-      for (i = 0; i < NY; ++i) row[m++] = u[i];
-      for (i = 0; i < NY; ++i) row[m++] = (double)cmd[i];
-      for (i = 0; i < NY; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
+      for (i = 0; i < NY + NV; ++i) row[m++] = x[i];
+      for (i = 0; i < NU; ++i) row[m++] = u[i];
+      for (i = 0; i < NU; ++i) row[m++] = (double)cmd[i];
+      for (i = 0; i < NU; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
       for (i = 0; i < AOF_NEST; ++i) row[m++] = (double)ctl.est[i];
       for (i = 0; i < AOF_NBETA; ++i) row[m++] = (double)ctl.beta[i];
       row[m++] = (double)ctl.fault;
@@ -232,17 +238,17 @@ int main(int argc, char **argv) {
     } else if (keep) {
       printf("%.17g", t);
       for (i = 0; i < NY; ++i) printf(",%lld", (long long)counts[i]);
-      for (i = 0; i < 2 * NY; ++i) printf(",%.17g", x[i]);
-      for (i = 0; i < NY; ++i) printf(",%.17g", u[i]);
-      for (i = 0; i < NY; ++i) printf(",%.17g", (double)cmd[i]);
-      for (i = 0; i < NY; ++i) printf(",%.17g", AOF_U_UNSAT(&ctl, i));
+      for (i = 0; i < NY + NV; ++i) printf(",%.17g", x[i]);
+      for (i = 0; i < NU; ++i) printf(",%.17g", u[i]);
+      for (i = 0; i < NU; ++i) printf(",%.17g", (double)cmd[i]);
+      for (i = 0; i < NU; ++i) printf(",%.17g", AOF_U_UNSAT(&ctl, i));
       for (i = 0; i < AOF_NEST; ++i) printf(",%.17g", (double)ctl.est[i]);
       for (i = 0; i < AOF_NBETA; ++i) printf(",%.17g", (double)ctl.beta[i]);
       printf(",%u,%.17g,%.17g", (unsigned)ctl.fault, r1, r2);
       for (i = 0; i < AOF_NX; ++i) printf(",%.17g", xc[i]);
       printf("\n");
     }
-    for (i = 0; i < 2 * NY; ++i) bad = bad || !(fabs(x[i]) <= DIVERGED);
+    for (i = 0; i < NY + NV; ++i) bad = bad || !(fabs(x[i]) <= DIVERGED);
     if (bad) {
       diverged_at = t;
       break;
