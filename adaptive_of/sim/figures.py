@@ -167,7 +167,10 @@ def report_figure(traj: Any) -> Figure:
             ax.axhline(true, color=line.get_color(), ls="--", lw=1, label=f"true {labels[name]} = {true:.4g}")
         ax.set_ylabel("estimates theta_hat + beta")
     ax.grid(alpha=0.3)  # t is labelled on the bottom axes of this column
-    ax.legend(fontsize=8)
+    if traj.truth:
+        ax.legend(fontsize=8)
+    else:
+        ax.text(0.5, 0.5, "no parameter estimates (the law adapts nothing)", ha="center", transform=ax.transAxes)
     monitored = [(k, c[k]) for k in traj.monitors if k in c]
     if monitored:  # the design's own error signals (Ch. 3: W_hat_f - W_f) take the last panel
         ax = axes[1, 1]
@@ -257,14 +260,19 @@ FIGURES = {
 }
 
 
+def _makers(traj: Any) -> dict[str, Any]:
+    """The figures a run has: no estimates figure for a design that estimates nothing."""
+    return {name: make for name, make in FIGURES.items() if traj.truth or name != "estimates.png"}
+
+
 def figures(traj: Any) -> dict[str, Figure]:
     """Every figure of one run, by file name."""
-    return {name: make(traj) for name, make in FIGURES.items()}
+    return {name: make(traj) for name, make in _makers(traj).items()}
 
 
 def pngs(traj: Any) -> dict[str, bytes]:
     """Every figure of one run as PNG bytes, rendered one at a time (a long run's figures are large)."""
-    return {name: png_bytes(make(traj)) for name, make in FIGURES.items()}
+    return {name: png_bytes(make(traj)) for name, make in _makers(traj).items()}
 
 
 def png_bytes(fig: Figure) -> bytes:

@@ -43,6 +43,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .. import plants
 from ..codegen.sources import plant_function
 from ..codegen.step import Step, build_step
 from ..core.errors import DesignError, SpecError
@@ -493,6 +494,10 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
     spec = d.spec
     if spec.target is None:
         raise SpecError("certify needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
+    model = plants.get(spec.plant_class).model(spec)
+    if model.rate is not None or model.nu != model.n or model.n2 != model.n:
+        raise DesignError("certify: the loop map needs x1' = x2 and one command per position (this plant has "
+                          f"{model.n} positions, {model.n2} velocities, {model.nu} commands)")  # fmt: skip
     lm = loop_map(d)
     step = lm.step
     T0 = step.dt
