@@ -227,15 +227,19 @@ class McuReport:
         return "\n".join(lines) + "\n"
 
 
-def compare(host_bits: Sequence[int], target_bits: Sequence[int], real: str) -> tuple[int, float, int | None]:
+def compare(
+    host_bits: Sequence[int], target_bits: Sequence[int], real: str, per_sample: int = 1
+) -> tuple[int, float, int | None]:
     """Compare two command sequences given as raw IEEE bits.
 
     Parameters
     ----------
     host_bits, target_bits : sequence of int
-        The commands' bit patterns, one per sample (32-bit for float, 64-bit for double).
+        The commands' bit patterns, ``per_sample`` a sample (32-bit for float, 64-bit for double).
     real : {"float", "double"}
         The precision of both.
+    per_sample : int
+        Commands a sample: a sample is equal when all of its commands are.
 
     Returns
     -------
@@ -252,12 +256,13 @@ def compare(host_bits: Sequence[int], target_bits: Sequence[int], real: str) -> 
     h = np.asarray(host_bits, dtype=ints)
     t = np.asarray(target_bits, dtype=ints)
     same = h == t
+    rows = same.reshape(-1, per_sample).all(axis=1)
     if same.all():
-        return len(h), 0.0, None
+        return len(rows), 0.0, None
     with np.errstate(invalid="ignore", over="ignore"):
         diff = np.abs(h.view(floats).astype(np.float64) - t.view(floats).astype(np.float64))
     diff = np.where(same, 0.0, np.nan_to_num(diff, nan=math.inf))
-    return int(same.sum()), float(diff.max()), int(np.argmin(same))
+    return int(rows.sum()), float(diff.max()), int(np.argmin(rows))
 
 
 def _need(program: str) -> str:
@@ -291,13 +296,13 @@ def _counts(design: Any, t_end: float) -> tuple[np.ndarray, str]:
     from ..sim.runs import simulate
 
     try:
-        counts = simulate(design, "c", t_end).columns["counts"]
+        counts = _count_columns(simulate(design, "c", t_end))
         source = "the host C loop (aof.simulate, mode c)"
     except (AdaptiveOfError, KeyError) as exc:
         if isinstance(exc, SpecError):
             raise
         # Where the C loop cannot be built, its Python twin, tested equal to it to the last bit.
-        counts = simulate(design, "discrete", t_end).columns["counts"]
+        counts = _count_columns(simulate(design, "discrete", t_end))
         source = "the Python twin of the host loop (aof.simulate, mode discrete; the C loop failed here)"
     c = np.asarray(counts, dtype=np.float64)
     n = int(math.floor(t_end * design.spec.target.rate_hz + 0.5)) + 1
@@ -310,17 +315,38 @@ def _counts(design: Any, t_end: float) -> tuple[np.ndarray, str]:
     return raw.astype(np.int32), source
 
 
+def _count_columns(run: Any) -> np.ndarray:
+    """The counters of a run, one row per sample (one column per measured position)."""
+    c = run.columns
+    if "counts" in c:
+        return np.asarray(c["counts"])
+    return np.column_stack([np.asarray(v) for v in _series(c, "counts")])
+
+
+def _series(c: dict[str, Any], name: str) -> list[Any]:
+    out, i = [], 1
+    while f"{name}_{i}" in c:
+        out.append(c[f"{name}_{i}"])
+        i += 1
+    if not out:
+        raise KeyError(name)
+    return out
+
+
 def _counts_source(counts: np.ndarray) -> tuple[str, str]:
+    """replay_counts.h and .c: the samples' counters, row after row (AOF_N_COUNTS samples of AOF_NY each)."""
     n = len(counts)
+    flat = np.asarray(counts).reshape(n, -1).ravel()
+    size = "AOF_N_COUNTS" if flat.size == n else f"AOF_N_COUNTS * {flat.size // n}"
     header = (
         "/* Encoder counts recorded by the host loop; written by adaptive-of (studies.mcu). */\n"
         "#ifndef AOF_REPLAY_COUNTS_H\n#define AOF_REPLAY_COUNTS_H\n#include <stdint.h>\n"
-        f"#define AOF_N_COUNTS {n}\nextern const int32_t aof_counts[AOF_N_COUNTS];\n#endif\n"
+        f"#define AOF_N_COUNTS {n}\nextern const int32_t aof_counts[{size}];\n#endif\n"
     )
     # INT32_MIN cannot be written as a literal; (-2147483647 - 1) can
-    vals = [str(int(v)) if v != -(2**31) else "(-2147483647 - 1)" for v in counts]
-    rows = [", ".join(vals[i : i + 12]) for i in range(0, n, 12)]
-    source = '#include "replay_counts.h"\nconst int32_t aof_counts[AOF_N_COUNTS] = {\n' + ",\n".join(rows) + "\n};\n"
+    vals = [str(int(v)) if v != -(2**31) else "(-2147483647 - 1)" for v in flat]
+    rows = [", ".join(vals[i : i + 12]) for i in range(0, len(vals), 12)]
+    source = f'#include "replay_counts.h"\nconst int32_t aof_counts[{size}] = {{\n' + ",\n".join(rows) + "\n};\n"
     return header, source
 
 
@@ -490,7 +516,7 @@ def run_mcu(design_name_or_path: str, cpu: str = "cortex-m4f", t_end: float = 20
     gen = generate(step, spec, target.real)
     with tempfile.TemporaryDirectory(prefix="adaptive-of-mcu-") as tmp:
         d = Path(tmp)
-        _write_sources(d, gen.files, step.prefix, counts)
+        _write_sources(d, gen.files, step, counts)
         build = _build_images(d, tools, target, step.prefix)
         timeout = 60.0 + 1e-3 * len(counts)
         host = _run([str(d / "host_replay")], d, "the host replay")
@@ -500,7 +526,7 @@ def run_mcu(design_name_or_path: str, cpu: str = "cortex-m4f", t_end: float = 20
         qemu_seconds = time.perf_counter() - t1
         names, host_log, mcu_log = _libm_logs(d, tools, target, build, timeout)
     return _report(spec, cpu, target, float(t_end), counts, source, build, host, mcu, names, host_log, mcu_log,
-                   qemu_seconds)  # fmt: skip
+                   qemu_seconds, step.nu)  # fmt: skip
 
 
 def _checked_inputs(design: str, cpu: str, t_end: float, load_spec: Any) -> tuple[Cpu, Any]:
@@ -548,14 +574,17 @@ class _Tools:
         return cls(*found, host_cc)
 
 
-def _write_sources(d: Path, files: dict[str, str], prefix: str, counts: np.ndarray) -> None:
+def _write_sources(d: Path, files: dict[str, str], step: Any, counts: np.ndarray) -> None:
     """The controller's own files, the harness, the binding and the recorded counts, into ``d``."""
     for name, text in files.items():
         if "/" not in name:  # the controller's own files; the simulation loop's are not needed
             (d / name).write_text(text)
     for name in HARNESS_FILES:
         shutil.copyfile(HARNESS / name, d / name)
-    binding = string.Template((HARNESS / "controller.h.tmpl").read_text()).substitute(prefix=prefix)
+    frame = int(step.ny != 1 or step.nu != 1)
+    binding = string.Template((HARNESS / "controller.h.tmpl").read_text()).substitute(
+        prefix=step.prefix, ny=step.ny, nu=step.nu, frame=frame
+    )
     (d / "replay_controller.h").write_text(binding)
     header, source_c = _counts_source(counts)
     (d / "replay_counts.h").write_text(header)
@@ -640,6 +669,8 @@ def _libm_logs(d: Path, tools: _Tools, target: Cpu, build: _Build, timeout: floa
     """
     wrapped = [(f, a) for f in build.calls if (a := _arity(f, target.real))]
     names = [f for f, _ in wrapped]
+    if not wrapped:  # the controller calls no libm function on this target (fmax/fmin as instructions)
+        return [], "", ""
     listing = "".join(f"AOF_WRAP{a}({i}, {f})\n" for i, (f, a) in enumerate(wrapped))
     wrap = ["-DAOF_LIBM_LOG", *(f"-Wl,--wrap={f}" for f in names)]
     host_wrap = list(wrap)
@@ -661,18 +692,18 @@ def _libm_logs(d: Path, tools: _Tools, target: Cpu, build: _Build, timeout: floa
 
 def _report(  # noqa: PLR0913 - the one place the outputs meet
     spec: Any, cpu: str, target: Cpu, t_end: float, counts: np.ndarray, source: str, build: _Build,
-    host: str, mcu: str, names: list[str], host_log: str, mcu_log: str, qemu_seconds: float,
+    host: str, mcu: str, names: list[str], host_log: str, mcu_log: str, qemu_seconds: float, nu: int = 1,
 ) -> McuReport:  # fmt: skip
     """The figures of one replay from the programs' outputs."""
     h_arrays, h_scalars = _parse(host)
     m_arrays, m = _parse(mcu)
     rec = 2 + 6 * m["real_bytes"]
-    h_log = _parse(host_log, {"l": rec})[0].get("l", [])
-    m_log = _parse(mcu_log, {"l": rec})[0].get("l", [])
+    h_log = _parse(host_log, {"l": rec})[0].get("l", []) if names else []  # no libm call: nothing logged
+    m_log = _parse(mcu_log, {"l": rec})[0].get("l", []) if names else []
     ulps = _libm_table(names, h_log, m_log, target.real)
     for f in build.calls:
         ulps.setdefault(f, {"host_calls": -1, "target_calls": -1, "compared": 0, "differing": 0, "max_ulp": 0})
-    equal, max_diff, first = compare(h_arrays["u"], m_arrays["u"], target.real)
+    equal, max_diff, first = compare(h_arrays["u"], m_arrays["u"], target.real, nu)
     ipt = QEMU_SPIN_INSNS / m["spin_ticks"]
     reps = m["reps"]
     overhead = statistics.median(m_arrays["e"]) * ipt / reps
@@ -709,7 +740,7 @@ def _report(  # noqa: PLR0913 - the one place the outputs meet
         first_diff_step=first,
         flash_bytes_controller=build.flash_controller,
         flash_bytes_libm=build.libm,
-        flash_bytes_counts=4 * len(counts),
+        flash_bytes_counts=4 * counts.size,
         flash_bytes_image=build.flash_image,
         state_bytes=m["state_bytes"],
         stack_bytes={"painted": m["stack_used"], "su": build.su},

@@ -170,3 +170,17 @@ def test_monte_carlo_over_thirty_percent_of_each_principal_inertia_passes(derive
     assert np.all(np.abs(p / nominal - 1) <= 0.3) and np.max(np.abs(p / nominal - 1)) > 0.2  # the band is used
     assert camp.summary["pass_fraction"] >= 0.95
     assert all(r["saturated_samples"] == 0 and not r["diverged"] for r in camp.runs)
+
+
+@pytest.mark.parametrize("cpu", ["cortex-m4f", "cortex-m7d"])
+def test_the_controller_runs_bit_exact_on_an_emulated_cortex_m(cpu):
+    import shutil
+
+    from adaptive_of.studies import mcu
+
+    missing = [t for t in ("arm-none-eabi-gcc", "qemu-system-arm", "gcc") if shutil.which(t) is None]
+    if missing:
+        pytest.skip(f"{', '.join(missing)} not installed: apt-get install -y {mcu.DEBIAN_PACKAGES}")
+    report = mcu.run_mcu(NAME, cpu, 60.0)  # 601 samples of 4 counters and 3 torques
+    assert report.steps == 601 and report.flash_bytes_counts == 4 * 4 * 601
+    assert report.u_bitexact_steps == report.steps and report.first_diff_step is None and report.fault == 0

@@ -12,11 +12,19 @@
 #define AOF_SYST_CVR (*(volatile uint32_t *)0xE000E018u)
 #define AOF_SYST_MASK 0x00FFFFFFu
 
+#if AOF_FRAME
+typedef void (*aof_step_fn)(aof_state *s, const int32_t *counts, aof_real *u);
+#else
 typedef aof_real (*aof_step_fn)(aof_state *s, int32_t counts);
+#endif
 
 void aof_exit(int ok);
 /* Same signature as the step and does nothing: the calibration of the measurement. */
+#if AOF_FRAME
+void aof_empty_step(aof_state *s, const int32_t *counts, aof_real *u);
+#else
 aof_real aof_empty_step(aof_state *s, int32_t counts);
+#endif
 /* Exactly 2 * n instructions (subs + bne per turn): the instructions-per-tick check. */
 void aof_spin(uint32_t n);
 

@@ -2,11 +2,19 @@
  * compiler cannot inline them into the measured call site. */
 #include "mcu.h"
 
+#if AOF_FRAME
+void aof_empty_step(aof_state *s, const int32_t *counts, aof_real *u) {
+  (void)s;
+  (void)counts;
+  (void)u;
+}
+#else
 aof_real aof_empty_step(aof_state *s, int32_t counts) {
   (void)s;
   (void)counts;
   return 0;
 }
+#endif
 
 void aof_spin(uint32_t n) {
   /* Two instructions per turn, written in assembly so the count does not depend on the

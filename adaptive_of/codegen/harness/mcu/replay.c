@@ -35,7 +35,14 @@ static aof_state scratch;
 static aof_state ctl;
 /* Commands are kept until the end so that printing (stdio, semihosting) happens after
  * the stack scan and does not count as the controller's stack. */
-static aof_real u_out[AOF_N_COUNTS];
+static aof_real u_out[AOF_N_COUNTS * AOF_NU];
+
+/* Sample k's step: AOF_NY counters in, AOF_NU commands out (one and one: the scalar API). */
+#if AOF_FRAME
+#define AOF_CALL(f, s, k, u) (f)((s), &aof_counts[(size_t)(k) * AOF_NY], (u))
+#else
+#define AOF_CALL(f, s, k, u) ((u)[0] = (f)((s), aof_counts[k]))
+#endif
 
 static char line[2 + 16 * 64 + 2];
 
@@ -78,13 +85,14 @@ static void put_hex(char tag, const void *data, size_t bytes, size_t n) {
 #ifdef AOF_MCU
 /* SysTick ticks of AOF_REPS calls of f on copies of the state: the same code path for
  * the step and for the empty call, so their difference is the step's own cost. */
-static uint32_t measure(aof_step_fn f, int32_t counts) {
+static uint32_t measure(aof_step_fn f, size_t k) {
+  static aof_real u[AOF_NU];
   uint32_t t0, t1;
   int r;
   t0 = AOF_SYST_CVR;
   for (r = 0; r < AOF_REPS; ++r) {
     scratch = ctl;
-    (void)f(&scratch, counts);
+    (void)AOF_CALL(f, &scratch, k, u);
   }
   t1 = AOF_SYST_CVR;
   return (t0 - t1) & AOF_SYST_MASK; /* a down-counter; the mask handles the reload */
@@ -113,7 +121,7 @@ int main(void) {
 #ifdef AOF_LIBM_LOG
   aof_log_on = 1;
 #endif
-  for (k = 0; k < AOF_N_COUNTS; ++k) u_out[k] = aof_step(&ctl, aof_counts[k]);
+  for (k = 0; k < AOF_N_COUNTS; ++k) (void)AOF_CALL(aof_step, &ctl, k, &u_out[k * AOF_NU]);
 #ifdef AOF_LIBM_LOG
   aof_log_on = 0;
   aof_log_end();
@@ -123,11 +131,12 @@ int main(void) {
   }
   /* Second pass for the timing: each sample's step measured on copies of the state it
    * starts from, then applied for real (not timed) to move on. */
-  for (k = 0; k < AOF_CAL; ++k) empty_ticks[k] = measure(empty_fn, aof_counts[k % AOF_N_COUNTS]);
+  for (k = 0; k < AOF_CAL; ++k) empty_ticks[k] = measure(empty_fn, k % AOF_N_COUNTS);
   aof_init(&ctl);
   for (k = 0; k < AOF_N_COUNTS; ++k) {
-    ticks[k] = measure(step_fn, aof_counts[k]);
-    (void)aof_step(&ctl, aof_counts[k]);
+    aof_real u[AOF_NU];
+    ticks[k] = measure(step_fn, k);
+    (void)AOF_CALL(aof_step, &ctl, k, u);
   }
   printf("k stack_used %lu\n", (unsigned long)(sp - (uintptr_t)p));
   printf("k stack_size %lu\n", (unsigned long)(sp - (uintptr_t)__stack_bottom));
@@ -138,7 +147,7 @@ int main(void) {
 #endif
   printf("k state_bytes %lu\nk real_bytes %lu\nk fault %lu\n", (unsigned long)sizeof ctl,
          (unsigned long)sizeof(aof_real), (unsigned long)ctl.fault);
-  put_hex('u', u_out, sizeof u_out[0], AOF_N_COUNTS);
+  put_hex('u', u_out, sizeof u_out[0], AOF_N_COUNTS * AOF_NU);
   printf("k done 1\n");
   return fflush(stdout) == 0 ? 0 : 1;
 }
