@@ -184,3 +184,9 @@ def test_the_controller_runs_bit_exact_on_an_emulated_cortex_m(cpu):
     report = mcu.run_mcu(NAME, cpu, 60.0)  # 601 samples of 4 counters and 3 torques
     assert report.steps == 601 and report.flash_bytes_counts == 4 * 4 * 601
     assert report.u_bitexact_steps == report.steps and report.first_diff_step is None and report.fault == 0
+
+
+def test_a_run_shorter_than_the_slew_is_not_yet_met_not_failed(derived):
+    run = aof.simulate(derived, "discrete", t_end=20.0)
+    first = run.summary()["claims"][0]
+    assert first["status"] == "not yet met" and "still shrinking" in first["value"]

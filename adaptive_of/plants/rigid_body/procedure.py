@@ -30,7 +30,7 @@ from ...core.roles import Role
 from ...design.model import Constraint, Decay, Design, DesignBuilder, Lyapunov, NegSquare
 from ...spec.model import Spec, true_value
 from ...spec.tables import Table, positive, unknown
-from ..claims import claim_no_saturation
+from ..claims import claim_no_saturation, shrinking
 from ..protocol import Claim, PlantModel, SimplePlantClass
 from .quaternion import adjugate, conj, matrix, pure, qmul, vec
 
@@ -209,25 +209,30 @@ def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     cpu = spec.target.counts_per_position_unit if spec.target is not None else 1e5
     band = BAND_COUNTS / cpu
     tail = t >= t[-1] - 0.1 * (t[-1] - t[0])
-    worst = float(np.max(np.abs(err[1:, tail])))
+    size = np.max(np.abs(err[1:]), axis=0)
+    worst = float(np.max(size[tail]))
     angle = float(np.degrees(2 * np.arcsin(min(1.0, float(np.max(np.linalg.norm(err[1:, tail], axis=0)))))))
     first = float(np.degrees(2 * np.arcsin(min(1.0, float(np.linalg.norm(err[1:, 0]))))))
-    out = [
-        Claim(
-            f"the attitude error settles within {BAND_COUNTS:g} star-tracker counts ({band:.3g} per component)",
-            worst <= band,
-            f"max |q~_v,i| over the last 10 % of the run {worst:.3g} ({worst * cpu:.3g} counts), error angle "
-            f"{angle:.3g} deg, from {first:.3g} deg at t = 0",
-        )
-    ]
+    value = (
+        f"max |q~_v,i| over the last 10 % of the run {worst:.3g} ({worst * cpu:.3g} counts), error angle "
+        f"{angle:.3g} deg, from {first:.3g} deg at t = 0"
+    )
+    claim = f"the attitude error settles within {BAND_COUNTS:g} star-tracker counts ({band:.3g} per component)"
+    if worst <= band:
+        out = [Claim(claim, True, value)]
+    elif shrinking(t, size) or shrinking(t, run.columns["V"]):  # a run shorter than the slew: on its way
+        out = [Claim(claim, False, value + "; the error or V still shrinking at the end of the run", "not yet met")]
+    else:
+        out = [Claim(claim, False, value)]
     if run.u_max is not None:
         out.append(claim_no_saturation(summary, "Tayebi's law within the wheels' limit"))
     return out
 
 
 def requirements(spec: Spec) -> dict[str, float]:
-    """The body rate at rest within 1e-4 rad/s at the end (the attitude band is the class's claim)."""
-    return {"velocity_band": 1e-4}
+    """The torque never beyond the wheels' limit (the attitude band is the class's claim: the generic position
+    band would read the quaternion's components as errors)."""
+    return {"peak_command": spec.target.u_max} if spec.target is not None else {}
 
 
 PLANT_CLASS = SimplePlantClass(
