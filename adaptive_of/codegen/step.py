@@ -228,6 +228,9 @@ def build_step(design: Design) -> Step:
     x1_0 = x1_0 if isinstance(x1_0, tuple) else (x1_0,)
     position0 = tuple(math.floor(v * cpu) for v in x1_0)
     nu = int(u.numel())
+    if ny == 1 and nu != 1:
+        raise SpecError(f"one measured position with {nu} commands: the C API's one-counter step returns one command",
+                        spec.source)  # fmt: skip
     return Step(
         spec.name, fun, tuple(states), x0, est_names, dt, u_max, position0, r1_tracked, r2_offset, cpu, u_per_dac,
         box is not None, None if nu == ny else nu,

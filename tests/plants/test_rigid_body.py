@@ -190,3 +190,18 @@ def test_a_run_shorter_than_the_slew_is_not_yet_met_not_failed(derived):
     run = aof.simulate(derived, "discrete", t_end=20.0)
     first = run.summary()["claims"][0]
     assert first["status"] == "not yet met" and "still shrinking" in first["value"]
+
+
+def test_a_sample_of_several_commands_is_bit_exact_only_when_all_of_them_are():
+    from adaptive_of.studies.mcu import compare
+
+    host = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).view(np.uint64)
+    target = np.array([1.0, 2.0, 3.0, 4.0, 5.5, 6.0]).view(np.uint64)
+    assert compare(host.tolist(), target.tolist(), "double", 3) == (1, 0.5, 1)
+    assert compare(host.tolist(), host.tolist(), "double", 3) == (2, 0.0, None)
+
+
+def test_a_moving_reference_is_refused_with_the_reason():
+    text = spec_text(NAME) + '\n[reference]\nkind = "expression"\nr1 = "sin(t)"\n'
+    with pytest.raises(aof.SpecError, match="needs the rate w in the regressor"):
+        aof.derive(aof.parse_spec(text))
