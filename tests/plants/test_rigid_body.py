@@ -205,3 +205,21 @@ def test_a_moving_reference_is_refused_with_the_reason():
     text = spec_text(NAME) + '\n[reference]\nkind = "expression"\nr1 = "sin(t)"\n'
     with pytest.raises(aof.SpecError, match="needs the rate w in the regressor"):
         aof.derive(aof.parse_spec(text))
+
+
+def test_noise_on_four_counters_and_a_delay_of_three_torques_agree_bit_for_bit(derived):
+    from adaptive_of.codegen.step import build_step
+    from adaptive_of.sim import runs, twin
+    from adaptive_of.sim.schema import column
+
+    step = build_step(derived.design)
+    model = aof.plant_class("rigid_body").model(derived.spec)
+    py, _ = twin.run(twin.DesignController(step), model, derived.spec, 60.0, every=1, noise_counts=2.0,
+                     delay_samples=2, seed=7)  # fmt: skip
+    c, _ = runs.run_c(runs.c_program(derived.design), 60.0, 1, "--noise-counts", "2.0", "--delay-samples", "2",
+                      "--seed", "7")  # fmt: skip
+    c = {column(k): v for k, v in c.items()}  # the C names a state xc_b[1], the twin xc_b_1
+    assert set(py) == set(c)
+    for k in py:
+        assert np.array_equal(py[k], c[k]), k
+    assert np.all(py["u_1"][:2] == 0.0) and np.any(py["counts_2"] != np.floor(py["x1_2"] * 1e5))  # delayed, noisy
