@@ -11,10 +11,10 @@ The library is the way in; the ``adaptive-of`` command line prints what it retur
 The layers, bottom to top: ``core`` (errors, exact constants, expression language, roles, the
 SymPy bridge), ``spec`` (the spec as data and its reader), ``design`` (the symbolic design and
 the I&I construction), ``proof`` (the prover), ``plants`` (the plugin protocol, the registry and
-the built-in classes), ``codegen`` (the controller step, C, the toolchain), ``sim`` (runs and
-their summaries and figures), ``output`` (reports and files), ``pipeline`` (the library's steps)
-and ``studies`` (comparison, Monte Carlo, benchmarks, the microcontroller). No module imports
-one of a layer above it.
+the built-in classes), ``codegen`` (the controller step, C, the toolchain, FMUs), ``sim`` (runs
+and their summaries and figures), ``interop`` (FMUs in FMPy, python-control systems), ``output``
+(reports and files), ``pipeline`` (the library's steps) and ``studies`` (comparison, Monte Carlo,
+benchmarks, the microcontroller). No module imports one of a layer above it.
 """
 
 from .core.errors import AdaptiveOfError, DesignError, ExprError, SpecError, VerificationError
@@ -32,6 +32,10 @@ _LAZY = {
     "RunResult": ("pipeline.results", "RunResult"),
     "derive": ("pipeline.steps", "derive"),
     "generate_c": ("pipeline.steps", "generate_c"),
+    "export_fmu": ("pipeline.steps", "export_fmu"),
+    "to_control": ("pipeline.steps", "to_control"),
+    "ControlSystems": ("interop.control", "ControlSystems"),
+    "MissingExtraError": ("core.errors", "MissingExtraError"),
     "run_all": ("pipeline.steps", "run_all"),
     "simulate": ("pipeline.steps", "simulate"),
     "verdict": ("pipeline.steps", "verdict"),
@@ -49,8 +53,10 @@ _LAZY = {
     "compare": ("studies.comparison", "compare"),
     "CampaignSpec": ("studies.montecarlo", "CampaignSpec"),
     "certify": ("studies.certify", "certify"),
+    "prove_c": ("studies.prove_c", "prove_c"),
     "run_campaign": ("studies.montecarlo", "run_campaign"),
     "run_mcu": ("studies.mcu", "run_mcu"),
+    "misra_report": ("studies.misra", "misra_report"),
     "TuneSpec": ("studies.tuning", "TuneSpec"),
     "tune": ("studies.tuning", "tune"),
 }
@@ -77,9 +83,11 @@ __all__ = [
     "CampaignSpec",
     "AdaptiveOfError",
     "Claim",
+    "ControlSystems",
     "Derivation",
     "DesignError",
     "ExprError",
+    "MissingExtraError",
     "GeneratedCode",
     "PlantClass",
     "PlantModel",
@@ -98,16 +106,20 @@ __all__ = [
     "compare",
     "derive",
     "designs_path",
+    "export_fmu",
     "generate_c",
     "load_spec",
+    "misra_report",
     "parse_spec",
     "plant_class",
+    "prove_c",
     "register_plant_class",
     "run_all",
     "run_campaign",
     "run_mcu",
     "simulate",
     "spec_from_dict",
+    "to_control",
     "tune",
     "verdict",
 ]

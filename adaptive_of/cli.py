@@ -9,7 +9,7 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
-from .core.errors import AdaptiveOfError, DesignError, SpecError, VerificationError
+from .core.errors import AdaptiveOfError, DesignError, MissingExtraError, SpecError, VerificationError
 from .core.version import __version__
 
 
@@ -87,6 +87,15 @@ def _codegen(args: argparse.Namespace) -> int:
         return 0
     for folder in code.write(out):
         print(f"wrote {folder}: {', '.join(sorted(n for n in code.files if n.startswith(folder.name + '/')))}")
+    return 0
+
+
+def _fmu(args: argparse.Namespace) -> int:
+    from .pipeline.steps import export_fmu
+
+    out = _out_folder(args.out)
+    for path in export_fmu(args.design, out, args.real, args.fmi, args.plant, args.unproven):
+        print(f"wrote {path} (FMI {args.fmi}.0 co-simulation)")
     return 0
 
 
@@ -207,6 +216,17 @@ def _mcu(args: argparse.Namespace) -> int:
     return 0 if report.bitexact or report.max_abs_u_diff < 1e-3 else 1
 
 
+def _misra(args: argparse.Namespace) -> int:
+    from .studies.misra import misra_report
+
+    report = misra_report(args.design, args.real)
+    print(json.dumps(report.as_dict(), indent=2) if args.json else report.text())
+    if not report.passed:
+        _say(f"MISRA C:2012 rules without a written deviation: {', '.join(report.undeviated)}")
+        return 1
+    return 0
+
+
 def _montecarlo(args: argparse.Namespace) -> int:
     from .output.fsio import write_files
     from .studies.montecarlo import CampaignSpec, parse_vary, run_campaign, text
@@ -264,6 +284,24 @@ def _certify(args: argparse.Namespace) -> int:
     return 0
 
 
+def _prove_c(args: argparse.Namespace) -> int:
+    from .pipeline.loading import load_spec
+    from .studies.prove_c import frama_c, prove_c
+
+    out = _out_folder(args.out)
+    spec = load_spec(args.design)
+    if spec.target is None:  # before any derive: an invalid input (exit 2) ...
+        raise SpecError("prove-c needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
+    frama_c()  # ... then a missing analyser (exit 1)
+    result = prove_c(spec, args.real, out / f"{spec.name}_{args.real}")
+    print(json.dumps(result.as_dict(), indent=2) if args.json else result.text())
+    if result.alarms:
+        _say(f"prove-c: {spec.name} ({args.real}): {len(result.alarms)} alarm(s), first "
+             f"{result.alarms[0].file}:{result.alarms[0].line}: {result.alarms[0].kind}")  # fmt: skip
+        return 1
+    return 0
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``adaptive-of``."""
     p = argparse.ArgumentParser(
@@ -290,6 +328,14 @@ def parser() -> argparse.ArgumentParser:
     c.add_argument("--check", action="store_true", help="fail, naming each missing or stale file, if DIR differs")
     c.add_argument("--no-verify", action="store_true", help="skip the proofs before generating")
     c.set_defaults(run=_codegen)
+    f = sub.add_parser("fmu", help="build a co-simulation FMU of the controller (and of the plant)")
+    f.add_argument("design", metavar="NAME|PATH", help=design_help)
+    f.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    f.add_argument("--real", choices=("double", "float"), default="double", help="precision (default: double)")
+    f.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default: 2)")
+    f.add_argument("--plant", action="store_true", help="also the plant FMU (the spec's true plant, DAC, encoder)")
+    f.add_argument("--unproven", action="store_true", help="build for a design that fails a check, labelled so")
+    f.set_defaults(run=_fmu)
     s = sub.add_parser("simulate", help="simulate the closed loop, write CSV, summary and plots")
     s.add_argument("design", metavar="NAME|PATH", help=design_help)
     s.add_argument("--out", required=True, metavar="DIR", help="output folder")
@@ -317,6 +363,11 @@ def parser() -> argparse.ArgumentParser:
     m.add_argument("--t-end", type=float, default=20.0, metavar="S", help="replayed seconds (default 20)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(run=_mcu)
+    x = sub.add_parser("misra", help="MISRA C:2012 report of the generated C (cppcheck), each rule's deviation")
+    x.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
+    x.add_argument("--real", choices=("double", "float"), help="one precision (default: both)")
+    x.add_argument("--json", action="store_true", help="print one JSON object")
+    x.set_defaults(run=_misra)
     o = sub.add_parser("montecarlo", help="run a Monte Carlo campaign of sampled plants on Dask")
     o.add_argument("design", metavar="NAME|PATH", help=design_help)
     o.add_argument("--runs", type=int, required=True, metavar="N", help="number of sampled plants")
@@ -353,6 +404,13 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("--json", action="store_true", help="print one JSON object")
     f.add_argument("--out", metavar="DIR", help="also write certificate.json and certificate.txt into DIR")
     f.set_defaults(run=_certify)
+    pc = sub.add_parser("prove-c", help="prove the generated step free of run-time errors (NaN, inf) with Frama-C Eva")
+    pc.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
+    pc.add_argument("--real", choices=("double", "float"), default="double", help="precision (default double)")
+    pc.add_argument("--out", default="prove-c", metavar="DIR",
+                    help="folder of the harness and generated files (default: prove-c; in DIR/NAME_REAL/)")  # fmt: skip
+    pc.add_argument("--json", action="store_true", help="print one JSON object")
+    pc.set_defaults(run=_prove_c)
     return p
 
 
@@ -363,6 +421,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.run(args)
     except SpecError as exc:
         _say(f"error: {exc.one_line()}")
+        return 2
+    except MissingExtraError as exc:  # an optional dependency to install: invalid use, not a failed design
+        _say(f"error: {exc}")
         return 2
     except DesignError as exc:
         where = getattr(args, "design", None)

@@ -229,7 +229,9 @@ def build_step(design: Design) -> Step:
     position0 = tuple(math.floor(v * cpu) for v in x1_0)
     nu = int(u.numel())
     if ny == 1 and nu != 1:
-        raise SpecError(f"one measured position with {nu} commands: the C API's one-counter step returns one command",
+        # the C step would take it (u[<P>_NU]); the one-position conveniences (Controller.step(int), the
+        # scalar FMU and python-control signals, certify) return one command, so it stays refused
+        raise SpecError(f"one measured position with {nu} commands: a one-position design has one command",
                         spec.source)  # fmt: skip
     return Step(
         spec.name, fun, tuple(states), x0, est_names, dt, u_max, position0, r1_tracked, r2_offset, cpu, u_per_dac,

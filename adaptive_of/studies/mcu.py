@@ -581,10 +581,10 @@ def _write_sources(d: Path, files: dict[str, str], step: Any, counts: np.ndarray
             (d / name).write_text(text)
     for name in HARNESS_FILES:
         shutil.copyfile(HARNESS / name, d / name)
-    frame = int(step.ny != 1 or step.nu != 1)
-    binding = string.Template((HARNESS / "controller.h.tmpl").read_text()).substitute(
-        prefix=step.prefix, ny=step.ny, nu=step.nu, frame=frame
-    )
+    from ..codegen.sources import nu_macro
+
+    binding = string.Template((HARNESS / "controller.h.tmpl").read_text())
+    binding = binding.substitute(prefix=step.prefix, PREFIX=step.prefix.upper(), NU=nu_macro(step))
     (d / "replay_controller.h").write_text(binding)
     header, source_c = _counts_source(counts)
     (d / "replay_counts.h").write_text(header)

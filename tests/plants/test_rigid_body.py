@@ -223,3 +223,94 @@ def test_noise_on_four_counters_and_a_delay_of_three_torques_agree_bit_for_bit(d
     for k in py:
         assert np.array_equal(py[k], c[k]), k
     assert np.all(py["u_1"][:2] == 0.0) and np.any(py["counts_2"] != np.floor(py["x1_2"] * 1e5))  # delayed, noisy
+
+
+# --- the firmware header's one step signature, with three commands for four counters -------------
+
+
+def test_the_header_declares_nu_apart_and_the_u_arrays_of_nu(derived, tmp_path):
+    """``<P>_NU`` only where the commands are not one per counter; state.u and the step's u are of NU."""
+    import re
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from ..codegen.test_header import _asserts, _stated_sizes
+
+    aof.generate_c(derived).write(tmp_path)
+    P = NAME.upper()
+    for real in ("double", "float"):
+        folder = tmp_path / f"{NAME}_{real}"
+        header = (folder / f"{NAME}.h").read_text()
+        assert f"#define {P}_NY 4 " in header and f"#define {P}_NU 3 " in header
+        decl = f"void {NAME}_step({NAME}_state *s, const int32_t counts[{P}_NY], {NAME}_real u[{P}_NU]);"
+        assert decl in header
+        assert re.search(rf"{NAME}_real u\[{P}_NU\];", header)  # the state's commands before saturation
+        if shutil.which("gcc"):
+            (tmp_path / "sizes.c").write_text(_asserts(NAME, _stated_sizes(header, NAME), "LP64", 8))
+            cmd = ["gcc", "-std=c11", "-Wall", "-Werror", f"-I{folder}", "-c", str(tmp_path / "sizes.c"), "-o",
+                   str(tmp_path / "sizes.o")]  # fmt: skip
+            res = subprocess.run(cmd, capture_output=True, text=True)
+            assert res.returncode == 0, res.stderr
+    # a design with one command per counter keeps the header it had: no NU macro at all
+    rotor = (Path(__file__).resolve().parents[2] / "generated" / "cmg_rotor_float" / "cmg_rotor.h").read_text()
+    assert "_NU" not in rotor
+
+
+def test_the_fmus_carry_four_counters_and_three_commands_and_close_the_c_loop(derived, tmp_path):
+    pytest.importorskip("fmpy")
+    from fmpy.validation import validate_fmu
+
+    from adaptive_of.interop.fmi import cosimulate, run_controller
+    from adaptive_of.sim.runs import c_program, run_c
+
+    controller = aof.export_fmu(derived, tmp_path / "c", "double", 3)[0]
+    _, plant = aof.export_fmu(derived, tmp_path / "p", "double", 2, plant=True)  # FMI 3 and 2 in one loop
+    assert validate_fmu(str(controller)) == [] and validate_fmu(str(plant)) == []
+    raw = run_c(c_program(derived.design), 30.0, 1)[0]
+    got = cosimulate(controller, plant, 30.0)
+    assert {f"u_{i}" for i in (1, 2, 3)} <= set(got) and "u_4" not in got and "x2_4" not in got
+    for k in (*(f"counts_{i}" for i in range(1, 5)), *(f"x1_{i}" for i in range(1, 5)), "x2_1", "x2_2", "x2_3"):
+        assert np.array_equal(got[k], raw[k]), k
+    for i in (1, 2, 3):
+        assert np.array_equal(got[f"u_{i}"], raw[f"u_cmd_{i}"]), i
+    fed = run_controller(controller, np.column_stack([raw[f"counts_{i}"] for i in range(1, 5)]).astype(np.int64))
+    assert all(np.array_equal(fed[f"u_{i}"], raw[f"u_cmd_{i}"]) for i in (1, 2, 3))
+
+
+def test_the_sampled_python_control_loop_is_the_twin_bit_for_bit(derived):
+    ct = pytest.importorskip("control")
+    from adaptive_of.codegen.step import build_step
+    from adaptive_of.sim import twin
+
+    s = aof.to_control(derived)
+    assert list(s.plant.input_labels) == ["u_1", "u_2", "u_3"] and len(s.plant.output_labels) == 4
+    assert len(s.sampled_plant.state_labels) == 7 and list(s.sampled_controller.output_labels) == ["u_1", "u_2", "u_3"]
+    step = build_step(derived.design)
+    model = aof.plant_class("rigid_body").model(derived.spec)
+    raw, _ = twin.run(twin.DesignController(step), model, derived.spec, 20.0, every=1)
+    res = ct.input_output_response(s.sampled_loop, raw["t"], 0, X0=s.sampled_x0)
+    out = list(s.sampled_loop.output_labels)
+    for i in (1, 2, 3, 4):
+        assert np.array_equal(res.outputs[out.index(f"counts_{i}")], raw[f"counts_{i}"]), i
+    for i in (1, 2, 3):
+        assert np.array_equal(res.outputs[out.index(f"u_{i}")], raw[f"u_cmd_{i}"]), i
+
+
+def test_prove_c_finds_no_alarm_over_the_envelope_of_the_c_run(derived, tmp_path):
+    """certify declines the plant: the envelope is the C run's (no projection box here), the counters' change
+    per sample bounded by the quaternion kinematics on the run's states, and it holds the run's changes."""
+    import shutil
+
+    from adaptive_of.sim import runs
+    from adaptive_of.studies.prove_c import envelope, prove_c
+
+    env = envelope(derived)
+    assert "certify" in env.sources["certificate"] and "x1'" in env.sources["change_1"]
+    raw, _ = runs.run_c(runs.c_program(derived.design), 600.0, 1)
+    for i in range(4):
+        assert np.max(np.abs(np.diff(raw[f"counts_{i + 1}"]))) <= env.max_change[i], i
+    if shutil.which("frama-c") is None:
+        pytest.skip("frama-c not installed (apt-get install -y frama-c-base)")
+    r = prove_c(derived, "double", tmp_path / "pc", env)
+    assert r.alarms == (), r.text()

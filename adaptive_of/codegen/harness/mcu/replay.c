@@ -1,8 +1,9 @@
 /* Replay of recorded encoder counts into the generated controller step.
  *
  * The same file is built for the host (gcc, glibc) and for the Cortex-M image (newlib,
- * -DAOF_MCU): both feed aof_counts[] to aof_step() and print every command as its raw
- * IEEE bits in hex, so adaptive_of.mcu compares the two builds bit for bit. The image
+ * -DAOF_MCU): both feed aof_counts[] (AOF_NY counters a sample) to aof_step() and print
+ * every command (AOF_NU a sample) as its raw IEEE bits in hex, so adaptive_of.mcu compares
+ * the two builds bit for bit. The image
  * also measures each step with SysTick (under QEMU -icount shift=0 the processor clock
  * counts instructions) and the stack high-water mark by painting the stack.
  *
@@ -37,12 +38,8 @@ static aof_state ctl;
  * the stack scan and does not count as the controller's stack. */
 static aof_real u_out[AOF_N_COUNTS * AOF_NU];
 
-/* Sample k's step: AOF_NY counters in, AOF_NU commands out (one and one: the scalar API). */
-#if AOF_FRAME
-#define AOF_CALL(f, s, k, u) (f)((s), &aof_counts[(size_t)(k) * AOF_NY], (u))
-#else
-#define AOF_CALL(f, s, k, u) ((u)[0] = (f)((s), aof_counts[k]))
-#endif
+/* Sample k's counters: AOF_NY of them, row k of aof_counts. */
+#define AOF_COUNTS_AT(k) (&aof_counts[(size_t)(k) * AOF_NY])
 
 static char line[2 + 16 * 64 + 2];
 
@@ -86,13 +83,13 @@ static void put_hex(char tag, const void *data, size_t bytes, size_t n) {
 /* SysTick ticks of AOF_REPS calls of f on copies of the state: the same code path for
  * the step and for the empty call, so their difference is the step's own cost. */
 static uint32_t measure(aof_step_fn f, size_t k) {
-  static aof_real u[AOF_NU];
   uint32_t t0, t1;
   int r;
+  aof_real u[AOF_NU];
   t0 = AOF_SYST_CVR;
   for (r = 0; r < AOF_REPS; ++r) {
     scratch = ctl;
-    (void)AOF_CALL(f, &scratch, k, u);
+    f(&scratch, AOF_COUNTS_AT(k), u);
   }
   t1 = AOF_SYST_CVR;
   return (t0 - t1) & AOF_SYST_MASK; /* a down-counter; the mask handles the reload */
@@ -121,7 +118,7 @@ int main(void) {
 #ifdef AOF_LIBM_LOG
   aof_log_on = 1;
 #endif
-  for (k = 0; k < AOF_N_COUNTS; ++k) (void)AOF_CALL(aof_step, &ctl, k, &u_out[k * AOF_NU]);
+  for (k = 0; k < AOF_N_COUNTS; ++k) aof_step(&ctl, AOF_COUNTS_AT(k), &u_out[k * AOF_NU]);
 #ifdef AOF_LIBM_LOG
   aof_log_on = 0;
   aof_log_end();
@@ -136,7 +133,7 @@ int main(void) {
   for (k = 0; k < AOF_N_COUNTS; ++k) {
     aof_real u[AOF_NU];
     ticks[k] = measure(step_fn, k);
-    (void)AOF_CALL(aof_step, &ctl, k, u);
+    aof_step(&ctl, AOF_COUNTS_AT(k), u);
   }
   printf("k stack_used %lu\n", (unsigned long)(sp - (uintptr_t)p));
   printf("k stack_size %lu\n", (unsigned long)(sp - (uintptr_t)__stack_bottom));
