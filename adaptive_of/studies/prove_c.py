@@ -39,9 +39,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
-from ..codegen.sources import banner, generate, render
+from .. import plants
+from ..codegen.sources import banner, generate, nu_macro, render
 from ..codegen.step import Step, build_step
 from ..core.errors import AdaptiveOfError, DesignError, SpecError
 from ..pipeline.loading import load_spec
@@ -222,12 +224,13 @@ def api_names(step: Step) -> dict[str, str]:
     return {
         "p": p,
         "P": p.upper(),
+        "NU": nu_macro(step),  # NAME_NY, or NAME_NU where the commands are not one per position
         "header": f"{p}.h",
         "state_t": f"{p}_state",
         "real_t": f"{p}_real",
         "work_t": f"{p}_work",  # the step's scratch, on its own stack: not in the state, not set by the harness
         "init": f"{p}_init",
-        "step": f"{p}_step",  # void NAME_step(NAME_state *s, const int32_t counts[NAME_NY], NAME_real u[NAME_NY])
+        "step": f"{p}_step",  # void NAME_step(NAME_state *s, const int32_t counts[NAME_NY], NAME_real u[NU])
         "xc": "xc",
         "comp": "comp",
         "started": "started",
@@ -264,6 +267,18 @@ def _widen(lo: float, hi: float) -> tuple[float, float]:
 
 def _col(cols: dict[str, np.ndarray], name: str, i: int, n: int) -> np.ndarray:
     return cols[name if n == 1 else f"{name}_{i + 1}"]
+
+
+def _x1_rates(spec: Spec, cols: dict[str, np.ndarray], n: int) -> tuple[list[np.ndarray], str]:
+    """Per position, x1' on the run's rows, and what it is: x2, or the plant's ``rate`` (attitude kinematics)."""
+    model = plants.get(spec.plant_class).model(spec)
+    if model.rate is None:
+        return [_col(cols, "x2", i, n) for i in range(n)], "x2"
+    rate = ca.substitute(model.rate, model.p, ca.DM(model.p_values)) if model.p.numel() else model.rate
+    f = ca.Function("x1_rate", [model.x1, model.x2], [rate])
+    x1 = np.vstack([_col(cols, "x1", i, n) for i in range(n)])
+    x2 = np.vstack([_col(cols, "x2", j, model.n2) for j in range(model.n2)])
+    return list(np.asarray(f.map(x1.shape[1])(x1, x2))), "x1' (the plant's kinematics, on the run's x1 and x2)"
 
 
 def envelope(d: Derivation | Spec | str | Path, horizon_s: float | None = None) -> Envelope:
@@ -317,11 +332,12 @@ def envelope(d: Derivation | Spec | str | Path, horizon_s: float | None = None) 
         take(name, [x0], "the initial state")
         take(name, cols[state_column(name)], run)
     positions, speeds = [], []
+    rates, rate_doc = _x1_rates(spec, cols, n)
     for i in range(n):
         counts = _col(cols, "counts", i, n)
         pos = counts - _col(cols, "r1", i, n) * cpu if step.r1_tracked else counts
         take(f"pos_{i + 1}", pos, run)
-        take(f"x2_{i + 1}", _col(cols, "x2", i, n), run)
+        take(f"x2_{i + 1}", rates[i], run)
         positions.append(f"pos_{i + 1}")
         speeds.append(f"x2_{i + 1}")
     notes = []
@@ -366,7 +382,9 @@ def envelope(d: Derivation | Spec | str | Path, horizon_s: float | None = None) 
         if declared is not None and declared.speed is not None:
             speed, where = declared.speed, "declared in [envelope] speed"
         change.append(int(math.ceil(speed * cpu / rate)) + 1)
-        src[f"change_{i + 1}"] = f"|x2| <= {speed:.6g} (from {where}) times {cpu:g} counts per unit over {rate:g} Hz"
+        src[f"change_{i + 1}"] = (
+            f"|{rate_doc}| <= {speed:.6g} (from {where}) times {cpu:g} counts per unit over {rate:g} Hz"
+        )
     r1_int = 0
     if step.r1_tracked:
         r1_int = int(math.ceil(float(np.max(np.abs(_col(cols, "r1", 0, n)))) * cpu))

@@ -4,6 +4,9 @@
  * closed loop) and feeds counts that advance as the rotor does at the reference speed. */
 #define _POSIX_C_SOURCE 199309L /* clock_gettime under -std=c99 */
 #include "aof_controller.h"
+#ifndef AOF_NU /* one command per position, unless the binding says otherwise */
+#define AOF_NU AOF_NY
+#endif
 
 #include <stdio.h>
 #include <stdlib.h>
@@ -43,7 +46,7 @@ int main(int argc, char **argv) {
   for (r = 0; r < reps; ++r) {
     double t0, t1;
     int32_t counts[AOF_NY] = {0};
-    aof_real u[AOF_NY];
+    aof_real u[AOF_NU];
     memcpy(&s, &start, sizeof s);
     t0 = now_ns();
     for (k = 0; k < steps; ++k) {
