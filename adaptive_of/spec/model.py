@@ -64,7 +64,7 @@ class Reference:
         return self.value if self.kind == "step" else None
 
 
-POSITION_UNITS = ("counts", "rad", "m")
+POSITION_UNITS = ("counts", "rad", "m", "1")  # "1": dimensionless (quaternion components)
 
 
 @dataclass(frozen=True)
@@ -72,8 +72,9 @@ class Target:
     """The embedded target: loop rate, encoder, actuator limit and DAC, in the plant's own units.
 
     ``position_unit`` is what x1 is measured in: ``counts`` (the encoder count is the unit),
-    ``rad`` (``counts_per_rev`` counts make 2 pi) or ``m`` (``counts_per_unit`` counts make one
-    metre). ``u_max`` is the actuator limit in the plant's unit of u, reached at DAC code
+    ``rad`` (``counts_per_rev`` counts make 2 pi), ``m`` (``counts_per_unit`` counts make one
+    metre) or ``1`` (dimensionless, ``counts_per_unit`` counts make 1: a star tracker's
+    quaternion). ``u_max`` is the actuator limit in the plant's unit of u, reached at DAC code
     ``dac_max``. ``counter_bits`` is the width of the hardware counter the step unwraps.
     """
 
@@ -126,6 +127,27 @@ class Requirements:
         return {k: getattr(self, k) for k in REQUIREMENT_KEYS if getattr(self, k) is not None}
 
 
+#: The keys of [envelope] besides controller state names (each state: ``name = [lo, hi]``).
+ENVELOPE_KEYS = ("position_counts", "speed", "horizon_s")
+
+
+@dataclass(frozen=True)
+class Envelope:
+    """``[envelope]``: ranges the user declares for ``prove-c`` (beyond the report).
+
+    ``states`` maps a controller state of the step (``theta_hat_2``, ``z``, ``r2_dev``) to
+    ``(lo, hi)``; ``position_counts`` is the position, or the position error of a velocity
+    reference, in encoder counts; ``speed`` bounds ``|x2|`` in x1's unit per second (it sets the
+    encoder's per-sample change); ``horizon_s`` is how long the derived part of the envelope's
+    nominal C run lasts. What is not declared is derived (:func:`adaptive_of.studies.prove_c.envelope`).
+    """
+
+    states: Mapping[str, tuple[float, float]]
+    position_counts: tuple[float, float] | None = None
+    speed: float | None = None
+    horizon_s: float | None = None
+
+
 @dataclass(frozen=True)
 class Spec:
     """A validated design spec. Vectors are tuples; matrices are tuples of tuples."""
@@ -143,6 +165,7 @@ class Spec:
     target: Target | None
     laws: Mapping[str, str | tuple[str, ...]]
     requirements: Requirements | None = None  # None: the class's and the target's defaults
+    envelope: Envelope | None = None  # None: prove-c derives the whole envelope
 
 
 def true_value(spec: Spec, name: str) -> float:

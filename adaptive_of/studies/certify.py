@@ -44,6 +44,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from .. import plants
 from ..codegen.sources import plant_function, plant_substeps
 from ..codegen.step import Step, build_step
 from ..core.errors import DesignError, SpecError
@@ -52,6 +53,7 @@ from ..pipeline.loading import load_spec
 from ..pipeline.steps import Derivation, derive
 from ..plants.registry import get as plant_class
 from ..sim.runs import simulate as run_mode
+from ..sim.schema import state_column
 from ..spec.model import Spec
 
 BOX_RUN_S = 3600.0  # seconds of the nominal C run whose estimates make the box (an hour of the C loop: ~1 s)
@@ -273,7 +275,7 @@ def _settled(design: Design, lm: LoopMap, t_end: float, settle_s: float) -> tupl
         x1c = col("x1", i) * lm.cpu
         state.append((x1c - cols["r1"]) if lm.step.r1_tracked else x1c)
     state += [col("x2", i) for i in range(n)]
-    state += [cols[f"xc_{s}"] for s in lm.step.state_names]
+    state += [cols[state_column(s)] for s in lm.step.state_names]
     last = np.array([float(s[-1]) for s in state])
     est = {lm.names[j]: np.asarray(state[j])[settled] for j in lm.est_index}
     return last, est
@@ -494,6 +496,10 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
     spec = d.spec
     if spec.target is None:
         raise SpecError("certify needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
+    model = plants.get(spec.plant_class).model(spec)
+    if model.rate is not None or model.nu != model.n or model.n2 != model.n:
+        raise DesignError("certify: the loop map needs x1' = x2 and one command per position (this plant has "
+                          f"{model.n} positions, {model.n2} velocities, {model.nu} commands)")  # fmt: skip
     lm = loop_map(d)
     step = lm.step
     T0 = step.dt

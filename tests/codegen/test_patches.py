@@ -1,11 +1,14 @@
-"""The two patches codegen applies to CasADi's C, and the template renderer, each on its own input."""
+"""The patches codegen applies to CasADi's C, and the template renderer, each on its own input."""
 
 import re
+import shutil
+import subprocess
 
+import casadi as ca
 import numpy as np
 import pytest
 
-from adaptive_of.codegen.sources import c_literal, mark_unused_parameters, render, to_float
+from adaptive_of.codegen.sources import c_literal, casadi_code, law_code, mark_unused_parameters, render, to_float
 
 CASADI_LIKE = (
     "static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, "
@@ -44,3 +47,91 @@ def test_render_drops_empty_optional_lines_and_refuses_a_missing_value(tmp_path,
     assert render("t.tmpl", x=1, opt="  mid") == "a 1\n  mid\nb\n"
     with pytest.raises(KeyError):
         render("t.tmpl", x=1)
+
+
+DRIVER = """#include <stdio.h>
+#include <stdlib.h>
+int toy_law(const double **arg, double **res, int *iw, double *w, int mem);
+int main(int argc, char **argv) {
+  double x[2], u[2] = {0, 0}, v = 0;
+  const double *arg[1];
+  double *res[2];
+  int i;
+  (void)argc;
+  for (i = 0; i < 2; ++i) x[i] = strtod(argv[1 + i], NULL);
+  arg[0] = x;
+  res[0] = u;
+  res[1] = &v;
+  toy_law(arg, res, NULL, NULL, 0);
+  printf("%a %a %a\\n", u[0], u[1], v);
+  return 0;
+}
+"""
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+def test_patch_3_the_cut_law_file_computes_what_casadi_s_whole_file_computes(tmp_path):
+    """CasADi's file and the cut one, compiled apart: the same bits on the same inputs; the queries gone."""
+    x = ca.SX.sym("x", 2)
+    fun = ca.Function("toy_law", [x], [ca.vertcat(ca.fabs(x[0]) * x[1], x[0] ** 2), ca.fmax(ca.tanh(x[1]), 0.25)])
+    code, _ = casadi_code(fun, "double")
+    cut = law_code(code, "toy_law")
+    assert "toy_law_sparsity_in" in code and "toy_law_sparsity_in" not in cut and "CASADI_PREFIX" not in cut
+    assert re.search(r"^static casadi_real toy_law_fabs\(", cut, re.M) and "#if __STDC_VERSION__" not in cut
+    (tmp_path / "whole.c").write_text(code)
+    (tmp_path / "cut.c").write_text("#include <math.h>\n#include <stddef.h>\n#define casadi_real double\n"
+                                    "#define casadi_int int\n" + cut)  # fmt: skip
+    (tmp_path / "main.c").write_text(DRIVER)
+    outs = {}
+    for name in ("whole", "cut"):
+        exe = tmp_path / name
+        subprocess.run(["gcc", "-std=c99", "-O2", "-o", str(exe), str(tmp_path / f"{name}.c"), str(tmp_path / "main.c"),
+                        "-lm"], check=True)  # fmt: skip
+        outs[name] = [subprocess.run([str(exe), a, b], capture_output=True, text=True, check=True).stdout
+                      for a, b in (("-1.5", "0.3"), ("2.0", "-4.0"), ("0.1", "1e-3"))]  # fmt: skip
+    assert outs["whole"] == outs["cut"]
+    assert float.fromhex(outs["cut"][0].split()[0]) == 1.5 * 0.3
+
+
+SIGN_DRIVER = """#include <math.h>
+#include <stdio.h>
+int toy_law(const REAL **arg, REAL **res, int *iw, REAL *w, int mem);
+int main(void) {
+  const REAL xs[6] = {-2.5, -0.0, 0.0, 1e-30, 3.0, NAN};
+  int i;
+  for (i = 0; i < 6; ++i) {
+    REAL v = 0;
+    const REAL *arg[1];
+    REAL *res[1];
+    arg[0] = &xs[i];
+    res[0] = &v;
+    toy_law(arg, res, NULL, NULL, 0);
+    printf("%a\\n", (double)v);
+  }
+  return 0;
+}
+"""
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+@pytest.mark.parametrize("real", ("double", "float"))
+def test_patch_4_the_sign_helper_has_real_constants_and_casadi_s_values(tmp_path, real):
+    """CasADi's sign (a shared expm1's tanh) rewritten for MISRA C 10.4 / 15.5: the same results, -0 and NaN too."""
+    x = ca.SX.sym("x")
+    code, _ = casadi_code(ca.Function("toy_law", [x], [ca.sign(x)]), real)
+    cut = law_code(code, "toy_law", real)
+    assert "x<0 ? -1" in code and "? -1" not in cut
+    assert re.search(r"if \(x < 0\.0f?\) \{\n    r = -1\.0f?;", cut)
+    assert ("0.0f" in cut) == (real == "float")
+    outs = {}
+    for name, text in (("whole", code), ("cut", f"#include <math.h>\n#include <stddef.h>\n#define casadi_real {real}\n"
+                                                 f"#define casadi_int int\n{cut}")):  # fmt: skip
+        (tmp_path / f"{name}.c").write_text(text)
+        (tmp_path / "main.c").write_text(SIGN_DRIVER.replace("REAL", real))
+        exe = tmp_path / name
+        subprocess.run(["gcc", "-std=c99", "-O2", "-Wall", "-Wextra", "-Wno-unused-function", "-o", str(exe),
+                        str(tmp_path / f"{name}.c"), str(tmp_path / "main.c"), "-lm"], check=True)  # fmt: skip
+        outs[name] = subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout.split()
+    assert outs["cut"] == outs["whole"]
+    assert [float.fromhex(v) if "nan" not in v else v for v in outs["cut"][:5]] == [-1.0, -0.0, 0.0, 1.0, 1.0]
+    assert str(outs["cut"][1]).startswith("-0x0") and "nan" in outs["cut"][5]

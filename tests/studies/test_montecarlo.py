@@ -334,3 +334,24 @@ def test_a_class_without_campaign_claims_reads_the_batch_rows_and_gets_the_pytho
         want, claims, samples = _python_metrics(ctx, pi, seed)
         assert row["_claims"] == claims and row["samples"] == samples
         assert {k: row[k] for k in want} == want
+
+
+def test_the_batch_runs_a_plant_with_other_numbers_of_commands_and_velocities_than_positions():
+    """attitude_ratefree (4 quaternion counters, 3 rates, 3 torques): the batch's rows are the loop's
+    `--binary` rows bit for bit, with noise and delay, and the metrics from them the run's own."""
+    d = aof.derive("attitude_ratefree")
+    cs = montecarlo.CampaignSpec("attitude_ratefree", 2, (("J_11", 20.0), ("J_23", 30.0)), seed=3, t_end=20.0,
+                                 noise_counts=0.7, delay_samples=2)  # fmt: skip
+    ctx = montecarlo._context(cs, d)
+    p, seeds = montecarlo.sample(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed)
+    items = [(i, [float(v) for v in p[i]], int(seeds[i])) for i in range(cs.runs)]
+    for (_, pi, seed), row in zip(items, montecarlo._chunk(ctx, items), strict=True):
+        want, claims, samples = _python_metrics(ctx, pi, seed)
+        assert row["_claims"] == claims and row["samples"] == samples == 201
+        assert {k: row[k] for k in want} == want
+    raw = montecarlo.run_batch(ctx, items[:1], want=True)[0][1]
+    args = ["--p", ",".join(repr(v) for v in items[0][1]), "--noise-counts", "0.7", "--seed", str(items[0][2]),
+            "--delay-samples", "2"]  # fmt: skip
+    ref, _ = montecarlo._run_c_binary(ctx["exe"], 20.0, 1, args)
+    assert {"counts_4", "x2_3", "u_3", "u_unsat_3"} <= set(ref) and "x2_4" not in ref and "u_4" not in ref
+    assert list(raw) == list(ref) and all(np.array_equal(raw[k], ref[k]) for k in ref)

@@ -27,9 +27,17 @@
 
 #define DIVERGED 1e12 /* a state beyond this (or non-finite) ends the run */
 #define NY AOF_NY
+#ifndef AOF_NU /* one command and one velocity per position, unless the binding says otherwise */
+#define AOF_NU AOF_NY
+#endif
+#ifndef AOF_NV
+#define AOF_NV AOF_NY
+#endif
+#define NU AOF_NU
+#define NV AOF_NV
 #define MAX_DELAY 1000000L
 #define TWO_PI 6.283185307179586
-#define NCOL (1 + 6 * NY + AOF_NEST + AOF_NBETA + 3 + AOF_NX)
+#define NCOL (1 + 2 * NY + NV + 3 * NU + AOF_NEST + AOF_NBETA + 3 + AOF_NX)
 
 /* The numbers of a run's record, in order (montecarlo.BATCH_FIELDS names them). */
 enum {
@@ -80,12 +88,12 @@ static double write_dac(double u) {
   return code;
 }
 
-static void plant_step(double x[2 * NY], const double u[NY], const double *p, double dt) {
+static void plant_step(double x[NY + NV], const double u[NU], const double *p, double dt) {
   const double *arg[AOF_PLANT_SZ_ARG];
   double *res[AOF_PLANT_SZ_RES];
   static int iw[AOF_PLANT_SZ_IW];
   static double w[AOF_PLANT_SZ_W];
-  double next[2 * NY];
+  double next[NY + NV];
   int i;
   arg[0] = x;
   arg[1] = u;
@@ -93,7 +101,7 @@ static void plant_step(double x[2 * NY], const double u[NY], const double *p, do
   arg[3] = &dt;
   res[0] = next;
   aof_plant(arg, res, iw, w, 0);
-  for (i = 0; i < 2 * NY; ++i) x[i] = next[i];
+  for (i = 0; i < NY + NV; ++i) x[i] = next[i];
 }
 
 /* numpy's max: NaN as soon as one value is NaN. */
@@ -119,34 +127,32 @@ static int usage(const char *prog) {
   return 2;
 }
 
-static void header(const char *name) {
+static void header(const char *name, int n) {
   int i;
-  if (NY == 1) printf(",%s", name);
-  else for (i = 0; i < NY; ++i) printf(",%s_%d", name, i + 1);
+  if (n == 1) printf(",%s", name);
+  else for (i = 0; i < n; ++i) printf(",%s_%d", name, i + 1);
 }
 
 /* One run: the loop of loop.c, the kept rows' signals in b, the record in out. */
 static void run(const options *o, const double *p, uint64_t rng, int want, double *pending, buffers *b,
                 double out[BATCH_FIXED + AOF_NEST]) {
-  static const double x1_0[NY] = AOF_X1_0, x2_0[NY] = AOF_X2_0;
+  static const double x1_0[NY] = AOF_X1_0, x2_0[NV] = AOF_X2_0;
   long n_samples = (long)floor(o->t_end * AOF_RATE_HZ + 0.5), k, next_row = 0, rows = 0, saturated = 0;
   long samples = 0, j, last, first_late = -1;
-  double x[2 * NY], max_u = 0.0, stopped_at = -1.0, bad_at = -1.0, peak, settle, after, final, t_last;
+  double x[NY + NV], max_u = 0.0, stopped_at = -1.0, bad_at = -1.0, peak, settle, after, final, t_last;
   double over, tail_e2, x2_max = -INFINITY, r2_end = 0.0, prev_sign = 0.0, crossings = 0.0, est[AOF_NEST + 1] = {0.0};
   aof_state ctl;
   int i;
   aof_init(&ctl);
-  for (i = 0; i < NY; ++i) {
-    x[i] = x1_0[i];
-    x[NY + i] = x2_0[i];
-  }
-  if (o->delay > 0) memset(pending, 0, (size_t)o->delay * NY * sizeof(double));
+  for (i = 0; i < NY; ++i) x[i] = x1_0[i];
+  for (i = 0; i < NV; ++i) x[NY + i] = x2_0[i];
+  if (o->delay > 0) memset(pending, 0, (size_t)o->delay * NU * sizeof(double));
   for (k = 0; k <= n_samples; ++k) {
     double t = (double)k / AOF_RATE_HZ;
     int64_t counts[NY];
     int32_t raw[NY];
-    aof_real cmd[NY];
-    double u[NY], xc[AOF_NX], r1, r2;
+    aof_real cmd[NU];
+    double u[NU], xc[AOF_NX], r1, r2;
     int bad = 0, keep;
     for (i = 0; i < NY; ++i) {
       int64_t noise = o->sigma > 0.0 ? (int64_t)floor(o->sigma * gauss(&rng) + 0.5) : 0;
@@ -156,15 +162,15 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
     r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + (double)ctl.xc[AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0] : 0.0;
     for (i = 0; i < AOF_NX; ++i) xc[i] = (double)ctl.xc[i];
     AOF_STEP(&ctl, raw, cmd);
-    for (i = 0; i < NY; ++i) {
+    for (i = 0; i < NU; ++i) {
       double un = fabs(AOF_U_UNSAT(&ctl, i));
       u[i] = write_dac((double)cmd[i]) * AOF_U_PER_DAC;
       if (un > (double)AOF_DAC_MAX) ++saturated;
       if (un > max_u) max_u = un;
     }
     if (o->delay > 0) {
-      double *slot = pending + (size_t)(k % o->delay) * NY;
-      for (i = 0; i < NY; ++i) {
+      double *slot = pending + (size_t)(k % o->delay) * NU;
+      for (i = 0; i < NU; ++i) {
         double late = slot[i];
         slot[i] = u[i];
         u[i] = late;
@@ -181,10 +187,10 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
         int m = 0;
         row[m++] = t;
         for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
-        for (i = 0; i < 2 * NY; ++i) row[m++] = x[i];
-        for (i = 0; i < NY; ++i) row[m++] = u[i];
-        for (i = 0; i < NY; ++i) row[m++] = (double)cmd[i];
-        for (i = 0; i < NY; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
+        for (i = 0; i < NY + NV; ++i) row[m++] = x[i];
+        for (i = 0; i < NU; ++i) row[m++] = u[i];
+        for (i = 0; i < NU; ++i) row[m++] = (double)cmd[i];
+        for (i = 0; i < NU; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
         for (i = 0; i < AOF_NEST; ++i) row[m++] = (double)ctl.est[i];
         for (i = 0; i < AOF_NBETA; ++i) row[m++] = (double)ctl.beta[i];
         row[m++] = (double)ctl.fault;
@@ -199,19 +205,18 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
         /* a sum of magnitudes is at least each of them (rounding is monotonic) and NaN or inf with any:
          * within DIVERGED, every column is; beyond it, each column is checked */
         double acc = fabs(r1c) + fabs(r2c);
-        for (i = 0; i < NY; ++i)
-          acc += fabs((double)counts[i]) + fabs(x[i]) + fabs(x[NY + i]) + fabs(u[i]) +
-                 fabs(AOF_U_UNSAT(&ctl, i) * AOF_U_PER_DAC);
+        for (i = 0; i < NY; ++i) acc += fabs((double)counts[i]);
+        for (i = 0; i < NY + NV; ++i) acc += fabs(x[i]);
+        for (i = 0; i < NU; ++i) acc += fabs(u[i]) + fabs(AOF_U_UNSAT(&ctl, i) * AOF_U_PER_DAC);
         for (i = 0; i < AOF_NEST; ++i) acc += fabs((double)ctl.est[i]);
         for (i = 0; i < AOF_NBETA; ++i) acc += fabs((double)ctl.beta[i]);
         for (i = 0; i < AOF_NX; ++i) acc += fabs(xc[i]);
         if (!(acc <= DIVERGED)) {
           ok &= fabs(r1c) <= DIVERGED;
           ok &= fabs(r2c) <= DIVERGED;
-          for (i = 0; i < NY; ++i) {
-            ok &= fabs((double)counts[i]) <= DIVERGED;
-            ok &= fabs(x[i]) <= DIVERGED;
-            ok &= fabs(x[NY + i]) <= DIVERGED;
+          for (i = 0; i < NY; ++i) ok &= fabs((double)counts[i]) <= DIVERGED;
+          for (i = 0; i < NY + NV; ++i) ok &= fabs(x[i]) <= DIVERGED;
+          for (i = 0; i < NU; ++i) {
             ok &= fabs(u[i]) <= DIVERGED;
             ok &= fabs(AOF_U_UNSAT(&ctl, i) * AOF_U_PER_DAC) <= DIVERGED;
           }
@@ -224,10 +229,8 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
       if (o->mode == 2) {
         s = 0.0;
         e = 0.0;
-        for (i = 0; i < NY; ++i) {
-          s = nanmax(s, fabs(x[i]));
-          e = nanmax(e, fabs(x[NY + i]));
-        }
+        for (i = 0; i < NY; ++i) s = nanmax(s, fabs(x[i]));
+        for (i = 0; i < NV; ++i) e = nanmax(e, fabs(x[NY + i]));
       } else {
         e = x[NY] - r2c;
         s = o->mode == 0 ? e : x[0] - r1c;
@@ -241,7 +244,7 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
       r2_end = r2c;
       for (i = 0; i < AOF_NEST; ++i) est[i] = (double)ctl.est[i];
     }
-    for (i = 0; i < 2 * NY; ++i) bad = bad || !(fabs(x[i]) <= DIVERGED);
+    for (i = 0; i < NY + NV; ++i) bad = bad || !(fabs(x[i]) <= DIVERGED);
     if (bad) {
       stopped_at = t;
       break;
@@ -348,7 +351,7 @@ int main(int argc, char **argv) {
   b.e2 = malloc((size_t)n_rows * sizeof(double));
   b.vel = malloc((size_t)n_rows * sizeof(double));
   b.rows = malloc((size_t)n_rows * NCOL * sizeof(double));
-  if (o.delay > 0) pending = malloc((size_t)o.delay * NY * sizeof(double));
+  if (o.delay > 0) pending = malloc((size_t)o.delay * NU * sizeof(double));
   if (!b.t || !b.sig || !b.e2 || !b.vel || !b.rows || (o.delay > 0 && !pending)) {
     fprintf(stderr, "%s: no memory for %ld rows\n", argv[0], n_rows);
     return 1;
@@ -358,12 +361,12 @@ int main(int argc, char **argv) {
     setvbuf(stdout, buf, _IOFBF, sizeof buf);
   }
   printf("t");
-  header("counts");
-  header("x1");
-  header("x2");
-  header("u");
-  header("u_cmd");
-  header("u_unsat");
+  header("counts", NY);
+  header("x1", NY);
+  header("x2", NV);
+  header("u", NU);
+  header("u_cmd", NU);
+  header("u_unsat", NU);
   for (i = 0; i < AOF_NEST; ++i) printf(",est_%d", i + 1);
   for (i = 0; i < AOF_NBETA; ++i) printf(",beta_%d", i + 1);
   printf(",fault,r1,r2");
