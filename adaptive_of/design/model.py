@@ -201,10 +201,12 @@ class QuadForm:
 
 @dataclass(frozen=True, eq=False)
 class Sector:
-    """The term ``-gain * s * (tanh(A) + tanh(B))`` with ``A + B == slope * s``.
+    """The term ``-gain * s * (g(A) + g(B))`` with ``A + B == slope * s``; g is tanh unless given.
 
-    Nonpositive for gain >= 0 and slope > 0, since tanh A + tanh B = sinh(A+B)/(cosh A cosh B)
-    and s sinh(slope s) >= 0.
+    Nonpositive for gain >= 0 and slope > 0: for tanh since tanh A + tanh B =
+    sinh(A+B)/(cosh A cosh B) and s sinh(slope s) >= 0; for a given ``g`` (an expression in the
+    symbol ``var``) when g is odd and non-decreasing, so that g(A) + g(B) = g(A) - g(-B) has the
+    sign of A + B.
     """
 
     gain: ca.SX
@@ -212,6 +214,8 @@ class Sector:
     A: ca.SX
     B: ca.SX
     slope: ca.SX
+    g: ca.SX | None = None
+    var: ca.SX | None = None
 
 
 SignTerm = NegSquare | QuadForm | Sector

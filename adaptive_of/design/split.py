@@ -27,6 +27,8 @@ _ANTIDERIVATIVES = {
     sp.sinh: sp.cosh,
     sp.cosh: sp.sinh,
     sp.tanh: lncosh,
+    sp.atan: lambda u: u * sp.atan(u) - sp.log(1 + u**2) / 2,
+    sp.asinh: lambda u: u * sp.asinh(u) - sp.sqrt(1 + u**2),
 }
 # The functions the expression syntax (and C99) can write; an antiderivative may use only these.
 _ALLOWED_FUNCS = (

@@ -76,6 +76,30 @@ def lemma_tanh_sum() -> bool:
     return sp.simplify(sp.expand(sp.expand_trig(e.rewrite(sp.sinh)))) == 0
 
 
+@cache
+def lemma_odd_nondecreasing(g: sp.Expr, x: sp.Symbol) -> bool:
+    r"""``g`` is odd and non-decreasing on the reals: the sector step of Ch. 4 generalised.
+
+    Odd: :math:`g(x) + g(-x) = 0` by :func:`prove_zero`. Non-decreasing: each additive term of
+    g has a derivative that SymPy's assumptions show non-negative for real x (written with
+    exponentials where that decides it; ``sign(x)`` read as ``|x|/x``), and a sum of
+    non-decreasing terms is non-decreasing. Then :math:`g(A) + g(B) = g(A) - g(-B)` has the
+    sign of :math:`A - (-B) = A + B` (or is 0), so :math:`s\,(g(A) + g(B)) \ge 0` when
+    :math:`A + B = k s` with k > 0. A False answer is "not shown", not a disproof.
+    """
+    y = sp.Symbol("y_sector", real=True)
+    h = g.subs(x, y)
+    if h.free_symbols - {y} or not prove_zero(h + h.subs(y, -y))[0]:
+        return False
+    for term in sp.Add.make_args(sp.expand(h)):
+        d = sign_as_abs(sp.diff(term, y))
+        if d.is_nonnegative:
+            continue
+        if not sp.factor(sp.together(d.rewrite(sp.exp))).is_nonnegative:
+            return False
+    return True
+
+
 def magnitude(exprs: list[ca.SX]) -> list[ca.SX]:
     r"""A bound on the size of the numbers double evaluation of each expression goes through.
 
@@ -365,11 +389,26 @@ def check_sign(design: Design, prover: Prover) -> CheckResult:
             (A,) = prover.sym(term.A)
             (B,) = prover.sym(term.B)
             (slope,) = prover.sym(term.slope)
-            total += -gain * s * (sp.tanh(A) + sp.tanh(B))
             sum_ok, _ = prove_zero(A + B - slope * s)
             low_gain, why_gain = _lower_bound(design, gain)
             low_slope, _ = _lower_bound(design, slope)
-            ok = lemma_tanh_sum() and sum_ok and low_gain is not None and low_gain >= 0 and (low_slope or 0) > 0
+            signs_ok = sum_ok and low_gain is not None and low_gain >= 0 and (low_slope or 0) > 0
+            if term.g is not None:
+                (g,) = prover.sym(term.g)
+                (var,) = prover.sym(term.var)
+                total += -gain * s * (g.subs(var, A) + g.subs(var, B))
+                lemma = lemma_odd_nondecreasing(g, var)
+                ok = lemma and signs_ok
+                reasons.append(
+                    f"-{_short(gain)}*s*(g(A) + g(B)) <= 0 for g(x) = {_short(g.subs(var, symbol('x')))}: lemma g odd "
+                    f"and non-decreasing {'proved' if lemma else 'NOT shown'}, so g(A) + g(B) = g(A) - g(-B) has the "
+                    f"sign of A + B; A + B == {_short(slope)}*s {'proved' if sum_ok else 'FAILS'}, "
+                    f"k = {low_slope} > 0, gain >= {low_gain} ({why_gain})"
+                )
+                ok_all &= ok
+                continue
+            total += -gain * s * (sp.tanh(A) + sp.tanh(B))
+            ok = lemma_tanh_sum() and signs_ok
             reasons.append(
                 f"-{_short(gain)}*s*(tanh(A) + tanh(B)) = -{_short(gain)}*s*sinh({_short(slope)}*s)/(cosh A cosh B)"
                 f" <= 0: lemma tanh A + tanh B = sinh(A+B)/(cosh A cosh B) proved, A + B == {_short(slope)}*s "

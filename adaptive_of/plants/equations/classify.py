@@ -15,6 +15,7 @@ from ...core.constants import exact
 from ...core.errors import ExprError, SpecError
 from ...core.expr import FUNCTIONS, Neg, Node, names_in, parse, to_casadi
 from ...core.sympy_bridge import symbol, to_sympy, to_text
+from ...proof.prover import lemma_odd_nondecreasing
 from ...spec.model import Unknown
 from ...spec.tables import Table, unknown
 from .obstruction import INPUT, LINEAR_PARAMETERS, NO_DRIFT, Problem
@@ -219,10 +220,8 @@ def _classify(p: Plant, state: sp.Expr) -> tuple[str, str]:
     coef, rest = state.as_independent(*p.x2, as_Add=False)
     if rest in xs2 and not coef.free_symbols & set(p.x1):
         return "velocity", ""
-    if p.n == 1 and isinstance(rest, sp.tanh) and not coef.free_symbols & set(p.x1):
-        k, arg = rest.args[0].as_independent(*p.x2, as_Add=False)
-        if arg == p.x2[0] and k.is_number and k > 0:
-            return "sector", ""
+    if p.n == 1 and not free & set(p.x1) and sector_form(state, p.x2[0]) is not None:
+        return "sector", ""
     if state.is_polynomial(*p.x2):
         deg = sp.Poly(state, *p.x2).total_degree()
         if deg >= 2:
@@ -230,6 +229,22 @@ def _classify(p: Plant, state: sp.Expr) -> tuple[str, str]:
             return "other", f"is {words.get(deg, f'of degree {deg}')} in the unmeasured velocity"
         return "other", "multiplies the unmeasured velocity by a function of the position"
     return "other", "is nonlinear in the unmeasured velocity"
+
+
+def sector_form(state: sp.Expr, x2: sp.Symbol) -> tuple[sp.Expr, sp.Expr] | None:
+    """``(k, g)`` with ``state == -k g(x2)``, k a non-zero number and g odd and non-decreasing; else None.
+
+    A plain ``x2`` is not a sector term (it is linear in velocity); the proof's own lemma decides.
+    """
+    if state.free_symbols != {x2} or _expand(sp.diff(state, x2, 2)) == 0:
+        return None
+    k, g = sp.factor_terms(state).as_coeff_Mul()
+    if not k.is_number or k == 0:
+        return None
+    for sign in (1, -1):
+        if lemma_odd_nondecreasing(sign * g, x2):
+            return -k * sign, sign * g
+    return None
 
 
 def _kind(p: Plant, state: sp.Expr) -> tuple[str, str]:

@@ -9,8 +9,8 @@ from ...core.errors import DesignError
 
 LINEAR_VELOCITY = "the method needs velocity to enter linearly (report Ch. 3 assumption W(x2) = M x2, conclusion)"
 SCALAR_VELOCITY = (
-    "the method needs velocity to enter linearly, or as the friction tanh(a x2) of Ch. 4 "
-    "(report eqs 2.1 and 4.6, conclusion)"
+    "the method needs velocity to enter linearly, or as an odd non-decreasing function of it alone, weighted by an "
+    "unknown >= 0 (the sector step of Ch. 4's friction tanh(a x2); report eqs 2.1, 4.6 and 4.30, conclusion)"
 )
 LINEAR_PARAMETERS = "the method needs the unknowns to enter linearly, as theta* times a regressor (report eqs 2.1, 3.1)"
 NO_DRIFT = (

@@ -12,7 +12,7 @@ from ...core.errors import SpecError
 from ...core.sympy_bridge import to_text
 from ...proof.interval import interval
 from ...spec.model import Unknown
-from .classify import Plant, Term, classify_terms, input_gains
+from .classify import Plant, Term, classify_terms, input_gains, sector_form
 from .obstruction import GAIN_CH4, INPUT, LINEAR_VELOCITY, SCALAR_VELOCITY, Problem
 from .syntax import ast_text, sum_nodes
 
@@ -24,9 +24,11 @@ PROCEDURES = {
         "report Ch. 4: x2' = -c x2 - f tanh(a x2) + b u divided by b, theta* = (c/b, f/b, 1/b) (class rotor_friction)"
     ),
     "gain": (
-        "report Ch. 4's division by the unknown input gain b, extended by this tool to position regressors: "
-        "x2' = -c x2 [- f tanh(a x2)] + sum_j kappa_j rho_j(x1) + b u, theta* = (c/b, [f/b,] kappa_j/b, 1/b); "
-        "beyond the report, proved by the tool's own checks"
+        "report Ch. 4's division by the unknown input gain b, extended by this tool to position regressors and to "
+        "any odd non-decreasing velocity term g (the report's is tanh(a x2)): x2' = -c x2 - sum_k f_k g_k(x2) + "
+        "sum_j kappa_j rho_j(x1) + b u, theta* = (c/b, f_k/b, kappa_j/b, 1/b); relaxes report eq 4.6's "
+        "friction to the sector step g(A) + g(B) of the sign of A + B; beyond the report, proved by the tool's own "
+        "checks"
     ),
 }
 
@@ -188,18 +190,13 @@ def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol])
     """Ch. 4 (the rotor class) for -c x2 - f tanh(a x2) + b u; with position terms, or without the
     friction tanh, the tool's extension of Ch. 4 (procedure ``gain``)."""
     c = sp.S.Zero
-    f = sp.S.Zero
-    slopes = set()
+    sectors: dict[sp.Expr, sp.Expr] = {}  # g(x2) -> its weight f (x2' = ... - f g(x2))
     for t in terms:
         if t.kind == "velocity":
             c -= t.param * (t.state / p.x2[0])
         elif t.kind == "sector":
-            coef, th = t.state.as_independent(p.x2[0], as_Add=False)
-            slopes.add(th.args[0] / p.x2[0])
-            f -= t.param * coef
-    if len(slopes) > 1:
-        text = ", ".join(sorted(to_text(sp.tanh(s * p.x2[0])) for s in slopes))
-        return None, [Problem(0, text, "are several friction slopes; Ch. 4 has one", GAIN_CH4, False)]
+            k, shape = sector_form(t.state, p.x2[0])
+            sectors[shape] = sectors.get(shape, sp.S.Zero) + t.param * k
     b = _derived(p, "b", g)
     if g == 1:
         b = Unknown("b", 1.0, 1.0, 1.0, 1)
@@ -208,11 +205,13 @@ def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol])
         return None, [
             Problem(0, to_text(g * p.u[0]), reason, "report Ch. 4 needs the sign of b (§4.1, eq 4.14)", False)
         ]
-    c, f = sp.expand(c), sp.expand(f)
+    c = sp.expand(c)
     sgn = "positive" if b.sign > 0 else "negative"
     positions = _grouped(terms, ("position",), order)
-    if not positions and slopes and c != 0:
-        (a,) = slopes
+    shapes = sorted(sectors, key=sp.default_sort_key)
+    slope = [_tanh_slope(shape, p.x2[0]) for shape in shapes]
+    if not positions and len(shapes) == 1 and slope[0] is not None and c != 0:
+        a, f = slope[0], sp.expand(sectors[shapes[0]])
         unknowns = {"b": b, "c": _derived(p, "c", c), "f": _derived(p, "f", f)}
         lines = [
             f"b = {to_text(g)}: the input gain (sign {sgn}); theta_3 estimates 1/b",
@@ -230,14 +229,20 @@ def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol])
         unknowns["c"] = _derived(p, "c", c)
         lines.append(f"theta_{k} = c/b = {to_text(sp.simplify(c / g))} of sbar = s - x2 (c = {to_text(c)} of -x2)")
         names.append(to_text(sp.simplify(c / g)))
-    a = None
-    if slopes:
-        (a,) = slopes
+    frictions = []
+    for j, shape in enumerate(shapes, start=1):
         k += 1
-        unknowns["f"] = _derived(p, "f", f)
-        lines.append(
-            f"theta_{k} = f/b = {to_text(sp.simplify(f / g))} of tanh(a sbar) (f = {to_text(f)}, a = {to_text(a)})"
-        )
+        name = "f" if len(shapes) == 1 else f"f_{j}"
+        f = sp.expand(sectors[shape])
+        unknowns[name] = _derived(p, name, f)
+        a = slope[j - 1]
+        if a is not None:
+            frictions.append({"unknown": name, "a": float(a)})
+            what = f"tanh(a sbar) ({name} = {to_text(f)}, a = {to_text(a)})"
+        else:
+            frictions.append({"unknown": name, "g": to_text(shape)})
+            what = f"g(sbar), g(x2) = {to_text(shape)} odd and non-decreasing ({name} = {to_text(f)} of -g(x2))"
+        lines.append(f"theta_{k} = {name}/b = {to_text(sp.simplify(f / g))} of {what}")
         names.append(to_text(sp.simplify(f / g)))
     rho = []
     for j, (e, ts) in enumerate(positions, start=1):
@@ -250,8 +255,17 @@ def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol])
     k += 1
     lines.append(f"theta_{k} = 1/b = {to_text(sp.simplify(1 / g))} of w = kp e1 + kz zdot - r3")
     names.append(to_text(sp.simplify(1 / g)))
-    plant = {"a": None if a is None else float(a), "rho": tuple(rho), "has_c": c != 0}
+    plant = {"frictions": tuple(frictions), "rho": tuple(rho), "has_c": c != 0}
     return _Plan("gain", plant, unknowns, lines, names), []
+
+
+def _tanh_slope(shape: sp.Expr, x2: sp.Symbol) -> sp.Expr | None:
+    """a for ``shape == tanh(a x2)`` (the report's friction, a > 0 a number), else None."""
+    if isinstance(shape, sp.tanh):
+        a = sp.expand(shape.args[0] / x2)
+        if a.is_number and a > 0:
+            return a
+    return None
 
 
 @dataclass

@@ -46,15 +46,23 @@ def _build_gain(spec: Spec) -> Design:
     """The tool's extension of the Ch. 4 design to position regressors (and to no friction tanh): the
     rotor class's builder with the classified regressors."""
     inner = spec.plant["inner"]
-    rho = tuple(lambda x1, text=text: _parse_x1(spec, text, x1) for text in inner["rho"])
-    return rotor_friction.build_divided(spec, inner["a"], inner["has_c"], rho, tuple(spec.plant["estimate_names"]))
+    rho = tuple(lambda x1, text=text: _parse_in(spec, text, "x1", x1) for text in inner["rho"])
+    frictions = tuple(
+        rotor_friction.Friction(fr["unknown"], lambda x, a=fr["a"]: ca.tanh(a * x), f"tanh({fr['a']}*x2)", fr["a"])
+        if "a" in fr
+        else rotor_friction.Friction(fr["unknown"], lambda x, text=fr["g"]: _parse_in(spec, text, "x2", x), fr["g"])
+        for fr in inner["frictions"]
+    )
+    names = tuple(spec.plant["estimate_names"])
+    return rotor_friction.build_divided(spec, inner["has_c"], frictions, rho, names)
 
 
-def _parse_x1(spec: Spec, text: str, x1: ca.SX) -> ca.SX:
+def _parse_in(spec: Spec, text: str, name: str, x: ca.SX) -> ca.SX:
+    """A regressor's text in one variable (x1 for a position regressor, x2 for a friction's g) as SX of ``x``."""
     from ...core.expr import parse_casadi
 
     try:
-        return parse_casadi(text, {"x1": x1}, "plant.x2_dot")
+        return parse_casadi(text, {name: x}, "plant.x2_dot")
     except SpecError as exc:
         raise exc.located(spec.source, "plant.x2_dot") from None
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections.abc import Callable
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -62,40 +63,70 @@ def build(spec: Spec) -> Design:
     The unknowns enter as :math:`\theta^* = (c/b, f/b, 1/b)` (4.14-4.16); the known sign of b
     is a number in the laws, so that :math:`\operatorname{sgn}(b)|b| = b` holds exactly.
     """
-    return build_divided(spec, spec.plant["a"], True, (), ("c/b", "f/b", "1/b"))
+    a = spec.plant["a"]
+    return build_divided(spec, True, (Friction("f", lambda x: ca.tanh(a * x), "tanh(a x2)", a),), (), ("c/b", "f/b", "1/b"))
+
+
+@dataclass(frozen=True)
+class Friction:
+    """One odd, non-decreasing velocity term ``-f g(x2)`` of the divided plant, f >= 0 unknown.
+
+    Attributes
+    ----------
+    unknown : str
+        The key of its weight f in the spec's unknowns (``f``, ``f_1``, ...).
+    g : callable
+        g as a function of a CasADi symbol.
+    text : str
+        g as the user wrote it, in x2 (for the claimed V-dot's text).
+    slope : float, optional
+        For ``g(x) = tanh(slope x)``: the report's own friction (eq 4.6), proved by its lemma
+        tanh A + tanh B = sinh(A+B)/(cosh A cosh B) with the slope a known parameter ``a``.
+    """
+
+    unknown: str
+    g: Callable[[ca.SX], ca.SX]
+    text: str
+    slope: float | None = None
 
 
 def build_divided(
     spec: Spec,
-    a_value: float | None,
     has_c: bool,
+    frictions: tuple[Friction, ...],
     rho: tuple[Callable[[ca.SX], ca.SX], ...],
     meanings: tuple[str, ...],
 ) -> Design:
-    r"""Ch. 4's division by the unknown input gain b, with optional position regressors: the one builder.
+    r"""Ch. 4's division by the unknown input gain b, with friction terms and position regressors: the one builder.
 
-    The plant :math:`x_2' = -c x_2 - f\tanh(a x_2) + \sum_j \kappa_j \rho_j(x_1) + b u` (the
-    ``c`` term when ``has_c``, the friction when ``a_value`` is given, one ``rho_j`` per entry of
-    ``rho``: a function of the x1 symbol), divided by b as in report 4.14-4.16: the estimates are
-    of :math:`c/b`, :math:`f/b`, :math:`\kappa_j/b` and :math:`1/b`, in this order, each split as in
-    4.32-4.40; a position regressor's split is the one of Ch. 2's f. V and the claimed V-dot are
-    those of 4.24 and 4.30-4.31; a robust modification of the spec applies to every update law.
+    The plant :math:`x_2' = -c x_2 - \sum_k f_k g_k(x_2) + \sum_j \kappa_j \rho_j(x_1) + b u` (the
+    ``c`` term when ``has_c``, one odd non-decreasing ``g_k`` per entry of ``frictions``, the
+    report's being ``tanh(a x2)``, one ``rho_j`` per entry of ``rho``: a function of the x1
+    symbol), divided by b as in report 4.14-4.16: the estimates are of :math:`c/b`, :math:`f_k/b`,
+    :math:`\kappa_j/b` and :math:`1/b`, in this order, each split as in 4.32-4.40; the regressor of
+    :math:`f_k/b` is :math:`g_k(\bar s)`, a position regressor's split is the one of Ch. 2's f. V is
+    that of 4.24; V-dot that of 4.30-4.31 with one sector term :math:`-f_k s (g_k(\bar s) + g_k(x_2))`
+    per friction (:math:`\bar s + x_2 = s`); a robust modification of the spec applies to every
+    update law.
     """
     b_ = DesignBuilder(spec)
     x1 = b_.signal("x1", Role.MEASURED)
     x2 = b_.signal("x2", Role.UNMEASURED)
     z = b_.state("z")
     rho_sx = [b_.define(f"rho_{j}", "plant", r(x1), f"position regressor rho_{j}(x1)") for j, r in enumerate(rho, 1)]
-    N = int(has_c) + int(a_value is not None) + len(rho_sx) + 1
+    N = int(has_c) + len(frictions) + len(rho_sx) + 1
     th_hat = [b_.state(f"theta_hat_{i}") for i in range(1, N + 1)]
     alpha = b_.known("alpha", spec.design["alpha"])
     eta = b_.known("eta", spec.design["eta"])
     lam = b_.known("lambda", spec.design["lambda"])
     gam = [b_.known(f"gamma_{i + 1}", g) for i, g in enumerate(spec.design["gamma"])]
-    a = b_.known("a", a_value) if a_value is not None else None
+    slopes = [
+        None if fr.slope is None else b_.known("a" if len(frictions) == 1 else f"a_{k}", fr.slope)
+        for k, fr in enumerate(frictions, 1)
+    ]
     b = b_.unknown("b", spec.unknowns["b"])
     c = b_.unknown("c", spec.unknowns["c"]) if has_c else ca.SX(0)
-    f = b_.unknown("f", spec.unknowns["f"]) if a is not None else ca.SX(0)
+    f = [b_.unknown(fr.unknown, spec.unknowns[fr.unknown]) for fr in frictions]
     kap = [b_.unknown(f"kappa_{j}", spec.unknowns[f"kappa_{j}"]) for j in range(1, len(rho_sx) + 1)]
     sgn_b = float(spec.unknowns["b"].sign)
     refs = build_references(b_)
@@ -110,14 +141,17 @@ def build_divided(
     sbar = b_.define("sbar", "signal", -r2 + alpha * e1 - zdot, "s - x2, free of velocity (4.18)")
     w = b_.define("w", "signal", kp * e1 + kz * zdot - r3, f"regressor of theta_{N}: kp e1 + kz zdot - r3")
     s = b_.define("s", "signal", x2 - r2 + alpha * e1 - zdot, "auxiliary variable s = e2 + alpha e1 - zdot (4.17)")
+    g_of = [
+        (lambda v, a=a: ca.tanh(a * v)) if a is not None else fr.g for fr, a in zip(frictions, slopes, strict=True)
+    ]
     regressors: list[ca.SX] = []
     th_star: list[ca.SX] = []
     if has_c:
         regressors.append(sbar)
         th_star.append(c / b)
-    if a is not None:
-        regressors.append(ca.tanh(a * sbar))
-        th_star.append(f / b)
+    for k in range(len(frictions)):
+        regressors.append(g_of[k](sbar))
+        th_star.append(f[k] / b)
     for j, r in enumerate(rho_sx):
         regressors.append(r)
         th_star.append(kap[j] / b)
@@ -132,7 +166,7 @@ def build_divided(
         "control law (4.19), before saturation",
     )
     b_.dynamics("x1", x2)
-    fric = -f * ca.tanh(a * x2) if a is not None else ca.SX(0)
+    fric = -sum((f[k] * g_of[k](x2) for k in range(len(frictions))), ca.SX(0))
     b_.dynamics("x2", -c * x2 + fric + sum((kap[j] * rho_sx[j] for j in range(len(rho_sx))), ca.SX(0)) + b * u)
     for i in range(1, N + 1):
         b_.dynamics(f"theta_hat_{i}", b_.placeholder(f"theta_hat_{i}_dot"), f"theta_hat_{i}_dot")
@@ -148,10 +182,16 @@ def build_divided(
     claimed = -(eta - alpha + c) * s**2
     claimed_text = "V' = -(eta - alpha + c) s^2"
     certificate: tuple = (NegSquare(eta - alpha + c, s),)
-    if a is not None:
-        claimed = claimed - f * s * (ca.tanh(a * sbar) + ca.tanh(a * x2))
-        claimed_text += " - f s (tanh(a sbar) + tanh(a x2))"
-        certificate += (Sector(f, s, a * sbar, a * x2, a),)
+    var = ca.SX.sym("x")
+    for k, (fr, a) in enumerate(zip(frictions, slopes, strict=True)):
+        claimed = claimed - f[k] * s * (g_of[k](sbar) + g_of[k](x2))
+        if a is not None:
+            name = "a" if len(frictions) == 1 else f"a_{k + 1}"
+            claimed_text += f" - {fr.unknown} s (tanh({name} sbar) + tanh({name} x2))"
+            certificate += (Sector(f[k], s, a * sbar, a * x2, a),)
+        else:
+            claimed_text += f" - {fr.unknown} s (g(sbar) + g(x2)), g(x2) = {fr.text}"
+            certificate += (Sector(f[k], s, sbar, x2, ca.SX(1), fr.g(var), var),)
     lyap, estimates = claims_with(
         rob,
         V,
