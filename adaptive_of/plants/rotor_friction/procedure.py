@@ -64,7 +64,8 @@ def build(spec: Spec) -> Design:
     is a number in the laws, so that :math:`\operatorname{sgn}(b)|b| = b` holds exactly.
     """
     a = spec.plant["a"]
-    return build_divided(spec, True, (Friction("f", lambda x: ca.tanh(a * x), "tanh(a x2)", a),), (), ("c/b", "f/b", "1/b"))
+    friction = Friction("f", lambda x: ca.tanh(a * x), "tanh(a x2)", a)
+    return build_divided(spec, True, (friction,), (), ("c/b", "f/b", "1/b"))
 
 
 @dataclass(frozen=True)
@@ -141,9 +142,7 @@ def build_divided(
     sbar = b_.define("sbar", "signal", -r2 + alpha * e1 - zdot, "s - x2, free of velocity (4.18)")
     w = b_.define("w", "signal", kp * e1 + kz * zdot - r3, f"regressor of theta_{N}: kp e1 + kz zdot - r3")
     s = b_.define("s", "signal", x2 - r2 + alpha * e1 - zdot, "auxiliary variable s = e2 + alpha e1 - zdot (4.17)")
-    g_of = [
-        (lambda v, a=a: ca.tanh(a * v)) if a is not None else fr.g for fr, a in zip(frictions, slopes, strict=True)
-    ]
+    g_of = [(lambda v, a=a: ca.tanh(a * v)) if a is not None else fr.g for fr, a in zip(frictions, slopes, strict=True)]
     regressors: list[ca.SX] = []
     th_star: list[ca.SX] = []
     if has_c:
