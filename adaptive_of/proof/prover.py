@@ -93,9 +93,8 @@ def lemma_odd_nondecreasing(g: sp.Expr, x: sp.Symbol) -> bool:
         return False
     for term in sp.Add.make_args(sp.expand(h)):
         d = sign_as_abs(sp.diff(term, y))
-        if d.is_nonnegative:
-            continue
-        if not sp.factor(sp.together(d.rewrite(sp.exp))).is_nonnegative:
+        forms = (lambda: d, lambda: sp.factor(sp.together(d.rewrite(sp.exp))), lambda: sp.simplify(d.rewrite(sp.exp)))
+        if not any(form().is_nonnegative for form in forms):
             return False
     return True
 
@@ -393,6 +392,7 @@ def check_sign(design: Design, prover: Prover) -> CheckResult:
             low_gain, why_gain = _lower_bound(design, gain)
             low_slope, _ = _lower_bound(design, slope)
             signs_ok = sum_ok and low_gain is not None and low_gain >= 0 and (low_slope or 0) > 0
+            gain_text = f"gain >= {low_gain} ({why_gain})" if low_gain is not None else f"gain NOT signed: {why_gain}"
             if term.g is not None:
                 (g,) = prover.sym(term.g)
                 (var,) = prover.sym(term.var)
@@ -403,7 +403,7 @@ def check_sign(design: Design, prover: Prover) -> CheckResult:
                     f"-{_short(gain)}*s*(g(A) + g(B)) <= 0 for g(x) = {_short(g.subs(var, symbol('x')))}: lemma g odd "
                     f"and non-decreasing {'proved' if lemma else 'NOT shown'}, so g(A) + g(B) = g(A) - g(-B) has the "
                     f"sign of A + B; A + B == {_short(slope)}*s {'proved' if sum_ok else 'FAILS'}, "
-                    f"k = {low_slope} > 0, gain >= {low_gain} ({why_gain})"
+                    f"k = {low_slope} > 0, {gain_text}"
                 )
                 ok_all &= ok
                 continue
@@ -412,8 +412,7 @@ def check_sign(design: Design, prover: Prover) -> CheckResult:
             reasons.append(
                 f"-{_short(gain)}*s*(tanh(A) + tanh(B)) = -{_short(gain)}*s*sinh({_short(slope)}*s)/(cosh A cosh B)"
                 f" <= 0: lemma tanh A + tanh B = sinh(A+B)/(cosh A cosh B) proved, A + B == {_short(slope)}*s "
-                f"{'proved' if sum_ok else 'FAILS'}, s*sinh(k s) >= 0 for k = {low_slope} > 0, "
-                f"gain >= {low_gain} ({why_gain})"
+                f"{'proved' if sum_ok else 'FAILS'}, s*sinh(k s) >= 0 for k = {low_slope} > 0, {gain_text}"
             )
         elif isinstance(term, QuadForm):
             ok, reason, part = _quadform(design, prover, term)

@@ -228,6 +228,8 @@ def _classify(p: Plant, state: sp.Expr) -> tuple[str, str]:
             words = {2: "quadratic", 3: "cubic"}
             return "other", f"is {words.get(deg, f'of degree {deg}')} in the unmeasured velocity"
         return "other", "multiplies the unmeasured velocity by a function of the position"
+    if p.n == 1 and free == {p.x2[0]} and _expand(state + state.subs(p.x2[0], -p.x2[0])) == 0:
+        return "other", "is odd in the unmeasured velocity but not shown monotone (no sector step)"
     return "other", "is nonlinear in the unmeasured velocity"
 
 
@@ -296,7 +298,9 @@ def _structural(p: Plant, i: int, unknown_syms: set[sp.Symbol]) -> list[Term] | 
     """The terms of equation i read off its syntax tree (so that regressors keep the user's form).
 
     None when a term mixes unknowns and state inside one factor, or has several state parts of
-    different kinds; the caller then factors the expanded SymPy expression instead.
+    different kinds that the procedures take; the caller then factors the expanded SymPy
+    expression instead. A term with a part no procedure takes is kept whole, as written
+    (a Stribeck friction is named as the user wrote it, not its tanh part designed).
     """
     names = set(p.unknowns)
     out: list[Term] = []
@@ -318,8 +322,8 @@ def _structural(p: Plant, i: int, unknown_syms: set[sp.Symbol]) -> list[Term] | 
         if param.free_symbols - unknown_syms or state.free_symbols & unknown_syms:
             return None
         kinds = {_classify(p, t)[0] for t in sp.Add.make_args(_expand(state))}
-        if len(kinds) > 1:
-            return None
+        if len(kinds) > 1 and "other" not in kinds:
+            return None  # parts of kinds the procedures take: split them (p*(x1 + x2) is two terms)
         out.append(Term(i, param, state, state_node))
     return out
 

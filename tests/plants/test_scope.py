@@ -1,0 +1,160 @@
+"""The scope extensions of the ``equations`` class: odd non-decreasing velocity terms (Ch. 4's sector step)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import sympy as sp
+
+import adaptive_of as aof
+from adaptive_of.plants.equations import Obstruction
+from adaptive_of.proof.prover import lemma_odd_nondecreasing
+
+from ..conftest import SCOPE_BUILTINS
+
+#: x2' = -c/m x2 - [weights] g(x2) + u/m, m, c and the weights unknown (m of known sign).
+BASE = """name = "scope_case"
+[plant]
+class = "equations"
+x2_dot = "XDOT"
+[unknowns]
+m = { true = 2.0, lower = 1.0, upper = 4.0, sign = "positive" }
+c = { true = 0.5, lower = 0.0 }
+UNKNOWNS
+[design]
+alpha = 2.0
+eta = 6.0
+lambda = 20.0
+gamma = GAMMA
+[initial]
+x1 = 0.5
+x2 = 0.0
+z = 0.15
+theta_hat = THETA
+"""
+
+
+def _case(xdot: str, weights: dict[str, str], estimates: int) -> str:
+    unknowns = "\n".join(f"{k} = {v}" for k, v in weights.items())
+    theta = [0.0] * (estimates - 1) + [1.0]
+    return (
+        BASE.replace("XDOT", xdot)
+        .replace("UNKNOWNS", unknowns)
+        .replace("GAMMA", str([1.0] * estimates))
+        .replace("THETA", str(theta))
+    )
+
+
+POS = "{ true = 3.0, lower = 0.0 }"
+
+#: g as the plant writes it, the weights, the estimate count, and g in NumPy written here (independently).
+ODD_MONOTONE = {
+    "x2**3": ("-c/m*x2 - d/m*x2**3 + u/m", {"d": POS}, 3, lambda v: v**3),
+    "x2*abs(x2)": ("-c/m*x2 - d/m*x2*abs(x2) + u/m", {"d": POS}, 3, lambda v: v * np.abs(v)),
+    "atan(3*x2)": ("-c/m*x2 - d/m*atan(3*x2) + u/m", {"d": POS}, 3, lambda v: np.arctan(3 * v)),
+    "x2**3 + tanh(2*x2)": (
+        "-c/m*x2 - d/m*x2**3 - e/m*tanh(2*x2) + u/m",
+        {"d": POS, "e": POS},
+        4,
+        lambda v: (v**3, np.tanh(2 * v)),  # two weights: each g on its own
+    ),
+}
+
+
+def _sector_holds(g, grid: np.ndarray) -> bool:
+    """(g(A) + g(B)) (A + B) >= 0 on every pair of the grid: the sector step, by numbers alone."""
+    A, B = np.meshgrid(grid, grid)
+    return bool(np.all((g(A) + g(B)) * (A + B) >= -1e-12 * (1 + np.abs(A) + np.abs(B)) ** 4))
+
+
+GRID = np.concatenate([-np.logspace(-4, 1.5, 60), [0.0], np.logspace(-4, 1.5, 60)])
+
+
+@pytest.mark.parametrize("name", sorted(ODD_MONOTONE))
+def test_an_odd_nondecreasing_velocity_term_designs_5_of_5(name):
+    xdot, weights, n, g_np = ODD_MONOTONE[name]
+    for g in [g_np] if n == 3 else [lambda v, k=k: g_np(v)[k] for k in range(2)]:
+        assert _sector_holds(g, GRID), name  # independent of the tool: the inequality on numbers
+    spec = aof.parse_spec(_case(xdot, weights, n))
+    assert spec.plant["procedure"] == "gain" and not spec.plant["problems"]
+    d = aof.derive(spec)
+    assert d.passed and len(d.checks) == 5, d.failed
+    sign = next(c for c in d.checks if c.name == "lyapunov_sign")
+    general = sign.detail.count("lemma g odd and non-decreasing proved")
+    report = sign.detail.count("lemma tanh A + tanh B = sinh(A+B)/(cosh A cosh B) proved")  # tanh: Ch. 4's own
+    assert (general, report) == ((1, 1) if "tanh" in name else (1, 0)), sign.detail
+    # the law uses g of the velocity-free sbar, never x2
+    assert "x2" not in str(d.laws["u"])
+
+
+def test_a_destabilising_weight_fails_the_sign_check():
+    """+d x2**3 with d >= 0 is anti-damping (f = -d <= 0): built, and the sign check fails naming the weight."""
+    spec = aof.parse_spec(_case("-c/m*x2 + d/m*x2**3 + u/m", {"d": POS}, 3))
+    d = aof.derive(spec)
+    checks = {c.name: c for c in d.checks}
+    assert not checks["lyapunov_sign"].passed and checks["lyapunov_identity"].passed
+    detail = checks["lyapunov_sign"].detail
+    assert "gain NOT signed: f has no known lower bound" in detail and "None" not in detail, detail
+
+
+@pytest.mark.parametrize(
+    ("g", "proved"),
+    [
+        ("x**3", True),
+        ("x*Abs(x)", True),
+        ("atan(3*x)", True),
+        ("x**3 + tanh(2*x)", True),
+        ("tanh(3*x/1000)", True),
+        ("x**5/3 + asinh(x)", True),
+        ("x**2", False),  # even
+        ("-x**3", False),  # decreasing
+        ("x - tanh(2*x)", False),  # odd, decreasing near 0
+        ("(1 + 2*exp(-x**2))*tanh(5*x)", False),  # Stribeck: odd, falls after the breakaway
+    ],
+)
+def test_the_lemma_agrees_with_a_numeric_search(g, proved):
+    x = sp.Symbol("x", real=True)
+    expr = sp.sympify(g, locals={"x": x})
+    assert lemma_odd_nondecreasing(expr, x) is proved
+    g_np = sp.lambdify(x, expr, "numpy")
+    # where the lemma says no, the numbers find a pair that breaks the sector step (or an even part)
+    assert _sector_holds(g_np, GRID) is proved
+
+
+@pytest.mark.parametrize(
+    ("xdot", "weights", "term", "reason"),
+    [
+        (
+            "-c/m*x2 - d/m*(1 + 2*exp(-x2**2))*tanh(5*x2) + u/m",
+            {"d": POS},
+            "-d*(1 + 2*exp(-x2**2))*tanh(5*x2)/m",
+            "is odd in the unmeasured velocity but not shown monotone (no sector step)",
+        ),
+        ("-c/m*x2 - d/m*x2**2 + u/m", {"d": POS}, "-d*x2**2/m", "is quadratic in the unmeasured velocity"),
+        ("-c/m*x2 - d/m*x1*x2 + u/m", {"d": POS}, "-d*x1*x2/m", "multiplies the unmeasured velocity"),
+    ],
+)
+def test_out_of_scope_terms_are_still_named_with_the_rest_designed(cli, tmp_path, xdot, weights, term, reason):
+    path = tmp_path / "case.toml"
+    path.write_text(_case(xdot, weights, 2))  # the rest's two estimates: c and m
+    rc, _, err = cli("derive", str(path))
+    assert rc == 1, err
+    assert len(err.strip().splitlines()) == 1
+    assert f"x2_dot: {term} {reason}" in err, err
+    assert "the rest designs and proves: 5/5 without" in err, err
+
+
+def test_an_input_gain_of_unknown_sign_is_still_named():
+    text = _case("-c/m*x2 - d/m*x2**3 + u/m", {"d": POS}, 3).replace(', sign = "positive"', "")
+    text = text.replace("lower = 1.0, upper = 4.0", "lower = -4.0, upper = 4.0")
+    with pytest.raises(Obstruction) as info:
+        aof.derive(aof.parse_spec(text))
+    assert info.value.term == "u/m" and "unknown sign" in info.value.reason
+
+
+@pytest.mark.parametrize("name", SCOPE_BUILTINS)
+def test_scope_builtin_derives_and_its_c_loop_meets_its_requirements(name):
+    d = aof.derive(name)
+    assert d.passed and len(d.checks) == 5, d.failed
+    s = aof.simulate(d, "c", 20.0).summary()
+    assert s["requirements"] and all(r["held"] for r in s["requirements"]), s["requirements"]
