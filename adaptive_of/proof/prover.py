@@ -76,6 +76,14 @@ def lemma_tanh_sum() -> bool:
     return sp.simplify(sp.expand(sp.expand_trig(e.rewrite(sp.sinh)))) == 0
 
 
+#: The forms a derivative is tried in, cheapest first, until SymPy's assumptions decide it is >= 0.
+_DERIVATIVE_FORMS = (
+    lambda d: d,
+    lambda d: sp.factor(sp.together(d.rewrite(sp.exp))),
+    lambda d: sp.simplify(d.rewrite(sp.exp)),
+)
+
+
 @cache
 def lemma_odd_nondecreasing(g: sp.Expr, x: sp.Symbol) -> bool:
     r"""``g`` is odd and non-decreasing on the reals: the sector step of Ch. 4 generalised.
@@ -93,8 +101,7 @@ def lemma_odd_nondecreasing(g: sp.Expr, x: sp.Symbol) -> bool:
         return False
     for term in sp.Add.make_args(sp.expand(h)):
         d = sign_as_abs(sp.diff(term, y))
-        forms = (lambda: d, lambda: sp.factor(sp.together(d.rewrite(sp.exp))), lambda: sp.simplify(d.rewrite(sp.exp)))
-        if not any(form().is_nonnegative for form in forms):
+        if not any(form(d).is_nonnegative for form in _DERIVATIVE_FORMS):
             return False
     return True
 
