@@ -233,9 +233,7 @@ def scalar_split(
     g = sp.diff(needed, x2)
     if sp.expand(sp.diff(g, x2)) != 0:
         raise DesignError(f"the estimate derivative is not affine in the velocity: {needed}")
-    e = sp.Dummy("e", real=True)
-    B = antiderivative(g.subs(x1, r1 + e), e)
-    beta = B.subs(e, x1 - r1)
+    beta = _integral_from_r1(g, x1, r1)
     d_beta = sp.diff(beta, x1) * x2 + sum(sp.diff(beta, v) * dv for v, dv in derivs.items())
     d_beta = sign_as_abs(d_beta)
     update = sp.expand(needed - d_beta)
@@ -245,6 +243,25 @@ def scalar_split(
     if update.has(x2):
         raise DesignError(f"no velocity-free split: the update law keeps x2 ({update})")
     return Split(tidy(beta.subs(pretty)), tidy(update.subs(pretty)))
+
+
+def _integral_from_r1(g: sp.Expr, x1: sp.Symbol, r1: sp.Expr) -> sp.Expr:
+    r""":math:`\int_{r_1}^{x_1} g\, d\sigma` (r1 held constant): in :math:`e_1 = x_1 - r_1` from 0, else in x1.
+
+    The integrand in e1 is g with :math:`x_1 = e_1 + r_1` substituted and expanded, which can
+    hide a closed form (:math:`\cos((e_1 + r_1)^2)` against :math:`2 x_1 \cos(x_1^2)`); then g is
+    integrated in x1 first, :math:`F(x_1) - F(r_1)`, so that every g whose antiderivative exists in
+    the syntax for stabilization has one for tracking too. The e1 form is tried first so that
+    the laws that have one keep it (and their generated C) unchanged.
+    """
+    e = sp.Dummy("e", real=True)
+    try:
+        return antiderivative(g.subs(x1, r1 + e), e).subs(e, x1 - r1)
+    except DesignError:
+        if r1 == 0:
+            raise
+    F = antiderivative(g, x1)
+    return F - F.subs(x1, r1)
 
 
 def integrability_obstacle(g: sp.Matrix, x1: list[sp.Symbol]) -> str | None:
