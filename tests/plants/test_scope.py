@@ -158,3 +158,25 @@ def test_scope_builtin_derives_and_its_c_loop_meets_its_requirements(name):
     assert d.passed and len(d.checks) == 5, d.failed
     s = aof.simulate(d, "c", 20.0).summary()
     assert s["requirements"] and all(r["held"] for r in s["requirements"]), s["requirements"]
+
+
+# Messages -------------------------------------------------------------------------------------
+
+
+def test_a_wrong_gamma_count_names_the_out_of_scope_term_first(cli, tmp_path):
+    path = tmp_path / "case.toml"
+    path.write_text(_case("-c/m*x2 - d/m*x2**2 + u/m", {"d": POS}, 3))  # 3 values; the rest has 2 estimates
+    rc, _, err = cli("derive", str(path))
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    line = err.strip()
+    term = line.index("x2_dot: -d*x2**2/m is quadratic in the unmeasured velocity")
+    count = line.index("design.gamma: expected 2 values, got 3 for the rest's estimates (c, m)")
+    assert term < count, line
+
+
+def test_a_wrong_gamma_count_says_which_estimates_it_counts(cli, tmp_path):
+    path = tmp_path / "case.toml"
+    path.write_text(_case("-c/m*x2 - d/m*x2**3 + u/m", {"d": POS}, 4))
+    rc, _, err = cli("derive", str(path))
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "design.gamma: expected 3 values, got 4 (one per estimate: c, d, m)" in err, err

@@ -121,23 +121,47 @@ def read(root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
         regressors=tuple(plan.regressors),
         estimate_names=tuple(plan.estimate_names),
     )
+    try:
+        design, initial = _numbers(root, p, plan)
+    except SpecError as exc:
+        raise _numbers_error(exc, p, whole, removed, plan) from None
+    return data, plan.unknowns, design, initial
+
+
+def _numbers(root: Table, p: Any, plan: Any) -> tuple[dict, dict]:
+    """The [design] and [initial] numbers in the form of the procedure's class."""
     if plan.procedure == "coupled":
         design, initial = coupled.read_numbers(root, p.n, len(plan.unknowns["theta"]), len(plan.unknowns["phi"]))
-        return data, plan.unknowns, design, initial
+        return design, initial
     raw_unknowns = {k: _raw_unknown(u) for k, u in plan.unknowns.items()}
     if plan.procedure == "gain":
         shadow = Table({"unknowns": {}, "design": root.raw("design"), "initial": root.raw("initial")}, root.source, "")
         names = tuple(f"theta_{i + 1}" for i in range(len(plan.estimate_names)))
         shadow.data["unknowns"] = {n: {} for n in names}
         _, design, initial = one_position(shadow, names)
-        return data, plan.unknowns, design, initial
+        return design, initial
     shadow = Table(
         {"unknowns": raw_unknowns, "design": root.raw("design"), "initial": root.raw("initial")}, root.source, ""
     )
     as_toml = {k: list(v) if isinstance(v, tuple) else v for k, v in plan.plant.items()}  # arrays, as TOML gives
     inner_plant = Table(as_toml, root.source, "plant")
     _, _, design, initial = _INNER[plan.procedure].read(shadow, inner_plant)
-    return data, plan.unknowns, design, initial
+    return design, initial
+
+
+def _numbers_error(exc: SpecError, p: Any, whole: Any, removed: list[str], plan: Any) -> SpecError:
+    """A count error on the numbers says which estimates it counts, and an obstruction comes first."""
+    if "values, got" not in exc.message:
+        return exc
+    names = ", ".join(plan.estimate_names)
+    if not whole.problems:
+        return SpecError(f"{exc.message} (one per estimate: {names})", exc.source, exc.key)
+    q = whole.problems[0]
+    return SpecError(
+        f"{eq_name(p, q.eq)}: {q.term} {q.reason}, so it is left out (the rest designs without "
+        f"{', '.join(removed)}); then {exc.key}: {exc.message} for the rest's estimates ({names})",
+        exc.source,
+    )
 
 
 def _raw_unknown(u: Unknown) -> dict:
