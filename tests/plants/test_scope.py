@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
 
 import adaptive_of as aof
+from adaptive_of.core.constants import numeric
 from adaptive_of.plants.equations import Obstruction
 from adaptive_of.proof.prover import lemma_odd_nondecreasing
 
@@ -180,3 +182,42 @@ def test_a_wrong_gamma_count_says_which_estimates_it_counts(cli, tmp_path):
     rc, _, err = cli("derive", str(path))
     assert rc == 2 and len(err.strip().splitlines()) == 1, err
     assert "design.gamma: expected 3 values, got 4 (one per estimate: c, d, m)" in err, err
+
+
+# Known drift ----------------------------------------------------------------------------------
+
+C_ONLY: dict[str, str] = {}  # BASE declares c (and m, commented out for a known gain)
+
+
+def _u_at(design, point: dict[str, float]) -> float:
+    """The law u of a design at a point (CasADi on the design's own graph, every symbol by name)."""
+    e = numeric(design.expanded("u"))  # exact constants as doubles
+    syms = ca.symvar(e)
+    values = {**design.values, **point}
+    return float(ca.Function("u", syms, [e])(*[values[s.name()] for s in syms]))
+
+
+def test_a_known_drift_through_a_known_gain_is_cancelled_in_u():
+    """x2' = -9.81 sin(x1) + 2 - c x2 + u: 5/5, and u differs from its drift-free law by exactly -D(x1)."""
+    drift = aof.derive(aof.parse_spec(_case("-9.81*sin(x1) + 2 - c*x2 + u", C_ONLY, 2).replace("m = {", "#")))
+    assert drift.passed and len(drift.checks) == 5, drift.failed
+    assert any("known drift D(x1)" in n and "cancelled in u" in n for n in drift.as_dict()["notes"])
+    plain = drift.design.switched({"D": 0.0})  # the same law with the drift's definition at 0
+    for x1 in (-0.7, 0.2, 1.3):
+        point = {"x1": x1, "z": 0.1, "theta_hat_1": 0.3, "theta_hat_2": 0.9}
+        D = -9.81 * np.sin(x1) + 2  # the drift written here, by hand
+        assert _u_at(drift.design, point) - _u_at(plain, point) == pytest.approx(-D, abs=1e-12)
+
+
+def test_a_known_drift_with_an_unknown_gain_is_one_more_regressor():
+    """x2' = 9.81 - c/m x2 + u/m: cancelling 9.81 needs m, so 9.81 is a regressor of kappa/b = 9.81 m."""
+    spec = aof.parse_spec(_case("9.81 - c/m*x2 + u/m", C_ONLY, 3))
+    assert not spec.plant["problems"] and spec.plant["procedure"] == "gain"
+    d = aof.derive(spec)
+    assert d.passed and len(d.checks) == 5, d.failed
+    assert "kappa_1/b = m of rho_1 = 9.81 (position only)" in " ".join(spec.plant["regressors"])
+    # the drift's coefficient is known (1, bounds [1, 1]); kappa_1/b is unknown through b = 1/m (m = 2)
+    kappa, b = spec.unknowns["kappa_1"], spec.unknowns["b"]
+    assert (kappa.true, kappa.lower, kappa.upper) == (1.0, 1.0, 1.0) and b.true == 0.5
+    meanings = [c.meaning for c in d.design.estimates]
+    assert meanings == ["c", "m", "m"], meanings  # c/b = c, kappa_1/b = m, 1/b = m

@@ -286,7 +286,7 @@ def classify_terms(p: Plant, gains: list[sp.Expr]) -> tuple[list[Term], list[Pro
                     )
                 )
                 continue
-            if t.param == 1 or not t.param.free_symbols:
+            if (t.param == 1 or not t.param.free_symbols) and p.n > 1:
                 problems.append(Problem(i, t.text(), "is a known term (no unknown multiplies it)", NO_DRIFT, True))
                 continue
             kind, why = _kind(p, t.state)

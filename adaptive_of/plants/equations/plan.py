@@ -112,6 +112,9 @@ def _plan_for(p: Plant, gains: list[sp.Expr], terms: list[Term]) -> tuple[_Plan 
             return None, [Problem(i, to_text(gains[i] * p.u[i]), reason, INPUT, False)]
         return _plan_coupled(p, terms, order), []
     g = gains[0]
+    drift = [t for t in terms if t.kind == "position" and not t.param.free_symbols]
+    if drift and not g.free_symbols:  # a known drift through a known gain: cancelled in u
+        return _plan_rotor(p, g, [t for t in terms if t not in drift], order, drift)
     if unit and "sector" not in kinds:
         return _plan_scalar(p, terms, order), []
     if not g.free_symbols and g != 1:
@@ -186,9 +189,16 @@ def _plan_coupled(p: Plant, terms: list[Term], order: list[sp.Symbol]) -> _Plan:
     )
 
 
-def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol]) -> tuple[_Plan | None, list[Problem]]:
+def _plan_rotor(
+    p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol], drift: list[Term] | None = None
+) -> tuple[_Plan | None, list[Problem]]:
     """Ch. 4 (the rotor class) for -c x2 - f tanh(a x2) + b u; with position terms, or without the
-    friction tanh, the tool's extension of Ch. 4 (procedure ``gain``)."""
+    friction tanh, the tool's extension of Ch. 4 (procedure ``gain``).
+
+    ``drift``: known terms of the position with a known gain g, cancelled in u (b = g known).
+    A known term with an unknown gain is among ``terms``: one more position regressor, its
+    coefficient kappa known, kappa/b unknown.
+    """
     c = sp.S.Zero
     sectors: dict[sp.Expr, sp.Expr] = {}  # g(x2) -> its weight f (x2' = ... - f g(x2))
     for t in terms:
@@ -200,6 +210,9 @@ def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol])
     b = _derived(p, "b", g)
     if g == 1:
         b = Unknown("b", 1.0, 1.0, 1.0, 1)
+    if drift:
+        p.derived.pop("b")  # a known number of the design, not an unknown
+        b = Unknown("b", float(g), float(g), float(g), 1 if g > 0 else -1)
     if b.sign is None:
         reason = "has an input gain of unknown sign"
         return None, [
@@ -220,8 +233,16 @@ def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol])
         ]
         names = [to_text(sp.simplify(c / g)), to_text(sp.simplify(f / g)), to_text(sp.simplify(1 / g))]
         return _Plan("rotor_friction", {"a": float(a)}, unknowns, lines, names), []
-    unknowns: dict[str, Unknown] = {"b": b}
-    lines = [f"b = {to_text(g)}: the input gain (sign {sgn})"]
+    unknowns: dict[str, Unknown] = {} if drift else {"b": b}
+    lines = [f"b = {to_text(g)}: the input gain (sign {sgn})" + (", known" if drift else "")]
+    drift_text = None
+    if drift:
+        drift_text = ast_text(sum_nodes([t.node for t in drift]))
+        D = to_text(sum((t.state for t in drift), sp.S.Zero))
+        lines.append(
+            f"known drift D(x1) = {D} cancelled in u (u = ... - D(x1)/b, b = {to_text(g)} known); relaxes the "
+            "report's 'every term carries an unknown' (eqs 2.1, 4.6)"
+        )
     names: list[str] = []
     k = 0
     if c != 0:
@@ -255,7 +276,13 @@ def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol])
     k += 1
     lines.append(f"theta_{k} = 1/b = {to_text(sp.simplify(1 / g))} of w = kp e1 + kz zdot - r3")
     names.append(to_text(sp.simplify(1 / g)))
-    plant = {"frictions": tuple(frictions), "rho": tuple(rho), "has_c": c != 0}
+    plant = {
+        "frictions": tuple(frictions),
+        "rho": tuple(rho),
+        "has_c": c != 0,
+        "drift": drift_text,
+        "b_known": float(g) if drift else None,
+    }
     return _Plan("gain", plant, unknowns, lines, names), []
 
 

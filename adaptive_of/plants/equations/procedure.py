@@ -54,7 +54,10 @@ def _build_gain(spec: Spec) -> Design:
         for fr in inner["frictions"]
     )
     names = tuple(spec.plant["estimate_names"])
-    return rotor_friction.build_divided(spec, inner["has_c"], frictions, rho, names)
+    drift = None
+    if inner.get("drift") is not None:
+        drift = rotor_friction.Drift(lambda x1, text=inner["drift"]: _parse_in(spec, text, "x1", x1), inner["b_known"])
+    return rotor_friction.build_divided(spec, inner["has_c"], frictions, rho, names, drift)
 
 
 def _parse_in(spec: Spec, text: str, name: str, x: ca.SX) -> ca.SX:

@@ -91,12 +91,29 @@ class Friction:
     slope: float | None = None
 
 
+@dataclass(frozen=True)
+class Drift:
+    """A known drift ``D(x1)`` through a known input gain b: cancelled in u.
+
+    Attributes
+    ----------
+    D : callable
+        D as a function of the x1 symbol.
+    b : float
+        The known input gain (non-zero); b is then a known parameter of the design.
+    """
+
+    D: Callable[[ca.SX], ca.SX]
+    b: float
+
+
 def build_divided(
     spec: Spec,
     has_c: bool,
     frictions: tuple[Friction, ...],
     rho: tuple[Callable[[ca.SX], ca.SX], ...],
     meanings: tuple[str, ...],
+    drift: Drift | None = None,
 ) -> Design:
     r"""Ch. 4's division by the unknown input gain b, with friction terms and position regressors: the one builder.
 
@@ -108,7 +125,8 @@ def build_divided(
     :math:`f_k/b` is :math:`g_k(\bar s)`, a position regressor's split is the one of Ch. 2's f. V is
     that of 4.24; V-dot that of 4.30-4.31 with one sector term :math:`-f_k s (g_k(\bar s) + g_k(x_2))`
     per friction (:math:`\bar s + x_2 = s`); a robust modification of the spec applies to every
-    update law.
+    update law. With ``drift`` (a known :math:`D(x_1)` and a known b) the plant has
+    :math:`+ D(x_1)` and u has :math:`- D(x_1)/b`: cancelled exactly, V and V-dot unchanged.
     """
     b_ = DesignBuilder(spec)
     x1 = b_.signal("x1", Role.MEASURED)
@@ -125,11 +143,11 @@ def build_divided(
         None if fr.slope is None else b_.known("a" if len(frictions) == 1 else f"a_{k}", fr.slope)
         for k, fr in enumerate(frictions, 1)
     ]
-    b = b_.unknown("b", spec.unknowns["b"])
+    b = b_.unknown("b", spec.unknowns["b"]) if drift is None else b_.known("b", drift.b)
     c = b_.unknown("c", spec.unknowns["c"]) if has_c else ca.SX(0)
     f = [b_.unknown(fr.unknown, spec.unknowns[fr.unknown]) for fr in frictions]
     kap = [b_.unknown(f"kappa_{j}", spec.unknowns[f"kappa_{j}"]) for j in range(1, len(rho_sx) + 1)]
-    sgn_b = float(spec.unknowns["b"].sign)
+    sgn_b = float(spec.unknowns["b"].sign) if drift is None else (1.0 if drift.b > 0 else -1.0)
     refs = build_references(b_)
     r1, r2, r3, _ = refs.r
 
@@ -158,15 +176,16 @@ def build_divided(
     th_star.append(1 / b)
     needed = [gam[i] * sgn_b * s * regressors[i] for i in range(N)]
     betas = [split_estimate(b_, str(i + 1), needed[i], refs, zdot) for i in range(N)]
-    u = b_.define(
-        "u",
-        "control",
-        -sum((th_hat[i] + betas[i]) * regressors[i] for i in range(N)),
-        "control law (4.19), before saturation",
-    )
+    law = -sum((th_hat[i] + betas[i]) * regressors[i] for i in range(N))
+    D = ca.SX(0)
+    if drift is not None:
+        D = b_.define("D", "plant", drift.D(x1), "the known drift D(x1), cancelled in u")
+        law = law - D / b
+    u = b_.define("u", "control", law, "control law (4.19), before saturation")
     b_.dynamics("x1", x2)
     fric = -sum((f[k] * g_of[k](x2) for k in range(len(frictions))), ca.SX(0))
-    b_.dynamics("x2", -c * x2 + fric + sum((kap[j] * rho_sx[j] for j in range(len(rho_sx))), ca.SX(0)) + b * u)
+    positions = sum((kap[j] * rho_sx[j] for j in range(len(rho_sx))), ca.SX(0))
+    b_.dynamics("x2", -c * x2 + fric + positions + D + b * u)
     for i in range(1, N + 1):
         b_.dynamics(f"theta_hat_{i}", b_.placeholder(f"theta_hat_{i}_dot"), f"theta_hat_{i}_dot")
 
