@@ -273,6 +273,8 @@ class Design:
     _expansions: Mapping[str, ca.SX] = field(repr=False)
     robust: Robust | None = None
     monitors: tuple[tuple[str, ca.SX], ...] = ()  # error signals a run logs and plots (Ch. 3's W estimate error)
+    #: (lo, hi): the open interval of x1 the law holds on (a measured input gain h(x1) non-zero), None: no end
+    domain: tuple[float | None, float | None] | None = None
 
     def numeric(self, expr: ca.SX, unknowns: Mapping[str, ca.SX | float] | None = None) -> ca.SX:
         """``expr`` in numbers: known parameters by their values, unknowns by ``unknowns`` (default: the

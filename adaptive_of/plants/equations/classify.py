@@ -61,6 +61,7 @@ class Plant:
     u: list[sp.Symbol]
     syms: dict[str, sp.Symbol]  # unknown name -> symbol
     derived: dict[str, sp.Expr] = field(default_factory=dict)  # a plan's parameters in the user's unknowns
+    measured_gain: sp.Expr | None = None  # h(x1) of an input gain b h(x1) (n = 1), else None
 
 
 def _names(n: int, base: str) -> list[str]:
@@ -200,6 +201,11 @@ def input_gains(p: Plant) -> tuple[list[sp.Expr], list[Problem]]:
             if j != i:
                 problems.append(Problem(i, to_text(d * uj), f"lets {uj.name} act on {eq_name(p, i)}", INPUT, False))
             elif d.free_symbols & set(p.x1 + p.x2):
+                b, h = sp.factor(d).as_independent(*p.x1, *p.x2, as_Add=False)
+                if p.n == 1 and not h.free_symbols & set(p.x2) and not h.free_symbols & set(p.syms.values()):
+                    p.measured_gain = h  # G = b h(x1): designed in v = h(x1) u
+                    gains[i] = b
+                    continue
                 problems.append(
                     Problem(i, to_text(d * uj), "has an input gain that depends on the state", INPUT, False)
                 )

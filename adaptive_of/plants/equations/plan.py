@@ -115,6 +115,8 @@ def _plan_for(p: Plant, gains: list[sp.Expr], terms: list[Term]) -> tuple[_Plan 
     drift = [t for t in terms if t.kind == "position" and not t.param.free_symbols]
     if drift and not g.free_symbols:  # a known drift through a known gain: cancelled in u
         return _plan_rotor(p, g, [t for t in terms if t not in drift], order, drift)
+    if p.measured_gain is not None:
+        return _plan_rotor(p, g, terms, order)
     if unit and "sector" not in kinds:
         return _plan_scalar(p, terms, order), []
     if not g.free_symbols and g != 1:
@@ -276,7 +278,23 @@ def _plan_rotor(
     k += 1
     lines.append(f"theta_{k} = 1/b = {to_text(sp.simplify(1 / g))} of w = kp e1 + kz zdot - r3")
     names.append(to_text(sp.simplify(1 / g)))
+    domain = None
+    if p.measured_gain is not None:
+        h = p.measured_gain
+        found = gain_domain(h, p.x1[0])
+        if found is None:
+            reason = f"has the measured input gain {to_text(h)}, which vanishes or is singular at x1 = 0"
+            return None, [Problem(0, to_text(g * h * p.u[0]), reason, INPUT, False)]
+        domain = found
+        where = " < ".join(t for t in (_end(domain[0]), "x1", _end(domain[1])) if t)
+        lines.append(
+            f"measured input gain h(x1) = {to_text(h)}: designed in v = h(x1) u, commanded u = v/h(x1) on the domain "
+            f"{where} where h is non-zero and finite (assumed: the loop stays there; the C latches a fault outside); "
+            "relaxes report eq 4.6's constant input gain b"
+        )
     plant = {
+        "measured_gain": None if p.measured_gain is None else to_text(p.measured_gain),
+        "domain": domain,
         "frictions": tuple(frictions),
         "rho": tuple(rho),
         "has_c": c != 0,
@@ -284,6 +302,33 @@ def _plan_rotor(
         "b_known": float(g) if drift else None,
     }
     return _Plan("gain", plant, unknowns, lines, names), []
+
+
+def _end(v: float | None) -> str:
+    return "" if v is None else f"{v:.17g}"
+
+
+def gain_domain(h: sp.Expr, x1: sp.Symbol, reach: float = 100.0) -> tuple[float | None, float | None] | None:
+    """The open interval around x1 = 0 where h(x1) is non-zero and finite: (lo, hi), None for no end.
+
+    The ends are the real zeros and poles of h (of its numerator and denominator over a common
+    denominator) nearest to 0 on each side, searched over |x1| <= ``reach``; None when h vanishes
+    or is singular at 0 itself.
+    """
+    num, den = sp.fraction(sp.together(h))
+    ends: list[float] = []
+    for part in (num, den):
+        if not part.free_symbols:
+            continue
+        roots = sp.solveset(part, x1, sp.Interval(-reach, reach))
+        if not isinstance(roots, sp.FiniteSet):
+            return None
+        ends += [float(r) for r in roots if r.is_real]
+    if any(e == 0 for e in ends) or not sp.sympify(h.subs(x1, 0)).is_finite or h.subs(x1, 0) == 0:
+        return None
+    lo = max((e for e in ends if e < 0), default=None)
+    hi = min((e for e in ends if e > 0), default=None)
+    return lo, hi
 
 
 def _tanh_slope(shape: sp.Expr, x2: sp.Symbol) -> sp.Expr | None:

@@ -57,7 +57,12 @@ def _build_gain(spec: Spec) -> Design:
     drift = None
     if inner.get("drift") is not None:
         drift = rotor_friction.Drift(lambda x1, text=inner["drift"]: _parse_in(spec, text, "x1", x1), inner["b_known"])
-    return rotor_friction.build_divided(spec, inner["has_c"], frictions, rho, names, drift)
+    gain = None
+    if inner.get("measured_gain") is not None:
+        gain = rotor_friction.MeasuredGain(
+            lambda x1, text=inner["measured_gain"]: _parse_in(spec, text, "x1", x1), tuple(inner["domain"])
+        )
+    return rotor_friction.build_divided(spec, inner["has_c"], frictions, rho, names, drift, gain)
 
 
 def _parse_in(spec: Spec, text: str, name: str, x: ca.SX) -> ca.SX:

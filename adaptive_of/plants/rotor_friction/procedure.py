@@ -107,6 +107,22 @@ class Drift:
     b: float
 
 
+@dataclass(frozen=True)
+class MeasuredGain:
+    """An input gain ``b h(x1)``, h known of the measured position: designed in v = h(x1) u.
+
+    Attributes
+    ----------
+    h : callable
+        h as a function of the x1 symbol.
+    domain : tuple
+        The open interval (lo, hi) of x1 around 0 where h is non-zero and finite (None: no end).
+    """
+
+    h: Callable[[ca.SX], ca.SX]
+    domain: tuple[float | None, float | None]
+
+
 def build_divided(
     spec: Spec,
     has_c: bool,
@@ -114,6 +130,7 @@ def build_divided(
     rho: tuple[Callable[[ca.SX], ca.SX], ...],
     meanings: tuple[str, ...],
     drift: Drift | None = None,
+    gain: MeasuredGain | None = None,
 ) -> Design:
     r"""Ch. 4's division by the unknown input gain b, with friction terms and position regressors: the one builder.
 
@@ -126,7 +143,9 @@ def build_divided(
     that of 4.24; V-dot that of 4.30-4.31 with one sector term :math:`-f_k s (g_k(\bar s) + g_k(x_2))`
     per friction (:math:`\bar s + x_2 = s`); a robust modification of the spec applies to every
     update law. With ``drift`` (a known :math:`D(x_1)` and a known b) the plant has
-    :math:`+ D(x_1)` and u has :math:`- D(x_1)/b`: cancelled exactly, V and V-dot unchanged.
+    :math:`+ D(x_1)` and u has :math:`- D(x_1)/b`: cancelled exactly, V and V-dot unchanged. With
+    ``gain`` the plant's input is :math:`b\,h(x_1)\,u`: the law above is v and
+    :math:`u = v/h(x_1)`, on the domain of x1 where h is non-zero (the design's ``domain``).
     """
     b_ = DesignBuilder(spec)
     x1 = b_.signal("x1", Role.MEASURED)
@@ -181,11 +200,16 @@ def build_divided(
     if drift is not None:
         D = b_.define("D", "plant", drift.D(x1), "the known drift D(x1), cancelled in u")
         law = law - D / b
+    h = ca.SX(1)
+    if gain is not None:
+        h = b_.define("h", "plant", gain.h(x1), "the measured input gain h(x1)")
+        v = b_.define("v", "control", law, "the law (4.19) in v = h(x1) u")
+        law = v / h
     u = b_.define("u", "control", law, "control law (4.19), before saturation")
     b_.dynamics("x1", x2)
     fric = -sum((f[k] * g_of[k](x2) for k in range(len(frictions))), ca.SX(0))
     positions = sum((kap[j] * rho_sx[j] for j in range(len(rho_sx))), ca.SX(0))
-    b_.dynamics("x2", -c * x2 + fric + positions + D + b * u)
+    b_.dynamics("x2", -c * x2 + fric + positions + D + b * h * u)
     for i in range(1, N + 1):
         b_.dynamics(f"theta_hat_{i}", b_.placeholder(f"theta_hat_{i}_dot"), f"theta_hat_{i}_dot")
 
@@ -220,7 +244,8 @@ def build_divided(
         "|b|/gamma_i",
         [(f"theta_{i + 1}", th_hat[i] + betas[i], needed[i], "4.32-4.34", th_star[i], meanings[i]) for i in range(N)],
     )
-    return b_.finish(lyap, estimates, certificate, constraints(spec) + robust_constraints(spec), rob)
+    design = b_.finish(lyap, estimates, certificate, constraints(spec) + robust_constraints(spec), rob)
+    return design if gain is None else dataclasses.replace(design, domain=gain.domain)
 
 
 def model(spec: Spec) -> PlantModel:
