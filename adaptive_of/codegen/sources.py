@@ -181,8 +181,12 @@ def api_header(step: Step, spec: Spec, real: str) -> str:
             " * is latched. */"
         )
     target = spec.target
+    fault_domain = ""
+    if step.domain is not None:  # a measured input gain: its domain in counts (ny = 1)
+        fault_domain = render("domain_fault.h.tmpl", P=P, lo=step.domain[0], hi=step.domain[1])
     return render(
         "controller.h.tmpl",
+        fault_domain=fault_domain,
         banner=banner(spec, real),
         P=P,
         p=p,
@@ -305,8 +309,10 @@ def api_source(step: Step, spec: Spec, real: str) -> str:
             "return_out": f"  for (i = 0; i < {P}_NY; ++i) u_out[i] = s->u_sat[i];",
         }
         last_store = f"  for (i = 0; i < {P}_NY; ++i) s->last_counts[i] = counts[i];"
+    domain_guard = render("domain_guard.c.tmpl", P=P) if step.domain is not None else ""
     return render(
         "controller.c.tmpl",
+        domain_guard=domain_guard,
         banner=banner(spec, real),
         P=P,
         p=p,

@@ -56,6 +56,8 @@ class Step:
     counts_per_unit: float = 1.0  # encoder counts per unit of x1
     u_per_dac: float = 1.0  # the plant's u per DAC count
     clamped: bool = False  # projection: states clamped to [xc_lo, xc_hi] (else the C keeps no bounds)
+    #: (lo, hi) counts: the positions the law holds on (a measured input gain), inclusive; else None
+    domain: tuple[int, int] | None = None
 
     @property
     def nx(self) -> int:
@@ -223,8 +225,22 @@ def build_step(design: Design) -> Step:
     position0 = tuple(math.floor(v * cpu) for v in x1_0)
     return Step(
         spec.name, fun, tuple(states), x0, est_names, dt, u_max, position0, r1_tracked, r2_offset, cpu, u_per_dac,
-        box is not None,
+        box is not None, domain_counts(design.domain, cpu),
     )  # fmt: skip
+
+
+#: A domain's missing end, in counts: beyond any position a run reaches, within int64 without warnings.
+NO_END = 2**62
+
+
+def domain_counts(domain: tuple[float | None, float | None] | None, cpu: float) -> tuple[int, int] | None:
+    """The whole counts p with lo < p / cpu < hi (open interval of x1), as the inclusive (LO, HI)."""
+    if domain is None:
+        return None
+    lo, hi = domain
+    first = -NO_END if lo is None else math.floor(lo * cpu) + 1
+    last = NO_END if hi is None else math.ceil(hi * cpu) - 1
+    return first, last
 
 
 def integrate(
@@ -304,6 +320,8 @@ class Controller:
         self.started = True
         self.last_counts = raw
         s = self.step_
+        if s.domain is not None and not s.domain[0] <= self.position[0] <= s.domain[1]:
+            self.fault = True  # outside the domain of u = v / h(x1): latched, command 0 (as the C)
         if s.r1_tracked:
             y = [float(self.position[0] - self.r1_int) - self.r1_frac]
         else:
@@ -337,6 +355,8 @@ class Controller:
         """One sample from an unquantised position in counts (reference runs without an encoder)."""
         one = isinstance(x1, (int, float))
         xs = [float(x1)] if one else [float(v) for v in x1]
+        if self.step_.domain is not None and not self.step_.domain[0] <= xs[0] <= self.step_.domain[1]:
+            self.fault = True
         y = [xs[0] - (self.r1_int + self.r1_frac)] if self.step_.r1_tracked else xs
         out = self._evaluate(y)
         return out[0] if one else out

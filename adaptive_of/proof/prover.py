@@ -385,7 +385,7 @@ def check_sign(design: Design, prover: Prover) -> CheckResult:
             low, why = _lower_bound(design, coef)
             ok = low is not None and low > 0
             reasons.append(
-                f"-({_short(coef)})*|{term.label}|^2 <= 0: coefficient >= {low:.6g} > 0 ({why})"
+                f"-({_short(coef)})*|{term.label}|^2 <= 0: coefficient >= {low:.6g} > 0" + (f" ({why})" if why else "")
                 if ok
                 else f"square term not signed: {why if low is None else f'coefficient can be {low:.6g}'}"
             )

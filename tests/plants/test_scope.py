@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import shutil
+import subprocess
+
 import casadi as ca
 import numpy as np
 import pytest
 import sympy as sp
 
 import adaptive_of as aof
+from adaptive_of.codegen import flags
+from adaptive_of.codegen.step import Controller, build_step
 from adaptive_of.core.constants import numeric
 from adaptive_of.plants.equations import Obstruction
 from adaptive_of.proof.prover import lemma_odd_nondecreasing
@@ -191,7 +196,11 @@ C_ONLY: dict[str, str] = {}  # BASE declares c (and m, commented out for a known
 
 def _u_at(design, point: dict[str, float]) -> float:
     """The law u of a design at a point (CasADi on the design's own graph, every symbol by name)."""
-    e = numeric(design.expanded("u"))  # exact constants as doubles
+    return _law_at(design, "u", point)
+
+
+def _law_at(design, name: str, point: dict[str, float]) -> float:
+    e = numeric(design.expanded(name))  # exact constants as doubles
     syms = ca.symvar(e)
     values = {**design.values, **point}
     return float(ca.Function("u", syms, [e])(*[values[s.name()] for s in syms]))
@@ -221,3 +230,88 @@ def test_a_known_drift_with_an_unknown_gain_is_one_more_regressor():
     assert (kappa.true, kappa.lower, kappa.upper) == (1.0, 1.0, 1.0) and b.true == 0.5
     meanings = [c.meaning for c in d.design.estimates]
     assert meanings == ["c", "m", "m"], meanings  # c/b = c, kappa_1/b = m, 1/b = m
+
+
+# Measured input gains -------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("xdot", "weights", "domain"),
+    [
+        ("-c/m*x2 + q*cos(x1)*u", {"q": '{ true = 2.0, lower = 0.5, upper = 4.0, sign = "positive" }'}, "pi/2"),
+        ("9.81 - c/m*x2 - u/(m*(0.02 + x1)**2)", {}, "-0.02"),
+    ],
+)
+def test_a_measured_input_gain_designs_in_v_with_its_domain_stated(xdot, weights, domain):
+    n = 2 if "cos" in xdot else 3
+    spec = aof.parse_spec(_case(xdot, weights, n))
+    assert not spec.plant["problems"] and spec.plant["procedure"] == "gain"
+    d = aof.derive(spec)
+    assert d.passed and len(d.checks) == 5, d.failed
+    note = next(n for n in d.as_dict()["notes"] if "measured input gain" in n)
+    assert "commanded u = v/h(x1)" in note and "relaxes report eq 4.6's constant input gain" in note
+    lo, hi = d.design.domain
+    if domain == "pi/2":  # cos(x1) vanishes at -pi/2 and pi/2
+        assert (lo, hi) == (pytest.approx(-np.pi / 2, abs=1e-15), pytest.approx(np.pi / 2, abs=1e-15))
+    else:  # 1/(0.02 + x1)**2 is singular at x1 = -0.02 and has no zero
+        assert lo == pytest.approx(-0.02, abs=1e-17) and hi is None
+    # u = v / h(x1): u * h(x1) / v is one constant (h written here; the tool may scale h by a number)
+    h = (lambda x: np.cos(x)) if domain == "pi/2" else (lambda x: 1 / (0.02 + x) ** 2)
+    ratios = []
+    for x1 in (0.3, -0.01, 1.2):
+        point = {"x1": x1, "z": 0.1, **{f"theta_hat_{i}": 0.2 * i for i in range(1, n + 1)}}
+        ratios.append(_u_at(d.design, point) * h(x1) / _law_at(d.design, "v", point))
+    assert ratios == pytest.approx([ratios[0]] * 3, rel=1e-12) and ratios[0] != 0
+
+
+def test_a_gain_that_vanishes_at_the_set_point_is_named():
+    spec = aof.parse_spec(_case("-c/m*x2 + sin(x1)*u/m", {}, 3))
+    first = spec.plant["problems"][0]
+    assert "vanishes or is singular at x1 = 0" in first["reason"], first
+
+
+C_DRIVER = r"""
+#include <stdio.h>
+#include "maglev.h"
+int main(void) {
+  maglev_state s;
+  long long c;
+  maglev_init(&s);
+  (void)maglev_step(&s, 0);
+  while (scanf("%lld", &c) == 1) {
+    double u = (double)maglev_step(&s, (int32_t)c);
+    printf("%lld %.17g %u\n", (long long)s.position, u, (unsigned)s.fault);
+  }
+  return 0;
+}
+"""
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+def test_the_c_refuses_outside_the_domain_with_a_fault_flag(tmp_path):
+    """maglev: x1 > -a with a = 0.01 m, 1e6 counts/m: position -9999 counts is inside, -10000 outside."""
+    d = aof.derive("maglev")
+    code = aof.generate_c(d, real="double", plant=False)
+    code.write(tmp_path)
+    folder = next(p for p in tmp_path.iterdir() if p.is_dir())
+    (folder / "driver.c").write_text(C_DRIVER)
+    exe = tmp_path / "driver"
+    subprocess.run(
+        ["gcc", *flags.STRICT, "-O2", f"-I{folder}", "-o", str(exe),
+         str(folder / "driver.c"), str(folder / "maglev.c"), str(folder / "maglev_law.c"), "-lm"],
+        check=True, capture_output=True,
+    )  # fmt: skip
+    p0 = int(np.floor(0.001 * 1e6))  # the initial position in counts
+    edge = -round(0.01 * 1e6)  # x1 = -a in counts, written here
+    inside, outside, after = edge + 1 - p0, edge - p0, 0 - p0  # raw counter readings (start at 0)
+    res = subprocess.run([str(exe)], input=f"{inside}\n{outside}\n{after}\n", capture_output=True, text=True)
+    rows = [line.split() for line in res.stdout.splitlines()]
+    assert [int(r[0]) for r in rows] == [edge + 1, edge, 0]
+    assert int(rows[0][2]) == 0 and float(rows[0][1]) != 0.0  # inside: a command, no fault
+    assert int(rows[1][2]) == 2 and float(rows[1][1]) == 0.0  # outside: FAULT_DOMAIN, command 0
+    assert int(rows[2][2]) == 2 and float(rows[2][1]) == 0.0  # latched, back inside
+    # the Python step (the discrete twin) refuses at the same count
+    ctl = Controller.start(build_step(d.design))
+    outs = [ctl.step(c) for c in (0, inside)]
+    assert not ctl.fault and outs[1] != 0.0
+    assert ctl.step(outside) == 0.0 and ctl.fault

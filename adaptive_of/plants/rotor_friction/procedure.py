@@ -222,7 +222,7 @@ def build_divided(
     rob = b_.robust(th_hat, betas, tuple(th_star), weights, tilde, e1, r1 if refs.tracking else ca.SX(0))
     V = 0.5 * (s**2 + abs_b * sum(tilde[i] ** 2 / gam[i] for i in range(N)))
     claimed = -(eta - alpha + c) * s**2
-    claimed_text = "V' = -(eta - alpha + c) s^2"
+    claimed_text = "V' = -(eta - alpha + c) s^2" if has_c else "V' = -(eta - alpha) s^2"
     certificate: tuple = (NegSquare(eta - alpha + c, s),)
     var = ca.SX.sym("x")
     for k, (fr, a) in enumerate(zip(frictions, slopes, strict=True)):
