@@ -315,3 +315,33 @@ def test_the_c_refuses_outside_the_domain_with_a_fault_flag(tmp_path):
     outs = [ctl.step(c) for c in (0, inside)]
     assert not ctl.fault and outs[1] != 0.0
     assert ctl.step(outside) == 0.0 and ctl.fault
+
+
+def test_a_constraint_on_a_derived_parameter_names_the_users_keys(cli, tmp_path):
+    """theta_2 = p*q has no key in the spec: the message points at unknowns.p and unknowns.q instead."""
+    path = tmp_path / "case.toml"
+    text = _case("p*x1 + p*q*x2 + u", {"p": "{ true = 1.0 }", "q": "{ true = 0.5 }"}, 2)
+    path.write_text(text.replace('m = { true = 2.0, lower = 1.0, upper = 4.0, sign = "positive" }\n', "").replace(
+        "c = { true = 0.5, lower = 0.0 }\n", ""))  # fmt: skip
+    rc, _, err = cli("run", str(path), "--out", str(tmp_path / "out"))
+    assert rc == 2 and len(err.strip().splitlines()) == 1, err
+    assert "unknowns.theta_2" not in err, err
+    assert "unknowns.p, unknowns.q (of theta_2 = p*q)" in err, err
+
+
+def test_every_offending_term_is_named_not_only_the_first():
+    spec = aof.parse_spec(_case("-c/m*x2 - d/m*x2**2 + e*x1*x2 + u/m", {"d": POS, "e": "{ true = 1.0 }"}, 2))
+    with pytest.raises(Obstruction) as info:
+        aof.derive(spec)
+    exc = info.value
+    assert exc.term == "-d*x2**2/m" and exc.others == ("x2_dot: e*x1*x2 multiplies the unmeasured velocity by a "
+                                                       "function of the position",)  # fmt: skip
+    assert "also x2_dot: e*x1*x2 multiplies the unmeasured velocity" in exc.message
+    assert exc.as_dict()["others"] == list(exc.others)
+
+
+def test_no_none_and_no_empty_parentheses_in_the_checks():
+    d = aof.derive("maglev")  # no c: the -s^2 coefficient has no unknown in it
+    text = " ".join(c.detail for c in d.checks) + d.design.lyapunov.claimed_text
+    assert "None" not in text and "()" not in text, text
+    assert "V' = -(eta - alpha) s^2" in d.design.lyapunov.claimed_text

@@ -41,16 +41,29 @@ class Obstruction(DesignError):  # noqa: N818 - the issue names it so; it is a D
         The report's assumption it breaks, with its reference.
     rest : dict, optional
         What the rest of the equations (without the offending terms) gives: see :func:`rest_of`.
+    others : tuple of str, optional
+        The other offending terms, each ``equation: term reason`` (all are named, the first in full).
     """
 
-    def __init__(self, equation: str, term: str, reason: str, assumption: str, rest: dict | None = None):
+    def __init__(
+        self,
+        equation: str,
+        term: str,
+        reason: str,
+        assumption: str,
+        rest: dict | None = None,
+        others: tuple[str, ...] = (),
+    ):
         self.equation = equation
         self.term = term
         self.reason = reason
         self.assumption = assumption
         self.rest = rest
+        self.others = others
         self.design: str | None = None  # the spec's name, set by build
         message = f"{equation}: {term} {reason}; {assumption}"
+        if others:
+            message += f"; also {'; '.join(others)}"
         if rest is not None:
             message += f"; {rest['message']}"
         self.message = message
@@ -64,6 +77,7 @@ class Obstruction(DesignError):  # noqa: N818 - the issue names it so; it is a D
             "reason": self.reason,
             "assumption": self.assumption,
             "message": self.message,
+            "others": list(self.others),
             "rest": self.rest,
         }
 

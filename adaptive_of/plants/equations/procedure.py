@@ -18,6 +18,7 @@ the declared [unknowns] and the named known [constants]. The tool
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
@@ -225,7 +226,10 @@ def build(spec: Spec) -> Design:
             why = kept[0] if kept else None
             text = f"{why['equation']}: {why['term']} {why['reason']}" if why else "no procedure applies"
             rest = {"message": f"the rest (without {', '.join(spec.plant['removed'])}) does not design: {text}"}
-        exc = _problem(problems[0], rest)
+        others = tuple(f"{q['equation']}: {q['term']} {q['reason']}" for q in problems[1:])
+        exc = Obstruction(
+            problems[0]["equation"], problems[0]["term"], problems[0]["reason"], problems[0]["assumption"], rest, others
+        )
         exc.design = spec.name
         raise exc
     if spec.plant["procedure"] == "gain":
@@ -236,7 +240,36 @@ def build(spec: Spec) -> Design:
     labels = [c.label for c in design.estimates if c.truth is not None]
     meanings = dict(zip(labels, spec.plant["estimate_names"], strict=True))
     estimates = tuple(dataclasses.replace(c, meaning=meanings.get(c.label, c.meaning)) for c in design.estimates)
-    return dataclasses.replace(design, spec=spec, estimates=estimates, notes=(*notes(spec), *design.notes))
+    constraints = tuple(
+        dataclasses.replace(c, values=_user_keys(spec, c.values), keys=_user_keys(spec, c.keys))
+        for c in design.constraints
+    )
+    return dataclasses.replace(
+        design, spec=spec, estimates=estimates, constraints=constraints, notes=(*notes(spec), *design.notes)
+    )
+
+
+_UNKNOWN_KEY = re.compile(r"unknowns\.([A-Za-z][A-Za-z0-9_]*)(?:\[\d+\])?(?:\.(?:lower|upper|abs_bound|true|sign))?")
+
+
+def _user_keys(spec: Spec, text: str) -> str:
+    """``unknowns.theta_2.upper`` of a derived parameter as the user's own keys it comes from.
+
+    A parameter of the procedure (``theta_2 = p*q``) has no key in the user's spec: each of its
+    mentions becomes the keys of the user's unknowns in it, with the parameter spelled out.
+    """
+    derived, own = spec.plant["derived"], spec.plant["trues"]
+
+    def repl(m: re.Match) -> str:
+        name = m.group(1)
+        if name not in derived or derived[name] == name and name in own:
+            return m.group(0)
+        users = [u for u in own if re.search(rf"\b{re.escape(u)}\b", derived[name])]
+        if not users:
+            return f"{name} = {derived[name]} (known)"
+        return ", ".join(f"unknowns.{u}" for u in users) + f" (of {name} = {derived[name]})"
+
+    return _UNKNOWN_KEY.sub(repl, text)
 
 
 @dataclass(frozen=True, eq=False)
