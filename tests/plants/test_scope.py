@@ -1,4 +1,4 @@
-"""The scope extensions of the ``equations`` class: odd non-decreasing velocity terms (Ch. 4's sector step)."""
+"""The equations class beyond the report: odd monotone velocity terms, known drift, measured gains, messages."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from adaptive_of.core.constants import numeric
 from adaptive_of.plants.equations import Obstruction
 from adaptive_of.proof.prover import lemma_odd_nondecreasing
 
-from ..conftest import SCOPE_BUILTINS
+from ..conftest import SCOPE_BUILTINS, SPECS
 
 #: x2' = -c/m x2 - [weights] g(x2) + u/m, m, c and the weights unknown (m of known sign).
 BASE = """name = "scope_case"
@@ -345,3 +345,26 @@ def test_no_none_and_no_empty_parentheses_in_the_checks():
     text = " ".join(c.detail for c in d.checks) + d.design.lyapunov.claimed_text
     assert "None" not in text and "()" not in text, text
     assert "V' = -(eta - alpha) s^2" in d.design.lyapunov.claimed_text
+
+
+def test_the_procedures_names_do_not_clash_with_the_users_unknowns():
+    """The user's b is a mass and c a damping: Ch. 4's b = 1/b and c = c/b are b_ and c_, not b and c."""
+    text = _case("-c/b*x2 + u/b", {}, 2).replace("m = {", "b = {")
+    spec = aof.parse_spec(text)
+    lines = " | ".join(spec.plant["regressors"])
+    assert "b_ = 1/b: the input gain" in lines and "theta_1 = c_/b_ = c of sbar" in lines, lines
+    d = aof.derive(spec)
+    assert d.passed, d.failed
+    design_unknowns = {k for k in d.design.bounds}
+    assert {"b_", "c_"} <= design_unknowns and not {"b", "c"} & design_unknowns, design_unknowns
+    # where the meaning is the same (the rotor twin's b, c, f), the names stay
+    twin = aof.parse_spec((SPECS / "eq_cmg_rotor.toml").read_text())
+    assert twin.plant["procedure"] == "rotor_friction" and set(twin.unknowns) == {"b", "c", "f"}
+
+
+def test_an_input_gain_obstruction_prints_the_term_as_written():
+    """x2 in the gain is outside (u = v/h needs h of the measured x1): the term as the user wrote it."""
+    spec = aof.parse_spec(_case("-c/m*x2 + d*x2*(x1 - 2)**2*u/(m*(x1+1))", {"d": POS}, 3))
+    first = spec.plant["problems"][0]
+    assert first["term"] == "d*x2*(x1 - 2)**2*u/(m*(x1 + 1))", first
+    assert first["reason"] == "has an input gain that depends on the state"

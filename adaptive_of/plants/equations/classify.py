@@ -19,7 +19,7 @@ from ...proof.prover import lemma_odd_nondecreasing
 from ...spec.model import Unknown
 from ...spec.tables import Table, unknown
 from .obstruction import INPUT, LINEAR_PARAMETERS, NO_DRIFT, Problem
-from .syntax import factors, product, substitute_constants, sum_terms
+from .syntax import factors, product, substitute_constants, sum_terms, written
 
 #: Names the user may not declare as an unknown or a constant.
 RESERVED = frozenset({"x1", "x2", "u", "t", "pi", *FUNCTIONS})
@@ -169,6 +169,18 @@ def _expand(e: sp.Expr) -> sp.Expr:
     return sp.expand(e, power_exp=False, power_base=False, log=False)
 
 
+def _as_written(p: Plant, i: int, uj: sp.Symbol) -> str:
+    """The terms of equation i that hold the input ``uj``, printed from the user's own syntax tree."""
+    base, _, index = uj.name.partition("[")
+    want = (base, int(index[:-1]) if index else None)
+    hits = [(sign, n) for sign, n in sum_terms(p.trees[i]) if want in set(names_in(n))]
+    if not hits:
+        return uj.name
+    parts = [("-" if sign < 0 else "+", written(n)) for sign, n in hits]
+    head = ("-" if parts[0][0] == "-" else "") + parts[0][1]
+    return " ".join([head, *(f"{op} {t}" for op, t in parts[1:])])
+
+
 def eq_name(p: Plant, i: int) -> str:
     return p.keys[i].removeprefix("plant.")
 
@@ -207,7 +219,7 @@ def input_gains(p: Plant) -> tuple[list[sp.Expr], list[Problem]]:
                     gains[i] = b
                     continue
                 problems.append(
-                    Problem(i, to_text(d * uj), "has an input gain that depends on the state", INPUT, False)
+                    Problem(i, _as_written(p, i, uj), "has an input gain that depends on the state", INPUT, False)
                 )
         if gains[i] == 0:
             problems.append(Problem(i, p.u[i].name, f"does not enter {eq_name(p, i)}", INPUT, False))

@@ -209,12 +209,22 @@ def _plan_rotor(
         elif t.kind == "sector":
             k, shape = sector_form(t.state, p.x2[0])
             sectors[shape] = sectors.get(shape, sp.S.Zero) + t.param * k
-    b = _derived(p, "b", g)
+    taken = set(p.unknowns) | set(p.constants)
+
+    def nm(base: str, meaning: sp.Expr) -> str:
+        """The procedure's name of a parameter, with a _ added where it would read as a user's other unknown."""
+        name = base
+        while name in taken and p.syms.get(name) != meaning:
+            name += "_"
+        return name
+
+    B = nm("b", g)
+    b = _derived(p, B, g)
     if g == 1:
-        b = Unknown("b", 1.0, 1.0, 1.0, 1)
+        b = Unknown(B, 1.0, 1.0, 1.0, 1)
     if drift:
-        p.derived.pop("b")  # a known number of the design, not an unknown
-        b = Unknown("b", float(g), float(g), float(g), 1 if g > 0 else -1)
+        p.derived.pop(B)  # a known number of the design, not an unknown
+        b = Unknown(B, float(g), float(g), float(g), 1 if g > 0 else -1)
     if b.sign is None:
         reason = "has an input gain of unknown sign"
         return None, [
@@ -225,7 +235,10 @@ def _plan_rotor(
     positions = _grouped(terms, ("position",), order)
     shapes = sorted(sectors, key=sp.default_sort_key)
     slope = [_tanh_slope(shape, p.x2[0]) for shape in shapes]
-    if not positions and len(shapes) == 1 and slope[0] is not None and c != 0:
+    C = nm("c", c)
+    single = "f" if len(shapes) == 1 else None
+    ours = (B, C, nm("f", sp.expand(sectors[shapes[0]])) if single else None) == ("b", "c", single)
+    if not positions and len(shapes) == 1 and slope[0] is not None and c != 0 and ours:
         a, f = slope[0], sp.expand(sectors[shapes[0]])
         unknowns = {"b": b, "c": _derived(p, "c", c), "f": _derived(p, "f", f)}
         lines = [
@@ -235,28 +248,30 @@ def _plan_rotor(
         ]
         names = [to_text(sp.simplify(c / g)), to_text(sp.simplify(f / g)), to_text(sp.simplify(1 / g))]
         return _Plan("rotor_friction", {"a": float(a)}, unknowns, lines, names), []
-    unknowns: dict[str, Unknown] = {} if drift else {"b": b}
-    lines = [f"b = {to_text(g)}: the input gain (sign {sgn})" + (", known" if drift else "")]
+    unknowns: dict[str, Unknown] = {} if drift else {B: b}
+    lines = [f"{B} = {to_text(g)}: the input gain (sign {sgn})" + (", known" if drift else "")]
     drift_text = None
     if drift:
         drift_text = ast_text(sum_nodes([t.node for t in drift]))
         D = to_text(sum((t.state for t in drift), sp.S.Zero))
         lines.append(
-            f"known drift D(x1) = {D} cancelled in u (u = ... - D(x1)/b, b = {to_text(g)} known); relaxes the "
+            f"known drift D(x1) = {D} cancelled in u (u = ... - D(x1)/{B}, {B} = {to_text(g)} known); relaxes the "
             "report's 'every term carries an unknown' (eqs 2.1, 4.6)"
         )
     names: list[str] = []
     k = 0
     if c != 0:
         k += 1
-        unknowns["c"] = _derived(p, "c", c)
-        lines.append(f"theta_{k} = c/b = {to_text(sp.simplify(c / g))} of sbar = s - x2 (c = {to_text(c)} of -x2)")
+        unknowns[C] = _derived(p, C, c)
+        lines.append(
+            f"theta_{k} = {C}/{B} = {to_text(sp.simplify(c / g))} of sbar = s - x2 ({C} = {to_text(c)} of -x2)"
+        )
         names.append(to_text(sp.simplify(c / g)))
     frictions = []
     for j, shape in enumerate(shapes, start=1):
         k += 1
-        name = "f" if len(shapes) == 1 else f"f_{j}"
         f = sp.expand(sectors[shape])
+        name = nm("f" if len(shapes) == 1 else f"f_{j}", f)
         unknowns[name] = _derived(p, name, f)
         a = slope[j - 1]
         if a is not None:
@@ -265,18 +280,20 @@ def _plan_rotor(
         else:
             frictions.append({"unknown": name, "g": to_text(shape)})
             what = f"g(sbar), g(x2) = {to_text(shape)} odd and non-decreasing ({name} = {to_text(f)} of -g(x2))"
-        lines.append(f"theta_{k} = {name}/b = {to_text(sp.simplify(f / g))} of {what}")
+        lines.append(f"theta_{k} = {name}/{B} = {to_text(sp.simplify(f / g))} of {what}")
         names.append(to_text(sp.simplify(f / g)))
-    rho = []
+    rho, kappas = [], []
     for j, (e, ts) in enumerate(positions, start=1):
         k += 1
         rho.append(ast_text(sum_nodes([t.node for t in ts])))
-        unknowns[f"kappa_{j}"] = _derived(p, f"kappa_{j}", e)
+        K = nm(f"kappa_{j}", e)
+        kappas.append(K)
+        unknowns[K] = _derived(p, K, e)
         state = to_text(sum((t.state for t in ts), sp.S.Zero))
-        lines.append(f"theta_{k} = kappa_{j}/b = {to_text(sp.simplify(e / g))} of rho_{j} = {state} (position only)")
+        lines.append(f"theta_{k} = {K}/{B} = {to_text(sp.simplify(e / g))} of rho_{j} = {state} (position only)")
         names.append(to_text(sp.simplify(e / g)))
     k += 1
-    lines.append(f"theta_{k} = 1/b = {to_text(sp.simplify(1 / g))} of w = kp e1 + kz zdot - r3")
+    lines.append(f"theta_{k} = 1/{B} = {to_text(sp.simplify(1 / g))} of w = kp e1 + kz zdot - r3")
     names.append(to_text(sp.simplify(1 / g)))
     domain = None
     if p.measured_gain is not None:
@@ -300,6 +317,7 @@ def _plan_rotor(
         "has_c": c != 0,
         "drift": drift_text,
         "b_known": float(g) if drift else None,
+        "names": {"b": B, "c": C, "kappa": tuple(kappas)},
     }
     return _Plan("gain", plant, unknowns, lines, names), []
 

@@ -63,7 +63,7 @@ def _build_gain(spec: Spec) -> Design:
         gain = rotor_friction.MeasuredGain(
             lambda x1, text=inner["measured_gain"]: _parse_in(spec, text, "x1", x1), tuple(inner["domain"])
         )
-    return rotor_friction.build_divided(spec, inner["has_c"], frictions, rho, names, drift, gain)
+    return rotor_friction.build_divided(spec, inner["has_c"], frictions, rho, names, drift, gain, inner["names"])
 
 
 def _parse_in(spec: Spec, text: str, name: str, x: ca.SX) -> ca.SX:

@@ -28,6 +28,31 @@ def ast_text(node: Node) -> str:
     return out[id(node)]
 
 
+_PRECEDENCE = {"+": 1, "-": 1, "*": 2, "/": 2, "**": 4}
+
+
+def written(node: Node) -> str:
+    """Spec-syntax text of a syntax tree with only the parentheses it needs: the term as the user wrote it."""
+    out: dict[int, tuple[str, int]] = {}  # id -> (text, precedence)
+    for n in postorder(node):
+        if isinstance(n, BinOp):
+            (lt, lp), (rt, rp) = out[id(n.left)], out[id(n.right)]
+            q = _PRECEDENCE[n.op]
+            if lp < q or (n.op == "**" and lp == q):
+                lt = f"({lt})"
+            if rp < q or (rp == q and n.op in ("-", "/")):
+                rt = f"({rt})"
+            out[id(n)] = (f"{lt}{n.op}{rt}" if n.op in ("*", "/", "**") else f"{lt} {n.op} {rt}", q)
+        elif isinstance(n, Neg):
+            t, q = out[id(n.operand)]
+            out[id(n)] = (f"-({t})" if q < 3 else f"-{t}", 3)
+        elif isinstance(n, Call):
+            out[id(n)] = (f"{n.func}({out[id(n.arg)][0]})", 5)
+        else:
+            out[id(n)] = (ast_text(n), 5)
+    return out[id(node)][0]
+
+
 def substitute_constants(node: Node, constants: dict[str, Fraction]) -> Node:
     """The tree with every named constant replaced by its number (a fresh tree; the input is kept)."""
     memo: dict[int, Node] = {}

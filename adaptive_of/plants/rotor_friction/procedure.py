@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -131,6 +131,7 @@ def build_divided(
     meanings: tuple[str, ...],
     drift: Drift | None = None,
     gain: MeasuredGain | None = None,
+    names: Mapping[str, Any] | None = None,
 ) -> Design:
     r"""Ch. 4's division by the unknown input gain b, with friction terms and position regressors: the one builder.
 
@@ -146,7 +147,12 @@ def build_divided(
     :math:`+ D(x_1)` and u has :math:`- D(x_1)/b`: cancelled exactly, V and V-dot unchanged. With
     ``gain`` the plant's input is :math:`b\,h(x_1)\,u`: the law above is v and
     :math:`u = v/h(x_1)`, on the domain of x1 where h is non-zero (the design's ``domain``).
+    ``names`` renames the parameters ``b``, ``c`` and the ``kappa`` tuple (where a user's
+    unknown of another meaning has the name); the spec's unknowns are keyed by these names.
     """
+    names = names or {}
+    bn, cn = names.get("b", "b"), names.get("c", "c")
+    kn = names.get("kappa", tuple(f"kappa_{j}" for j in range(1, len(rho) + 1)))
     b_ = DesignBuilder(spec)
     x1 = b_.signal("x1", Role.MEASURED)
     x2 = b_.signal("x2", Role.UNMEASURED)
@@ -162,11 +168,11 @@ def build_divided(
         None if fr.slope is None else b_.known("a" if len(frictions) == 1 else f"a_{k}", fr.slope)
         for k, fr in enumerate(frictions, 1)
     ]
-    b = b_.unknown("b", spec.unknowns["b"]) if drift is None else b_.known("b", drift.b)
-    c = b_.unknown("c", spec.unknowns["c"]) if has_c else ca.SX(0)
+    b = b_.unknown(bn, spec.unknowns[bn]) if drift is None else b_.known(bn, drift.b)
+    c = b_.unknown(cn, spec.unknowns[cn]) if has_c else ca.SX(0)
     f = [b_.unknown(fr.unknown, spec.unknowns[fr.unknown]) for fr in frictions]
-    kap = [b_.unknown(f"kappa_{j}", spec.unknowns[f"kappa_{j}"]) for j in range(1, len(rho_sx) + 1)]
-    sgn_b = float(spec.unknowns["b"].sign) if drift is None else (1.0 if drift.b > 0 else -1.0)
+    kap = [b_.unknown(kn[j], spec.unknowns[kn[j]]) for j in range(len(rho_sx))]
+    sgn_b = float(spec.unknowns[bn].sign) if drift is None else (1.0 if drift.b > 0 else -1.0)
     refs = build_references(b_)
     r1, r2, r3, _ = refs.r
 
@@ -222,7 +228,7 @@ def build_divided(
     rob = b_.robust(th_hat, betas, tuple(th_star), weights, tilde, e1, r1 if refs.tracking else ca.SX(0))
     V = 0.5 * (s**2 + abs_b * sum(tilde[i] ** 2 / gam[i] for i in range(N)))
     claimed = -(eta - alpha + c) * s**2
-    claimed_text = "V' = -(eta - alpha + c) s^2" if has_c else "V' = -(eta - alpha) s^2"
+    claimed_text = f"V' = -(eta - alpha + {cn}) s^2" if has_c else "V' = -(eta - alpha) s^2"
     certificate: tuple = (NegSquare(eta - alpha + c, s),)
     var = ca.SX.sym("x")
     for k, (fr, a) in enumerate(zip(frictions, slopes, strict=True)):
@@ -237,11 +243,11 @@ def build_divided(
     lyap, estimates = claims_with(
         rob,
         V,
-        "V = (s^2 + |b| sum_i theta_tilde_i^2 / gamma_i) / 2   (4.24)",
+        f"V = (s^2 + |{bn}| sum_i theta_tilde_i^2 / gamma_i) / 2   (4.24)",
         claimed,
         claimed_text,
         "4.30-4.31",
-        "|b|/gamma_i",
+        f"|{bn}|/gamma_i",
         [(f"theta_{i + 1}", th_hat[i] + betas[i], needed[i], "4.32-4.34", th_star[i], meanings[i]) for i in range(N)],
     )
     design = b_.finish(lyap, estimates, certificate, constraints(spec) + robust_constraints(spec), rob)
