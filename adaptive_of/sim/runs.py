@@ -348,14 +348,17 @@ def loop_trajectory(design: Design, step: Step, mode: str, raw: dict, stats: Loo
     return trajectory(design, mode, cols, step, stats=stats.scaled(step.u_per_dac), every=stats.every)
 
 
-def discrete(design: Design, t_end: float) -> Trajectory:
-    """The generated step's Python twin at the target rate, with encoder, DAC and the RK4 plant."""
+def discrete(design: Design, t_end: float, every: int | None = None) -> Trajectory:
+    """The generated step's Python twin at the target rate, with encoder, DAC and the RK4 plant.
+
+    ``every``: a row every that many samples (1: every sample); None: about :data:`loop.MAX_ROWS` rows.
+    """
     spec = design.spec
     step = build_step(design)
     check_t_end(t_end, spec.target.rate_hz)
     model = plants.get(spec.plant_class).model(spec)
     prog = Progress(f"simulate {spec.name} discrete", t_end, t_end * spec.target.rate_hz * 1e-4)
-    raw, stats = loop.run(loop.DesignController(step), model, spec, t_end, progress=prog.update)
+    raw, stats = loop.run(loop.DesignController(step), model, spec, t_end, every=every, progress=prog.update)
     return loop_trajectory(design, step, "discrete", raw, stats)
 
 
@@ -384,31 +387,44 @@ def run_c(exe: Path, t_end: float, every: int, *args: str) -> tuple[dict[str, np
     return {n: data[:, i] for i, n in enumerate(names)}, LoopStats.from_c(res.stderr)
 
 
-def c_loop(design: Design, t_end: float) -> Trajectory:
-    """Generate the C, build the package's target loop around it (cached), run it and read its CSV."""
+def c_loop(design: Design, t_end: float, every: int | None = None) -> Trajectory:
+    """Generate the C, build the package's target loop around it (cached), run it and read its CSV.
+
+    ``every``: a row every that many samples (1: every sample); None: about :data:`loop.MAX_ROWS` rows.
+    """
     spec = design.spec
     step = build_step(design)
     check_t_end(t_end, spec.target.rate_hz)
     exe = c_program(design)
-    raw, stats = run_c(exe, t_end, loop.decimation(t_end, spec.target.rate_hz))
+    raw, stats = run_c(exe, t_end, every or loop.decimation(t_end, spec.target.rate_hz))
     return loop_trajectory(design, step, "c", raw, stats)
 
 
-def simulate(design: Design, mode: str, t_end: float) -> Trajectory:
+def simulate(design: Design, mode: str, t_end: float, every: int | None = None) -> Trajectory:
     """Run one mode (``continuous``, ``discrete`` or ``c``) of a design.
+
+    ``every`` (the loop modes only): a row every that many samples, 1 for every sample (the MCU
+    replay needs them all, whatever the rate); None: decimated to about :data:`loop.MAX_ROWS`
+    rows, so that memory does not grow with t_end.
 
     Raises
     ------
     SpecError
         For a bad t_end, or a loop mode on a spec without [target].
+    ValueError
+        For an ``every`` below 1, or one given to the continuous mode.
     """
+    if every is not None and (isinstance(every, bool) or not isinstance(every, int) or every < 1):
+        raise ValueError(f"every must be a whole number of samples >= 1, got {every!r}")
     if mode == "continuous":
+        if every is not None:
+            raise ValueError("every is a number of samples of a loop mode; the continuous mode has none")
         return continuous(design, t_end)
     if mode in ("discrete", "c") and design.spec.target is None:
         raise SpecError(f"mode {mode} simulates the embedded target: the spec needs a [target] table",
                         design.spec.source, "target")  # fmt: skip
     if mode == "discrete":
-        return discrete(design, t_end)
+        return discrete(design, t_end, every)
     if mode == "c":
-        return c_loop(design, t_end)
+        return c_loop(design, t_end, every)
     raise SpecError(f"unknown mode {mode!r}; modes: {', '.join(MODES)}")

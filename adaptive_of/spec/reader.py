@@ -11,22 +11,26 @@ import hashlib
 import math
 import re
 from collections.abc import Callable, Mapping
+from fractions import Fraction
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 from ..core.errors import SpecError
 from .model import (
+    ENVELOPE_KEYS,
     POSITION_UNITS,
     REFERENCE_KINDS,
     REQUIREMENT_KEYS,
     STEP_MAX_ORDER,
     STEP_MIN_ORDER,
+    Envelope,
     Reference,
     Requirements,
     Spec,
     Target,
 )
-from .tables import Table
+from .tables import Table, vector
 
 DESIGNS_DIR = Path(__file__).resolve().parents[1] / "designs"
 
@@ -78,6 +82,40 @@ def _reference(t: Table | None) -> Reference:
         raise t.err("kind", f"expected one of {kinds}, got {kind!r}")
     t.done()
     return ref
+
+
+def _check_reference_rate(ref: Reference, target: Target | None, source: str) -> None:
+    """Refuse a reference generator that the loop's Euler step at ``rate_hz`` makes unstable.
+
+    The C and its twin integrate the generator's states by Euler at T = 1 / rate_hz: a continuous
+    pole s becomes 1 + T s. The step prefilter's poles are all -bandwidth (stable iff bandwidth T < 2);
+    the velocity step's polynomial in z is z^2 + (2 zeta a - 2) z + (1 - 2 zeta a + a^2), a = omega_n T,
+    checked by Jury's conditions. Exact: the floats as fractions.
+    """
+    if target is None or ref.kind not in ("step", "velocity_step"):
+        return
+    T = 1 / Fraction(target.rate_hz)
+    if ref.kind == "step":
+        a = Fraction(ref.bandwidth) * T
+        if a >= 2:
+            raise SpecError(
+                f"bandwidth = {ref.bandwidth:g} rad/s at rate_hz = {target.rate_hz:g} makes the prefilter's Euler "
+                f"step unstable (bandwidth / rate_hz = {float(a):.4g}, must be below 2): lower the bandwidth or raise "
+                "the rate",
+                source,
+                "reference.bandwidth",
+            )
+        return
+    a, zeta = Fraction(ref.omega_n) * T, Fraction(ref.zeta)
+    a0, a1 = 1 - 2 * zeta * a + a * a, 2 * zeta * a - 2
+    if not (abs(a0) < 1 and 1 + a1 + a0 > 0 and 1 - a1 + a0 > 0):
+        raise SpecError(
+            f"omega_n = {ref.omega_n:g} rad/s, zeta = {ref.zeta:g} at rate_hz = {target.rate_hz:g} make the reference "
+            f"generator's Euler step unstable (omega_n / rate_hz = {float(a):.4g}; it must be below 2 zeta and below "
+            "2 / (zeta + sqrt(zeta^2 - 1)) when zeta > 1): lower omega_n or raise the rate",
+            source,
+            "reference.omega_n",
+        )
 
 
 def _target(t: Table | None) -> Target | None:
@@ -173,6 +211,31 @@ def _requirements(t: Table | None, target: Target | None) -> Requirements | None
     return Requirements(**values)
 
 
+def _envelope(t: Table | None) -> Envelope | None:
+    """``[envelope]``: ``name = [lo, hi]`` per controller state, ``position_counts``, ``speed``, ``horizon_s``.
+
+    The state names are checked against the design by ``prove-c`` (the reader knows no design).
+    """
+    if t is None:
+        return None
+    speed = t.number("speed", required=False)
+    horizon = t.number("horizon_s", required=False)
+    for key, value in (("speed", speed), ("horizon_s", horizon)):
+        if value is not None and value <= 0:
+            raise t.err(key, f"must be positive, got {value!r}")
+    ranges = {}
+    for name in list(t.data):
+        if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z][A-Za-z0-9_]*", name):
+            raise t.err(str(name), "expected a controller state name, position_counts, speed or horizon_s")
+        lo, hi = vector(t.raw(name), 2, t, name)
+        if not lo < hi:
+            raise t.err(name, f"needs lower < upper, got [{lo!r}, {hi!r}]")
+        ranges[name] = (lo, hi)
+    t.done()
+    position = ranges.pop(ENVELOPE_KEYS[0], None)
+    return Envelope(MappingProxyType(ranges), position, speed, horizon)
+
+
 def read_spec(
     data: Mapping[str, Any],
     source: str,
@@ -205,8 +268,10 @@ def read_spec(
     plant.done()
     reference = _reference(root.table("reference", required=False))
     target = _target(root.table("target", required=False))
+    _check_reference_rate(reference, target, source)
     laws = _laws(root.table("laws", required=False))
     requirements = _requirements(root.table("requirements", required=False), target)
+    envelope = _envelope(root.table("envelope", required=False))
     root.done()
     return Spec(
         name=name,
@@ -222,6 +287,7 @@ def read_spec(
         target=target,
         laws=laws,
         requirements=requirements,
+        envelope=envelope,
     )
 
 

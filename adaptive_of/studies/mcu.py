@@ -287,17 +287,22 @@ def _run(cmd: list[str], cwd: Path, what: str, timeout: float = 120.0) -> str:
 
 
 def _counts(design: Any, t_end: float) -> tuple[np.ndarray, str]:
-    """Encoder counts per sample of the host loop, as the raw 32-bit counter the step reads."""
-    from ..sim.runs import simulate
+    """Encoder counts per sample of the host loop, as the raw 32-bit counter the step reads.
+
+    The loop logs every sample (``every=1``), whatever the rate: a simulation decimates a long
+    run to about 25,000 rows, which a 2 kHz design reaches at 12.5 s. The log stays small: the
+    replay holds at most :data:`MAX_STEPS` samples, checked before the run.
+    """
+    from ..sim import runs
 
     try:
-        counts = simulate(design, "c", t_end).columns["counts"]
+        counts = runs.simulate(design, "c", t_end, every=1).columns["counts"]
         source = "the host C loop (aof.simulate, mode c)"
     except (AdaptiveOfError, KeyError) as exc:
         if isinstance(exc, SpecError):
             raise
         # Where the C loop cannot be built, its Python twin, tested equal to it to the last bit.
-        counts = simulate(design, "discrete", t_end).columns["counts"]
+        counts = runs.simulate(design, "discrete", t_end, every=1).columns["counts"]
         source = "the Python twin of the host loop (aof.simulate, mode discrete; the C loop failed here)"
     c = np.asarray(counts, dtype=np.float64)
     n = int(math.floor(t_end * design.spec.target.rate_hz + 0.5)) + 1
@@ -486,6 +491,8 @@ def run_mcu(design_name_or_path: str, cpu: str = "cortex-m4f", t_end: float = 20
     if failed:
         raise McuError(f"{spec.name}: refusing to build a controller that fails {', '.join(failed)}")
     step = build_step(design)
+    if step.ny != 1:
+        raise SpecError(f"{spec.name}: the MCU replay feeds one encoder counter; the design has {step.ny}")
     counts, source = _counts(design, float(t_end))
     gen = generate(step, spec, target.real)
     with tempfile.TemporaryDirectory(prefix="adaptive-of-mcu-") as tmp:
@@ -555,7 +562,8 @@ def _write_sources(d: Path, files: dict[str, str], prefix: str, counts: np.ndarr
             (d / name).write_text(text)
     for name in HARNESS_FILES:
         shutil.copyfile(HARNESS / name, d / name)
-    binding = string.Template((HARNESS / "controller.h.tmpl").read_text()).substitute(prefix=prefix)
+    binding = string.Template((HARNESS / "controller.h.tmpl").read_text())
+    binding = binding.substitute(prefix=prefix, PREFIX=prefix.upper())
     (d / "replay_controller.h").write_text(binding)
     header, source_c = _counts_source(counts)
     (d / "replay_counts.h").write_text(header)

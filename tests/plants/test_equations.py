@@ -92,7 +92,9 @@ def test_twin_derives_the_same_laws_and_the_same_c(builtin, tmp_module):
     def norm(files: dict, name: str) -> dict:
         out = {}
         for k, v in files.items():
-            lines = [ln for ln in v.splitlines() if not ln.startswith(" * Spec ")]
+            # the header's struct members align their comments on the longest declaration, whose
+            # length has the design's name in it: one space before each comment on both sides
+            lines = [re.sub(r"; +/\*", "; /*", ln) for ln in v.splitlines() if not ln.startswith(" * Spec ")]
             text = "\n".join(lines).replace(name, "NAME").replace(name.upper(), "NAME")
             out[k.replace(name, "NAME")] = text
         return out

@@ -276,11 +276,14 @@ C_DRIVER = r"""
 int main(void) {
   maglev_state s;
   long long c;
+  int32_t counts[MAGLEV_NY] = {0};
+  maglev_real u[MAGLEV_NY];
   maglev_init(&s);
-  (void)maglev_step(&s, 0);
+  maglev_step(&s, counts, u);
   while (scanf("%lld", &c) == 1) {
-    double u = (double)maglev_step(&s, (int32_t)c);
-    printf("%lld %.17g %u\n", (long long)s.position, u, (unsigned)s.fault);
+    counts[0] = (int32_t)c;
+    maglev_step(&s, counts, u);
+    printf("%lld %.17g %u\n", (long long)s.position[0], (double)u[0], (unsigned)s.fault);
   }
   return 0;
 }
