@@ -15,7 +15,15 @@ BUILTINS = ("scalar_stabilization", "scalar_tracking", "coupled3", "cmg_rotor") 
 SCOPE_BUILTINS = ("ship_heading", "underwater_drag", "pendulum_gravity_known", "maglev")
 # and the user plants: the pendulum in radians, the equations-class examples that design
 # and the rotor with the sigma-modification (six checks: lyapunov_bound besides the five)
-ALL_BUILTINS = (*BUILTINS, "pendulum", "pendulum_eq", "mass_spring_damper", "cmg_rotor_robust", *SCOPE_BUILTINS)
+ALL_BUILTINS = (
+    *BUILTINS,
+    "pendulum",
+    "pendulum_eq",
+    "mass_spring_damper",
+    "cmg_rotor_robust",
+    "attitude_ratefree",
+    *SCOPE_BUILTINS,
+)
 EXIT_1_BUILTINS = ("attitude", "two_link_arm")  # equations the method does not cover: the term is named
 SPECS = Path(__file__).parent / "specs"
 

@@ -29,7 +29,7 @@ from ..core.version import __version__
 from ..plants.protocol import PlantModel
 from ..spec.model import Spec
 from .flags import strict
-from .sources import TEMPLATES, banner, c_literal, generate, render
+from .sources import TEMPLATES, banner, c_literal, generate, nu_macro, render
 from .step import Step
 from .toolchain import BuildError
 
@@ -72,9 +72,9 @@ def controller_variables(step: Step) -> tuple[Variable, ...]:
     Value references: 0 is time (FMI 3), then the counters, the commands, the estimates, the
     states and the fault, in that order (the binding header's ``AOF_FMU_VR_*`` are these).
     """
-    ny, nest, nx = step.ny, len(step.est_names), step.nx
+    ny, nu, nest, nx = step.ny, step.nu, len(step.est_names), step.nx
     vr_counts = 1
-    vr_u, vr_est = vr_counts + ny, vr_counts + 2 * ny
+    vr_u, vr_est = vr_counts + ny, vr_counts + ny + nu
     vr_xc = vr_est + nest
     vr_fault = vr_xc + nx
     counts = tuple(vr_counts + i for i in range(ny))
@@ -84,9 +84,9 @@ def controller_variables(step: Step) -> tuple[Variable, ...]:
         for i in range(ny)
     ]  # fmt: skip
     out += [
-        Variable(_suffix("u", i, ny), vr_u + i, "Real", "output", "discrete",
+        Variable(_suffix("u", i, nu), vr_u + i, "Real", "output", "discrete",
                  "command, saturated, DAC counts (the DAC rounds it)", "u", depends=counts)
-        for i in range(ny)
+        for i in range(nu)
     ]  # fmt: skip
     out += [
         Variable(f"est_{i + 1}", vr_est + i, "Real", "output", "discrete", f"estimate {n} of this sample", "est",
@@ -104,21 +104,24 @@ def controller_variables(step: Step) -> tuple[Variable, ...]:
 
 
 def plant_variables(step: Step, model: PlantModel) -> tuple[Variable, ...]:
-    """The plant FMU's variables: the command in, the states and the encoder counters out, the true parameters."""
-    ny = step.ny
+    """The plant FMU's variables: the command in, the states and the encoder counters out, the true parameters.
+
+    ``x1`` has one element per counter, ``x2`` and ``u`` may have another number (a quaternion and three rates).
+    """
+    ny, nv, nu = step.ny, model.n2, step.nu
     vr_u = 1
-    vr_x = vr_u + ny
-    vr_counts = vr_x + 2 * ny
+    vr_x = vr_u + nu
+    vr_counts = vr_x + ny + nv
     vr_p = vr_counts + ny
     out = [
-        Variable(_suffix("u", i, ny), vr_u + i, "Real", "input", "continuous",
+        Variable(_suffix("u", i, nu), vr_u + i, "Real", "input", "continuous",
                  "command, DAC counts (rounded, saturated and scaled by the DAC)", "u", 0.0)
-        for i in range(ny)
+        for i in range(nu)
     ]  # fmt: skip
     out += [
-        Variable(_suffix(x, i, ny), vr_x + j * ny + i, "Real", "output", "continuous", f"plant state {x}", "x")
-        for j, x in enumerate(("x1", "x2"))
-        for i in range(ny)
+        Variable(_suffix(x, i, n), vr_x + offset + i, "Real", "output", "continuous", f"plant state {x}", "x")
+        for x, offset, n in (("x1", 0, ny), ("x2", ny, nv))
+        for i in range(n)
     ]
     out += [
         Variable(_suffix("counts", i, ny), vr_counts + i, "Integer", "output", "discrete",
@@ -188,6 +191,7 @@ def controller_binding(step: Step, spec: Spec, real: str, token: str, variables:
         banner=banner(spec, f"FMU binding, {real}"),
         p=p,
         P=P,
+        NU=nu_macro(step),
         token=token,
         nest=len(step.est_names),
         rate_hz=c_literal(float(spec.target.rate_hz), "double"),
@@ -200,7 +204,7 @@ def controller_binding(step: Step, spec: Spec, real: str, token: str, variables:
     )
 
 
-def plant_binding(step: Step, spec: Spec, token: str, variables: tuple[Variable, ...]) -> str:
+def plant_binding(step: Step, spec: Spec, model: PlantModel, token: str, variables: tuple[Variable, ...]) -> str:
     """``aof_fmu_binding.h`` of a plant FMU: the generated plant's names, the target's constants, value references."""
     first = _first_vr(variables)
     return render(
@@ -208,6 +212,8 @@ def plant_binding(step: Step, spec: Spec, token: str, variables: tuple[Variable,
         banner=banner(spec, "FMU binding, plant"),
         p=step.prefix,
         P=step.prefix.upper(),
+        nu=step.nu,
+        nv=model.n2,
         token=token,
         vr_u=first["u"],
         vr_x=first["x"],
@@ -380,7 +386,7 @@ def build_fmu(
     if kind == "controller":
         glue["aof_fmu_binding.h"] = controller_binding(step, spec, real, token, variables)
     else:
-        glue["aof_fmu_binding.h"] = plant_binding(step, spec, token, variables)
+        glue["aof_fmu_binding.h"] = plant_binding(step, spec, model, token, variables)
     sources = files | glue
     xml = model_description(fmi, variables, identifier, identifier, token, description, step.dt)
     headers = fmi_headers(fmi)

@@ -266,6 +266,15 @@ def _macro(name: str) -> str:
     return re.sub(r"[^A-Za-z0-9]", "_", name).strip("_").upper()
 
 
+def nu_macro(step: Step) -> str:
+    """The C name of the number of commands: ``<P>_NY``, or ``<P>_NU`` when the commands are not one per position.
+
+    ``<P>_NU`` is in the header only when it differs from ``<P>_NY`` (a quaternion measured, three torques),
+    so a design with one command per position has the header it had before commands were counted apart.
+    """
+    return f"{step.prefix.upper()}_{'NY' if step.nu == step.ny else 'NU'}"
+
+
 def _state_fields(step: Step) -> list[layout.Field]:
     """The members of ``<design>_state``: 64-bit first, then 32-bit, then the reals (no inner padding)."""
     P, ny, nx = step.prefix.upper(), step.ny, step.nx
@@ -282,7 +291,7 @@ def _state_fields(step: Step) -> list[layout.Field]:
         f(real, "xc", ", ".join(step.state_names), f"{P}_NX", nx),
         f(real, "comp", "Kahan compensation of each state", f"{P}_NX", nx),
         f(real, "r1_frac", "... plus a fraction in [0, 1)"),
-        f(real, "u", "commands before saturation, DAC counts, last sample", f"{P}_NY", ny),
+        f(real, "u", "commands before saturation, DAC counts, last sample", nu_macro(step), step.nu),
         f(real, "est", "theta_hat_i + beta_i, last sample", f"{P}_NEST" if nest else 1, max(nest, 1)),
         f(real, "beta", "beta_i, last sample", f"{P}_NBETA" if nbeta else 1, max(nbeta, 1)),
     ]
@@ -345,6 +354,9 @@ def api_header(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
         real=real,
         nx=step.nx,
         ny=step.ny,
+        ny_doc="measured positions (encoder counters)" + (" and commands" if step.nu == step.ny else ""),
+        NU=nu_macro(step),
+        nu_define="" if step.nu == step.ny else f"#define {P}_NU {step.nu}          /* commands */",
         nest=len(step.est_names),
         nbeta=step.function.size1_out("beta"),
         dt=c_literal(step.dt, real),
@@ -366,6 +378,18 @@ def api_header(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
         ilp32_machines=ilp32.machines,
         **{f"sz_{k}": v for k, v in sizes.items()},
     )
+
+
+def _u_zeroing(step: Step, zero: str) -> dict[str, str]:
+    """Where init and step set the commands to 0: in the counters' loop when there is one command per
+    counter (the header's one-size layout), else in a loop of their own over ``<P>_NU``."""
+    if step.nu == step.ny:
+        return {"init_u_in": f"    s->u[i] = {zero};", "init_u": "", "step_u_in": f"    u[i] = {zero};", "step_u": ""}
+
+    def loop(array: str) -> str:
+        return f"  for (i = 0; i < {nu_macro(step)}; ++i) {{\n    {array}[i] = {zero};\n  }}"
+
+    return {"init_u_in": "", "init_u": loop("s->u"), "step_u_in": "", "step_u": loop("u")}
 
 
 def api_source(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
@@ -392,6 +416,8 @@ def api_source(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
         zero=zero,
         init_xc=init_xc,
         init_position=init_position,
+        NU=nu_macro(step),
+        **_u_zeroing(step, zero),
         est_len=f"{P}_NEST" if step.est_names else 1,
         beta_len=f"{P}_NBETA" if step.function.size1_out("beta") else 1,
         form_y=form_y,
@@ -415,16 +441,19 @@ def plant_function(model: PlantModel, name: str, substeps: int = SUBSTEPS) -> ca
     r"""``substeps`` classic RK4 steps of the plant over one sample, ``(x, u, p, dt) -> x_next``, ``x = (x1, x2)``.
 
     The command is held (zero-order hold). The C target loop and its Python twin both evaluate
-    this one Function (CasADi's C and CasADi's virtual machine run the same instructions).
+    this one Function (CasADi's C and CasADi's virtual machine run the same instructions). With
+    ``model.rate`` the kinematics are :math:`\dot x_1` = rate instead of x2, and with
+    ``model.unit_norm`` x1 is divided by its length after the sample (a quaternion).
     """
     n = model.n
-    x = ca.SX.sym("x", 2 * n)
+    x = ca.SX.sym("x", n + model.n2)
     dt = ca.SX.sym("dt")
     h = dt / float(substeps)
+    rate = model.x2 if model.rate is None else model.rate
 
     def f(xx: ca.SX) -> ca.SX:
-        acc = ca.substitute([model.accel], [model.x1, model.x2], [xx[:n], xx[n:]])[0]
-        return ca.vertcat(xx[n:], acc)
+        out = ca.substitute([rate, model.accel], [model.x1, model.x2], [xx[:n], xx[n:]])
+        return ca.vertcat(*out)
 
     xk = x
     for _ in range(substeps):
@@ -433,6 +462,8 @@ def plant_function(model: PlantModel, name: str, substeps: int = SUBSTEPS) -> ca
         k3 = f(xk + 0.5 * h * k2)
         k4 = f(xk + h * k3)
         xk = xk + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    if model.unit_norm:
+        xk = ca.vertcat(xk[:n] / ca.norm_2(xk[:n]), xk[n:])
     p = model.p if model.p.numel() else ca.SX.sym("p", 0)
     return ca.Function(name, [x, model.u, p, dt], [numeric(xk)], ["x", "u", "p", "dt"], ["x_next"])
 
@@ -473,6 +504,11 @@ def binding_header(step: Step, spec: Spec, real: str) -> str:
     """Generic names for the target loop: ``aof_state``, ``aof_init``, ``AOF_STEP``, sizes and names."""
     P, p = step.prefix.upper(), step.prefix
     r2 = step.state_names.index("r2_dev") if "r2_dev" in step.state_names else -1
+    x2_0 = spec.initial["x2"]
+    nv = len(x2_0) if isinstance(x2_0, tuple) else 1
+    shape = ""  # the loop's defaults are one command and one velocity per position
+    if (step.nu, nv) != (step.ny, step.ny):
+        shape = f"#define AOF_NU {nu_macro(step)} /* commands */\n#define AOF_NV {nv} /* velocities of the plant */"
     return render(
         "binding.h.tmpl",
         banner=banner(spec, real),
@@ -483,6 +519,7 @@ def binding_header(step: Step, spec: Spec, real: str) -> str:
         est_names=", ".join(f'"{n}"' for n in step.est_names) or '""',
         r2_index=r2,
         r2_offset=repr(float(step.r2_offset)),
+        shape=shape,
     )
 
 

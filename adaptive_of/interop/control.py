@@ -91,8 +91,8 @@ def _continuous(design: Design, ct: Any) -> tuple[Any, Any, Any, np.ndarray]:
     ctrl_names = [n for n in names if n not in plant_names]
     sym = {n: design.symbols.element(n).sx for n in names}
     u_ph = design.definition("u").placeholder
-    ny = len(x1_names)
-    u_in = ca.SX.sym("u", u_ph.numel())
+    ny, nu = len(x1_names), int(u_ph.numel())  # nu may differ from ny (a quaternion measured, three torques)
+    u_in = ca.SX.sym("u", nu)
     y_in = ca.SX.sym("y", ny)
     xp = ca.vertcat(*[sym[n] for n in plant_names])
     xc = ca.vertcat(*[sym[n] for n in ctrl_names])
@@ -112,7 +112,7 @@ def _continuous(design: Design, ct: Any) -> tuple[Any, Any, Any, np.ndarray]:
     fp = ca.Function("plant", [xp, u_in], [f_plant])
     fc = ca.Function("controller", [xc, y_in], [f_ctrl])
     hc = _Memo(ca.Function("command", [xc, y_in], [h_ctrl]))
-    u_names = [_signal(f"u[{i + 1}]") if ny > 1 else "u" for i in range(ny)]
+    u_names = [_signal(f"u[{i + 1}]") if nu > 1 else "u" for i in range(nu)]
     y_names = [_signal(f"y[{i + 1}]") if ny > 1 else "y" for i in range(ny)]
 
     def plant_update(t: float, x: np.ndarray, u: np.ndarray, params: dict) -> np.ndarray:
@@ -162,10 +162,10 @@ def _sampled(design: Design, step: Step, ct: Any) -> tuple[Any, Any, Any, np.nda
     spec = design.spec
     target = spec.target
     dt = 1.0 / target.rate_hz
-    ny = step.ny
+    ny, nu = step.ny, step.nu
     mask = 0xFFFFFFFF
     counts = ["counts"] if ny == 1 else [f"counts_{i + 1}" for i in range(ny)]
-    u_names = ["u"] if ny == 1 else [f"u_{i + 1}" for i in range(ny)]
+    u_names = ["u"] if nu == 1 else [f"u_{i + 1}" for i in range(nu)]
 
     def command(c: Controller, raw: np.ndarray) -> list[float]:
         r = [int(v) for v in raw]
@@ -202,7 +202,7 @@ def _sampled(design: Design, step: Step, ct: Any) -> tuple[Any, Any, Any, np.nda
         return np.array([float(wrap32(encoder(float(v), cpu))) for v in x[:ny]])
 
     x1s = ["x1"] if ny == 1 else [f"x1_{i + 1}" for i in range(ny)]
-    x2s = ["x2"] if ny == 1 else [f"x2_{i + 1}" for i in range(ny)]
+    x2s = ["x2"] if model.n2 == 1 else [f"x2_{i + 1}" for i in range(model.n2)]
     plant = ct.nlsys(plant_update, plant_output, inputs=u_names, outputs=counts, states=[*x1s, *x2s], dt=dt,
                      name="sampled_plant")  # fmt: skip
     loop = ct.interconnect([plant, controller], inputs=[], outputs=[*counts, *u_names], dt=dt, name="sampled_loop")

@@ -2,7 +2,7 @@
  * compiler cannot inline them into the measured call site. */
 #include "mcu.h"
 
-void aof_empty_step(aof_state *s, const int32_t counts[AOF_NY], aof_real u[AOF_NY]) {
+void aof_empty_step(aof_state *s, const int32_t counts[AOF_NY], aof_real u[AOF_NU]) {
   (void)s;
   (void)counts;
   u[0] = 0;

@@ -1,8 +1,9 @@
 /* Replay of recorded encoder counts into the generated controller step.
  *
  * The same file is built for the host (gcc, glibc) and for the Cortex-M image (newlib,
- * -DAOF_MCU): both feed aof_counts[] to aof_step() and print every command as its raw
- * IEEE bits in hex, so adaptive_of.mcu compares the two builds bit for bit. The image
+ * -DAOF_MCU): both feed aof_counts[] (AOF_NY counters a sample) to aof_step() and print
+ * every command (AOF_NU a sample) as its raw IEEE bits in hex, so adaptive_of.mcu compares
+ * the two builds bit for bit. The image
  * also measures each step with SysTick (under QEMU -icount shift=0 the processor clock
  * counts instructions) and the stack high-water mark by painting the stack.
  *
@@ -35,7 +36,10 @@ static aof_state scratch;
 static aof_state ctl;
 /* Commands are kept until the end so that printing (stdio, semihosting) happens after
  * the stack scan and does not count as the controller's stack. */
-static aof_real u_out[AOF_N_COUNTS];
+static aof_real u_out[AOF_N_COUNTS * AOF_NU];
+
+/* Sample k's counters: AOF_NY of them, row k of aof_counts. */
+#define AOF_COUNTS_AT(k) (&aof_counts[(size_t)(k) * AOF_NY])
 
 static char line[2 + 16 * 64 + 2];
 
@@ -78,14 +82,14 @@ static void put_hex(char tag, const void *data, size_t bytes, size_t n) {
 #ifdef AOF_MCU
 /* SysTick ticks of AOF_REPS calls of f on copies of the state: the same code path for
  * the step and for the empty call, so their difference is the step's own cost. */
-static uint32_t measure(aof_step_fn f, int32_t counts) {
+static uint32_t measure(aof_step_fn f, size_t k) {
   uint32_t t0, t1;
   int r;
-  aof_real u[AOF_NY];
+  aof_real u[AOF_NU];
   t0 = AOF_SYST_CVR;
   for (r = 0; r < AOF_REPS; ++r) {
     scratch = ctl;
-    f(&scratch, &counts, u);
+    f(&scratch, AOF_COUNTS_AT(k), u);
   }
   t1 = AOF_SYST_CVR;
   return (t0 - t1) & AOF_SYST_MASK; /* a down-counter; the mask handles the reload */
@@ -114,7 +118,7 @@ int main(void) {
 #ifdef AOF_LIBM_LOG
   aof_log_on = 1;
 #endif
-  for (k = 0; k < AOF_N_COUNTS; ++k) aof_step(&ctl, &aof_counts[k], &u_out[k]);
+  for (k = 0; k < AOF_N_COUNTS; ++k) aof_step(&ctl, AOF_COUNTS_AT(k), &u_out[k * AOF_NU]);
 #ifdef AOF_LIBM_LOG
   aof_log_on = 0;
   aof_log_end();
@@ -124,12 +128,12 @@ int main(void) {
   }
   /* Second pass for the timing: each sample's step measured on copies of the state it
    * starts from, then applied for real (not timed) to move on. */
-  for (k = 0; k < AOF_CAL; ++k) empty_ticks[k] = measure(empty_fn, aof_counts[k % AOF_N_COUNTS]);
+  for (k = 0; k < AOF_CAL; ++k) empty_ticks[k] = measure(empty_fn, k % AOF_N_COUNTS);
   aof_init(&ctl);
   for (k = 0; k < AOF_N_COUNTS; ++k) {
-    aof_real u[AOF_NY];
-    ticks[k] = measure(step_fn, aof_counts[k]);
-    aof_step(&ctl, &aof_counts[k], u);
+    aof_real u[AOF_NU];
+    ticks[k] = measure(step_fn, k);
+    aof_step(&ctl, AOF_COUNTS_AT(k), u);
   }
   printf("k stack_used %lu\n", (unsigned long)(sp - (uintptr_t)p));
   printf("k stack_size %lu\n", (unsigned long)(sp - (uintptr_t)__stack_bottom));
@@ -140,7 +144,7 @@ int main(void) {
 #endif
   printf("k state_bytes %lu\nk real_bytes %lu\nk fault %lu\n", (unsigned long)sizeof ctl,
          (unsigned long)sizeof(aof_real), (unsigned long)ctl.fault);
-  put_hex('u', u_out, sizeof u_out[0], AOF_N_COUNTS);
+  put_hex('u', u_out, sizeof u_out[0], AOF_N_COUNTS * AOF_NU);
   printf("k done 1\n");
   return fflush(stdout) == 0 ? 0 : 1;
 }

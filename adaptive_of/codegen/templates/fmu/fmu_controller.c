@@ -14,7 +14,7 @@ struct aof_model {
   AOF_FMU_STATE s;    /* the controller at this sample */
   AOF_FMU_STATE next; /* the controller after this sample's step, for the counters set */
   int32_t counts[AOF_FMU_NY];
-  AOF_FMU_REAL u[AOF_FMU_NY];
+  AOF_FMU_REAL u[AOF_FMU_NU];
   int fresh; /* next and u are computed for the counters set */
 };
 
@@ -26,10 +26,8 @@ void aof_model_init(aof_model *m) {
   static const int32_t counts0[AOF_FMU_NY] = AOF_FMU_COUNTS0;
   int i;
   AOF_FMU_INIT(&m->s);
-  for (i = 0; i < AOF_FMU_NY; ++i) {
-    m->counts[i] = counts0[i];
-    m->u[i] = 0;
-  }
+  for (i = 0; i < AOF_FMU_NY; ++i) m->counts[i] = counts0[i];
+  for (i = 0; i < AOF_FMU_NU; ++i) m->u[i] = 0;
   m->fresh = 0;
 }
 
@@ -44,7 +42,7 @@ static void sample(aof_model *m) {
 }
 
 int aof_model_get_float(aof_model *m, uint32_t vr, double *value) {
-  if (vr >= AOF_FMU_VR_U && vr < AOF_FMU_VR_U + AOF_FMU_NY) {
+  if (vr >= AOF_FMU_VR_U && vr < AOF_FMU_VR_U + AOF_FMU_NU) {
     sample(m);
     *value = (double)m->u[vr - AOF_FMU_VR_U];
   } else if (vr >= AOF_FMU_VR_EST && vr < AOF_FMU_VR_EST + AOF_FMU_NEST) {

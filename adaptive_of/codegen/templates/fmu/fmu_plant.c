@@ -10,11 +10,13 @@
 #include <math.h>
 
 #define NY AOF_FMU_NY
+#define NU AOF_FMU_NU
+#define NV AOF_FMU_NV
 #define NP AOF_FMU_NP
 
 struct aof_model {
-  double x[2 * NY]; /* x1 then x2 */
-  double u[NY];     /* the command, DAC counts */
+  double x[NY + NV]; /* x1 then x2 */
+  double u[NU];      /* the command, DAC counts */
   double p[NP > 0 ? NP : 1];
   int iw[AOF_FMU_PLANT_SZ_IW];
   double w[AOF_FMU_PLANT_SZ_W];
@@ -25,14 +27,12 @@ const char *const aof_model_token = AOF_FMU_TOKEN;
 size_t aof_model_size(void) { return sizeof(aof_model); }
 
 void aof_model_init(aof_model *m) {
-  static const double x1_0[NY] = AOF_FMU_X1_0, x2_0[NY] = AOF_FMU_X2_0;
+  static const double x1_0[NY] = AOF_FMU_X1_0, x2_0[NV] = AOF_FMU_X2_0;
   static const double p0[NP > 0 ? NP : 1] = AOF_FMU_PLANT_P;
   int i;
-  for (i = 0; i < NY; ++i) {
-    m->x[i] = x1_0[i];
-    m->x[NY + i] = x2_0[i];
-    m->u[i] = 0.0;
-  }
+  for (i = 0; i < NY; ++i) m->x[i] = x1_0[i];
+  for (i = 0; i < NV; ++i) m->x[NY + i] = x2_0[i];
+  for (i = 0; i < NU; ++i) m->u[i] = 0.0;
   for (i = 0; i < NP; ++i) m->p[i] = p0[i];
 }
 
@@ -47,9 +47,9 @@ static double dac(double u) {
 }
 
 int aof_model_get_float(aof_model *m, uint32_t vr, double *value) {
-  if (vr >= AOF_FMU_VR_X && vr < AOF_FMU_VR_X + 2 * NY) {
+  if (vr >= AOF_FMU_VR_X && vr < AOF_FMU_VR_X + NY + NV) {
     *value = m->x[vr - AOF_FMU_VR_X];
-  } else if (vr >= AOF_FMU_VR_U && vr < AOF_FMU_VR_U + NY) {
+  } else if (vr >= AOF_FMU_VR_U && vr < AOF_FMU_VR_U + NU) {
     *value = m->u[vr - AOF_FMU_VR_U];
   } else if (vr >= AOF_FMU_VR_P && vr < AOF_FMU_VR_P + NP) {
     *value = m->p[vr - AOF_FMU_VR_P];
@@ -60,7 +60,7 @@ int aof_model_get_float(aof_model *m, uint32_t vr, double *value) {
 }
 
 int aof_model_set_float(aof_model *m, uint32_t vr, double value) {
-  if (vr >= AOF_FMU_VR_U && vr < AOF_FMU_VR_U + NY) {
+  if (vr >= AOF_FMU_VR_U && vr < AOF_FMU_VR_U + NU) {
     m->u[vr - AOF_FMU_VR_U] = value;
   } else if (vr >= AOF_FMU_VR_P && vr < AOF_FMU_VR_P + NP) {
     m->p[vr - AOF_FMU_VR_P] = value;
@@ -89,16 +89,16 @@ int aof_model_set_int(aof_model *m, uint32_t vr, int32_t value) {
 int aof_model_do_step(aof_model *m, double h) {
   const double *arg[AOF_FMU_PLANT_SZ_ARG];
   double *res[AOF_FMU_PLANT_SZ_RES];
-  double next[2 * NY], u[NY];
+  double next[NY + NV], u[NU];
   int i;
   if (!(h > 0.0)) return -1;
-  for (i = 0; i < NY; ++i) u[i] = dac(m->u[i]) * AOF_FMU_U_PER_DAC;
+  for (i = 0; i < NU; ++i) u[i] = dac(m->u[i]) * AOF_FMU_U_PER_DAC;
   arg[0] = m->x;
   arg[1] = u;
   arg[2] = m->p;
   arg[3] = &h;
   res[0] = next;
   AOF_FMU_PLANT(arg, res, m->iw, m->w, 0);
-  for (i = 0; i < 2 * NY; ++i) m->x[i] = next[i];
+  for (i = 0; i < NY + NV; ++i) m->x[i] = next[i];
   return 0;
 }
