@@ -367,8 +367,12 @@ def api_header(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
     bytes_ = struct_sizes(step, real, sizes)
     lp64, ilp32 = layout.LP64, layout.ILP32
     target = spec.target
+    fault_domain = ""
+    if step.domain is not None:  # a measured input gain: its domain in counts (ny = 1)
+        fault_domain = _block("domain_fault.h.tmpl", P=P, lo=step.domain[0], hi=step.domain[1])
     return render(
         "controller.h.tmpl",
+        fault_domain=fault_domain,
         banner=banner(spec, real),
         P=P,
         p=p,
@@ -426,8 +430,11 @@ def api_source(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
     else:
         form_y = _block("y_position.c.tmpl", p=p, P=P)
         r1_update = ""
+    # a measured input gain: outside its domain the law (u = v / h(x1)) is not evaluated
+    domain_guard = _block("domain_guard.c.tmpl", P=P) if step.domain is not None else ""
     return render(
         "controller.c.tmpl",
+        domain_guard=domain_guard,
         banner=banner(spec, real),
         P=P,
         p=p,
@@ -488,10 +495,11 @@ class Substeps:
 _SUBSTEPS: dict[tuple, Substeps] = {}
 
 
-def _operating_box(model: PlantModel, spec: Spec) -> tuple[np.ndarray, np.ndarray, float]:
-    """Half-widths of the states' box (x1 per position, x2 per velocity) and of the command, where the
-    error is estimated: 1.5 times the largest of the initial state, the reference's set-point and one
-    unit; the command within the actuator's limit."""
+def _operating_box(model: PlantModel, spec: Spec) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The box where the error is estimated: x1's lower and upper ends per position, x2's half-width per
+    velocity, the command's. 1.5 times the largest of the initial state, the reference's set-point and
+    one unit; x1 within half of the way to each end of the plant's domain (where one is given: a measured
+    input gain's, singular at its ends); the command within the actuator's limit."""
     n, n2 = model.n, model.n2
     x1_0 = spec.initial["x1"] if isinstance(spec.initial["x1"], tuple) else (spec.initial["x1"],)
     x2_0 = spec.initial["x2"] if isinstance(spec.initial["x2"], tuple) else (spec.initial["x2"],)
@@ -500,7 +508,14 @@ def _operating_box(model: PlantModel, spec: Spec) -> tuple[np.ndarray, np.ndarra
     sp = abs(float(sp)) if sp is not None else 0.0
     x1 = np.array([1.5 * max(abs(float(v)), 0.0 if vel else sp, 1.0) for v in x1_0] * (n // len(x1_0)))
     x2 = np.array([1.5 * max(abs(float(v)), sp if vel else 0.0, 1.0) for v in x2_0] * (n2 // len(x2_0)))
-    return x1, x2, float(spec.target.u_max)
+    lo, hi = -x1, x1.copy()
+    if model.domain is not None:
+        end_lo, end_hi = model.domain
+        if end_lo is not None:
+            lo = np.maximum(lo, 0.5 * float(end_lo))
+        if end_hi is not None:
+            hi = np.minimum(hi, 0.5 * float(end_hi))
+    return lo, hi, x2, float(spec.target.u_max)
 
 
 def plant_substeps(model: PlantModel, spec: Spec) -> Substeps:
@@ -516,13 +531,13 @@ def plant_substeps(model: PlantModel, spec: Spec) -> Substeps:
     # everything the choice depends on (a spec edited in memory keeps its text's hash)
     key = (spec.sha256, spec.source, repr(spec.target), repr(spec.initial), repr(spec.reference),
            tuple(model.p_names), tuple(float(v) for v in model.p_values), model.n, model.n2, model.nu,
-           str(model.accel), str(model.rate), model.unit_norm)  # fmt: skip
+           str(model.accel), str(model.rate), model.unit_norm, model.domain)  # fmt: skip
     if key in _SUBSTEPS:
         return _SUBSTEPS[key]
     n = model.n
-    x1, x2, umax = _operating_box(model, spec)
+    x1_lo, x1_hi, x2, umax = _operating_box(model, spec)
     rng = np.random.default_rng(0)
-    X1 = rng.uniform(-x1[:, None], x1[:, None], (n, RK4_POINTS))
+    X1 = rng.uniform(x1_lo[:, None], x1_hi[:, None], (n, RK4_POINTS))
     if model.unit_norm:  # the positions the plant takes: on the unit sphere (a quaternion)
         X1 = X1 / np.linalg.norm(X1, axis=0, keepdims=True)
     X = np.vstack([X1, rng.uniform(-x2[:, None], x2[:, None], (model.n2, RK4_POINTS))])

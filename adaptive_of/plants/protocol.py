@@ -46,6 +46,9 @@ class PlantModel:
         :math:`\dot x_1` in ``x1, x2`` when it is not ``x2`` (attitude kinematics); None: ``x2``.
     unit_norm : bool
         The loops normalise x1 to unit length after every sample (a quaternion integrated by RK4).
+    domain : tuple, optional
+        The open interval ``(lo, hi)`` of x1 (one position) where the equations hold, None for no
+        end (a measured input gain's, singular at its ends); None: everywhere.
     """
 
     x1: ca.SX
@@ -58,6 +61,7 @@ class PlantModel:
     unknowns: Mapping[str, ca.SX] = field(default_factory=dict)
     rate: ca.SX | None = None
     unit_norm: bool = False
+    domain: tuple[float | None, float | None] | None = None
 
     @property
     def n(self) -> int:

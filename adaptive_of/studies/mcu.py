@@ -292,17 +292,22 @@ def _run(cmd: list[str], cwd: Path, what: str, timeout: float = 120.0) -> str:
 
 
 def _counts(design: Any, t_end: float) -> tuple[np.ndarray, str]:
-    """Encoder counts per sample of the host loop, as the raw 32-bit counter the step reads."""
-    from ..sim.runs import simulate
+    """Encoder counts per sample of the host loop, as the raw 32-bit counter the step reads.
+
+    The loop logs every sample (``every=1``), whatever the rate: a simulation decimates a long
+    run to about 25,000 rows, which a 2 kHz design reaches at 12.5 s. The log stays small: the
+    replay holds at most :data:`MAX_STEPS` samples, checked before the run.
+    """
+    from ..sim import runs
 
     try:
-        counts = _count_columns(simulate(design, "c", t_end))
+        counts = _count_columns(runs.simulate(design, "c", t_end, every=1))
         source = "the host C loop (aof.simulate, mode c)"
     except (AdaptiveOfError, KeyError) as exc:
         if isinstance(exc, SpecError):
             raise
         # Where the C loop cannot be built, its Python twin, tested equal to it to the last bit.
-        counts = _count_columns(simulate(design, "discrete", t_end))
+        counts = _count_columns(runs.simulate(design, "discrete", t_end, every=1))
         source = "the Python twin of the host loop (aof.simulate, mode discrete; the C loop failed here)"
     c = np.asarray(counts, dtype=np.float64)
     n = int(math.floor(t_end * design.spec.target.rate_hz + 0.5)) + 1

@@ -29,12 +29,13 @@ needs_gcc = pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not i
 
 @pytest.fixture(scope="module")
 def variants(tmp_path_factory):
-    """Generated folders: the committed rotor, a rotor with a projection box, coupled3 (3 positions)."""
+    """Generated folders: the committed rotor, a projection box, coupled3 (3 positions), maglev (a domain)."""
     out = tmp_path_factory.mktemp("gen")
     coupled = aof.derive(aof.parse_spec(spec_text("coupled3") + COUPLED3_TARGET, "coupled3_target.toml"))
     boxed = aof.derive(aof.parse_spec(spec_text("cmg_rotor", PROJECTION), "cmg_rotor_box.toml"))
     aof.generate_c(coupled).write(out)
     aof.generate_c(boxed).write(out)
+    aof.generate_c(aof.derive("maglev"), real="float", plant=False).write(out)
     folders = {f"cmg_rotor_{r}": GEN / f"cmg_rotor_{r}" for r in ("double", "float")}
     folders.update({p.name: p for p in sorted(out.iterdir())})
     return {"folders": folders, "derived": {"coupled3": coupled, "cmg_rotor_box": boxed}}
@@ -63,7 +64,9 @@ def _asserts(prefix: str, sizes: dict[tuple[str, str], int], abi: str, pointer: 
 
 
 @needs_gcc
-@pytest.mark.parametrize("name", ["cmg_rotor_double", "cmg_rotor_float", "cmg_rotor_box_double", "coupled3_float"])
+@pytest.mark.parametrize(
+    "name", ["cmg_rotor_double", "cmg_rotor_float", "cmg_rotor_box_double", "coupled3_float", "maglev_float"]
+)
 def test_the_struct_sizes_in_the_comment_are_the_compilers(variants, name, tmp_path):
     """The host compiler (LP64) and, where installed, arm-none-eabi-gcc (ILP32) agree with the comment."""
     folder = variants["folders"][name]
@@ -86,6 +89,19 @@ def test_the_struct_sizes_in_the_comment_are_the_compilers(variants, name, tmp_p
     cmd = ["gcc", "-std=c11", f"-I{folder}", "-c", str(tmp_path / "wrong.c"), "-o", str(tmp_path / "w.o")]
     res = subprocess.run(cmd, capture_output=True, text=True)
     assert res.returncode != 0 and "state is not" in res.stderr
+
+
+def test_a_measured_gains_domain_fault_is_one_of_the_headers_fault_flags(variants):
+    """maglev's FAULT_DOMAIN and its domain in counts sit with FAULT_NONFINITE; the rotor has neither."""
+    header = (variants["folders"]["maglev_float"] / "maglev.h").read_text()
+    flags = header.split("/* Fault flags (latched until maglev_init). */\n", 1)[1].split("\n\n", 1)[0]
+    assert "#define MAGLEV_FAULT_NONFINITE 1u" in flags and "#define MAGLEV_FAULT_DOMAIN 2u" in flags
+    # x1 > -a, a = 0.01 m at 1e6 counts/m: from -9999 counts, no upper end
+    assert "#define MAGLEV_DOMAIN_LO INT64_C(-9999)" in flags and "MAGLEV_DOMAIN_HI INT64_C(" in flags
+    source = (variants["folders"]["maglev_float"] / "maglev.c").read_text()
+    assert source.count("s->fault |= MAGLEV_FAULT_DOMAIN;") == 1
+    rotor = (variants["folders"]["cmg_rotor_double"] / "cmg_rotor.h").read_text()
+    assert "FAULT_DOMAIN" not in rotor and "DOMAIN_LO" not in rotor
 
 
 def _struct_body(header: str, name: str) -> str:

@@ -56,3 +56,19 @@ def test_the_generated_plant_says_its_substeps_and_bound(rotor):
     text = g.files["sim/cmg_rotor_plant.c"]
     sub = plant_substeps(model, spec)
     assert f"{sub.n} RK4 substeps a sample" in text and f"{sub.bound_counts:.2g} counts over 20 s" in text
+
+
+def test_a_plant_singular_at_an_end_of_its_domain_is_estimated_inside_it():
+    """maglev's input gain 1/(a + x1)^2 is singular at x1 = -a: the box keeps to half the way there."""
+    from dataclasses import replace
+
+    spec = load_spec("maglev")
+    model = plants.get(spec.plant_class).model(spec)
+    assert model.domain == (-0.01, None)
+    lo, hi, _, _ = sources._operating_box(model, spec)
+    assert lo[0] == -0.005 and hi[0] == 1.5  # 1.5 units above, half of the gap below
+    sub = plant_substeps(model, spec)
+    assert sub.n in sources.SUBSTEP_CHOICES and sub.bound_counts <= sources.RK4_TOL_COUNTS, sub
+    # the same box without the domain reaches the singularity: no choice keeps the tolerance
+    wide = plant_substeps(replace(model, domain=None), spec)
+    assert wide.n == sources.SUBSTEP_CHOICES[-1] and not wide.bound_counts <= sources.RK4_TOL_COUNTS, wide

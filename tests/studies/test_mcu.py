@@ -11,6 +11,8 @@ import numpy as np
 import pytest
 
 from adaptive_of.core.errors import AdaptiveOfError, SpecError
+from adaptive_of.pipeline.loading import load_spec
+from adaptive_of.pipeline.steps import build_design
 from adaptive_of.studies import mcu
 from adaptive_of.studies.mcu import HARNESS, HARNESS_FILES, McuError, ToolchainError, compare, run_mcu
 
@@ -145,15 +147,50 @@ def test_counts_from_the_python_twin_outside_a_checkout(toolchain, monkeypatch):
     sim = importlib.import_module("adaptive_of.sim.runs")  # the module, whatever the package re-exports
     real_simulate = sim.simulate
 
-    def no_c_loop(design, mode, t_end):
+    def no_c_loop(design, mode, t_end, every=None):
         if mode == "c":
             raise AdaptiveOfError("mode c needs make and a C compiler")
-        return real_simulate(design, mode, t_end)
+        return real_simulate(design, mode, t_end, every=every)
 
     monkeypatch.setattr(sim, "simulate", no_c_loop)
     r = run_mcu("cmg_rotor", "cortex-m4f", 0.5)
     assert "Python twin" in r.counts_source
     assert r.steps == 501 and r.u_bitexact_steps == r.steps
+
+
+@pytest.mark.parametrize("mode", ["c", "discrete"])
+def test_the_replayed_counts_are_every_sample_where_a_simulation_decimates(mode, monkeypatch):
+    """The host loop is run undecimated: a simulation of this length would keep one row in 7."""
+    sim = importlib.import_module("adaptive_of.sim.runs")
+    twin = importlib.import_module("adaptive_of.sim.twin")
+    design = build_design(load_spec("maglev"))  # 2 kHz
+    t_end = 0.5
+    monkeypatch.setattr(twin, "decimation", lambda t_end, rate, max_rows=twin.MAX_ROWS: 7)
+    decimated = sim.simulate(design, mode, t_end).columns["counts"]
+    assert len(decimated) == 143  # ceil(1001 / 7): what the replay refused before
+    if mode == "discrete":
+        real_simulate = sim.simulate
+
+        def no_c_loop(design, mode, t_end, every=None):
+            if mode == "c":
+                raise AdaptiveOfError("mode c needs make and a C compiler")
+            return real_simulate(design, mode, t_end, every=every)
+
+        monkeypatch.setattr(sim, "simulate", no_c_loop)
+    counts, source = mcu._counts(design, t_end)
+    assert len(counts) == 1001 and ("Python twin" in source) == (mode == "discrete")
+    assert np.array_equal(counts[::7], decimated)
+
+
+def test_a_2khz_design_past_the_decimation_length_gives_every_sample():
+    """maglev at 2 kHz for 13 s: 26001 samples, beyond the 25,000 rows a simulation keeps, all logged."""
+    twin = importlib.import_module("adaptive_of.sim.twin")
+    design = build_design(load_spec("maglev"))
+    assert twin.decimation(13.0, design.spec.target.rate_hz) == 2
+    counts, source = mcu._counts(design, 13.0)
+    assert len(counts) == 26001 and "host C loop" in source
+    with pytest.raises(ValueError, match="every"):
+        importlib.import_module("adaptive_of.sim.runs").simulate(design, "c", 1.0, every=0)
 
 
 def test_compare_detects_one_ulp():

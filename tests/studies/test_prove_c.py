@@ -16,7 +16,7 @@ import pytest
 import adaptive_of as aof
 from adaptive_of.cli import main
 from adaptive_of.codegen.sources import TEMPLATES, generate, render
-from adaptive_of.codegen.step import build_step
+from adaptive_of.codegen.step import NO_END, build_step
 from adaptive_of.core.errors import SpecError
 from adaptive_of.sim import runs
 from adaptive_of.sim.schema import state_column
@@ -69,6 +69,48 @@ dac_max = 2047
 
 [envelope]
 position_counts = [-10.0, 1000.0]
+horizon_s = 5.0
+"""
+
+
+#: u = v/(a + x1): a measured input gain divided by in the law, its domain x1 > -a (-1000 counts), the
+#: declared position range on both sides of it.
+GAIN_SPEC = """
+name = "gain_law"
+title = "A measured input gain (a + x1): the law divides by it, the C guards its domain"
+
+[plant]
+class = "equations"
+x2_dot = "-c*x2 + q*(a + x1)*u"
+
+[constants]
+a = 1.0
+
+[unknowns]
+q = { true = 2.0, lower = 0.5, upper = 4.0, sign = "positive" }
+c = { true = 0.5, lower = 0.0 }
+
+[design]
+alpha = 2.0
+eta = 6.0
+lambda = 20.0
+gamma = [1.0, 1.0]
+
+[initial]
+x1 = 0.5
+x2 = 0.0
+z = 0.15
+theta_hat = [0.0, 1.0]
+
+[target]
+rate_hz = 1000.0
+position_unit = "m"
+counts_per_unit = 1000.0
+u_max = 50.0
+dac_max = 2047
+
+[envelope]
+position_counts = [-3000.0, 3000.0]
 horizon_s = 5.0
 """
 
@@ -292,3 +334,31 @@ def test_the_libm_contracts_hold_for_the_host_libm(real):
             hi, lo = fmax(x, y), fmin(x, y)
             assert np.isfinite(hi) and hi in (x, y) and hi >= x and hi >= y
             assert np.isfinite(lo) and lo in (x, y) and lo <= x and lo <= y
+
+
+@pytest.fixture(scope="module")
+def gain_law(tmp_path_factory):
+    path = tmp_path_factory.mktemp("gain_law") / "gain_law.toml"
+    path.write_text(GAIN_SPEC)
+    return aof.derive(str(path))
+
+
+@needs_frama_c
+@pytest.mark.parametrize("real", ("double", "float"))
+def test_the_domain_guard_makes_the_division_by_a_measured_gain_safe(gain_law, real, tmp_path):
+    """Eva proves u = v/(a + x1) finite from positions on both sides of x1 = -a; without the guard it cannot."""
+    step = build_step(gain_law.design)
+    assert step.domain == (-999, NO_END)  # x1 > -a: -999 counts and above
+    r = prove_c(gain_law, real, tmp_path / "out")
+    assert r.alarms == (), r.text()
+    assert r.envelope.position[0][0] < step.domain[0]  # the guard's fault branch is in the analysis
+    folder = Path(r.harness).parent
+    law = (folder / "gain_law_law.c").read_text()
+    assert re.search(r"a\d+=\(a\d+/a\d+\);", law)  # the law divides (by a + x1)
+    source = folder / "gain_law.c"
+    text = source.read_text()
+    latch = "s->fault |= GAIN_LAW_FAULT_DOMAIN;"
+    assert text.count(latch) == 1 and "GAIN_LAW_DOMAIN_LO" in text
+    source.write_text(text.replace(latch, "/* no latch: the law runs outside the domain too */"))
+    log = _eva(r.command, folder)
+    assert "[eva:alarm] gain_law_law.c" in log and "\\is_finite(\\div_" in log

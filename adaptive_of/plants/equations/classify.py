@@ -15,10 +15,11 @@ from ...core.constants import exact
 from ...core.errors import ExprError, SpecError
 from ...core.expr import FUNCTIONS, Neg, Node, names_in, parse, to_casadi
 from ...core.sympy_bridge import symbol, to_sympy, to_text
+from ...proof.prover import lemma_odd_nondecreasing
 from ...spec.model import Unknown
 from ...spec.tables import Table, unknown
 from .obstruction import INPUT, LINEAR_PARAMETERS, NO_DRIFT, Problem
-from .syntax import factors, product, substitute_constants, sum_terms
+from .syntax import factors, product, substitute_constants, sum_terms, written
 
 #: Names the user may not declare as an unknown or a constant.
 RESERVED = frozenset({"x1", "x2", "u", "t", "pi", *FUNCTIONS})
@@ -60,6 +61,7 @@ class Plant:
     u: list[sp.Symbol]
     syms: dict[str, sp.Symbol]  # unknown name -> symbol
     derived: dict[str, sp.Expr] = field(default_factory=dict)  # a plan's parameters in the user's unknowns
+    measured_gain: sp.Expr | None = None  # h(x1) of an input gain b h(x1) (n = 1), else None
 
 
 def _names(n: int, base: str) -> list[str]:
@@ -167,6 +169,18 @@ def _expand(e: sp.Expr) -> sp.Expr:
     return sp.expand(e, power_exp=False, power_base=False, log=False)
 
 
+def _as_written(p: Plant, i: int, uj: sp.Symbol) -> str:
+    """The terms of equation i that hold the input ``uj``, printed from the user's own syntax tree."""
+    base, _, index = uj.name.partition("[")
+    want = (base, int(index[:-1]) if index else None)
+    hits = [(sign, n) for sign, n in sum_terms(p.trees[i]) if want in set(names_in(n))]
+    if not hits:
+        return uj.name
+    parts = [("-" if sign < 0 else "+", written(n)) for sign, n in hits]
+    head = ("-" if parts[0][0] == "-" else "") + parts[0][1]
+    return " ".join([head, *(f"{op} {t}" for op, t in parts[1:])])
+
+
 def eq_name(p: Plant, i: int) -> str:
     return p.keys[i].removeprefix("plant.")
 
@@ -199,8 +213,13 @@ def input_gains(p: Plant) -> tuple[list[sp.Expr], list[Problem]]:
             if j != i:
                 problems.append(Problem(i, to_text(d * uj), f"lets {uj.name} act on {eq_name(p, i)}", INPUT, False))
             elif d.free_symbols & set(p.x1 + p.x2):
+                b, h = sp.factor(d).as_independent(*p.x1, *p.x2, as_Add=False)
+                if p.n == 1 and not h.free_symbols & set(p.x2) and not h.free_symbols & set(p.syms.values()):
+                    p.measured_gain = h  # G = b h(x1): designed in v = h(x1) u
+                    gains[i] = b
+                    continue
                 problems.append(
-                    Problem(i, to_text(d * uj), "has an input gain that depends on the state", INPUT, False)
+                    Problem(i, _as_written(p, i, uj), "has an input gain that depends on the state", INPUT, False)
                 )
         if gains[i] == 0:
             problems.append(Problem(i, p.u[i].name, f"does not enter {eq_name(p, i)}", INPUT, False))
@@ -219,17 +238,33 @@ def _classify(p: Plant, state: sp.Expr) -> tuple[str, str]:
     coef, rest = state.as_independent(*p.x2, as_Add=False)
     if rest in xs2 and not coef.free_symbols & set(p.x1):
         return "velocity", ""
-    if p.n == 1 and isinstance(rest, sp.tanh) and not coef.free_symbols & set(p.x1):
-        k, arg = rest.args[0].as_independent(*p.x2, as_Add=False)
-        if arg == p.x2[0] and k.is_number and k > 0:
-            return "sector", ""
+    if p.n == 1 and not free & set(p.x1) and sector_form(state, p.x2[0]) is not None:
+        return "sector", ""
     if state.is_polynomial(*p.x2):
         deg = sp.Poly(state, *p.x2).total_degree()
         if deg >= 2:
             words = {2: "quadratic", 3: "cubic"}
             return "other", f"is {words.get(deg, f'of degree {deg}')} in the unmeasured velocity"
         return "other", "multiplies the unmeasured velocity by a function of the position"
+    if p.n == 1 and free == {p.x2[0]} and _expand(state + state.subs(p.x2[0], -p.x2[0])) == 0:
+        return "other", "is odd in the unmeasured velocity but not shown monotone (no sector step)"
     return "other", "is nonlinear in the unmeasured velocity"
+
+
+def sector_form(state: sp.Expr, x2: sp.Symbol) -> tuple[sp.Expr, sp.Expr] | None:
+    """``(k, g)`` with ``state == -k g(x2)``, k a non-zero number and g odd and non-decreasing; else None.
+
+    A plain ``x2`` is not a sector term (it is linear in velocity); the proof's own lemma decides.
+    """
+    if state.free_symbols != {x2} or _expand(sp.diff(state, x2, 2)) == 0:
+        return None
+    k, g = sp.factor_terms(state).as_coeff_Mul()
+    if not k.is_number or k == 0:
+        return None
+    for sign in (1, -1):
+        if lemma_odd_nondecreasing(sign * g, x2):
+            return -k * sign, sign * g
+    return None
 
 
 def _kind(p: Plant, state: sp.Expr) -> tuple[str, str]:
@@ -269,7 +304,7 @@ def classify_terms(p: Plant, gains: list[sp.Expr]) -> tuple[list[Term], list[Pro
                     )
                 )
                 continue
-            if t.param == 1 or not t.param.free_symbols:
+            if (t.param == 1 or not t.param.free_symbols) and p.n > 1:
                 problems.append(Problem(i, t.text(), "is a known term (no unknown multiplies it)", NO_DRIFT, True))
                 continue
             kind, why = _kind(p, t.state)
@@ -281,7 +316,9 @@ def _structural(p: Plant, i: int, unknown_syms: set[sp.Symbol]) -> list[Term] | 
     """The terms of equation i read off its syntax tree (so that regressors keep the user's form).
 
     None when a term mixes unknowns and state inside one factor, or has several state parts of
-    different kinds; the caller then factors the expanded SymPy expression instead.
+    different kinds that the procedures take; the caller then factors the expanded SymPy
+    expression instead. A term with a part no procedure takes is kept whole, as written
+    (a Stribeck friction is named as the user wrote it, not its tanh part designed).
     """
     names = set(p.unknowns)
     out: list[Term] = []
@@ -303,8 +340,8 @@ def _structural(p: Plant, i: int, unknown_syms: set[sp.Symbol]) -> list[Term] | 
         if param.free_symbols - unknown_syms or state.free_symbols & unknown_syms:
             return None
         kinds = {_classify(p, t)[0] for t in sp.Add.make_args(_expand(state))}
-        if len(kinds) > 1:
-            return None
+        if len(kinds) > 1 and "other" not in kinds:
+            return None  # parts of kinds the procedures take: split them (p*(x1 + x2) is two terms)
         out.append(Term(i, param, state, state_node))
     return out
 

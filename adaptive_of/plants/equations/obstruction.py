@@ -9,13 +9,14 @@ from ...core.errors import DesignError
 
 LINEAR_VELOCITY = "the method needs velocity to enter linearly (report Ch. 3 assumption W(x2) = M x2, conclusion)"
 SCALAR_VELOCITY = (
-    "the method needs velocity to enter linearly, or as the friction tanh(a x2) of Ch. 4 "
-    "(report eqs 2.1 and 4.6, conclusion)"
+    "the method needs velocity to enter linearly, or as an odd non-decreasing function of it alone, weighted by an "
+    "unknown >= 0 (the sector step of Ch. 4's friction tanh(a x2); report eqs 2.1, 4.6 and 4.30, conclusion)"
 )
 LINEAR_PARAMETERS = "the method needs the unknowns to enter linearly, as theta* times a regressor (report eqs 2.1, 3.1)"
 NO_DRIFT = (
     "the report's plants have no known drift: every term of F carries an unknown (report eqs 2.1, 3.1, 4.6); "
-    "cancel it in u or give it an unknown"
+    "the tool treats a known drift for n = 1 only (cancelled through a known gain, else one more regressor): "
+    "give it an unknown"
 )
 INPUT = (
     "the method needs one input per velocity, x2' = F + G u with G constant and diagonal (report eq 3.1, conclusion)"
@@ -40,16 +41,29 @@ class Obstruction(DesignError):  # noqa: N818 - the issue names it so; it is a D
         The report's assumption it breaks, with its reference.
     rest : dict, optional
         What the rest of the equations (without the offending terms) gives: see :func:`rest_of`.
+    others : tuple of str, optional
+        The other offending terms, each ``equation: term reason`` (all are named, the first in full).
     """
 
-    def __init__(self, equation: str, term: str, reason: str, assumption: str, rest: dict | None = None):
+    def __init__(
+        self,
+        equation: str,
+        term: str,
+        reason: str,
+        assumption: str,
+        rest: dict | None = None,
+        others: tuple[str, ...] = (),
+    ):
         self.equation = equation
         self.term = term
         self.reason = reason
         self.assumption = assumption
         self.rest = rest
+        self.others = others
         self.design: str | None = None  # the spec's name, set by build
         message = f"{equation}: {term} {reason}; {assumption}"
+        if others:
+            message += f"; also {'; '.join(others)}"
         if rest is not None:
             message += f"; {rest['message']}"
         self.message = message
@@ -63,6 +77,7 @@ class Obstruction(DesignError):  # noqa: N818 - the issue names it so; it is a D
             "reason": self.reason,
             "assumption": self.assumption,
             "message": self.message,
+            "others": list(self.others),
             "rest": self.rest,
         }
 

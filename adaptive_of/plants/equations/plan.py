@@ -12,7 +12,7 @@ from ...core.errors import SpecError
 from ...core.sympy_bridge import to_text
 from ...proof.interval import interval
 from ...spec.model import Unknown
-from .classify import Plant, Term, classify_terms, input_gains
+from .classify import Plant, Term, classify_terms, input_gains, sector_form
 from .obstruction import GAIN_CH4, INPUT, LINEAR_VELOCITY, SCALAR_VELOCITY, Problem
 from .syntax import ast_text, sum_nodes
 
@@ -24,9 +24,11 @@ PROCEDURES = {
         "report Ch. 4: x2' = -c x2 - f tanh(a x2) + b u divided by b, theta* = (c/b, f/b, 1/b) (class rotor_friction)"
     ),
     "gain": (
-        "report Ch. 4's division by the unknown input gain b, extended by this tool to position regressors: "
-        "x2' = -c x2 [- f tanh(a x2)] + sum_j kappa_j rho_j(x1) + b u, theta* = (c/b, [f/b,] kappa_j/b, 1/b); "
-        "beyond the report, proved by the tool's own checks"
+        "report Ch. 4's division by the unknown input gain b, extended by this tool to position regressors and to "
+        "any odd non-decreasing velocity term g (the report's is tanh(a x2)): x2' = -c x2 - sum_k f_k g_k(x2) + "
+        "sum_j kappa_j rho_j(x1) + b u, theta* = (c/b, f_k/b, kappa_j/b, 1/b); relaxes report eq 4.6's "
+        "friction to the sector step g(A) + g(B) of the sign of A + B; beyond the report, proved by the tool's own "
+        "checks"
     ),
 }
 
@@ -110,6 +112,11 @@ def _plan_for(p: Plant, gains: list[sp.Expr], terms: list[Term]) -> tuple[_Plan 
             return None, [Problem(i, to_text(gains[i] * p.u[i]), reason, INPUT, False)]
         return _plan_coupled(p, terms, order), []
     g = gains[0]
+    drift = [t for t in terms if t.kind == "position" and not t.param.free_symbols]
+    if drift and not g.free_symbols:  # a known drift through a known gain: cancelled in u
+        return _plan_rotor(p, g, [t for t in terms if t not in drift], order, drift)
+    if p.measured_gain is not None:
+        return _plan_rotor(p, g, terms, order)
     if unit and "sector" not in kinds:
         return _plan_scalar(p, terms, order), []
     if not g.free_symbols and g != 1:
@@ -184,35 +191,55 @@ def _plan_coupled(p: Plant, terms: list[Term], order: list[sp.Symbol]) -> _Plan:
     )
 
 
-def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol]) -> tuple[_Plan | None, list[Problem]]:
+def _plan_rotor(
+    p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol], drift: list[Term] | None = None
+) -> tuple[_Plan | None, list[Problem]]:
     """Ch. 4 (the rotor class) for -c x2 - f tanh(a x2) + b u; with position terms, or without the
-    friction tanh, the tool's extension of Ch. 4 (procedure ``gain``)."""
+    friction tanh, the tool's extension of Ch. 4 (procedure ``gain``).
+
+    ``drift``: known terms of the position with a known gain g, cancelled in u (b = g known).
+    A known term with an unknown gain is among ``terms``: one more position regressor, its
+    coefficient kappa known, kappa/b unknown.
+    """
     c = sp.S.Zero
-    f = sp.S.Zero
-    slopes = set()
+    sectors: dict[sp.Expr, sp.Expr] = {}  # g(x2) -> its weight f (x2' = ... - f g(x2))
     for t in terms:
         if t.kind == "velocity":
             c -= t.param * (t.state / p.x2[0])
         elif t.kind == "sector":
-            coef, th = t.state.as_independent(p.x2[0], as_Add=False)
-            slopes.add(th.args[0] / p.x2[0])
-            f -= t.param * coef
-    if len(slopes) > 1:
-        text = ", ".join(sorted(to_text(sp.tanh(s * p.x2[0])) for s in slopes))
-        return None, [Problem(0, text, "are several friction slopes; Ch. 4 has one", GAIN_CH4, False)]
-    b = _derived(p, "b", g)
+            k, shape = sector_form(t.state, p.x2[0])
+            sectors[shape] = sectors.get(shape, sp.S.Zero) + t.param * k
+    taken = set(p.unknowns) | set(p.constants)
+
+    def nm(base: str, meaning: sp.Expr) -> str:
+        """The procedure's name of a parameter, with a _ added where it would read as a user's other unknown."""
+        name = base
+        while name in taken and p.syms.get(name) != meaning:
+            name += "_"
+        return name
+
+    B = nm("b", g)
+    b = _derived(p, B, g)
     if g == 1:
-        b = Unknown("b", 1.0, 1.0, 1.0, 1)
+        b = Unknown(B, 1.0, 1.0, 1.0, 1)
+    if drift:
+        p.derived.pop(B)  # a known number of the design, not an unknown
+        b = Unknown(B, float(g), float(g), float(g), 1 if g > 0 else -1)
     if b.sign is None:
         reason = "has an input gain of unknown sign"
         return None, [
             Problem(0, to_text(g * p.u[0]), reason, "report Ch. 4 needs the sign of b (§4.1, eq 4.14)", False)
         ]
-    c, f = sp.expand(c), sp.expand(f)
+    c = sp.expand(c)
     sgn = "positive" if b.sign > 0 else "negative"
     positions = _grouped(terms, ("position",), order)
-    if not positions and slopes and c != 0:
-        (a,) = slopes
+    shapes = sorted(sectors, key=sp.default_sort_key)
+    slope = [_tanh_slope(shape, p.x2[0]) for shape in shapes]
+    C = nm("c", c)
+    single = "f" if len(shapes) == 1 else None
+    ours = (B, C, nm("f", sp.expand(sectors[shapes[0]])) if single else None) == ("b", "c", single)
+    if not positions and len(shapes) == 1 and slope[0] is not None and c != 0 and ours:
+        a, f = slope[0], sp.expand(sectors[shapes[0]])
         unknowns = {"b": b, "c": _derived(p, "c", c), "f": _derived(p, "f", f)}
         lines = [
             f"b = {to_text(g)}: the input gain (sign {sgn}); theta_3 estimates 1/b",
@@ -221,37 +248,114 @@ def _plan_rotor(p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol])
         ]
         names = [to_text(sp.simplify(c / g)), to_text(sp.simplify(f / g)), to_text(sp.simplify(1 / g))]
         return _Plan("rotor_friction", {"a": float(a)}, unknowns, lines, names), []
-    unknowns: dict[str, Unknown] = {"b": b}
-    lines = [f"b = {to_text(g)}: the input gain (sign {sgn})"]
+    unknowns: dict[str, Unknown] = {} if drift else {B: b}
+    lines = [f"{B} = {to_text(g)}: the input gain (sign {sgn})" + (", known" if drift else "")]
+    drift_text = None
+    if drift:
+        drift_text = ast_text(sum_nodes([t.node for t in drift]))
+        D = to_text(sum((t.state for t in drift), sp.S.Zero))
+        lines.append(
+            f"known drift D(x1) = {D} cancelled in u (u = ... - D(x1)/{B}, {B} = {to_text(g)} known); relaxes the "
+            "report's 'every term carries an unknown' (eqs 2.1, 4.6)"
+        )
     names: list[str] = []
     k = 0
     if c != 0:
         k += 1
-        unknowns["c"] = _derived(p, "c", c)
-        lines.append(f"theta_{k} = c/b = {to_text(sp.simplify(c / g))} of sbar = s - x2 (c = {to_text(c)} of -x2)")
-        names.append(to_text(sp.simplify(c / g)))
-    a = None
-    if slopes:
-        (a,) = slopes
-        k += 1
-        unknowns["f"] = _derived(p, "f", f)
+        unknowns[C] = _derived(p, C, c)
         lines.append(
-            f"theta_{k} = f/b = {to_text(sp.simplify(f / g))} of tanh(a sbar) (f = {to_text(f)}, a = {to_text(a)})"
+            f"theta_{k} = {C}/{B} = {to_text(sp.simplify(c / g))} of sbar = s - x2 ({C} = {to_text(c)} of -x2)"
         )
+        names.append(to_text(sp.simplify(c / g)))
+    frictions = []
+    for j, shape in enumerate(shapes, start=1):
+        k += 1
+        f = sp.expand(sectors[shape])
+        name = nm("f" if len(shapes) == 1 else f"f_{j}", f)
+        unknowns[name] = _derived(p, name, f)
+        a = slope[j - 1]
+        if a is not None:
+            frictions.append({"unknown": name, "a": float(a)})
+            what = f"tanh(a sbar) ({name} = {to_text(f)}, a = {to_text(a)})"
+        else:
+            frictions.append({"unknown": name, "g": to_text(shape)})
+            what = f"g(sbar), g(x2) = {to_text(shape)} odd and non-decreasing ({name} = {to_text(f)} of -g(x2))"
+        lines.append(f"theta_{k} = {name}/{B} = {to_text(sp.simplify(f / g))} of {what}")
         names.append(to_text(sp.simplify(f / g)))
-    rho = []
+    rho, kappas = [], []
     for j, (e, ts) in enumerate(positions, start=1):
         k += 1
         rho.append(ast_text(sum_nodes([t.node for t in ts])))
-        unknowns[f"kappa_{j}"] = _derived(p, f"kappa_{j}", e)
+        K = nm(f"kappa_{j}", e)
+        kappas.append(K)
+        unknowns[K] = _derived(p, K, e)
         state = to_text(sum((t.state for t in ts), sp.S.Zero))
-        lines.append(f"theta_{k} = kappa_{j}/b = {to_text(sp.simplify(e / g))} of rho_{j} = {state} (position only)")
+        lines.append(f"theta_{k} = {K}/{B} = {to_text(sp.simplify(e / g))} of rho_{j} = {state} (position only)")
         names.append(to_text(sp.simplify(e / g)))
     k += 1
-    lines.append(f"theta_{k} = 1/b = {to_text(sp.simplify(1 / g))} of w = kp e1 + kz zdot - r3")
+    lines.append(f"theta_{k} = 1/{B} = {to_text(sp.simplify(1 / g))} of w = kp e1 + kz zdot - r3")
     names.append(to_text(sp.simplify(1 / g)))
-    plant = {"a": None if a is None else float(a), "rho": tuple(rho), "has_c": c != 0}
+    domain = None
+    if p.measured_gain is not None:
+        h = p.measured_gain
+        found = gain_domain(h, p.x1[0])
+        if found is None:
+            reason = f"has the measured input gain {to_text(h)}, which vanishes or is singular at x1 = 0"
+            return None, [Problem(0, to_text(g * h * p.u[0]), reason, INPUT, False)]
+        domain = found
+        where = " < ".join(t for t in (_end(domain[0]), "x1", _end(domain[1])) if t)
+        lines.append(
+            f"measured input gain h(x1) = {to_text(h)}: designed in v = h(x1) u, commanded u = v/h(x1) on the domain "
+            f"{where} where h is non-zero and finite (assumed: the loop stays there; the C latches a fault outside); "
+            "relaxes report eq 4.6's constant input gain b"
+        )
+    plant = {
+        "measured_gain": None if p.measured_gain is None else to_text(p.measured_gain),
+        "domain": domain,
+        "frictions": tuple(frictions),
+        "rho": tuple(rho),
+        "has_c": c != 0,
+        "drift": drift_text,
+        "b_known": float(g) if drift else None,
+        "names": {"b": B, "c": C, "kappa": tuple(kappas)},
+    }
     return _Plan("gain", plant, unknowns, lines, names), []
+
+
+def _end(v: float | None) -> str:
+    return "" if v is None else f"{v:.17g}"
+
+
+def gain_domain(h: sp.Expr, x1: sp.Symbol, reach: float = 100.0) -> tuple[float | None, float | None] | None:
+    """The open interval around x1 = 0 where h(x1) is non-zero and finite: (lo, hi), None for no end.
+
+    The ends are the real zeros and poles of h (of its numerator and denominator over a common
+    denominator) nearest to 0 on each side, searched over |x1| <= ``reach``; None when h vanishes
+    or is singular at 0 itself.
+    """
+    num, den = sp.fraction(sp.together(h))
+    ends: list[float] = []
+    for part in (num, den):
+        if not part.free_symbols:
+            continue
+        roots = sp.solveset(part, x1, sp.Interval(-reach, reach))
+        if not isinstance(roots, sp.FiniteSet):
+            return None
+        ends += [float(r) for r in roots if r.is_real]
+    if any(e == 0 for e in ends) or not sp.sympify(h.subs(x1, 0)).is_finite or h.subs(x1, 0) == 0:
+        return None
+    lo = max((e for e in ends if e < 0), default=None)
+    hi = min((e for e in ends if e > 0), default=None)
+    return lo, hi
+
+
+def _tanh_slope(shape: sp.Expr, x2: sp.Symbol) -> sp.Expr | None:
+    """a for ``shape == tanh(a x2)`` (the report's friction, a > 0 a number), else None."""
+    if isinstance(shape, sp.tanh):
+        a = sp.expand(shape.args[0] / x2)
+        if a.is_number and a > 0:
+            return a
+    return None
 
 
 @dataclass

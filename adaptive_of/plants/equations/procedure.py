@@ -18,6 +18,7 @@ the declared [unknowns] and the named known [constants]. The tool
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass
 from fractions import Fraction
@@ -46,15 +47,31 @@ def _build_gain(spec: Spec) -> Design:
     """The tool's extension of the Ch. 4 design to position regressors (and to no friction tanh): the
     rotor class's builder with the classified regressors."""
     inner = spec.plant["inner"]
-    rho = tuple(lambda x1, text=text: _parse_x1(spec, text, x1) for text in inner["rho"])
-    return rotor_friction.build_divided(spec, inner["a"], inner["has_c"], rho, tuple(spec.plant["estimate_names"]))
+    rho = tuple(lambda x1, text=text: _parse_in(spec, text, "x1", x1) for text in inner["rho"])
+    frictions = tuple(
+        rotor_friction.Friction(fr["unknown"], lambda x, a=fr["a"]: ca.tanh(a * x), f"tanh({fr['a']}*x2)", fr["a"])
+        if "a" in fr
+        else rotor_friction.Friction(fr["unknown"], lambda x, text=fr["g"]: _parse_in(spec, text, "x2", x), fr["g"])
+        for fr in inner["frictions"]
+    )
+    names = tuple(spec.plant["estimate_names"])
+    drift = None
+    if inner.get("drift") is not None:
+        drift = rotor_friction.Drift(lambda x1, text=inner["drift"]: _parse_in(spec, text, "x1", x1), inner["b_known"])
+    gain = None
+    if inner.get("measured_gain") is not None:
+        gain = rotor_friction.MeasuredGain(
+            lambda x1, text=inner["measured_gain"]: _parse_in(spec, text, "x1", x1), tuple(inner["domain"])
+        )
+    return rotor_friction.build_divided(spec, inner["has_c"], frictions, rho, names, drift, gain, inner["names"])
 
 
-def _parse_x1(spec: Spec, text: str, x1: ca.SX) -> ca.SX:
+def _parse_in(spec: Spec, text: str, name: str, x: ca.SX) -> ca.SX:
+    """A regressor's text in one variable (x1 for a position regressor, x2 for a friction's g) as SX of ``x``."""
     from ...core.expr import parse_casadi
 
     try:
-        return parse_casadi(text, {"x1": x1}, "plant.x2_dot")
+        return parse_casadi(text, {name: x}, "plant.x2_dot")
     except SpecError as exc:
         raise exc.located(spec.source, "plant.x2_dot") from None
 
@@ -113,23 +130,47 @@ def read(root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
         regressors=tuple(plan.regressors),
         estimate_names=tuple(plan.estimate_names),
     )
+    try:
+        design, initial = _numbers(root, p, plan)
+    except SpecError as exc:
+        raise _numbers_error(exc, p, whole, removed, plan) from None
+    return data, plan.unknowns, design, initial
+
+
+def _numbers(root: Table, p: Any, plan: Any) -> tuple[dict, dict]:
+    """The [design] and [initial] numbers in the form of the procedure's class."""
     if plan.procedure == "coupled":
         design, initial = coupled.read_numbers(root, p.n, len(plan.unknowns["theta"]), len(plan.unknowns["phi"]))
-        return data, plan.unknowns, design, initial
+        return design, initial
     raw_unknowns = {k: _raw_unknown(u) for k, u in plan.unknowns.items()}
     if plan.procedure == "gain":
         shadow = Table({"unknowns": {}, "design": root.raw("design"), "initial": root.raw("initial")}, root.source, "")
         names = tuple(f"theta_{i + 1}" for i in range(len(plan.estimate_names)))
         shadow.data["unknowns"] = {n: {} for n in names}
         _, design, initial = one_position(shadow, names)
-        return data, plan.unknowns, design, initial
+        return design, initial
     shadow = Table(
         {"unknowns": raw_unknowns, "design": root.raw("design"), "initial": root.raw("initial")}, root.source, ""
     )
     as_toml = {k: list(v) if isinstance(v, tuple) else v for k, v in plan.plant.items()}  # arrays, as TOML gives
     inner_plant = Table(as_toml, root.source, "plant")
     _, _, design, initial = _INNER[plan.procedure].read(shadow, inner_plant)
-    return data, plan.unknowns, design, initial
+    return design, initial
+
+
+def _numbers_error(exc: SpecError, p: Any, whole: Any, removed: list[str], plan: Any) -> SpecError:
+    """A count error on the numbers says which estimates it counts, and an obstruction comes first."""
+    if "values, got" not in exc.message:
+        return exc
+    names = ", ".join(plan.estimate_names)
+    if not whole.problems:
+        return SpecError(f"{exc.message} (one per estimate: {names})", exc.source, exc.key)
+    q = whole.problems[0]
+    return SpecError(
+        f"{eq_name(p, q.eq)}: {q.term} {q.reason}, so it is left out (the rest designs without "
+        f"{', '.join(removed)}); then {exc.key}: {exc.message} for the rest's estimates ({names})",
+        exc.source,
+    )
 
 
 def _raw_unknown(u: Unknown) -> dict:
@@ -185,7 +226,10 @@ def build(spec: Spec) -> Design:
             why = kept[0] if kept else None
             text = f"{why['equation']}: {why['term']} {why['reason']}" if why else "no procedure applies"
             rest = {"message": f"the rest (without {', '.join(spec.plant['removed'])}) does not design: {text}"}
-        exc = _problem(problems[0], rest)
+        others = tuple(f"{q['equation']}: {q['term']} {q['reason']}" for q in problems[1:])
+        exc = Obstruction(
+            problems[0]["equation"], problems[0]["term"], problems[0]["reason"], problems[0]["assumption"], rest, others
+        )
         exc.design = spec.name
         raise exc
     if spec.plant["procedure"] == "gain":
@@ -196,7 +240,36 @@ def build(spec: Spec) -> Design:
     labels = [c.label for c in design.estimates if c.truth is not None]
     meanings = dict(zip(labels, spec.plant["estimate_names"], strict=True))
     estimates = tuple(dataclasses.replace(c, meaning=meanings.get(c.label, c.meaning)) for c in design.estimates)
-    return dataclasses.replace(design, spec=spec, estimates=estimates, notes=(*notes(spec), *design.notes))
+    constraints = tuple(
+        dataclasses.replace(c, values=_user_keys(spec, c.values), keys=_user_keys(spec, c.keys))
+        for c in design.constraints
+    )
+    return dataclasses.replace(
+        design, spec=spec, estimates=estimates, constraints=constraints, notes=(*notes(spec), *design.notes)
+    )
+
+
+_UNKNOWN_KEY = re.compile(r"unknowns\.([A-Za-z][A-Za-z0-9_]*)(?:\[\d+\])?(?:\.(?:lower|upper|abs_bound|true|sign))?")
+
+
+def _user_keys(spec: Spec, text: str) -> str:
+    """``unknowns.theta_2.upper`` of a derived parameter as the user's own keys it comes from.
+
+    A parameter of the procedure (``theta_2 = p*q``) has no key in the user's spec: each of its
+    mentions becomes the keys of the user's unknowns in it, with the parameter spelled out.
+    """
+    derived, own = spec.plant["derived"], spec.plant["trues"]
+
+    def repl(m: re.Match) -> str:
+        name = m.group(1)
+        if name not in derived or derived[name] == name and name in own:
+            return m.group(0)
+        users = [u for u in own if re.search(rf"\b{re.escape(u)}\b", derived[name])]
+        if not users:
+            return f"{name} = {derived[name]} (known)"
+        return ", ".join(f"unknowns.{u}" for u in users) + f" (of {name} = {derived[name]})"
+
+    return _UNKNOWN_KEY.sub(repl, text)
 
 
 @dataclass(frozen=True, eq=False)
@@ -312,7 +385,9 @@ def model(spec: Spec) -> PlantModel:
         if trues[k] is None:
             raise SpecError(f"simulation needs the true value of {k}", spec.source, f"unknowns.{k}.true")
         values.append(trues[k])
-    return PlantModel(x1, x2, u, p, numeric(accel), names, tuple(values), unknowns)
+    domain = spec.plant["inner"].get("domain")  # a measured input gain's: h(x1) non-zero and finite there
+    return PlantModel(x1, x2, u, p, numeric(accel), names, tuple(values), unknowns,
+                      domain=None if domain is None else tuple(domain))  # fmt: skip
 
 
 def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
