@@ -29,7 +29,7 @@ def cache_root() -> Path:
 
 def _digest(generated: list[Generated], extra: str) -> str:
     h = hashlib.sha256(extra.encode())
-    for name in ("loop.c", "batch.c", "Makefile", "strict.flags"):
+    for name in ("loop.c", "batch.c", "loop_io.h", "Makefile", "strict.flags"):
         h.update((HARNESS / name).read_bytes())
     for g in generated:
         for name, text in sorted(g.files.items()):

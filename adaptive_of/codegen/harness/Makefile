@@ -14,6 +14,7 @@ LDLIBS = -lm
 DOUBLE_DIR = $(GEN)/$(DESIGN)_double
 FLOAT_DIR = $(GEN)/$(DESIGN)_float
 LOOP = $(HARNESS)/loop.c
+LOOP_IO = $(HARNESS)/loop_io.h
 BATCH = $(HARNESS)/batch.c
 
 all: $(BUILD)/$(DESIGN)_loop $(BUILD)/$(DESIGN)_loop_float
@@ -21,16 +22,16 @@ all: $(BUILD)/$(DESIGN)_loop $(BUILD)/$(DESIGN)_loop_float
 $(BUILD):
 	mkdir -p $(BUILD)
 
-$(BUILD)/$(DESIGN)_loop: $(LOOP) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_DIR)/sim/*) | $(BUILD)
+$(BUILD)/$(DESIGN)_loop: $(LOOP) $(LOOP_IO) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_DIR)/sim/*) | $(BUILD)
 	$(CC) $(STRICT) $(CFLAGS) -I$(DOUBLE_DIR) -I$(DOUBLE_DIR)/sim -o $@ $(LOOP) \
 	  $(DOUBLE_DIR)/$(DESIGN).c $(DOUBLE_DIR)/$(DESIGN)_law.c $(DOUBLE_DIR)/sim/$(DESIGN)_plant.c $(LDLIBS)
 
-$(BUILD)/$(DESIGN)_loop_float: $(LOOP) $(wildcard $(FLOAT_DIR)/* $(FLOAT_DIR)/sim/*) | $(BUILD)
+$(BUILD)/$(DESIGN)_loop_float: $(LOOP) $(LOOP_IO) $(wildcard $(FLOAT_DIR)/* $(FLOAT_DIR)/sim/*) | $(BUILD)
 	$(CC) $(STRICT) -Wdouble-promotion $(CFLAGS) -I$(FLOAT_DIR) -I$(FLOAT_DIR)/sim -o $@ $(LOOP) \
 	  $(FLOAT_DIR)/$(DESIGN).c $(FLOAT_DIR)/$(DESIGN)_law.c $(FLOAT_DIR)/sim/$(DESIGN)_plant.c $(LDLIBS)
 
 # the Monte Carlo batch (harness/batch.c): many runs of the same loop in one process, metrics in C
-$(BUILD)/$(DESIGN)_batch: $(BATCH) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_DIR)/sim/*) | $(BUILD)
+$(BUILD)/$(DESIGN)_batch: $(BATCH) $(LOOP_IO) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_DIR)/sim/*) | $(BUILD)
 	$(CC) $(STRICT) $(CFLAGS) -I$(DOUBLE_DIR) -I$(DOUBLE_DIR)/sim -o $@ $(BATCH) \
 	  $(DOUBLE_DIR)/$(DESIGN).c $(DOUBLE_DIR)/$(DESIGN)_law.c $(DOUBLE_DIR)/sim/$(DESIGN)_plant.c $(LDLIBS)
 

@@ -1,7 +1,8 @@
 /* The Monte Carlo batch: many closed-loop runs of one generated controller in one process, metrics in C.
  *
  * Hand-written and plant-agnostic, like loop.c, whose sample it repeats operation for operation
- * (encoder with noise, the step through aof_controller.h, DAC, delay, plant), so that a run here
+ * (encoder with noise, the step through aof_controller.h, DAC, delay, plant; the I/O itself is
+ * loop_io.h, the one copy both include), so that a run here
  * is the very run `loop --binary` makes. It reads the runs from stdin and writes, per run, one
  * record of metrics as native doubles (BATCH_FIXED numbers, then the AOF_NEST final estimates),
  * followed, for a run asked for with want = 1, by its row count (one double) and its rows in the
@@ -25,18 +26,8 @@
 #include <stdlib.h>
 #include <string.h>
 
-#define DIVERGED 1e12 /* a state beyond this (or non-finite) ends the run */
-#define NY AOF_NY
-#ifndef AOF_NU /* one command and one velocity per position, unless the binding says otherwise */
-#define AOF_NU AOF_NY
-#endif
-#ifndef AOF_NV
-#define AOF_NV AOF_NY
-#endif
-#define NU AOF_NU
-#define NV AOF_NV
-#define MAX_DELAY 1000000L
-#define TWO_PI 6.283185307179586
+#include "loop_io.h"
+
 #define NCOL (1 + 2 * NY + NV + 3 * NU + AOF_NEST + AOF_NBETA + 3 + AOF_NX)
 
 /* The numbers of a run's record, in order (montecarlo.BATCH_FIELDS names them). */
@@ -58,51 +49,6 @@ enum {
   B_TAIL_E2,       /* largest |x2 - r2| over the last second */
   BATCH_FIXED
 };
-
-/* splitmix64 (Steele, Lea, Flood 2014), as loop.c. */
-static uint64_t splitmix64(uint64_t *state) {
-  uint64_t z = (*state += 0x9E3779B97F4A7C15ull);
-  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
-  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
-  return z ^ (z >> 31);
-}
-
-/* One standard normal draw by Box-Muller (the cosine branch), as loop.c. */
-static double gauss(uint64_t *state) {
-  double u1 = (double)((splitmix64(state) >> 11) + 1u) * 0x1.0p-53;
-  double u2 = (double)(splitmix64(state) >> 11) * 0x1.0p-53;
-  return sqrt(-2.0 * log(u1)) * cos(TWO_PI * u2);
-}
-
-static int32_t read_encoder(double x1, int64_t noise, int64_t *counts, uint32_t mask, int64_t offset) {
-  *counts = (int64_t)floor(x1 * AOF_COUNTS_PER_UNIT) + noise;
-  return (int32_t)((uint32_t)((uint64_t)(*counts + offset)) & mask);
-}
-
-static double write_dac(double u) {
-  double code;
-  if (u != u) return 0.0;
-  code = floor(u + 0.5);
-  if (code > AOF_DAC_MAX) code = AOF_DAC_MAX;
-  if (code < -AOF_DAC_MAX) code = -AOF_DAC_MAX;
-  return code;
-}
-
-static void plant_step(double x[NY + NV], const double u[NU], const double *p, double dt) {
-  const double *arg[AOF_PLANT_SZ_ARG];
-  double *res[AOF_PLANT_SZ_RES];
-  static int iw[AOF_PLANT_SZ_IW];
-  static double w[AOF_PLANT_SZ_W];
-  double next[NY + NV];
-  int i;
-  arg[0] = x;
-  arg[1] = u;
-  arg[2] = p;
-  arg[3] = &dt;
-  res[0] = next;
-  aof_plant(arg, res, iw, w, 0);
-  for (i = 0; i < NY + NV; ++i) x[i] = next[i];
-}
 
 /* numpy's max: NaN as soon as one value is NaN. */
 static double nanmax(double a, double b) {

@@ -1,0 +1,72 @@
+/* The simulated target's I/O, shared by loop.c (one run) and batch.c (a Monte Carlo task's runs):
+ * the encoder noise generator, the encoder, the DAC and one sample of the plant. One copy, so a
+ * batch run is the very run `loop --binary` makes; adaptive_of/sim/twin.py is their Python twin.
+ * Include after aof_controller.h and <math.h>, <stdint.h>. */
+#ifndef AOF_LOOP_IO_H
+#define AOF_LOOP_IO_H
+
+#define DIVERGED 1e12     /* a state beyond this (or non-finite) ends the run */
+#define NY AOF_NY
+#ifndef AOF_NU /* one command and one velocity per position, unless the binding says otherwise */
+#define AOF_NU AOF_NY
+#endif
+#ifndef AOF_NV
+#define AOF_NV AOF_NY
+#endif
+#define NU AOF_NU
+#define NV AOF_NV
+#define MAX_DELAY 1000000L /* samples (1000 s at 1 kHz) */
+#define TWO_PI 6.283185307179586
+
+/* splitmix64 (Steele, Lea, Flood 2014): a 64-bit state, one add and three xor-shift-multiplies a draw. */
+static uint64_t splitmix64(uint64_t *state) {
+  uint64_t z = (*state += 0x9E3779B97F4A7C15ull);
+  z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+  z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+  return z ^ (z >> 31);
+}
+
+/* One standard normal draw by Box-Muller (the cosine branch only): u1 in (0, 1] so that log(u1) is
+ * finite, u2 in [0, 1); 53-bit integers times 2^-53 are exact doubles. */
+static double gauss(uint64_t *state) {
+  double u1 = (double)((splitmix64(state) >> 11) + 1u) * 0x1.0p-53;
+  double u2 = (double)(splitmix64(state) >> 11) * 0x1.0p-53;
+  return sqrt(-2.0 * log(u1)) * cos(TWO_PI * u2);
+}
+
+/* The optical encoder: the floor of the true position in counts plus the reading's noise (whole
+ * counts), as a wrapping hardware counter of the given mask (32 or 16 bits) that starts at an
+ * arbitrary offset. */
+static int32_t read_encoder(double x1, int64_t noise, int64_t *counts, uint32_t mask, int64_t offset) {
+  *counts = (int64_t)floor(x1 * AOF_COUNTS_PER_UNIT) + noise;
+  return (int32_t)((uint32_t)((uint64_t)(*counts + offset)) & mask);
+}
+
+/* The DAC: round to the nearest code, saturate at +-AOF_DAC_MAX; a NaN gives 0. */
+static double write_dac(double u) {
+  double code;
+  if (u != u) return 0.0;
+  code = floor(u + 0.5);
+  if (code > AOF_DAC_MAX) code = AOF_DAC_MAX;
+  if (code < -AOF_DAC_MAX) code = -AOF_DAC_MAX;
+  return code;
+}
+
+/* One sample of the plant with u held (zero-order hold): CasADi's RK4 substeps (codegen.SUBSTEPS). */
+static void plant_step(double x[NY + NV], const double u[NU], const double *p, double dt) {
+  const double *arg[AOF_PLANT_SZ_ARG];
+  double *res[AOF_PLANT_SZ_RES];
+  static int iw[AOF_PLANT_SZ_IW]; /* static: the simulated plant's work, not the controller's */
+  static double w[AOF_PLANT_SZ_W];
+  double next[NY + NV];
+  int i;
+  arg[0] = x;
+  arg[1] = u;
+  arg[2] = p;
+  arg[3] = &dt;
+  res[0] = next;
+  aof_plant(arg, res, iw, w, 0);
+  for (i = 0; i < NY + NV; ++i) x[i] = next[i];
+}
+
+#endif
