@@ -16,12 +16,11 @@ from adaptive_of.studies.certify import certify
 from ..conftest import spec_text
 
 TARGETS = ("pendulum", "pendulum_eq", "cmg_rotor", "cmg_rotor_robust", "mass_spring_damper")
-# Position bounds above the allowed 10 x measured (600 s run, after 60 s), kept as strict expected failures so
-# that a sharper argument shows. Since the plant's RK4 substeps come from step doubling (1 for both, was 4),
-# the nominal C loop's estimates (whose hull is the box) differ in their last digits, and so do the bounds:
-# pendulum: bound 10.08 counts (9.97 with 4 substeps), measured 1.0019: allowed 10.02, 1.006 x over it;
-# pendulum_eq (the pendulum in another parametrisation, its box further along theta_hat_2): bound 11.85
-# (10.49 with 4), measured 1.0019: 1.18 x the allowed 10.02.
+# Position bounds above the allowed 10 x measured (600 s run from the spec's initial state, after 60 s), kept as
+# strict expected failures so that a sharper argument shows: pendulum 10.16 counts, pendulum_eq 11.13, both
+# measured 1.002 (allowed 10.02). The line is contested: from another initial state the same loop settles 5 counts
+# off with its estimates inside the box and stays there (test_from_another_start_...): a state 5 counts off is one
+# the loop holds, so no sound bound over a region that contains it is below 5.
 LOOSE_POSITION_BOUND = {"pendulum", "pendulum_eq"}
 SETTLE = 60.0  # s: the errors' transient is over (the certified bounds are ultimate bounds)
 KEYS = {"period_s", "max_period_s", "margin", "bounds", "region", "estimate_box", "marginal", "drift_per_hour",
@@ -142,6 +141,34 @@ def test_the_600_s_c_loop_stays_within_every_bound(name, certs, measured):
 def test_the_position_bound_is_at_most_10_times_the_measured_error_or_10_counts(name, certs, measured):
     got = measured(name)["position_counts"]
     assert certs(name).bounds["position_counts"] <= max(10.0 * got, 10.0), (certs(name).bounds, got)
+
+
+# Initial states from which the quantised C loop settles with estimates inside the box but several counts off
+# (found by a scan of initial errors and estimates; they are inputs, the errors below are measured here).
+OTHER_START = {"pendulum": (-0.17, 1.73, (9.6, 0.2)), "pendulum_eq": (-0.17, 1.73, (0.96, 0.2))}
+
+
+@pytest.mark.parametrize("name", sorted(OTHER_START))
+def test_from_another_start_the_loop_holds_an_error_within_10_times_of_the_position_bound(name, certs):
+    """The bound is for every initial state of the region with the estimates in the box, so an error the loop
+    itself holds after settling from such a state is a lower bound of the best bound: the certificate is within
+    10 x of that, though not of the nominal run's (the contested line above), and it still holds there."""
+    x1, x2, theta_hat = OTHER_START[name]
+    text = re.sub(r"(?m)^x1 = .*$", f"x1 = {x1!r}", spec_text(name))
+    text = re.sub(r"(?m)^x2 = .*$", f"x2 = {x2!r}", text)
+    text = re.sub(r"(?m)^theta_hat = .*$", f"theta_hat = [{theta_hat[0]!r}, {theta_hat[1]!r}]", text)
+    d = aof.derive(aof.parse_spec(text, f"{name}.toml"))
+    assert d.spec.initial != aof.load_spec(name).initial
+    raw, stats = runs.run_c(runs.c_program(d.design), 600.0, 1)
+    t = runs.loop_trajectory(d.design, build_step(d.design), "c", raw, stats)
+    cert = certs(name)
+    late = t["t"] >= 360.0  # the box's own settling time
+    for est, (lo, hi) in cert.estimate_box["bounds"].items():
+        assert lo <= t[f"xc_{est}"][late].min() and t[f"xc_{est}"][late].max() <= hi, est
+    held = errors(t, cert, SETTLE)
+    assert all(held[k] <= v for k, v in cert.bounds.items()), (held, cert.bounds)
+    assert held["position_counts"] >= 1.5  # several counts: other equilibria of the quantised loop than the nominal one
+    assert cert.bounds["position_counts"] <= 10.0 * held["position_counts"], (cert.bounds, held)
 
 
 @pytest.mark.parametrize("name", TARGETS)
