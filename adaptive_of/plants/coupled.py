@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
@@ -160,6 +161,62 @@ def _obstacle_note(U: list[ca.SX], maps: list[ca.SX], x1: ca.SX, alpha: ca.SX, e
     return "a direct I&I split would exist for these regressors; the filtered-state design of Ch. 3 is used."
 
 
+def filter_states(b: DesignBuilder, n: int, p: int, size: int | None) -> tuple[ca.SX, list[ca.SX], ca.SX]:
+    """The filtered states of Ch. 3 (3.10, 3.61-3.62): y and z (n each) and one Uf_i per regressor (``size`` each)."""
+    y = b.state("y", n)
+    Uf = [b.state(f"Uf_{i + 1}", size) for i in range(p)]
+    z = b.state("z", n)
+    return y, Uf, z
+
+
+@dataclass(frozen=True, eq=False)
+class Filters:
+    """The filtered plant of Ch. 3: the regressors U_i, y' = ydot, zdot, the gains kp, kz and s (velocity-free)."""
+
+    U: list[ca.SX]
+    ydot: ca.SX
+    zdot: ca.SX
+    kp: ca.SX
+    kz: ca.SX
+    s: ca.SX
+
+
+def filter_laws(
+    b: DesignBuilder,
+    x1: ca.SX,
+    states: tuple[ca.SX, list[ca.SX], ca.SX],
+    U: list[ca.SX],
+    name: str,
+    doc: str,
+    numbers: tuple[ca.SX, ca.SX, ca.SX, ca.SX],
+    vec: bool = True,
+) -> Filters:
+    r"""Ch. 3's filters and s: y' = -nu y + x1 (3.61), Uf_i' = -nu Uf_i + U_i(x1) (3.10), z' = -lambda z + eta y
+    (3.62), s = ydot + alpha y - zdot (3.34, 3.63).
+
+    The filtered plant has the measured velocity ``ydot = -nu y + x1``, so s is measured; the
+    regressors U_i (of the names ``<name>_<i>``: vectors, Ch. 3's columns, or with ``vec`` False scalars)
+    are filtered without any velocity.
+    """
+    y, Uf, z = states
+    alpha, eta, lam, nu = numbers
+    Ureg = [b.define(f"{name}_{i + 1}", "plant", col, doc, vector=vec) for i, col in enumerate(U)]
+    ydot = b.define("ydot", "filter", -nu * y + x1, "position filter y' (3.61)", vector=True)
+    b.dynamics("y", ydot, "ydot")
+    for i, reg in enumerate(Ureg):
+        uf_dot = b.define(f"Uf_{i + 1}_dot", "filter", -nu * Uf[i] + reg, "regressor filter (3.10)", vector=vec)
+        b.dynamics(f"Uf_{i + 1}", uf_dot, f"Uf_{i + 1}_dot")
+    zdot = b.define("zdot", "filter", -lam * z + eta * y, "filter of y (3.62)", vector=True)
+    b.dynamics("z", zdot, "zdot")
+    kp_sx, kz_sx = target_gains(alpha, eta, lam)
+    kp = b.define("kp", "gain", kp_sx, "3.36")
+    kz = b.define("kz", "gain", kz_sx, "3.37")
+    s = b.define(
+        "s", "signal", ydot + alpha * y - zdot, "auxiliary variable (3.34; 3.63 with its sign fixed)", vector=True
+    )
+    return Filters(Ureg, ydot, zdot, kp, kz, s)
+
+
 def build(spec: Spec) -> Design:
     """Derive the Ch. 3 filtered-state design (3.61-3.71) symbolically."""
     if spec.reference.kind != "none":
@@ -172,9 +229,7 @@ def build(spec: Spec) -> Design:
     W = _columns(spec, "W", "x2", x2)
     p, q = len(U), len(W)
     maps = _linear_maps(spec, W, x2)
-    y = b.state("y", n)
-    Uf = [b.state(f"Uf_{i + 1}", n) for i in range(p)]
-    z = b.state("z", n)
+    y, Uf, z = filter_states(b, n, p, n)
     W_hat = [b.state(f"W_hat_{j + 1}", n) for j in range(q)]
     th_hat = [b.state(f"theta_hat_{i + 1}") for i in range(p)]
     ph_hat = [b.state(f"phi_hat_{j + 1}") for j in range(q)]
@@ -190,20 +245,8 @@ def build(spec: Spec) -> Design:
     b.notes.append(_obstacle_note(U, maps, x1, alpha, eta))
     Mx = [ca.SX(M) for M in maps]
 
-    Ureg = [b.define(f"U_{i + 1}", "plant", U[i], "regressor column U_i(x1)", vector=True) for i in range(p)]
-    ydot = b.define("ydot", "filter", -nu * y + x1, "position filter y' (3.61)", vector=True)
-    b.dynamics("y", ydot, "ydot")
-    for i in range(p):
-        uf_dot = b.define(f"Uf_{i + 1}_dot", "filter", -nu * Uf[i] + Ureg[i], "regressor filter (3.10)", vector=True)
-        b.dynamics(f"Uf_{i + 1}", uf_dot, f"Uf_{i + 1}_dot")
-    zdot = b.define("zdot", "filter", -lam * z + eta * y, "filter of y (3.62)", vector=True)
-    b.dynamics("z", zdot, "zdot")
-    kp_sx, kz_sx = target_gains(alpha, eta, lam)
-    kp = b.define("kp", "gain", kp_sx, "3.36")
-    kz = b.define("kz", "gain", kz_sx, "3.37")
-    s = b.define(
-        "s", "signal", ydot + alpha * y - zdot, "auxiliary variable (3.34; 3.63 with its sign fixed)", vector=True
-    )
+    f = filter_laws(b, x1, (y, Uf, z), U, "U", "regressor column U_i(x1)", (alpha, eta, lam, nu))
+    Ureg, ydot, zdot, kp, kz, s = f.U, f.ydot, f.zdot, f.kp, f.kz, f.s
     Wt = [
         b.define(f"W_tilde_{j + 1}", "signal", W_hat[j] - Mx[j] @ ydot, "W_f estimate error (3.68)", vector=True)
         for j in range(q)

@@ -23,6 +23,11 @@ PROCEDURES = {
     "rotor_friction": (
         "report Ch. 4: x2' = -c x2 - f tanh(a x2) + b u divided by b, theta* = (c/b, f/b, 1/b) (class rotor_friction)"
     ),
+    "axes": (
+        "report Ch. 3's filtered states with Ch. 4's division by the gain, per axis: x2[i]' = -c_i x2[i] + sum_j "
+        "kappa_ij rho_ij(x1) + b_i u[i], b_i of known sign, theta*_i = (c_i/b_i, kappa_ij/b_i, 1/b_i) on the "
+        "filtered plant; relaxes report eq 3.1's unit gains; beyond the report, proved by the tool's own checks"
+    ),
     "gain": (
         "report Ch. 4's division by the unknown input gain b, extended by this tool to position regressors and to "
         "any odd non-decreasing velocity term g (the report's is tanh(a x2)): x2' = -c x2 - sum_k f_k g_k(x2) + "
@@ -107,9 +112,7 @@ def _plan_for(p: Plant, gains: list[sp.Expr], terms: list[Term]) -> tuple[_Plan 
     unit = all(g == 1 for g in gains)
     if p.n > 1:
         if not unit:
-            i = next(i for i, g in enumerate(gains) if g != 1)
-            reason = f"has the input gain {to_text(gains[i])}; Ch. 3 takes a unit input gain"
-            return None, [Problem(i, to_text(gains[i] * p.u[i]), reason, INPUT, False)]
+            return _plan_axes(p, gains, terms, order)
         return _plan_coupled(p, terms, order), []
     g = gains[0]
     drift = [t for t in terms if t.kind == "position" and not t.param.free_symbols]
@@ -189,6 +192,89 @@ def _plan_coupled(p: Plant, terms: list[Term], order: list[sp.Symbol]) -> _Plan:
         lines,
         names,
     )
+
+
+def _fresh(p: Plant, base: str, meaning: sp.Expr) -> str:
+    """The procedure's name of a parameter, with a _ added where it would read as a user's other unknown."""
+    name = base
+    while name in set(p.unknowns) | set(p.constants) and p.syms.get(name) != meaning:
+        name += "_"
+    return name
+
+
+def _plan_axes(
+    p: Plant, gains: list[sp.Expr], terms: list[Term], order: list[sp.Symbol]
+) -> tuple[_Plan | None, list[Problem]]:
+    """Several axes with input gains b_i of known sign: Ch. 3's filtered states divided by b_i per axis (``axes``).
+
+    Axis i takes its own damping ``-c_i x2[i]`` and position terms of any axis's position; a
+    velocity of another axis in equation i is named (it would need Ch. 3's estimate of a filtered
+    velocity, whose update holds the unknown gains).
+    """
+    problems: list[Problem] = []
+    for i, g in enumerate(gains):
+        if _derived(p, "b", g).sign is None:
+            reason = "has an input gain of unknown sign"
+            assumption = "report Ch. 4 needs the sign of b (§4.1, eq 4.14), per axis"
+            problems.append(Problem(i, to_text(g * p.u[i]), reason, assumption, False))
+    for t in terms:
+        if t.kind == "velocity" and not (t.state / p.x2[t.eq]).is_number:
+            reason = (
+                "couples the velocities of two axes through an unknown input gain (each axis takes its own "
+                f"damping -c*{p.x2[t.eq].name} only)"
+            )
+            problems.append(Problem(t.eq, t.text(), reason, LINEAR_VELOCITY, True))
+    p.derived.clear()
+    if problems:
+        return None, problems
+    axes, unknowns, lines, names = [], {}, [], []
+    k = 0
+    for i in range(p.n):
+        g, ax = gains[i], i + 1
+        B = _fresh(p, f"b_{ax}", g)
+        unknowns[B] = _param_unknown(p, B, g) if g.free_symbols else _known_gain(p, B, g)
+        sign = "positive" if unknowns[B].sign > 0 else "negative"
+        lines.append(f"axis {ax}: {B} = {to_text(g)}: the input gain of u[{ax}] (sign {sign})")
+        c = sp.expand(-sum((t.param * (t.state / p.x2[i]) for t in terms if t.eq == i and t.kind == "velocity"), 0))
+        C = None
+        if c != 0:
+            k += 1
+            C = _fresh(p, f"c_{ax}", c)
+            unknowns[C] = _derived(p, C, c)
+            lines.append(
+                f"theta_{k} = {C}/{B} = {to_text(sp.simplify(c / g))} of sbar[{ax}] = alpha y[{ax}] - zdot[{ax}] "
+                f"({C} = {to_text(c)} of -x2[{ax}])"
+            )
+            names.append(to_text(sp.simplify(c / g)))
+        rho, kappas = [], []
+        for j, (e, ts) in enumerate(_grouped([t for t in terms if t.eq == i], ("position",), order), start=1):
+            k += 1
+            rho.append(ast_text(sum_nodes([t.node for t in ts])))
+            K = _fresh(p, f"kappa_{ax}_{j}", e)
+            kappas.append(K)
+            unknowns[K] = _derived(p, K, e)
+            state = to_text(sum((t.state for t in ts), sp.S.Zero))
+            lines.append(
+                f"theta_{k} = {K}/{B} = {to_text(sp.simplify(e / g))} of the filtered regressor of "
+                f"rho = {state} (position only)"
+            )
+            names.append(to_text(sp.simplify(e / g)))
+        k += 1
+        lines.append(f"theta_{k} = 1/{B} = {to_text(sp.simplify(1 / g))} of w[{ax}] = kp y[{ax}] + kz zdot[{ax}]")
+        names.append(to_text(sp.simplify(1 / g)))
+        axes.append({"b": B, "c": C, "rho": tuple(rho), "kappa": tuple(kappas)})
+    lines.append(
+        "relaxes report eq 3.1's unit input gains (Ch. 3) to unknown diagonal gains of known sign, each axis "
+        "divided by its gain as in Ch. 4 (eqs 4.14-4.16); beyond the report, proved by the tool's own checks"
+    )
+    return _Plan("axes", {"n": p.n, "axes": tuple(axes)}, unknowns, lines, names), []
+
+
+def _known_gain(p: Plant, name: str, g: sp.Expr) -> Unknown:
+    """A known non-zero gain as a parameter with the bounds [g, g] (1/g still estimated, its true value known)."""
+    p.derived[name] = g
+    v = float(g)
+    return Unknown(name, v, v, v, 1 if v > 0 else -1)
 
 
 def _plan_rotor(

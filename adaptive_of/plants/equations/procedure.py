@@ -35,7 +35,7 @@ from ...design.model import Design
 from ...proof.prover import verify
 from ...spec.model import Spec, Unknown
 from ...spec.tables import Table, one_position
-from .. import coupled, scalar
+from .. import axes, coupled, scalar
 from ..protocol import Claim, PlantModel, SimplePlantClass
 from ..rotor_friction import procedure as rotor_friction
 from .classify import eq_name, read_plant
@@ -142,6 +142,9 @@ def _numbers(root: Table, p: Any, plan: Any) -> tuple[dict, dict]:
     if plan.procedure == "coupled":
         design, initial = coupled.read_numbers(root, p.n, len(plan.unknowns["theta"]), len(plan.unknowns["phi"]))
         return design, initial
+    if plan.procedure == "axes":
+        regressors = sum(len(ax["rho"]) for ax in plan.plant["axes"])
+        return axes.read_numbers(root, p.n, regressors, len(plan.estimate_names))
     raw_unknowns = {k: _raw_unknown(u) for k, u in plan.unknowns.items()}
     if plan.procedure == "gain":
         shadow = Table({"unknowns": {}, "design": root.raw("design"), "initial": root.raw("initial")}, root.source, "")
@@ -234,6 +237,8 @@ def build(spec: Spec) -> Design:
         raise exc
     if spec.plant["procedure"] == "gain":
         design = _build_gain(spec)
+    elif spec.plant["procedure"] == "axes":
+        design = axes.build(_inner(spec), tuple(spec.plant["estimate_names"]))
     else:
         design = _INNER[spec.plant["procedure"]].build(_inner(spec))
     # the estimates stand for the user's own parameters (c/m), not the procedure's names
@@ -393,13 +398,14 @@ def model(spec: Spec) -> PlantModel:
 def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     """The claims of the built-in class of the procedure (the scalar class's for the extended Ch. 4)."""
     procedure = run.spec.plant["procedure"]
-    return list(_INNER["scalar" if procedure == "gain" else procedure].claims(run, summary))
+    inner = {"gain": "scalar", "axes": "coupled"}.get(procedure, procedure)  # the filtered states' claims for axes
+    return list(_INNER[inner].claims(run, summary))
 
 
 def requirements(spec: Spec) -> dict[str, float]:
     """The default requirements of the procedure's class for the task (the rotor's velocity band ...)."""
     procedure = spec.plant["procedure"]
-    if procedure in (None, "gain"):
+    if procedure in (None, "gain", "axes"):
         return {}
     return dict(_INNER[procedure].requirements(_inner(spec)))
 
