@@ -12,7 +12,7 @@ from adaptive_of.spec.reader import DESIGNS_DIR
 
 BUILTINS = ("scalar_stabilization", "scalar_tracking", "coupled3", "cmg_rotor")  # the report's four designs
 #: the built-ins of the scope extensions of the equations class (issue 20)
-SCOPE_BUILTINS = ("ship_heading", "underwater_drag", "pendulum_gravity_known", "maglev")
+SCOPE_BUILTINS = ("ship_heading", "underwater_drag", "pendulum_gravity_known", "maglev", "two_mass_springs")
 # and the user plants: the pendulum in radians, the equations-class examples that design
 # and the rotor with the sigma-modification (six checks: lyapunov_bound besides the five)
 ALL_BUILTINS = (

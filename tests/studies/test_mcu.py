@@ -255,3 +255,9 @@ def test_the_pendulum_in_radians_on_cortex_m4f(toolchain, cli):
     rc, out, err = cli("mcu", "pendulum", "--t-end", "1", "--json")
     assert rc == 0, err
     assert json.loads(out)["cpu"] == "cortex-m4f"
+
+
+def test_two_axes_with_unknown_gains_are_bit_identical_on_the_m4f(toolchain):
+    """two_mass_springs (procedure axes, two commands per step): every command of the replay bit for bit."""
+    r = run_mcu("two_mass_springs", "cortex-m4f", T_END)
+    assert r.steps == 2001 and r.u_bitexact_steps == r.steps and r.max_abs_u_diff == 0.0 and r.fault == 0

@@ -111,8 +111,13 @@ def _plan_for(p: Plant, gains: list[sp.Expr], terms: list[Term]) -> tuple[_Plan 
     kinds = {t.kind for t in terms}
     unit = all(g == 1 for g in gains)
     if p.n > 1:
-        if not unit:
+        if any(g.free_symbols for g in gains):
             return _plan_axes(p, gains, terms, order)
+        if not unit:  # known gains only: the user scales u (as for n = 1)
+            i = next(i for i, g in enumerate(gains) if g != 1)
+            g = to_text(gains[i])
+            reason = f"has the input gain {g}; Ch. 3 takes a unit input gain (it is known: write the plant in ({g})*u)"
+            return None, [Problem(i, to_text(gains[i] * p.u[i]), reason, INPUT, False)]
         return _plan_coupled(p, terms, order), []
     g = gains[0]
     drift = [t for t in terms if t.kind == "position" and not t.param.free_symbols]
