@@ -164,3 +164,39 @@ def test_the_law_reads_no_velocity_and_u_is_uf_dot_plus_nu_uf():
         plus, minus = (np.array(f(x0 + sgn * h * v, known)[1]).ravel() for sgn in (1, -1))
         want = (plus - minus) / (2 * h) + d.values["nu"] * uf0
         assert u0 == pytest.approx(want, rel=1e-6, abs=1e-9)
+
+
+GANTRY = """name = "gantry"
+[plant]
+class = "equations"
+n = 2
+x2_dot = ["-c1/m1*x2[1] + u[1]/m1", "-9.81 - c2/m2*x2[2] + u[2]/m2"]
+[unknowns]
+m1 = { true = 5.0, lower = 1.0, upper = 10.0, sign = "positive" }
+m2 = { true = 2.0, lower = 0.5, upper = 4.0, sign = "positive" }
+c1 = { true = 1.0, lower = 0.0 }
+c2 = { true = 0.5, lower = 0.0 }
+[design]
+alpha = 2.0
+eta = 6.0
+lambda = 20.0
+nu = 5.0
+gamma = [5.0, 5.0, 5.0, 5.0, 5.0]
+[initial]
+x1 = [0.2, -0.1]
+x2 = [0.0, 0.0]
+y = [0.04, -0.02]
+z = [0.012, -0.006]
+theta_hat = [0.0, 1.0, 0.0, 0.0, 1.0]
+"""
+
+
+def test_a_known_gravity_through_an_unknown_gain_is_one_more_regressor_of_its_axis():
+    """A gantry's vertical axis: -9.81 through 1/m2 is estimated as m2 * 9.81 (kappa known, kappa/b unknown)."""
+    d = aof.derive(aof.parse_spec(GANTRY))
+    assert d.spec.plant["procedure"] == "axes" and d.passed and len(d.checks) == 5, d.failed
+    assert "rho = -9.81 (position only)" in " ".join(d.spec.plant["regressors"])
+    truths = _truths(d.design)
+    assert truths == pytest.approx([1.0, 5.0, 0.5, 2.0, 2.0], rel=1e-12)  # c1, m1, c2, kappa/b = m2 of -9.81, m2
+    run = aof.simulate(d, "continuous", 30.0)  # the weight is held up: x1[2] back at 0 (CVODES, the user's equations)
+    assert abs(float(run.columns["x1_2"][-1])) < 1e-6 and abs(float(run.columns["x1_1"][-1])) < 1e-6

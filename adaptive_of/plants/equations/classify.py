@@ -304,7 +304,8 @@ def classify_terms(p: Plant, gains: list[sp.Expr]) -> tuple[list[Term], list[Pro
                     )
                 )
                 continue
-            if (t.param == 1 or not t.param.free_symbols) and p.n > 1:
+            if (t.param == 1 or not t.param.free_symbols) and p.n > 1 and not gains[i].free_symbols:
+                # through an unknown gain a known term is one more regressor (procedure axes); else it is named
                 problems.append(Problem(i, t.text(), "is a known term (no unknown multiplies it)", NO_DRIFT, True))
                 continue
             kind, why = _kind(p, t.state)

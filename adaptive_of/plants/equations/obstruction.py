@@ -15,8 +15,8 @@ SCALAR_VELOCITY = (
 LINEAR_PARAMETERS = "the method needs the unknowns to enter linearly, as theta* times a regressor (report eqs 2.1, 3.1)"
 NO_DRIFT = (
     "the report's plants have no known drift: every term of F carries an unknown (report eqs 2.1, 3.1, 4.6); "
-    "the tool treats a known drift for n = 1 only (cancelled through a known gain, else one more regressor): "
-    "give it an unknown"
+    "the tool treats a known drift for n = 1 (cancelled through a known gain, else one more regressor) and for "
+    "several axes through unknown gains (one more regressor): give it an unknown"
 )
 INPUT = (
     "the method needs one input per velocity, x2' = F + G u with G constant and diagonal (report eq 3.1, conclusion)"
