@@ -10,7 +10,9 @@ the declared [unknowns] and the named known [constants]. The tool
    velocity, the odd sector-bounded friction tanh(a x2), or anything else;
 4. translates the classified plant into the spec of the matching built-in class (Ch. 2
    ``scalar``, Ch. 3 ``coupled``, Ch. 4 ``rotor_friction``) and calls that class's ``build``,
-   so that the laws and the proofs are the built-in code;
+   so that the laws and the proofs are the built-in code; beyond the report, Ch. 4's division
+   extended (``gain``, the one Ch. 4 builder) and several axes with unknown gains (``axes``, on
+   Ch. 3's filters);
 5. where no procedure applies, raises :class:`Obstruction` naming the equation, the term and
    the report's assumption it breaks, after designing and proving the rest (:func:`rest_of`).
 """
