@@ -128,18 +128,21 @@ def _verdicts(runs: list, summaries: list[dict]) -> int:
     return 0
 
 
-def _certificate(d: object) -> object:
-    """The design's certificate for its quantised runs, or None (no target, or a loop that does not settle)."""
+def _certificate(d: object, run_check: bool = True) -> object:
+    """The design's certificate for its quantised runs, or None (no target, or a loop that does not settle).
+
+    ``run_check=False`` (simulate: its claim uses the bounds only) skips the runs on the grid of periods."""
     from .studies.certify import certify
 
     if d.spec.target is None or not d.passed:
         return None
     try:
-        cert = certify(d)
+        cert = certify(d, run_check=run_check)
     except DesignError as exc:  # a loop with no operating point to certify: the runs say the rest
         print(f"certificate: none ({exc})")
         return None
-    print(f"certificate: period {cert.period_s:.6g} s, certified up to {cert.max_period_s:.6g} s; bounds "
+    upto = "certified up to" if run_check else "linearised limit (certify also runs the loop)"
+    print(f"certificate: period {cert.period_s:.6g} s, {upto} {cert.max_period_s:.6g} s; bounds "
           + ", ".join(f"{k} {v:.4g}" for k, v in cert.bounds.items()) + ("" if cert.passed else f"; NOT certified: "
           f"{cert.reason}"))  # fmt: skip
     return cert
@@ -155,7 +158,7 @@ def _simulate(args: argparse.Namespace) -> int:
     check_t_end(args.t_end)
     d = derive(args.design)
     modes = list(MODES) if args.mode == "all" else [args.mode]
-    cert = _certificate(d) if set(modes) - {"continuous"} else None
+    cert = _certificate(d, run_check=False) if set(modes) - {"continuous"} else None
     check = cert.check() if cert is not None else None
     runs = [simulate(d, mode, args.t_end, unproven=args.unproven, certificate=check) for mode in modes]
     files, summaries = run_files(runs)

@@ -17,7 +17,14 @@ in its period: ``dx_c = T f_c``, ``dr1 = T r2``).
   edge midpoints, centre), the frozen error loop's fixed point (Newton on the one-period map, no
   quantisation) and the spectral radius of its Jacobian; the smallest over the grid of the first
   period, on a geometric grid of ratio :data:`T_RATIO` from ``T_spec / 16``, at which the radius
-  reaches 1, refined by bisection.
+  reaches 1, refined by bisection (all grid points walk together, one mapped CasADi call per period);
+  then the run check: the linearisation is local and the estimates are in truth free, so the quantised C
+  loop is run for :data:`RUN_S` s from the spec's own initial state at the spec's period and at every
+  ``k / RUN_GRID`` of that limit from :data:`RUN_FROM` up, and ``max_period_s`` is the largest of these up
+  to which every run settles (``details["run_check"]`` lists them and the first failure). Measured on the
+  built-ins: near the linear limit a pendulum with known gravity enters a 400-count limit cycle (its
+  estimates swept out of the box by the saturation) and the maglev ball falls, both from a state 1 count
+  off the set-point, though the frozen loop is stable there.
 * ``bounds``: the full adaptive loop (estimates free) linearised at the settled operating point
   and at the points of its equilibrium manifold (the marginal directions) inside the box; the
   response to the quantisation errors, ``0.5 |sum h_enc| + 0.5 sum |h_enc| + 0.5 sum |h_dac|``
@@ -36,7 +43,9 @@ from __future__ import annotations
 
 import itertools
 import math
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
@@ -66,6 +75,14 @@ BISECTION_REL = 1.0e-4  # relative width the bisection stops at
 MARGINAL_RATE = 1.0e-6  # 1/s: an estimate mode slower than this (time constant > 11 days) is marginal
 IMPULSE_MAX = 2_000_000  # samples of impulse response at most
 IMPULSE_TAIL = 1.0e-9  # the response is summed until its state has decayed by this factor
+#: The run check: the quantised C loop from the spec's initial state, at the spec's period and at k/RUN_GRID of
+#: the linearised max period for k/RUN_GRID from RUN_FROM to 1 (those above the spec's period), RUN_S seconds each:
+#: the certified period is the largest up to which every one settles. Below RUN_FROM the linear margin is wide.
+RUN_GRID = 20
+RUN_FROM = 0.5
+RUN_S = 200.0
+RUN_POSITION_COUNTS = 10.0  # settled: over the last tenth, every position within this of the operating point
+RUN_SPEED_FRACTION = 0.01  # (a velocity set-point: |x2 - r2| within this fraction of the reference speed)
 
 
 @dataclass(frozen=True)
@@ -257,6 +274,55 @@ def loop_map(d: Derivation) -> LoopMap:
     return LoopMap(step, phi, ufun, inc, names, n, est_index, cpu)
 
 
+def _settles(design: Design, lm: LoopMap, period_s: float, pos_op: np.ndarray) -> tuple[bool, str]:
+    """Whether the quantised C loop at ``period_s`` from the spec's initial state settles (see :data:`RUN_S`)."""
+    spec = design.spec
+    traj = run_mode(replace(design, spec=replace(spec, target=replace(spec.target, rate_hz=1.0 / period_s))), "c",
+                    RUN_S)  # fmt: skip
+    cols = traj.columns
+    n = lm.ny
+    if traj.stats is not None and traj.stats.diverged:
+        return False, f"diverges at {traj.stats.diverged_at:g} s"
+    t = cols["t"]
+    late = t >= 0.9 * t[-1]
+
+    def col(name: str, i: int) -> np.ndarray:
+        return cols[name if n == 1 else f"{name}_{i + 1}"]
+
+    worst = 0.0
+    for i in range(n):
+        x1c = col("x1", i) * lm.cpu
+        if not np.all(np.isfinite(x1c)):
+            return False, "non-finite position"
+        if spec.reference.velocity:
+            speed = abs(spec.reference.setpoint or 0.0)
+            e2 = float(np.max(np.abs(col("x2", i)[late] - cols["r2"][late])))
+            if not e2 <= RUN_SPEED_FRACTION * speed:
+                return False, f"|x2 - r2| {e2:.3g} over the last tenth (> {RUN_SPEED_FRACTION:.0%} of {speed:g})"
+            continue
+        pos = (x1c - cols["r1"]) if lm.step.r1_tracked else x1c  # as the map's state (see _settled)
+        worst = max(worst, float(np.max(np.abs(pos[late] - pos_op[i]))))
+    if worst > RUN_POSITION_COUNTS:
+        return False, f"position {worst:.3g} counts off over the last tenth (> {RUN_POSITION_COUNTS:g})"
+    return True, ""
+
+
+def _run_limit(design: Design, lm: LoopMap, T0: float, t_lin: float, pos_op: np.ndarray) -> tuple[float, dict]:
+    """The largest period of the run grid up to which every grid run settles (0 when the spec's own does not)."""
+    first = math.ceil(RUN_FROM * RUN_GRID - 1e-9)
+    # t_lin * (k / RUN_GRID): the last is t_lin itself, bit for bit
+    grid = [T0] + [t_lin * (k / RUN_GRID) for k in range(first, RUN_GRID + 1) if t_lin * (k / RUN_GRID) > T0]
+    with ThreadPoolExecutor(max_workers=min(len(grid), os.cpu_count() or 1)) as pool:  # a C process each
+        results = list(pool.map(lambda T: _settles(design, lm, T, pos_op), grid))
+    ok_to, failure = 0.0, None
+    for T, (ok, why) in zip(grid, results, strict=True):
+        if not ok:
+            failure = {"period_s": T, "why": why}
+            break
+        ok_to = T
+    return ok_to, {"periods_run": grid, "first_failure": failure, "run_s": RUN_S}
+
+
 def _settled(design: Design, lm: LoopMap, t_end: float, settle_s: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
     """The last state of the nominal quantised C run and the settled part of its estimates."""
     traj = run_mode(design, "c", t_end)
@@ -303,6 +369,7 @@ class _Frozen:
         g = (w_next - w) / T
         self.g = ca.Function("g", [w, th, T], [g, ca.jacobian(g, w)])
         self.jac = ca.Function("J", [w, th, T], [ca.jacobian(w_next, w)])
+        self._maps: dict[int, ca.Function] = {}
 
     def fixed_point(self, w0: np.ndarray, th: np.ndarray, T: float) -> np.ndarray | None:
         """Newton on (map - identity) / T; None when it does not converge."""
@@ -322,28 +389,49 @@ class _Frozen:
     def radius(self, w: np.ndarray, th: np.ndarray, T: float) -> float:
         return float(np.max(np.abs(np.linalg.eigvals(np.asarray(self.jac(w, th, T))))))
 
+    def radii(self, W: np.ndarray, TH: np.ndarray, T: np.ndarray) -> np.ndarray:
+        """:meth:`radius` of many points at once (rows of ``W``, ``TH``; ``T`` per row): one mapped call."""
+        N = len(T)
+        if N not in self._maps:  # threads: the Jacobians of a batch are independent
+            self._maps[N] = self.jac.map(N, "thread", os.cpu_count() or 1)
+        J = np.asarray(self._maps[N](W.T, TH.T, np.asarray(T, dtype=float).reshape(1, -1)))
+        m = W.shape[1]
+        J = J.reshape(m, N, m).transpose(1, 0, 2)  # columns of the N Jacobians side by side -> (N, m, m)
+        return np.max(np.abs(np.linalg.eigvals(J)), axis=1)
 
-def _max_period(fr: _Frozen, w: np.ndarray, th: np.ndarray, T0: float) -> float:
-    """The first period at which the spectral radius reaches 1 (grid from T0/16, then bisection)."""
-    lo = T0 / 16.0
-    if fr.radius(w, th, lo) >= 1.0:
-        return 0.0
-    hi = lo
-    while True:
-        nxt = hi * T_RATIO
+
+def _max_periods(fr: _Frozen, W: np.ndarray, TH: np.ndarray, T0: float) -> np.ndarray:
+    """Per box point (rows), the first period at which the spectral radius reaches 1: on the geometric grid of
+    ratio :data:`T_RATIO` from T0/16, then bisection in the first bracket; 0 when already unstable at T0/16,
+    the last grid period when still stable at ``T0 * T_MAX_FACTOR`` ("at least"). All points move together."""
+    P = len(W)
+    out = np.full(P, np.nan)
+    T = T0 / 16.0
+    r = fr.radii(W, TH, np.full(P, T))
+    out[r >= 1.0] = 0.0
+    active = np.flatnonzero(r < 1.0)
+    lo, hi = np.full(P, np.nan), np.full(P, np.nan)
+    while active.size:
+        nxt = T * T_RATIO
         if nxt > T0 * T_MAX_FACTOR:
-            return hi  # still stable at the end of the search: "at least"
-        if fr.radius(w, th, nxt) >= 1.0:
-            lo, hi = hi, nxt
+            out[active] = T
             break
-        hi = nxt
-    while hi - lo > BISECTION_REL * lo:
-        mid = 0.5 * (lo + hi)
-        if fr.radius(w, th, mid) >= 1.0:
-            hi = mid
-        else:
-            lo = mid
-    return lo
+        r = fr.radii(W[active], TH[active], np.full(active.size, nxt))
+        crossed = active[r >= 1.0]
+        lo[crossed], hi[crossed] = T, nxt
+        active = active[r < 1.0]
+        T = nxt
+    bracket = np.flatnonzero(np.isfinite(lo))
+    while True:
+        sel = bracket[hi[bracket] - lo[bracket] > BISECTION_REL * lo[bracket]]
+        if not sel.size:
+            break
+        mid = 0.5 * (lo[sel] + hi[sel])
+        up = fr.radii(W[sel], TH[sel], mid) >= 1.0
+        hi[sel[up]] = mid[up]
+        lo[sel[~up]] = mid[~up]
+    out[bracket] = lo[bracket]
+    return out
 
 
 def _grid(box: list[tuple[float, float]]) -> list[np.ndarray]:
@@ -463,7 +551,8 @@ def _to_faces(th0: np.ndarray, v: np.ndarray, box: list[tuple[float, float]]) ->
     return [max(lo), min(hi)] if lo else []
 
 
-def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, settle_s: float = SETTLE_S) -> Certificate:
+def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, settle_s: float = SETTLE_S,
+            run_check: bool = True) -> Certificate:  # fmt: skip
     """The sampled-data certificate of a design's quantised target loop.
 
     Parameters
@@ -474,6 +563,10 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         Seconds of the nominal C run whose estimates make ``estimate_box``.
     settle_s : float
         The estimates held from this time of that run on make the box (before: the error transient).
+    run_check : bool
+        Run the C loop on the grid of periods below the linearised limit (see the module's method; about
+        10 to 25 s on 2 cores). Without it ``max_period_s`` is the linearised limit alone, which is what the
+        bounds' claim of a run and prove-c's envelope need (they use the bounds and the box, not the period).
 
     Returns
     -------
@@ -530,22 +623,34 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         pad = BOX_MARGIN * max(abs(lo_), abs(hi_)) + (hi_ - lo_)
         box.append((lo_ - pad, hi_ + pad))
     # --- largest period, frozen estimates over the box grid
-    periods, radii = [], []
-    failed_points = []
+    failed_points, Ws, THs = [], [], []
     for th in _grid(box):
         w = fr.fixed_point(w_settled, th, T_fp)
         if w is None:
             failed_points.append(th.tolist())
-            periods.append(0.0)
-            continue
-        radii.append(fr.radius(w, th, T0))
-        periods.append(_max_period(fr, w, th, T0))
-    max_period = float(min(periods))
-    # --- the full adaptive loop (estimates free) at the settled operating point, then along its
-    # marginal directions to the box's faces: the bounds and drifts are the largest over these points
-    X0 = last.copy()
+        else:
+            Ws.append(w)
+            THs.append(th)
+    periods, radii = [0.0] * len(failed_points), []
+    if Ws:
+        W, TH = np.array(Ws), np.array(THs)
+        radii = fr.radii(W, TH, np.full(len(W), T0)).tolist()
+        periods += _max_periods(fr, W, TH, T0).tolist()
+    linear_max_period = float(min(periods))
+    # --- the run check: the linearisation is local and the estimates are not frozen; from the spec's own initial
+    # state the loop can leave the box near the linear limit (saturation, estimates swept away), so the certified
+    # period is also one up to which the loop's own runs settle, on a grid of the linear one
+    X0 = last.copy()  # the operating point
     for k, j in enumerate(fr.free):
         X0[j] = w_settled[k]
+    max_period, runs = linear_max_period, None
+    if run_check:
+        runs = {"periods_run": [], "first_failure": None, "run_s": RUN_S}
+        if linear_max_period >= T0:
+            run_limit, runs = _run_limit(d.design, lm, T0, linear_max_period, X0[:n])
+            max_period = min(linear_max_period, run_limit)
+    # --- the full adaptive loop (estimates free) at the settled operating point, then along its
+    # marginal directions to the box's faces: the bounds and drifts are the largest over these points
     full = _Full(lm, T0)
     first = full.analyse(X0, est_names, box)
     points = [X0]
@@ -578,7 +683,10 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
     reasons = []
     if failed_points:
         reasons.append(f"no fixed point of the frozen loop at {len(failed_points)} box points")
-    if T0 > max_period:
+    if runs and runs["first_failure"] and runs["first_failure"]["period_s"] == T0:
+        reasons.append(f"the loop from the spec's initial state does not settle at its own period "
+                       f"({runs['first_failure']['why']})")  # fmt: skip
+    elif T0 > max_period:
         reasons.append(f"the period {T0:.6g} s exceeds the certified {max_period:.6g} s")
     if not all(math.isfinite(v) for v in bounds.values()):
         reasons.append("a quantisation bound is infinite (the linearised loop does not settle)")
@@ -611,6 +719,8 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
             float(max(radii)) if radii else math.nan,
         ],
         "max_period_per_box_point_s": [float(min(periods)), float(max(periods))],
+        "linear_max_period_s": linear_max_period,
+        "run_check": runs,  # None: not run (run_check=False)
         "box_points": len(periods),
         "marginal_modes": modes,
         "state_bounds": {nm: float(v) for nm, v in zip(lm.names, state_bound, strict=True)},
@@ -619,7 +729,10 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
     }
     method = ("CasADi one-period map of the generated step + RK4 ZOH plant, quantisers as additive errors; "
               f"max period: frozen-estimate Jacobian spectral radius on the box's 3^{len(box)} grid, geometric grid "
-              "+ bisection; bounds: l1 norm of the full loop's linearised impulse response (marginal modes removed); "
+              + (f"+ bisection, then the largest of its 1/{RUN_GRID} steps up to which the C loop settles from the "
+                 f"spec's initial state ({RUN_S:g} s runs)" if run_check else "+ bisection (no run check)")
+              + "; bounds: l1 norm of the full loop's linearised impulse response "
+              "(marginal modes removed); "
               "drift: second-order update of the marginal modes on those bounds")  # fmt: skip
     return Certificate(
         spec.name, T0, max_period, max_period / T0, bounds, region,

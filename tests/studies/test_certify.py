@@ -11,11 +11,14 @@ import pytest
 import adaptive_of as aof
 from adaptive_of.codegen.step import build_step
 from adaptive_of.sim import runs
+from adaptive_of.spec.reader import builtin_names
 from adaptive_of.studies.certify import certify
 
-from ..conftest import spec_text
+from ..conftest import SCOPE_BUILTINS, spec_text
 
-TARGETS = ("pendulum", "pendulum_eq", "cmg_rotor", "cmg_rotor_robust", "mass_spring_damper")
+#: Every built-in with a [target] that certify takes (attitude_ratefree's loop has more positions than velocities).
+TARGETS = ("pendulum", "pendulum_eq", "cmg_rotor", "cmg_rotor_robust", "mass_spring_damper", *SCOPE_BUILTINS)
+DECLINED = {"attitude_ratefree"}
 # Position bounds above the allowed 10 x measured (600 s run from the spec's initial state, after 60 s), kept as
 # strict expected failures so that a sharper argument shows: pendulum 10.16 counts, pendulum_eq 11.13, both
 # measured 1.002 (allowed 10.02). The line is contested: from another initial state the same loop settles 5 counts
@@ -51,33 +54,51 @@ def derivations():
 
 
 def errors(t: aof.Trajectory, cert, since: float) -> dict[str, float]:
-    """The run's largest deviations from the certificate's operating point from ``since`` on (all rows)."""
+    """The run's largest deviations from the certificate's operating point from ``since`` on (all rows, all axes)."""
     op = cert.region["operating_point"]
     cpu = t.counts_per_unit
     m = t["t"] >= since
-    tracked = "r1" in t
-    pos = t["x1"] * cpu - (t["r1"] * cpu if tracked else 0.0)
-    vel = t["x2"] - t["r2"] if tracked else t["x2"] - op["x2_1"]
-    return {
-        "position_counts": float(np.max(np.abs(pos[m] - op["pos_1"]))),
-        "velocity": float(np.max(np.abs(vel[m]))),
-        "command": float(np.max(np.abs(t["u"][m] - cert.details["u_operating"][0]))),
-    }
+    n = len(cert.details["u_operating"])
+
+    def col(name: str, i: int) -> np.ndarray:
+        return t[name if n == 1 else f"{name}_{i + 1}"]
+
+    tracked = "r1" in t.columns or "r1_1" in t.columns
+    out = {"position_counts": 0.0, "velocity": 0.0, "command": 0.0}
+    for i in range(n):
+        pos = col("x1", i) * cpu - (col("r1", i) * cpu if tracked else 0.0)
+        vel = col("x2", i) - col("r2", i) if tracked else col("x2", i) - op[f"x2_{i + 1}"]
+        dev = {
+            "position_counts": np.max(np.abs(pos[m] - op[f"pos_{i + 1}"])),
+            "velocity": np.max(np.abs(vel[m])),
+            "command": np.max(np.abs(col("u", i)[m] - cert.details["u_operating"][i])),
+        }
+        out = {k: max(out[k], float(dev[k])) for k in out}
+    return out
 
 
 def converges(d, period_s: float, t_end: float = 200.0) -> bool:
     """The C loop of ``d`` with only its period changed settles: no divergence, and over the last tenth of
-    the run the velocity error within 1 % of the reference speed (tracking) or the position within 10
+    the run the velocity error within 1 % of the reference speed (tracking) or every position within 10
     counts (stabilisation). The derivation does not depend on the rate, so only the target is replaced."""
     spec = d.spec
     design = replace(d.design, spec=replace(spec, target=replace(spec.target, rate_hz=1.0 / period_s)))
     t = runs.simulate(design, "c", t_end)
-    if t.stats.diverged or not np.all(np.isfinite(t["x1"])):
+    axes = [""] if "x1" in t.columns else sorted(c[2:] for c in t.columns if re.fullmatch(r"x1_\d+", c))
+    if t.stats.diverged or not all(np.all(np.isfinite(t["x1" + a])) for a in axes):
         return False
     m = t["t"] >= 0.9 * t_end
     if "r1" in t:
         return bool(np.max(np.abs(t["x2"][m] - t["r2"][m])) <= 0.01 * spec.reference.omega)
-    return bool(np.max(np.abs(t["x1"][m] * t.counts_per_unit)) <= 10.0)
+    return all(np.max(np.abs(t["x1" + a][m] * t.counts_per_unit)) <= 10.0 for a in axes)
+
+
+def test_every_built_in_with_a_target_is_certified_here_or_declined_with_its_reason(cli):
+    with_target = {n for n in builtin_names() if aof.load_spec(n).target is not None}
+    assert with_target == set(TARGETS) | DECLINED
+    for name in DECLINED:
+        rc, _, err = cli("certify", name)
+        assert rc == 1 and "the loop map needs" in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_a_rate_edited_in_the_text_is_the_rate_the_loop_runs(derivations):
@@ -117,7 +138,7 @@ def measured(certs, derivations):
             d = derivations[name]
             raw, stats = runs.run_c(runs.c_program(d.design), 600.0, 1)  # every sample, not a decimated row
             t = runs.loop_trajectory(d.design, build_step(d.design), "c", raw, stats)
-            assert len(t["t"]) == 600_001 and not stats.diverged
+            assert len(t["t"]) == round(600.0 * d.spec.target.rate_hz) + 1 and not stats.diverged
             cache[name] = errors(t, certs(name), SETTLE)
         return cache[name]
 
@@ -185,22 +206,19 @@ def test_the_box_holds_the_estimates_of_a_two_hour_run(name, certs):
 def test_the_loop_converges_at_0_9_max_period_and_stops_within_3_max_period(name, certs, derivations):
     d, t_max = derivations[name], certs(name).max_period_s
     assert converges(d, 0.9 * t_max)
-    # the measured loss of convergence: the first period, up from 0.9 max on a geometric grid (ratio
-    # 1.005 to 1.1 max, 1.05 beyond), at which the loop does not converge, then bisected between the
-    # last converging period and it. Convergence is not monotone in the period (mass_spring_damper
-    # fails at 1.0 max, converges at 1.005 max, fails in bursts near 1.05 max and converges at 10 Hz
-    # and below), hence the fine grid near max_period_s. It must come before 3 max: max_period_s >= 1/3 of it.
-    lo, hi = 0.9 * t_max, None
+    # the measured loss of convergence: the first period above max_period_s, on a geometric grid of ratio 1.05,
+    # at which the loop does not converge. Convergence is not monotone in the period (mass_spring_damper fails at
+    # 1.0 x its linearised limit, converges at 1.005 x, fails in bursts near 1.05 x and converges at 10 Hz and
+    # below): a coarser grid can only find a later failure, so the check below is not made easier by it.
+    # It must come before 3 max: max_period_s >= 1/3 of it.
+    lo, hi = t_max, None
     while lo < 3.0 * t_max:
-        nxt = min(lo * (1.005 if lo < 1.1 * t_max else 1.05), 3.0 * t_max)
+        nxt = min(lo * 1.05, 3.0 * t_max)
         if not converges(d, nxt):
             hi = nxt
             break
         lo = nxt
     assert hi is not None, "the loop still converges at every period up to 3 x max_period_s"
-    for _ in range(3):
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if converges(d, mid) else (lo, mid)
     print(f"\n{name}: max_period_s {t_max:.5g}, loss of convergence in ({lo:.5g}, {hi:.5g}] s = "
           f"({lo / t_max:.4f}, {hi / t_max:.4f}] x max_period_s")  # fmt: skip
     assert t_max >= hi / 3.0
@@ -223,12 +241,17 @@ def test_the_sigma_modified_rotor_has_no_marginal_direction(certs):
     assert cert.passed and all(math.isfinite(v) for v in cert.bounds.values())
 
 
-def test_the_certified_period_is_where_the_frozen_loop_loses_stability(certs):
-    """Just below max_period_s every box point's one-period Jacobian has spectral radius < 1, just above one has not."""
+@pytest.mark.parametrize("name", ["pendulum", "two_mass_springs"])
+def test_the_linear_limit_is_where_the_frozen_loop_loses_stability(name, certs):
+    """Just below the linearised limit every box point's one-period Jacobian has spectral radius < 1 (computed
+    here point by point, not by the certificate's batched walk), just above one has not; the certified period
+    is at most that limit."""
     from adaptive_of.studies.certify import _Frozen, _grid, loop_map  # noqa: PLC0415 - internals under test
 
-    cert = certs("pendulum")
-    lm = loop_map(aof.derive("pendulum"))
+    cert = certs(name)
+    t_lin = cert.details["linear_max_period_s"]
+    assert cert.max_period_s <= t_lin
+    lm = loop_map(aof.derive(name))
     fr = _Frozen(lm)
     box = list(cert.estimate_box["bounds"].values())
     op = np.array(list(cert.region["operating_point"].values()))
@@ -236,17 +259,15 @@ def test_the_certified_period_is_where_the_frozen_loop_loses_stability(certs):
     below, above = [], []
     for th in _grid([tuple(b) for b in box]):
         w = fr.fixed_point(w0, th, cert.period_s)
-        below.append(fr.radius(w, th, cert.max_period_s * (1 - 1e-3)))
-        above.append(fr.radius(w, th, cert.max_period_s * (1 + 1e-3)))
+        below.append(fr.radius(w, th, t_lin * (1 - 1e-3)))
+        above.append(fr.radius(w, th, t_lin * (1 + 1e-3)))
     assert max(below) < 1.0 <= max(above)
 
 
-def test_a_dac_too_coarse_for_the_task_says_so():
-    from ..conftest import spec_text
-
+def test_a_dac_too_coarse_for_the_task_says_so(certs):
     coarse = aof.parse_spec(spec_text("pendulum", {"dac_max = 2047": "dac_max = 15"}), "coarse.toml")
     cert = aof.certify(coarse)
-    fine = aof.certify("pendulum")
+    fine = certs("pendulum")
     assert any("DAC is too coarse" in n for n in cert.notes) and not fine.notes
     assert cert.bounds["position_counts"] > fine.bounds["position_counts"]
 
@@ -267,11 +288,27 @@ def test_the_main_job_writes_the_certificate_and_checks_its_runs_against_it(cli,
     assert not any("certified bounds" in c["claim"] for c in cont["claims"])  # no quantisers there
 
 
-def test_a_run_beyond_a_certified_bound_fails_its_claim():
-    d = aof.derive("pendulum")
-    check = aof.certify(d).check()
+def test_a_run_beyond_a_certified_bound_fails_its_claim(certs, derivations):
+    d = derivations["pendulum"]
+    check = certs("pendulum").check()
     check["bounds"] = {k: v / 1000.0 for k, v in check["bounds"].items()}  # a certificate the run must break
     s = aof.simulate(d, "c", 10.0, certificate=check).summary()
     claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
     assert claim["status"] == "fails" and "beyond" in claim["value"]
     assert "certified bounds" in aof.verdict(s)
+
+
+@pytest.mark.parametrize("name", TARGETS)
+def test_the_run_check_period_it_stops_at_is_one_where_the_loop_does_not_converge(name, certs, derivations):
+    """The certified period is the linear limit or the grid period below the run check's first failure; that
+    failure is confirmed here by the test's own convergence criterion (an absolute 10 counts, not the certificate's
+    distance from its operating point)."""
+    cert = certs(name)
+    rc = cert.details["run_check"]
+    assert rc["periods_run"][0] == cert.period_s and cert.max_period_s in rc["periods_run"]
+    if rc["first_failure"] is None:
+        assert cert.max_period_s == cert.details["linear_max_period_s"]
+        return
+    failed = rc["first_failure"]["period_s"]
+    assert cert.max_period_s == max(T for T in rc["periods_run"] if T < failed)
+    assert not converges(derivations[name], failed)
