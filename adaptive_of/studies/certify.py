@@ -33,7 +33,8 @@ in its period: ``dx_c = T f_c``, ``dr1 = T r2``).
   ``-ln|lambda| / T`` is below :data:`MARGINAL_RATE`; their left eigenvectors ``w`` move, per
   sample, by at most ``|w^T B| q + 1/2 d^T |H_w| d`` (``H_w`` the Hessian of ``w^T`` map, ``d``
   the state and quantiser bounds): ``drift_per_hour`` of each estimate is that, times the
-  samples of an hour, through the right eigenvectors.
+  samples of an hour, through the right eigenvectors, plus twice the estimate's own bound (the
+  non-marginal part of its motion stays within it at any two instants).
 
 The argument is local (a linearisation; the second-order drift term is the only nonlinear one),
 stated as such in ``region``.
@@ -106,7 +107,8 @@ class Certificate:
     marginal : tuple of str
         The estimates with a component in an unexcited (eigenvalue 1) direction.
     drift_per_hour : dict
-        Estimate name -> bound on how far the quantisation moves it in an hour.
+        Estimate name -> bound on how far the quantisation moves it in an hour: the drift of its marginal
+        modes plus twice its bounded fluctuation about them (``details["state_bounds"]``).
     method : str
         One line.
     seconds : float
@@ -674,7 +676,11 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         "command": float(max(r.command for r in results)),
     }
     marginal_names = first.marginal
-    drift = {nm: float(max(r.drift.get(nm, 0.0) for r in results)) for nm in marginal_names}
+    # an hour's change of an estimate: its marginal modes' drift plus twice the bounded part about the manifold
+    # (the non-marginal modes' response to the quantisers, within +-state_bound at any two instants): maglev's
+    # theta_hat_1 has a marginal share of 3e-5 (drift 9e-9 an hour) but wanders by 5e-6 within its 4.8e-5 bound
+    drift_marginal = {nm: float(max(r.drift.get(nm, 0.0) for r in results)) for nm in marginal_names}
+    drift = {nm: drift_marginal[nm] + 2.0 * float(state_bound[lm.names.index(nm)]) for nm in marginal_names}
     unstable = [u for r in results for u in r.unstable]
     modes = first.modes
     x2_op = X0[n : 2 * n]
@@ -720,6 +726,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         ],
         "max_period_per_box_point_s": [float(min(periods)), float(max(periods))],
         "linear_max_period_s": linear_max_period,
+        "drift_marginal_per_hour": drift_marginal,  # the marginal modes' part of drift_per_hour alone
         "run_check": runs,  # None: not run (run_check=False)
         "box_points": len(periods),
         "marginal_modes": modes,

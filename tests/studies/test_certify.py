@@ -224,11 +224,18 @@ def test_the_loop_converges_at_0_9_max_period_and_stops_within_3_max_period(name
     assert t_max >= hi / 3.0
 
 
-def test_the_unmodified_rotor_names_its_marginal_estimates_and_its_hour_stays_within_their_drift(certs):
+def test_the_unmodified_rotor_names_its_marginal_estimates(certs):
     cert = certs("cmg_rotor")
     assert set(cert.marginal) >= {"theta_hat_3"}  # the friction estimate f/b: constant speed does not excite it
     assert all(math.isfinite(cert.drift_per_hour[m]) and cert.drift_per_hour[m] > 0 for m in cert.marginal)
-    t = aof.simulate("cmg_rotor", mode="c", t_end=3960.0)  # the hour after the box's settling time
+
+
+@pytest.mark.parametrize("name", TARGETS)
+def test_the_hour_after_settling_moves_each_marginal_estimate_within_its_drift_bound(name, certs):
+    cert = certs(name)
+    if not cert.marginal:
+        pytest.skip("no marginal estimate")
+    t = aof.simulate(name, mode="c", t_end=3960.0)  # the hour after the box's settling time
     i0 = int(np.searchsorted(t["t"], 360.0))
     for est in cert.marginal:
         v = t[f"xc_{est}"]
