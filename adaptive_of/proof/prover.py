@@ -184,7 +184,15 @@ class Prover:
 
     def D(self, expr: sp.Expr) -> sp.Expr:
         r"""Time derivative along the closed loop: :math:`\sum_v \partial_v e \cdot \dot v`."""
-        return sum((sp.diff(expr, v) * self.field[v] for v in expr.free_symbols if v in self.field), sp.S.Zero)
+        # term by term: a sum's terms each hold few of the states, so differentiating each term only by the
+        # states in it is O(size), where diff(expr, v) for every state walks the whole sum each time (O(size *
+        # states)); the terms' derivatives by v are summed before the product with v-dot, as diff(expr, v) is
+        by_state: dict[sp.Symbol, list[sp.Expr]] = {}
+        for term in sp.Add.make_args(expr):
+            for v in term.free_symbols:
+                if v in self.field:
+                    by_state.setdefault(v, []).append(sp.diff(term, v))
+        return sp.Add(*(sp.Add(*parts) * self.field[v] for v, parts in by_state.items()))
 
     def D_sx(self, sx: ca.SX) -> ca.SX:
         """The same derivative computed by CasADi alone (for the numeric cross-check)."""
@@ -249,17 +257,24 @@ class Prover:
         return None, -2.0, 2.0 - -2.0, 1.0
 
 
-def _identity(prover: Prover, lhs: sp.Expr, rhs: sp.Expr, lhs_sx: ca.SX, rhs_sx: ca.SX) -> tuple[bool, str]:
-    ok, residual = prove_zero(lhs - rhs)
+def _identity(prover: Prover, lhs: list[sp.Expr], rhs: list[sp.Expr], lhs_sx: ca.SX, rhs_sx: ca.SX) -> tuple[bool, str]:
+    """``lhs == rhs`` component by component in SymPy, then one numeric cross-check of the whole vector.
+
+    The cross-check runs once over all components (one graph, shared subexpressions), not once per
+    component: a vector of n components costs O(n), not O(n^2).
+    """
+    for i, (left, right) in enumerate(zip(lhs, rhs, strict=True)):
+        ok, residual = prove_zero(left - right)
+        if not ok:
+            where = f"component {i + 1}: " if len(lhs) > 1 else ""
+            x2 = any(s.name.startswith("x2") for s in residual.free_symbols)
+            return False, f"{where}residual {_short(residual)}{' (it contains the unmeasured x2)' if x2 else ''}"
     num = prover.numeric_max(lhs_sx, rhs_sx)
-    if ok and math.isinf(num):
+    if math.isinf(num):
         return False, "SymPy proves it, but at the spec's numbers CasADi evaluates it to inf or nan"
-    if ok and num > 1e-8:
+    if num > 1e-8:
         return False, f"SymPy proves it but CasADi disagrees numerically ({num:.2e}): converter fault"
-    if ok:
-        return True, f"numeric cross-check {num:.1e}"
-    hint = " (it contains the unmeasured x2)" if any(s.name.startswith("x2") for s in residual.free_symbols) else ""
-    return False, f"residual {_short(residual)}{hint}"
+    return True, f"numeric cross-check {num:.1e}"
 
 
 def check_constraints(design: Design) -> CheckResult:
@@ -319,11 +334,7 @@ def check_estimates(design: Design, prover: Prover) -> CheckResult:
     for claim in design.estimates:
         lhs_list = [prover.D(e) for e in prover.sym(claim.estimate)]
         rhs_list = prover.sym(claim.needed)
-        ok, detail = True, ""
-        for lhs, rhs in zip(lhs_list, rhs_list, strict=True):
-            ok, detail = _identity(prover, lhs, rhs, prover.D_sx(claim.estimate), claim.needed)
-            if not ok:
-                break
+        ok, detail = _identity(prover, lhs_list, rhs_list, prover.D_sx(claim.estimate), claim.needed)
         ok_all &= ok
         verdict = "holds" if ok else "FAILS"
         parts.append(f"{claim.label} ({claim.source}) {verdict}: {detail}")
@@ -347,18 +358,15 @@ def check_identity(design: Design, prover: Prover) -> CheckResult:
         if not lemma_lncosh():
             return CheckResult("lyapunov_identity", False, "lemma ln cosh = stable form failed")
         lemmas = "; lemma |x| + log1p(exp(-2|x|)) - ln 2 = ln cosh x, (ln cosh)' = tanh: proved"
-    ok, detail = _identity(prover, Vdot, claimed + pert, prover.D_sx(L.V), L.claimed + L.perturbation)
+    ok, detail = _identity(prover, [Vdot], [claimed + pert], prover.D_sx(L.V), L.claimed + L.perturbation)
     parts = [f"dV/dt - ({L.claimed_text}) {'== 0' if ok else 'is not 0'}: {detail}"]
     for decay in L.decays:
         sig = prover.sym(decay.signal)
         (rate,) = prover.sym(decay.rate)
-        dok, ddetail = True, ""
-        for i, e in enumerate(sig):
-            dsx = prover.D_sx(decay.signal[i])
-            dok, ddetail = _identity(prover, prover.D(e), -rate * e, dsx, -decay.rate * decay.signal[i])
-            if not dok:
-                ddetail = f"component {i + 1}: {ddetail}"
-                break
+        lhs = [prover.D(e) for e in sig]
+        dok, ddetail = _identity(
+            prover, lhs, [-rate * e for e in sig], prover.D_sx(decay.signal), -decay.rate * decay.signal
+        )
         ok &= dok
         parts.append(f"{decay.label} {'holds' if dok else 'FAILS'}: {ddetail}")
     return CheckResult("lyapunov_identity", ok, "; ".join(parts) + lemmas)
@@ -551,7 +559,7 @@ def check_bound_sigma(design: Design, prover: Prover) -> CheckResult:
     cert_sx = -half * sum((r.weights[i] * (r.estimates[i] - r.theta_0[i]) ** 2 for i in range(n)), ca.SX(0))
     (lhs,) = prover.sym(L.claimed)
     (rhs,) = prover.sym(bound_sx + cert_sx)
-    ok, detail = _identity(prover, lhs, rhs, L.claimed, bound_sx + cert_sx)
+    ok, detail = _identity(prover, [lhs], [rhs], L.claimed, bound_sx + cert_sx)
     parts = [
         "V-dot = -k s^2 [- sector] - (sigma/2)|e|_w^2 + (sigma/2)|theta* - theta_0|_w^2 (e = theta_hat + beta - theta*)"
         f" - (sigma/2) sum_i w_i (theta_hat_i + beta_i - theta_0_i)^2 {'proved' if ok else 'FAILS'} ({detail})"
@@ -617,7 +625,7 @@ def check_bound_dead_zone(design: Design) -> CheckResult:
     needed = [c.needed for c in design.estimates]  # N_i: no switch in it
     rest = inside.expand(L.claimed - sum((r.weights[i] * r.tildes[i] * needed[i] for i in range(n)), ca.SX(0)))
     (rhs,) = to_sympy([rest])
-    ok, detail = _identity(pin, pin.D(V), rhs, pin.D_sx(L.V), rest)
+    ok, detail = _identity(pin, [pin.D(V)], [rhs], pin.D_sx(L.V), rest)
     ok &= all(zero)
     frozen = "proved" if all(zero) else f"FAILS for {', '.join(b for b, z in zip(r.betas, zero, strict=True) if not z)}"
     parts.append(

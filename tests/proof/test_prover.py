@@ -1,12 +1,13 @@
 """The checker on known-bad laws, through the library: every one-law mutation, leaks, report typos, broken bounds."""
 
+import casadi as ca
 import pytest
 import sympy as sp
 
 import adaptive_of as aof
 from adaptive_of.pipeline.loading import load_spec, parse_spec
 from adaptive_of.pipeline.steps import build_design, law_texts
-from adaptive_of.proof.prover import prove_zero
+from adaptive_of.proof.prover import Prover, _identity, prove_zero
 
 from ..conftest import BUILTINS, SPECS, spec_text
 
@@ -188,3 +189,41 @@ def test_a_rounded_coefficient_is_not_the_exact_one():
 def test_exact_constants_are_not_leaks():
     d = _derive("scalar_stabilization", {'f = "x1"': 'f = "sin(0.3*x1)/3"'})
     assert d.passed and "#" not in _checks(d)["realizable"].detail
+
+
+@pytest.mark.parametrize("name", ["cmg_rotor", "coupled3", "underwater_drag"])
+def test_the_time_derivative_term_by_term_is_the_whole_expression_s(name):
+    design = build_design(load_spec(name))
+    prover = Prover(design)
+    (V,) = prover.sym(design.lyapunov.V)
+    # the chain rule over the whole expression, state by state (an independent computation)
+    whole = sum((sp.diff(V, v) * prover.field[v] for v in V.free_symbols if v in prover.field), sp.S.Zero)
+    assert sp.expand(prover.D(V) - whole) == 0
+    assert prover.D(V) != 0 and prover.D(sp.S(7)) == 0
+    s = next(iter(v for v in V.free_symbols if v in prover.field))
+    assert sp.expand(prover.D(s**2 + V) - whole - 2 * s * prover.field[s]) == 0
+
+
+def _vector_claim():
+    """coupled3's W_tilde estimate (3 components): the prover, the claim, D of each component and the needed."""
+    design = build_design(load_spec("coupled3"))
+    prover = Prover(design)
+    claim = next(c for c in design.estimates if c.estimate.numel() == 3)
+    return prover, claim, [prover.D(e) for e in prover.sym(claim.estimate)], prover.sym(claim.needed)
+
+
+def test_a_vector_identity_holds_and_a_wrong_component_is_named():
+    prover, claim, lhs, rhs = _vector_claim()
+    assert _identity(prover, lhs, rhs, prover.D_sx(claim.estimate), claim.needed)[0]
+    for i in range(3):
+        wrong = [r + (sp.Symbol("x1[1]") if k == i else 0) for k, r in enumerate(rhs)]
+        ok, detail = _identity(prover, lhs, wrong, prover.D_sx(claim.estimate), claim.needed)
+        assert not ok and detail.startswith(f"component {i + 1}: residual")
+
+
+def test_the_one_numeric_cross_check_covers_every_component():
+    prover, claim, lhs, rhs = _vector_claim()
+    for i in range(3):  # SymPy's side right, CasADi's off in component i only: a converter fault
+        off = ca.vertcat(*[claim.needed[k] + (1e-3 if k == i else 0) for k in range(3)])
+        ok, detail = _identity(prover, lhs, rhs, prover.D_sx(claim.estimate), off)
+        assert not ok and "CasADi disagrees" in detail
