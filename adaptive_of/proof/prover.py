@@ -17,6 +17,7 @@ from ..core.sympy_bridge import lncosh, symbol, to_sympy, to_text
 from ..design.model import REALIZABLE_KINDS, Design, NegSquare, QuadForm, Sector
 from ..design.split import sign_as_abs, zero_by_exponentials
 from .interval import Interval, interval
+from .laurent import Expander, NotExpandableError
 
 CHECKS = ("constraints", "realizable", "estimate_derivative", "lyapunov_identity", "lyapunov_sign")
 #: The sixth check, run only for a design with a robust modification (``[design] robust``).
@@ -40,12 +41,21 @@ def _short(expr: sp.Expr, limit: int = 400) -> str:
 def prove_zero(expr: sp.Expr) -> tuple[bool, sp.Expr]:
     """Decide ``expr == 0`` identically by expansion, then over a common denominator.
 
+    The expansion is tried first exactly over the rationals (:class:`~.laurent.Expander`): a 0
+    there is a proof and ends the test; anything else (not 0, or refused) goes on to SymPy's.
+
     Transcendental atoms (tanh, lncosh, sin, ...) are treated as independent symbols, so a
     True answer is a proof; a False answer returns the simplified residual. A residual with
     trigonometric atoms is retried with them written as exponentials. ``sign(u)`` is
     read as ``|u|/u`` (the derivative of ``u|u|/2``, equal away from u = 0 and by continuity).
     """
-    e = sp.expand(sign_as_abs(expr))
+    e = sign_as_abs(expr)
+    try:  # exact Laurent expansion first: fast, and 0 there is a proof
+        if not Expander().convert(e):
+            return True, sp.S.Zero
+    except NotExpandableError:  # oo, 1/0, an unknown object in it: SymPy's own rules decide
+        pass
+    e = sp.expand(e)
     if e == 0:
         return True, sp.S.Zero
     num, den = sp.fraction(sp.together(e))
