@@ -191,6 +191,7 @@ def bench(progress: bool = True) -> dict[str, Any]:
         exe4 = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, 4))
         results["realtime_factor_4_substeps"], _ = _realtime_factor(exe4)
     say("Monte Carlo batch runner on Dask: 1 worker, then 2")
+    results["machine_scaling_2_processes"] = _machine_scaling(exe)
     results.update(_montecarlo(results["realtime_factor"] * spec.target.rate_hz))
     # per CPU second, batch over single loop: what the other jobs on a shared machine do not change
     results["mc_cpu_over_single_loop_cpu"] = round(
@@ -245,6 +246,24 @@ def _realtime_factor(exe: Path, seconds: float = 3600.0) -> tuple[float, float]:
     return round(seconds / statistics.median(walls), 1), round(seconds / max(statistics.median(cpus), 1e-9), 1)
 
 
+def _machine_scaling(exe: Path, seconds: float = 3600.0) -> float:
+    """Two C loops at once over one, in throughput (the best of 3 each): what this machine allows any 2-worker
+    campaign, the ceiling against which ``mc_scaling_2_workers`` reads (a shared VM's second core is often less
+    than a core)."""
+
+    def wall(k: int) -> float:
+        t0 = time.perf_counter()
+        cmd = [str(exe), "--t-end", repr(seconds), "--every", "1000000000"]
+        procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL) for _ in range(k)]
+        if any(pr.wait() != 0 for pr in procs):
+            raise AdaptiveOfError(f"{exe.name} failed in the 2-process measurement")
+        return time.perf_counter() - t0
+
+    one = min(wall(1) for _ in range(3))
+    two = min(wall(2) for _ in range(3))
+    return round(2.0 * one / two, 3)
+
+
 def _with_substeps(g: Generated, step: Any, spec: Any, model: Any, substeps: int) -> Generated:
     """The generated files with the simulated plant integrated by ``substeps`` RK4 steps a sample."""
     p = step.prefix
@@ -272,7 +291,7 @@ def _agreement(exe: Path, other: Path, cpu: float, seconds: float = 20.0) -> dic
     }
 
 
-def _montecarlo(loop_steps_per_s: float, runs: int = 1200, t_end: float = 10.0) -> dict[str, Any]:
+def _montecarlo(loop_steps_per_s: float, runs: int = 2400, t_end: float = 10.0) -> dict[str, Any]:
     """Closed-loop steps per second per core of the batch runner, and its throughput on 2 workers over 1.
 
     Each cluster is warmed up first (worker start, the design and its C batch built in each worker),
@@ -382,8 +401,8 @@ def table(r: dict[str, Any]) -> str:
          "(x the single loop's); per CPU second of the batch", f"{r['mc_steps_per_s_per_core']:.3g} "
          f"({r['mc_over_single_loop']:.2f}x); {r['mc_steps_per_batch_cpu_s']:.3g} "
          f"({r['mc_cpu_over_single_loop_cpu']:.2f}x)"),
-        ("Monte Carlo throughput, 2 workers over 1 (load average during the bench)",
-         f"{r['mc_scaling_2_workers']:.2f}x (load {r['mc_load_average']:.1f})"),
+        ("Monte Carlo throughput, 2 workers over 1 (this machine's own: 2 C loops at once over 1; load average)",
+         f"{r['mc_scaling_2_workers']:.2f}x ({r['machine_scaling_2_processes']:.2f}x; load {r['mc_load_average']:.1f})"),
         ("derive of generated coupled plants, n = " + ", ".join(k for k in r["derive_scaling"] if k.isdigit())
          + f" (n = {DERIVE_AXES[-1]} over {HEADLINE_DESIGN}'s derive)",
          ", ".join(f"{v:.1f} s" if isinstance(v, float) else "over budget" for k, v in r["derive_scaling"].items()

@@ -689,7 +689,7 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
     try:
         size = task_size(cs.runs, n_workers, cs.t_end * d.spec.target.rate_hz, cs.controller == "design")
         chunks = [items[k : k + size] for k in range(0, len(items), size)]
-        t1 = time.perf_counter()
+        t1, c1 = time.perf_counter(), time.process_time()
         # the context is a few kB (the spec, the loop's path, the options): sent with each task
         futures = client.map(_chunk, [ctx] * len(chunks), chunks, pure=False)
         bar = Progress(f"montecarlo {d.spec.name} ({cs.controller})", float(cs.runs),
@@ -705,7 +705,7 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
             except Exception as exc:  # a worker that cannot import adaptive_of, a killed worker: one line
                 raise AdaptiveOfError(f"a campaign task failed on a Dask worker: {type(exc).__name__}: {exc}") from exc
             bar.update(float(len(rows)))
-        t_runs = time.perf_counter() - t1
+        t_runs, c_runs = time.perf_counter() - t1, time.process_time() - c1
     finally:
         if own:
             client.close()
@@ -726,6 +726,7 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
         "wall_s": round(time.perf_counter() - t_start, 3),
         "cluster_start_s": round(t_cluster, 3),
         "runs_s": round(t_runs, 3),
+        "client_cpu_s": round(c_runs, 3),  # this process (client, and the scheduler of a local cluster) meanwhile
         "runs_per_s": round(cs.runs / t_runs, 3),
         "steps_per_s": round(samples / t_runs, 1),
         "steps_per_s_per_worker": round(samples / t_runs / n_workers, 1),
