@@ -6,11 +6,17 @@ import argparse
 import json
 import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 
 from .core.errors import AdaptiveOfError, DesignError, MissingExtraError, SpecError, VerificationError
 from .core.version import __version__
+
+#: Seconds of the budget (at most a tenth of it) kept for the exit after a derive stopped at its limit
+#: (unwinding SymPy, the interpreter's shutdown with casadi and sympy loaded: 0.6 to 0.9 s measured),
+#: so that the command ends within it.
+_EXIT_S = 2.0
 
 
 def _out_folder(path: str) -> Path:
@@ -38,6 +44,7 @@ def _designs(args: argparse.Namespace) -> int:
 
 
 def _derive(args: argparse.Namespace) -> int:
+    from .core.budget import limit
     from .output import report
     from .output.fsio import write_text_atomic
     from .pipeline.steps import derive
@@ -49,7 +56,10 @@ def _derive(args: argparse.Namespace) -> int:
         if not where.parent.resolve().is_dir():
             raise SpecError(f"cannot write the report: no folder {where.parent}")
     try:
-        d = derive(args.design, args.max_seconds)
+        # the budget counts from the command's start (before casadi and sympy are imported), less the exit's share
+        seconds = limit(args.max_seconds)
+        reserve = min(_EXIT_S, seconds / 10.0) if seconds is not None else 0.0
+        d = derive(args.design, 0.0 if seconds is None else seconds, started=args.started - reserve)
     except DesignError as exc:
         # a plant the method does not cover: --json still gets a structured answer (the class's
         # obstruction: equation, term, assumption), then the one-line error and exit 1
@@ -419,7 +429,9 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point; exit 0 on success, 1 when a check, a claim or the design fails, 2 on invalid input."""
+    started = time.monotonic()
     args = parser().parse_args(argv)
+    args.started = started
     try:
         return args.run(args)
     except SpecError as exc:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import signal
 import threading
+import time
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -38,10 +39,12 @@ def limit(seconds: float | None = None) -> float | None:
 
 
 @contextmanager
-def budget(seconds: float | None, what: str) -> Iterator[None]:
+def budget(seconds: float | None, what: str, started: float | None = None) -> Iterator[None]:
     """Run the block within ``seconds`` of wall time, else raise SpecError ("too expensive: ...").
 
-    The timer is SIGALRM, so the limit holds in the main thread of a Unix process; elsewhere (a
+    ``started``: the ``time.monotonic()`` the limit counts from (default: now), so that a command's own
+    start (its imports, reading the spec) is inside the limit. The timer is SIGALRM, so the limit holds
+    in the main thread of a Unix process; elsewhere (a
     worker thread) the block runs without one. SymPy's expansion is Python and stops at once; a
     long call inside CasADi's C++ stops when it returns.
     """
@@ -52,9 +55,10 @@ def budget(seconds: float | None, what: str) -> Iterator[None]:
     def expire(signum: int, frame: object) -> None:
         raise _Expired
 
+    left = seconds if started is None else seconds - (time.monotonic() - started)
     previous = signal.signal(signal.SIGALRM, expire)
-    signal.setitimer(signal.ITIMER_REAL, seconds)
-    try:
+    try:  # armed inside: a limit already spent expires here, as a SpecError too
+        signal.setitimer(signal.ITIMER_REAL, max(left, 1e-3))  # 0 would disarm the timer
         yield
     except _Expired:
         raise SpecError(

@@ -42,7 +42,7 @@ def sympy_of(expr: ca.SX) -> list[sp.Expr]:
     return to_sympy([expr])
 
 
-def derive(spec: Spec | str | Path, max_seconds: float | None = None) -> Derivation:
+def derive(spec: Spec | str | Path, max_seconds: float | None = None, started: float | None = None) -> Derivation:
     """Build a design's laws symbolically and prove them.
 
     Parameters
@@ -52,6 +52,9 @@ def derive(spec: Spec | str | Path, max_seconds: float | None = None) -> Derivat
     max_seconds : float, optional
         The CPU budget of build and proof (default ``$ADAPTIVE_OF_MAX_SECONDS``, else 30 s; 0 for
         none): a spec within the expression limits that would take longer is a SpecError.
+    started : float, optional
+        The ``time.monotonic()`` the budget counts from (default: this call); the command line passes
+        its own start, so that ``adaptive-of derive`` ends, imports included, within the limit.
 
     Returns
     -------
@@ -71,7 +74,7 @@ def derive(spec: Spec | str | Path, max_seconds: float | None = None) -> Derivat
     """
     t0 = time.perf_counter()
     spec = as_spec(spec)
-    with budget(limit(max_seconds), f"derive of {spec.source}"):
+    with budget(limit(max_seconds), f"derive of {spec.source}", started):
         design = build_design(spec)
         checks = verify(design)
         laws = law_texts(design)

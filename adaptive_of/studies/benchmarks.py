@@ -402,7 +402,8 @@ def table(r: dict[str, Any]) -> str:
          f"({r['mc_over_single_loop']:.2f}x); {r['mc_steps_per_batch_cpu_s']:.3g} "
          f"({r['mc_cpu_over_single_loop_cpu']:.2f}x)"),
         ("Monte Carlo throughput, 2 workers over 1 (this machine's own: 2 C loops at once over 1; load average)",
-         f"{r['mc_scaling_2_workers']:.2f}x ({r['machine_scaling_2_processes']:.2f}x; load {r['mc_load_average']:.1f})"),
+         f"{r['mc_scaling_2_workers']:.2f}x ({r['machine_scaling_2_processes']:.2f}x; "
+         f"load {r['mc_load_average']:.1f})"),
         ("derive of generated coupled plants, n = " + ", ".join(k for k in r["derive_scaling"] if k.isdigit())
          + f" (n = {DERIVE_AXES[-1]} over {HEADLINE_DESIGN}'s derive)",
          ", ".join(f"{v:.1f} s" if isinstance(v, float) else "over budget" for k, v in r["derive_scaling"].items()

@@ -127,7 +127,7 @@ def test_a_derive_beyond_its_cpu_budget_exits_2_naming_the_limit(cli, tmp_path):
     path.write_text(spec_text("scalar_stabilization", {'f = "x1"': 'f = "(x1+1)**1000"'}))  # minutes of SymPy
     t0 = time.perf_counter()
     rc, out, err = cli("derive", str(path), "--max-seconds", "2")
-    assert rc == 2 and "too expensive" in err and "2 s" in err and len(err.strip().splitlines()) == 1
+    assert rc == 2 and "too expensive" in err and "2 s" in err and len(err.strip().splitlines()) == 1, err
     assert time.perf_counter() - t0 < 30.0  # it stopped at its limit, not minutes later
     import adaptive_of as aof
 
