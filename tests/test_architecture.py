@@ -157,6 +157,7 @@ def test_no_module_outside_plants_names_a_plant_class_or_its_symbols():
         if m.startswith("adaptive_of.plants"):
             continue
         tree = ast.parse(path.read_text())
+        docstrings = _docstrings(tree)
         for node in ast.walk(tree):
             texts = []
             if isinstance(node, ast.Constant) and isinstance(node.value, str):
@@ -166,7 +167,7 @@ def test_no_module_outside_plants_names_a_plant_class_or_its_symbols():
             elif isinstance(node, ast.Attribute):
                 texts = [node.attr]
             for text in texts:
-                if isinstance(node, ast.Constant) and _is_docstring(tree, node):
+                if isinstance(node, ast.Constant) and id(node) in docstrings:
                     continue
                 hits = sorted(w for w in words if _names(text, w))
                 if hits:
@@ -183,13 +184,15 @@ def _names(text: str, word: str) -> bool:
     )
 
 
-def _is_docstring(tree: ast.AST, const: ast.Constant) -> bool:
+def _docstrings(tree: ast.AST) -> set[int]:
+    """The ids of the docstring constants of a module, its classes and functions (one walk, not one a constant)."""
+    out = set()
     for node in ast.walk(tree):
         if isinstance(node, (ast.Module, ast.FunctionDef, ast.ClassDef, ast.AsyncFunctionDef)):
             body = node.body
-            if body and isinstance(body[0], ast.Expr) and body[0].value is const:
-                return True
-    return False
+            if body and isinstance(body[0], ast.Expr) and isinstance(body[0].value, ast.Constant):
+                out.add(id(body[0].value))
+    return out
 
 
 def test_no_public_name_shadows_a_submodule():

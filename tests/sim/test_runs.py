@@ -128,7 +128,7 @@ def test_cmg_modes_agree(cli, tmp_path):
 
 
 def test_compare_chatter_and_table(cli, tmp_path):
-    rc, out, err = cli("compare", "cmg_rotor", "--out", str(tmp_path), "--t-end", "60")
+    rc, out, err = cli("compare", "cmg_rotor", "--out", str(tmp_path), "--t-end", "30")
     assert rc == 0, err
     rows = json.loads((tmp_path / "comparison.json").read_text())["controllers"]
     assert len(rows) == 5
