@@ -29,17 +29,22 @@ def _mono_mul(a: Monomial, b: Monomial) -> Monomial:
     return tuple(sorted(exps.items()))
 
 
+def _accumulate(out: Laurent, m: Monomial, c: Fraction) -> None:
+    """out[m] += c in place, the monomial dropped when its coefficient cancels to 0 (c is never 0)."""
+    c += out.get(m, 0)
+    if c:
+        out[m] = c
+    else:
+        del out[m]
+
+
 def add(p: Laurent, q: Laurent) -> Laurent:
     """p + q (new dict)."""
     if len(p) < len(q):
         p, q = q, p
     out = dict(p)
     for m, c in q.items():
-        c += out.get(m, 0)
-        if c:
-            out[m] = c
-        else:
-            del out[m]
+        _accumulate(out, m, c)
     return out
 
 
@@ -48,12 +53,7 @@ def mul(p: Laurent, q: Laurent) -> Laurent:
     out: Laurent = {}
     for m1, c1 in p.items():
         for m2, c2 in q.items():
-            m = _mono_mul(m1, m2)
-            c = out.get(m, 0) + c1 * c2
-            if c:
-                out[m] = c
-            else:
-                del out[m]
+            _accumulate(out, _mono_mul(m1, m2), c1 * c2)
     return out
 
 

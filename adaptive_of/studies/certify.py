@@ -276,6 +276,20 @@ def loop_map(d: Derivation) -> LoopMap:
     return LoopMap(step, phi, ufun, inc, names, n, est_index, cpu)
 
 
+def _axis(cols: dict[str, np.ndarray], name: str, i: int, n: int) -> np.ndarray:
+    """Column ``name`` of axis ``i`` of a run with ``n`` axes (``x1`` for one axis, ``x1_2`` for the second)."""
+    return cols[name if n == 1 else f"{name}_{i + 1}"]
+
+
+def _positions(cols: dict[str, np.ndarray], lm: LoopMap) -> list[np.ndarray]:
+    """Each axis's position as the map's state: counts, less the reference when r1 is tracked."""
+    out = []
+    for i in range(lm.ny):
+        x1c = _axis(cols, "x1", i, lm.ny) * lm.cpu
+        out.append((x1c - cols["r1"]) if lm.step.r1_tracked else x1c)
+    return out
+
+
 def _settles(design: Design, lm: LoopMap, period_s: float, pos_op: np.ndarray) -> tuple[bool, str]:
     """Whether the quantised C loop at ``period_s`` from the spec's initial state settles (see :data:`RUN_S`)."""
     spec = design.spec
@@ -287,22 +301,16 @@ def _settles(design: Design, lm: LoopMap, period_s: float, pos_op: np.ndarray) -
         return False, f"diverges at {traj.stats.diverged_at:g} s"
     t = cols["t"]
     late = t >= 0.9 * t[-1]
-
-    def col(name: str, i: int) -> np.ndarray:
-        return cols[name if n == 1 else f"{name}_{i + 1}"]
-
     worst = 0.0
-    for i in range(n):
-        x1c = col("x1", i) * lm.cpu
-        if not np.all(np.isfinite(x1c)):
+    for i, pos in enumerate(_positions(cols, lm)):
+        if not np.all(np.isfinite(pos)):
             return False, "non-finite position"
         if spec.reference.velocity:
             speed = abs(spec.reference.setpoint or 0.0)
-            e2 = float(np.max(np.abs(col("x2", i)[late] - cols["r2"][late])))
+            e2 = float(np.max(np.abs(_axis(cols, "x2", i, n)[late] - cols["r2"][late])))
             if not e2 <= RUN_SPEED_FRACTION * speed:
                 return False, f"|x2 - r2| {e2:.3g} over the last tenth (> {RUN_SPEED_FRACTION:.0%} of {speed:g})"
             continue
-        pos = (x1c - cols["r1"]) if lm.step.r1_tracked else x1c  # as the map's state (see _settled)
         worst = max(worst, float(np.max(np.abs(pos[late] - pos_op[i]))))
     if worst > RUN_POSITION_COUNTS:
         return False, f"position {worst:.3g} counts off over the last tenth (> {RUN_POSITION_COUNTS:g})"
@@ -334,15 +342,8 @@ def _settled(design: Design, lm: LoopMap, t_end: float, settle_s: float) -> tupl
         raise DesignError(f"certify: the nominal C loop diverges within {t_end:g} s; nothing to certify")
     t = cols["t"]
     settled = t >= min(settle_s, 0.5 * t[-1])
-
-    def col(name: str, i: int) -> np.ndarray:
-        return cols[name if n == 1 else f"{name}_{i + 1}"]
-
-    state = []
-    for i in range(n):
-        x1c = col("x1", i) * lm.cpu
-        state.append((x1c - cols["r1"]) if lm.step.r1_tracked else x1c)
-    state += [col("x2", i) for i in range(n)]
+    state = _positions(cols, lm)
+    state += [_axis(cols, "x2", i, n) for i in range(n)]
     state += [cols[state_column(s)] for s in lm.step.state_names]
     last = np.array([float(s[-1]) for s in state])
     est = {lm.names[j]: np.asarray(state[j])[settled] for j in lm.est_index}
