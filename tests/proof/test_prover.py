@@ -191,17 +191,29 @@ def test_exact_constants_are_not_leaks():
     assert d.passed and "#" not in _checks(d)["realizable"].detail
 
 
+def _identically_zero(e: sp.Expr) -> bool:
+    """SymPy's own test (not the prover's): expanded, then over a common denominator.
+
+    expand alone leaves 1/(3*(a - b)**2) and 1/(6*(a - b)**2) apart, so a sum that is 0 can expand
+    to a nonzero form, depending on the order the terms were built in.
+    """
+    e = sp.expand(e)
+    return e == 0 or sp.expand(sp.fraction(sp.together(e))[0]) == 0
+
+
 @pytest.mark.parametrize("name", ["cmg_rotor", "coupled3", "underwater_drag"])
 def test_the_time_derivative_term_by_term_is_the_whole_expression_s(name):
     design = build_design(load_spec(name))
     prover = Prover(design)
     (V,) = prover.sym(design.lyapunov.V)
+    states = sorted((v for v in V.free_symbols if v in prover.field), key=str)
     # the chain rule over the whole expression, state by state (an independent computation)
-    whole = sum((sp.diff(V, v) * prover.field[v] for v in V.free_symbols if v in prover.field), sp.S.Zero)
-    assert sp.expand(prover.D(V) - whole) == 0
+    whole = sum((sp.diff(V, v) * prover.field[v] for v in states), sp.S.Zero)
+    assert _identically_zero(prover.D(V) - whole)
     assert prover.D(V) != 0 and prover.D(sp.S(7)) == 0
-    s = next(iter(v for v in V.free_symbols if v in prover.field))
-    assert sp.expand(prover.D(s**2 + V) - whole - 2 * s * prover.field[s]) == 0
+    # linear: a term added to V adds its own derivative, for every state (not one picked by hash order)
+    for s in states:
+        assert _identically_zero(prover.D(s**2 + V) - whole - 2 * s * prover.field[s]), s
 
 
 def _vector_claim():
