@@ -186,10 +186,16 @@ def _truth_function(design: Any, model: Any) -> ca.Function:
 
 
 def _truth(built: dict[str, Any], p: list[float]) -> list[float]:
+    return _truths(built, [p])[0]
+
+
+def _truths(built: dict[str, Any], ps: list[list[float]]) -> list[list[float]]:
+    """The truth of every run's parameters in one mapped call (a call per run costs ~80 us of Python)."""
     fun = built["truth"]
-    if fun.numel_out(0) == 0:
-        return []
-    return [float(v) for v in np.array(fun(p)).ravel()]
+    if fun.numel_out(0) == 0 or not ps:
+        return [[] for _ in ps]
+    values = np.array(fun.map(len(ps))(np.array(ps, dtype=np.float64).T)).reshape(fun.numel_out(0), len(ps))
+    return [[float(v) for v in col] for col in values.T]
 
 
 def _run_c_binary(exe: str, t_end: float, every: int, args: list[str]) -> tuple[dict[str, np.ndarray], dict]:
@@ -312,7 +318,7 @@ def metrics(traj: Any, summary: dict[str, Any]) -> dict[str, Any]:
     return out
 
 
-def _fast_row(ctx: dict[str, Any], built: dict[str, Any], p: list[float], rec: np.ndarray) -> dict[str, Any]:
+def _fast_row(ctx: dict[str, Any], truth: list[float], rec: np.ndarray) -> dict[str, Any]:
     """:func:`metrics` of a run from its batch record: the same numbers, measured in C on the same rows."""
     from ..sim.twin import DIVERGED
 
@@ -328,7 +334,7 @@ def _fast_row(ctx: dict[str, Any], built: dict[str, Any], p: list[float], rec: n
         "final_error": math.inf if diverged else v["final"],
         "diverged": diverged,
     }
-    for i, true in enumerate(_truth(built, p)):
+    for i, true in enumerate(truth):
         est = float(rec[len(BATCH_FIELDS) + i])
         out[f"est_{i + 1}"] = est
         out[f"est_{i + 1}_true"] = true
@@ -438,14 +444,15 @@ def _chunk_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]])
     wall = (time.perf_counter() - t0) / max(1, len(items))
     cpu = (cpu1.ru_utime - cpu0.ru_utime + cpu1.ru_stime - cpu0.ru_stime) / max(1, len(items))
     out = []
-    for (index, p, noise_seed), (rec, raw) in zip(items, results, strict=True):
+    truths = _truths(built, [p for _, p, _ in items])
+    for (index, p, noise_seed), (rec, raw), true in zip(items, results, truths, strict=True):
         row: dict[str, Any] = {"run": index, "noise_seed": noise_seed}
         row.update({f"p_{n}": v for n, v in zip(ctx["p_names"], p, strict=True)})
         if raw is None:
-            row.update(_fast_row(ctx, built, p, rec))
+            row.update(_fast_row(ctx, true, rec))
         else:
             traj = loop_trajectory(built["design"], built["step"], "c", raw, _batch_stats(ctx, rec))
-            truth = dict(zip(traj.truth, _truth(built, p), strict=True))
+            truth = dict(zip(traj.truth, true, strict=True))
             traj = replace(traj, truth={k: v for k, v in truth.items() if k in traj.columns})
             summary = traj.summary()
             row.update(metrics(traj, summary))
