@@ -390,6 +390,7 @@ class _Frozen:
         return None
 
     def radius(self, w: np.ndarray, th: np.ndarray, T: float) -> float:
+        """The spectral radius at one point, by the unmapped Jacobian (the tests' check of :meth:`radii`)."""
         return float(np.max(np.abs(np.linalg.eigvals(np.asarray(self.jac(w, th, T))))))
 
     def radii(self, W: np.ndarray, TH: np.ndarray, T: np.ndarray) -> np.ndarray:

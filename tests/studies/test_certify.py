@@ -249,7 +249,7 @@ def test_the_sigma_modified_rotor_has_no_marginal_direction(certs):
 
 
 @pytest.mark.parametrize("name", ["pendulum", "two_mass_springs"])
-def test_the_linear_limit_is_where_the_frozen_loop_loses_stability(name, certs):
+def test_the_linear_limit_is_where_the_frozen_loop_loses_stability(name, certs, derivations):
     """Just below the linearised limit every box point's one-period Jacobian has spectral radius < 1 (computed
     here point by point, not by the certificate's batched walk), just above one has not; the certified period
     is at most that limit."""
@@ -258,7 +258,7 @@ def test_the_linear_limit_is_where_the_frozen_loop_loses_stability(name, certs):
     cert = certs(name)
     t_lin = cert.details["linear_max_period_s"]
     assert cert.max_period_s <= t_lin
-    lm = loop_map(aof.derive(name))
+    lm = loop_map(derivations[name])
     fr = _Frozen(lm)
     box = list(cert.estimate_box["bounds"].values())
     op = np.array(list(cert.region["operating_point"].values()))
