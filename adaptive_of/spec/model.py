@@ -65,6 +65,8 @@ class Reference:
 
 
 POSITION_UNITS = ("counts", "rad", "m", "1")  # "1": dimensionless (quaternion components)
+#: What ``u_unit`` defaults to when u is not the DAC code and the spec does not name its unit.
+U_UNIT_UNNAMED = "unit of u"
 
 
 @dataclass(frozen=True)
@@ -75,7 +77,8 @@ class Target:
     ``rad`` (``counts_per_rev`` counts make 2 pi), ``m`` (``counts_per_unit`` counts make one
     metre) or ``1`` (dimensionless, ``counts_per_unit`` counts make 1: a star tracker's
     quaternion). ``u_max`` is the actuator limit in the plant's unit of u, reached at DAC code
-    ``dac_max``. ``counter_bits`` is the width of the hardware counter the step unwraps.
+    ``dac_max``. ``u_unit`` names that unit (``"N"``, ``"N m"``, ``"A^2"``; ``"counts"`` when u is the
+    DAC code itself): every command figure and bound carries it.
     """
 
     rate_hz: float
@@ -84,6 +87,7 @@ class Target:
     position_unit: str = "counts"
     counts_per_unit: float | None = None
     dac_max: int = 32767
+    u_unit: str = "counts"
 
     @property
     def counts_per_position_unit(self) -> float:

@@ -24,6 +24,7 @@ from .model import (
     REQUIREMENT_KEYS,
     STEP_MAX_ORDER,
     STEP_MIN_ORDER,
+    U_UNIT_UNNAMED,
     Envelope,
     Reference,
     Requirements,
@@ -38,6 +39,8 @@ DESIGNS_DIR = Path(__file__).resolve().parents[1] / "designs"
 ClassTables = tuple[dict, dict, dict, dict]
 
 _C_IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,47}")
+# a unit's name: letters (any script: µ, Ω), digits, spaces and the signs units are written with
+_UNIT = re.compile(r"[^\W_][\w ^/*.·()%°+-]{0,31}")
 
 
 def _reference(t: Table | None) -> Reference:
@@ -144,8 +147,23 @@ def _target(t: Table | None) -> Target | None:
         dac = int(u_max)
     if not 1 <= dac <= 2**31 - 1:
         raise t.err("dac_max", f"must be a whole number from 1 to 2^31 - 1, got {dac!r}")
+    u_unit = _u_unit(t, u_max, dac)
     t.done()
-    return Target(rate, cpr, u_max, unit, cpu, dac)
+    return Target(rate, cpr, u_max, unit, cpu, dac, u_unit)
+
+
+def _u_unit(t: Table, u_max: float, dac: int) -> str:
+    """``u_unit``: the unit of u and u_max; by default ``counts`` when u is the DAC code (u_max = dac_max)."""
+    u_unit = t.string("u_unit", required=False)
+    if u_unit is None:
+        return "counts" if u_max == dac else U_UNIT_UNNAMED
+    if not _UNIT.fullmatch(u_unit) or "/*" in u_unit or "*/" in u_unit:
+        raise t.err(
+            "u_unit",
+            "expected a unit's name of at most 32 characters (letters, digits, spaces and ^ / * . · ( ) % ° + -, "
+            f"a letter or digit first), got {u_unit!r}",
+        )
+    return u_unit
 
 
 def _laws(t: Table | None) -> dict[str, str | tuple[str, ...]]:

@@ -215,3 +215,14 @@ def test_a_step_prefilter_is_refused_from_bandwidth_twice_the_rate_on_and_the_re
         assert (not np.all(np.isfinite(r1)) or np.max(np.abs(r1)) > 10.0) == grows, (factor, r1[-5:])
         if not grows:
             assert r1[-1] == pytest.approx(0.1, rel=1e-3)  # a triple pole at -0.9: k^2 0.9^k
+
+
+def test_u_unit_is_read_defaults_to_counts_for_a_dac_code_and_is_checked():
+    assert load_spec("cmg_rotor").target.u_unit == "counts"  # u is the DAC code: u_max = dac_max
+    assert load_spec("mass_spring_damper").target.u_unit == "N"
+    unnamed = spec_text("mass_spring_damper", {'u_unit = "N"\n': ""})
+    assert parse_spec(unnamed, "x.toml").target.u_unit == "unit of u"
+    named = spec_text("mass_spring_damper", {'u_unit = "N"': 'u_unit = "µN·m"'})
+    assert parse_spec(named, "x.toml").target.u_unit == "µN·m"
+    for text in ('""', '"N */ m"', '"N\\nm"', '"' + "N" * 33 + '"', "3"):
+        assert "target.u_unit" in bad("mass_spring_damper", 'u_unit = "N"', f"u_unit = {text}")
