@@ -1,0 +1,428 @@
+"""Sound enclosures of a CasADi SX Function over boxes: its instructions walked in outward-rounded intervals.
+
+A :class:`Program` is the decoded instruction list of an SX Function: the very sequence of
+operations CasADi's C generator writes, one statement per instruction, so an analysis of the
+program is an analysis of the generated step (round-off, fixed-point formats, ranges) as well
+as of the function. :func:`enclose` evaluates a program over boxes in interval arithmetic
+whose endpoints are floats rounded outward: ``+ - * /`` are rounded to nearest and then moved
+one ulp outward (a correctly rounded result is within half an ulp of the exact one), and the
+elementary functions are evaluated at the endpoints (or, for sin and cos, on the whole
+interval) in Arb ball arithmetic (python-flint), whose rigorous balls are then rounded
+outward. Many boxes are evaluated at once: every endpoint is a NumPy array.
+
+An enclosure that is not finite (a division by an interval holding 0, ``log`` of one reaching
+0, an overflow) is returned as such: a caller reads it as "not proven", never as a value.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+_INF = np.inf
+
+#: CasADi's operation codes by name (``OP_MUL`` -> 3), read once from the module.
+OP_NAMES: dict[int, str] = {getattr(ca, n): n[3:].lower() for n in dir(ca) if n.startswith("OP_")}
+
+
+@dataclass(frozen=True)
+class Instruction:
+    """One instruction of an SX Function.
+
+    ``op`` is CasADi's code and ``name`` its lower-case name (``mul``, ``expm1``). ``out`` is
+    the work slot written (for ``output``: the pair (output, nonzero)); ``args`` are the work
+    slots read (for ``input``: the pair (input, nonzero)); ``const`` is the value of a
+    ``const`` instruction, the double the C writes.
+    """
+
+    index: int
+    op: int
+    name: str
+    out: tuple[int, ...]
+    args: tuple[int, ...]
+    const: float | None = None
+
+
+#: The operations :func:`enclose` knows; any other makes :meth:`Program.of` refuse the function.
+SUPPORTED = frozenset(
+    "input output const add sub mul div neg sq twice fabs sign fmin fmax exp expm1 log log1p sqrt "
+    "sin cos tan tanh atan asinh sinh cosh inv le lt eq ne not and or if_else_zero assign constpow".split()
+)
+
+
+@dataclass(frozen=True)
+class Program:
+    """The instructions of one SX Function, with the sizes of its work vector, inputs and outputs."""
+
+    name: str
+    instructions: tuple[Instruction, ...]
+    n_work: int
+    input_sizes: tuple[int, ...]
+    output_sizes: tuple[int, ...]
+
+    @classmethod
+    def of(cls, f: ca.Function) -> Program:
+        """Decode ``f`` (an SX Function).
+
+        Raises
+        ------
+        NotImplementedError
+            If ``f`` holds an operation outside :data:`SUPPORTED` (named in the message).
+        """
+        if not f.is_a("SXFunction"):
+            f = f.expand()
+        code = []
+        for k in range(f.n_instructions()):
+            op = f.instruction_id(k)
+            name = OP_NAMES.get(op, str(op))
+            if name not in SUPPORTED:
+                raise NotImplementedError(f"operation {name} in {f.name()} has no interval enclosure")
+            const = float(f.instruction_constant(k)) if name == "const" else None
+            code.append(Instruction(k, op, name, tuple(f.instruction_output(k)), tuple(f.instruction_input(k)), const))
+        return cls(f.name(), tuple(code), f.sz_w(), tuple(f.nnz_in(i) for i in range(f.n_in())),
+                   tuple(f.nnz_out(i) for i in range(f.n_out())))  # fmt: skip
+
+    def operations(self) -> list[Instruction]:
+        """The instructions that compute (neither input, output, const nor assign)."""
+        return [i for i in self.instructions if i.name not in ("input", "output", "const", "assign")]
+
+
+@dataclass(frozen=True)
+class Box:
+    """Intervals ``[lo, hi]`` with float endpoints, elementwise over arrays of one shape (many boxes at once)."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+
+    @classmethod
+    def of(cls, lo: float | np.ndarray, hi: float | np.ndarray | None = None) -> Box:
+        lo_ = np.asarray(lo, dtype=float)
+        hi_ = lo_ if hi is None else np.asarray(hi, dtype=float)
+        lo_, hi_ = np.broadcast_arrays(lo_, hi_)
+        return cls(lo_.copy(), hi_.copy())
+
+    @property
+    def finite(self) -> np.ndarray:
+        return np.isfinite(self.lo) & np.isfinite(self.hi)
+
+    @property
+    def magnitude(self) -> np.ndarray:
+        """max |x| over the interval (inf where an end is not finite; nan endpoints count as inf)."""
+        m = np.maximum(np.abs(self.lo), np.abs(self.hi))
+        return np.where(np.isnan(m), _INF, m)
+
+    def contains(self, x: float | np.ndarray) -> np.ndarray:
+        return (self.lo <= x) & (x <= self.hi)
+
+    def hull(self) -> tuple[float, float]:
+        """The smallest interval holding every box of the array."""
+        return float(np.min(self.lo)), float(np.max(self.hi))
+
+
+def _down(x: np.ndarray) -> np.ndarray:
+    return np.nextafter(x, -_INF)
+
+
+def _up(x: np.ndarray) -> np.ndarray:
+    return np.nextafter(x, _INF)
+
+
+def _nan_to_whole(lo: np.ndarray, hi: np.ndarray) -> Box:
+    bad = np.isnan(lo) | np.isnan(hi)
+    return Box(np.where(bad, -_INF, lo), np.where(bad, _INF, hi))
+
+
+def _add(a: Box, b: Box) -> Box:
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _nan_to_whole(_down(a.lo + b.lo), _up(a.hi + b.hi))
+
+
+def _sub(a: Box, b: Box) -> Box:
+    with np.errstate(invalid="ignore", over="ignore"):
+        return _nan_to_whole(_down(a.lo - b.hi), _up(a.hi - b.lo))
+
+
+def _products(a: Box, b: Box) -> tuple[np.ndarray, np.ndarray]:
+    with np.errstate(invalid="ignore", over="ignore"):
+        p = np.stack([a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi])
+    p = np.where(np.isnan(p), 0.0, p)  # 0 * inf: the exact 0 end of a closed interval times any real is 0
+    return p.min(axis=0), p.max(axis=0)
+
+
+def _exact(a: Box) -> np.ndarray:
+    return a.lo == a.hi
+
+
+def _mul(a: Box, b: Box) -> Box:
+    lo, hi = _products(a, b)
+    return Box(_down(lo), _up(hi))
+
+
+def _div(a: Box, b: Box) -> Box:
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        q = np.stack([a.lo / b.lo, a.lo / b.hi, a.hi / b.lo, a.hi / b.hi])
+    bad = np.isnan(q).any(axis=0)  # inf / inf: no bound on that side
+    lo = np.where(bad, -_INF, _down(np.where(np.isnan(q), 0.0, q).min(axis=0)))
+    hi = np.where(bad, _INF, _up(np.where(np.isnan(q), 0.0, q).max(axis=0)))
+    zero = (b.lo <= 0.0) & (b.hi >= 0.0)
+    return Box(np.where(zero, -_INF, lo), np.where(zero, _INF, hi))
+
+
+def _sq(a: Box) -> Box:
+    with np.errstate(over="ignore"):
+        l2, h2 = a.lo * a.lo, a.hi * a.hi
+    span = (a.lo <= 0.0) & (a.hi >= 0.0)
+    lo = np.where(span, 0.0, _down(np.minimum(l2, h2)))
+    return Box(np.maximum(lo, 0.0), _up(np.maximum(l2, h2)))
+
+
+def _fabs(a: Box) -> Box:
+    span = (a.lo <= 0.0) & (a.hi >= 0.0)
+    lo = np.where(span, 0.0, np.minimum(np.abs(a.lo), np.abs(a.hi)))
+    return Box(lo, np.maximum(np.abs(a.lo), np.abs(a.hi)))
+
+
+def _sign(a: Box) -> Box:
+    return Box(np.sign(a.lo), np.sign(a.hi))
+
+
+def _indicator(true: np.ndarray, false: np.ndarray) -> Box:
+    """1 where certainly true, 0 where certainly false, [0, 1] where undecided."""
+    return Box(np.where(true, 1.0, 0.0), np.where(false, 0.0, 1.0))
+
+
+# ------------------------------------------------------------------------------------- elementary functions
+def _arb(x: float):  # noqa: ANN202 - a flint.arb
+    from flint import arb
+
+    return arb(float(x))
+
+
+def _float_down(x) -> float:  # noqa: ANN001 - an exact flint.arb point (an endpoint)
+    v = float(x)
+    return float(np.nextafter(v, -_INF)) if np.isfinite(v) else v
+
+
+def _float_up(x) -> float:  # noqa: ANN001
+    v = float(x)
+    return float(np.nextafter(v, _INF)) if np.isfinite(v) else v
+
+
+def _point(fun: str, x: float) -> tuple[float, float]:
+    """A float interval holding ``fun(x)`` exactly (Arb at 53 bits and more, then outward)."""
+    if not np.isfinite(x):
+        return -_INF, _INF
+    from flint import ctx
+
+    old = ctx.prec
+    ctx.prec = 80
+    try:
+        ball = getattr(_arb(x), fun)()
+        if not ball.is_finite():
+            return -_INF, _INF
+        return _float_down(ball.lower()), _float_up(ball.upper())
+    finally:
+        ctx.prec = old
+
+
+def _monotone(fun: str, domain_lo: float = -_INF, strict_lo: bool = False) -> Callable[[Box], Box]:
+    """An increasing function on [domain_lo, inf): its values at the ends; outside the domain, the whole line."""
+
+    def enclose(a: Box) -> Box:
+        lo = np.empty_like(a.lo)
+        hi = np.empty_like(a.hi)
+        for k in np.ndindex(a.lo.shape):
+            x0, x1 = float(a.lo[k]), float(a.hi[k])
+            if x0 < domain_lo or (strict_lo and x0 == domain_lo) or np.isnan(x0) or np.isnan(x1):
+                lo[k], hi[k] = -_INF, _INF
+                continue
+            lo[k] = _point(fun, x0)[0]
+            hi[k] = _point(fun, x1)[1]
+        return Box(lo, hi)
+
+    return enclose
+
+
+def _periodic(fun: str) -> Callable[[Box], Box]:
+    """sin or cos: Arb on the whole interval (it finds the extrema inside), clipped to [-1, 1]."""
+
+    def enclose(a: Box) -> Box:
+        from flint import ctx
+
+        lo = np.full_like(a.lo, -1.0)
+        hi = np.full_like(a.hi, 1.0)
+        old = ctx.prec
+        ctx.prec = 80
+        try:
+            for k in np.ndindex(a.lo.shape):
+                x0, x1 = float(a.lo[k]), float(a.hi[k])
+                if not (np.isfinite(x0) and np.isfinite(x1)) or x1 - x0 >= 7.0:
+                    continue
+                ball = getattr(_arb(x0).union(_arb(x1)), fun)()
+                if ball.is_finite():
+                    lo[k] = max(-1.0, _float_down(ball.lower()))
+                    hi[k] = min(1.0, _float_up(ball.upper()))
+        finally:
+            ctx.prec = old
+        return Box(lo, hi)
+
+    return enclose
+
+
+def _cosh(a: Box) -> Box:
+    m = _fabs(a)
+    return _monotone("cosh")(m)
+
+
+UNARY: dict[str, Callable[[Box], Box]] = {
+    "neg": lambda a: Box(-a.hi, -a.lo),
+    "twice": lambda a: Box(2.0 * a.lo, 2.0 * a.hi),  # exact in binary floating point (or an infinite end)
+    "assign": lambda a: a,
+    "sq": _sq,
+    "fabs": _fabs,
+    "sign": _sign,
+    "exp": _monotone("exp"),
+    "expm1": _monotone("expm1"),
+    "log": _monotone("log", 0.0, strict_lo=True),
+    "log1p": _monotone("log1p", -1.0, strict_lo=True),
+    "sqrt": _monotone("sqrt", 0.0),
+    "tanh": _monotone("tanh"),
+    "atan": _monotone("atan"),
+    "asinh": _monotone("asinh"),
+    "sinh": _monotone("sinh"),
+    "cosh": _cosh,
+    "sin": _periodic("sin"),
+    "cos": _periodic("cos"),
+    "inv": lambda a: _div(Box.of(np.ones_like(a.lo)), a),
+    "not": lambda a: _indicator((a.lo == 0.0) & (a.hi == 0.0), (a.lo > 0.0) | (a.hi < 0.0)),
+}
+
+BINARY: dict[str, Callable[[Box, Box], Box]] = {
+    "add": _add,
+    "sub": _sub,
+    "mul": _mul,
+    "div": _div,
+    "fmin": lambda a, b: Box(np.minimum(a.lo, b.lo), np.minimum(a.hi, b.hi)),
+    "fmax": lambda a, b: Box(np.maximum(a.lo, b.lo), np.maximum(a.hi, b.hi)),
+    "le": lambda a, b: _indicator(a.hi <= b.lo, a.lo > b.hi),
+    "lt": lambda a, b: _indicator(a.hi < b.lo, a.lo >= b.hi),
+    "eq": lambda a, b: _indicator(_exact(a) & _exact(b) & (a.lo == b.lo), (a.hi < b.lo) | (a.lo > b.hi)),
+    "ne": lambda a, b: _indicator((a.hi < b.lo) | (a.lo > b.hi), _exact(a) & _exact(b) & (a.lo == b.lo)),
+    "and": lambda a, b: _indicator(
+        ((a.lo > 0) | (a.hi < 0)) & ((b.lo > 0) | (b.hi < 0)),
+        ((a.lo == 0) & (a.hi == 0)) | ((b.lo == 0) & (b.hi == 0)),
+    ),
+    "or": lambda a, b: _indicator(
+        (a.lo > 0) | (a.hi < 0) | (b.lo > 0) | (b.hi < 0), (a.lo == 0) & (a.hi == 0) & (b.lo == 0) & (b.hi == 0)
+    ),
+    # if_else_zero(c, x): x where c != 0, 0 where c == 0; undecided c: the hull of x and 0
+    "if_else_zero": lambda c, x: _if_else_zero(c, x),
+    "constpow": lambda a, b: _constpow(a, b),
+}
+
+
+def _if_else_zero(c: Box, x: Box) -> Box:
+    zero = (c.lo == 0.0) & (c.hi == 0.0)
+    nonzero = (c.lo > 0.0) | (c.hi < 0.0)
+    lo = np.where(zero, 0.0, np.where(nonzero, x.lo, np.minimum(x.lo, 0.0)))
+    hi = np.where(zero, 0.0, np.where(nonzero, x.hi, np.maximum(x.hi, 0.0)))
+    return Box(lo, hi)
+
+
+def _constpow(a: Box, b: Box) -> Box:
+    """x**n for an exact integer n >= 0 by repeated squaring in intervals; any other exponent: refused (whole line)."""
+    n = b.lo
+    if not (np.all(b.lo == b.hi) and np.all(n == np.round(n)) and np.all(n >= 0)):
+        return Box(np.full_like(a.lo, -_INF), np.full_like(a.hi, _INF))
+    out = Box.of(np.ones_like(a.lo))
+    for k in np.unique(n):
+        base, e, acc = a, int(k), Box.of(np.ones_like(a.lo))
+        while e:
+            if e & 1:
+                acc = _mul(acc, base)
+            e >>= 1
+            if e:
+                base = _sq(base)
+        sel = n == k
+        out = Box(np.where(sel, acc.lo, out.lo), np.where(sel, acc.hi, out.hi))
+    return out
+
+
+def enclose(
+    program: Program,
+    inputs: Sequence[Box],
+    record: Callable[[Instruction, Box], None] | None = None,
+) -> list[Box]:
+    """Enclosures of every output of ``program`` over the input boxes.
+
+    Parameters
+    ----------
+    program : Program
+        The decoded function.
+    inputs : sequence of Box
+        One per input; each endpoint array has the input's number of nonzeros as its first axis
+        (further axes: many boxes at once, broadcast alike for every input).
+    record : callable, optional
+        Called as ``record(instruction, box)`` for the value of every instruction that computes
+        (the ranges of the intermediates, for round-off and fixed-point analyses).
+
+    Returns
+    -------
+    list of Box
+        One per output, the first axis its nonzeros.
+
+    Examples
+    --------
+    >>> import casadi as ca
+    >>> x = ca.SX.sym("x")
+    >>> p = Program.of(ca.Function("f", [x], [x * x - 2 * x]))
+    >>> lo, hi = enclose(p, [Box.of([0.0], [3.0])])[0].hull()
+    >>> lo <= -1.0 and hi >= 3.0
+    True
+    """
+    shape = np.broadcast_shapes(*(b.lo.shape[1:] for b in inputs)) if inputs else ()
+    work: list[Box | None] = [None] * program.n_work
+    outs_lo = [np.full((n, *shape), np.nan) for n in program.output_sizes]
+    outs_hi = [np.full((n, *shape), np.nan) for n in program.output_sizes]
+    for ins in program.instructions:
+        name = ins.name
+        if name == "input":
+            src = inputs[ins.args[0]]
+            work[ins.out[0]] = Box(
+                np.broadcast_to(src.lo[ins.args[1]], shape), np.broadcast_to(src.hi[ins.args[1]], shape)
+            )
+            continue
+        if name == "output":
+            v = work[ins.args[0]]
+            outs_lo[ins.out[0]][ins.out[1]] = v.lo
+            outs_hi[ins.out[0]][ins.out[1]] = v.hi
+            continue
+        if name == "const":
+            work[ins.out[0]] = Box.of(np.full(shape, ins.const))
+            continue
+        if name in BINARY:
+            v = BINARY[name](work[ins.args[0]], work[ins.args[1]])
+        else:
+            v = UNARY[name](work[ins.args[0]])
+        work[ins.out[0]] = v
+        if record is not None:
+            record(ins, v)
+    # a structural zero of an output is never written: exactly 0
+    return [
+        Box(np.where(np.isnan(lo), 0.0, lo), np.where(np.isnan(hi), 0.0, hi))
+        for lo, hi in zip(outs_lo, outs_hi, strict=True)
+    ]
+
+
+def ranges(program: Program, inputs: Sequence[Box]) -> dict[int, Box]:
+    """The enclosure of every computing instruction's value over the boxes, by instruction index."""
+    out: dict[int, Box] = {}
+
+    def keep(ins: Instruction, box: Box) -> None:
+        out[ins.index] = box
+
+    enclose(program, inputs, keep)
+    return out

@@ -1,0 +1,88 @@
+"""The interval walk of a CasADi Function holds the exact values: checked against SymPy in 50 digits."""
+
+from __future__ import annotations
+
+import casadi as ca
+import mpmath
+import numpy as np
+import pytest
+import sympy as sp
+
+import adaptive_of as aof
+from adaptive_of.codegen.step import build_step
+from adaptive_of.core.sympy_bridge import to_sympy
+from adaptive_of.proof.enclosure import Box, Program, enclose, ranges
+
+DESIGNS = ["cmg_rotor", "pendulum", "maglev", "underwater_drag", "two_mass_springs"]
+
+
+def _exact(step_fun: ca.Function):
+    """The step's outputs as SymPy expressions of its inputs, evaluated in 50-digit mpmath (a second path)."""
+    y = ca.SX.sym("y", step_fun.nnz_in(0))
+    xc = ca.SX.sym("xc", step_fun.nnz_in(1))
+    outs = step_fun(y, xc)
+    flat = ca.vertcat(*[ca.vec(o) for o in outs])
+    syms = [sp.Symbol(y[i].name(), real=True) for i in range(y.numel())]
+    syms += [sp.Symbol(xc[i].name(), real=True) for i in range(xc.numel())]
+    exprs = to_sympy([flat[i] for i in range(flat.numel())])
+    modules = [{"lncosh": lambda v: mpmath.log(mpmath.cosh(v)), "Min": min, "Max": max}, "mpmath"]
+    return sp.lambdify(syms, exprs, modules=modules)
+
+
+@pytest.mark.parametrize("name", DESIGNS)
+def test_the_enclosure_of_every_step_output_holds_the_exact_value_at_points_of_the_box(name):
+    step = build_step(aof.derive(name).design)
+    f = step.function
+    program = Program.of(f)
+    exact = _exact(f)
+    rng = np.random.default_rng(7)
+    ny, nx = f.nnz_in(0), f.nnz_in(1)
+    y0 = np.array(step.position0, float) + 3.0
+    x0 = np.array(step.x0, float) + 0.1
+    for width in (1e-6, 1e-2, 0.5):
+        ylo, yhi = y0 - width * (1 + np.abs(y0)), y0 + width * (1 + np.abs(y0))
+        xlo, xhi = x0 - width * (1 + np.abs(x0)), x0 + width * (1 + np.abs(x0))
+        outs = enclose(program, [Box.of(ylo, yhi), Box.of(xlo, xhi)])
+        lo = np.concatenate([o.lo for o in outs])
+        hi = np.concatenate([o.hi for o in outs])
+        assert np.all(lo <= hi)
+        for k in range(25):
+            t = rng.uniform(size=ny + nx) if k else np.ones(ny + nx)  # a corner, then inside
+            point = np.concatenate([ylo + t[:ny] * (yhi - ylo), xlo + t[ny:] * (xhi - xlo)])
+            with mpmath.workdps(50):
+                vals = [float(v) for v in exact(*[mpmath.mpf(float(p)) for p in point])]
+            for i, v in enumerate(vals):
+                assert lo[i] <= v <= hi[i], (name, width, i, lo[i], v, hi[i])
+
+
+def test_a_tight_box_gives_a_tight_enclosure_and_a_division_by_zero_gives_no_bound():
+    x = ca.SX.sym("x")
+    p = Program.of(ca.Function("f", [x], [ca.tanh(x) * x + 1 / x, x * x]))
+    a, b = enclose(p, [Box.of([2.0], [2.0])])
+    v = np.tanh(2.0) * 2.0 + 0.5
+    assert a.lo[0] <= v <= a.hi[0] and a.hi[0] - a.lo[0] < 1e-14
+    whole = enclose(p, [Box.of([-1.0], [1.0])])[0]
+    assert whole.lo[0] == -np.inf and whole.hi[0] == np.inf
+    assert b.hi[0] - b.lo[0] < 1e-14
+    sq = enclose(p, [Box.of([-1.0], [2.0])])[1]
+    assert sq.lo[0] == 0.0 and 4.0 <= sq.hi[0] < 4.0 + 1e-14  # the square of a span of 0 starts at 0
+
+
+def test_many_boxes_at_once_equal_one_at_a_time_and_ranges_cover_every_operation():
+    x = ca.SX.sym("x", 2)
+    f = ca.Function("f", [x], [ca.vertcat(ca.sin(x[0]) * ca.exp(x[1]), ca.log1p(ca.fabs(x[0])) - ca.sign(x[1]))])
+    p = Program.of(f)
+    lo = np.array([[-1.0, 0.0, 2.0], [0.0, -3.0, 1.0]])
+    hi = lo + np.array([[0.5, 0.1, 1.0], [0.2, 0.0, 3.0]])
+    many = enclose(p, [Box.of(lo, hi)])[0]
+    for k in range(3):
+        one = enclose(p, [Box.of(lo[:, k], hi[:, k])])[0]
+        assert np.array_equal(one.lo, many.lo[:, k]) and np.array_equal(one.hi, many.hi[:, k])
+    r = ranges(p, [Box.of(lo[:, 0], hi[:, 0])])
+    assert set(r) == {i.index for i in p.operations()}
+
+
+def test_an_unknown_operation_is_refused_naming_it():
+    x = ca.SX.sym("x")
+    with pytest.raises(NotImplementedError, match="erf"):
+        Program.of(ca.Function("f", [x], [ca.erf(x)]))
