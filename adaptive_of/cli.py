@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from .core import escape
 from .core.errors import AdaptiveOfError, DesignError, MissingExtraError, SpecError, VerificationError
 from .core.version import __version__
 
@@ -64,7 +64,7 @@ def _derive(args: argparse.Namespace) -> int:
         # a plant the method does not cover: --json still gets a structured answer (the class's
         # obstruction: equation, term, assumption), then the one-line error and exit 1
         if args.json and hasattr(exc, "as_dict"):
-            print(json.dumps({"design": getattr(exc, "design", None), "obstruction": exc.as_dict()}, indent=2))
+            print(escape.json_text({"design": getattr(exc, "design", None), "obstruction": exc.as_dict()}))
         raise
     print(report.json_text(d) if args.json else report.text(d))
     d.design.require_constraints()  # numbers that violate the report's conditions: an invalid spec, exit 2
@@ -215,7 +215,7 @@ def _bench(args: argparse.Namespace) -> int:
     from .studies.benchmarks import bench, table
 
     results = bench()
-    print(json.dumps(results, indent=2) if args.json else table(results), end="\n" if args.json else "")
+    print(escape.json_text(results) if args.json else table(results), end="\n" if args.json else "")
     return 0
 
 
@@ -223,7 +223,7 @@ def _mcu(args: argparse.Namespace) -> int:
     from .studies.mcu import run_mcu
 
     report = run_mcu(args.design, cpu=args.cpu, t_end=args.t_end)
-    print(json.dumps(report.as_dict(), indent=2) if args.json else report.text())
+    print(escape.json_text(report.as_dict()) if args.json else report.text())
     # exit 0 when every command is bit-identical, or the differences stay below 1e-3 counts
     # (each explained by the libm ulp table in the report)
     return 0 if report.bitexact or report.max_abs_u_diff < 1e-3 else 1
@@ -233,7 +233,7 @@ def _misra(args: argparse.Namespace) -> int:
     from .studies.misra import misra_report
 
     report = misra_report(args.design, args.real)
-    print(json.dumps(report.as_dict(), indent=2) if args.json else report.text())
+    print(escape.json_text(report.as_dict()) if args.json else report.text())
     if not report.passed:
         _say(f"MISRA C:2012 rules without a written deviation: {', '.join(report.undeviated)}")
         return 1
@@ -259,7 +259,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
     )
     result = run_campaign(cs, argv=sys.argv[1:])
     write_files(out, result.files)
-    print(json.dumps(result.summary, indent=2) if args.json else text(result) + f"\nwrote {out}: "
+    print(escape.json_text(result.summary) if args.json else text(result) + f"\nwrote {out}: "
           + ", ".join(sorted(result.files)))  # fmt: skip
     return 0
 
@@ -274,7 +274,7 @@ def _tune(args: argparse.Namespace) -> int:
                   args.seed, args.workers, args.scheduler)  # fmt: skip
     result = tune(ts, progress=sys.stderr.isatty())
     write_files(out, result.files)
-    print(json.dumps(result.summary, indent=2) if args.json else text(result) + f"\nwrote {out}: "
+    print(escape.json_text(result.summary) if args.json else text(result) + f"\nwrote {out}: "
           + ", ".join(sorted(result.files)))  # fmt: skip
     return 0 if result.met else 1
 
@@ -285,7 +285,7 @@ def _certify(args: argparse.Namespace) -> int:
 
     out = _out_folder(args.out) if args.out else None
     cert = certify(args.design)
-    body = json.dumps(cert.as_dict(), indent=2)
+    body = escape.json_text(cert.as_dict())
     print(body if args.json else cert.text())
     if out is not None:
         write_files(out, {"certificate.json": body + "\n", "certificate.txt": cert.text() + "\n"})
@@ -307,7 +307,7 @@ def _prove_c(args: argparse.Namespace) -> int:
         raise SpecError("prove-c needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
     frama_c()  # ... then a missing analyser (exit 1)
     result = prove_c(spec, args.real, out / f"{spec.name}_{args.real}")
-    print(json.dumps(result.as_dict(), indent=2) if args.json else result.text())
+    print(escape.json_text(result.as_dict()) if args.json else result.text())
     if result.alarms:
         _say(f"prove-c: {spec.name} ({args.real}): {len(result.alarms)} alarm(s), first "
              f"{result.alarms[0].file}:{result.alarms[0].line}: {result.alarms[0].kind}")  # fmt: skip
@@ -464,4 +464,4 @@ def main(argv: Sequence[str] | None = None) -> int:
 
 def _say(message: str) -> None:
     """One line on stderr, whatever the message holds."""
-    print("adaptive-of: " + " ".join(message.split()), file=sys.stderr)
+    print("adaptive-of: " + escape.terminal(message), file=sys.stderr)

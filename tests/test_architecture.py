@@ -214,4 +214,6 @@ def test_the_tests_mirror_the_layers():
     for layer in LAYERS:
         assert sorted((tests / layer).glob("test_*.py")), f"tests/{layer}/ has no test module"
     loose = {p.name for p in tests.glob("test_*.py")}
-    assert loose <= {"test_api.py", "test_architecture.py", "test_cli.py", "test_docs.py", "test_robustness.py"}, loose
+    allowed = {"test_api.py", "test_architecture.py", "test_cli.py", "test_docs.py", "test_hostile.py",
+               "test_robustness.py"}  # fmt: skip
+    assert loose <= allowed, loose

@@ -20,10 +20,10 @@ import uuid
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from xml.sax.saxutils import quoteattr
 
 import casadi as ca
 
+from ..core import escape
 from ..core.errors import require
 from ..core.version import __version__
 from ..plants.protocol import PlantModel
@@ -136,7 +136,7 @@ def plant_variables(step: Step, model: PlantModel) -> tuple[Variable, ...]:
 
 
 def _start(v: Variable) -> str:
-    return quoteattr(repr(float(v.start)) if v.type == "Real" else str(int(v.start)))
+    return escape.xml_attr(repr(float(v.start)) if v.type == "Real" else str(int(v.start)))
 
 
 def model_description(
@@ -150,8 +150,8 @@ def model_description(
     for k, v in enumerate(variables):
         index[v.vr] = k + 1
         typ = v.type if fmi == 2 else {"Real": "Float64", "Integer": "Int32"}[v.type]
-        values = {"name": quoteattr(v.name), "vr": v.vr, "type": typ, "variability": quoteattr(v.variability),
-                  "description": quoteattr(v.description)}  # fmt: skip
+        values = {"name": escape.xml_attr(v.name), "vr": v.vr, "type": typ, "variability": escape.xml_attr(
+            v.variability), "description": escape.xml_attr(v.description)}  # fmt: skip
         if v.causality in ("input", "parameter"):
             values["start"] = _start(v)
         rows.append(render(f"fmu/fmi{fmi}_{v.causality}.xml.tmpl", **values).rstrip("\n"))
@@ -159,23 +159,23 @@ def model_description(
         if v.causality != "output":
             continue
         if fmi == 2:
-            deps = quoteattr(" ".join(str(index[d]) for d in v.depends))
+            deps = escape.xml_attr(" ".join(str(index[d]) for d in v.depends))
             outputs.append(render("fmu/fmi2_unknown.xml.tmpl", index=index[v.vr], dependencies=deps).rstrip("\n"))
         else:
-            deps = quoteattr(" ".join(str(d) for d in v.depends))
+            deps = escape.xml_attr(" ".join(str(d) for d in v.depends))
             outputs.append(render("fmu/fmi3_output_unknown.xml.tmpl", vr=v.vr, dependencies=deps).rstrip("\n"))
             initial.append(render("fmu/fmi3_initial_unknown.xml.tmpl", vr=v.vr, dependencies=deps).rstrip("\n"))
     if fmi == 2:
         initial = outputs  # every output is calculated at initialisation, with the same dependencies
     return render(
         f"fmu/fmi{fmi}_model.xml.tmpl",
-        name=quoteattr(name),
-        token=quoteattr(token),
-        description=quoteattr(description),
-        tool=quoteattr(f"adaptive-of {__version__} (casadi {ca.__version__})"),
-        identifier=quoteattr(identifier),
-        stop_time=quoteattr("20.0"),
-        step_size=quoteattr(repr(float(dt))),
+        name=escape.xml_attr(name),
+        token=escape.xml_attr(token),
+        description=escape.xml_attr(description),
+        tool=escape.xml_attr(f"adaptive-of {__version__} (casadi {ca.__version__})"),
+        identifier=escape.xml_attr(identifier),
+        stop_time=escape.xml_attr("20.0"),
+        step_size=escape.xml_attr(repr(float(dt))),
         variables="\n".join(rows),
         outputs="\n".join(outputs),
         initial_unknowns="\n".join(initial),
@@ -377,8 +377,8 @@ def build_fmu(
         variables = plant_variables(step, model)
         what = f"simulated plant of {p} (RK4, the spec's true parameters) with its DAC and encoder"
     description = (
-        f"{what}; spec {spec.source} SHA-256 {spec.sha256}; adaptive-of {__version__}, casadi {ca.__version__}"
-        + (f"; {provenance}" if provenance else "")
+        f"{what}; spec {escape.safe_name(spec.source)} SHA-256 {spec.sha256}; adaptive-of {__version__}, "
+        f"casadi {ca.__version__}" + (f"; {provenance}" if provenance else "")
     )
     glue = {name: (FMU_TEMPLATES / name).read_text(encoding="utf-8") for name in (GLUE[fmi], MODELS[kind])}
     glue["aof_fmu_model.h"] = (FMU_TEMPLATES / "aof_fmu_model.h").read_text(encoding="utf-8")

@@ -12,6 +12,7 @@ from string import Template
 import casadi as ca
 import numpy as np
 
+from ..core import escape
 from ..core.constants import numeric
 from ..core.version import __version__
 from ..plants.protocol import PlantModel
@@ -48,10 +49,14 @@ class Generated:
 
 
 def banner(spec: Spec, real: str) -> str:
-    """The provenance comment of every generated file (no timestamp: output is deterministic)."""
+    """The provenance comment of every generated file (no timestamp: output is deterministic).
+
+    The spec is named by its file's name, reduced to safe characters, and its hash: a path is user
+    text, and no folder's name reaches the code (nor makes the bytes depend on where the spec lies).
+    """
     return (
-        f"/* {spec.name}: adaptive output-feedback controller step ({real}).\n"
-        f" * Spec {spec.source}, SHA-256 {spec.sha256}.\n"
+        f"/* {escape.c_comment(spec.name)}: adaptive output-feedback controller step ({escape.c_comment(real)}).\n"
+        f" * Spec {escape.c_comment(escape.safe_name(spec.source))}, SHA-256 {escape.c_comment(spec.sha256)}.\n"
         f" * Written by adaptive-of {__version__} with casadi {ca.__version__}.\n"
         " * generated; do not edit. */\n"
     )
@@ -392,7 +397,7 @@ def api_header(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
         f"{step.counts_per_unit!r} counts per {target.position_unit} and the command to DAC counts at "
         f"{1.0 / step.u_per_dac!r} per unit of u. */",
         xc_index=idx,
-        xc_doc=", ".join(step.state_names),
+        xc_doc=escape.c_comment(", ".join(step.state_names)),
         state_struct=layout.struct_text(_state_fields(step), f"{p}_state"),
         work_struct=layout.struct_text(_work_fields(step, sizes), f"{p}_work"),
         state_lp64=bytes_[lp64.name]["state"],
@@ -612,14 +617,14 @@ def target_header(step: Step, spec: Spec, model: PlantModel, plant: ca.Function)
         ny=step.ny,
         np=len(model.p_values),
         counts_per_unit=repr(float(step.counts_per_unit)),
-        position_unit=t.position_unit if t.position_unit != "counts" else "count (x1 is in counts)",
+        position_unit=escape.c_comment(t.position_unit if t.position_unit != "counts" else "count (x1 is in counts)"),
         dac_max=t.dac_max,
         u_per_dac=repr(float(step.u_per_dac)),
         x1_0=", ".join(repr(float(v)) for v in x1_0),
         x2_0=", ".join(repr(float(v)) for v in x2_0),
         p_values=vals,
-        p_names=", ".join(model.p_names) or "none",
-        p_names_c=", ".join(f'"{n}"' for n in model.p_names) or '""',
+        p_names=escape.c_comment(", ".join(model.p_names) or "none"),
+        p_names_c=", ".join(escape.c_string(n) for n in model.p_names) or '""',
         P_lower=step.prefix,
         sz_arg=max(sz["arg"], 4),
         sz_res=max(sz["res"], 1),
@@ -643,8 +648,8 @@ def binding_header(step: Step, spec: Spec, real: str) -> str:
         P=P,
         p=p,
         real=real,
-        xc_names=", ".join(f'"{n}"' for n in step.state_names),
-        est_names=", ".join(f'"{n}"' for n in step.est_names) or '""',
+        xc_names=", ".join(escape.c_string(n) for n in step.state_names),
+        est_names=", ".join(escape.c_string(n) for n in step.est_names) or '""',
         r2_index=r2,
         r2_offset=repr(float(step.r2_offset)),
         shape=shape,

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
+from ..core import escape
 from ..sim import figures as plots
 from ..sim.summary import summarize
 from ..sim.trajectory import Trajectory, to_csv
@@ -39,10 +39,10 @@ def run_files(
     for traj, summary in zip(runs, summaries, strict=True):
         where = prefix if len(runs) == 1 and not always_folders else f"{prefix}{traj.mode}/"
         files[f"{where}trajectory.csv"] = to_csv(traj)
-        files[f"{where}summary.json"] = json.dumps(summary, indent=2) + "\n"
+        files[f"{where}summary.json"] = escape.json_text(summary) + "\n"
         for name, png in plots.pngs(traj).items():
             files[where + name] = png
     if len(runs) > 1:
         files[f"{prefix}modes.png"] = plots.png_bytes(plots.modes_figure(runs))
-        files[f"{prefix}agreement.json"] = json.dumps(agreement(runs, summaries), indent=2) + "\n"
+        files[f"{prefix}agreement.json"] = escape.json_text(agreement(runs, summaries)) + "\n"
     return files, summaries

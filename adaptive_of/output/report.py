@@ -2,13 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from typing import Any
 
 import casadi as ca
 import sympy as sp
 
 from .. import plants
+from ..core import escape
 from ..core.roles import Role
 from ..core.sympy_bridge import latex_name, to_latex, to_sympy, to_text
 from ..core.version import __version__
@@ -57,7 +57,9 @@ def _unknown_text(d: Any) -> str:
 
 def text(d: Any) -> str:
     """The human-readable derive output."""
-    lines = [f"{d.spec.name}: {d.spec.title}", f"  plant class {d.spec.plant_class}, spec {d.spec.source}", "plant:"]
+    spec = d.spec
+    lines = [f"{spec.name}: {escape.terminal(spec.title)}",
+             f"  plant class {spec.plant_class}, spec {escape.terminal(spec.source)}", "plant:"]  # fmt: skip
     for name, rhs in _plant_lines(d):
         lines.append(f"  {name}' = {to_text(rhs)}")
     for role, groups in _roles(d).items():
@@ -107,7 +109,7 @@ def as_json(d: Any) -> dict[str, Any]:
 
 def json_text(d: Any) -> str:
     """:func:`as_json` as indented JSON text (``derivation.json``, ``derive --json``)."""
-    return json.dumps(as_json(d), indent=2)
+    return escape.json_text(as_json(d))
 
 
 #: What a symbol of each role is, for the Symbols section.
@@ -229,7 +231,7 @@ def markdown(d: Any) -> str:
         the laws in LaTeX, V and V-dot, the verdicts and the provenance.
     """
     design = d.design
-    out = [f"# Derivation report: {d.spec.name}", "", d.spec.title, "", "## Plant", ""]
+    out = [f"# Derivation report: {d.spec.name}", "", escape.markdown(d.spec.title), "", "## Plant", ""]
     out.append(f"Plant class `{d.spec.plant_class}`.")
     out.append("")
     plant = _plant_lines(d)
@@ -297,7 +299,8 @@ def markdown(d: Any) -> str:
         out.append(f"| {c.name} | {'pass' if c.passed else '**FAIL**'} | {detail} |")
     out.append("")
     out.append(
-        f"Provenance: spec `{d.spec.source}` SHA-256 `{d.spec.sha256}`; adaptive-of {__version__}, "
+        f"Provenance: spec {escape.markdown(escape.safe_name(d.spec.source))} SHA-256 `{d.spec.sha256}`; "
+        f"adaptive-of {__version__}, "
         f"casadi {ca.__version__}, sympy {sp.__version__}."
     )
     out.append("")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 from typing import Any
@@ -13,6 +12,7 @@ import sympy as sp
 from .. import plants
 from ..codegen.sources import generate
 from ..codegen.step import build_step
+from ..core import escape
 from ..core.budget import budget, limit
 from ..core.errors import SpecError
 from ..core.sympy_bridge import to_sympy, to_text
@@ -333,7 +333,7 @@ def run_all(
         markdown += report.certificate_markdown(certificate.as_dict())
     files: dict[str, str | bytes] = {"derivation.md": markdown, "derivation.json": report.json_text(d) + "\n"}
     if certificate is not None:
-        files["certificate.json"] = json.dumps(certificate.as_dict(), indent=2) + "\n"
+        files["certificate.json"] = escape.json_text(certificate.as_dict()) + "\n"
     check = certificate.check() if certificate is not None else None
     modes = ["continuous"]
     if d.spec.target is not None:

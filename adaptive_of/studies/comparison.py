@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -11,6 +10,7 @@ import numpy as np
 
 from .. import plants
 from ..codegen.step import build_step
+from ..core import escape
 from ..core.errors import SpecError
 from ..core.progress import Progress
 from ..pipeline.results import Derivation
@@ -67,7 +67,7 @@ def compare(d: Derivation | Spec | str | Path, t_end: float = 300.0) -> Comparis
     headline = f"chatter of {worst} / this design: {rows[worst]['chatter_rms_du'] / free:.3g}"
     files = {
         "comparison.md": table,
-        "comparison.json": json.dumps({"t_end": t_end, "controllers": rows}, indent=2) + "\n",
+        "comparison.json": escape.json_text({"t_end": t_end, "controllers": rows}) + "\n",
         "comparison.png": png_bytes(figure(runs, spec.name, spec.target.position_unit)),
     }
     return Comparison(rows, table, headline, files)

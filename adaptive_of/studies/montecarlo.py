@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import math
 import os
 import resource
@@ -18,6 +17,7 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
+from ..core import escape
 from ..core.errors import AdaptiveOfError, SpecError
 from ..sim import twin as loop
 from ..sim.schema import LoopStats
@@ -746,7 +746,7 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
     }
     files: dict[str, str | bytes] = {
         "runs.csv": runs_csv(rows),
-        "summary.json": json.dumps(summary, indent=2, allow_nan=False, default=str) + "\n",
+        "summary.json": escape.json_text(summary, default=str) + "\n",
     }
     files.update(figures(rows, summary, d.spec.name))
     return Campaign(cs, rows, summary, files, ctx)
@@ -812,16 +812,6 @@ def _summary(cs: CampaignSpec, ctx: dict[str, Any], rows: list[dict[str, Any]], 
     }
 
 
-def _cell(v: Any) -> str:
-    if v is None:
-        return ""
-    if isinstance(v, bool):
-        return "1" if v else "0"
-    if isinstance(v, float):
-        return repr(v)
-    return str(v)
-
-
 def runs_csv(rows: list[dict[str, Any]]) -> str:
     """runs.csv: one row per run (floats round-trip; an empty cell is a run that never settled)."""
     buf = io.StringIO()
@@ -829,7 +819,7 @@ def runs_csv(rows: list[dict[str, Any]]) -> str:
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(names)
     for r in rows:
-        w.writerow([_cell(r.get(k)) for k in names])
+        w.writerow([escape.csv_cell(r.get(k)) for k in names])
     return buf.getvalue()
 
 

@@ -14,7 +14,6 @@ sampled plants of a campaign (``--vary``, the same sampling as Monte Carlo), in 
 from __future__ import annotations
 
 import copy
-import json
 import math
 import re
 import time
@@ -24,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from ..core import escape
 from ..core.errors import AdaptiveOfError, DesignError, SpecError
 from ..core.progress import Progress
 from ..spec.model import Spec
@@ -290,7 +290,7 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
     }
     files = {
         "tuned.toml": tuned,
-        "tuning.json": json.dumps(summary, indent=2, allow_nan=False, default=str) + "\n",
+        "tuning.json": escape.json_text(summary, default=str) + "\n",
         "convergence.png": _figure(summary),
     }
     return Tuning(ts, met, {k: design[k] for k, _, _ in names}, summary, files)
