@@ -46,6 +46,7 @@ import itertools
 import math
 import os
 import time
+from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -84,6 +85,60 @@ RUN_FROM = 0.5
 RUN_S = 200.0
 RUN_POSITION_COUNTS = 10.0  # settled: over the last tenth, every position within this of the operating point
 RUN_SPEED_FRACTION = 0.01  # (a velocity set-point: |x2 - r2| within this fraction of the reference speed)
+
+
+@dataclass(frozen=True)
+class StepErrors:
+    """Bounded additive errors of the controller step's outputs: how a round-off or fixed-point bound enters.
+
+    The certificate's map is the step in exact arithmetic (the CasADi Function the C is generated
+    from). What a target computes differs from it: the double or float C by its round-off, a q31
+    fixed-point step by its format. A bound of that difference, per output, given here, enters the
+    map as one more bounded input, so that every claim of the certificate holds for every error
+    within it (the proof's box is proven for all of them; the linearised ``bounds`` add their
+    response to it):
+
+    * ``command[i]``: the error of command ``i`` in DAC codes before the DAC rounds it, ``|e| <=
+      command[i]``; the plant receives ``(u_sat + e + q_dac) * u_per_dac`` with the DAC's own
+      ``q_dac`` in [-1/2, 1/2]. Empty: no error beyond the DAC's half code.
+    * ``states[name]``: the error of the next value of controller state ``name`` (a name of
+      ``Step.state_names``: ``"z"``, ``"theta_hat_1"``, ...), in the state's own unit, ``|e| <=
+      states[name]``. A state not named: none.
+    * ``source``: what the bounds come from (printed with the certificate).
+
+    Use: ``aof.certify(d, step_errors=StepErrors(command=(0.02,), states={"z": 1e-12}, source="round-off of
+    the double step"))``. The bounds are validated against the design's step (one per command, names
+    it has, finite and non-negative); a bad one raises ``ValueError`` naming it.
+    """
+
+    command: tuple[float, ...] = ()
+    states: Mapping[str, float] = field(default_factory=dict)
+    source: str = ""
+
+    def command_bounds(self, nu: int) -> np.ndarray:
+        """The command bound of each of ``nu`` commands (zeros when none was given)."""
+        if not self.command:
+            return np.zeros(nu)
+        if len(self.command) != nu:
+            raise ValueError(f"step_errors.command has {len(self.command)} bounds; the step has {nu} commands")
+        return np.array([_bound("command", i, v) for i, v in enumerate(self.command)])
+
+    def state_bounds(self, names: Sequence[str]) -> np.ndarray:
+        """The bound of each named state's next value, in the order of ``names`` (0 for a state not given)."""
+        unknown = sorted(set(self.states) - set(names))
+        if unknown:
+            raise ValueError(f"step_errors.states names {unknown}; the step's states are {', '.join(names)}")
+        return np.array([_bound("states", n, self.states.get(n, 0.0)) for n in names])
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"command": list(self.command), "states": dict(self.states), "source": self.source}
+
+
+def _bound(what: str, key: object, value: float) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and v >= 0.0):
+        raise ValueError(f"step_errors.{what}[{key!r}] must be a finite bound >= 0, got {value!r}")
+    return v
 
 
 @dataclass(frozen=True)
@@ -485,9 +540,12 @@ class _Analysis:
 class _Full:
     """The full adaptive loop's one-period map at the spec's period: Jacobians, Hessians of its modes."""
 
-    def __init__(self, lm: LoopMap, T0: float):
+    def __init__(self, lm: LoopMap, T0: float, errors: StepErrors | None = None):
         self.lm, self.T0 = lm, T0
         n = lm.ny
+        errors = errors or StepErrors()
+        self.e_cmd = errors.command_bounds(lm.step.nu)
+        self.e_states = errors.state_bounds(lm.step.state_names)
         self.X = ca.SX.sym("X", len(lm.names))
         self.q = ca.SX.sym("q", 2 * n)
         self.nxt = lm.phi(self.X, T0, self.q)
@@ -525,14 +583,20 @@ class _Full:
                           "direction": {k: float(x) for k, x in zip(est_names, d, strict=True)}})  # fmt: skip
         keep = [i for i in range(len(lam)) if i not in set(marg)]
         P = np.real(V[:, keep] @ W[keep, :])  # projector onto the decaying modes (commutes with A)
-        q_half = np.full(2 * n, 0.5)
-        enc = np.array([1.0] * n + [0.0] * n)
-        C = np.vstack([np.eye(len(lm.names)), Cu])
-        D = np.vstack([np.zeros((len(lm.names), 2 * n)), Du])
+        # the quantisers, the command's error (StepErrors) on the DAC's input, the states' errors on the next
+        # controller states: inputs of the impulse responses, each with its half-width
+        nX, nx = len(lm.names), lm.step.nx
+        B = np.hstack([B, np.vstack([np.zeros((nX - nx, nx)), np.eye(nx)])])
+        Du = np.hstack([Du, np.zeros((Du.shape[0], nx))])
+        q_half = np.concatenate([np.full(n, 0.5), 0.5 + self.e_cmd, self.e_states])
+        enc = np.concatenate([np.ones(n), np.zeros(n + nx)])
+        C = np.vstack([np.eye(nX), Cu])
+        D = np.vstack([np.zeros((nX, B.shape[1])), Du])
         r = _impulse_bounds(A @ P, P @ B, C, D, q_half, enc) if not unstable else np.full(C.shape[0], math.inf)
-        state_bound = r[: len(lm.names)]
-        # drift of each marginal mode per sample: its linear drive |w^T B| q plus 1/2 d^T |H_w| d
-        delta = np.concatenate([state_bound, 2.0 * q_half])
+        state_bound = r[:nX]
+        # drift of each marginal mode per sample: its linear drive |w^T B| q plus 1/2 d^T |H_w| d (the Hessian
+        # is over the state and the quantisers; the states' errors enter linearly)
+        delta = np.concatenate([state_bound, 2.0 * q_half[: 2 * n]])
         per_mode = []
         for i in marg:
             wv = np.real(W[i, :])
@@ -556,7 +620,7 @@ def _to_faces(th0: np.ndarray, v: np.ndarray, box: list[tuple[float, float]]) ->
 
 
 def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, settle_s: float = SETTLE_S,
-            run_check: bool = True) -> Certificate:  # fmt: skip
+            run_check: bool = True, step_errors: StepErrors | None = None) -> Certificate:  # fmt: skip
     """The sampled-data certificate of a design's quantised target loop.
 
     Parameters
@@ -571,6 +635,9 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         Run the C loop on the grid of periods below the linearised limit (see the module's method; about
         10 to 25 s on 2 cores). Without it ``max_period_s`` is the linearised limit alone, which is what the
         bounds' claim of a run and prove-c's envelope need (they use the bounds and the box, not the period).
+    step_errors : StepErrors, optional
+        Bounds of the step's own errors (round-off, a fixed-point format) on its command and next states, beyond
+        the quantisers: every bound and the proof hold for every such error (see :class:`StepErrors`).
 
     Returns
     -------
@@ -599,6 +666,8 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
                           f"{model.n} positions, {model.n2} velocities, {model.nu} commands)")  # fmt: skip
     lm = loop_map(d)
     step = lm.step
+    errors = step_errors or StepErrors()
+    errors.command_bounds(step.nu), errors.state_bounds(step.state_names)  # a bad bound: refused before any run
     T0 = step.dt
     n = lm.ny
     fr = _Frozen(lm)
@@ -655,7 +724,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
             max_period = min(linear_max_period, run_limit)
     # --- the full adaptive loop (estimates free) at the settled operating point, then along its
     # marginal directions to the box's faces: the bounds and drifts are the largest over these points
-    full = _Full(lm, T0)
+    full = _Full(lm, T0, errors)
     first = full.analyse(X0, est_names, box)
     points = [X0]
     for v in first.directions:
@@ -735,6 +804,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         "state_bounds": {nm: float(v) for nm, v in zip(lm.names, state_bound, strict=True)},
         "x2_operating": [float(v) for v in x2_op],
         "u_operating": [float(v) for v in np.asarray(lm.u(X0, q0)).ravel()],
+        "step_errors": errors.as_dict(),
     }
     method = ("CasADi one-period map of the generated step + RK4 ZOH plant, quantisers as additive errors; "
               f"max period: frozen-estimate Jacobian spectral radius on the box's 3^{len(box)} grid, geometric grid "
@@ -755,4 +825,4 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
     )  # fmt: skip
 
 
-__all__ = ["Certificate", "LoopMap", "certify", "loop_map"]
+__all__ = ["Certificate", "LoopMap", "StepErrors", "certify", "loop_map"]

@@ -319,3 +319,17 @@ def test_the_run_check_period_it_stops_at_is_one_where_the_loop_does_not_converg
     failed = rc["first_failure"]["period_s"]
     assert cert.max_period_s == max(T for T in rc["periods_run"] if T < failed)
     assert not converges(derivations[name], failed)
+
+
+def test_step_errors_widen_the_bounds_and_a_bad_one_is_refused_naming_it(derivations):
+    """A bound of the step's own errors (round-off, fixed point) is one more input of the map: a command error of a
+    whole DAC code adds about twice the DAC's own half code to the response; a state the step lacks is refused."""
+    d = derivations["pendulum"]
+    base = certify(d, run_check=False)
+    wide = certify(d, run_check=False, step_errors=aof.StepErrors(command=(0.5,), source="test"))
+    assert wide.bounds["position_counts"] > 1.5 * base.bounds["position_counts"]
+    assert wide.details["step_errors"]["command"] == [0.5]
+    for bad, what in ((aof.StepErrors(states={"q": 1.0}), "'q'"), (aof.StepErrors(command=(1.0, 2.0)), "2 bounds"),
+                      (aof.StepErrors(command=(-1.0,)), "finite bound")):  # fmt: skip
+        with pytest.raises(ValueError, match=what):
+            certify(d, run_check=False, step_errors=bad)
