@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import tomllib
 from collections.abc import Mapping
 from typing import Any
@@ -88,6 +89,27 @@ def load_spec(name_or_path: str) -> Spec:
     return parse_spec(text, shown_name(path))
 
 
-def as_spec(spec: Spec | str) -> Spec:
-    """A Spec as it is, or the spec a built-in name or a path names."""
-    return spec if isinstance(spec, Spec) else load_spec(str(spec))
+def as_spec(design: Any) -> Spec:
+    """The Spec of a design given in any form the library's functions accept.
+
+    Parameters
+    ----------
+    design : Derivation, Spec, str or os.PathLike
+        A derivation (its spec), a Spec as it is, or a built-in name or a spec path (read here).
+
+    Raises
+    ------
+    SpecError
+        For a missing or invalid spec, or an object that is none of these (named by its type).
+    """
+    if isinstance(design, Spec):
+        return design
+    if isinstance(design, str | os.PathLike):
+        return load_spec(os.fspath(design))
+    from .results import Derivation  # here: reading a spec by name needs none of what a Derivation holds
+
+    if isinstance(design, Derivation):
+        return design.spec
+    raise SpecError(
+        f"a design is a built-in name, a spec path, a Spec or a Derivation, got {type(design).__name__} {design!r:.60}"
+    )

@@ -81,8 +81,20 @@ def derive(spec: Spec | str | Path, max_seconds: float | None = None, started: f
     return Derivation(spec, design, laws, checks, time.perf_counter() - t0)
 
 
-def _derivation(d: Derivation | Spec | str | Path) -> Derivation:
-    return d if isinstance(d, Derivation) else derive(d)
+def as_derivation(d: Derivation | Spec | str | Path) -> Derivation:
+    """A design given in any form the library's functions accept, derived and proved (a Derivation as it is).
+
+    Parameters
+    ----------
+    d : Derivation, Spec, str or Path
+        A derivation, a spec, a built-in name or a spec path.
+
+    Raises
+    ------
+    SpecError
+        For a missing or invalid spec, or an object that is none of these.
+    """
+    return d if isinstance(d, Derivation) else derive(as_spec(d))
 
 
 def require_proof(d: Derivation, what: str) -> None:
@@ -119,7 +131,7 @@ def generate_c(
     SpecError
         If the spec has no [target].
     """
-    d = _derivation(d)
+    d = as_derivation(d)
     if not unproven:
         require_proof(d, "generate code for")
     else:
@@ -179,7 +191,7 @@ def export_fmu(
     if fmi not in FMI_VERSIONS:
         raise SpecError(f"fmi must be 2 or 3, got {fmi!r}")
     require("fmpy", "fmu")
-    d = _derivation(d)
+    d = as_derivation(d)
     if not unproven:
         require_proof(d, "build an FMU of")
     else:
@@ -263,7 +275,7 @@ def simulate(  # noqa: ANN201 - a Trajectory
 
     from ..sim.runs import simulate as run_mode
 
-    d = _derivation(d)
+    d = as_derivation(d)
     if not unproven:
         require_proof(d, "simulate")
     else:
@@ -324,7 +336,7 @@ def run_all(
     from ..output.files import run_files
     from ..sim.runs import MODES, check_t_end
 
-    d = _derivation(d)
+    d = as_derivation(d)
     check_t_end(t_end, d.spec.target.rate_hz if d.spec.target else None)
     if not unproven:
         require_proof(d, "run")

@@ -60,7 +60,7 @@ from ..codegen.sources import plant_function, plant_substeps
 from ..codegen.step import Step, build_step
 from ..core.errors import DesignError, SpecError
 from ..design.model import Design
-from ..pipeline.loading import load_spec
+from ..pipeline.loading import as_spec
 from ..pipeline.steps import Derivation, derive
 from ..plants.registry import get as plant_class
 from ..sim.runs import simulate as run_mode
@@ -653,7 +653,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
     """
     t_start = time.perf_counter()
     if not isinstance(d, Derivation):
-        spec = d if isinstance(d, Spec) else load_spec(d)
+        spec = as_spec(d)
         if spec.target is None:
             raise SpecError("certify needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
         d = derive(spec)

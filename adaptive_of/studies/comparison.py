@@ -14,7 +14,7 @@ from ..core import escape
 from ..core.errors import SpecError
 from ..core.progress import Progress
 from ..pipeline.results import Derivation
-from ..pipeline.steps import derive, require_proof
+from ..pipeline.steps import as_derivation, require_proof
 from ..sim import twin as loop
 from ..sim.figures import png_bytes
 from ..sim.runs import truth as estimate_truth
@@ -43,7 +43,7 @@ def compare(d: Derivation | Spec | str | Path, t_end: float = 300.0) -> Comparis
     """
     if not (isinstance(t_end, (int, float)) and TRANSIENT_S < t_end < 1e5):
         raise SpecError(f"--t-end must be more than {TRANSIENT_S:g} s (the transient) and below 1e5, got {t_end!r}")
-    d = d if isinstance(d, Derivation) else derive(d)
+    d = as_derivation(d)
     spec = d.spec
     baselines = plants.get(spec.plant_class).baselines(d.design)
     if not baselines:

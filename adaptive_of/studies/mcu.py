@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import os
 import re
 import shutil
 import statistics
@@ -472,7 +473,7 @@ def _su_chain(su_text: str, prefix: str) -> int:
     return sum(frames.get(name, 0) for name in chain)
 
 
-def run_mcu(design_name_or_path: str, cpu: str = "cortex-m4f", t_end: float = 20.0) -> McuReport:
+def run_mcu(design: Any, cpu: str = "cortex-m4f", t_end: float = 20.0) -> McuReport:
     """Replay the host loop's encoder counts into the controller on an emulated Cortex-M.
 
     Generates the design's controller C in the target's precision, builds a bare-metal
@@ -482,8 +483,8 @@ def run_mcu(design_name_or_path: str, cpu: str = "cortex-m4f", t_end: float = 20
 
     Parameters
     ----------
-    design_name_or_path : str
-        A built-in design name or a spec path (a rotor design with a target loop).
+    design : Derivation, Spec, str or Path
+        A derivation (its proof is used), a spec, a built-in name or a spec path, with a [target].
     cpu : {"cortex-m4f", "cortex-m7d"}
         Cortex-M4 with single-precision FPU (float controller, board mps2-an386) or
         Cortex-M7 with double-precision FPU (double controller, board mps2-an500).
@@ -506,18 +507,16 @@ def run_mcu(design_name_or_path: str, cpu: str = "cortex-m4f", t_end: float = 20
     """
     from ..codegen.sources import generate
     from ..codegen.step import build_step
-    from ..pipeline.loading import load_spec
-    from ..pipeline.steps import build_design
-    from ..proof.prover import verify
+    from ..pipeline.loading import as_spec
+    from ..pipeline.steps import as_derivation
 
-    target, spec = _checked_inputs(design_name_or_path, cpu, t_end, load_spec)
+    target, spec = _checked_inputs(design, cpu, t_end, as_spec)
     tools = _Tools.find()
-    design = build_design(spec)
-    failed = [c.name for c in verify(design) if not c.passed]
-    if failed:
-        raise McuError(f"{spec.name}: refusing to build a controller that fails {', '.join(failed)}")
-    step = build_step(design)
-    counts, source = _counts(design, float(t_end))
+    proved = as_derivation(spec if isinstance(design, str | os.PathLike) else design)  # a name is read once
+    if proved.failed:
+        raise McuError(f"{spec.name}: refusing to build a controller that fails {', '.join(proved.failed)}")
+    step = build_step(proved.design)
+    counts, source = _counts(proved.design, float(t_end))
     gen = generate(step, spec, target.real)
     with tempfile.TemporaryDirectory(prefix="adaptive-of-mcu-") as tmp:
         d = Path(tmp)
@@ -534,7 +533,7 @@ def run_mcu(design_name_or_path: str, cpu: str = "cortex-m4f", t_end: float = 20
                    qemu_seconds, step.nu)  # fmt: skip
 
 
-def _checked_inputs(design: str, cpu: str, t_end: float, load_spec: Any) -> tuple[Cpu, Any]:
+def _checked_inputs(design: Any, cpu: str, t_end: float, load_spec: Any) -> tuple[Cpu, Any]:
     """The target and the spec, after every check of the arguments (bad input: SpecError before any build)."""
     if cpu not in CPUS:
         raise SpecError(f"unknown cpu {cpu!r}; choose one of {', '.join(CPUS)}")

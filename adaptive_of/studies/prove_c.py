@@ -46,7 +46,7 @@ from .. import plants
 from ..codegen.sources import banner, generate, nu_macro, render
 from ..codegen.step import Step, build_step
 from ..core.errors import AdaptiveOfError, DesignError, SpecError
-from ..pipeline.loading import load_spec
+from ..pipeline.loading import as_spec
 from ..pipeline.steps import Derivation, derive, require_proof
 from ..sim.runs import simulate as run_mode
 from ..sim.schema import state_column
@@ -401,7 +401,7 @@ def _derivation(d: Derivation | Spec | str | Path) -> Derivation:
     if isinstance(d, Derivation):
         spec = d.spec
     else:
-        spec = d if isinstance(d, Spec) else load_spec(d)
+        spec = as_spec(d)
     if spec.target is None:
         raise SpecError("prove-c needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
     return d if isinstance(d, Derivation) else derive(spec)

@@ -14,11 +14,13 @@ sampled plants of a campaign (``--vary``, the same sampling as Monte Carlo), in 
 from __future__ import annotations
 
 import copy
+import hashlib
 import math
 import re
 import time
 import tomllib
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -27,7 +29,7 @@ from ..core import escape
 from ..core.errors import AdaptiveOfError, DesignError, SpecError
 from ..core.progress import Progress
 from ..spec.model import Spec
-from ..spec.reader import resolve_path
+from ..spec.reader import DESIGNS_DIR
 
 MAX_EVALUATIONS = 10_000
 INFEASIBLE = 1e6  # the cost of a candidate that does not derive, violates a condition or diverges
@@ -40,8 +42,9 @@ class TuneSpec:
 
     Parameters
     ----------
-    design : str
-        A built-in design name or a spec path (the spec needs a [target]).
+    design : str, Path, Spec or Derivation
+        A built-in design name, a spec path, or a spec or derivation read from a file (tune rewrites
+        that file's text into ``tuned.toml``); the spec needs a [target].
     runs : int
         Sampled plants besides the nominal one.
     vary : tuple of (str, float)
@@ -56,7 +59,7 @@ class TuneSpec:
         The Dask cluster, as for a campaign.
     """
 
-    design: str
+    design: Any  # str | Path | Spec | Derivation
     runs: int = 0
     vary: tuple[tuple[str, float], ...] = ()
     budget_s: float = 120.0
@@ -201,15 +204,15 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
     import cma
 
     from .. import plants
-    from ..pipeline.loading import load_spec
-    from .montecarlo import connect, sample
+    from ..pipeline.loading import as_spec
+    from .montecarlo import connect, refuse_in_worker_start, sample
 
+    refuse_in_worker_start("tune")
     _check(ts)
-    spec = load_spec(ts.design)
+    spec = as_spec(ts.design)
     if spec.target is None:
         raise SpecError("tune runs the C target loop: the spec needs a [target] table", spec.source, "target")
-    path = resolve_path(ts.design)
-    text = path.read_text(encoding="utf-8")
+    text = _spec_text(spec)
     data = tomllib.loads(text)
     names = _tunable(spec)
     if not names:
@@ -294,6 +297,26 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
         "convergence.png": _figure(summary),
     }
     return Tuning(ts, met, {k: design[k] for k, _, _ in names}, summary, files)
+
+
+def _spec_text(spec: Spec) -> str:
+    """The text of the file a spec was read from (tune rewrites it), found by its source and checked by its hash.
+
+    Raises
+    ------
+    SpecError
+        For a spec made from a string or a dict, or whose file has changed since it was read.
+    """
+    for path in (DESIGNS_DIR / spec.source, Path(spec.source)):
+        if path.is_file():
+            raw = path.read_bytes()
+            if hashlib.sha256(raw).hexdigest() == spec.sha256:
+                return raw.decode("utf-8")
+    raise SpecError(
+        "tune rewrites the spec's own file into tuned.toml, and no file with this spec's text is at "
+        "its source: give the file's path (a spec made from a string or a dict has none)",
+        spec.source,
+    )
 
 
 def _met(result: dict[str, Any], plants_needed: int) -> bool:

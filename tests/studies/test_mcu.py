@@ -1,5 +1,6 @@
 """The controller on an emulated Cortex-M: bit for bit against the host build, with its size and cost."""
 
+import dataclasses
 import importlib
 import json
 import math
@@ -10,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+import adaptive_of as aof
 from adaptive_of.core.errors import AdaptiveOfError, SpecError
 from adaptive_of.pipeline.loading import load_spec
 from adaptive_of.pipeline.steps import build_design
@@ -48,7 +50,8 @@ def m4f(toolchain):
 
 @pytest.fixture(scope="module")
 def m7d(toolchain):
-    return run_mcu("cmg_rotor", "cortex-m7d", T_END)
+    # a Derivation, as aof.derive returns it: the library's functions take a design in every form
+    return run_mcu(aof.derive("cmg_rotor"), "cortex-m7d", T_END)
 
 
 @pytest.fixture(params=["m4f", "m7d"])
@@ -234,12 +237,12 @@ def test_missing_toolchain_names_the_packages(monkeypatch):
     assert "\n" not in str(exc.value)
 
 
-def test_refuses_a_design_failing_verification(toolchain, monkeypatch):
+def test_refuses_a_design_failing_verification(toolchain):
+    # a Derivation is taken as it is, its verdicts included: one whose sign check failed is refused
     ver = importlib.import_module("adaptive_of.proof.prover")
-    failing = (ver.CheckResult("lyapunov_sign", False, "x"),)
-    monkeypatch.setattr(ver, "verify", lambda design: failing)
+    failing = dataclasses.replace(aof.derive("cmg_rotor"), checks=(ver.CheckResult("lyapunov_sign", False, "x"),))
     with pytest.raises(McuError, match="refusing .* lyapunov_sign"):
-        run_mcu("cmg_rotor", "cortex-m4f", 0.1)
+        run_mcu(failing, "cortex-m4f", 0.1)
 
 
 def test_the_pendulum_in_radians_on_cortex_m4f(toolchain, cli):
