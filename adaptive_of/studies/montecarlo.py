@@ -8,8 +8,11 @@ import math
 import os
 import resource
 import subprocess
+import sys
 import time
-from dataclasses import asdict, dataclass, field, replace
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -41,8 +44,8 @@ class CampaignSpec:
 
     Parameters
     ----------
-    design : str
-        A built-in design name or a spec path.
+    design : str, Path, Spec or Derivation
+        A built-in design name, a spec path, a spec or a derivation (proved already: not derived again).
     runs : int
         Number of sampled plants.
     vary : tuple of (str, float)
@@ -64,7 +67,7 @@ class CampaignSpec:
         Address of an existing Dask scheduler (``tcp://127.0.0.1:8786``) instead of a local cluster.
     """
 
-    design: str
+    design: Any  # str | Path | Spec | Derivation
     runs: int
     vary: tuple[tuple[str, float], ...] = ()
     noise_counts: float = 0.0
@@ -601,6 +604,48 @@ def _client(cs: CampaignSpec) -> tuple[Any, Any, int]:
     return connect(cs.workers, cs.scheduler)
 
 
+@contextmanager
+def _script_not_rerun() -> Iterator[None]:
+    """While local workers start, the caller's script is not run again in them.
+
+    Dask starts its workers with multiprocessing's spawn, which runs the parent's ``__main__`` again in
+    each new process (as ``__mp_main__``) unless its code is under ``if __name__ == "__main__":``: a plain
+    script calling :func:`run_campaign` would run its earlier lines again and start a campaign in every
+    worker ("Nanny failed to start"). The tasks need nothing of ``__main__`` (they are this package's
+    functions and plain data), so the workers are started without it: spawn reads ``__spec__`` and
+    ``__file__`` of ``__main__`` to find it, and sees neither while they start.
+    """
+    main = sys.modules.get("__main__")
+    if main is None or (getattr(main, "__file__", None) is None and getattr(main, "__spec__", None) is None):
+        yield  # an interpreter prompt or a notebook: nothing a worker would run
+        return
+    saved = {k: main.__dict__[k] for k in ("__file__", "__spec__") if k in main.__dict__}
+    main.__dict__.pop("__file__", None)
+    main.__spec__ = None
+    try:
+        yield
+    finally:
+        main.__dict__.update(saved)
+
+
+def refuse_in_worker_start(what: str) -> None:
+    """Refuse ``what`` when it is called while a spawned process runs the caller's script again.
+
+    That happens when a worker is restarted (a killed one) for a script whose campaign is not under
+    ``if __name__ == "__main__":``; the one line says what to add.
+
+    Raises
+    ------
+    AdaptiveOfError
+        In a process started by multiprocessing's spawn, while it imports the parent's script.
+    """
+    main = sys.modules.get("__main__")
+    if main is not None and main.__name__ == "__mp_main__":
+        where = getattr(main, "__file__", None) or "the script"
+        raise AdaptiveOfError(f"{what} called while a worker process ran {where} again: put the call under "
+                              'if __name__ == "__main__":')  # fmt: skip
+
+
 def connect(workers: int | None, scheduler: str | None) -> tuple[Any, Any, int]:
     """A Dask client, its local cluster (None for an existing scheduler) and the number of workers.
 
@@ -626,8 +671,9 @@ def connect(workers: int | None, scheduler: str | None) -> tuple[Any, Any, int]:
         return client, None, n
     n = workers or os.cpu_count() or 1
     # 127.0.0.1 only, and no dashboard: a campaign opens nothing to the network
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None, silence_logs=40)  # fmt: skip
+    with _script_not_rerun():
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               dashboard_address=None, silence_logs=40)  # fmt: skip
     return Client(cluster), cluster, n
 
 
@@ -674,13 +720,14 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
         If the design fails a check.
     """
     from ..core.progress import Progress
-    from ..pipeline.loading import load_spec
-    from ..pipeline.steps import derive, require_proof
+    from ..pipeline.loading import as_spec
+    from ..pipeline.steps import as_derivation, require_proof
 
+    refuse_in_worker_start("run_campaign")
     _check(cs)
     t_start = time.perf_counter()
-    _validate(cs, derivation.spec if derivation is not None else load_spec(cs.design))  # bad input: before the proofs
-    d = derivation if derivation is not None else derive(cs.design)
+    _validate(cs, as_spec(derivation if derivation is not None else cs.design))  # bad input: before the proofs
+    d = as_derivation(derivation if derivation is not None else cs.design)
     require_proof(d, "run a Monte Carlo campaign of")
     ctx = _context(cs, d)
     p, seeds = sample(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed)
@@ -791,7 +838,8 @@ def _summary(cs: CampaignSpec, ctx: dict[str, Any], rows: list[dict[str, Any]], 
     influence = {
         name: round(rank_correlation(np.array([r[f"p_{name}"] for r in rows]), score), 6) for name, _ in cs.vary
     }
-    options = asdict(cs)
+    options = {f.name: getattr(cs, f.name) for f in fields(cs)}
+    options["design"] = ctx["spec"].source if not isinstance(cs.design, str | Path) else str(cs.design)
     options["vary"] = {k: f"{v:g}%" for k, v in cs.vary}
     return {
         "design": ctx["spec"].name,

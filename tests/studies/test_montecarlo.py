@@ -355,3 +355,26 @@ def test_the_batch_runs_a_plant_with_other_numbers_of_commands_and_velocities_th
     ref, _ = montecarlo._run_c_binary(ctx["exe"], 20.0, 1, args)
     assert {"counts_4", "x2_3", "u_3", "u_unsat_3"} <= set(ref) and "x2_4" not in ref and "u_4" not in ref
     assert list(raw) == list(ref) and all(np.array_equal(raw[k], ref[k]) for k in ref)
+
+
+def test_a_plain_script_without_the_main_guard_runs_its_campaign_once(tmp_path):
+    # multiprocessing's spawn runs the parent's script again in every worker unless it is guarded by
+    # if __name__ == "__main__": (on main before this test: "Nanny failed to start", the script's lines run 3 times)
+    script = tmp_path / "campaign.py"
+    script.write_text(
+        'print("top of the script", flush=True)\n'
+        "import adaptive_of as aof\n"
+        'c = aof.run_campaign(aof.CampaignSpec("pendulum", runs=2, t_end=0.5, workers=2), progress=False)\n'
+        'print("runs", c.summary["runs"], flush=True)\n'
+    )
+    res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stdout.count("top of the script") == 1, res.stdout
+    assert "runs 2" in res.stdout
+
+
+def test_a_campaign_started_while_a_worker_reruns_the_script_says_what_to_add(monkeypatch):
+    # a worker restarted later (a killed one) still runs an unguarded script again: one line says what to add
+    monkeypatch.setattr(sys.modules["__main__"], "__name__", "__mp_main__")
+    with pytest.raises(aof.AdaptiveOfError, match='put the call under if __name__ == "__main__":'):
+        aof.run_campaign(montecarlo.CampaignSpec("pendulum", 1), progress=False)
