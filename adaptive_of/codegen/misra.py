@@ -14,6 +14,8 @@ from typing import Any
 
 from ..core.errors import AdaptiveOfError
 
+#: What the "before" of a report analyses: the generated files with the law as CasADi wrote it.
+BEFORE = "CasADi's law file as CasADi writes it, beside the same step"
 #: The written deviation of every rule the generated files keep (package data).
 DEVIATIONS = Path(__file__).parent / "misra_deviations.toml"
 DEBIAN_PACKAGE = "cppcheck"
@@ -67,6 +69,8 @@ class MisraReport:
         cppcheck's own (non-MISRA) checks, by id: reported, not judged.
     seconds : float
         Wall time of the analysis.
+    before : MisraReport, optional
+        The same analysis before codegen's fixes (:data:`BEFORE`), folder by folder.
     """
 
     tool: str
@@ -77,11 +81,31 @@ class MisraReport:
     undeviated: tuple[str, ...]
     other: dict[str, int] = field(default_factory=dict)
     seconds: float = 0.0
+    before: MisraReport | None = None
 
     @property
     def passed(self) -> bool:
         """Every rule found has a written deviation."""
         return not self.undeviated
+
+    def by_folder(self) -> dict[str, dict[str, int]]:
+        """Findings per rule of each checked folder (a folder is one precision), rules in numeric order."""
+        out: dict[str, dict[str, int]] = {str(Path(u).parent): {} for u in self.files}
+        for f in self.findings:
+            counts = out.setdefault(str(Path(f.file).parent), {})
+            counts[f.rule] = counts.get(f.rule, 0) + 1
+        return {k: dict(sorted(v.items(), key=lambda kv: _rule_key(kv[0]))) for k, v in out.items()}
+
+    def _folder_dict(self, folder: str, counts: dict[str, int]) -> dict[str, Any]:
+        out: dict[str, Any] = {
+            "files": [u for u in self.files if str(Path(u).parent) == folder],
+            "total": sum(counts.values()),
+            "rules": counts,
+        }
+        if self.before is not None:
+            was = self.before.by_folder().get(folder, {})
+            out.update({"before_total": sum(was.values()), "before_rules": was})
+        return out
 
     def as_dict(self) -> dict[str, Any]:
         return {
@@ -102,17 +126,32 @@ class MisraReport:
             "findings": [{"file": f.file, "line": f.line, "rule": f.rule} for f in self.findings],
             "other_checks": self.other,
             "seconds": self.seconds,
+            "precisions": {k: self._folder_dict(k, v) for k, v in self.by_folder().items()},
+            "before": None
+            if self.before is None
+            else {"what": BEFORE, "total": len(self.before.findings), "seconds": self.before.seconds},
         }
 
     def text(self) -> str:
-        lines = [f"MISRA C:2012 ({self.tool}) on {', '.join(self.files)}: {len(self.findings)} findings"]
-        for rule, n in self.counts.items():
+        """Findings per folder (precision) and rule, before -> after codegen's fixes, then each deviation."""
+        was = self.before.by_folder() if self.before is not None else None
+        lines = [f"MISRA C:2012 ({self.tool}): {len(self.findings)} findings"
+                 + (f", before -> after codegen's fixes (before: {BEFORE})" if was is not None else "")]  # fmt: skip
+        for folder, counts in self.by_folder().items():
+            files = ", ".join(Path(u).name for u in self.files if str(Path(u).parent) == folder)
+            old = was.get(folder, {}) if was is not None else None
+            total = sum(counts.values())
+            lines.append(f"  {folder} ({files}): " + (f"{sum(old.values())} -> " if old is not None else "")
+                         + f"{total} findings")  # fmt: skip
+            for rule in sorted(set(counts) | set(old or {}), key=_rule_key):
+                n, dev = counts.get(rule, 0), self.deviations.get(rule)
+                what = f" ({dev.category}, {dev.summary})" if dev is not None else ""
+                flag = "  NO DEVIATION" if n and dev is None else ""
+                lines.append(f"    rule {rule}{what}: " + (f"{old.get(rule, 0)} -> " if old is not None else "")
+                             + f"{n}{flag}")  # fmt: skip
+        for rule in self.counts:
             dev = self.deviations.get(rule)
-            if dev is None:
-                lines.append(f"  rule {rule}: {n}  NO DEVIATION")
-            else:
-                lines.append(f"  rule {rule} ({dev.category}, {dev.summary}): {n}")
-                lines.append(f"    deviation: {dev.reason}")
+            lines.append(f"  rule {rule}: NO DEVIATION" if dev is None else f"  rule {rule} deviation: {dev.reason}")
         if self.undeviated:
             lines.append(f"rules without a written deviation: {', '.join(self.undeviated)}")
         else:

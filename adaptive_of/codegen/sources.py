@@ -115,15 +115,19 @@ def to_float(code: str) -> str:
     return re.sub(rf"\b({'|'.join(FLOAT_FUNCS)})\(", r"\1f(", code)
 
 
-def casadi_code(function: ca.Function, real: str) -> tuple[str, str]:
-    """CasADi's C for one Function and its header, post-processed (unused parameters; float)."""
+def casadi_as_written(function: ca.Function, real: str) -> tuple[str, str]:
+    """CasADi's C for one Function and its header, as CasADi writes them (the options the law is made with)."""
     name = function.name()
     cg = ca.CodeGenerator(f"{name}.c", {"with_header": True, "casadi_int": "int", "casadi_real": real})
     cg.add(function)
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + os.sep)
-        code = Path(tmp, f"{name}.c").read_text()
-        header = Path(tmp, f"{name}.h").read_text()
+        return Path(tmp, f"{name}.c").read_text(), Path(tmp, f"{name}.h").read_text()
+
+
+def casadi_code(function: ca.Function, real: str) -> tuple[str, str]:
+    """CasADi's C for one Function and its header, post-processed (unused parameters; float)."""
+    code, header = casadi_as_written(function, real)
     code = mark_unused_parameters(code)
     if real == "float":
         code = to_float(code)

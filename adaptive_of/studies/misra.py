@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 from ..codegen.misra import MisraReport, check_files
-from ..codegen.sources import controller_files
+from ..codegen.sources import casadi_as_written, controller_files
 
 
 def misra_report(design: Any, real: str | None = None) -> MisraReport:
@@ -22,8 +24,10 @@ def misra_report(design: Any, real: str | None = None) -> MisraReport:
     Returns
     -------
     MisraReport
-        Findings per rule, each rule with its written deviation (``codegen/misra_deviations.toml``)
-        or listed in ``undeviated``; ``passed`` when none is.
+        Findings per rule and per precision (``by_folder``), each rule with its written deviation
+        (``codegen/misra_deviations.toml``) or listed in ``undeviated``; ``passed`` when none is;
+        ``before``: the same analysis with the law file as CasADi writes it (the count codegen's
+        MISRA fixes start from).
 
     Raises
     ------
@@ -34,12 +38,22 @@ def misra_report(design: Any, real: str | None = None) -> MisraReport:
     MisraToolError
         When cppcheck is not installed.
     """
-    from ..pipeline.steps import generate_c
+    from ..codegen.step import build_step
+    from ..pipeline.steps import as_derivation, generate_c
 
-    code = generate_c(design, real, plant=False)
-    embedded = {}
+    d = as_derivation(design)
+    code = generate_c(d, real, plant=False)
+    embedded, before = {}, {}
+    function = build_step(d.design).function  # the law CasADi writes, before codegen cuts and rewrites it
     for name, text in code.files.items():
         folder, _, base = name.partition("/")
-        if base in controller_files(folder.rsplit("_", 1)[0]):
+        if base in controller_files(folder.rpartition("_")[0]):
             embedded[str(Path(folder, base))] = text
-    return check_files(embedded)
+            before[str(Path(folder, base))] = text
+    for folder in {str(Path(name).parent) for name in embedded}:
+        prefix, _, precision = folder.rpartition("_")
+        code_c, code_h = casadi_as_written(function, precision)
+        before[str(Path(folder, f"{prefix}_law.c"))], before[str(Path(folder, f"{prefix}_law.h"))] = code_c, code_h
+    with ThreadPoolExecutor(2) as pool:  # two cppcheck processes at once: the before and the after
+        after, was = pool.map(check_files, (embedded, before))
+    return replace(after, before=was)

@@ -8,6 +8,7 @@ import pytest
 
 from adaptive_of.codegen import misra
 from adaptive_of.codegen.misra import MisraToolError, check_files, load_deviations
+from adaptive_of.studies.misra import misra_report
 
 REPO = Path(__file__).resolve().parents[2]
 GEN = REPO / "generated"
@@ -86,3 +87,29 @@ def test_the_cli_reports_json_and_exits_1_for_a_rule_without_deviation(cli, tmp_
     rc, out, err = cli("misra", "cmg_rotor", "--real", "float")
     assert rc == 1 and "without a written deviation" in err and "NO DEVIATION" in out
     assert all(f"rule {r}" in out for r in d["rules"])
+
+
+@needs_cppcheck
+def test_the_report_counts_each_precision_before_and_after_codegen_s_fixes():
+    # both precisions, each its own count, and the count before codegen's MISRA fixes (the law file as
+    # CasADi writes it, beside the same step): on main before this test, one total for both and no before
+    report = misra_report("cmg_rotor")
+    d = report.as_dict()
+    per = d["precisions"]
+    assert set(per) == {"cmg_rotor_double", "cmg_rotor_float"}
+    assert sum(p["total"] for p in per.values()) == d["total"] == len(d["findings"])
+    removed = ("11.9", "15.5", "8.4")  # the rules codegen's rewrites remove (docs/guide/misra.md)
+    for folder, p in per.items():
+        assert p["total"] == sum(p["rules"].values()) and p["files"] == [
+            f"{folder}/cmg_rotor.c",
+            f"{folder}/cmg_rotor_law.c",
+        ]
+        assert p["before_total"] == sum(p["before_rules"].values()) > 10 * p["total"], p
+        assert all(p["before_rules"].get(r, 0) > 0 and r not in p["rules"] for r in removed), p
+    assert d["before"]["total"] == sum(p["before_total"] for p in per.values())
+    # the step file is the same before and after: its findings are too
+    step = sorted((f.file, f.line, f.rule) for f in report.findings if f.file.endswith("/cmg_rotor.c"))
+    assert step == sorted((f.file, f.line, f.rule) for f in report.before.findings if f.file.endswith("/cmg_rotor.c"))
+    text = report.text()  # what `adaptive-of misra` prints: one line per precision, before -> after
+    for folder, p in per.items():
+        assert f"{folder} (cmg_rotor.c, cmg_rotor_law.c): {p['before_total']} -> {p['total']} findings" in text, text
