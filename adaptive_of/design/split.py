@@ -129,8 +129,13 @@ def sign_as_abs(expr: sp.Expr) -> sp.Expr:
     """
     if not expr.has(sp.sign):
         return expr
-    # cancel: u * |u|/u for a u other than a symbol only cancels over a common denominator
-    return sp.cancel(expr.replace(sp.sign, lambda u: sp.Abs(u) / u))
+    args = {f.args[0] for f in expr.atoms(sp.sign)}
+    out = expr.replace(sp.sign, lambda u: sp.Abs(u) / u)
+    # SymPy's product rules cancel u**k * u**-1 of one u by themselves (the derivative of u**2*|u|); a 1/u
+    # left over only cancels over a common denominator, which costs seconds on a large expression
+    if any(out.has(1 / u) for u in args):
+        return sp.cancel(out)
+    return out
 
 
 _TRIG = (sp.sin, sp.cos, sp.tan, sp.sinh, sp.cosh, sp.tanh)
@@ -234,8 +239,9 @@ def scalar_split(
     if sp.expand(sp.diff(g, x2)) != 0:
         raise DesignError(f"the estimate derivative is not affine in the velocity: {needed}")
     beta = _integral_from_r1(g, x1, r1)
-    d_beta = sp.diff(beta, x1) * x2 + sum(sp.diff(beta, v) * dv for v, dv in derivs.items())
-    d_beta = sign_as_abs(d_beta)
+    # sign(u) (from |u|' in beta) written |u|/u in each partial derivative, a small expression, before the
+    # products with the derivatives are expanded: cancelling over the expanded whole costs seconds
+    d_beta = sign_as_abs(sp.diff(beta, x1)) * x2 + sum(sign_as_abs(sp.diff(beta, v)) * dv for v, dv in derivs.items())
     update = sp.expand(needed - d_beta)
     if update.has(x2) and identically_zero(sp.diff(update, x2)):
         # affine in x2 with a coefficient proved 0 (e.g. sin^2 + cos^2 - 1, or over a denominator)

@@ -106,6 +106,7 @@ class Expander:
         self._index: dict[sp.Expr, int] = {}
         self._atoms: list[sp.Expr] = []
         self._memo: dict[sp.Expr, Laurent] = {}
+        self._denominators: set[int] = set()  # atoms that are sums under a negative power
 
     def _atom(self, e: sp.Expr, exponent: int = 1) -> Laurent:
         i = self._index.get(e)
@@ -157,12 +158,80 @@ class Expander:
             if len(base) == 1:  # c * m to the power -|k|: (1/c^|k|) * m^k
                 ((m, c),) = base.items()
                 return {tuple((g, x * k) for g, x in m): Fraction(1) / c ** (-k)}
-            return self._atom(self.expr(base), k)
+            out = self._atom(self.expr(base), k)
+            self._denominators.add(next(iter(out))[0][0])
+            return out
         if isinstance(e, sp.Piecewise):
             return self._atom(e)
         if isinstance(e, _REBUILT) and all(isinstance(a, sp.Expr) for a in e.args):
             return self._atom(e.func(*(self.expr(self.convert(a)) for a in e.args), evaluate=False))
         raise NotExpandableError(f"{type(e).__name__} is not expanded")
+
+    def is_zero(self, e: sp.Expr) -> bool:
+        r"""Is ``e`` identically 0 (True is a proof; False proves nothing), reading ``sign(u)`` as :math:`|u|/u`?
+
+        Beyond the expansion (:meth:`convert`), three exact steps, each multiplying by something
+        non-zero where e is defined, so that a 0 at the end is e = 0 there:
+
+        - with :math:`S_i = \operatorname{sign} u_i` and :math:`S_i^2 = 1` (u_i non-zero), e is
+          multilinear in the S_i, :math:`e = \sum_T P_T \prod_{i \in T} S_i`; times :math:`\prod_i u_i`
+          every :math:`S_i u_i` is :math:`|u_i|`: :math:`\sum_T P_T \prod_{i \in T} |u_i| \prod_{i \notin T}
+          u_i`, with no division (0 there is e = 0 wherever every u_i is non-zero, and by continuity
+          everywhere: ``sign`` comes from differentiating :math:`|u|` in continuous expressions);
+        - :math:`|u|^{2k + r} = (u^2)^k |u|^r` (the atoms stand for real signals);
+        - every negative power :math:`D^{-k}` of a sum cleared by multiplying by :math:`D^K`, K its
+          largest k, so that :math:`(a - b)/(a - b) - 1` is 0.
+
+        SymPy's ``cancel`` after :math:`\operatorname{sign} u = |u|/u` gives the same answers at the cost
+        of a common denominator of the whole expression (seconds for a tracking beta with ``x2*abs(x2)``).
+        """
+        p = self.convert(e)
+        signs = {i: a for i, a in enumerate(self._atoms) if isinstance(a, sp.sign)}
+        if signs:
+            groups: dict[frozenset[int], Laurent] = {}
+            for m, c in p.items():
+                rest = tuple((g, x) for g, x in m if g not in signs)
+                odd = frozenset(g for g, x in m if g in signs and x % 2)
+                _accumulate(groups.setdefault(odd, {}), rest, c)
+            p = {}
+            for odd, part in groups.items():
+                for i in sorted(signs):
+                    u = signs[i].args[0]
+                    part = mul(part, self.convert(sp.Abs(u)) if i in odd else self.convert(u))
+                p = add(p, part)
+        p = self._even_abs(p)
+        if not p:
+            return True
+        for g in sorted(self._denominators):
+            low = min((x for m in p for h, x in m if h == g), default=0)
+            if low >= 0:
+                continue
+            base = self.convert(self._atoms[g])
+            out: Laurent = {}
+            for m, c in p.items():
+                x = dict(m).get(g, 0)
+                rest = {tuple((h, y) for h, y in m if h != g): c}
+                out = add(out, mul(rest, power(base, x - low)))
+            p = self._even_abs(out)
+            if not p:
+                return True
+        return False
+
+    def _even_abs(self, p: Laurent) -> Laurent:
+        r""":math:`|u|^{2k + r} = (u^2)^k |u|^r` in every monomial (u real: the atoms stand for real signals)."""
+        absolute = {i: a.args[0] for i, a in enumerate(self._atoms) if isinstance(a, sp.Abs)}
+        if not p or not any(g in absolute and x >= 2 for m in p for g, x in m):
+            return p
+        out: Laurent = {}
+        for m, c in p.items():
+            term: Laurent = {tuple((g, x) for g, x in m if not (g in absolute and x >= 2)): c}
+            for g, x in m:
+                if g in absolute and x >= 2:
+                    term = mul(term, power(self.convert(absolute[g]), 2 * (x // 2)))
+                    if x % 2:
+                        term = mul(term, {((g, 1),): Fraction(1)})
+            out = add(out, term)
+        return out
 
     def expr(self, p: Laurent) -> sp.Expr:
         """The SymPy expression of a Laurent polynomial (a sum of monomials)."""

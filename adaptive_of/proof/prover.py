@@ -49,12 +49,12 @@ def prove_zero(expr: sp.Expr) -> tuple[bool, sp.Expr]:
     trigonometric atoms is retried with them written as exponentials. ``sign(u)`` is
     read as ``|u|/u`` (the derivative of ``u|u|/2``, equal away from u = 0 and by continuity).
     """
-    e = sign_as_abs(expr)
-    try:  # exact Laurent expansion first: fast, and 0 there is a proof
-        if not Expander().convert(e):
+    try:  # exact Laurent expansion first, sign(u) as |u|/u without a common denominator: fast, and 0 is a proof
+        if Expander().is_zero(expr):
             return True, sp.S.Zero
     except NotExpandableError:  # oo, 1/0, an unknown object in it: SymPy's own rules decide
         pass
+    e = sign_as_abs(expr)
     e = sp.expand(e)
     if e == 0:
         return True, sp.S.Zero

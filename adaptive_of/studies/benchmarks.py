@@ -127,6 +127,9 @@ def bench(progress: bool = True) -> dict[str, Any]:
     results["derive_s"]["total"] = round(sum(results["derive_s"].values()), 3)
     say(f"derive of generated coupled plants of {', '.join(map(str, DERIVE_AXES))} axes")
     results["derive_scaling"] = _derive_scaling(results["derive_s"][HEADLINE_DESIGN])
+    say(f"derive CPU time of set-point tracking with {', '.join(TRACKING_SECTORS)} (a fresh process each)")
+    results["derive_tracking_cpu_s"] = {g: round(derive_cpu_seconds(sector_tracking_spec_text(g)), 2)
+                                        for g in TRACKING_SECTORS}  # fmt: skip
 
     name = HEADLINE_DESIGN
     spec = load_spec(name)
@@ -209,6 +212,45 @@ def bench(progress: bool = True) -> dict[str, Any]:
         "float_over_double": round(results["step_ns_float"] / base, 2),
     }
     return results
+
+
+#: The odd non-decreasing velocity terms of derive_tracking_cpu_s: Norrbin's yaw damping, quadratic drag, atan.
+TRACKING_SECTORS = ("x2**3", "x2*abs(x2)", "atan(3*x2)")
+
+
+def sector_tracking_spec_text(g: str) -> str:
+    """A set-point tracking spec of ``x2' = -x2/T - n3/T g(x2) + K/T u`` (T, K, n3 unknown): Ch. 4's division by
+    the gain with an odd non-decreasing g, for the CPU time of its derive (bench's ``derive_tracking_cpu_s``)."""
+    return "\n".join([
+        'name = "sector_tracking"', "[plant]", 'class = "equations"', f'x2_dot = "-x2/T - n3/T*{g} + K/T*u"',
+        "[unknowns]", 'T = { true = 10.0, lower = 2.0, upper = 40.0, sign = "positive" }',
+        'K = { true = 0.5, lower = 0.1, upper = 2.0, sign = "positive" }', "n3 = { true = 5.0, lower = 0.0 }",
+        "[design]", "alpha = 1.0", "eta = 3.0", "lambda = 10.0", "gamma = [1.0, 1.0, 1.0]", "[reference]",
+        'kind = "step"', "value = 0.5", "order = 3", "bandwidth = 2.0", "[initial]", "x1 = 0.0", "x2 = 0.0",
+        "z = 0.0", "theta_hat = [0.0, 0.0, 10.0]", "",
+    ])  # fmt: skip
+
+
+def derive_cpu_seconds(text: str) -> float:
+    """CPU seconds (user + sys) of ``adaptive-of derive`` of a spec text in a fresh process, imports included.
+
+    Raises
+    ------
+    AdaptiveOfError
+        When the derive does not pass.
+    """
+    import sys
+
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "spec.toml"
+        path.write_text(text)
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        res = subprocess.run([sys.executable, "-m", "adaptive_of", "derive", str(path), "--max-seconds", "0"],
+                             capture_output=True, text=True)  # fmt: skip
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if res.returncode != 0:
+        raise AdaptiveOfError(f"derive failed: {(res.stderr or res.stdout).strip()[-300:]}")
+    return after.ru_utime - before.ru_utime + after.ru_stime - before.ru_stime
 
 
 def _derive_scaling(headline_s: float) -> dict[str, Any]:
@@ -413,6 +455,9 @@ def table(r: dict[str, Any]) -> str:
          " / ".join(f"{r['insns_per_step'][k]:.0f}" for k in ("min", "median", "max"))),
         (f"{HEADLINE_DESIGN} float on Cortex-M4F: controller flash",
          "skipped" if r.get("flash_bytes_controller") is None else f"{r['flash_bytes_controller']} bytes"),
+        ("derive CPU time (user + sys, imports included) of set-point tracking with an odd non-decreasing "
+         "friction: " + ", ".join(r["derive_tracking_cpu_s"]), ", ".join(f"{v:.1f} s" for v in
+                                                                        r["derive_tracking_cpu_s"].values())),
         ("derive, all checks: " + ", ".join(f"{k} {v:.2f} s" for k, v in r["derive_s"].items() if k != "total"),
          f"{r['derive_s']['total']:.2f} s total"),
         ("codegen (double + float) plus gcc -O2 -c", f"{r['codegen_compile_s']:.2f} s"),

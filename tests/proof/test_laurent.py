@@ -221,3 +221,57 @@ def test_a_design_s_identities_zero_here_are_zero_by_sympy_and_perturbed_ones_ar
 def test_coefficients_are_exact_fractions():
     p = Expander().convert((sp.Rational(1, 3) * a + sp.Rational(2, 7)) ** 3)
     assert p[()] == Fraction(8, 343) and all(isinstance(v, Fraction) for v in p.values())
+
+
+# is_zero: sign(u) as |u|/u, |u|^2 = u^2 and denominators cleared, each step exact -----------------
+
+u_ = x - a + 2 * b  # a sum: sign(u)*u only cancels once multiplied out
+
+
+@pytest.mark.parametrize(
+    "expr",
+    [
+        a / (a - b) - b / (a - b) - 1,  # a common denominator, here by clearing (a - b)
+        sp.sign(u_) * u_**2 - sp.Abs(u_) * u_,  # the derivative of u^2 |u| / 3 against u |u|
+        sp.diff(u_**2 * sp.Abs(u_), x) - 3 * u_ * sp.Abs(u_),
+        sp.Abs(u_) ** 2 - sp.expand(u_**2),
+        sp.sign(u_) * sp.Abs(u_) - u_,
+        sp.sign(u_) ** 3 * u_ - sp.Abs(u_),
+        sp.diff(u_ * sp.atan(u_) - sp.log(1 + u_**2) / 2, x) - sp.atan(u_),  # atan's antiderivative
+    ],
+)
+def test_is_zero_proves_what_sympy_s_cancel_proves(expr):
+    assert Expander().is_zero(expr)
+    assert sp.cancel(sp.expand(expr).replace(sp.sign, lambda v: sp.Abs(v) / v)) == 0  # independently
+
+
+@pytest.mark.parametrize(
+    "expr",
+    [
+        sp.sign(u_) * u_ - u_,
+        sp.Abs(u_) - u_,
+        sp.sign(u_) - 1,
+        sp.Abs(u_) ** 3 - u_**3,
+        a / (a - b) - 1,
+        sp.sign(u_) * u_**2 - sp.Abs(u_) * u_ + sp.Rational(1, 10**30) * a,
+    ],
+)
+def test_is_zero_never_calls_a_non_zero_expression_zero(expr):
+    assert not Expander().is_zero(expr)
+    # and a rational point where u != 0 shows it non-zero
+    point = {a: sp.Rational(1, 3), b: sp.Rational(-2, 7), x: sp.Rational(-5, 4)}
+    assert expr.subs(point) != 0
+
+
+@pytest.mark.parametrize("seed", range(20))
+def test_is_zero_agrees_with_exact_values_on_random_sign_identities(seed):
+    rng = random.Random(3000 + seed)
+    p, q = _poly(rng, 2), _poly(rng, 2)
+    v = p + x  # a sum that is not identically 0
+    e = sp.diff(q * v**2 * sp.Abs(v), x)  # sign(v) in it
+    written = sp.diff(q, x) * v**2 * sp.Abs(v) + q * 3 * v * sp.Abs(v) * sp.diff(v, x)
+    assert Expander().is_zero(e - written)
+    wrong = e - written + sp.Rational(1, 10**20) * sp.Abs(v)
+    assert not Expander().is_zero(wrong)
+    point = {s: sp.Rational(rng.randint(-9, 9), rng.randint(1, 5)) for s in SYMS}
+    assert (e - written).subs(point) == 0 or v.subs(point) == 0
