@@ -17,7 +17,7 @@ and their summaries and figures), ``interop`` (FMUs in FMPy, python-control syst
 benchmarks, the microcontroller). No module imports one of a layer above it.
 """
 
-from .core.errors import AdaptiveOfError, DesignError, ExprError, SpecError, VerificationError
+from .core.errors import AdaptiveOfError, DesignError, ExprError, MachineError, SpecError, VerificationError
 from .core.version import __version__
 
 # Every other public name is imported on first use (PEP 562): ``import adaptive_of`` and the
@@ -88,6 +88,7 @@ __all__ = [
     "Derivation",
     "DesignError",
     "ExprError",
+    "MachineError",
     "MissingExtraError",
     "GeneratedCode",
     "PlantClass",

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from .core import escape
-from .core.errors import AdaptiveOfError, DesignError, MissingExtraError, SpecError, VerificationError
+from .core.errors import AdaptiveOfError, DesignError, MachineError, SpecError, VerificationError
 from .core.version import __version__
 
 #: Seconds of the budget (at most a tenth of it) kept for the exit after a derive stopped at its limit
@@ -19,12 +19,15 @@ from .core.version import __version__
 _EXIT_S = 2.0
 
 
-def _out_folder(path: str) -> Path:
-    """An output folder argument: refused (exit 2) when it names an existing file."""
-    p = Path(path)
-    if p.exists() and not p.is_dir():
-        raise SpecError(f"--out {path} is a file, not a folder")
-    return p
+#: The exit codes (docs/guide/cli.md): 3 is a bug of the tool, never a user's mistake or the machine's.
+EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_BUG, EXIT_MACHINE, EXIT_INTERRUPTED = 0, 1, 2, 3, 4, 130
+
+
+def _output(path: str):  # noqa: ANN202 - an OutputFolder
+    """The command's output folder, staged at once: a folder that cannot be written is said before any work."""
+    from .output.fsio import OutputFolder
+
+    return OutputFolder(path)
 
 
 def _designs(args: argparse.Namespace) -> int:
@@ -77,7 +80,7 @@ def _codegen(args: argparse.Namespace) -> int:
     from .pipeline.loading import load_spec
     from .pipeline.steps import derive, generate_c
 
-    out = _out_folder(args.out)
+    out = Path(args.out)
     if args.no_verify:
         from .pipeline.results import Derivation
         from .pipeline.steps import build_design
@@ -101,10 +104,12 @@ def _codegen(args: argparse.Namespace) -> int:
 
 
 def _fmu(args: argparse.Namespace) -> int:
+    from .output.fsio import made_folder
     from .pipeline.steps import export_fmu
 
-    out = _out_folder(args.out)
-    for path in export_fmu(args.design, out, args.real, args.fmi, args.plant, args.unproven):
+    with made_folder(args.out) as out:  # before the work: a folder that cannot be made is said at once
+        paths = export_fmu(args.design, out, args.real, args.fmi, args.plant, args.unproven)
+    for path in paths:
         print(f"wrote {path} (FMI {args.fmi}.0 co-simulation)")
     return 0
 
@@ -160,54 +165,54 @@ def _certificate(d: object, run_check: bool = True) -> object:
 
 def _simulate(args: argparse.Namespace) -> int:
     from .output.files import run_files
-    from .output.fsio import write_files
     from .pipeline.steps import derive, simulate
     from .sim.runs import MODES, check_t_end
 
-    out = _out_folder(args.out)
     check_t_end(args.t_end)
-    d = derive(args.design)
-    modes = list(MODES) if args.mode == "all" else [args.mode]
-    cert = _certificate(d, run_check=False) if set(modes) - {"continuous"} else None
-    check = cert.check() if cert is not None else None
-    runs = [simulate(d, mode, args.t_end, unproven=args.unproven, certificate=check) for mode in modes]
-    files, summaries = run_files(runs)
-    write_files(out, files)
+    with _output(args.out) as out:
+        d = derive(args.design)
+        modes = list(MODES) if args.mode == "all" else [args.mode]
+        cert = _certificate(d, run_check=False) if set(modes) - {"continuous"} else None
+        check = cert.check() if cert is not None else None
+        runs = [simulate(d, mode, args.t_end, unproven=args.unproven, certificate=check) for mode in modes]
+        files, summaries = run_files(runs)
+        out.write(files)
+        out.commit()
     _print_runs(d.spec.name, runs, summaries)
-    print(f"wrote {out}: {', '.join(sorted(files))}")
+    print(f"wrote {args.out}: {', '.join(sorted(files))}")
     return _verdicts(runs, summaries)
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .output.fsio import write_files
     from .studies.comparison import compare
 
-    out = _out_folder(args.out)
-    result = compare(args.design, args.t_end)
-    write_files(out, result.files)
+    with _output(args.out) as out:
+        result = compare(args.design, args.t_end)
+        out.write(result.files)
+        out.commit()
     print(result.table, end="")
     print(result.headline)
-    print(f"wrote {out}: {', '.join(sorted(result.files))}")
+    print(f"wrote {args.out}: {', '.join(sorted(result.files))}")
     return 0
 
 
 def _run(args: argparse.Namespace) -> int:
     """The main job: derive and prove, generate the C, simulate (continuous, discrete, C loop), plot."""
-    from .output.fsio import write_files
     from .pipeline.steps import derive, run_all
 
-    out = _out_folder(args.out)
-    d = derive(args.design)
-    print(d.text())
-    cert = _certificate(d)
-    result = run_all(d, args.t_end, unproven=args.unproven, certificate=cert)
-    _print_runs(d.spec.name, result.runs, result.summaries)
-    write_files(out, result.files)
+    with _output(args.out) as out:
+        d = derive(args.design)
+        print(d.text())
+        cert = _certificate(d)
+        result = run_all(d, args.t_end, unproven=args.unproven, certificate=cert)
+        _print_runs(d.spec.name, result.runs, result.summaries)
+        out.write(result.files)
+        out.commit()
     parts = ["derivation.md", "derivation.json"]
     if any(k.startswith("generated/") for k in result.files):
         parts.append("generated/")
     parts.append("simulation/")
-    print(f"wrote {out}: {', '.join(parts)} ({len(result.files)} files)")
+    print(f"wrote {args.out}: {', '.join(parts)} ({len(result.files)} files)")
     return _verdicts(result.runs, result.summaries)
 
 
@@ -241,10 +246,8 @@ def _misra(args: argparse.Namespace) -> int:
 
 
 def _montecarlo(args: argparse.Namespace) -> int:
-    from .output.fsio import write_files
     from .studies.montecarlo import CampaignSpec, parse_vary, run_campaign, text
 
-    out = _out_folder(args.out)
     cs = CampaignSpec(
         args.design,
         args.runs,
@@ -257,40 +260,44 @@ def _montecarlo(args: argparse.Namespace) -> int:
         args.workers,
         args.scheduler,
     )
-    result = run_campaign(cs, argv=sys.argv[1:])
-    write_files(out, result.files)
-    print(escape.json_text(result.summary) if args.json else text(result) + f"\nwrote {out}: "
-          + ", ".join(sorted(result.files)))  # fmt: skip
+    with _output(args.out) as out:
+        result = run_campaign(cs, argv=sys.argv[1:], folder=out.path)  # runs.csv streamed into the staged folder
+        out.write(result.files)
+        out.commit()
+    print(escape.json_text(result.summary) if args.json else text(result) + f"\nwrote {args.out}: "
+          + ", ".join(sorted({"runs.csv", *result.files})))  # fmt: skip
     return 0
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from .output.fsio import write_files
     from .studies.montecarlo import parse_vary
     from .studies.tuning import TuneSpec, text, tune
 
-    out = _out_folder(args.out)
     ts = TuneSpec(args.design, args.runs, tuple(parse_vary(v) for v in args.vary), args.budget_s, args.t_end,
                   args.seed, args.workers, args.scheduler)  # fmt: skip
-    result = tune(ts, progress=sys.stderr.isatty())
-    write_files(out, result.files)
-    print(escape.json_text(result.summary) if args.json else text(result) + f"\nwrote {out}: "
+    with _output(args.out) as out:
+        result = tune(ts, progress=sys.stderr.isatty())
+        out.write(result.files)
+        out.commit()
+    print(escape.json_text(result.summary) if args.json else text(result) + f"\nwrote {args.out}: "
           + ", ".join(sorted(result.files)))  # fmt: skip
     return 0 if result.met else 1
 
 
 def _certify(args: argparse.Namespace) -> int:
-    from .output.fsio import write_files
+    from contextlib import nullcontext
+
     from .studies.certify import certify
 
-    out = _out_folder(args.out) if args.out else None
-    cert = certify(args.design)
-    body = escape.json_text(cert.as_dict())
+    with _output(args.out) if args.out else nullcontext() as out:
+        cert = certify(args.design)
+        body = escape.json_text(cert.as_dict())
+        if out is not None:
+            out.write({"certificate.json": body + "\n", "certificate.txt": cert.text() + "\n"})
+            out.commit()
     print(body if args.json else cert.text())
-    if out is not None:
-        write_files(out, {"certificate.json": body + "\n", "certificate.txt": cert.text() + "\n"})
-        if not args.json:
-            print(f"wrote {out}: certificate.json, certificate.txt")
+    if out is not None and not args.json:
+        print(f"wrote {args.out}: certificate.json, certificate.txt")
     if not cert.passed:
         _say(f"not certified: {cert.design}: {cert.reason}")
         return 1
@@ -298,15 +305,20 @@ def _certify(args: argparse.Namespace) -> int:
 
 
 def _prove_c(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from .pipeline.loading import load_spec
     from .studies.prove_c import frama_c, prove_c
 
-    out = _out_folder(args.out)
     spec = load_spec(args.design)
     if spec.target is None:  # before any derive: an invalid input (exit 2) ...
         raise SpecError("prove-c needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
-    frama_c()  # ... then a missing analyser (exit 1)
-    result = prove_c(spec, args.real, out / f"{spec.name}_{args.real}")
+    frama_c()  # ... then a missing analyser (exit 4)
+    # Frama-C works in a staged folder, swapped in whole at the end (never into a link found there)
+    with _output(str(Path(args.out) / f"{spec.name}_{args.real}")) as out:
+        result = prove_c(spec, args.real, out.path)
+        final = out.commit()
+    result = replace(result, harness=str(final / Path(result.harness).name))
     print(escape.json_text(result.as_dict()) if args.json else result.text())
     if result.alarms:
         _say(f"prove-c: {spec.name} ({args.real}): {len(result.alarms)} alarm(s), first "
@@ -428,7 +440,8 @@ def parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Entry point; exit 0 on success, 1 when a check, a claim or the design fails, 2 on invalid input."""
+    """Entry point: exit 0 on success, 1 when a check, a claim or the design fails, 2 on invalid input, 4 when
+    the machine cannot do it (an OS error on a path, a missing tool or extra); 3 only for a bug of the tool."""
     started = time.monotonic()
     args = parser().parse_args(argv)
     args.started = started
@@ -436,30 +449,36 @@ def main(argv: Sequence[str] | None = None) -> int:
         return args.run(args)
     except SpecError as exc:
         _say(f"error: {exc.one_line()}")
-        return 2
-    except MissingExtraError as exc:  # an optional dependency to install: invalid use, not a failed design
+        return EXIT_INVALID
+    except MachineError as exc:  # the OS refused (permissions, a full disk, a file for a folder) or a tool is missing
         _say(f"error: {exc}")
-        return 2
+        return EXIT_MACHINE
     except DesignError as exc:
         where = getattr(args, "design", None)
         _say(f"design fails: {where}: {exc}" if where and where not in str(exc) else f"design fails: {exc}")
-        return 1
+        return EXIT_FAILED
     except (VerificationError, AdaptiveOfError) as exc:
         _say(f"error: {exc}")
-        return 1
+        return EXIT_FAILED
     except BrokenPipeError:
         # the reader went away (adaptive-of designs | head -1): end quietly, as Unix tools do
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
-        return 0
+        return EXIT_OK
     except KeyboardInterrupt:
-        return 130
+        return EXIT_INTERRUPTED
     except RecursionError:
         _say("error: an input is nested too deeply to be read")
-        return 2
+        return EXIT_INVALID
+    except MemoryError:
+        _say("error: out of memory")
+        return EXIT_MACHINE
+    except OSError as exc:  # an OS error no layer named: still the machine's, with the path and the reason
+        _say(f"error: {MachineError.from_os('file system operation on', exc.filename or '?', exc)}")
+        return EXIT_MACHINE
     except Exception as exc:  # a bug: still one line, and an exit code no valid outcome uses
         _say(f"internal error ({type(exc).__name__}: {exc}); please report it")
-        return 3
+        return EXIT_BUG
 
 
 def _say(message: str) -> None:

@@ -91,7 +91,7 @@ def test_out_naming_a_file_is_refused(cli, tmp_path, args):
     existing = tmp_path / "results"
     existing.write_text("keep me\n")
     rc, out, err = cli(*args, "--out", str(existing))
-    assert rc == 2 and out == ""
+    assert rc == 4 and out == ""  # the machine's: a file where a folder is asked (issue 28's exit codes)
     line = _one_line(err)
     assert str(existing) in line and "file" in line
     assert existing.read_text() == "keep me\n" and _tree(tmp_path) == ["results"]

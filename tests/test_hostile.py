@@ -40,7 +40,9 @@ def _place(root: Path, parts: tuple[str, ...], text: str) -> Path:
 
 
 def _tree(folder: Path) -> dict[str, str]:
-    return {p.relative_to(folder).as_posix(): p.read_text() for p in sorted(folder.rglob("*")) if p.is_file()}
+    """The text of every file under ``folder`` but its manifest (whose hashes cover the Spec line too)."""
+    return {p.relative_to(folder).as_posix(): p.read_text() for p in sorted(folder.rglob("*"))
+            if p.is_file() and p.name != "MANIFEST.sha256"}  # fmt: skip
 
 
 def _without_spec_line(text: str) -> str:
@@ -57,12 +59,18 @@ def test_a_hostile_spec_path_changes_no_generated_code(cli, tmp_path):
     clean = _place(tmp_path / "clean", ("x.toml",), text)
     rc, _, err = cli("codegen", str(clean), "--out", str(tmp_path / "out_clean"), "--real", "double")
     assert rc == 0, err
-    want = {k: _without_spec_line(v) for k, v in _tree(tmp_path / "out_clean").items() if not k.endswith("MANIFEST")}
+    want = {
+        k: _without_spec_line(v) for k, v in _tree(tmp_path / "out_clean").items() if not k.endswith("MANIFEST.sha256")
+    }
     for k, (label, parts) in enumerate(HOSTILE_PATHS.items()):
         path = _place(tmp_path / f"evil{k}", parts, text)
         rc, _, err = cli("codegen", str(path), "--out", str(tmp_path / f"out{k}"), "--real", "double")
         assert rc == 0, (label, err)
-        got = {n: _without_spec_line(v) for n, v in _tree(tmp_path / f"out{k}").items() if not n.endswith("MANIFEST")}
+        got = {
+            n: _without_spec_line(v)
+            for n, v in _tree(tmp_path / f"out{k}").items()
+            if not n.endswith("MANIFEST.sha256")
+        }
         assert got == want, label  # the code, every line but the sanitised provenance, is the clean path's
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 from adaptive_of.codegen import flags
+from adaptive_of.core.errors import MachineError, SpecError
 from adaptive_of.output import fsio
 from adaptive_of.pipeline.loading import load_spec
 from adaptive_of.pipeline.steps import build_design
@@ -87,32 +88,40 @@ def test_expression_injection_is_rejected_without_side_effect(cli, tmp_path, mon
 def test_writes_are_all_or_nothing(tmp_path, monkeypatch):
     out = tmp_path / "out"
     calls = {"n": 0}
-    real = Path.write_bytes
+    real = open
 
-    def failing(self, data):
+    def failing(path, *args, **kwargs):
         calls["n"] += 1
         if calls["n"] == 2:
-            raise OSError("disk full")
-        return real(self, data)
+            raise OSError(28, "No space left on device", str(path))
+        return real(path, *args, **kwargs)
 
-    monkeypatch.setattr(Path, "write_bytes", failing)
-    with pytest.raises(OSError):
+    monkeypatch.setattr(fsio, "open", failing, raising=False)
+    with pytest.raises(MachineError, match="write .*b.png.*No space left on device"):
         fsio.write_files(out, {"a.png": b"1", "b.png": b"2", "c.txt": "3"})
     assert not out.exists() and list(tmp_path.iterdir()) == []
-    out.mkdir()
-    (out / "keep.txt").write_text("old")
+    monkeypatch.undo()
+    fsio.write_files(out, {"a.png": b"old", "keep.txt": "old"})
+    monkeypatch.setattr(fsio, "open", failing, raising=False)
     calls["n"] = 0
-    with pytest.raises(OSError):
+    with pytest.raises(MachineError):
         fsio.write_files(out, {"a.png": b"1", "b.png": b"2"})
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"]
-    assert [p.name for p in out.iterdir()] == ["keep.txt"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["out"] and fsio.verify(out) == []  # the old one, whole
+    assert (out / "keep.txt").read_text() == "old"
+    monkeypatch.undo()
+    mine = tmp_path / "mine"  # a folder the tool did not write (no manifest): never replaced, the note kept
+    mine.mkdir()
+    (mine / "notes.txt").write_text("the user's")
+    with pytest.raises(SpecError, match="notes.txt is not adaptive-of's"):
+        fsio.write_files(mine, {"a.png": b"1"})
+    assert [p.name for p in mine.iterdir()] == ["notes.txt"]
 
 
 def test_mode_c_failure_leaves_no_output(cli, tmp_path, monkeypatch):
     monkeypatch.setenv("ADAPTIVE_OF_CACHE", str(tmp_path / "cache"))  # nothing built yet
     monkeypatch.setenv("CC", str(tmp_path / "no-such-compiler"))
     rc, _, err = cli("simulate", "cmg_rotor", "--out", str(tmp_path / "o"), "--mode", "c", "--t-end", "1")
-    assert rc == 1 and "building the C loop" in err and not (tmp_path / "o").exists()
+    assert rc == 4 and "C compiler $CC" in err and not (tmp_path / "o").exists()
 
 
 JUNK = ["x1 +", "sin(", "__import__('os')", "x1[9]", "q*x1", "1/0", "x1 ^ 2", "()", "x2", "lncosh(x1)", "exp(x1**2)",

@@ -313,12 +313,11 @@ class Fmu:
     kind: str
 
     def write(self, folder: str | Path) -> Path:
-        """Write ``folder/<name>`` (the folder is created) and return its path."""
-        folder = Path(folder)
-        folder.mkdir(parents=True, exist_ok=True)
-        path = folder / self.name
-        path.write_bytes(self.data)
-        return path
+        """Write ``folder/<name>`` atomically (the folder is created; a link there is replaced, never followed)."""
+        from ..core.fsops import made_folder, write_file_atomic
+
+        with made_folder(folder) as where:
+            return write_file_atomic(where / self.name, self.data)
 
 
 def build_fmu(

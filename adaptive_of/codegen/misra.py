@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..core.errors import AdaptiveOfError
+from ..core.errors import MissingToolError
 
 #: What the "before" of a report analyses: the generated files with the law as CasADi wrote it.
 BEFORE = "CasADi's law file as CasADi writes it, beside the same step"
@@ -23,8 +23,8 @@ _TEMPLATE = "{file}\t{line}\t{id}\t{message}"
 _LINE = re.compile(r"^(.+?)\t(\d+)\t([\w.-]+)\t(.*)$")
 
 
-class MisraToolError(AdaptiveOfError):
-    """cppcheck is missing or failed on the files."""
+class MisraToolError(MissingToolError):
+    """cppcheck is missing or failed on the files (the machine's tool: exit 4)."""
 
 
 @dataclass(frozen=True)

@@ -48,8 +48,44 @@ class VerificationError(AdaptiveOfError):
     """The verifier met an expression it cannot reason about (an unsupported operation)."""
 
 
-class MissingExtraError(AdaptiveOfError):
-    """An optional dependency is not installed; the message names the extra to install (exit 2)."""
+class MachineError(AdaptiveOfError):
+    """The machine cannot do what was asked, through no fault of the input or the tool (exit 4).
+
+    A file system operation the OS refused (permissions, a full or read-only disk, a path that is
+    a file), a missing tool (a C compiler, make, Frama-C, QEMU) or a missing optional extra.
+
+    Parameters
+    ----------
+    message : str
+        One line naming the path, the operation and the OS's reason (or the missing tool).
+    operation, path, reason : str, optional
+        The parts of the message, for a caller that inspects them.
+    """
+
+    def __init__(self, operation: str, path: object = None, reason: str | None = None):
+        if path is None and reason is None:  # a ready message (a missing tool)
+            self.operation, self.path, self.reason = None, None, operation
+            super().__init__(operation)
+            return
+        self.operation, self.path, self.reason = operation, str(path), reason
+        super().__init__(f"{operation} '{path}': {reason}")
+
+    @classmethod
+    def from_os(cls, operation: str, path: object, exc: OSError) -> MachineError:
+        """The failure of ``operation`` on ``path`` with the OS's error ``exc`` (its text and errno name)."""
+        import errno
+
+        name = errno.errorcode.get(exc.errno) if exc.errno is not None else None
+        reason = exc.strerror or str(exc) or type(exc).__name__
+        return cls(operation, path, f"{reason} ({name})" if name else reason)
+
+
+class MissingToolError(MachineError):
+    """A program the command needs (a C compiler, make, Frama-C, QEMU) is not installed (exit 4)."""
+
+
+class MissingExtraError(MachineError):
+    """An optional dependency is not installed; the message names the extra to install (exit 4)."""
 
 
 def require(module: str, extra: str) -> object:

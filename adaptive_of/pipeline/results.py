@@ -7,9 +7,9 @@ from pathlib import Path
 from typing import Any
 
 from ..codegen.sources import Generated
-from ..core.errors import AdaptiveOfError, SpecError
+from ..core.errors import AdaptiveOfError, MachineError
 from ..design.model import Design
-from ..output.fsio import replace_dir_atomic
+from ..output.fsio import MANIFEST, manifest_text, replace_dir_atomic
 from ..proof.prover import CheckResult
 from ..spec.model import Spec
 
@@ -103,10 +103,10 @@ class GeneratedCode:
         return {f"{g.folder}/{n}": t for g in self.folders for n, t in g.files.items()}
 
     def write(self, folder: str | Path) -> list[Path]:
-        """Write each ``<design>_<real>/`` folder under ``folder``, swapped in whole by a rename."""
+        """Write each ``<design>_<real>/`` folder under ``folder``, swapped in whole by a rename, with its manifest."""
         folder = Path(folder)
         if folder.exists() and not folder.is_dir():
-            raise SpecError(f"--out {folder} is a file, not a folder")
+            raise MachineError("create folder", folder, "a file is there, not a folder")
         out = []
         for g in self.folders:
             replace_dir_atomic(folder / g.folder, g.files)
@@ -114,7 +114,7 @@ class GeneratedCode:
         return out
 
     def check(self, folder: str | Path) -> list[tuple[str, str]]:
-        """What differs from ``folder``: a list of (path, ``missing`` | ``stale`` | ``extra``)."""
+        """What differs from ``folder``, the manifest too: a list of (path, ``missing`` | ``stale`` | ``extra``)."""
         folder = Path(folder)
         problems = []
         for g in self.folders:
@@ -122,13 +122,14 @@ class GeneratedCode:
             have = (
                 {p.relative_to(where).as_posix() for p in where.rglob("*") if p.is_file()} if where.is_dir() else set()
             )
-            for name, text in sorted(g.files.items()):
+            expected = {**g.files, MANIFEST: manifest_text(g.files)}
+            for name, text in sorted(expected.items()):
                 path = where / name
                 if name not in have:
                     problems.append((str(path), "missing"))
                 elif path.read_text(encoding="utf-8") != text:
                     problems.append((str(path), "stale"))
-            problems += [(str(where / n), "extra") for n in sorted(have - set(g.files))]
+            problems += [(str(where / n), "extra") for n in sorted(have - set(expected))]
         return problems
 
     def __repr__(self) -> str:

@@ -390,11 +390,24 @@ def run_c(exe: Path, t_end: float, every: int, *args: str) -> tuple[dict[str, np
             text=True,
         )
         if res.returncode != 0:
-            raise AdaptiveOfError(f"the C loop failed: {res.stderr.strip()}")
+            raise AdaptiveOfError(f"the C loop {exe.name} failed ({exit_status(res.returncode)}): "
+                                  f"{res.stderr.strip() or 'no message'}")  # fmt: skip
         out.seek(0)
         names = out.readline().strip().split(",")
         data = np.loadtxt(out, delimiter=",", ndmin=2)
     return {n: data[:, i] for i, n in enumerate(names)}, LoopStats.from_c(res.stderr)
+
+
+def exit_status(code: int) -> str:
+    """A process's exit status in words: ``exit 2``, or the signal that killed it (``killed by SIGSEGV``)."""
+    import signal
+
+    if code < 0:
+        try:
+            return f"killed by {signal.Signals(-code).name}"
+        except ValueError:
+            return f"killed by signal {-code}"
+    return f"exit {code}"
 
 
 def c_loop(design: Design, t_end: float, every: int | None = None) -> Trajectory:

@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..codegen import flags
-from ..core.errors import AdaptiveOfError, SpecError
+from ..core.errors import AdaptiveOfError, MissingToolError, SpecError
 
 HARNESS = flags.HARNESS / "mcu"
 HARNESS_FILES = (
@@ -47,8 +47,8 @@ QEMU_SPIN_INSNS = 40000  # replay.c's aof_spin(20000): two instructions per turn
 HEAP_SYMBOLS = frozenset({"malloc", "calloc", "realloc", "free", "_sbrk", "_malloc_r", "_free_r"})
 
 
-class ToolchainError(AdaptiveOfError):
-    """A program the MCU build or run needs is not installed."""
+class ToolchainError(MissingToolError):
+    """A program the MCU build or run needs is not installed (exit 4)."""
 
 
 class McuError(AdaptiveOfError):

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import math
 import os
 import resource
@@ -25,6 +26,7 @@ from ..core.errors import AdaptiveOfError, SpecError
 from ..sim import twin as loop
 from ..sim.schema import LoopStats
 from ..spec.model import Spec
+from .sketch import QuantileSketch
 
 TASKS_PER_WORKER = 4  # chunks per worker: few enough that a task's overhead is small, enough for a progress bar
 TASK_S = 0.5  # a task is at least about this much work (the batch's own start and Dask's per-task cost are ~ms)
@@ -33,6 +35,12 @@ BATCH_STEPS_PER_S = 5e6  # closed-loop samples per second of the C batch, for si
 BATCH_FIELDS = ("samples", "saturated", "peak_u_counts", "stopped", "stopped_at", "bad", "bad_at", "rows", "t_last",
                 "settle", "after", "final", "overshoot", "crossings", "tail_abs_e2")  # fmt: skip
 MAX_RUNS = 1_000_000
+#: A task's runs at most: the client holds a few tasks' rows at a time, whatever --runs is.
+MAX_TASK_RUNS = 2_000
+IN_FLIGHT_PER_WORKER = 2  # tasks submitted ahead per worker (the rest wait in the client as index ranges)
+#: The first runs by index (independent draws, so a random sample) kept in memory, column by column: exact
+#: percentiles when the campaign has no more, and the rank correlations and the pass/fail plot otherwise.
+SAMPLE_RUNS = 20_000
 MAX_VARY_PERCENT = 100.0  # below: a sampled parameter keeps the sign the design knows
 TAIL_S = 1.0  # the failure score is the worst error over the last second (the rotor's tracking claim)
 METRICS = ("peak_abs_u", "saturated_samples", "settling_time_s", "max_abs_e_after_settling", "final_error")
@@ -81,7 +89,11 @@ class CampaignSpec:
 
 @dataclass(frozen=True)
 class Campaign:
-    """A finished campaign: one dict per run, the summary, the files to write (``runs.csv`` ...)."""
+    """A finished campaign: one dict per run, the summary, the files to write (``runs.csv`` ...).
+
+    A campaign streamed into a folder (``run_campaign(..., folder=...)``) has written ``runs.csv``
+    there and keeps no run in memory: ``runs`` is empty and ``files`` holds the rest.
+    """
 
     spec: CampaignSpec
     runs: list[dict[str, Any]]
@@ -91,10 +103,14 @@ class Campaign:
 
     def trajectory(self, index: int):  # noqa: ANN201 - a simulate.Trajectory
         """Run ``index`` again in this process (deterministic) and return its Trajectory."""
-        item = next(r for r in self.runs if r["run"] == index)
-        p = [float(item[f"p_{n}"]) for n in self.context["p_names"]]
-        traj, _ = _one(self.context, p, int(item["noise_seed"]))
-        return traj
+        if not 0 <= index < self.spec.runs:
+            raise IndexError(f"run {index} is not in a campaign of {self.spec.runs} runs")
+        ctx, cs = self.context, self.spec
+        for start, p, seeds in sample_chunks(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed, MAX_TASK_RUNS):
+            if index < start + len(p):
+                traj, _ = _one(ctx, [float(v) for v in p[index - start]], int(seeds[index - start]))
+                return traj
+        raise AssertionError("unreachable")
 
 
 def parse_vary(text: str) -> tuple[str, float]:
@@ -147,11 +163,31 @@ def sample(p_names: tuple[str, ...], p_values: tuple[float, ...], vary: tuple[tu
     rng = np.random.default_rng(seed)
     u = rng.uniform(-1.0, 1.0, size=(runs, len(vary)))
     seeds = rng.integers(0, 2**63 - 1, size=runs, dtype=np.int64)
-    p = np.tile(np.asarray(p_values, dtype=float), (runs, 1))
+    return _plants(p_values, p_names, vary, u), seeds
+
+
+def _plants(p_values: tuple[float, ...], p_names: tuple[str, ...], vary: tuple[tuple[str, float], ...],
+            u: np.ndarray) -> np.ndarray:  # fmt: skip
+    p = np.tile(np.asarray(p_values, dtype=float), (len(u), 1))
     for j, (name, pct) in enumerate(vary):
         i = p_names.index(name)
         p[:, i] = p_values[i] * (1.0 + pct / 100.0 * u[:, j])
-    return p, seeds
+    return p
+
+
+def sample_chunks(p_names: tuple[str, ...], p_values: tuple[float, ...], vary: tuple[tuple[str, float], ...],
+                  runs: int, seed: int, size: int) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:  # fmt: skip
+    """:func:`sample` ``size`` runs at a time, as ``(first run, plants, noise seeds)``: the same numbers, in
+    constant memory. The uniform draws are consecutive 64-bit outputs of the generator and the noise seeds
+    follow all of them, so a second generator starts there by advancing, not by drawing."""
+    k = len(vary)
+    draws = np.random.default_rng(seed)
+    seeds = np.random.default_rng(seed)
+    seeds.bit_generator.advance(runs * k)
+    for start in range(0, runs, size):
+        n = min(size, runs - start)
+        u = draws.uniform(-1.0, 1.0, size=(n, k))
+        yield start, _plants(p_values, p_names, vary, u), seeds.integers(0, 2**63 - 1, size=n, dtype=np.int64)
 
 
 # --- one run (in a worker process) --------------------------------------------------------------
@@ -207,7 +243,9 @@ def _run_c_binary(exe: str, t_end: float, every: int, args: list[str]) -> tuple[
                          capture_output=True)  # fmt: skip
     err = res.stderr.decode(errors="replace")
     if res.returncode != 0:
-        raise AdaptiveOfError(f"the C loop failed: {err.strip()[:200]}")
+        from ..sim.runs import exit_status
+
+        raise AdaptiveOfError(f"the C loop failed ({exit_status(res.returncode)}): {err.strip()[:200] or 'no message'}")
     header, _, body = res.stdout.partition(b"\n")
     names = header.decode().split(",")
     data = np.frombuffer(body, dtype=np.float64).reshape(-1, len(names))
@@ -390,7 +428,10 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
         args += ["--delay-samples", str(ctx["delay_samples"])]
     res = subprocess.run([exe, *args], input=payload, capture_output=True)
     if res.returncode != 0:
-        raise AdaptiveOfError(f"the C batch failed: {res.stderr.decode(errors='replace').strip()[:200]}")
+        from ..sim.runs import exit_status
+
+        why = res.stderr.decode(errors="replace").strip()[:200] or "no message"
+        raise AdaptiveOfError(f"the C batch failed ({exit_status(res.returncode)}): {why}")
     header, _, body = res.stdout.partition(b"\n")
     names = header.decode().split(",")
     data = np.frombuffer(body, dtype=np.float64)
@@ -679,17 +720,110 @@ def connect(workers: int | None, scheduler: str | None) -> tuple[Any, Any, int]:
 
 def task_size(runs: int, workers: int, samples: float, batch: bool) -> int:
     """Runs per Dask task: about TASKS_PER_WORKER tasks a worker, but (for the C batch) about TASK_S seconds
-    of work a task at BATCH_STEPS_PER_S, in a whole number of tasks per worker (no worker idle at the end)."""
+    of work a task at BATCH_STEPS_PER_S, in a whole number of tasks per worker (no worker idle at the end);
+    never more than MAX_TASK_RUNS (the client holds a few tasks' rows at a time)."""
     size = math.ceil(runs / (TASKS_PER_WORKER * workers))
     if batch:
-        size = max(size, math.ceil(TASK_S * BATCH_STEPS_PER_S / max(samples, 1.0)))
+        size = min(max(size, math.ceil(TASK_S * BATCH_STEPS_PER_S / max(samples, 1.0))), MAX_TASK_RUNS)
         tasks = math.ceil(math.ceil(runs / size) / workers) * workers  # a whole number of tasks per worker
         size = math.ceil(runs / tasks)
-    return max(1, size)
+    return max(1, min(size, MAX_TASK_RUNS))
 
 
-def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
-                 argv: list[str] | None = None, derivation: Any = None) -> Campaign:  # fmt: skip
+class RunStream:
+    """A campaign's runs as their tasks finish: runs.csv written in run order, the summary's numbers in constant memory.
+
+    Tasks may finish in any order; a finished task waits until those before it are written, so the
+    file is the same whatever the order (at most the tasks in flight wait). Each metric goes into
+    a :class:`~adaptive_of.studies.sketch.QuantileSketch` (every run) and, for the first
+    :data:`SAMPLE_RUNS` runs, into a column kept in memory.
+
+    Parameters
+    ----------
+    out : text file
+        Where runs.csv is written.
+    keep : bool
+        Also keep every row (``rows``): the library's in-memory campaigns.
+    """
+
+    def __init__(self, out: Any, keep: bool = False):
+        self.out, self.keep = out, keep
+        self.writer = csv.writer(out, lineterminator="\n")
+        self.names: list[str] | None = None
+        self.rows: list[dict[str, Any]] = []
+        self.claims: list[str] = []
+        self.n = self.passed = self.diverged = self.samples = 0
+        self.held: list[int] = []
+        self.cpu_s = 0.0
+        self.sketches: dict[str, QuantileSketch] = {}
+        self.sample: dict[str, list[float]] = {}
+        self._pending: dict[int, list[dict[str, Any]]] = {}
+        self._next = 0
+
+    def add(self, task: int, rows: list[dict[str, Any]]) -> int:
+        """Take the rows of task number ``task`` (numbered from 0); returns the runs written so far."""
+        self._pending[task] = rows
+        while self._next in self._pending:
+            self._write(self._pending.pop(self._next))
+            self._next += 1
+        return self.n
+
+    @staticmethod
+    def measured(row: dict[str, Any]) -> list[str]:
+        """The columns summarised by percentiles: the metrics and the estimates' relative errors."""
+        return [*METRICS, *[k for k in row if k.endswith("_rel_error")]]
+
+    def _write(self, rows: list[dict[str, Any]]) -> None:
+        if not rows:
+            return
+        loop_s = [r.pop("_loop_s") for r in rows]
+        self.cpu_s += sum(r.pop("_cpu_s", 0.0) for r in rows)  # the C batch processes' CPU time (the design's runs)
+        claims = [r.pop("_claims") for r in rows][0]  # the plant class's claims, the same for every run
+        if self.names is None:
+            self.names = list(rows[0])
+            self.writer.writerow(self.names)
+            self.claims = claims
+            self.held = [0] * len(claims)
+        for r in rows:
+            self.writer.writerow([escape.csv_cell(r.get(k)) for k in self.names])
+        self.passed += sum(bool(r["pass"]) for r in rows)
+        self.diverged += sum(bool(r["diverged"]) for r in rows)
+        self.samples += sum(int(r["samples"]) for r in rows)
+        for i in range(len(self.held)):
+            self.held[i] += sum(bool(r.get(f"claim_{i + 1}")) for r in rows)
+        columns = {m: [math.nan if r.get(m) is None else float(r[m]) for r in rows] for m in self.measured(rows[0])}
+        columns["_loop_s"] = loop_s
+        for m, values in columns.items():
+            self.sketches.setdefault(m, QuantileSketch()).add(values)
+        room = SAMPLE_RUNS - min(self.n, SAMPLE_RUNS)
+        if room:
+            kept = {**columns, "final_error": columns["final_error"], "pass": [float(r["pass"]) for r in rows]}
+            kept |= {k: [float(r[k]) for r in rows] for k in rows[0] if k.startswith("p_")}
+            for m, values in kept.items():
+                self.sample.setdefault(m, []).extend(values[:room])
+        self.n += len(rows)
+        if self.keep:
+            self.rows.extend(rows)
+
+    @property
+    def exact(self) -> bool:
+        """Every run is in the sample: percentiles and correlations are the exact ones."""
+        return self.n <= SAMPLE_RUNS
+
+    def percentiles(self, m: str, qs: tuple[int, ...] = (0, 5, 50, 95, 100)) -> dict[str, Any]:
+        """``runs_with_value`` and the percentiles ``p<q>`` of metric ``m`` (finite values only)."""
+        sk = self.sketches[m]
+        out: dict[str, Any] = {"runs_with_value": sk.count}
+        if not sk.count:
+            return out
+        if self.exact:
+            vals = _finite(self.sample[m])
+            return out | {f"p{q}": float(np.percentile(vals, q)) for q in qs}
+        return out | {f"p{q}": sk.quantile(q / 100.0) for q in qs}
+
+
+def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, argv: list[str] | None = None,
+                 derivation: Any = None, folder: str | Path | None = None) -> Campaign:  # fmt: skip
     """Run a Monte Carlo campaign on Dask and compute its summary and files.
 
     Parameters
@@ -705,12 +839,16 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
         The command line, recorded in summary.json.
     derivation : Derivation, optional
         The proven design of ``cs.design`` (derived here otherwise).
+    folder : str or Path, optional
+        Stream ``runs.csv`` into this folder as the tasks finish and keep no run in memory (the
+        command line: memory independent of ``cs.runs``). Without it every row is kept
+        (``.runs``) and runs.csv is in ``.files``.
 
     Returns
     -------
     Campaign
-        ``.runs`` (one dict per run, by run index), ``.summary``, ``.files`` (runs.csv,
-        summary.json, histograms.png, pass_fail.png).
+        ``.runs`` (one dict per run, by run index; empty with ``folder``), ``.summary``, ``.files``
+        (runs.csv unless streamed, summary.json, histograms.png, pass_fail.png).
 
     Raises
     ------
@@ -719,6 +857,8 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
     ProofError
         If the design fails a check.
     """
+    import tempfile
+
     from ..core.progress import Progress
     from ..pipeline.loading import as_spec
     from ..pipeline.steps import as_derivation, require_proof
@@ -730,8 +870,6 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
     d = as_derivation(derivation if derivation is not None else cs.design)
     require_proof(d, "run a Monte Carlo campaign of")
     ctx = _context(cs, d)
-    p, seeds = sample(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed)
-    items = [(i, [float(v) for v in p[i]], int(seeds[i])) for i in range(cs.runs)]
     own = client is None
     t0 = time.perf_counter()
     cluster = None
@@ -740,74 +878,89 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True,
     else:
         n_workers = max(1, len(client.scheduler_info()["workers"]))
     t_cluster = time.perf_counter() - t0
+    scratch = None
+    if folder is None:
+        scratch = tempfile.TemporaryDirectory(prefix="aof-campaign-")
+    where = Path(folder if folder is not None else scratch.name) / "runs.csv"
     try:
         size = task_size(cs.runs, n_workers, cs.t_end * d.spec.target.rate_hz, cs.controller == "design")
-        chunks = [items[k : k + size] for k in range(0, len(items), size)]
-        t1, c1 = time.perf_counter(), time.process_time()
-        # the context is a few kB (the spec, the loop's path, the options): sent with each task
-        futures = client.map(_chunk, [ctx] * len(chunks), chunks, pure=False)
+        chunks = sample_chunks(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed, size)
         bar = Progress(f"montecarlo {d.spec.name} ({cs.controller})", float(cs.runs),
                        5.0 if progress else 0.0, unit="runs")  # fmt: skip
-        from distributed import as_completed
-
-        rows: list[dict[str, Any]] = []
-        for fut in as_completed(futures):
-            try:
-                rows += fut.result()
-            except AdaptiveOfError:
-                raise
-            except Exception as exc:  # a worker that cannot import adaptive_of, a killed worker: one line
-                raise AdaptiveOfError(f"a campaign task failed on a Dask worker: {type(exc).__name__}: {exc}") from exc
-            bar.update(float(len(rows)))
-        t_runs, c_runs = time.perf_counter() - t1, time.process_time() - c1
+        with open(where, "w", encoding="utf-8", newline="") as fh:
+            stream = RunStream(fh, keep=folder is None)
+            t1, c1 = time.perf_counter(), time.process_time()
+            _stream_tasks(client, ctx, chunks, n_workers, stream, bar)
+            t_runs, c_runs = time.perf_counter() - t1, time.process_time() - c1
+        runs_text = where.read_text(encoding="utf-8") if folder is None else None
     finally:
         if own:
             client.close()
             if cluster is not None:
                 cluster.close()
-    rows.sort(key=lambda r: r["run"])
-    loop_s = [r.pop("_loop_s") for r in rows]
-    cpu_s = sum(r.pop("_cpu_s", 0.0) for r in rows)  # the C batch processes' CPU time (the design's runs)
-    claims = [r.pop("_claims") for r in rows][0]  # the plant class's claims, the same for every run
-    n = len(rows)
-    summary = _summary(cs, ctx, rows, n_workers, size, argv)
-    summary["claims"] = [
-        {"column": f"claim_{i + 1}", "claim": c, "held_fraction": sum(bool(r.get(f"claim_{i + 1}")) for r in rows) / n}
-        for i, c in enumerate(claims)
-    ]
-    samples = sum(r["samples"] for r in rows)
+        if scratch is not None:
+            scratch.cleanup()
+    summary = _summary(cs, ctx, stream, n_workers, size, argv)
     summary["timing"] = {
         "wall_s": round(time.perf_counter() - t_start, 3),
         "cluster_start_s": round(t_cluster, 3),
         "runs_s": round(t_runs, 3),
         "client_cpu_s": round(c_runs, 3),  # this process (client, and the scheduler of a local cluster) meanwhile
         "runs_per_s": round(cs.runs / t_runs, 3),
-        "steps_per_s": round(samples / t_runs, 1),
-        "steps_per_s_per_worker": round(samples / t_runs / n_workers, 1),
-        "loop_s_median": round(float(np.median(loop_s)), 6),
-        "batch_cpu_s": round(cpu_s, 3),
-        "steps_per_batch_cpu_s": round(samples / cpu_s, 1) if cpu_s > 0 else None,
+        "steps_per_s": round(stream.samples / t_runs, 1),
+        "steps_per_s_per_worker": round(stream.samples / t_runs / n_workers, 1),
+        "loop_s_median": round(float(stream.percentiles("_loop_s", (50,))["p50"]), 6),
+        "batch_cpu_s": round(stream.cpu_s, 3),
+        "steps_per_batch_cpu_s": round(stream.samples / stream.cpu_s, 1) if stream.cpu_s > 0 else None,
         "note": "the Python loop with the baseline law: much slower than the compiled C loop of the design"
         if cs.controller != "design"
         else "the compiled C batch (harness/batch.c): one process per task, metrics in C",
     }
-    files: dict[str, str | bytes] = {
-        "runs.csv": runs_csv(rows),
-        "summary.json": escape.json_text(summary, default=str) + "\n",
-    }
-    files.update(figures(rows, summary, d.spec.name))
-    return Campaign(cs, rows, summary, files, ctx)
+    files: dict[str, str | bytes] = {"runs.csv": runs_text} if runs_text is not None else {}
+    files["summary.json"] = escape.json_text(summary, default=str) + "\n"
+    files.update(figures(stream, summary, d.spec.name))
+    return Campaign(cs, stream.rows, summary, files, ctx)
+
+
+def _stream_tasks(client: Any, ctx: dict[str, Any], chunks: Iterator[tuple[int, np.ndarray, np.ndarray]],
+                  workers: int, stream: RunStream, bar: Any) -> None:  # fmt: skip
+    """Submit the tasks a few at a time (IN_FLIGHT_PER_WORKER a worker) and stream each result as it finishes."""
+    from distributed import as_completed
+
+    def submit(task: int, start: int, p: np.ndarray, seeds: np.ndarray) -> Any:
+        items = [(start + i, [float(v) for v in p[i]], int(seeds[i])) for i in range(len(p))]
+        fut = client.submit(_chunk, ctx, items, pure=False)  # the context (a few kB) goes with each task
+        task_of[fut.key] = task
+        return fut
+
+    task_of: dict[str, int] = {}
+    numbered = enumerate(chunks)
+    ahead = [submit(k, *chunk) for k, chunk in itertools.islice(numbered, IN_FLIGHT_PER_WORKER * workers)]
+    queue = as_completed(ahead)
+    for fut in queue:
+        try:
+            rows = fut.result()
+        except AdaptiveOfError:
+            raise
+        except Exception as exc:  # a worker that cannot import adaptive_of, a killed worker: one line
+            raise AdaptiveOfError(f"a campaign task failed on a Dask worker: {type(exc).__name__}: {exc}") from exc
+        task = task_of.pop(fut.key)
+        fut.release()
+        bar.update(float(stream.add(task, rows)))
+        following = next(numbered, None)
+        if following is not None:
+            queue.add(submit(following[0], *following[1]))
 
 
 def _rank(x: np.ndarray) -> np.ndarray:
-    """Ranks with ties averaged (Spearman's convention)."""
+    """Ranks with ties averaged (Spearman's convention), in O(n log n)."""
+    x = np.asarray(x)
     order = np.argsort(x, kind="stable")
+    xs = x[order]
+    starts = np.flatnonzero(np.r_[True, xs[1:] != xs[:-1]]) if len(xs) else np.zeros(0, dtype=int)
+    ends = np.r_[starts[1:], len(xs)]
     ranks = np.empty(len(x))
-    ranks[order] = np.arange(len(x), dtype=float)
-    for v in np.unique(x):
-        tie = x == v
-        if np.sum(tie) > 1:
-            ranks[tie] = np.mean(ranks[tie])
+    ranks[order] = np.repeat((starts + ends - 1) / 2.0, ends - starts)
     return ranks
 
 
@@ -824,20 +977,13 @@ def _finite(values: list[Any]) -> np.ndarray:
     return np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
 
 
-def _summary(cs: CampaignSpec, ctx: dict[str, Any], rows: list[dict[str, Any]], workers: int, chunk: int,
+def _summary(cs: CampaignSpec, ctx: dict[str, Any], stream: RunStream, workers: int, chunk: int,
              argv: list[str] | None) -> dict[str, Any]:  # fmt: skip
-    n = len(rows)
-    passed = sum(r["pass"] for r in rows)
-    pct = {}
-    for m in [*METRICS, *[k for k in rows[0] if k.endswith("_rel_error")]]:
-        vals = _finite([r[m] for r in rows])
-        pct[m] = {"runs_with_value": len(vals)} | (
-            {f"p{q}": float(np.percentile(vals, q)) for q in (0, 5, 50, 95, 100)} if len(vals) else {}
-        )
-    score = np.array([r["final_error"] for r in rows], dtype=float)
-    influence = {
-        name: round(rank_correlation(np.array([r[f"p_{name}"] for r in rows]), score), 6) for name, _ in cs.vary
-    }
+    n = stream.n
+    measured = [m for m in stream.sketches if not m.startswith("_")]
+    pct = {m: stream.percentiles(m) for m in measured}
+    score = np.array(stream.sample["final_error"], dtype=float)
+    influence = {name: round(rank_correlation(np.array(stream.sample[f"p_{name}"]), score), 6) for name, _ in cs.vary}
     options = {f.name: getattr(cs, f.name) for f in fields(cs)}
     options["design"] = ctx["spec"].source if not isinstance(cs.design, str | Path) else str(cs.design)
     options["vary"] = {k: f"{v:g}%" for k, v in cs.vary}
@@ -846,17 +992,26 @@ def _summary(cs: CampaignSpec, ctx: dict[str, Any], rows: list[dict[str, Any]], 
         "controller": cs.controller,
         "loop": "compiled C target loop" if cs.controller == "design" else f"Python loop, baseline {ctx['title']}",
         "runs": n,
-        "passed": int(passed),
-        "pass_fraction": passed / n,
-        "diverged": int(sum(r["diverged"] for r in rows)),
+        "passed": int(stream.passed),
+        "pass_fraction": stream.passed / n,
+        "diverged": int(stream.diverged),
         "seed": cs.seed,
         "options": options,
         "command_line": argv,
         "nominal": dict(zip(ctx["p_names"], ctx["p_values"], strict=True)),
         "percentiles": pct,
+        "percentile_method": "exact (every run)"
+        if stream.exact
+        else f"streaming sketch of every run, within {100 * QuantileSketch().accuracy:g} % of the exact value (p0 and "
+        "p100 exact)",
         "rank_correlation_with_final_error": influence,
+        "rank_correlation_runs": len(score),
         "workers": workers,
         "runs_per_task": chunk,
+        "claims": [
+            {"column": f"claim_{i + 1}", "claim": c, "held_fraction": stream.held[i] / n}
+            for i, c in enumerate(stream.claims)
+        ],
     }
 
 
@@ -871,21 +1026,24 @@ def runs_csv(rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def figures(rows: list[dict[str, Any]], summary: dict[str, Any], name: str) -> dict[str, bytes]:
-    """histograms.png of the metrics and pass_fail.png over the two most influential varied parameters."""
+def figures(stream: RunStream, summary: dict[str, Any], name: str) -> dict[str, bytes]:
+    """histograms.png of the metrics (every run, from the sketches) and pass_fail.png over the two most
+    influential varied parameters (the sampled runs)."""
     from matplotlib.figure import Figure
 
     from ..sim.figures import png_bytes
 
-    shown = [m for m in METRICS if len(_finite([r[m] for r in rows]))]
-    shown += [k for k in rows[0] if k.endswith("_rel_error")]
+    n = stream.n
+    sketches = {m: sk for m, sk in stream.sketches.items() if not m.startswith("_")}
+    shown = [m for m, sk in sketches.items() if sk.count or m.endswith("_rel_error")]
     cols = 3
     fig = Figure(figsize=(4 * cols, 2.8 * math.ceil(len(shown) / cols)))
     axes = fig.subplots(math.ceil(len(shown) / cols), cols, squeeze=False).ravel()
     for ax, m in zip(axes, shown, strict=False):
-        vals = _finite([r[m] for r in rows])
-        ax.hist(vals, bins=min(30, max(5, len(vals) // 5)), color="C0" if m != "final_error" else "C3")
-        missing = len(rows) - len(vals)
+        sk = stream.sketches[m]
+        counts, edges = sk.histogram(min(30, max(5, sk.count // 5)))
+        ax.stairs(counts, edges, fill=True, color="C0" if m != "final_error" else "C3")
+        missing = n - sk.count
         ax.set_title(m + (f" ({missing} runs without a value)" if missing else ""), fontsize=9)
         ax.grid(alpha=0.3)
     for ax in axes[len(shown) :]:
@@ -898,11 +1056,12 @@ def figures(rows: list[dict[str, Any]], summary: dict[str, Any], name: str) -> d
     top = sorted(infl, key=lambda k: -abs(infl[k]))[:2]
     fig = Figure(figsize=(6.5, 5))
     ax = fig.subplots()
-    ok = np.array([r["pass"] for r in rows], dtype=bool)
+    s = stream.sample
+    ok = np.array(s["pass"], dtype=bool)
+    of = "" if stream.exact else f" (the first {len(ok)} of {n} runs)"
     if top:
-        x = np.array([r[f"p_{top[0]}"] for r in rows])
-        y = np.array([r[f"p_{top[1]}"] for r in rows]) if len(top) > 1 else np.array(
-            [min(r["final_error"], 1e300) for r in rows])  # fmt: skip
+        x = np.array(s[f"p_{top[0]}"])
+        y = np.array(s[f"p_{top[1]}"]) if len(top) > 1 else np.minimum(np.array(s["final_error"]), 1e300)
         ax.scatter(x[ok], y[ok], s=14, c="C2", label=f"pass ({int(ok.sum())})")
         ax.scatter(x[~ok], y[~ok], s=18, c="C3", marker="x", label=f"fail ({int((~ok).sum())})")
         ax.set_xlabel(f"{top[0]} (rank correlation with the final error {infl[top[0]]:+.2f})")
@@ -911,10 +1070,10 @@ def figures(rows: list[dict[str, Any]], summary: dict[str, Any], name: str) -> d
             ax.set_yscale("symlog")
         ax.legend(fontsize=8)
     else:
-        ax.text(0.5, 0.5, f"no parameter varied: {int(ok.sum())} of {len(rows)} runs pass", ha="center",
+        ax.text(0.5, 0.5, f"no parameter varied: {stream.passed} of {n} runs pass", ha="center",
                 transform=ax.transAxes)  # fmt: skip
     ax.grid(alpha=0.3)
-    ax.set_title(f"{name}: pass / fail over the most influential parameters", fontsize=10)
+    ax.set_title(f"{name}: pass / fail over the most influential parameters{of}", fontsize=10)
     fig.tight_layout()
     out["pass_fail.png"] = png_bytes(fig)
     return out

@@ -45,7 +45,7 @@ import numpy as np
 from .. import plants
 from ..codegen.sources import banner, generate, nu_macro, render
 from ..codegen.step import Step, build_step
-from ..core.errors import AdaptiveOfError, DesignError, SpecError
+from ..core.errors import AdaptiveOfError, DesignError, MissingToolError, SpecError
 from ..pipeline.loading import as_spec
 from ..pipeline.steps import Derivation, derive, require_proof
 from ..sim.runs import simulate as run_mode
@@ -73,6 +73,10 @@ CONTRACTS = "aof_libm_acsl.h"
 
 class AnalyzerError(AdaptiveOfError):
     """Frama-C is not installed, or it stopped on an error of its own."""
+
+
+class AnalyzerMissingError(AnalyzerError, MissingToolError):
+    """Frama-C is not installed (exit 4)."""
 
 
 @dataclass(frozen=True)
@@ -252,7 +256,9 @@ def frama_c() -> str:
     """
     exe = shutil.which("frama-c")
     if exe is None:
-        raise AnalyzerError(f"prove-c needs Frama-C: frama-c not found (Debian: apt-get install -y {DEBIAN_PACKAGE})")
+        raise AnalyzerMissingError(
+            f"prove-c needs Frama-C: frama-c not found (Debian: apt-get install -y {DEBIAN_PACKAGE})"
+        )
     return exe
 
 

@@ -7,6 +7,7 @@ from adaptive_of import plants
 from adaptive_of.codegen.sources import generate
 from adaptive_of.codegen.step import build_step
 from adaptive_of.codegen.toolchain import BuildError, build_loop
+from adaptive_of.core.errors import MissingToolError
 
 
 @pytest.fixture
@@ -27,9 +28,9 @@ def test_the_loop_is_built_once_per_content_and_reused(generated, tmp_path, monk
 
 def test_a_missing_compiler_is_one_clear_error(generated, tmp_path, monkeypatch):
     monkeypatch.setenv("ADAPTIVE_OF_CACHE", str(tmp_path / "cache"))
-    with pytest.raises(BuildError, match="building the C loop of pendulum"):
+    with pytest.raises(MissingToolError, match="C compiler.*no-cc.*not an installed program"):
         build_loop(generated, cc=str(tmp_path / "no-cc"))
-    assert list((tmp_path / "cache").iterdir()) == []
+    assert not (tmp_path / "cache").exists()  # said before anything is written
 
 
 def test_the_plant_is_needed(generated):

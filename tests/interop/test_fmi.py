@@ -141,7 +141,8 @@ def test_cli_builds_both_fmus_and_refuses_a_failing_design(cli, make_spec, tmp_p
 def test_without_fmpy_the_cli_names_the_extra(cli, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "fmpy", None)  # import fmpy now raises ImportError
     rc, _, err = cli("fmu", "cmg_rotor", "--out", str(tmp_path / "o"))
-    assert rc == 2 and "adaptive-of[fmu]" in err and len(err.strip().splitlines()) == 1
+    assert rc == 4 and "adaptive-of[fmu]" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()  # the folder made for the FMU goes with the error
 
 
 def test_three_positions_make_vector_signals_that_close_the_c_loop(tmp_path):

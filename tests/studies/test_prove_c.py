@@ -265,9 +265,9 @@ def test_sub_boxes_cover_the_envelope(envelopes):
             assert env.position[0][0] <= pos[0][0] and pos[0][1] <= env.position[0][1]
 
 
-def test_a_missing_analyser_is_one_line_and_exit_1(monkeypatch, capsys):
+def test_a_missing_analyser_is_one_line_and_exit_4(monkeypatch, capsys):
     monkeypatch.setattr(shutil, "which", lambda name: None)
-    assert main(["prove-c", "pendulum"]) == 1
+    assert main(["prove-c", "pendulum"]) == 4  # the machine's: a tool to install
     err = capsys.readouterr().err
     assert "frama-c-base" in err and len(err.strip().splitlines()) == 1
 
