@@ -47,10 +47,33 @@ def _designs(args: argparse.Namespace) -> int:
 
 
 def _derive(args: argparse.Namespace) -> int:
-    from .core.budget import limit
+    from contextlib import nullcontext
+
+    from .core.budget import limit, watchdog
+
+    seconds = limit(args.max_seconds)  # nan, inf, a negative number: refused before anything is imported
+    # the budget counts from the command's start (before casadi and sympy are imported), less the exit's share;
+    # a command that owns its process also ends at the limit if the stop inside the derive has not come
+    reserve = min(_EXIT_S, seconds / 10.0) if seconds is not None else 0.0
+    guard = watchdog(seconds, f"derive of {args.design}", args.started_cpu) if args.own_process else nullcontext()
+    with guard:
+        d = _derive_within(args, seconds, args.started_cpu - reserve)
     from .output import report
     from .output.fsio import write_text_atomic
-    from .pipeline.steps import derive
+
+    print(report.json_text(d) if args.json else report.text(d))
+    d.design.require_constraints()  # numbers that violate the report's conditions: an invalid spec, exit 2
+    if args.report:
+        write_text_atomic(args.report, report.markdown(d))
+    return 0 if d.passed else 1
+
+
+def _derive_within(args: argparse.Namespace, seconds: float | None, started: float):  # noqa: ANN202 - a Derivation
+    """The derive of ``adaptive-of derive``, its imports inside the budget."""
+    from .core.budget import budget
+
+    with budget(seconds, f"derive of {args.design}", started):
+        from .pipeline.steps import derive
 
     if args.report:
         where = Path(args.report)
@@ -59,21 +82,13 @@ def _derive(args: argparse.Namespace) -> int:
         if not where.parent.resolve().is_dir():
             raise SpecError(f"cannot write the report: no folder {where.parent}")
     try:
-        # the budget counts from the command's start (before casadi and sympy are imported), less the exit's share
-        seconds = limit(args.max_seconds)
-        reserve = min(_EXIT_S, seconds / 10.0) if seconds is not None else 0.0
-        d = derive(args.design, 0.0 if seconds is None else seconds, started=args.started - reserve)
+        return derive(args.design, 0.0 if seconds is None else seconds, started=started)
     except DesignError as exc:
         # a plant the method does not cover: --json still gets a structured answer (the class's
         # obstruction: equation, term, assumption), then the one-line error and exit 1
         if args.json and hasattr(exc, "as_dict"):
             print(escape.json_text({"design": getattr(exc, "design", None), "obstruction": exc.as_dict()}))
         raise
-    print(report.json_text(d) if args.json else report.text(d))
-    d.design.require_constraints()  # numbers that violate the report's conditions: an invalid spec, exit 2
-    if args.report:
-        write_text_atomic(args.report, report.markdown(d))
-    return 0 if d.passed else 1
 
 
 def _codegen(args: argparse.Namespace) -> int:
@@ -132,14 +147,18 @@ def _print_runs(name: str, runs: list, summaries: list[dict]) -> None:
 
 def _verdicts(runs: list, summaries: list[dict]) -> int:
     """Exit 1 with one line naming every mode that diverged, missed a requirement or failed a claim."""
+    from .core import messages
     from .pipeline.steps import verdict
 
     failing = [
         f"{traj.design} {traj.mode}: {why}" for traj, s in zip(runs, summaries, strict=True) if (why := verdict(s))
     ]
+    captured = messages.summary()
     if failing:
-        _say(" | ".join(failing))
+        _say(" | ".join(failing) + (f"; {captured}" if captured else ""))
         return 1
+    if captured:  # a run that passes: the messages are noted with the outputs, not as an error
+        print(f"note: {captured}")
     return 0
 
 
@@ -442,11 +461,16 @@ def parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point: exit 0 on success, 1 when a check, a claim or the design fails, 2 on invalid input, 4 when
     the machine cannot do it (an OS error on a path, a missing tool or extra); 3 only for a bug of the tool."""
-    started = time.monotonic()
+    started, started_cpu = time.monotonic(), time.process_time()
+    own_process = argv is None  # the console script or python -m: the command may end its process
     args = parser().parse_args(argv)
-    args.started = started
+    args.started, args.started_cpu, args.own_process = started, started_cpu, own_process
+    from .core import messages
+
+    messages.clear()
     try:
-        return args.run(args)
+        with messages.recording():  # NumPy's and the solvers' warnings: counted, summarised in the verdict
+            return args.run(args)
     except SpecError as exc:
         _say(f"error: {exc.one_line()}")
         return EXIT_INVALID

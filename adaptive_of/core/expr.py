@@ -497,6 +497,8 @@ def to_casadi(root: Node, resolve: Resolver, text: str = "") -> ca.SX:
             r = -sx(node.operand)
         elif isinstance(node, Call):
             r = _CASADI_FUNCS[node.func](sx(node.arg))
+        elif node.op == "/" and built[id(node.right)][0] == "c" and built[id(node.right)][1] == 0:
+            raise ExprError(f"{text[:200]!r} divides by a constant 0: a non-finite constant subexpression")
         elif node.op == "**" and built[id(node.right)][0] == "c" and built[id(node.right)][1].is_Integer:
             r = sx(node.left) ** int(built[id(node.right)][1])
         else:

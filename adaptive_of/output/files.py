@@ -2,12 +2,24 @@
 
 from __future__ import annotations
 
+import math
 from typing import Any
+
+import numpy as np
 
 from ..core import escape
 from ..sim import figures as plots
 from ..sim.summary import summarize
 from ..sim.trajectory import Trajectory, to_csv
+
+
+def _relative(value: float, base: float) -> float:
+    """|value - base| / |base|; 0 when both are equal, inf (null in JSON) against a base of 0 or not finite."""
+    if value == base:
+        return 0.0
+    with np.errstate(all="ignore"):
+        rel = abs(value - base) / abs(base) if base != 0 else math.inf
+    return float(rel) if math.isfinite(rel) else math.inf
 
 
 def agreement(runs: list[Trajectory], summaries: list[dict[str, Any]]) -> dict[str, Any]:
@@ -16,11 +28,10 @@ def agreement(runs: list[Trajectory], summaries: list[dict[str, Any]]) -> dict[s
     out: dict[str, Any] = {"reference_mode": runs[0].mode, "modes": {}}
     for traj, s in zip(runs[1:], summaries[1:], strict=True):
         est = {
-            k: abs(v["estimate"] - base["final_estimates"][k]["estimate"]) / abs(base["final_estimates"][k]["estimate"])
-            for k, v in s["final_estimates"].items()
+            k: _relative(v["estimate"], base["final_estimates"][k]["estimate"]) for k, v in s["final_estimates"].items()
         }
         out["modes"][traj.mode] = {
-            "peak_abs_u_rel_diff": abs(s["peak_abs_u"] - base["peak_abs_u"]) / base["peak_abs_u"],
+            "peak_abs_u_rel_diff": _relative(s["peak_abs_u"], base["peak_abs_u"]),
             "final_estimate_rel_diff": est,
         }
     return out

@@ -294,10 +294,16 @@ def verdict(summary: dict[str, Any]) -> str | None:
     """
     reasons = []
     if summary.get("diverged"):
-        what = summary.get("diverged_signal")
+        what, why = summary.get("diverged_signal"), summary.get("diverged_reason")
         reasons.append(
             f"the run diverged at t = {summary.get('diverged_at')} s"
-            + (f" ({what} non-finite or beyond 1e12)" if what else " (a state non-finite or beyond 1e12)")
+            + (
+                f" ({why})"
+                if why
+                else f" ({what} non-finite or beyond 1e12)"
+                if what
+                else " (a state non-finite or beyond 1e12)"
+            )  # fmt: skip
         )
     failed = [r for r in summary.get("requirements", ()) if not r["held"]]
     if failed:

@@ -11,6 +11,7 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
+from ..core.budget import check as spent
 from ..core.constants import nearest_double, value_of
 from ..core.roles import Role
 from ..core.sympy_bridge import lncosh, symbol, to_sympy, to_text
@@ -49,6 +50,7 @@ def prove_zero(expr: sp.Expr) -> tuple[bool, sp.Expr]:
     trigonometric atoms is retried with them written as exponentials. ``sign(u)`` is
     read as ``|u|/u`` (the derivative of ``u|u|/2``, equal away from u = 0 and by continuity).
     """
+    spent()  # the derive's budget: a stop here too, where no signal reaches (a worker thread)
     try:  # exact Laurent expansion first, sign(u) as |u|/u without a common denominator: fast, and 0 is a proof
         if Expander().is_zero(expr):
             return True, sp.S.Zero
@@ -58,6 +60,7 @@ def prove_zero(expr: sp.Expr) -> tuple[bool, sp.Expr]:
     e = sp.expand(e)
     if e == 0:
         return True, sp.S.Zero
+    spent()
     num, den = sp.fraction(sp.together(e))
     num = sp.expand(num)
     if num == 0 or zero_by_exponentials(num):
@@ -199,6 +202,7 @@ class Prover:
         # states)); the terms' derivatives by v are summed before the product with v-dot, as diff(expr, v) is
         by_state: dict[sp.Symbol, list[sp.Expr]] = {}
         for term in sp.Add.make_args(expr):
+            spent()
             for v in term.free_symbols:
                 if v in self.field:
                     by_state.setdefault(v, []).append(sp.diff(term, v))

@@ -5,8 +5,10 @@ from __future__ import annotations
 import math
 import subprocess
 import tempfile
+import time
 import weakref
 from collections.abc import Mapping
+from dataclasses import replace
 from pathlib import Path
 
 import casadi as ca
@@ -17,6 +19,7 @@ from ..codegen.sources import generate
 from ..codegen.step import Step, build_step, initial_value
 from ..codegen.toolchain import build_loop
 from ..core.errors import AdaptiveOfError, SpecError
+from ..core.messages import solver_output as quiet_solver
 from ..core.progress import Progress
 from ..core.roles import Role
 from ..design.model import Design, EstimateClaim
@@ -26,6 +29,17 @@ from .trajectory import Trajectory
 
 MODES = ("continuous", "discrete", "c")
 MAX_T_END = 1e6  # seconds; with decimation a run's memory does not grow with t_end
+#: The integrator's steps allowed per simulated second: a sound run of a built-in takes at most about
+#: 1200 (pendulum_gravity_known), a blown-up one millions. Past it (over a chunk of the run, or over
+#: one output interval, at least MIN_STEPS_PER_OUTPUT there) the run stops, marked diverged: stiff
+#: or blowing up. So a blown-up run ends within seconds, not after a million steps per output.
+MAX_STEPS_PER_S = 50_000.0
+MIN_STEPS_PER_OUTPUT = 500
+
+
+def time_budget(t_end: float) -> float:
+    """The wall-clock seconds a run of ``t_end`` simulated seconds may take: 60 s and 1 s per simulated second."""
+    return 60.0 + float(t_end)
 
 
 def _units(design: Design) -> tuple[str, str, str]:
@@ -243,18 +257,32 @@ def continuous(design: Design, t_end: float, dt_out: float | None = None) -> Tra
             x0.append(float(value[int(name[name.index("[") + 1 : -1]) - 1]) if isinstance(value, tuple) else value)
         else:
             x0.append(initial_value(design, name))
-    opts = {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": 1000000}
     chunks = max(1, min(50, n))
     bounds = np.linspace(0, n, chunks + 1).astype(int)
+    per_output = int(max(MIN_STEPS_PER_OUTPUT, MAX_STEPS_PER_S * dt_out))
+    opts = {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": per_output}
     prog = Progress(f"simulate {spec.name} continuous", float(grid[-1]), t_end / 50.0)
     xs = [np.array(x0, dtype=float).reshape(-1, 1)]
-    diverged_at = None
+    diverged_at, why = None, None
+    deadline = time.monotonic() + time_budget(t_end)
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
+        if time.monotonic() > deadline:
+            diverged_at, why = float(grid[a]), f"the run's time budget of {time_budget(t_end):g} s ran out"
+            break
         integ = ca.integrator("closed_loop", "cvodes", {"x": X, "ode": F}, float(grid[a]), grid[a + 1 : b + 1], opts)
         try:
-            part = np.array(integ(x0=xs[-1][:, -1])["xf"])
+            with quiet_solver():
+                part = np.array(integ(x0=xs[-1][:, -1])["xf"])
         except RuntimeError:  # CVODES gave up: the run diverged (finite-time escape or stiffness blow-up)
             diverged_at = float(grid[a])
+            why = (f"the integrator (CVODES) could not advance one output step of {dt_out:g} s in {per_output} "
+                   "steps: stiff or blowing up")  # fmt: skip
+            break
+        span, taken = float(grid[b] - grid[a]), int(integ.stats().get("nsteps", 0))
+        if taken > MAX_STEPS_PER_S * span and taken > MIN_STEPS_PER_OUTPUT:
+            diverged_at = float(grid[a])
+            why = (f"the integrator (CVODES) took {taken} steps for {span:g} s (more than {MAX_STEPS_PER_S:g} "
+                   "a second): stiff or blowing up")  # fmt: skip
             break
         bad = ~np.all(np.isfinite(part) & (np.abs(part) <= loop.DIVERGED), axis=0)
         if np.any(bad):
@@ -272,7 +300,7 @@ def continuous(design: Design, t_end: float, dt_out: float | None = None) -> Tra
     states = _state_columns(names, xs)
     states.pop("t", None)  # the clock state of an r1(t) reference is the time grid itself
     cols = {"t": grid} | states | {k: values[i] for i, k in enumerate(onames)}
-    stats = LoopStats(len(grid), every, diverged=diverged_at is not None, diverged_at=diverged_at)
+    stats = LoopStats(len(grid), every, diverged=diverged_at is not None, diverged_at=diverged_at, why=why)
     return trajectory(design, "continuous", cols, stats=stats, every=every)
 
 
@@ -368,7 +396,10 @@ def discrete(design: Design, t_end: float, every: int | None = None) -> Trajecto
     check_t_end(t_end, spec.target.rate_hz)
     model = plants.get(spec.plant_class).model(spec)
     prog = Progress(f"simulate {spec.name} discrete", t_end, t_end * spec.target.rate_hz * 1e-4)
-    raw, stats = loop.run(loop.DesignController(step), model, spec, t_end, every=every, progress=prog.update)
+    raw, stats = loop.run(loop.DesignController(step), model, spec, t_end, every=every, progress=prog.update,
+                          deadline=time.monotonic() + time_budget(t_end))  # fmt: skip
+    if stats.why:
+        stats = replace(stats, why=f"the run's time budget of {time_budget(t_end):g} s ran out")
     return loop_trajectory(design, step, "discrete", raw, stats)
 
 
@@ -381,14 +412,25 @@ def c_program(design: Design, real: str = "double", program: str = "loop") -> Pa
 
 
 def run_c(exe: Path, t_end: float, every: int, *args: str) -> tuple[dict[str, np.ndarray], LoopStats]:
-    """Run a built C loop; its CSV columns (read from a file, not held as text) and its stats."""
+    """Run a built C loop; its CSV columns (read from a file, not held as text) and its stats.
+
+    Raises
+    ------
+    AdaptiveOfError
+        When the loop fails, or does not finish within :func:`time_budget` of ``t_end``.
+    """
     with tempfile.TemporaryFile("w+") as out:
-        res = subprocess.run(
-            [str(exe), "--t-end", repr(float(t_end)), "--every", str(every), "--stats", *args],
-            stdout=out,
-            stderr=subprocess.PIPE,
-            text=True,
-        )
+        try:
+            res = subprocess.run(
+                [str(exe), "--t-end", repr(float(t_end)), "--every", str(every), "--stats", *args],
+                stdout=out,
+                stderr=subprocess.PIPE,
+                text=True,
+                timeout=time_budget(t_end),
+            )
+        except subprocess.TimeoutExpired:
+            raise AdaptiveOfError(f"the C loop {exe.name} did not finish within its time budget of "
+                                  f"{time_budget(t_end):g} s (--t-end {t_end:g})") from None  # fmt: skip
         if res.returncode != 0:
             raise AdaptiveOfError(f"the C loop {exe.name} failed ({exit_status(res.returncode)}): "
                                   f"{res.stderr.strip() or 'no message'}")  # fmt: skip

@@ -35,6 +35,7 @@ class LoopStats:
     diverged_at: float | None = None
     stats_after_s: float | None = None
     max_abs_e2_after: float | None = None
+    why: str | None = None  # why the run stopped early, when not a state beyond 1e12 (the integrator, a budget)
 
     @classmethod
     def from_c(cls, stderr: str) -> LoopStats:

@@ -72,6 +72,7 @@ def summarize(traj: Any) -> dict[str, Any]:
         },
         "diverged": bool(stats is not None and stats.diverged),
         "diverged_at": None if stats is None else stats.diverged_at,
+        "diverged_reason": None if stats is None else stats.why,  # a stop that is not a state beyond 1e12
         "excitation": dict(traj.excitation),
         "unproven": traj.unproven,
     }

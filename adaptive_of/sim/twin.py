@@ -9,6 +9,7 @@ generated step's twin (:class:`DesignController`) or a baseline law.
 from __future__ import annotations
 
 import math
+import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
@@ -196,8 +197,11 @@ def run(
     noise_counts: float = 0.0,
     delay_samples: int = 0,
     seed: int = 0,
+    deadline: float | None = None,
 ) -> tuple[dict[str, np.ndarray], LoopStats]:
     """Run the loop; the columns of harness/loop.c's CSV as arrays, and the full-rate stats.
+
+    ``deadline``: a ``time.monotonic()`` past which the run stops where it is (its stats say why).
 
     ``noise_counts`` (standard deviation, counts) adds Gaussian noise rounded to whole counts
     to each encoder reading (the ``counts`` column is the noisy reading), ``delay_samples``
@@ -230,11 +234,15 @@ def run(
     noise = Noise(noise_counts, seed)
     pending = deque([[0.0] * nu for _ in range(delay_samples)])  # commands on their way to the plant
     rows: list[dict[str, float]] = []
-    saturated, peak, diverged_at = 0, 0.0, None
+    saturated, peak, diverged_at, why = 0, 0.0, None, None
     for k in range(n + 1):
         t = k / rate
-        if progress is not None and k % 1000 == 0:
-            progress(t)
+        if k % 1000 == 0:
+            if progress is not None:
+                progress(t)
+            if deadline is not None and k and time.monotonic() > deadline:
+                diverged_at, why = t, "the run's time budget ran out"
+                break
         counts = [encoder(v, cpu) + noise.counts() for v in plant.x1]
         raw = [wrap32(c) for c in counts]
         before = controller.before()
@@ -272,5 +280,5 @@ def run(
         progress(t_end)
     names = list(rows[0])
     cols = {name: np.array([r[name] for r in rows]) for name in names}
-    stats = LoopStats(k + 1, every, int(saturated), float(peak), diverged_at is not None, diverged_at)
+    stats = LoopStats(k + 1, every, int(saturated), float(peak), diverged_at is not None, diverged_at, why=why)
     return cols, stats

@@ -39,6 +39,10 @@ DESIGNS_DIR = Path(__file__).resolve().parents[1] / "designs"
 ClassTables = tuple[dict, dict, dict, dict]
 
 _C_IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,47}")
+#: The prefix of the target loop's and the FMU glue's own C names (``aof_state``, ``AOF_STEP``): no design's.
+HARNESS_PREFIX = "aof"
+#: A position in encoder counts is a 64-bit integer in the generated step: |x1| * counts per unit below this.
+MAX_POSITION_COUNTS = 2.0**62
 # a unit's name: letters (any script: µ, Ω), digits, spaces and the signs units are written with
 _UNIT = re.compile(r"[^\W_][\w ^/*.·()%°+-]{0,31}")
 
@@ -119,6 +123,29 @@ def _check_reference_rate(ref: Reference, target: Target | None, source: str) ->
             source,
             "reference.omega_n",
         )
+
+
+def _check_positions(initial: dict, reference: Reference, target: Target | None, source: str) -> None:
+    """Refuse a position the generated step cannot count: beyond MAX_POSITION_COUNTS encoder counts.
+
+    The step keeps positions as 64-bit counts (``initial.x1`` times the counts per unit, a step
+    reference's ``value`` too): 1e300 would be a 300-digit integer constant in the C.
+    """
+    if target is None:
+        return
+    cpu = target.counts_per_position_unit
+    x1 = initial.get("x1") if isinstance(initial, dict) else None
+    values = [("initial.x1", v) for v in (x1 if isinstance(x1, tuple) else (x1,)) if isinstance(v, (int, float))]
+    if reference.kind == "step" and reference.of == "position" and reference.value is not None:
+        values.append(("reference.value", reference.value))
+    for key, v in values:
+        if not abs(v * cpu) < MAX_POSITION_COUNTS:
+            raise SpecError(
+                f"{v!r} is {abs(v * cpu):.3g} encoder counts, beyond the 64-bit position the generated "
+                f"step counts in (|value| * {cpu:g} counts per unit must stay below 2^62)",
+                source,
+                key,
+            )
 
 
 def _target(t: Table | None) -> Target | None:
@@ -269,11 +296,16 @@ def read_spec(
     """
     root = Table(data, source, "")
     name = root.string("name")
-    if not _C_IDENTIFIER.fullmatch(name) or name.lower().startswith("aof_"):
+    if (
+        not _C_IDENTIFIER.fullmatch(name)
+        or name.lower() == HARNESS_PREFIX
+        or name.lower().startswith(HARNESS_PREFIX + "_")
+    ):
         raise root.err(
             "name",
             f"must be a C identifier of at most 48 characters (letters, digits, _; a letter first; "
-            f"not aof_...), since it prefixes the generated C; got {name!r}",
+            f"not {HARNESS_PREFIX} nor {HARNESS_PREFIX}_..., the target loop's own prefix), since it prefixes the "
+            f"generated C; got {name!r}",
         )
     title = root.string("title", required=False) or name
     plant = root.table("plant")
@@ -287,6 +319,7 @@ def read_spec(
     reference = _reference(root.table("reference", required=False))
     target = _target(root.table("target", required=False))
     _check_reference_rate(reference, target, source)
+    _check_positions(initial, reference, target, source)
     laws = _laws(root.table("laws", required=False))
     requirements = _requirements(root.table("requirements", required=False), target)
     envelope = _envelope(root.table("envelope", required=False))

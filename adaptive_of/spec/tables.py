@@ -72,6 +72,8 @@ class Table:
             return None
         if isinstance(value, bool) or not isinstance(value, int):
             raise self.err(name, f"expected a whole number, got {type(value).__name__} {value!r}")
+        if abs(value) > MAX_INTEGER:
+            raise self.err(name, f"{_shown(value)} is beyond what a double holds exactly (2^53)")
         return value
 
     def numbers(self, name: str, length: int | None, required: bool = True) -> tuple[float, ...] | None:
@@ -86,10 +88,22 @@ class Table:
             raise SpecError(f"unknown key {extra[0]!r}", self.source, self.key(extra[0]))
 
 
+#: The largest whole number a spec may give: every integer up to it is a double exactly.
+MAX_INTEGER = 2**53
+
+
+def _shown(value: int) -> str:
+    text = str(value) if abs(value) < 10**30 else f"an integer of {len(str(abs(value)))} digits"
+    return text
+
+
 def number(value: Any, table: Table, name: str) -> float:
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise table.err(name, f"expected a number, got {type(value).__name__} {value!r}")
-    value = float(value)
+    try:
+        value = float(value)
+    except OverflowError:  # a TOML integer beyond the doubles (tomllib reads any length)
+        raise table.err(name, f"{_shown(value)} is beyond the range of a double") from None
     if not math.isfinite(value):
         raise table.err(name, f"non-finite number {value!r}")
     return value

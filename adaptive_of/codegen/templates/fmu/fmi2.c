@@ -123,8 +123,11 @@ fmi2Status fmi2GetInteger(fmi2Component c, const fmi2ValueReference vr[], size_t
   size_t k;
   for (k = 0; k < nvr; ++k) {
     int32_t v;
-    if (aof_model_get_int(i->model, vr[k], &v) != 0) {
-      say(i, fmi2Error, "no Integer variable of this value reference");
+    int rc = aof_model_get_int(i->model, vr[k], &v);
+    if (rc != 0) {
+      say(i, fmi2Error,
+          rc == -2 ? "the position is not a finite number of counts"
+                    : "no Integer variable of this value reference");
       return fmi2Error;
     }
     value[k] = (fmi2Integer)v;
@@ -151,11 +154,15 @@ fmi2Status fmi2GetString(fmi2Component c, const fmi2ValueReference vr[], size_t 
 fmi2Status fmi2SetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr, const fmi2Real value[]) {
   instance *i = c;
   size_t k;
-  for (k = 0; k < nvr; ++k)
-    if (aof_model_set_float(i->model, vr[k], value[k]) != 0) {
-      say(i, fmi2Error, "no writable Real variable of this value reference");
+  for (k = 0; k < nvr; ++k) {
+    int rc = aof_model_set_float(i->model, vr[k], value[k]);
+    if (rc != 0) {
+      say(i, fmi2Error,
+          rc == -2 ? "a parameter must be a finite number (NaN, infinity refused)"
+                    : "no writable Real variable of this value reference");
       return fmi2Error;
     }
+  }
   return fmi2OK;
 }
 
@@ -190,8 +197,11 @@ fmi2Status fmi2DoStep(fmi2Component c, fmi2Real currentCommunicationPoint, fmi2R
                       fmi2Boolean noSetFMUStatePriorToCurrentCommunicationPoint) {
   instance *i = c;
   (void)noSetFMUStatePriorToCurrentCommunicationPoint;
-  if (aof_model_do_step(i->model, communicationStepSize) != 0) {
-    say(i, fmi2Error, "the step is not a whole number of sample periods");
+  int rc = aof_model_do_step(i->model, communicationStepSize);
+  if (rc != 0) {
+    say(i, fmi2Error,
+        rc == -2 ? "the state would not be finite: the plant diverged"
+                : "the step is not a whole number of sample periods");
     return fmi2Error;
   }
   i->time = currentCommunicationPoint + communicationStepSize;

@@ -166,11 +166,15 @@ fmi3Status fmi3SetFloat64(fmi3Instance instance_, const fmi3ValueReference value
   instance *i = instance_;
   size_t k;
   if (nValues != nValueReferences) return fmi3Error;
-  for (k = 0; k < nValueReferences; ++k)
-    if (aof_model_set_float(i->model, valueReferences[k], values[k]) != 0) {
-      say(i, fmi3Error, "no writable Float64 variable of this value reference");
+  for (k = 0; k < nValueReferences; ++k) {
+    int rc = aof_model_set_float(i->model, valueReferences[k], values[k]);
+    if (rc != 0) {
+      say(i, fmi3Error,
+          rc == -2 ? "a parameter must be a finite number (NaN, infinity refused)"
+                    : "no writable Float64 variable of this value reference");
       return fmi3Error;
     }
+  }
   return fmi3OK;
 }
 
@@ -179,11 +183,15 @@ fmi3Status fmi3GetInt32(fmi3Instance instance_, const fmi3ValueReference valueRe
   instance *i = instance_;
   size_t k;
   if (nValues != nValueReferences) return fmi3Error;
-  for (k = 0; k < nValueReferences; ++k)
-    if (aof_model_get_int(i->model, valueReferences[k], &values[k]) != 0) {
-      say(i, fmi3Error, "no Int32 variable of this value reference");
+  for (k = 0; k < nValueReferences; ++k) {
+    int rc = aof_model_get_int(i->model, valueReferences[k], &values[k]);
+    if (rc != 0) {
+      say(i, fmi3Error,
+          rc == -2 ? "the position is not a finite number of counts"
+                    : "no Int32 variable of this value reference");
       return fmi3Error;
     }
+  }
   return fmi3OK;
 }
 
@@ -209,9 +217,12 @@ fmi3Status fmi3DoStep(fmi3Instance instance_, fmi3Float64 currentCommunicationPo
   *eventHandlingNeeded = fmi3False;
   *terminateSimulation = fmi3False;
   *earlyReturn = fmi3False;
-  if (aof_model_do_step(i->model, communicationStepSize) != 0) {
+  int rc = aof_model_do_step(i->model, communicationStepSize);
+  if (rc != 0) {
     *lastSuccessfulTime = i->time;
-    say(i, fmi3Error, "the step is not a whole number of sample periods");
+    say(i, fmi3Error,
+        rc == -2 ? "the state would not be finite: the plant diverged"
+                : "the step is not a whole number of sample periods");
     return fmi3Error;
   }
   i->time = currentCommunicationPoint + communicationStepSize;

@@ -63,6 +63,7 @@ int aof_model_set_float(aof_model *m, uint32_t vr, double value) {
   if (vr >= AOF_FMU_VR_U && vr < AOF_FMU_VR_U + NU) {
     m->u[vr - AOF_FMU_VR_U] = value;
   } else if (vr >= AOF_FMU_VR_P && vr < AOF_FMU_VR_P + NP) {
+    if (!isfinite(value)) return -2; /* a NaN or infinite parameter makes every state NaN: refused */
     m->p[vr - AOF_FMU_VR_P] = value;
   } else {
     return -1;
@@ -73,8 +74,11 @@ int aof_model_set_float(aof_model *m, uint32_t vr, double value) {
 /* The encoder of loop.c: the floor of the position in counts, as a 32-bit hardware counter. */
 int aof_model_get_int(aof_model *m, uint32_t vr, int32_t *value) {
   int64_t counts;
+  double position;
   if (vr < AOF_FMU_VR_COUNTS || vr >= AOF_FMU_VR_COUNTS + NY) return -1;
-  counts = (int64_t)floor(m->x[vr - AOF_FMU_VR_COUNTS] * AOF_FMU_COUNTS_PER_UNIT);
+  position = floor(m->x[vr - AOF_FMU_VR_COUNTS] * AOF_FMU_COUNTS_PER_UNIT);
+  if (!(fabs(position) < 9.2e18)) return -2; /* NaN, infinite or beyond 64 bits: no count, not 0 */
+  counts = (int64_t)position;
   *value = (int32_t)(uint32_t)(uint64_t)counts;
   return 0;
 }
@@ -99,6 +103,9 @@ int aof_model_do_step(aof_model *m, double h) {
   arg[3] = &h;
   res[0] = next;
   AOF_FMU_PLANT(arg, res, m->iw, m->w, 0);
+  for (i = 0; i < NY + NV; ++i) {
+    if (!isfinite(next[i])) return -2; /* diverged: the state stays the last finite one */
+  }
   for (i = 0; i < NY + NV; ++i) m->x[i] = next[i];
   return 0;
 }
