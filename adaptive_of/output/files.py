@@ -51,9 +51,9 @@ def run_files(
         where = prefix if len(runs) == 1 and not always_folders else f"{prefix}{traj.mode}/"
         files[f"{where}trajectory.csv"] = to_csv(traj)
         files[f"{where}summary.json"] = escape.json_text(summary) + "\n"
-        for name, png in plots.pngs(traj).items():
+        for name, png in plots.pngs(traj, summary).items():
             files[where + name] = png
     if len(runs) > 1:
-        files[f"{prefix}modes.png"] = plots.png_bytes(plots.modes_figure(runs))
+        files[f"{prefix}modes.png"] = plots.png_bytes(plots.modes_figure(runs, summaries))
         files[f"{prefix}agreement.json"] = escape.json_text(agreement(runs, summaries)) + "\n"
     return files, summaries

@@ -45,9 +45,9 @@ def time_budget(t_end: float) -> float:
 def _units(design: Design) -> tuple[str, str, str]:
     t = design.spec.target
     if t is None:
-        return "-", "1/s", "-"
+        return "unit of x1", "unit of x1/s", "unit of u"  # no [target]: the spec names no unit
     pos = t.position_unit
-    return pos, f"{pos}/s", "counts" if pos == "counts" else "plant unit"
+    return pos, f"{pos}/s", t.u_unit
 
 
 def estimates(design: Design) -> list[EstimateClaim]:

@@ -788,7 +788,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         "linearisation), estimates in estimate_box; bounds are ultimate (after the transients decay), at the samples",
         "operating_point": {nm: float(v) for nm, v in zip(lm.names, X0, strict=True)},
         "velocity_unit": f"{spec.target.position_unit}/s",
-        "command_unit": "u (the plant's unit)",
+        "command_unit": spec.target.u_unit,
     }
     details = {
         "spectral_radius_frozen_at_period": [

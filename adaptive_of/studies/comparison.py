@@ -52,15 +52,8 @@ def compare(d: Derivation | Spec | str | Path, t_end: float = 300.0) -> Comparis
         raise SpecError("compare runs the baselines on a design with a [target] and a velocity step reference")
     require_proof(d, "compare")
     truth = list(estimate_truth(d.design).values())
-    runs, rows = {}, {}
-    step = build_step(d.design)
-    model = plants.get(spec.plant_class).model(spec)
-    controllers = {"velocity_free (this design)": lambda: loop.DesignController(step)}
-    controllers.update({b.title: b.controller for b in baselines.values()})
-    for name, make in controllers.items():
-        prog = Progress(f"compare: {name}", t_end, t_end * 0.03)
-        runs[name], _ = loop.run(make(), model, spec, t_end, every=1, progress=prog.update)
-        rows[name] = metrics(runs[name], truth, float(spec.target.dac_max))
+    runs = controller_runs(d, t_end)
+    rows = {name: metrics(cols, truth, float(spec.target.dac_max)) for name, cols in runs.items()}
     table = table_markdown(rows, t_end, spec)
     names = list(rows)
     free, worst = rows[names[0]]["chatter_rms_du"], max(names[1:], key=lambda n: rows[n]["chatter_rms_du"])
@@ -68,9 +61,23 @@ def compare(d: Derivation | Spec | str | Path, t_end: float = 300.0) -> Comparis
     files = {
         "comparison.md": table,
         "comparison.json": escape.json_text({"t_end": t_end, "controllers": rows}) + "\n",
-        "comparison.png": png_bytes(figure(runs, spec.name, spec.target.position_unit)),
+        "comparison.png": png_bytes(figure(runs, spec)),
     }
     return Comparison(rows, table, headline, files)
+
+
+def controller_runs(d: Derivation, t_end: float, progress: bool = True) -> dict[str, dict[str, np.ndarray]]:
+    """The design and each baseline of its class in the same quantised loop: columns by controller, the design first."""
+    spec = d.spec
+    step = build_step(d.design)
+    model = plants.get(spec.plant_class).model(spec)
+    controllers = {"velocity_free (this design)": lambda: loop.DesignController(step)}
+    controllers.update({b.title: b.controller for b in plants.get(spec.plant_class).baselines(d.design).values()})
+    runs = {}
+    for name, make in controllers.items():
+        prog = Progress(f"compare: {name}", t_end, t_end * 0.03 if progress else 0.0)
+        runs[name], _ = loop.run(make(), model, spec, t_end, every=1, progress=prog.update)
+    return runs
 
 
 def metrics(cols: dict[str, np.ndarray], truth: list[float], u_max: float) -> dict[str, float | int | None]:
@@ -109,25 +116,45 @@ def table_markdown(rows: dict[str, dict[str, float | int | None]], t_end: float,
     return "\n".join(out) + "\n"
 
 
-def figure(runs: dict[str, dict[str, np.ndarray]], name: str, units: str = "counts"):  # noqa: ANN201 - a Figure
-    """One plot: velocity error and command of every controller, one row each."""
-    from matplotlib.figure import Figure
+def figure(runs: dict[str, dict[str, np.ndarray]], spec: Spec):  # noqa: ANN201 - a Figure
+    """One plot: velocity error and command of every controller, one row each, the band and the saturation drawn.
 
-    fig = Figure(figsize=(12, 2.3 * len(runs)))
-    axes = fig.subplots(len(runs), 2, sharex=True, squeeze=False)
-    for row, (name, cols) in zip(axes, runs.items(), strict=True):
+    The title names what is compared (this design against each baseline, in the same quantised
+    loop); each row's legend names its controller; the velocity error is clipped to +-25 of its unit
+    (marked where data are left out) so that the band of the task stays readable.
+    """
+    from ..sim import plotkit as kit
+    from ..sim.requirements import asked
+
+    t_ = spec.target
+    pu, uu = t_.position_unit, t_.u_unit
+    vu = f"{pu}/s"
+    wanted, _, _ = asked(spec, dict(plants.get(spec.plant_class).requirements(spec)))
+    band = wanted.get("velocity_band")
+    fig, axes = kit.figure(10, 2.3 * len(runs), len(runs), 2, sharex=True)
+    for row, (controller, cols) in zip(axes, runs.items(), strict=True):
         t = cols["t"]
-        row[0].plot(t, cols["x2"] - cols["r2"], lw=0.6)
+        e = cols["x2"] - cols["r2"]
+        row[0].plot(t, kit.finite(e), lw=0.6, label=controller)
+        if band is not None:
+            late = t >= TRANSIENT_S  # where the comparison's metrics are taken
+            kit.band(row[0], -band, band, "requirement", f"requirement |x2 - r2| <= {kit.number(band, vu)}",
+                     center=np.zeros(int(np.sum(late))), t=t[late])  # fmt: skip
         row[0].set_ylim(-25, 25)
-        row[0].set_ylabel(f"x2 - r2 [{units}/s]")
-        row[0].set_title(name, fontsize=9, loc="left")
-        row[1].plot(t, cols["u"], lw=0.6)
-        row[1].set_ylabel(f"u [{units}]")
-        row[1].set_title(name, fontsize=9, loc="left")
-        for ax in row:
-            ax.grid(alpha=0.3)
+        peak = float(np.nanmax(np.abs(e))) if np.any(np.isfinite(e)) else 0.0
+        if peak > 25:
+            kit.clipped(row[0], -25, 25, peak, vu)
+        kit.label(row[0], y=("x2 - r2", vu))
+        row[1].plot(t, kit.finite(cols["u"]), lw=0.6, label=controller)
+        kit.threshold(row[1], [t_.u_max, -t_.u_max], "saturation", f"saturation +-{kit.number(t_.u_max, uu)}")
+        kit.label(row[1], y=("command u", uu))
+        kit.legend(row[0])
+        kit.legend(row[1])
     for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
-    fig.suptitle(f"{name} in the quantised loop: velocity error (clipped to +-25) and command", fontsize=11)
-    fig.tight_layout()
-    return fig
+        ax.set_xlabel(kit.axis_text("t", "s"))
+    names = list(runs)
+    loop_text = f"{t_.rate_hz:g} Hz, floor encoder, DAC +-{t_.dac_max}"
+    what = f"{names[0]} vs {len(names) - 1} baseline(s): {', '.join(names[1:])}"
+    return kit.title(fig, f"{spec.name} in the same quantised loop ({loop_text}): {what}",
+                     f"Left: velocity error (clipped to +-25 {vu}); right: the command. Metrics (comparison.md) are "
+                     f"taken after {TRANSIENT_S:g} s, where the band is drawn.")  # fmt: skip

@@ -30,7 +30,7 @@ def test_rotor_estimates_name_their_parameters(rotor_figures):
     texts = _legend_texts(fig)
     for name in ("c/b", "f/b", "1/b"):
         assert any(name in t for t in texts), (name, texts)
-    assert [ax.get_ylabel() for ax in fig.axes] == ["c/b", "f/b", "1/b"]
+    assert [ax.get_ylabel() for ax in fig.axes] == ["c/b [spec units]", "f/b [spec units]", "1/b [spec units]"]
     assert all(name in fig.get_suptitle() for name in ("c/b", "f/b", "1/b"))
     assert any("c/b" in t for t in _legend_texts(rotor_figures["report_figure.png"]))
 
@@ -39,7 +39,7 @@ def test_estimates_fall_back_to_the_parameter_name(scalar_figures):
     # The scalar class has no estimate_names: its estimates are of theta_1 and theta_2 (the spec's unknowns).
     unknowns = list(aof.load_spec("scalar_stabilization").unknowns)
     fig = scalar_figures["estimates.png"]
-    assert [ax.get_ylabel() for ax in fig.axes] == unknowns
+    assert [ax.get_ylabel() for ax in fig.axes] == [f"{u} [spec units]" for u in unknowns]
     texts = _legend_texts(fig)
     assert all(any(u in t for t in texts) for u in unknowns)
     assert not any("est_" in t for t in texts)
