@@ -12,6 +12,7 @@ from ..core import escape
 from ..core.roles import Role
 from ..core.sympy_bridge import latex_name, to_latex, to_sympy, to_text
 from ..core.version import __version__
+from . import explain
 
 
 def _plant_lines(d: Any) -> list[tuple[str, sp.Expr]]:
@@ -215,13 +216,15 @@ def _latex_vec(exprs: list[sp.Expr]) -> str:
     return r"\begin{bmatrix}" + r" \\ ".join(to_latex(e) for e in exprs) + r"\end{bmatrix}"
 
 
-def markdown(d: Any) -> str:
+def markdown(d: Any, figures: list[str] | None = None) -> str:
     """The derivation report (``derivation.md``).
 
     Parameters
     ----------
     d : Derivation
         A derived design.
+    figures : list of str, optional
+        Paths (relative to the report) of the figures written beside it, linked in a Figures section.
 
     Returns
     -------
@@ -268,6 +271,7 @@ def markdown(d: Any) -> str:
     out.append("|---|---|---|")
     out.extend(_number_rows(d))
     out.append("")
+    out.extend(explain.number_tables(d))
     out.append("## Laws")
     out.append("")
     for law in design.laws():
@@ -285,6 +289,9 @@ def markdown(d: Any) -> str:
     out.append("")
     out.append(f"`{design.lyapunov.V_text}`; `{design.lyapunov.claimed_text}`")
     out.append("")
+    out.extend(explain.beta_steps(d))
+    out.extend(explain.lyapunov_steps(d))
+    out.extend(explain.sign_steps(d))
     if design.notes:
         out.append("## Notes")
         out.append("")
@@ -304,6 +311,7 @@ def markdown(d: Any) -> str:
         f"casadi {ca.__version__}, sympy {sp.__version__}."
     )
     out.append("")
+    out.extend(explain.figure_links(figures or []))
     return "\n".join(out)
 
 
@@ -319,7 +327,7 @@ def certificate_markdown(cert: dict[str, Any]) -> str:
         f"- period {cert['period_s']:.6g} s, certified up to **{cert['max_period_s']:.6g} s** "
         f"(margin {cert['margin']:.3g})",
         f"- ultimate bounds the encoder and the DAC leave: position {b['position_counts']:.4g} counts, velocity "
-        f"{b['velocity']:.4g} {unit}, command {b['command']:.4g} (the plant's unit of u)",
+        f"{b['velocity']:.4g} {unit}, command {b['command']:.4g} {cert['region'].get('command_unit', 'unit of u')}",
         f"- estimate box: {box} ({cert['estimate_box']['from']})",
         "- marginal estimate directions: "
         + (

@@ -346,10 +346,7 @@ def run_all(
     check_t_end(t_end, d.spec.target.rate_hz if d.spec.target else None)
     if not unproven:
         require_proof(d, "run")
-    markdown = report.markdown(d)
-    if certificate is not None:
-        markdown += report.certificate_markdown(certificate.as_dict())
-    files: dict[str, str | bytes] = {"derivation.md": markdown, "derivation.json": report.json_text(d) + "\n"}
+    files: dict[str, str | bytes] = {"derivation.json": report.json_text(d) + "\n"}
     if certificate is not None:
         files["certificate.json"] = escape.json_text(certificate.as_dict()) + "\n"
     check = certificate.check() if certificate is not None else None
@@ -361,4 +358,8 @@ def run_all(
     runs = [simulate(d, mode, t_end, unproven, check) for mode in modes]
     sim_files, summaries = run_files(runs, "simulation/", always_folders=True)
     files.update(sim_files)
+    markdown = report.markdown(d, sorted(k for k in sim_files if k.endswith(".png")))
+    if certificate is not None:
+        markdown += report.certificate_markdown(certificate.as_dict())
+    files["derivation.md"] = markdown
     return RunResult(d, files, runs, summaries)
