@@ -103,9 +103,18 @@ def _numbers(base: dict[str, Any], names: list[tuple[str, int | None, float]], x
     return design
 
 
+#: The cost of a candidate, as tuning.json and convergence.png state it (:func:`_cost`).
+COST_DEFINITION = (
+    "cost = sum over the runs and requirements of max(0, ln(measured/limit)) + 0.001 min(measured/limit, 1); a band "
+    "never met adds 10, saturation ln(1 + saturated samples), a diverged run 1e5, a candidate that does not derive or "
+    "prove 1e6: never negative, at most 0.001 per requirement and run when all are met"
+)
+
+
 def _cost(summaries: list[dict[str, Any]]) -> tuple[float, int]:
     """The sum over runs of each requirement's shortfall (log of measured over limit, where above), and
-    how many runs meet every requirement; a tie-break of 1e-3 of the margins pulls below the limits."""
+    how many runs meet every requirement; a tie-break of 1e-3 min(measured/limit, 1) pulls below the
+    limits and keeps the cost non-negative (:data:`COST_DEFINITION`)."""
     total, passed = 0.0, 0
     for s in summaries:
         if s["diverged"]:
@@ -123,7 +132,7 @@ def _cost(summaries: list[dict[str, Any]]) -> tuple[float, int]:
                 ok &= measured == 0
                 continue
             ratio = (measured + 1e-12) / max(limit, 1e-12)
-            total += max(0.0, math.log(ratio)) + 1e-3 * math.log(ratio)
+            total += max(0.0, math.log(ratio)) + 1e-3 * min(ratio, 1.0)
             ok &= r["held"]
         passed += ok
     return total, passed
@@ -289,7 +298,9 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
         "requirements_after": best.get("requirements", []),
         "cost_before": start["cost"],
         "cost_after": best["cost"],
-        "history": [{"evaluation": i, "cost": h["cost"], "feasible": h["feasible"]} for i, h in enumerate(history)],
+        "cost_definition": COST_DEFINITION,
+        "history": [{"evaluation": i, "cost": h["cost"], "feasible": h["feasible"], "met": _met(h, 1)}
+                    for i, h in enumerate(history)],  # fmt: skip
     }
     files = {
         "tuned.toml": tuned,
@@ -367,30 +378,34 @@ def tuned_toml(text: str, design: dict[str, Any], before: dict[str, Any]) -> str
 
 
 def _figure(summary: dict[str, Any]) -> bytes:
-    from matplotlib.figure import Figure
+    from ..sim import plotkit as kit
 
-    from ..sim.figures import png_bytes
+    return kit.png_bytes(convergence_figure(summary))
 
-    fig = Figure(figsize=(7, 4))
-    ax = fig.subplots()
+
+def convergence_figure(summary: dict[str, Any]):  # noqa: ANN201 - a Figure
+    """convergence.png: each candidate's cost, those meeting every requirement marked, the best so far."""
+    from ..sim import plotkit as kit
+
+    fig, axes = kit.figure(7, 4)
+    ax = axes[0, 0]
     hist = summary["history"]
-    feasible = [(h["evaluation"], h["cost"]) for h in hist if h["feasible"]]
     best, run = [], math.inf
     for h in hist:
         run = min(run, h["cost"])
         best.append(run)
-    if feasible:
-        ax.scatter(*zip(*feasible, strict=True), s=10, c="C0", label="candidate (feasible)")
+    for label, color, keep in (("candidate (feasible)", "C0", lambda h: h["feasible"] and not h.get("met")),
+                               ("candidate meeting every requirement", "C2", lambda h: h.get("met"))):  # fmt: skip
+        pts = [(h["evaluation"], h["cost"]) for h in hist if keep(h)]
+        if pts:
+            ax.scatter(*zip(*pts, strict=True), s=12, c=color, label=label)
     ax.plot(range(len(best)), best, "C3-", label="best so far")
     ax.set_yscale("symlog", linthresh=1e-3)
-    ax.set_xlabel("evaluation")
-    ax.set_ylabel("cost (sum of requirement shortfalls)")
-    ax.set_title(f"{summary['design']}: tuning, {summary['evaluations']} evaluations in {summary['wall_s']:.0f} s",
-                 fontsize=10)  # fmt: skip
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    return png_bytes(fig)
+    kit.label(ax, x=("evaluation", "count"), y=("cost", "1"))
+    kit.legend(ax)
+    title = (f"{summary['design']}: tuning the design numbers on the quantised C loop, {summary['evaluations']} "
+             f"evaluations in {summary['wall_s']:.0f} s")  # fmt: skip
+    return kit.title(fig, title, COST_DEFINITION)
 
 
 def text(result: Tuning) -> str:
