@@ -805,6 +805,13 @@ class RunStream:
         if self.keep:
             self.rows.extend(rows)
 
+    @classmethod
+    def of(cls, rows: list[dict[str, Any]], claims: list[str]) -> RunStream:
+        """A stream of finished rows (a campaign's ``runs``), summarised again: its sketches, sample and counts."""
+        stream = cls(io.StringIO(), keep=False)
+        stream.add(0, [dict(r, _loop_s=0.0, _claims=claims) for r in rows])
+        return stream
+
     @property
     def exact(self) -> bool:
         """Every run is in the sample: percentiles and correlations are the exact ones."""
@@ -918,7 +925,10 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
     }
     files: dict[str, str | bytes] = {"runs.csv": runs_text} if runs_text is not None else {}
     files["summary.json"] = escape.json_text(summary, default=str) + "\n"
-    files.update(figures(stream, summary, d.spec.name))
+    from ..sim.runs import estimates as design_estimates
+
+    meanings = [c.shown for c in design_estimates(d.design)]
+    files.update(figures(stream, summary, d.spec.name, metric_axes(d.spec, stream.claims, meanings)))
     return Campaign(cs, stream.rows, summary, files, ctx)
 
 
@@ -1026,36 +1036,92 @@ def runs_csv(rows: list[dict[str, Any]]) -> str:
     return buf.getvalue()
 
 
-def figures(stream: RunStream, summary: dict[str, Any], name: str) -> dict[str, bytes]:
-    """histograms.png of the metrics (every run, from the sketches) and pass_fail.png over the two most
-    influential varied parameters (the sampled runs)."""
-    from matplotlib.figure import Figure
+def metric_axes(spec: Spec, claims: list[str], meanings: list[str]) -> dict[str, tuple[str, str, list]]:
+    """What each histogram shows: metric -> (quantity, unit, thresholds), a threshold (value, kind, text).
 
-    from ..sim.figures import png_bytes
+    The thresholds are what a run is judged by: the saturation and a peak-command requirement on
+    |u|, the claims' band on the final error (a run passes when every claim holds), the
+    requirements' settling time and velocity band; the 1 % of the estimates' convergence claim
+    (which applies only under persistent excitation) on their relative errors.
+    """
+    from ..sim import plotkit as kit
+    from ..sim.requirements import DEFAULT_BAND_COUNTS, asked
+
+    t = spec.target
+    pu, uu = t.position_unit, t.u_unit
+    vu = f"{pu}/s"
+    wanted, _, saturation = asked(spec, dict(plants.get(spec.plant_class).requirements(spec)))
+    velocity = spec.reference.velocity
+    tracking = spec.reference.kind != "none"
+    if velocity:
+        band, e_unit, signal = wanted.get("velocity_band"), vu, "x2 - r2"
+    else:
+        counts = wanted.get("position_band_counts", DEFAULT_BAND_COUNTS)
+        band = wanted.get("position_band", counts / t.counts_per_position_unit)
+        e_unit, signal = pu, "x1 - r1" if tracking else "x1"
+    peak = [(t.u_max, "saturation", f"saturation {kit.number(t.u_max, uu)}")]
+    if "peak_command" in wanted:
+        peak.append((wanted["peak_command"], "requirement", f"requirement {kit.number(wanted['peak_command'], uu)}"))
+    no_sat = saturation or any("saturation" in c for c in claims)
+    settle = [(wanted["settling_time"], "requirement", f"requirement {wanted['settling_time']:g} s")
+              ] if "settling_time" in wanted else []  # fmt: skip
+    vband = wanted.get("velocity_band")
+    out = {
+        "peak_abs_u": ("peak |u|", uu, peak),
+        "saturated_samples": ("saturated samples", "count",
+                              [(0.5, "pass", "pass: no sample saturated")] if no_sat else []),  # fmt: skip
+        "settling_time_s": (f"settling time of {signal}", "s", settle),
+        "max_abs_e_after_settling": (f"max |{'x2 - r2' if tracking else 'x2'}| after settling", vu,
+                                     [(vband, "requirement", f"requirement {kit.number(vband, vu)}")] if vband else []),
+        "final_error": (f"final error: max |{signal}| over the last second", e_unit,
+                        [(band, "pass", f"pass: within {kit.number(band, e_unit)}")] if band else []),
+    }  # fmt: skip
+    for i, meaning in enumerate(meanings, 1):
+        out[f"est_{i}_rel_error"] = (f"relative error of the estimate of {meaning}", "1",
+                                     [(0.01, "pass", "1 %: the convergence claim (with excitation)")])  # fmt: skip
+    return out
+
+
+def figures(stream: RunStream, summary: dict[str, Any], name: str,
+            axes_info: dict[str, tuple[str, str, list]] | None = None) -> dict[str, bytes]:  # fmt: skip
+    """histograms.png of the metrics (every run, from the sketches; each in its unit, its thresholds drawn) and
+    pass_fail.png over the two most influential varied parameters (the sampled runs)."""
+    from ..sim import plotkit as kit
+
+    hist, scatter = campaign_figures(stream, summary, name, axes_info)
+    return {"histograms.png": kit.png_bytes(hist), "pass_fail.png": kit.png_bytes(scatter)}
+
+
+def campaign_figures(stream: RunStream, summary: dict[str, Any], name: str,
+                     axes_info: dict[str, tuple[str, str, list]] | None = None) -> tuple[Any, Any]:  # fmt: skip
+    """The two figures of a campaign, as matplotlib Figures: the metrics' histograms and pass / fail."""
+    from ..sim import plotkit as kit
 
     n = stream.n
+    info = axes_info or {}
     sketches = {m: sk for m, sk in stream.sketches.items() if not m.startswith("_")}
     shown = [m for m, sk in sketches.items() if sk.count or m.endswith("_rel_error")]
     cols = 3
-    fig = Figure(figsize=(4 * cols, 2.8 * math.ceil(len(shown) / cols)))
-    axes = fig.subplots(math.ceil(len(shown) / cols), cols, squeeze=False).ravel()
+    nrows = math.ceil(len(shown) / cols)
+    fig, axes = kit.figure(3.6 * cols, 2.9 * nrows, nrows, cols)
+    axes = axes.ravel()
     for ax, m in zip(axes, shown, strict=False):
         sk = stream.sketches[m]
         counts, edges = sk.histogram(min(30, max(5, sk.count // 5)))
-        ax.stairs(counts, edges, fill=True, color="C0" if m != "final_error" else "C3")
-        missing = n - sk.count
-        ax.set_title(m + (f" ({missing} runs without a value)" if missing else ""), fontsize=9)
-        ax.grid(alpha=0.3)
+        quantity, unit, thresholds = info.get(m, (m, "spec units", []))
+        kit.histogram(ax, counts, edges, quantity, unit, thresholds, missing=n - sk.count)
     for ax in axes[len(shown) :]:
         ax.set_visible(False)
-    fig.suptitle(f"{name}: {summary['runs']} runs ({summary['controller']}), pass {summary['pass_fraction']:.3g}",
-                 fontsize=11)  # fmt: skip
-    fig.tight_layout()
-    out = {"histograms.png": png_bytes(fig)}
+    kit.title(fig, f"{name}: {summary['runs']} sampled runs ({summary['controller']}), pass fraction "
+                   f"{summary['pass_fraction']:.3g}: each metric over the runs, with what a run is judged by",
+              "A run passes when it does not diverge and every claim of its plant class holds (the final error "
+              "within the claims' band, no saturation where that is claimed); requirements as the spec asks "
+              "them.")  # fmt: skip
+    hist = fig
     infl = summary["rank_correlation_with_final_error"]
     top = sorted(infl, key=lambda k: -abs(infl[k]))[:2]
-    fig = Figure(figsize=(6.5, 5))
-    ax = fig.subplots()
+    fig, axes = kit.figure(6.5, 5)
+    ax = axes[0, 0]
     s = stream.sample
     ok = np.array(s["pass"], dtype=bool)
     of = "" if stream.exact else f" (the first {len(ok)} of {n} runs)"
@@ -1064,19 +1130,17 @@ def figures(stream: RunStream, summary: dict[str, Any], name: str) -> dict[str, 
         y = np.array(s[f"p_{top[1]}"]) if len(top) > 1 else np.minimum(np.array(s["final_error"]), 1e300)
         ax.scatter(x[ok], y[ok], s=14, c="C2", label=f"pass ({int(ok.sum())})")
         ax.scatter(x[~ok], y[~ok], s=18, c="C3", marker="x", label=f"fail ({int((~ok).sum())})")
-        ax.set_xlabel(f"{top[0]} (rank correlation with the final error {infl[top[0]]:+.2f})")
-        ax.set_ylabel(f"{top[1]} ({infl[top[1]]:+.2f})" if len(top) > 1 else "final error")
+        final = info.get("final_error", ("final error", "spec units", []))
+        kit.label(ax, x=(f"{top[0]} (rank correlation with the final error {infl[top[0]]:+.2f})", "spec units"),
+                  y=(f"{top[1]} ({infl[top[1]]:+.2f})", "spec units") if len(top) > 1 else final[:2])  # fmt: skip
         if len(top) == 1:
             ax.set_yscale("symlog")
-        ax.legend(fontsize=8)
+        kit.legend(ax)
     else:
         ax.text(0.5, 0.5, f"no parameter varied: {stream.passed} of {n} runs pass", ha="center",
                 transform=ax.transAxes)  # fmt: skip
-    ax.grid(alpha=0.3)
-    ax.set_title(f"{name}: pass / fail over the most influential parameters{of}", fontsize=10)
-    fig.tight_layout()
-    out["pass_fail.png"] = png_bytes(fig)
-    return out
+    kit.title(fig, f"{name}: pass / fail of each run over the two most influential sampled parameters{of}")
+    return hist, fig
 
 
 def text(c: Campaign) -> str:

@@ -183,6 +183,27 @@ def test_a_campaign_is_reproducible_and_writes_its_files(rotor, client, tmp_path
     assert other.files["runs.csv"] != one.files["runs.csv"]
 
 
+def test_the_campaign_figures_carry_units_titles_and_pass_thresholds(rotor, client):
+    # each histogram in its metric's unit with what a run is judged by drawn (on main before this test:
+    # raw column names as titles, no unit on any x axis, no threshold)
+    from ..figure_checks import problems, threshold_kinds
+
+    cs = montecarlo.CampaignSpec("cmg_rotor", 6, (("b", 30.0), ("f", 30.0)), seed=5, t_end=2.0)
+    camp = montecarlo.run_campaign(cs, client=client, progress=False, derivation=rotor)
+    info = montecarlo.metric_axes(rotor.spec, [c["claim"] for c in camp.summary["claims"]], ["c/b", "f/b", "1/b"])
+    stream = montecarlo.RunStream.of(camp.runs, [c["claim"] for c in camp.summary["claims"]])
+    hist, scatter = montecarlo.campaign_figures(stream, camp.summary, "cmg_rotor", info)
+    assert problems(hist) == [] and problems(scatter) == []
+    labels = {ax.get_xlabel() for ax in hist.axes if ax.get_visible()}
+    assert {"peak |u| [counts]", "final error: max |x2 - r2| over the last second [counts/s]",
+            "relative error of the estimate of f/b [1]"} <= labels, labels  # fmt: skip
+    assert not any("_" in ax.get_title() for ax in hist.axes if ax.get_visible())  # no raw column names
+    for ax in hist.axes:
+        if ax.get_visible() and ax.get_xlabel().startswith(("peak", "final", "relative")):
+            assert {str(ln.get_gid()) for ln in ax.get_lines()} & {"threshold:pass", "threshold:saturation"}, ax
+    assert {"saturation", "pass"} <= threshold_kinds(hist)
+
+
 def test_a_baseline_campaign_runs_the_python_loop_with_the_sampled_plant(rotor, client):
     from adaptive_of.plants.rotor_friction.baselines import CE, InLoop
 
