@@ -8,14 +8,27 @@ or ``@import`` in inline styles; then every ``.css`` file for ``url(...)`` and `
 A remote address there (``http:``, ``https:`` or protocol-relative ``//host``) is an error.
 Links the reader follows (``<a href="https://...">``) are fine and are not reported.
 
-Usage: ``python docs/check_offline.py [BUILD_DIR]``; exit 0 when nothing is remote, 1 otherwise
-(each finding on a line: file, tag, address), 2 when there is no build to check.
+Then, with ``--render PAGE ...`` (paths relative to the build folder), each page is opened in headless
+Chromium (Debian's ``chromium``, driven over its DevTools pipe: no network, no extra package) and must
+load with every ``<img>`` decoded (``complete`` and a natural width above 0); a screenshot of each is
+written beside the build (``_render/<page>.png``) for a reader to look at.
+
+Usage: ``python docs/check_offline.py [BUILD_DIR] [--render PAGE ...]``; exit 0 when nothing is
+remote and every rendered page shows its images, 1 otherwise (each finding on a line), 2 when there
+is no build to check or no Chromium to render with.
 """
 
 from __future__ import annotations
 
+import base64
+import json
+import os
 import re
+import shutil
+import subprocess
 import sys
+import tempfile
+import time
 from html.parser import HTMLParser
 from pathlib import Path
 
@@ -99,10 +112,122 @@ def check(build: Path) -> list[str]:
     return problems
 
 
+CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome")
+#: What the page reports once loaded: its state and each image's source, whether it decoded, its size.
+IMAGES_JS = ("JSON.stringify({state: document.readyState, images: Array.from(document.images).map("
+             "i => [i.getAttribute('src'), i.complete && i.naturalWidth > 0, i.naturalWidth, i.naturalHeight])})")  # fmt: skip
+
+
+def _onto(read_end: int, write_end: int) -> None:
+    """In the child: the command pipe on fd 3, the answer pipe on fd 4 (copied first: either may be 3 or 4)."""
+    r, w = os.dup(read_end), os.dup(write_end)
+    os.dup2(r, 3)
+    os.dup2(w, 4)
+
+
+class _DevTools:
+    """Chromium's DevTools protocol over ``--remote-debugging-pipe`` (fds 3 and 4): JSON messages ended by NUL."""
+
+    def __init__(self, exe: str, profile: str):
+        r_in, self._to_browser = os.pipe()
+        self._from_browser, w_out = os.pipe()
+        os.set_inheritable(r_in, True)
+        os.set_inheritable(w_out, True)
+        # the browser reads commands from its fd 3 and writes answers to its fd 4
+        args = [exe, "--headless=new", "--remote-debugging-pipe", "--no-sandbox", "--disable-gpu",
+                "--no-first-run", "--no-default-browser-check", f"--user-data-dir={profile}",
+                "--allow-file-access-from-files", "--window-size=1280,1600", "about:blank"]  # fmt: skip
+        self.proc = subprocess.Popen(args, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                                     stderr=subprocess.DEVNULL, pass_fds=(3, 4),
+                                     preexec_fn=lambda: _onto(r_in, w_out))  # fmt: skip
+        os.close(r_in)
+        os.close(w_out)
+        self._next, self._buf = 0, b""
+
+    def call(self, method: str, params: dict | None = None, session: str | None = None,
+             timeout: float = 30.0) -> dict:  # fmt: skip
+        self._next += 1
+        msg = {"id": self._next, "method": method, "params": params or {}}
+        if session:
+            msg["sessionId"] = session
+        os.write(self._to_browser, json.dumps(msg).encode() + b"\0")
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            while b"\0" in self._buf:
+                raw, self._buf = self._buf.split(b"\0", 1)
+                reply = json.loads(raw)
+                if reply.get("id") == self._next:
+                    if "error" in reply:
+                        raise RuntimeError(f"{method}: {reply['error'].get('message')}")
+                    return reply.get("result", {})
+            chunk = os.read(self._from_browser, 1 << 20)
+            if not chunk:
+                raise RuntimeError(f"{method}: the browser closed its pipe")
+            self._buf += chunk
+        raise RuntimeError(f"{method}: no answer in {timeout:g} s")
+
+    def close(self) -> None:
+        try:
+            self.call("Browser.close", timeout=5.0)
+        except (RuntimeError, OSError):
+            pass
+        try:
+            self.proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+        for fd in (self._to_browser, self._from_browser):
+            os.close(fd)
+
+
+def render(build: Path, pages: list[str], exe: str) -> list[str]:
+    """Open each page in headless Chromium; every image must decode. Screenshots go to ``build/_render``."""
+    problems = []
+    shots = build / "_render"
+    shots.mkdir(exist_ok=True)
+    with tempfile.TemporaryDirectory(prefix="aof-chromium-") as profile:
+        tools = _DevTools(exe, profile)
+        try:
+            for page in pages:
+                path = (build / page).resolve()
+                if not path.is_file():
+                    problems.append(f"{page}: no such page in the build")
+                    continue
+                target = tools.call("Target.createTarget", {"url": path.as_uri()})["targetId"]
+                session = tools.call("Target.attachToTarget", {"targetId": target, "flatten": True})["sessionId"]
+                state: dict = {}
+                end = time.monotonic() + 30.0
+                while time.monotonic() < end:  # until the page and its images have loaded
+                    value = tools.call("Runtime.evaluate", {"expression": IMAGES_JS, "returnByValue": True},
+                                       session)["result"].get("value", "{}")  # fmt: skip
+                    state = json.loads(value)
+                    if state.get("state") == "complete" and all(ok for _, ok, _, _ in state.get("images", [])):
+                        break
+                    time.sleep(0.2)
+                images = state.get("images", [])
+                shot = tools.call("Page.captureScreenshot", {"format": "png", "captureBeyondViewport": True}, session)
+                (shots / (page.replace("/", "_") + ".png")).write_bytes(base64.b64decode(shot["data"]))
+                if state.get("state") != "complete":
+                    problems.append(f"{page}: did not finish loading in 30 s")
+                bad = [src for src, ok, _, _ in images if not ok]
+                problems += [f"{page}: <img> {src} did not load" for src in bad]
+                if not images:
+                    problems.append(f"{page}: no image on the page")
+                print(f"check_offline: rendered {page}: {len(images) - len(bad)} of {len(images)} images shown")
+                tools.call("Target.closeTarget", {"targetId": target})
+        finally:
+            tools.close()
+    return problems
+
+
 def main(argv: list[str]) -> int:
-    build = Path(argv[1]) if len(argv) > 1 else Path(__file__).resolve().parent / "_build" / "html"
-    pages = list(build.rglob("*.html")) if build.is_dir() else []
-    if not pages:
+    args = argv[1:]
+    pages: list[str] = []
+    if "--render" in args:
+        at = args.index("--render")
+        args, pages = args[:at], args[at + 1 :]
+    build = Path(args[0]) if args else Path(__file__).resolve().parent / "_build" / "html"
+    html = list(build.rglob("*.html")) if build.is_dir() else []
+    if not html:
         print(f"check_offline: no HTML pages under {build}; build the docs first", file=sys.stderr)
         return 2
     problems = check(build)
@@ -111,7 +236,19 @@ def main(argv: list[str]) -> int:
     if problems:
         print(f"check_offline: {len(problems)} remote resource(s) in {build}", file=sys.stderr)
         return 1
-    print(f"check_offline: {len(pages)} pages, no remote scripts, style sheets, fonts or images")
+    print(f"check_offline: {len(html)} pages, no remote scripts, style sheets, fonts or images")
+    if not pages:
+        return 0
+    exe = next((shutil.which(n) for n in CHROMIUM_NAMES if shutil.which(n)), None)
+    if exe is None:
+        print("check_offline: --render needs Chromium (apt-get install -y chromium)", file=sys.stderr)
+        return 2
+    problems = render(build, pages, exe)
+    for line in problems:
+        print(line)
+    if problems:
+        print(f"check_offline: {len(problems)} rendering problem(s)", file=sys.stderr)
+        return 1
     return 0
 
 
