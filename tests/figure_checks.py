@@ -100,10 +100,10 @@ def problems(fig: Figure) -> list[str]:
     for col, ax in bottoms.items():
         if _has_data(ax) and not UNIT_LABEL.match(ax.get_xlabel()):
             out.append(f"column {col + 1}: bottom x axis without 'quantity [unit]': {ax.get_xlabel()!r}")
-    seen: dict[tuple[str, tuple[str, ...]], int] = {}
+    seen: dict[tuple[str, str, tuple[str, ...]], int] = {}
     for i, ax in enumerate(axes):
-        key = (ax.get_ylabel(), tuple(legend_texts(ax)))
-        if _has_data(ax) and key in seen and key[1]:
+        key = (ax.get_ylabel(), ax.get_xlabel(), tuple(legend_texts(ax)))
+        if _has_data(ax) and key in seen and key[2]:
             out.append(f"panels {seen[key] + 1} and {i + 1} carry the same label and legend: {key}")
         seen.setdefault(key, i)
     return out

@@ -173,10 +173,15 @@ def histogram(ax: Axes, counts: Sequence[float], edges: Sequence[float], quantit
     ``thresholds`` holds (value, kind, text); ``missing`` counts the runs without a value (a run that
     never settled has no settling time), said in the panel's title.
     """
+    edges = np.asarray(edges, dtype=float)
+    if len(edges) > 1 and edges[-1] - edges[0] <= 1e-6 * max(1.0, abs(edges[0])):
+        # every run at one value (no sample saturated): one bin of width 1 about it, visible
+        counts, edges = [float(np.sum(counts))], np.array([edges[0] - 0.5, edges[0] + 0.5])
     ax.stairs(counts, edges, fill=True, color="C0", alpha=0.8, label="runs")
     for value, kind, text in thresholds:
         threshold(ax, value, kind, text, axis="x")
     label(ax, x=(quantity, unit), y=("runs", "count"))
     ax.xaxis.set_major_locator(MaxNLocator(nbins=5))  # long tick labels (1e4 counts) stay apart
-    ax.set_title(quantity + (f" ({missing} runs without a value)" if missing else ""), fontsize=9, loc="left")
+    if missing:
+        ax.set_title(f"{missing} runs without a value (never settled)", fontsize=8, loc="left")
     legend(ax)
