@@ -299,8 +299,10 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
         "cost_before": start["cost"],
         "cost_after": best["cost"],
         "cost_definition": COST_DEFINITION,
-        "history": [{"evaluation": i, "cost": h["cost"], "feasible": h["feasible"], "met": _met(h, 1)}
-                    for i, h in enumerate(history)],  # fmt: skip
+        "history": [
+            {"evaluation": i, "cost": h["cost"], "feasible": h["feasible"], "met": _met(h, 1)}
+            for i, h in enumerate(history)
+        ],  # fmt: skip
     }
     files = {
         "tuned.toml": tuned,
