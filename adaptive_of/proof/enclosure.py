@@ -228,20 +228,41 @@ def _point(fun: str, x: float) -> tuple[float, float]:
         ctx.prec = old
 
 
+def _values(fun: str, xs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Float bounds of ``fun`` at each ``x`` (Arb at 80 bits, then outward), once per distinct value."""
+    import flint
+
+    flat = np.asarray(xs, dtype=float).ravel()
+    uniq, inv = np.unique(flat, return_inverse=True)
+    lo = np.full(uniq.shape, -_INF)
+    hi = np.full(uniq.shape, _INF)
+    arb = flint.arb
+    old = flint.ctx.prec
+    flint.ctx.prec = 80
+    try:
+        for i, x in enumerate(uniq.tolist()):
+            if not np.isfinite(x):
+                continue
+            ball = getattr(arb(x), fun)()
+            if ball.is_finite():
+                lo[i], hi[i] = float(ball.lower()), float(ball.upper())
+    finally:
+        flint.ctx.prec = old
+    lo = np.where(np.isfinite(lo), np.nextafter(lo, -_INF), lo)
+    hi = np.where(np.isfinite(hi), np.nextafter(hi, _INF), hi)
+    return lo[inv].reshape(np.shape(xs)), hi[inv].reshape(np.shape(xs))
+
+
 def _monotone(fun: str, domain_lo: float = -_INF, strict_lo: bool = False) -> Callable[[Box], Box]:
     """An increasing function on [domain_lo, inf): its values at the ends; outside the domain, the whole line."""
 
     def enclose(a: Box) -> Box:
-        lo = np.empty_like(a.lo)
-        hi = np.empty_like(a.hi)
-        for k in np.ndindex(a.lo.shape):
-            x0, x1 = float(a.lo[k]), float(a.hi[k])
-            if x0 < domain_lo or (strict_lo and x0 == domain_lo) or np.isnan(x0) or np.isnan(x1):
-                lo[k], hi[k] = -_INF, _INF
-                continue
-            lo[k] = _point(fun, x0)[0]
-            hi[k] = _point(fun, x1)[1]
-        return Box(lo, hi)
+        bad = (a.lo < domain_lo) | np.isnan(a.lo) | np.isnan(a.hi)
+        if strict_lo:
+            bad |= a.lo == domain_lo
+        lo = _values(fun, np.where(bad, 0.0, a.lo))[0]
+        hi = _values(fun, np.where(bad, 0.0, a.hi))[1]
+        return Box(np.where(bad, -_INF, lo), np.where(bad, _INF, hi))
 
     return enclose
 
