@@ -10,7 +10,7 @@ Links the reader follows (``<a href="https://...">``) are fine and are not repor
 
 Then, with ``--render PAGE ...`` (paths relative to the build folder), each page is opened in headless
 Chromium (Debian's ``chromium``, driven over its DevTools pipe: no network, no extra package) and must
-load with every ``<img>`` decoded (``complete`` and a natural width above 0); a screenshot of each is
+load with every ``<img>`` decoded (``complete`` with a natural width above 0); a screenshot of each is
 written beside the build (``_render/<page>.png``) for a reader to look at.
 
 Usage: ``python docs/check_offline.py [BUILD_DIR] [--render PAGE ...]``; exit 0 when nothing is
@@ -114,8 +114,8 @@ def check(build: Path) -> list[str]:
 
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome")
 #: What the page reports once loaded: its state and each image's source, whether it decoded, its size.
-IMAGES_JS = ("JSON.stringify({state: document.readyState, images: Array.from(document.images).map("
-             "i => [i.getAttribute('src'), i.complete && i.naturalWidth > 0, i.naturalWidth, i.naturalHeight])})")  # fmt: skip
+IMAGES_JS = ("JSON.stringify({href: location.href, state: document.readyState, images: Array.from(document.images).map("
+             "i => [i.getAttribute('src'), i.complete, i.naturalWidth, i.naturalHeight])})")  # fmt: skip
 
 
 def _onto(read_end: int, write_end: int) -> None:
@@ -200,15 +200,16 @@ def render(build: Path, pages: list[str], exe: str) -> list[str]:
                     value = tools.call("Runtime.evaluate", {"expression": IMAGES_JS, "returnByValue": True},
                                        session)["result"].get("value", "{}")  # fmt: skip
                     state = json.loads(value)
-                    if state.get("state") == "complete" and all(ok for _, ok, _, _ in state.get("images", [])):
+                    loaded = state.get("href") == path.as_uri() and state.get("state") == "complete"
+                    if loaded and all(done for _, done, _, _ in state.get("images", [])):  # loaded or failed
                         break
                     time.sleep(0.2)
                 images = state.get("images", [])
                 shot = tools.call("Page.captureScreenshot", {"format": "png", "captureBeyondViewport": True}, session)
                 (shots / (page.replace("/", "_") + ".png")).write_bytes(base64.b64decode(shot["data"]))
-                if state.get("state") != "complete":
+                if state.get("href") != path.as_uri() or state.get("state") != "complete":
                     problems.append(f"{page}: did not finish loading in 30 s")
-                bad = [src for src, ok, _, _ in images if not ok]
+                bad = [src for src, done, width, _ in images if not (done and width > 0)]  # a broken image: width 0
                 problems += [f"{page}: <img> {src} did not load" for src in bad]
                 if not images:
                     problems.append(f"{page}: no image on the page")
