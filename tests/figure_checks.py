@@ -95,7 +95,8 @@ def problems(fig: Figure) -> list[str]:
             anchor = leg.get_bbox_to_anchor()
             if anchor.x0 < ax.bbox.x1 - 1e-6 or leg._loc not in (2,):  # noqa: SLF001 - "upper left" of the anchor
                 out.append(f"{where}: legend on the data (not to the right of the panel)")
-        if _clipped_data(ax) and not any(t.get_gid() == "clipped" for t in ax.texts):
+        marks = [*ax.texts, ax.title, ax._left_title, ax._right_title]  # noqa: SLF001 - the three title slots
+        if _clipped_data(ax) and not any(t.get_gid() == "clipped" for t in marks):
             out.append(f"{where}: data beyond the y range and no 'clipped' mark")
     for col, ax in bottoms.items():
         if _has_data(ax) and not UNIT_LABEL.match(ax.get_xlabel()):

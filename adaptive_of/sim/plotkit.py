@@ -4,7 +4,7 @@ One small layer over matplotlib's object API (never pyplot: no global state, the
 untouched). Each axis is labelled ``quantity [unit]``; a threshold (a requirement, a pass
 criterion, a certified bound, the actuator's saturation) is a line or a band of its own style that
 the legend names with its number and unit; legends stand to the right of their panel, outside the
-data, each entry once; a panel whose y range leaves data out says so inside it; a note states what
+data, each entry once; a panel whose y range leaves data out says so above it; a note states what
 a verdict needs said (estimates without excitation, V in a sampled loop). The artists carry their
 role in ``gid`` (``threshold:<kind>``, ``clipped``, ``note``), so that a test can find them.
 """
@@ -145,10 +145,10 @@ def limits_after_transient(ax: Axes, t: np.ndarray, series: Iterable[np.ndarray]
 
 
 def clipped(ax: Axes, lo: float, hi: float, peak: float, unit: str) -> None:
-    """Say inside the panel that its y range [lo, hi] leaves data out, and how far they go."""
-    ax.text(0.99, 0.97, f"clipped to [{lo:.3g}, {hi:.3g}] {unit}: the data reach {peak:.3g}", transform=ax.transAxes,
-            ha="right", va="top", fontsize=7, color="C3", gid="clipped",
-            bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "C3", "alpha": 0.85})  # fmt: skip
+    """Say above the panel (never on its data) that its y range [lo, hi] leaves data out, and how far they go."""
+    mark = ax.set_title(f"clipped to [{lo:.3g}, {hi:.3g}] {unit}: the data reach {peak:.3g}", loc="right",
+                        fontsize=7, color="C3")  # fmt: skip
+    mark.set_gid("clipped")
 
 
 def title(fig: Figure, text: str, caption: str | None = None) -> Figure:

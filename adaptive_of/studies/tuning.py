@@ -402,7 +402,9 @@ def convergence_figure(summary: dict[str, Any]):  # noqa: ANN201 - a Figure
         if pts:
             ax.scatter(*zip(*pts, strict=True), s=12, c=color, label=label)
     ax.plot(range(len(best)), best, "C3-", label="best so far")
-    ax.set_yscale("symlog", linthresh=1e-3)
+    costs = [h["cost"] for h in hist]
+    if costs and min(costs) > 0 and max(costs) / min(costs) > 1e3:  # decades apart: a log axis, with its numbers
+        ax.set_yscale("log")
     kit.label(ax, x=("evaluation", "count"), y=("cost", "1"))
     kit.legend(ax)
     title = (f"{summary['design']}: tuning the design numbers on the quantised C loop, {summary['evaluations']} "

@@ -1,6 +1,7 @@
 """derivation.md: every symbol defined, the numbers listed, multi-line equations in an aligned environment."""
 
 import math
+import random
 import re
 import tomllib
 
@@ -130,7 +131,17 @@ def _text(md: str, key: str) -> sp.Expr:
 
 
 def _same(a: sp.Expr, b: sp.Expr) -> bool:
-    return sp.simplify(sp.expand(a - b)) == 0
+    """a == b: by expansion, else at five random points to 40 digits (tanh against ln cosh's derivative)."""
+    d = sp.expand(a - b)
+    if d == 0:
+        return True
+    syms = sorted(d.free_symbols, key=str)
+    rng = random.Random(7)
+    for _ in range(5):
+        point = {v: sp.Rational(rng.randint(-900, 900), 1000) + sp.Rational(1, 7) for v in syms}
+        if abs(sp.N(d.subs(point), 40)) > 1e-25 * (1 + abs(sp.N(a.subs(point), 40))):
+            return False
+    return True
 
 
 def _scalar_ch2(regressor_1):
