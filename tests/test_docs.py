@@ -3,13 +3,16 @@
 The docs themselves are built (notebooks executed, warnings as errors) by ``.ci/run``, not here.
 """
 
+import importlib.util
 import json
 import re
+import shutil
 from pathlib import Path
 
 import pytest
 
 import adaptive_of as aof
+from adaptive_of.sim.plotkit import png_bytes
 
 ROOT = Path(__file__).resolve().parents[1]
 DOCS = ROOT / "docs"
@@ -61,3 +64,27 @@ def test_notebooks_use_the_public_api(path):
         for line in source.splitlines():
             if re.search(r"(from|import)\s+adaptive_of\.\w+", line):
                 assert "# internal:" in line, (path.name, line)
+
+
+# docs/check_offline.py --render: pages opened in headless Chromium, every image shown, or the check fails
+CHECK = Path(__file__).resolve().parents[1] / "docs" / "check_offline.py"
+
+
+@pytest.mark.skipif(shutil.which("chromium") is None, reason="chromium is not installed (.ci/run does)")
+def test_a_page_renders_with_its_images_and_a_broken_one_fails(tmp_path, capsys):
+    from matplotlib.figure import Figure
+
+    spec = importlib.util.spec_from_file_location("check_offline", CHECK)
+    check = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(check)
+    fig = Figure(figsize=(2, 1))
+    fig.subplots().plot([0, 1], [0, 1])
+    (tmp_path / "figure.png").write_bytes(png_bytes(fig, dpi=50))
+    (tmp_path / "good.html").write_text('<html><body><img src="figure.png"></body></html>')
+    (tmp_path / "bad.html").write_text('<html><body><img src="figure.png"><img src="missing.png"></body></html>')
+    assert check.main(["check_offline", str(tmp_path), "--render", "good.html"]) == 0
+    out = capsys.readouterr().out
+    assert "rendered good.html: 1 of 1 images shown" in out
+    assert (tmp_path / "_render" / "good.html.png").read_bytes().startswith(b"\x89PNG")
+    assert check.main(["check_offline", str(tmp_path), "--render", "bad.html"]) == 1
+    assert "bad.html: <img> missing.png did not load" in capsys.readouterr().out
