@@ -78,7 +78,9 @@ def _boxes(ranges: list[tuple[float, float]], pieces: int) -> list[Box]:
     idx = np.array(np.meshgrid(*[np.arange(pieces)] * len(ranges), indexing="ij")).reshape(len(ranges), -1)
     lo = np.array([g[i] for g, i in zip(grids, idx, strict=True)])
     hi = np.array([g[i + 1] for g, i in zip(grids, idx, strict=True)])
-    return [Box.of(np.nextafter(lo[i : i + 1], -np.inf), np.nextafter(hi[i : i + 1], np.inf)) for i in range(len(ranges))]
+    return [
+        Box.of(np.nextafter(lo[i : i + 1], -np.inf), np.nextafter(hi[i : i + 1], np.inf)) for i in range(len(ranges))
+    ]
 
 
 def _measured(program: Program, ranges: list[tuple[float, float]], n: int = 200_000) -> list[np.ndarray]:
