@@ -82,7 +82,8 @@ def _derive_within(args: argparse.Namespace, seconds: float | None, started: flo
         if not where.parent.resolve().is_dir():
             raise SpecError(f"cannot write the report: no folder {where.parent}")
     try:
-        return derive(args.design, 0.0 if seconds is None else seconds, started=started)
+        return derive(args.design, 0.0 if seconds is None else seconds, started=started,
+                      subsystem=args.subsystem)  # fmt: skip
     except DesignError as exc:
         # a plant the method does not cover: --json still gets a structured answer (the class's
         # obstruction: equation, term, assumption), then the one-line error and exit 1
@@ -364,6 +365,8 @@ def parser() -> argparse.ArgumentParser:
     v.add_argument("--report", metavar="FILE.md", help="also write a Markdown derivation report")
     v.add_argument("--max-seconds", type=float, metavar="S",
                    help="CPU budget of the derive (default $ADAPTIVE_OF_MAX_SECONDS, else 30; 0: none)")  # fmt: skip
+    v.add_argument("--subsystem", action="store_true",
+                   help="an underactuated plant: design its actuated part, the couplings a bounded input")  # fmt: skip
     v.set_defaults(run=_derive)
     c = sub.add_parser("codegen", help="generate the C controller step (verified first)")
     c.add_argument("design", metavar="NAME|PATH", help=design_help)

@@ -395,6 +395,7 @@ def api_header(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
         nbeta=step.function.size1_out("beta"),
         dt=c_literal(step.dt, real),
         u_max=c_literal(step.u_max, real),
+        u_min=c_literal(step.u_lo, real),
         units_doc=""
         if target.position_unit == "counts"
         else f"/* The law works in {target.position_unit}: the step converts the counter at "
@@ -514,7 +515,7 @@ def _operating_box(model: PlantModel, spec: Spec) -> tuple[np.ndarray, np.ndarra
     x2_0 = spec.initial["x2"] if isinstance(spec.initial["x2"], tuple) else (spec.initial["x2"],)
     sp = spec.reference.setpoint if spec.reference.kind != "none" else None
     vel = bool(spec.reference.velocity)
-    sp = abs(float(sp)) if sp is not None else 0.0
+    sp = max(abs(float(v)) for v in (sp if isinstance(sp, tuple) else (sp,))) if sp is not None else 0.0
     x1 = np.array([1.5 * max(abs(float(v)), 0.0 if vel else sp, 1.0) for v in x1_0] * (n // len(x1_0)))
     x2 = np.array([1.5 * max(abs(float(v)), sp if vel else 0.0, 1.0) for v in x2_0] * (n2 // len(x2_0)))
     lo, hi = -x1, x1.copy()
@@ -550,7 +551,7 @@ def plant_substeps(model: PlantModel, spec: Spec) -> Substeps:
     if model.unit_norm:  # the positions the plant takes: on the unit sphere (a quaternion)
         X1 = X1 / np.linalg.norm(X1, axis=0, keepdims=True)
     X = np.vstack([X1, rng.uniform(-x2[:, None], x2[:, None], (model.n2, RK4_POINTS))])
-    U = rng.uniform(-umax, umax, (model.nu, RK4_POINTS))
+    U = rng.uniform(spec.target.u_low, umax, (model.nu, RK4_POINTS))  # the actuator's range
     p = np.tile(np.asarray(model.p_values, dtype=float).reshape(-1, 1), (1, RK4_POINTS))
     dt = 1.0 / float(spec.target.rate_hz)
     cpu = float(spec.target.counts_per_position_unit)
@@ -623,6 +624,7 @@ def target_header(step: Step, spec: Spec, model: PlantModel, plant: ca.Function)
         counts_per_unit=repr(float(step.counts_per_unit)),
         position_unit=escape.c_comment(t.position_unit if t.position_unit != "counts" else "count (x1 is in counts)"),
         dac_max=t.dac_max,
+        dac_min=t.dac_min,
         u_per_dac=repr(float(step.u_per_dac)),
         x1_0=", ".join(repr(float(v)) for v in x1_0),
         x2_0=", ".join(repr(float(v)) for v in x2_0),

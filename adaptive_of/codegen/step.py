@@ -60,6 +60,12 @@ class Step:
     #: (lo, hi) counts: the positions the law holds on (a measured input gain), inclusive; else None
     domain: tuple[int, int] | None = None
     commands: int | None = None  # number of commands when it is not ny (a quaternion measured, 3 torques)
+    u_min: float | None = None  # the lowest command in DAC counts (the generated C's U_MIN); None: -u_max
+
+    @property
+    def u_lo(self) -> float:
+        """The lowest command in DAC counts: -u_max for a symmetric actuator."""
+        return -self.u_max if self.u_min is None else self.u_min
 
     @property
     def nx(self) -> int:
@@ -220,7 +226,7 @@ def build_step(design: Design) -> Step:
     if u_per_dac != 1.0:
         u = u * (1.0 / u_per_dac)  # to DAC counts
     u_max = float(target.dac_max)
-    u_sat = ca.fmin(ca.fmax(u, -u_max), u_max)
+    u_sat = ca.fmin(ca.fmax(u, float(target.dac_min)), u_max)
     dxc = dt * rates
     xc_lo, xc_hi = ca.vertcat(*lo), ca.vertcat(*hi)
     name = f"{spec.name}_law"
@@ -240,6 +246,7 @@ def build_step(design: Design) -> Step:
     return Step(
         spec.name, fun, tuple(states), x0, est_names, dt, u_max, position0, r1_tracked, r2_offset, cpu, u_per_dac,
         box is not None, domain_counts(design.domain, cpu), None if nu == ny else nu,
+        None if target.symmetric else float(target.dac_min),
     )  # fmt: skip
 
 

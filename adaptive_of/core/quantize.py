@@ -5,11 +5,17 @@ from __future__ import annotations
 import math
 
 
-def dac(u: float, dac_max: float) -> float:
-    """Round to the nearest count and saturate (a NaN gives 0), as write_dac() in the C target loop."""
+def dac(u: float, dac_max: float, dac_min: float | None = None) -> float:
+    """Round to the nearest count and saturate to [dac_min, dac_max] (dac_min None: -dac_max; a NaN gives 0),
+    as write_dac() in the C target loop."""
     if u != u:
         return 0.0
     code = math.floor(u + 0.5)
     code = min(code, dac_max)
-    code = max(code, -dac_max)
+    code = max(code, -dac_max if dac_min is None else dac_min)
     return float(code)
+
+
+def beyond(u: float, dac_max: float, dac_min: float | None = None) -> bool:
+    """Is an unsaturated command beyond the DAC's range (saturated)? As beyond_dac() in the C target loop."""
+    return u > dac_max or u < (-dac_max if dac_min is None else dac_min)

@@ -251,6 +251,7 @@ class Constraint:
     holds: bool
     values: str
     keys: str = "design"  # the spec keys the inequality is made of
+    invalid_spec: bool = True  # violated: the spec's numbers are invalid (exit 2); False: the design fails (exit 1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -324,7 +325,7 @@ class Design:
     def require_constraints(self) -> None:
         """Raise a SpecError naming the first of the report's conditions the numbers violate."""
         for c in self.constraints:
-            if not c.holds:
+            if not c.holds and c.invalid_spec:
                 raise SpecError(f"constraint {c.label} violated: {c.text} with {c.values}", self.spec.source, c.keys)
 
     def definition(self, name: str) -> Definition:

@@ -38,12 +38,21 @@ class References:
     r: tuple[ca.SX, ca.SX, ca.SX, ca.SX]
     tracking: bool
     keep: tuple[str, ...]
+    n: int | None = None  # several axes: r1..r4 are vectors of n
 
-    def derivs(self) -> dict[sp.Symbol, sp.Expr]:
-        r"""The chain :math:`\dot r_k = r_{k+1}` (k = 1..3) on SymPy symbols; empty if no reference."""
+    def derivs(self, axis: int | None = None) -> dict[sp.Symbol, sp.Expr]:
+        r"""The chain :math:`\dot r_k = r_{k+1}` (k = 1..3) on SymPy symbols (of one axis, 0-based, for several);
+        empty if no reference."""
         if not self.tracking:
             return {}
-        return {symbol(NAMES[k]): symbol(NAMES[k + 1]) for k in range(3)}
+        if self.n is None:
+            return {symbol(NAMES[k]): symbol(NAMES[k + 1]) for k in range(3)}
+        i = 0 if axis is None else axis
+        return {symbol(f"{NAMES[k]}[{i + 1}]"): symbol(f"{NAMES[k + 1]}[{i + 1}]") for k in range(3)}
+
+    def axis(self, i: int) -> tuple[ca.SX, ca.SX, ca.SX, ca.SX]:
+        """r1..r4 of axis i (0-based); the scalars themselves for one axis."""
+        return self.r if self.n is None else tuple(r[i] for r in self.r)
 
 
 # Smoothness of r1(t) on t >= 0 ---------------------------------------------------------------
@@ -141,29 +150,37 @@ def smoothness_violation(text: str) -> str | None:
     return None
 
 
-def _expression(b: DesignBuilder, text: str) -> References:
-    """r1(t) parsed, checked smooth on t >= 0, and r2..r4 its derivatives by CasADi differentiation."""
-    source, key = b.spec.source, "reference.r1"
+def _expression(b: DesignBuilder, texts: tuple[str, ...], n: int | None) -> References:
+    """r1(t) parsed (one per axis for several), checked smooth on t >= 0, and r2..r4 its derivatives by CasADi
+    differentiation."""
+    source = b.spec.source
     t = b.signal("t", Role.MEASURED)
-    try:
-        r1 = parse_casadi(text, {"t": t}, key)
-    except SpecError as exc:
-        raise exc.located(source, key) from None
-    why = smoothness_violation(text)
-    if why is not None:
-        raise SpecError(f"r1 = {text[:200]!r} is not a smooth reference on t >= 0: {why}", source, key)
+    parts = []
+    for i, text in enumerate(texts):
+        key = "reference.r1" if n is None else f"reference.r1[{i + 1}]"
+        try:
+            parts.append(parse_casadi(text, {"t": t}, key))
+        except SpecError as exc:
+            raise exc.located(source, key) from None
+        why = smoothness_violation(text)
+        if why is not None:
+            raise SpecError(f"r1 = {text[:200]!r} is not a smooth reference on t >= 0: {why}", source, key)
+    r1 = ca.vertcat(*parts)
+    key = "reference.r1"
     exprs = [r1]
     for _ in range(3):
         exprs.append(ca.densify(ca.jacobian(exprs[-1], t)))  # a constant's derivative: an explicit 0
     at0 = ca.Function("r_at_0", [t], [numeric(ca.vertcat(*exprs))])(0.0)
     for k, v in enumerate(at0.full().ravel()):
         if not math.isfinite(v):
-            raise SpecError(f"r1 = {text[:200]!r}: {NAMES[k]} is not finite at t = 0 ({v!r})", source, key)
+            text = texts[k % len(texts)]
+            raise SpecError(f"r1 = {text[:200]!r}: {NAMES[k // len(texts)]} is not finite at t = 0 ({v!r})",
+                            source, key)  # fmt: skip
     docs = ("position reference r1(t)", "d/dt r1", "d/dt r2", "d/dt r3")
-    rs = [b.define(NAMES[k], "reference", exprs[k], docs[k]) for k in range(4)]
+    rs = [b.define(NAMES[k], "reference", exprs[k], docs[k], vector=n is not None) for k in range(4)]
     b.dynamics("t", ca.SX(1))
     b.derivative_of.update({NAMES[k]: NAMES[k + 1] for k in range(3)})
-    return References(tuple(rs), True, NAMES)
+    return References(tuple(rs), True, NAMES, n)
 
 
 # Steps through a prefilter -------------------------------------------------------------------
@@ -197,23 +214,25 @@ def _step(b: DesignBuilder) -> References:
     ref = b.spec.reference
     velocity = ref.of == "velocity"
     n = ref.order
+    axes = ref.axes  # several axes: every generator state a vector, one set-point per axis
     setpoint = b.known("r_set", ref.value)
     bandwidth = b.known("omega_r", ref.bandwidth)
     count = n + 1 if velocity else n
-    rs = [b.state(f"r{k}") for k in range(1, count + 1)]
+    rs = [b.state(f"r{k}", axes) for k in range(1, count + 1)]
     top = prefilter_rate(rs[1:] if velocity else rs, setpoint, bandwidth)
     what = "velocity" if velocity else "position"
     for k in range(count - 1):
         b.dynamics(f"r{k + 1}", rs[k + 1])
     if count == 3:
-        r4 = b.define("r4", "reference", top, f"reference jerk r3' ({what} step prefilter, order {n})")
+        r4 = b.define("r4", "reference", top, f"reference jerk r3' ({what} step prefilter, order {n})",
+                      vector=axes is not None)  # fmt: skip
         b.dynamics("r3", r4)
-        return References((rs[0], rs[1], rs[2], r4), True, ("r4",))
+        return References((rs[0], rs[1], rs[2], r4), True, ("r4",), axes)
     b.dynamics(f"r{count}", top)
-    return References((rs[0], rs[1], rs[2], rs[3]), True, ())
+    return References((rs[0], rs[1], rs[2], rs[3]), True, (), axes)
 
 
-def build_references(b: DesignBuilder) -> References:
+def build_references(b: DesignBuilder, n: int | None = None) -> References:
     """Add the spec's reference to the design.
 
     - ``expression``: r1(t) parsed and checked smooth on t >= 0 (:func:`smoothness_violation`),
@@ -222,17 +241,30 @@ def build_references(b: DesignBuilder) -> References:
       states r1 (integral of r2), r2, r3 = r2', with r4 = r3' = -2 zeta wn r3 - wn^2 (r2 - Omega).
     - ``step``: a set-point through ``bandwidth^order / (s + bandwidth)^order`` (:func:`_step`).
 
+    For a design of ``n`` axes (n > 1) the reference gives one entry per axis (``value = [v1, v2]``,
+    ``r1 = ["...", "..."]``) and r1..r4 are vectors of n.
+
     Raises
     ------
     SpecError
-        Naming ``reference.r1`` for an expression that does not parse or is not smooth on t >= 0.
+        Naming ``reference.r1`` for an expression that does not parse or is not smooth on t >= 0, and
+        ``reference.value`` or ``reference.r1`` for an entry count other than the axes' (one per axis).
     """
     ref = b.spec.reference
+    n = n if n is not None and n > 1 else None
     if ref.kind == "none":
-        zero = ca.SX(0)
-        return References((zero, zero, zero, zero), False, ())
+        zero = ca.SX(0) if n is None else ca.SX.zeros(n)
+        return References((zero, zero, zero, zero), False, (), n)
+    key = "reference.r1" if ref.kind == "expression" else "reference.value"
+    if ref.kind == "velocity_step" and n is not None:
+        raise SpecError("a velocity step for several axes is not implemented: give position set-points",
+                        b.spec.source, "reference.kind")  # fmt: skip
+    if ref.axes != n:
+        want = "one value (this design has one axis)" if n is None else f"{n} values, one per axis"
+        got = "one" if ref.axes is None else str(ref.axes)
+        raise SpecError(f"expected {want}, got {got}", b.spec.source, key)
     if ref.kind == "expression":
-        return _expression(b, ref.r1)
+        return _expression(b, ref.r1 if isinstance(ref.r1, tuple) else (ref.r1,), n)
     if ref.kind == "step":
         return _step(b)
     omega = b.known("Omega", ref.omega)

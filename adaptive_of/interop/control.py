@@ -102,7 +102,7 @@ def _continuous(design: Design, ct: Any) -> tuple[Any, Any, Any, np.ndarray]:
     f_plant = design.numeric(design.expand(ca.substitute(ca.vertcat(*[field[n] for n in plant_names]), u_ph, u_in)))
     u_sat = u_ph
     if spec.target is not None:  # the hardware saturates the command at u_max (as simulate --mode continuous)
-        u_sat = ca.fmin(ca.fmax(u_ph, -spec.target.u_max), spec.target.u_max)
+        u_sat = ca.fmin(ca.fmax(u_ph, spec.target.u_low), spec.target.u_max)
     rows = [design.expand(ca.substitute(field[n], u_ph, u_sat)) for n in ctrl_names]
     f_ctrl = design.numeric(ca.substitute(ca.vertcat(*rows), x1, y_in))
     h_ctrl = design.numeric(ca.substitute(design.expand(u_sat), x1, y_in))
@@ -194,9 +194,10 @@ def _sampled(design: Design, step: Step, ct: Any) -> tuple[Any, Any, Any, np.nda
     x2_0 = spec.initial["x2"] if isinstance(spec.initial["x2"], tuple) else (spec.initial["x2"],)
     sim = PlantSim(model, list(x1_0), list(x2_0), substeps=plant_substeps(model, spec).n)  # the twin's plant
     cpu, dac_max, per_dac = target.counts_per_position_unit, float(target.dac_max), target.u_per_dac_count
+    dac_min = float(target.dac_min)
 
     def plant_update(t: float, x: np.ndarray, u: np.ndarray, params: dict) -> np.ndarray:
-        applied = [dac(float(c), dac_max) * per_dac for c in u]  # the DAC, then the plant's unit
+        applied = [dac(float(c), dac_max, dac_min) * per_dac for c in u]  # the DAC, then the plant's unit
         return np.asarray(sim.fun([float(a) for a in x], applied, sim.p, dt)).ravel()
 
     def plant_output(t: float, x: np.ndarray, u: np.ndarray, params: dict) -> np.ndarray:

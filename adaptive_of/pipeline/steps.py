@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +18,7 @@ from ..core.budget import budget, limit
 from ..core.errors import SpecError
 from ..core.sympy_bridge import to_sympy, to_text
 from ..design.model import Design
+from ..plants.authority import authority_constraint
 from ..proof.prover import verify
 from ..spec.model import Spec
 from .loading import as_spec
@@ -24,8 +26,13 @@ from .results import Derivation, GeneratedCode, ProofError, RunResult
 
 
 def build_design(spec: Spec) -> Design:
-    """The symbolic design of a spec, by its plant class."""
-    return plants.get(spec.plant_class).build(spec)
+    """The symbolic design of a spec, by its plant class, with the actuator's authority constraint of a
+    one-sided actuator (:func:`adaptive_of.plants.authority.authority_constraint`)."""
+    cls = plants.get(spec.plant_class)
+    design = cls.build(spec)
+    one_sided = spec.target is not None and not spec.target.symmetric
+    extra = authority_constraint(spec, cls.model) if one_sided else None
+    return design if extra is None else replace(design, constraints=(*design.constraints, extra))
 
 
 def law_texts(design: Design) -> dict[str, str | list[str]]:
@@ -42,7 +49,34 @@ def sympy_of(expr: ca.SX) -> list[sp.Expr]:
     return to_sympy([expr])
 
 
-def derive(spec: Spec | str | Path, max_seconds: float | None = None, started: float | None = None) -> Derivation:
+def subsystem_of(spec: Spec | str | Path) -> tuple[Spec, tuple[str, ...]]:
+    """The spec of an underactuated plant's actuated subsystem (its plant class's), and the notes that say what
+    it leaves out: the couplings to the unactuated axes, taken as a bounded input d(t), so that the subsystem's
+    V-dot is its claimed one plus s'd (errors ultimately within a bound of |d| while the unactuated axes stay
+    bounded, which the subsystem's design does not ensure).
+
+    Raises
+    ------
+    SpecError
+        When the plant is not underactuated (every equation has an input), or its class has no subsystems.
+    DesignError
+        When no subsystem can be designed either (the reason named).
+    """
+    from .loading import spec_from_dict
+
+    spec = as_spec(spec)
+    hook = getattr(plants.get(spec.plant_class), "subsystem", None)  # an optional hook of the class
+    found = hook(spec) if hook is not None else None
+    if found is None:
+        raise SpecError("--subsystem: the plant is not underactuated (every equation has an input): derive it as "
+                        "it is", spec.source)  # fmt: skip
+    data, notes = found
+    return spec_from_dict(data, f"{spec.source} (its actuated subsystem)"), notes
+
+
+def derive(
+    spec: Spec | str | Path, max_seconds: float | None = None, started: float | None = None, subsystem: bool = False
+) -> Derivation:
     """Build a design's laws symbolically and prove them.
 
     Parameters
@@ -55,6 +89,8 @@ def derive(spec: Spec | str | Path, max_seconds: float | None = None, started: f
     started : float, optional
         The ``time.monotonic()`` the budget counts from (default: this call); the command line passes
         its own start, so that ``adaptive-of derive`` ends, imports included, within the limit.
+    subsystem : bool
+        Design the actuated subsystem of an underactuated plant (:func:`subsystem_of`) instead.
 
     Returns
     -------
@@ -74,8 +110,13 @@ def derive(spec: Spec | str | Path, max_seconds: float | None = None, started: f
     """
     t0 = time.perf_counter()
     spec = as_spec(spec)
+    notes: tuple[str, ...] = ()
+    if subsystem:
+        spec, notes = subsystem_of(spec)
     with budget(limit(max_seconds), f"derive of {spec.source}", started):
         design = build_design(spec)
+        if notes:
+            design = replace(design, notes=(*notes, *design.notes))
         checks = verify(design)
         laws = law_texts(design)
     return Derivation(spec, design, laws, checks, time.perf_counter() - t0)
@@ -101,9 +142,11 @@ def require_proof(d: Derivation, what: str) -> None:
     """Raise ProofError unless every check passed (and a SpecError for violated conditions)."""
     d.design.require_constraints()
     if not d.passed:
+        broken = [f"{c.label}: {c.text} [{c.values}]" for c in d.design.constraints if not c.holds]
         raise ProofError(
             f"{d.spec.source}: refusing to {what} a design that fails {', '.join(d.failed)}"
-            " (--unproven to do it anyway, labelled unproven)",
+            + (f" (constraint {'; '.join(broken)} VIOLATED)" if broken else "")
+            + " (--unproven to do it anyway, labelled unproven)",
             d.failed,
         )
 
@@ -271,8 +314,6 @@ def simulate(  # noqa: ANN201 - a Trajectory
     >>> float(t["t"][-1])
     1.0
     """
-    from dataclasses import replace
-
     from ..sim.runs import simulate as run_mode
 
     d = as_derivation(d)

@@ -32,6 +32,7 @@ one more regressor sbar_i and one more square.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import casadi as ca
@@ -39,24 +40,32 @@ import casadi as ca
 from ..core.errors import DesignError, SpecError
 from ..core.expr import parse_casadi
 from ..core.roles import Role
-from ..design.model import Decay, Design, DesignBuilder, EstimateClaim, Lyapunov, NegSquare
+from ..design.gains import target_gains
+from ..design.model import Decay, Design, DesignBuilder, EstimateClaim, Lyapunov, NegSquare, Sector, claims_with
+from ..design.reference import build_references
 from ..spec.model import Spec
 from ..spec.tables import Table, positive
 from .coupled import filter_laws, filter_states
 from .rotor_friction.procedure import constraints
+from .scalar import split_estimate
 
 
-def read_numbers(root: Table, n: int, regressors: int, estimates: int) -> tuple[dict, dict]:
-    """[design] and [initial] for n axes, ``regressors`` filtered position regressors and ``estimates`` estimates."""
+def read_numbers(root: Table, n: int, regressors: int, estimates: int, direct: bool = False) -> tuple[dict, dict]:
+    """[design] and [initial] for n axes, ``regressors`` filtered position regressors and ``estimates`` estimates;
+    ``direct`` (Ch. 4 on every axis, no filtered states): no nu, y, Uf or yr."""
     design_t = root.table("design")
-    design: dict[str, Any] = {k: design_t.number(k) for k in ("alpha", "eta", "lambda", "nu")}
+    keys = ("alpha", "eta", "lambda") if direct else ("alpha", "eta", "lambda", "nu")
+    design: dict[str, Any] = {k: design_t.number(k) for k in keys}
     design["gamma"] = design_t.numbers("gamma", estimates)
     for k, v in design.items():
         positive(design_t, k, v)
     design_t.done()
     init_t = root.table("initial")
-    initial: dict[str, Any] = {k: init_t.numbers(k, n) for k in ("x1", "x2", "y", "z")}
-    initial["Uf"] = init_t.numbers("Uf", regressors) if init_t.has("Uf") else (0.0,) * regressors
+    initial: dict[str, Any] = {k: init_t.numbers(k, n) for k in ("x1", "x2", "z") + (() if direct else ("y",))}
+    if not direct:
+        initial["Uf"] = init_t.numbers("Uf", regressors) if init_t.has("Uf") else (0.0,) * regressors
+        # the filtered reference of a tracking design, yr' = -nu yr + r1 (at rest: 0; r1(0)/nu starts yrdot at 0)
+        initial["yr"] = init_t.numbers("yr", n) if init_t.has("yr") else (0.0,) * n
     initial["theta_hat"] = init_t.numbers("theta_hat", estimates)
     init_t.done()
     return design, initial
@@ -77,14 +86,18 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
     their coefficients' keys ``kappa``. The estimates are, axis by axis, of c_i/b_i, kappa_ij/b_i
     and 1/b_i, labelled theta_1, theta_2, ... in that order; ``meanings`` says what each stands for.
     """
-    if spec.reference.kind != "none":
-        raise SpecError("tracking is not implemented for several axes with unknown gains", spec.source, "reference")
+    if spec.plant.get("mode") == "direct":
+        return build_direct(spec, meanings)
     n, axes = spec.plant["n"], spec.plant["axes"]
     b = DesignBuilder(spec)
     x1 = b.signal("x1", Role.MEASURED, n)
     x2 = b.signal("x2", Role.UNMEASURED, n)
     rho = [_regressor(spec, text, x1, i + 1) for i, ax in enumerate(axes) for text in ax["rho"]]
-    y, Uf, z = filter_states(b, n, len(rho), None)
+    # position terms whose kappa/b_i is known (the unknowns cancel): filtered too, after the estimated ones
+    known = [(i, _regressor(spec, text, x1, i + 1), value) for i, ax in enumerate(axes)
+             for text, value in ax.get("rho_known", ())]  # fmt: skip
+    y, Uf, z = filter_states(b, n, len(rho) + len(known), None)
+    refs = build_references(b, n)
     counts = [int(ax["c"] is not None) + len(ax["rho"]) + 1 for ax in axes]
     N = sum(counts)
     th_hat = [b.state(f"theta_hat_{k + 1}") for k in range(N)]
@@ -103,10 +116,30 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
         "filtered plant a measured velocity ydot, so the estimates need no beta and, with only each axis's own "
         "damping, no estimate of a filtered velocity (Ch. 3's W_hat); each axis is divided by its gain as in Ch. 4"
     )
-    f = filter_laws(b, x1, (y, Uf, z), rho, "rho", "position regressor rho(x1)", (alpha, eta, lam, nu), vec=False)
-    s, ydot = f.s, f.ydot
-    sbar = b.define("sbar", "signal", alpha * y - f.zdot, "s - ydot, free of the filtered velocity", vector=True)
-    w = b.define("w", "signal", f.kp * y + f.kz * f.zdot, "regressor of 1/b_i: kp y + kz zdot", vector=True)
+    target = None
+    yr_dot = yr_ddot = ca.SX.zeros(n)
+    if refs.tracking:
+        # the reference filtered as the position is, yr' = -nu yr + r1: y - yr is the filtered position error,
+        # and the regulation design on it tracks (its derivatives yrdot, yrddot from r1 and r2, measured)
+        yr = b.state("yr", n)
+        r1, r2 = refs.r[0], refs.r[1]
+        yr_dot = b.define("yrdot", "filter", -nu * yr + r1, "filtered reference yr' = -nu yr + r1", vector=True)
+        b.dynamics("yr", yr_dot, "yrdot")
+        yr_ddot = b.define("yrddot", "filter", -nu * yr_dot + r2, "yrdot' = -nu yrdot + r2", vector=True)
+        target = (yr, yr_dot)
+        b.notes.append(
+            "tracking on several axes: each r1[i] filtered as x1[i] is (yr' = -nu yr + r1), so that y - yr is the "
+            "filtered position error and Ch. 4's tracking terms enter by substitution on the filtered plant: "
+            "sbar = -yrdot + alpha (y - yr) - zdot, w = kp (y - yr) + kz zdot - yrddot"
+        )
+    f = filter_laws(b, x1, (y, Uf, z), rho + [r for _, r, _ in known], "rho", "position regressor rho(x1)",
+                    (alpha, eta, lam, nu), vec=False, reference=target)  # fmt: skip
+    Ks = [(i, b.known(f"K_{j + 1}", value), Uf[len(rho) + j]) for j, (i, _, value) in enumerate(known)]
+    s, ydot, e = f.s, f.ydot, f.e
+    sbar = b.define("sbar", "signal", -yr_dot + alpha * e - f.zdot, "s - ydot, free of the filtered velocity",
+                    vector=True)  # fmt: skip
+    w = b.define("w", "signal", f.kp * e + f.kz * f.zdot - yr_ddot, "regressor of 1/b_i: kp e + kz zdot - yrddot",
+                 vector=True)  # fmt: skip
     phi: list[ca.SX] = []  # the regressors, axis by axis
     star: list[ca.SX] = []
     axis_of: list[int] = []
@@ -122,7 +155,8 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
         phi.append(w[i])
         star.append(1 / gains[i])
         axis_of += [i] * counts[i]
-    uf = ca.vertcat(*[-sum((th_hat[k] * phi[k] for k in range(N) if axis_of[k] == i), ca.SX(0)) for i in range(n)])
+    uf = ca.vertcat(*[-sum((th_hat[k] * phi[k] for k in range(N) if axis_of[k] == i), ca.SX(0))
+                      - sum((K * g for j, K, g in Ks if j == i), ca.SX(0)) for i in range(n)])  # fmt: skip
     uf = b.define(
         "uf", "signal", uf, "filtered control: u_f[i] = -theta_hat_i' phi_i (3.64 divided by b_i)", vector=True
     )
@@ -134,6 +168,8 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
     b.dynamics("x1", x2)
     positions = [sum((kap[i][j] * rho[sum(len(a["rho"]) for a in axes[:i]) + j] for j in range(len(ax["rho"]))),
                      ca.SX(0)) for i, ax in enumerate(axes)]  # fmt: skip
+    for (i, r, _), (_, K, _) in zip(known, Ks, strict=True):  # kappa = K b_i: kappa/b_i = K known
+        positions[i] = positions[i] + K * gains[i] * r
     b.dynamics("x2", ca.vertcat(*[-damp[i] * x2[i] + positions[i] + gains[i] * u[i] for i in range(n)]))
 
     # Analysis: the filtered model holds up to eps, which decays at rate nu (3.16-3.18 with the gain).
@@ -142,6 +178,7 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
     r = 0
     for i, ax in enumerate(axes):
         filtered = sum((kap[i][j] * Uf[r + j] for j in range(len(ax["rho"]))), ca.SX(0))
+        filtered = filtered + sum((K * gains[i] * g for j, K, g in Ks if j == i), ca.SX(0))
         r += len(ax["rho"])
         eps_rows.append((x2[i] - nu * ydot[i]) - filtered + damp[i] * ydot[i] - gains[i] * uf[i])
     eps = b.define("eps", "analysis", ca.vertcat(*eps_rows), "filter transient: y'' - model", vector=True)
@@ -184,3 +221,129 @@ def _needed(
     if ca.depends_on(J, ca.vertcat(*t)):
         raise DesignError("the claimed V-dot is not affine in the parameter errors: no update law can match it")
     return [J[k] / weights[k] for k in range(len(t))]
+
+
+def build_direct(spec: Spec, meanings: tuple[str, ...]) -> Design:
+    r"""Ch. 4's divided design on every axis (no filtered states), with odd non-decreasing frictions per axis.
+
+    Axis i of :math:`\dot x_{2,i} = -c_i x_{2,i} - \sum_k f_{ik} g_{ik}(x_{2,i}) + \sum_j \kappa_{ij}
+    \rho_{ij}(x_{1,i}) + b_i u_i`: each term of its own position and velocity, so that Ch. 4's I&I
+    split per axis (4.32-4.40, beta of x1[i], z[i] and the reference of axis i) needs no other axis's
+    velocity. A filter of g(x2) (Ch. 3's way round the coupling) would need the velocity, so a plant
+    whose axes are coupled through the positions and has a friction term is named instead (the plan).
+    Per axis, as :func:`~adaptive_of.plants.rotor_friction.procedure.build_divided` for one:
+    :math:`s_i = x_{2,i} - r_{2,i} + \alpha e_{1,i} - \dot z_i`, the regressors
+    :math:`(\bar s_i, g_{ik}(\bar s_i), \rho_{ij}, w_i)` of :math:`(c_i, f_{ik}, \kappa_{ij}, 1)/b_i`, the law
+    :math:`u_i = -\sum (\hat\theta + \beta)\phi`, :math:`V = \sum_i (s_i^2 + |b_i| \sum \tilde\theta^2/\gamma)/2`
+    and :math:`\dot V = -\sum_i [(\eta - \alpha + c_i) s_i^2 + \sum_k f_{ik} s_i (g_{ik}(\bar s_i) +
+    g_{ik}(x_{2,i}))]`, one sector term per friction, each proved by the sector lemma (and checked in numbers).
+    """
+    n, axes = spec.plant["n"], spec.plant["axes"]
+    b = DesignBuilder(spec)
+    x1 = b.signal("x1", Role.MEASURED, n)
+    x2 = b.signal("x2", Role.UNMEASURED, n)
+    z = b.state("z", n)
+    rho = [[_regressor(spec, text, x1, i + 1) for text in ax["rho"]] for i, ax in enumerate(axes)]
+    counts = [int(ax["c"] is not None) + len(ax["frictions"]) + len(ax["rho"]) + 1 for ax in axes]
+    known = [(i, _regressor(spec, text, x1, i + 1), value) for i, ax in enumerate(axes)
+             for text, value in ax.get("rho_known", ())]  # fmt: skip
+    N = sum(counts)
+    th_hat = [b.state(f"theta_hat_{k + 1}") for k in range(N)]
+    alpha = b.known("alpha", spec.design["alpha"])
+    eta = b.known("eta", spec.design["eta"])
+    lam = b.known("lambda", spec.design["lambda"])
+    gam = [b.known(f"gamma_{k + 1}", g) for k, g in enumerate(spec.design["gamma"])]
+    gains = [b.unknown(ax["b"], spec.unknowns[ax["b"]]) for ax in axes]
+    sgn = [float(spec.unknowns[ax["b"]].sign) for ax in axes]
+    damp = [ca.SX(0) if ax["c"] is None else b.unknown(ax["c"], spec.unknowns[ax["c"]]) for ax in axes]
+    kap = [[b.unknown(k, spec.unknowns[k]) for k in ax["kappa"]] for ax in axes]
+    weight = [[b.unknown(fr["unknown"], spec.unknowns[fr["unknown"]]) for fr in ax["frictions"]] for ax in axes]
+    var = ca.SX.sym("x")
+    shapes = [[_shape(spec, fr, i + 1) for fr in ax["frictions"]] for i, ax in enumerate(axes)]
+    refs = build_references(b, n)
+    r1, r2, r3 = refs.r[0], refs.r[1], refs.r[2]
+    e1 = b.define("e1", "signal", x1 - r1, "position error (4.9)", vector=True) if refs.tracking else x1
+    zdot = b.define("zdot", "filter", -lam * z + eta * e1, "position filter z' (4.12)", vector=True)
+    b.dynamics("z", zdot, "zdot")
+    kp_sx, kz_sx = target_gains(alpha, eta, lam)
+    kp = b.define("kp", "gain", kp_sx, "4.26")
+    kz = b.define("kz", "gain", kz_sx, "4.27")
+    sbar = b.define("sbar", "signal", -r2 + alpha * e1 - zdot, "s - x2, free of velocity (4.18)", vector=True)
+    w = b.define("w", "signal", kp * e1 + kz * zdot - r3, "regressor of 1/b_i: kp e1 + kz zdot - r3", vector=True)
+    s = b.define("s", "signal", x2 - r2 + alpha * e1 - zdot, "s = e2 + alpha e1 - zdot per axis (4.17)", vector=True)
+    phi: list[ca.SX] = []
+    star: list[ca.SX] = []
+    axis_of: list[int] = []
+    for i, ax in enumerate(axes):
+        if ax["c"] is not None:
+            phi.append(sbar[i])
+            star.append(damp[i] / gains[i])
+        for k, g in enumerate(shapes[i]):
+            phi.append(g(sbar[i]))
+            star.append(weight[i][k] / gains[i])
+        for j, r in enumerate(rho[i]):
+            phi.append(r)
+            star.append(kap[i][j] / gains[i])
+        phi.append(w[i])
+        star.append(1 / gains[i])
+        axis_of += [i] * counts[i]
+    needed = [gam[k] * sgn[axis_of[k]] * s[axis_of[k]] * phi[k] for k in range(N)]
+    betas = [split_estimate(b, str(k + 1), needed[k], refs, zdot[axis_of[k]], axis_of[k]) for k in range(N)]
+    for k in range(N):
+        b.dynamics(f"theta_hat_{k + 1}", b.placeholder(f"theta_hat_{k + 1}_dot"), f"theta_hat_{k + 1}_dot")
+    Ks = [(i, b.known(f"K_{j + 1}", value), r) for j, (i, r, value) in enumerate(known)]  # kappa/b_i known
+    law = [-sum(((th_hat[k] + betas[k]) * phi[k] for k in range(N) if axis_of[k] == i), ca.SX(0))
+           - sum((K * r for j, K, r in Ks if j == i), ca.SX(0)) for i in range(n)]  # fmt: skip
+    u = b.define("u", "control", ca.vertcat(*law), "control law (4.19) per axis, before saturation", vector=True)
+    b.dynamics("x1", x2)
+    b.dynamics("x2", ca.vertcat(*[
+        -damp[i] * x2[i] - sum((weight[i][k] * g(x2[i]) for k, g in enumerate(shapes[i])), ca.SX(0))
+        + sum((kap[i][j] * r for j, r in enumerate(rho[i])), ca.SX(0)) + gains[i] * u[i]
+        + sum((K * gains[i] * r for j, K, r in Ks if j == i), ca.SX(0))
+        for i in range(n)
+    ]))  # fmt: skip
+
+    tilde = [
+        b.define(f"theta_tilde_{k + 1}", "analysis", th_hat[k] + betas[k] - star[k], "estimate error (4.21-4.23)")
+        for k in range(N)
+    ]
+    abs_b = [sgn[i] * gains[i] for i in range(n)]
+    V = 0.5 * sum((s[i] ** 2 for i in range(n)), ca.SX(0)) + 0.5 * sum(
+        (abs_b[axis_of[k]] * tilde[k] ** 2 / gam[k] for k in range(N)), ca.SX(0)
+    )
+    claimed = -sum(((eta - alpha + damp[i]) * s[i] ** 2 for i in range(n)), ca.SX(0))
+    certificate: list = [NegSquare(eta - alpha + damp[i], s[i], f"s[{i + 1}]") for i in range(n)]
+    texts = []
+    for i, ax in enumerate(axes):
+        for k, fr in enumerate(ax["frictions"]):
+            g = shapes[i][k]
+            claimed = claimed - weight[i][k] * s[i] * (g(sbar[i]) + g(x2[i]))
+            texts.append(f" - {fr['unknown']} s[{i + 1}] (g(sbar[{i + 1}]) + g(x2[{i + 1}])), g(x2) = {_g_text(fr)}")
+            certificate.append(Sector(weight[i][k], s[i], sbar[i], x2[i], ca.SX(1), g(var), var))
+    lyap, estimates = claims_with(
+        None,
+        V,
+        "V = sum_i (s_i^2 + |b_i| sum_(k of axis i) theta_tilde_k^2 / gamma_k) / 2   (4.24 per axis)",
+        claimed,
+        "V' = -sum_i (eta - alpha + c_i) s_i^2" + "".join(texts),
+        "4.30-4.31 per axis",
+        "|b_i|/gamma_k",
+        [(f"theta_{k + 1}", th_hat[k] + betas[k], needed[k], "4.32-4.34", star[k], meanings[k]) for k in range(N)],
+    )
+    return b.finish(lyap, estimates, tuple(certificate), constraints(spec))
+
+
+def _g_text(fr: dict) -> str:
+    return f"tanh({fr['a']!r}*x2)" if "a" in fr else fr["g"]
+
+
+def _shape(spec: Spec, fr: dict, axis: int) -> Callable[[ca.SX], ca.SX]:
+    """The friction's g as a function of one velocity (the plan's text in x2; tanh(a x2) by its slope)."""
+    if "a" in fr:
+        return lambda v, a=fr["a"]: ca.tanh(a * v)
+    try:
+        x = ca.SX.sym("x2")
+        g = parse_casadi(fr["g"], {"x2": x}, "plant.x2_dot")
+    except SpecError as exc:
+        raise exc.located(spec.source, f"plant.x2_dot[{axis}]") from None
+    return lambda v, g=g, x=x: ca.substitute(g, x, v)

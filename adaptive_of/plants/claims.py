@@ -17,10 +17,18 @@ def _position_counts(traj: Any) -> np.ndarray:
     """|position error| per row in encoder counts: what the encoder reads in a loop, the true error scaled
     in the continuous run (the tracking error, or the position itself when regulating)."""
     c = traj.columns
-    ref = c["r1"] if "r1" in c else np.zeros_like(c["t"])
-    if "counts" in c:
-        return np.abs(c["counts"] - np.floor(ref * traj.counts_per_unit))
-    return np.max(np.abs(np.vstack([x - ref for x in traj.series("x1")])), axis=0) * traj.counts_per_unit
+    zero = np.zeros_like(c["t"])
+
+    def ref(i: int) -> np.ndarray:
+        r = traj.reference("r1", i)
+        return zero if r is None else r
+
+    if "counts" in c or "counts_1" in c:  # each axis's reading against its reference, the worst axis
+        counts = traj.series("counts")
+        return np.max(np.vstack([np.abs(k - np.floor(ref(i) * traj.counts_per_unit)) for i, k in enumerate(counts)]),
+                      axis=0)  # fmt: skip
+    errs = [np.abs(x - ref(i)) for i, x in enumerate(traj.series("x1"))]
+    return np.max(np.vstack(errs), axis=0) * traj.counts_per_unit
 
 
 def _band_counts(traj: Any, summary: dict[str, Any]) -> float | None:
@@ -114,7 +122,8 @@ def claims_tracking_converges(traj: Any, summary: dict[str, Any], where: str) ->
 def claim_regulated(traj: Any, summary: dict[str, Any], where: str) -> Claim:
     """The states are regulated to zero: the position within the band (2 counts with a target; 1 % of the
     initial state without), the velocity reported."""
-    out = _position_claim(traj, summary, f"{where}: the states are regulated to zero")
+    what = "the positions track their references" if traj.tracking else "the states are regulated to zero"
+    out = _position_claim(traj, summary, f"{where}: {what}")
     v = max(abs(float(x[-1])) for x in traj.series("x2"))
     return Claim(out.claim, out.holds, f"{out.value}; final |x2| {v:.3g} {traj.units[1]}", out.status)
 
@@ -139,6 +148,23 @@ def claim_estimates_settle(traj: Any, summary: dict[str, Any], where: str) -> Cl
     if shrinking(t, change):
         return Claim(claim, False, value + "; still slowing down", "not yet met")
     return Claim(claim, False, value)
+
+
+#: How far V may rise above V(0) in a claim that the estimates stay bounded: the share of a decaying perturbation
+#: (the filter transient s'eps of Ch. 3's filtered states) and of the quantisers.
+V_RISE = 0.01
+
+
+def claim_estimates_bounded(traj: Any, where: str) -> Claim:
+    """The estimates stay bounded while a reference moves (it keeps them moving: the Lyapunov argument bounds them,
+    nothing settles them): V, which holds every estimate's error, stays at most its initial value (1 + V_RISE)."""
+    V = traj.columns.get("V")
+    claim = f"{where}: the estimates stay bounded while the reference moves (V, holding every estimate error)"
+    if V is None or len(V) < 2 or not V[0] > 0:
+        return Claim(claim, False, "no V to bound them by", "not applicable")
+    rise = float(np.max(V)) / float(V[0]) if np.all(np.isfinite(V)) else np.inf
+    value = f"max V / V(0) = {rise:.4g} (at most {1 + V_RISE:g}); V(end) / V(0) = {float(V[-1]) / float(V[0]):.3g}"
+    return Claim(claim, bool(rise <= 1 + V_RISE), value)
 
 
 def claim_no_saturation(summary: dict[str, Any], where: str) -> Claim:

@@ -179,6 +179,7 @@ class Filters:
     kp: ca.SX
     kz: ca.SX
     s: ca.SX
+    e: ca.SX | None = None  # the filtered position error z and s are built on: y, or y - yr when tracking
 
 
 def filter_laws(
@@ -190,6 +191,7 @@ def filter_laws(
     doc: str,
     numbers: tuple[ca.SX, ca.SX, ca.SX, ca.SX],
     vec: bool = True,
+    reference: tuple[ca.SX, ca.SX] | None = None,
 ) -> Filters:
     r"""Ch. 3's filters and s: y' = -nu y + x1 (3.61), Uf_i' = -nu Uf_i + U_i(x1) (3.10), z' = -lambda z + eta y
     (3.62), s = ydot + alpha y - zdot (3.34, 3.63).
@@ -197,6 +199,10 @@ def filter_laws(
     The filtered plant has the measured velocity ``ydot = -nu y + x1``, so s is measured; the
     regressors U_i (of the names ``<name>_<i>``: vectors, Ch. 3's columns, or with ``vec`` False scalars)
     are filtered without any velocity.
+
+    With ``reference = (yr, yrdot)``, the filtered reference (``yr' = -nu yr + r1``), z and s track it:
+    ``z' = -lambda z + eta (y - yr)`` and ``s = (ydot - yrdot) + alpha (y - yr) - zdot``: the regulation
+    design with the filtered position error in place of y (Ch. 2's and Ch. 4's e1 = x1 - r1, filtered).
     """
     y, Uf, z = states
     alpha, eta, lam, nu = numbers
@@ -206,15 +212,20 @@ def filter_laws(
     for i, reg in enumerate(Ureg):
         uf_dot = b.define(f"Uf_{i + 1}_dot", "filter", -nu * Uf[i] + reg, "regressor filter (3.10)", vector=vec)
         b.dynamics(f"Uf_{i + 1}", uf_dot, f"Uf_{i + 1}_dot")
-    zdot = b.define("zdot", "filter", -lam * z + eta * y, "filter of y (3.62)", vector=True)
+    e, edot = y, ydot
+    if reference is not None:
+        yr, yrdot = reference
+        e = b.define("ey", "signal", y - yr, "filtered position error y - yr", vector=True)
+        edot = ydot - yrdot
+    zdot = b.define("zdot", "filter", -lam * z + eta * e, "filter of y (3.62)", vector=True)
     b.dynamics("z", zdot, "zdot")
     kp_sx, kz_sx = target_gains(alpha, eta, lam)
     kp = b.define("kp", "gain", kp_sx, "3.36")
     kz = b.define("kz", "gain", kz_sx, "3.37")
     s = b.define(
-        "s", "signal", ydot + alpha * y - zdot, "auxiliary variable (3.34; 3.63 with its sign fixed)", vector=True
+        "s", "signal", edot + alpha * e - zdot, "auxiliary variable (3.34; 3.63 with its sign fixed)", vector=True
     )
-    return Filters(Ureg, ydot, zdot, kp, kz, s)
+    return Filters(Ureg, ydot, zdot, kp, kz, s, e)
 
 
 def build(spec: Spec) -> Design:

@@ -224,6 +224,9 @@ class SimplePlantClass:
     classification: Callable[..., dict[str, Any] | None] = field(default=_no_classification)
     requirements: Callable[..., Mapping[str, float]] = field(default=_no_requirements)
     campaign_claims: Callable[..., list[Claim]] | None = None
+    #: ``spec -> (tables, notes) | None``: an underactuated plant's actuated subsystem as the tables of a spec
+    #: of its own and the notes saying what it leaves out (``derive --subsystem``); None: the class has none
+    subsystem: Callable[..., tuple[dict[str, Any], tuple[str, ...]] | None] | None = None
 
 
 #: The hooks every plant class has (checked when a class is registered).

@@ -36,16 +36,24 @@ from .claims import claim_estimates_settle, claim_regulated, claims_tracking_con
 from .protocol import Claim, PlantModel, SimplePlantClass
 
 
-def split_estimate(b: DesignBuilder, name: str, needed: ca.SX, refs: References, zdot: ca.SX) -> ca.SX:
+def split_estimate(
+    b: DesignBuilder, name: str, needed: ca.SX, refs: References, zdot: ca.SX, axis: int | None = None
+) -> ca.SX:
     """Construct ``beta_<name>`` and ``theta_hat_<name>_dot`` from the needed derivative; return beta's placeholder.
 
     The split is computed in SymPy (antiderivative and chain rule) and converted to SX,
     written in e1 and zdot where those names exist; verification re-derives it independently.
+    With ``axis`` (0-based) the split is of that axis of a design of several (x1[i], x2[i], e1[i],
+    zdot[i], z[i], r1[i]: ``zdot`` is then that axis's entry), the other axes' signals held.
     """
     keep = refs.keep
+
+    def own(base: str) -> str:
+        return base if axis is None else f"{base}[{axis + 1}]"
+
     N = to_sympy1(b.expand(needed, keep))
-    x1, x2 = symbol("x1"), symbol("x2")
-    derivs = refs.derivs()
+    x1, x2 = symbol(own("x1")), symbol(own("x2"))
+    derivs = refs.derivs(axis)
     for v in N.free_symbols:
         if v in (x1, x2) or v in derivs or not b.symbols.has_element(v.name):
             continue
@@ -54,19 +62,22 @@ def split_estimate(b: DesignBuilder, name: str, needed: ca.SX, refs: References,
                 raise ValueError(f"the split needs d/dt {v.name}, which is not defined yet")
             derivs[v] = to_sympy1(b.expand(b.field_of(v.name), keep))
     zd_expr = to_sympy1(b.expand(zdot, keep))
-    r1 = symbol("r1") if refs.tracking else sp.S.Zero
+    r1 = symbol(own("r1")) if refs.tracking else sp.S.Zero
     pretty: dict[sp.Symbol, sp.Expr] = {}
     if refs.tracking:
-        pretty[x1] = symbol("e1") + r1
-        zd_expr = zd_expr.subs(x1, symbol("e1") + r1)
-    (z_of_zdot,) = sp.solve(sp.Eq(symbol("zdot"), zd_expr), symbol("z"))
-    pretty[symbol("z")] = z_of_zdot
+        pretty[x1] = symbol(own("e1")) + r1
+        zd_expr = zd_expr.subs(x1, symbol(own("e1")) + r1)
+    (z_of_zdot,) = sp.solve(sp.Eq(symbol(own("zdot")), zd_expr), symbol(own("z")))
+    pretty[symbol(own("z"))] = z_of_zdot
     try:
         split = scalar_split(N, x1, x2, r1, derivs, pretty)
     except DesignError as exc:  # say which file and which estimate, on one line
         raise DesignError(f"{b.spec.source}: beta_{name}: {exc}") from None
     table = {s.name: s.sx for s in b.symbols.elements()}
-    table.update({n: b.placeholder(n) for n in ("e1", "zdot", "r1", "r2", "r3", "r4") if b.has(n)})
+    for n in ("e1", "zdot", "r1", "r2", "r3", "r4"):
+        if b.has(n):  # a placeholder, by element for several axes
+            ph = b.placeholder(n)
+            table.update({n: ph} if axis is None else {f"{n}[{i + 1}]": ph[i] for i in range(ph.numel())})
     beta = b.define(f"beta_{name}", "beta", to_casadi(split.beta, table), "I&I part of the estimate (split)")
     b.define(f"theta_hat_{name}_dot", "update", to_casadi(split.update, table), "update law: the velocity-free rest")
     return beta

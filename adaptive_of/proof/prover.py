@@ -119,6 +119,23 @@ def lemma_odd_nondecreasing(g: sp.Expr, x: sp.Symbol) -> bool:
     return True
 
 
+#: The velocities the numeric sector check pairs: 0 and +-10^-4 .. 10^1.5 (60 a decade-spread side).
+SECTOR_GRID = np.concatenate([-np.logspace(-4, 1.5, 60)[::-1], [0.0], np.logspace(-4, 1.5, 60)])
+
+
+def sector_numeric(g: ca.SX, var: ca.SX) -> float:
+    r"""The least :math:`(g(A) + g(B))(A + B) / (1 + |A| + |B|)^4` over every pair of :data:`SECTOR_GRID`, by
+    CasADi's own evaluation of g: the sector step checked in numbers, independently of the lemma's SymPy proof
+    (a value below -1e-12 is a pair that breaks it)."""
+    f = ca.Function("g", [var], [g])
+    A, B = np.meshgrid(SECTOR_GRID, SECTOR_GRID)
+    gv = np.asarray(f.map(SECTOR_GRID.size)(SECTOR_GRID.reshape(1, -1))).ravel()
+    gA, gB = np.meshgrid(gv, gv)
+    with np.errstate(all="ignore"):
+        value = (gA + gB) * (A + B) / (1.0 + np.abs(A) + np.abs(B)) ** 4
+    return float(np.min(value)) if np.all(np.isfinite(value)) else -math.inf
+
+
 def magnitude(exprs: list[ca.SX]) -> list[ca.SX]:
     r"""A bound on the size of the numbers double evaluation of each expression goes through.
 
@@ -442,13 +459,16 @@ def check_sign(design: Design, prover: Prover) -> CheckResult:
                 (var,) = prover.sym(term.var)
                 total += -gain * s * (g.subs(var, A) + g.subs(var, B))
                 lemma = lemma_odd_nondecreasing(g, var)
-                ok = lemma and signs_ok
+                low = sector_numeric(design.numeric(term.g), term.var)
+                ok = lemma and signs_ok and low >= -1e-12
                 reasons.append(
                     f"-{_short(gain)}*s*(g(A) + g(B)) <= 0 for g(x) = {_short(g.subs(var, symbol('x')))}: lemma g odd "
                     f"and non-decreasing {'proved' if lemma else 'NOT shown'}, so g(A) + g(B) = g(A) - g(-B) has the "
                     f"sign of A + B; A + B == {_short(slope)}*s {'proved' if sum_ok else 'FAILS'}, "
-                    f"k = {low_slope} > 0, {gain_text}"
-                )
+                    f"k = {low_slope} > 0, {gain_text}; in numbers, (g(A) + g(B))(A + B) "
+                    + (f">= 0 on all {SECTOR_GRID.size}^2 pairs of A, B in +-[1e-4, 10^1.5] and 0"
+                       if low >= -1e-12 else f"< 0 at a pair of A, B (scaled {low:.3g})")
+                )  # fmt: skip
                 ok_all &= ok
                 continue
             total += -gain * s * (sp.tanh(A) + sp.tanh(B))

@@ -118,9 +118,14 @@ def _draw_band(ax: Axes, traj: Any, summary: dict[str, Any], limit: float, text:
 
 
 def _saturation(ax: Axes, traj: Any) -> None:
-    if traj.u_max is not None:
-        text = f"saturation +-{kit.number(traj.u_max, traj.units[2])}"
-        kit.threshold(ax, [traj.u_max, -traj.u_max], "saturation", text)
+    if traj.u_range is None:
+        return
+    lo, hi = traj.u_range  # [-u_max, u_max], or a one-sided actuator's [u_min, u_max]
+    if lo == -hi:
+        text = f"saturation +-{kit.number(hi, traj.units[2])}"
+    else:
+        text = f"saturation [{kit.number(lo, traj.units[2])}, {kit.number(hi, traj.units[2])}]"
+    kit.threshold(ax, [hi, lo], "saturation", text)
 
 
 def _states(ax_pos: Axes, ax_vel: Axes, traj: Any) -> None:
@@ -131,8 +136,9 @@ def _states(ax_pos: Axes, ax_vel: Axes, traj: Any) -> None:
     for name, v in _series(c, "x2"):
         ax_vel.plot(t, kit.finite(v), label=name)
     if traj.tracking:
-        ax_pos.plot(t, c["r1"], "k--", lw=1, label="reference r1")
-        ax_vel.plot(t, c["r2"], "k--", lw=1, label="reference r2")
+        for ax, name in ((ax_pos, "r1"), (ax_vel, "r2")):  # one reference per axis for several
+            for i, (label, v) in enumerate(_series(c, name)):
+                ax.plot(t, v, "k--" if i == 0 else "k:", lw=1, label=f"reference {label}")
     kit.label(ax_pos, y=("position x1", pu))
     kit.label(ax_vel, x=("t", "s"), y=("velocity x2", vu))  # the axes share t: labelled once, at the bottom
     kit.legend(ax_pos)

@@ -45,18 +45,24 @@ def position_error(traj: Any) -> tuple[np.ndarray, float]:
     in the continuous run), and the counts per unit of x1 (1 without a target)."""
     c = traj.columns
     cpu = traj.counts_per_unit
-    ref = c["r1"] if "r1" in c else np.zeros_like(c["t"])
-    if "counts" in c:
-        return np.abs(c["counts"] - np.floor(ref * cpu)), cpu
+    zero = np.zeros_like(c["t"])
+    if "counts" in c or "counts_1" in c:  # the encoder's reading against each axis's reference, the worst axis
+        counts = traj.series("counts")
+        errs = [np.abs(k - np.floor(_or(traj.reference("r1", i), zero) * cpu)) for i, k in enumerate(counts)]
+        return np.max(np.vstack(errs), axis=0), cpu
     xs = traj.series("x1")
-    return np.max(np.abs(np.vstack([x - (ref if "r1" in c else 0.0) for x in xs])), axis=0) * cpu, cpu
+    errs = [np.abs(x - _or(traj.reference("r1", i), 0.0)) for i, x in enumerate(xs)]
+    return np.max(np.vstack(errs), axis=0) * cpu, cpu
+
+
+def _or(value: Any, default: Any) -> Any:
+    return default if value is None else value
 
 
 def velocity_error(traj: Any) -> np.ndarray:
     """|x2 - r2| per row (the true velocity), the largest over the positions."""
-    c = traj.columns
-    ref = c["r2"] if "r2" in c else 0.0
-    return np.max(np.abs(np.vstack([x - ref for x in traj.series("x2")])), axis=0)
+    return np.max(np.abs(np.vstack([x - _or(traj.reference("r2", i), 0.0) for i, x in enumerate(traj.series("x2"))])),
+                  axis=0)  # fmt: skip
 
 
 def _settled_at(t: np.ndarray, err: np.ndarray, band: float) -> float | None:

@@ -76,8 +76,8 @@ def observables(design: Design) -> tuple[list[str], ca.SX]:
         if d.kind == "beta":
             add(d.name, d.placeholder)
     for n in ("r1", "r2"):
-        if design.symbols.has_element(n):
-            add(n, design.symbols.element(n).sx)
+        if n in design.symbols:  # a generator state (a vector of one entry per axis for several)
+            add(n, design.symbols[n])
         elif any(d.name == n for d in design.definitions):
             add(n, design.definition(n).placeholder)
     for name, expr in design.monitors:
@@ -116,7 +116,7 @@ def _ordered(design: Design, cols: dict[str, np.ndarray]) -> dict[str, np.ndarra
     first += sorted((k for k in cols if k.startswith("est_")), key=lambda k: int(k.split("_")[1]))
     first += [column(s.name) for s in design.symbols.of_role(Role.CONTROLLER_STATE) if column(s.name) in cols]
     first += [k for k in cols if k.startswith("beta_")]
-    first += [k for k in ("r1", "r2") if k in cols]
+    first += [k for k in cols if k in ("r1", "r2") or k.startswith(("r1_", "r2_"))]
     return {k: cols[k] for k in first} | {k: v for k, v in cols.items() if k not in first}
 
 
@@ -220,6 +220,7 @@ def trajectory(
         labels=_labels(design),
         monitors=_monitor_columns(design),
         excitation=excitation(design, cols, step),
+        u_min=t.u_low if t else None,
         **extra,
     )
 
@@ -241,7 +242,7 @@ def continuous(design: Design, t_end: float, dt_out: float | None = None) -> Tra
     field = []
     for _, e in design.field:
         if spec.target is not None:
-            e = ca.substitute([e], [u_ph], [ca.fmin(ca.fmax(u_ph, -spec.target.u_max), spec.target.u_max)])[0]
+            e = ca.substitute([e], [u_ph], [ca.fmin(ca.fmax(u_ph, spec.target.u_low), spec.target.u_max)])[0]
         field.append(design.expand(e))
     F = design.numeric(ca.vertcat(*field))
     dt_out = dt_out or (1.0 / spec.target.rate_hz if spec.target else 0.01)
@@ -368,6 +369,9 @@ def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dic
                 cols["r2"] = step.r2_offset + cols[state_column("r2_dev")]
             else:
                 cols["r2"] = cols[state_column("r2")]
+        for i in range(step.ny if state_column("r1[1]") in cols else 0):  # one generator per axis
+            for r in ("r1", "r2"):
+                cols[column(f"{r}[{i + 1}]")] = cols[state_column(f"{r}[{i + 1}]")]
     fun, inputs = _v_function(design)
     data = symbol_columns(inputs, cols, step)
     n = len(cols["t"])
@@ -376,7 +380,10 @@ def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dic
         r = [design.expand(design.definition(k).placeholder) for k in ("r1", "r2")]
         fr = ca.Function("ref", [design.symbols.element("t").sx], [design.numeric(ca.vertcat(*r))])
         rv = np.array(fr.map(n)(cols["t"].reshape(1, -1)))
-        cols["r1"], cols["r2"] = rv[0], rv[1]
+        m = r[0].numel()  # one r1(t) per axis for several
+        for k, name in enumerate(("r1", "r2")):
+            for i in range(m):
+                cols[name if m == 1 else f"{name}_{i + 1}"] = rv[k * m + i]
     return cols
 
 

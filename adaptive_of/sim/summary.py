@@ -38,7 +38,8 @@ def summarize(traj: Any) -> dict[str, Any]:
         peak_u, saturated = float(stats.peak_abs_u), int(stats.saturated)
     else:
         peak_u = max(float(np.max(np.abs(u))) for u in unsat)
-        saturated = 0 if traj.u_max is None else int(sum(np.sum(np.abs(u) > traj.u_max) for u in unsat))
+        lo, hi = traj.u_range or (-np.inf, np.inf)
+        saturated = int(sum(np.sum((u > hi) | (u < lo)) for u in unsat))
     errs = traj.errors()
     V = c["V"]
     dV = np.diff(V)
@@ -55,6 +56,7 @@ def summarize(traj: Any) -> dict[str, Any]:
         "peak_abs_u": peak_u,
         "saturated_samples": saturated,
         "u_max": traj.u_max,
+        "u_min": None if traj.u_range is None else traj.u_range[0],
         "settling_time_s": {k: settling_time(t, v) for k, v in errs.items()},
         "settling_band": SETTLING_BAND,
         "final_errors": {k: float(v[-1]) for k, v in errs.items()},
@@ -99,11 +101,15 @@ def certificate_claim(traj: Any) -> Claim:
     cert = traj.certificate
     t = traj.columns["t"]
     late = t >= t[-1] - 0.25 * (t[-1] - t[0])
-    c, cpu = traj.columns, traj.counts_per_unit
-    ref1 = c["r1"] * cpu if "r1" in c else 0.0
-    pos = np.max(np.vstack([np.abs(x * cpu - ref1 - cert["pos_operating"][i])
+    cpu = traj.counts_per_unit
+
+    def ref(name: str, i: int, default: Any) -> Any:
+        r = traj.reference(name, i)
+        return default if r is None else r
+
+    pos = np.max(np.vstack([np.abs(x * cpu - ref("r1", i, 0.0) * cpu - cert["pos_operating"][i])
                             for i, x in enumerate(traj.series("x1"))]), axis=0)  # fmt: skip
-    vel = np.max(np.vstack([np.abs(x - (c["r2"] if "r2" in c else cert["x2_operating"][i]))
+    vel = np.max(np.vstack([np.abs(x - ref("r2", i, cert["x2_operating"][i]))
                             for i, x in enumerate(traj.series("x2"))]), axis=0)  # fmt: skip
     cmd = np.max(np.vstack([np.abs(u - cert["u_operating"][i]) for i, u in enumerate(traj.series("u"))]), axis=0)
     bounds = cert["bounds"]

@@ -37,6 +37,14 @@ class Trajectory:
     monitors: tuple[str, ...] = ()  # columns of the design's error signals (Ch. 3's W estimate error)
     excitation: dict[str, float | None] = field(default_factory=dict)  # see adaptive_of.sim.runs.excitation
     certificate: dict[str, Any] | None = None  # certify's bounds and operating point, to check the run against
+    u_min: float | None = None  # the actuator's lower end (None with u_max: -u_max, a symmetric actuator)
+
+    @property
+    def u_range(self) -> tuple[float, float] | None:
+        """(lowest, highest) command the actuator applies, in u's unit; None without a [target]."""
+        if self.u_max is None:
+            return None
+        return (-self.u_max if self.u_min is None else self.u_min), self.u_max
 
     def __getitem__(self, name: str) -> np.ndarray:
         return self.columns[name]
@@ -58,11 +66,25 @@ class Trajectory:
             i += 1
         return out
 
+    def reference(self, name: str, i: int) -> np.ndarray | None:
+        """The reference column (``r1`` or ``r2``) of axis i (0-based): ``r1`` for one axis, ``r1_<i+1>`` for
+        several; None without a reference."""
+        refs = self.series(name)
+        if not refs:
+            return None
+        return refs[i] if len(refs) > 1 else refs[0]
+
     def errors(self) -> dict[str, np.ndarray]:
-        """The tracking errors (e1 = x1 - r1, e2 = x2 - r2), or the states for stabilization."""
+        """The tracking errors (e1 = x1 - r1, e2 = x2 - r2; e1_i and e2_i per axis), or the states for
+        stabilization."""
         c = self.columns
         if self.tracking:
-            return {"e1": c["x1"] - c["r1"], "e2": c["x2"] - c["r2"]}
+            out = {}
+            for name, ref in (("x1", "r1"), ("x2", "r2")):
+                xs = self.series(name)
+                for i, x in enumerate(xs):
+                    out[f"e{name[1]}" if len(xs) == 1 else f"e{name[1]}_{i + 1}"] = x - self.reference(ref, i)
+            return out
         out = {}
         for name in ("x1", "x2"):
             for i, v in enumerate(self.series(name)):

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..codegen.sources import SUBSTEPS, plant_function, plant_substeps
 from ..codegen.step import Controller, Step
-from ..core.quantize import dac
+from ..core.quantize import beyond, dac
 from ..plants.protocol import PlantModel
 from ..spec.model import Spec, Target
 from .schema import LoopStats, indexed, state_column
@@ -216,7 +216,7 @@ def run(
     target: Target = spec.target
     rate = target.rate_hz
     cpu = target.counts_per_position_unit
-    dac_max = float(target.dac_max)
+    dac_max, dac_min = float(target.dac_max), float(target.dac_min)
     x1_0 = spec.initial["x1"] if isinstance(spec.initial["x1"], tuple) else (spec.initial["x1"],)
     x2_0 = spec.initial["x2"] if isinstance(spec.initial["x2"], tuple) else (spec.initial["x2"],)
     ctx = _DISTURBANCE.get()
@@ -247,16 +247,16 @@ def run(
         raw = [wrap32(c) for c in counts]
         before = controller.before()
         cmd = controller.command(raw, counts, plant.x2, [v * cpu for v in plant.x1])
-        codes = [dac(c, dac_max) if controller.quantize else min(max(c, -dac_max), dac_max) for c in cmd]
+        codes = [dac(c, dac_max, dac_min) if controller.quantize else min(max(c, dac_min), dac_max) for c in cmd]
         u = [c * target.u_per_dac_count for c in codes]
         if delay_samples:
             pending.append(u)
             u = pending.popleft()
         after = controller.after()
         for i in range(nu):
-            un = abs(after[indexed("u_unsat", i, nu)])
-            saturated += un > dac_max
-            peak = max(peak, un)
+            un = after[indexed("u_unsat", i, nu)]
+            saturated += beyond(un, dac_max, dac_min)
+            peak = max(peak, abs(un))
         if k % every == 0:
             row = {"t": t}
             for i in range(ny):

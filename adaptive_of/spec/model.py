@@ -38,15 +38,16 @@ class Reference:
 
     ``velocity_step`` is report eq 4.42 (``omega``, ``omega_n``, ``zeta``). ``step`` is a set-point
     ``value`` of the position or of the velocity (``of``) through the critically damped prefilter
-    ``bandwidth^order / (s + bandwidth)^order``, whose states start at rest.
+    ``bandwidth^order / (s + bandwidth)^order``, whose states start at rest. For several axes
+    ``r1`` and ``value`` may be tuples, one entry per axis (:attr:`axes`).
     """
 
     kind: str = "none"
-    r1: str | None = None
+    r1: str | tuple[str, ...] | None = None  # a tuple: one r1(t) per axis
     omega: float | None = None
     omega_n: float | None = None
     zeta: float | None = None
-    value: float | None = None
+    value: float | tuple[float, ...] | None = None  # a tuple: one set-point per axis
     of: str = "position"
     order: int | None = None
     bandwidth: float | None = None
@@ -57,7 +58,15 @@ class Reference:
         return self.kind == "velocity_step" or (self.kind == "step" and self.of == "velocity")
 
     @property
-    def setpoint(self) -> float | None:
+    def axes(self) -> int | None:
+        """How many axes the reference is written for: None for one written as a scalar (or no reference)."""
+        for v in (self.value, self.r1):
+            if isinstance(v, tuple):
+                return len(v)
+        return None
+
+    @property
+    def setpoint(self) -> float | tuple[float, ...] | None:
         """The constant r2 (velocity) or r1 (position) a generated reference tends to; None for r1(t)."""
         if self.kind == "velocity_step":
             return self.omega
@@ -78,7 +87,9 @@ class Target:
     metre) or ``1`` (dimensionless, ``counts_per_unit`` counts make 1: a star tracker's
     quaternion). ``u_max`` is the actuator limit in the plant's unit of u, reached at DAC code
     ``dac_max``. ``u_unit`` names that unit (``"N"``, ``"N m"``, ``"A^2"``; ``"counts"`` when u is the
-    DAC code itself): every command figure and bound carries it.
+    DAC code itself): every command figure and bound carries it. ``u_min`` is the lower end of the
+    actuator's range (None: ``-u_max``, a symmetric actuator; ``0`` for a thrust or a V^2 that cannot be
+    negative), reached at DAC code :attr:`dac_min`; the DAC keeps the rule code * u_per_dac_count = u.
     """
 
     rate_hz: float
@@ -88,6 +99,26 @@ class Target:
     counts_per_unit: float | None = None
     dac_max: int = 32767
     u_unit: str = "counts"
+    u_min: float | None = None
+
+    @property
+    def u_low(self) -> float:
+        """The lower end of the actuator's range, in u's unit (-u_max for a symmetric actuator)."""
+        return -self.u_max if self.u_min is None else self.u_min
+
+    @property
+    def symmetric(self) -> bool:
+        """Is the range [-u_max, u_max]?"""
+        return self.u_min is None or self.u_min == -self.u_max
+
+    @property
+    def dac_min(self) -> int:
+        """The lowest DAC code: the first code at or above u_min (-dac_max for a symmetric actuator)."""
+        if self.symmetric:
+            return -self.dac_max
+        code = self.u_min * self.dac_max / self.u_max
+        near = round(code)
+        return int(near) if abs(code - near) <= 1e-9 * max(1.0, abs(code)) else math.ceil(code)
 
     @property
     def counts_per_position_unit(self) -> float:

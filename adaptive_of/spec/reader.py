@@ -52,7 +52,12 @@ def _reference(t: Table | None) -> Reference:
         return Reference()
     kind = t.string("kind")
     if kind == "expression":
-        ref = Reference(kind, r1=t.string("r1"))
+        raw = t.data.get("r1")
+        if isinstance(raw, list) and raw and all(isinstance(v, str) for v in raw):
+            t.raw("r1")
+            ref = Reference(kind, r1=tuple(raw) if len(raw) > 1 else raw[0])  # one r1(t) per axis
+        else:
+            ref = Reference(kind, r1=t.string("r1"))
     elif kind == "velocity_step":
         ref = Reference(kind, omega=t.number("omega"), omega_n=t.number("omega_n"), zeta=t.number("zeta"))
         if ref.omega_n <= 0 or ref.zeta <= 0:
@@ -60,7 +65,8 @@ def _reference(t: Table | None) -> Reference:
                 f"omega_n and zeta must be positive, got {ref.omega_n!r} and {ref.zeta!r}", t.source, t.path
             )
     elif kind == "step":
-        value = t.number("value")
+        raw = t.data.get("value")
+        value = vector(t.raw("value"), None, t, "value") if isinstance(raw, list) else t.number("value")  # per axis
         of = t.string("of", required=False) or "position"
         if of not in STEP_MIN_ORDER:
             raise t.err("of", f"expected 'position' or 'velocity', got {of!r}")
@@ -76,12 +82,19 @@ def _reference(t: Table | None) -> Reference:
         bandwidth = t.number("bandwidth")
         if bandwidth <= 0:
             raise t.err("bandwidth", f"must be positive (rad/s), got {bandwidth!r}")
+        if isinstance(value, tuple) and not value:
+            raise t.err("value", "expected one set-point per axis, got an empty array")
+        if isinstance(value, tuple) and len(value) == 1:
+            value = value[0]
+        if isinstance(value, tuple) and of == "velocity":
+            raise t.err("of", "a velocity step for several axes is not implemented: give position set-points")
+        size = max(abs(v) for v in value) if isinstance(value, tuple) else abs(value)
         try:
-            top = abs(value) * bandwidth**order  # the step's first push on the prefilter's last state
+            top = size * bandwidth**order  # the step's first push on the prefilter's last state
         except OverflowError:
             top = math.inf
         if not math.isfinite(top):
-            what = f"{abs(value):g} * {bandwidth:g}^{order}"
+            what = f"{size:g} * {bandwidth:g}^{order}"
             raise t.err("bandwidth", f"|value| * bandwidth^order = {what} overflows a double")
         ref = Reference(kind, value=value, of=of, order=order, bandwidth=bandwidth)
     else:
@@ -159,7 +172,7 @@ def _target(t: Table | None) -> Target | None:
     cpu = t.number("counts_per_unit", required=unit in ("m", "1"))
     if unit not in ("m", "1") and cpu is not None:
         raise t.err("counts_per_unit", f"goes with position_unit = 'm', not {unit!r}")
-    u_max = t.number("u_max")
+    u_min, u_max = _u_range(t)
     dac = t.integer("dac_max", required=False)
     for key, value in (("rate_hz", rate), ("counts_per_rev", cpr), ("counts_per_unit", cpu), ("u_max", u_max)):
         if value is not None and value <= 0:
@@ -176,7 +189,28 @@ def _target(t: Table | None) -> Target | None:
         raise t.err("dac_max", f"must be a whole number from 1 to 2^31 - 1, got {dac!r}")
     u_unit = _u_unit(t, u_max, dac)
     t.done()
-    return Target(rate, cpr, u_max, unit, cpu, dac, u_unit)
+    target = Target(rate, cpr, u_max, unit, cpu, dac, u_unit, u_min)
+    if not target.symmetric and target.dac_min * target.u_per_dac_count > u_max:
+        raise t.err("u_min", f"{u_min!r} leaves no DAC code below u_max = {u_max!r}")
+    return target
+
+
+def _u_range(t: Table) -> tuple[float | None, float]:
+    """(u_min, u_max) from ``u_max`` and ``u_min`` or from ``u_range = [lo, hi]``; u_min None: symmetric."""
+    if t.has("u_range"):
+        for key in ("u_max", "u_min"):
+            if t.has(key):
+                raise t.err(key, "give u_range = [lo, hi] or u_max (with u_min), not both")
+        lo, hi = vector(t.raw("u_range"), 2, t, "u_range")
+        key = "u_range"
+    else:
+        lo, hi = t.number("u_min", required=False), t.number("u_max")
+        key = "u_min"
+    if lo is not None and not (math.isfinite(lo) and lo < hi):
+        raise t.err(key, f"the actuator's lower end must be a number below u_max = {hi!r}, got {lo!r}")
+    if not hi > 0:
+        raise t.err("u_range" if key == "u_range" else "u_max", f"u_max must be positive, got {hi!r}")
+    return (None if lo == -hi else lo), hi
 
 
 def _u_unit(t: Table, u_max: float, dac: int) -> str:
@@ -251,7 +285,7 @@ def _requirements(t: Table | None, target: Target | None) -> Requirements | None
     if "position_band_counts" in values and target is None:
         raise t.err("position_band_counts", "counts need the encoder of a [target] table")
     peak = values.get("peak_command")
-    if peak is not None and target is not None and peak > target.u_max:
+    if peak is not None and target is not None and peak > max(target.u_max, -target.u_low):
         raise t.err("peak_command", f"{peak!r} is above the actuator's limit u_max = {target.u_max!r}")
     return Requirements(**values)
 

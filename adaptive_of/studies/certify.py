@@ -769,6 +769,13 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         reasons.append("a quantisation bound is infinite (the linearised loop does not settle)")
     if unstable:
         reasons.append(f"the adaptive loop has {len(unstable)} growing modes")
+    # the map saturates the command as the step does, to [u_min, u_max]; linearised at a saturated command the
+    # loop would be certified without the authority that the proof and the bounds assume
+    u_lo, u_hi = spec.target.u_low, spec.target.u_max
+    u_op = [float(v) for v in np.asarray(lm.u(X0, ca.DM.zeros(2 * n, 1))).ravel()]
+    if any(not u_lo < v < u_hi for v in u_op):
+        reasons.append(f"the operating command {', '.join(f'{v:.6g}' for v in u_op)} is not inside the actuator's "
+                       f"range [{u_lo:g}, {u_hi:g}]")  # fmt: skip
     # the DAC's resolution against the command change one count of position asks for
     notes = []
     Xs = ca.SX.sym("X", len(X0))
@@ -789,6 +796,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         "operating_point": {nm: float(v) for nm, v in zip(lm.names, X0, strict=True)},
         "velocity_unit": f"{spec.target.position_unit}/s",
         "command_unit": spec.target.u_unit,
+        "actuator_range": [spec.target.u_low, spec.target.u_max],  # the saturation of the map and of the step
     }
     details = {
         "spectral_radius_frozen_at_period": [

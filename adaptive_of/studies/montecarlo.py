@@ -295,11 +295,12 @@ def _one(ctx: dict[str, Any], p: list[float], noise_seed: int) -> tuple[Any, flo
         with loop.disturbed(disturbance):
             cols, _ = loop.run(baseline.controller(), model, spec, ctx["t_end"], every=1)
         wall = time.perf_counter() - t0
-        dac_max = float(spec.target.dac_max)
+        dac_max, dac_min = float(spec.target.dac_max), float(spec.target.dac_min)
+        saturated = int(np.sum((cols["u_unsat"] > dac_max) | (cols["u_unsat"] < dac_min)))
         unsat = np.abs(cols["u_unsat"])
         n = int(math.floor(ctx["t_end"] * spec.target.rate_hz + 0.5)) + 1
         diverged = len(cols["t"]) < n
-        stats = LoopStats(len(cols["t"]), 1, int(np.sum(unsat > dac_max)), float(np.max(unsat)) * step.u_per_dac,
+        stats = LoopStats(len(cols["t"]), 1, saturated, float(np.max(unsat)) * step.u_per_dac,
                           diverged, float(cols["t"][-1]) if diverged else None)  # fmt: skip
         traj = trajectory(design, f"python {ctx['controller']}", _baseline_columns(step, cols), stats=stats)
     truth = dict(zip(traj.truth, _truth(built, p), strict=True))

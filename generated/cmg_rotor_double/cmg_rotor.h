@@ -12,7 +12,7 @@
  *   cmg_rotor_init(&s);                the spec's initial conditions; the fault flags cleared
  *   cmg_rotor_step(&s, counts, u);     one sample, every CMG_ROTOR_DT s:
  *       counts[CMG_ROTOR_NY]  in: the raw encoder counters (int32_t; they may wrap, see CMG_ROTOR_COUNTER_MASK)
- *       u[CMG_ROTOR_NY]       out: the commands, DAC counts, saturated to [-CMG_ROTOR_U_MAX, CMG_ROTOR_U_MAX]
+ *       u[CMG_ROTOR_NY]       out: the commands, DAC counts, saturated to [CMG_ROTOR_U_MIN, CMG_ROTOR_U_MAX]
  *
  * The same signature for one position or several. The step cannot fail: when a result is not finite
  * the commands are 0, the states keep their last finite values and CMG_ROTOR_FAULT_NONFINITE is latched in
@@ -41,6 +41,7 @@ typedef double cmg_rotor_real;
 #define CMG_ROTOR_NBETA 3       /* I&I terms beta_i */
 #define CMG_ROTOR_DT 0.001     /* sample period, s */
 #define CMG_ROTOR_U_MAX 32767.0 /* command limit, DAC counts */
+#define CMG_ROTOR_U_MIN -32767.0 /* the lowest command, DAC counts (-CMG_ROTOR_U_MAX: a symmetric actuator) */
 #define CMG_ROTOR_XC_Z 0
 #define CMG_ROTOR_XC_THETA_HAT_1 1
 #define CMG_ROTOR_XC_THETA_HAT_2 2

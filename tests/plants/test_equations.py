@@ -269,7 +269,8 @@ def test_the_good_case_designs():
         (["p*x1[1] + 3 + q*x2[2] + u[1]", GOOD[1]], "x2_dot[1]", "3", "is a known term"),
         ([GOOD[0] + " + u[2]", GOOD[1]], "x2_dot[1]", "u[2]", "lets u[2] act on x2_dot[1]"),
         ([GOOD[0], "p*x1[2] - q*x2[1] + 2*u[2]"], "x2_dot[2]", "2*u[2]", "has the input gain 2"),
-        ([GOOD[0], "p*x1[2] - q*x2[1]"], "x2_dot[2]", "u[2]", "does not enter x2_dot[2]"),
+        # no input at all: the unactuated velocity is named (and the subsystem left to design, issue 31)
+        ([GOOD[0], "p*x1[2] - q*x2[1]"], "x2_dot[2]", "x2[2]", "is unactuated: no input enters x2_dot[2]"),
     ],
 )
 def test_classification_names_the_offending_term(eqs, equation, term, reason):

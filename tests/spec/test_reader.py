@@ -1,6 +1,7 @@
 """The spec reader: built-ins load, and each kind of malformed spec names its file and key."""
 
 import hashlib
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -226,3 +227,17 @@ def test_u_unit_is_read_defaults_to_counts_for_a_dac_code_and_is_checked():
     assert parse_spec(named, "x.toml").target.u_unit == "µN·m"
     for text in ('""', '"N */ m"', '"N\\nm"', '"' + "N" * 33 + '"', "3"):
         assert "target.u_unit" in bad("mass_spring_damper", 'u_unit = "N"', f"u_unit = {text}")
+
+
+def test_u_min_and_u_range_give_a_one_sided_actuator_and_are_checked():
+    t = load_spec("mass_spring_damper").target
+    assert t.symmetric and t.u_low == -t.u_max and t.dac_min == -t.dac_max
+    one_sided = parse_spec(spec_text("mass_spring_damper", {"u_max = ": "u_min = 0.0\nu_max = "}), "x.toml").target
+    assert not one_sided.symmetric and one_sided.u_low == 0.0 and one_sided.dac_min == 0
+    ranged = parse_spec(spec_text("mass_spring_damper", {"u_max = 50.0": "u_range = [-2.5, 50.0]"}), "x.toml").target
+    # -2.5 N at 10 N per dac_max codes: the code of -2.5 N exactly when dac_max is a multiple of 4, else the next up
+    assert ranged.u_low == -2.5 and ranged.dac_min == math.ceil(-2.5 * ranged.dac_max / 50.0)
+    assert ranged.dac_min * ranged.u_per_dac_count >= -2.5
+    assert "target.u_min" in bad("mass_spring_damper", "u_max = 50.0", "u_min = 50.0\nu_max = 50.0")
+    assert "target.u_max" in bad("mass_spring_damper", "u_max = 50.0", "u_range = [0.0, 50.0]\nu_max = 50.0")
+    assert "target.u_range" in bad("mass_spring_damper", "u_max = 50.0", "u_range = [5.0]")

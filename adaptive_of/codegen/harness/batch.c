@@ -111,7 +111,7 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
     for (i = 0; i < NU; ++i) {
       double un = fabs(AOF_U_UNSAT(&ctl, i));
       u[i] = write_dac((double)cmd[i]) * AOF_U_PER_DAC;
-      if (un > (double)AOF_DAC_MAX) ++saturated;
+      if (beyond_dac(AOF_U_UNSAT(&ctl, i))) ++saturated;
       if (un > max_u) max_u = un;
     }
     if (o->delay > 0) {

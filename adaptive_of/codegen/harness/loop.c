@@ -142,7 +142,7 @@ int main(int argc, char **argv) {
     for (i = 0; i < NU; ++i) {
       double un = fabs(AOF_U_UNSAT(&ctl, i));
       u[i] = write_dac((double)cmd[i]) * AOF_U_PER_DAC;
-      if (un > (double)AOF_DAC_MAX) ++saturated;
+      if (beyond_dac(AOF_U_UNSAT(&ctl, i))) ++saturated;
       if (un > max_u) max_u = un;
     }
     if (delay > 0) { /* the plant gets the command of sample k - delay (0 before the first) */

@@ -42,15 +42,18 @@ static int32_t read_encoder(double x1, int64_t noise, int64_t *counts, uint32_t 
   return (int32_t)((uint32_t)((uint64_t)(*counts + offset)) & mask);
 }
 
-/* The DAC: round to the nearest code, saturate at +-AOF_DAC_MAX; a NaN gives 0. */
+/* The DAC: round to the nearest code, saturate to [AOF_DAC_MIN, AOF_DAC_MAX]; a NaN gives 0. */
 static double write_dac(double u) {
   double code;
   if (u != u) return 0.0;
   code = floor(u + 0.5);
   if (code > AOF_DAC_MAX) code = AOF_DAC_MAX;
-  if (code < -AOF_DAC_MAX) code = -AOF_DAC_MAX;
+  if (code < AOF_DAC_MIN) code = AOF_DAC_MIN;
   return code;
 }
+
+/* Is an unsaturated command beyond the DAC's range? (A NaN is not counted: the step writes 0 then.) */
+static int beyond_dac(double u) { return u > (double)AOF_DAC_MAX || u < (double)AOF_DAC_MIN; }
 
 /* One sample of the plant with u held (zero-order hold): CasADi's RK4 substeps (codegen.SUBSTEPS). */
 static void plant_step(double x[NY + NV], const double u[NU], const double *p, double dt) {

@@ -238,16 +238,23 @@ def _classify(p: Plant, state: sp.Expr) -> tuple[str, str]:
     coef, rest = state.as_independent(*p.x2, as_Add=False)
     if rest in xs2 and not coef.free_symbols & set(p.x1):
         return "velocity", ""
-    if p.n == 1 and not free & set(p.x1) and sector_form(state, p.x2[0]) is not None:
-        return "sector", ""
+    velocities = free & xs2
+    if not free & set(p.x1) and len(velocities) == 1:  # a function of one velocity alone (per axis for several)
+        (v,) = velocities
+        if sector_form(state, v) is not None:
+            return "sector", ""
+    if p.n > 1 and len(velocities) > 1 and not state.is_polynomial(*p.x2):
+        return "other", "couples the velocities of several axes nonlinearly (the sector step takes one axis's own)"
     if state.is_polynomial(*p.x2):
         deg = sp.Poly(state, *p.x2).total_degree()
         if deg >= 2:
             words = {2: "quadratic", 3: "cubic"}
             return "other", f"is {words.get(deg, f'of degree {deg}')} in the unmeasured velocity"
         return "other", "multiplies the unmeasured velocity by a function of the position"
-    if p.n == 1 and free == {p.x2[0]} and _expand(state + state.subs(p.x2[0], -p.x2[0])) == 0:
-        return "other", "is odd in the unmeasured velocity but not shown monotone (no sector step)"
+    if len(velocities) == 1 and free == velocities:
+        (v,) = velocities
+        if _expand(state + state.subs(v, -v)) == 0:
+            return "other", "is odd in the unmeasured velocity but not shown monotone (no sector step)"
     return "other", "is nonlinear in the unmeasured velocity"
 
 
@@ -309,6 +316,10 @@ def classify_terms(p: Plant, gains: list[sp.Expr]) -> tuple[list[Term], list[Pro
                 problems.append(Problem(i, t.text(), "is a known term (no unknown multiplies it)", NO_DRIFT, True))
                 continue
             kind, why = _kind(p, t.state)
+            if kind == "sector" and p.n > 1 and t.state.free_symbols & set(p.x2) != {p.x2[i]}:
+                (v,) = t.state.free_symbols & set(p.x2)
+                kind, why = "other", f"is nonlinear in the unmeasured velocity of another axis, {v.name} (the sector "
+                why += "step takes the axis's own)"
             terms.append(dataclasses.replace(t, kind=kind, why=why))
     return terms, problems
 

@@ -12,6 +12,10 @@ SCALAR_VELOCITY = (
     "the method needs velocity to enter linearly, or as an odd non-decreasing function of it alone, weighted by an "
     "unknown >= 0 (the sector step of Ch. 4's friction tanh(a x2); report eqs 2.1, 4.6 and 4.30, conclusion)"
 )
+AXIS_SECTOR = (
+    "the sector step of Ch. 4 takes, on several axes, an odd non-decreasing function of each axis's own velocity "
+    "alone, on axes whose terms are of their own position (report eqs 4.6, 4.30, per axis)"
+)
 LINEAR_PARAMETERS = "the method needs the unknowns to enter linearly, as theta* times a regressor (report eqs 2.1, 3.1)"
 NO_DRIFT = (
     "the report's plants have no known drift: every term of F carries an unknown (report eqs 2.1, 3.1, 4.6); "
@@ -20,6 +24,10 @@ NO_DRIFT = (
 )
 INPUT = (
     "the method needs one input per velocity, x2' = F + G u with G constant and diagonal (report eq 3.1, conclusion)"
+)
+UNACTUATED = (
+    "the method needs one input per velocity, x2' = F + G u with G constant and diagonal (report eq 3.1, "
+    "conclusion): an underactuated plant is outside it"
 )
 GAIN_CH4 = (
     "report Ch. 4 divides by an unknown input gain b only for the friction form -c x2 - f tanh(a x2) + b u (eq 4.6)"

@@ -12,8 +12,8 @@ from ...core.errors import SpecError
 from ...core.sympy_bridge import to_text
 from ...proof.interval import interval
 from ...spec.model import Unknown
-from .classify import Plant, Term, classify_terms, input_gains, sector_form
-from .obstruction import GAIN_CH4, INPUT, LINEAR_VELOCITY, SCALAR_VELOCITY, Problem
+from .classify import Plant, Term, classify_terms, eq_name, input_gains, sector_form
+from .obstruction import AXIS_SECTOR, GAIN_CH4, INPUT, LINEAR_VELOCITY, SCALAR_VELOCITY, Problem
 from .syntax import ast_text, sum_nodes
 
 #: The procedures and the built-in class each one is carried out by.
@@ -27,6 +27,12 @@ PROCEDURES = {
         "report Ch. 3's filtered states with Ch. 4's division by the gain, per axis: x2[i]' = -c_i x2[i] + sum_j "
         "kappa_ij rho_ij(x1) + b_i u[i], b_i of known sign, theta*_i = (c_i/b_i, kappa_ij/b_i, 1/b_i) on the "
         "filtered plant; relaxes report eq 3.1's unit gains; beyond the report, proved by the tool's own checks"
+    ),
+    "axes (direct)": (
+        "report Ch. 4's division by the gain on every axis, no filtered states: x2[i]' = -c_i x2[i] - sum_k f_ik "
+        "g_ik(x2[i]) + sum_j kappa_ij rho_ij(x1[i]) + b_i u[i], each g odd and non-decreasing (the sector step per "
+        "axis), theta*_i = (c_i/b_i, f_ik/b_i, kappa_ij/b_i, 1/b_i); relaxes report eq 4.6 to several axes; beyond "
+        "the report, proved by the tool's own checks"
     ),
     "gain": (
         "report Ch. 4's division by the unknown input gain b, extended by this tool to position regressors and to "
@@ -111,7 +117,7 @@ def _plan_for(p: Plant, gains: list[sp.Expr], terms: list[Term]) -> tuple[_Plan 
     kinds = {t.kind for t in terms}
     unit = all(g == 1 for g in gains)
     if p.n > 1:
-        if any(g.free_symbols for g in gains):
+        if any(g.free_symbols for g in gains) or "sector" in kinds:  # a friction per axis: Ch. 4 per axis
             return _plan_axes(p, gains, terms, order)
         if not unit:  # known gains only: the user scales u (as for n = 1)
             i = next(i for i, g in enumerate(gains) if g != 1)
@@ -214,7 +220,11 @@ def _plan_axes(
 
     Axis i takes its own damping ``-c_i x2[i]`` and position terms of any axis's position; a
     velocity of another axis in equation i is named (it would need Ch. 3's estimate of a filtered
-    velocity, whose update holds the unknown gains).
+    velocity, whose update holds the unknown gains). Odd non-decreasing terms of the axis's own
+    velocity, ``-f g(x2[i])``, take Ch. 4's sector step per axis: the design is then Ch. 4's I&I
+    split on every axis (``mode`` direct, no filters: a filter of g(x2) would need the velocity),
+    which needs every axis's position terms to be of its own position (the split's beta of axis i
+    meets d beta/d x1[k] x2[k] otherwise); where they are not, the friction terms are named.
     """
     problems: list[Problem] = []
     for i, g in enumerate(gains):
@@ -229,6 +239,31 @@ def _plan_axes(
                 f"damping -c*{p.x2[t.eq].name} only)"
             )
             problems.append(Problem(t.eq, t.text(), reason, LINEAR_VELOCITY, True))
+    sectors: list[dict[sp.Expr, sp.Expr]] = [{} for _ in range(p.n)]  # per axis: g(x2[i]) -> its weight f
+    for t in terms:
+        if t.kind != "sector":
+            continue
+        (v,) = t.state.free_symbols
+        if v != p.x2[t.eq]:
+            reason = f"is a friction of another axis's velocity {v.name} (the sector step takes the axis's own)"
+            problems.append(Problem(t.eq, t.text(), reason, AXIS_SECTOR, True))
+            continue
+        k, shape = sector_form(t.state, v)
+        sectors[t.eq][shape] = sectors[t.eq].get(shape, sp.S.Zero) + t.param * k
+    direct = any(sectors)
+    if direct:
+        for t in terms:
+            others = (t.state.free_symbols & set(p.x1)) - {p.x1[t.eq]}
+            if t.kind == "position" and others:
+                for u in terms:
+                    if u.kind == "sector":
+                        reason = (
+                            f"is a friction term on a plant whose axes are coupled through the positions ({t.text()} "
+                            f"in {eq_name(p, t.eq)}): Ch. 4's I&I split per axis would meet d beta/d x1[k] x2[k], "
+                            "and Ch. 3's filtered states cannot filter g(x2) without the velocity"
+                        )
+                        problems.append(Problem(u.eq, u.text(), reason, AXIS_SECTOR, True))
+                break
     p.derived.clear()
     if problems:
         return None, problems
@@ -247,32 +282,61 @@ def _plan_axes(
             C = _fresh(p, f"c_{ax}", c)
             unknowns[C] = _derived(p, C, c)
             lines.append(
-                f"theta_{k} = {C}/{B} = {to_text(sp.simplify(c / g))} of sbar[{ax}] = alpha y[{ax}] - zdot[{ax}] "
-                f"({C} = {to_text(c)} of -x2[{ax}])"
+                f"theta_{k} = {C}/{B} = {to_text(sp.simplify(c / g))} of sbar[{ax}] = "
+                + (f"s[{ax}] - x2[{ax}]" if direct else f"alpha y[{ax}] - zdot[{ax}]")
+                + f" ({C} = {to_text(c)} of -x2[{ax}])"
             )
             names.append(to_text(sp.simplify(c / g)))
-        rho, kappas = [], []
-        for j, (e, ts) in enumerate(_grouped([t for t in terms if t.eq == i], ("position",), order), start=1):
+        frictions = []
+        shapes = sorted(sectors[i], key=sp.default_sort_key)
+        for j, shape in enumerate(shapes, start=1):
+            k += 1
+            f = sp.expand(sectors[i][shape])
+            F = _fresh(p, f"f_{ax}" if len(shapes) == 1 else f"f_{ax}_{j}", f)
+            unknowns[F] = _derived(p, F, f)
+            a = _tanh_slope(shape, p.x2[i])
+            g_text = to_text(shape.subs(p.x2[i], sp.Symbol("x2", real=True)))  # g of one velocity, as for n = 1
+            frictions.append({"unknown": F, "a": float(a)} if a is not None else {"unknown": F, "g": g_text})
+            lines.append(
+                f"theta_{k} = {F}/{B} = {to_text(sp.simplify(f / g))} of g(sbar[{ax}]), g(x2) = {g_text} odd and "
+                f"non-decreasing ({F} = {to_text(f)} of -g(x2[{ax}]), the sector step of Ch. 4 on axis {ax})"
+            )
+            names.append(to_text(sp.simplify(f / g)))
+        rho, kappas, rho_known = [], [], []
+        for e, ts in _grouped([t for t in terms if t.eq == i], ("position",), order):
+            state = to_text(sum((t.state for t in ts), sp.S.Zero))
+            ratio = known_ratio(e, g)
+            if ratio is not None:  # kappa/b_i a number: a known term of axis i's law
+                rho_known.append((ast_text(sum_nodes([t.node for t in ts])), float(ratio)))
+                lines.append(_known_line(f"rho = {state} of axis {ax}", e, g, ratio))
+                continue
+            j = len(rho) + 1
             k += 1
             rho.append(ast_text(sum_nodes([t.node for t in ts])))
             K = _fresh(p, f"kappa_{ax}_{j}", e)
             kappas.append(K)
             unknowns[K] = _derived(p, K, e)
-            state = to_text(sum((t.state for t in ts), sp.S.Zero))
-            lines.append(
-                f"theta_{k} = {K}/{B} = {to_text(sp.simplify(e / g))} of the filtered regressor of "
-                f"rho = {state} (position only)"
-            )
+            where = f"rho = {state}" if direct else f"the filtered regressor of rho = {state}"
+            lines.append(f"theta_{k} = {K}/{B} = {to_text(sp.simplify(e / g))} of {where} (position only)")
             names.append(to_text(sp.simplify(e / g)))
         k += 1
-        lines.append(f"theta_{k} = 1/{B} = {to_text(sp.simplify(1 / g))} of w[{ax}] = kp y[{ax}] + kz zdot[{ax}]")
+        w = f"kp e1[{ax}] + kz zdot[{ax}] - r3[{ax}]" if direct else f"kp y[{ax}] + kz zdot[{ax}]"
+        lines.append(f"theta_{k} = 1/{B} = {to_text(sp.simplify(1 / g))} of w[{ax}] = {w}")
         names.append(to_text(sp.simplify(1 / g)))
-        axes.append({"b": B, "c": C, "rho": tuple(rho), "kappa": tuple(kappas)})
+        axes.append({"b": B, "c": C, "rho": tuple(rho), "kappa": tuple(kappas), "frictions": tuple(frictions),
+                     "rho_known": tuple(rho_known)})  # fmt: skip
+    if direct:
+        lines.append(
+            "each axis by Ch. 4's I&I split, no filtered states (a filter of g(x2[i]) would need the velocity): "
+            "every axis's terms are of its own position and velocity, so axis i's beta needs no other axis's "
+            "velocity; relaxes report eq 4.6's scalar plant and its friction to any odd non-decreasing g per axis"
+        )
     lines.append(
         "relaxes report eq 3.1's unit input gains (Ch. 3) to unknown diagonal gains of known sign, each axis "
         "divided by its gain as in Ch. 4 (eqs 4.14-4.16); beyond the report, proved by the tool's own checks"
     )
-    return _Plan("axes", {"n": p.n, "axes": tuple(axes)}, unknowns, lines, names), []
+    plant = {"n": p.n, "axes": tuple(axes), "mode": "direct" if direct else "filtered"}
+    return _Plan("axes", plant, unknowns, lines, names), []
 
 
 def _known_gain(p: Plant, name: str, g: sp.Expr) -> Unknown:
@@ -373,14 +437,20 @@ def _plan_rotor(
             what = f"g(sbar), g(x2) = {to_text(shape)} odd and non-decreasing ({name} = {to_text(f)} of -g(x2))"
         lines.append(f"theta_{k} = {name}/{B} = {to_text(sp.simplify(f / g))} of {what}")
         names.append(to_text(sp.simplify(f / g)))
-    rho, kappas = [], []
-    for j, (e, ts) in enumerate(positions, start=1):
+    rho, kappas, rho_known = [], [], []
+    for e, ts in positions:
+        state = to_text(sum((t.state for t in ts), sp.S.Zero))
+        ratio = known_ratio(e, g)
+        if ratio is not None:  # kappa/b a number: the unknowns cancel, a known term of the law
+            rho_known.append((ast_text(sum_nodes([t.node for t in ts])), float(ratio)))
+            lines.append(_known_line(f"rho = {state}", e, g, ratio))
+            continue
+        j = len(rho) + 1
         k += 1
         rho.append(ast_text(sum_nodes([t.node for t in ts])))
         K = nm(f"kappa_{j}", e)
         kappas.append(K)
         unknowns[K] = _derived(p, K, e)
-        state = to_text(sum((t.state for t in ts), sp.S.Zero))
         lines.append(f"theta_{k} = {K}/{B} = {to_text(sp.simplify(e / g))} of rho_{j} = {state} (position only)")
         names.append(to_text(sp.simplify(e / g)))
     k += 1
@@ -405,12 +475,28 @@ def _plan_rotor(
         "domain": domain,
         "frictions": tuple(frictions),
         "rho": tuple(rho),
+        "rho_known": tuple(rho_known),
         "has_c": c != 0,
         "drift": drift_text,
         "b_known": float(g) if drift else None,
         "names": {"b": B, "c": C, "kappa": tuple(kappas)},
     }
     return _Plan("gain", plant, unknowns, lines, names), []
+
+
+def known_ratio(e: sp.Expr, g: sp.Expr) -> sp.Expr | None:
+    """e/g when the unknowns cancel in it (both hold unknowns, their ratio none): a known combination; else None."""
+    if not e.free_symbols or not g.free_symbols:
+        return None
+    ratio = sp.simplify(sp.cancel(e / g))
+    return ratio if not ratio.free_symbols and ratio.is_finite and ratio != 0 else None
+
+
+def _known_line(what: str, e: sp.Expr, g: sp.Expr, ratio: sp.Expr) -> str:
+    return (
+        f"known term: {what} through the gain with kappa/b = {to_text(ratio)}, known: the unknowns cancel in "
+        f"({to_text(e)})/({to_text(g)}); so it is a known term of the law, not estimated (one estimate fewer)"
+    )
 
 
 def _end(v: float | None) -> str:
@@ -464,10 +550,6 @@ def analyse(p: Plant) -> tuple[_Analysis, _Analysis | None, list[str]]:
         if t.kind == "other":
             assumption = LINEAR_VELOCITY if p.n > 1 else SCALAR_VELOCITY
             problems.append(Problem(t.eq, t.text(), t.why, assumption, True))
-        if t.kind == "sector" and p.n > 1:
-            problems.append(
-                Problem(t.eq, t.text(), "is the friction tanh of Ch. 4, which is scalar", LINEAR_VELOCITY, True)
-            )
     used = set()
     for F in p.F:
         used |= F.free_symbols
@@ -476,7 +558,7 @@ def analyse(p: Plant) -> tuple[_Analysis, _Analysis | None, list[str]]:
             raise SpecError(f"the unknown {name!r} appears in no equation", p.source, f"unknowns.{name}")
     if any(not q.removable for q in problems):
         return _Analysis(None, problems), None, []
-    good = [t for t in terms if t.kind in ("position", "velocity", "sector") and not (t.kind == "sector" and p.n > 1)]
+    good = [t for t in terms if t.kind in ("position", "velocity", "sector")]
     plan, pproblems = _plan(p, gains, good)
     whole = _Analysis(plan if not problems else None, problems + pproblems)
     if not whole.problems:

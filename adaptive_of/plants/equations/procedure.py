@@ -19,6 +19,7 @@ the declared [unknowns] and the named known [constants]. The tool
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import re
 from collections.abc import Mapping
@@ -38,10 +39,12 @@ from ...proof.prover import verify
 from ...spec.model import Spec, Unknown
 from ...spec.tables import Table, one_position
 from .. import axes, coupled, scalar
+from ..claims import claim_estimates_bounded
 from ..protocol import Claim, PlantModel, SimplePlantClass
 from ..rotor_friction import procedure as rotor_friction
+from . import subsystem
 from .classify import eq_name, read_plant
-from .obstruction import Obstruction
+from .obstruction import INPUT, UNACTUATED, Obstruction, Problem
 from .plan import PROCEDURES, analyse
 
 
@@ -65,7 +68,10 @@ def _build_gain(spec: Spec) -> Design:
         gain = rotor_friction.MeasuredGain(
             lambda x1, text=inner["measured_gain"]: _parse_in(spec, text, "x1", x1), tuple(inner["domain"])
         )
-    return rotor_friction.build_divided(spec, inner["has_c"], frictions, rho, names, drift, gain, inner["names"])
+    known = tuple((lambda x1, text=text: _parse_in(spec, text, "x1", x1), value)
+                  for text, value in inner.get("rho_known", ()))  # fmt: skip
+    return rotor_friction.build_divided(spec, inner["has_c"], frictions, rho, names, drift, gain, inner["names"],
+                                        known)  # fmt: skip
 
 
 def _parse_in(spec: Spec, text: str, name: str, x: ca.SX) -> ca.SX:
@@ -95,14 +101,19 @@ def read(root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
         (plant data, unknowns, design, initial), the last three in the form of the built-in
         class that carries out the procedure (for an obstructed plant: of the rest).
     """
+    raw = {k: copy.deepcopy(root.data.get(k)) for k in ("unknowns", "design", "initial")}  # for a subsystem
     p = read_plant(root, plant)
     whole, rest, removed = analyse(p)
+    sub = subsystem.subsystem(p)
+    if sub is not None:  # underactuated: the unactuated velocities first, and what is left to design
+        whole = dataclasses.replace(whole, problems=_unactuated(p, sub, whole.problems))
     use = whole if whole.plan is not None else rest
     data: dict[str, Any] = {
         "n": p.n,
         "x2_dot": p.texts if p.n > 1 else p.texts[0],
         "constants": {k: float(v) for k, v in p.constants.items()},
         "trues": {k: u.true for k, u in p.unknowns.items()},
+        "bounds": {k: (u.lower, u.upper) for k, u in p.unknowns.items()},  # of model()'s parameters
         "problems": tuple(
             {
                 "equation": eq_name(p, q.eq),
@@ -119,6 +130,8 @@ def read(root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
             for q in (rest.problems if rest is not None else ())
         ),
     }
+    if sub is not None:
+        data.update(subsystem=sub.as_dict(), subsystem_message=subsystem.message(p, sub), raw=raw)
     if use is None or use.plan is None:
         root.raw("design", required=False)
         root.raw("initial", required=False)
@@ -139,14 +152,27 @@ def read(root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
     return data, plan.unknowns, design, initial
 
 
+def _unactuated(p: Any, sub: subsystem.Subsystem, problems: list) -> list:
+    """The problems of an underactuated plant: each unactuated velocity named first; the input layout of the
+    actuated equations (u[j] acting on x2_dot[i]) is the subsystem's business, not a problem of its own."""
+    first = [
+        Problem(i, p.x2[i].name, f"is unactuated: no input enters {eq_name(p, i)}", UNACTUATED, False)
+        for i in sub.unactuated
+    ]
+    inputs = set(sub.actuated) if not sub.why_not else set()
+    rest = [q for q in problems if not (q.assumption == INPUT and (q.eq in inputs or q.eq in sub.unactuated))]
+    return first + rest
+
+
 def _numbers(root: Table, p: Any, plan: Any) -> tuple[dict, dict]:
     """The [design] and [initial] numbers in the form of the procedure's class."""
     if plan.procedure == "coupled":
         design, initial = coupled.read_numbers(root, p.n, len(plan.unknowns["theta"]), len(plan.unknowns["phi"]))
         return design, initial
     if plan.procedure == "axes":
-        regressors = sum(len(ax["rho"]) for ax in plan.plant["axes"])
-        return axes.read_numbers(root, p.n, regressors, len(plan.estimate_names))
+        regressors = sum(len(ax["rho"]) + len(ax.get("rho_known", ())) for ax in plan.plant["axes"])
+        direct = plan.plant.get("mode") == "direct"
+        return axes.read_numbers(root, p.n, regressors, len(plan.estimate_names), direct)
     raw_unknowns = {k: _raw_unknown(u) for k, u in plan.unknowns.items()}
     if plan.procedure == "gain":
         shadow = Table({"unknowns": {}, "design": root.raw("design"), "initial": root.raw("initial")}, root.source, "")
@@ -164,16 +190,19 @@ def _numbers(root: Table, p: Any, plan: Any) -> tuple[dict, dict]:
 
 
 def _numbers_error(exc: SpecError, p: Any, whole: Any, removed: list[str], plan: Any) -> SpecError:
-    """A count error on the numbers says which estimates it counts, and an obstruction comes first."""
-    if "values, got" not in exc.message:
+    """A count error on the numbers says which estimates it counts, and an obstruction comes first (the rest's
+    procedure may ask for other numbers: a friction left out of coupled axes leaves Ch. 3's filters, with nu)."""
+    count = "values, got" in exc.message
+    if not count and not whole.problems:
         return exc
     names = ", ".join(plan.estimate_names)
     if not whole.problems:
         return SpecError(f"{exc.message} (one per estimate: {names})", exc.source, exc.key)
     q = whole.problems[0]
+    rest = f" for the rest's estimates ({names})" if count else f" for the rest's procedure ({plan.procedure})"
     return SpecError(
         f"{eq_name(p, q.eq)}: {q.term} {q.reason}, so it is left out (the rest designs without "
-        f"{', '.join(removed)}); then {exc.key}: {exc.message} for the rest's estimates ({names})",
+        f"{', '.join(removed)}); then {exc.key}: {exc.message}{rest}",
         exc.source,
     )
 
@@ -205,7 +234,10 @@ def _problem(d: Mapping[str, Any], rest: dict | None = None) -> Obstruction:
 
 def notes(spec: Spec) -> list[str]:
     """The notes a design of this class carries: the procedure and each estimate's regressor."""
-    out = [f"equations: procedure {PROCEDURES[spec.plant['procedure']]}"]
+    procedure = spec.plant["procedure"]
+    if procedure == "axes" and spec.plant["inner"].get("mode") == "direct":
+        procedure = "axes (direct)"
+    out = [f"equations: procedure {PROCEDURES[procedure]}"]
     out += [f"equations: {line}" for line in spec.plant["regressors"]]
     if spec.plant.get("rest_of"):
         out.append(f"equations: the rest of the plant, without {spec.plant['rest_of']}")
@@ -224,7 +256,9 @@ def build(spec: Spec) -> Design:
     problems = spec.plant["problems"]
     if problems:
         rest = None
-        if spec.plant["procedure"] is not None:
+        if spec.plant.get("subsystem") is not None:  # underactuated: what is left to design
+            rest = {"message": spec.plant["subsystem_message"]}
+        elif spec.plant["procedure"] is not None:
             rest = rest_of(spec).as_dict()
         elif spec.plant["removed"]:
             kept = [q for q in problems if not q.get("removable", True)] + list(spec.plant["rest_problems"])
@@ -401,7 +435,12 @@ def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     """The claims of the built-in class of the procedure (the scalar class's for the extended Ch. 4)."""
     procedure = run.spec.plant["procedure"]
     inner = {"gain": "scalar", "axes": "coupled"}.get(procedure, procedure)  # the filtered states' claims for axes
-    return list(_INNER[inner].claims(run, summary))
+    out = list(_INNER[inner].claims(run, summary))
+    if procedure == "axes" and run.spec.reference.kind == "expression":  # r1(t) keeps the estimates moving
+        where = "report §3.6"
+        out = [claim_estimates_bounded(run, where) if c.claim.endswith("estimates stay bounded and settle") else c
+               for c in out]  # fmt: skip
+    return out
 
 
 def requirements(spec: Spec) -> dict[str, float]:
@@ -425,4 +464,5 @@ PLANT_CLASS = SimplePlantClass(
     claims=claims,
     classification=classification,
     requirements=requirements,
+    subsystem=subsystem.tables,
 )

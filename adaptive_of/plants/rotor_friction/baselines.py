@@ -144,10 +144,10 @@ class InLoop:
         return {"r1": self.ref.r1, "r2": self.ref.r2}
 
     def command(self, raw: list[int], counts: list[int], x2: list[float], x1_counts: list[float]) -> list[float]:
-        u_max = self.spec.target.u_max
-        cmd = self.law.command(counts[0], x2[0], self.ref, 1.0 / self.spec.target.rate_hz)
-        cmd = min(max(cmd, -u_max), u_max) if math.isfinite(cmd) else 0.0
-        self.law.applied(dac(cmd, float(self.spec.target.dac_max)))  # what the DAC will apply
+        t = self.spec.target
+        cmd = self.law.command(counts[0], x2[0], self.ref, 1.0 / t.rate_hz)
+        cmd = min(max(cmd, t.u_low), t.u_max) if math.isfinite(cmd) else 0.0
+        self.law.applied(dac(cmd, float(t.dac_max), float(t.dac_min)))  # what the DAC will apply
         return [cmd]
 
     def after(self) -> dict[str, float]:

@@ -132,6 +132,7 @@ def build_divided(
     drift: Drift | None = None,
     gain: MeasuredGain | None = None,
     names: Mapping[str, Any] | None = None,
+    known: tuple[tuple[Callable[[ca.SX], ca.SX], float], ...] = (),
 ) -> Design:
     r"""Ch. 4's division by the unknown input gain b, with friction terms and position regressors: the one builder.
 
@@ -149,6 +150,8 @@ def build_divided(
     :math:`u = v/h(x_1)`, on the domain of x1 where h is non-zero (the design's ``domain``).
     ``names`` renames the parameters ``b``, ``c`` and the ``kappa`` tuple (where a user's
     unknown of another meaning has the name); the spec's unknowns are keyed by these names.
+    ``known`` holds position terms ``(rho, K)`` whose kappa/b is the known number K (the unknowns
+    cancel in it): the plant has :math:`+ K b \rho(x_1)` and the law :math:`- K \rho(x_1)`, no estimate.
     """
     names = names or {}
     bn, cn = names.get("b", "b"), names.get("c", "c")
@@ -158,6 +161,11 @@ def build_divided(
     x2 = b_.signal("x2", Role.UNMEASURED)
     z = b_.state("z")
     rho_sx = [b_.define(f"rho_{j}", "plant", r(x1), f"position regressor rho_{j}(x1)") for j, r in enumerate(rho, 1)]
+    known_sx = [
+        (b_.define(f"rho_known_{j}", "plant", r(x1), f"position term rho_known_{j}(x1), kappa/b known"),
+         b_.known(f"K_{j}", value))
+        for j, (r, value) in enumerate(known, 1)
+    ]  # fmt: skip
     N = int(has_c) + len(frictions) + len(rho_sx) + 1
     th_hat = [b_.state(f"theta_hat_{i}") for i in range(1, N + 1)]
     alpha = b_.known("alpha", spec.design["alpha"])
@@ -202,6 +210,7 @@ def build_divided(
     needed = [gam[i] * sgn_b * s * regressors[i] for i in range(N)]
     betas = [split_estimate(b_, str(i + 1), needed[i], refs, zdot) for i in range(N)]
     law = -sum((th_hat[i] + betas[i]) * regressors[i] for i in range(N))
+    law = law - sum((K * r for r, K in known_sx), ca.SX(0))  # the known terms, cancelled exactly
     D = ca.SX(0)
     if drift is not None:
         D = b_.define("D", "plant", drift.D(x1), "the known drift D(x1), cancelled in u")
@@ -215,6 +224,7 @@ def build_divided(
     b_.dynamics("x1", x2)
     fric = -sum((f[k] * g_of[k](x2) for k in range(len(frictions))), ca.SX(0))
     positions = sum((kap[j] * rho_sx[j] for j in range(len(rho_sx))), ca.SX(0))
+    positions = positions + sum((K * b * r for r, K in known_sx), ca.SX(0))  # kappa = K b: kappa/b = K known
     b_.dynamics("x2", -c * x2 + fric + positions + D + b * h * u)
     for i in range(1, N + 1):
         b_.dynamics(f"theta_hat_{i}", b_.placeholder(f"theta_hat_{i}_dot"), f"theta_hat_{i}_dot")

@@ -36,13 +36,13 @@ void aof_model_init(aof_model *m) {
   for (i = 0; i < NP; ++i) m->p[i] = p0[i];
 }
 
-/* The DAC of loop.c: round to the nearest code, saturate at +-DAC_MAX; a NaN gives 0. */
+/* The DAC of loop.c: round to the nearest code, saturate to [DAC_MIN, DAC_MAX]; a NaN gives 0. */
 static double dac(double u) {
   double code;
   if (u != u) return 0.0;
   code = floor(u + 0.5);
   if (code > AOF_FMU_DAC_MAX) code = AOF_FMU_DAC_MAX;
-  if (code < -AOF_FMU_DAC_MAX) code = -AOF_FMU_DAC_MAX;
+  if (code < AOF_FMU_DAC_MIN) code = AOF_FMU_DAC_MIN;
   return code;
 }
 
