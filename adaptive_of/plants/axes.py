@@ -100,16 +100,8 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
     refs = build_references(b, n)
     counts = [int(ax["c"] is not None) + len(ax["rho"]) + 1 for ax in axes]
     N = sum(counts)
-    th_hat = [b.state(f"theta_hat_{k + 1}") for k in range(N)]
-    alpha = b.known("alpha", spec.design["alpha"])
-    eta = b.known("eta", spec.design["eta"])
-    lam = b.known("lambda", spec.design["lambda"])
+    th_hat, (alpha, eta, lam), gam, (gains, sgn, damp, kap) = _parameters(b, spec, N)
     nu = b.known("nu", spec.design["nu"])
-    gam = [b.known(f"gamma_{k + 1}", g) for k, g in enumerate(spec.design["gamma"])]
-    gains = [b.unknown(ax["b"], spec.unknowns[ax["b"]]) for ax in axes]
-    sgn = [float(spec.unknowns[ax["b"]].sign) for ax in axes]
-    damp = [ca.SX(0) if ax["c"] is None else b.unknown(ax["c"], spec.unknowns[ax["c"]]) for ax in axes]
-    kap = [[b.unknown(k, spec.unknowns[k]) for k in ax["kappa"]] for ax in axes]
     b.notes.append(
         "several axes with unknown input gains: Ch. 4's I&I split would meet d beta_ij/d x1[k] x2[k] for each other "
         "axis k a regressor of axis i depends on (an unmeasured velocity); Ch. 3's filtered states give the "
@@ -248,15 +240,7 @@ def build_direct(spec: Spec, meanings: tuple[str, ...]) -> Design:
     known = [(i, _regressor(spec, text, x1, i + 1), value) for i, ax in enumerate(axes)
              for text, value in ax.get("rho_known", ())]  # fmt: skip
     N = sum(counts)
-    th_hat = [b.state(f"theta_hat_{k + 1}") for k in range(N)]
-    alpha = b.known("alpha", spec.design["alpha"])
-    eta = b.known("eta", spec.design["eta"])
-    lam = b.known("lambda", spec.design["lambda"])
-    gam = [b.known(f"gamma_{k + 1}", g) for k, g in enumerate(spec.design["gamma"])]
-    gains = [b.unknown(ax["b"], spec.unknowns[ax["b"]]) for ax in axes]
-    sgn = [float(spec.unknowns[ax["b"]].sign) for ax in axes]
-    damp = [ca.SX(0) if ax["c"] is None else b.unknown(ax["c"], spec.unknowns[ax["c"]]) for ax in axes]
-    kap = [[b.unknown(k, spec.unknowns[k]) for k in ax["kappa"]] for ax in axes]
+    th_hat, (alpha, eta, lam), gam, (gains, sgn, damp, kap) = _parameters(b, spec, N)
     weight = [[b.unknown(fr["unknown"], spec.unknowns[fr["unknown"]]) for fr in ax["frictions"]] for ax in axes]
     var = ca.SX.sym("x")
     shapes = [[_shape(spec, fr, i + 1) for fr in ax["frictions"]] for i, ax in enumerate(axes)]
@@ -331,6 +315,19 @@ def build_direct(spec: Spec, meanings: tuple[str, ...]) -> Design:
         [(f"theta_{k + 1}", th_hat[k] + betas[k], needed[k], "4.32-4.34", star[k], meanings[k]) for k in range(N)],
     )
     return b.finish(lyap, estimates, tuple(certificate), constraints(spec))
+
+
+def _parameters(b: DesignBuilder, spec: Spec, N: int) -> tuple:
+    """The N estimates' states, alpha, eta, lambda, the gammas, and per axis b_i, sgn(b_i), c_i and the kappa_ij."""
+    axes = spec.plant["axes"]
+    th_hat = [b.state(f"theta_hat_{k + 1}") for k in range(N)]
+    numbers = tuple(b.known(k, spec.design[k]) for k in ("alpha", "eta", "lambda"))
+    gam = [b.known(f"gamma_{k + 1}", g) for k, g in enumerate(spec.design["gamma"])]
+    gains = [b.unknown(ax["b"], spec.unknowns[ax["b"]]) for ax in axes]
+    sgn = [float(spec.unknowns[ax["b"]].sign) for ax in axes]
+    damp = [ca.SX(0) if ax["c"] is None else b.unknown(ax["c"], spec.unknowns[ax["c"]]) for ax in axes]
+    kap = [[b.unknown(k, spec.unknowns[k]) for k in ax["kappa"]] for ax in axes]
+    return th_hat, numbers, gam, (gains, sgn, damp, kap)
 
 
 def _g_text(fr: dict) -> str:

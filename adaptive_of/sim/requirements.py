@@ -47,11 +47,12 @@ def position_error(traj: Any) -> tuple[np.ndarray, float]:
     cpu = traj.counts_per_unit
     zero = np.zeros_like(c["t"])
     if "counts" in c or "counts_1" in c:  # the encoder's reading against each axis's reference, the worst axis
-        counts = traj.series("counts")
-        errs = [np.abs(k - np.floor(_or(traj.reference("r1", i), zero) * cpu)) for i, k in enumerate(counts)]
+        counts = [c["counts"]] if "counts" in c else [c[f"counts_{i}"] for i in range(1, len(c) + 1)
+                                                      if f"counts_{i}" in c]  # fmt: skip
+        errs = [np.abs(k - np.floor(_or(_reference(traj, "r1", i), zero) * cpu)) for i, k in enumerate(counts)]
         return np.max(np.vstack(errs), axis=0), cpu
     xs = traj.series("x1")
-    errs = [np.abs(x - _or(traj.reference("r1", i), 0.0)) for i, x in enumerate(xs)]
+    errs = [np.abs(x - _or(_reference(traj, "r1", i), 0.0)) for i, x in enumerate(xs)]
     return np.max(np.vstack(errs), axis=0) * cpu, cpu
 
 
@@ -59,9 +60,17 @@ def _or(value: Any, default: Any) -> Any:
     return default if value is None else value
 
 
+def _reference(traj: Any, name: str, i: int) -> np.ndarray | None:
+    """Axis i's reference column (``r1``, or ``r1_<i+1>`` on several axes), from the run's columns; None: none."""
+    c = traj.columns
+    if name in c:
+        return c[name]
+    return c.get(f"{name}_{i + 1}")
+
+
 def velocity_error(traj: Any) -> np.ndarray:
     """|x2 - r2| per row (the true velocity), the largest over the positions."""
-    return np.max(np.abs(np.vstack([x - _or(traj.reference("r2", i), 0.0) for i, x in enumerate(traj.series("x2"))])),
+    return np.max(np.abs(np.vstack([x - _or(_reference(traj, "r2", i), 0.0) for i, x in enumerate(traj.series("x2"))])),
                   axis=0)  # fmt: skip
 
 

@@ -150,7 +150,8 @@ def _check_positions(initial: dict, reference: Reference, target: Target | None,
     x1 = initial.get("x1") if isinstance(initial, dict) else None
     values = [("initial.x1", v) for v in (x1 if isinstance(x1, tuple) else (x1,)) if isinstance(v, (int, float))]
     if reference.kind == "step" and reference.of == "position" and reference.value is not None:
-        values.append(("reference.value", reference.value))
+        per_axis = reference.value if isinstance(reference.value, tuple) else (reference.value,)  # one per axis
+        values += [("reference.value", v) for v in per_axis]
     for key, v in values:
         if not abs(v * cpu) < MAX_POSITION_COUNTS:
             raise SpecError(
