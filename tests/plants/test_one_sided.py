@@ -58,7 +58,11 @@ def _authority(d) -> str:
     return next(p for p in checks["constraints"].detail.split("; authority: ")[1:]) if d.checks else ""
 
 
-def test_the_authority_constraint_states_the_holding_command_s_range_and_the_authority_left():
+def test_the_authority_constraint_states_the_holding_command_s_range_and_the_authority_left(cli, tmp_path):
+    path = tmp_path / "quad.toml"
+    path.write_text(_quad(setpoint=1.0))
+    rc, out, err = cli("derive", str(path))
+    assert rc == 0 and "PASS constraints:" in out and "authority: u_min < u_hold < u_max" in out, err
     d = aof.derive(aof.parse_spec(_quad(setpoint=1.0)))
     assert d.passed and len(d.checks) == 5, d.failed
     # independently: u_hold = m g + w r over m in [0.5, 0.9], w in [0, 0.1] at r = 1 m
