@@ -231,7 +231,12 @@ def filter_laws(
 def build(spec: Spec) -> Design:
     """Derive the Ch. 3 filtered-state design (3.61-3.71) symbolically."""
     if spec.reference.kind != "none":
-        raise SpecError("tracking is not implemented for the coupled class", spec.source, "reference")
+        raise SpecError(
+            "tracking is not implemented for the coupled class (Ch. 3 with unit input gains and W_hat); several "
+            "axes track by procedure axes of class equations, each gain an unknown of known sign",
+            spec.source,
+            "reference",
+        )
     n = spec.plant["n"]
     b = DesignBuilder(spec)
     x1 = b.signal("x1", Role.MEASURED, n)
