@@ -639,9 +639,18 @@ def target_header(step: Step, spec: Spec, model: PlantModel, plant: ca.Function)
     )
 
 
-def binding_header(step: Step, spec: Spec, real: str) -> str:
-    """Generic names for the target loop: ``aof_state``, ``aof_init``, ``AOF_STEP``, sizes and names."""
+def binding_header(step: Step, spec: Spec, real: str, fixed: object = None) -> str:
+    """Generic names for the target loop: ``aof_state``, ``aof_init``, ``AOF_STEP``, sizes and names.
+
+    ``fixed`` (a fixed-point step) makes the logged values its integers scaled by their formats.
+    """
     P, p = step.prefix.upper(), step.prefix
+    if fixed is None:
+        values = _block("binding_values.h.tmpl")
+    else:
+        values = _block("fixed/binding_values.h.tmpl", P=P, real=real,
+                        est_len=f"{P}_NEST" if step.est_names else 1,
+                        beta_len=f"{P}_NBETA" if step.function.size1_out("beta") else 1)  # fmt: skip
     r2 = step.state_names.index("r2_dev") if "r2_dev" in step.state_names else -1
     x2_0 = spec.initial["x2"]
     nv = len(x2_0) if isinstance(x2_0, tuple) else 1
@@ -659,6 +668,7 @@ def binding_header(step: Step, spec: Spec, real: str) -> str:
         r2_index=r2,
         r2_offset=repr(float(step.r2_offset)),
         shape=shape,
+        values=values,
     )
 
 

@@ -61,6 +61,8 @@ class Step:
     domain: tuple[int, int] | None = None
     commands: int | None = None  # number of commands when it is not ny (a quaternion measured, 3 torques)
     u_min: float | None = None  # the lowest command in DAC counts (the generated C's U_MIN); None: -u_max
+    #: the Function before tanh and ln cosh shared one expm1 (a libm saving): the fixed-point step's graph
+    graph: ca.Function | None = None
 
     @property
     def u_lo(self) -> float:
@@ -231,6 +233,7 @@ def build_step(design: Design) -> Step:
     xc_lo, xc_hi = ca.vertcat(*lo), ca.vertcat(*hi)
     name = f"{spec.name}_law"
     fun = ca.Function(name, [y, xc], [u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi], list(INPUTS), list(OUTPUTS))
+    graph = fun
     fun = share_exp(fun)  # tanh and ln cosh of one argument: one expm1 (the twin evaluates this Function too)
     est_names = tuple(n for n, _ in estimates)
     x0 = tuple(initial_value(design, n) - (r2_offset if n == "r2_dev" else 0.0) for n in states)
@@ -246,7 +249,7 @@ def build_step(design: Design) -> Step:
     return Step(
         spec.name, fun, tuple(states), x0, est_names, dt, u_max, position0, r1_tracked, r2_offset, cpu, u_per_dac,
         box is not None, domain_counts(design.domain, cpu), None if nu == ny else nu,
-        None if target.symmetric else float(target.dac_min),
+        None if target.symmetric else float(target.dac_min), graph,
     )  # fmt: skip
 
 

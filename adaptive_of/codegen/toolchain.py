@@ -159,7 +159,7 @@ def build_loop(generated: Generated, cc: str | None = None, program: str = "loop
     key = _digest([generated], f"{cc}\0{real}\0{program}")
     root = cache_root()
     entry = root / key
-    name = f"{prefix}_{program}" + ("_float" if real == "float" else "")
+    name = f"{prefix}_{program}" + ("" if real == "double" else f"_{real}")
     exe = entry / name
     if verified(exe):
         return exe

@@ -15,6 +15,8 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
+from ..codegen.fixed_sources import generate_fixed
+from ..codegen.fixed_step import FixedStep
 from ..codegen.sources import generate
 from ..codegen.step import Step, build_step, initial_value
 from ..codegen.toolchain import build_loop
@@ -393,28 +395,35 @@ def loop_trajectory(design: Design, step: Step, mode: str, raw: dict, stats: Loo
     return trajectory(design, mode, cols, step, stats=stats.scaled(step.u_per_dac), every=stats.every)
 
 
-def discrete(design: Design, t_end: float, every: int | None = None) -> Trajectory:
+def discrete(design: Design, t_end: float, every: int | None = None, fixed: FixedStep | None = None) -> Trajectory:
     """The generated step's Python twin at the target rate, with encoder, DAC and the RK4 plant.
 
     ``every``: a row every that many samples (1: every sample); None: about :data:`loop.MAX_ROWS` rows.
+    ``fixed``: the fixed-point step's twin instead of the floating-point one.
     """
     spec = design.spec
-    step = build_step(design)
+    step = build_step(design) if fixed is None else fixed.step
     check_t_end(t_end, spec.target.rate_hz)
     model = plants.get(spec.plant_class).model(spec)
     prog = Progress(f"simulate {spec.name} discrete", t_end, t_end * spec.target.rate_hz * 1e-4)
-    raw, stats = loop.run(loop.DesignController(step), model, spec, t_end, every=every, progress=prog.update,
+    ctl = loop.DesignController(step, fixed=fixed)
+    raw, stats = loop.run(ctl, model, spec, t_end, every=every, progress=prog.update,
                           deadline=time.monotonic() + time_budget(t_end))  # fmt: skip
     if stats.why:
         stats = replace(stats, why=f"the run's time budget of {time_budget(t_end):g} s ran out")
     return loop_trajectory(design, step, "discrete", raw, stats)
 
 
-def c_program(design: Design, real: str = "double", program: str = "loop") -> Path:
-    """The built C target loop (or ``program="batch"``: the Monte Carlo batch) of a design, compiled once and cached."""
+def c_program(design: Design, real: str = "double", program: str = "loop", fixed: FixedStep | None = None) -> Path:
+    """The built C target loop (or ``program="batch"``: the Monte Carlo batch) of a design, compiled once and cached.
+
+    ``fixed``: the loop around that fixed-point step (``real`` is then its word, ``q31``).
+    """
     spec = design.spec
-    step = build_step(design)
     model = plants.get(spec.plant_class).model(spec)
+    if fixed is not None:
+        return build_loop(generate_fixed(fixed, spec, model), program=program)
+    step = build_step(design)
     return build_loop(generate(step, spec, real, model), program=program)
 
 
@@ -459,25 +468,29 @@ def exit_status(code: int) -> str:
     return f"exit {code}"
 
 
-def c_loop(design: Design, t_end: float, every: int | None = None) -> Trajectory:
+def c_loop(design: Design, t_end: float, every: int | None = None, fixed: FixedStep | None = None) -> Trajectory:
     """Generate the C, build the package's target loop around it (cached), run it and read its CSV.
 
     ``every``: a row every that many samples (1: every sample); None: about :data:`loop.MAX_ROWS` rows.
+    ``fixed``: the loop of that fixed-point step.
     """
     spec = design.spec
-    step = build_step(design)
+    step = build_step(design) if fixed is None else fixed.step
     check_t_end(t_end, spec.target.rate_hz)
-    exe = c_program(design)
+    exe = c_program(design, fixed=fixed)
     raw, stats = run_c(exe, t_end, every or loop.decimation(t_end, spec.target.rate_hz))
     return loop_trajectory(design, step, "c", raw, stats)
 
 
-def simulate(design: Design, mode: str, t_end: float, every: int | None = None) -> Trajectory:
+def simulate(
+    design: Design, mode: str, t_end: float, every: int | None = None, fixed: FixedStep | None = None
+) -> Trajectory:
     """Run one mode (``continuous``, ``discrete`` or ``c``) of a design.
 
     ``every`` (the loop modes only): a row every that many samples, 1 for every sample (the MCU
     replay needs them all, whatever the rate); None: decimated to about :data:`loop.MAX_ROWS`
-    rows, so that memory does not grow with t_end.
+    rows, so that memory does not grow with t_end. ``fixed`` (the loop modes only): run that
+    fixed-point step (:func:`adaptive_of.codegen.fixed_step.plan`) instead of the floating-point one.
 
     Raises
     ------
@@ -496,7 +509,7 @@ def simulate(design: Design, mode: str, t_end: float, every: int | None = None) 
         raise SpecError(f"mode {mode} simulates the embedded target: the spec needs a [target] table",
                         design.spec.source, "target")  # fmt: skip
     if mode == "discrete":
-        return discrete(design, t_end, every)
+        return discrete(design, t_end, every, fixed)
     if mode == "c":
-        return c_loop(design, t_end, every)
+        return c_loop(design, t_end, every, fixed)
     raise SpecError(f"unknown mode {mode!r}; modes: {', '.join(MODES)}")

@@ -19,6 +19,7 @@ from typing import Protocol
 
 import numpy as np
 
+from ..codegen.fixed_step import FixedController, FixedStep
 from ..codegen.sources import SUBSTEPS, plant_function, plant_substeps
 from ..codegen.step import Controller, Step
 from ..core.quantize import beyond, dac
@@ -146,14 +147,17 @@ def wrap32(counts: int, mask: int = 0xFFFFFFFF) -> int:
 
 @dataclass
 class DesignController:
-    """The generated step's Python twin in the loop."""
+    """The generated step's Python twin in the loop (``fixed``: the fixed-point step's, integer for integer)."""
 
     step_: Step
     ctl: Controller = field(init=False)
     quantize: bool = True
+    fixed: FixedStep | None = None
 
     def __post_init__(self) -> None:
-        self.ctl = Controller.start(self.step_)
+        self.ctl = Controller.start(self.step_) if self.fixed is None else FixedController.start(self.fixed)
+        if self.fixed is not None and not self.quantize:
+            raise ValueError("the fixed-point step reads the encoder's counts: it has no unquantised run")
 
     def command(self, raw: list[int], counts: list[int], x2: list[float], x1_counts: list[float]) -> list[float]:
         if self.quantize:

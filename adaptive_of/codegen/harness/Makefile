@@ -1,6 +1,7 @@
 # Build the fixed-step target loop around a generated controller, with the strict flags.
 #   make -C <this folder> DESIGN=mine GEN=/path/to/generated [BUILD=...]
-# GEN holds <design>_double/ and <design>_float/ as `adaptive-of codegen` writes them.
+# GEN holds <design>_double/ and <design>_float/ as `adaptive-of codegen` writes them (and <design>_q31/
+# for `make .../<design>_loop_q31`, the fixed-point controller: `adaptive-of codegen <design> --real q31`).
 DESIGN ?= cmg_rotor
 GEN ?= ../generated
 BUILD ?= build
@@ -14,6 +15,7 @@ LDLIBS = -lm
 
 DOUBLE_DIR = $(GEN)/$(DESIGN)_double
 FLOAT_DIR = $(GEN)/$(DESIGN)_float
+Q31_DIR = $(GEN)/$(DESIGN)_q31
 LOOP = $(HARNESS)/loop.c
 LOOP_IO = $(HARNESS)/loop_io.h
 BATCH = $(HARNESS)/batch.c
@@ -30,6 +32,11 @@ $(BUILD)/$(DESIGN)_loop: $(LOOP) $(LOOP_IO) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_
 $(BUILD)/$(DESIGN)_loop_float: $(LOOP) $(LOOP_IO) $(wildcard $(FLOAT_DIR)/* $(FLOAT_DIR)/sim/*) | $(BUILD)
 	$(CC) $(STRICT) -Wdouble-promotion $(CFLAGS) -I$(FLOAT_DIR) -I$(FLOAT_DIR)/sim -o $@ $(LOOP) \
 	  $(FLOAT_DIR)/$(DESIGN).c $(FLOAT_DIR)/$(DESIGN)_law.c $(FLOAT_DIR)/sim/$(DESIGN)_plant.c $(LDLIBS)
+
+# the fixed-point controller (integers only) in the same loop
+$(BUILD)/$(DESIGN)_loop_q31: $(LOOP) $(LOOP_IO) $(wildcard $(Q31_DIR)/* $(Q31_DIR)/sim/*) | $(BUILD)
+	$(CC) $(STRICT) $(CFLAGS) -I$(Q31_DIR) -I$(Q31_DIR)/sim -o $@ $(LOOP) \
+	  $(Q31_DIR)/$(DESIGN).c $(Q31_DIR)/$(DESIGN)_law.c $(Q31_DIR)/sim/$(DESIGN)_plant.c $(LDLIBS)
 
 # the Monte Carlo batch (harness/batch.c): many runs of the same loop in one process, metrics in C
 $(BUILD)/$(DESIGN)_batch: $(BATCH) $(LOOP_IO) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_DIR)/sim/*) | $(BUILD)

@@ -104,13 +104,13 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
       int64_t noise = o->sigma > 0.0 ? (int64_t)floor(o->sigma * gauss(&rng) + 0.5) : 0;
       raw[i] = read_encoder(x[i], noise, &counts[i], 0xFFFFFFFFu, 0);
     }
-    r1 = (double)ctl.r1_int + (double)ctl.r1_frac;
-    r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + (double)ctl.xc[AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0] : 0.0;
-    for (i = 0; i < AOF_NX; ++i) xc[i] = (double)ctl.xc[i];
+    r1 = AOF_R1_VALUE(&ctl);
+    r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + AOF_XC_VALUE(&ctl, AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0) : 0.0;
+    for (i = 0; i < AOF_NX; ++i) xc[i] = AOF_XC_VALUE(&ctl, i);
     AOF_STEP(&ctl, raw, cmd);
     for (i = 0; i < NU; ++i) {
       double un = fabs(AOF_U_UNSAT(&ctl, i));
-      u[i] = write_dac((double)cmd[i]) * AOF_U_PER_DAC;
+      u[i] = write_dac(AOF_CMD_VALUE(cmd[i])) * AOF_U_PER_DAC;
       if (beyond_dac(AOF_U_UNSAT(&ctl, i))) ++saturated;
       if (un > max_u) max_u = un;
     }
@@ -135,10 +135,10 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
         for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
         for (i = 0; i < NY + NV; ++i) row[m++] = x[i];
         for (i = 0; i < NU; ++i) row[m++] = u[i];
-        for (i = 0; i < NU; ++i) row[m++] = (double)cmd[i];
+        for (i = 0; i < NU; ++i) row[m++] = AOF_CMD_VALUE(cmd[i]);
         for (i = 0; i < NU; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
-        for (i = 0; i < AOF_NEST; ++i) row[m++] = (double)ctl.est[i];
-        for (i = 0; i < AOF_NBETA; ++i) row[m++] = (double)ctl.beta[i];
+        for (i = 0; i < AOF_NEST; ++i) row[m++] = AOF_EST_VALUE(&ctl, i);
+        for (i = 0; i < AOF_NBETA; ++i) row[m++] = AOF_BETA_VALUE(&ctl, i);
         row[m++] = (double)ctl.fault;
         row[m++] = r1;
         row[m++] = r2;
@@ -154,8 +154,8 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
         for (i = 0; i < NY; ++i) acc += fabs((double)counts[i]);
         for (i = 0; i < NY + NV; ++i) acc += fabs(x[i]);
         for (i = 0; i < NU; ++i) acc += fabs(u[i]) + fabs(AOF_U_UNSAT(&ctl, i) * AOF_U_PER_DAC);
-        for (i = 0; i < AOF_NEST; ++i) acc += fabs((double)ctl.est[i]);
-        for (i = 0; i < AOF_NBETA; ++i) acc += fabs((double)ctl.beta[i]);
+        for (i = 0; i < AOF_NEST; ++i) acc += fabs(AOF_EST_VALUE(&ctl, i));
+        for (i = 0; i < AOF_NBETA; ++i) acc += fabs(AOF_BETA_VALUE(&ctl, i));
         for (i = 0; i < AOF_NX; ++i) acc += fabs(xc[i]);
         if (!(acc <= DIVERGED)) {
           ok &= fabs(r1c) <= DIVERGED;
@@ -166,8 +166,8 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
             ok &= fabs(u[i]) <= DIVERGED;
             ok &= fabs(AOF_U_UNSAT(&ctl, i) * AOF_U_PER_DAC) <= DIVERGED;
           }
-          for (i = 0; i < AOF_NEST; ++i) ok &= fabs((double)ctl.est[i]) <= DIVERGED;
-          for (i = 0; i < AOF_NBETA; ++i) ok &= fabs((double)ctl.beta[i]) <= DIVERGED;
+          for (i = 0; i < AOF_NEST; ++i) ok &= fabs(AOF_EST_VALUE(&ctl, i)) <= DIVERGED;
+          for (i = 0; i < AOF_NBETA; ++i) ok &= fabs(AOF_BETA_VALUE(&ctl, i)) <= DIVERGED;
           for (i = 0; i < AOF_NX; ++i) ok &= fabs(xc[i]) <= DIVERGED;
           if (!ok) bad_at = t;
         }
@@ -188,7 +188,7 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
       ++rows;
       x2_max = nanmax(x2_max, x[NY]);
       r2_end = r2c;
-      for (i = 0; i < AOF_NEST; ++i) est[i] = (double)ctl.est[i];
+      for (i = 0; i < AOF_NEST; ++i) est[i] = AOF_EST_VALUE(&ctl, i);
     }
     for (i = 0; i < NY + NV; ++i) bad = bad || !(fabs(x[i]) <= DIVERGED);
     if (bad) {

@@ -135,13 +135,13 @@ int main(int argc, char **argv) {
       raw[i] = read_encoder(x[i], noise, &counts[i], mask, offset);
     }
     /* the sample's reference and states, before the step advances them */
-    r1 = (double)ctl.r1_int + (double)ctl.r1_frac;
-    r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + (double)ctl.xc[AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0] : 0.0;
-    for (i = 0; i < AOF_NX; ++i) xc[i] = (double)ctl.xc[i];
+    r1 = AOF_R1_VALUE(&ctl);
+    r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + AOF_XC_VALUE(&ctl, AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0) : 0.0;
+    for (i = 0; i < AOF_NX; ++i) xc[i] = AOF_XC_VALUE(&ctl, i);
     AOF_STEP(&ctl, raw, cmd);
     for (i = 0; i < NU; ++i) {
       double un = fabs(AOF_U_UNSAT(&ctl, i));
-      u[i] = write_dac((double)cmd[i]) * AOF_U_PER_DAC;
+      u[i] = write_dac(AOF_CMD_VALUE(cmd[i])) * AOF_U_PER_DAC;
       if (beyond_dac(AOF_U_UNSAT(&ctl, i))) ++saturated;
       if (un > max_u) max_u = un;
     }
@@ -165,10 +165,10 @@ int main(int argc, char **argv) {
       for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
       for (i = 0; i < NY + NV; ++i) row[m++] = x[i];
       for (i = 0; i < NU; ++i) row[m++] = u[i];
-      for (i = 0; i < NU; ++i) row[m++] = (double)cmd[i];
+      for (i = 0; i < NU; ++i) row[m++] = AOF_CMD_VALUE(cmd[i]);
       for (i = 0; i < NU; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
-      for (i = 0; i < AOF_NEST; ++i) row[m++] = (double)ctl.est[i];
-      for (i = 0; i < AOF_NBETA; ++i) row[m++] = (double)ctl.beta[i];
+      for (i = 0; i < AOF_NEST; ++i) row[m++] = AOF_EST_VALUE(&ctl, i);
+      for (i = 0; i < AOF_NBETA; ++i) row[m++] = AOF_BETA_VALUE(&ctl, i);
       row[m++] = (double)ctl.fault;
       row[m++] = r1;
       row[m++] = r2;
@@ -179,10 +179,10 @@ int main(int argc, char **argv) {
       for (i = 0; i < NY; ++i) printf(",%lld", (long long)counts[i]);
       for (i = 0; i < NY + NV; ++i) printf(",%.17g", x[i]);
       for (i = 0; i < NU; ++i) printf(",%.17g", u[i]);
-      for (i = 0; i < NU; ++i) printf(",%.17g", (double)cmd[i]);
+      for (i = 0; i < NU; ++i) printf(",%.17g", AOF_CMD_VALUE(cmd[i]));
       for (i = 0; i < NU; ++i) printf(",%.17g", AOF_U_UNSAT(&ctl, i));
-      for (i = 0; i < AOF_NEST; ++i) printf(",%.17g", (double)ctl.est[i]);
-      for (i = 0; i < AOF_NBETA; ++i) printf(",%.17g", (double)ctl.beta[i]);
+      for (i = 0; i < AOF_NEST; ++i) printf(",%.17g", AOF_EST_VALUE(&ctl, i));
+      for (i = 0; i < AOF_NBETA; ++i) printf(",%.17g", AOF_BETA_VALUE(&ctl, i));
       printf(",%u,%.17g,%.17g", (unsigned)ctl.fault, r1, r2);
       for (i = 0; i < AOF_NX; ++i) printf(",%.17g", xc[i]);
       printf("\n");
