@@ -250,7 +250,10 @@ def _mcu(args: argparse.Namespace) -> int:
     report = run_mcu(args.design, cpu=args.cpu, t_end=args.t_end)
     print(escape.json_text(report.as_dict()) if args.json else report.text())
     # exit 0 when every command is bit-identical, or the differences stay below 1e-3 counts
-    # (each explained by the libm ulp table in the report)
+    # (each explained by the libm ulp table in the report); a fixed-point step must also equal its
+    # Python twin and call no floating-point helper
+    if report.twin_bitexact_steps is not None and (report.twin_bitexact_steps != report.steps or report.float_helpers):
+        return 1
     return 0 if report.bitexact or report.max_abs_u_diff < 1e-3 else 1
 
 
@@ -406,7 +409,8 @@ def parser() -> argparse.ArgumentParser:
     b.set_defaults(run=_bench)
     m = sub.add_parser("mcu", help="build the controller for a Cortex-M, run it under QEMU, compare with the host")
     m.add_argument("design", metavar="NAME|PATH", help=design_help)
-    m.add_argument("--cpu", choices=("cortex-m4f", "cortex-m7d"), default="cortex-m4f")
+    m.add_argument("--cpu", choices=("cortex-m4f", "cortex-m7d", "cortex-m0", "m4f", "m7d", "m0"), default="cortex-m4f",
+                   help="cortex-m4f (float), cortex-m7d (double) or cortex-m0 (q31, integers only)")  # fmt: skip
     m.add_argument("--t-end", type=float, default=20.0, metavar="S", help="replayed seconds (default 20)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
     m.set_defaults(run=_mcu)

@@ -212,6 +212,44 @@ def _chebyshev_fit(name: str, mid: np.ndarray, w: float, d: int) -> np.ndarray:
     return np.linalg.solve(V[None, :, :], vals[:, :, None])[:, :, 0]
 
 
+def _arb_fit(name: str, mid: float, w: float, d: int) -> list:
+    """The degree-d Chebyshev interpolant of ``f(mid + w u)`` on [-1/2, 1/2], monomial coefficients in u, in Arb.
+
+    Deterministic on every machine (no LAPACK, no libm): the coefficients the table rounds to integers
+    come from here, so that the same spec gives the same C everywhere.
+    """
+    fl = _arb()
+    n = d + 1
+    pi = fl.arb.pi()
+    xs = [((2 * j + 1) * pi / (2 * n)).cos() for j in range(n)]  # nodes in [-1, 1]; u = x / 2
+    fs = [value(name, fl.arb(mid) + fl.arb(w) * x / 2) for x in xs]
+    # Chebyshev coefficients a_k = (2/n) sum_j f_j T_k(x_j), a_0 halved
+    a = []
+    for k in range(n):
+        total = fl.arb(0)
+        for x, f in zip(xs, fs, strict=True):
+            total += f * (k * x.acos()).cos()
+        a.append(total * 2 / n / (2 if k == 0 else 1))
+    # T_k(2u) as monomials in u: T_0 = 1, T_1 = 2u, T_(k+1) = 4u T_k - T_(k-1)
+    T = [[fl.arb(1)], [fl.arb(0), fl.arb(2)]]
+    for k in range(1, n - 1):
+        nxt = [fl.arb(0)] + [4 * c for c in T[k]]
+        for i, c in enumerate(T[k - 1]):
+            nxt[i] -= c
+        T.append(nxt)
+    coeffs = [fl.arb(0)] * n
+    for k in range(n):
+        for i, c in enumerate(T[k]):
+            coeffs[i] += a[k] * c
+    return coeffs
+
+
+def _nearest(x) -> int:  # noqa: ANN001 - an Arb ball: the integer nearest its midpoint (half up)
+    m = x.mid()
+    f = m.floor()
+    return int(f.unique_fmpz()) + (1 if m - f >= 0.5 else 0)
+
+
 def _estimate(name: str, mid: np.ndarray, w: float, coeffs: np.ndarray) -> float:
     """The largest |p - f| on a fine grid (double precision): the search's estimate, not the proof."""
     u = np.linspace(-0.5, 0.5, 65)

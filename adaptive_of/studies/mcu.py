@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from ..codegen import flags
+from ..codegen.fixed_step import WORDS
 from ..core.errors import AdaptiveOfError, MissingToolError, SpecError
 
 HARNESS = flags.HARNESS / "mcu"
@@ -72,7 +73,16 @@ CPUS = {
     "cortex-m7d": Cpu(
         "cortex-m7d", "double", "mps2-an500", ("-mcpu=cortex-m7", "-mthumb", "-mfpu=fpv5-d16", "-mfloat-abi=hard")
     ),
+    # ARMv6-M code (the M0/M0+ instruction set, no FPU, no 32 x 32 -> 64 multiply) on the Cortex-M3 board:
+    # QEMU's only M0 board (microbit) has 16 KiB of RAM; the image's ELF attributes are checked to be v6-M
+    "cortex-m0": Cpu("cortex-m0", "q31", "mps2-an385", ("-mcpu=cortex-m0", "-mthumb", "-mfloat-abi=soft")),
 }
+#: Short names accepted for the targets.
+ALIASES = {"m0": "cortex-m0", "m4f": "cortex-m4f", "m7d": "cortex-m7d"}
+#: The software floating-point helpers of libgcc: none may be called by a fixed-point controller.
+FLOAT_HELPER = re.compile(
+    r"^__aeabi_[fd]|^__(?:add|sub|mul|div|neg|fix|float|extend|trunc|cmp|eq|ne|lt|le|gt|ge|un)[sdt]f"
+)
 
 
 @dataclass(frozen=True, eq=False)
@@ -166,6 +176,10 @@ class McuReport:
     qemu_seconds: float
     notes: tuple[str, ...] = field(default=())
     elf_attributes: str = field(default="", repr=False)  # arm-none-eabi-readelf -A of the image, as read
+    float_helpers: tuple[str, ...] = field(default=())  # software floating-point helpers the controller calls
+    twin_bitexact_steps: int | None = None  # samples whose command equals the Python twin's (fixed point)
+    cpu_arch: str = ""  # Tag_CPU_arch of the image
+    u_frac: int | None = None  # fraction bits of a fixed-point command
 
     @property
     def bitexact(self) -> bool:
@@ -201,6 +215,22 @@ class McuReport:
             f"  counts: {self.counts_source}",
             f"  commands: {self.u_bitexact_steps}/{self.steps} bit-identical to the host {self.real} build"
             f" ({exact}; max |du| {self.max_abs_u_diff:.3g} counts)",
+            *(
+                [
+                    f"  commands: {self.twin_bitexact_steps}/{self.steps} bit-identical to the Python twin of the"
+                    f" {self.real} step (Q{self.u_frac} integers)"
+                ]
+                if self.twin_bitexact_steps is not None
+                else []
+            ),
+            *(
+                [
+                    f"  instruction set: {self.cpu_arch} (the image's ELF attributes); software floating-point helpers"
+                    f" called by the controller: {', '.join(self.float_helpers) or 'none'}"
+                ]
+                if self.cpu_arch
+                else []
+            ),
             f"  instructions per step: min {ins['min']:.0f}, median {ins['median']:.0f}, max {ins['max']:.0f},"
             f" mean {ins['mean']:.1f} (QEMU -icount shift=0, SysTick; overhead of an empty call,"
             f" {self.overhead_insns:.1f}, subtracted; resolution {self.resolution_insns:g})",
@@ -253,7 +283,10 @@ def compare(
     """
     if len(host_bits) != len(target_bits):
         raise McuError(f"the target sent {len(target_bits)} commands, the host {len(host_bits)}")
-    ints, floats = (np.uint32, np.float32) if real == "float" else (np.uint64, np.float64)
+    if real in ("q31", "q15"):  # integers: the difference of the raw values (the caller scales them)
+        ints, floats = np.uint32, np.int32
+    else:
+        ints, floats = (np.uint32, np.float32) if real == "float" else (np.uint64, np.float64)
     h = np.asarray(host_bits, dtype=ints)
     t = np.asarray(target_bits, dtype=ints)
     same = h == t
@@ -292,7 +325,7 @@ def _run(cmd: list[str], cwd: Path, what: str, timeout: float = 120.0) -> str:
     return text
 
 
-def _counts(design: Any, t_end: float) -> tuple[np.ndarray, str]:
+def _counts(design: Any, t_end: float, fixed: Any = None) -> tuple[np.ndarray, str]:
     """Encoder counts per sample of the host loop, as the raw 32-bit counter the step reads.
 
     The loop logs every sample (``every=1``), whatever the rate: a simulation decimates a long
@@ -301,14 +334,15 @@ def _counts(design: Any, t_end: float) -> tuple[np.ndarray, str]:
     """
     from ..sim import runs
 
+    what = f" of the {fixed.real} controller" if fixed is not None else ""
     try:
-        counts = _count_columns(runs.simulate(design, "c", t_end, every=1))
-        source = "the host C loop (aof.simulate, mode c)"
+        counts = _count_columns(runs.simulate(design, "c", t_end, every=1, fixed=fixed))
+        source = f"the host C loop{what} (aof.simulate, mode c)"
     except (AdaptiveOfError, KeyError) as exc:
         if isinstance(exc, SpecError):
             raise
         # Where the C loop cannot be built, its Python twin, tested equal to it to the last bit.
-        counts = _count_columns(runs.simulate(design, "discrete", t_end, every=1))
+        counts = _count_columns(runs.simulate(design, "discrete", t_end, every=1, fixed=fixed))
         source = "the Python twin of the host loop (aof.simulate, mode discrete; the C loop failed here)"
     c = np.asarray(counts, dtype=np.float64)
     n = int(math.floor(t_end * design.spec.target.rate_hz + 0.5)) + 1
@@ -511,13 +545,24 @@ def run_mcu(design: Any, cpu: str = "cortex-m4f", t_end: float = 20.0) -> McuRep
     from ..pipeline.steps import as_derivation
 
     target, spec = _checked_inputs(design, cpu, t_end, as_spec)
+    cpu = ALIASES.get(cpu, cpu)
     tools = _Tools.find()
     proved = as_derivation(spec if isinstance(design, str | os.PathLike) else design)  # a name is read once
     if proved.failed:
         raise McuError(f"{spec.name}: refusing to build a controller that fails {', '.join(proved.failed)}")
     step = build_step(proved.design)
-    counts, source = _counts(proved.design, float(t_end))
-    gen = generate(step, spec, target.real)
+    fx = None
+    if target.real in WORDS:  # the fixed-point step over prove-c's envelope, and its own loop's counts
+        from ..codegen.fixed_sources import generate_fixed
+        from .fixedpoint import fixed_step
+
+        fx = fixed_step(proved, target.real)
+        step = fx.step
+        counts, source = _counts(proved.design, float(t_end), fx)
+        gen = generate_fixed(fx, spec)
+    else:
+        counts, source = _counts(proved.design, float(t_end))
+        gen = generate(step, spec, target.real)
     with tempfile.TemporaryDirectory(prefix="adaptive-of-mcu-") as tmp:
         d = Path(tmp)
         _write_sources(d, gen.files, step, counts)
@@ -529,14 +574,16 @@ def run_mcu(design: Any, cpu: str = "cortex-m4f", t_end: float = 20.0) -> McuRep
         mcu = _run([*build.board, "-icount", "shift=0", "-kernel", "replay.elf"], d, f"QEMU {target.machine}", timeout)
         qemu_seconds = time.perf_counter() - t1
         names, host_log, mcu_log = _libm_logs(d, tools, target, build, timeout)
-    return _report(spec, cpu, target, float(t_end), counts, source, build, host, mcu, names, host_log, mcu_log,
-                   qemu_seconds, step.nu)  # fmt: skip
+    report = _report(spec, cpu, target, float(t_end), counts, source, build, host, mcu, names, host_log, mcu_log,
+                     qemu_seconds, step.nu, fx)  # fmt: skip
+    return report
 
 
 def _checked_inputs(design: Any, cpu: str, t_end: float, load_spec: Any) -> tuple[Cpu, Any]:
     """The target and the spec, after every check of the arguments (bad input: SpecError before any build)."""
+    cpu = ALIASES.get(cpu, cpu)
     if cpu not in CPUS:
-        raise SpecError(f"unknown cpu {cpu!r}; choose one of {', '.join(CPUS)}")
+        raise SpecError(f"unknown cpu {cpu!r}; choose one of {', '.join(CPUS)} (or {', '.join(ALIASES)})")
     if isinstance(t_end, bool) or not isinstance(t_end, int | float) or not math.isfinite(t_end) or t_end <= 0:
         raise SpecError(f"t_end must be a positive number of seconds, got {t_end!r}")
     spec = load_spec(design)
@@ -697,6 +744,7 @@ def _libm_logs(d: Path, tools: _Tools, target: Cpu, build: _Build, timeout: floa
 def _report(  # noqa: PLR0913 - the one place the outputs meet
     spec: Any, cpu: str, target: Cpu, t_end: float, counts: np.ndarray, source: str, build: _Build,
     host: str, mcu: str, names: list[str], host_log: str, mcu_log: str, qemu_seconds: float, nu: int = 1,
+    fixed: Any = None,
 ) -> McuReport:  # fmt: skip
     """The figures of one replay from the programs' outputs."""
     h_arrays, h_scalars = _parse(host)
@@ -708,6 +756,14 @@ def _report(  # noqa: PLR0913 - the one place the outputs meet
     for f in build.calls:
         ulps.setdefault(f, {"host_calls": -1, "target_calls": -1, "compared": 0, "differing": 0, "max_ulp": 0})
     equal, max_diff, first = compare(h_arrays["u"], m_arrays["u"], target.real, nu)
+    twin_equal = None
+    if fixed is not None:
+        max_diff *= 2.0**-fixed.u_frac  # raw integers to DAC counts
+        twin = _twin_commands(fixed, counts)
+        target_u = np.asarray(m_arrays["u"], dtype=np.uint32).view(np.int32).reshape(len(counts), -1)
+        twin_equal = int(np.all(target_u == twin, axis=1).sum())
+    helpers = tuple(sorted(s for s in build.undefined if FLOAT_HELPER.search(s)))
+    arch = re.search(r"Tag_CPU_arch:\s*(\S+)", build.elf_attributes)
     ipt = QEMU_SPIN_INSNS / m["spin_ticks"]
     reps = m["reps"]
     overhead = statistics.median(m_arrays["e"]) * ipt / reps
@@ -762,4 +818,21 @@ def _report(  # noqa: PLR0913 - the one place the outputs meet
         qemu_seconds=qemu_seconds,
         notes=tuple(notes),
         elf_attributes=build.elf_attributes,
+        float_helpers=helpers,
+        twin_bitexact_steps=twin_equal,
+        cpu_arch=arch.group(1) if arch else "",
+        u_frac=fixed.u_frac if fixed is not None else None,
     )
+
+
+def _twin_commands(fixed: Any, counts: np.ndarray) -> np.ndarray:
+    """The Python twin's raw commands for the recorded counters, sample by sample."""
+    from ..codegen.fixed_step import FixedController
+
+    ctl = FixedController.start(fixed)
+    rows = np.asarray(counts).reshape(len(counts), -1)
+    out = np.empty((len(rows), fixed.step.nu), dtype=np.int64)
+    for k, row in enumerate(rows):
+        ctl.step([int(v) for v in row])
+        out[k] = ctl.raw_u
+    return out

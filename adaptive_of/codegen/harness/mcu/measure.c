@@ -11,5 +11,5 @@ void aof_empty_step(aof_state *s, const int32_t counts[AOF_NY], aof_real u[AOF_N
 void aof_spin(uint32_t n) {
   /* Two instructions per turn, written in assembly so the count does not depend on the
    * compiler. */
-  __asm__ volatile("1:\n\tsubs %0, %0, #1\n\tbne 1b" : "+r"(n) : : "cc");
+  __asm__ volatile(".syntax unified\n1:\n\tsubs %0, %0, #1\n\tbne 1b" : "+l"(n) : : "cc");
 }

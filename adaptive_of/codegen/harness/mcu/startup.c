@@ -40,10 +40,12 @@ void Default_Handler(void) { aof_exit(0); }
 
 void Reset_Handler(void) {
   uint32_t *src = __data_load, *dst = __data_start;
+#if defined(__ARM_FP)
   /* CPACR: full access to CP10 and CP11 before the first floating-point instruction;
-   * without it the first VLDR/VADD takes a UsageFault (NOCP). */
+   * without it the first VLDR/VADD takes a UsageFault (NOCP). A core without an FPU has no CPACR. */
   *(volatile uint32_t *)0xE000ED88u |= 0xFu << 20;
   __asm__ volatile("dsb\n\tisb" : : : "memory");
+#endif
   while (dst < __data_end) *dst++ = *src++;
   for (dst = __bss_start; dst < __bss_end;) *dst++ = 0u;
   initialise_monitor_handles(); /* newlib rdimon: stdout through semihosting */
