@@ -457,7 +457,8 @@ def parser() -> argparse.ArgumentParser:
     f.set_defaults(run=_certify)
     pc = sub.add_parser("prove-c", help="prove the generated step free of run-time errors (NaN, inf) with Frama-C Eva")
     pc.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
-    pc.add_argument("--real", choices=("double", "float"), default="double", help="precision (default double)")
+    pc.add_argument("--real", choices=("double", "float", "q31"), default="double",
+                    help="precision (default double; q31: the fixed-point step)")  # fmt: skip
     pc.add_argument("--out", default="prove-c", metavar="DIR",
                     help="folder of the harness and generated files (default: prove-c; in DIR/NAME_REAL/)")  # fmt: skip
     pc.add_argument("--json", action="store_true", help="print one JSON object")

@@ -491,6 +491,39 @@ def harness(step: Step, spec: Spec, real: str, env: Envelope, pieces: int, comma
     )
 
 
+def harness_fixed(fx: Any, spec: Spec, env: Envelope, pieces: int, command: str) -> str:
+    """The harness of a fixed-point step (``codegen/templates/fixed/prove_c.c.tmpl``): its accumulators over the envelope."""
+    step = fx.step
+    boxes = sub_boxes(env, pieces)
+
+    def raw(states: dict[str, tuple[float, float]], which: int) -> list[str]:
+        out = []
+        for name, st in zip(step.state_names, fx.states, strict=True):
+            lo, hi = states[name]
+            v = math.floor(lo * 2.0**st.frac) if which == 0 else math.ceil(hi * 2.0**st.frac)
+            out.append(f"{min(max(v, st.box[0]), st.box[1])}LL")  # the step saturates there: inside its box
+        return out
+
+    rows = lambda which: ", ".join("{" + ", ".join(raw(states, which)) + "}" for states, _ in boxes)  # noqa: E731
+    names = api_names(step)
+    return render(
+        "fixed/prove_c.c.tmpl",
+        banner=banner(spec, fx.real),
+        real=fx.real,
+        command=command,
+        nbox=len(boxes),
+        state_doc=", ".join(step.state_names),
+        xc_lo=rows(0),
+        xc_hi=rows(1),
+        y_doc="position error (position - r1)" if step.r1_tracked else "position",
+        y_lo=", ".join("{" + ", ".join(str(a) for a, _ in pos) + "}" for _, pos in boxes),
+        y_hi=", ".join("{" + ", ".join(str(b) for _, b in pos) + "}" for _, pos in boxes),
+        dmax=", ".join(str(m) for m in env.max_change),
+        r1_int0=f"{env.r1_int}LL",
+        **names,
+    )
+
+
 _ALARM = re.compile(r"^\[eva:alarm\] (?P<file>[^:\s]+):(?P<line>\d+): Warning:\s*\n(?P<text>(?:[ \t]+.*\n?)+)", re.M)
 _KINDS = (
     ("non-finite", "nan_or_infinite"),
@@ -525,10 +558,17 @@ def parse_coverage(log: str) -> dict[str, Any]:
             "statements_percent": round(100.0 * sr / st, 1) if st else 0.0}  # fmt: skip
 
 
-def _command(files: list[str], precision: int, subdivide: int) -> list[str]:
+#: Eva's integer alarms for a fixed-point step, beyond its defaults (signed overflow, invalid shifts, left
+#: shifts of negative values, division by zero): every narrowing conversion of a signed value out of range.
+FIXED_WARNINGS = ("-warn-signed-downcast",)
+
+
+def _command(files: list[str], precision: int, subdivide: int, fixed: bool = False) -> list[str]:
     cmd = ["frama-c", "-eva", "-main", "main", "-eva-precision", str(precision)]
     if subdivide:
         cmd += ["-eva-subdivide-non-linear", str(subdivide)]
+    if fixed:
+        cmd += list(FIXED_WARNINGS)
     return [*cmd, "-eva-no-show-progress", *files]
 
 
@@ -544,8 +584,9 @@ def prove_c(
     ----------
     d : Derivation, Spec, str or Path
         A derivation, or what :func:`adaptive_of.derive` accepts; the spec needs a [target].
-    real : {"double", "float"}
-        The precision of the generated C.
+    real : {"double", "float", "q31"}
+        The precision of the generated C (``q31``: the fixed-point step, integers only, with Eva's
+        signed overflow, shift and narrowing-conversion alarms).
     out : str or Path, optional
         Folder for the harness, the generated files and Frama-C's log (default: a new temporary folder).
     env : Envelope, optional
@@ -563,28 +604,39 @@ def prove_c(
     AnalyzerError
         When frama-c is missing or stops on an error.
     """
-    if real not in ("double", "float"):
-        raise SpecError(f"real must be 'double' or 'float', got {real!r}")
+    if real not in ("double", "float", "q31"):
+        raise SpecError(f"real must be 'double', 'float' or 'q31', got {real!r}")
     exe = frama_c()  # before any derive: a missing analyser is said at once
     d = _derivation(d)
     require_proof(d, "prove the C of")
     version = analyzer_version()
     step = build_step(d.design)
     env = env if env is not None else envelope(d)
-    gen = generate(step, d.spec, real)
+    fixed = None
+    if real == "q31":
+        from ..codegen.fixed_sources import generate_fixed
+        from .fixedpoint import fixed_step
+
+        fixed = fixed_step(d, real)
+        gen = generate_fixed(fixed, d.spec)
+    else:
+        gen = generate(step, d.spec, real)
     folder = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="aof-prove-c-"))
     folder.mkdir(parents=True, exist_ok=True)
     p = step.prefix
     for name, text in gen.files.items():
         (folder / name).write_text(text, encoding="utf-8")
-    (folder / CONTRACTS).write_text(render("libm_acsl.h.tmpl", banner=banner(d.spec, real)), encoding="utf-8")
+    if fixed is None:
+        (folder / CONTRACTS).write_text(render("libm_acsl.h.tmpl", banner=banner(d.spec, real)), encoding="utf-8")
     harness_name = f"{p}_prove_c.c"
     files = [harness_name, f"{p}.c", f"{p}_law.c"]
     t0 = time.perf_counter()
     tried = []
     for precision, subdivide, pieces in ATTEMPTS:
-        cmd = _command(files, precision, subdivide)
-        (folder / harness_name).write_text(harness(step, d.spec, real, env, pieces, " ".join(cmd)), encoding="utf-8")
+        cmd = _command(files, precision, subdivide, fixed is not None)
+        text = (harness(step, d.spec, real, env, pieces, " ".join(cmd)) if fixed is None
+                else harness_fixed(fixed, d.spec, env, pieces, " ".join(cmd)))  # fmt: skip
+        (folder / harness_name).write_text(text, encoding="utf-8")
         # frama-c resolves relative file names against $PWD, not the process's working folder
         res = subprocess.run([exe, *cmd[1:]], cwd=folder, env={**os.environ, "PWD": str(folder.resolve())},
                              capture_output=True, text=True)  # fmt: skip
@@ -602,8 +654,11 @@ def prove_c(
     last = tried[-1]
     return CProof(
         d.spec.name, real, ANALYZER, version, env, tuple(alarms), parse_coverage(log), seconds,
-        str(folder / harness_name), " ".join(_command(files, last["eva_precision"], last["subdivide_non_linear"])),
+        str(folder / harness_name),
+        " ".join(_command(files, last["eva_precision"], last["subdivide_non_linear"], fixed is not None)),
         {**{k: last[k] for k in ("eva_precision", "subdivide_non_linear", "boxes")}, "attempts": tried},
+        LIBM_ASSUMPTIONS if fixed is None else (),
+        () if fixed is None else (f"integers only: Eva's default integer alarms and {', '.join(FIXED_WARNINGS)}",),
     )  # fmt: skip
 
 
