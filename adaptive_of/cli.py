@@ -94,7 +94,8 @@ def _derive_within(args: argparse.Namespace, seconds: float | None, started: flo
 
 def _codegen(args: argparse.Namespace) -> int:
     from .pipeline.loading import load_spec
-    from .pipeline.steps import derive, generate_c
+    from .pipeline.steps import derive
+    from .studies.fixedpoint import generate_c
 
     out = Path(args.out)
     if args.no_verify:
@@ -185,8 +186,9 @@ def _certificate(d: object, run_check: bool = True) -> object:
 
 def _simulate(args: argparse.Namespace) -> int:
     from .output.files import run_files
-    from .pipeline.steps import derive, simulate
+    from .pipeline.steps import derive
     from .sim.runs import MODES, check_t_end
+    from .studies.fixedpoint import simulate
 
     check_t_end(args.t_end)
     with _output(args.out) as out:
@@ -218,7 +220,8 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     """The main job: derive and prove, generate the C, simulate (continuous, discrete, C loop), plot."""
-    from .pipeline.steps import derive, run_all
+    from .pipeline.steps import derive
+    from .studies.fixedpoint import run_all
 
     with _output(args.out) as out:
         d = derive(args.design)
@@ -374,7 +377,8 @@ def parser() -> argparse.ArgumentParser:
     c = sub.add_parser("codegen", help="generate the C controller step (verified first)")
     c.add_argument("design", metavar="NAME|PATH", help=design_help)
     c.add_argument("--out", default="generated", metavar="DIR", help="output folder (default: generated)")
-    c.add_argument("--real", choices=("double", "float"), help="one precision only (default: both)")
+    c.add_argument("--real", choices=("double", "float", "q31"),
+                   help="one precision (default: double and float, and q31 when [target] real is q31)")  # fmt: skip
     c.add_argument("--check", action="store_true", help="fail, naming each missing or stale file, if DIR differs")
     c.add_argument("--no-verify", action="store_true", help="skip the proofs before generating")
     c.set_defaults(run=_codegen)

@@ -202,8 +202,9 @@ def table_text(law: FixedLaw, name: str, p: str) -> str:
         ushift=31 - t.K,
         out_lo=_int(out_lo),
         out_hi=_int(out_hi),
-        offset=_st("table_offset" if t.hi - t.lo <= 2**31 - 1 else "table_offset_wide", lo=_int(t.lo),
-                   span=t.hi - t.lo),  # fmt: skip
+        offset=_st(
+            "table_offset" if t.hi - t.lo <= 2**31 - 1 else "table_offset_wide", lo=_int(t.lo), span=t.hi - t.lo
+        ),  # fmt: skip
     ).rstrip("\n")
 
 

@@ -11,6 +11,8 @@ import casadi as ca
 import sympy as sp
 
 from .. import plants
+from ..codegen.fixed_sources import generate_fixed
+from ..codegen.fixed_step import FixedStep
 from ..codegen.sources import generate
 from ..codegen.step import build_step
 from ..core import escape
@@ -152,7 +154,11 @@ def require_proof(d: Derivation, what: str) -> None:
 
 
 def generate_c(
-    d: Derivation | Spec | str | Path, real: str | None = None, unproven: bool = False, plant: bool = True
+    d: Derivation | Spec | str | Path,
+    real: str | None = None,
+    unproven: bool = False,
+    plant: bool = True,
+    fixed: FixedStep | None = None,
 ) -> GeneratedCode:
     """Generate the controller's C (verified first) in one precision or both.
 
@@ -160,31 +166,46 @@ def generate_c(
     ----------
     d : Derivation, Spec or str
         A derivation (proved), or what :func:`derive` accepts.
-    real : {"double", "float"}, optional
-        One precision; both by default.
+    real : {"double", "float", "q31"}, optional
+        One precision; by default double and float (and q31 when the spec's ``[target] real`` is q31).
     unproven : bool
         Generate even if a check fails (the result is marked unproven).
     plant : bool
         Also generate the simulated target's files (``sim/``).
+    fixed : FixedStep, optional
+        The fixed-point step, for q31 (``aof.generate_c`` plans it over prove-c's envelope).
 
     Raises
     ------
     ProofError
         If a check fails and ``unproven`` is False.
     SpecError
-        If the spec has no [target].
+        If the spec has no [target], or for q31 without its fixed-point step.
     """
     d = as_derivation(d)
     if not unproven:
         require_proof(d, "generate code for")
     else:
         d.design.require_constraints()
-    if real not in (None, "double", "float"):
-        raise SpecError(f"real must be 'double' or 'float', got {real!r}")
+    if real not in (None, "double", "float", "q31"):
+        raise SpecError(f"real must be 'double', 'float' or 'q31', got {real!r}")
     step = build_step(d.design)
     model = plants.get(d.spec.plant_class).model(d.spec) if plant else None
-    reals = [real] if real else ["double", "float"]
-    return GeneratedCode(d.spec.name, tuple(generate(step, d.spec, r, model) for r in reals), unproven and not d.passed)
+    reals = [real] if real else ["double", "float"] + (["q31"] if _target_real(d.spec) == "q31" else [])
+    folders = []
+    for r in reals:
+        if r == "q31":
+            if fixed is None:
+                raise SpecError("the q31 step is planned over prove-c's envelope: use aof.generate_c, or pass fixed="
+                                "aof.fixed_step(d)")  # fmt: skip
+            folders.append(generate_fixed(fixed, d.spec, model))
+        else:
+            folders.append(generate(step, d.spec, r, model))
+    return GeneratedCode(d.spec.name, tuple(folders), unproven and not d.passed)
+
+
+def _target_real(spec: Spec) -> str:
+    return spec.target.real if spec.target is not None else "double"
 
 
 def export_fmu(
@@ -285,6 +306,7 @@ def simulate(  # noqa: ANN201 - a Trajectory
     t_end: float = 20.0,
     unproven: bool = False,
     certificate: dict[str, Any] | None = None,
+    fixed: FixedStep | None = None,
 ):
     """Simulate the closed loop: ``continuous`` (CVODES), ``discrete`` (Python twin) or ``c`` (the C loop).
 
@@ -301,6 +323,9 @@ def simulate(  # noqa: ANN201 - a Trajectory
     certificate : dict, optional
         ``aof.certify(d).check()``: a quantised run (``discrete``, ``c``) is then also checked
         against the certified bounds (a claim of its summary).
+    fixed : FixedStep, optional
+        The fixed-point step the loop modes run when the spec's ``[target] real`` is q31
+        (``aof.simulate`` plans it over prove-c's envelope).
 
     Returns
     -------
@@ -321,7 +346,10 @@ def simulate(  # noqa: ANN201 - a Trajectory
         require_proof(d, "simulate")
     else:
         d.design.require_constraints()
-    traj = run_mode(d.design, mode, t_end)
+    if mode != "continuous" and _target_real(d.spec) == "q31" and fixed is None:
+        raise SpecError("the spec's [target] real is q31: its step is planned over prove-c's envelope: use "
+                        "aof.simulate, or pass fixed=aof.fixed_step(d)", d.spec.source, "target.real")  # fmt: skip
+    traj = run_mode(d.design, mode, t_end, fixed=fixed if mode != "continuous" else None)
     return replace(traj, unproven=not d.passed, certificate=certificate if mode != "continuous" else None)
 
 
@@ -370,6 +398,7 @@ def run_all(
     t_end: float = 20.0,
     unproven: bool = False,
     certificate: Any = None,
+    fixed: FixedStep | None = None,
 ) -> RunResult:
     """The main job: derive and prove, generate the C, simulate every mode the spec allows, plot.
 
@@ -393,10 +422,10 @@ def run_all(
     check = certificate.check() if certificate is not None else None
     modes = ["continuous"]
     if d.spec.target is not None:
-        code = generate_c(d, unproven=unproven)
+        code = generate_c(d, unproven=unproven, fixed=fixed)
         files.update({f"generated/{k}": v for k, v in code.files.items()})
         modes = list(MODES)
-    runs = [simulate(d, mode, t_end, unproven, check) for mode in modes]
+    runs = [simulate(d, mode, t_end, unproven, check, fixed) for mode in modes]
     sim_files, summaries = run_files(runs, "simulation/", always_folders=True)
     files.update(sim_files)
     markdown = report.markdown(d, sorted(k for k in sim_files if k.endswith(".png")))

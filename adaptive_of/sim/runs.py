@@ -477,7 +477,8 @@ def c_loop(design: Design, t_end: float, every: int | None = None, fixed: FixedS
     spec = design.spec
     step = build_step(design) if fixed is None else fixed.step
     check_t_end(t_end, spec.target.rate_hz)
-    exe = c_program(design, fixed=fixed)
+    real = spec.target.real if spec.target.real in ("double", "float") else "double"
+    exe = c_program(design, real, fixed=fixed)
     raw, stats = run_c(exe, t_end, every or loop.decimation(t_end, spec.target.rate_hz))
     return loop_trajectory(design, step, "c", raw, stats)
 
@@ -490,7 +491,9 @@ def simulate(
     ``every`` (the loop modes only): a row every that many samples, 1 for every sample (the MCU
     replay needs them all, whatever the rate); None: decimated to about :data:`loop.MAX_ROWS`
     rows, so that memory does not grow with t_end. ``fixed`` (the loop modes only): run that
-    fixed-point step (:func:`adaptive_of.codegen.fixed_step.plan`) instead of the floating-point one.
+    fixed-point step (:func:`adaptive_of.codegen.fixed_step.plan`); without it the loops run the
+    floating-point step (the C loop in ``[target] real`` when that is ``float``, else in double),
+    which is what the studies of the design (envelope, certificate) analyse.
 
     Raises
     ------

@@ -76,6 +76,8 @@ class Reference:
 POSITION_UNITS = ("counts", "rad", "m", "1")  # "1": dimensionless (quaternion components)
 #: What ``u_unit`` defaults to when u is not the DAC code and the spec does not name its unit.
 U_UNIT_UNNAMED = "unit of u"
+#: The controller the simulated target runs ([target] real): floating point, or the fixed-point step.
+REALS = ("double", "float", "q31")
 
 
 @dataclass(frozen=True)
@@ -90,6 +92,8 @@ class Target:
     DAC code itself): every command figure and bound carries it. ``u_min`` is the lower end of the
     actuator's range (None: ``-u_max``, a symmetric actuator; ``0`` for a thrust or a V^2 that cannot be
     negative), reached at DAC code :attr:`dac_min`; the DAC keeps the rule code * u_per_dac_count = u.
+    ``real`` is the controller the target runs, in the loops and on the microcontroller: ``double``
+    (default), ``float``, or ``q31`` (the fixed-point step: integers only).
     """
 
     rate_hz: float
@@ -100,6 +104,7 @@ class Target:
     dac_max: int = 32767
     u_unit: str = "counts"
     u_min: float | None = None
+    real: str = "double"
 
     @property
     def u_low(self) -> float:

@@ -20,6 +20,7 @@ from ..core.errors import SpecError
 from .model import (
     ENVELOPE_KEYS,
     POSITION_UNITS,
+    REALS,
     REFERENCE_KINDS,
     REQUIREMENT_KEYS,
     STEP_MAX_ORDER,
@@ -189,8 +190,11 @@ def _target(t: Table | None) -> Target | None:
     if not 1 <= dac <= 2**31 - 1:
         raise t.err("dac_max", f"must be a whole number from 1 to 2^31 - 1, got {dac!r}")
     u_unit = _u_unit(t, u_max, dac)
+    real = t.string("real", required=False) or "double"
+    if real not in REALS:
+        raise t.err("real", f"expected one of {', '.join(REALS)}, got {real!r}")
     t.done()
-    target = Target(rate, cpr, u_max, unit, cpu, dac, u_unit, u_min)
+    target = Target(rate, cpr, u_max, unit, cpu, dac, u_unit, u_min, real)
     if not target.symmetric and target.dac_min * target.u_per_dac_count > u_max:
         raise t.err("u_min", f"{u_min!r} leaves no DAC code below u_max = {u_max!r}")
     return target

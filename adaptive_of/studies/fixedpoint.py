@@ -94,3 +94,90 @@ def error_report(fx: FixedStep, points: int = 100_000, seed: int = 0) -> ErrorRe
             "unit": unit if name in ("u", "u_sat") else "the state's unit per sample" if name == "dxc" else "",
         }
     return ErrorReport(fx.step.prefix, fx.real, points, out)
+
+
+# ----------------------------------------------------------------------------------- the library's face
+def _derived(d: Derivation | Spec | str | Path) -> Derivation:
+    from ..pipeline.steps import derive
+
+    return d if isinstance(d, Derivation) else derive(d)
+
+
+def _fixed_for(d: Derivation, real: str | None) -> FixedStep | None:
+    """The fixed-point step when one is asked for (``real``), or when the spec's target runs it."""
+    target = d.spec.target
+    wanted = real in WORDS or (real is None and target is not None and target.real in WORDS)
+    if not wanted:
+        return None
+    return fixed_step(d, real if real in WORDS else target.real)
+
+
+def generate_c(
+    d: Derivation | Spec | str | Path, real: str | None = None, unproven: bool = False, plant: bool = True
+) -> Any:  # a GeneratedCode
+    """Generate the controller's C (verified first): :func:`adaptive_of.pipeline.steps.generate_c`, q31 included.
+
+    Parameters
+    ----------
+    d : Derivation, Spec or str
+        A derivation (proved), or what :func:`adaptive_of.derive` accepts.
+    real : {"double", "float", "q31"}, optional
+        One precision; by default double and float, and q31 when the spec's ``[target] real`` is q31.
+        ``q31``: the fixed-point step (integers only), its formats proven over prove-c's envelope.
+    unproven : bool
+        Generate even if a check fails (the result is marked unproven).
+    plant : bool
+        Also generate the simulated target's files (``sim/``).
+
+    Returns
+    -------
+    GeneratedCode
+        ``.files``, ``.write(folder)``, ``.check(folder)``.
+
+    Raises
+    ------
+    ProofError
+        If a check fails and ``unproven`` is False.
+    FixedPointError
+        In q31, when a value of the law does not fit 32 bits (naming it and its range).
+    """
+    from ..pipeline.steps import generate_c as generate
+
+    d = _derived(d)
+    return generate(d, real, unproven, plant, fixed=_fixed_for(d, real))
+
+
+def simulate(
+    d: Derivation | Spec | str | Path,
+    mode: str = "continuous",
+    t_end: float = 20.0,
+    unproven: bool = False,
+    certificate: dict[str, Any] | None = None,
+) -> Any:  # a Trajectory
+    """Simulate the closed loop: ``continuous`` (CVODES), ``discrete`` (Python twin) or ``c`` (the C loop).
+
+    :func:`adaptive_of.pipeline.steps.simulate`, with the loop modes running the controller of the
+    spec's ``[target] real`` (the fixed-point step for q31).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> t = aof.simulate("scalar_stabilization", t_end=1.0)
+    >>> float(t["t"][-1])
+    1.0
+    """
+    from ..pipeline.steps import simulate as run
+
+    d = _derived(d)
+    fixed = _fixed_for(d, None) if mode != "continuous" else None
+    return run(d, mode, t_end, unproven, certificate, fixed)
+
+
+def run_all(
+    d: Derivation | Spec | str | Path, t_end: float = 20.0, unproven: bool = False, certificate: Any = None
+) -> Any:  # a RunResult
+    """The main job (:func:`adaptive_of.pipeline.steps.run_all`); the q31 step planned where the target runs it."""
+    from ..pipeline.steps import run_all as run
+
+    d = _derived(d)
+    return run(d, t_end, unproven, certificate, _fixed_for(d, None))

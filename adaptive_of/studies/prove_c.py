@@ -492,7 +492,7 @@ def harness(step: Step, spec: Spec, real: str, env: Envelope, pieces: int, comma
 
 
 def harness_fixed(fx: Any, spec: Spec, env: Envelope, pieces: int, command: str) -> str:
-    """The harness of a fixed-point step (``codegen/templates/fixed/prove_c.c.tmpl``): its accumulators over the envelope."""
+    """The harness of a fixed-point step (``templates/fixed/prove_c.c.tmpl``): its accumulators over the envelope."""
     step = fx.step
     boxes = sub_boxes(env, pieces)
 
