@@ -93,6 +93,8 @@ def _derive_within(args: argparse.Namespace, seconds: float | None, started: flo
 
 
 def _codegen(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
     from .pipeline.loading import load_spec
     from .pipeline.steps import derive
     from .studies.fixedpoint import generate_c
@@ -107,6 +109,10 @@ def _codegen(args: argparse.Namespace) -> int:
     else:
         d = derive(args.design)
     code = generate_c(d, args.real, unproven=args.no_verify)
+    if args.real is None and (out / f"{d.spec.name}_q31").is_dir() and f"{d.spec.name}_q31" not in code.folder_names:
+        # the folder holds the fixed-point step too: it is rewritten (or checked) with the others
+        extra = generate_c(d, "q31", unproven=args.no_verify)
+        code = replace(code, folders=code.folders + extra.folders)
     if args.check:
         problems = code.check(out)
         if problems:

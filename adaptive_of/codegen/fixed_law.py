@@ -800,21 +800,21 @@ def _table_eval(t: elementary.Table, x: Any) -> Any:
     return acc
 
 
-_SCALAR: dict[int, Any] = {}
+_ON_INTS: dict[int, Any] = {}
 
 
 def evaluate(law: FixedLaw, inputs: Sequence[Sequence[Any]]) -> list[list[Any]]:
     """Every output's raw value, running the law's nodes in order on the inputs' raw values."""
     if not any(isinstance(v, np.ndarray) for row in inputs for v in row):
-        run = _SCALAR.get(id(law))
+        run = _ON_INTS.get(id(law))
         if run is None or run[0] is not law:
-            run = (law, _scalar(law))
-            _SCALAR[id(law)] = run
+            run = (law, _on_ints(law))
+            _ON_INTS[id(law)] = run
         return run[1](inputs)
     return _evaluate(law, inputs)
 
 
-def _scalar(law: FixedLaw) -> Any:
+def _on_ints(law: FixedLaw) -> Any:
     """The law on Python ints, one closure a node (the loop's twin runs it a sample at a time: 20001 in a few s)."""
     steps = []
     for n in law.nodes:

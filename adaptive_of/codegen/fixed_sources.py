@@ -238,7 +238,7 @@ def law_text(fx: FixedStep, spec: Spec) -> tuple[str, str]:
             value = _var(o.slot) if o.slot is not None else _int(o.const)
             field_name = OUTPUTS[k]
             if field_name == "dr1":
-                lines.append("  " + _st("output_scalar", name=field_name, a=value))
+                lines.append("  " + _st("output_one", name=field_name, a=value))
             else:
                 lines.append("  " + _st("output", name=field_name, j=j, a=value))
             q += 1

@@ -34,7 +34,9 @@ from . import fixed_ops
 from .fixed_law import MARGIN, FixedLaw, FixedPointError, frac_for, lower
 from .step import OUTPUTS, Step
 
-WORDS = {"q31": 32, "q15": 16}
+WORDS = {"q31": 32}
+#: Significant decimal digits the envelope's bounds are rounded outward to (:func:`outward_ranges`).
+DIGITS = 3
 #: The sub-boxes of the error analysis: each of the widest dimensions cut in two, at most this many.
 COVER_DIMS = 8
 FRAC_BITS = 32  # r1_frac: a 32-bit binary fraction
@@ -53,6 +55,26 @@ class Ranges:
     position: tuple[tuple[int, int], ...]
     max_change: tuple[int, ...]
     source: str = ""
+
+
+def _outward(lo: float, hi: float) -> tuple[float, float]:
+    """[lo, hi] widened to DIGITS significant digits at its larger end's scale."""
+    m = max(abs(lo), abs(hi))
+    if m == 0.0:
+        return lo, hi
+    q = 10.0 ** (math.floor(math.log10(m)) - DIGITS + 1)
+    return math.floor(lo / q) * q, math.ceil(hi / q) * q
+
+
+def outward_ranges(states: dict[str, tuple[float, float]], position: Sequence[tuple[int, int]],
+                   max_change: Sequence[int], source: str = "") -> Ranges:  # fmt: skip
+    """Ranges with each state's bounds rounded outward to DIGITS significant digits.
+
+    An envelope comes from simulations; rounded, its last bits (another machine's libm) do not
+    reach the formats and tables, so that the same spec gives the same C everywhere.
+    """
+    return Ranges({k: _outward(*v) for k, v in states.items()}, tuple(tuple(p) for p in position),
+                  tuple(max_change), source)  # fmt: skip
 
 
 @dataclass(frozen=True)

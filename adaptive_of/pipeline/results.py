@@ -102,6 +102,11 @@ class GeneratedCode:
     def files(self) -> dict[str, str]:
         return {f"{g.folder}/{n}": t for g in self.folders for n, t in g.files.items()}
 
+    @property
+    def folder_names(self) -> tuple[str, ...]:
+        """The folders' names (``cmg_rotor_double``, ``cmg_rotor_q31``, ...)."""
+        return tuple(g.folder for g in self.folders)
+
     def write(self, folder: str | Path) -> list[Path]:
         """Write each ``<design>_<real>/`` folder under ``folder``, swapped in whole by a rename, with its manifest."""
         folder = Path(folder)

@@ -10,7 +10,6 @@ resulting :class:`adaptive_of.codegen.fixed_step.FixedStep`.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,30 +20,14 @@ from ..core.errors import SpecError
 from ..pipeline.results import Derivation
 from ..spec.model import Spec
 
-#: Significant decimal digits the envelope's bounds are rounded outward to.
-DIGITS = 3
 _PLANS: dict[tuple, FixedStep] = {}
-
-
-def _outward(lo: float, hi: float) -> tuple[float, float]:
-    """[lo, hi] widened to DIGITS significant digits at its larger end's scale (a nicer, reproducible box)."""
-    m = max(abs(lo), abs(hi))
-    if m == 0.0:
-        return lo, hi
-    q = 10.0 ** (math.floor(math.log10(m)) - DIGITS + 1)
-    return math.floor(lo / q) * q, math.ceil(hi / q) * q
 
 
 def ranges(d: Derivation | Spec | str | Path) -> Ranges:
     """prove-c's envelope of a design as the ranges of its fixed-point step (rounded outward)."""
-    from .prove_c import envelope
+    from .prove_c import envelope, fixed_ranges
 
-    env = envelope(d)
-    states = {k: _outward(*v) for k, v in env.states.items()}
-    where = "the nominal C loop, the certificate and the projection box, widened"
-    if env.sources and all("declared" in str(v) for k, v in env.sources.items() if k in env.states):
-        where = "the spec's [envelope]"
-    return Ranges(states, tuple(env.position), tuple(env.max_change), where)
+    return fixed_ranges(envelope(d))
 
 
 def fixed_step(d: Derivation | Spec | str | Path, real: str = "q31") -> FixedStep:

@@ -43,6 +43,8 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
+from ..codegen.fixed_sources import generate_fixed
+from ..codegen.fixed_step import FixedStep, Ranges, outward_ranges, plan
 from ..codegen.sources import banner, generate, nu_macro, render
 from ..codegen.step import Step, build_step
 from ..core.errors import AdaptiveOfError, DesignError, MissingToolError, SpecError
@@ -491,6 +493,15 @@ def harness(step: Step, spec: Spec, real: str, env: Envelope, pieces: int, comma
     )
 
 
+def fixed_ranges(env: Envelope) -> Ranges:
+    """The envelope as the ranges a fixed-point step is planned over (its bounds rounded outward)."""
+    declared = all("declared" in str(env.sources.get(k, "")) for k in env.states)
+    where = (
+        "the spec's [envelope]" if declared else "the nominal C loop, the certificate and the projection box, widened"
+    )
+    return outward_ranges(env.states, env.position, env.max_change, where)
+
+
 def harness_fixed(fx: Any, spec: Spec, env: Envelope, pieces: int, command: str) -> str:
     """The harness of a fixed-point step (``templates/fixed/prove_c.c.tmpl``): its accumulators over the envelope."""
     step = fx.step
@@ -577,6 +588,7 @@ def prove_c(
     real: str = "double",
     out: str | Path | None = None,
     env: Envelope | None = None,
+    fixed: FixedStep | None = None,
 ) -> CProof:
     """Prove the generated step free of run-time errors (NaN and infinity included) over its envelope.
 
@@ -591,6 +603,9 @@ def prove_c(
         Folder for the harness, the generated files and Frama-C's log (default: a new temporary folder).
     env : Envelope, optional
         The envelope (default: :func:`envelope` of the design).
+    fixed : FixedStep, optional
+        For q31, the fixed-point step (default: planned over the design's own envelope, as
+        ``aof.fixed_step`` does; ``env`` is what Eva draws from either way).
 
     Returns
     -------
@@ -611,15 +626,13 @@ def prove_c(
     require_proof(d, "prove the C of")
     version = analyzer_version()
     step = build_step(d.design)
-    env = env if env is not None else envelope(d)
-    fixed = None
-    if real == "q31":
-        from ..codegen.fixed_sources import generate_fixed
-        from .fixedpoint import fixed_step
-
-        fixed = fixed_step(d, real)
+    own = envelope(d) if env is None else None
+    env = env if env is not None else own
+    if real == "q31":  # planned over the design's own envelope (Eva draws from env, which may be another)
+        fixed = fixed if fixed is not None else plan(step, fixed_ranges(own or envelope(d)), real)
         gen = generate_fixed(fixed, d.spec)
     else:
+        fixed = None
         gen = generate(step, d.spec, real)
     folder = Path(out) if out is not None else Path(tempfile.mkdtemp(prefix="aof-prove-c-"))
     folder.mkdir(parents=True, exist_ok=True)

@@ -20,7 +20,7 @@ LOOP = $(HARNESS)/loop.c
 LOOP_IO = $(HARNESS)/loop_io.h
 BATCH = $(HARNESS)/batch.c
 
-all: $(BUILD)/$(DESIGN)_loop $(BUILD)/$(DESIGN)_loop_float
+all: $(BUILD)/$(DESIGN)_loop $(BUILD)/$(DESIGN)_loop_float $(if $(wildcard $(Q31_DIR)),$(BUILD)/$(DESIGN)_loop_q31)
 
 $(BUILD):
 	mkdir -p $(BUILD)

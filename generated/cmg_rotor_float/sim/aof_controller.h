@@ -44,7 +44,13 @@ typedef cmg_rotor_real aof_real;
 /* One sample of the controller: raw counters in, saturated commands (DAC counts) out. */
 #define aof_step cmg_rotor_step
 #define AOF_STEP(s, raw, u) cmg_rotor_step((s), (raw), (u))
-/* The command before saturation, for logging. */
+/* The values the loop logs, as doubles: the command before saturation, a command, the states, the
+ * estimates, the I&I terms and the position reference (counts). */
 #define AOF_U_UNSAT(s, i) ((double)(s)->u[i])
+#define AOF_CMD_VALUE(c) ((double)(c))
+#define AOF_XC_VALUE(s, i) ((double)(s)->xc[i])
+#define AOF_EST_VALUE(s, i) ((double)(s)->est[i])
+#define AOF_BETA_VALUE(s, i) ((double)(s)->beta[i])
+#define AOF_R1_VALUE(s) ((double)(s)->r1_int + (double)(s)->r1_frac)
 
 #endif
