@@ -419,7 +419,7 @@ def parser() -> argparse.ArgumentParser:
     b.set_defaults(run=_bench)
     m = sub.add_parser("mcu", help="build the controller for a Cortex-M, run it under QEMU, compare with the host")
     m.add_argument("design", metavar="NAME|PATH", help=design_help)
-    m.add_argument("--cpu", choices=("cortex-m4f", "cortex-m7d", "cortex-m0", "m4f", "m7d", "m0"), default="cortex-m4f",
+    m.add_argument("--cpu", choices=("cortex-m4f", "cortex-m7d", "cortex-m0", "m0"), default="cortex-m4f",
                    help="cortex-m4f (float), cortex-m7d (double) or cortex-m0 (q31, integers only)")  # fmt: skip
     m.add_argument("--t-end", type=float, default=20.0, metavar="S", help="replayed seconds (default 20)")
     m.add_argument("--json", action="store_true", help="print one JSON object")

@@ -77,8 +77,8 @@ CPUS = {
     # QEMU's only M0 board (microbit) has 16 KiB of RAM; the image's ELF attributes are checked to be v6-M
     "cortex-m0": Cpu("cortex-m0", "q31", "mps2-an385", ("-mcpu=cortex-m0", "-mthumb", "-mfloat-abi=soft")),
 }
-#: Short names accepted for the targets.
-ALIASES = {"m0": "cortex-m0", "m4f": "cortex-m4f", "m7d": "cortex-m7d"}
+#: Short names accepted for the targets (the issue's spelling of the fixed-point one).
+ALIASES = {"m0": "cortex-m0"}
 #: The software floating-point helpers of libgcc: none may be called by a fixed-point controller.
 FLOAT_HELPER = re.compile(
     r"^__aeabi_[fd]|^__(?:add|sub|mul|div|neg|fix|float|extend|trunc|cmp|eq|ne|lt|le|gt|ge|un)[sdt]f"
@@ -335,14 +335,15 @@ def _counts(design: Any, t_end: float, fixed: Any = None) -> tuple[np.ndarray, s
     from ..sim import runs
 
     what = f" of the {fixed.real} controller" if fixed is not None else ""
+    kw = {"fixed": fixed} if fixed is not None else {}
     try:
-        counts = _count_columns(runs.simulate(design, "c", t_end, every=1, fixed=fixed))
+        counts = _count_columns(runs.simulate(design, "c", t_end, every=1, **kw))
         source = f"the host C loop{what} (aof.simulate, mode c)"
     except (AdaptiveOfError, KeyError) as exc:
         if isinstance(exc, SpecError):
             raise
         # Where the C loop cannot be built, its Python twin, tested equal to it to the last bit.
-        counts = _count_columns(runs.simulate(design, "discrete", t_end, every=1, fixed=fixed))
+        counts = _count_columns(runs.simulate(design, "discrete", t_end, every=1, **kw))
         source = "the Python twin of the host loop (aof.simulate, mode discrete; the C loop failed here)"
     c = np.asarray(counts, dtype=np.float64)
     n = int(math.floor(t_end * design.spec.target.rate_hz + 0.5)) + 1

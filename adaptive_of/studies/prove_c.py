@@ -321,6 +321,8 @@ def envelope(d: Derivation | Spec | str | Path, horizon_s: float | None = None) 
                 raise SpecError(f"the step has no state {name!r}; its states: {', '.join(step.state_names)}",
                                 spec.source, f"envelope.{name}")  # fmt: skip
     n, cpu, rate = step.ny, step.counts_per_unit, spec.target.rate_hz
+    if declared is not None and _declares_all(declared, step):
+        return _declared(declared, step, cpu, rate, float(horizon_s))
     traj = run_mode(d.design, "c", horizon_s)
     if traj.stats is not None and traj.stats.diverged:
         raise DesignError(f"prove-c: the nominal C loop diverges within {horizon_s:g} s; it has no envelope")
@@ -403,6 +405,29 @@ def envelope(d: Derivation | Spec | str | Path, horizon_s: float | None = None) 
     if notes:
         src["certificate"] = notes[0]
     return Envelope(states, tuple(position), tuple(change), r1_int, src, float(horizon_s))
+
+
+def _declares_all(declared: Any, step: Step) -> bool:
+    """Does [envelope] give every range (each state, the position, the speed): then nothing is derived."""
+    return (
+        set(step.state_names) <= set(declared.states)
+        and declared.position_counts is not None
+        and (declared.speed is not None)
+    )
+
+
+def _declared(declared: Any, step: Step, cpu: float, rate: float, horizon_s: float) -> Envelope:
+    """The envelope exactly as [envelope] declares it (no run of the loop, no certificate)."""
+    lo, hi = declared.position_counts
+    change = int(math.ceil(declared.speed * cpu / rate)) + 1
+    src = {k: "declared in [envelope]" for k in step.state_names}
+    for i in range(step.ny):
+        src[f"position_{i + 1}"] = "declared in [envelope] position_counts"
+        speed = f"|x1'| <= {declared.speed:.6g} (declared in [envelope] speed)"
+        src[f"change_{i + 1}"] = f"{speed} times {cpu:g} counts per unit over {rate:g} Hz"
+    return Envelope({k: tuple(declared.states[k]) for k in step.state_names},
+                    tuple((math.floor(lo), math.ceil(hi)) for _ in range(step.ny)),
+                    tuple(change for _ in range(step.ny)), 0, src, horizon_s)  # fmt: skip
 
 
 def _derivation(d: Derivation | Spec | str | Path) -> Derivation:
