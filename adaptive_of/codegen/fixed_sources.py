@@ -11,6 +11,7 @@ import math
 import re
 from string import Template
 
+from ..core import escape
 from ..spec.model import Spec
 from . import layout
 from .fixed_law import FixedLaw, Node, Term
@@ -270,7 +271,7 @@ def law_text(fx: FixedStep, spec: Spec) -> tuple[str, str]:
         "ny": step.ny,
         "nx": step.nx,
         "y_doc": "the position error, counts" if step.r1_tracked else "the positions, counts",
-        "xc_doc": ", ".join(step.state_names),
+        "xc_doc": escape.c_comment(", ".join(step.state_names)),
     }
     header = render("fixed/law.h.tmpl", fields="\n".join(fields), **values)
     code = render(
@@ -305,7 +306,8 @@ def _state_fields(fx: FixedStep) -> list[layout.Field]:
     return [
         f("int64_t", "position", "unwrapped encoder positions, counts", f"{P}_NY", ny),
         f("int64_t", "r1_int", "position reference: integer counts ..."),
-        f("int64_t", "xc", f"{', '.join(step.state_names)}: accumulators, Q {P}_XC_FRAC", f"{P}_NX", nx),
+        f("int64_t", "xc", f"{escape.c_comment(', '.join(step.state_names))}: accumulators, Q {P}_XC_FRAC", f"{P}_NX",
+          nx),  # fmt: skip
         f("int32_t", "last_counts", "last raw counter values", f"{P}_NY", ny),
         f("uint32_t", "counter_mask", f"{P}_COUNTER_MASK, or set after init"),
         f("uint32_t", "started", "0 until the first sample"),
@@ -364,10 +366,10 @@ def api_header_fixed(fx: FixedStep, spec: Spec) -> str:
         rate_doc=f"{target.rate_hz:g} times a second",
         NU=nu_macro(step),
         u_frac=fx.u_frac,
-        envelope_source=fx.ranges.source or "the ranges given",
+        envelope_source=escape.c_comment(fx.ranges.source or "the ranges given"),
         y_clamp="; ".join(f"{a}, {b}" for a, b in fx.y_clamp),
         u_bound=f"{max(fx.errors['u_sat']):.3g}",
-        dxc_bounds=", ".join(f"{n} {b:.3g}" for n, b in zip(step.state_names, dxc, strict=True)),
+        dxc_bounds=escape.c_comment(", ".join(f"{n} {b:.3g}" for n, b in zip(step.state_names, dxc, strict=True))),
         state_lp64=sizes[lp64.name]["state"],
         state_ilp32=sizes[ilp32.name]["state"],
         work_lp64=sizes[lp64.name]["work"],
@@ -376,7 +378,7 @@ def api_header_fixed(fx: FixedStep, spec: Spec) -> str:
         ilp32_machines=ilp32.machines,
         nx=step.nx,
         ny=step.ny,
-        xc_doc=", ".join(step.state_names),
+        xc_doc=escape.c_comment(", ".join(step.state_names)),
         ny_doc="measured positions (encoder counters)" + (" and commands" if step.nu == step.ny else ""),
         nu_define="" if step.nu == step.ny else f"#define {P}_NU {step.nu}          /* commands */",
         nest=len(step.est_names),
@@ -414,7 +416,7 @@ def api_source_fixed(fx: FixedStep, spec: Spec) -> str:
     """``<p>.c`` in q31: init and step around the integer law."""
     step = fx.step
     P, p = step.prefix.upper(), step.prefix
-    init_xc = "\n".join(f"  s->xc[{j}] = {_i64(st.x0)}; /* {st.name} = {st.x0 * 2.0**-st.frac:.9g} */"
+    init_xc = "\n".join(f"  s->xc[{j}] = {_i64(st.x0)}; /* {escape.c_comment(st.name)} = {st.x0 * 2.0**-st.frac:.9g} */"
                          for j, st in enumerate(fx.states))  # fmt: skip
     init_position = "\n".join(f"  s->position[{i}] = {v};" for i, v in enumerate(step.position0))
     form = []
@@ -429,10 +431,11 @@ def api_source_fixed(fx: FixedStep, spec: Spec) -> str:
     k_lo, k_hi = OUTPUTS.index("xc_lo"), OUTPUTS.index("xc_hi")
     dxc_out = fx.law.outputs[OUTPUTS.index("dxc")]
     for j, st in enumerate(fx.states):
+        name = escape.c_comment(st.name)
         if st.shift == 0:
-            views.append(f"    w.x[{j}] = (int32_t)s->xc[{j}]; /* {st.name}: Q{st.frac} */")
+            views.append(f"    w.x[{j}] = (int32_t)s->xc[{j}]; /* {name}: Q{st.frac} */")
         else:
-            views.append(render("fixed/view.c.tmpl", j=j, h=_i64(1 << (st.shift - 1)), s=st.shift, name=st.name,
+            views.append(render("fixed/view.c.tmpl", j=j, h=_i64(1 << (st.shift - 1)), s=st.shift, name=name,
                                 frac=st.frac, view=st.view).rstrip("\n"))  # fmt: skip
         dfrac = dxc_out[j].frac if dxc_out[j] is not None else st.frac
         if st.dxc_shift >= 0:
@@ -446,7 +449,7 @@ def api_source_fixed(fx: FixedStep, spec: Spec) -> str:
             projection = render("fixed/projection.c.tmpl", j=j, lo_scale=_i64(1 << (st.frac - lo_o.frac)),
                                 hi_scale=_i64(1 << (st.frac - hi_o.frac))).rstrip("\n")  # fmt: skip
         updates.append(render(
-            "fixed/update.c.tmpl", j=j, name=st.name, dfrac=dfrac, frac=st.frac, increment=inc, projection=projection,
+            "fixed/update.c.tmpl", j=j, name=name, dfrac=dfrac, frac=st.frac, increment=inc, projection=projection,
             lo=_i64(st.box[0]), hi=_i64(st.box[1]), lo_doc=f"{st.box[0] * 2.0**-st.frac:.6g}",
             hi_doc=f"{st.box[1] * 2.0**-st.frac:.6g}",
         ).rstrip("\n"))  # fmt: skip
