@@ -578,10 +578,12 @@ def expressions(f: ca.Function, names: Sequence[Sequence[str]]) -> list[str]:
             work[ins.out[0]] = ca.SX(ins.const)
         elif ins.name == "output":
             pass
-        elif ins.name in binary:
+        elif ins.name in binary and all(a in work for a in ins.args):
             work[ins.out[0]] = binary[ins.name](work[ins.args[0]], work[ins.args[1]])
-        elif ins.name in unary:
+        elif ins.name in unary and ins.args[0] in work:
             work[ins.out[0]] = unary[ins.name](work[ins.args[0]])
+        else:  # an operation the messages need not spell out: a name of its own
+            work[ins.out[0]] = ca.SX.sym(f"{ins.name}_{ins.index}")
         if ins.name not in ("output",) and ins.out[0] in work and ins.name not in ("input", "const"):
             text = str(work[ins.out[0]])
             if len(text) > 72:

@@ -164,3 +164,23 @@ def run_all(
 
     d = _derived(d)
     return run(d, t_end, unproven, certificate, _fixed_for(d, None))
+
+
+def step_errors(fx: FixedStep) -> Any:  # a certify.StepErrors
+    """The fixed-point step's proven bounds as the certificate's bounded errors of the command and the next states.
+
+    The command's bound is that of the saturated command (DAC codes, before the DAC rounds it);
+    a state's next value differs from the exact law's by its increment's error (the accumulator
+    adds exactly).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof  # doctest: +SKIP
+    >>> d = aof.derive("cmg_rotor")  # doctest: +SKIP
+    >>> aof.certify(d, step_errors=step_errors(aof.fixed_step(d)))  # doctest: +SKIP
+    """
+    from .certify import StepErrors
+
+    states = dict(zip(fx.step.state_names, fx.errors["dxc"], strict=True))
+    source = f"the {fx.real} fixed-point step: its proven error over prove-c's envelope ({fx.ranges.source})"
+    return StepErrors(command=tuple(fx.errors["u_sat"]), states=states, source=source)
