@@ -170,6 +170,15 @@ def _verdicts(runs: list, summaries: list[dict]) -> int:
     return 0
 
 
+def _step_errors(d: object, real: str) -> object:
+    """The bounded errors of the step a target runs, for the certificate: the q31 step's proven ones (else None)."""
+    if real != "q31":
+        return None
+    from .studies.fixedpoint import fixed_step, step_errors
+
+    return step_errors(fixed_step(d, real))
+
+
 def _certificate(d: object, run_check: bool = True) -> object:
     """The design's certificate for its quantised runs, or None (no target, or a loop that does not settle).
 
@@ -179,7 +188,7 @@ def _certificate(d: object, run_check: bool = True) -> object:
     if d.spec.target is None or not d.passed:
         return None
     try:
-        cert = certify(d, run_check=run_check)
+        cert = certify(d, run_check=run_check, step_errors=_step_errors(d, d.spec.target.real))
     except DesignError as exc:  # a loop with no operating point to certify: the runs say the rest
         print(f"certificate: none ({exc})")
         return None
@@ -322,7 +331,14 @@ def _certify(args: argparse.Namespace) -> int:
     from .studies.certify import certify
 
     with _output(args.out) if args.out else nullcontext() as out:
-        cert = certify(args.design)
+        d = args.design
+        errors = None
+        if args.real == "q31":  # the fixed-point step's proven errors as bounded errors of the command and states
+            from .pipeline.steps import derive
+
+            d = derive(args.design)
+            errors = _step_errors(d, "q31")
+        cert = certify(d, step_errors=errors)
         body = escape.json_text(cert.as_dict())
         if out is not None:
             out.write({"certificate.json": body + "\n", "certificate.txt": cert.text() + "\n"})
@@ -464,6 +480,8 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
     f.add_argument("--json", action="store_true", help="print one JSON object")
     f.add_argument("--out", metavar="DIR", help="also write certificate.json and certificate.txt into DIR")
+    f.add_argument("--real", choices=("exact", "q31"), default="exact",
+                   help="the step: in exact arithmetic (default), or the q31 step with its proven errors")  # fmt: skip
     f.set_defaults(run=_certify)
     pc = sub.add_parser("prove-c", help="prove the generated step free of run-time errors (NaN, inf) with Frama-C Eva")
     pc.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")

@@ -100,7 +100,7 @@ def test_the_c_step_equals_its_twin_inside_and_outside_the_envelope(case, tmp_pa
                     f"{p}.c", f"{p}_law.c"], cwd=tmp_path, check=True)  # fmt: skip
     rng = np.random.default_rng(7)
     rows, expected = [], []
-    (ylo, yhi), = fx.y_clamp
+    ((ylo, yhi),) = fx.y_clamp
     for k in range(3000):
         wide = k % 2  # every other case: the position beyond the envelope, the states at its edges
         acc = []
@@ -175,8 +175,11 @@ def test_prove_c_q31_has_no_alarm_and_finds_an_overflow_made_on_purpose(frama, t
     assert proof.passed and proof.real == "q31" and "-warn-signed-downcast" in proof.command
     # a sum of the law made to read one operand eight times too large: Eva must see it overflow
     law = fx.law
-    k, node = next((i, n) for i, n in enumerate(law.nodes)
-                   if n.kind == "lin" and n.terms and n.terms[0].shift == 0 and max(-n.raw[0], n.raw[1]) > 2**29)
+    k, node = next(
+        (i, n)
+        for i, n in enumerate(law.nodes)
+        if n.kind == "lin" and n.terms and n.terms[0].shift == 0 and max(-n.raw[0], n.raw[1]) > 2**29
+    )
     bad = list(law.nodes)
     bad[k] = replace(node, terms=(replace(node.terms[0], shift=-3), *node.terms[1:]))
     broken = replace(fx, law=replace(law, nodes=tuple(bad)))
