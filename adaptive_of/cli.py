@@ -123,6 +123,14 @@ def _codegen(args: argparse.Namespace) -> int:
         return 0
     for folder in code.write(out):
         print(f"wrote {folder}: {', '.join(sorted(n for n in code.files if n.startswith(folder.name + '/')))}")
+    if f"{d.spec.name}_q31" in code.folder_names:
+        from .studies.fixedpoint import fixed_step
+
+        fx = fixed_step(d)
+        print(f"q31: |command - exact law| <= {max(fx.errors['u_sat']):.3g} DAC counts a sample, proven over "
+              f"prove-c's envelope ({fx.ranges.source}); {len(fx.law.nodes)} integer operations, tables: "
+              + (", ".join(f"{n} (degree {t.degree}, {t.segments} segments)" for n, t in sorted(fx.law.tables.items()))
+                 or "none"))  # fmt: skip
     return 0
 
 

@@ -480,6 +480,26 @@ def measure(fx: FixedStep, n: int = 100_000, seed: int = 0) -> dict[str, tuple[f
     return result
 
 
+def error_table(fx: FixedStep, points: int = 100_000, seed: int = 0) -> dict[str, dict[str, Any]]:
+    """Per output, the proven ``bound`` of |fixed - exact law| over the envelope beside the ``measured`` maximum.
+
+    ``measured`` is :func:`measure` at ``points`` random envelope points; ``ratio`` is bound over measured
+    (how loose the bound is); ``unit`` the output's.
+    """
+    measured = measure(fx, points, seed)
+    units = {"u": "DAC counts", "u_sat": "DAC counts", "dr1": "counts per sample", "dxc": "state unit per sample"}
+    out = {}
+    for name, bounds in fx.errors.items():
+        m = measured[name]
+        out[name] = {
+            "bound": list(bounds),
+            "measured": list(m),
+            "ratio": [b / v if v > 0 else None for b, v in zip(bounds, m, strict=True)],
+            "unit": units.get(name, ""),
+        }
+    return out
+
+
 def _align_array(v: np.ndarray, frac: int, to: int) -> np.ndarray:
     return v * (1 << (to - frac)) if to >= frac else fixed_ops.rshift(v, frac - to)
 

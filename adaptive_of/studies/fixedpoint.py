@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..codegen.fixed_step import WORDS, FixedStep, Ranges, measure, plan
+from ..codegen.fixed_step import WORDS, FixedStep, Ranges, error_table, plan
 from ..codegen.step import build_step
 from ..core.errors import SpecError
 from ..pipeline.results import Derivation
@@ -67,16 +67,7 @@ class ErrorReport:
 
 def error_report(fx: FixedStep, points: int = 100_000, seed: int = 0) -> ErrorReport:
     """Each output's bound, the measured maximum at ``points`` envelope points, and their ratio."""
-    measured = measure(fx, points, seed)
-    unit = fx.step.prefix and "DAC counts"
-    out = {}
-    for name, bounds in fx.errors.items():
-        out[name] = {
-            "bound": list(bounds),
-            "measured": list(measured[name]),
-            "unit": unit if name in ("u", "u_sat") else "the state's unit per sample" if name == "dxc" else "",
-        }
-    return ErrorReport(fx.step.prefix, fx.real, points, out)
+    return ErrorReport(fx.step.prefix, fx.real, points, error_table(fx, points, seed))
 
 
 # ----------------------------------------------------------------------------------- the library's face

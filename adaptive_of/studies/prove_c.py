@@ -44,7 +44,7 @@ import numpy as np
 
 from .. import plants
 from ..codegen.fixed_sources import generate_fixed
-from ..codegen.fixed_step import FixedStep, Ranges, outward_ranges, plan
+from ..codegen.fixed_step import FixedStep, Ranges, error_table, outward_ranges, plan
 from ..codegen.sources import banner, generate, nu_macro, render
 from ..codegen.step import Step, build_step
 from ..core.errors import AdaptiveOfError, DesignError, MissingToolError, SpecError
@@ -180,6 +180,8 @@ class CProof:
     precision: dict[str, Any]
     libm_assumptions: tuple[str, ...] = LIBM_ASSUMPTIONS
     notes: tuple[str, ...] = field(default=())
+    #: q31: the fixed-point step's formats and its error bounds against the exact law beside the measured ones
+    fixed_point: dict[str, Any] | None = None
 
     @property
     def passed(self) -> bool:
@@ -201,6 +203,7 @@ class CProof:
             "precision": self.precision,
             "libm_assumptions": list(self.libm_assumptions),
             "notes": list(self.notes),
+            **({"fixed_point": self.fixed_point} if self.fixed_point is not None else {}),
             "passed": self.passed,
         }
 
@@ -218,11 +221,21 @@ class CProof:
             f"  coverage: {cov.get('statements_reached')} of {cov.get('statements_total')} statements reached",
             *(f"  libm assumption: {a}" for a in self.libm_assumptions),
             *(f"  note: {n}" for n in self.notes),
+            *_fixed_lines(self.fixed_point),
             f"  harness: {self.harness}",
             f"  reproduce (in {Path(self.harness).parent}): {self.command}",
             *(f"ALARM {a.file}:{a.line}: {a.kind}: {a.text}" for a in self.alarms),
         ]  # fmt: skip
         return "\n".join(lines)
+
+
+def _fixed_lines(fp: dict[str, Any] | None) -> list[str]:
+    """The fixed-point step's command bound against the exact law, as prove-c prints it."""
+    if fp is None:
+        return []
+    e = fp["errors"]["u_sat"]
+    return [f"  fixed point: |command - exact law| <= {max(e['bound']):.3g} {e['unit']} proven over the envelope; "
+            f"measured {max(e['measured']):.3g} at {fp['points']} envelope points"]  # fmt: skip
 
 
 def api_names(step: Step) -> dict[str, str]:
@@ -594,6 +607,8 @@ def parse_coverage(log: str) -> dict[str, Any]:
             "statements_percent": round(100.0 * sr / st, 1) if st else 0.0}  # fmt: skip
 
 
+#: Envelope points at which prove-c measures the fixed-point step against the exact law.
+FIXED_POINTS = 100_000
 #: Eva's integer alarms for a fixed-point step, beyond its defaults (signed overflow, invalid shifts, left
 #: shifts of negative values, division by zero): every narrowing conversion of a signed value out of range.
 FIXED_WARNINGS = ("-warn-signed-downcast",)
@@ -697,6 +712,8 @@ def prove_c(
         {**{k: last[k] for k in ("eva_precision", "subdivide_non_linear", "boxes")}, "attempts": tried},
         LIBM_ASSUMPTIONS if fixed is None else (),
         () if fixed is None else (f"integers only: Eva's default integer alarms and {', '.join(FIXED_WARNINGS)}",),
+        None if fixed is None else {**fixed.summary(), "points": FIXED_POINTS,
+                                    "errors": error_table(fixed, FIXED_POINTS)},
     )  # fmt: skip
 
 
