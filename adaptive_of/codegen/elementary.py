@@ -186,7 +186,7 @@ class Table:
 
     @property
     def u_frac(self) -> int:
-        """u in [-1/2, 1/2) uses the whole word: Q(word) (32 for q31, 16 for q15)."""
+        """u in [-1/2, 1/2) uses the whole word: Q(word), 32 for q31."""
         return self.word
 
     @property
@@ -305,7 +305,7 @@ def build_table(name: str, word: int, x_frac: int, lo: int, hi: int, target: flo
     ----------
     name : str
         One of :data:`FUNCTIONS`.
-    word : {16, 32}
+    word : {32}
         The word length of the coefficients and of the local variable.
     x_frac : int
         Fraction bits of the raw argument.

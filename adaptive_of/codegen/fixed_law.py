@@ -2,13 +2,13 @@
 
 :func:`lower` walks the decoded instructions of the step's SX Function
 (:class:`adaptive_of.proof.enclosure.Program`: the statements CasADi's C writes) and gives every
-value a Q format (a 32-bit or 16-bit word and a number of fraction bits) from its proven range
-over the input boxes: the enclosure of the exact value (:func:`adaptive_of.proof.enclosure.ranges`)
+value a Q format (a 32-bit word and a number of fraction bits) from its proven range over the
+input boxes: the enclosure of the exact value (:func:`adaptive_of.proof.enclosure.ranges`)
 widened by the enclosure of the fixed-point error carried so far. Each instruction becomes one
-integer kernel of :mod:`fixed_ops` (products with 64-bit-exact or three-product high parts and
-rounding shifts, sums aligned by rounding shifts), each elementary function and division a
-:class:`adaptive_of.codegen.elementary.Table`. Constants are folded into the operations that
-use them, in the format each needs.
+integer kernel of :mod:`fixed_ops`: products exact for short constants, else three-product high
+parts, then rounding shifts; sums aligned by rounding shifts; each elementary function a
+:class:`adaptive_of.codegen.elementary.Table`; a division by a constant a product with its
+reciprocal. Constants are folded into the operations that use them, in the format each needs.
 
 The error analysis runs alongside, in interval arithmetic on the quantisation steps: for each
 value, ``E`` encloses ``fixed - exact`` for every input in a box, from its operands' ``E`` and
@@ -136,7 +136,7 @@ class FixedLaw:
 
     def output_error(self, k: int) -> list[float]:
         """Per nonzero of output k, the largest |fixed - exact| proven over the envelope (0 for a structural zero)."""
-        return [0.0 if o is None else max(-o.error[0], o.error[1]) for o in self.outputs[k]]
+        return [0.0 if o is None else max(-o.error[0], o.error[1], 0.0) for o in self.outputs[k]]
 
     def evaluate(self, inputs: Sequence[Sequence[Any]]) -> list[list[Any]]:
         """The twin: every output's raw value from the inputs' raw values (ints, or int64 arrays of one shape).
@@ -316,9 +316,6 @@ class _Walk:
             self.square(ins, a, va, X)
             return
         E = _add(_add(_mul(va.X, vb.E), _mul(vb.X, va.E)), _mul(va.E, vb.E))
-        if self.word == 16:
-            self.product16(ins, (a, b), va.frac + vb.frac, E, X)
-            return
         mid = va.frac + vb.frac - 32  # mulhi32's result format
         E = _add(E, _round_err("mulhi32", 2.0**-mid, self.shape))
         frac, _ = self.fmt(ins.index, X, E)
@@ -329,24 +326,8 @@ class _Walk:
             E = _add(E, _round_err("round", 2.0**-frac, self.shape))
         self.emit(ins, "mulhi", X, E, frac, args=(a, b), shift=shift)
 
-    def product16(self, ins: Any, args: tuple[int, ...], pfrac: int, E: Box, X: Box, const: int | None = None) -> None:
-        """q15: the exact 32-bit product of two 16-bit words, rounded to the result's format."""
-        frac, _ = self.fmt(ins.index, X, _add(E, _round_err("round", 2.0 ** -min(pfrac, MAX_FRAC), self.shape)))
-        shift = pfrac - frac
-        if shift > 0:
-            E = _add(E, _round_err("round", 2.0**-frac, self.shape))
-        else:
-            shift, frac = 0, pfrac
-        if const is None:
-            self.emit(ins, "mulc", X, E, frac, args=args, shift=shift, const=0)
-        else:
-            self.emit(ins, "mulc", X, E, frac, args=args, shift=shift, const=const)
-
     def square(self, ins: Any, a: int, va: Value, X: Box) -> None:
         E = _add(_scale(_mul(va.X, va.E), 2.0), _mul(va.E, va.E))
-        if self.word == 16:
-            self.product16(ins, (a, a), 2 * va.frac, E, X)
-            return
         mid = 2 * va.frac - 32
         E = _add(E, _round_err("sqhi32", 2.0**-mid, self.shape))
         frac, _ = self.fmt(ins.index, X, E)
@@ -361,16 +342,13 @@ class _Walk:
         if c == 0.0:
             self.slots[ins.out[0]] = Value(const=0.0)
             return
-        m, q = _short(c, 15 if self.word == 32 else 15)
+        m, q = _short(c, 15)
         if m is not None and abs(m) == 1:  # a power of two: a sign and a shift
             self.lin_scaled(ins, a, va, m, q, X)
             return
         E0 = _scale(va.E, c)
         if m is not None:  # exactly m 2^-q with |m| < 2^15: the exact product, rounded once
             pfrac = va.frac + q
-            if self.word == 16:
-                self.product16(ins, (a,), pfrac, E0, X, const=m)
-                return
             frac, _ = self.fmt(ins.index, X, _add(E0, _round_err("round", 2.0 ** -min(pfrac, MAX_FRAC), self.shape)))
             shift = pfrac - frac
             E = E0 if shift <= 0 else _add(E0, _round_err("round", 2.0**-frac, self.shape))
@@ -381,9 +359,6 @@ class _Walk:
         C = int(round(c * 2.0**fc))
         Ec = _point(C * 2.0**-fc - c, self.shape)
         E = _add(E0, _mul(_add(va.X, va.E), Ec))  # (x + Ex)(c + Ec) - x c = c Ex + (x + Ex) Ec
-        if self.word == 16:
-            self.product16(ins, (a,), va.frac + fc, E, X, const=C)
-            return
         mid = va.frac + fc - 32
         E = _add(E, _round_err("mulhi32", 2.0**-mid, self.shape))
         frac, _ = self.fmt(ins.index, X, E)
@@ -525,7 +500,7 @@ def horner_error(t: elementary.Table) -> float:
         # a_j = rshift(mulhi(a_(j+1), u), s_j) + c_j: the product's rounding (in a_(j+1)'s unit when s_j = 0)
         # and the shift's; each later multiplied by |u|^j <= 2^-j
         lsb_prod = 2.0 ** -(t.coeff_frac[j + 1] + t.u_frac - t.word)
-        mul_err = max(abs(v) for v in fixed_ops.ERRORS["mulhi32" if t.word == 32 else "round"]) * lsb_prod
+        mul_err = max(abs(v) for v in fixed_ops.ERRORS["mulhi32"]) * lsb_prod
         shift_err = 0.5 * 2.0 ** -t.coeff_frac[j] if t.coeff_frac[j + 1] + t.u_frac - t.word > t.coeff_frac[j] else 0.0
         total += (mul_err + shift_err) * 2.0**-j
     return float(np.nextafter(total * (1 + 2.0**-30), math.inf))
@@ -614,8 +589,8 @@ def lower(
         Each input nonzero's Q format (fraction bits).
     input_errors : sequence of Box
         Each input's ``fixed - exact`` enclosure (shaped as ``boxes``).
-    word : {32, 16}
-        The word length (q31 or q15).
+    word : {32}
+        The word length (q31; the kernels are those of 32-bit words).
     names : sequence of sequence of str, optional
         The inputs' names, for the messages (``y_1``, ``theta_hat_2``, ...).
     skip_outputs : sequence of int
@@ -626,6 +601,8 @@ def lower(
     FixedPointError
         When a value does not fit the word or an operation has no integer kernel.
     """
+    if word != 32:
+        raise ValueError(f"the integer kernels are those of 32-bit words, not {word}")
     program = Program.of(f)
     shape = boxes[0].lo.shape[1:]
     X = ranges(program, boxes)
@@ -791,12 +768,8 @@ def _table_eval(t: elementary.Table, x: Any) -> Any:
     coeffs = np.asarray(t.coeffs, dtype=np.int64)
     acc = coeffs[idx, t.degree] if isinstance(idx, np.ndarray) else int(coeffs[idx, t.degree])
     for j in range(t.degree - 1, -1, -1):
-        if t.word == 32:
-            p = fixed_ops.mulhi32(acc, u)  # Q(f_(j+1) + 32 - 32)
-            s = t.coeff_frac[j + 1] - t.coeff_frac[j]
-        else:
-            p = acc * u
-            s = t.coeff_frac[j + 1] + t.u_frac - t.coeff_frac[j]
+        p = fixed_ops.mulhi32(acc, u)  # Q(f_(j+1) + 32 - 32)
+        s = t.coeff_frac[j + 1] - t.coeff_frac[j]
         c = coeffs[idx, j] if isinstance(idx, np.ndarray) else int(coeffs[idx, j])
         acc = fixed_ops.rshift(p, s) + c
     return acc
@@ -926,9 +899,9 @@ def _table_fn(t: elementary.Table) -> Any:
     hi32 = fixed_ops.mulhi32
     steps = []
     for j in range(d - 1, -1, -1):
-        s = t.coeff_frac[j + 1] - t.coeff_frac[j] if t.word == 32 else t.coeff_frac[j + 1] + t.u_frac - t.coeff_frac[j]
+        s = t.coeff_frac[j + 1] - t.coeff_frac[j]
         steps.append((j, s, (1 << (s - 1)) if s > 0 else 0))
-    if t.word != 32 or K > t.word - 1:
+    if K > t.word - 1:
         return lambda x: int(_table_eval(t, x))
     ushift = t.word - 1 - K
 

@@ -71,16 +71,6 @@ def sqhi32(a: Any) -> Any:
     return ah * ah + ((ah * al + 27307) >> 15)
 
 
-def mul_const(a: Any, c: int, s: int) -> Any:
-    """``round(a * c / 2^s)`` exactly (half up) for an int32 ``a`` and a short constant ``|c| < 2^15``."""
-    return rshift(a * c, s)
-
-
-def mul16(a: Any, b: Any, s: int) -> Any:
-    """``round(a * b / 2^s)`` exactly for int16 ``a``, ``b`` (their product fits int32)."""
-    return rshift(a * b, s)
-
-
 def clamp(x: Any, lo: int, hi: int) -> Any:
     """``min(max(x, lo), hi)`` with comparisons only (works on ints and on NumPy arrays)."""
     import numpy as np

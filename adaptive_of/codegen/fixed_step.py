@@ -106,7 +106,7 @@ class FixedStep:
     step : Step
         The floating-point step it implements (the same graph).
     real : str
-        ``q31`` (32-bit words) or ``q15``.
+        ``q31`` (32-bit words).
     law : FixedLaw
         The integer law.
     y_frac : tuple of int

@@ -130,8 +130,27 @@ def simulate(
 ) -> Any:  # a Trajectory
     """Simulate the closed loop: ``continuous`` (CVODES), ``discrete`` (Python twin) or ``c`` (the C loop).
 
-    :func:`adaptive_of.pipeline.steps.simulate`, with the loop modes running the controller of the
-    spec's ``[target] real`` (the fixed-point step for q31).
+    The loop modes run the controller of the spec's ``[target] real``: the fixed-point step for
+    ``q31`` (planned over prove-c's envelope, :func:`fixed_step`), else the floating-point one.
+
+    Parameters
+    ----------
+    d : Derivation, Spec or str
+        A derivation, or what :func:`adaptive_of.derive` accepts.
+    mode : str
+        ``continuous``, ``discrete`` or ``c``.
+    t_end : float
+        Simulated seconds.
+    unproven : bool
+        Simulate a design that fails a check (its outputs are labelled unproven).
+    certificate : dict, optional
+        ``aof.certify(d).check()``: a quantised run (``discrete``, ``c``) is then also checked
+        against the certified bounds (a claim of its summary).
+
+    Returns
+    -------
+    Trajectory
+        Columns as numpy arrays (``t["x1"]``), ``.to_csv()``, ``.summary()``, ``.plot()``.
 
     Examples
     --------
@@ -150,7 +169,27 @@ def simulate(
 def run_all(
     d: Derivation | Spec | str | Path, t_end: float = 20.0, unproven: bool = False, certificate: Any = None
 ) -> Any:  # a RunResult
-    """The main job (:func:`adaptive_of.pipeline.steps.run_all`); the q31 step planned where the target runs it."""
+    """The main job: derive and prove, generate the C, simulate every mode the spec allows, plot.
+
+    :func:`adaptive_of.pipeline.steps.run_all`, with the q31 step planned (and generated and run in
+    the loops) when the spec's ``[target] real`` is q31.
+
+    Parameters
+    ----------
+    d : Derivation, Spec or str
+        A derivation, or what :func:`adaptive_of.derive` accepts.
+    t_end : float
+        Simulated seconds of every mode.
+    unproven : bool
+        Run a design that fails a check (its outputs are labelled unproven).
+    certificate : Certificate, optional
+        ``aof.certify(d)``: written beside the runs, which are checked against it.
+
+    Returns
+    -------
+    RunResult
+        ``.files`` (path -> text or bytes), ``.runs``, ``.summaries``.
+    """
     from ..pipeline.steps import run_all as run
 
     d = _derived(d)

@@ -208,3 +208,17 @@ def test_the_target_real_key_is_read_and_checked():
     assert aof.parse_spec(text.replace("[target]\n", '[target]\nreal = "q31"\n'), "p.toml").target.real == "q31"
     with pytest.raises(aof.SpecError, match="target.real: expected one of double, float, q31, got 'q16'"):
         aof.parse_spec(text.replace("[target]\n", '[target]\nreal = "q16"\n'), "p.toml")
+
+
+def test_the_q31_c_is_deterministic_and_marked(case):
+    """Planned again from the same ranges (no cache), the same bytes; every file stamped with the spec."""
+    from adaptive_of.codegen.fixed_step import plan
+    from adaptive_of.codegen.step import build_step
+
+    d, fx = case
+    again = plan(build_step(d.design), fx.ranges, "q31")
+    a, b = generate_fixed(fx, d.spec), generate_fixed(again, d.spec)
+    assert a.files == b.files
+    for name, text in a.files.items():
+        head = text[:400]
+        assert "generated; do not edit" in head and d.spec.sha256 in head and "(q31)" in head, name
