@@ -14,7 +14,7 @@
  *   cmg_rotor_step(&s, counts, u);     one sample, 1000 times a second:
  *       counts[CMG_ROTOR_NY]  in: the raw encoder counters (int32_t; they may wrap, see CMG_ROTOR_COUNTER_MASK)
  *       u[CMG_ROTOR_NY]       out: the commands in DAC counts as Q13 integers (u / 2^13; CMG_ROTOR_U_TO_DAC(u)
- *                        rounds one to the nearest code), saturated to [-CMG_ROTOR_DAC_MAX, CMG_ROTOR_DAC_MAX]
+ *                        rounds one to the nearest code), saturated to [CMG_ROTOR_U_MIN, CMG_ROTOR_U_MAX]
  *
  * Formats and proof. Every value of the law has its own Q format (v held as v 2^frac in 32 bits), chosen
  * from its proven range over the envelope below (prove-c's: the nominal C loop, the certificate and the projection box, widened); the states are int64
@@ -46,7 +46,8 @@ typedef int32_t cmg_rotor_real; /* a command: Q13 DAC counts */
 #define CMG_ROTOR_NEST 3        /* estimates theta_hat_i + beta_i */
 #define CMG_ROTOR_NBETA 3       /* I&I terms beta_i */
 #define CMG_ROTOR_RATE_HZ_INT 1000  /* samples per second */
-#define CMG_ROTOR_DAC_MAX 32767   /* command limit, DAC counts */
+#define CMG_ROTOR_U_MAX INT32_C(268427264) /* command limit: 32767 DAC counts as a Q13 integer */
+#define CMG_ROTOR_U_MIN INT32_C(-268427264) /* the lowest command: -32767 DAC counts (-CMG_ROTOR_U_MAX: a symmetric actuator) */
 #define CMG_ROTOR_U_FRAC 13      /* fraction bits of a command */
 #define CMG_ROTOR_U_TO_DAC(v) ((int32_t)(((v) + (1 << (CMG_ROTOR_U_FRAC - 1))) >> CMG_ROTOR_U_FRAC)) /* to the nearest code */
 #define CMG_ROTOR_Y_FRAC {24}

@@ -12,6 +12,7 @@
 #define CMG_ROTOR_NP 4
 #define CMG_ROTOR_COUNTS_PER_UNIT 1.0 /* encoder counts per count (x1 is in counts) */
 #define CMG_ROTOR_DAC_MAX 32767
+#define CMG_ROTOR_DAC_MIN -32767 /* the lowest code (-CMG_ROTOR_DAC_MAX: a symmetric DAC) */
 #define CMG_ROTOR_U_PER_DAC 1.0 /* plant u per DAC count */
 #define CMG_ROTOR_X1_0 {0.0}
 #define CMG_ROTOR_X2_0 {0.0}
