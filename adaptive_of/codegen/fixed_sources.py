@@ -85,14 +85,13 @@ def _term(t: Term) -> str | None:
 
 
 def _shifted(kernel: str, node: Node, p: str, **kw: object) -> str:
-    """A product kernel's statement, with its rounding shift when it has one."""
+    """A product kernel's statement, with its rounding shift (floored where the plan says so) when it has one."""
     o = _var(node.slot)
     if node.shift == 0:
         return _st(kernel, o=o, p=p, **kw)
     if node.shift >= 32:
         raise ValueError(f"a shift of {node.shift} after {kernel}")
-    floor = (max(-node.raw[0], node.raw[1]) << node.shift) + (1 << (node.shift - 1)) > 2**31 - 1
-    if floor:
+    if node.floor:
         return _st(f"{kernel}_floor", o=o, p=p, s=node.shift, **kw)
     return _st(f"{kernel}_round", o=o, p=p, h=1 << (node.shift - 1), s=node.shift, **kw)
 
@@ -133,7 +132,7 @@ def node_statement(law: FixedLaw, node: Node, p: str) -> str:
         tb = (_term(node.terms[1]) or "0") if len(node.terms) > 1 else _int(node.const)
         text = _st(k, o=o, ta=ta, tb=tb)
     elif k == "func":
-        ta = _term(Term(node.args[0], 1, node.shift)) or "0"
+        ta = _term(node.terms[0]) or "0"
         text = _st("func", o=o, p=p, name=node.table, ta=ta)
     else:
         raise ValueError(f"no C form for a {k} node")
@@ -164,7 +163,7 @@ def _arg_magnitude(law: FixedLaw, node: Node) -> int:
 
 def table_text(law: FixedLaw, name: str, p: str) -> str:
     """One table's coefficients and its evaluation (``templates/fixed/table.c.tmpl``)."""
-    from .fixed_law import horner_error
+    from .fixed_law import table_error
 
     t = law.tables[name]
     rows = ",\n".join("  {" + ", ".join(_int(c) for c in row) + "}" for row in t.coeffs)
@@ -178,7 +177,7 @@ def table_text(law: FixedLaw, name: str, p: str) -> str:
             mul = f"({mul} * {1 << -s})"
         horner.append("  " + _st("horner", mul=mul, p=p, name=name, j=j))
     out_lo, out_hi = table_clamp(t)
-    eps = t.approx_error + t.tail_error + horner_error(t)
+    eps = table_error(t)
     lo, hi = t.lo * 2.0**-t.x_frac, t.hi * 2.0**-t.x_frac
     return render(
         "fixed/table.c.tmpl",
@@ -211,9 +210,9 @@ def table_text(law: FixedLaw, name: str, p: str) -> str:
 
 def table_clamp(t) -> tuple[int, int]:  # noqa: ANN001 - an elementary.Table
     """The raw range a table's value is clamped to: its function's range widened by its whole error."""
-    from .fixed_law import horner_error
+    from .fixed_law import table_error
 
-    eps = t.approx_error + t.tail_error + horner_error(t)
+    eps = table_error(t)
     lo = math.floor((t.f_range[0] - eps) * 2.0 ** t.coeff_frac[0]) - 1
     hi = math.ceil((t.f_range[1] + eps) * 2.0 ** t.coeff_frac[0]) + 1
     return max(lo, -(2**31) + 1), min(hi, 2**31 - 1)

@@ -31,6 +31,7 @@ import numpy as np
 
 from ..proof.enclosure import Box
 from . import fixed_ops
+from .fixed_eval import evaluate
 from .fixed_law import MARGIN, FixedLaw, FixedPointError, frac_for, lower
 from .step import OUTPUTS, Step
 
@@ -236,11 +237,9 @@ def plan(step: Step, ranges: Ranges, real: str = "q31") -> FixedStep:
     shape = L.shape[1:]
     ey = [2.0 ** -(f + 1) if step.r1_tracked else 0.0 for f in y_frac]
     ex = [2.0 ** -(f + 1) for f in views]
-    errs = [Box.of(np.array([[-e] * shape[0] for e in ey]), np.array([[e] * shape[0] for e in ey])),
-            Box.of(np.array([[-e] * shape[0] for e in ex]), np.array([[e] * shape[0] for e in ex]))]  # fmt: skip
     names = [[f"y_{i + 1}" if ny > 1 else "y" for i in range(ny)], list(step.state_names)]
     skip = () if step.clamped else (OUTPUTS.index("xc_lo"), OUTPUTS.index("xc_hi"))
-    law = lower(graph, boxes, [y_frac, views], errs, word, names, skip)
+    law = lower(graph, boxes, [y_frac, views], [ey, ex], word, names, skip)
     states = _states(step, ranges, law, views, word)
     k_u, k_sat = OUTPUTS.index("u"), OUTPUTS.index("u_sat")
     u_frac = min(o.frac for o in (*law.outputs[k_u], *law.outputs[k_sat]) if o is not None)
@@ -398,7 +397,7 @@ class FixedController:
     def _evaluate(self) -> None:
         fx = self.fx
         ys, xs, sat = self.inputs()
-        out = fx.law.evaluate([ys, xs])
+        out = evaluate(fx.law, [ys, xs])
         k = {n: OUTPUTS.index(n) for n in OUTPUTS}
         u_sat = [_align(v, o.frac, fx.u_frac) for v, o in zip(out[k["u_sat"]], fx.law.outputs[k["u_sat"]], strict=True)]
         u_un = [_align(v, o.frac, fx.u_frac) for v, o in zip(out[k["u"]], fx.law.outputs[k["u"]], strict=True)]
@@ -457,7 +456,7 @@ def measure(fx: FixedStep, n: int = 100_000, seed: int = 0) -> dict[str, tuple[f
     acc = [rng.integers(st.box[0], st.box[1] + 1, n, dtype=np.int64) for st in fx.states]
     xs_raw = [fixed_ops.rshift(a, st.shift) for a, st in zip(acc, fx.states, strict=True)]
     xs_real = [a.astype(np.float64) * 2.0**-st.frac for a, st in zip(acc, fx.states, strict=True)]
-    out = fx.law.evaluate([ys_raw, xs_raw])
+    out = evaluate(fx.law, [ys_raw, xs_raw])
     exact = graph.map(n)(np.array(ys_real), np.array(xs_real))
     result = {}
     for k, name in enumerate(OUTPUTS):

@@ -21,7 +21,7 @@
  * accumulators (CMG_ROTOR_XC_FRAC) whose increments add exactly. The step saturates its inputs at the envelope:
  * the position error at [-106, 59] counts, each state at its box (s.saturated counts the samples where
  * that acted; inside the envelope it never does). Proven bounds of |this step - the exact law| over the
- * envelope, per sample: command 0.0193 DAC counts; the states' increments z 8.44e-09, theta_hat_1 9.4e-11, theta_hat_2 4.92e-05, theta_hat_3 1.27e-09, r2_dev 5.67e-08, r3 2.54e-07.
+ * envelope, per sample: command 0.0196 DAC counts; the states' increments z 8.44e-09, theta_hat_1 9.39e-11, theta_hat_2 5.23e-05, theta_hat_3 1.08e-09, r2_dev 5.89e-08, r3 2.56e-07.
  *
  * s.xc (indices CMG_ROTOR_XC_*, Q CMG_ROTOR_XC_FRAC), s.u (Q13), s.est (Q CMG_ROTOR_EST_FRAC) and s.beta
  * (Q CMG_ROTOR_BETA_FRAC) are the last sample's values, for logging; s.r1_int + s.r1_frac / 2^32 the position

@@ -15,7 +15,7 @@ import mpmath
 import numpy as np
 import pytest
 
-from adaptive_of.codegen import elementary, fixed_law, fixed_ops
+from adaptive_of.codegen import elementary, fixed_eval, fixed_law, fixed_ops
 from adaptive_of.codegen.fixed_law import FixedPointError, frac_for, lower
 from adaptive_of.proof.enclosure import Box
 
@@ -94,11 +94,11 @@ def test_a_wrong_coefficient_is_caught_by_the_segment_proof():
 def test_the_integer_table_evaluation_is_within_its_stated_error():
     t = elementary.build_table("tanh", 32, 22, -(20 << 22), 20 << 22, 2.0**-22)
     x = RNG.integers(t.lo, t.hi, 20000)
-    v = np.asarray(fixed_law._table_eval(t, x), dtype=np.float64) * 2.0 ** -t.coeff_frac[0]
-    eps = t.approx_error + t.tail_error + fixed_law.horner_error(t)
+    v = np.asarray(fixed_eval._table_eval(t, x), dtype=np.float64) * 2.0 ** -t.coeff_frac[0]
+    eps = fixed_law.table_error(t)
     assert np.max(np.abs(v - np.tanh(x * 2.0**-22))) <= eps
-    scalar = fixed_law._table_fn(t)
-    assert [scalar(int(v)) for v in x[:500]] == fixed_law._table_eval(t, x[:500]).tolist()
+    scalar = fixed_eval._table_fn(t)
+    assert [scalar(int(v)) for v in x[:500]] == fixed_eval._table_eval(t, x[:500]).tolist()
 
 
 def _toy(c: float = 3.0) -> ca.Function:
@@ -115,11 +115,13 @@ def test_a_lowered_law_is_within_its_proven_bound_and_the_bound_is_tight():
     f = _toy()
     lo, hi = [-3.0, -1.0, -2.0], [2.0, 1.5, 1.0]
     fr = [frac_for(max(abs(a), abs(b)) * 1.001, 32) for a, b in zip(lo, hi, strict=True)]
-    zero = [Box.of(np.zeros((1, 1))), Box.of(np.zeros((2, 1)))]
+    zero = [[0.0], [0.0, 0.0]]
     law = lower(f, _boxes(lo, hi), [[fr[0]], fr[1:]], zero, 32)
+    assert law.nodes and all(n.kind in ("input", "lin", "mulhi", "mulc", "sqhi", "abs", "min", "max", "func")
+                             for n in law.nodes)  # fmt: skip
     n = 50000
     raw = [RNG.integers(math.ceil(a * 2**q), math.floor(b * 2**q), n) for a, b, q in zip(lo, hi, fr, strict=True)]
-    out = law.evaluate([[raw[0]], raw[1:]])
+    out = fixed_eval.evaluate(law, [[raw[0]], raw[1:]])
     real = [r * 2.0**-q for r, q in zip(raw, fr, strict=True)]
     exact = np.asarray(f.map(n)(real[0].reshape(1, -1), np.vstack(real[1:]))[0]).ravel()
     o = law.outputs[0][0]
@@ -127,14 +129,14 @@ def test_a_lowered_law_is_within_its_proven_bound_and_the_bound_is_tight():
     bound = law.output_error(0)[0]
     assert measured <= bound <= 100 * measured
     # the ints path (the loop's twin) agrees with the arrays path on every point tried
-    assert [law.evaluate([[int(raw[0][k])], [int(raw[1][k]), int(raw[2][k])]])[0][0] for k in range(300)] == list(
-        np.asarray(out[0][0])[:300]
-    )
+    assert [
+        fixed_eval.evaluate(law, [[int(raw[0][k])], [int(raw[1][k]), int(raw[2][k])]])[0][0] for k in range(300)
+    ] == list(np.asarray(out[0][0])[:300])
 
 
 def test_a_value_beyond_32_bits_is_refused_naming_its_instruction_and_range():
     f = _toy(3.0e12)  # tanh(3e12 x): its argument needs more than 32 bits
-    zero = [Box.of(np.zeros((1, 1))), Box.of(np.zeros((2, 1)))]
+    zero = [[0.0], [0.0, 0.0]]
     with pytest.raises(FixedPointError) as err:
         lower(f, _boxes([-3.0, -1.0, -2.0], [2.0, 1.5, 1.0]), [[29], [30, 30]], zero, 32)
     msg = str(err.value)
@@ -146,4 +148,4 @@ def test_an_operation_without_a_kernel_is_refused_by_name():
     y, x = ca.SX.sym("y"), ca.SX.sym("x")
     f = ca.Function("g", [y, x], [ca.if_else(x > 0, y, -y)], ["y", "x"], ["u"])
     with pytest.raises(FixedPointError, match="has no integer kernel"):
-        lower(f, [Box.of(np.array([[-1.0]]), np.array([[1.0]]))] * 2, [[30], [30]], [Box.of(np.zeros((1, 1)))] * 2)
+        lower(f, [Box.of(np.array([[-1.0]]), np.array([[1.0]]))] * 2, [[30], [30]], [[0.0], [0.0]])
