@@ -282,6 +282,9 @@ class _Walk:
     slots: dict[int, Value] = field(default_factory=dict)
     nodes: list[Node] = field(default_factory=list)
     stores: list[tuple[Instruction, Value, int]] = field(default_factory=list)  # each output: its value, nodes before
+    #: per instruction, the finest format an earlier pass gave it: a format only ever gets coarser, so the
+    #: passes settle (a finer format has smaller errors, which could ask for a finer one again)
+    cap: dict[int, int] = field(default_factory=dict)
 
     @property
     def int_max(self) -> int:
@@ -305,7 +308,7 @@ class _Walk:
         if not (math.isfinite(lo) and math.isfinite(hi)):
             raise self.refuse(index, f"its range is not bounded ([{lo:.6g}, {hi:.6g}])", (lo, hi))
         m = max(abs(lo), abs(hi))
-        f = frac_for(m * (1.0 + MARGIN) + 2.0**-MAX_FRAC, self.word)
+        f = min(frac_for(m * (1.0 + MARGIN) + 2.0**-MAX_FRAC, self.word), self.cap.get(index, MAX_FRAC))
         if f < 0:
             raise self.refuse(
                 index,
@@ -438,10 +441,12 @@ class _Walk:
         if va.const is not None:
             a, b, va, vb = b, a, vb, va
         if vb.const is not None:
-            frac = va.frac
+            # the format of the variable, coarser where the result (the constant, a bound beyond the
+            # variable's range: fmax(x, 100) with x in [0, 1]) needs it
+            frac = min(va.frac, self.fmt(ins.index)[0])
             craw = int(round(vb.const * 2.0**frac))
             craw = max(min(craw, self.int_max), -self.int_max)  # a bound beyond the word: the value is on one side
-            self.emit(ins, kind, frac, terms=(Term(a, 1, 0),), const=craw, exact=vb.const, args=(a,))
+            self.emit(ins, kind, frac, terms=(self.term(va, a, 1, frac),), const=craw, exact=vb.const, args=(a,))
             return
         frac = min(va.frac, vb.frac)
         self.emit(ins, kind, frac, terms=(self.term(va, a, 1, frac), self.term(vb, b, 1, frac)), args=(a, b))
@@ -619,9 +624,10 @@ def lower(
         if ins.name == "input":
             E[ins.index] = np.full(boxes[0].lo.shape[1:], float(errors[ins.args[0]][ins.args[1]]))
     tables: dict[str, elementary.Table] = {}
+    cap: dict[int, int] = {}
     previous = None
     for _ in range(PASSES):
-        walk = _Walk(program, word, X, E, texts, tables)
+        walk = _Walk(program, word, X, E, texts, tables, cap=cap)
         _walk(walk, input_fracs, skip_outputs)
         wanted = _shared_tables(walk)
         if not all(n in tables and _covers(tables[n], fr, lo, hi) for n, (fr, lo, hi) in wanted.items()):
@@ -631,7 +637,10 @@ def lower(
             _walk_again(walk, input_fracs, skip_outputs)
         prop = _propagation(walk, boxes, errors)
         E = {k: v for k, v in prop.errors.items()}
-        signature = [(n.index, n.kind, n.frac, n.shift, n.floor, n.raw) for n in walk.nodes]
+        for n in walk.nodes:
+            cap[n.index] = min(cap.get(n.index, MAX_FRAC), n.frac)
+        # the discrete choices: formats, shifts, floors, constants (the ranges follow the errors continuously)
+        signature = [(n.index, n.kind, n.frac, n.shift, n.floor, n.terms, n.const) for n in walk.nodes]
         if signature == previous:
             return _law(f, walk, input_fracs, prop)
         previous = signature

@@ -149,3 +149,14 @@ def test_an_operation_without_a_kernel_is_refused_by_name():
     f = ca.Function("g", [y, x], [ca.if_else(x > 0, y, -y)], ["y", "x"], ["u"])
     with pytest.raises(FixedPointError, match="has no integer kernel"):
         lower(f, [Box.of(np.array([[-1.0]]), np.array([[1.0]]))] * 2, [[30], [30]], [[0.0], [0.0]])
+
+
+def test_a_bound_beyond_the_variable_range_gets_a_coarser_format():
+    """fmax(x, 100) with x in [0, 1] (a command limit beyond a small command): the result holds 100."""
+    y, x = ca.SX.sym("y"), ca.SX.sym("x")
+    f = ca.Function("h", [y, x], [ca.fmax(x * y, 100.0), ca.fmin(ca.fmax(x, -1e3), 1e3)], ["y", "x"], ["a", "b"])
+    law = lower(f, [Box.of(np.array([[0.0]]), np.array([[1.0]]))] * 2, [[30], [30]], [[0.0], [0.0]])
+    raw = np.arange(0, 2**30 + 1, 2**20)
+    out = fixed_eval.evaluate(law, [[raw], [raw]])
+    assert np.all(np.asarray(out[0][0]) * 2.0 ** -law.outputs[0][0].frac == 100.0)
+    assert np.array_equal(np.asarray(out[1][0]) * 2.0 ** -law.outputs[1][0].frac, raw * 2.0**-30)
