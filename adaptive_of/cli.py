@@ -79,7 +79,13 @@ def _derive_within(args: argparse.Namespace, seconds: float | None, started: flo
         where = Path(args.report)
         if where.is_dir():
             raise SpecError(f"--report {args.report} is a folder; give a file name such as derivation.md")
-        if not where.parent.resolve().is_dir():
+        parent = where.parent.resolve()
+        probe = parent
+        while not probe.exists() and probe != probe.parent:
+            probe = probe.parent
+        if not probe.is_dir():  # a file where a folder is needed: the machine's state, not a typo
+            raise MachineError("write the report", where, f"{probe} is a file, not a folder")
+        if not parent.is_dir():
             raise SpecError(f"cannot write the report: no folder {where.parent}")
     try:
         return derive(args.design, 0.0 if seconds is None else seconds, started=started,

@@ -27,7 +27,8 @@ HARNESS_FILES = ("loop.c", "batch.c", "loop_io.h", "Makefile", "strict.flags")
 #: The file of an entry that records its executable's hash: ``<sha256>  <name>``.
 ENTRY_RECORD = "ENTRY.sha256"
 #: Compiler messages that say the machine, not the code, stopped the build.
-_MACHINE_MESSAGES = ("No space left on device", "Read-only file system", "Permission denied", "Disk quota exceeded")
+_MACHINE_MESSAGES = ("No space left on device", "Read-only file system", "Permission denied", "Disk quota exceeded",
+                     "File too large")  # fmt: skip
 
 
 class BuildError(AdaptiveOfError):

@@ -178,6 +178,13 @@ def csv_cell(value: Any) -> str:
     A text cell that a spreadsheet would run as a formula (starting with ``= + - @``) and is not a
     number is prefixed with ``'``; invisible characters (tab, line breaks included) are shown.
     """
+    kind = type(value)
+    if kind is float:  # the common cells first: a campaign writes millions
+        return repr(value)
+    if kind is bool:
+        return "1" if value else "0"
+    if kind is int:
+        return str(value)
     if value is None:
         return ""
     if isinstance(value, bool):

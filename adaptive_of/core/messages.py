@@ -9,6 +9,8 @@ process's :data:`collected` list, which the command line resets, and summarises 
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import sys
 import tempfile
@@ -45,7 +47,8 @@ def solver_output() -> Iterator[None]:
     except (OSError, ValueError):  # no file descriptor 2 (an embedded interpreter): nothing to capture
         yield
         return
-    with tempfile.TemporaryFile() as tmp:
+    text = io.StringIO()  # CasADi's own messages go through Python's sys.stderr, a C library's to fd 2
+    with tempfile.TemporaryFile() as tmp, contextlib.redirect_stderr(text):
         os.dup2(tmp.fileno(), 2)
         try:
             yield
@@ -53,7 +56,7 @@ def solver_output() -> Iterator[None]:
             os.dup2(saved, 2)
             os.close(saved)
             tmp.seek(0)
-            for line in tmp.read().decode("utf-8", "replace").splitlines():
+            for line in (text.getvalue() + tmp.read().decode("utf-8", "replace")).splitlines():
                 add(line)
 
 

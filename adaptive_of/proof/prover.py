@@ -255,7 +255,9 @@ class Prover:
                 args.append(np.full((1, points), fixed))
             else:
                 args.append((scale * (lo + width * u[:, col[i]])).reshape(1, -1))
-        a, b, m = (np.array(v) for v in fun.map(points)(*args))
+        # dense doubles: an output that is structurally zero (a term that vanishes, g = 0) is a sparse DM
+        # (a list from call(): with no symbol left, fun() with no argument would return a dict)
+        a, b, m = (np.asarray(ca.DM(v).full(), dtype=float) for v in fun.map(points).call(args))
         m = np.where(np.isfinite(m), m, 0.0)  # no bound (overflow): fall back to the values alone
         with np.errstate(all="ignore"):  # inf - inf at an extreme spec: nan, reported below
             rel = np.abs(a - b) / (1 + np.abs(a) + np.abs(b) + m)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import csv
 import io
-import itertools
 import math
 import os
 import resource
@@ -757,7 +756,7 @@ class RunStream:
         self.held: list[int] = []
         self.cpu_s = 0.0
         self.sketches: dict[str, QuantileSketch] = {}
-        self.sample: dict[str, list[float]] = {}
+        self._sample: dict[str, np.ndarray] = {}
         self._pending: dict[int, list[dict[str, Any]]] = {}
         self._next = 0
 
@@ -785,8 +784,8 @@ class RunStream:
             self.writer.writerow(self.names)
             self.claims = claims
             self.held = [0] * len(claims)
-        for r in rows:
-            self.writer.writerow([escape.csv_cell(r.get(k)) for k in self.names])
+        cell, names = escape.csv_cell, self.names
+        self.writer.writerows([cell(r.get(k)) for k in names] for r in rows)
         self.passed += sum(bool(r["pass"]) for r in rows)
         self.diverged += sum(bool(r["diverged"]) for r in rows)
         self.samples += sum(int(r["samples"]) for r in rows)
@@ -797,11 +796,13 @@ class RunStream:
         for m, values in columns.items():
             self.sketches.setdefault(m, QuantileSketch()).add(values)
         room = SAMPLE_RUNS - min(self.n, SAMPLE_RUNS)
-        if room:
-            kept = {**columns, "final_error": columns["final_error"], "pass": [float(r["pass"]) for r in rows]}
+        if room:  # the sample's columns are allocated whole at the first task: the same memory at any --runs
+            kept = {**columns, "pass": [float(r["pass"]) for r in rows]}
             kept |= {k: [float(r[k]) for r in rows] for k in rows[0] if k.startswith("p_")}
             for m, values in kept.items():
-                self.sample.setdefault(m, []).extend(values[:room])
+                column = self._sample.setdefault(m, np.full(SAMPLE_RUNS, np.nan))
+                take = values[:room]
+                column[self.n : self.n + len(take)] = take
         self.n += len(rows)
         if self.keep:
             self.rows.extend(rows)
@@ -812,6 +813,17 @@ class RunStream:
         stream = cls(io.StringIO(), keep=False)
         stream.add(0, [dict(r, _loop_s=0.0, _claims=claims) for r in rows])
         return stream
+
+    @property
+    def waiting(self) -> int:
+        """Tasks finished but not yet written (an earlier one has not finished)."""
+        return len(self._pending)
+
+    @property
+    def sample(self) -> dict[str, np.ndarray]:
+        """The first :data:`SAMPLE_RUNS` runs' columns (metrics, ``pass``, ``p_<name>``), as many as ran."""
+        k = min(self.n, SAMPLE_RUNS)
+        return {m: v[:k] for m, v in self._sample.items()}
 
     @property
     def exact(self) -> bool:
@@ -825,7 +837,7 @@ class RunStream:
         if not sk.count:
             return out
         if self.exact:
-            vals = _finite(self.sample[m])
+            vals = self.sample[m][np.isfinite(self.sample[m])]
             return out | {f"p{q}": float(np.percentile(vals, q)) for q in qs}
         return out | {f"p{q}": sk.quantile(q / 100.0) for q in qs}
 
@@ -919,6 +931,8 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
         "steps_per_s_per_worker": round(stream.samples / t_runs / n_workers, 1),
         "loop_s_median": round(float(stream.percentiles("_loop_s", (50,))["p50"]), 6),
         "batch_cpu_s": round(stream.cpu_s, 3),
+        # this process's peak resident memory (Linux: kB): independent of --runs when streamed into a folder
+        "client_peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
         "steps_per_batch_cpu_s": round(stream.samples / stream.cpu_s, 1) if stream.cpu_s > 0 else None,
         "note": "the Python loop with the baseline law: much slower than the compiled C loop of the design"
         if cs.controller != "design"
@@ -935,19 +949,30 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
 
 def _stream_tasks(client: Any, ctx: dict[str, Any], chunks: Iterator[tuple[int, np.ndarray, np.ndarray]],
                   workers: int, stream: RunStream, bar: Any) -> None:  # fmt: skip
-    """Submit the tasks a few at a time (IN_FLIGHT_PER_WORKER a worker) and stream each result as it finishes."""
+    """Submit the tasks a few at a time and stream each result as it finishes.
+
+    At most IN_FLIGHT_PER_WORKER tasks a worker are running or waiting, finished, for an earlier one
+    (runs.csv is written in run order): a slow task holds back the submissions, never the memory.
+    """
     from distributed import as_completed
 
-    def submit(task: int, start: int, p: np.ndarray, seeds: np.ndarray) -> Any:
-        items = [(start + i, [float(v) for v in p[i]], int(seeds[i])) for i in range(len(p))]
-        fut = client.submit(_chunk, ctx, items, pure=False)  # the context (a few kB) goes with each task
-        task_of[fut.key] = task
-        return fut
-
+    window = IN_FLIGHT_PER_WORKER * workers
     task_of: dict[str, int] = {}
     numbered = enumerate(chunks)
-    ahead = [submit(k, *chunk) for k, chunk in itertools.islice(numbered, IN_FLIGHT_PER_WORKER * workers)]
-    queue = as_completed(ahead)
+    queue = as_completed([])
+
+    def refill() -> None:
+        while len(task_of) + stream.waiting < window:
+            following = next(numbered, None)
+            if following is None:
+                return
+            task, (start, p, seeds) = following
+            items = [(start + i, [float(v) for v in p[i]], int(seeds[i])) for i in range(len(p))]
+            fut = client.submit(_chunk, ctx, items, pure=False)  # the context (a few kB) goes with each task
+            task_of[fut.key] = task
+            queue.add(fut)
+
+    refill()
     for fut in queue:
         try:
             rows = fut.result()
@@ -958,9 +983,8 @@ def _stream_tasks(client: Any, ctx: dict[str, Any], chunks: Iterator[tuple[int, 
         task = task_of.pop(fut.key)
         fut.release()
         bar.update(float(stream.add(task, rows)))
-        following = next(numbered, None)
-        if following is not None:
-            queue.add(submit(following[0], *following[1]))
+        del rows
+        refill()
 
 
 def _rank(x: np.ndarray) -> np.ndarray:
