@@ -587,3 +587,15 @@ def test_the_campaign_stream_holds_constant_memory_and_its_sketch_the_percentile
             lo, hi = np.percentile(vals, q, method="lower"), np.percentile(vals, q, method="higher")
             assert lo * (1 - 0.0051) <= got[f"p{q}"] <= hi * (1 + 0.0051), (m, q, got[f"p{q}"], lo, hi)
     print(f"stream peak RSS growth: {grown_small / 1024:.1f} MB at 1e4 runs, {grown_big / 1024:.1f} MB at 1e5")
+
+
+def test_a_task_draws_its_own_plants_the_numbers_of_one_draw_of_all():
+    from adaptive_of.studies.montecarlo import MAX_TASK_RUNS, sample, sample_range
+
+    ctx = {"p_names": ("a", "b", "c"), "p_values": (1.0, 2.0, 3.0), "sampling": ((("b", 30.0), ("c", 10.0)), 5000, 7)}
+    p, seeds = sample(ctx["p_names"], ctx["p_values"], *ctx["sampling"][0:1], 5000, 7)
+    for start, stop in ((0, 1), (0, 1700), (1700, 4100), (MAX_TASK_RUNS + 3, MAX_TASK_RUNS + 4), (4999, 5000)):
+        got = sample_range(ctx, start, stop)
+        assert [i for i, _, _ in got] == list(range(start, stop))
+        assert np.array_equal(np.array([q for _, q, _ in got]), p[start:stop])
+        assert [s for _, _, s in got] == [int(s) for s in seeds[start:stop]]

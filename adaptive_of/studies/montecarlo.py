@@ -104,12 +104,9 @@ class Campaign:
         """Run ``index`` again in this process (deterministic) and return its Trajectory."""
         if not 0 <= index < self.spec.runs:
             raise IndexError(f"run {index} is not in a campaign of {self.spec.runs} runs")
-        ctx, cs = self.context, self.spec
-        for start, p, seeds in sample_chunks(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed, MAX_TASK_RUNS):
-            if index < start + len(p):
-                traj, _ = _one(ctx, [float(v) for v in p[index - start]], int(seeds[index - start]))
-                return traj
-        raise AssertionError("unreachable")
+        ((_, p, seed),) = sample_range(self.context, index, index + 1)
+        traj, _ = _one(self.context, p, seed)
+        return traj
 
 
 def parse_vary(text: str) -> tuple[str, float]:
@@ -172,21 +169,6 @@ def _plants(p_values: tuple[float, ...], p_names: tuple[str, ...], vary: tuple[t
         i = p_names.index(name)
         p[:, i] = p_values[i] * (1.0 + pct / 100.0 * u[:, j])
     return p
-
-
-def sample_chunks(p_names: tuple[str, ...], p_values: tuple[float, ...], vary: tuple[tuple[str, float], ...],
-                  runs: int, seed: int, size: int) -> Iterator[tuple[int, np.ndarray, np.ndarray]]:  # fmt: skip
-    """:func:`sample` ``size`` runs at a time, as ``(first run, plants, noise seeds)``: the same numbers, in
-    constant memory. The uniform draws are consecutive 64-bit outputs of the generator and the noise seeds
-    follow all of them, so a second generator starts there by advancing, not by drawing."""
-    k = len(vary)
-    draws = np.random.default_rng(seed)
-    seeds = np.random.default_rng(seed)
-    seeds.bit_generator.advance(runs * k)
-    for start in range(0, runs, size):
-        n = min(size, runs - start)
-        u = draws.uniform(-1.0, 1.0, size=(n, k))
-        yield start, _plants(p_values, p_names, vary, u), seeds.integers(0, 2**63 - 1, size=n, dtype=np.int64)
 
 
 # --- one run (in a worker process) --------------------------------------------------------------
@@ -450,6 +432,32 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
     return out
 
 
+def sample_range(ctx: dict[str, Any], start: int, stop: int) -> list[tuple[int, list[float], int]]:
+    """The runs ``start:stop`` of a campaign (index, plant, noise seed): :func:`sample`'s numbers, drawn here.
+
+    The uniform draws are reached by advancing the generator; the noise seeds (bounded draws of
+    variable length) by drawing those before ``start``, a block at a time: milliseconds a task.
+    """
+    vary, runs, seed = ctx["sampling"]
+    k = len(vary)
+    draws = np.random.default_rng(seed)
+    draws.bit_generator.advance(start * k)
+    u = draws.uniform(-1.0, 1.0, size=(stop - start, k))
+    seeds = np.random.default_rng(seed)
+    seeds.bit_generator.advance(runs * k)
+    for at in range(0, start, MAX_TASK_RUNS):  # the draws before this task's, not kept
+        seeds.integers(0, 2**63 - 1, size=min(MAX_TASK_RUNS, start - at), dtype=np.int64)
+    mine = seeds.integers(0, 2**63 - 1, size=stop - start, dtype=np.int64)
+    p = _plants(ctx["p_values"], ctx["p_names"], vary, u)
+    return [(start + i, [float(v) for v in p[i]], int(mine[i])) for i in range(stop - start)]
+
+
+def _chunk_range(ctx: dict[str, Any], start: int, stop: int) -> list[dict[str, Any]]:
+    """A Dask task given by its runs' range: the arguments stay a few bytes whatever the task's size (the
+    distributed client kept every task's arguments: 0.75 MB a task of 2000 runs as lists)."""
+    return _chunk(ctx, sample_range(ctx, start, stop))
+
+
 def _chunk(ctx: dict[str, Any], items: list[tuple[int, list[float], int]]) -> list[dict[str, Any]]:
     """A Dask task: several runs one after the other, so that a task's overhead is spread over them.
 
@@ -575,6 +583,7 @@ def _context(cs: CampaignSpec, d: Any) -> dict[str, Any]:
         "every": loop.decimation(cs.t_end, spec.target.rate_hz),
         "noise_counts": float(cs.noise_counts),
         "delay_samples": int(cs.delay_samples),
+        "sampling": (tuple(cs.vary), int(cs.runs), int(cs.seed)),  # a task draws its own plants (sample_range)
         "exe": "",
         "baseline": None,
     }
@@ -904,13 +913,12 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
     where = Path(folder if folder is not None else scratch.name) / "runs.csv"
     try:
         size = task_size(cs.runs, n_workers, cs.t_end * d.spec.target.rate_hz, cs.controller == "design")
-        chunks = sample_chunks(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed, size)
         bar = Progress(f"montecarlo {d.spec.name} ({cs.controller})", float(cs.runs),
                        5.0 if progress else 0.0, unit="runs")  # fmt: skip
         with open(where, "w", encoding="utf-8", newline="") as fh:
             stream = RunStream(fh, keep=folder is None)
             t1, c1 = time.perf_counter(), time.process_time()
-            _stream_tasks(client, ctx, chunks, n_workers, stream, bar)
+            _stream_tasks(client, ctx, cs.runs, size, n_workers, stream, bar)
             t_runs, c_runs = time.perf_counter() - t1, time.process_time() - c1
         runs_text = where.read_text(encoding="utf-8") if folder is None else None
     finally:
@@ -947,28 +955,29 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
     return Campaign(cs, stream.rows, summary, files, ctx)
 
 
-def _stream_tasks(client: Any, ctx: dict[str, Any], chunks: Iterator[tuple[int, np.ndarray, np.ndarray]],
-                  workers: int, stream: RunStream, bar: Any) -> None:  # fmt: skip
+def _stream_tasks(client: Any, ctx: dict[str, Any], runs: int, size: int, workers: int, stream: RunStream,
+                  bar: Any) -> None:  # fmt: skip
     """Submit the tasks a few at a time and stream each result as it finishes.
 
-    At most IN_FLIGHT_PER_WORKER tasks a worker are running or waiting, finished, for an earlier one
+    The context goes to the workers once; a task is its runs' range (it draws its plants itself). At
+    most IN_FLIGHT_PER_WORKER tasks a worker are running or waiting, finished, for an earlier one
     (runs.csv is written in run order): a slow task holds back the submissions, never the memory.
     """
     from distributed import as_completed
 
     window = IN_FLIGHT_PER_WORKER * workers
+    shared = client.scatter(ctx, broadcast=True)
     task_of: dict[str, int] = {}
-    numbered = enumerate(chunks)
+    ranges = enumerate(range(0, runs, size))
     queue = as_completed([])
 
     def refill() -> None:
         while len(task_of) + stream.waiting < window:
-            following = next(numbered, None)
+            following = next(ranges, None)
             if following is None:
                 return
-            task, (start, p, seeds) = following
-            items = [(start + i, [float(v) for v in p[i]], int(seeds[i])) for i in range(len(p))]
-            fut = client.submit(_chunk, ctx, items, pure=False)  # the context (a few kB) goes with each task
+            task, start = following
+            fut = client.submit(_chunk_range, shared, start, min(start + size, runs), pure=False)
             task_of[fut.key] = task
             queue.add(fut)
 
