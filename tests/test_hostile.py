@@ -312,7 +312,6 @@ def test_the_modes_agreement_of_a_run_that_diverged_at_once_is_json_not_a_zero_d
 
 @needs_gcc
 def test_a_truncated_empty_or_non_executable_cache_entry_is_rebuilt_to_the_clean_result(tmp_path, monkeypatch):
-    from adaptive_of.codegen.toolchain import verified
     from adaptive_of.pipeline.loading import load_spec
     from adaptive_of.pipeline.steps import build_design
     from adaptive_of.sim.runs import c_program, simulate
@@ -321,6 +320,10 @@ def test_a_truncated_empty_or_non_executable_cache_entry_is_rebuilt_to_the_clean
     monkeypatch.setenv("ADAPTIVE_OF_CACHE", str(tmp_path / "cache"))
     clean = simulate(design, "c", 0.3).columns
     exe = c_program(design)
+    size = exe.stat().st_size
+
+    def whole(path: Path) -> bool:  # rebuilt: a regular executable of the clean build's size again
+        return path.is_file() and os.access(path, os.X_OK) and path.stat().st_size == size
 
     def same(columns):
         return columns.keys() == clean.keys() and all(np.array_equal(columns[k], clean[k]) for k in clean)
@@ -331,9 +334,9 @@ def test_a_truncated_empty_or_non_executable_cache_entry_is_rebuilt_to_the_clean
         "not executable": lambda p: p.chmod(0o644),
     }.items():
         corrupt(exe)
-        assert not verified(exe), label
+        assert not whole(exe), label
         assert same(simulate(design, "c", 0.3).columns), label  # main: exit 1 with an empty reason, or exit 3
-        assert verified(exe), label
+        assert whole(c_program(design)), label
     stale = exe.parent.parent / f".{exe.parent.name}.aof-999999999-0badcafe"  # a killed build's folder
     stale.mkdir()
     exe.write_bytes(b"")
