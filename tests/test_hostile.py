@@ -602,3 +602,18 @@ def test_a_task_draws_its_own_plants_the_numbers_of_one_draw_of_all():
         assert [i for i, _, _ in got] == list(range(start, stop))
         assert np.array_equal(np.array([q for _, q, _ in got]), p[start:stop])
         assert [s for _, _, s in got] == [int(s) for s in seeds[start:stop]]
+
+
+@pytest.mark.parametrize(
+    "name, old, new, key",
+    [
+        ("pendulum", 'name = "pendulum"', 'name = "aof"', "name"),  # the target loop's own prefix
+        ("cmg_rotor", "x1 = 0.0", "x1 = 1e300", "initial.x1"),  # a 300-digit count in the C
+        ("pendulum_eq", 'x2_dot = "g*p*sin(x1) - d*x2 + u"', 'x2_dot = "x1/0 + u"', "plant.x2_dot"),
+        ("pendulum", "counts_per_rev = 4096", f"counts_per_rev = {'9' * 40}", "target.counts_per_rev"),
+        ("pendulum", "alpha = 2.0", f"alpha = {'9' * 400}", "design.alpha"),
+    ],
+)
+def test_the_reader_refuses_what_the_build_cannot_take_naming_the_key(cli, make_spec, name, old, new, key):
+    rc, _, err = cli("derive", make_spec(name, {old: new}))
+    assert rc == 2 and len(err.strip().splitlines()) == 1 and f": {key}: " in err, err  # main: 0, 0, 1, 3, 3
