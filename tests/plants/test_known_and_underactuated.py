@@ -54,3 +54,58 @@ def test_derive_subsystem_designs_the_motor_axis_with_the_link_coupling_as_a_bou
     # a plant every equation of which has an input has no subsystem to design: exit 2, named
     rc, _, err = cli("derive", str(SPECS / "axes_gantry.toml"), "--subsystem")
     assert rc == 2 and "not underactuated" in err, err
+
+
+#: A linearised cart-pole (one force, two degrees of freedom): the force reaches the pole through -u/(M l), so
+#: every equation has an input, but the pole has none of its own.
+CART_POLE = """name = "cart_pole"
+[plant]
+class = "equations"
+n = 2
+x2_dot = ["-m*g/M*x1[2] - c/M*x2[1] + u[1]/M", "(M + m)*g/(M*l)*x1[2] - u[1]/(M*l)"]
+[constants]
+g = 9.81
+[unknowns]
+M = { true = 1.0, lower = 0.5, upper = 2.0, sign = "positive" }
+m = { true = 0.1, lower = 0.05, upper = 0.5 }
+l = { true = 0.5, lower = 0.2, upper = 1.0, sign = "positive" }
+c = { true = 0.1, lower = 0.0 }
+[design]
+alpha = 2.0
+eta = 8.0
+lambda = 30.0
+gamma = [0.5, 0.5]
+[initial]
+x1 = [0.0, 0.05]
+x2 = [0.0, 0.0]
+z = 0.0
+theta_hat = [0.1, 1.0]
+"""
+
+
+def test_a_cart_pole_s_pole_driven_only_through_the_cart_s_force_is_unactuated_and_the_cart_designs(cli, tmp_path):
+    path = tmp_path / "cart_pole.toml"
+    path.write_text(CART_POLE)
+    rc, _, err = cli("derive", str(path))
+    assert rc == 1 and len(err.strip().splitlines()) == 1, err
+    assert "x2_dot[2]: x2[2] is unactuated: no input of its own (u[2]) enters x2_dot[2], only u[1]" in err, err
+    assert "the actuated subsystem x2_dot[1] can still be designed" in err and "-981*m*x1[2]/(100*M)" in err, err
+    d = aof.derive(aof.parse_spec(CART_POLE, "cart_pole.toml"), subsystem=True)
+    assert d.passed and len(d.checks) == 5, d.failed
+    assert d.spec.plant["x2_dot"] == "u/M - c*x2/M"  # the cart's own terms: the pole's pull is the bounded input
+    # the full cart-pole divides the force by M + m sin(theta)^2: the input cannot be left out with the pole
+    full = CART_POLE.replace(
+        '"-m*g/M*x1[2] - c/M*x2[1] + u[1]/M"', '"(u[1] - m*g*sin(x1[2])*cos(x1[2]))/(M + m*sin(x1[2])**2)"'
+    )
+    path.write_text(full.replace("c = { true = 0.1, lower = 0.0 }\n", ""))
+    rc, _, err = cli("derive", str(path), "--subsystem")
+    assert rc == 1 and "no subsystem designs: the input gain of x2_dot[1]" in err, err
+    assert "depends on the unactuated axes" in err, err
+
+
+def test_the_subsystem_tracks_the_actuated_axes_reference_entries(tmp_path):
+    step = '[reference]\nkind = "step"\nvalue = [0.3, 0.4]\norder = 3\nbandwidth = 3.0\n[initial]'
+    d = aof.derive(aof.parse_spec(ELASTIC.replace("[initial]", step), "elastic_joint.toml"), subsystem=True)
+    assert d.passed, d.failed
+    assert d.spec.reference.value == 0.4 and d.design.values["r_set"] == 0.4  # the motor's entry, not 0 nor 0.3
+    assert any("reference] entries of x1[2] are tracked" in n for n in d.design.notes), d.design.notes

@@ -101,7 +101,7 @@ def read(root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
         (plant data, unknowns, design, initial), the last three in the form of the built-in
         class that carries out the procedure (for an obstructed plant: of the rest).
     """
-    raw = {k: copy.deepcopy(root.data.get(k)) for k in ("unknowns", "design", "initial")}  # for a subsystem
+    raw = {k: copy.deepcopy(root.data.get(k)) for k in ("unknowns", "design", "initial", "reference")}  # a subsystem's
     p = read_plant(root, plant)
     whole, rest, removed = analyse(p)
     sub = subsystem.subsystem(p)
@@ -155,10 +155,7 @@ def read(root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
 def _unactuated(p: Any, sub: subsystem.Subsystem, problems: list) -> list:
     """The problems of an underactuated plant: each unactuated velocity named first; the input layout of the
     actuated equations (u[j] acting on x2_dot[i]) is the subsystem's business, not a problem of its own."""
-    first = [
-        Problem(i, p.x2[i].name, f"is unactuated: no input enters {eq_name(p, i)}", UNACTUATED, False)
-        for i in sub.unactuated
-    ]
+    first = [Problem(i, p.x2[i].name, sub.reason(p, i), UNACTUATED, False) for i in sub.unactuated]
     inputs = set(sub.actuated) if not sub.why_not else set()
     rest = [q for q in problems if not (q.assumption == INPUT and (q.eq in inputs or q.eq in sub.unactuated))]
     return first + rest

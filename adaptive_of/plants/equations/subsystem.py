@@ -49,6 +49,16 @@ class Subsystem:
     unknowns: tuple[str, ...]
     why_not: str = ""
 
+    def reason(self, p: Plant, i: int) -> str:
+        """Why equation ``i`` is unactuated: no input at all, or only another axis's input."""
+        others = [p.u[j].name for j, uj in enumerate(p.u) if _expand(sp.diff(p.F[i], uj)) != 0]
+        if not others:
+            return f"is unactuated: no input enters {eq_name(p, i)}"
+        return (
+            f"is unactuated: no input of its own ({p.u[i].name}) enters {eq_name(p, i)}, only "
+            f"{', '.join(others)} of another axis"
+        )
+
     def velocities(self, p_n: int) -> str:
         return ", ".join(f"x2[{i + 1}]" if p_n > 1 else "x2" for i in self.unactuated)
 
@@ -71,14 +81,30 @@ def subsystem(p: Plant) -> Subsystem | None:
     """The actuated subsystem of ``p``; None when every equation has an input (the plant is not underactuated)."""
     inputs = [[j for j, uj in enumerate(p.u) if _expand(sp.diff(F, uj)) != 0] for F in p.F]
     unactuated = tuple(i for i, used in enumerate(inputs) if not used)
+    if len({j for used in inputs for j in used}) < p.n:
+        # fewer inputs than velocities (a cart-pole's force reaches the pole through cos): an equation its own
+        # input does not enter is driven only through another axis's input, so it is unactuated too
+        unactuated = tuple(i for i, used in enumerate(inputs) if i not in used)
     if not unactuated:
         return None
-    actuated = tuple(i for i, used in enumerate(inputs) if used)
+    actuated = tuple(i for i in range(p.n) if i not in unactuated)
     why = ""
     if not actuated:
         why = "no input enters any equation"
     elif any(len(inputs[i]) != 1 for i in actuated) or len({inputs[i][0] for i in actuated}) != len(actuated):
         why = "the actuated equations do not each have one input of their own"
+    foreign = {s for i in unactuated for s in (p.x1[i], p.x2[i])}
+    if not why:
+        # a gain through the unactuated axes' states (a full cart-pole's u/(M + m sin(theta)**2)) is not a coupling
+        # that can be left out: the input itself would go with it
+        through = [(i, _expand(sp.diff(p.F[i], p.u[inputs[i][0]]))) for i in actuated]
+        through = [(i, g) for i, g in through if g.free_symbols & foreign]
+        if through:
+            i, g = through[0]
+            why = (
+                f"the input gain of {eq_name(p, i)} ({to_text(g)} of {p.u[inputs[i][0]].name}) depends on the "
+                "unactuated axes"
+            )
     if why:
         return Subsystem(unactuated, actuated, (), (), (), why)
     m = len(actuated)
@@ -87,7 +113,6 @@ def subsystem(p: Plant) -> Subsystem | None:
         for base, syms in (("x1", p.x1), ("x2", p.x2)):
             names[syms[i]] = sp.Symbol(base if m == 1 else f"{base}[{k + 1}]", real=True)
         names[p.u[inputs[i][0]]] = sp.Symbol("u" if m == 1 else f"u[{k + 1}]", real=True)
-    foreign = {s for i in unactuated for s in (p.x1[i], p.x2[i])}
     texts, couplings, used = [], [], set()
     for i in actuated:
         kept, out = [], []
@@ -130,19 +155,30 @@ def tables(spec: Any) -> tuple[dict[str, Any], tuple[str, ...]] | None:
     eqs = ", ".join(f"x2_dot[{i + 1}]" for i in sub["actuated"])
     off = ", ".join(f"x2[{i + 1}]" for i in sub["unactuated"])
     notes = (
-        f"subsystem: the actuated equations {eqs} of {spec.name}, whose {off} no input reaches; the couplings "
-        f"{'; '.join(sub['couplings']) or 'none'} are left out as a bounded input d(t) of the subsystem, so its "
-        "V' is the claimed one below plus s'd: its errors are ultimately bounded by |d| over the claimed rate, "
+        f"subsystem: the actuated equations {eqs} of {spec.name}, whose {off} no input of its own reaches; the "
+        f"couplings {'; '.join(sub['couplings']) or 'none'} are left out as a bounded input d(t) of the subsystem, "
+        "so its V' is the claimed one below plus s'd: its errors are ultimately bounded by |d| over the claimed rate, "
         "not zero, and only while the unactuated axes stay bounded, which this design does not ensure",
     )
-    return spec_data(spec), notes
+    data = spec_data(spec)
+    if "reference" in data:
+        notes += (
+            f"subsystem: the [reference] entries of {_positions(sub['actuated'])} are tracked; those of the "
+            f"unactuated {_positions(sub['unactuated'])} are not (no input of their own)",
+        )
+    return data, notes
+
+
+def _positions(axes: list[int]) -> str:
+    return ", ".join(f"x1[{i + 1}]" for i in axes)
 
 
 def spec_data(spec: Any) -> dict[str, Any]:
     """The TOML tables of the subsystem's own spec (equations class), from an underactuated ``spec``.
 
     [design] and [initial] are the spec's, for the subsystem's procedure; an [initial] x1 or x2 given for
-    every axis of the whole plant keeps the subsystem's entries. [reference] and [target] are dropped (the
+    every axis of the whole plant keeps the subsystem's entries, and so does a [reference] (each actuated
+    axis tracks its own entry: the law designed is the one the spec asks for). [target] is dropped (the
     subsystem is designed and proved, not run: its plant is not the whole one).
     """
     plant = spec.plant
@@ -168,4 +204,20 @@ def spec_data(spec: Any) -> dict[str, Any]:
     }
     if m > 1:
         data["plant"]["n"] = m
+    reference = _picked(raw.get("reference"), plant["n"], actuated)
+    if reference is not None:
+        data["reference"] = reference
     return data
+
+
+def _picked(table: dict[str, Any] | None, n: int, actuated: tuple[int, ...]) -> dict[str, Any] | None:
+    """A [reference] table with, of every per-axis entry (``value``, ``r1``), the actuated axes' entries."""
+    if not table:
+        return None
+    out = dict(table)
+    for key in ("value", "r1"):
+        v = out.get(key)
+        if isinstance(v, list) and len(v) == n:
+            picked = [v[i] for i in actuated]
+            out[key] = picked[0] if len(actuated) == 1 else picked
+    return out
