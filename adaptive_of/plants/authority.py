@@ -132,7 +132,7 @@ def authority_constraint(spec: Spec, model_of: Callable[[Spec], PlantModel]) -> 
     except SpecError as exc:  # the plant's model needs what the spec does not give (a true value)
         return Constraint(LABEL, text, False, f"the holding command is not computed: {exc.message}", keys,
                           invalid_spec=False)  # fmt: skip
-    parts, ok, margin = [], True, None
+    parts, ok, margin, short = [], True, None, set()
     for i, h in enumerate(holds):
         name = "u_hold" if len(holds) == 1 else f"u_hold[{i + 1}]"
         enc = interval(h, box, zero_ends_open=True)
@@ -143,12 +143,16 @@ def authority_constraint(spec: Spec, model_of: Callable[[Spec], PlantModel]) -> 
         lo, hi = enc
         side = min(hi_u - hi, lo - lo_u)
         margin = side if margin is None else min(margin, side)
+        if hi_u - hi <= 0:
+            short.add("more than u_max")
+        if lo - lo_u <= 0:  # a u_min > 0 above what the set-point needs (a brake's least current)
+            short.add("less than u_min")
         ok &= bool(side > 0)
         parts.append(f"{name} = {h} in [{float(lo):.6g}, {float(hi):.6g}]{unit}")
     range_text = f"u_min = {float(lo_u):g}, u_max = {float(hi_u):g}{unit}"
     if margin is not None:
         range_text += f"; authority min(u_max - u_hold, u_hold - u_min) = {float(margin):.6g}{unit}"
         if margin <= 0:
-            range_text += " (the set-point needs more than the actuator gives)"
+            range_text += f" (the set-point needs {' and '.join(sorted(short))}: the actuator cannot give it)"
     values = "; ".join([*parts, f"{words[0]}, over " + (", ".join(words[1:]) or "no unknown"), range_text])
     return Constraint(LABEL, text, ok, values, keys, invalid_spec=False)

@@ -79,7 +79,12 @@ def test_a_set_point_that_needs_more_thrust_than_u_max_fails_naming_the_constrai
     assert rc == 1, err
     line = next(x for x in out.splitlines() if "FAIL constraints" in x)
     assert "authority: u_min < u_hold < u_max" in line and "VIOLATED" in line, line
-    assert "the set-point needs more than the actuator gives" in line, line
+    assert "the set-point needs more than u_max: the actuator cannot give it" in line, line
+    # a floor above what the lightest plant needs to hold (u_hold from 0.5 * 9.81 N) is the other end, named so
+    floor = aof.derive(aof.parse_spec(_quad(setpoint=1.0, actuator="u_min = 6.0\nu_max = 10.0")))
+    text = _authority(floor)
+    assert "VIOLATED" in text and "the set-point needs less than u_min: the actuator cannot give it" in text, text
+    assert "more than u_max" not in text, text
     # the constraint is the design's, not a malformed spec: simulate refuses with exit 1 and names it
     rc, _, err = cli("simulate", str(path), "--mode", "c", "--out", str(tmp_path / "sim"))
     assert rc == 1 and "constraint authority" in err and len(err.strip().splitlines()) == 1, err
