@@ -502,12 +502,17 @@ def _impulse_bounds(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, 
                     enc: np.ndarray) -> np.ndarray:  # fmt: skip
     """Per output: 0.5|sum h| (encoder mean) + sum |h| q_half, h the impulse response of (A, B, C, D); inf if no decay.
 
-    ``q_half`` is the half-width of each quantiser input, ``enc`` marks the encoder inputs (mean 1/2).
+    ``q_half`` is the half-width of each quantiser input, ``enc`` marks the encoder inputs (mean 1/2). The tail
+    is judged on the response weighted by each input's half-width: an input that cannot move (a step error of
+    0) must not hold the sum open until a slow mode it alone excites has decayed (a sigma modification's).
     """
+    live = (q_half > 0) | (enc != 0)
+    B, D, q_half, enc = B[:, live], D[:, live], q_half[live], enc[live]
+    weight = np.maximum(q_half, 0.5 * np.abs(enc))
     total = np.abs(D) @ q_half
     dc = D @ (0.5 * enc)
     S = B.copy()  # A^k B
-    peak = np.max(np.abs(S)) + 1e-300
+    peak = np.max(np.abs(S) * weight, initial=0.0) + 1e-300
     block = 1000
     k = 0
     while k < IMPULSE_MAX:
@@ -517,7 +522,7 @@ def _impulse_bounds(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, 
             dc = dc + H @ (0.5 * enc)
             S = A @ S
         k += block
-        size = np.max(np.abs(S))
+        size = np.max(np.abs(S) * weight, initial=0.0)
         if not np.isfinite(size):
             return np.full(C.shape[0], math.inf)
         if size <= IMPULSE_TAIL * peak:

@@ -333,3 +333,23 @@ def test_step_errors_widen_the_bounds_and_a_bad_one_is_refused_naming_it(derivat
                       (aof.StepErrors(command=(-1.0,)), "finite bound")):  # fmt: skip
         with pytest.raises(ValueError, match=what):
             certify(d, run_check=False, step_errors=bad)
+
+
+def test_an_input_that_cannot_move_does_not_hold_the_impulse_sum_open(monkeypatch):
+    """The impulse-response bound against its closed form q/(1 - a) for a scalar loop, with a second input of zero
+    half-width that drives only a mode too slow to decay within the sum's budget (a sigma modification's): the bound
+    stays the closed form (before, such a column made every bound infinite); the same input with a width counts."""
+    from adaptive_of.studies import certify as module  # noqa: PLC0415 - internal under test
+    from adaptive_of.studies.certify import _impulse_bounds  # noqa: PLC0415
+
+    monkeypatch.setattr(module, "IMPULSE_MAX", 20_000)  # the budget, small so that the test is fast
+    a, slow, q = 0.5, 1.0 - 1e-5, 0.25
+    A = np.diag([a, slow])
+    B = np.eye(2)
+    C = np.array([[1.0, 0.0]])
+    D = np.zeros((1, 2))
+    r = _impulse_bounds(A, B, C, D, np.array([q, 0.0]), np.zeros(2))
+    assert r[0] == pytest.approx(q / (1.0 - a), rel=1e-9)
+    # the slow input with a width, seen by the output: its sum does not end within the budget, so no bound
+    r_slow = _impulse_bounds(A, B, np.array([[1.0, 1.0]]), D, np.array([q, 1e-3]), np.zeros(2))
+    assert math.isinf(r_slow[0])
