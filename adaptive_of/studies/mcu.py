@@ -32,6 +32,7 @@ HARNESS_FILES = (
     "controller.h.tmpl",
     "libm_log.c",
     "libm_log.h",
+    "Makefile",  # the builds (host replay, board image, their libm-log twins): harness/mcu/Makefile
 )
 # libm functions the libm-log builds can wrap, by arity (double names; float adds "f")
 UNARY = frozenset(
@@ -601,13 +602,14 @@ def _checked_inputs(design: Any, cpu: str, t_end: float, load_spec: Any) -> tupl
 
 @dataclass(frozen=True)
 class _Tools:
-    """The cross toolchain, QEMU and the host compiler."""
+    """The cross toolchain, QEMU, make and the host compiler."""
 
     arm_gcc: str
     arm_size: str
     arm_nm: str
     arm_readelf: str
     qemu: str
+    make: str
     host_cc: str
 
     @classmethod
@@ -618,12 +620,20 @@ class _Tools:
             "arm-none-eabi-nm",
             "arm-none-eabi-readelf",
             "qemu-system-arm",
+            "make",
         )
         found = [_need(p) for p in names]
         host_cc = shutil.which("gcc") or shutil.which("cc")
         if host_cc is None:
             raise ToolchainError("no host C compiler (gcc or cc) found: install the Debian package gcc")
         return cls(*found, host_cc)
+
+    def make_targets(self, d: Path, target: Cpu, prefix: str, *goals: str, **variables: str) -> str:
+        """Build ``goals`` with the harness's Makefile in ``d`` for the target's precision and flags."""
+        settings = {"PREFIX": prefix, "REAL": target.real, "CPU_FLAGS": " ".join(target.flags),
+                    "ARM_CC": self.arm_gcc, "HOST_CC": self.host_cc, **variables}  # fmt: skip
+        return _run([self.make, "--no-print-directory", "-s", *(f"{k}={v}" for k, v in settings.items()), *goals],
+                    d, f"make {' '.join(goals)} (harness/mcu/Makefile)")  # fmt: skip
 
 
 def _write_sources(d: Path, files: dict[str, str], step: Any, counts: np.ndarray) -> None:
@@ -633,6 +643,7 @@ def _write_sources(d: Path, files: dict[str, str], step: Any, counts: np.ndarray
             (d / name).write_text(text)
     for name in HARNESS_FILES:
         shutil.copyfile(HARNESS / name, d / name)
+    shutil.copyfile(flags.HARNESS / "strict.flags", d / "strict.flags")  # the host loop's flags, read by make
     from ..codegen.sources import nu_macro
 
     binding = string.Template((HARNESS / "controller.h.tmpl").read_text())
@@ -645,10 +656,8 @@ def _write_sources(d: Path, files: dict[str, str], step: Any, counts: np.ndarray
 
 @dataclass(frozen=True)
 class _Build:
-    """What the builds made: object files, compile commands, sizes and the calls out of the controller."""
+    """What the builds made: object files, sizes and the calls out of the controller."""
 
-    strict: list[str]
-    arm: list[str]
     board: list[str]
     host_objs: list[str]
     objs: list[str]
@@ -664,30 +673,10 @@ class _Build:
 
 
 def _build_images(d: Path, tools: _Tools, target: Cpu, prefix: str) -> _Build:
-    """The host replay and the bare-metal image, with the strict flags; their sizes and external calls."""
-    controller = [f"{prefix}.c", f"{prefix}_law.c"]
-    strict = [*flags.strict(target.real), "-O2"]
+    """The host replay and the bare-metal image (harness/mcu/Makefile); their sizes and external calls."""
+    objs = [f"{prefix}.o", f"{prefix}_law.o"]
     t0 = time.perf_counter()
-    # relative paths and no -g, so nothing in the objects depends on the temporary directory
-    host_objs = []
-    for src in controller:
-        obj = "host_" + src[:-2] + ".o"
-        _run([tools.host_cc, *strict, "-I.", "-c", src, "-o", obj], d, f"the host build of {src}")
-        host_objs.append(obj)
-    _run([tools.host_cc, *strict, "-I.", "-o", "host_replay", "replay.c", "replay_counts.c", *host_objs, "-lm"], d,
-         "the host build")  # fmt: skip
-    arm = [tools.arm_gcc, *strict, *target.flags, "-ffunction-sections", "-fdata-sections", "-I."]
-    objs = []
-    for src in controller:
-        obj = src[:-2] + ".o"
-        _run([*arm, "-fstack-usage", "-c", src, "-o", obj], d, f"arm-none-eabi-gcc {src}")
-        objs.append(obj)
-    _run(
-        [*arm, "-DAOF_MCU", "-o", "replay.elf", "startup.c", "measure.c", "replay.c", "replay_counts.c", *objs,
-         "-nostartfiles", "-Tmcu.ld", "--specs=nano.specs", "--specs=rdimon.specs", "-Wl,--gc-sections",
-         "-Wl,-Map=replay.map", "-lm"],
-        d, "linking the MCU image",
-    )  # fmt: skip
+    tools.make_targets(d, target, prefix, "host_replay", "replay.elf")
     seconds = time.perf_counter() - t0
     sizes = _sizes(tools.arm_size, [*objs, "replay.elf"], d)
     undefined = _undefined(tools.arm_nm, objs, d)
@@ -697,10 +686,8 @@ def _build_images(d: Path, tools: _Tools, target: Cpu, prefix: str) -> _Build:
     board = [tools.qemu, "-M", target.machine, "-nographic", "-monitor", "none",
              "-semihosting-config", "enable=on,target=native"]  # fmt: skip
     return _Build(
-        strict=strict,
-        arm=arm,
         board=board,
-        host_objs=host_objs,
+        host_objs=["host_" + o for o in objs],
         objs=objs,
         seconds=seconds,
         flash_controller=sum(t + dt for t, dt in sizes[:-1]),
@@ -717,26 +704,22 @@ def _build_images(d: Path, tools: _Tools, target: Cpu, prefix: str) -> _Build:
 def _libm_logs(d: Path, tools: _Tools, target: Cpu, build: _Build, timeout: float) -> tuple[list[str], str, str]:
     """Every libm call's arguments and result, logged on the host and on the target by separate builds.
 
-    Separate builds, so that the wrappers cost the measured image nothing.
+    Separate builds (host_libm, libm.elf), so that the wrappers cost the measured image nothing.
     """
     wrapped = [(f, a) for f in build.calls if (a := _arity(f, target.real))]
     names = [f for f, _ in wrapped]
     if not wrapped:  # the controller calls no libm function on this target (fmax/fmin as instructions)
         return [], "", ""
     listing = "".join(f"AOF_WRAP{a}({i}, {f})\n" for i, (f, a) in enumerate(wrapped))
-    wrap = ["-DAOF_LIBM_LOG", *(f"-Wl,--wrap={f}" for f in names)]
-    host_wrap = list(wrap)
+    host_wrap = []
     sin, cos, sincos = ("sinf", "cosf", "sincosf") if target.real == "float" else ("sin", "cos", "sincos")
     if sincos in _undefined(shutil.which("nm") or "nm", build.host_objs, d) and {sin, cos} <= set(names):
         listing += f"#ifdef AOF_LOG_SINCOS\nAOF_WRAP_SINCOS({names.index(sin)}, {names.index(cos)}, {sincos})\n#endif\n"
         host_wrap += ["-DAOF_LOG_SINCOS", f"-Wl,--wrap={sincos}"]
     header = "/* The wrapped libm functions; written by adaptive-of (studies.mcu). */\n"
     (d / "libm_wrap_list.h").write_text(header + listing)
-    _run([tools.host_cc, *build.strict, *host_wrap, "-I.", "-o", "host_libm", "replay.c", "libm_log.c",
-          "replay_counts.c", *build.host_objs, "-lm"], d, "the host libm-log build")  # fmt: skip
-    _run([*build.arm, *wrap, "-o", "libm.elf", "startup.c", "replay.c", "libm_log.c", "replay_counts.c", *build.objs,
-          "-nostartfiles", "-Tmcu.ld", "--specs=nano.specs", "--specs=rdimon.specs", "-Wl,--gc-sections", "-lm"],
-         d, "linking the libm-log image")  # fmt: skip
+    wrap = " ".join(f"-Wl,--wrap={f}" for f in names)
+    tools.make_targets(d, target, build.objs[0][:-2], "host_libm", "libm.elf", WRAP=wrap, HOST_WRAP=" ".join(host_wrap))
     host_log = _run([str(d / "host_libm")], d, "the host libm-log replay")
     mcu_log = _run([*build.board, "-kernel", "libm.elf"], d, f"QEMU {target.machine} (libm log)", timeout)
     return names, host_log, mcu_log
