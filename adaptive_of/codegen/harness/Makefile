@@ -19,6 +19,7 @@ Q31_DIR = $(GEN)/$(DESIGN)_q31
 LOOP = $(HARNESS)/loop.c
 LOOP_IO = $(HARNESS)/loop_io.h
 BATCH = $(HARNESS)/batch.c
+POINTS = $(HARNESS)/points.c
 
 all: $(BUILD)/$(DESIGN)_loop $(BUILD)/$(DESIGN)_loop_float $(if $(wildcard $(Q31_DIR)),$(BUILD)/$(DESIGN)_loop_q31)
 
@@ -42,6 +43,15 @@ $(BUILD)/$(DESIGN)_loop_q31: $(LOOP) $(LOOP_IO) $(wildcard $(Q31_DIR)/* $(Q31_DI
 $(BUILD)/$(DESIGN)_batch: $(BATCH) $(LOOP_IO) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_DIR)/sim/*) | $(BUILD)
 	$(CC) $(STRICT) $(CFLAGS) -I$(DOUBLE_DIR) -I$(DOUBLE_DIR)/sim -o $@ $(BATCH) \
 	  $(DOUBLE_DIR)/$(DESIGN).c $(DOUBLE_DIR)/$(DESIGN)_law.c $(DOUBLE_DIR)/sim/$(DESIGN)_plant.c $(LDLIBS)
+
+# the step at given states (harness/points.c): the round-off measurement of prove-c --roundoff
+$(BUILD)/$(DESIGN)_points: $(POINTS) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_DIR)/sim/*) | $(BUILD)
+	$(CC) $(STRICT) $(CFLAGS) -I$(DOUBLE_DIR) -I$(DOUBLE_DIR)/sim -o $@ $(POINTS) \
+	  $(DOUBLE_DIR)/$(DESIGN).c $(DOUBLE_DIR)/$(DESIGN)_law.c $(LDLIBS)
+
+$(BUILD)/$(DESIGN)_points_float: $(POINTS) $(wildcard $(FLOAT_DIR)/* $(FLOAT_DIR)/sim/*) | $(BUILD)
+	$(CC) $(STRICT) -Wdouble-promotion $(CFLAGS) -I$(FLOAT_DIR) -I$(FLOAT_DIR)/sim -o $@ $(POINTS) \
+	  $(FLOAT_DIR)/$(DESIGN).c $(FLOAT_DIR)/$(DESIGN)_law.c $(LDLIBS)
 
 clean:
 	rm -rf $(BUILD)
