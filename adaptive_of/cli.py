@@ -378,7 +378,7 @@ def _prove_c(args: argparse.Namespace) -> int:
     frama_c()  # ... then a missing analyser (exit 4)
     # Frama-C works in a staged folder, swapped in whole at the end (never into a link found there)
     with _output(str(Path(args.out) / f"{spec.name}_{args.real}")) as out:
-        result = prove_c(spec, args.real, out.path)
+        result = prove_c(spec, args.real, out.path, roundoff=args.roundoff, points=args.points, boxes=args.boxes)
         final = out.commit()
     result = replace(result, harness=str(final / Path(result.harness).name))
     print(escape.json_text(result.as_dict()) if args.json else result.text())
@@ -386,7 +386,25 @@ def _prove_c(args: argparse.Namespace) -> int:
         _say(f"prove-c: {spec.name} ({args.real}): {len(result.alarms)} alarm(s), first "
              f"{result.alarms[0].file}:{result.alarms[0].line}: {result.alarms[0].kind}")  # fmt: skip
         return 1
+    if result.roundoff is not None and not result.roundoff.sound:
+        over = [k for k, o in result.roundoff.outputs.items() if o.measured is not None and o.measured > o.bound]
+        _say(f"prove-c: {spec.name} ({args.real}): measured round-off above its bound for {', '.join(over)}")
+        return 1
+    if result.wp is not None and result.wp.unproven:
+        _say(f"prove-c: {spec.name} ({args.real}): WP left {len(result.wp.unproven)} goal(s) unproven: "
+             + ", ".join(result.wp.unproven))  # fmt: skip
     return 0
+
+
+def _positive_int(text: str) -> int:
+    """A whole number >= 1 (argparse's type: a clear error for anything else)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
 
 
 def parser() -> argparse.ArgumentParser:
@@ -504,6 +522,13 @@ def parser() -> argparse.ArgumentParser:
     pc.add_argument("--out", default="prove-c", metavar="DIR",
                     help="folder of the harness and generated files (default: prove-c; in DIR/NAME_REAL/)")  # fmt: skip
     pc.add_argument("--json", action="store_true", help="print one JSON object")
+    pc.add_argument("--roundoff", action="store_true",
+                    help="also bound the step's round-off against the exact law (sound, per output), measure it, "
+                    "and prove with WP that the C computes the law")  # fmt: skip
+    pc.add_argument("--points", type=_positive_int, default=None, metavar="N",
+                    help="--roundoff: envelope points of the measurement (default 100000)")  # fmt: skip
+    pc.add_argument("--boxes", type=_positive_int, default=None, metavar="N",
+                    help="--roundoff: sub-boxes of the envelope for the bound (default 2048)")  # fmt: skip
     pc.set_defaults(run=_prove_c)
     return p
 

@@ -53,6 +53,8 @@ from ..pipeline.steps import Derivation, derive, require_proof
 from ..sim.runs import simulate as run_mode
 from ..sim.schema import state_column
 from ..spec.model import Spec
+from . import accuracy
+from .translation import prove_law
 
 ANALYZER = "Frama-C Eva"
 DEBIAN_PACKAGE = "frama-c-base"
@@ -182,10 +184,15 @@ class CProof:
     notes: tuple[str, ...] = field(default=())
     #: q31: the fixed-point step's formats and its error bounds against the exact law beside the measured ones
     fixed_point: dict[str, Any] | None = None
+    #: ``--roundoff``: the round-off bound and its measurement (:class:`adaptive_of.studies.accuracy.Roundoff`) ...
+    roundoff: Any = None
+    #: ... and WP's translation validation (:class:`adaptive_of.studies.translation.LawProof`)
+    wp: Any = None
 
     @property
     def passed(self) -> bool:
-        return not self.alarms
+        """No alarm, and (with the round-off) no measured error above its bound."""
+        return not self.alarms and (self.roundoff is None or self.roundoff.sound)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready."""
@@ -205,7 +212,10 @@ class CProof:
             "notes": list(self.notes),
             **({"fixed_point": self.fixed_point} if self.fixed_point is not None else {}),
             "passed": self.passed,
-        }
+            **({} if self.roundoff is None else {"roundoff": self.roundoff.as_dict(),
+                                                 "roundoff_model": self.roundoff.model()}),
+            **({} if self.wp is None else {"wp": self.wp.as_dict()}),
+        }  # fmt: skip
 
     def text(self) -> str:
         """A few lines for the terminal; one line per alarm."""
@@ -225,6 +235,8 @@ class CProof:
             f"  harness: {self.harness}",
             f"  reproduce (in {Path(self.harness).parent}): {self.command}",
             *(f"ALARM {a.file}:{a.line}: {a.kind}: {a.text}" for a in self.alarms),
+            *([] if self.roundoff is None else [self.roundoff.text()]),
+            *([] if self.wp is None else [self.wp.text()]),
         ]  # fmt: skip
         return "\n".join(lines)
 
@@ -629,6 +641,10 @@ def prove_c(
     out: str | Path | None = None,
     env: Envelope | None = None,
     fixed: FixedStep | None = None,
+    roundoff: bool = False,
+    points: int | None = None,
+    loop_points: int | None = None,
+    boxes: int | None = None,
 ) -> CProof:
     """Prove the generated step free of run-time errors (NaN and infinity included) over its envelope.
 
@@ -646,11 +662,19 @@ def prove_c(
     fixed : FixedStep, optional
         For q31, the fixed-point step (default: planned over the design's own envelope, as
         ``aof.fixed_step`` does; ``env`` is what Eva draws from either way).
+    roundoff : bool
+        Also bound the step's round-off against the exact law over the envelope and measure it
+        (:mod:`adaptive_of.studies.accuracy`), and prove with WP that the C computes the law
+        (:mod:`adaptive_of.studies.translation`, in ``out/wp``).
+    points, loop_points, boxes : int, optional
+        The round-off's measurement (envelope points, C-loop steps) and its sub-boxes (defaults of
+        :mod:`adaptive_of.studies.accuracy`).
 
     Returns
     -------
     CProof
-        ``alarms`` (empty: proven), ``envelope``, ``coverage``, ``harness``, ``command``.
+        ``alarms`` (empty: proven), ``envelope``, ``coverage``, ``harness``, ``command``; with
+        ``roundoff``, also ``roundoff`` and ``wp``.
 
     Raises
     ------
@@ -661,6 +685,8 @@ def prove_c(
     """
     if real not in ("double", "float", "q31"):
         raise SpecError(f"real must be 'double', 'float' or 'q31', got {real!r}")
+    if roundoff and real == "q31":  # q31 carries its own error bounds (fixed_point), from proof.roundoff too
+        raise SpecError("roundoff is for the float and double step; q31 reports its error bounds already")
     exe = frama_c()  # before any derive: a missing analyser is said at once
     d = _derivation(d)
     require_proof(d, "prove the C of")
@@ -705,6 +731,10 @@ def prove_c(
             break
     seconds = time.perf_counter() - t0
     last = tried[-1]
+    extra: dict[str, Any] = {}
+    if roundoff:
+        sizes = {k: v for k, v in (("points", points), ("loop_points", loop_points), ("boxes", boxes)) if v is not None}
+        extra = {"roundoff": accuracy.roundoff(d, real, env, **sizes), "wp": prove_law(d, real, folder / "wp")}
     return CProof(
         d.spec.name, real, ANALYZER, version, env, tuple(alarms), parse_coverage(log), seconds,
         str(folder / harness_name),
@@ -714,6 +744,7 @@ def prove_c(
         () if fixed is None else (f"integers only: Eva's default integer alarms and {', '.join(FIXED_WARNINGS)}",),
         None if fixed is None else {**fixed.summary(), "points": FIXED_POINTS,
                                     "errors": error_table(fixed, FIXED_POINTS)},
+        **extra,
     )  # fmt: skip
 
 
