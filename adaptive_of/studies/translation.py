@@ -403,16 +403,23 @@ def _run(folder: Path, files: list[str], inline: list[str], goals: list[str], fo
         who = m.group("who")
         status = m.group("status") or who
         ok = status == "Valid"
-        parts.setdefault(m.group("goal"), []).append((ok, who if ok else "", (m.group("rest") or "").strip()))
+        verdict = status if who == status else f"{status} ({who})"
+        parts.setdefault(m.group("goal"), []).append((ok, who if ok else "", verdict))
     out = {}
     for g, ps in parts.items():
         ok = all(p[0] for p in ps)
         who = ", ".join(sorted({p[1] for p in ps if p[1]}))
-        out[g] = (ok, who, "" if ok else f"{sum(not p[0] for p in ps)} of {len(ps)} part(s) open")
+        open_ = [p[2] for p in ps if not p[0]]
+        out[g] = (ok, who, "" if ok else f"{len(open_)} of {len(ps)} part(s) open: " + ", ".join(sorted(set(open_))))
     return out, " ".join(cmd)
 
 
-def prove_law(d: Any, real: str, folder: str | Path, law_c: str | None = None) -> LawProof:
+#: The attempts on the goals still open, in order: (name, odd/even arguments negated, split on cases).
+ATTEMPTS = (("as written", False, False), ("arguments negated", True, False), ("arguments negated, split", True, True))
+
+
+def prove_law(d: Any, real: str, folder: str | Path, law_c: str | None = None, goals: list[str] | None = None,
+              attempts: int | None = None, timeout: int | None = None) -> LawProof:  # fmt: skip
     """WP on the law of ``d`` in ``real``: one equality goal per output (see the module's description).
 
     Parameters
@@ -425,6 +432,12 @@ def prove_law(d: Any, real: str, folder: str | Path, law_c: str | None = None) -
         Where the WP copy, the harness and the logs go.
     law_c : str, optional
         The law's C to read instead of the generated one (the tests' mutants).
+    goals : list of str, optional
+        Only these goals (``u_0``, ``dxc_2``, ...; default all).
+    attempts : int, optional
+        Only the first attempts of :data:`ATTEMPTS` (default all).
+    timeout : int, optional
+        Seconds per prover and goal (default :data:`TIMEOUT_S`, per attempt).
     """
     t0 = time.perf_counter()
     folder = Path(folder)
@@ -446,17 +459,13 @@ def prove_law(d: Any, real: str, folder: str | Path, law_c: str | None = None) -
     config = why3_config()
     found = provers(config)
     version = subprocess.run([frama_c(), "-version"], capture_output=True, text=True).stdout.strip()
-    names = [g for g, _, _ in checks(law, step, shared)]
+    names = [g for g, _, _ in checks(law, step, shared) if goals is None or g in goals]
     states = {g: w for g, _, w in checks(law, step, shared)}
     result: dict[str, tuple[bool, str, str, str]] = {}
     command = ""
     # attempts: as written; the odd and even functions' arguments negated; then split on the cases
-    attempts = (
-        ("as written", False, False),
-        ("arguments negated", True, False),
-        ("arguments negated, split", True, True),
-    )
-    for (attempt, flip, split), timeout in zip(attempts, TIMEOUT_S, strict=True):
+    tries = list(zip(ATTEMPTS, TIMEOUT_S, strict=True))[: attempts or len(ATTEMPTS)]
+    for (attempt, flip, split), limit in tries:
         todo = [g for g in names if not result.get(g, (False,))[0]]
         if not todo:
             break
@@ -464,7 +473,7 @@ def prove_law(d: Any, real: str, folder: str | Path, law_c: str | None = None) -
         cmd_files = [harness_c, f"{p}_law.c"]
         (folder / harness_c).write_text(harness(step, law, real, spec, shared, set(todo) if flip else set(),
                                                 "see the report's wp.command"), encoding="utf-8")  # fmt: skip
-        got, command = _run(folder, cmd_files, inline, todo, found, split, config, timeout)
+        got, command = _run(folder, cmd_files, inline, todo, found, split, config, timeout or limit)
         for g in todo:
             ok, who, note = got.get(g, (False, "", "not scheduled"))
             if ok or g not in result:

@@ -1,0 +1,63 @@
+"""WP's translation validation proves the law's goals of the generated C, and fails them on a mutated C.
+
+The mutants are CasADi's own C with one edit: a coefficient of the law times 1.01, or the reads of
+two controller states exchanged. The goal is the filter's increment dxc_0 = T (eta e1 - lambda z) of
+the pendulum (one literal, 40 = lambda, and the states z = xc[0] and theta_hat_1 = xc[1]); the same
+goal on the unmutated C is proven, so a failure is the mutant's.
+"""
+
+from __future__ import annotations
+
+import shutil
+
+import pytest
+
+import adaptive_of as aof
+from adaptive_of.codegen.sources import law_files
+from adaptive_of.codegen.step import build_step
+from adaptive_of.studies import translation
+
+pytestmark = pytest.mark.skipif(shutil.which("frama-c") is None, reason="Frama-C is not installed (frama-c-base)")
+
+
+@pytest.fixture(scope="module")
+def pendulum():
+    d = aof.derive("pendulum")
+    step = build_step(d.design)
+    return d, law_files(step.function, d.spec, "double").code
+
+
+def _goal(d, folder, code=None):
+    proof = translation.prove_law(d, "double", folder, law_c=code, goals=["dxc_0"], attempts=1, timeout=4)
+    assert [g.name for g in proof.goals] == ["dxc_0"]
+    return proof.goals[0]
+
+
+def test_the_generated_c_proves_its_goal(pendulum, tmp_path):
+    d, code = pendulum
+    goal = _goal(d, tmp_path)
+    assert goal.proved, goal
+    assert "a09=40.;" in code and "a10=arg[1][0];" in code and "a01=arg[1][1];" in code  # the mutants' anchors
+
+
+def test_a_coefficient_changed_by_one_percent_fails_its_goal(pendulum, tmp_path):
+    d, code = pendulum
+    goal = _goal(d, tmp_path, code.replace("a09=40.;", "a09=40.399999999999999;", 1))
+    assert not goal.proved
+
+
+def test_two_states_swapped_fail_the_goal(pendulum, tmp_path):
+    d, code = pendulum
+    swapped = code.replace("a10=arg[1][0];", "a10=arg[1][@];").replace("a01=arg[1][1];", "a01=arg[1][0];")
+    goal = _goal(d, tmp_path, swapped.replace("a10=arg[1][@];", "a10=arg[1][1];"))
+    assert not goal.proved
+
+
+def test_the_literals_are_read_as_the_numbers_they_round(pendulum):
+    d, code = pendulum
+    step = build_step(d.design)
+    wp_c, rows = translation.wp_copy(code, translation.literal_table(step, "double"))
+    exact = {r["literal"]: r["exact"] for r in rows}
+    assert exact["1.5339807878856412e-03"] == "pi/2048"  # 2 pi / 4096 counts per revolution
+    assert exact["1.0000000000000000e-03"] == "1/1000"  # the period
+    assert "res[0] != NULL" not in wp_c and "aof_wp_libm.h" in wp_c
