@@ -352,6 +352,16 @@ def _certify(args: argparse.Namespace) -> int:
 
             d = derive(args.design)
             errors = _step_errors(d, "q31")
+        elif args.real in ("double", "float"):  # the C step's round-off bound, over prove-c's envelope
+            from .pipeline.steps import derive
+            from .studies import accuracy
+            from .studies.prove_c import envelope
+
+            d = derive(args.design)
+            errors = accuracy.roundoff(d, args.real, envelope(d), points=0, loop_points=0).step_errors()
+            print(f"step errors: {errors.source}: command <= " + ", ".join(f"{c:.3g}" for c in errors.command)
+                  + " DAC codes; states " + ", ".join(f"{k} <= {v:.3g}" for k, v in errors.states.items()),
+                  file=sys.stderr if args.json else sys.stdout)  # fmt: skip
         cert = certify(d, step_errors=errors)
         body = escape.json_text(cert.as_dict())
         if out is not None:
@@ -512,8 +522,9 @@ def parser() -> argparse.ArgumentParser:
     f.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
     f.add_argument("--json", action="store_true", help="print one JSON object")
     f.add_argument("--out", metavar="DIR", help="also write certificate.json and certificate.txt into DIR")
-    f.add_argument("--real", choices=("exact", "q31"), default="exact",
-                   help="the step: in exact arithmetic (default), or the q31 step with its proven errors")  # fmt: skip
+    f.add_argument("--real", choices=("exact", "double", "float", "q31"), default="exact",
+                   help="the step: in exact arithmetic (default), the double or float C with its round-off bound "
+                   "(prove-c --roundoff's), or the q31 step with its proven errors")  # fmt: skip
     f.set_defaults(run=_certify)
     pc = sub.add_parser("prove-c", help="prove the generated step free of run-time errors (NaN, inf) with Frama-C Eva")
     pc.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")

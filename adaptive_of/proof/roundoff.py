@@ -239,7 +239,7 @@ class _Pass:
     local: dict[int, np.ndarray] = field(default_factory=dict)
 
 
-def _producers(program: Program) -> dict[int, list[int]]:
+def producers(program: Program) -> dict[int, list[int]]:
     """Per instruction, the index of the instruction that produced each argument slot."""
     latest: dict[int, int] = {}
     out: dict[int, list[int]] = {}
@@ -283,7 +283,7 @@ def _step(ins: Instruction, st: _Pass, prod: Sequence[int], model: LocalErrors, 
 def _jumps(program: Program) -> dict[int, tuple[int, int, list[int]]]:
     """The shared-expm1 tanh pattern: product index -> (sign index, the sign's argument, the other factor's
     slice: the instructions between the argument and the other factor that depend on the argument)."""
-    prod = _producers(program)
+    prod = producers(program)
     by_index = {ins.index: ins for ins in program.instructions}
     users: dict[int, list[int]] = {}
     for k, ps in prod.items():
@@ -311,7 +311,7 @@ def _forward(program: Program, inputs: Sequence[Box], input_errors: Sequence[np.
              constant_errors: Mapping[int, float]) -> _Pass:  # fmt: skip
     """The forward pass: ranges, error bounds and perturbed ranges; jumps charged as they are met."""
     shape = np.broadcast_shapes(*(b.lo.shape[1:] for b in inputs)) if inputs else ()
-    prod = _producers(program)
+    prod = producers(program)
     pattern = _jumps(program)
     st = _Pass()
     for ins in program.instructions:
@@ -473,4 +473,4 @@ def _output_ranges(program: Program, ranges: Mapping[int, Box], shape: tuple[int
 DOUBLE = FloatModel("double", 2.0**-53, 2.0**-1075)
 FLOAT = FloatModel("float", 2.0**-24, 2.0**-150)
 
-__all__ = ["DOUBLE", "FLOAT", "FloatModel", "LocalErrors", "Propagation", "propagate"]
+__all__ = ["DOUBLE", "FLOAT", "LIBM", "FloatModel", "LocalErrors", "Propagation", "producers", "propagate"]

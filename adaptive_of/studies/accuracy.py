@@ -42,11 +42,13 @@ from ..codegen.toolchain import build_loop
 from ..core.errors import AdaptiveOfError
 from ..proof.balls import compile_sympy, to_arb, walk
 from ..proof.enclosure import Box, Program
-from ..proof.roundoff import FloatModel, propagate
+from ..proof.roundoff import LIBM, FloatModel, producers, propagate
 
 #: The libm contract: |f~(x) - f(x)| <= ULPS[f] ulp(f(x)) for the functions the step calls, in both precisions.
-#: glibc's documented maxima on x86-64 are within these; tests/studies/test_accuracy.py measures glibc and newlib.
-LIBM_ULPS = {"expm1": 1.0, "log1p": 1.0, "exp": 1.0, "log": 1.0, "sin": 1.0, "cos": 1.0, "tan": 2.0, "tanh": 2.0,
+#: glibc's documented maxima on x86-64 are within these; tests/studies/test_accuracy.py measures glibc and newlib
+#: where the built-ins' steps call them (measured: glibc at most 0.78 ulp, newlib's cosf 1.04 ulp, hence 2 for
+#: sin and cos).
+LIBM_ULPS = {"expm1": 1.0, "log1p": 1.0, "exp": 1.0, "log": 1.0, "sin": 2.0, "cos": 2.0, "tan": 2.0, "tanh": 2.0,
              "atan": 1.0, "asinh": 2.0, "sinh": 2.0, "cosh": 2.0, "pow": 1.0}  # fmt: skip
 UNIT = {"double": 2.0**-53, "float": 2.0**-24}
 TINY = {"double": 2.0**-1075, "float": 2.0**-150}
@@ -106,6 +108,8 @@ class Roundoff:
     points: dict[str, int] = field(default_factory=dict)
     assumptions: tuple[str, ...] = ASSUMPTIONS
     libm_ulps: dict[str, float] = field(default_factory=lambda: dict(LIBM_ULPS))
+    #: per libm function, the range of the arguments the C passes it over the envelope (where the contract is needed)
+    libm_arguments: dict[str, tuple[float, float]] = field(default_factory=dict)
 
     @property
     def sound(self) -> bool:
@@ -118,8 +122,26 @@ class Roundoff:
     def model(self) -> dict[str, Any]:
         """How the bound was made: assumptions, libm contract, sub-boxes, the literals, the identity check, times."""
         return {"real": self.real, "assumptions": list(self.assumptions), "libm_ulps": self.libm_ulps,
+                "libm_arguments": {k: list(v) for k, v in self.libm_arguments.items()},
                 "boxes": self.boxes, "constants": list(self.constants), "identity": self.identity,
                 "points": self.points, "seconds": self.seconds}  # fmt: skip
+
+    def step_errors(self) -> Any:  # a certify.StepErrors
+        """The bounds as the certificate's bounded errors: each command before the DAC, each state's next value.
+
+        ``aof.certify(d, step_errors=aof.prove_c(d, "float", roundoff=True).roundoff.step_errors())``
+        certifies the float C. The position reference's advance (``r1``, a velocity loop's) has no slot
+        there: its bound is in the report only.
+        """
+        from .certify import StepErrors
+
+        nu = sum(1 for k in self.outputs if k == "u" or k.startswith("u["))
+        command = (self.outputs["u"].bound,) if nu == 1 else tuple(self.outputs[f"u[{i + 1}]"].bound
+                                                                    for i in range(nu))  # fmt: skip
+        states = {k: o.bound for k, o in self.outputs.items() if not k.startswith("u") and k != "r1"}
+        source = (f"the round-off of the {self.real} C step: its sound bound over prove-c's envelope "
+                  f"({self.boxes} sub-boxes; libm within {max(self.libm_ulps.values()):g} ulp)")  # fmt: skip
+        return StepErrors(command=command, states=states, source=source)
 
     def text(self) -> str:
         rows = [f"  round-off ({self.real}, {self.boxes} sub-boxes; measured at {self.points.get('envelope', 0)} "
@@ -320,6 +342,7 @@ def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float
     pieces = _pieces(sens, max(1, boxes // 4))
     lo, hi = _grid(lo_hi, pieces)
     per, prop = _boxes_bound(program, step, lo, hi, model, const_err, real)
+    arguments = libm_arguments(program, prop)  # the first grid covers the envelope: where the contract must hold
     evaluated = lo.shape[1]
     weight = np.array([s if s > 0 else 0.0 for s in sens]) + 1e-9
     span = np.array([max(b - a, 1e-300) for a, b in lo_hi])
@@ -361,8 +384,28 @@ def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float
         outputs[k] = OutputError(b, _unit(k), dominant=dominant.get(_source(k, step), ()))
     info = {"boxes": int(lo.shape[1]), "evaluated": int(evaluated), "rounds": rounds,
             "pieces": dict(zip(names, pieces, strict=True)), "constants": table, "identity": ident,
+            "libm_arguments": arguments,
             "seconds": time.perf_counter() - t0}  # fmt: skip
     return outputs, info
+
+
+def libm_arguments(program: Program, prop: Any) -> dict[str, tuple[float, float]]:
+    """Per libm function the step calls, the range of the arguments the C passes it (exact range widened by its error).
+
+    The contract of :data:`LIBM_ULPS` is needed there only; tests/studies/test_libm_contract.py measures it there.
+    """
+    made_by = producers(program)
+    out: dict[str, tuple[float, float]] = {}
+    for ins in program.instructions:
+        if ins.name not in LIBM or ins.name == "constpow":
+            continue
+        p = made_by[ins.index][0]
+        r, e = prop.ranges[p], prop.errors[p]
+        lo, hi = float(np.min(r.lo - e)), float(np.max(r.hi + e))
+        if ins.name in out:
+            lo, hi = min(lo, out[ins.name][0]), max(hi, out[ins.name][1])
+        out[ins.name] = (lo, hi)
+    return out
 
 
 #: A box whose bound is at least this fraction of an output's largest is halved in the refinement.
@@ -618,7 +661,8 @@ def roundoff(d: Any, real: str, env: Any, boxes: int = BOXES, points: int = POIN
         seconds["measure"] = secs
         outputs = {k: OutputError(o.bound, o.unit, worst.get(k), o.dominant) for k, o in outputs.items()}
     return Roundoff(d.spec.name, real, outputs, info["boxes"], tuple(info["constants"]), info["identity"],
-                    seconds, counts, ASSUMPTIONS, dict(LIBM_ULPS if ulps is None else ulps))  # fmt: skip
+                    seconds, counts, ASSUMPTIONS, dict(LIBM_ULPS if ulps is None else ulps),
+                    info["libm_arguments"])  # fmt: skip
 
 
 __all__ = ["ASSUMPTIONS", "LIBM_ULPS", "AccuracyError", "OutputError", "Roundoff", "bound", "measure", "roundoff"]

@@ -34,7 +34,7 @@ def designs():
 
 @pytest.fixture(scope="module")
 def results(designs):
-    return {(n, r): accuracy.roundoff(designs[n][0], r, designs[n][1], boxes=4096, points=p, loop_points=10_000)
+    return {(n, r): accuracy.roundoff(designs[n][0], r, designs[n][1], points=p, loop_points=10_000)
             for n, r, p in CASES}  # fmt: skip
 
 
@@ -81,3 +81,156 @@ def test_a_literal_read_as_the_wrong_number_is_refused(designs, monkeypatch):
     monkeypatch.setattr(accuracy, "literal_value", off)
     with pytest.raises(accuracy.AccuracyError, match="does not compute the law"):
         accuracy.bound(d, "double", env, boxes=16)
+
+
+def test_the_certificate_with_the_float_round_off_keeps_its_period_and_box_and_its_bounds_hold_the_float_loop(
+    results, designs
+):
+    # the float step's round-off enters the certificate as bounded errors of the command and the next states
+    from adaptive_of.sim import runs
+    from adaptive_of.studies.certify import certify
+
+    d, env = designs["cmg_rotor"]
+    errors = results[("cmg_rotor", "float")].step_errors()
+    assert errors.command == (results[("cmg_rotor", "float")].outputs["u"].bound,) and 0.0 < errors.command[0] < 1.0
+    exact = certify(d, run_check=False)
+    cert = certify(d, run_check=False, step_errors=errors)
+    assert cert.details["step_errors"]["source"].startswith("the round-off of the float C step")
+    assert cert.max_period_s <= exact.max_period_s and cert.max_period_s >= 0.9 * exact.max_period_s
+    assert cert.estimate_box["bounds"] == exact.estimate_box["bounds"]
+    for key, b in cert.bounds.items():  # wider by the round-off's response, and by little: it is under one code
+        assert exact.bounds[key] < b <= 1.25 * exact.bounds[key], (key, exact.bounds[key], b)
+    # the round-off was bounded over prove-c's envelope: the wider certificate still lies inside it
+    op, sb = cert.region["operating_point"], cert.details["state_bounds"]
+    for name, (lo, hi) in env.states.items():
+        if name in op and name in sb:
+            assert lo <= op[name] - sb[name] and op[name] + sb[name] <= hi, name
+    # the float C loop itself, every sample of 600 s after settling, within the bounds (the loop checks the claim)
+    step = build_step(d.design)
+    raw, stats = runs.run_c(runs.c_program(d.design, "float"), 600.0, 1)
+    t = runs.loop_trajectory(d.design, step, "c", raw, stats)
+    m = t["t"] >= 60.0  # the transient is over (the bounds are ultimate bounds)
+    pos = t["x1"] * t.counts_per_unit - t["r1"] * t.counts_per_unit
+    assert np.max(np.abs(pos[m] - op["pos_1"])) <= cert.bounds["position_counts"]
+    assert np.max(np.abs(t["x2"][m] - t["r2"][m])) <= cert.bounds["velocity"]
+
+
+# ------------------------------------------------------------------------------------------- the libm contract
+LIBM_SAMPLES = 20_000  # arguments per function and precision (half uniform over the range, half log-uniform)
+
+
+def _libm_arguments(results, real: str, n: int = LIBM_SAMPLES, seed: int = 5) -> dict[str, np.ndarray]:
+    """Arguments of each libm function the steps call, drawn from the ranges the bound needs its contract on."""
+    ranges: dict[str, tuple[float, float]] = {}
+    for (_, r), res in results.items():
+        if r == real:
+            for f, (lo, hi) in res.libm_arguments.items():
+                ranges[f] = (min(lo, ranges.get(f, (lo, hi))[0]), max(hi, ranges.get(f, (lo, hi))[1]))
+    rng = np.random.default_rng(seed)
+    out = {}
+    for f, (lo, hi) in sorted(ranges.items()):
+        top = max(abs(lo), abs(hi))
+        mags = 10.0 ** rng.uniform(math.log10(top) - 12.0, math.log10(top), n // 2)
+        signs = np.where(rng.random(n // 2) < 0.5, -1.0, 1.0)
+        x = np.concatenate([rng.uniform(lo, hi, n - n // 2), np.clip(signs * mags, lo, hi), [lo, hi]])
+        out[f] = np.unique(x.astype(np.float32).astype(np.float64) if real == "float" else x)
+    return out
+
+
+def _libm_program(real: str, args: dict[str, np.ndarray]) -> str:
+    """A C program that prints the bits of f(x) for every argument (the same source for the host and the board)."""
+    t, sfx, fmt = ("float", "f", "%08lx") if real == "float" else ("double", "", "%08lx%08lx")
+    word = "uint32_t" if real == "float" else "uint64_t"
+    out = ["#include <math.h>", "#include <stdint.h>", "#include <stdio.h>", "#include <string.h>"]
+    for k, x in enumerate(args.values()):
+        out.append(f"static const {t} x{k}[{len(x)}] = {{" + ",".join(float.hex(float(v)) + sfx for v in x) + "};")
+    out += ["static char buf[4096];", "int main(void) {", "  setvbuf(stdout, buf, _IOFBF, sizeof buf);"]
+    for k, (f, x) in enumerate(args.items()):
+        show = "(unsigned long)w" if real == "float" else "(unsigned long)(w >> 32), (unsigned long)(w & 0xffffffffu)"
+        out += [f"  for (int i = 0; i < {len(x)}; i++) {{", f"    volatile {t} a = x{k}[i];",
+                f"    {t} r = {f}{sfx}(a);", f"    {word} w; memcpy(&w, &r, sizeof w);",
+                f'    printf("{fmt}\\n", {show});', "  }"]  # fmt: skip
+    out += ["  fflush(stdout);", "  return 0;", "}", ""]
+    return "\n".join(out)
+
+
+def _libm_ulps(real: str, args: dict[str, np.ndarray], text: str) -> dict[str, float]:
+    """The largest |f~(x) - f(x)| / ulp(f(x)) of each function (f in Arb at 200 bits; ulp taken below the value)."""
+    import flint
+
+    words = [int(w, 16) for w in text.split()]
+    dtype, itype = (np.float32, np.uint32) if real == "float" else (np.float64, np.uint64)
+    old, flint.ctx.prec = flint.ctx.prec, 200
+    worst, k = {}, 0
+    try:
+        for f, xs in args.items():
+            got = np.array(words[k : k + len(xs)], dtype=itype).view(dtype).astype(np.float64)
+            k += len(xs)
+            w = 0.0
+            for x, y in zip(xs, got, strict=True):
+                ref = getattr(flint.arb(float(x)), f)()
+                mid = abs(float(ref.mid()))
+                ulp = float(np.spacing(np.nextafter(dtype(mid), dtype(0)))) if mid > 0 else float(np.spacing(dtype(0)))
+                w = max(w, float(abs(flint.arb(float(y)) - ref).upper()) / ulp)
+            worst[f] = w
+    finally:
+        flint.ctx.prec = old
+    assert k == len(words), "the program printed more results than it was given arguments"
+    return worst
+
+
+def _run_libm(real: str, args: dict[str, np.ndarray], folder, board: bool) -> str:
+    import shutil
+    import subprocess
+    from pathlib import Path
+
+    from adaptive_of.studies import mcu
+
+    src = Path(folder) / "libm_ulp.c"
+    src.write_text(_libm_program(real, args))
+    if not board:
+        exe = Path(folder) / "host_ulp"
+        subprocess.run(["gcc", "-std=c99", "-O2", "-ffp-contract=off", "-o", str(exe), str(src), "-lm"], check=True)
+        return subprocess.run([str(exe)], capture_output=True, text=True, check=True).stdout
+    cpu = mcu.CPUS["cortex-m4f" if real == "float" else "cortex-m7d"]
+    harness = Path(mcu.__file__).parent.parent / "codegen" / "harness" / "mcu"
+    for name in ("startup.c", "mcu.h", "mcu.ld"):
+        shutil.copy(harness / name, folder)
+    (Path(folder) / "replay_controller.h").write_text(  # what startup.c's mcu.h needs of a controller
+        "typedef float aof_real;\ntypedef struct { int unused; } aof_state;\n#define AOF_NY 1\n#define AOF_NU 1\n"
+    )
+    elf = Path(folder) / "ulp.elf"
+    subprocess.run(["arm-none-eabi-gcc", *cpu.flags, "-std=c99", "-O2", "-ffp-contract=off", "-I", str(folder),
+                    "-o", str(elf), str(Path(folder) / "startup.c"), str(src), "-nostartfiles", "-T",
+                    str(Path(folder) / "mcu.ld"), "--specs=nano.specs", "--specs=rdimon.specs", "-Wl,--gc-sections",
+                    "-lm"], check=True, capture_output=True)  # fmt: skip
+    res = subprocess.run(["qemu-system-arm", "-M", cpu.machine, "-nographic", "-monitor", "none",
+                          "-semihosting-config", "enable=on,target=native", "-kernel", str(elf)],
+                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert res.returncode == 0, res.stderr[-300:]
+    return res.stdout
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+@pytest.mark.parametrize("libc", ["glibc", "newlib"])
+def test_the_libm_is_within_its_ulp_contract_where_the_steps_call_it(results, real, libc, tmp_path):
+    # the bound assumes |f~(x) - f(x)| <= LIBM_ULPS[f] ulp(f(x)) on the arguments the C passes; measured here on
+    # the host's glibc and on newlib (Cortex-M4F for float, M7 with its double FPU for double, under QEMU)
+    import shutil
+
+    if libc == "newlib" and not (shutil.which("arm-none-eabi-gcc") and shutil.which("qemu-system-arm")):
+        pytest.skip("newlib needs gcc-arm-none-eabi, libnewlib-arm-none-eabi and qemu-system-arm")
+    args = _libm_arguments(results, real)
+    assert {"expm1", "log1p", "sin", "cos"} <= set(args)  # the rotor's shared exp and the pendulum's gravity
+    worst = _libm_ulps(real, args, _run_libm(real, args, tmp_path, libc == "newlib"))
+    print(libc, real, {f: round(w, 3) for f, w in worst.items()})
+    for f, w in worst.items():
+        assert 0.0 < w <= accuracy.LIBM_ULPS[f], (libc, real, f, w)
+
+
+def test_the_ulp_measurement_sees_a_libm_three_ulps_off(results):
+    # the same measurement on results moved by three ulps: it must report them above the 2-ulp contract
+    args = {"expm1": _libm_arguments(results, "double", n=200)["expm1"]}
+    off = [np.nextafter(np.nextafter(np.nextafter(np.expm1(x), np.inf), np.inf), np.inf) for x in args["expm1"]]
+    text = "\n".join(f"{int(np.float64(y).view(np.uint64)):016x}" for y in off)
+    assert _libm_ulps("double", args, text)["expm1"] > 2.5
