@@ -61,3 +61,31 @@ def test_the_literals_are_read_as_the_numbers_they_round(pendulum):
     assert exact["1.5339807878856412e-03"] == "pi/2048"  # 2 pi / 4096 counts per revolution
     assert exact["1.0000000000000000e-03"] == "1/1000"  # the period
     assert "res[0] != NULL" not in wp_c and "aof_wp_libm.h" in wp_c
+
+
+def test_prove_c_roundoff_json_gives_each_outputs_bound_and_measurement_and_wp_proves_every_goal(cli, tmp_path):
+    import json
+
+    rc, out, err = cli("prove-c", "pendulum", "--roundoff", "--json", "--points", "3000", "--out", str(tmp_path))
+    assert rc == 0, err
+    data = json.loads(out)
+    d = aof.derive("pendulum")
+    step = build_step(d.design)
+    ro = data["roundoff"]
+    assert {"u", "u_dac", *step.state_names} <= set(ro)
+    for key, o in ro.items():
+        assert {"bound", "measured", "unit"} <= set(o) and 0.0 <= o["measured"] <= o["bound"], (key, o)
+    assert ro["u"]["unit"] == "DAC codes"
+    wp = data["wp"]
+    assert {"goals", "proved", "prover", "seconds"} <= set(wp) and "Qed" in wp["prover"]
+    f = step.function  # one goal per output nonzero of the law (the projection's limits only with a projection)
+    names = [f.name_out(i) for i in range(f.n_out())]
+    want = sum(f.nnz_out(i) for i, n in enumerate(names) if step.clamped or n not in ("xc_lo", "xc_hi"))
+    assert wp["goals"] == want and wp["proved"] == want and wp["unproven"] == [], wp["unproven"]
+
+
+def test_prove_c_roundoff_refuses_q31_and_a_bad_count_in_one_line(cli, tmp_path):
+    rc, out, err = cli("prove-c", "pendulum", "--real", "q31", "--roundoff", "--out", str(tmp_path))
+    assert rc == 2 and "roundoff" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    rc, out, err = cli("prove-c", "pendulum", "--roundoff", "--points", "0", "--out", str(tmp_path))
+    assert rc == 2 and "at least 1" in err and "Traceback" not in err
