@@ -152,14 +152,21 @@ def _fmu(args: argparse.Namespace) -> int:
 
 
 def _print_runs(name: str, runs: list, summaries: list[dict]) -> None:
+    from .sim.requirements import counted
+
     for traj, s in zip(runs, summaries, strict=True):
         held = sum(c["status"] == "holds" for c in s["claims"])
+        open_claims = sum(c["status"] == "not applicable" for c in s["claims"])
         label = " (UNPROVEN design)" if s.get("unproven") else ""
-        met = sum(r["held"] for r in s["requirements"])
+        met, failed, neither = counted(s["requirements"])
+        unit = s.get("units", {}).get("control", "")
         print(
-            f"{name} {traj.mode}{label}: {s['samples']} rows to t = {s['t_end']:g} s, peak |u| {s['peak_abs_u']:.6g}, "
-            f"saturated {s['saturated_samples']}, requirements met {met}/{len(s['requirements'])}, "
-            f"claims held {held}/{len(s['claims'])}"
+            f"{name} {traj.mode}{label}: {s['samples']} rows to t = {s['t_end']:g} s, peak |u| {s['peak_abs_u']:.6g}"
+            f"{' ' + unit if unit and unit != '-' else ''}, saturated {s['saturated_samples']}, requirements met "
+            f"{met}/{met + failed}"
+            + (f" ({neither} not applicable)" if neither else "")
+            + f", claims held {held}/{len(s['claims']) - open_claims}"
+            + (f" ({open_claims} not applicable)" if open_claims else "")
         )
         for r in s["requirements"]:
             print(f"  requirement {r['text']}")
@@ -167,13 +174,16 @@ def _print_runs(name: str, runs: list, summaries: list[dict]) -> None:
             print(f"  {c['status'].upper() if c['status'] == 'fails' else c['status']}: {c['claim']}: {c['value']}")
 
 
-def _verdicts(runs: list, summaries: list[dict]) -> int:
-    """Exit 1 with one line naming every mode that diverged, missed a requirement or failed a claim."""
+def _verdicts(runs: list, summaries: list[dict], strict: bool = False) -> int:
+    """Exit 1 with one line naming every mode that diverged, failed a requirement or contradicted a claim
+    (``strict``: also a claim not yet met)."""
     from .core import messages
     from .pipeline.steps import verdict
 
     failing = [
-        f"{traj.design} {traj.mode}: {why}" for traj, s in zip(runs, summaries, strict=True) if (why := verdict(s))
+        f"{traj.design} {traj.mode}: {why}"
+        for traj, s in zip(runs, summaries, strict=True)
+        if (why := verdict(s, strict))
     ]
     captured = messages.summary()
     if failing:
@@ -215,13 +225,17 @@ def _certificate(d: object, run_check: bool = True) -> object:
 
 def _simulate(args: argparse.Namespace) -> int:
     from .output.files import run_files
-    from .pipeline.steps import derive
+    from .pipeline.steps import derive, require_proof
     from .sim.runs import MODES, check_t_end
     from .studies.fixedpoint import simulate
 
-    check_t_end(args.t_end)
+    if args.t_end is not None:
+        check_t_end(args.t_end)
     with _output(args.out) as out:
         d = derive(args.design)
+        if not args.unproven:
+            require_proof(d, "simulate")
+        args.t_end = _run_length(d, args.t_end)
         modes = list(MODES) if args.mode == "all" else [args.mode]
         cert = _certificate(d, run_check=False) if set(modes) - {"continuous"} else None
         check = cert.check() if cert is not None else None
@@ -231,7 +245,18 @@ def _simulate(args: argparse.Namespace) -> int:
         out.commit()
     _print_runs(d.spec.name, runs, summaries)
     print(f"wrote {args.out}: {', '.join(sorted(files))}")
-    return _verdicts(runs, summaries)
+    return _verdicts(runs, summaries, args.strict)
+
+
+def _run_length(d: object, t_end: float | None) -> float:
+    """The run's length: the one asked, else the design's own (printed, with why)."""
+    if t_end is not None:
+        return t_end
+    from .sim.horizon import run_length
+
+    rl = run_length(d.design)
+    print(rl.text())
+    return rl.seconds
 
 
 def _compare(args: argparse.Namespace) -> int:
@@ -249,14 +274,20 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     """The main job: derive and prove, generate the C, simulate (continuous, discrete, C loop), plot."""
-    from .pipeline.steps import derive
+    from .pipeline.steps import derive, require_proof
+    from .sim.runs import check_t_end
     from .studies.fixedpoint import run_all
 
+    if args.t_end is not None:
+        check_t_end(args.t_end)
     with _output(args.out) as out:
         d = derive(args.design)
         print(d.text())
+        if not args.unproven:
+            require_proof(d, "run")
+        t_end = _run_length(d, args.t_end)
         cert = _certificate(d)
-        result = run_all(d, args.t_end, unproven=args.unproven, certificate=cert)
+        result = run_all(d, t_end, unproven=args.unproven, certificate=cert)
         _print_runs(d.spec.name, result.runs, result.summaries)
         out.write(result.files)
         out.commit()
@@ -265,7 +296,7 @@ def _run(args: argparse.Namespace) -> int:
         parts.append("generated/")
     parts.append("simulation/")
     print(f"wrote {args.out}: {', '.join(parts)} ({len(result.files)} files)")
-    return _verdicts(result.runs, result.summaries)
+    return _verdicts(result.runs, result.summaries, args.strict)
 
 
 def _bench(args: argparse.Namespace) -> int:
@@ -417,6 +448,13 @@ def _positive_int(text: str) -> int:
     return value
 
 
+T_HELP = "simulated seconds (default: the design's own run length, long enough for its nominal loop to settle)"
+STRICT_HELP = (
+    "exit 1 also when a claim is not yet met within the run, or a requirement not measured (by default "
+    "only a failed requirement, a divergence or a claim the run contradicts)"
+)
+
+
 def parser() -> argparse.ArgumentParser:
     """The argument parser of ``adaptive-of``."""
     p = argparse.ArgumentParser(
@@ -458,8 +496,9 @@ def parser() -> argparse.ArgumentParser:
     s.add_argument("design", metavar="NAME|PATH", help=design_help)
     s.add_argument("--out", required=True, metavar="DIR", help="output folder")
     s.add_argument("--mode", choices=("continuous", "discrete", "c", "all"), default="continuous")
-    s.add_argument("--t-end", type=float, default=20.0, metavar="T", help="simulated seconds (default 20)")
+    s.add_argument("--t-end", type=float, metavar="T", help=T_HELP)
     s.add_argument("--unproven", action="store_true", help="simulate a design that fails a check, labelled so")
+    s.add_argument("--strict", action="store_true", help=STRICT_HELP)
     s.set_defaults(run=_simulate)
     k = sub.add_parser("compare", help="run the plant class's baseline controllers beside the design")
     k.add_argument("design", metavar="NAME|PATH", help="a design whose plant class has baseline controllers")
@@ -469,8 +508,9 @@ def parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="the main job: derive, prove, generate C, simulate all modes, plot")
     r.add_argument("design", metavar="NAME|PATH", help=design_help)
     r.add_argument("--out", required=True, metavar="DIR", help="output folder")
-    r.add_argument("--t-end", type=float, default=20.0, metavar="T", help="simulated seconds (default 20)")
+    r.add_argument("--t-end", type=float, metavar="T", help=T_HELP)
     r.add_argument("--unproven", action="store_true", help="go on with a design that fails a check, labelled so")
+    r.add_argument("--strict", action="store_true", help=STRICT_HELP)
     r.set_defaults(run=_run)
     b = sub.add_parser("bench", help="measure the generated step, derive and codegen against the alternatives")
     b.add_argument("--json", action="store_true", help="print one JSON object")
@@ -498,7 +538,7 @@ def parser() -> argparse.ArgumentParser:
     o.add_argument("--controller", default="design", metavar="NAME",
                    help="design (the compiled C loop, default) or a baseline of the plant class")  # fmt: skip
     o.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the sampling and the noise (default 0)")
-    o.add_argument("--t-end", type=float, default=20.0, metavar="T", help="simulated seconds per run (default 20)")
+    o.add_argument("--t-end", type=float, metavar="T", help=T_HELP.replace("simulated seconds", "seconds per run"))
     where = o.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, metavar="W", help="local Dask worker processes (default: one per core)")
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
@@ -511,7 +551,8 @@ def parser() -> argparse.ArgumentParser:
     u.add_argument("--vary", action="append", default=[], metavar="KEY=P%",
                    help="sample KEY's true value within +-P %% (repeatable, with --runs)")  # fmt: skip
     u.add_argument("--budget-s", type=float, default=120.0, metavar="S", help="wall-clock budget (default 120)")
-    u.add_argument("--t-end", type=float, default=20.0, metavar="T", help="seconds of each C-loop run (default 20)")
+    u.add_argument("--t-end", type=float, metavar="T",
+                   help=T_HELP.replace("simulated seconds", "seconds of each C-loop run"))  # fmt: skip
     u.add_argument("--seed", type=int, default=0, metavar="S", help="seed of the search and the sampling")
     where = u.add_mutually_exclusive_group()
     where.add_argument("--workers", type=int, metavar="W", help="local Dask worker processes (default: one per core)")

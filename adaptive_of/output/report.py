@@ -78,6 +78,8 @@ def text(d: Any) -> str:
     lines.append(f"  {d.design.lyapunov.claimed_text}")
     for note in d.design.notes:
         lines.append(f"note: {note}")
+    for a in d.spec.auto:
+        lines.append(f"chosen: {a.key} = {a.value:.6g} ({a.why})")
     lines.append("checks:")
     for c in d.checks:
         lines.append(f"  {'PASS' if c.passed else 'FAIL'} {c.name}: {c.detail}")
@@ -102,6 +104,8 @@ def as_json(d: Any) -> dict[str, Any]:
         "overridden": sorted(d.design.overridden),
         "seconds": round(d.seconds, 3),
     }
+    if d.spec.auto:  # the numbers the tool chose (gamma = "auto", theta_hat = "nominal")
+        out["chosen"] = [{"key": a.key, "value": a.value, "how": a.why} for a in d.spec.auto]
     classification = plants.get(d.spec.plant_class).classification(d.spec)
     if classification is not None:
         out["classification"] = classification
@@ -272,6 +276,7 @@ def markdown(d: Any, figures: list[str] | None = None) -> str:
     out.extend(_number_rows(d))
     out.append("")
     out.extend(explain.number_tables(d))
+    out.extend(auto_markdown(d.spec.auto))
     out.append("## Laws")
     out.append("")
     for law in design.laws():
@@ -315,23 +320,42 @@ def markdown(d: Any, figures: list[str] | None = None) -> str:
     return "\n".join(out)
 
 
+def auto_markdown(auto: tuple[Any, ...]) -> list[str]:
+    """The section of ``derivation.md`` on the numbers the tool chose (``gamma = "auto"``, ``theta_hat =
+    "nominal"``): each with how it was chosen; nothing when the spec chose them all."""
+    if not auto:
+        return []
+    out = ["## Numbers the tool chose", "",
+           'The spec left these to the tool (`gamma = "auto"`: from the regressors\' size along the nominal loop and '
+           'the requirements\' time scale; `theta_hat = "nominal"`: from the unknowns\' nominal values).', "",
+           "| key | value | how |", "|---|---|---|"]  # fmt: skip
+    out += [f"| `{a.key}` | {a.value:.6g} | {a.why} |" for a in auto]
+    return [*out, ""]
+
+
+def _g(value: Any, spec: str) -> str:
+    """A certificate's number as JSON has it: a float, or the strings "inf", "-inf", "nan" of a non-finite one."""
+    return format(value, spec) if isinstance(value, (int, float)) else str(value)
+
+
 def certificate_markdown(cert: dict[str, Any]) -> str:
     """The section of ``derivation.md`` on the sampled, quantised loop (``adaptive-of certify``)."""
     b = cert["bounds"]
     unit = cert["region"].get("velocity_unit", "unit/s")
-    box = ", ".join(f"{k} [{v[0]:.6g}, {v[1]:.6g}]" for k, v in cert["estimate_box"]["bounds"].items())
+    box = ", ".join(f"{k} [{_g(v[0], '.6g')}, {_g(v[1], '.6g')}]" for k, v in cert["estimate_box"]["bounds"].items())
     rows = [
         "",
         "## The sampled, quantised loop (certificate)",
         "",
-        f"- period {cert['period_s']:.6g} s, certified up to **{cert['max_period_s']:.6g} s** "
-        f"(margin {cert['margin']:.3g})",
-        f"- ultimate bounds the encoder and the DAC leave: position {b['position_counts']:.4g} counts, velocity "
-        f"{b['velocity']:.4g} {unit}, command {b['command']:.4g} {cert['region'].get('command_unit', 'unit of u')}",
+        f"- period {_g(cert['period_s'], '.6g')} s, certified up to **{_g(cert['max_period_s'], '.6g')} s** "
+        f"(margin {_g(cert['margin'], '.3g')})",
+        f"- ultimate bounds the encoder and the DAC leave: position {_g(b['position_counts'], '.4g')} counts, "
+        f"velocity {_g(b['velocity'], '.4g')} {unit}, command {_g(b['command'], '.4g')} "
+        f"{cert['region'].get('command_unit', '(the unit of u)')}",
         f"- estimate box: {box} ({cert['estimate_box']['from']})",
         "- marginal estimate directions: "
         + (
-            ", ".join(f"{m} (drift at most {cert['drift_per_hour'][m]:.3g} per hour)" for m in cert["marginal"])
+            ", ".join(f"{m} (drift at most {_g(cert['drift_per_hour'][m], '.3g')} per hour)" for m in cert["marginal"])
             or "none (every estimate direction decays)"
         ),  # fmt: skip
         f"- region: {cert['region']['kind']}",

@@ -303,10 +303,11 @@ def to_control(d: Derivation | Design | Spec | str | Path):  # noqa: ANN201 - a 
 def simulate(  # noqa: ANN201 - a Trajectory
     d: Derivation | Spec | str | Path,
     mode: str = "continuous",
-    t_end: float = 20.0,
+    t_end: float | None = None,
     unproven: bool = False,
     certificate: dict[str, Any] | None = None,
     fixed: FixedStep | None = None,
+    measure: bool = True,
 ):
     """Simulate the closed loop: ``continuous`` (CVODES), ``discrete`` (Python twin) or ``c`` (the C loop).
 
@@ -316,8 +317,9 @@ def simulate(  # noqa: ANN201 - a Trajectory
         A derivation, or what :func:`derive` accepts.
     mode : str
         ``continuous``, ``discrete`` or ``c``.
-    t_end : float
-        Simulated seconds.
+    t_end : float, optional
+        Simulated seconds; by default the design's own run length (:func:`adaptive_of.sim.horizon.run_length`:
+        long enough for its nominal loop to settle).
     unproven : bool
         Simulate a design that fails a check (its outputs are labelled unproven).
     certificate : dict, optional
@@ -326,6 +328,9 @@ def simulate(  # noqa: ANN201 - a Trajectory
     fixed : FixedStep, optional
         The fixed-point step the loop modes run when the spec's ``[target] real`` is q31
         (``aof.simulate`` plans it over prove-c's envelope).
+    measure : bool
+        Measure the requirements on every sample as the run goes (``.every_sample``), whatever rows it
+        keeps (the default); False: on the kept rows only.
 
     Returns
     -------
@@ -349,17 +354,23 @@ def simulate(  # noqa: ANN201 - a Trajectory
     if mode != "continuous" and _target_real(d.spec) == "q31" and fixed is None:
         raise SpecError("the spec's [target] real is q31: its step is planned over prove-c's envelope: use "
                         "aof.simulate, or pass fixed=aof.fixed_step(d)", d.spec.source, "target.real")  # fmt: skip
-    traj = run_mode(d.design, mode, t_end, fixed=fixed if mode != "continuous" else None)
+    if t_end is None:
+        from ..sim.horizon import run_length
+
+        t_end = run_length(d.design).seconds
+    traj = run_mode(d.design, mode, t_end, fixed=fixed if mode != "continuous" else None, measure=measure)
     return replace(traj, unproven=not d.passed, certificate=certificate if mode != "continuous" else None)
 
 
-def verdict(summary: dict[str, Any]) -> str | None:
+def verdict(summary: dict[str, Any], strict: bool = False) -> str | None:
     """One line saying why a run failed, or None if it did not.
 
     A run fails when it diverged (a plant or controller state, or the command, non-finite or
-    beyond 1e12), when a requirement is not met (named with its limit and the measured value, in
-    the spec's units), or when the run contradicts a claim (status ``fails``); a claim that is not
-    applicable or not yet met in a finite run does not fail it.
+    beyond 1e12), when a requirement fails (named with its limit and the measured value, in the
+    spec's units), or when the run contradicts a claim (status ``fails``). A requirement or a claim
+    that is not applicable (or not measured) counts neither way; a claim not yet met in a finite run
+    does not fail it, unless ``strict`` (then a claim not yet met and a requirement not measured fail
+    too: every asymptotic claim must already be met within the run).
     """
     reasons = []
     if summary.get("diverged"):
@@ -374,28 +385,38 @@ def verdict(summary: dict[str, Any]) -> str | None:
                 else " (a state non-finite or beyond 1e12)"
             )  # fmt: skip
         )
-    failed = [r for r in summary.get("requirements", ()) if not r["held"]]
+    bad = ("fails", "not measured") if strict else ("fails",)
+    failed = [r for r in summary.get("requirements", ()) if _status(r) in bad]
     if failed:
         reasons.append(
             f"{len(failed)} requirement(s) not met: "
             + "; ".join(
                 f"{r['requirement']} {r['limit']:g} {r['unit']}, measured {r['measured']:.4g} {r['unit']}"
                 if r["measured"] is not None
-                else f"{r['requirement']} {r['limit']:g} {r['unit']}, never met"
+                else f"{r['requirement']} {r['limit']:g} {r['unit']}, "
+                + ("never met" if _status(r) == "fails" else "not measured")
                 for r in failed
             )  # fmt: skip
         )
-    contradicted = [
-        c["claim"] for c in summary["claims"] if c.get("status", "holds" if c["holds"] else "fails") == "fails"
-    ]
+    claims = summary.get("claims", ())
+    contradicted = [c["claim"] for c in claims if _status(c) == "fails"]
     if contradicted:
-        reasons.append(f"{len(contradicted)} claim(s) fail: " + "; ".join(contradicted))
+        reasons.append(f"{len(contradicted)} claim(s) contradicted by the run: " + "; ".join(contradicted))
+    if strict:
+        pending = [c["claim"] for c in claims if _status(c) == "not yet met"]
+        if pending:
+            reasons.append(f"{len(pending)} claim(s) not yet met (--strict): " + "; ".join(pending))
     return "; ".join(reasons) if reasons else None
+
+
+def _status(item: dict[str, Any]) -> str:
+    """A requirement's or a claim's status (``holds`` / ``fails`` from ``held`` where it has none)."""
+    return item.get("status") or ("holds" if item.get("held") else "fails")
 
 
 def run_all(
     d: Derivation | Spec | str | Path,
-    t_end: float = 20.0,
+    t_end: float | None = None,
     unproven: bool = False,
     certificate: Any = None,
     fixed: FixedStep | None = None,
@@ -413,9 +434,14 @@ def run_all(
     from ..sim.runs import MODES, check_t_end
 
     d = as_derivation(d)
-    check_t_end(t_end, d.spec.target.rate_hz if d.spec.target else None)
+    if t_end is not None:
+        check_t_end(t_end, d.spec.target.rate_hz if d.spec.target else None)
     if not unproven:
         require_proof(d, "run")
+    if t_end is None:
+        from ..sim.horizon import run_length
+
+        t_end = run_length(d.design).seconds
     files: dict[str, str | bytes] = {"derivation.json": report.json_text(d) + "\n"}
     if certificate is not None:
         files["certificate.json"] = escape.json_text(certificate.as_dict()) + "\n"

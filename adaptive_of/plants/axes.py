@@ -44,7 +44,7 @@ from ..design.gains import target_gains
 from ..design.model import Decay, Design, DesignBuilder, EstimateClaim, Lyapunov, NegSquare, Sector, claims_with
 from ..design.reference import build_references
 from ..spec.model import Spec
-from ..spec.tables import Table, positive
+from ..spec.tables import Table, initial_estimates, learning_rates, positive
 from .coupled import filter_laws, filter_states
 from .rotor_friction.procedure import constraints
 from .scalar import split_estimate
@@ -56,7 +56,7 @@ def read_numbers(root: Table, n: int, regressors: int, estimates: int, direct: b
     design_t = root.table("design")
     keys = ("alpha", "eta", "lambda") if direct else ("alpha", "eta", "lambda", "nu")
     design: dict[str, Any] = {k: design_t.number(k) for k in keys}
-    design["gamma"] = design_t.numbers("gamma", estimates)
+    design["gamma"] = learning_rates(design_t, "gamma", estimates)
     for k, v in design.items():
         positive(design_t, k, v)
     design_t.done()
@@ -66,7 +66,7 @@ def read_numbers(root: Table, n: int, regressors: int, estimates: int, direct: b
         initial["Uf"] = init_t.numbers("Uf", regressors) if init_t.has("Uf") else (0.0,) * regressors
         # the filtered reference of a tracking design, yr' = -nu yr + r1 (at rest: 0; r1(0)/nu starts yrdot at 0)
         initial["yr"] = init_t.numbers("yr", n) if init_t.has("yr") else (0.0,) * n
-    initial["theta_hat"] = init_t.numbers("theta_hat", estimates)
+    initial["theta_hat"] = initial_estimates(init_t, "theta_hat", estimates)
     init_t.done()
     return design, initial
 

@@ -19,8 +19,8 @@ from ..design.model import Constraint, Decay, Design, DesignBuilder, EstimateCla
 from ..design.split import integrability_obstacle
 from ..spec.model import Spec, true_value
 from ..spec.reader import is_builtin
-from ..spec.tables import Table, expressions, matrix, positive, unknown_list
-from .claims import claim_estimates_settle, claim_regulated, shrinking
+from ..spec.tables import Table, expressions, initial_estimates, learning_rates, matrix, positive, unknown_list
+from .claims import asymptotic, claim_estimates_settle, claim_regulated
 from .protocol import Claim, PlantModel, SimplePlantClass
 
 
@@ -81,8 +81,8 @@ def read_numbers(root: Table, n: int, p: int, q: int) -> tuple[dict, dict]:
     design_t = root.table("design")
     design: dict[str, Any] = {k: design_t.number(k) for k in ("alpha", "eta", "lambda", "nu")}
     design["k"] = design_t.numbers("k", q) if q or design_t.has("k") else ()
-    design["gamma_theta"] = design_t.numbers("gamma_theta", p) if p or design_t.has("gamma_theta") else ()
-    design["gamma_phi"] = design_t.numbers("gamma_phi", q) if q or design_t.has("gamma_phi") else ()
+    design["gamma_theta"] = learning_rates(design_t, "gamma_theta", p) if p or design_t.has("gamma_theta") else ()
+    design["gamma_phi"] = learning_rates(design_t, "gamma_phi", q) if q or design_t.has("gamma_phi") else ()
     for k, v in design.items():
         positive(design_t, k, v)
     design_t.done()
@@ -92,8 +92,8 @@ def read_numbers(root: Table, n: int, p: int, q: int) -> tuple[dict, dict]:
     initial["Uf"] = matrix(uf, p, n, init_t, "Uf") if uf is not None else tuple((0.0,) * n for _ in range(p))
     wh = init_t.raw("W_hat", required=q > 0)
     initial["W_hat"] = matrix(wh, q, n, init_t, "W_hat") if wh is not None else ()
-    initial["theta_hat"] = init_t.numbers("theta_hat", p) if p or init_t.has("theta_hat") else ()
-    initial["phi_hat"] = init_t.numbers("phi_hat", q) if q or init_t.has("phi_hat") else ()
+    initial["theta_hat"] = initial_estimates(init_t, "theta_hat", p) if p or init_t.has("theta_hat") else ()
+    initial["phi_hat"] = initial_estimates(init_t, "phi_hat", q) if q or init_t.has("phi_hat") else ()
     init_t.done()
     return design, initial
 
@@ -423,11 +423,8 @@ def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
         wf = max(abs(float(v[-1])) for v in wt)
         value = f"max |W_tilde| {wpeak:.3g} (peak) -> {wf:.3g} (final)"
         claim = "report §3.6: the W_f estimate error tends to zero"
-        if wf < 1e-2 * wpeak:
-            out.append(Claim(claim, True, value))
-        else:
-            on_its_way = shrinking(c["t"], np.max(np.abs(np.vstack(wt)), axis=0))
-            out.append(Claim(claim, False, value, "not yet met" if on_its_way else "fails"))
+        err = np.max(np.abs(np.vstack(wt)), axis=0)
+        out.append(asymptotic(claim, c["t"], err, 1e-2 * wpeak, "", value, wf < 1e-2 * wpeak, c.get("V")))
     out.append(claim_estimates_settle(run, summary, "report §3.6"))
     return out
 
@@ -440,7 +437,11 @@ PLANT_CLASS = SimplePlantClass(
     model=model,
     claims=claims,
     figure_ref=lambda spec, figure: "Fig. 3.1" if figure == "run" and is_builtin(spec, "coupled3") else None,
+    learning=lambda spec: LEARNING,
 )
+
+#: The learning rates (of theta, then phi) and the initial estimates of Ch. 3, in the order of the estimates.
+LEARNING = (("gamma_theta", "gamma_phi"), ("theta_hat", "phi_hat"))
 
 
 def scaling_spec_text(n: int) -> str:

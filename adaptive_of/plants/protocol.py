@@ -110,6 +110,9 @@ class Claim:
         return {"claim": self.claim, "holds": bool(self.holds), "status": self.status, "value": self.value}
 
 
+#: The learning-rate and initial-estimate keys of most classes (see :attr:`SimplePlantClass.learning`).
+LEARNING = (("gamma",), ("theta_hat",))
+
 #: The verdicts of a claim, see :class:`Claim`.
 STATUSES = ("holds", "fails", "not applicable", "not yet met")
 
@@ -211,6 +214,10 @@ class SimplePlantClass:
         measures in C (peaks, saturation, the velocity step's overshoot, sign changes and final
         error), so that a campaign needs no trajectory per run; None (the default): a campaign
         reads every run's rows and calls :attr:`claims`.
+    learning : callable, optional
+        ``spec -> (rate keys, estimate keys)``: the ``[design]`` keys of the learning rates and the
+        ``[initial]`` keys of the initial estimates, in the order of the design's estimates (what
+        ``gamma = "auto"`` and ``theta_hat = "nominal"`` fill in); by default ``gamma`` and ``theta_hat``.
     """
 
     name: str
@@ -227,6 +234,7 @@ class SimplePlantClass:
     #: ``spec -> (tables, notes) | None``: an underactuated plant's actuated subsystem as the tables of a spec
     #: of its own and the notes saying what it leaves out (``derive --subsystem``); None: the class has none
     subsystem: Callable[..., tuple[dict[str, Any], tuple[str, ...]] | None] | None = None
+    learning: Callable[..., tuple[tuple[str, ...], tuple[str, ...]]] = field(default=lambda spec: LEARNING)
 
 
 #: The hooks every plant class has (checked when a class is registered).

@@ -7,7 +7,7 @@ import subprocess
 import tempfile
 import time
 import weakref
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import replace
 from pathlib import Path
 
@@ -25,7 +25,9 @@ from ..core.messages import solver_output as quiet_solver
 from ..core.progress import Progress
 from ..core.roles import Role
 from ..design.model import Design, EstimateClaim
+from . import requirements
 from . import twin as loop
+from .requirements import Measures, SampleMonitor
 from .schema import LoopStats, column, state_column
 from .trajectory import Trajectory
 
@@ -37,6 +39,9 @@ MAX_T_END = 1e6  # seconds; with decimation a run's memory does not grow with t_
 #: or blowing up. So a blown-up run ends within seconds, not after a million steps per output.
 MAX_STEPS_PER_S = 50_000.0
 MIN_STEPS_PER_OUTPUT = 500
+#: ... and, for a loop sampled faster than 10 kHz, this many steps a sample: a design's dynamics are as fast as its
+#: rate allows (the 40 kHz voice coil of a disk drive, lambda = 1e4 rad/s, takes about 63 000 steps a second)
+STEPS_PER_SAMPLE = 5.0
 
 
 def time_budget(t_end: float) -> float:
@@ -174,9 +179,20 @@ def excitation(design: Design, cols: dict[str, np.ndarray], step: Step | None = 
     unit, of the Gram matrix :math:`G = \overline{\Theta\phi^T\phi\Theta}` over the window; the
     estimates can converge only where it is above what the actuator resolves: one DAC code with a
     [target], and at least 1e-3 of the run's peak command.
+
+    The regressors are evaluated on what the controller itself reads: in the quantised loops the
+    encoder's counts (over the counts per unit) and the controller's states, not the plant's true
+    position, which can creep inside one count while the counter, and so the regressor, stands still.
     """
     t = cols["t"]
-    out: dict[str, float | None] = {"measure": None, "threshold": None, "window_s": None, "lambda_max": None}
+    out: dict[str, float | None | str] = {"measure": None, "threshold": None, "window_s": None, "lambda_max": None,
+                                          "signals": "the true states (the continuous run)"}  # fmt: skip
+    if step is not None and any(c == "counts" or c.startswith("counts_") for c in cols):
+        seen = dict(cols)
+        for name in [c for c in cols if c == "x1" or (c.startswith("x1_") and c[3:].isdigit())]:
+            seen[name] = cols["counts" + name[2:]] / step.counts_per_unit
+        cols = seen
+        out["signals"] = "the encoder's counts and the controller's states (what the controller reads)"
     regressors = _regressor_function(design)
     if regressors is None or len(t) < 4:
         return out
@@ -227,14 +243,29 @@ def trajectory(
     )
 
 
-def continuous(design: Design, t_end: float, dt_out: float | None = None) -> Trajectory:
+def initial_states(design: Design) -> dict[str, float]:
+    """The closed loop's state at t = 0 by state name (``x1``, ``x2[2]``, ``z``, ``theta_hat_1``, ``t``): the
+    spec's initial values, the reference generator and the clock at rest."""
+    out = {}
+    for name, _ in design.field:
+        sym = design.symbols.element(name)
+        if sym.role in (Role.MEASURED, Role.UNMEASURED) and sym.group != "t":
+            value = design.spec.initial[sym.group]
+            out[name] = float(value[int(name[name.index("[") + 1 : -1]) - 1]) if isinstance(value, tuple) else value
+        else:
+            out[name] = initial_value(design, name)
+    return out
+
+
+def continuous(design: Design, t_end: float, dt_out: float | None = None, measure: bool = False) -> Trajectory:
     r"""Integrate the closed loop (plant with the true parameters, filters, laws, reference).
 
     CVODES (BDF, Newton) at reltol = abstol = 1e-10 on the very field the proof used. With a
     [target], the plant sees the command saturated at u_max, as the hardware would. The run
     is integrated in chunks (progress in the integration time); a state beyond 1e12 or a
     failing integrator ends it early, marked diverged. Long runs keep about
-    ``loop.MAX_ROWS`` output points.
+    ``loop.MAX_ROWS`` output points. ``measure``: the requirements measured on every point of
+    the output grid (the target's period, else ``dt_out``), chunk by chunk, whatever is kept.
     """
     spec = design.spec
     check_t_end(t_end)
@@ -249,23 +280,23 @@ def continuous(design: Design, t_end: float, dt_out: float | None = None) -> Tra
     F = design.numeric(ca.vertcat(*field))
     dt_out = dt_out or (1.0 / spec.target.rate_hz if spec.target else 0.01)
     every = max(1, math.ceil(t_end / dt_out / loop.MAX_ROWS))
-    dt_out *= every
-    n = int(round(t_end / dt_out))
+    fine = 1 if measure else every  # the grid integrated to: every point when measuring, else the kept ones
+    n = int(round(t_end / (dt_out * every))) * (every // fine)
+    dt_out *= fine
     grid = np.linspace(0.0, n * dt_out, n + 1)
-    x0 = []
-    for name in names:
-        sym = design.symbols.element(name)
-        if sym.role in (Role.MEASURED, Role.UNMEASURED) and sym.group != "t":
-            value = spec.initial[sym.group]
-            x0.append(float(value[int(name[name.index("[") + 1 : -1]) - 1]) if isinstance(value, tuple) else value)
-        else:
-            x0.append(initial_value(design, name))
+    x0 = [initial_states(design)[name] for name in names]
     chunks = max(1, min(50, n))
     bounds = np.linspace(0, n, chunks + 1).astype(int)
-    per_output = int(max(MIN_STEPS_PER_OUTPUT, MAX_STEPS_PER_S * dt_out))
+    steps_per_s = max(MAX_STEPS_PER_S, STEPS_PER_SAMPLE * spec.target.rate_hz if spec.target else 0.0)
+    per_output = int(max(MIN_STEPS_PER_OUTPUT, steps_per_s * dt_out))
     opts = {"abstol": 1e-10, "reltol": 1e-10, "max_num_steps": per_output}
     prog = Progress(f"simulate {spec.name} continuous", float(grid[-1]), t_end / 50.0)
+    onames, oexpr = observables(design)
+    obs = ca.Function("observe", [X], [design.numeric(oexpr)])
+    mon = monitor(design) if measure else None
     xs = [np.array(x0, dtype=float).reshape(-1, 1)]
+    if mon is not None:
+        mon.update(_observed(names, onames, obs, xs[0], grid[:1]))
     diverged_at, why = None, None
     deadline = time.monotonic() + time_budget(t_end)
     for a, b in zip(bounds[:-1], bounds[1:], strict=True):
@@ -282,29 +313,40 @@ def continuous(design: Design, t_end: float, dt_out: float | None = None) -> Tra
                    "steps: stiff or blowing up")  # fmt: skip
             break
         span, taken = float(grid[b] - grid[a]), int(integ.stats().get("nsteps", 0))
-        if taken > MAX_STEPS_PER_S * span and taken > MIN_STEPS_PER_OUTPUT:
+        if taken > steps_per_s * span and taken > MIN_STEPS_PER_OUTPUT:
             diverged_at = float(grid[a])
-            why = (f"the integrator (CVODES) took {taken} steps for {span:g} s (more than {MAX_STEPS_PER_S:g} "
+            why = (f"the integrator (CVODES) took {taken} steps for {span:g} s (more than {steps_per_s:g} "
                    "a second): stiff or blowing up")  # fmt: skip
             break
         bad = ~np.all(np.isfinite(part) & (np.abs(part) <= loop.DIVERGED), axis=0)
-        if np.any(bad):
-            k = int(np.argmax(bad))
-            xs.append(part[:, :k])
-            diverged_at = float(grid[a + 1 + k])
+        stop = int(np.argmax(bad)) if np.any(bad) else part.shape[1]
+        if mon is not None and stop:
+            mon.update(_observed(names, onames, obs, part[:, :stop], grid[a + 1 : a + 1 + stop]))
+        xs.append(part[:, :stop])
+        if stop < part.shape[1]:
+            diverged_at = float(grid[a + 1 + stop])
             break
-        xs.append(part)
         prog.update(float(grid[b]))
     xs = np.hstack(xs)
     grid = grid[: xs.shape[1]]
-    onames, oexpr = observables(design)
-    obs = ca.Function("observe", [X], [design.numeric(oexpr)])
+    step_k = every // fine  # every step_k-th point of the grid is kept
+    xs, grid = xs[:, ::step_k], grid[::step_k]
     values = np.array(obs.map(xs.shape[1])(xs))
     states = _state_columns(names, xs)
     states.pop("t", None)  # the clock state of an r1(t) reference is the time grid itself
     cols = {"t": grid} | states | {k: values[i] for i, k in enumerate(onames)}
     stats = LoopStats(len(grid), every, diverged=diverged_at is not None, diverged_at=diverged_at, why=why)
-    return trajectory(design, "continuous", cols, stats=stats, every=every)
+    return trajectory(design, "continuous", cols, stats=stats, every=every,
+                      every_sample=mon.result() if mon is not None else None)  # fmt: skip
+
+
+def _observed(names: list[str], onames: list[str], obs: ca.Function, xs: np.ndarray,
+              grid: np.ndarray) -> dict[str, np.ndarray]:  # fmt: skip
+    """The columns of a chunk of the continuous run (states and observables) on its grid."""
+    values = np.array(obs.map(xs.shape[1])(xs))
+    states = _state_columns(names, xs)
+    states.pop("t", None)
+    return {"t": grid} | states | {k: values[i] for i, k in enumerate(onames)}
 
 
 def _tracking(design: Design) -> bool:
@@ -352,8 +394,19 @@ def symbol_columns(inputs: list[ca.SX], cols: dict[str, np.ndarray], step: Step 
     return data
 
 
-def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    """The loop's columns in the plant's units, plus V from the sampled states."""
+_REFERENCES: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
+def _reference_function(design: Design) -> ca.Function:
+    """r1(t), r2(t) of an expression reference as one Function of the clock, built once per design."""
+    if design not in _REFERENCES:
+        r = [design.expand(design.definition(k).placeholder) for k in ("r1", "r2")]
+        _REFERENCES[design] = ca.Function("ref", [design.symbols.element("t").sx], [design.numeric(ca.vertcat(*r))])
+    return _REFERENCES[design]
+
+
+def _plant_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The loop's raw columns in the plant's units: the command in u's unit, r1 and r2 in x1's (no V)."""
     target = design.spec.target
     cols = {column(k): v for k, v in raw.items() if k != "u_cmd" and not k.startswith("u_cmd_")}
     cpu, per_dac = step.counts_per_unit, step.u_per_dac
@@ -374,32 +427,49 @@ def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dic
         for i in range(step.ny if state_column("r1[1]") in cols else 0):  # one generator per axis
             for r in ("r1", "r2"):
                 cols[column(f"{r}[{i + 1}]")] = cols[state_column(f"{r}[{i + 1}]")]
-    fun, inputs = _v_function(design)
-    data = symbol_columns(inputs, cols, step)
-    n = len(cols["t"])
-    cols["V"] = np.array(fun.map(n)(*[np.asarray(d).reshape(1, -1) for d in data])).ravel()
     if target is not None and design.spec.reference.kind == "expression":
-        r = [design.expand(design.definition(k).placeholder) for k in ("r1", "r2")]
-        fr = ca.Function("ref", [design.symbols.element("t").sx], [design.numeric(ca.vertcat(*r))])
-        rv = np.array(fr.map(n)(cols["t"].reshape(1, -1)))
-        m = r[0].numel()  # one r1(t) per axis for several
+        fr = _reference_function(design)
+        rv = np.array(fr.map(len(cols["t"]))(cols["t"].reshape(1, -1)))
+        m = fr.numel_out(0) // 2  # one r1(t) per axis for several
         for k, name in enumerate(("r1", "r2")):
             for i in range(m):
                 cols[name if m == 1 else f"{name}_{i + 1}"] = rv[k * m + i]
     return cols
 
 
-def loop_trajectory(design: Design, step: Step, mode: str, raw: dict, stats: LoopStats) -> Trajectory:
+def _loop_columns(design: Design, step: Step, raw: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The loop's columns in the plant's units, plus V from the sampled states."""
+    cols = _plant_columns(design, step, raw)
+    fun, inputs = _v_function(design)
+    data = symbol_columns(inputs, cols, step)
+    n = len(cols["t"])
+    cols["V"] = np.array(fun.map(n)(*[np.asarray(d).reshape(1, -1) for d in data])).ravel()
+    return cols
+
+
+def monitor(design: Design, every: int = 1) -> SampleMonitor:
+    """A :class:`~adaptive_of.sim.requirements.SampleMonitor` of the requirements a design's runs are held to."""
+    spec = design.spec
+    wanted, _, _ = requirements.asked_of(spec)
+    t = spec.target
+    return SampleMonitor(wanted, t.counts_per_position_unit if t else 1.0, (t.u_low, t.u_max) if t else None, every)
+
+
+def loop_trajectory(design: Design, step: Step, mode: str, raw: dict, stats: LoopStats,
+                    every_sample: Measures | None = None) -> Trajectory:  # fmt: skip
     """A run of the quantised loop (the C one or its twin) from its raw columns and its statistics."""
     cols = _loop_columns(design, step, raw)
-    return trajectory(design, mode, cols, step, stats=stats.scaled(step.u_per_dac), every=stats.every)
+    return trajectory(design, mode, cols, step, stats=stats.scaled(step.u_per_dac), every=stats.every,
+                      every_sample=every_sample)  # fmt: skip
 
 
-def discrete(design: Design, t_end: float, every: int | None = None, fixed: FixedStep | None = None) -> Trajectory:
+def discrete(design: Design, t_end: float, every: int | None = None, fixed: FixedStep | None = None,
+             measure: bool = False) -> Trajectory:  # fmt: skip
     """The generated step's Python twin at the target rate, with encoder, DAC and the RK4 plant.
 
     ``every``: a row every that many samples (1: every sample); None: about :data:`loop.MAX_ROWS` rows.
     ``fixed``: the fixed-point step's twin instead of the floating-point one.
+    ``measure``: the requirements measured on every sample (``Trajectory.every_sample``).
     """
     spec = design.spec
     step = build_step(design) if fixed is None else fixed.step
@@ -407,11 +477,13 @@ def discrete(design: Design, t_end: float, every: int | None = None, fixed: Fixe
     model = plants.get(spec.plant_class).model(spec)
     prog = Progress(f"simulate {spec.name} discrete", t_end, t_end * spec.target.rate_hz * 1e-4)
     ctl = loop.DesignController(step, fixed=fixed)
+    mon = monitor(design) if measure else None
+    sink = (lambda raw: mon.update(_plant_columns(design, step, raw))) if mon is not None else None
     raw, stats = loop.run(ctl, model, spec, t_end, every=every, progress=prog.update,
-                          deadline=time.monotonic() + time_budget(t_end))  # fmt: skip
+                          deadline=time.monotonic() + time_budget(t_end), sink=sink)  # fmt: skip
     if stats.why:
         stats = replace(stats, why=f"the run's time budget of {time_budget(t_end):g} s ran out")
-    return loop_trajectory(design, step, "discrete", raw, stats)
+    return loop_trajectory(design, step, "discrete", raw, stats, mon.result() if mon is not None else None)
 
 
 def c_program(design: Design, real: str = "double", program: str = "loop", fixed: FixedStep | None = None) -> Path:
@@ -468,23 +540,94 @@ def exit_status(code: int) -> str:
     return f"exit {code}"
 
 
-def c_loop(design: Design, t_end: float, every: int | None = None, fixed: FixedStep | None = None) -> Trajectory:
+#: Rows of the C loop's binary output read (and measured) at a time when every sample is measured.
+CHUNK_ROWS = 1 << 15
+
+
+def run_c_measured(exe: Path, t_end: float, every: int, sink: Callable[[dict[str, np.ndarray]], None],
+                   *args: str) -> tuple[dict[str, np.ndarray], LoopStats]:  # fmt: skip
+    """Run a built C loop on every sample (``--binary --every 1``), each chunk of rows to ``sink`` as it comes,
+    keeping one row every ``every`` samples (those of ``run_c(exe, t_end, every)``): memory does not grow
+    with the run."""
+    import threading
+
+    with tempfile.TemporaryFile("w+") as err:
+        proc = subprocess.Popen([str(exe), "--t-end", repr(float(t_end)), "--every", "1", "--stats", "--binary",
+                                 *args], stdout=subprocess.PIPE, stderr=err)  # fmt: skip
+        killed = threading.Event()
+
+        def stop() -> None:
+            killed.set()
+            proc.kill()
+
+        timer = threading.Timer(time_budget(t_end), stop)  # the loop's time budget, as run_c's
+        timer.start()
+        try:
+            names = proc.stdout.readline().decode().strip().split(",")
+            width = len(names) * 8
+            kept, k = [], 0
+            while True:
+                block = proc.stdout.read(CHUNK_ROWS * width)
+                if not block:
+                    break
+                data = np.frombuffer(block[: len(block) - len(block) % width], dtype=np.float64).reshape(-1, len(names))
+                sink({n: data[:, i] for i, n in enumerate(names)})
+                first = (-k) % every  # the first index of this chunk that is a multiple of every
+                kept.append(data[first::every].copy())
+                k += len(data)
+        finally:
+            proc.stdout.close()
+            rc = proc.wait()
+            timer.cancel()
+        err.seek(0)
+        text = err.read()
+    if killed.is_set():
+        raise AdaptiveOfError(
+            f"the C loop {Path(exe).name} did not finish within its time budget of "
+            f"{time_budget(t_end):g} s (--t-end {t_end:g})"
+        )
+    if rc != 0:
+        raise AdaptiveOfError(f"the C loop {Path(exe).name} failed ({exit_status(rc)}): {text.strip() or 'no message'}")
+    data = np.vstack(kept) if kept else np.zeros((0, len(names)))
+    stats = LoopStats.from_c(text)
+    return {n: data[:, i] for i, n in enumerate(names)}, replace(stats, every=every)
+
+
+def c_loop(design: Design, t_end: float, every: int | None = None, fixed: FixedStep | None = None,
+           measure: bool = False) -> Trajectory:  # fmt: skip
     """Generate the C, build the package's target loop around it (cached), run it and read its CSV.
 
     ``every``: a row every that many samples (1: every sample); None: about :data:`loop.MAX_ROWS` rows.
-    ``fixed``: the loop of that fixed-point step.
+    ``fixed``: the loop of that fixed-point step. ``measure``: the requirements measured on every sample
+    (``Trajectory.every_sample``), the rows streamed.
     """
     spec = design.spec
     step = build_step(design) if fixed is None else fixed.step
     check_t_end(t_end, spec.target.rate_hz)
     real = spec.target.real if spec.target.real in ("double", "float") else "double"
     exe = c_program(design, real, fixed=fixed)
-    raw, stats = run_c(exe, t_end, every or loop.decimation(t_end, spec.target.rate_hz))
-    return loop_trajectory(design, step, "c", raw, stats)
+    every = every or loop.decimation(t_end, spec.target.rate_hz)
+    if not measure:
+        raw, stats = run_c(exe, t_end, every)
+        return loop_trajectory(design, step, "c", raw, stats)
+    return measured_c_run(design, step, exe, t_end, every)
+
+
+def measured_c_run(design: Design, step: Step, exe: Path, t_end: float, every: int, *args: str) -> Trajectory:
+    """A run of a built C loop (``args``: its options, ``--p`` ...) with its requirements measured on every sample
+    (``Trajectory.every_sample``) and one row kept every ``every`` samples."""
+    mon = monitor(design)
+    raw, stats = run_c_measured(exe, t_end, every, lambda raw: mon.update(_plant_columns(design, step, raw)), *args)
+    return loop_trajectory(design, step, "c", raw, stats, mon.result())
 
 
 def simulate(
-    design: Design, mode: str, t_end: float, every: int | None = None, fixed: FixedStep | None = None
+    design: Design,
+    mode: str,
+    t_end: float,
+    every: int | None = None,
+    fixed: FixedStep | None = None,
+    measure: bool = False,
 ) -> Trajectory:
     """Run one mode (``continuous``, ``discrete`` or ``c``) of a design.
 
@@ -493,7 +636,9 @@ def simulate(
     rows, so that memory does not grow with t_end. ``fixed`` (the loop modes only): run that
     fixed-point step (:func:`adaptive_of.codegen.fixed_step.plan`); without it the loops run the
     floating-point step (the C loop in ``[target] real`` when that is ``float``, else in double),
-    which is what the studies of the design (envelope, certificate) analyse.
+    which is what the studies of the design (envelope, certificate) analyse. ``measure``: the
+    requirements measured on every sample as the run goes (``Trajectory.every_sample``), whatever
+    rows it keeps.
 
     Raises
     ------
@@ -507,12 +652,12 @@ def simulate(
     if mode == "continuous":
         if every is not None:
             raise ValueError("every is a number of samples of a loop mode; the continuous mode has none")
-        return continuous(design, t_end)
+        return continuous(design, t_end, measure=measure)
     if mode in ("discrete", "c") and design.spec.target is None:
         raise SpecError(f"mode {mode} simulates the embedded target: the spec needs a [target] table",
                         design.spec.source, "target")  # fmt: skip
     if mode == "discrete":
-        return discrete(design, t_end, every, fixed)
+        return discrete(design, t_end, every, fixed, measure)
     if mode == "c":
-        return c_loop(design, t_end, every, fixed)
+        return c_loop(design, t_end, every, fixed, measure)
     raise SpecError(f"unknown mode {mode!r}; modes: {', '.join(MODES)}")

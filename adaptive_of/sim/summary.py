@@ -8,7 +8,8 @@ from typing import Any
 import numpy as np
 
 from .. import plants
-from ..plants.claims import shrinking
+from ..core.signals import map_positions, positions
+from ..plants.claims import not_yet, shrinking
 from ..plants.protocol import Claim
 from . import requirements
 from .twin import DIVERGED
@@ -34,8 +35,11 @@ def summarize(traj: Any) -> dict[str, Any]:
     us = traj.series("u")
     stats = traj.stats
     unsat = traj.series("u_unsat") or us
+    full = traj.every_sample
     if stats is not None and stats.peak_abs_u is not None:  # the loop's full-rate figures, whatever the decimation
         peak_u, saturated = float(stats.peak_abs_u), int(stats.saturated)
+    elif full is not None and full.peak_abs_u is not None:  # the continuous run's every output point
+        peak_u, saturated = float(full.peak_abs_u), int(full.saturated or 0)
     else:
         peak_u = max(float(np.max(np.abs(u))) for u in unsat)
         lo, hi = traj.u_range or (-np.inf, np.inf)
@@ -79,13 +83,11 @@ def summarize(traj: Any) -> dict[str, Any]:
         "unproven": traj.unproven,
     }
     _divergence(traj, summary)
-    wanted, source, saturation = requirements.asked(
-        traj.spec, dict(plants.get(traj.spec.plant_class).requirements(traj.spec))
-    )
+    wanted, source, saturation = requirements.asked_of(traj.spec)
     summary["requirements_source"] = source
     summary["requirements"] = requirements.evaluate(traj, summary, wanted, saturation)
     claims = plants.claims_of(traj.spec, traj, summary)
-    if traj.certificate is not None and "counts" in traj.columns:  # the quantised loops: what was certified
+    if traj.certificate is not None and positions(traj.columns)[1]:  # the quantised loops: what was certified
         claims.append(certificate_claim(traj))
     summary["claims"] = [c.as_dict() for c in claims]
     return summary
@@ -94,38 +96,62 @@ def summarize(traj: Any) -> dict[str, Any]:
 def certificate_claim(traj: Any) -> Claim:
     """The run stays within its certificate's bounds (position counts, velocity, command) after settling.
 
-    Measured over the run's last quarter as deviations from the certified operating point; a
-    bound exceeded is a failed claim, unless the deviation is still shrinking (not yet met: the
-    run is shorter than its transient).
+    Measured over the run's last quarter as deviations from the certified operating point, in the
+    certificate's own convention (:func:`adaptive_of.core.signals.map_positions`: the true position in
+    counts, less r1's counts only where the step tracks r1 in counts); a certificate that did not pass,
+    and a bound that is infinite or absent, are no claim (not applicable); the bounds are ultimate
+    (after the transients): a deviation beyond its bound is not yet met while it shrinks, and
+    contradicts the certificate once it no longer does (the settled loop is beyond it).
     """
     cert = traj.certificate
     t = traj.columns["t"]
     late = t >= t[-1] - 0.25 * (t[-1] - t[0])
-    cpu = traj.counts_per_unit
-
-    def ref(name: str, i: int, default: Any) -> Any:
-        r = traj.reference(name, i)
-        return default if r is None else r
-
-    pos = np.max(np.vstack([np.abs(x * cpu - ref("r1", i, 0.0) * cpu - cert["pos_operating"][i])
-                            for i, x in enumerate(traj.series("x1"))]), axis=0)  # fmt: skip
-    vel = np.max(np.vstack([np.abs(x - ref("r2", i, cert["x2_operating"][i]))
-                            for i, x in enumerate(traj.series("x2"))]), axis=0)  # fmt: skip
+    c, cpu = traj.columns, traj.counts_per_unit
+    claim = "the quantised loop stays within its certified bounds (measured / certified, over the last quarter)"
+    positions = map_positions(c, cpu, bool(cert.get("pos_relative_to_r1")))
+    pos = np.max(np.vstack([np.abs(p - cert["pos_operating"][i]) for i, p in enumerate(positions)]), axis=0)
+    vel = np.max(np.vstack([np.abs(x - cert["x2_operating"][i]) for i, x in enumerate(traj.series("x2"))]), axis=0)
     cmd = np.max(np.vstack([np.abs(u - cert["u_operating"][i]) for i, u in enumerate(traj.series("u"))]), axis=0)
-    bounds = cert["bounds"]
+    if not cert.get("certified", True):  # its operating point and bounds are those of a loop it could not certify
+        return Claim(claim, False, f"the loop is not certified ({cert.get('reason') or 'no reason given'}): nothing "
+                     "to check the run against", "not applicable")  # fmt: skip
+    bounds = {k: _bound(v) for k, v in cert["bounds"].items()}
     measured = {"position_counts": pos, "velocity": vel, "command": cmd}
-    parts, over, shrinking_all = [], [], True
+    finite = {k: b for k, b in bounds.items() if b is not None and math.isfinite(b)}
+    if not finite:
+        shown = ", ".join(f"{k} {v}" for k, v in cert["bounds"].items())
+        return Claim(claim, False, f"no finite certified bound ({shown}): nothing to check the run against",
+                     "not applicable")  # fmt: skip
+    parts, over = [], []
     for key, series in measured.items():
         m = float(np.max(series[late]))
-        parts.append(f"{key} {m:.4g} / {bounds[key]:.4g}")
-        if not m <= bounds[key]:
+        if key not in finite:
+            parts.append(f"{key} {m:.4g} / {cert['bounds'].get(key)} (not applicable)")
+            continue
+        parts.append(f"{key} {m:.4g} / {finite[key]:.4g}")
+        if not m <= finite[key]:
             over.append(key)
-            shrinking_all &= shrinking(t, series)
-    claim = "the quantised loop stays within its certified bounds (measured / certified, over the last quarter)"
     value = ", ".join(parts)
     if not over:
         return Claim(claim, True, value)
-    return Claim(claim, False, value + f"; beyond: {', '.join(over)}", "not yet met" if shrinking_all else "fails")
+    # a bound on the settled loop: beyond it while still shrinking is a transient (not yet met); beyond it and no
+    # longer shrinking, the settled loop contradicts the certificate
+    worst = max(over, key=lambda k: float(np.max(measured[k][late])) / finite[k])
+    value += f"; beyond: {', '.join(over)}"
+    if all(shrinking(t, measured[k]) for k in over):
+        return Claim(claim, False, value + "; " + not_yet(t, measured[worst] / finite[worst], 1.0,
+                                                         f"x the bound ({worst})"), "not yet met")  # fmt: skip
+    return Claim(claim, False, value + "; settled beyond the bound: contradicted", "fails")
+
+
+def _bound(v: Any) -> float | None:
+    """A certified bound as a number (a certificate as JSON writes infinity as the string "inf")."""
+    if v is None:
+        return None
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return None
 
 
 def _divergence(traj: Any, summary: dict[str, Any]) -> None:

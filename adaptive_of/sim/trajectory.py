@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from ..spec.model import Spec
+from .requirements import Measures
 from .schema import LoopStats
 
 
@@ -18,7 +19,8 @@ class Trajectory:
 
     ``t["x1"]`` is a column; :meth:`to_csv`, :meth:`summary` and :meth:`plot` give the files a
     run writes. ``stats`` holds full-rate figures of the quantised loop (peak command,
-    saturated samples, divergence) where rows were decimated (``every`` > 1).
+    saturated samples, divergence) where rows were decimated (``every`` > 1), ``every_sample``
+    what every sample gave the requirements.
     """
 
     design: str
@@ -37,6 +39,7 @@ class Trajectory:
     monitors: tuple[str, ...] = ()  # columns of the design's error signals (Ch. 3's W estimate error)
     excitation: dict[str, float | None] = field(default_factory=dict)  # see adaptive_of.sim.runs.excitation
     certificate: dict[str, Any] | None = None  # certify's bounds and operating point, to check the run against
+    every_sample: Measures | None = None  # what every sample gave the requirements (sim.requirements.SampleMonitor)
     u_min: float | None = None  # the actuator's lower end (None with u_max: -u_max, a symmetric actuator)
 
     @property

@@ -184,6 +184,15 @@ class DesignController:
         return row
 
 
+#: Rows a :func:`run`'s sink gets at a time.
+SINK_ROWS = 4096
+
+
+def _columns(rows: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    """Rows of one loop as columns."""
+    return {name: np.array([r[name] for r in rows]) for name in rows[0]}
+
+
 def decimation(t_end: float, rate: float, max_rows: int = MAX_ROWS) -> int:
     """Every how many samples a row is kept so that a run has at most about ``max_rows`` rows."""
     n = int(math.floor(t_end * rate + 0.5)) + 1
@@ -202,6 +211,7 @@ def run(
     delay_samples: int = 0,
     seed: int = 0,
     deadline: float | None = None,
+    sink: Callable[[dict[str, np.ndarray]], None] | None = None,
 ) -> tuple[dict[str, np.ndarray], LoopStats]:
     """Run the loop; the columns of harness/loop.c's CSV as arrays, and the full-rate stats.
 
@@ -212,6 +222,8 @@ def run(
     applies each command that many samples late (zero before; the ``u`` column is what the
     plant gets), and ``seed`` seeds the noise: harness/loop.c's ``--noise-counts``,
     ``--delay-samples`` and ``--seed``, with the same draws. Both off: the loop of before.
+    ``sink``: every sample's row, kept or not, in chunks of :data:`SINK_ROWS` (the columns below), as
+    the loop goes (what measures a run on every sample).
 
     Columns per sample (``_i`` suffixes when there are several positions): ``t, counts, x1,
     x2, u`` (applied, plant unit), ``u_cmd`` (DAC counts), ``u_unsat``, ``est_j``, ``beta_j``,
@@ -238,6 +250,7 @@ def run(
     noise = Noise(noise_counts, seed)
     pending = deque([[0.0] * nu for _ in range(delay_samples)])  # commands on their way to the plant
     rows: list[dict[str, float]] = []
+    pending_rows: list[dict[str, float]] = []  # for the sink
     saturated, peak, diverged_at, why = 0, 0.0, None, None
     for k in range(n + 1):
         t = k / rate
@@ -261,7 +274,7 @@ def run(
             un = after[indexed("u_unsat", i, nu)]
             saturated += beyond(un, dac_max, dac_min)
             peak = max(peak, abs(un))
-        if k % every == 0:
+        if k % every == 0 or sink is not None:
             row = {"t": t}
             for i in range(ny):
                 row[indexed("counts", i, ny)] = float(counts[i])
@@ -275,14 +288,21 @@ def run(
                 row[indexed("u_cmd", i, nu)] = cmd[i]
             row.update(after)
             row.update(before)
-            rows.append(row)
+            if k % every == 0:
+                rows.append(row)
+            if sink is not None:
+                pending_rows.append(row)
+                if len(pending_rows) == SINK_ROWS:
+                    sink(_columns(pending_rows))
+                    pending_rows = []
         if not all(math.isfinite(v) and abs(v) <= DIVERGED for v in plant.x):
             diverged_at = t
             break
         plant.step(u, 1.0 / rate)
     if progress is not None:
         progress(t_end)
-    names = list(rows[0])
-    cols = {name: np.array([r[name] for r in rows]) for name in names}
+    if sink is not None and pending_rows:
+        sink(_columns(pending_rows))
+    cols = _columns(rows)
     stats = LoopStats(k + 1, every, int(saturated), float(peak), diverged_at is not None, diverged_at, why=why)
     return cols, stats

@@ -16,6 +16,8 @@ class Unknown:
 
     ``lower``/``upper`` are bounds (``abs_bound = B`` gives ``-B..B``; ``sign`` gives a
     bound at 0). ``true`` is used by simulation only, never by the design or its proof.
+    ``nominal`` is the engineer's a-priori value (what ``theta_hat = "nominal"`` and
+    ``gamma = "auto"`` start from; by default the middle of finite bounds).
     """
 
     name: str
@@ -23,6 +25,28 @@ class Unknown:
     lower: float | None = None
     upper: float | None = None
     sign: int | None = None
+    nominal: float | None = None
+
+    @property
+    def prior(self) -> float | None:
+        """The nominal value, else the middle of finite bounds, else None."""
+        if self.nominal is not None:
+            return self.nominal
+        if self.lower is not None and self.upper is not None:
+            return 0.5 * (self.lower + self.upper)
+        return None
+
+
+@dataclass(frozen=True)
+class AutoValue:
+    """A number the tool chose where the spec left it to it (``gamma = "auto"``, ``theta_hat = "nominal"``).
+
+    ``key`` names it as the spec would (``design.gamma[2]``), ``why`` says how it was chosen.
+    """
+
+    key: str
+    value: float
+    why: str
 
 
 #: Kinds of [reference]: none (stabilization), r1(t), report eq 4.42's velocity step, a prefiltered step.
@@ -206,6 +230,7 @@ class Spec:
     laws: Mapping[str, str | tuple[str, ...]]
     requirements: Requirements | None = None  # None: the class's and the target's defaults
     envelope: Envelope | None = None  # None: prove-c derives the whole envelope
+    auto: tuple[AutoValue, ...] = ()  # the numbers the tool chose (gamma = "auto", theta_hat = "nominal")
 
 
 def true_value(spec: Spec, name: str) -> float:

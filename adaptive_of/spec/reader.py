@@ -232,6 +232,76 @@ def _u_unit(t: Table, u_max: float, dac: int) -> str:
     return u_unit
 
 
+#: The fewest encoder counts a task may span (the reference's range or the initial error): below, the loop
+#: cannot see what it is asked to do.
+MIN_TASK_COUNTS = 16
+
+
+def _reference_range(ref: Reference, horizon: float) -> list[tuple[float, float]] | None:
+    """Per axis (one entry for every axis alike), r1 at t = 0 and the range of r1 over [0, horizon] in x1's unit;
+    None where r1 has no bounded range (a velocity reference) or cannot be evaluated here (the design reports a
+    bad r1)."""
+    if ref.kind == "none":
+        return [(0.0, 0.0)]
+    if ref.kind == "step":
+        values = ref.value if isinstance(ref.value, tuple) else (ref.value,)
+        return [(0.0, abs(v)) for v in values] if not ref.velocity else None
+    if ref.kind != "expression":
+        return None
+    import casadi as ca
+
+    from ..core.constants import numeric
+    from ..core.expr import ExprError, parse_casadi
+
+    t = ca.SX.sym("t")
+    out = []
+    for text in ref.r1 if isinstance(ref.r1, tuple) else (ref.r1,):
+        try:
+            r1 = numeric(ca.SX(parse_casadi(text, {"t": t}, "reference.r1")))  # exact constants rounded, here, once
+            f = ca.Function("r1", [t], [r1])
+            values = [float(f(v)) for v in (horizon * k / 400 for k in range(401))]
+        except (ExprError, RuntimeError, ValueError, TypeError, OverflowError):
+            return None
+        if not all(math.isfinite(v) for v in values):
+            return None
+        out.append((values[0], max(values) - min(values)))
+    return out
+
+
+def _check_resolution(target: Target, ref: Reference, initial: Mapping[str, Any], req: Requirements | None,
+                      source: str) -> None:  # fmt: skip
+    """Refuse a target whose encoder cannot see the task: fewer than MIN_TASK_COUNTS counts over the reference's
+    range (over the run's first 20 s, or twice the settling time) and over the initial error alike, on the axis
+    with the most to do (an axis that starts at its set-point has nothing to see)."""
+    cpu = target.counts_per_position_unit
+    horizon = max(20.0, 2.0 * (req.settling_time or 0.0) if req is not None else 20.0)
+    ranges = _reference_range(ref, horizon)
+    if ranges is None:
+        return
+    x1 = initial.get("x1")
+    x1 = x1 if isinstance(x1, tuple) else (x1,)
+    if not all(isinstance(v, (int, float)) for v in x1):
+        return
+    if len(ranges) == 1:
+        ranges = ranges * len(x1)
+    if len(ranges) != len(x1):
+        return  # a reference per axis of another length: the design says so
+    spans = [(max(span, abs(float(v) - r0)) * cpu, span, abs(float(v) - r0))
+             for v, (r0, span) in zip(x1, ranges, strict=True)]  # fmt: skip
+    task, span, error = max(spans)  # the axis with the most to do
+    if task == 0.0 or task >= MIN_TASK_COUNTS:  # nothing asked at all (a loop that only holds), or enough counts
+        return
+    unit = target.position_unit
+    per = "counts_per_rev" if unit == "rad" else "counts_per_unit"
+    raise SpecError(
+        f"the task spans {task:.3g} counts of the encoder (the reference's range {span:g} {unit}, the initial error "
+        f"{error:g} {unit}, at {cpu:.4g} counts per {unit}): fewer than {MIN_TASK_COUNTS}, so the loop cannot "
+        f"see what it is asked to do; raise {per} or the task",
+        source,
+        f"target.{per}" if unit != "counts" else "target",
+    )
+
+
 def _laws(t: Table | None) -> dict[str, str | tuple[str, ...]]:
     if t is None:
         return {}
@@ -363,6 +433,8 @@ def read_spec(
     requirements = _requirements(root.table("requirements", required=False), target)
     envelope = _envelope(root.table("envelope", required=False))
     root.done()
+    if target is not None:
+        _check_resolution(target, reference, initial, requirements, source)
     return Spec(
         name=name,
         title=title,

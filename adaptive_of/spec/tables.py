@@ -131,6 +131,7 @@ def unknown(name: str, data: Any, source: str, path: str) -> Unknown:
     upper = t.number("upper", required=False)
     abs_bound = t.number("abs_bound", required=False)
     sign_text = t.string("sign", required=False)
+    nominal = t.number("nominal", required=False)
     t.done()
     sign = None
     if sign_text is not None:
@@ -148,10 +149,10 @@ def unknown(name: str, data: Any, source: str, path: str) -> Unknown:
         upper = abs_bound if upper is None else min(upper, abs_bound)
     if lower is not None and upper is not None and lower > upper:
         raise SpecError(f"empty bounds: lower {lower!r} > upper {upper!r}", source, path)
-    if true is not None:
-        if (lower is not None and true < lower) or (upper is not None and true > upper):
-            raise SpecError(f"true value {true!r} violates its own known bounds [{lower}, {upper}]", source, path)
-    return Unknown(name, true, lower, upper, sign)
+    for what, v in (("true", true), ("nominal", nominal)):
+        if v is not None and ((lower is not None and v < lower) or (upper is not None and v > upper)):
+            raise SpecError(f"{what} value {v!r} violates its own known bounds [{lower}, {upper}]", source, path)
+    return Unknown(name, true, lower, upper, sign, nominal)
 
 
 def unknown_list(t: Table, name: str, length: int | None) -> tuple[Unknown, ...]:
@@ -174,10 +175,44 @@ def expressions(value: Any, t: Table, name: str) -> tuple[tuple[str, ...], ...]:
     return tuple(cols)
 
 
-def positive(t: Table, key: str, value: float | tuple[float, ...]) -> None:
+def positive(t: Table, key: str, value: float | str | tuple[float | str, ...]) -> None:
     for v in value if isinstance(value, tuple) else (value,):
-        if v <= 0:
+        if not isinstance(v, str) and v <= 0:  # "auto": the tool's, checked when it is chosen
             raise t.err(key, f"must be positive, got {v!r}")
+
+
+#: ``gamma = "auto"``: the tool sizes each learning rate (or one entry of an array).
+AUTO = "auto"
+#: ``theta_hat = "nominal"``: each initial estimate from the unknowns' nominal values.
+NOMINAL = "nominal"
+
+
+def _numbers_or(t: Table, name: str, length: int | None, word: str, required: bool = True) -> tuple | None:
+    """An array of numbers of which any entry (or the whole, as one string) may be ``word``."""
+    value = t.raw(name, required)
+    if value is None:
+        return None
+    if value == word:
+        if length is None:
+            raise t.err(name, f"{word!r} needs the array's length, which this key does not fix")
+        return (word,) * length
+    if isinstance(value, list) and any(v == word for v in value):
+        if length is not None and len(value) != length:
+            raise t.err(name, f"expected {length} values, got {len(value)}")
+        return tuple(v if v == word else number(v, t, f"{name}[{i + 1}]") for i, v in enumerate(value))
+    if isinstance(value, str):
+        raise t.err(name, f"expected an array of numbers or {word!r}, got {value!r}")
+    return vector(value, length, t, name)
+
+
+def learning_rates(t: Table, name: str, length: int | None, required: bool = True) -> tuple | None:
+    """Learning rates: numbers, ``"auto"`` (every one) or an array mixing numbers and ``"auto"``."""
+    return _numbers_or(t, name, length, AUTO, required)
+
+
+def initial_estimates(t: Table, name: str, length: int | None, required: bool = True) -> tuple | None:
+    """Initial estimates: numbers, ``"nominal"`` (every one) or an array mixing numbers and ``"nominal"``."""
+    return _numbers_or(t, name, length, NOMINAL, required)
 
 
 def projection(t: Table, design: dict, n: int) -> None:
@@ -228,7 +263,7 @@ def one_position(root: Table, names: tuple[str, ...]) -> tuple[dict, dict, dict]
     unknowns_t.done()
     design_t = root.table("design")
     design: dict[str, Any] = {k: design_t.number(k) for k in ("alpha", "eta", "lambda")}
-    design["gamma"] = design_t.numbers("gamma", len(names))
+    design["gamma"] = learning_rates(design_t, "gamma", len(names))
     for k, v in design.items():
         positive(design_t, k, v)
     projection(design_t, design, len(names))
@@ -238,6 +273,6 @@ def one_position(root: Table, names: tuple[str, ...]) -> tuple[dict, dict, dict]
     design_t.done()
     init_t = root.table("initial")
     initial: dict[str, Any] = {k: init_t.number(k) for k in ("x1", "x2", "z")}
-    initial["theta_hat"] = init_t.numbers("theta_hat", len(names))
+    initial["theta_hat"] = initial_estimates(init_t, "theta_hat", len(names))
     init_t.done()
     return unknowns, design, initial

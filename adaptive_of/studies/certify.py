@@ -59,6 +59,7 @@ from .. import plants
 from ..codegen.sources import plant_function, plant_substeps
 from ..codegen.step import Step, build_step
 from ..core.errors import DesignError, SpecError
+from ..core.signals import map_positions
 from ..design.model import Design
 from ..pipeline.loading import as_spec
 from ..pipeline.steps import Derivation, derive
@@ -221,6 +222,9 @@ class Certificate:
             "pos_operating": [op[f"pos_{i + 1}"] if f"pos_{i + 1}" in op else 0.0 for i in range(n)],
             "x2_operating": list(self.details["x2_operating"]),
             "u_operating": list(self.details["u_operating"]),
+            "pos_relative_to_r1": bool(self.details.get("pos_relative_to_r1", False)),
+            "certified": bool(self.passed),  # a certificate that did not pass bounds nothing a run could break
+            "reason": self.reason,
         }
 
     def text(self) -> str:
@@ -337,12 +341,9 @@ def _axis(cols: dict[str, np.ndarray], name: str, i: int, n: int) -> np.ndarray:
 
 
 def _positions(cols: dict[str, np.ndarray], lm: LoopMap) -> list[np.ndarray]:
-    """Each axis's position as the map's state: counts, less the reference when r1 is tracked."""
-    out = []
-    for i in range(lm.ny):
-        x1c = _axis(cols, "x1", i, lm.ny) * lm.cpu
-        out.append((x1c - cols["r1"]) if lm.step.r1_tracked else x1c)
-    return out
+    """Each axis's position as the map's state: counts, less the reference's counts when r1 is tracked (the one
+    convention of the operating point, :func:`adaptive_of.core.signals.map_positions`)."""
+    return map_positions(cols, lm.cpu, lm.step.r1_tracked)
 
 
 def _settles(design: Design, lm: LoopMap, period_s: float, pos_op: np.ndarray) -> tuple[bool, str]:
@@ -818,6 +819,8 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         "x2_operating": [float(v) for v in x2_op],
         "u_operating": [float(v) for v in np.asarray(lm.u(X0, q0)).ravel()],
         "step_errors": errors.as_dict(),
+        # the operating point's positions: counts of the position, less r1's counts where the step tracks r1
+        "pos_relative_to_r1": bool(step.r1_tracked),
     }
     method = ("CasADi one-period map of the generated step + RK4 ZOH plant, quantisers as additive errors; "
               f"max period: frozen-estimate Jacobian spectral radius on the box's 3^{len(box)} grid, geometric grid "

@@ -124,7 +124,7 @@ def generate_c(
 def simulate(
     d: Derivation | Spec | str | Path,
     mode: str = "continuous",
-    t_end: float = 20.0,
+    t_end: float | None = None,
     unproven: bool = False,
     certificate: dict[str, Any] | None = None,
 ) -> Any:  # a Trajectory
@@ -139,8 +139,8 @@ def simulate(
         A derivation, or what :func:`adaptive_of.derive` accepts.
     mode : str
         ``continuous``, ``discrete`` or ``c``.
-    t_end : float
-        Simulated seconds.
+    t_end : float, optional
+        Simulated seconds; by default the design's own run length (long enough for its nominal loop to settle).
     unproven : bool
         Simulate a design that fails a check (its outputs are labelled unproven).
     certificate : dict, optional
@@ -167,7 +167,7 @@ def simulate(
 
 
 def run_all(
-    d: Derivation | Spec | str | Path, t_end: float = 20.0, unproven: bool = False, certificate: Any = None
+    d: Derivation | Spec | str | Path, t_end: float | None = None, unproven: bool = False, certificate: Any = None
 ) -> Any:  # a RunResult
     """The main job: derive and prove, generate the C, simulate every mode the spec allows, plot.
 
@@ -178,8 +178,8 @@ def run_all(
     ----------
     d : Derivation, Spec or str
         A derivation, or what :func:`adaptive_of.derive` accepts.
-    t_end : float
-        Simulated seconds of every mode.
+    t_end : float, optional
+        Simulated seconds of every mode; by default the design's own run length.
     unproven : bool
         Run a design that fails a check (its outputs are labelled unproven).
     certificate : Certificate, optional

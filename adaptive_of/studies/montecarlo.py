@@ -66,8 +66,9 @@ class CampaignSpec:
         ``design`` (the compiled C loop) or a baseline of the plant class (the Python loop).
     seed : int
         Seed of ``numpy.random.default_rng``: the same seed gives the same runs.
-    t_end : float
-        Simulated seconds per run.
+    t_end : float, optional
+        Simulated seconds per run; None (the default): the design's own run length, the one ``run`` uses
+        (:func:`adaptive_of.sim.horizon.run_length`: long enough for the nominal loop to settle).
     workers : int, optional
         Worker processes of the local Dask cluster (default: one per core).
     scheduler : str, optional
@@ -81,7 +82,7 @@ class CampaignSpec:
     delay_samples: int = 0
     controller: str = "design"
     seed: int = 0
-    t_end: float = 20.0
+    t_end: float | None = None
     workers: int | None = None
     scheduler: str | None = None
 
@@ -333,11 +334,37 @@ def metrics(traj: Any, summary: dict[str, Any]) -> dict[str, Any]:
         out[k] = v["estimate"]
         out[f"{k}_true"] = v["true"]
         out[f"{k}_rel_error"] = v["rel_error"]
-    failed = [c["claim"] for c in summary["claims"] if not c["holds"]]
-    for i, c in enumerate(summary["claims"]):
-        out[f"claim_{i + 1}"] = bool(c["holds"])
-    out["claims_failed"] = len(failed)
-    out["pass"] = not diverged and not failed
+    out.update(verdict_columns(summary["claims"], summary["requirements"], diverged, out["saturated_samples"]))
+    return out
+
+
+def verdict_columns(claims: list[dict[str, Any]], reqs: list[dict[str, Any]], diverged: bool,
+                    saturated: int) -> dict[str, Any]:  # fmt: skip
+    """A run's verdict as campaign columns: ``claim_i`` (1 held, 0 not, empty: not applicable), ``claims_failed``,
+    ``pass`` and ``fail_reason``.
+
+    A run passes when it did not diverge, every requirement holds and every claim holds: not applicable
+    counts neither way; a claim not yet met is no pass (the run is shorter than the loop needs), and the
+    likeliest reason of a failure is named: divergence, a failed requirement (with saturation when the
+    command saturated), a contradicted claim, not settled within the horizon.
+    """
+    out: dict[str, Any] = {}
+    for i, c in enumerate(claims):
+        out[f"claim_{i + 1}"] = None if c["status"] == "not applicable" else c["status"] == "holds"
+    open_ = [c["claim"] for c in claims if c["status"] not in ("holds", "not applicable")]
+    failed = [r["requirement"] for r in reqs if r.get("status") == "fails"]
+    out["claims_failed"] = len(open_)
+    out["pass"] = not diverged and not open_ and not failed
+    why = ""
+    if diverged:
+        why = "diverged"
+    elif failed:
+        why = ("saturated; " if saturated else "") + "requirement " + ", ".join(failed)
+    elif any(c["status"] == "fails" for c in claims):
+        why = "claim contradicted"
+    elif open_:
+        why = "not settled within the horizon"
+    out["fail_reason"] = why
     return out
 
 
@@ -365,12 +392,32 @@ def _fast_row(ctx: dict[str, Any], truth: list[float], rec: np.ndarray) -> dict[
     numbers = dict(ctx["numbers"], saturated_samples=int(v["saturated"]), peak_abs_u=peak, overshoot=v["overshoot"],
                    crossings=v["crossings"], tail_abs_e2=v["tail_abs_e2"])  # fmt: skip
     claims = plants.get(ctx["spec"].plant_class).campaign_claims(ctx["spec"], numbers)
-    for i, c in enumerate(claims):
-        out[f"claim_{i + 1}"] = bool(c.holds)
-    out["claims_failed"] = sum(not c.holds for c in claims)
-    out["pass"] = not diverged and not out["claims_failed"]
+    reqs = _batch_requirements(numbers)
+    out.update(verdict_columns([c.as_dict() for c in claims], reqs, diverged, out["saturated_samples"]))
     out["samples"] = int(v["samples"])
     out["_claims"] = [c.claim for c in claims]
+    return out
+
+
+def _batch_requirements(numbers: dict[str, Any]) -> list[dict[str, Any]]:
+    """The requirements a batch record measures (the fast path takes only specs asking these): the velocity band
+    over the last second, the peak command, no saturation; as :func:`adaptive_of.sim.requirements.evaluate`."""
+    from ..sim.requirements import RequirementResult
+
+    out = []
+    wanted = numbers["requirements"]
+
+    def put(key: str, limit: float, unit: str, measured: float) -> None:
+        status = "holds" if measured <= limit else "fails"
+        text = f"{key} <= {limit:g} {unit}: measured {measured:.4g} {unit}"
+        out.append(RequirementResult(key, limit, unit, measured, status, text).as_dict())
+
+    if "velocity_band" in wanted:
+        put("velocity_band", wanted["velocity_band"], numbers["velocity_unit"], float(numbers["tail_abs_e2"]))
+    if "peak_command" in wanted:
+        put("peak_command", wanted["peak_command"], numbers["control_unit"], float(numbers["peak_abs_u"]))
+    if numbers.get("saturation") and numbers["u_max"] is not None:
+        put("no_saturation", 0, "samples", float(numbers["saturated_samples"]))
     return out
 
 
@@ -557,7 +604,8 @@ def _validate(cs: CampaignSpec, spec: Spec) -> Any:
     if spec.target is None:
         raise SpecError("a Monte Carlo campaign runs the target loop: the spec needs a [target] table",
                         spec.source, "target")  # fmt: skip
-    check_t_end(cs.t_end, spec.target.rate_hz)
+    if cs.t_end is not None:
+        check_t_end(cs.t_end, spec.target.rate_hz)
     model = plants.get(spec.plant_class).model(spec)
     unknown = _unknown_names(spec)
     for name, _ in cs.vary:
@@ -631,17 +679,21 @@ def _batch_options(design: Any, ctx: dict[str, Any]) -> dict[str, Any]:
         known = not tracking or (r1_index >= 0 and r2_index >= 0)
     cls = plants.get(spec.plant_class)
     hook = getattr(cls, "campaign_claims", None)
-    wanted, _, _ = requirements.asked(spec, dict(cls.requirements(spec)))
+    wanted, _, saturation = requirements.asked(spec, dict(cls.requirements(spec)))
     args = ["--mode", str(mode), "--r1-index", str(r1_index), "--r2-index", str(r2_index),
             "--r2-offset", repr(r2_offset), "--tail", repr(TAIL_S)]  # fmt: skip
+    # the batch's numbers measure these requirements too (the velocity over the last second, the peak command)
+    measured = set(wanted) <= {"velocity_band", "peak_command"}
     return {
         "batch_args": args,
-        "fast": hook is not None and known and spec.reference.kind != "expression",
+        "fast": hook is not None and known and spec.reference.kind != "expression" and measured,
         "numbers": {
             "tracking": tracking,
             "u_max": spec.target.u_max,
             "velocity_unit": units_of(design)[1],
+            "control_unit": units_of(design)[2],
             "requirements": dict(wanted),
+            "saturation": saturation,
         },  # fmt: skip
         "u_per_dac": float(step.u_per_dac),
         "n_est": len(step.est_names),
@@ -763,6 +815,8 @@ class RunStream:
         self.claims: list[str] = []
         self.n = self.passed = self.diverged = self.samples = 0
         self.held: list[int] = []
+        self.applicable: list[int] = []  # runs where each claim applies (not applicable counts neither way)
+        self.reasons: dict[str, int] = {}  # why runs failed, by reason
         self.cpu_s = 0.0
         self.sketches: dict[str, QuantileSketch] = {}
         self._sample: dict[str, np.ndarray] = {}
@@ -793,6 +847,7 @@ class RunStream:
             self.writer.writerow(self.names)
             self.claims = claims
             self.held = [0] * len(claims)
+            self.applicable = [0] * len(claims)
         cell, names = escape.csv_cell, self.names
         self.writer.writerows([cell(r.get(k)) for k in names] for r in rows)
         self.passed += sum(bool(r["pass"]) for r in rows)
@@ -800,6 +855,11 @@ class RunStream:
         self.samples += sum(int(r["samples"]) for r in rows)
         for i in range(len(self.held)):
             self.held[i] += sum(bool(r.get(f"claim_{i + 1}")) for r in rows)
+            self.applicable[i] += sum(r.get(f"claim_{i + 1}") is not None for r in rows)
+        for r in rows:
+            if not r["pass"]:
+                why = r.get("fail_reason") or "unknown"
+                self.reasons[why] = self.reasons.get(why, 0) + 1
         columns = {m: [math.nan if r.get(m) is None else float(r[m]) for r in rows] for m in self.measured(rows[0])}
         columns["_loop_s"] = loop_s
         for m, values in columns.items():
@@ -898,7 +958,14 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
     _validate(cs, as_spec(derivation if derivation is not None else cs.design))  # bad input: before the proofs
     d = as_derivation(derivation if derivation is not None else cs.design)
     require_proof(d, "run a Monte Carlo campaign of")
+    t_end_from = "--t-end"
+    if cs.t_end is None:  # the design's own run length, as run uses
+        from ..sim.horizon import run_length
+
+        rl = run_length(d.design)
+        cs, t_end_from = replace(cs, t_end=rl.seconds), rl.text()
     ctx = _context(cs, d)
+    ctx["t_end_from"] = t_end_from
     own = client is None
     t0 = time.perf_counter()
     cluster = None
@@ -996,6 +1063,19 @@ def _stream_tasks(client: Any, ctx: dict[str, Any], runs: int, size: int, worker
         refill()
 
 
+def likeliest_failure(reasons: dict[str, int], runs: int, t_end: float) -> str | None:
+    """When no run passes: the commonest reason and how many runs it stopped (None when some run passes)."""
+    if sum(reasons.values()) < runs or not reasons:
+        return None
+    why, n = max(reasons.items(), key=lambda kv: kv[1])
+    hint = {
+        "not settled within the horizon": f" (the {t_end:g} s runs are shorter than the loops need: a longer "
+        "--t-end shows whether they settle)",
+        "diverged": " (a plant the design does not hold: narrow --vary, or retune)",
+    }.get(why, "")
+    return f"no run passed; the likeliest reason: {why} in {n} of {runs} runs{hint}"
+
+
 def _rank(x: np.ndarray) -> np.ndarray:
     """Ranks with ties averaged (Spearman's convention), in O(n log n)."""
     x = np.asarray(x)
@@ -1053,9 +1133,18 @@ def _summary(cs: CampaignSpec, ctx: dict[str, Any], stream: RunStream, workers: 
         "workers": workers,
         "runs_per_task": chunk,
         "claims": [
-            {"column": f"claim_{i + 1}", "claim": c, "held_fraction": stream.held[i] / n}
+            {
+                "column": f"claim_{i + 1}",
+                "claim": c,
+                "applicable_runs": stream.applicable[i],
+                "held_fraction": stream.held[i] / stream.applicable[i] if stream.applicable[i] else None,
+            }
             for i, c in enumerate(stream.claims)
-        ],
+        ],  # fmt: skip
+        "t_end": ctx["t_end"],
+        "t_end_from": ctx.get("t_end_from", "--t-end"),
+        "failures": dict(stream.reasons),
+        "likeliest_failure": likeliest_failure(stream.reasons, n, ctx["t_end"]),
     }
 
 
@@ -1181,8 +1270,9 @@ def text(c: Campaign) -> str:
     """The campaign's few lines for a terminal."""
     s, t = c.summary, c.summary["timing"]
     lines = [
-        f"{s['design']} montecarlo ({s['loop']}): {s['runs']} runs, pass {s['passed']}/{s['runs']} "
-        f"({100 * s['pass_fraction']:.1f} %), diverged {s['diverged']}, seed {s['seed']}",
+        f"{s['design']} montecarlo ({s['loop']}): {s['runs']} runs of {s['t_end']:g} s ({s['t_end_from']}), "
+        f"pass {s['passed']}/{s['runs']} ({100 * s['pass_fraction']:.1f} %), diverged {s['diverged']}, "
+        f"seed {s['seed']}",
         f"wall {t['wall_s']:.1f} s (cluster {t['cluster_start_s']:.1f} s), {t['runs_per_s']:.3g} runs/s, "
         f"{t['steps_per_s_per_worker']:.3g} steps/s per worker on {s['workers']} workers; {t['note']}",
     ]
@@ -1191,7 +1281,12 @@ def text(c: Campaign) -> str:
         if "p50" in q:
             lines.append(f"  {m}: median {q['p50']:.4g}, 5-95 % {q['p5']:.4g} .. {q['p95']:.4g}")
     for c in s.get("claims", []):
-        lines.append(f"  {100 * c['held_fraction']:5.1f} % of runs: {c['claim']}")
+        if c["held_fraction"] is None:
+            lines.append(f"    not applicable in any run: {c['claim']}")
+        else:
+            lines.append(f"  {100 * c['held_fraction']:5.1f} % of {c['applicable_runs']} runs: {c['claim']}")
+    if s.get("likeliest_failure"):
+        lines.append(f"  {s['likeliest_failure']}")
     if s["rank_correlation_with_final_error"]:
         infl = ", ".join(f"{k} {v:+.2f}" for k, v in s["rank_correlation_with_final_error"].items())
         lines.append(f"  rank correlation with the final error: {infl}")

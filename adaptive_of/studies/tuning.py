@@ -33,7 +33,10 @@ from ..spec.reader import DESIGNS_DIR
 
 MAX_EVALUATIONS = 10_000
 INFEASIBLE = 1e6  # the cost of a candidate that does not derive, violates a condition or diverges
-FACTOR = 100.0  # each number is searched within a factor of 100 of the spec's
+FACTOR = 100.0  # each number is searched within a factor of 100 of the spec's ...
+AUTO_DECADES = 3.0  # ... and a number the tool chose (gamma = "auto") within 3 decades of its choice
+SIGMA = 0.7  # CMA-ES's first step in ln of a number (a factor 2) ...
+AUTO_SIGMA = math.log(10.0)  # ... and a decade for a number the tool chose
 
 
 @dataclass(frozen=True)
@@ -51,8 +54,8 @@ class TuneSpec:
         ``(name, percent)`` of the plant parameters sampled (as ``montecarlo --vary``).
     budget_s : float
         Wall-clock budget of the search, seconds.
-    t_end : float
-        Seconds of each C-loop run.
+    t_end : float, optional
+        Seconds of each C-loop run; None (the default): the design's own run length, the one ``run`` uses.
     seed : int
         Seed of the search and of the sampling.
     workers, scheduler
@@ -63,7 +66,7 @@ class TuneSpec:
     runs: int = 0
     vary: tuple[tuple[str, float], ...] = ()
     budget_s: float = 120.0
-    t_end: float = 20.0
+    t_end: float | None = None
     seed: int = 0
     workers: int | None = None
     scheduler: str | None = None
@@ -91,11 +94,24 @@ def _tunable(spec: Spec) -> list[tuple[str, int | None, float]]:
     return out
 
 
-def _numbers(base: dict[str, Any], names: list[tuple[str, int | None, float]], x: np.ndarray) -> dict[str, Any]:
-    """The [design] table of a candidate: each tunable number times exp(x_i)."""
+def _span(spec: Spec, names: list[tuple[str, int | None, float]]) -> np.ndarray:
+    """How far (ln) each number may move: FACTOR, or AUTO_DECADES decades for a number the tool chose."""
+    chosen = {a.key for a in spec.auto}
+    return np.array([AUTO_DECADES * math.log(10.0) if _key(k, i) in chosen else math.log(FACTOR) for k, i, _ in names])
+
+
+def _key(key: str, index: int | None) -> str:
+    """A design number's name as the spec would write it (``design.gamma[2]``)."""
+    return f"design.{key}" + ("" if index is None else f"[{index + 1}]")
+
+
+def _numbers(base: dict[str, Any], names: list[tuple[str, int | None, float]], x: np.ndarray,
+             span: np.ndarray | None = None) -> dict[str, Any]:  # fmt: skip
+    """The [design] table of a candidate: each tunable number times exp(x_i), x_i within its span."""
     design = copy.deepcopy(base)
-    for (key, index, v0), xi in zip(names, x, strict=True):
-        value = float(v0 * math.exp(float(np.clip(xi, -math.log(FACTOR), math.log(FACTOR)))))
+    span = np.full(len(names), math.log(FACTOR)) if span is None else span
+    for (key, index, v0), xi, w in zip(names, x, span, strict=True):
+        value = float(v0 * math.exp(float(np.clip(xi, -w, w))))
         if index is None:
             design[key] = value
         else:
@@ -123,6 +139,8 @@ def _cost(summaries: list[dict[str, Any]]) -> tuple[float, int]:
         ok = True
         for r in s["requirements"]:
             limit, measured = r["limit"], r["measured"]
+            if r.get("status") in ("not applicable", "not measured"):  # counts neither way
+                continue
             if measured is None:  # never settled
                 total += 10.0
                 ok = False
@@ -168,9 +186,8 @@ def evaluate(data: dict[str, Any], source: str, p_sets: list[list[float]], t_end
     summaries = []
     for p in p_sets:
         args = ["--p", ",".join(repr(float(v)) for v in p)] if p else []
-        raw, stats = sim_runs.run_c(exe, t_end, every, *args)
-        traj = sim_runs.loop_trajectory(d.design, step, "c", raw, stats)
-        summaries.append(traj.summary())
+        # the requirements on every sample, as run measures them
+        summaries.append(sim_runs.measured_c_run(d.design, step, exe, t_end, every, *args).summary())
     cost, passed = _cost(summaries)
     return {"feasible": True, "cost": cost, "passed": passed, "requirements": summaries[0]["requirements"],
             "claims": summaries[0]["claims"]}  # fmt: skip
@@ -181,7 +198,8 @@ def _check(ts: TuneSpec) -> None:
         raise SpecError(f"--budget-s must be a positive number of seconds, got {ts.budget_s!r}")
     if not (isinstance(ts.runs, int) and 0 <= ts.runs <= 1000):
         raise SpecError(f"--runs must be a whole number from 0 to 1000, got {ts.runs!r}")
-    if not (isinstance(ts.t_end, (int, float)) and math.isfinite(ts.t_end) and 0 < ts.t_end <= 3600):
+    if ts.t_end is not None and not (isinstance(ts.t_end, (int, float)) and math.isfinite(ts.t_end)
+                                     and 0 < ts.t_end <= 3600):  # fmt: skip
         raise SpecError(f"--t-end must be a positive number of seconds up to 3600, got {ts.t_end!r}")
     if ts.vary and ts.runs == 0:
         raise SpecError("--vary samples plants: give --runs N as well")
@@ -232,7 +250,16 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
             raise SpecError(f"--vary {name}: no such plant parameter; allowed: {', '.join(model.p_names)}")
     p, _ = sample(tuple(model.p_names), tuple(model.p_values), ts.vary, ts.runs, ts.seed) if ts.runs else ([], None)
     p_sets = [list(model.p_values)] + [list(map(float, row)) for row in p]
-    base = {k: (list(v) if isinstance(v, list) else v) for k, v in data["design"].items()}
+    # the numbers as the spec resolves them (gamma = "auto": the tool's choice), the centre of the search
+    base = {k: (list(v) if isinstance(v, tuple) else v) for k, v in spec.design.items() if k in data["design"]}
+    span = _span(spec, names)
+    t_end, t_end_from = ts.t_end, "--t-end"
+    if t_end is None:  # the design's own run length, as run uses
+        from ..pipeline.steps import derive
+        from ..sim.horizon import run_length
+
+        rl = run_length(derive(spec).design)
+        t_end, t_end_from = rl.seconds, rl.text()
     t0 = time.perf_counter()
     own = client is None
     cluster = None
@@ -244,9 +271,9 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
     try:
 
         def run(xs: list[np.ndarray]) -> list[dict[str, Any]]:
-            cands = [dict(data, design=_numbers(base, names, x)) for x in xs]
+            cands = [dict(data, design=dict(data["design"], **_numbers(base, names, x, span))) for x in xs]
             futures = client.map(evaluate, cands, [spec.source] * len(cands), [p_sets] * len(cands),
-                                 [float(ts.t_end)] * len(cands), pure=False)  # fmt: skip
+                                 [float(t_end)] * len(cands), pure=False)  # fmt: skip
             try:
                 return client.gather(futures)
             except AdaptiveOfError:
@@ -258,9 +285,12 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
         history.append({"x": [0.0] * len(names), **start})
         bar = Progress(f"tune {spec.name}", float(ts.budget_s), float(ts.budget_s) if progress else 0.0)
         popsize = max(4, 2 * n_workers)
+        chosen = {a.key for a in spec.auto}
+        stds = [AUTO_SIGMA if _key(k, i) in chosen else SIGMA for k, i, _ in names]
         es = cma.CMAEvolutionStrategy(
-            np.zeros(len(names)), 0.7,
-            {"seed": ts.seed + 1, "popsize": popsize, "bounds": [-math.log(FACTOR), math.log(FACTOR)], "verbose": -9},
+            np.zeros(len(names)), 1.0,
+            {"seed": ts.seed + 1, "popsize": popsize, "bounds": [list(-span), list(span)], "CMA_stds": stds,
+             "verbose": -9},
         )  # fmt: skip
         done = _met(start, len(p_sets))
         while not done and time.perf_counter() - t0 < ts.budget_s and len(history) < MAX_EVALUATIONS:
@@ -279,8 +309,8 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
                 cluster.close()
     wall = time.perf_counter() - t0
     best = min(history, key=lambda h: (not _met(h, len(p_sets)), not _met(h, 1), h["cost"]))
-    design = _numbers(base, names, np.array(best["x"]))
-    tuned = tuned_toml(text, design, base)
+    design = _numbers(base, names, np.array(best["x"]), span)
+    tuned = tuned_toml(text, design, base, {a.key for a in spec.auto})
     met = _met(best, 1) and best["feasible"]
     summary = {
         "design": spec.name,
@@ -294,6 +324,11 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
         "optimizer": "CMA-ES (cma) over log(design numbers), every candidate derived and proved",
         "numbers_before": {k: base[k] for k, _, _ in names},
         "numbers_after": {k: design[k] for k, _, _ in names},
+        "chosen_by_the_tool": sorted(a.key for a in spec.auto if a.key.startswith("design.")),
+        "search": f"CMA-ES in ln of each number: within a factor {FACTOR:g} of the spec's, within "
+        f"{AUTO_DECADES:g} decades of a number the tool chose (its first step a decade)",
+        "t_end": t_end,
+        "t_end_from": t_end_from,
         "requirements_before": start.get("requirements", []),
         "requirements_after": best.get("requirements", []),
         "cost_before": start["cost"],
@@ -336,7 +371,8 @@ def _met(result: dict[str, Any], plants_needed: int) -> bool:
     """Does a candidate meet every requirement on the nominal plant (and on ``plants_needed`` plants)?"""
     if not result.get("feasible"):
         return False
-    nominal = all(r["held"] for r in result.get("requirements", []))
+    nominal = not any(r.get("status", "holds" if r["held"] else "fails") == "fails"
+                      for r in result.get("requirements", []))  # fmt: skip
     return nominal and result["passed"] >= plants_needed
 
 
@@ -347,8 +383,9 @@ def _format(value: float | list[float]) -> str:
     return repr(float(value))
 
 
-def tuned_toml(text: str, design: dict[str, Any], before: dict[str, Any]) -> str:
-    """The spec's text with the [design] numbers replaced, each changed line saying what it was.
+def tuned_toml(text: str, design: dict[str, Any], before: dict[str, Any], chosen: set[str] | None = None) -> str:
+    """The spec's text with the [design] numbers replaced, each changed line saying what it was (for a number the
+    tool chose, ``"auto"`` and its choice: ``chosen`` names them, ``design.gamma[2]``).
 
     Raises
     ------
@@ -367,7 +404,10 @@ def tuned_toml(text: str, design: dict[str, Any], before: dict[str, Any]) -> str
         for i in range(start + 1, end):
             m = pattern.match(lines[i])
             if m:
-                lines[i] = f"{m.group(1)}{key} = {_format(value)}  # tuned by adaptive-of tune; was {m.group(2)}"
+                was = m.group(2)
+                if "auto" in was and chosen:
+                    was += f" = {_format(before[key])}"
+                lines[i] = f"{m.group(1)}{key} = {_format(value)}  # tuned by adaptive-of tune; was {was}"
                 break
         else:
             raise AdaptiveOfError(f"tune cannot find the line of design.{key} to rewrite")
@@ -377,6 +417,14 @@ def tuned_toml(text: str, design: dict[str, Any], before: dict[str, Any]) -> str
         if isinstance(value, (float, list)) and check[key] != value:
             raise AdaptiveOfError(f"tune's rewrite of design.{key} does not read back")
     return out
+
+
+def _changed(lines: list[str], same: list[str], name: str, before: float, after: float, auto: bool) -> None:
+    """One line for a number the search changed (and the factor), or its name among the unchanged ones."""
+    if after == before:
+        same.append(name)
+        return
+    lines.append(f"  {name}: {before:.4g}{' (auto)' if auto else ''} -> {after:.4g} (x{after / before:.3g})")
 
 
 def _figure(summary: dict[str, Any]) -> bytes:
@@ -420,8 +468,19 @@ def text(result: Tuning) -> str:
         f"pass {s['pass_fraction']:.3g} of {s['plants']} plants; {s['evaluations']} evaluations "
         f"({s['feasible_evaluations']} feasible) in {s['wall_s']:.1f} s on {s['workers']} workers",
     ]
+    chosen = set(s.get("chosen_by_the_tool", ()))
+    same = []
     for k, v in s["numbers_after"].items():
-        lines.append(f"  {k}: {_format(s['numbers_before'][k])} -> {_format(v)}")
+        old = s["numbers_before"][k]
+        if isinstance(v, list):
+            for i, (a, b) in enumerate(zip(old, v, strict=True)):
+                name = f"{k}[{i + 1}]"
+                _changed(lines, same, name, a, b, f"design.{name}" in chosen)
+        else:
+            _changed(lines, same, k, old, v, f"design.{k}" in chosen)
+    if same:
+        lines.append(f"  unchanged: {', '.join(same)}")
+    lines.append(f"  each run {s['t_end']:g} s ({s['t_end_from']}); {s['search']}")
     before = {r["requirement"]: r for r in s["requirements_before"]}
     for r in s["requirements_after"]:
         b = before.get(r["requirement"])

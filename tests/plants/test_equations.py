@@ -20,7 +20,10 @@ from ..conftest import SPECS
 
 #: built-in design -> its twin written as equations (tests/specs/eq_*.toml)
 TWINS = {name: f"eq_{name}" for name in ("scalar_stabilization", "scalar_tracking", "coupled3", "cmg_rotor")}
-TARGET = "\n[target]\nrate_hz = 1000.0\nu_max = 1000.0\n"  # codegen needs one; the four differ only in name
+# codegen needs one (the four differ only in name); 1000 counts per unit of x1, so that the encoder sees the task
+TARGET = (
+    '\n[target]\nrate_hz = 1000.0\nposition_unit = "1"\ncounts_per_unit = 1000.0\nu_max = 1000.0\ndac_max = 32767\n'
+)
 FUNCS = ("sin", "cos", "tan", "exp", "log", "sqrt", "tanh", "sinh", "cosh", "abs", "lncosh", "erf", "atan", "asinh")
 
 

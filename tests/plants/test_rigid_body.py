@@ -189,7 +189,8 @@ def test_the_controller_runs_bit_exact_on_an_emulated_cortex_m(cpu):
 def test_a_run_shorter_than_the_slew_is_not_yet_met_not_failed(derived):
     run = aof.simulate(derived, "discrete", t_end=20.0)
     first = run.summary()["claims"][0]
-    assert first["status"] == "not yet met" and "still shrinking" in first["value"]
+    # the slew swings back through the set-point at 10 s (the error grows again) while V keeps falling: on its way
+    assert first["status"] == "not yet met" and "envelope" in first["value"] and "would have met it" in first["value"]
 
 
 def test_a_sample_of_several_commands_is_bit_exact_only_when_all_of_them_are():

@@ -40,7 +40,7 @@ from ...spec.model import Spec, Unknown
 from ...spec.tables import Table, one_position
 from .. import axes, coupled, scalar
 from ..claims import claim_estimates_bounded
-from ..protocol import Claim, PlantModel, SimplePlantClass
+from ..protocol import LEARNING, Claim, PlantModel, SimplePlantClass
 from ..rotor_friction import procedure as rotor_friction
 from . import subsystem
 from .classify import eq_name, read_plant
@@ -462,4 +462,7 @@ PLANT_CLASS = SimplePlantClass(
     classification=classification,
     requirements=requirements,
     subsystem=subsystem.tables,
+    learning=lambda spec: (
+        _INNER[spec.plant["procedure"]].learning(spec) if spec.plant["procedure"] in _INNER else LEARNING
+    ),
 )

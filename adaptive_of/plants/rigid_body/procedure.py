@@ -30,7 +30,7 @@ from ...core.roles import Role
 from ...design.model import Constraint, Decay, Design, DesignBuilder, Lyapunov, NegSquare
 from ...spec.model import Spec, true_value
 from ...spec.tables import Table, positive, unknown
-from ..claims import claim_no_saturation, shrinking
+from ..claims import asymptotic, claim_no_saturation
 from ..protocol import Claim, PlantModel, SimplePlantClass
 from .quaternion import adjugate, conj, matrix, pure, qmul, vec
 
@@ -218,14 +218,12 @@ def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
         f"{angle:.3g} deg, from {first:.3g} deg at t = 0"
     )
     claim = f"the attitude error settles within {BAND_COUNTS:g} star-tracker counts ({band:.3g} per component)"
-    if worst <= band:
-        out = [Claim(claim, True, value)]
-    elif shrinking(t, size) or shrinking(t, run.columns["V"]):  # a run shorter than the slew: on its way
-        out = [Claim(claim, False, value + "; the error or V still shrinking at the end of the run", "not yet met")]
-    else:
-        out = [Claim(claim, False, value)]
+    # the trend of the error's size |q~_v| (the angle's sine of half): a component can grow while the angle shrinks
+    out = [
+        asymptotic(claim, t, np.linalg.norm(err[1:], axis=0), band, "(|q~_v|)", value, worst <= band, run.columns["V"])
+    ]
     if run.u_max is not None:
-        out.append(claim_no_saturation(summary, "Tayebi's law within the wheels' limit"))
+        out.append(claim_no_saturation(summary, "Tayebi's law within the wheels' limit", spec.target.u_unit))
     return out
 
 
@@ -243,4 +241,5 @@ PLANT_CLASS = SimplePlantClass(
     model=model,
     claims=claims,
     requirements=requirements,
+    learning=lambda spec: ((), ()),  # no estimates: gamma is the auxiliary quaternion's gain, not a learning rate
 )

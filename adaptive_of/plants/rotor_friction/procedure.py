@@ -277,7 +277,7 @@ def model(spec: Spec) -> PlantModel:
 
 def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
     """Report §4.4-4.5: no saturation, a non-oscillatory response, the velocity tracks."""
-    out = [claim_no_saturation(summary, "report §4.4")] if run.u_max is not None else []
+    out = [claim_no_saturation(summary, "report §4.4", run.units[2])] if run.u_max is not None else []
     if run.tracking and run.spec.reference.velocity:
         band = next((r["limit"] for r in summary.get("requirements", ()) if r["requirement"] == "velocity_band"), None)
         first, second = claims_velocity_step(run, "report §4.4", band=VELOCITY_BAND if band is None else band)
@@ -296,7 +296,8 @@ def campaign_claims(spec: Spec, numbers: dict[str, Any]) -> list[Claim]:
     if numbers["tracking"] and spec.reference.velocity:
         band = numbers["requirements"].get("velocity_band", VELOCITY_BAND)
         first, second = velocity_step_claims("report §4.4", numbers["overshoot"], int(numbers["crossings"]),
-                                             numbers["tail_abs_e2"], numbers["velocity_unit"], band=band)  # fmt: skip
+                                             numbers["tail_abs_e2"], numbers["velocity_unit"], band=band,
+                                             speed=abs(float(spec.reference.setpoint)))  # fmt: skip
         out += [first, dataclasses.replace(second, claim=second.claim.replace("§4.4", "§4.5"))]
     return out
 
