@@ -100,19 +100,40 @@ def test_settling_is_measured_on_every_sample_whatever_the_run_length(tmp_path):
     assert round(first_in * 1000) % 7 != 0  # a sample the kept rows of the long run do not hold
 
 
-def test_overshoot_of_a_step_is_measured_on_a_short_run(tmp_path):
-    """A 0.01 m step of the mass on a spring, 5 s: a set-point (kind = "step"), its overshoot measured on the
-    encoder's counts of every sample."""
-    text = spec_text("mass_spring_damper", {"x1 = 0.05 ": "x1 = 0.0 "}) + (
-        '\n[reference]\nkind = "step"\nvalue = 0.01\norder = 3\nbandwidth = 4.0\n\n[requirements]\novershoot = 5.0\n'
+@pytest.mark.parametrize(
+    ("reference", "x2_0", "status"),
+    [
+        ('kind = "step"\nvalue = 0.01\norder = 3\nbandwidth = 4.0', "0.0", "holds"),
+        ('kind = "step"\nvalue = 0.01\norder = 3\nbandwidth = 4.0', "0.1", "fails"),  # launched past it
+        ('kind = "expression"\nr1 = "0.01*(1 - exp(-3*t))"', "0.1", "fails"),  # still moving: a set-point
+    ],
+)
+def test_overshoot_of_a_step_is_measured_on_a_short_run(tmp_path, reference, x2_0, status):
+    """A 0.01 m step of the mass on a spring, 5 s: a set-point (kind = "step", or an expression that settles
+    relative to its own range), its overshoot measured on the encoder's counts of every sample; launched at
+    0.1 m/s the mass overshoots its 5 % and the requirement fails."""
+    text = spec_text("mass_spring_damper", {"x1 = 0.05 ": "x1 = 0.0 ", "x2 = 0.0\n": f"x2 = {x2_0}\n"}) + (
+        f"\n[reference]\n{reference}\n\n[requirements]\novershoot = 5.0\n"
     )
     path = tmp_path / "msd_step.toml"
     path.write_text(text)
     d = aof.derive(str(path))
     over = aof.simulate(d, "c", 5.0).summary()["requirements"][0]
     cols = _every_sample(d, 5.0)
-    by_hand = 100.0 * max(float(np.max(cols["counts"])) - 0.01e5, 0.0) / 0.01e5
-    assert over["measured"] == pytest.approx(by_hand, abs=1e-12) and over["status"] in ("holds", "fails"), over
+    goal = 0.01e5 if "step" in reference else float(cols["r1"][-1] * 1e5)
+    by_hand = 100.0 * max(float(np.max(cols["counts"])) - goal, 0.0) / goal
+    assert over["measured"] == pytest.approx(by_hand, rel=1e-12, abs=1e-12) and over["status"] == status, over
+
+
+@pytest.mark.parametrize("scale", [1e-9, 1.0, 1e6])
+def test_a_settling_expression_is_a_set_point_in_any_unit_and_a_sine_never(scale):
+    """The set-point test is relative to the reference's own range: the same shapes in nm or in km agree."""
+    from adaptive_of.sim.requirements import _reference_settles
+
+    t = np.linspace(0.0, 5.0, 5001)
+    assert _reference_settles(scale * (1 - np.exp(-3 * t)), t)[0]
+    assert not _reference_settles(scale * (1 - np.exp(-0.5 * t)), t)[0]  # 8 % of its range left to go
+    assert not _reference_settles(scale * np.sin(t), t)[0]
 
 
 def test_excitation_is_judged_on_what_the_controller_reads():
@@ -205,3 +226,26 @@ def test_a_loop_that_meets_its_requirements_exits_0_and_verdicts_name_what_fails
     failed = dict(base, requirements=[{"requirement": "position_band", "limit": 0.001, "unit": "m",
                                        "measured": 0.0042, "status": "fails", "held": False}])  # fmt: skip
     assert verdict(failed) == "1 requirement(s) not met: position_band 0.001 m, measured 0.0042 m"
+
+
+def test_the_quadrotor_s_certified_bounds_are_met_on_its_own_c_loop_and_a_tighter_one_is_contradicted():
+    """Issue 31's quadrotor holding 1 m at 1000 counts/m (the set-point subtracted twice made its run exit 1):
+    the operating point, computed here by hand, is the absolute set-point, 1000 counts, and the thrust that holds
+    it, m g + w r; the C loop's last quarter is within bounds of the size certify gives, and a position bound below
+    the one count the loop sits off is contradicted (the settled loop no longer shrinks)."""
+    from ..plants.test_one_sided import _quad
+
+    d = aof.derive(aof.parse_spec(_quad(setpoint=1.0)))
+    hold = 0.7 * 9.81 + 0.05 * 1.0  # N: the true m g + w r at r = 1 m
+    check = {"bounds": {"position_counts": 2.76, "velocity": 0.0198, "command": 0.208}, "pos_operating": [1000.0],
+             "x2_operating": [0.0], "u_operating": [hold], "pos_relative_to_r1": False, "certified": True}  # fmt: skip
+    s = aof.simulate(d, "c", 20.0, certificate=check).summary()
+    claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
+    assert claim["status"] == "holds" and verdict(s) is None, claim
+    pos = float(claim["value"].split("position_counts ")[1].split(" /")[0])
+    assert 0.0 < pos <= 2.76  # within a few counts of 1000, not 1000 counts off
+    tight = dict(check, bounds=dict(check["bounds"], position_counts=0.5))
+    s = aof.simulate(d, "c", 20.0, certificate=tight).summary()
+    claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
+    assert claim["status"] == "fails" and "beyond: position_counts" in claim["value"], claim
+    assert "1 claim(s) contradicted" in verdict(s)
