@@ -16,7 +16,8 @@ dropped). The libm functions are ACSL logic functions (``codegen/templates/wp_li
 
 Two spellings help the provers without changing what is proven. The command is stated in terms
 of the law's own estimates (``u = -sbar theta_1 - ...``, the estimates being the step's ``est``
-outputs, each a goal of its own): the chain of the two is the law. And an odd function's
+outputs, each a goal of its own), and the saturated command in terms of the C's command
+(``u_sat = min(max(u, -u_max), u_max)``, ``u`` being goal ``u_j``): the chain of them is the law. And an odd function's
 argument may be negated (``tanh t = -tanh(-t)``; an even one's too): a goal the provers do not
 close is retried with those arguments negated, then split on its cases (``-wp-split``). A goal
 still open is reported as unproven, with the prover's last word, and not counted.
@@ -304,12 +305,17 @@ def checks(law: ExactStep, step: Step, shared: bool, flip: set[str] | None = Non
             continue
         for j, e in enumerate(law.outputs[oname]):
             goal = f"{oname}_{j}"
-            staged = oname in ("u", "u_sat") and stage
-            if staged:
-                u = law.outputs["u"][j]
-                e = e.xreplace({u: sp.expand(u.xreplace(stage))}) if oname == "u_sat" else sp.expand(e.xreplace(stage))
-            pr = AcslPrinter(shared, goal in flip, names if staged else None)
-            what = "the law in terms of the estimates (each an est goal)" if staged else "the law"
+            what, known = "the law", None
+            if oname == "u_sat":  # the saturation of the C's own command, which goal u_j states is the law
+                mark = sp.Symbol(f"aof_u_mark_{j}", real=True)
+                e = e.xreplace({law.outputs["u"][j]: mark})
+                if e.has(mark):
+                    what, known = f"the saturation of the command (goal u_{j}: the command is the law)", {
+                        mark: f"aof_u[{j}]"}  # fmt: skip
+            elif oname == "u" and stage:
+                e = sp.expand(e.xreplace(stage))
+                what, known = "the law in terms of the estimates (each an est goal)", names
+            pr = AcslPrinter(shared, goal in flip, known)
             out.append((goal, f"  //@ check {goal}: {arrays[oname]}[{j}] == {pr.doprint(e)};", what))
     return out
 
