@@ -28,7 +28,7 @@ from ..core.errors import require
 from ..core.version import __version__
 from ..plants.protocol import PlantModel
 from ..spec.model import Spec
-from .flags import strict
+from .flags import HARNESS, strict
 from .sources import TEMPLATES, banner, c_literal, generate, nu_macro, render
 from .step import Step
 from .toolchain import BuildError
@@ -381,6 +381,8 @@ def build_fmu(
     )
     glue = {name: (FMU_TEMPLATES / name).read_text(encoding="utf-8") for name in (GLUE[fmi], MODELS[kind])}
     glue["aof_fmu_model.h"] = (FMU_TEMPLATES / "aof_fmu_model.h").read_text(encoding="utf-8")
+    if kind == "plant":  # the DAC's rule, the one the target loop includes
+        glue["aof_dac.h"] = (HARNESS / "aof_dac.h").read_text(encoding="utf-8")
     token = _token(files | glue | {"fmi": str(fmi), "variables": repr(variables)}, description)
     if kind == "controller":
         glue["aof_fmu_binding.h"] = controller_binding(step, spec, real, token, variables)

@@ -23,7 +23,7 @@ from .flags import HARNESS
 from .sources import Generated
 
 #: The harness files a build needs (copied into the build folder: make sees relative paths only).
-HARNESS_FILES = ("loop.c", "batch.c", "points.c", "loop_io.h", "Makefile", "strict.flags")
+HARNESS_FILES = ("loop.c", "batch.c", "points.c", "loop_io.h", "aof_dac.h", "Makefile", "strict.flags")
 #: The file of an entry that records its executable's hash: ``<sha256>  <name>``.
 ENTRY_RECORD = "ENTRY.sha256"
 #: Compiler messages that say the machine, not the code, stopped the build.

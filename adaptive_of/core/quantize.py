@@ -7,12 +7,15 @@ import math
 
 def dac(u: float, dac_max: float, dac_min: float | None = None) -> float:
     """Round to the nearest count and saturate to [dac_min, dac_max] (dac_min None: -dac_max; a NaN gives 0),
-    as write_dac() in the C target loop."""
+    as aof_dac() (codegen/harness/aof_dac.h) in the C target loop and the plant FMU."""
     if u != u:
         return 0.0
+    lo = -dac_max if dac_min is None else dac_min
+    if math.isinf(u):  # C's floor(inf) is inf, then saturated; Python's math.floor(inf) raises
+        return float(dac_max if u > 0 else lo)
     code = math.floor(u + 0.5)
     code = min(code, dac_max)
-    code = max(code, -dac_max if dac_min is None else dac_min)
+    code = max(code, lo)
     return float(code)
 
 

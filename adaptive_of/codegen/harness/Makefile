@@ -17,7 +17,7 @@ DOUBLE_DIR = $(GEN)/$(DESIGN)_double
 FLOAT_DIR = $(GEN)/$(DESIGN)_float
 Q31_DIR = $(GEN)/$(DESIGN)_q31
 LOOP = $(HARNESS)/loop.c
-LOOP_IO = $(HARNESS)/loop_io.h
+LOOP_IO = $(HARNESS)/loop_io.h $(HARNESS)/aof_dac.h
 BATCH = $(HARNESS)/batch.c
 POINTS = $(HARNESS)/points.c
 

@@ -28,7 +28,7 @@
 
 #include "loop_io.h"
 
-#define NCOL (1 + 2 * NY + NV + 3 * NU + AOF_NEST + AOF_NBETA + 3 + AOF_NX)
+#define NCOL AOF_NCOL /* loop_io.h's output row */
 
 /* The numbers of a run's record, in order (montecarlo.BATCH_FIELDS names them). */
 enum {
@@ -128,22 +128,7 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
     if (keep) {
       double r1c, r2c, s, e;
       int ok = 1;
-      if (want) { /* the row of loop.c's --binary output */
-        double *row = b->rows + (size_t)rows * NCOL;
-        int m = 0;
-        row[m++] = t;
-        for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
-        for (i = 0; i < NY + NV; ++i) row[m++] = x[i];
-        for (i = 0; i < NU; ++i) row[m++] = u[i];
-        for (i = 0; i < NU; ++i) row[m++] = AOF_CMD_VALUE(cmd[i]);
-        for (i = 0; i < NU; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
-        for (i = 0; i < AOF_NEST; ++i) row[m++] = AOF_EST_VALUE(&ctl, i);
-        for (i = 0; i < AOF_NBETA; ++i) row[m++] = AOF_BETA_VALUE(&ctl, i);
-        row[m++] = (double)ctl.fault;
-        row[m++] = r1;
-        row[m++] = r2;
-        for (i = 0; i < AOF_NX; ++i) row[m++] = xc[i];
-      }
+      if (want) output_row(b->rows + (size_t)rows * NCOL, t, counts, x, u, cmd, &ctl, r1, r2, xc);
       /* the columns as the trajectory has them: r1 in the plant's unit, u_unsat in the plant's unit */
       r1c = o->r1_index < 0 ? r1 / AOF_COUNTS_PER_UNIT : xc[o->r1_index];
       r2c = o->r2_index < 0 ? r2 : o->r2_offset + xc[o->r2_index];

@@ -158,34 +158,24 @@ int main(int argc, char **argv) {
     /* a row every `every` samples (k % every == 0) by the index of the next row: no division a sample */
     int keep = k == next_row;
     if (keep) next_row = every > LONG_MAX - next_row ? LONG_MAX : next_row + every;
-    if (keep && binary) {
-      double row[1 + 2 * NY + NV + 3 * NU + AOF_NEST + AOF_NBETA + 3 + AOF_NX];
-      int m = 0;
-      row[m++] = t;
-      for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
-      for (i = 0; i < NY + NV; ++i) row[m++] = x[i];
-      for (i = 0; i < NU; ++i) row[m++] = u[i];
-      for (i = 0; i < NU; ++i) row[m++] = AOF_CMD_VALUE(cmd[i]);
-      for (i = 0; i < NU; ++i) row[m++] = AOF_U_UNSAT(&ctl, i);
-      for (i = 0; i < AOF_NEST; ++i) row[m++] = AOF_EST_VALUE(&ctl, i);
-      for (i = 0; i < AOF_NBETA; ++i) row[m++] = AOF_BETA_VALUE(&ctl, i);
-      row[m++] = (double)ctl.fault;
-      row[m++] = r1;
-      row[m++] = r2;
-      for (i = 0; i < AOF_NX; ++i) row[m++] = xc[i];
-      fwrite(row, sizeof(double), (size_t)m, stdout);
-    } else if (keep) {
-      printf("%.17g", t);
-      for (i = 0; i < NY; ++i) printf(",%lld", (long long)counts[i]);
-      for (i = 0; i < NY + NV; ++i) printf(",%.17g", x[i]);
-      for (i = 0; i < NU; ++i) printf(",%.17g", u[i]);
-      for (i = 0; i < NU; ++i) printf(",%.17g", AOF_CMD_VALUE(cmd[i]));
-      for (i = 0; i < NU; ++i) printf(",%.17g", AOF_U_UNSAT(&ctl, i));
-      for (i = 0; i < AOF_NEST; ++i) printf(",%.17g", AOF_EST_VALUE(&ctl, i));
-      for (i = 0; i < AOF_NBETA; ++i) printf(",%.17g", AOF_BETA_VALUE(&ctl, i));
-      printf(",%u,%.17g,%.17g", (unsigned)ctl.fault, r1, r2);
-      for (i = 0; i < AOF_NX; ++i) printf(",%.17g", xc[i]);
-      printf("\n");
+    if (keep) {
+      double row[AOF_NCOL];
+      output_row(row, t, counts, x, u, cmd, &ctl, r1, r2, xc);
+      if (binary) {
+        fwrite(row, sizeof(double), (size_t)AOF_NCOL, stdout);
+      } else {
+        for (i = 0; i < AOF_NCOL; ++i) {
+          const char *sep = i > 0 ? "," : "";
+          if (i >= AOF_COL_COUNTS && i < AOF_COL_COUNTS + NY) {
+            printf("%s%lld", sep, (long long)row[i]); /* |counts| < 2^53: exact as a double */
+          } else if (i == AOF_COL_FAULT) {
+            printf("%s%u", sep, (unsigned)row[i]);
+          } else {
+            printf("%s%.17g", sep, row[i]);
+          }
+        }
+        printf("\n");
+      }
     }
     for (i = 0; i < NY + NV; ++i) bad = bad || !(fabs(x[i]) <= DIVERGED);
     if (bad) {

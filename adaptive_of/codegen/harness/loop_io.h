@@ -5,6 +5,8 @@
 #ifndef AOF_LOOP_IO_H
 #define AOF_LOOP_IO_H
 
+#include "aof_dac.h"
+
 #define DIVERGED 1e12     /* a state beyond this (or non-finite) ends the run */
 #define NY AOF_NY
 #ifndef AOF_NU /* one command and one velocity per position, unless the binding says otherwise */
@@ -42,18 +44,35 @@ static int32_t read_encoder(double x1, int64_t noise, int64_t *counts, uint32_t 
   return (int32_t)((uint32_t)((uint64_t)(*counts + offset)) & mask);
 }
 
-/* The DAC: round to the nearest code, saturate to [AOF_DAC_MIN, AOF_DAC_MAX]; a NaN gives 0. */
-static double write_dac(double u) {
-  double code;
-  if (u != u) return 0.0;
-  code = floor(u + 0.5);
-  if (code > AOF_DAC_MAX) code = AOF_DAC_MAX;
-  if (code < AOF_DAC_MIN) code = AOF_DAC_MIN;
-  return code;
-}
+/* The DAC (aof_dac.h: the rule written once) on the target's codes. */
+static double write_dac(double u) { return aof_dac(u, (double)AOF_DAC_MIN, (double)AOF_DAC_MAX); }
 
 /* Is an unsaturated command beyond the DAC's range? (A NaN is not counted: the step writes 0 then.) */
 static int beyond_dac(double u) { return u > (double)AOF_DAC_MAX || u < (double)AOF_DAC_MIN; }
+
+/* The output row, written once for loop.c (CSV and --binary) and batch.c: t, counts, x1, x2, u, u_cmd,
+ * u_unsat, the estimates, the betas, fault, r1, r2, the controller's states (the header's order). */
+#define AOF_NCOL (1 + 2 * NY + NV + 3 * NU + AOF_NEST + AOF_NBETA + 3 + AOF_NX)
+#define AOF_COL_COUNTS 1                          /* the first encoder count (integers, printed so) */
+#define AOF_COL_FAULT (AOF_NCOL - AOF_NX - 3)     /* the fault flags (an unsigned integer) */
+
+static void output_row(double row[AOF_NCOL], double t, const int64_t counts[NY], const double x[NY + NV],
+                       const double u[NU], const aof_real cmd[NU], const aof_state *ctl, double r1, double r2,
+                       const double xc[]) {
+  int i, m = 0;
+  row[m++] = t;
+  for (i = 0; i < NY; ++i) row[m++] = (double)counts[i];
+  for (i = 0; i < NY + NV; ++i) row[m++] = x[i];
+  for (i = 0; i < NU; ++i) row[m++] = u[i];
+  for (i = 0; i < NU; ++i) row[m++] = AOF_CMD_VALUE(cmd[i]);
+  for (i = 0; i < NU; ++i) row[m++] = AOF_U_UNSAT(ctl, i);
+  for (i = 0; i < AOF_NEST; ++i) row[m++] = AOF_EST_VALUE(ctl, i);
+  for (i = 0; i < AOF_NBETA; ++i) row[m++] = AOF_BETA_VALUE(ctl, i);
+  row[m++] = (double)ctl->fault;
+  row[m++] = r1;
+  row[m++] = r2;
+  for (i = 0; i < AOF_NX; ++i) row[m++] = xc[i];
+}
 
 /* One sample of the plant with u held (zero-order hold): CasADi's RK4 substeps (codegen.SUBSTEPS). */
 static void plant_step(double x[NY + NV], const double u[NU], const double *p, double dt) {

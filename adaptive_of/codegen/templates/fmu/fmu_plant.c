@@ -6,6 +6,7 @@
  * Hand-written and design-agnostic: every generated name comes from aof_fmu_binding.h. */
 #include "aof_fmu_model.h"
 #include "aof_fmu_binding.h"
+#include "aof_dac.h"
 
 #include <math.h>
 
@@ -36,15 +37,8 @@ void aof_model_init(aof_model *m) {
   for (i = 0; i < NP; ++i) m->p[i] = p0[i];
 }
 
-/* The DAC of loop.c: round to the nearest code, saturate to [DAC_MIN, DAC_MAX]; a NaN gives 0. */
-static double dac(double u) {
-  double code;
-  if (u != u) return 0.0;
-  code = floor(u + 0.5);
-  if (code > AOF_FMU_DAC_MAX) code = AOF_FMU_DAC_MAX;
-  if (code < AOF_FMU_DAC_MIN) code = AOF_FMU_DAC_MIN;
-  return code;
-}
+/* The DAC of loop.c (aof_dac.h, the rule written once): round to the nearest code, saturate, a NaN gives 0. */
+static double dac(double u) { return aof_dac(u, (double)AOF_FMU_DAC_MIN, (double)AOF_FMU_DAC_MAX); }
 
 int aof_model_get_float(aof_model *m, uint32_t vr, double *value) {
   if (vr >= AOF_FMU_VR_X && vr < AOF_FMU_VR_X + NY + NV) {
