@@ -11,7 +11,9 @@ Links the reader follows (``<a href="https://...">``) are fine and are not repor
 Then, with ``--render PAGE ...`` (paths relative to the build folder), each page is opened in headless
 Chromium (Debian's ``chromium``, driven over its DevTools pipe: no network, no extra package) and must
 load with every ``<img>`` decoded (``complete`` with a natural width above 0); a screenshot of each is
-written beside the build (``_render/<page>.png``) for a reader to look at.
+written beside the build (``_render/<page>.png``) for a reader to look at. Rendering ``index.html`` also
+checks the home page holds what a newcomer reads first: the install line (``pip install``), the example
+(``import adaptive_of``), its printed verdicts (``passed`` or ``FAILED``) and its figure (an image the build made).
 
 Usage: ``python docs/check_offline.py [BUILD_DIR] [--render PAGE ...]``; exit 0 when nothing is
 remote and every rendered page shows its images, 1 otherwise (each finding on a line), 2 when there
@@ -110,6 +112,54 @@ def check(build: Path) -> list[str]:
         for address in css_remote(path.read_text(encoding="utf-8", errors="replace")):
             problems.append(f"{path.relative_to(build)}: css url() {address}")
     return problems
+
+
+class _Blocks(HTMLParser):
+    """The text of every ``<pre>`` block and the source of every ``<img>`` of a page."""
+
+    def __init__(self) -> None:
+        super().__init__(convert_charrefs=True)
+        self.pres: list[str] = []
+        self.images: list[str] = []
+        self._depth = 0
+
+    def handle_starttag(self, tag: str, attrs: list[tuple[str, str | None]]) -> None:
+        if tag == "pre":
+            self._depth += 1
+            if self._depth == 1:
+                self.pres.append("")
+        elif tag == "img":
+            self.images.append(dict(attrs).get("src") or "")
+
+    def handle_endtag(self, tag: str) -> None:
+        if tag == "pre" and self._depth:
+            self._depth -= 1
+
+    def handle_data(self, data: str) -> None:
+        if self._depth:
+            self.pres[-1] += data
+
+
+#: What the home page must show, each as (what, test on the page's <pre> texts and <img> sources).
+HOME = (
+    ("the install line (pip install)", lambda pres, imgs: any("pip install" in t for t in pres)),
+    ("the example (import adaptive_of)", lambda pres, imgs: any("import adaptive_of" in t for t in pres)),
+    (
+        "the example's verdicts (passed or FAILED)",
+        lambda pres, imgs: any(("passed" in t or "FAILED" in t) and "import adaptive_of" not in t for t in pres),
+    ),  # fmt: skip
+    (
+        "the example's figure (an image made by the build, _images/)",
+        lambda pres, imgs: any(src.startswith("_images/") for src in imgs),
+    ),  # fmt: skip
+)
+
+
+def home(build: Path, page: str = "index.html") -> list[str]:
+    """What the home page lacks of the install line, the example, its verdicts and its figure."""
+    blocks = _Blocks()
+    blocks.feed((build / page).read_text(encoding="utf-8", errors="replace"))
+    return [f"{page}: the home page has no {what}" for what, ok in HOME if not ok(blocks.pres, blocks.images)]
 
 
 CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome")
@@ -245,6 +295,8 @@ def main(argv: list[str]) -> int:
         print("check_offline: --render needs Chromium (apt-get install -y chromium)", file=sys.stderr)
         return 2
     problems = render(build, pages, exe)
+    if "index.html" in pages and (build / "index.html").is_file():
+        problems += home(build)
     for line in problems:
         print(line)
     if problems:

@@ -88,3 +88,36 @@ def test_a_page_renders_with_its_images_and_a_broken_one_fails(tmp_path, capsys)
     assert (tmp_path / "_render" / "good.html.png").read_bytes().startswith(b"\x89PNG")
     assert check.main(["check_offline", str(tmp_path), "--render", "bad.html"]) == 1
     assert "bad.html: <img> missing.png did not load" in capsys.readouterr().out
+
+
+def _check_offline():
+    spec = importlib.util.spec_from_file_location("check_offline", CHECK)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_home_check_wants_the_install_line_the_example_its_verdicts_and_its_figure(tmp_path):
+    check = _check_offline()
+    whole = ("<pre>python3 -m venv .venv &amp;&amp; .venv/bin/pip install .</pre>"
+             "<pre><span>import</span> <span>adaptive_of</span> <span>as</span> aof</pre>"
+             "<pre>realizable: passed, constraints: passed</pre><img src='_images/modes.png'>")  # fmt: skip
+    (tmp_path / "index.html").write_text(f"<html><body>{whole}</body></html>")
+    assert check.home(tmp_path) == []
+    for part, what in [("pip install", "install line"), ("import</span>", "example"), ("passed", "verdicts"),
+                       ("_images/", "figure")]:  # fmt: skip
+        (tmp_path / "index.html").write_text(f"<html><body>{whole.replace(part, 'x')}</body></html>")
+        assert [what in line for line in check.home(tmp_path)] == [True], part
+
+
+def test_the_changelog_and_the_citation_are_pages_and_the_citation_file_is_valid():
+    # the CFF is YAML: its keys are checked line by line (no YAML parser in the dependencies)
+    index = (DOCS / "index.md").read_text()
+    for page in ("changelog", "citation"):
+        assert re.search(rf"^{page}$", index, re.M), page
+        assert (DOCS / f"{page}.md").is_file()
+    cff = (ROOT / "CITATION.cff").read_text()
+    for key in ("cff-version:", "message:", "title:", "authors:", "preferred-citation:"):
+        assert re.search(rf"^{key}", cff, re.M), key
+    assert f'version: "{aof.__version__}"' in cff
+    assert (ROOT / "CHANGELOG.md").read_text().startswith("# Changelog")
