@@ -6,7 +6,8 @@ import argparse
 import os
 import sys
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from .core import escape
@@ -455,80 +456,118 @@ STRICT_HELP = (
 )
 
 
-def parser() -> argparse.ArgumentParser:
-    """The argument parser of ``adaptive-of``."""
-    p = argparse.ArgumentParser(
-        prog="adaptive-of",
-        description="Derive, prove and generate code for adaptive output-feedback controllers (position only).",
-    )
-    p.add_argument("--version", action="version", version=f"adaptive-of {__version__}")
-    sub = p.add_subparsers(dest="command", required=True)
-    design_help = "a built-in design name or a path to a TOML spec"
-    d = sub.add_parser("designs", help="list the built-in designs")
+# --- the command table: each command declared once; the parser, the dispatch and docs/guide/cli.md come from it
+
+
+@dataclass(frozen=True)
+class Command:
+    """One command of ``adaptive-of``: declared once, in :data:`COMMANDS`, for the parser, the dispatch and the docs.
+
+    Attributes
+    ----------
+    name, help : str
+        The command's name and its one-line help (``--help`` and the docs' table).
+    arguments : callable
+        Adds the command's arguments to its sub-parser.
+    run : callable
+        Runs the command on the parsed arguments and returns its exit code.
+    library : str
+        The library functions it calls (the Python way to the same result).
+    exits : tuple of int
+        The exit codes it can end with besides 3 (a bug) and 130 (interrupted).
+    guide : str
+        The documentation page that says more (``docs/<guide>.md``).
+    """
+
+    name: str
+    help: str
+    arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+    library: str
+    exits: tuple[int, ...]
+    guide: str
+
+
+DESIGN_HELP = "a built-in design name or a path to a TOML spec"
+#: The exits of a command that reads a design: done, failed, invalid input, the machine's fault.
+_EXITS = (EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_MACHINE)
+
+
+def _args_designs(d: argparse.ArgumentParser) -> None:
     d.add_argument("--path", metavar="NAME", help="print the path of a design's spec file")
-    d.set_defaults(run=_designs)
-    v = sub.add_parser("derive", help="build a design's laws symbolically and prove them")
-    v.add_argument("design", metavar="NAME|PATH", help=design_help)
+
+
+def _args_derive(v: argparse.ArgumentParser) -> None:
+    v.add_argument("design", metavar="NAME|PATH", help=DESIGN_HELP)
     v.add_argument("--json", action="store_true", help="print a machine-readable report")
     v.add_argument("--report", metavar="FILE.md", help="also write a Markdown derivation report")
     v.add_argument("--max-seconds", type=float, metavar="S",
                    help="CPU budget of the derive (default $ADAPTIVE_OF_MAX_SECONDS, else 30; 0: none)")  # fmt: skip
     v.add_argument("--subsystem", action="store_true",
                    help="an underactuated plant: design its actuated part, the couplings a bounded input")  # fmt: skip
-    v.set_defaults(run=_derive)
-    c = sub.add_parser("codegen", help="generate the C controller step (verified first)")
-    c.add_argument("design", metavar="NAME|PATH", help=design_help)
+
+
+def _args_codegen(c: argparse.ArgumentParser) -> None:
+    c.add_argument("design", metavar="NAME|PATH", help=DESIGN_HELP)
     c.add_argument("--out", default="generated", metavar="DIR", help="output folder (default: generated)")
     c.add_argument("--real", choices=("double", "float", "q31"),
                    help="one precision (default: double and float, and q31 when [target] real is q31)")  # fmt: skip
     c.add_argument("--check", action="store_true", help="fail, naming each missing or stale file, if DIR differs")
     c.add_argument("--no-verify", action="store_true", help="skip the proofs before generating")
-    c.set_defaults(run=_codegen)
-    f = sub.add_parser("fmu", help="build a co-simulation FMU of the controller (and of the plant)")
-    f.add_argument("design", metavar="NAME|PATH", help=design_help)
+
+
+def _args_fmu(f: argparse.ArgumentParser) -> None:
+    f.add_argument("design", metavar="NAME|PATH", help=DESIGN_HELP)
     f.add_argument("--out", required=True, metavar="DIR", help="output folder")
     f.add_argument("--real", choices=("double", "float"), default="double", help="precision (default: double)")
     f.add_argument("--fmi", type=int, choices=(2, 3), default=2, help="FMI version (default: 2)")
     f.add_argument("--plant", action="store_true", help="also the plant FMU (the spec's true plant, DAC, encoder)")
     f.add_argument("--unproven", action="store_true", help="build for a design that fails a check, labelled so")
-    f.set_defaults(run=_fmu)
-    s = sub.add_parser("simulate", help="simulate the closed loop, write CSV, summary and plots")
-    s.add_argument("design", metavar="NAME|PATH", help=design_help)
+
+
+def _args_simulate(s: argparse.ArgumentParser) -> None:
+    s.add_argument("design", metavar="NAME|PATH", help=DESIGN_HELP)
     s.add_argument("--out", required=True, metavar="DIR", help="output folder")
     s.add_argument("--mode", choices=("continuous", "discrete", "c", "all"), default="continuous")
     s.add_argument("--t-end", type=float, metavar="T", help=T_HELP)
     s.add_argument("--unproven", action="store_true", help="simulate a design that fails a check, labelled so")
     s.add_argument("--strict", action="store_true", help=STRICT_HELP)
-    s.set_defaults(run=_simulate)
-    k = sub.add_parser("compare", help="run the plant class's baseline controllers beside the design")
+
+
+def _args_compare(k: argparse.ArgumentParser) -> None:
     k.add_argument("design", metavar="NAME|PATH", help="a design whose plant class has baseline controllers")
     k.add_argument("--out", required=True, metavar="DIR", help="output folder")
     k.add_argument("--t-end", type=float, default=300.0, metavar="T", help="simulated seconds (default 300)")
-    k.set_defaults(run=_compare)
-    r = sub.add_parser("run", help="the main job: derive, prove, generate C, simulate all modes, plot")
-    r.add_argument("design", metavar="NAME|PATH", help=design_help)
+
+
+def _args_run(r: argparse.ArgumentParser) -> None:
+    r.add_argument("design", metavar="NAME|PATH", help=DESIGN_HELP)
     r.add_argument("--out", required=True, metavar="DIR", help="output folder")
     r.add_argument("--t-end", type=float, metavar="T", help=T_HELP)
     r.add_argument("--unproven", action="store_true", help="go on with a design that fails a check, labelled so")
     r.add_argument("--strict", action="store_true", help=STRICT_HELP)
-    r.set_defaults(run=_run)
-    b = sub.add_parser("bench", help="measure the generated step, derive and codegen against the alternatives")
+
+
+def _args_bench(b: argparse.ArgumentParser) -> None:
     b.add_argument("--json", action="store_true", help="print one JSON object")
-    b.set_defaults(run=_bench)
-    m = sub.add_parser("mcu", help="build the controller for a Cortex-M, run it under QEMU, compare with the host")
-    m.add_argument("design", metavar="NAME|PATH", help=design_help)
+
+
+def _args_mcu(m: argparse.ArgumentParser) -> None:
+    m.add_argument("design", metavar="NAME|PATH", help=DESIGN_HELP)
     m.add_argument("--cpu", choices=("cortex-m4f", "cortex-m7d", "cortex-m0", "m0"), default="cortex-m4f",
                    help="cortex-m4f (float), cortex-m7d (double) or cortex-m0 (q31, integers only)")  # fmt: skip
     m.add_argument("--t-end", type=float, default=20.0, metavar="S", help="replayed seconds (default 20)")
     m.add_argument("--json", action="store_true", help="print one JSON object")
-    m.set_defaults(run=_mcu)
-    x = sub.add_parser("misra", help="MISRA C:2012 report of the generated C (cppcheck), each rule's deviation")
+
+
+def _args_misra(x: argparse.ArgumentParser) -> None:
     x.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
     x.add_argument("--real", choices=("double", "float"), help="one precision (default: both)")
     x.add_argument("--json", action="store_true", help="print one JSON object")
-    x.set_defaults(run=_misra)
-    o = sub.add_parser("montecarlo", help="run a Monte Carlo campaign of sampled plants on Dask")
-    o.add_argument("design", metavar="NAME|PATH", help=design_help)
+
+
+def _args_montecarlo(o: argparse.ArgumentParser) -> None:
+    o.add_argument("design", metavar="NAME|PATH", help=DESIGN_HELP)
     o.add_argument("--runs", type=int, required=True, metavar="N", help="number of sampled plants")
     o.add_argument("--out", required=True, metavar="DIR", help="output folder (runs.csv, summary.json, plots)")
     o.add_argument("--vary", action="append", default=[], metavar="KEY=P%",
@@ -543,9 +582,10 @@ def parser() -> argparse.ArgumentParser:
     where.add_argument("--workers", type=int, metavar="W", help="local Dask worker processes (default: one per core)")
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler, e.g. tcp://127.0.0.1:8786")
     o.add_argument("--json", action="store_true", help="print the summary as JSON")
-    o.set_defaults(run=_montecarlo)
-    u = sub.add_parser("tune", help="search the design numbers to meet the requirements on the C loop")
-    u.add_argument("design", metavar="NAME|PATH", help=design_help)
+
+
+def _args_tune(u: argparse.ArgumentParser) -> None:
+    u.add_argument("design", metavar="NAME|PATH", help=DESIGN_HELP)
     u.add_argument("--out", required=True, metavar="DIR", help="output folder (tuned.toml, tuning.json, plot)")
     u.add_argument("--runs", type=int, default=0, metavar="N", help="sampled plants besides the nominal one")
     u.add_argument("--vary", action="append", default=[], metavar="KEY=P%",
@@ -558,16 +598,18 @@ def parser() -> argparse.ArgumentParser:
     where.add_argument("--workers", type=int, metavar="W", help="local Dask worker processes (default: one per core)")
     where.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler")
     u.add_argument("--json", action="store_true", help="print the summary as JSON")
-    u.set_defaults(run=_tune)
-    f = sub.add_parser("certify", help="certify the sampled, quantised loop: largest safe period, error bounds, drift")
+
+
+def _args_certify(f: argparse.ArgumentParser) -> None:
     f.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
     f.add_argument("--json", action="store_true", help="print one JSON object")
     f.add_argument("--out", metavar="DIR", help="also write certificate.json and certificate.txt into DIR")
     f.add_argument("--real", choices=("exact", "double", "float", "q31"), default="exact",
                    help="the step: in exact arithmetic (default), the double or float C with its round-off bound "
                    "(prove-c --roundoff's), or the q31 step with its proven errors")  # fmt: skip
-    f.set_defaults(run=_certify)
-    pc = sub.add_parser("prove-c", help="prove the generated step free of run-time errors (NaN, inf) with Frama-C Eva")
+
+
+def _args_prove_c(pc: argparse.ArgumentParser) -> None:
     pc.add_argument("design", metavar="NAME|PATH", help="a design with a [target]")
     pc.add_argument("--real", choices=("double", "float", "q31"), default="double",
                     help="precision (default double; q31: the fixed-point step)")  # fmt: skip
@@ -581,8 +623,104 @@ def parser() -> argparse.ArgumentParser:
                     help="--roundoff: envelope points of the measurement (default 100000)")  # fmt: skip
     pc.add_argument("--boxes", type=_positive_int, default=None, metavar="N",
                     help="--roundoff: sub-boxes of the envelope for the bound (default 2048)")  # fmt: skip
-    pc.set_defaults(run=_prove_c)
+
+
+#: Every command, in the order of ``--help`` and of the docs' CLI page.
+COMMANDS: tuple[Command, ...] = (  # name, help, arguments, run, library, exits, guide
+    Command("designs", "list the built-in designs",
+            _args_designs, _designs, "aof.builtin_names, aof.designs_path", (EXIT_OK, EXIT_INVALID), "guide/designs"),
+    Command("derive", "build a design's laws symbolically and prove them",
+            _args_derive, _derive, "aof.derive", _EXITS, "guide/derive"),
+    Command("codegen", "generate the C controller step (verified first)",
+            _args_codegen, _codegen, "aof.generate_c", _EXITS, "guide/codegen"),
+    Command("fmu", "build a co-simulation FMU of the controller (and of the plant)",
+            _args_fmu, _fmu, "aof.export_fmu", _EXITS, "guide/fmu"),
+    Command("simulate", "simulate the closed loop, write CSV, summary and plots",
+            _args_simulate, _simulate, "aof.simulate", _EXITS, "guide/simulation"),
+    Command("compare", "run the plant class's baseline controllers beside the design",
+            _args_compare, _compare, "aof.compare", _EXITS, "guide/simulation"),
+    Command("run", "the main job: derive, prove, generate C, simulate all modes, plot",
+            _args_run, _run, "aof.run_all", _EXITS, "guide/quickstart"),
+    Command("bench", "measure the generated step, derive and codegen against the alternatives",
+            _args_bench, _bench, "aof.bench", (EXIT_OK, EXIT_MACHINE), "guide/benchmarks"),
+    Command("mcu", "build the controller for a Cortex-M, run it under QEMU, compare with the host",
+            _args_mcu, _mcu, "aof.run_mcu", _EXITS, "guide/mcu"),
+    Command("misra", "MISRA C:2012 report of the generated C (cppcheck), each rule's deviation",
+            _args_misra, _misra, "aof.misra_report", _EXITS, "guide/misra"),
+    Command("montecarlo", "run a Monte Carlo campaign of sampled plants on Dask",
+            _args_montecarlo, _montecarlo, "aof.run_campaign", _EXITS, "guide/montecarlo"),
+    Command("tune", "search the design numbers to meet the requirements on the C loop",
+            _args_tune, _tune, "aof.tune", _EXITS, "guide/tuning"),
+    Command("certify", "certify the sampled, quantised loop: largest safe period, error bounds, drift",
+            _args_certify, _certify, "aof.certify", _EXITS, "guide/certify"),
+    Command("prove-c", "prove the generated step free of run-time errors (NaN, inf) with Frama-C Eva",
+            _args_prove_c, _prove_c, "aof.prove_c", _EXITS, "guide/prove-c"),
+)  # fmt: skip
+
+
+def parser() -> argparse.ArgumentParser:
+    """The argument parser of ``adaptive-of``, built from :data:`COMMANDS`."""
+    p = argparse.ArgumentParser(
+        prog="adaptive-of",
+        description="Derive, prove and generate code for adaptive output-feedback controllers (position only).",
+    )
+    p.add_argument("--version", action="version", version=f"adaptive-of {__version__}")
+    sub = p.add_subparsers(dest="command", required=True)
+    for command in COMMANDS:
+        one = sub.add_parser(command.name, help=command.help, description=command.help)
+        command.arguments(one)
+        one.set_defaults(run=command.run)
     return p
+
+
+def synopsis(command: Command) -> str:
+    """The command's one-line synopsis (``adaptive-of NAME ARGS [--opt V] ...``), read off its built parser."""
+    one = argparse.ArgumentParser(prog=f"adaptive-of {command.name}", add_help=False)
+    command.arguments(one)
+    grouped = {id(a): g for g in one._mutually_exclusive_groups for a in g._group_actions}
+    words, done = [], set()
+    for action in one._actions:
+        if id(action) in done:
+            continue
+        group = grouped.get(id(action))
+        members = group._group_actions if group is not None else [action]
+        done |= {id(a) for a in members}
+        parts = [_usage(a) for a in members]
+        if not action.option_strings:
+            words.append(parts[0])
+        elif group is not None:
+            words.append(("" if group.required else "[") + " | ".join(parts) + ("" if group.required else "]"))
+        else:
+            words.append(parts[0] if action.required else f"[{parts[0]}]")
+    return " ".join([f"adaptive-of {command.name}", *words])
+
+
+def _usage(action: argparse.Action) -> str:
+    """One argument as the synopsis writes it: NAME, --flag, --opt VALUE, --opt a|b, --opt V ... (repeatable)."""
+    if not action.option_strings:
+        return action.metavar or action.dest.upper()
+    flag = action.option_strings[0]
+    if action.nargs == 0:  # store_true and the like
+        return flag
+    value = "|".join(str(c) for c in action.choices) if action.choices else (action.metavar or action.dest.upper())
+    return f"{flag} {value}" + (" ..." if isinstance(action, argparse._AppendAction) else "")
+
+
+#: The generated part of docs/guide/cli.md lies between these two lines (docs/_ext/aof_cli.py writes it).
+REFERENCE_BEGIN = "<!-- the commands: generated from adaptive_of.cli.COMMANDS by docs/_ext/aof_cli.py; do not edit -->"
+REFERENCE_END = "<!-- end of the generated commands -->"
+
+
+def reference() -> str:
+    """The docs' synopsis block and table of the commands (docs/guide/cli.md), from :data:`COMMANDS`."""
+    lines = [REFERENCE_BEGIN, "", "```", *(synopsis(c) for c in COMMANDS), "adaptive-of --version",
+             "python -m adaptive_of ...          # the same", "```", "",
+             "| command | what it does | in Python | exits | more |", "|---|---|---|---|---|"]  # fmt: skip
+    for c in COMMANDS:
+        python = ", ".join(f"`{name.strip()}`" for name in c.library.split(","))
+        page = c.guide.removeprefix("guide/")
+        lines.append(f"| `{c.name}` | {c.help} | {python} | {', '.join(map(str, c.exits))} | [{page}]({page}.md) |")
+    return "\n".join([*lines, "", REFERENCE_END])
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -25,6 +25,7 @@ extensions = [
     "myst_nb",  # MyST Markdown pages and notebooks (myst_parser comes with it)
     "sphinx-mathjax-offline",  # MathJax served from _static, never from a CDN
     "aof_api",  # the API reference from adaptive_of.__all__ (docs/_ext/aof_api.py)
+    "aof_cli",  # the CLI page's commands from adaptive_of.cli.COMMANDS (docs/_ext/aof_cli.py)
 ]
 
 exclude_patterns = ["_build", "**.ipynb_checkpoints", "Thumbs.db", ".DS_Store"]
@@ -55,19 +56,4 @@ html_title = f"adaptive-of {release}"
 html_static_path = []
 html_theme_options = {"navigation_with_keys": True}
 # Nothing loaded from the network: furo's fonts are the system's; MathJax is local (above).
-
-# The home page's figure, made by the tool when the docs are built (never a stale committed PNG):
-# the pendulum's continuous, discrete and C loops on one plot (simulation/modes.png of `adaptive-of run`).
-HOME_FIGURE = Path(__file__).resolve().parent / "_generated" / "pendulum_modes.png"
-
-
-def _home_figure(app) -> None:  # noqa: ANN001 - Sphinx's application
-    import adaptive_of as aof
-
-    run = aof.run_all("pendulum", t_end=10.0)
-    HOME_FIGURE.parent.mkdir(exist_ok=True)
-    HOME_FIGURE.write_bytes(run.files["simulation/modes.png"])
-
-
-def setup(app):  # noqa: ANN001, ANN201 - Sphinx's extension hook
-    app.connect("builder-inited", _home_figure)
+# The home page's figure is the output of its example, executed at every build (never a stale committed PNG).

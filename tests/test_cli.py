@@ -227,3 +227,78 @@ def test_commands_that_need_no_math_import_neither_casadi_nor_sympy(argv):
     )
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert res.stdout.strip().splitlines()[-1] == "False False", res.stdout
+
+
+# --- the command table: the parser, the dispatch, the docs' CLI page and the README agree with it
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _aof_cli_ext():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("aof_cli", ROOT / "docs" / "_ext" / "aof_cli.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _options(text: str) -> set[str]:
+    import re
+
+    return set(re.findall(r"(?<![\w-])--[a-z][a-z0-9-]*", text)) - {"--help"}
+
+
+def test_the_docs_cli_page_is_generated_from_the_command_table():
+    ext = _aof_cli_ext()
+    text = ext.PAGE.read_text()
+    assert ext.with_reference(text) == text, "docs/guide/cli.md is stale: python docs/_ext/aof_cli.py"
+    stale = text.replace("[--subsystem]", "")  # a synopsis edited by hand no longer agrees
+    assert ext.with_reference(stale) != stale
+
+
+def test_help_and_the_docs_synopsis_agree_for_every_command():
+    from adaptive_of import cli
+
+    subparsers = next(a for a in cli.parser()._actions if a.dest == "command").choices
+    assert list(subparsers) == [c.name for c in cli.COMMANDS]
+    page = (ROOT / "docs" / "guide" / "cli.md").read_text()
+    for command in cli.COMMANDS:
+        line = cli.synopsis(command)
+        assert line in page, line
+        helptext = subparsers[command.name].format_help()
+        assert _options(helptext) == _options(line), command.name
+        assert command.help in helptext
+
+
+def test_the_readme_names_every_command_and_only_options_they_have():
+    import re
+
+    from adaptive_of import cli
+
+    readme = (ROOT / "README.md").read_text()
+    section = readme[readme.index("### Command line") :].split("\n#", 1)[0]
+    assert re.findall(r"`([a-z-]+)`", section.split(":", 1)[0]) == [c.name for c in cli.COMMANDS]
+    table = {c.name: _options(cli.synopsis(c)) for c in cli.COMMANDS}
+    for source in [readme, *(p.read_text() for p in (ROOT / "docs").rglob("*.md") if "_build" not in p.parts)]:
+        for name, rest in re.findall(r"`adaptive-of ([a-z][a-z-]*)([^`]*)`", source):
+            assert name in table, name
+            assert _options(rest) <= table[name], (name, _options(rest) - table[name])
+
+
+def test_a_command_is_one_entry_in_the_table(monkeypatch, capsys):
+    from adaptive_of import cli
+
+    def args(p):
+        p.add_argument("design", metavar="NAME|PATH")
+        p.add_argument("--twice", action="store_true", help="say it twice")
+
+    def run(a):
+        print(a.design * (2 if a.twice else 1))
+        return cli.EXIT_OK
+
+    extra = cli.Command("echo", "say the design's name", args, run, "print", (cli.EXIT_OK,), "guide/cli")
+    monkeypatch.setattr(cli, "COMMANDS", (*cli.COMMANDS, extra))
+    assert cli.main(["echo", "ab", "--twice"]) == 0 and capsys.readouterr().out == "abab\n"
+    assert "adaptive-of echo NAME|PATH [--twice]" in cli.reference()
+    assert "| `echo` | say the design's name |" in cli.reference()
