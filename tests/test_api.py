@@ -46,3 +46,49 @@ def test_the_cli_runs_the_library_function_behind_bench(cli, monkeypatch):
     monkeypatch.setattr(bench_module, "table", lambda r: "table\n")
     rc, out, err = cli("bench")
     assert rc == 0 and out == "table\n", err
+
+
+def _examples(obj: object) -> str:
+    """The Examples section of a numpydoc docstring ('' when it has none)."""
+    import inspect
+
+    doc = inspect.getdoc(obj) or ""
+    m = re.search(r"^Examples\n-{8,}\n(.*?)(?=^\S[^\n]*\n-{3,}\n|\Z)", doc, re.S | re.M)
+    return m.group(1) if m else ""
+
+
+def test_every_public_name_has_an_examples_section_that_runs_under_doctest():
+    """Each exported function and class shows its use; the examples run (a costly call says ``+SKIP``)."""
+    import doctest
+
+    missing, failed = [], []
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    parser = doctest.DocTestParser()
+    for name in aof.__all__:
+        obj = getattr(aof, name)
+        if not callable(obj):
+            continue  # __version__
+        text = _examples(obj)
+        if ">>>" not in text:
+            missing.append(name)
+            continue
+        test = parser.get_doctest(text, {"aof": aof}, f"aof.{name}", None, 0)
+        runner.run(test, out=lambda s: failed.append(s))
+    assert missing == [], f"no Examples section with >>> in: {missing}"
+    assert failed == [], "\n".join(failed)
+
+
+def test_the_examples_check_sees_a_failing_example():
+    import doctest
+
+    def f():
+        """Do nothing.
+
+        Examples
+        --------
+        >>> 1 + 1
+        3
+        """
+
+    test = doctest.DocTestParser().get_doctest(_examples(f), {}, "f", None, 0)
+    assert doctest.DocTestRunner().run(test, out=lambda s: None).failed == 1

@@ -53,6 +53,12 @@ class FixedPointError(AdaptiveOfError):
         The instruction and its expression.
     value_range : tuple of float or None
         The proven range that does not fit.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> issubclass(aof.FixedPointError, aof.AdaptiveOfError)   # a value of the law beyond its word
+    True
     """
 
     def __init__(self, message: str, node: str = "", value_range: tuple[float, float] | None = None):

@@ -4,7 +4,17 @@ from __future__ import annotations
 
 
 class AdaptiveOfError(Exception):
-    """Base class of every error the tool reports to the user as one line."""
+    """Base class of every error the tool reports to the user as one line.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> try:
+    ...     aof.load_spec("no_such_design")
+    ... except aof.AdaptiveOfError as exc:   # every error the tool raises on purpose
+    ...     print(type(exc).__name__)
+    SpecError
+    """
 
 
 class SpecError(AdaptiveOfError):
@@ -18,6 +28,15 @@ class SpecError(AdaptiveOfError):
         The file the spec came from.
     key : str, optional
         The dotted key inside the spec, e.g. ``design.gamma``.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> try:
+    ...     aof.load_spec("no_such_design")
+    ... except aof.SpecError as exc:
+    ...     print(str(exc).split(";")[0])
+    unknown design 'no_such_design'
     """
 
     def __init__(self, message: str, source: str | None = None, key: str | None = None):
@@ -37,15 +56,36 @@ class SpecError(AdaptiveOfError):
 
 
 class ExprError(SpecError):
-    """An expression string does not parse, or names an unknown symbol or function."""
+    """An expression string does not parse, or names an unknown symbol or function.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> issubclass(aof.ExprError, aof.SpecError)   # an expression of a spec that does not parse
+    True
+    """
 
 
 class DesignError(AdaptiveOfError):
-    """The design procedure cannot be carried out for this plant (e.g. no I&I split exists)."""
+    """The design procedure cannot be carried out for this plant (e.g. no I&I split exists).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> issubclass(aof.DesignError, aof.AdaptiveOfError)   # a plant the method does not cover
+    True
+    """
 
 
 class VerificationError(AdaptiveOfError):
-    """The verifier met an expression it cannot reason about (an unsupported operation)."""
+    """The verifier met an expression it cannot reason about (an unsupported operation).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> issubclass(aof.VerificationError, aof.AdaptiveOfError)
+    True
+    """
 
 
 class MachineError(AdaptiveOfError):
@@ -60,6 +100,12 @@ class MachineError(AdaptiveOfError):
         One line naming the path, the operation and the OS's reason (or the missing tool).
     operation, path, reason : str, optional
         The parts of the message, for a caller that inspects them.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> issubclass(aof.MissingExtraError, aof.MachineError)   # the machine's fault: exit 4
+    True
     """
 
     def __init__(self, operation: str, path: object = None, reason: str | None = None):
@@ -85,7 +131,14 @@ class MissingToolError(MachineError):
 
 
 class MissingExtraError(MachineError):
-    """An optional dependency is not installed; the message names the extra to install (exit 4)."""
+    """An optional dependency is not installed; the message names the extra to install (exit 4).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> issubclass(aof.MissingExtraError, aof.MachineError)   # pip install 'adaptive-of[fmu]' and the like
+    True
+    """
 
 
 def require(module: str, extra: str) -> object:

@@ -52,6 +52,12 @@ class ControlSystems:
         Their interconnection (outputs ``counts``, ``u``, ``x1``, ``x2``).
     sampled_x0 : numpy.ndarray or None
         Its initial state.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> systems = aof.to_control("pendulum")  # doctest: +SKIP
+    >>> systems.sampled_loop  # doctest: +SKIP
     """
 
     plant: Any

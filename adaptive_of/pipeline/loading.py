@@ -165,6 +165,14 @@ def spec_from_dict(data: Mapping[str, Any], source: str = "<dict>", sha256: str 
     ------
     SpecError
         Naming the key, on any problem.
+
+    Examples
+    --------
+    >>> import tomllib
+    >>> import adaptive_of as aof
+    >>> data = tomllib.loads(aof.designs_path("scalar_stabilization").read_text(encoding="utf-8"))
+    >>> aof.spec_from_dict(data, source="mine").name
+    'scalar_stabilization'
     """
     if sha256 is None:
         try:
@@ -182,6 +190,13 @@ def load_spec(name_or_path: str) -> Spec:
     ------
     SpecError
         For a missing, unreadable or invalid file, naming it.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> spec = aof.load_spec("pendulum")   # a built-in name, or a path to a TOML file
+    >>> spec.name, spec.plant_class
+    ('pendulum', 'scalar')
     """
     path = resolve_path(name_or_path)
     try:

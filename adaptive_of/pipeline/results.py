@@ -21,6 +21,12 @@ class ProofError(AdaptiveOfError):
     ----------
     failed : tuple of str
         The names of the failing checks.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> issubclass(aof.ProofError, aof.AdaptiveOfError)   # codegen of a design that fails a check
+    True
     """
 
     def __init__(self, message: str, failed: tuple[str, ...]):
@@ -42,6 +48,15 @@ class Derivation:
         The verdicts, in the order of :data:`adaptive_of.proof.prover.CHECKS`.
     seconds : float
         Time taken by build and proof.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> d = aof.derive("scalar_stabilization")
+    >>> d
+    <Derivation scalar_stabilization: 5 checks passed, ... laws>
+    >>> d.passed, [c.name for c in d.checks if not c.passed]
+    (True, [])
     """
 
     spec: Spec
@@ -92,6 +107,13 @@ class GeneratedCode:
 
     ``files`` maps ``<design>_<real>/<name>`` to the text; the embeddable controller is the four
     files at the top of each folder, the ``sim/`` files serve the simulated target loop only.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> code = aof.generate_c(aof.derive("pendulum"), real="double")
+    >>> code
+    <GeneratedCode pendulum: ... files in pendulum_double>
     """
 
     design: str
@@ -143,7 +165,15 @@ class GeneratedCode:
 
 @dataclass(frozen=True)
 class RunResult:
-    """The main job's outputs: the derivation, the files to write, the runs and their summaries."""
+    """The main job's outputs: the derivation, the files to write, the runs and their summaries.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> run = aof.run_all("pendulum", t_end=10.0)  # doctest: +SKIP
+    >>> sorted(run.files)[:2]  # doctest: +SKIP
+    ['derivation.json', 'derivation.md']
+    """
 
     derivation: Derivation
     files: dict[str, str | bytes]

@@ -246,6 +246,12 @@ def export_fmu(
         For a bad precision or version, or a spec without [target].
     MissingExtraError
         Without FMPy (``pip install 'adaptive-of[fmu]'``).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> aof.export_fmu("pendulum", "fmus", plant=True)  # doctest: +SKIP
+    [PosixPath('fmus/pendulum_controller.fmu'), PosixPath('fmus/pendulum_plant.fmu')]
     """
     from ..codegen.fmu import FMI_VERSIONS, build_fmu
     from ..core.errors import require
@@ -288,6 +294,12 @@ def to_control(d: Derivation | Design | Spec | str | Path):  # noqa: ANN201 - a 
     ------
     MissingExtraError
         Without python-control (``pip install 'adaptive-of[control]'``).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> systems = aof.to_control("pendulum")  # doctest: +SKIP
+    >>> systems.closed_loop  # doctest: +SKIP
     """
     from ..interop.control import to_control as systems
 
@@ -371,6 +383,13 @@ def verdict(summary: dict[str, Any], strict: bool = False) -> str | None:
     that is not applicable (or not measured) counts neither way; a claim not yet met in a finite run
     does not fail it, unless ``strict`` (then a claim not yet met and a requirement not measured fail
     too: every asymptotic claim must already be met within the run).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> run = aof.simulate("pendulum", t_end=10.0)
+    >>> print(aof.verdict(run.summary()))   # None: no divergence, requirement or claim failed
+    None
     """
     reasons = []
     if summary.get("diverged"):

@@ -49,6 +49,13 @@ class PlantModel:
     domain : tuple, optional
         The open interval ``(lo, hi)`` of x1 (one position) where the equations hold, None for no
         end (a measured input gain's, singular at its ends); None: everywhere.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> model = aof.plant_class("scalar").model(aof.load_spec("pendulum"))
+    >>> isinstance(model, aof.PlantModel)
+    True
     """
 
     x1: ca.SX
@@ -87,6 +94,12 @@ class Claim:
     only verdict that fails a run); ``not applicable`` (its premise is absent, e.g. convergence of
     the estimates without persistent excitation); ``not yet met`` (an asymptotic claim whose trend
     is right in a finite run). Given only ``holds``, the status is ``holds`` or ``fails``.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> aof.Claim("the states are regulated to zero", True, "max 2 counts").status
+    'holds'
     """
 
     claim: str
@@ -139,6 +152,12 @@ class PlantClass(Protocol):
         The ``[plant] class`` value.
     description : str
         One line for listings.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> isinstance(aof.plant_class("scalar"), aof.PlantClass)
+    True
     """
 
     name: str
@@ -218,6 +237,12 @@ class SimplePlantClass:
         ``spec -> (rate keys, estimate keys)``: the ``[design]`` keys of the learning rates and the
         ``[initial]`` keys of the initial estimates, in the order of the design's estimates (what
         ``gamma = "auto"`` and ``theta_hat = "nominal"`` fill in); by default ``gamma`` and ``theta_hat``.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> isinstance(aof.plant_class("scalar"), aof.SimplePlantClass)   # a built-in class, made with it
+    True
     """
 
     name: str

@@ -61,6 +61,13 @@ def get(name: str) -> PlantClass:
     ------
     SpecError
         If no such class exists.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> scalar = aof.plant_class("scalar")
+    >>> scalar.name, isinstance(scalar, aof.PlantClass)
+    ('scalar', True)
     """
     if name not in _REGISTRY:
         raise SpecError(f"expected one of {', '.join(names())}, got {name!r}", key="plant.class")

@@ -21,6 +21,13 @@ class Trajectory:
     run writes. ``stats`` holds full-rate figures of the quantised loop (peak command,
     saturated samples, divergence) where rows were decimated (``every`` > 1), ``every_sample``
     what every sample gave the requirements.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> t = aof.simulate("pendulum", mode="discrete", t_end=1.0)
+    >>> t.mode, float(t["t"][-1]), float(t["x1"][0])
+    ('discrete', 1.0, 0.3)
     """
 
     design: str

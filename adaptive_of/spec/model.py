@@ -214,7 +214,15 @@ class Envelope:
 
 @dataclass(frozen=True)
 class Spec:
-    """A validated design spec. Vectors are tuples; matrices are tuples of tuples."""
+    """A validated design spec. Vectors are tuples; matrices are tuples of tuples.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> spec = aof.load_spec("cmg_rotor")
+    >>> spec.target.rate_hz
+    1000.0
+    """
 
     name: str
     title: str

@@ -324,12 +324,26 @@ def is_builtin(spec: Spec, name: str) -> bool:
 
 
 def builtin_names() -> list[str]:
-    """Names of the designs shipped inside the package."""
+    """Names of the designs shipped inside the package.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> "cmg_rotor" in aof.builtin_names()
+    True
+    """
     return sorted(p.stem for p in DESIGNS_DIR.glob("*.toml"))
 
 
 def resolve_path(name_or_path: str) -> Path:
-    """The spec file for a built-in design name or a path to a TOML file."""
+    """The spec file for a built-in design name or a path to a TOML file.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> aof.designs_path("pendulum").name   # copy it to start a spec of your own
+    'pendulum.toml'
+    """
     if name_or_path in builtin_names():
         return DESIGNS_DIR / f"{name_or_path}.toml"
     path = Path(name_or_path)

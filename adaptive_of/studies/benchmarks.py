@@ -108,7 +108,13 @@ def _stack(su_files: list[Path], names: tuple[str, ...]) -> dict[str, int]:
 
 
 def bench(progress: bool = True) -> dict[str, Any]:
-    """Every measurement of ``adaptive-of bench`` (about a minute on 2 cores)."""
+    """Every measurement of ``adaptive-of bench`` (about a minute on 2 cores).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> results = aof.bench(progress=False)  # doctest: +SKIP
+    """
     if shutil.which("gcc") is None or shutil.which("make") is None:
         raise AdaptiveOfError("bench needs gcc and make")
 

@@ -110,6 +110,12 @@ class StepErrors:
     Use: ``aof.certify(d, step_errors=StepErrors(command=(0.02,), states={"z": 1e-12}, source="round-off of
     the double step"))``. The bounds are validated against the design's step (one per command, names
     it has, finite and non-negative); a bad one raises ``ValueError`` naming it.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> aof.StepErrors(command=(0.5,), source="the DAC's rounding").command
+    (0.5,)
     """
 
     command: tuple[float, ...] = ()
@@ -656,6 +662,12 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         If the spec has no [target].
     DesignError
         If the loop has no constant operating point or its nominal run diverges.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> cert = aof.certify("pendulum")  # doctest: +SKIP
+    >>> print(cert.text())  # doctest: +SKIP
     """
     t_start = time.perf_counter()
     if not isinstance(d, Derivation):

@@ -40,6 +40,12 @@ def compare(d: Derivation | Spec | str | Path, t_end: float = 300.0) -> Comparis
     ------
     SpecError
         If the class has no baselines, the spec no [target] or velocity step, or t_end is too short.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> result = aof.compare("cmg_rotor", t_end=60.0)  # doctest: +SKIP
+    >>> print(result.table)  # doctest: +SKIP
     """
     if not (isinstance(t_end, (int, float)) and TRANSIENT_S < t_end < 1e5):
         raise SpecError(f"--t-end must be more than {TRANSIENT_S:g} s (the transient) and below 1e5, got {t_end!r}")

@@ -39,6 +39,12 @@ def fixed_step(d: Derivation | Spec | str | Path, real: str = "q31") -> FixedSte
         For an unknown word length, or a spec without [target].
     FixedPointError
         When a value of the law does not fit the word (naming it and its range).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> fx = aof.fixed_step("cmg_rotor")  # doctest: +SKIP
+    >>> max(fx.errors["u_sat"])  # doctest: +SKIP
     """
     from .prove_c import _derivation
 
@@ -114,6 +120,13 @@ def generate_c(
         If a check fails and ``unproven`` is False.
     FixedPointError
         In q31, when a value of the law does not fit 32 bits (naming it and its range).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> code = aof.generate_c(aof.derive("pendulum"), real="float")   # in memory; .write(folder) writes it
+    >>> "pendulum_float/pendulum.c" in code.files
+    True
     """
     from ..pipeline.steps import generate_c as generate
 
@@ -189,6 +202,13 @@ def run_all(
     -------
     RunResult
         ``.files`` (path -> text or bytes), ``.runs``, ``.summaries``.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> run = aof.run_all("pendulum", t_end=10.0)  # doctest: +SKIP
+    >>> [traj.mode for traj in run.runs]  # doctest: +SKIP
+    ['continuous', 'discrete', 'c']
     """
     from ..pipeline.steps import run_all as run
 

@@ -540,6 +540,13 @@ def run_mcu(design: Any, cpu: str = "cortex-m4f", t_end: float = 20.0) -> McuRep
         When arm-none-eabi-gcc, qemu-system-arm or gcc is missing.
     McuError
         When the design fails verification, or a build or the QEMU run fails.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> report = aof.run_mcu("cmg_rotor", cpu="cortex-m4f", t_end=2.0)  # doctest: +SKIP
+    >>> report.bitexact  # doctest: +SKIP
+    True
     """
     from ..codegen.sources import generate
     from ..codegen.step import build_step

@@ -37,6 +37,13 @@ def misra_report(design: Any, real: str | None = None) -> MisraReport:
         When the design fails a check.
     MisraToolError
         When cppcheck is not installed.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> report = aof.misra_report("cmg_rotor", real="float")  # doctest: +SKIP
+    >>> report.passed  # doctest: +SKIP
+    True
     """
     from ..codegen.step import build_step
     from ..pipeline.steps import as_derivation, generate_c

@@ -73,6 +73,13 @@ class CampaignSpec:
         Worker processes of the local Dask cluster (default: one per core).
     scheduler : str, optional
         Address of an existing Dask scheduler (``tcp://127.0.0.1:8786``) instead of a local cluster.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> cs = aof.CampaignSpec("cmg_rotor", runs=20, vary=(("theta_1", 10.0),), seed=1)
+    >>> cs.runs, cs.controller
+    (20, 'design')
     """
 
     design: Any  # str | Path | Spec | Derivation
@@ -945,6 +952,12 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
         For bad options (an unknown --vary name lists the allowed ones).
     ProofError
         If the design fails a check.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> cs = aof.CampaignSpec("cmg_rotor", runs=20, vary=(("theta_1", 10.0),), workers=2)
+    >>> campaign = aof.run_campaign(cs)  # doctest: +SKIP
     """
     import tempfile
 

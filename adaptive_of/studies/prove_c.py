@@ -682,6 +682,13 @@ def prove_c(
         Without [target], or with a bad [envelope] or precision.
     AnalyzerError
         When frama-c is missing or stops on an error.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> proof = aof.prove_c("cmg_rotor", real="float")  # doctest: +SKIP
+    >>> proof.alarms  # doctest: +SKIP
+    ()
     """
     if real not in ("double", "float", "q31"):
         raise SpecError(f"real must be 'double', 'float' or 'q31', got {real!r}")

@@ -60,6 +60,12 @@ class TuneSpec:
         Seed of the search and of the sampling.
     workers, scheduler
         The Dask cluster, as for a campaign.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> aof.TuneSpec("cmg_rotor", budget_s=60.0).budget_s
+    60.0
     """
 
     design: Any  # str | Path | Spec | Derivation
@@ -227,6 +233,13 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
     SpecError
         For bad options or a spec without [target]; ProofError-like refusal is a feasible search
         that never finds a candidate (``met`` False).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> tuning = aof.tune(aof.TuneSpec("cmg_rotor", budget_s=60.0))  # doctest: +SKIP
+    >>> tuning.met  # doctest: +SKIP
+    True
     """
     import cma
 
