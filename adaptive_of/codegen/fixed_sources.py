@@ -322,15 +322,7 @@ def _state_fields(fx: FixedStep) -> list[layout.Field]:
 
 
 def _work_text(fx: FixedStep) -> str:
-    step = fx.step
-    P, p = step.prefix.upper(), step.prefix
-    return (
-        "typedef struct {\n"
-        f"  int32_t y[{P}_NY];        /* the law's input y, Q {P}_Y_FRAC */\n"
-        f"  int32_t x[{P}_NX];        /* the states as the law reads them, Q {P}_XC_VIEW_FRAC */\n"
-        f"  {p}_law_out out; /* the law's outputs */\n"
-        f"}} {p}_work;"
-    )
+    return render("fixed/work.h.tmpl", P=fx.step.prefix.upper(), p=fx.step.prefix).rstrip("\n")
 
 
 def struct_sizes_fixed(fx: FixedStep) -> dict[str, dict[str, int]]:

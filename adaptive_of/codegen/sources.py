@@ -212,21 +212,7 @@ _SIGN = re.compile(r"^(static casadi_real \w+_sign\(casadi_real x\)) \{ return x
 
 def _sign_helper(m: re.Match, real: str) -> str:
     """The sign helper with real constants and one exit: -1 below 0, 1 above, else x itself (0, -0, NaN)."""
-    zero, one = c_literal(0.0, real), c_literal(1.0, real)
-    body = [
-        f"{m.group(1)} {{",
-        "  casadi_real r = x;",
-        f"  if (x < {zero}) {{",
-        f"    r = -{one};",
-        f"  }} else if (x > {zero}) {{",
-        f"    r = {one};",
-        "  } else {",
-        "    /* 0, -0 or NaN: x itself */",
-        "  }",
-        "  return r;",
-        "}",
-    ]
-    return "\n".join(body)
+    return _block("sign_helper.c.tmpl", signature=m.group(1), zero=c_literal(0.0, real), one=c_literal(1.0, real))
 
 
 def law_code(code: str, entry: str, real: str = "double") -> str:
@@ -422,7 +408,7 @@ def _u_zeroing(step: Step, zero: str) -> dict[str, str]:
         return {"init_u_in": f"    s->u[i] = {zero};", "init_u": "", "step_u_in": f"    u[i] = {zero};", "step_u": ""}
 
     def loop(array: str) -> str:
-        return f"  for (i = 0; i < {nu_macro(step)}; ++i) {{\n    {array}[i] = {zero};\n  }}"
+        return _block("u_zeroing.c.tmpl", nu=nu_macro(step), array=array, zero=zero)
 
     return {"init_u_in": "", "init_u": loop("s->u"), "step_u_in": "", "step_u": loop("u")}
 

@@ -32,6 +32,9 @@ HARNESS_FILES = (
     "controller.h.tmpl",
     "libm_log.c",
     "libm_log.h",
+    "replay_counts.h.tmpl",
+    "replay_counts.c.tmpl",
+    "libm_wrap_list.h.tmpl",
     "Makefile",  # the builds (host replay, board image, their libm-log twins): harness/mcu/Makefile
 )
 # libm functions the libm-log builds can wrap, by arity (double names; float adds "f")
@@ -380,16 +383,16 @@ def _counts_source(counts: np.ndarray) -> tuple[str, str]:
     n = len(counts)
     flat = np.asarray(counts).reshape(n, -1).ravel()
     size = "AOF_N_COUNTS" if flat.size == n else f"AOF_N_COUNTS * {flat.size // n}"
-    header = (
-        "/* Encoder counts recorded by the host loop; written by adaptive-of (studies.mcu). */\n"
-        "#ifndef AOF_REPLAY_COUNTS_H\n#define AOF_REPLAY_COUNTS_H\n#include <stdint.h>\n"
-        f"#define AOF_N_COUNTS {n}\nextern const int32_t aof_counts[{size}];\n#endif\n"
-    )
+    header = _template("replay_counts.h.tmpl", n=n, size=size)
     # INT32_MIN cannot be written as a literal; (-2147483647 - 1) can
     vals = [str(int(v)) if v != -(2**31) else "(-2147483647 - 1)" for v in flat]
-    rows = [", ".join(vals[i : i + 12]) for i in range(0, len(vals), 12)]
-    source = f'#include "replay_counts.h"\nconst int32_t aof_counts[{size}] = {{\n' + ",\n".join(rows) + "\n};\n"
-    return header, source
+    rows = ",\n".join(", ".join(vals[i : i + 12]) for i in range(0, len(vals), 12))
+    return header, _template("replay_counts.c.tmpl", size=size, rows=rows)
+
+
+def _template(name: str, **values: object) -> str:
+    """A file of the MCU harness's templates (``harness/mcu/*.tmpl``, string.Template: no logic) filled in."""
+    return string.Template((HARNESS / name).read_text()).substitute({k: str(v) for k, v in values.items()})
 
 
 def _parse(text: str, widths: dict[str, int] | None = None) -> tuple[dict[str, list[int]], dict[str, int]]:
@@ -717,14 +720,13 @@ def _libm_logs(d: Path, tools: _Tools, target: Cpu, build: _Build, timeout: floa
     names = [f for f, _ in wrapped]
     if not wrapped:  # the controller calls no libm function on this target (fmax/fmin as instructions)
         return [], "", ""
-    listing = "".join(f"AOF_WRAP{a}({i}, {f})\n" for i, (f, a) in enumerate(wrapped))
-    host_wrap = []
+    wraps = "\n".join(f"AOF_WRAP{a}({i}, {f})" for i, (f, a) in enumerate(wrapped))
+    host_wrap, sincos_wrap = [], ""
     sin, cos, sincos = ("sinf", "cosf", "sincosf") if target.real == "float" else ("sin", "cos", "sincos")
     if sincos in _undefined(shutil.which("nm") or "nm", build.host_objs, d) and {sin, cos} <= set(names):
-        listing += f"#ifdef AOF_LOG_SINCOS\nAOF_WRAP_SINCOS({names.index(sin)}, {names.index(cos)}, {sincos})\n#endif\n"
+        sincos_wrap = f"AOF_WRAP_SINCOS({names.index(sin)}, {names.index(cos)}, {sincos})"
         host_wrap += ["-DAOF_LOG_SINCOS", f"-Wl,--wrap={sincos}"]
-    header = "/* The wrapped libm functions; written by adaptive-of (studies.mcu). */\n"
-    (d / "libm_wrap_list.h").write_text(header + listing)
+    (d / "libm_wrap_list.h").write_text(_template("libm_wrap_list.h.tmpl", wraps=wraps, sincos=sincos_wrap))
     wrap = " ".join(f"-Wl,--wrap={f}" for f in names)
     tools.make_targets(d, target, build.objs[0][:-2], "host_libm", "libm.elf", WRAP=wrap, HOST_WRAP=" ".join(host_wrap))
     host_log = _run([str(d / "host_libm")], d, "the host libm-log replay")
