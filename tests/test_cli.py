@@ -258,6 +258,8 @@ def test_the_docs_cli_page_is_generated_from_the_command_table():
 
 
 def test_help_and_the_docs_synopsis_agree_for_every_command():
+    import re
+
     from adaptive_of import cli
 
     subparsers = next(a for a in cli.parser()._actions if a.dest == "command").choices
@@ -267,7 +269,8 @@ def test_help_and_the_docs_synopsis_agree_for_every_command():
         line = cli.synopsis(command)
         assert line in page, line
         helptext = subparsers[command.name].format_help()
-        assert _options(helptext) == _options(line), command.name
+        listed = set(re.findall(r"^  (?:-\w, )?(--[a-z][a-z0-9-]*)", helptext, re.M)) - {"--help"}
+        assert listed == _options(line), command.name
         assert command.help in helptext
 
 
