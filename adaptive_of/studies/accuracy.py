@@ -43,6 +43,7 @@ from ..core.errors import AdaptiveOfError
 from ..proof.balls import compile_sympy, to_arb, walk
 from ..proof.enclosure import Box, Program
 from ..proof.roundoff import LIBM, FloatModel, producers, propagate
+from .gappa import cross_check
 
 #: The libm contract: |f~(x) - f(x)| <= ULPS[f] ulp(f(x)) for the functions the step calls, in both precisions.
 #: glibc's documented maxima on x86-64 are within these; tests/studies/test_accuracy.py measures glibc and newlib
@@ -110,6 +111,8 @@ class Roundoff:
     libm_ulps: dict[str, float] = field(default_factory=lambda: dict(LIBM_ULPS))
     #: per libm function, the range of the arguments the C passes it over the envelope (where the contract is needed)
     libm_arguments: dict[str, tuple[float, float]] = field(default_factory=dict)
+    #: Gappa's bound beside ours on the law's polynomial outputs (:mod:`adaptive_of.studies.gappa`), or why none
+    gappa: tuple[Any, ...] | str = ()
 
     @property
     def sound(self) -> bool:
@@ -123,6 +126,7 @@ class Roundoff:
         """How the bound was made: assumptions, libm contract, sub-boxes, the literals, the identity check, times."""
         return {"real": self.real, "assumptions": list(self.assumptions), "libm_ulps": self.libm_ulps,
                 "libm_arguments": {k: list(v) for k, v in self.libm_arguments.items()},
+                "gappa": self.gappa if isinstance(self.gappa, str) else [g.as_dict() for g in self.gappa],
                 "boxes": self.boxes, "constants": list(self.constants), "identity": self.identity,
                 "points": self.points, "seconds": self.seconds}  # fmt: skip
 
@@ -150,6 +154,11 @@ class Roundoff:
             m = "not measured" if o.measured is None else f"measured {o.measured:.3g}"
             r = "" if o.ratio is None else f" (bound/measured {o.ratio:.3g})"
             rows.append(f"    {k}: bound {o.bound:.3g} {o.unit}, {m}{r}")
+        if isinstance(self.gappa, str):
+            rows.append(f"    Gappa cross-check: none ({self.gappa})")
+        elif self.gappa:
+            rows.append("    Gappa cross-check (ours / Gappa's, same operations and box): "
+                        + ", ".join(f"{g.output} {g.ratio:.3g}" for g in self.gappa))  # fmt: skip
         return "\n".join(rows)
 
 
@@ -384,7 +393,7 @@ def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float
         outputs[k] = OutputError(b, _unit(k), dominant=dominant.get(_source(k, step), ()))
     info = {"boxes": int(lo.shape[1]), "evaluated": int(evaluated), "rounds": rounds,
             "pieces": dict(zip(names, pieces, strict=True)), "constants": table, "identity": ident,
-            "libm_arguments": arguments,
+            "libm_arguments": arguments, "gappa": cross_check(program, step, lo_hi, model, real),
             "seconds": time.perf_counter() - t0}  # fmt: skip
     return outputs, info
 
@@ -662,7 +671,7 @@ def roundoff(d: Any, real: str, env: Any, boxes: int = BOXES, points: int = POIN
         outputs = {k: OutputError(o.bound, o.unit, worst.get(k), o.dominant) for k, o in outputs.items()}
     return Roundoff(d.spec.name, real, outputs, info["boxes"], tuple(info["constants"]), info["identity"],
                     seconds, counts, ASSUMPTIONS, dict(LIBM_ULPS if ulps is None else ulps),
-                    info["libm_arguments"])  # fmt: skip
+                    info["libm_arguments"], info["gappa"])  # fmt: skip
 
 
 __all__ = ["ASSUMPTIONS", "LIBM_ULPS", "AccuracyError", "OutputError", "Roundoff", "bound", "measure", "roundoff"]

@@ -234,3 +234,16 @@ def test_the_ulp_measurement_sees_a_libm_three_ulps_off(results):
     off = [np.nextafter(np.nextafter(np.nextafter(np.expm1(x), np.inf), np.inf), np.inf) for x in args["expm1"]]
     text = "\n".join(f"{int(np.float64(y).view(np.uint64)):016x}" for y in off)
     assert _libm_ulps("double", args, text)["expm1"] > 2.5
+
+
+@pytest.mark.parametrize(("name", "real", "points"), CASES)
+def test_gappa_and_the_propagation_bound_the_same_polynomial_outputs_alike(results, name, real, points):
+    # two tools, two methods, the same operations over the same box: Gappa's bound and proof/roundoff's agree
+    import shutil
+
+    if shutil.which("gappa") is None:
+        pytest.skip("Gappa is not installed (Debian: gappa)")
+    rows = results[(name, real)].gappa
+    assert isinstance(rows, tuple) and len(rows) >= 3, rows
+    for g in rows:
+        assert g.gappa > 0.0 and 0.5 <= g.ratio <= 4.0, g
