@@ -208,12 +208,12 @@ def _certificate(d: object, run_check: bool = True) -> object:
     """The design's certificate for its quantised runs, or None (no target, or a loop that does not settle).
 
     ``run_check=False`` (simulate: its claim uses the bounds only) skips the runs on the grid of periods."""
-    from .studies.certify import certify
+    from .studies import certify as certification  # the module (named as its function): its certify()
 
     if d.spec.target is None or not d.passed:
         return None
     try:
-        cert = certify(d, run_check=run_check, step_errors=_step_errors(d, d.spec.target.real))
+        cert = certification.certify(d, run_check=run_check, step_errors=_step_errors(d, d.spec.target.real))
     except DesignError as exc:  # a loop with no operating point to certify: the runs say the rest
         print(f"certificate: none ({exc})")
         return None
@@ -374,7 +374,7 @@ def _tune(args: argparse.Namespace) -> int:
 def _certify(args: argparse.Namespace) -> int:
     from contextlib import nullcontext
 
-    from .studies.certify import certify
+    from .studies import certify as certification  # the module (named as its function): its certify()
 
     with _output(args.out) if args.out else nullcontext() as out:
         d = args.design
@@ -394,7 +394,7 @@ def _certify(args: argparse.Namespace) -> int:
             print(f"step errors: {errors.source}: command <= " + ", ".join(f"{c:.3g}" for c in errors.command)
                   + " DAC codes; states " + ", ".join(f"{k} <= {v:.3g}" for k, v in errors.states.items()),
                   file=sys.stderr if args.json else sys.stdout)  # fmt: skip
-        cert = certify(d, step_errors=errors)
+        cert = certification.certify(d, step_errors=errors)
         body = escape.json_text(cert.as_dict())
         if out is not None:
             out.write({"certificate.json": body + "\n", "certificate.txt": cert.text() + "\n"})
@@ -412,15 +412,17 @@ def _prove_c(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from .pipeline.loading import load_spec
-    from .studies.prove_c import frama_c, prove_c
+    from .studies import prove_c as c_proof  # the module (named as its function): its prove_c()
 
     spec = load_spec(args.design)
     if spec.target is None:  # before any derive: an invalid input (exit 2) ...
         raise SpecError("prove-c needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
-    frama_c()  # ... then a missing analyser (exit 4)
+    c_proof.frama_c()  # ... then a missing analyser (exit 4)
     # Frama-C works in a staged folder, swapped in whole at the end (never into a link found there)
     with _output(str(Path(args.out) / f"{spec.name}_{args.real}")) as out:
-        result = prove_c(spec, args.real, out.path, roundoff=args.roundoff, points=args.points, boxes=args.boxes)
+        result = c_proof.prove_c(
+            spec, args.real, out.path, roundoff=args.roundoff, points=args.points, boxes=args.boxes
+        )
         final = out.commit()
     result = replace(result, harness=str(final / Path(result.harness).name))
     print(escape.json_text(result.as_dict()) if args.json else result.text())
