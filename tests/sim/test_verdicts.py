@@ -249,3 +249,14 @@ def test_the_quadrotor_s_certified_bounds_are_met_on_its_own_c_loop_and_a_tighte
     claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
     assert claim["status"] == "fails" and "beyond: position_counts" in claim["value"], claim
     assert "1 claim(s) contradicted" in verdict(s)
+
+
+def test_sign_changes_within_the_encoder_s_ripple_are_no_oscillation_and_beyond_it_are():
+    """The rotor at 30000 counts/s: 19 sign changes of x2 - r2 while it stays within 0.074 counts/s (0.0002 % of
+    the speed) are the encoder's ripple; the same 19 with 400 counts/s of error (1.3 %) are an oscillation."""
+    ripple = helpers.velocity_step_claims("r", 1.2e-4, 19, 0.074, "counts/s", speed=30000.0)[0]
+    assert ripple.holds and "the encoder's ripple, not an oscillation" in ripple.value, ripple
+    wobble = helpers.velocity_step_claims("r", 1.2e-4, 19, 400.0, "counts/s", speed=30000.0)[0]
+    assert not wobble.holds and "oscillating" in wobble.value, wobble
+    overshot = helpers.velocity_step_claims("r", 0.02, 0, 0.074, "counts/s", speed=30000.0)[0]
+    assert not overshot.holds and "limit 0.5 %" in overshot.value
