@@ -100,6 +100,23 @@ def test_settling_is_measured_on_every_sample_whatever_the_run_length(tmp_path):
     assert round(first_in * 1000) % 7 != 0  # a sample the kept rows of the long run do not hold
 
 
+def test_settling_at_40_khz_is_the_same_sample_for_1_s_and_20_s():
+    """The HDD voice coil of tests/specs/literature, held to 1 count (2 nm): 1 s (every 2nd row kept) and 20 s
+    (every 33rd) give the settling time every sample of the loop gives, on a sample the 20 s rows do not hold."""
+    from ..plants.test_literature import LITERATURE
+
+    text = (LITERATURE / "hdd_voice_coil.toml").read_text().replace("position_band = 2.0e-8", "position_band = 2.0e-9")
+    d = aof.derive(aof.parse_spec(text, "hdd_1_count.toml"))
+    runs_ = [aof.simulate(d, "c", t) for t in (1.0, 20.0)]
+    assert [r.every for r in runs_] == [2, 33]
+    got = [next(q for q in r.summary()["requirements"] if q["requirement"] == "settling_time") for r in runs_]
+    cols = _every_sample(d, 0.05)
+    err = np.abs(cols["counts"] - np.floor(cols["r1"] * 5.0e8))
+    last_out = int(np.nonzero(err > 1.0)[0][-1])
+    assert got[0]["measured"] == got[1]["measured"] == float(cols["t"][last_out + 1]), (got, cols["t"][last_out + 1])
+    assert (last_out + 1) % 33 != 0 and got[1]["status"] == "holds"
+
+
 @pytest.mark.parametrize(
     ("reference", "x2_0", "status"),
     [
