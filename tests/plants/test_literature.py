@@ -15,8 +15,8 @@ from adaptive_of.sim import runs
 from ..conftest import SPECS
 
 LITERATURE = SPECS / "literature"
-#: one or two axes, a set-point, tracking or regulation, 200 Hz to 40 kHz (the others are measured in the docs)
-CASES = ("quadrotor_altitude", "xy_gantry", "hdd_voice_coil")
+#: one or two axes, a set-point, tracking or regulation, a one-sided drive, 200 Hz to 40 kHz (all in the docs)
+CASES = ("quadrotor_altitude", "xy_gantry", "hdd_voice_coil", "mems_comb_drive")
 
 
 @pytest.fixture(scope="module")
