@@ -5,10 +5,12 @@ operations CasADi's C generator writes, one statement per instruction, so an ana
 program is an analysis of the generated step (round-off, fixed-point formats, ranges) as well
 as of the function. :func:`enclose` evaluates a program over boxes in interval arithmetic
 whose endpoints are floats rounded outward: ``+ - * /`` are rounded to nearest and then moved
-one ulp outward (a correctly rounded result is within half an ulp of the exact one), and the
-elementary functions are evaluated at the endpoints (or, for sin and cos, on the whole
-interval) in Arb ball arithmetic (python-flint), whose rigorous balls are then rounded
-outward. Many boxes are evaluated at once: every endpoint is a NumPy array.
+outward by more than an ulp (a correctly rounded result is within half an ulp of the exact one;
+:func:`adaptive_of.proof.elementary.down`), and ``exp expm1 log log1p sqrt tanh sin cos`` are
+bounded by the rigorous Taylor series of :mod:`adaptive_of.proof.elementary` (vectorised; the
+tests check them against Arb), the other elementary functions at the endpoints in Arb ball
+arithmetic (python-flint), whose rigorous balls are then rounded outward. Many boxes are
+evaluated at once: every endpoint is a NumPy array.
 
 An enclosure that is not finite (a division by an interval holding 0, ``log`` of one reaching
 0, an overflow) is returned as such: a caller reads it as "not proven", never as a value.
@@ -21,6 +23,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+
+from . import elementary
 
 _INF = np.inf
 
@@ -123,11 +127,15 @@ class Box:
 
 
 def _down(x: np.ndarray) -> np.ndarray:
-    return np.nextafter(x, -_INF)
+    with np.errstate(invalid="ignore", over="ignore"):
+        d = elementary.down(x)
+    return np.where(np.isnan(d), -_INF, d)  # +inf - inf: an overflowed end, no lower bound
 
 
 def _up(x: np.ndarray) -> np.ndarray:
-    return np.nextafter(x, _INF)
+    with np.errstate(invalid="ignore", over="ignore"):
+        u = elementary.up(x)
+    return np.where(np.isnan(u), _INF, u)
 
 
 def _nan_to_whole(lo: np.ndarray, hi: np.ndarray) -> Box:
@@ -267,28 +275,16 @@ def _monotone(fun: str, domain_lo: float = -_INF, strict_lo: bool = False) -> Ca
     return enclose
 
 
-def _periodic(fun: str) -> Callable[[Box], Box]:
-    """sin or cos: Arb on the whole interval (it finds the extrema inside), clipped to [-1, 1]."""
+def _vector(fun: Callable, domain_lo: float = -_INF, strict_lo: bool = False) -> Callable[[Box], Box]:
+    """An elementary function of :mod:`elementary` on boxes; below its domain (or NaN), the whole line."""
 
     def enclose(a: Box) -> Box:
-        from flint import ctx
-
-        lo = np.full_like(a.lo, -1.0)
-        hi = np.full_like(a.hi, 1.0)
-        old = ctx.prec
-        ctx.prec = 80
-        try:
-            for k in np.ndindex(a.lo.shape):
-                x0, x1 = float(a.lo[k]), float(a.hi[k])
-                if not (np.isfinite(x0) and np.isfinite(x1)) or x1 - x0 >= 7.0:
-                    continue
-                ball = getattr(_arb(x0).union(_arb(x1)), fun)()
-                if ball.is_finite():
-                    lo[k] = max(-1.0, _float_down(ball.lower()))
-                    hi[k] = min(1.0, _float_up(ball.upper()))
-        finally:
-            ctx.prec = old
-        return Box(lo, hi)
+        with np.errstate(all="ignore"):
+            bad = (a.lo < domain_lo) | (strict_lo & (a.lo == domain_lo)) | np.isnan(a.lo) | np.isnan(a.hi)
+            lo, hi = fun(np.where(bad, 1.0, a.lo), np.where(bad, 1.0, a.hi))
+            lo = np.where(np.isnan(lo), -_INF, lo)
+            hi = np.where(np.isnan(hi), _INF, hi)
+        return Box(np.where(bad, -_INF, lo), np.where(bad, _INF, hi))
 
     return enclose
 
@@ -305,18 +301,19 @@ UNARY: dict[str, Callable[[Box], Box]] = {
     "sq": _sq,
     "fabs": _fabs,
     "sign": _sign,
-    "exp": _monotone("exp"),
-    "expm1": _monotone("expm1"),
-    "log": _monotone("log", 0.0, strict_lo=True),
-    "log1p": _monotone("log1p", -1.0, strict_lo=True),
-    "sqrt": _monotone("sqrt", 0.0),
-    "tanh": _monotone("tanh"),
+    "exp": _vector(elementary.exp),
+    "expm1": _vector(elementary.expm1),
+    "log": _vector(elementary.log, 0.0, strict_lo=True),
+    "log1p": _vector(elementary.log1p, -1.0, strict_lo=True),
+    "sqrt": _vector(elementary.sqrt, 0.0),
+    "tanh": _vector(elementary.tanh),
     "atan": _monotone("atan"),
     "asinh": _monotone("asinh"),
     "sinh": _monotone("sinh"),
     "cosh": _cosh,
-    "sin": _periodic("sin"),
-    "cos": _periodic("cos"),
+    "sin": _vector(elementary.sin),
+    "cos": _vector(elementary.cos),
+    "tan": lambda a: _div(_vector(elementary.sin)(a), _vector(elementary.cos)(a)),  # a pole inside: no bound
     "inv": lambda a: _div(Box.of(np.ones_like(a.lo)), a),
     "not": lambda a: _indicator((a.lo == 0.0) & (a.hi == 0.0), (a.lo > 0.0) | (a.hi < 0.0)),
 }

@@ -1,0 +1,262 @@
+"""A second evaluator of an invariance proof: the same boxes re-walked with every operation done in Arb (python-flint).
+
+:mod:`adaptive_of.proof.invariance` bounds a map over boxes with NumPy float intervals rounded
+outward and its own Taylor series of the elementary functions. This module re-does the work
+of a box with nothing of that: each instruction of the map and of its Jacobian is evaluated on
+endpoint intervals whose every operation Arb computes (its rigorous arithmetic and elementary
+functions, 106 bits) before the ends are rounded outward, the mean-value bound of a real
+coordinate and the second-order bound of a disc are formed again, and the result is compared
+with the threshold the proof used. A proof is checked when every box re-checked is inside again.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from .enclosure import Program
+from .invariance import InvariantMap
+
+
+def _arb():  # noqa: ANN202 - the flint module
+    import flint
+
+    return flint
+
+
+# An interval here is a pair of floats (lo, hi). Every operation is done in Arb on the exact endpoints at 106 bits
+# (a ball around the exact result), and the ball's ends are rounded outward to floats: endpoint intervals as tight
+# as NumPy's, with Arb's arithmetic and elementary functions as the authority.
+_PREC = 106
+_INF = float("inf")
+
+
+def _lo(b) -> float:  # noqa: ANN001 - a flint.arb
+    if not b.is_finite():
+        return -_INF
+    return float(np.nextafter(float(b.lower()), -_INF))
+
+
+def _hi(b) -> float:  # noqa: ANN001
+    if not b.is_finite():
+        return _INF
+    return float(np.nextafter(float(b.upper()), _INF))
+
+
+def _a(x: float):  # noqa: ANN202
+    return _arb().arb(x)
+
+
+def _pt(x: float) -> tuple[float, float]:
+    return (float(x), float(x))
+
+
+def _ok(*xs: tuple[float, float]) -> bool:
+    return all(np.isfinite(v[0]) and np.isfinite(v[1]) for v in xs)
+
+
+_WHOLE = (-_INF, _INF)
+
+
+def _add(a, b):  # noqa: ANN001, ANN202
+    if not _ok(a, b):
+        return _WHOLE
+    return _lo(_a(a[0]) + _a(b[0])), _hi(_a(a[1]) + _a(b[1]))
+
+
+def _sub(a, b):  # noqa: ANN001, ANN202
+    if not _ok(a, b):
+        return _WHOLE
+    return _lo(_a(a[0]) - _a(b[1])), _hi(_a(a[1]) - _a(b[0]))
+
+
+def _mul(a, b):  # noqa: ANN001, ANN202
+    if not _ok(a, b):
+        return _WHOLE
+    ps = [_a(x) * _a(y) for x in a for y in b]
+    return min(_lo(p) for p in ps), max(_hi(p) for p in ps)
+
+
+def _div(a, b):  # noqa: ANN001, ANN202
+    if not _ok(a, b) or b[0] <= 0.0 <= b[1]:
+        return _WHOLE
+    qs = [_a(x) / _a(y) for x in a for y in b]
+    return min(_lo(q) for q in qs), max(_hi(q) for q in qs)
+
+
+def _sq(a):  # noqa: ANN001, ANN202
+    if not _ok(a):
+        return _WHOLE
+    lo2, hi2 = _a(a[0]) ** 2, _a(a[1]) ** 2
+    low = 0.0 if a[0] <= 0.0 <= a[1] else min(_lo(lo2), _lo(hi2))
+    return max(low, 0.0), max(_hi(lo2), _hi(hi2))
+
+
+def _fabs(a):  # noqa: ANN001, ANN202
+    if a[0] >= 0:
+        return a
+    if a[1] <= 0:
+        return (-a[1], -a[0])
+    return (0.0, max(-a[0], a[1]))
+
+
+def _monotone(name: str, domain: float = -_INF, strict: bool = False):  # noqa: ANN202
+    def f(a):  # noqa: ANN001, ANN202
+        if not _ok(a) or a[0] < domain or (strict and a[0] == domain):
+            return _WHOLE
+        return _lo(getattr(_a(a[0]), name)()), _hi(getattr(_a(a[1]), name)())
+
+    return f
+
+
+def _periodic(name: str):  # noqa: ANN202
+    def f(a):  # noqa: ANN001, ANN202
+        if not _ok(a) or a[1] - a[0] >= 7.0:
+            return (-1.0, 1.0)
+        b = getattr(_a(a[0]).union(_a(a[1])), name)()  # Arb finds the extrema inside the interval
+        return max(-1.0, _lo(b)), min(1.0, _hi(b))
+
+    return f
+
+
+def _indicator(true: bool, false: bool) -> tuple[float, float]:
+    return (1.0, 1.0) if true else (0.0, 0.0) if false else (0.0, 1.0)
+
+
+_UNARY: dict[str, Callable] = {
+    "neg": lambda a: (-a[1], -a[0]),
+    "twice": lambda a: (2.0 * a[0], 2.0 * a[1]),
+    "assign": lambda a: a,
+    "sq": _sq,
+    "fabs": _fabs,
+    "sign": lambda a: (float(np.sign(a[0])), float(np.sign(a[1]))),
+    "inv": lambda a: _div((1.0, 1.0), a),
+    "exp": _monotone("exp"),
+    "expm1": _monotone("expm1"),
+    "log": _monotone("log", 0.0, True),
+    "log1p": _monotone("log1p", -1.0, True),
+    "sqrt": _monotone("sqrt", 0.0),
+    "tanh": _monotone("tanh"),
+    "atan": _monotone("atan"),
+    "asinh": _monotone("asinh"),
+    "sinh": _monotone("sinh"),
+    "sin": _periodic("sin"),
+    "cos": _periodic("cos"),
+}
+_BINARY: dict[str, Callable] = {
+    "add": _add,
+    "sub": _sub,
+    "mul": _mul,
+    "div": _div,
+    "fmin": lambda a, b: (min(a[0], b[0]), min(a[1], b[1])),
+    "fmax": lambda a, b: (max(a[0], b[0]), max(a[1], b[1])),
+    "le": lambda a, b: _indicator(a[1] <= b[0], a[0] > b[1]),
+    "lt": lambda a, b: _indicator(a[1] < b[0], a[0] >= b[1]),
+    "if_else_zero": lambda c, x: (
+        (0.0, 0.0) if c == (0.0, 0.0) else x if (c[0] > 0 or c[1] < 0) else (min(x[0], 0.0), max(x[1], 0.0))
+    ),  # fmt: skip
+}
+
+
+def walk(program: Program, inputs: Sequence[Sequence], jumps: frozenset[int] = frozenset()) -> list[list]:
+    """The outputs of ``program`` (lists of (lo, hi) intervals, dense) for inputs given as such lists; a jump
+    instruction (an index of ``jumps``) whose value is not exact makes every output the whole line."""
+    flint = _arb()
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        work: list = [None] * program.n_work
+        outs = [[(0.0, 0.0)] * n for n in program.output_sizes]
+        for ins in program.instructions:
+            name = ins.name
+            if name == "input":
+                work[ins.out[0]] = inputs[ins.args[0]][ins.args[1]]
+            elif name == "output":
+                outs[ins.out[0]][ins.out[1]] = work[ins.args[0]]
+            elif name == "const":
+                work[ins.out[0]] = (ins.const, ins.const)
+            elif name in _BINARY:
+                work[ins.out[0]] = _BINARY[name](work[ins.args[0]], work[ins.args[1]])
+            elif name in _UNARY:
+                work[ins.out[0]] = _UNARY[name](work[ins.args[0]])
+            else:
+                raise NotImplementedError(f"operation {name} has no Arb evaluation here")
+            if ins.index in jumps and work[ins.out[0]][0] != work[ins.out[0]][1]:
+                return [[_WHOLE] * n for n in program.output_sizes]
+        return outs
+    finally:
+        flint.ctx.prec = old
+
+
+@dataclass(frozen=True)
+class BallCheck:
+    """The outcome of :func:`recheck`: how many boxes were re-checked, whether all are inside, the largest bound."""
+
+    boxes: int
+    inside: bool
+    worst: np.ndarray  # per set coordinate: the largest bound found (|image| / r, or its square for a disc)
+    evaluator: str = "Arb (python-flint): every operation on the exact endpoints at 106 bits, rounded outward"
+
+    def as_dict(self) -> dict:
+        return {"evaluator": self.evaluator, "boxes": self.boxes, "inside": self.inside,
+                "worst": [float(w) for w in self.worst]}  # fmt: skip
+
+
+def recheck(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray, inside: float,
+            columns: Sequence[int] | None = None) -> BallCheck:  # fmt: skip
+    """Re-evaluate boxes ``[lo, hi]`` (rows: s then u, the inputs as the proof had them, remainders included) of
+    the proof of ``m`` with radii ``r``, every operation in Arb; ``columns``: which boxes (default all)."""
+    flint = _arb()
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        ns, nr, nd = m.ns, m.n_real, m.n_disc
+        n = lo.shape[0]
+        nout = m.G.nnz_out(0)
+        cols = range(lo.shape[1]) if columns is None else columns
+        worst = np.zeros(nr + nd)
+        ok = True
+        rb = [_pt(float(x)) for x in r]
+        jumps = frozenset(m.jumps)
+        for j in cols:
+            box = [(float(lo[k, j]), float(hi[k, j])) for k in range(n)]
+            mid_f = [0.5 * (a + b) for a, b in box]
+            mid = [_pt(x) for x in mid_f]
+            rad = [_hi(_a(max(mid_f[k] - box[k][0], box[k][1] - mid_f[k]))) for k in range(n)]
+            c_mid = walk(m.value, [mid[:ns], rb, mid[ns:]])[0]
+            c_nat = walk(m.value, [box[:ns], rb, box[ns:]], jumps)[0]
+            J = walk(m.jac, [box[:ns], rb, box[ns:]])[0]  # column-major: entry (i, k) at k * nout + i
+
+            def mag(v: tuple[float, float]) -> float:
+                return max(abs(v[0]), abs(v[1]))
+
+            def spread(i: int) -> float:  # sum_k |J_ik| rad_k, rounded up
+                acc = _a(0)
+                for k in range(n):
+                    acc = acc + _a(mag(J[k * nout + i])) * _a(rad[k])  # noqa: B023 - used at once
+                return _hi(acc)
+
+            bounds = []
+            for i in range(nr):
+                sp = spread(i)
+                form = max(abs(_lo(_a(c_mid[i][0]) - _a(sp))), abs(_hi(_a(c_mid[i][1]) + _a(sp))))
+                bounds.append(min(form, mag(c_nat[i])))
+            for b_ in range(nd):
+                ia, ib = nr + 2 * b_, nr + 2 * b_ + 1
+                cross = _a(0)
+                for k in range(n):
+                    t = _add(_mul(c_mid[ia], J[k * nout + ia]), _mul(c_mid[ib], J[k * nout + ib]))
+                    cross = cross + _a(mag(t)) * _a(rad[k])
+                sa, sb = _a(spread(ia)), _a(spread(ib))
+                form = _hi(_a(mag(c_mid[ia])) ** 2 + _a(mag(c_mid[ib])) ** 2 + 2 * cross + sa**2 + sb**2)
+                rect = _hi(_a(mag(c_nat[ia])) ** 2 + _a(mag(c_nat[ib])) ** 2)
+                bounds.append(min(form, rect))
+            bounds = np.array([x if x == x else np.inf for x in bounds])
+            worst = np.maximum(worst, bounds)
+            limits = np.concatenate([np.full(nr, inside), np.full(nd, inside**2)])
+            ok = ok and bool(np.all(bounds < limits))
+        return BallCheck(len(cols), ok, worst)
+    finally:
+        flint.ctx.prec = old

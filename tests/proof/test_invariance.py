@@ -1,0 +1,104 @@
+"""The invariance prover, its coordinates, its Jacobians and its flow, against closed forms and a second evaluator."""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from adaptive_of.proof.second_evaluator import recheck
+from adaptive_of.proof.coordinates import modal_blocks
+from adaptive_of.proof.derivatives import clarke_form, jacobian_function
+from adaptive_of.proof.enclosure import Box, Program, enclose
+from adaptive_of.proof.flow import TaylorFlow
+from adaptive_of.proof.invariance import InvariantMap, prove
+
+
+def _toy(rho: float, lam: float, q: float = 0.1):
+    """A disc rotated by 0.3 rad and scaled by rho, a real mode scaled by lam, an input q in [-1, 1] on both, and a
+    small curvature: G(s, r, u) as the prover takes it."""
+    s, r, u = ca.SX.sym("s", 3), ca.SX.sym("r", 2), ca.SX.sym("u", 1)
+    y0 = r[0] * s[0]
+    a, b = r[1] * s[1] * ca.cos(s[2]), r[1] * s[1] * ca.sin(s[2])
+    c, d = np.cos(0.3), np.sin(0.3)
+    y0n = lam * y0 + q * u[0] + 0.01 * a * a
+    an = rho * (c * a - d * b) + q * u[0]
+    bn = rho * (d * a + c * b)
+    G = ca.Function("G", [s, r, u], [ca.vertcat(y0n / r[0], an / r[1], bn / r[1]), ca.vertcat(y0n)])
+    return InvariantMap(G, 1, 1, np.array([-1.0]), np.array([1.0]), (False,), (True, True))
+
+
+def test_a_contracting_map_is_proven_with_the_radii_its_drive_needs_and_the_second_evaluator_agrees():
+    m = _toy(0.9, 0.8)
+    # the linear loop needs r0 >= 0.1 / 0.2 = 0.5 and r1 >= 0.1 / 0.1 = 1 (plus the curvature's share)
+    pr = prove(m, np.array([0.6, 1.2]), np.array([100.0, 100.0]), {2: 8}, contraction=np.array([0.8, 0.9]))
+    assert pr.proven, pr.why
+    assert pr.r[0] >= 0.5 and pr.r[1] >= 1.0
+    assert np.all(pr.worst[:1] < 1.0) and pr.worst[1] < 1.0
+    lo, hi = pr.evaluated
+    check = recheck(m, pr.r, lo, hi, 1.0)
+    assert check.inside and check.boxes == lo.shape[1]
+    # the second evaluator can fail: the same boxes with the disc's radius cut by a third leave it
+    assert not recheck(m, pr.r * np.array([1.0, 0.67]), lo, hi, 1.0).inside
+
+
+def test_a_map_that_expands_is_never_proven():
+    m = _toy(1.01, 0.8)
+    pr = prove(m, np.array([0.6, 1.2]), np.array([50.0, 50.0]), {2: 8}, contraction=np.array([0.8, 1.0]),
+               max_rounds=30)  # fmt: skip
+    assert not pr.proven and pr.why
+
+
+def test_the_clarke_form_of_a_saturation_has_a_finite_jacobian_where_it_switches():
+    x = ca.SX.sym("x")
+    f = ca.Function("f", [x], [ca.fmin(ca.fmax(3.0 * x, -1.0), 1.0)])
+    naive = ca.Function("J", [x], [ca.jacobian(f(x), x)])
+    undecided = Box.of([0.2], [0.5])  # 3x crosses 1 inside
+    assert not np.isfinite(enclose(Program.of(naive), [undecided])[0].hi[0])  # CasADi's: divides by [0, 2]
+    J = enclose(Program.of(jacobian_function(f, [0])), [undecided])[0]
+    assert J.lo[0] <= 0.0 and J.hi[0] >= 3.0 and J.hi[0] <= 3.0 + 1e-12  # the hull of the two slopes
+    g = clarke_form(f)
+    for v in np.linspace(-1, 1, 41):
+        assert abs(float(g(v)) - float(f(v))) <= 4e-16  # the same function (b + (a - b) rounds once more)
+
+
+def test_the_block_modal_coordinates_decouple_a_jordan_block_a_pair_and_real_modes():
+    J = np.array([[0.99, 1.0], [0.0, 0.99]])
+    R = 0.98 * np.array([[np.cos(0.05), -np.sin(0.05)], [np.sin(0.05), np.cos(0.05)]])
+    A0 = np.zeros((5, 5))
+    A0[:2, :2], A0[2:4, 2:4], A0[4, 4] = J, R, 0.5
+    Q = np.linalg.qr(np.random.default_rng(1).normal(size=(5, 5)))[0]
+    A = Q @ A0 @ Q.T
+    b = modal_blocks(A)
+    assert len(b.real) == 3 and len(b.discs) == 1
+    M = np.linalg.solve(b.V, A @ b.V)
+    nr = len(b.real)
+    for i in range(nr):  # a real coordinate: its contraction plus a coupling within a quarter of its margin
+        off = np.sum(np.abs(M[i])) - abs(M[i, i])
+        # (a defective block's eigenvalues move by sqrt(eps) in floats: 1e-8)
+        assert abs(abs(M[i, i]) - b.real[i]) < 1e-6 and off <= 0.25 * (1 - b.real[i]) + 1e-6
+    pair = M[nr:, nr:]
+    assert np.allclose(pair[0, 0], pair[1, 1]) and np.allclose(pair[0, 1], -pair[1, 0])  # a rotation-scaling
+    assert abs(np.hypot(pair[0, 0], pair[0, 1]) - 0.98) < 1e-9
+
+
+def test_the_flow_remainder_holds_the_true_solution_of_a_pendulum():
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 2)
+    flow = TaylorFlow.of(x, p, ca.vertcat(x[1], p[1] * ca.sin(x[0]) - 0.2 * x[1] + p[0]), 4)
+    T = 0.05
+    x0, pp = ca.SX.sym("x0", 2), ca.SX.sym("pp", 2)
+    poly = ca.Function("poly", [x0, pp], [flow.polynomial(x0, pp, T)])
+    rng = np.random.default_rng(0)
+    c = rng.normal(0, 0.1, (2, 40))
+    X = Box.of(c - 0.01, c + 0.01)
+    U = Box.of(np.full((1, 40), -1.0), np.full((1, 40), 1.0))
+    P = Box.of(np.full((1, 40), 19.0), np.full((1, 40), 20.0))
+    R = flow.remainder(X, [Box(np.vstack([U.lo, P.lo]), np.vstack([U.hi, P.hi]))], T)
+    assert np.all(np.isfinite(R.lo)) and np.max(R.hi - R.lo) < 1e-4
+    for j in range(40):
+        xs = c[:, j] + rng.uniform(-0.01, 0.01, 2)
+        us, th = rng.uniform(-1, 1), rng.uniform(19, 20)
+        sol = solve_ivp(lambda t, y, th=th, us=us: [y[1], th * np.sin(y[0]) - 0.2 * y[1] + us], [0, T], xs, rtol=1e-12,
+                        atol=1e-13)  # fmt: skip
+        dev = sol.y[:, -1] - np.asarray(poly(xs, [us, th])).ravel()
+        assert np.all(R.lo[:, j] - 1e-11 <= dev) and np.all(dev <= R.hi[:, j] + 1e-11), (j, dev, R.lo[:, j])
