@@ -132,7 +132,7 @@ def _r1_only_in_e1(design: Design, x1: ca.SX, y_unit: ca.SX) -> bool:
     return not ca.depends_on(ca.substitute([ca.vertcat(*exprs)], [x1], [y_unit + r1])[0], r1)
 
 
-def build_step(design: Design) -> Step:
+def build_step(design: Design, exogenous: Sequence[ca.SX] = ()) -> Step:
     """The named CasADi Function ``<prefix>_law: (y, xc) -> (u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi)``.
 
     ``dxc = T * f(xc, y)`` is the Euler increment; the caller adds it with compensated
@@ -144,6 +144,10 @@ def build_step(design: Design) -> Step:
     position enters the law as ``y / counts_per_unit`` and the command leaves as
     ``u / u_per_dac`` DAC counts, saturated at ``dac_max``. Every parameter is replaced by
     its number and every exact constant rounded, here, once.
+
+    ``exogenous``: symbols the laws may still depend on, a third input ``w`` of the Function (the
+    certificate's step with the reference values as inputs, ``design.switched({"r1": w1, ...})``);
+    the C API has none.
 
     Raises
     ------
@@ -204,7 +208,11 @@ def build_step(design: Design) -> Step:
         states[states.index("r2")] = "r2_dev"
     xc = ca.vertcat(*state_sx)
     u, rates, est, beta, dr1 = outs
-    leftover = {v.name() for v in ca.symvar(ca.vertcat(*outs))} - {y[i].name() for i in range(ny)} - set(states)
+    w = ca.vertcat(*exogenous) if exogenous else None
+    allowed = {w[i].name() for i in range(w.numel())} if w is not None else set()
+    leftover = (
+        {v.name() for v in ca.symvar(ca.vertcat(*outs))} - {y[i].name() for i in range(ny)} - set(states) - allowed
+    )
     if leftover:
         raise SpecError(f"the discrete step still depends on {sorted(leftover)}", spec.source)
     lo = [-BIG] * len(states)
@@ -232,7 +240,8 @@ def build_step(design: Design) -> Step:
     dxc = dt * rates
     xc_lo, xc_hi = ca.vertcat(*lo), ca.vertcat(*hi)
     name = f"{spec.name}_law"
-    fun = ca.Function(name, [y, xc], [u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi], list(INPUTS), list(OUTPUTS))
+    args, arg_names = ([y, xc], list(INPUTS)) if w is None else ([y, xc, w], [*INPUTS, "w"])
+    fun = ca.Function(name, args, [u, u_sat, dxc, est, beta, dr1, xc_lo, xc_hi], arg_names, list(OUTPUTS))
     graph = fun
     fun = share_exp(fun)  # tanh and ln cosh of one argument: one expm1 (the twin evaluates this Function too)
     est_names = tuple(n for n, _ in estimates)

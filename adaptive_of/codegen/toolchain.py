@@ -23,7 +23,7 @@ from .flags import HARNESS
 from .sources import Generated
 
 #: The harness files a build needs (copied into the build folder: make sees relative paths only).
-HARNESS_FILES = ("loop.c", "batch.c", "points.c", "loop_io.h", "aof_dac.h", "Makefile", "strict.flags")
+HARNESS_FILES = ("loop.c", "batch.c", "points.c", "boxcheck.c", "loop_io.h", "aof_dac.h", "Makefile", "strict.flags")
 #: The file of an entry that records its executable's hash: ``<sha256>  <name>``.
 ENTRY_RECORD = "ENTRY.sha256"
 #: Compiler messages that say the machine, not the code, stopped the build.
@@ -132,7 +132,9 @@ def build_loop(generated: Generated, cc: str | None = None, program: str = "loop
         The C compiler (default: ``$CC``, else gcc, else cc).
     program : str
         ``loop`` (harness/loop.c, one run), ``batch`` (harness/batch.c, the runs of a Monte
-        Carlo task with their metrics) or ``points`` (harness/points.c, the step at given states).
+        Carlo task with their metrics), ``points`` (harness/points.c, the step at given states) or
+        ``boxcheck`` (harness/boxcheck.c, runs checked against a certificate's set; the generated files
+        then hold ``sim/<prefix>_monitor.c``).
 
     Returns
     -------
@@ -150,8 +152,8 @@ def build_loop(generated: Generated, cc: str | None = None, program: str = "loop
     """
     if not any(n.startswith("sim/") for n in generated.files):
         raise BuildError("the target loop needs the simulated plant (generate with the plant model)")
-    if program not in ("loop", "batch", "points"):
-        raise ValueError(f"program must be loop, batch or points, got {program!r}")
+    if program not in ("loop", "batch", "points", "boxcheck"):
+        raise ValueError(f"program must be loop, batch, points or boxcheck, got {program!r}")
     cc = compiler(cc)
     make = shutil.which("make")
     if make is None:

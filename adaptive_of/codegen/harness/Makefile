@@ -20,6 +20,7 @@ LOOP = $(HARNESS)/loop.c
 LOOP_IO = $(HARNESS)/loop_io.h $(HARNESS)/aof_dac.h
 BATCH = $(HARNESS)/batch.c
 POINTS = $(HARNESS)/points.c
+BOXCHECK = $(HARNESS)/boxcheck.c
 
 all: $(BUILD)/$(DESIGN)_loop $(BUILD)/$(DESIGN)_loop_float $(if $(wildcard $(Q31_DIR)),$(BUILD)/$(DESIGN)_loop_q31)
 
@@ -52,6 +53,12 @@ $(BUILD)/$(DESIGN)_points: $(POINTS) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_DIR)/si
 $(BUILD)/$(DESIGN)_points_float: $(POINTS) $(wildcard $(FLOAT_DIR)/* $(FLOAT_DIR)/sim/*) | $(BUILD)
 	$(CC) $(STRICT) -Wdouble-promotion $(CFLAGS) -I$(FLOAT_DIR) -I$(FLOAT_DIR)/sim -o $@ $(POINTS) \
 	  $(FLOAT_DIR)/$(DESIGN).c $(FLOAT_DIR)/$(DESIGN)_law.c $(LDLIBS)
+
+# the check of a certificate's proof (harness/boxcheck.c): runs from given states against the generated monitor
+$(BUILD)/$(DESIGN)_boxcheck: $(BOXCHECK) $(LOOP_IO) $(wildcard $(DOUBLE_DIR)/* $(DOUBLE_DIR)/sim/*) | $(BUILD)
+	$(CC) $(STRICT) $(CFLAGS) -I$(DOUBLE_DIR) -I$(DOUBLE_DIR)/sim -o $@ $(BOXCHECK) \
+	  $(DOUBLE_DIR)/$(DESIGN).c $(DOUBLE_DIR)/$(DESIGN)_law.c $(DOUBLE_DIR)/sim/$(DESIGN)_plant.c \
+	  $(DOUBLE_DIR)/sim/$(DESIGN)_monitor.c $(LDLIBS)
 
 clean:
 	rm -rf $(BUILD)
