@@ -55,7 +55,7 @@ _LAZY = {
     "compare": ("studies.comparison", "compare"),
     "CampaignSpec": ("studies.montecarlo", "CampaignSpec"),
     "certify": ("studies.certify", "certify"),
-    "StepErrors": ("studies.certify", "StepErrors"),
+    "StepErrors": ("studies.step_errors", "StepErrors"),
     "prove_c": ("studies.prove_c", "prove_c"),
     "run_campaign": ("studies.montecarlo", "run_campaign"),
     "run_mcu": ("studies.mcu", "run_mcu"),

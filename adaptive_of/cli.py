@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import sys
 import time
@@ -213,7 +214,9 @@ def _certificate(d: object, run_check: bool = True) -> object:
     if d.spec.target is None or not d.passed:
         return None
     try:
-        cert = certification.certify(d, run_check=run_check, step_errors=_step_errors(d, d.spec.target.real))
+        cert = certification.certify(
+            d, run_check=run_check, step_errors=_step_errors(d, d.spec.target.real), prove=False
+        )  # the linearised bounds are what a run is checked against (the proof: certify)
     except DesignError as exc:  # a loop with no operating point to certify: the runs say the rest
         print(f"certificate: none ({exc})")
         return None
@@ -376,6 +379,9 @@ def _certify(args: argparse.Namespace) -> int:
 
     from .studies import certify as certification  # the module (named as its function): its certify()
 
+    if not (args.horizon > 0 and math.isfinite(args.horizon)):
+        _say(f"--horizon must be a positive number of seconds, got {args.horizon!r}")
+        return 2
     with _output(args.out) if args.out else nullcontext() as out:
         d = args.design
         errors = None
@@ -394,7 +400,7 @@ def _certify(args: argparse.Namespace) -> int:
             print(f"step errors: {errors.source}: command <= " + ", ".join(f"{c:.3g}" for c in errors.command)
                   + " DAC codes; states " + ", ".join(f"{k} <= {v:.3g}" for k, v in errors.states.items()),
                   file=sys.stderr if args.json else sys.stdout)  # fmt: skip
-        cert = certification.certify(d, step_errors=errors)
+        cert = certification.certify(d, step_errors=errors, horizon_s=args.horizon)
         body = escape.json_text(cert.as_dict())
         if out is not None:
             out.write({"certificate.json": body + "\n", "certificate.txt": cert.text() + "\n"})
@@ -609,6 +615,8 @@ def _args_certify(f: argparse.ArgumentParser) -> None:
     f.add_argument("--real", choices=("exact", "double", "float", "q31"), default="exact",
                    help="the step: in exact arithmetic (default), the double or float C with its round-off bound "
                    "(prove-c --roundoff's), or the q31 step with its proven errors")  # fmt: skip
+    f.add_argument("--horizon", type=float, default=3600.0, metavar="S",
+                   help="the estimates' horizon and the nominal run's longest (default 3600 s)")  # fmt: skip
 
 
 def _args_prove_c(pc: argparse.ArgumentParser) -> None:

@@ -46,7 +46,6 @@ import itertools
 import math
 import os
 import time
-from collections.abc import Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
@@ -64,9 +63,12 @@ from ..design.model import Design
 from ..pipeline.loading import as_spec
 from ..pipeline.steps import Derivation, derive
 from ..plants.registry import get as plant_class
+from ..sim import twin as loop
+from ..sim.runs import c_program, loop_trajectory, run_c
 from ..sim.runs import simulate as run_mode
 from ..sim.schema import state_column
 from ..spec.model import Spec
+from .step_errors import StepErrors
 
 BOX_RUN_S = 3600.0  # seconds of the nominal C run whose estimates make the box (an hour of the C loop: ~1 s)
 SETTLE_S = 360.0  # the estimates from then on make the box (sigma-modified ones settle in ~1/sigma = 333 s)
@@ -86,66 +88,6 @@ RUN_FROM = 0.5
 RUN_S = 200.0
 RUN_POSITION_COUNTS = 10.0  # settled: over the last tenth, every position within this of the operating point
 RUN_SPEED_FRACTION = 0.01  # (a velocity set-point: |x2 - r2| within this fraction of the reference speed)
-
-
-@dataclass(frozen=True)
-class StepErrors:
-    """Bounded additive errors of the controller step's outputs: how a round-off or fixed-point bound enters.
-
-    The certificate's map is the step in exact arithmetic (the CasADi Function the C is generated
-    from). What a target computes differs from it: the double or float C by its round-off, a q31
-    fixed-point step by its format. A bound of that difference, per output, given here, enters the
-    map as one more bounded input, so that every claim of the certificate holds for every error
-    within it (the proof's box is proven for all of them; the linearised ``bounds`` add their
-    response to it):
-
-    * ``command[i]``: the error of command ``i`` in DAC codes before the DAC rounds it, ``|e| <=
-      command[i]``; the plant receives ``(u_sat + e + q_dac) * u_per_dac`` with the DAC's own
-      ``q_dac`` in [-1/2, 1/2]. Empty: no error beyond the DAC's half code.
-    * ``states[name]``: the error of the next value of controller state ``name`` (a name of
-      ``Step.state_names``: ``"z"``, ``"theta_hat_1"``, ...), in the state's own unit, ``|e| <=
-      states[name]``. A state not named: none.
-    * ``source``: what the bounds come from (printed with the certificate).
-
-    Use: ``aof.certify(d, step_errors=StepErrors(command=(0.02,), states={"z": 1e-12}, source="round-off of
-    the double step"))``. The bounds are validated against the design's step (one per command, names
-    it has, finite and non-negative); a bad one raises ``ValueError`` naming it.
-
-    Examples
-    --------
-    >>> import adaptive_of as aof
-    >>> aof.StepErrors(command=(0.5,), source="the DAC's rounding").command
-    (0.5,)
-    """
-
-    command: tuple[float, ...] = ()
-    states: Mapping[str, float] = field(default_factory=dict)
-    source: str = ""
-
-    def command_bounds(self, nu: int) -> np.ndarray:
-        """The command bound of each of ``nu`` commands (zeros when none was given)."""
-        if not self.command:
-            return np.zeros(nu)
-        if len(self.command) != nu:
-            raise ValueError(f"step_errors.command has {len(self.command)} bounds; the step has {nu} commands")
-        return np.array([_bound("command", i, v) for i, v in enumerate(self.command)])
-
-    def state_bounds(self, names: Sequence[str]) -> np.ndarray:
-        """The bound of each named state's next value, in the order of ``names`` (0 for a state not given)."""
-        unknown = sorted(set(self.states) - set(names))
-        if unknown:
-            raise ValueError(f"step_errors.states names {unknown}; the step's states are {', '.join(names)}")
-        return np.array([_bound("states", n, self.states.get(n, 0.0)) for n in names])
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"command": list(self.command), "states": dict(self.states), "source": self.source}
-
-
-def _bound(what: str, key: object, value: float) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and v >= 0.0):
-        raise ValueError(f"step_errors.{what}[{key!r}] must be a finite bound >= 0, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -198,10 +140,16 @@ class Certificate:
     reason: str = ""
     details: dict[str, Any] = field(default_factory=dict)
     notes: tuple[str, ...] = ()
+    proof: dict[str, Any] | None = None  # the interval proof (None: not run)
+    claims: dict[str, str] = field(default_factory=dict)  # key -> "proven" or "measured"
+    #: the proof's objects (certificate_proof.DesignProof): its sets, for a check by runs; not part of the JSON
+    proven_sets: Any = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> dict[str, Any]:
         """JSON-ready (infinite numbers as the string ``"inf"``)."""
+        extra = {} if self.proof is None else {"proof": self.proof, "claims": self.claims}
         return _json_ready({
+            **extra,
             "design": self.design,
             "period_s": self.period_s,
             "max_period_s": self.max_period_s,
@@ -218,6 +166,25 @@ class Certificate:
             "notes": list(self.notes),
             "details": self.details,
         })  # fmt: skip
+
+    def _proof_lines(self) -> list[str]:
+        p = self.proof
+        if p is None:
+            return []
+        if not p["proven"]:
+            return [f"  proof: NOT proven at the spec's period ({p['why']})"]
+        box = ", ".join(f"{k} [{v[0]:.4g}, {v[1]:.4g}]" for k, v in p["box"].items())
+        h = p["horizon_s"]
+        horizon = ("indefinitely (" + ", ".join(sorted({e["kept_by"] for e in p["estimates"].values()})) + ")"
+                   if not math.isfinite(h) else f"{h:.4g} s")  # fmt: skip
+        return [
+            f"  proof (outward-rounded intervals, {p['set']['boxes']} boxes, {p['seconds']:.1f} s): the box {box} is "
+            f"invariant at {p['period_s']:.6g} s; proven up to {p['max_period_s']:.6g} s (linearised limit "
+            f"{p['linear_limit_s']:.6g} s)",
+            f"  estimates stay in their box for {horizon} (requested {p['horizon_requested_s']:g} s: "
+            f"{'proven' if p['horizon_met'] else 'the rest measured'})",
+            "  claims: " + ", ".join(f"{k} {v}" for k, v in self.claims.items()),
+        ]
 
     def check(self) -> dict[str, Any]:
         """What a run is checked against (``Trajectory.certificate``): the bounds and the operating point."""
@@ -250,6 +217,7 @@ class Certificate:
                 or "none (every estimate direction decays)"
             ),  # fmt: skip
             f"  region: {self.region['kind']}",
+            *self._proof_lines(),
             f"  method: {self.method}",
             *(f"  note: {n}" for n in self.notes),
             f"  {'certified' if self.passed else 'NOT certified: ' + self.reason} ({self.seconds:.1f} s)",
@@ -352,11 +320,14 @@ def _positions(cols: dict[str, np.ndarray], lm: LoopMap) -> list[np.ndarray]:
     return map_positions(cols, lm.cpu, lm.step.r1_tracked)
 
 
-def _settles(design: Design, lm: LoopMap, period_s: float, pos_op: np.ndarray) -> tuple[bool, str]:
-    """Whether the quantised C loop at ``period_s`` from the spec's initial state settles (see :data:`RUN_S`)."""
+def _settles(design: Design, lm: LoopMap, period_s: float, pos_op: np.ndarray,
+             traj: Any = None) -> tuple[bool, str]:  # fmt: skip
+    """Whether the quantised C loop at ``period_s`` from the spec's initial state settles (see :data:`RUN_S`);
+    ``traj``: that run, when made already."""
     spec = design.spec
-    traj = run_mode(replace(design, spec=replace(spec, target=replace(spec.target, rate_hz=1.0 / period_s))), "c",
-                    RUN_S)  # fmt: skip
+    if traj is None:
+        traj = run_mode(replace(design, spec=replace(spec, target=replace(spec.target, rate_hz=1.0 / period_s))), "c",
+                        RUN_S)  # fmt: skip
     cols = traj.columns
     n = lm.ny
     if traj.stats is not None and traj.stats.diverged:
@@ -384,8 +355,18 @@ def _run_limit(design: Design, lm: LoopMap, T0: float, t_lin: float, pos_op: np.
     first = math.ceil(RUN_FROM * RUN_GRID - 1e-9)
     # t_lin * (k / RUN_GRID): the last is t_lin itself, bit for bit
     grid = [T0] + [t_lin * (k / RUN_GRID) for k in range(first, RUN_GRID + 1) if t_lin * (k / RUN_GRID) > T0]
+    # CasADi's symbolic work is not thread-safe (two threads building steps crashed the process): the loops are
+    # built here, one after the other, and only their C processes run side by side
+    spec = design.spec
+    built = []
+    for T in grid:
+        dT = replace(design, spec=replace(spec, target=replace(spec.target, rate_hz=1.0 / T)))
+        built.append((dT, build_step(dT), c_program(dT)))
+    every = [loop.decimation(RUN_S, 1.0 / T) for T in grid]
     with ThreadPoolExecutor(max_workers=min(len(grid), os.cpu_count() or 1)) as pool:  # a C process each
-        results = list(pool.map(lambda T: _settles(design, lm, T, pos_op), grid))
+        raws = list(pool.map(lambda k: run_c(built[k][2], RUN_S, every[k]), range(len(grid))))
+    results = [_settles(design, lm, T, pos_op, loop_trajectory(b[0], b[1], "c", raw, stats))
+               for T, b, (raw, stats) in zip(grid, built, raws, strict=True)]  # fmt: skip
     ok_to, failure = 0.0, None
     for T, (ok, why) in zip(grid, results, strict=True):
         if not ok:
@@ -395,8 +376,9 @@ def _run_limit(design: Design, lm: LoopMap, T0: float, t_lin: float, pos_op: np.
     return ok_to, {"periods_run": grid, "first_failure": failure, "run_s": RUN_S}
 
 
-def _settled(design: Design, lm: LoopMap, t_end: float, settle_s: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """The last state of the nominal quantised C run and the settled part of its estimates."""
+def _settled(design: Design, lm: LoopMap, t_end: float,
+             settle_s: float) -> tuple[np.ndarray, dict[str, np.ndarray], dict[str, np.ndarray]]:  # fmt: skip
+    """The last state of the nominal quantised C run, the settled part of its estimates and of all its columns."""
     traj = run_mode(design, "c", t_end)
     cols = traj.columns
     n = lm.ny
@@ -409,7 +391,7 @@ def _settled(design: Design, lm: LoopMap, t_end: float, settle_s: float) -> tupl
     state += [cols[state_column(s)] for s in lm.step.state_names]
     last = np.array([float(s[-1]) for s in state])
     est = {lm.names[j]: np.asarray(state[j])[settled] for j in lm.est_index}
-    return last, est
+    return last, est, {k: np.asarray(v)[settled] for k, v in cols.items()}
 
 
 class _Frozen:
@@ -509,33 +491,45 @@ def _impulse_bounds(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, 
                     enc: np.ndarray) -> np.ndarray:  # fmt: skip
     """Per output: 0.5|sum h| (encoder mean) + sum |h| q_half, h the impulse response of (A, B, C, D); inf if no decay.
 
-    ``q_half`` is the half-width of each quantiser input, ``enc`` marks the encoder inputs (mean 1/2). The tail
-    is judged on the response weighted by each input's half-width: an input that cannot move (a step error of
-    0) must not hold the sum open until a slow mode it alone excites has decayed (a sigma modification's).
+    ``q_half`` is the half-width of each quantiser input, ``enc`` marks the encoder inputs (mean 1/2). The response
+    is summed in the modal form ``h_k = C V diag(lambda^k) V^-1 B``, thousands of samples at a time (a loop at
+    40 kHz decays over a million of them); the DC part is ``C (I - A)^-1 B`` and D's share. Inputs of zero
+    half-width (a step error not given) are dropped: they add nothing and must not make a mode count that only
+    they reach (since StepErrors every controller state is such an input; a sigma design's slow modes).
     """
     live = (q_half > 0) | (enc != 0)
     B, D, q_half, enc = B[:, live], D[:, live], q_half[live], enc[live]
-    weight = np.maximum(q_half, 0.5 * np.abs(enc))
     total = np.abs(D) @ q_half
-    dc = D @ (0.5 * enc)
-    S = B.copy()  # A^k B
-    peak = np.max(np.abs(S) * weight, initial=0.0) + 1e-300
-    block = 1000
-    k = 0
-    while k < IMPULSE_MAX:
-        for _ in range(block):
-            H = C @ S
-            total = total + np.abs(H) @ q_half
-            dc = dc + H @ (0.5 * enc)
-            S = A @ S
-        k += block
-        size = np.max(np.abs(S) * weight, initial=0.0)
-        if not np.isfinite(size):
-            return np.full(C.shape[0], math.inf)
-        if size <= IMPULSE_TAIL * peak:
-            return np.abs(dc) + total
-        block = min(block * 2, 100_000)
-    return np.full(C.shape[0], math.inf)
+    lam, V = np.linalg.eig(A)
+    try:
+        W = np.linalg.inv(V)
+    except np.linalg.LinAlgError:
+        return np.full(C.shape[0], math.inf)
+    CV, WB = C @ V, W @ B
+    # a mode that does not decay counts only if the inputs reach the outputs through it (the old time-domain sum
+    # ignored an uncoupled one too)
+    weight = np.max(np.abs(CV), axis=0) * np.max(np.abs(WB), axis=1)
+    stuck = np.abs(lam) >= 1.0
+    if np.any(stuck & (weight > 1e-12 * max(float(np.max(weight)), 1e-300))):
+        return np.full(C.shape[0], math.inf)
+    keep = ~stuck
+    lam, CV, WB = lam[keep], CV[:, keep], WB[keep]
+    dc = D @ (0.5 * enc) + np.real(CV @ np.diag(1.0 / (1.0 - lam)) @ WB) @ (0.5 * enc)
+    mods = np.abs(lam)
+    # the rest of the sum from sample k on, per output, is at most sum_i |CV_oi| |lambda_i|^k / (1 - |lambda_i|)
+    # sum_j |WB_ij| q_j: summed until that is a 1e-9 share, then added (a slow mode's tail counted, not cut)
+    tail_w = np.abs(CV) * ((np.abs(WB) @ q_half) / np.maximum(1.0 - mods, 1e-300))[None, :]
+    k0, chunk = 0, 4096
+    while True:
+        ks = np.arange(k0, k0 + chunk)
+        Lk = lam[:, None] ** ks[None, :]  # (modes, samples)
+        H = np.real(np.einsum("on,nk,ni->kio", CV, Lk, WB))  # (samples, inputs, outputs)
+        total = total + np.einsum("kio,i->o", np.abs(H), q_half)
+        k0 += chunk
+        rest = tail_w @ (mods**k0)
+        if np.all(rest <= IMPULSE_TAIL * np.maximum(total, 1e-300)) or k0 >= IMPULSE_MAX:
+            return np.abs(dc) + total + rest
+        chunk = min(chunk * 2, 65536)
 
 
 @dataclass(frozen=True)
@@ -631,9 +625,10 @@ def _to_faces(th0: np.ndarray, v: np.ndarray, box: list[tuple[float, float]]) ->
     return [max(lo), min(hi)] if lo else []
 
 
-def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, settle_s: float = SETTLE_S,
-            run_check: bool = True, step_errors: StepErrors | None = None) -> Certificate:  # fmt: skip
-    """The sampled-data certificate of a design's quantised target loop.
+def _linearised(d: Derivation, box_run_s: float, settle_s: float, run_check: bool,
+                step_errors: StepErrors | None) -> tuple[Certificate, dict[str, Any]]:  # fmt: skip
+    """The certificate of the loop linearised about its operating point (the measured part), and the nominal run's
+    settled estimates, last state and columns (what the proof starts from).
 
     Parameters
     ----------
@@ -662,12 +657,6 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         If the spec has no [target].
     DesignError
         If the loop has no constant operating point or its nominal run diverges.
-
-    Examples
-    --------
-    >>> import adaptive_of as aof
-    >>> cert = aof.certify("pendulum")  # doctest: +SKIP
-    >>> print(cert.text())  # doctest: +SKIP
     """
     t_start = time.perf_counter()
     if not isinstance(d, Derivation):
@@ -697,7 +686,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         if box_rate != spec.target.rate_hz:
             design = replace(d.design, spec=replace(spec, target=replace(spec.target, rate_hz=box_rate)))
         try:
-            last, est_settled = _settled(design, lm, box_run_s, settle_s)
+            last, est_settled, run_cols = _settled(design, lm, box_run_s, settle_s)
         except DesignError:
             continue
         T_fp = 1.0 / box_rate  # the fixed point does not depend on the period; Newton at one that settles
@@ -841,7 +830,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
               + "; bounds: l1 norm of the full loop's linearised impulse response "
               "(marginal modes removed); "
               "drift: second-order update of the marginal modes on those bounds")  # fmt: skip
-    return Certificate(
+    cert = Certificate(
         spec.name, T0, max_period, max_period / T0, bounds, region,
         {"bounds": {nm: [a, b] for nm, (a, b) in zip(est_names, box, strict=True)},
          "rate_hz": box_rate,
@@ -851,6 +840,410 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float = BOX_RUN_S, set
         tuple(marginal_names), drift, method, time.perf_counter() - t_start, not reasons, "; ".join(reasons), details,
         tuple(notes),
     )  # fmt: skip
+    extras = {"settled": est_settled, "last": X0, "names": lm.names, "run": run_cols,
+              "box_rate": box_rate}  # fmt: skip
+    return cert, extras
+
+
+HORIZON_S = 3600.0  # the estimates' statement: at least an hour (the issue's; --horizon)
+BOX_RUN_SAMPLES = 4_000_000  # the nominal run is at most this many samples (about a second of the C loop)
+
+
+def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, settle_s: float = SETTLE_S,
+            run_check: bool = True, step_errors: StepErrors | None = None, prove: bool = True,
+            horizon_s: float = HORIZON_S, parameters: str = "true", search: bool = True,
+            budget_s: float = 60.0) -> Certificate:  # fmt: skip
+    """The sampled-data certificate of a design's quantised target loop.
+
+    Parameters
+    ----------
+    d : Derivation, Spec, str or Path
+        A derivation, or what :func:`adaptive_of.derive` accepts; the spec needs a [target].
+    box_run_s : float, optional
+        Seconds of the nominal C run whose settled estimates make the estimate boxes; default: the horizon, at
+        most :data:`BOX_RUN_SAMPLES` samples (an hour at 1 kHz, 100 s at 40 kHz).
+    settle_s : float
+        The estimates held from this time of that run on make the boxes (before: the error transient).
+    run_check : bool
+        Check the proof by runs: the C loop from the spec's initial state at the largest proven period (without
+        ``prove``: the linearised analysis' run grid, which then sets ``max_period_s``).
+    step_errors : StepErrors, optional
+        Bounds of the step's own errors (round-off, a fixed-point format) on its command and next states, beyond
+        the quantisers: every bound and the proof hold for every such error (see :class:`StepErrors`).
+    prove : bool
+        The interval proof (``proof``, :mod:`adaptive_of.studies.certificate_proof`); False: the linearised
+        analysis alone (seconds; what ``simulate``'s claim and ``prove-c``'s envelope use).
+    horizon_s : float
+        The horizon of the estimates' statement (and, through ``box_run_s``, a bound on the work).
+    parameters : str
+        ``true``: the proof at the spec's true plant parameters; ``declared``: over their declared bounds.
+    search : bool
+        Search the largest proven period (bisection on proofs); False: the spec's period alone (``max_period_s``
+        is then the spec's, when proven).
+    budget_s : float
+        Seconds the proof at the spec's period may take (each coordinate choice; the search's proofs take less).
+
+    Returns
+    -------
+    Certificate
+        ``max_period_s``, ``margin``, ``bounds``, ``marginal``, ``drift_per_hour``, ``proof``, ``claims``.
+
+    Raises
+    ------
+    SpecError
+        If the spec has no [target].
+    DesignError
+        If the loop cannot be certified (no operating point for the linearised analysis, a nominal run that
+        diverges, an unbounded reference).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> cert = aof.certify("pendulum")  # doctest: +SKIP
+    >>> print(cert.text())  # doctest: +SKIP
+    """
+    t_start = time.perf_counter()
+    if not isinstance(d, Derivation):
+        spec = as_spec(d)
+        if spec.target is None:
+            raise SpecError("certify needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
+        d = derive(spec)
+    spec = d.spec
+    if spec.target is None:
+        raise SpecError("certify needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
+    if not (isinstance(horizon_s, (int, float)) and math.isfinite(horizon_s) and horizon_s > 0):
+        raise ValueError(f"horizon_s must be a positive number of seconds, got {horizon_s!r}")
+    if parameters not in ("true", "declared"):
+        raise ValueError(f"parameters must be 'true' or 'declared', got {parameters!r}")
+    model = plants.get(spec.plant_class).model(spec)
+    if model.rate is not None or model.nu != model.n or model.n2 != model.n:
+        raise DesignError("certify: the loop map needs x1' = x2 and one command per position (this plant has "
+                          f"{model.n} positions, {model.n2} velocities, {model.nu} commands)")  # fmt: skip
+    errors = step_errors or StepErrors()
+    step = build_step(d.design)
+    errors.command_bounds(step.nu), errors.state_bounds(step.state_names)  # a bad bound: refused before any run
+    rate = float(spec.target.rate_hz)
+    run_s = box_run_s if box_run_s is not None else min(float(horizon_s), BOX_RUN_SAMPLES / rate)
+    settle = min(settle_s, 0.5 * run_s)
+    tracking = spec.reference.kind == "expression"
+    if tracking:
+        if not prove:
+            raise DesignError("certify needs a constant operating point; this loop has a clock state t (its "
+                              "reference is an input of the proof only: certify with the proof)")  # fmt: skip
+        base, extras = None, _expression_run(d, step, run_s, settle)
+    else:
+        base, extras = _linearised(d, run_s, settle, run_check and not prove, errors)
+    if not prove:
+        return base
+    from .certificate_proof import crossings, prove_design  # noqa: PLC0415 - the proof's module needs certify's types
+
+    start, settled, cols = _proof_start(extras, step, tracking)
+    beta = {f"theta_{k + 1}": cols[f"beta_{k + 1}"] for k in range(len(step.est_names)) if f"beta_{k + 1}" in cols}
+    # the estimates the loop takes (the C's own theta_hat + beta, clipped), against their declared bounds: a loop
+    # whose estimates cross them is refused before any proof
+    est_ranges = {}
+    for k, label in enumerate(step.est_names):
+        col = cols.get(f"est_{k + 1}")
+        if col is not None and len(col):
+            est_ranges[label.split("[")[0]] = (float(np.min(col)), float(np.max(col)))
+    refusals = crossings(d, est_ranges, f"in the nominal C loop's run from {settle:g} s to {run_s:g} s")
+    if refusals:
+        return _refused(d, step, base, refusals, time.perf_counter() - t_start, horizon_s)
+    dp = prove_design(
+        d, settled, start, beta, errors, horizon_s, parameters, cols=cols, search=search, budget_s=budget_s
+    )
+    dp = _size_estimates(d, dp, settled, start, beta, errors, horizon_s, parameters, cols, search)
+    return _assemble(d, step, base, extras, dp, refusals, run_check, horizon_s, time.perf_counter() - t_start,
+                     run_s, settle)  # fmt: skip
+
+
+SIZING_RUNS = 16  # the C loop from this many states of the proven set sizes the estimates' box ...
+SIZING_S = 600.0  # ... over this long (at most SIZING_SAMPLES samples in all)
+SIZING_SAMPLES = 10_000_000
+SIZING_ROUNDS = 2
+_SIZING_DEBUG = bool(os.environ.get("AOF_PROOF_DEBUG"))
+
+
+def _size_estimates(d: Derivation, dp: Any, settled: dict, start: np.ndarray, beta: dict, errors: StepErrors,
+                    horizon_s: float, parameters: str, cols: dict, search: bool = True) -> Any:  # fmt: skip
+    """The estimates' box, measured: the C loop run from states of the proven set (SIZING_RUNS for SIZING_S); an
+    estimate that leaves its box widens it by one and a half times its excursion, and the set is proven again (at
+    most SIZING_ROUNDS times). A marginal estimate's box is not proven to hold beyond the horizon; this makes the
+    box hold what the loop's own estimates do over the check's time."""
+    from .certificate_check import run_from_box  # noqa: PLC0415
+    from .certificate_proof import prove_design  # noqa: PLC0415
+
+    free = dp.held == ""
+    if not dp.at_spec.proven or not np.any(free):
+        return dp
+    rate = float(d.spec.target.rate_hz)
+    t_check = min(SIZING_S, float(horizon_s), SIZING_SAMPLES / (SIZING_RUNS * rate))
+    for k in range(SIZING_ROUNDS):
+        runs = run_from_box(dp, count=SIZING_RUNS, t_end=t_check, tail=0.0, seed=100 + k)
+        worst = np.max(runs.worst, axis=0)
+        over = np.array([worst[runs.names.index(e)] if e in runs.names else 0.0 for e in dp.lm.est_names])
+        grow = free & (over >= 1.0)
+        if not np.any(grow):
+            break
+        lo, hi = (np.array(v, float) for v in dp.at_spec.theta_box)
+        half = 0.5 * (hi - lo)
+        add = np.where(grow, 1.5 * (over - 1.0) * half + 0.05 * half, 0.0)
+        dp2 = prove_design(
+            d,
+            settled,
+            start,
+            beta,
+            errors,
+            horizon_s,
+            parameters,
+            theta_box=(lo - add, hi + add),
+            cols=cols,
+            search=search,
+        )
+        if _SIZING_DEBUG:
+            print(f"sizing round {k}: over {over}, widened by {add}: proven {dp2.at_spec.proven} {dp2.at_spec.why}")
+        if not dp2.at_spec.proven:
+            break
+        dp = dp2
+    return dp
+
+
+def _expression_run(d: Derivation, step: Step, run_s: float, settle: float) -> dict[str, Any]:
+    """The nominal C run of a loop that tracks r1(t): its settled columns (no operating point to linearise at)."""
+    traj = run_mode(d.design, "c", run_s)
+    if traj.stats is not None and traj.stats.diverged:
+        raise DesignError(f"certify: the nominal C loop diverges within {run_s:g} s; nothing to certify")
+    cols = traj.columns
+    keep = cols["t"] >= settle
+    return {"run": {k: np.asarray(v)[keep] for k, v in cols.items()}, "box_rate": d.spec.target.rate_hz}
+
+
+def _proof_start(extras: dict[str, Any], step: Step, tracking: bool) -> tuple[np.ndarray, dict, dict]:
+    """The proof's first guess of the fixed point (error coordinates), the settled estimates, the settled columns."""
+    cols = extras["run"]
+    n = step.ny
+    cpu = step.counts_per_unit
+    adapted = set(step.state_names) & {k for k in step.state_names if k.startswith("theta_hat")}
+    settled = {s: np.asarray(cols[state_column(s)]) for s in step.state_names if state_column(s) in cols}
+    other = [s for s in step.state_names if s not in adapted and s != "t"]
+    if tracking:
+        pos = [(cols[_col(cols, "x1", i, n)][-1] - cols[_col(cols, "r1", i, n)][-1]) * cpu for i in range(n)]
+        vel = [cols[_col(cols, "x2", i, n)][-1] - cols[_col(cols, "r2", i, n)][-1] for i in range(n)]
+        start = np.array([*pos, *vel, *[float(settled[s][-1]) for s in other]])
+    else:
+        names = list(extras["names"])
+        last = extras["last"]
+        start = np.array([last[names.index(f"pos_{i + 1}")] for i in range(n)]
+                         + [last[names.index(f"x2_{i + 1}")] for i in range(n)]
+                         + [last[names.index(s)] for s in other])  # fmt: skip
+    return start, settled, cols
+
+
+def _proof_dict(dp: Any, step: Step, horizon_s: float) -> dict[str, Any]:
+    """The ``proof`` section of the certificate (see docs/guide/certify.md)."""
+    lm, a = dp.lm, dp.at_spec
+    cpu = step.counts_per_unit
+    unit = dp.lm.d.spec.target.position_unit
+    box, counts = {}, {}
+    if a.proven:
+        for k, name in enumerate(lm.names):
+            lo, hi = float(a.state_hull[0][k]), float(a.state_hull[1][k])
+            if name.startswith("pos_"):
+                counts[name] = [lo, hi]
+                label = name.replace("pos_", "x1_") + ("" if lm.kind == "absolute" else " - r1")
+                box[f"{label} [{unit}]"] = [lo / cpu, hi / cpu]
+            elif name.startswith("x2_"):
+                box[f"{name}{' - r2' if lm.kind == 'expression' else ''} [{unit}/s]"] = [lo, hi]
+            else:
+                box[name] = [lo, hi]
+        for k, name in enumerate(lm.est_names):
+            box[name] = [float(a.theta_box[0][k]), float(a.theta_box[1][k])]
+    estimates = {}
+    for k, name in enumerate(lm.est_names):
+        held = dp.held[k]
+        estimates[name] = {
+            "start": [float(dp.theta_start[0][k]), float(dp.theta_start[1][k])],
+            "bound": [float(a.theta_box[0][k]), float(a.theta_box[1][k])],
+            "increment_per_sample": float(a.increment[k]) if a.proven else math.inf,
+            "kept_by": {"projection": "the projection (the C clamps it)", "sigma": "the sigma modification"}.get(
+                held, "the horizon (a marginal estimate: its increment per sample, summed)"
+            )
+            if held and a.proven
+            else "the horizon (its increment per sample, summed)",
+        }
+    periods = [{"period_s": p.T, "proven": p.proven, "seconds": p.seconds, "boxes": p.boxes, "why": p.why}
+               for p in (a, *dp.searched)]  # fmt: skip
+    p_box = {nm: [float(lm.inputs.lo[j]), float(lm.inputs.hi[j])] for nm, j in
+             zip(lm.p_names, lm.inputs.index("p"), strict=True)}  # fmt: skip
+    return {
+        "method": "the one-period map of the generated step (its CasADi instructions, the saturation and projection "
+        "included) and the plant's order-4 Taylor flow plus a Lagrange remainder on a Picard box, in the "
+        "loop's error coordinates; the quantisers, the step's own errors, the flush of tiny states, the "
+        "plant parameters and the reference as bounded inputs; a set proven invariant by mean-value forms "
+        "over sub-boxes in the frozen loop's block-modal coordinates (intervals and discs), the centre "
+        "following the estimates' equilibria, in outward-rounded interval arithmetic",
+        "proven": a.proven,
+        "why": a.why,
+        "period_s": a.T,
+        "box": box,
+        "box_counts": counts,
+        "estimates": estimates,
+        "estimate_in_use": {
+            lbl: [float(x), float(y)] for lbl, x, y in zip(step.est_names, a.est_hull[0], a.est_hull[1], strict=False)
+        }
+        if a.proven
+        else {},
+        "command": [float(np.min(a.u_hull[0])), float(np.max(a.u_hull[1]))] if a.proven else [],
+        "horizon_s": dp.horizon_s,
+        "horizon_requested_s": float(horizon_s),
+        "horizon_met": bool(dp.horizon_s >= horizon_s),
+        "periods_proven": periods,
+        "max_period_s": dp.max_period_s,
+        "linear_limit_s": dp.linear_limit_s,
+        "set": {
+            "centre": {nm: float(v) for nm, v in zip(lm.names, a.centre, strict=True)},
+            "real_coordinates": int(a.n_real),
+            "discs": int(a.n_disc),
+            "radii": [float(r) for r in a.r],
+            "spectral_radius": a.spectral_radius,
+            "boxes": a.boxes,
+            "rounds": a.rounds,
+        },
+        "inputs": {
+            "q_enc_counts": [0.0, 1.0],
+            "q_dac_codes": [-0.5, 0.5],
+            "step_errors": {
+                nm: [float(lm.inputs.lo[j]), float(lm.inputs.hi[j])]
+                for j, nm in enumerate(lm.inputs.names)
+                if nm.startswith("e_")
+            },
+            "plant_parameters": p_box,
+            "parameters_from": dict(lm.p_why),
+            "reference": {k: list(v) for k, v in lm.w_ranges.items()},
+        },  # fmt: skip
+        "checked_by": dp.checked_by,
+        "seconds": dp.seconds,
+    }
+
+
+def _assemble(d: Derivation, step: Step, base: Certificate | None, extras: dict[str, Any], dp: Any,
+              refusals: list[str], run_check: bool, horizon_s: float, seconds: float, run_s: float,
+              settle: float) -> Certificate:  # fmt: skip
+    """The certificate from the linearised part (None for a tracked r1(t)) and the proof."""
+    spec = d.spec
+    T0 = step.dt
+    proof = _proof_dict(dp, step, horizon_s)
+    a = dp.at_spec
+    reasons = []
+    if not a.proven:
+        reasons.append(f"the invariance proof fails at the spec's period ({a.why})")
+    reasons += refusals
+    max_period = dp.max_period_s
+    runs = None
+    if run_check and max_period > 0:
+        runs = _run_at(d, dp, max_period)
+    claims = {
+        "max_period_s": "proven" if a.proven else "measured",
+        "margin": "proven" if a.proven else "measured",
+        "proof.box": "proven" if a.proven else "measured",
+        "proof.horizon_s": "proven" if a.proven else "measured",
+        f"estimates within their box for {horizon_s:g} s": "proven" if proof["horizon_met"] else "measured",
+    }
+    if base is not None:
+        claims.update({"bounds": "measured", "estimate_box": "measured", "marginal": "measured",
+                       "drift_per_hour": "measured"})  # fmt: skip
+        reasons += [r for r in base.reason.split("; ") if r and "exceeds the certified" not in r
+                    and "does not settle at its own period" not in r]  # fmt: skip
+        details = dict(base.details)
+        details["run_check"] = runs
+        details["linearised_max_period_s"] = base.max_period_s
+        return replace(base, max_period_s=max_period, margin=max_period / T0, passed=not reasons,
+                       reason="; ".join(reasons), seconds=seconds, details=details, proof=proof, claims=claims,
+                       method=base.method + "; max_period_s: bisection on the interval proof (see proof)",
+                       proven_sets=dp)  # fmt: skip
+    # r1(t): the bounds and the estimates' figures come from the proof itself
+    claims.update({"bounds": "proven" if a.proven else "measured", "estimate_box": "proven" if a.proven else
+                   "measured", "marginal": "proven", "drift_per_hour": "proven" if proof["horizon_met"] else
+                   "measured"})  # fmt: skip
+    counts = proof["box_counts"]
+    vel = [v for k, v in proof["box"].items() if k.startswith("x2_")]
+    u = proof["command"]
+    bounds = {
+        "position_counts": max((max(abs(lo), abs(hi)) for lo, hi in counts.values()), default=math.inf),
+        "velocity": max((max(abs(lo), abs(hi)) for lo, hi in vel), default=math.inf),
+        "command": max(abs(u[0]), abs(u[1])) if u else math.inf,
+    }
+    free = [nm for nm, e in proof["estimates"].items() if "horizon" in e["kept_by"]]
+    drift = {nm: proof["estimates"][nm]["increment_per_sample"] * 3600.0 / T0 for nm in free}
+    region = {
+        "kind": "proven: the set of proof.box is invariant for every reference value and derivative in their ranges, "
+        "every quantisation error and every estimate in its box (the error is the position less r1)",
+        "operating_point": proof["set"]["centre"],
+        "velocity_unit": f"{spec.target.position_unit}/s",
+        "command_unit": "u (the plant's unit)",
+    }
+    n = step.ny
+    details = {"run_check": runs, "u_operating": [0.0] * step.nu, "x2_operating": [0.0] * n,
+               "step_errors": extras.get("step_errors", {})}  # fmt: skip
+    est_box = {
+        "bounds": {nm: e["bound"] for nm, e in proof["estimates"].items()},
+        "rate_hz": spec.target.rate_hz,
+        "from": f"theta_hat held by the nominal quantised C loop from {settle:g} s to {run_s:g} s, widened",
+    }
+    return Certificate(spec.name, T0, max_period, max_period / T0, bounds, region, est_box, tuple(free), drift,
+                       "the interval proof (see proof)", seconds, not reasons, "; ".join(reasons), details, (), proof,
+                       claims, dp)  # fmt: skip
+
+
+def _refused(d: Derivation, step: Step, base: Certificate | None, refusals: list[str], seconds: float,
+             horizon_s: float) -> Certificate:  # fmt: skip
+    """The certificate of a loop whose estimates cross their declared bounds: not certified, no proof run."""
+    proof = {"method": "not run: the estimates cross their declared bounds", "proven": False, "why": refusals[0],
+             "period_s": step.dt, "box": {}, "box_counts": {}, "estimates": {}, "horizon_s": 0.0,
+             "horizon_requested_s": float(horizon_s), "horizon_met": False, "periods_proven": [], "max_period_s": 0.0,
+             "linear_limit_s": math.nan, "checked_by": {"evaluator": "none (no proof)"}, "seconds": 0.0}  # fmt: skip
+    claims = {"proof.box": "measured", "max_period_s": "measured"}
+    if base is not None:
+        return replace(base, passed=False, reason="; ".join(refusals), seconds=seconds, proof=proof, claims=claims)
+    return Certificate(d.spec.name, step.dt, 0.0, 0.0, {"position_counts": math.inf, "velocity": math.inf,
+                       "command": math.inf}, {"kind": "refused", "operating_point": {}}, {"bounds": {}}, (), {},
+                       "refused", seconds, False, "; ".join(refusals), {}, (), proof, claims)  # fmt: skip
+
+
+def _run_at(d: Derivation, dp: Any, period_s: float) -> dict[str, Any]:
+    """The check of the proof by a run: the C loop from the spec's initial state at ``period_s`` for RUN_S s, its
+    error over the last tenth against the proven box (a run that enters the box stays in it)."""
+    spec = d.spec
+    design = replace(d.design, spec=replace(spec, target=replace(spec.target, rate_hz=1.0 / period_s)))
+    traj = run_mode(design, "c", RUN_S)
+    cols = traj.columns
+    if traj.stats is not None and traj.stats.diverged:
+        return {
+            "period_s": period_s,
+            "run_s": RUN_S,
+            "settles": False,
+            "why": f"diverges at {traj.stats.diverged_at:g} s",
+        }
+    t = cols["t"]
+    late = t >= 0.9 * t[-1]
+    step = dp.lm.step
+    n = step.ny
+    worst = 0.0
+    for i in range(n):
+        x1 = cols[_col(cols, "x1", i, n)] * step.counts_per_unit
+        if "r1" in cols or f"r1_{i + 1}" in cols:
+            x1 = x1 - cols[_col(cols, "r1", i, n)] * step.counts_per_unit
+        worst = max(worst, float(np.max(np.abs(x1[late] - dp.at_spec.centre[i]))))
+    return {
+        "period_s": period_s,
+        "run_s": RUN_S,
+        "settles": bool(np.isfinite(worst)),
+        "late_position_error_counts": worst,
+    }
+
+
+def _col(cols: dict[str, np.ndarray], name: str, i: int, n: int) -> str:
+    return name if n == 1 else f"{name}_{i + 1}"
 
 
 __all__ = ["Certificate", "LoopMap", "StepErrors", "certify", "loop_map"]

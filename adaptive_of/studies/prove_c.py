@@ -378,7 +378,7 @@ def envelope(d: Derivation | Spec | str | Path, horizon_s: float | None = None) 
         speeds.append(f"x2_{i + 1}")
     notes = []
     try:
-        cert = certify(d, run_check=False)  # the box and the state bounds: the period's run check is not needed
+        cert = certify(d, run_check=False, prove=False)  # the box and the state bounds (the linearised part)
     except DesignError as exc:
         notes.append(f"no certificate ({exc})")
     else:

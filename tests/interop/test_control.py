@@ -89,7 +89,7 @@ def test_linearised_closed_loop_has_the_certificates_eigenvalues(name):
     control.linearize's finite differences split by ~6e-4, so (b) leaves it out.)
     """
     d = aof.derive(name)
-    cert = aof.certify(d, run_check=False)  # the operating point alone
+    cert = aof.certify(d, run_check=False, prove=False)  # the operating point alone
     op = cert.region["operating_point"]
     lm = loop_map(d)
     T0 = lm.step.dt

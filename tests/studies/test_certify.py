@@ -1,4 +1,7 @@
-"""The sampled-data certificate, checked against the quantised C loop it certifies: sound and not vacuous."""
+"""The certificate's linearised part (the measured claims: bounds, estimate box, drift), checked against the C loop.
+
+The interval proof (max_period_s, the proven box) has its own checks in test_certify_proof.py; here the
+certificate is made without it (``prove=False``), as simulate, run and prove-c use it."""
 
 import json
 import math
@@ -19,6 +22,7 @@ from ..conftest import SCOPE_BUILTINS, spec_text
 #: Every built-in with a [target] that certify takes (attitude_ratefree's loop has more positions than velocities).
 TARGETS = ("pendulum", "pendulum_eq", "cmg_rotor", "cmg_rotor_robust", "mass_spring_damper", *SCOPE_BUILTINS)
 DECLINED = {"attitude_ratefree"}
+TRACKED = {"scalar_tracking"}  # r1(t): certified by the proof alone (test_certify_proof.py)
 # Position bounds above the allowed 10 x measured (600 s run from the spec's initial state, after 60 s), kept as
 # strict expected failures so that a sharper argument shows: pendulum 10.16 counts, pendulum_eq 11.13, both
 # measured 1.002 (allowed 10.02). The line is contested: from another initial state the same loop settles 5 counts
@@ -36,7 +40,7 @@ def certs(derivations):
 
     def get(name: str):
         if name not in cache:
-            cache[name] = certify(derivations[name])
+            cache[name] = certify(derivations[name], prove=False)
         return cache[name]
 
     return get
@@ -77,28 +81,15 @@ def errors(t: aof.Trajectory, cert, since: float) -> dict[str, float]:
     return out
 
 
-def converges(d, period_s: float, t_end: float = 200.0) -> bool:
-    """The C loop of ``d`` with only its period changed settles: no divergence, and over the last tenth of
-    the run the velocity error within 1 % of the reference speed (tracking) or every position within 10
-    counts (stabilisation). The derivation does not depend on the rate, so only the target is replaced."""
-    spec = d.spec
-    design = replace(d.design, spec=replace(spec, target=replace(spec.target, rate_hz=1.0 / period_s)))
-    t = runs.simulate(design, "c", t_end)
-    axes = [""] if "x1" in t.columns else sorted(c[2:] for c in t.columns if re.fullmatch(r"x1_\d+", c))
-    if t.stats.diverged or not all(np.all(np.isfinite(t["x1" + a])) for a in axes):
-        return False
-    m = t["t"] >= 0.9 * t_end
-    if "r1" in t:
-        return bool(np.max(np.abs(t["x2"][m] - t["r2"][m])) <= 0.01 * spec.reference.omega)
-    return all(np.max(np.abs(t["x1" + a][m] * t.counts_per_unit)) <= 10.0 for a in axes)
-
-
 def test_every_built_in_with_a_target_is_certified_here_or_declined_with_its_reason(cli):
     with_target = {n for n in builtin_names() if aof.load_spec(n).target is not None}
-    assert with_target == set(TARGETS) | DECLINED
+    assert with_target == set(TARGETS) | DECLINED | TRACKED
     for name in DECLINED:
         rc, _, err = cli("certify", name)
         assert rc == 1 and "the loop map needs" in err and len(err.strip().splitlines()) == 1, err
+    for name in TRACKED:  # r1(t): no operating point to linearise at; the proof takes the reference as an input
+        with pytest.raises(aof.DesignError, match="clock state t"):
+            certify(name, prove=False)
 
 
 def test_a_rate_edited_in_the_text_is_the_rate_the_loop_runs(derivations):
@@ -112,21 +103,18 @@ def test_a_rate_edited_in_the_text_is_the_rate_the_loop_runs(derivations):
     assert np.array_equal(again["x2"], t["x2"])
 
 
-def test_json_keys_and_exit_codes(cli, tmp_path):
-    rc, out, err = cli("certify", "cmg_rotor", "--json", "--out", str(tmp_path / "c"))
-    assert rc == 0, err
-    data = json.loads(out)
-    assert KEYS <= set(data)
+def test_json_keys_and_exit_codes(cli, tmp_path, certs):
+    data = certs("cmg_rotor").as_dict()
+    assert KEYS <= set(data) and "proof" not in data  # without the proof
     assert set(data["bounds"]) == {"position_counts", "velocity", "command"}
     assert data["margin"] == pytest.approx(data["max_period_s"] / data["period_s"])
     assert data["marginal"] and set(data["drift_per_hour"]) == set(data["marginal"])
-    assert json.loads((tmp_path / "c" / "certificate.json").read_text())["max_period_s"] == data["max_period_s"]
     rc, out, err = cli("certify", "scalar_stabilization")
     assert rc == 2 and "[target]" in err and "Traceback" not in err
-    slow = tmp_path / "slow.toml"
-    slow.write_text(re.sub(r"(?m)^rate_hz\s*=.*$", "rate_hz = 8.0", spec_text("cmg_rotor")))
+    slow = tmp_path / "slow.toml"  # beyond the pendulum's linearised limit (0.05 s): no box is proven there
+    slow.write_text(re.sub(r"(?m)^rate_hz\s*=.*$", "rate_hz = 15.0", spec_text("pendulum")))
     rc, out, err = cli("certify", str(slow))
-    assert rc == 1 and "exceeds the certified" in err and len(err.strip().splitlines()) == 1
+    assert rc == 1 and "invariance proof fails" in err and len(err.strip().splitlines()) == 1
 
 
 @pytest.fixture(scope="module")
@@ -202,28 +190,6 @@ def test_the_box_holds_the_estimates_of_a_two_hour_run(name, certs):
         assert lo <= v.min() and v.max() <= hi, (est, v.min(), v.max(), lo, hi)
 
 
-@pytest.mark.parametrize("name", TARGETS)
-def test_the_loop_converges_at_0_9_max_period_and_stops_within_3_max_period(name, certs, derivations):
-    d, t_max = derivations[name], certs(name).max_period_s
-    assert converges(d, 0.9 * t_max)
-    # the measured loss of convergence: the first period above max_period_s, on a geometric grid of ratio 1.05,
-    # at which the loop does not converge. Convergence is not monotone in the period (mass_spring_damper fails at
-    # 1.0 x its linearised limit, converges at 1.005 x, fails in bursts near 1.05 x and converges at 10 Hz and
-    # below): a coarser grid can only find a later failure, so the check below is not made easier by it.
-    # It must come before 3 max: max_period_s >= 1/3 of it.
-    lo, hi = t_max, None
-    while lo < 3.0 * t_max:
-        nxt = min(lo * 1.05, 3.0 * t_max)
-        if not converges(d, nxt):
-            hi = nxt
-            break
-        lo = nxt
-    assert hi is not None, "the loop still converges at every period up to 3 x max_period_s"
-    print(f"\n{name}: max_period_s {t_max:.5g}, loss of convergence in ({lo:.5g}, {hi:.5g}] s = "
-          f"({lo / t_max:.4f}, {hi / t_max:.4f}] x max_period_s")  # fmt: skip
-    assert t_max >= hi / 3.0
-
-
 def test_the_unmodified_rotor_names_its_marginal_estimates(certs):
     cert = certs("cmg_rotor")
     assert set(cert.marginal) >= {"theta_hat_3"}  # the friction estimate f/b: constant speed does not excite it
@@ -273,7 +239,7 @@ def test_the_linear_limit_is_where_the_frozen_loop_loses_stability(name, certs, 
 
 def test_a_dac_too_coarse_for_the_task_says_so(certs):
     coarse = aof.parse_spec(spec_text("pendulum", {"dac_max = 2047": "dac_max = 15"}), "coarse.toml")
-    cert = aof.certify(coarse)
+    cert = aof.certify(coarse, prove=False)
     fine = certs("pendulum")
     assert any("DAC is too coarse" in n for n in cert.notes) and not fine.notes
     assert cert.bounds["position_counts"] > fine.bounds["position_counts"]
@@ -305,51 +271,37 @@ def test_a_run_beyond_a_certified_bound_fails_its_claim(certs, derivations):
     assert "certified bounds" in aof.verdict(s)
 
 
-@pytest.mark.parametrize("name", TARGETS)
-def test_the_run_check_period_it_stops_at_is_one_where_the_loop_does_not_converge(name, certs, derivations):
-    """The certified period is the linear limit or the grid period below the run check's first failure; that
-    failure is confirmed here by the test's own convergence criterion (an absolute 10 counts, not the certificate's
-    distance from its operating point)."""
-    cert = certs(name)
-    rc = cert.details["run_check"]
-    assert rc["periods_run"][0] == cert.period_s and cert.max_period_s in rc["periods_run"]
-    if rc["first_failure"] is None:
-        assert cert.max_period_s == cert.details["linear_max_period_s"]
-        return
-    failed = rc["first_failure"]["period_s"]
-    assert cert.max_period_s == max(T for T in rc["periods_run"] if T < failed)
-    assert not converges(derivations[name], failed)
-
-
 def test_step_errors_widen_the_bounds_and_a_bad_one_is_refused_naming_it(derivations):
     """A bound of the step's own errors (round-off, fixed point) is one more input of the map: a command error of a
     whole DAC code adds about twice the DAC's own half code to the response; a state the step lacks is refused."""
     d = derivations["pendulum"]
-    base = certify(d, run_check=False)
-    wide = certify(d, run_check=False, step_errors=aof.StepErrors(command=(0.5,), source="test"))
+    base = certify(d, run_check=False, prove=False)
+    wide = certify(d, run_check=False, prove=False, step_errors=aof.StepErrors(command=(0.5,), source="test"))
     assert wide.bounds["position_counts"] > 1.5 * base.bounds["position_counts"]
     assert wide.details["step_errors"]["command"] == [0.5]
     for bad, what in ((aof.StepErrors(states={"q": 1.0}), "'q'"), (aof.StepErrors(command=(1.0, 2.0)), "2 bounds"),
                       (aof.StepErrors(command=(-1.0,)), "finite bound")):  # fmt: skip
         with pytest.raises(ValueError, match=what):
-            certify(d, run_check=False, step_errors=bad)
+            certify(d, run_check=False, prove=False, step_errors=bad)
 
 
 def test_an_input_that_cannot_move_does_not_hold_the_impulse_sum_open(monkeypatch):
     """The impulse-response bound against its closed form q/(1 - a) for a scalar loop, with a second input of zero
     half-width that drives only a mode too slow to decay within the sum's budget (a sigma modification's): the bound
-    stays the closed form (before, such a column made every bound infinite); the same input with a width counts."""
+    stays the closed form (before, such a column made every bound infinite); the same input with a width counts,
+    its tail beyond the budget too (q2/(1 - slow))."""
     from adaptive_of.studies import certify as module  # noqa: PLC0415 - internal under test
     from adaptive_of.studies.certify import _impulse_bounds  # noqa: PLC0415
 
     monkeypatch.setattr(module, "IMPULSE_MAX", 20_000)  # the budget, small so that the test is fast
-    a, slow, q = 0.5, 1.0 - 1e-5, 0.25
+    a, slow, q, q2 = 0.5, 1.0 - 1e-5, 0.25, 1e-3
     A = np.diag([a, slow])
     B = np.eye(2)
     C = np.array([[1.0, 0.0]])
     D = np.zeros((1, 2))
     r = _impulse_bounds(A, B, C, D, np.array([q, 0.0]), np.zeros(2))
     assert r[0] == pytest.approx(q / (1.0 - a), rel=1e-9)
-    # the slow input with a width, seen by the output: its sum does not end within the budget, so no bound
-    r_slow = _impulse_bounds(A, B, np.array([[1.0, 1.0]]), D, np.array([q, 1e-3]), np.zeros(2))
-    assert math.isinf(r_slow[0])
+    # the slow input with a width, seen by the output: its whole sum counts, the tail past the budget included
+    r_slow = _impulse_bounds(A, B, np.array([[1.0, 1.0]]), D, np.array([q, q2]), np.zeros(2))
+    assert r_slow[0] == pytest.approx(q / (1.0 - a) + q2 / (1.0 - slow), rel=1e-6)
+    assert r_slow[0] >= q / (1.0 - a) + q2 / (1.0 - slow)  # sound: never below the closed form

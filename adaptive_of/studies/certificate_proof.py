@@ -1,0 +1,1005 @@
+"""The certificate's proof: a box of the sampled, quantised loop's error state, proven invariant in intervals.
+
+The one-period map is built symbolically from what the C runs, in the loop's error coordinates
+(:class:`LoopModel`): the generated controller step (:func:`~adaptive_of.codegen.step.build_step`:
+the position error formed in integer counts, forward Euler, the saturation, the projection's
+clamp), the quantisers and the step's own errors as bounded inputs (the floor encoder's
+``q_enc`` in [0, 1] count, the rounding DAC's ``q_dac`` in [-1/2, 1/2] code,
+:class:`~adaptive_of.studies.certify.StepErrors` on the command and the next states, the C's
+flush of tiny states), every true plant parameter in its declared range, a tracked reference as
+a bounded exogenous input (its value and derivatives in their ranges over the horizon, the
+next sample's by Taylor's theorem), and the plant over one period by its order-K Taylor
+polynomial plus a rigorous remainder on a Picard box (:class:`~adaptive_of.proof.flow.TaylorFlow`;
+not RK4).
+
+The set proven invariant (:func:`prove_at`): about the map's fixed point ``c`` at the mean
+quantisation error, in the real modal coordinates of the frozen-estimate Jacobian ``A`` there
+(an interval per real eigenvalue, a disc per complex pair), the centre following the estimates
+and the parameters to first order (``c + V_th (theta - theta0) + C_p (p - p0)``, the
+equilibria's own motion). The estimates are interval parameters cut into cells (a marginal
+estimate: the proof holds for every estimate in the box, and the estimates' increment per
+sample is bounded over it: the horizon) or coordinates of the set themselves (a projection
+clamps them, a sigma modification pulls them back: proven indefinitely).
+:mod:`adaptive_of.proof.invariance` does the interval work.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from .. import plants
+from ..codegen.step import FLUSH, Step, build_step
+from ..core.errors import DesignError
+from ..pipeline.steps import Derivation
+from ..proof.coordinates import modal_blocks
+from ..proof.elementary import up
+from ..proof.enclosure import Box, Program, enclose
+from ..proof.flow import TaylorFlow
+from ..proof.invariance import InvariantMap, Proof, prove
+from ..sim.schema import state_column
+from .step_errors import StepErrors
+
+TAYLOR_ORDER = 4
+#: The proof succeeds when every normalised image is below this (the inverse of V is enclosed within a relative
+#: 1e-12 or so, which the margin covers; see _inverse_error).
+INSIDE = 1.0 - 1e-9
+START = 1.25  # the first set: this many times the linear loop's smallest invariant one (a margin for the nonlinearity)
+R_MAX_FACTOR = 1.0e4  # a radius may grow to this many times its linear start before the proof gives up
+REFERENCE_NAMES = ("r1", "r2", "r3", "r4")
+#: The estimates' coordinates theta_hat + beta (True) or the states theta_hat (False). Measured: theta_hat + beta
+#: makes the estimates' motion part of the error's (a fast coupling): the pendulum's horizon fell from 0.4 to
+#: 0.06 s and the rotor's loop about the moving equilibrium stopped contracting; so the states.
+TILDE = False
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """The bounded inputs of the map, in the order of the vector ``u``: name, range, may the prover cut it."""
+
+    names: tuple[str, ...]
+    lo: np.ndarray
+    hi: np.ndarray
+    cut: tuple[bool, ...]
+
+    def index(self, prefix: str) -> list[int]:
+        return [i for i, n in enumerate(self.names) if n.split("[")[0] == prefix]
+
+    @property
+    def mid(self) -> np.ndarray:
+        return 0.5 * (self.lo + self.hi)
+
+
+@dataclass(frozen=True, eq=False)
+class LoopModel:
+    """The loop of one design as the proof sees it: error state, estimates, bounded inputs, the map per period.
+
+    ``kind``: ``absolute`` (a set-point: the position in counts, the velocity), ``tracked`` (a velocity
+    reference met through the integer error: the position error in counts, the velocity) or ``expression``
+    (r1(t): the position error in counts and the velocity error, the reference values inputs).
+    """
+
+    d: Derivation
+    step: Step
+    kind: str
+    names: tuple[str, ...]  # the error state: pos_i (counts), v_i (x2 or x2 - r2), the other controller states
+    est_names: tuple[str, ...]  # the estimates' states (theta_hat_i) in the step's order
+    inputs: Inputs
+    p_names: tuple[str, ...]
+    p0: np.ndarray
+    p_why: dict[str, str]
+    w_ranges: dict[str, tuple[float, float]]
+    flow: TaylorFlow
+    _parts: dict[str, Any] = field(repr=False)
+
+    @property
+    def n(self) -> int:
+        return self.step.ny
+
+    @property
+    def tilde(self) -> bool:
+        """The estimates' coordinates are ``theta_hat + beta`` at the true position (the estimates in use, slow),
+        not the states theta_hat (which follow beta's fast motion with the error)."""
+        return TILDE and self._parts.get("beta") is not None
+
+    def beta(self, xe: ca.SX, u: ca.SX) -> ca.SX:
+        """The I&I terms beta_i at the true position (no quantisation), one per estimate."""
+        return self._parts["beta"](xe, u)
+
+    def function(self, T: float) -> ca.Function:
+        """``F(xe, th, u) -> (xe_next, th_next, u_plant, x_plant, est)`` at period ``T``; ``th`` is the estimates'
+        coordinate (:attr:`tilde`)."""
+        F = self.raw_function(T)
+        if not self.tilde:
+            return F
+        P = self._parts
+        xe, th, u = P["xe"], P["th"], P["u"]
+        state = th - self.beta(xe, u)
+        xn, thn, u_pl, x_pl, est = F(xe, state, u)
+        return ca.Function("loop", [xe, th, u], [xn, thn + self.beta(xn, u), u_pl, x_pl, est],
+                           ["xe", "th", "u"], ["xe_next", "th_next", "u_plant", "x_plant", "est"])  # fmt: skip
+
+    def raw_function(self, T: float) -> ca.Function:
+        """``F(xe, th, u) -> (xe_next, th_next, u_plant, x_plant, est)`` at period ``T``, ``th`` the states."""
+        P = self._parts
+        step, n, nu, cpu = self.step, self.n, self.step.nu, self.step.counts_per_unit
+        xe, th, u = P["xe"], P["th"], P["u"]
+        pos, v = xe[:n], xe[n : 2 * n]
+        ui = self.inputs.index
+        qe, qd = u[ui("q_enc")], u[ui("q_dac")]
+        ec, ex = u[ui("e_cmd")], u[ui("e_state")]
+        p = u[ui("p")] if self.p_names else ca.SX.zeros(0, 1)
+        R = u[ui("R")]
+        xc = [None] * step.nx
+        other = [j for j, s in enumerate(step.state_names) if s not in self.est_names and s != "t"]
+        est_j = [step.state_names.index(s) for s in self.est_names]
+        for k, j in enumerate(other):
+            xc[j] = xe[2 * n + k]
+        for k, j in enumerate(est_j):
+            xc[j] = th[k]
+        if "t" in step.state_names:
+            xc[step.state_names.index("t")] = ca.SX(0.0)  # the reference is an input: the clock is not read
+        xc = ca.vertcat(*xc)
+        scale = T / step.dt
+        if self.kind == "expression":
+            w = {k: u[ui(k)] for k in ("r1", "r2", "r3", "r4", "rho_a", "rho_b")}
+            r1, r2 = w["r1"], w["r2"]
+            y = pos + r1 * cpu - qe
+            out = step.function(y, xc, ca.vertcat(*[w[k] for k in REFERENCE_NAMES if k in P["ref_used"]]))
+            x_plant = ca.vertcat(pos / cpu + r1, v + r2)
+        else:
+            y = pos - qe
+            out = step.function(y, xc)
+            x_plant = ca.vertcat(pos / cpu, v)
+        u_sat, dxc, est, dr1, lo, hi = out[1], out[2], out[3], out[5], out[6], out[7]
+        u_plant = (u_sat + ec + qd) * step.u_per_dac
+        nxt = xc + dxc * scale
+        if step.clamped:
+            nxt = ca.fmin(ca.fmax(nxt, lo), hi)
+        nxt = nxt + ex
+        poly = self.flow.polynomial(x_plant, ca.vertcat(u_plant, p), T) + R
+        if self.kind == "expression":
+            h = T
+            r1_next = r1 + h * r2 + (h * h / 2.0) * w["r3"] + (h**3 / 6.0) * w["rho_a"]
+            r2_next = r2 + h * w["r3"] + (h * h / 2.0) * w["rho_b"]
+            pos_next = (poly[:n] - r1_next) * cpu
+            v_next = poly[n:] - r2_next
+        elif self.kind == "tracked":
+            pos_next = pos + (poly[:n] - x_plant[:n]) * cpu - dr1 * scale
+            v_next = poly[n:]
+        else:
+            pos_next = poly[:n] * cpu
+            v_next = poly[n:]
+        xe_next = ca.vertcat(pos_next, v_next, *[nxt[j] for j in other])
+        th_next = ca.vertcat(*[nxt[j] for j in est_j]) if est_j else ca.SX.zeros(0, 1)
+        del nu
+        return ca.Function("loop", [xe, th, u], [xe_next, th_next, u_plant, x_plant, est],
+                           ["xe", "th", "u"], ["xe_next", "th_next", "u_plant", "x_plant", "est"])  # fmt: skip
+
+
+def loop_model(d: Derivation, step_errors: Any = None, horizon_s: float = 3600.0,
+               parameters: str = "declared") -> LoopModel:  # fmt: skip
+    """The :class:`LoopModel` of ``d`` (``step_errors``: a StepErrors; ``parameters``: ``declared`` ranges or
+    ``true`` values).
+
+    Raises
+    ------
+    DesignError
+        For a loop the proof does not take (a reference without a bounded range over the horizon, a plant that
+        depends on the position while r1 ramps, kinematics other than x1' = x2).
+    """
+    spec = d.spec
+    model = plants.get(spec.plant_class).model(spec)
+    if model.rate is not None or model.nu != model.n or model.n2 != model.n:
+        raise DesignError("certify: the loop map needs x1' = x2 and one command per position (this plant has "
+                          f"{model.n} positions, {model.n2} velocities, {model.nu} commands)")  # fmt: skip
+    design = d.design
+    ref = spec.reference
+    kind = "absolute"
+    w_syms: list[ca.SX] = []
+    ref_used: list[str] = []
+    w_ranges: dict[str, tuple[float, float]] = {}
+    if ref.kind == "expression":
+        kind = "expression"
+        sw = {}
+        for name in REFERENCE_NAMES:
+            try:
+                df = design.definition(name)
+            except KeyError:
+                continue
+            sym = ca.SX.sym(f"w_{name}", df.placeholder.numel())
+            sw[name] = sym
+            w_syms.append(sym)
+            ref_used.append(name)
+        step = build_step(design.switched(sw), exogenous=tuple(w_syms))
+        w_ranges = _reference_ranges(design, horizon_s)
+    else:
+        step = build_step(design)
+        if step.r1_tracked:
+            kind = "tracked"
+            if ca.depends_on(model.accel, model.x1):
+                raise DesignError("certify: the plant depends on the position while the reference ramps; no "
+                                  "operating point")  # fmt: skip
+    n = step.ny
+    adapted = {s for s, law in design.states if design.definition(law).kind == "update"}
+    est_names = tuple(s for s in step.state_names if s in adapted)
+    other = [s for s in step.state_names if s not in est_names and s != "t"]
+    names = (*[f"pos_{i + 1}" for i in range(n)], *[f"x2_{i + 1}" for i in range(n)], *other)
+    # the bounded inputs
+    errors = step_errors or StepErrors()
+    e_cmd = errors.command_bounds(step.nu)
+    e_state = errors.state_bounds(step.state_names) + FLUSH  # the C flushes |x| < 1e-30 to 0: an error of 1e-30
+    p_lo, p_hi, p_why = _parameter_box(spec, model, parameters)
+    rows: list[tuple[str, float, float, bool]] = []
+    rows += [(f"q_enc[{i}]", 0.0, 1.0, False) for i in range(n)]
+    rows += [(f"q_dac[{i}]", -0.5, 0.5, False) for i in range(step.nu)]
+    rows += [(f"e_cmd[{i}]", -e_cmd[i], e_cmd[i], False) for i in range(step.nu)]
+    rows += [(f"e_state[{s}]", -e_state[j], e_state[j], False) for j, s in enumerate(step.state_names)]
+    rows += [(f"p[{nm}]", p_lo[k], p_hi[k], bool(p_hi[k] > p_lo[k])) for k, nm in enumerate(model.p_names)]
+    if kind == "expression":
+        for i in range(n):
+            for key, src in (("r1", "r1"), ("r2", "r2"), ("r3", "r3"), ("r4", "r4"), ("rho_a", "r4"),
+                             ("rho_b", "r4")):  # fmt: skip
+                lo, hi = w_ranges[src]
+                rows.append((f"{key}[{i}]", lo, hi, bool(hi > lo) and key in ("r1", "r2", "r3")))
+    rows += [(f"R[{i}]", 0.0, 0.0, False) for i in range(2 * n)]
+    inputs = Inputs(tuple(r[0] for r in rows), np.array([r[1] for r in rows]), np.array([r[2] for r in rows]),
+                    tuple(r[3] for r in rows))  # fmt: skip
+    x = ca.SX.sym("x", 2 * n)
+    up_ = ca.SX.sym("up", step.nu + len(model.p_names))
+    old = [model.x1, model.x2, model.u] + ([model.p] if model.p.numel() else [])
+    new = [x[:n], x[n:], up_[: step.nu]] + ([up_[step.nu :]] if model.p.numel() else [])
+    rhs = ca.substitute([ca.vertcat(model.x2, model.accel)], old, new)[0]
+    flow = TaylorFlow.of(x, up_, rhs, TAYLOR_ORDER)
+    parts = {"xe": ca.SX.sym("xe", len(names)), "th": ca.SX.sym("th", len(est_names)),
+             "u": ca.SX.sym("u", len(rows)), "ref_used": tuple(ref_used), "beta": None}  # fmt: skip
+    parts["beta"] = _beta_function(step, kind, names, est_names, parts) if kind != "expression" else None
+    p0 = np.array(model.p_values, dtype=float)
+    return LoopModel(d, step, kind, names, est_names, inputs, tuple(model.p_names), p0, p_why, w_ranges, flow, parts)
+
+
+def _beta_function(
+    step: Step, kind: str, names: tuple[str, ...], est_names: tuple[str, ...], parts: dict[str, Any]
+) -> ca.Function | None:
+    """beta_i at the true position, as ``(xe, u) -> beta`` (None when the design has none, one per estimate)."""
+    n = step.ny
+    xe, u = parts["xe"], parts["u"]
+    xc = [ca.SX(0.0)] * step.nx
+    for k, s_ in enumerate(names[2 * n :]):
+        xc[step.state_names.index(s_)] = xe[2 * n + k]
+    out = step.function(xe[:n], ca.vertcat(*xc))[4]
+    if out.numel() != len(est_names) or not est_names:
+        return None
+    th = ca.SX.sym("th", step.nx)
+    if ca.depends_on(step.function(xe[:n], th)[4], th[[step.state_names.index(e) for e in est_names]]):
+        return None  # beta of the estimates themselves: the coordinate change is implicit
+    return ca.Function("beta", [xe, u], [out])
+
+
+def _reference_ranges(design: Any, horizon_s: float) -> dict[str, tuple[float, float]]:
+    """The range of r1..r4 over t in [0, horizon_s] by the interval walk (the reference is bounded there or refused)."""
+    t = design.symbols["t"]
+    out = {}
+    for name in REFERENCE_NAMES:
+        try:
+            expr = design.expand(design.definition(name).placeholder)
+        except KeyError:
+            out[name] = (0.0, 0.0)
+            continue
+        f = ca.Function("r", [t], [numeric_sx(expr)])
+        b = enclose(Program.of(f), [Box.of([0.0], [float(horizon_s)])])[0]
+        lo, hi = float(np.min(b.lo)), float(np.max(b.hi))
+        if not (math.isfinite(lo) and math.isfinite(hi)):
+            raise DesignError(f"certify: the reference's {name} has no bound over the horizon of {horizon_s:g} s; "
+                              "the proof takes a bounded reference")  # fmt: skip
+        out[name] = (lo, hi)
+    return out
+
+
+def numeric_sx(expr: ca.SX) -> ca.SX:
+    from ..core.constants import numeric  # noqa: PLC0415
+
+    return numeric(expr)
+
+
+def _parameter_box(spec: Any, model: Any, parameters: str) -> tuple[np.ndarray, np.ndarray, dict[str, str]]:
+    """Each plant parameter's range: from the declared bounds of an unknown that is a monotone function of it alone
+    (inverted numerically, then checked), else its true value (the reason in the third value)."""
+    p0 = np.array(model.p_values, dtype=float)
+    lo, hi = p0.copy(), p0.copy()
+    why = {nm: "its true value (no two-sided declared bound)" for nm in model.p_names}
+    if parameters != "declared" or not model.p_names:
+        return lo, hi, {nm: "its true value" for nm in model.p_names}
+    p = model.p
+    for name, expr in model.unknowns.items():
+        info = spec.unknowns.get(name)
+        if info is None or info.lower is None or info.upper is None or not info.upper > info.lower:
+            continue
+        deps = [k for k in range(p.numel()) if ca.depends_on(expr, p[k])]
+        if len(deps) != 1:
+            continue
+        k = deps[0]
+        others = [j for j in range(p.numel()) if j != k]
+        alone = ca.substitute([ca.SX(expr)], [p[j] for j in others], [ca.SX(p0[j]) for j in others])[0]
+        f = ca.Function("f", [p[k]], [alone])
+        a, b = _invert(f, p0[k], info.lower, info.upper)
+        if a is None:
+            continue
+        lo[k], hi[k] = a, b
+        why[model.p_names[k]] = f"from the declared bounds of {name} [{info.lower:g}, {info.upper:g}]"
+    return lo, hi, why
+
+
+def _invert(f: ca.Function, x0: float, lo: float, hi: float) -> tuple[float | None, float | None]:
+    """The interval of x about x0 on which the monotone f stays within [lo, hi] (bisection, then a margin in)."""
+    val = lambda x: float(f(x))  # noqa: E731
+    if not lo <= val(x0) <= hi:
+        return None, None
+    ends = []
+    for direction in (-1.0, 1.0):
+        step = max(abs(x0), 1e-12) * 0.5
+        a, b = x0, None
+        for _ in range(200):
+            x = a + direction * step
+            if not math.isfinite(val(x)) or not lo <= val(x) <= hi or (x0 != 0 and np.sign(x) != np.sign(x0)):
+                b = x
+                break
+            a, step = x, step * 2.0
+        if b is None:
+            return None, None
+        for _ in range(80):
+            m = 0.5 * (a + b)
+            ok = math.isfinite(val(m)) and lo <= val(m) <= hi and (x0 == 0 or np.sign(m) == np.sign(x0))
+            a, b = (m, b) if ok else (a, m)
+        ends.append(a - direction * abs(a) * 1e-12)
+    return min(ends), max(ends)
+
+
+# ---------------------------------------------------------------------------------------------------- the proof
+@dataclass(frozen=True)
+class BoxProof:
+    """One period's proof: the set, what it holds, and the numbers a report needs."""
+
+    T: float
+    proven: bool
+    why: str
+    centre: np.ndarray  # c, in the loop's error coordinates
+    V: np.ndarray  # (error state and estimates) per mode: real ones, then each disc's pair (V_s)
+    r: np.ndarray  # radii: real error modes, then the estimates held as coordinates, then discs
+    n_real: int
+    n_disc: int
+    theta0: np.ndarray
+    theta_box: tuple[np.ndarray, np.ndarray]  # the estimates' range the proof covers
+    theta_invariant: np.ndarray  # per estimate: proven to stay in theta_box (projection, sigma)
+    increment: np.ndarray  # per estimate: the largest |theta_next - theta| over the set (a sample's motion)
+    state_hull: tuple[np.ndarray, np.ndarray]  # per error state
+    est_hull: tuple[np.ndarray, np.ndarray]  # per estimate in use (theta_hat + beta, clipped)
+    u_hull: tuple[np.ndarray, np.ndarray]
+    spectral_radius: float
+    boxes: int
+    rounds: int
+    seconds: float
+    V_th: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # V_m: per estimate's slow coordinate
+    C_p: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))
+    raw: Proof | None = None
+    G: ca.Function | None = None
+    imap: InvariantMap | None = None
+    W: np.ndarray = field(default_factory=lambda: np.zeros((0, 0)))  # (error, estimates) -> (modes, slow coordinates)
+    theta_states: tuple[np.ndarray, np.ndarray] | None = None  # the estimates' states (theta_hat) over the set
+    slow: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # the estimates of the slow coordinates
+    frozen: bool = False  # the coordinates of _coordinates(frozen=True)
+
+
+def _newton(F: ca.Function, xe0: np.ndarray, th: np.ndarray, u: np.ndarray) -> np.ndarray | None:
+    xe = ca.SX.sym("xe", len(xe0))
+    g = F(xe, th, u)[0] - xe
+    G = ca.Function("g", [xe], [g, ca.jacobian(g, xe)])
+    x = np.array(xe0, dtype=float)
+    for _ in range(60):
+        r, J = G(x)
+        try:
+            dx = np.linalg.solve(np.asarray(J), -np.asarray(r).ravel())
+        except np.linalg.LinAlgError:
+            return None
+        x = x + dx
+        if np.all(np.abs(dx) <= 1e-9 * (1.0 + np.abs(x))):  # the map's own rounding (x 1e6 counts per unit)
+            return x
+    return None
+
+
+SLOW_GAP = 30.0  # the slow coordinates: the k <= n_th slowest real modes, k where their decay rates jump this much
+
+
+def _slow_count(lam: np.ndarray, T: float, n_th: int) -> int:
+    """How many of the loop's modes are the estimates' slow coordinates: the most k <= n_th slowest (real) after
+    which the decay rates jump by SLOW_GAP (0: none; a mode far slower than every error mode is better a parameter
+    with a horizon than a coordinate that barely contracts)."""
+    with np.errstate(divide="ignore"):
+        rate = np.maximum(-np.log(np.maximum(np.abs(lam), 1e-300)) / T, 0.0)
+    order = np.argsort(rate)
+    r = rate[order]
+    k = 0
+    for j in range(1, min(n_th, len(r) - 1) + 1):
+        if np.any(np.abs(lam[order[:j]].imag) > 1e-9):
+            break
+        if r[j] / max(r[j - 1], 1e-12) >= SLOW_GAP:
+            k = j  # the most slow coordinates with a gap after them
+    return k
+
+
+def _coordinates(A: np.ndarray, A_th: np.ndarray, Tx: np.ndarray, Tth: np.ndarray, T: float,
+                 frozen: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, list, list, np.ndarray, float,
+                                                np.ndarray]:  # fmt: skip
+    """The loop's coordinates from its one-period Jacobian ``M = [[A, A_th], [Tx, Tth]]`` (error state, estimates).
+
+    The slow invariant subspace (the eigenvalues whose decay rate is below :data:`SLOW_RATE`: the directions the
+    operating point does not excite) is parameterised by as many of the estimates (``sel``, the best conditioned:
+    ``V_m``'s rows of them the identity), its coordinates the proof's parameters; the rest of the loop, estimates
+    included, in block-modal coordinates (``V_s``). Returns V_s, V_m, W = [V_s V_m]^-1, the real modes'
+    contractions, the discs', W M V_s's mode block, the modes' spectral radius and ``sel``."""
+    import scipy.linalg as sla  # noqa: PLC0415
+
+    n_e, n_th = A.shape[0], A_th.shape[1]
+    M = np.block([[A, A_th], [Tx, Tth]]) if n_th else A
+    n = M.shape[0]
+    lam = np.linalg.eigvals(M)
+    k = _slow_count(lam, T, n_th)
+    if frozen and n_th:
+        # every estimate a slow coordinate of its own, the error's modes those of A - V_th dtheta'/dx: the error
+        # about the equilibrium the estimates hold (the estimates' fast part left to their increments)
+        V_th = np.linalg.solve(np.eye(n_e) - A, A_th)
+        blocks = modal_blocks(A - V_th @ Tx)
+        V_s = np.vstack([blocks.V, np.zeros((n_th, n_e))])
+        V_m = np.vstack([V_th, np.eye(n_th)])
+        sel = np.arange(n_th)
+    elif k:
+        cut = 0.5 * (np.sort(np.abs(lam - 1.0))[k - 1] + np.sort(np.abs(lam - 1.0))[k])
+        T_, Z, found = sla.schur(M, output="real", sort=lambda re, im: np.hypot(re - 1.0, im) < cut)
+        if found != k:
+            raise ValueError(f"the {k} slow modes do not split from the rest (found {found})")
+        T11, T12, T22 = T_[:k, :k], T_[:k, k:], T_[k:, k:]
+        X = sla.solve_sylvester(T11, -T22, -T12)
+        S = np.block([[np.eye(k), X], [np.zeros((n - k, k)), np.eye(n - k)]])
+        basis = Z @ S
+        Zm, Zs = basis[:, :k], basis[:, k:]
+        _, _, piv = sla.qr(Zm[n_e:].T, pivoting=True)  # the estimates that span the slow subspace best
+        sel = np.sort(piv[:k])
+        V_m = Zm @ np.linalg.inv(Zm[n_e + sel])
+        blocks = modal_blocks(T22)
+        V_s = Zs @ blocks.V
+    else:
+        blocks = modal_blocks(M)
+        V_s, V_m, sel = blocks.V, np.zeros((n, 0)), np.zeros(0, dtype=int)
+    W = np.linalg.inv(np.hstack([V_s, V_m]))
+    m = V_s.shape[1]
+    M_s = W[:m] @ M @ V_s
+    return V_s, V_m, W, list(blocks.real), list(blocks.discs), M_s, blocks.spectral_radius, sel
+
+
+def _inverse_error(V: np.ndarray, W: np.ndarray) -> float:
+    """kappa with |V^-1 z - W z| <= kappa |W z|_inf for every z: from rho = ||I - W V||_inf, rigorously bounded."""
+    n = V.shape[0]
+    lo = np.zeros((n, n))
+    hi = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            prods = W[i, :] * V[:, j]
+            s = float(np.sum(prods))
+            err = float(np.sum(np.abs(prods))) * (n + 2) * 2.0**-52 + 1e-300
+            lo[i, j], hi[i, j] = s - err, s + err
+    eye = np.eye(n)
+    rho = float(np.max(np.sum(np.maximum(np.abs(eye - lo), np.abs(eye - hi)), axis=1)))
+    if rho >= 0.5:
+        return math.inf
+    return float(up(np.array(rho / (1.0 - rho))) * 1.01)
+
+
+def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.ndarray, np.ndarray],
+             hold: np.ndarray | None = None, budget_s: float = 60.0, max_boxes: int = 20000,
+             start: np.ndarray | None = None, crowded: int = 3000, frozen: bool = False) -> BoxProof:  # fmt: skip
+    """Prove a set of ``lm``'s loop at period ``T`` invariant (see the module).
+
+    ``theta0``: the estimates the centre is taken at; ``theta_box``: the estimates' range the proof covers;
+    ``hold``: per estimate, True to prove it stays in its range (a projection, a sigma modification: a coordinate
+    of the set), False to let it be a parameter of the proof (its increment per sample bounded instead).
+    ``crowded``: boxes from which a tight set grows rather than be cut finer (small: a faster proof of a larger
+    set, what a search of the largest period needs). ``frozen``: every estimate its own slow coordinate and the
+    error's modes those of the loop with the estimates held (see :func:`_coordinates`).
+    """
+    t0 = time.perf_counter()
+    n_e, n_th = len(lm.names), len(lm.est_names)
+    hold = np.zeros(n_th, dtype=bool) if hold is None else np.asarray(hold, dtype=bool)
+    F = lm.function(T)
+    inp = lm.inputs
+    u_c = inp.mid.copy()
+    u_c[inp.index("q_enc")] = 0.5
+    u_c[inp.index("q_dac")] = 0.0
+    for k in inp.index("p"):
+        u_c[k] = lm.p0[inp.index("p").index(k)]
+    u_c[inp.index("R")] = 0.0
+    xe0 = np.zeros(n_e) if start is None else np.asarray(start, dtype=float)
+    c = _newton(F, xe0, theta0, u_c)
+
+    def fail(why: str, rho: float = math.nan) -> BoxProof:
+        z = np.zeros(0)
+        return BoxProof(T, False, why, np.zeros(n_e), np.zeros((n_e, 0)), z, 0, 0, theta0, theta_box,
+                        np.zeros(n_th, dtype=bool), np.full(n_th, np.inf), (z, z), (z, z), (z, z), rho, 0, 0,
+                        time.perf_counter() - t0)  # fmt: skip
+
+    if c is None:
+        return fail("no fixed point of the loop at the mean quantisation error")
+    xe, th, u = ca.SX.sym("xe", n_e), ca.SX.sym("th", n_th), ca.SX.sym("u", len(inp.names))
+    out = F(xe, th, u)
+    jac = ca.Function("J", [xe, th, u], [ca.jacobian(out[0], xe), ca.jacobian(out[0], th), ca.jacobian(out[0], u),
+                                         ca.jacobian(out[1], xe), ca.jacobian(out[1], th)])  # fmt: skip
+    A, A_th, B, Tx, Tth = (np.asarray(m) for m in jac(c, theta0, u_c))
+    eye = np.eye(n_e)
+    try:
+        V_s, V_m, W, reals, discs, M_s, rho, sel = _coordinates(A, A_th, Tx, Tth, T, frozen)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return fail(f"no modal coordinates of the loop ({exc})")
+    if rho >= 1.0:
+        return fail(f"the linearised loop does not contract at this period (spectral radius {rho:.6g})", rho)
+    kappa = _inverse_error(np.hstack([V_s, V_m]), W)
+    if not math.isfinite(kappa):
+        return fail("the modal basis is ill-conditioned (repeated eigenvalues)", rho)
+    p_idx = inp.index("p")
+    B_p = B[:, p_idx] if p_idx else np.zeros((n_e, 0))
+    C_p = np.linalg.solve(eye - A, B_p) if p_idx else np.zeros((n_e, 0))  # the equilibrium's shift with p
+    n_real_e, n_disc = len(reals), len(discs)
+    m_e = V_s.shape[1]  # the modes' coordinates (the error's, and the estimates' that are not slow)
+    slow = np.zeros(n_th, dtype=bool)
+    slow[sel] = True
+    held = np.flatnonzero(hold & slow)  # slow coordinates proven to stay in their box (projection, sigma)
+    free = np.flatnonzero(~hold & slow)  # slow coordinates that are parameters of the proof (the horizon)
+    th_lo, th_hi = np.asarray(theta_box[0], float), np.asarray(theta_box[1], float)
+    th_c = 0.5 * (th_lo + th_hi)
+    c_full = np.concatenate([c, theta0])
+    sel_pos = {int(j): q for q, j in enumerate(sel)}
+    # ---- the normalised map G(s, r, v): v = (the free estimates' slow coordinates, the inputs)
+    n_real = n_real_e + held.size
+    s = ca.SX.sym("s", n_real + 2 * n_disc)
+    r = ca.SX.sym("r", n_real + n_disc)
+    vin = ca.SX.sym("v", free.size + len(inp.names))
+    th_s = [None] * len(sel)
+    for k, j in enumerate(free):
+        th_s[sel_pos[j]] = vin[k]
+    for k, j in enumerate(held):
+        th_s[sel_pos[j]] = th_c[j] + r[n_real_e + k] * s[n_real_e + k]
+    th_m = ca.vertcat(*th_s) if len(sel) else ca.SX.zeros(0, 1)  # the slow coordinates (estimates of ``sel``)
+    theta0_sel = theta0[sel]
+    uu = vin[free.size :]
+    y = [r[i] * s[i] for i in range(n_real_e)]
+    for b in range(n_disc):
+        rho_b, psi = s[n_real + 2 * b], s[n_real + 2 * b + 1]
+        rad = r[n_real + b] * rho_b
+        y += [rad * ca.cos(psi), rad * ca.sin(psi)]
+    y = ca.vertcat(*y)
+    p_sym = uu[p_idx] if p_idx else ca.SX.zeros(0, 1)
+    p_shift = ca.vertcat(ca.mtimes(ca.DM(C_p), p_sym - lm.p0), ca.SX.zeros(n_th, 1)) if p_idx else ca.SX.zeros(
+        n_e + n_th, 1)  # fmt: skip
+    full = ca.DM(c_full) + ca.mtimes(ca.DM(V_s), y) + p_shift
+    if len(sel):
+        full = full + ca.mtimes(ca.DM(V_m), th_m - theta0_sel)
+    x_e, th_state = full[:n_e], full[n_e:]
+    xn, thn, u_pl, x_pl, est = F(x_e, th_state, uu)
+    coords = ca.mtimes(ca.DM(W), ca.vertcat(xn, thn) - ca.DM(c_full) - p_shift)
+    yn = coords[:m_e]
+    th_mn = theta0_sel + coords[m_e:] if len(sel) else ca.SX.zeros(0, 1)
+    check = [yn[i] / r[i] for i in range(n_real_e)]
+    check += [(th_mn[sel_pos[j]] - th_c[j]) / r[n_real_e + k] for k, j in enumerate(held)]
+    for b in range(n_disc):  # each disc's pair: the prover bounds its squared norm
+        check += [yn[n_real_e + 2 * b] / r[n_real + b], yn[n_real_e + 2 * b + 1] / r[n_real + b]]
+    incr = th_mn - th_m if len(sel) else ca.SX.zeros(0, 1)
+    extra = ca.vertcat(incr, est, x_e, u_pl, th_state)
+    G = ca.Function("G", [s, r, vin], [ca.vertcat(*check), extra])
+    Yf = ca.Function("Y", [s, r, vin], [yn, th_mn])
+    pre = Program.of(ca.Function("pre", [s, r, vin], [x_pl, ca.vertcat(u_pl, p_sym)]))
+    v_lo = np.concatenate([th_lo[free], inp.lo])
+    v_hi = np.concatenate([th_hi[free], inp.hi])
+    cut = tuple([True] * free.size + list(inp.cut))
+    grow = tuple([True] * n_real_e + [True] * held.size + [True] * n_disc)
+    imap = InvariantMap(G, n_real, n_disc, v_lo, v_hi, cut, grow)
+    # ---- the start: the linear loop's smallest invariant set (each mode's drive over its contraction)
+    # a floor for a coordinate the quantisers do not drive (a reference generator's): far above the rounding of
+    # the map's values in it (|W| |c|), far below anything physical
+    Wc = np.abs(W[:m_e]) @ (np.abs(c_full) + 1.0)
+    floor_e = 1e-7 * np.concatenate(
+        [
+            Wc[:n_real_e],
+            np.zeros(held.size),
+            [max(Wc[n_real_e + 2 * b], Wc[n_real_e + 2 * b + 1]) for b in range(n_disc)],
+        ]
+    )
+    r0 = _linear_radii(Yf, n_real_e, held, n_disc, reals, discs, v_lo, v_hi, theta_box, floor_e, M_s)
+    r_max = r0 * R_MAX_FACTOR
+    r_max[n_real_e:n_real] = 2.0 * r0[n_real_e:n_real]  # a held box: its clamp range, some room for the fast part
+    R_rows = [free.size + k for k in inp.index("R")]
+    ns = n_real + 2 * n_disc
+
+    def remainder(lo: np.ndarray, hi: np.ndarray, rr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        N = lo.shape[1]
+        rb = Box.of(np.broadcast_to(rr[:, None], (len(rr), N)))
+        xp, up_ = enclose(pre, [Box(lo[:ns], hi[:ns]), rb, Box(lo[ns:], hi[ns:])])
+        R = lm.flow.remainder(xp, [up_], T)
+        lo, hi = lo.copy(), hi.copy()
+        lo[[ns + k for k in R_rows]] = R.lo
+        hi[[ns + k for k in R_rows]] = R.hi
+        return lo, hi
+
+    cuts = {n_real + 2 * b + 1: 8 for b in range(n_disc)}
+    contraction = np.array([abs(x) for x in reals] + [0.0] * held.size + [m for m, _ in discs])
+    proof = prove(
+        imap,
+        r0,
+        r_max,
+        cuts,
+        remainder,
+        max_boxes=max_boxes,
+        budget_s=budget_s,
+        inside=INSIDE,
+        contraction=contraction,
+        crowded=crowded,
+    )
+    # the modal inverse: W is a float matrix near V^-1; the true coordinates differ by kappa |W z|
+    worst_y = np.concatenate([proof.worst[:n_real_e] * proof.r[:n_real_e],
+                              np.sqrt(np.maximum(proof.worst[n_real:], 0.0)) * proof.r[n_real:]])  # fmt: skip
+    slack = kappa * (float(np.max(worst_y)) if worst_y.size else 0.0)
+    proven = proof.proven and bool(np.all(worst_y + slack < proof.r[np.r_[0:n_real_e, n_real : n_real + n_disc]]))
+    why = proof.why if not proof.proven else ("" if proven else "the modal inverse's error leaves no margin")
+    nx_ = proof.extra
+    k = 0
+    inc = np.full(n_th, np.inf)
+    if proof.proven:
+        inc_sel = np.maximum(np.abs(nx_.lo[: len(sel)]), np.abs(nx_.hi[: len(sel)]))
+        inc[:] = 0.0  # an estimate in the modes: no drift of its own
+        inc[sel] = inc_sel
+    k += len(sel)
+    n_est = F.nnz_out(4)
+    est_hull = (nx_.lo[k : k + n_est], nx_.hi[k : k + n_est])
+    k += n_est
+    state_hull = (nx_.lo[k : k + n_e], nx_.hi[k : k + n_e])
+    k += n_e
+    u_hull = (nx_.lo[k : k + lm.step.nu], nx_.hi[k : k + lm.step.nu])
+    k += lm.step.nu
+    th_hull = (nx_.lo[k : k + n_th], nx_.hi[k : k + n_th])  # the estimates' states over the set
+    inv = np.zeros(n_th, dtype=bool)
+    inv[held] = proven
+    inv[~slow] = proven  # an estimate in the modes is in the invariant set itself
+    return BoxProof(T, proven, why, c, V_s, proof.r, n_real, n_disc, np.asarray(theta0, float), (th_lo, th_hi), inv,
+                    inc, state_hull, est_hull, u_hull, rho, proof.boxes, proof.rounds, time.perf_counter() - t0, V_m,
+                    C_p, proof, G, imap, W, th_hull, sel, frozen)  # fmt: skip
+
+
+def _linear_radii(Y: ca.Function, n_real_e: int, held: np.ndarray, n_disc: int, reals: list[float],
+                  discs: list[tuple[float, float]], v_lo: np.ndarray, v_hi: np.ndarray,
+                  theta_box: tuple[np.ndarray, np.ndarray], floor: np.ndarray,
+                  M: np.ndarray) -> np.ndarray:  # fmt: skip
+    """The linear loop's smallest invariant set of this shape, times :data:`START`: the radii ``r`` with
+    ``kappa_i r_i + sum_j c_ij r_j + d_i = r_i`` (``kappa`` each block's contraction, ``c`` the coupling between
+    blocks in ``M = W A V`` in the blocks' norms, ``d`` the inputs' drive: |d y / d v| times their half-ranges)."""
+    n_real = n_real_e + held.size
+    ns = n_real + 2 * n_disc
+    s, r, v = ca.SX.sym("s", ns), ca.SX.sym("r", n_real + n_disc), ca.SX.sym("v", len(v_lo))
+    J = np.asarray(ca.Function("Jv", [s, r, v], [ca.jacobian(Y(s, r, v)[0], v)])(np.zeros(ns), np.ones(n_real + n_disc),
+                                                                                   0.5 * (v_lo + v_hi)))  # fmt: skip
+    half = 0.5 * (v_hi - v_lo)
+    # nodes: the real error coordinates, then the discs (rows/columns of M: real ones, then the pairs)
+    rows = [[i] for i in range(n_real_e)] + [[n_real_e + 2 * b, n_real_e + 2 * b + 1] for b in range(n_disc)]
+    kappa = np.array([abs(x) for x in reals] + [m for m, _ in discs])
+    k = len(rows)
+    d = np.zeros(k)
+    C = np.zeros((k, k))
+    for a, ra in enumerate(rows):
+        d[a] = float(np.sum(np.linalg.norm(J[ra], axis=0) * half))
+        for b, rb in enumerate(rows):
+            if a != b:
+                C[a, b] = float(np.linalg.norm(M[np.ix_(ra, rb)], 2))
+    Mm = np.eye(k) - np.diag(kappa) - C
+    try:
+        sol = np.linalg.solve(Mm, d)
+    except np.linalg.LinAlgError:
+        sol = np.full(k, np.nan)
+    if not np.all(np.isfinite(sol)) or np.any(sol < 0):  # the coupling outweighs the contraction: decoupled start
+        sol = d / np.maximum(1.0 - kappa, 1e-15)
+    r0 = np.zeros(n_real + n_disc)
+    r0[:n_real_e] = sol[:n_real_e] * START
+    for j_, j in enumerate(held):
+        r0[n_real_e + j_] = 0.5 * (theta_box[1][j] - theta_box[0][j])
+    r0[n_real:] = sol[n_real_e:] * START
+    return np.maximum(r0, floor)
+
+
+__all__ = ["BoxProof", "LoopModel", "loop_model", "prove_at"]
+
+
+# ------------------------------------------------------------------------------------------------ a design's proof
+PROOF_MARGIN = 0.02  # the estimates' box: their settled range widened on each side by 2 % of their size ...
+PROOF_RANGE = 0.25  # ... plus a quarter of that range
+BISECTION_PROOFS = 6  # proofs at most in the search of the largest period
+BISECTION_RATIO = 1.03  # ... which stops when the bracket is this narrow
+SEARCH_BOXES = 4000  # a search proof's boxes at most (the largest period needs proven, not small)
+SEARCH_BUDGET_S = 10.0
+
+
+@dataclass(frozen=True)
+class DesignProof:
+    """The proof of a design's loop: at its own period, the largest period, the horizon, the estimates' bounds."""
+
+    lm: LoopModel
+    at_spec: BoxProof
+    searched: tuple[BoxProof, ...]  # the search of the largest period, in the order run
+    max_period_s: float  # the largest period proven (0 when the spec's is not)
+    linear_limit_s: float  # where the linearised loop about the centre stops contracting
+    theta_start: tuple[np.ndarray, np.ndarray]  # the estimates' settled range: where the horizon starts
+    horizon_s: float  # the estimates stay in at_spec.theta_box at least this long (inf: held by the design)
+    held: np.ndarray  # per estimate: "projection", "sigma" or ""
+    crossings: tuple[str, ...]  # declared bounds an estimate crosses (refusals, each naming the remedy)
+    seconds: float
+    checked_by: dict[str, Any] = field(default_factory=dict)
+
+
+def estimate_box(settled: dict[str, np.ndarray], names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The estimates' settled range and the box the proof covers (widened by PROOF_MARGIN and PROOF_RANGE)."""
+    lo = np.array([float(np.min(settled[n])) for n in names])
+    hi = np.array([float(np.max(settled[n])) for n in names])
+    pad = PROOF_MARGIN * np.maximum(np.abs(lo), np.abs(hi)) + PROOF_RANGE * (hi - lo)
+    return lo, hi, lo - pad, hi + pad
+
+
+def linear_limit(lm: LoopModel, theta0: np.ndarray, start: np.ndarray, T0: float) -> float:
+    """The period at which the linearised loop about its centre (estimates moving, A - V_th dtheta'/dx) reaches a
+    spectral radius of 1: a geometric search from T0 then bisection (no box can be proven beyond)."""
+
+    slow_k: list[int | None] = [None]
+
+    def radius(T: float) -> float:
+        F = lm.function(T)
+        u_c = _centre_inputs(lm)
+        c = _newton(F, start, theta0, u_c)
+        if c is None:
+            return math.inf
+        n_e, n_th = len(lm.names), len(lm.est_names)
+        xe, th, u = ca.SX.sym("xe", n_e), ca.SX.sym("th", n_th), ca.SX.sym("u", len(lm.inputs.names))
+        out = F(xe, th, u)
+        x = ca.vertcat(xe, th)
+        M = np.asarray(ca.Function("J", [xe, th, u], [ca.jacobian(ca.vertcat(out[0], out[1]), x)])(c, theta0, u_c))
+        lam = np.linalg.eigvals(M)
+        if slow_k[0] is None:
+            slow_k[0] = _slow_count(lam, T, n_th)  # at the spec's period: the estimates' slow coordinates
+        rest = lam[np.argsort(np.abs(lam - 1.0))[slow_k[0] :]]  # all but the slow ones (nearest 1)
+        return float(np.max(np.abs(rest))) if rest.size else 0.0
+
+    radius(T0)
+    lo, hi = T0, None
+    T = T0
+    for _ in range(40):
+        T *= 1.5
+        if radius(T) >= 1.0:
+            hi = T
+            break
+        lo = T
+    if hi is None:
+        return lo
+    while hi / lo > 1.0005:
+        mid = math.sqrt(lo * hi)
+        lo, hi = (mid, hi) if radius(mid) < 1.0 else (lo, mid)
+    return lo
+
+
+def _centre_inputs(lm: LoopModel) -> np.ndarray:
+    inp = lm.inputs
+    u_c = inp.mid.copy()
+    u_c[inp.index("q_enc")] = 0.5
+    u_c[inp.index("q_dac")] = 0.0
+    for k, j in enumerate(inp.index("p")):
+        u_c[j] = lm.p0[k]
+    u_c[inp.index("R")] = 0.0
+    return u_c
+
+
+def tilde_settled(
+    lm: LoopModel, cols: dict[str, np.ndarray], settled: dict[str, np.ndarray], every: int = 97
+) -> dict[str, np.ndarray]:
+    """The run's estimates in the proof's coordinates, theta_hat + beta at the true position (every ``every``-th row
+    and the last)."""
+    step = lm.step
+    n, cpu = step.ny, step.counts_per_unit
+    rows = np.r_[np.arange(0, len(cols["t"]), every), len(cols["t"]) - 1]
+
+    def col(name: str, i: int) -> np.ndarray:
+        return np.asarray(cols[name if n == 1 else f"{name}_{i + 1}"])[rows]
+
+    pos = [col("x1", i) * cpu - (col("r1", i) * cpu if lm.kind == "tracked" else 0.0) for i in range(n)]
+    vel = [col("x2", i) for i in range(n)]
+    others = [np.asarray(cols[state_column(s)])[rows] for s in lm.names[2 * n :]]
+    XE = np.vstack([*pos, *vel, *others])
+    U = np.tile(_centre_inputs(lm)[:, None], (1, XE.shape[1]))
+    B = np.asarray(lm._parts["beta"].map(XE.shape[1])(XE, U))
+    out = dict(settled)
+    for k, name in enumerate(lm.est_names):
+        out[name] = np.asarray(cols[state_column(name)])[rows] + B[k]
+    return out
+
+
+def declared_ranges(d: Derivation) -> dict[str, tuple[float, float, str]]:
+    """Each estimate's declared range (label -> (lo, hi, what it is)): its truth over the unknowns' declared bounds
+    and signs, by the interval walk (a sign alone: a bound at 0)."""
+    design, spec = d.design, d.spec
+    out = {}
+    for claim in design.estimates:
+        if claim.truth is None:
+            continue
+        truth = design.expand(ca.SX(claim.truth))
+        syms = [v for v in ca.symvar(truth)]
+        lo, hi = [], []
+        for v in syms:
+            info = spec.unknowns.get(v.name())
+            a = info.lower if info is not None and info.lower is not None else -math.inf
+            b = info.upper if info is not None and info.upper is not None else math.inf
+            if info is not None and info.sign == 1:
+                a = max(a, 0.0)
+            if info is not None and info.sign == -1:
+                b = min(b, 0.0)
+            if a == 0.0 and info is not None and info.sign == 1:
+                a = 1e-300  # strictly positive: 1/b keeps its sign
+            if b == 0.0 and info is not None and info.sign == -1:
+                b = -1e-300
+            lo.append(a)
+            hi.append(b)
+        if not syms:
+            continue
+        f = ca.Function("truth", [ca.vertcat(*syms)], [truth])
+        box = enclose(Program.of(f), [Box.of(np.array(lo), np.array(hi))])[0]
+        a, b = float(box.lo[0]), float(box.hi[0])
+        what = ", ".join(_declared_text(spec.unknowns.get(v.name()), v.name()) for v in syms)
+        out[claim.label] = (a, b, f"{claim.meaning or claim.label} = {claim.truth}; declared {what}")
+    return out
+
+
+def _declared_text(info: Any, name: str) -> str:
+    if info is None:
+        return f"{name} free"
+    parts = []
+    if info.lower is not None:
+        parts.append(f"{name} >= {info.lower:g}")
+    if info.upper is not None:
+        parts.append(f"{name} <= {info.upper:g}")
+    if info.sign is not None and not parts:
+        parts.append(f"{name} {'> 0' if info.sign > 0 else '< 0'}")
+    return " and ".join(parts) or f"{name} free"
+
+
+def crossings(d: Derivation, ranges: dict[str, tuple[float, float]], where: str) -> list[str]:
+    """The refusals for estimates (label -> their [lo, hi]) that cross their declared range, each naming the
+    estimate, the bound and the remedy."""
+    declared = declared_ranges(d)
+    out = []
+    box = d.spec.design.get("projection")
+    for label, (lo, hi) in ranges.items():
+        if label not in declared:
+            continue
+        a, b, what = declared[label]
+        for value, bound, side in ((lo, a, "lower"), (hi, b, "upper")):
+            crossed = value < bound if side == "lower" else value > bound
+            if not crossed or not math.isfinite(bound):
+                continue
+            shown = 0.0 if abs(bound) < 1e-200 else bound
+            remedy = ("add a projection box ([design] projection = [[lo, hi], ...], one per estimate, within the "
+                      "declared bounds) so that the C keeps the estimate inside" if box is None else
+                      "narrow the projection box to the declared bounds")  # fmt: skip
+            out.append(f"the estimate {label} ({what}) reaches {value:.6g} {where}, beyond its declared {side} bound "
+                       f"{shown:g}: {remedy}")  # fmt: skip
+    return out
+
+
+def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarray, beta: dict[str, np.ndarray],
+                 step_errors: Any = None, horizon_s: float = 3600.0, parameters: str = "true",
+                 search: bool = True, budget_s: float = 60.0,
+                 theta_box: tuple[np.ndarray, np.ndarray] | None = None,
+                 cols: dict[str, np.ndarray] | None = None) -> DesignProof:  # fmt: skip
+    """The proof of ``d``'s loop (see the module): ``settled`` the estimates' states over the settled part of the
+    nominal C run (name -> values), ``start`` a guess of the error state's fixed point, ``beta`` the run's I&I terms
+    (label -> values; the projection box of theta_hat is the estimate's less beta); ``theta_box``: the estimates'
+    box instead of :func:`estimate_box`'s."""
+    t0 = time.perf_counter()
+    lm = loop_model(d, step_errors, horizon_s, parameters)
+    T0 = lm.step.dt
+    if lm.tilde and cols is not None:
+        settled = tilde_settled(lm, cols, settled)
+    s_lo, s_hi, lo, hi = estimate_box(settled, lm.est_names)
+    if theta_box is not None:
+        lo, hi = np.minimum(np.asarray(theta_box[0], float), s_lo), np.maximum(np.asarray(theta_box[1], float), s_hi)
+    theta0 = np.array([float(settled[n][-1]) for n in lm.est_names])
+    held = np.array([""] * len(lm.est_names), dtype=object)
+    robust = d.design.robust
+    if robust is not None and robust.kind == "sigma":
+        held[:] = "sigma"
+    proj = d.spec.design.get("projection")
+    if proj is not None and lm.step.clamped:
+        # theta_hat_i is clamped to [lo_i - beta_i, hi_i - beta_i] (this sample's beta): its range, with the
+        # run's beta and a margin for beta's motion over the set
+        for k, name in enumerate(lm.est_names):
+            i = int(name.rsplit("_", 1)[1]) - 1
+            if i >= len(proj):
+                continue
+            b = np.asarray(beta.get(f"theta_{i + 1}", [0.0]), dtype=float)
+            if lm.tilde:  # theta_hat + beta: the projection box, widened by beta's motion in a sample (and 5 %)
+                step_b = float(np.max(np.abs(np.diff(b)))) if b.size > 1 else 0.0
+                pad = 2.0 * step_b + 0.05 * (proj[i][1] - proj[i][0])
+                lo[k], hi[k] = proj[i][0] - pad, proj[i][1] + pad
+            else:
+                spread = float(np.max(b) - np.min(b)) if b.size else 0.0
+                pad = 0.5 * spread + 0.01 * (proj[i][1] - proj[i][0])
+                lo[k] = proj[i][0] - float(np.max(b)) - pad
+                hi[k] = proj[i][1] - float(np.min(b)) + pad
+            held[k] = "projection"
+    hold = held != ""
+    at_spec = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start)
+    if not at_spec.proven and len(lm.est_names):  # the other coordinates of the estimates
+        other = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start, frozen=True)
+        if other.proven:
+            at_spec = other
+    searched: list[BoxProof] = []
+    max_period = T0 if at_spec.proven else 0.0
+    t_lin = math.nan
+    if at_spec.proven and search:
+        t_lin = linear_limit(lm, theta0, at_spec.centre, T0)
+        a, b = T0, t_lin
+        c_guess = at_spec.centre
+        for _ in range(BISECTION_PROOFS):
+            if b / a <= BISECTION_RATIO:
+                break
+            mid = 0.5 * (a + b) if len(searched) else b * 0.995  # first: just below the linear limit
+            pr = prove_at(lm, mid, theta0, (lo, hi), hold, budget_s=SEARCH_BUDGET_S, max_boxes=SEARCH_BOXES,
+                          start=c_guess, crowded=300, frozen=at_spec.frozen)  # fmt: skip
+            searched.append(pr)
+            if pr.proven:
+                a = mid
+                c_guess = pr.centre
+            else:
+                b = mid
+        max_period = a
+    horizon = math.inf
+    if at_spec.proven:
+        free = ~hold & np.isin(np.arange(len(lm.est_names)), at_spec.slow)
+        if np.any(free):
+            inc = at_spec.increment[free]
+            room = np.minimum(s_lo - lo, hi - s_hi)[free]
+            steps = np.where(inc > 0, np.floor(room / np.maximum(inc, 1e-300)), np.inf)
+            horizon = float(np.min(steps)) * T0
+    else:
+        horizon = 0.0
+    checked = {"evaluator": "none (not proven)"}
+    if at_spec.proven:
+        checked = recheck_sample(at_spec).as_dict()
+    return DesignProof(lm, at_spec, tuple(searched), max_period, t_lin, (s_lo, s_hi), horizon, held, (),
+                       time.perf_counter() - t0, checked)  # fmt: skip
+
+
+RECHECK_BOXES = 16  # boxes of the proof re-checked by the second evaluator in every certificate (the tests: all)
+
+
+def recheck_sample(pr: BoxProof, k: int = RECHECK_BOXES, seed: int = 0):  # noqa: ANN201 - a BallCheck
+    """The second evaluator (Arb balls) on ``k`` of the proof's boxes: the worst by the first evaluator, and a few
+    drawn at random."""
+    from ..proof.second_evaluator import recheck  # noqa: PLC0415
+
+    lo, hi = pr.raw.evaluated
+    N = lo.shape[1]
+    worst = np.argsort(-np.max(_bounds_of(pr), axis=0))[: max(1, k // 2)] if N else np.array([], int)
+    rest = np.random.default_rng(seed).choice(N, size=min(N, k - worst.size), replace=False) if N else worst
+    cols = sorted(set(worst.tolist()) | set(rest.tolist()))
+    return recheck(pr.imap, pr.r, lo, hi, INSIDE, cols)
+
+
+def _bounds_of(pr: BoxProof) -> np.ndarray:
+    from ..proof.invariance import enclose_boxes  # noqa: PLC0415
+
+    lo, hi = pr.raw.evaluated
+    return enclose_boxes(pr.imap, pr.r, lo, hi).bound

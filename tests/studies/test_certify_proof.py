@@ -1,0 +1,210 @@
+"""The certificate's interval proof, checked against the quantised C loop it is about: sound and not vacuous.
+
+Each check here can fail: the C loop (its float arithmetic, the simulator's RK4 plant) is run from random states of
+the proven set and measured at every sample; the periods are measured by runs of the loop; the proof's boxes are
+re-evaluated by a second implementation (Arb); a spec whose estimates cross their declared bounds is refused.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+import adaptive_of as aof
+from adaptive_of.sim import runs
+from adaptive_of.studies.certificate_check import run_from_box
+from adaptive_of.studies.certificate_proof import INSIDE, prove_at
+from adaptive_of.studies.certify import certify
+
+from ..conftest import spec_text
+
+#: Built-ins whose proof succeeds here (the must-show's others are below, each with the step that fails).
+PROVEN = ("pendulum", "mass_spring_damper", "maglev")
+#: ... and those whose proof does not, with the measured reason (docs/guide/certify.md, "What is not proven").
+NOT_PROVEN = {
+    "cmg_rotor": "more than 20000 boxes",  # its estimates' modes couple with the rotor's lightly damped pair
+    "scalar_tracking": "grows beyond its largest radius",  # the reference excites the estimates: no fixed box
+}
+CHECK_RUNS, CHECK_S = 50, 600.0
+LOOSE_BOX = {"maglev"}  # its proven box is wider than 10 x the error its loop holds (measured; see the docs)
+
+
+@pytest.fixture(scope="module")
+def certs():
+    cache = {}
+
+    def get(name: str):
+        if name not in cache:
+            cache[name] = certify(name, run_check=False)
+        return cache[name]
+
+    return get
+
+
+def converges(spec: aof.Spec, period_s: float, t_end: float = 200.0) -> bool:
+    """The C loop with only its period changed settles: no divergence, and over the last tenth of the run every
+    position within 10 counts of the set-point (the old certificate's run criterion)."""
+    d = aof.derive(spec)
+    design = replace(d.design, spec=replace(spec, target=replace(spec.target, rate_hz=1.0 / period_s)))
+    t = runs.simulate(design, "c", t_end)
+    if t.stats.diverged or not np.all(np.isfinite(t["x1"])):
+        return False
+    m = t["t"] >= 0.9 * t_end
+    return bool(np.max(np.abs(t["x1"][m] * t.counts_per_unit)) <= 10.0)
+
+
+def onset(spec: aof.Spec, from_s: float) -> float:
+    """The measured onset of instability: the first period from ``from_s`` up, on a geometric grid of ratio 1.05, at
+    which the loop does not converge (a coarser grid could only find a later one)."""
+    T = from_s
+    for _ in range(60):
+        T *= 1.05
+        if not converges(spec, T):
+            return T
+    raise AssertionError(f"the loop still converges at {T:g} s")
+
+
+def test_the_json_carries_the_proof_and_marks_every_claim_proven_or_measured(certs):
+    cert = certs("pendulum")
+    data = json.loads(json.dumps(cert.as_dict()))
+    proof = data["proof"]
+    assert {"method", "box", "horizon_s", "periods_proven", "checked_by", "seconds"} <= set(proof)
+    assert proof["proven"] and proof["checked_by"]["inside"] and proof["checked_by"]["boxes"] > 0
+    assert set(proof["box"]) >= {"x1_1 [rad]", "x2_1 [rad/s]", "z", "theta_hat_1", "theta_hat_2"}
+    assert proof["periods_proven"][0]["period_s"] == data["period_s"] and proof["periods_proven"][0]["proven"]
+    # every old key is still there, and says what it is
+    for key in ("max_period_s", "margin", "bounds", "estimate_box", "marginal", "drift_per_hour"):
+        assert key in data and data["claims"][key] in ("proven", "measured"), key
+    assert data["claims"]["max_period_s"] == "proven" and data["claims"]["bounds"] == "measured"
+    assert data["max_period_s"] == proof["max_period_s"] == max(p["period_s"] for p in proof["periods_proven"]
+                                                                if p["proven"])  # fmt: skip
+    assert proof["horizon_requested_s"] == 3600.0 and proof["horizon_met"] == (proof["horizon_s"] >= 3600.0)
+
+
+def test_the_command_line_prints_the_proof_and_takes_a_horizon(cli, tmp_path):
+    bounded = tmp_path / "bounded.toml"  # refused before any proof: the command line's wiring, quickly
+    bounded.write_text(spec_text("pendulum", {"theta_1 = { true = 19.6, lower = 5.0, upper = 40.0 }":
+                                              "theta_1 = { true = 19.6, lower = 15.0, upper = 40.0 }"}))  # fmt: skip
+    rc, out, err = cli("certify", str(bounded), "--json", "--horizon", "60", "--out", str(tmp_path / "c"))
+    data = json.loads(out)
+    assert rc == 1 and "declared lower bound 15" in err and len(err.strip().splitlines()) == 1
+    assert data["proof"]["horizon_requested_s"] == 60.0 and not data["passed"]
+    assert json.loads((tmp_path / "c" / "certificate.json").read_text())["proof"] == data["proof"]
+    rc, _, err = cli("certify", "pendulum", "--horizon", "-1")
+    assert rc == 2 and "--horizon" in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("name", PROVEN)
+def test_the_c_loop_from_50_states_of_the_box_never_leaves_it_for_600_s(name, certs):
+    """Sound: the quantised C loop at the certified period (the spec's, and the largest proven), started from 50
+    random states of the proven set (estimates included), stays in it at every sample of 600 s."""
+    cert = certs(name)
+    dp = cert.proven_sets
+    assert cert.passed and dp.at_spec.proven, cert.reason
+    box = run_from_box(dp, dp.at_spec, count=CHECK_RUNS, t_end=CHECK_S)
+    worst = np.max(box.worst[:, : box.n_set], axis=0)
+    print(f"\n{name} at {dp.at_spec.T:.6g} s: worst {dict(zip(box.names, np.round(worst, 4), strict=False))}")
+    assert not np.any(box.stopped) and np.all(box.samples == round(CHECK_S / dp.at_spec.T) + 1)
+    assert not box.left, dict(zip(box.names, worst, strict=False))
+    # at the largest proven period: the error's set, the proven part (the estimates' box was sized at the spec's)
+    top = max((p for p in dp.searched if p.proven), key=lambda p: p.T, default=dp.at_spec)
+    box = run_from_box(dp, top, count=CHECK_RUNS, t_end=CHECK_S)
+    modes = [k for k, n in enumerate(box.names) if n.startswith(("mode", "disc"))]
+    print(
+        f"{name} at {top.T:.6g} s: worst {dict(zip(box.names, np.round(np.max(box.worst, axis=0), 4), strict=False))}"
+    )
+    assert not np.any(box.stopped) and np.max(box.worst[:, modes]) < 1.0
+
+
+@pytest.mark.parametrize("name", PROVEN)
+def test_the_proof_is_not_vacuous_and_fails_beyond_the_measured_onset(name, certs):
+    cert = certs(name)
+    dp = cert.proven_sets
+    spec = aof.load_spec(name)
+    measured = onset(spec, cert.max_period_s)
+    print(f"\n{name}: proven up to {cert.max_period_s:.6g} s, measured onset {measured:.6g} s, proof "
+          f"{cert.proof['seconds']:.1f} s")  # fmt: skip
+    assert cert.max_period_s >= measured / 3.0
+    assert cert.proof["seconds"] < 60.0  # the issue's bound on this machine (the whole proof, the search included)
+    # at 1.2 x the onset no box is proven
+    late = prove_at(dp.lm, 1.2 * measured, dp.at_spec.theta0, dp.at_spec.theta_box, dp.held != "", budget_s=20.0,
+                    max_boxes=4000, start=dp.at_spec.centre, crowded=300)  # fmt: skip
+    assert not late.proven, late
+
+
+@pytest.mark.parametrize(
+    "name",
+    [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason="maglev's box: 56 counts, 10 x its settled 2.4"))
+     if n in LOOSE_BOX else n for n in PROVEN],
+)  # fmt: skip
+def test_the_box_is_within_10_times_the_error_the_loop_holds_from_its_states(name, certs):
+    """Not vacuous: the box's position extent at most 10 x the largest error the C loop settles to from 50 states of
+    the box (over the runs' last minute), or 10 counts."""
+    cert = certs(name)
+    box = run_from_box(cert.proven_sets, count=CHECK_RUNS, t_end=CHECK_S, seed=1)
+    extent = max(max(abs(a), abs(b)) for a, b in cert.proof["box_counts"].values())
+    print(f"\n{name}: box {extent:.4g} counts, settled error {box.settled_error_counts:.4g} counts")
+    assert extent <= max(10.0 * box.settled_error_counts, 10.0), (extent, box.settled_error_counts)
+
+
+def test_a_second_evaluator_rechecks_every_box_and_fails_a_smaller_set(certs):
+    from adaptive_of.proof.second_evaluator import recheck  # noqa: PLC0415
+
+    pr = certs("pendulum").proven_sets.at_spec
+    lo, hi = pr.raw.evaluated
+    assert recheck(pr.imap, pr.r, lo, hi, INSIDE).inside
+    assert not recheck(pr.imap, pr.r * 0.9, lo, hi, INSIDE).inside
+
+
+@pytest.mark.parametrize("name", sorted(NOT_PROVEN))
+def test_a_loop_the_proof_does_not_take_is_not_certified_and_says_why(name):
+    cert = certify(name, run_check=False, search=False, budget_s=8.0)
+    assert not cert.passed and not cert.proof["proven"]
+    assert cert.claims["max_period_s"] == "measured" and cert.max_period_s == 0.0
+    assert "invariance proof fails" in cert.reason
+
+
+def _with_reference(r1: str) -> aof.Spec:
+    text = spec_text("pendulum").replace("[initial]", f'[reference]\nkind = "expression"\nr1 = "{r1}"\n\n[initial]')
+    return aof.parse_spec(text, "pendulum_reference.toml")
+
+
+def test_a_constant_expression_set_point_certifies_with_the_reference_as_an_input():
+    cert = certify(_with_reference("0.1"), run_check=False, search=False)
+    assert cert.passed, cert.reason
+    assert cert.proof["inputs"]["reference"]["r1"] == [0.1, 0.1] and cert.claims["bounds"] == "proven"
+    box = run_from_box(cert.proven_sets, count=10, t_end=120.0)
+    assert not box.left
+
+
+@pytest.mark.xfail(strict=True, reason="a reference that excites the estimates: no box in fixed coordinates holds")
+def test_a_pendulum_tracking_a_sinusoid_certifies():
+    assert certify(_with_reference("0.05*sin(t)"), run_check=False, search=False, budget_s=8.0).passed
+
+
+def test_estimates_that_cross_their_declared_bounds_are_refused_and_certify_with_the_projection():
+    bounded = spec_text("pendulum", {"theta_1 = { true = 19.6, lower = 5.0, upper = 40.0 }":
+                                     "theta_1 = { true = 19.6, lower = 15.0, upper = 40.0 }"})  # fmt: skip
+    cert = certify(aof.parse_spec(bounded, "bounded.toml"), run_check=False, search=False)
+    assert not cert.passed
+    assert re.search(r"the estimate theta_1 .* beyond its declared lower bound 15: add a projection", cert.reason)
+    projected = bounded.replace("gamma = [2.0, 0.5]", "gamma = [2.0, 0.5]\nprojection = [[15.0, 25.0], [-1.0, 0.5]]")
+    cert = certify(aof.parse_spec(projected, "projected.toml"), run_check=False, search=False)
+    assert cert.passed, cert.reason
+    assert not math.isfinite(cert.proof["horizon_s"])  # the projection holds them: indefinitely
+    assert all("projection" in e["kept_by"] for e in cert.proof["estimates"].values())
+    used = cert.proof["estimate_in_use"]
+    assert 15.0 <= used["theta_1"][0] and used["theta_1"][1] <= 25.0
+
+
+def test_step_errors_widen_the_proven_box(certs):
+    wide = certify("pendulum", run_check=False, search=False, step_errors=aof.StepErrors(command=(1.0,)))
+    base = certs("pendulum").proof["box_counts"]["pos_1"]
+    assert wide.proof["proven"]
+    assert wide.proof["box_counts"]["pos_1"][1] - wide.proof["box_counts"]["pos_1"][0] > 1.3 * (base[1] - base[0])
+    assert wide.proof["inputs"]["step_errors"]["e_cmd[0]"] == [-1.0, 1.0]
