@@ -632,8 +632,8 @@ def _linearised(d: Derivation, box_run_s: float, settle_s: float, run_check: boo
 
     Parameters
     ----------
-    d : Derivation, Spec, str or Path
-        A derivation, or what :func:`adaptive_of.derive` accepts; the spec needs a [target].
+    d : Derivation
+        The design; its spec has a [target] (:func:`certify` checks).
     box_run_s : float
         Seconds of the nominal C run whose estimates make ``estimate_box``.
     settle_s : float
@@ -653,20 +653,11 @@ def _linearised(d: Derivation, box_run_s: float, settle_s: float, run_check: boo
 
     Raises
     ------
-    SpecError
-        If the spec has no [target].
     DesignError
         If the loop has no constant operating point or its nominal run diverges.
     """
     t_start = time.perf_counter()
-    if not isinstance(d, Derivation):
-        spec = as_spec(d)
-        if spec.target is None:
-            raise SpecError("certify needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
-        d = derive(spec)
-    spec = d.spec
-    if spec.target is None:
-        raise SpecError("certify needs a [target] table (rate_hz, u_max, ...)", spec.source, "target")
+    spec = d.spec  # a derivation whose spec has a [target]: certify's
     model = plants.get(spec.plant_class).model(spec)
     if model.rate is not None or model.nu != model.n or model.n2 != model.n:
         raise DesignError("certify: the loop map needs x1' = x2 and one command per position (this plant has "

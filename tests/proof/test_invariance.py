@@ -6,23 +6,23 @@ import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from adaptive_of.proof.second_evaluator import recheck
 from adaptive_of.proof.coordinates import modal_blocks
 from adaptive_of.proof.derivatives import clarke_form, jacobian_function
 from adaptive_of.proof.enclosure import Box, Program, enclose
 from adaptive_of.proof.flow import TaylorFlow
 from adaptive_of.proof.invariance import InvariantMap, prove
+from adaptive_of.proof.second_evaluator import recheck
 
 
-def _toy(rho: float, lam: float, q: float = 0.1):
+def _toy(rho: float, lam: float, q: float = 0.1, back: float = 0.0):
     """A disc rotated by 0.3 rad and scaled by rho, a real mode scaled by lam, an input q in [-1, 1] on both, and a
-    small curvature: G(s, r, u) as the prover takes it."""
+    small curvature (``back``: a curvature of the real mode back into the disc): G(s, r, u) as the prover takes it."""
     s, r, u = ca.SX.sym("s", 3), ca.SX.sym("r", 2), ca.SX.sym("u", 1)
     y0 = r[0] * s[0]
     a, b = r[1] * s[1] * ca.cos(s[2]), r[1] * s[1] * ca.sin(s[2])
     c, d = np.cos(0.3), np.sin(0.3)
     y0n = lam * y0 + q * u[0] + 0.01 * a * a
-    an = rho * (c * a - d * b) + q * u[0]
+    an = rho * (c * a - d * b) + q * u[0] + back * y0 * y0
     bn = rho * (d * a + c * b)
     G = ca.Function("G", [s, r, u], [ca.vertcat(y0n / r[0], an / r[1], bn / r[1]), ca.vertcat(y0n)])
     return InvariantMap(G, 1, 1, np.array([-1.0]), np.array([1.0]), (False,), (True, True))
@@ -46,6 +46,18 @@ def test_a_map_that_expands_is_never_proven():
     m = _toy(1.01, 0.8)
     pr = prove(m, np.array([0.6, 1.2]), np.array([50.0, 50.0]), {2: 8}, contraction=np.array([0.8, 1.0]),
                max_rounds=30)  # fmt: skip
+    assert not pr.proven and pr.why
+
+
+def test_a_mutation_the_linearisation_does_not_see_makes_the_proof_fail():
+    """The map mutated by a curvature of the real mode back into the disc (zero with its derivative at the origin,
+    so the linear part, the start radii and the contractions are the same): no box of this shape is invariant (the
+    disc needs r1 >= 10 (0.1 + r0^2) and the real mode r0 >= 5 (0.1 + 0.01 r1^2): no solution), and the prover,
+    given room to grow a thousandfold, does not prove one; unmutated, the same call proves."""
+    args = (np.array([0.6, 1.2]), np.array([600.0, 1200.0]), {2: 8})
+    kw = {"contraction": np.array([0.8, 0.9]), "max_rounds": 40, "budget_s": 20.0}
+    assert prove(_toy(0.9, 0.8), *args, **kw).proven
+    pr = prove(_toy(0.9, 0.8, back=1.0), *args, **kw)
     assert not pr.proven and pr.why
 
 

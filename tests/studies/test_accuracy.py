@@ -93,8 +93,8 @@ def test_the_certificate_with_the_float_round_off_keeps_its_period_and_box_and_i
     d, env = designs["cmg_rotor"]
     errors = results[("cmg_rotor", "float")].step_errors()
     assert errors.command == (results[("cmg_rotor", "float")].outputs["u"].bound,) and 0.0 < errors.command[0] < 1.0
-    exact = certify(d, run_check=False)
-    cert = certify(d, run_check=False, step_errors=errors)
+    exact = certify(d, run_check=False, prove=False)  # the linearised part: its bounds are the claim of a run
+    cert = certify(d, run_check=False, prove=False, step_errors=errors)
     assert cert.details["step_errors"]["source"].startswith("the round-off of the float C step")
     assert cert.max_period_s <= exact.max_period_s and cert.max_period_s >= 0.9 * exact.max_period_s
     assert cert.estimate_box["bounds"] == exact.estimate_box["bounds"]

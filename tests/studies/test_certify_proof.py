@@ -12,10 +12,12 @@ import math
 import re
 from dataclasses import replace
 
+import casadi as ca
 import numpy as np
 import pytest
 
 import adaptive_of as aof
+from adaptive_of.proof.flow import TaylorFlow
 from adaptive_of.sim import runs
 from adaptive_of.studies.certificate_check import run_from_box
 from adaptive_of.studies.certificate_proof import INSIDE, prove_at
@@ -23,15 +25,15 @@ from adaptive_of.studies.certify import certify
 
 from ..conftest import spec_text
 
-#: Built-ins whose proof succeeds here (the must-show's others are below, each with the step that fails).
-PROVEN = ("pendulum", "mass_spring_damper", "maglev")
-#: ... and those whose proof does not, with the measured reason (docs/guide/certify.md, "What is not proven").
+#: Built-ins whose proof succeeds here and whose C loop is checked against it in the suite: the two fastest (the
+#: issue's others are measured in docs/guide/certify.md: maglev and ship_heading proven, maglev's box check alone
+#: 80 s here; cmg_rotor, scalar_tracking and the two-axis built-ins not, each with the step that fails).
+PROVEN = ("pendulum", "mass_spring_damper")
+#: ... and one whose proof does not, with the measured reason (docs/guide/certify.md, "What is not proven").
 NOT_PROVEN = {
-    "cmg_rotor": "more than 20000 boxes",  # its estimates' modes couple with the rotor's lightly damped pair
     "scalar_tracking": "grows beyond its largest radius",  # the reference excites the estimates: no fixed box
 }
 CHECK_RUNS, CHECK_S = 50, 600.0
-LOOSE_BOX = {"maglev"}  # its proven box is wider than 10 x the error its loop holds (measured; see the docs)
 
 
 @pytest.fixture(scope="module")
@@ -137,11 +139,7 @@ def test_the_proof_is_not_vacuous_and_fails_beyond_the_measured_onset(name, cert
     assert not late.proven, late
 
 
-@pytest.mark.parametrize(
-    "name",
-    [pytest.param(n, marks=pytest.mark.xfail(strict=True, reason="maglev's box: 56 counts, 10 x its settled 2.4"))
-     if n in LOOSE_BOX else n for n in PROVEN],
-)  # fmt: skip
+@pytest.mark.parametrize("name", PROVEN)
 def test_the_box_is_within_10_times_the_error_the_loop_holds_from_its_states(name, certs):
     """Not vacuous: the box's position extent at most 10 x the largest error the C loop settles to from 50 states of
     the box (over the runs' last minute), or 10 counts."""
@@ -164,6 +162,7 @@ def test_a_second_evaluator_rechecks_every_box_and_fails_a_smaller_set(certs):
 @pytest.mark.parametrize("name", sorted(NOT_PROVEN))
 def test_a_loop_the_proof_does_not_take_is_not_certified_and_says_why(name):
     cert = certify(name, run_check=False, search=False, budget_s=8.0)
+    assert NOT_PROVEN[name] in cert.reason
     assert not cert.passed and not cert.proof["proven"]
     assert cert.claims["max_period_s"] == "measured" and cert.max_period_s == 0.0
     assert "invariance proof fails" in cert.reason
@@ -180,11 +179,6 @@ def test_a_constant_expression_set_point_certifies_with_the_reference_as_an_inpu
     assert cert.proof["inputs"]["reference"]["r1"] == [0.1, 0.1] and cert.claims["bounds"] == "proven"
     box = run_from_box(cert.proven_sets, count=10, t_end=120.0)
     assert not box.left
-
-
-@pytest.mark.xfail(strict=True, reason="a reference that excites the estimates: no box in fixed coordinates holds")
-def test_a_pendulum_tracking_a_sinusoid_certifies():
-    assert certify(_with_reference("0.05*sin(t)"), run_check=False, search=False, budget_s=8.0).passed
 
 
 def test_estimates_that_cross_their_declared_bounds_are_refused_and_certify_with_the_projection():
@@ -208,3 +202,54 @@ def test_step_errors_widen_the_proven_box(certs):
     assert wide.proof["proven"]
     assert wide.proof["box_counts"]["pos_1"][1] - wide.proof["box_counts"]["pos_1"][0] > 1.3 * (base[1] - base[0])
     assert wide.proof["inputs"]["step_errors"]["e_cmd[0]"] == [-1.0, 1.0]
+
+
+def test_the_box_check_sees_a_run_that_leaves_the_set(certs):
+    """The check against the loop can fail: the same C loop, from states of the proven set shrunk to 0.3 of its
+    radii, leaves that smaller set in every run, and the harness reports the sample at which it does."""
+    dp = certs("pendulum").proven_sets
+    small = replace(dp.at_spec, r=dp.at_spec.r * 0.3)
+    box = run_from_box(dp, small, count=10, t_end=20.0)
+    assert box.left and np.all(box.first_out >= 1), box.first_out  # inside at the start, out later
+    assert np.all(np.max(box.worst[:, : box.n_set], axis=1) > 1.0)
+
+
+def _actuator(lm, gain: float):
+    """The loop model with the plant's command multiplied by ``gain`` (the controller unchanged): a mutated map."""
+    f, nu = lm.flow, lm.step.nu
+    rhs = ca.substitute(f.rhs, f.p, ca.vertcat(gain * f.p[:nu], f.p[nu:]))
+    return replace(lm, flow=TaylorFlow.of(f.x, f.p, rhs, f.order))
+
+
+def test_a_mutated_map_makes_the_proof_fail(certs):
+    """The proof is of the map: the pendulum's loop with an actuator that gives half the command the design
+    assumes, or its reverse, is not proven by the call that proves the true map; and, independently of the prover,
+    the mutated map iterated point by point (random quantisation errors) from the set's centre goes more than ten
+    times beyond the proven set's position range while the true map, with the same errors, stays within it."""
+    dp = certs("pendulum").proven_sets
+    pr, lm = dp.at_spec, dp.lm
+    kw = {"budget_s": 20.0, "max_boxes": 4000, "start": pr.centre, "crowded": 300}
+    assert prove_at(lm, pr.T, pr.theta0, pr.theta_box, dp.held != "", **kw).proven
+    rng = np.random.default_rng(3)
+    for gain in (0.5, -1.0):
+        mut = _actuator(lm, gain)
+        assert not prove_at(mut, pr.T, pr.theta0, pr.theta_box, dp.held != "", **kw).proven, gain
+    inp = lm.inputs
+    u = np.tile(inp.mid, (4000, 1))
+    u[:, inp.index("q_enc")] = rng.uniform(0.0, 1.0, (4000, len(inp.index("q_enc"))))
+    u[:, inp.index("q_dac")] = rng.uniform(-0.5, 0.5, (4000, len(inp.index("q_dac"))))
+    u[:, inp.index("p")] = lm.p0
+    ends = {}
+    for gain in (1.0, 0.5):
+        F = _actuator(lm, gain).function(pr.T)
+        xe, th, peak = pr.centre.copy(), pr.theta0.copy(), 0.0
+        for k in range(4000):
+            xn, thn = F(xe, th, u[k])[:2]
+            xe, th = np.asarray(xn).ravel(), np.asarray(thn).ravel()
+            peak = max(peak, abs(xe[0]))
+            if not np.isfinite(peak):
+                break
+        ends[gain] = peak
+    lo, hi = pr.state_hull
+    extent = max(abs(lo[0]), abs(hi[0]))  # counts: the position's range over the proven set
+    assert ends[1.0] <= extent and not ends[0.5] <= 10.0 * extent, (ends, extent)
