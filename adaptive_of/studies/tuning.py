@@ -266,13 +266,7 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
     # the numbers as the spec resolves them (gamma = "auto": the tool's choice), the centre of the search
     base = {k: (list(v) if isinstance(v, tuple) else v) for k, v in spec.design.items() if k in data["design"]}
     span = _span(spec, names)
-    t_end, t_end_from = ts.t_end, "--t-end"
-    if t_end is None:  # the design's own run length, as run uses
-        from ..pipeline.steps import derive
-        from ..sim.horizon import run_length
-
-        rl = run_length(derive(spec).design)
-        t_end, t_end_from = rl.seconds, rl.text()
+    t_end, t_end_from = _run_length(spec, ts.t_end)
     t0 = time.perf_counter()
     own = client is None
     cluster = None
@@ -325,11 +319,36 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
     design = _numbers(base, names, np.array(best["x"]), span)
     tuned = tuned_toml(text, design, base, {a.key for a in spec.auto})
     met = _met(best, 1) and best["feasible"]
-    summary = {
+    summary = _summary(spec, names, base, design, start, best, history, len(p_sets), met, wall, n_workers, t_end,
+                       t_end_from)  # fmt: skip
+    files = {
+        "tuned.toml": tuned,
+        "tuning.json": escape.json_text(summary, default=str) + "\n",
+        "convergence.png": _figure(summary),
+    }
+    return Tuning(ts, met, {k: design[k] for k, _, _ in names}, summary, files)
+
+
+def _run_length(spec: Spec, t_end: float | None) -> tuple[float, str]:
+    """Each C-loop run's seconds and where the number comes from: --t-end, else the design's own run length."""
+    if t_end is not None:
+        return t_end, "--t-end"
+    from ..pipeline.steps import derive
+    from ..sim.horizon import run_length
+
+    rl = run_length(derive(spec).design)
+    return rl.seconds, rl.text()
+
+
+def _summary(spec: Spec, names: list, base: dict[str, Any], design: dict[str, Any], start: dict[str, Any],
+             best: dict[str, Any], history: list[dict[str, Any]], n_plants: int, met: bool, wall: float,
+             n_workers: int, t_end: float, t_end_from: str) -> dict[str, Any]:  # fmt: skip
+    """tuning.json: the search's outcome, the numbers before and after, the requirements and the cost's history."""
+    return {
         "design": spec.name,
         "met_on_nominal": met,
-        "pass_fraction": best["passed"] / len(p_sets) if best["feasible"] else 0.0,
-        "plants": len(p_sets),
+        "pass_fraction": best["passed"] / n_plants if best["feasible"] else 0.0,
+        "plants": n_plants,
         "evaluations": len(history),
         "feasible_evaluations": sum(h["feasible"] for h in history),
         "wall_s": round(wall, 3),
@@ -352,12 +371,6 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
             for i, h in enumerate(history)
         ],  # fmt: skip
     }
-    files = {
-        "tuned.toml": tuned,
-        "tuning.json": escape.json_text(summary, default=str) + "\n",
-        "convergence.png": _figure(summary),
-    }
-    return Tuning(ts, met, {k: design[k] for k, _, _ in names}, summary, files)
 
 
 def _spec_text(spec: Spec) -> str:
