@@ -865,13 +865,17 @@ def declared_ranges(d: Derivation) -> dict[str, tuple[float, float, str]]:
 def _declared_text(info: Any, name: str) -> str:
     if info is None:
         return f"{name} free"
+    # the range declared_ranges walks: a sign tightens a bound to 0, and a bound at 0 with a sign is strict
+    lo, hi = info.lower, info.upper
+    if info.sign is not None and info.sign > 0:
+        lo = 0.0 if lo is None else max(lo, 0.0)
+    if info.sign is not None and info.sign < 0:
+        hi = 0.0 if hi is None else min(hi, 0.0)
     parts = []
-    if info.lower is not None:
-        parts.append(f"{name} >= {info.lower:g}")
-    if info.upper is not None:
-        parts.append(f"{name} <= {info.upper:g}")
-    if info.sign is not None and not parts:
-        parts.append(f"{name} {'> 0' if info.sign > 0 else '< 0'}")
+    if lo is not None:
+        parts.append(f"{name} {'>' if lo == 0.0 and info.sign is not None and info.sign > 0 else '>='} {lo:g}")
+    if hi is not None:
+        parts.append(f"{name} {'<' if hi == 0.0 and info.sign is not None and info.sign < 0 else '<='} {hi:g}")
     return " and ".join(parts) or f"{name} free"
 
 

@@ -253,3 +253,20 @@ def test_a_mutated_map_makes_the_proof_fail(certs):
     lo, hi = pr.state_hull
     extent = max(abs(lo[0]), abs(hi[0]))  # counts: the position's range over the proven set
     assert ends[1.0] <= extent and not ends[0.5] <= 10.0 * extent, (ends, extent)
+
+
+def test_the_declared_range_is_named_as_it_is_checked():
+    """A sign with a bound at 0 is checked as strict (the interval walk starts at +-1e-300 so that 1/b keeps its
+    sign), and is named so: an estimate sitting at 0 is refused with '< 0' in the message, not '<= 0'."""
+    from types import SimpleNamespace
+
+    from adaptive_of.studies.certificate_proof import _declared_text  # noqa: PLC0415 - the message's text
+
+    def info(lower=None, upper=None, sign=None):
+        return SimpleNamespace(lower=lower, upper=upper, sign=sign)
+
+    assert _declared_text(info(upper=0.0, sign=-1), "kappa") == "kappa < 0"
+    assert _declared_text(info(lower=-1.0, sign=1), "b") == "b > 0"
+    assert _declared_text(info(lower=0.5, upper=4.0, sign=1), "m") == "m >= 0.5 and m <= 4"
+    assert _declared_text(info(lower=0.0), "k") == "k >= 0"
+    assert _declared_text(None, "c") == "c free"
