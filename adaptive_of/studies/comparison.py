@@ -63,7 +63,11 @@ def compare(d: Derivation | Spec | str | Path, t_end: float = 300.0) -> Comparis
     table = table_markdown(rows, t_end, spec)
     names = list(rows)
     free, worst = rows[names[0]]["chatter_rms_du"], max(names[1:], key=lambda n: rows[n]["chatter_rms_du"])
-    headline = f"chatter of {worst} / this design: {rows[worst]['chatter_rms_du'] / free:.3g}"
+    if free > 0:
+        headline = f"chatter of {worst} / this design: {rows[worst]['chatter_rms_du'] / free:.3g}"
+    else:  # the design's DAC code never changed after the transient: no ratio to give
+        headline = (f"chatter of {worst}: {rows[worst]['chatter_rms_du']:.3g} counts rms; this design: 0 "
+                    f"(its command holds one DAC code after the {TRANSIENT_S:g} s transient)")  # fmt: skip
     files = {
         "comparison.md": table,
         "comparison.json": escape.json_text({"t_end": t_end, "controllers": rows}) + "\n",

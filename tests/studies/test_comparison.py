@@ -23,3 +23,22 @@ def test_metrics_against_closed_forms():
 def test_a_class_without_baselines_is_refused():
     with pytest.raises(aof.SpecError, match="no baseline"):
         aof.compare("pendulum", 60.0)
+
+
+def test_a_design_whose_command_holds_one_code_gets_a_headline_not_a_division_by_zero(monkeypatch):
+    """The design's DAC code constant after the transient (chatter 0): compare said ZeroDivisionError."""
+    from adaptive_of.studies import comparison
+
+    t = np.arange(0.0, 22.0, 0.001)
+
+    def cols(u):
+        return {"t": t, "x2": np.zeros_like(t), "r2": np.zeros_like(t), "u": u, "u_unsat": u}
+
+    runs = {"velocity_free (this design)": cols(np.full_like(t, 7.0)),
+            "a baseline": cols(np.where(np.arange(len(t)) % 2, 1.0, -1.0))}  # fmt: skip
+    monkeypatch.setattr(comparison, "controller_runs", lambda d, t_end: runs)
+    monkeypatch.setattr(comparison, "figure", lambda runs, spec: None)
+    monkeypatch.setattr(comparison, "png_bytes", lambda fig: b"")
+    result = aof.compare("cmg_rotor", t_end=22.0)
+    assert result.rows["velocity_free (this design)"]["chatter_rms_du"] == 0.0
+    assert result.headline.startswith("chatter of a baseline: 2 counts rms; this design: 0")
