@@ -42,6 +42,7 @@ MIN_STEPS_PER_OUTPUT = 500
 #: ... and, for a loop sampled faster than 10 kHz, this many steps a sample: a design's dynamics are as fast as its
 #: rate allows (the 40 kHz voice coil of a disk drive, lambda = 1e4 rad/s, takes about 63 000 steps a second)
 STEPS_PER_SAMPLE = 5.0
+PE_MIN_ROWS = 100  # the excitation's window: the run's last quarter, and at least this many rows
 
 
 def time_budget(t_end: float) -> float:
@@ -171,7 +172,12 @@ def _regressor_function(design: Design) -> tuple[ca.Function, list[ca.SX], tuple
 
 
 def excitation(design: Design, cols: dict[str, np.ndarray], step: Step | None = None) -> dict[str, float | None]:
-    r"""How persistently the run excites the estimates, over its last quarter (at least one second).
+    r"""How persistently the run excites the estimates, over its last quarter (at least PE_MIN_ROWS rows).
+
+    The window is the run's own last quarter, not a number of seconds: a set-point loop that has
+    settled excites nothing there at any rate and any run length (a window of a fixed second held
+    the whole transient of a 20 kHz loop's 1 s run, and the verdict then hung on how much of the
+    run the transient filled).
 
     The regressor of estimate i is :math:`\phi_i = \partial u / \partial \hat\theta_i` (what the
     estimate multiplies in the command), scaled by the parameter's true value so that each column
@@ -197,7 +203,7 @@ def excitation(design: Design, cols: dict[str, np.ndarray], step: Step | None = 
     if regressors is None or len(t) < 4:
         return out
     f, inputs, (n_u, m) = regressors
-    window = t >= max(t[0], t[-1] - max(1.0, 0.25 * (t[-1] - t[0])))
+    window = t >= min(t[-1] - 0.25 * (t[-1] - t[0]), t[max(len(t) - PE_MIN_ROWS, 0)])
     try:
         data = [np.broadcast_to(d, t.shape)[window] for d in symbol_columns(inputs, cols, step)]
     except KeyError:  # a run of another controller (a baseline): the design's regressors are not in it

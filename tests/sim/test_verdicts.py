@@ -277,3 +277,18 @@ def test_sign_changes_within_the_encoder_s_ripple_are_no_oscillation_and_beyond_
     assert not wobble.holds and "oscillating" in wobble.value, wobble
     overshot = helpers.velocity_step_claims("r", 0.02, 0, 0.074, "counts/s", speed=30000.0)[0]
     assert not overshot.holds and "limit 0.5 %" in overshot.value
+
+
+def test_a_settled_set_point_excites_nothing_whatever_the_run_length():
+    """The MEMS comb drive of tests/specs/literature settles on its 2 um step within 0.6 ms: over the last quarter
+    of a 0.05 s run and of a 1 s run alike its regressors stand still, so the estimates' claim is not applicable in
+    both (a window of one second held the whole 0.05 s run, transient included, and called it exciting)."""
+    from ..plants.test_literature import LITERATURE
+
+    d = aof.derive(str(LITERATURE / "mems_comb_drive.toml"))
+    for t_end in (0.05, 1.0):
+        s = aof.simulate(d, "c", t_end).summary()
+        pe = next(c for c in s["claims"] if "persistent excitation" in c["claim"])
+        assert pe["status"] == "not applicable", (t_end, pe)
+        assert s["excitation"]["window_s"] == pytest.approx(0.25 * t_end, rel=0.01)
+        assert s["excitation"]["measure"] < 1e-2 * s["excitation"]["threshold"], s["excitation"]
