@@ -73,12 +73,6 @@ static int usage(const char *prog) {
   return 2;
 }
 
-static void header(const char *name, int n) {
-  int i;
-  if (n == 1) printf(",%s", name);
-  else for (i = 0; i < n; ++i) printf(",%s_%d", name, i + 1);
-}
-
 /* One run: the loop of loop.c, the kept rows' signals in b, the record in out. */
 static void run(const options *o, const double *p, uint64_t rng, int want, double *pending, buffers *b,
                 double out[BATCH_FIXED + AOF_NEST]) {
@@ -234,7 +228,6 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
 
 int main(int argc, char **argv) {
   options o = {20.0, 0.0, 0.02, 1.0, 0.0, 1, 0, 0, -1, -1};
-  static const char *const xc_names[AOF_NX] = AOF_XC_NAMES;
   double p[AOF_NP + 1], *pending = NULL, out[BATCH_FIXED + AOF_NEST];
   long n_rows, runs = 0;
   buffers b;
@@ -291,18 +284,7 @@ int main(int argc, char **argv) {
     static char buf[1 << 16];
     setvbuf(stdout, buf, _IOFBF, sizeof buf);
   }
-  printf("t");
-  header("counts", NY);
-  header("x1", NY);
-  header("x2", NV);
-  header("u", NU);
-  header("u_cmd", NU);
-  header("u_unsat", NU);
-  for (i = 0; i < AOF_NEST; ++i) printf(",est_%d", i + 1);
-  for (i = 0; i < AOF_NBETA; ++i) printf(",beta_%d", i + 1);
-  printf(",fault,r1,r2");
-  for (i = 0; i < AOF_NX; ++i) printf(",xc_%s", xc_names[i]);
-  printf("\n");
+  output_header();
   for (;;) {
     uint64_t seed_want[2];
     if (fread(p, sizeof(double), AOF_NP, stdin) != (size_t)AOF_NP) break;

@@ -49,7 +49,8 @@ int main(int argc, char **argv) {
   int i;
   (void)gauss; /* loop_io.h's noise and saturation count: not measured here */
   (void)beyond_dac;
-  (void)output_row; /* the loop's CSV row: this harness writes its own record */
+  (void)output_row; /* the loop's CSV row and header: this harness writes its own record */
+  (void)output_header;
   for (i = 1; i < argc; ++i) {
     char *end = NULL;
     if (strcmp(argv[i], "--t-end") == 0 && i + 1 < argc) {

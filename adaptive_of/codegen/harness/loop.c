@@ -31,12 +31,6 @@ static int usage(const char *prog) {
   return 2;
 }
 
-static void header(const char *name, int n) {
-  int i;
-  if (n == 1) printf(",%s", name);
-  else for (i = 0; i < n; ++i) printf(",%s_%d", name, i + 1);
-}
-
 int main(int argc, char **argv) {
   double t_end = 20.0, stats_after = -1.0, max_err = 0.0, max_u = 0.0, diverged_at = -1.0, sigma = 0.0;
   long every = 1, n_samples, k, saturated = 0, samples = 0, delay = 0, next_row = 0;
@@ -45,7 +39,6 @@ int main(int argc, char **argv) {
   uint64_t rng = 0;
   int i, stats = 0, binary = 0;
   double *pending = NULL; /* the last `delay` commands, a ring indexed by k % delay */
-  static const char *const xc_names[AOF_NX] = AOF_XC_NAMES;
   static const double x1_0[NY] = AOF_X1_0, x2_0[NV] = AOF_X2_0;
   double p[MAX_P] = AOF_PLANT_P;
   double x[NY + NV];
@@ -111,18 +104,7 @@ int main(int argc, char **argv) {
   for (i = 0; i < NY; ++i) x[i] = x1_0[i];
   for (i = 0; i < NV; ++i) x[NY + i] = x2_0[i];
   n_samples = (long)floor(t_end * AOF_RATE_HZ + 0.5);
-  printf("t");
-  header("counts", NY);
-  header("x1", NY);
-  header("x2", NV);
-  header("u", NU);
-  header("u_cmd", NU);
-  header("u_unsat", NU);
-  for (i = 0; i < AOF_NEST; ++i) printf(",est_%d", i + 1);
-  for (i = 0; i < AOF_NBETA; ++i) printf(",beta_%d", i + 1);
-  printf(",fault,r1,r2");
-  for (i = 0; i < AOF_NX; ++i) printf(",xc_%s", xc_names[i]);
-  printf("\n");
+  output_header();
   for (k = 0; k <= n_samples; ++k) {
     double t = (double)k / AOF_RATE_HZ;
     int64_t counts[NY];

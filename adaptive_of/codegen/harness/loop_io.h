@@ -56,6 +56,31 @@ static int beyond_dac(double u) { return u > (double)AOF_DAC_MAX || u < (double)
 #define AOF_COL_COUNTS 1                          /* the first encoder count (integers, printed so) */
 #define AOF_COL_FAULT (AOF_NCOL - AOF_NX - 3)     /* the fault flags (an unsigned integer) */
 
+/* One column name, or n numbered ones (x1_1, x1_2, ...), after a comma. */
+static void header(const char *name, int n) {
+  int i;
+  if (n == 1) printf(",%s", name);
+  else for (i = 0; i < n; ++i) printf(",%s_%d", name, i + 1);
+}
+
+/* The output row's header line (the names of output_row's columns, in its order). Needs <stdio.h>. */
+static void output_header(void) {
+  static const char *const xc_names[AOF_NX] = AOF_XC_NAMES;
+  int i;
+  printf("t");
+  header("counts", NY);
+  header("x1", NY);
+  header("x2", NV);
+  header("u", NU);
+  header("u_cmd", NU);
+  header("u_unsat", NU);
+  for (i = 0; i < AOF_NEST; ++i) printf(",est_%d", i + 1);
+  for (i = 0; i < AOF_NBETA; ++i) printf(",beta_%d", i + 1);
+  printf(",fault,r1,r2");
+  for (i = 0; i < AOF_NX; ++i) printf(",xc_%s", xc_names[i]);
+  printf("\n");
+}
+
 static void output_row(double row[AOF_NCOL], double t, const int64_t counts[NY], const double x[NY + NV],
                        const double u[NU], const aof_real cmd[NU], const aof_state *ctl, double r1, double r2,
                        const double xc[]) {
