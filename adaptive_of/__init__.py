@@ -17,51 +17,50 @@ and their summaries and figures), ``interop`` (FMUs in FMPy, python-control syst
 benchmarks, the microcontroller). No module imports one of a layer above it.
 """
 
-from .core.errors import AdaptiveOfError, DesignError, ExprError, MachineError, SpecError, VerificationError
-from .core.version import __version__
+from .core import AdaptiveOfError, DesignError, ExprError, MachineError, SpecError, VerificationError, __version__
 
 # Every other public name is imported on first use (PEP 562): ``import adaptive_of`` and the
 # commands that need neither CasADi nor SymPy (--version, --help, designs) stay fast.
 _LAZY = {
-    "load_spec": ("pipeline.loading", "load_spec"),
-    "parse_spec": ("pipeline.loading", "parse_spec"),
-    "spec_from_dict": ("pipeline.loading", "spec_from_dict"),
-    "Derivation": ("pipeline.results", "Derivation"),
-    "GeneratedCode": ("pipeline.results", "GeneratedCode"),
-    "ProofError": ("pipeline.results", "ProofError"),
-    "RunResult": ("pipeline.results", "RunResult"),
-    "derive": ("pipeline.steps", "derive"),
-    "generate_c": ("studies.fixedpoint", "generate_c"),  # pipeline.steps.generate_c, and q31 over the envelope
-    "export_fmu": ("pipeline.steps", "export_fmu"),
-    "to_control": ("pipeline.steps", "to_control"),
-    "ControlSystems": ("interop.control", "ControlSystems"),
-    "MissingExtraError": ("core.errors", "MissingExtraError"),
-    "run_all": ("studies.fixedpoint", "run_all"),  # the loops running the spec's [target] real, q31 included
-    "simulate": ("studies.fixedpoint", "simulate"),
-    "fixed_step": ("studies.fixedpoint", "fixed_step"),
-    "FixedPointError": ("codegen.fixed_law", "FixedPointError"),
-    "verdict": ("pipeline.steps", "verdict"),
+    "load_spec": ("pipeline", "load_spec"),
+    "parse_spec": ("pipeline", "parse_spec"),
+    "spec_from_dict": ("pipeline", "spec_from_dict"),
+    "Derivation": ("pipeline", "Derivation"),
+    "GeneratedCode": ("pipeline", "GeneratedCode"),
+    "ProofError": ("pipeline", "ProofError"),
+    "RunResult": ("pipeline", "RunResult"),
+    "derive": ("pipeline", "derive"),
+    "generate_c": ("studies", "generate_c"),  # pipeline.steps.generate_c, and q31 over the envelope
+    "export_fmu": ("pipeline", "export_fmu"),
+    "to_control": ("pipeline", "to_control"),
+    "ControlSystems": ("interop", "ControlSystems"),
+    "MissingExtraError": ("core", "MissingExtraError"),
+    "run_all": ("studies", "run_all"),  # the loops running the spec's [target] real, q31 included
+    "simulate": ("studies", "simulate"),
+    "fixed_step": ("studies", "fixed_step"),
+    "FixedPointError": ("codegen", "FixedPointError"),
+    "verdict": ("pipeline", "verdict"),
     "Claim": ("plants", "Claim"),
     "PlantClass": ("plants", "PlantClass"),
     "PlantModel": ("plants", "PlantModel"),
     "SimplePlantClass": ("plants", "SimplePlantClass"),
     "register_plant_class": ("plants", "register_plant_class"),
     "plant_class": ("plants", "get"),
-    "Trajectory": ("sim.trajectory", "Trajectory"),
-    "Spec": ("spec.model", "Spec"),
-    "builtin_names": ("spec.reader", "builtin_names"),
-    "designs_path": ("spec.reader", "resolve_path"),
-    "bench": ("studies.benchmarks", "bench"),
-    "compare": ("studies.comparison", "compare"),
-    "CampaignSpec": ("studies.montecarlo", "CampaignSpec"),
-    "certify": ("studies.certify", "certify"),
-    "StepErrors": ("studies.step_errors", "StepErrors"),
-    "prove_c": ("studies.prove_c", "prove_c"),
-    "run_campaign": ("studies.montecarlo", "run_campaign"),
-    "run_mcu": ("studies.mcu", "run_mcu"),
-    "misra_report": ("studies.misra", "misra_report"),
-    "TuneSpec": ("studies.tuning", "TuneSpec"),
-    "tune": ("studies.tuning", "tune"),
+    "Trajectory": ("sim", "Trajectory"),
+    "Spec": ("spec", "Spec"),
+    "builtin_names": ("spec", "builtin_names"),
+    "designs_path": ("spec", "resolve_path"),
+    "bench": ("studies", "bench"),
+    "compare": ("studies", "compare"),
+    "CampaignSpec": ("studies", "CampaignSpec"),
+    "certify": ("studies", "certify.certify"),
+    "StepErrors": ("studies", "StepErrors"),
+    "prove_c": ("studies", "prove_c.prove_c"),
+    "run_campaign": ("studies", "run_campaign"),
+    "run_mcu": ("studies", "run_mcu"),
+    "misra_report": ("studies", "misra_report"),
+    "TuneSpec": ("studies", "TuneSpec"),
+    "tune": ("studies", "tune"),
 }
 
 
@@ -70,7 +69,9 @@ def __getattr__(name: str):  # noqa: ANN202 - module attributes on demand (PEP 5
 
     if name in _LAZY:
         module, attr = _LAZY[name]
-        value = getattr(importlib.import_module(f".{module}", __name__), attr)
+        value = importlib.import_module(f".{module}", __name__)
+        for part in attr.split("."):  # a sub-package's name, or a name of a module it offers
+            value = getattr(value, part)
         globals()[name] = value  # once imported, an ordinary attribute
         return value
     if name == "plants":  # the plugin package: protocol and registry

@@ -11,9 +11,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from .core import escape
-from .core.errors import AdaptiveOfError, DesignError, MachineError, SpecError, VerificationError
-from .core.version import __version__
+from .core import AdaptiveOfError, DesignError, MachineError, SpecError, VerificationError, __version__, escape
 
 #: Seconds of the budget (at most a tenth of it) kept for the exit after a derive stopped at its limit
 #: (unwinding SymPy, the interpreter's shutdown with casadi and sympy loaded: 0.6 to 0.9 s measured),
@@ -27,7 +25,7 @@ EXIT_OK, EXIT_FAILED, EXIT_INVALID, EXIT_BUG, EXIT_MACHINE, EXIT_INTERRUPTED = 0
 
 def _output(path: str):  # noqa: ANN202 - an OutputFolder
     """The command's output folder, staged at once: a folder that cannot be written is said before any work."""
-    from .output.fsio import OutputFolder
+    from .output import OutputFolder
 
     return OutputFolder(path)
 
@@ -37,7 +35,7 @@ def _designs(args: argparse.Namespace) -> int:
     # neither CasADi nor SymPy, so it starts at once
     import tomllib
 
-    from .spec.reader import builtin_names, resolve_path
+    from .spec import builtin_names, resolve_path
 
     if args.path:
         print(resolve_path(args.path).resolve())
@@ -51,7 +49,7 @@ def _designs(args: argparse.Namespace) -> int:
 def _derive(args: argparse.Namespace) -> int:
     from contextlib import nullcontext
 
-    from .core.budget import limit, watchdog
+    from .core import limit, watchdog
 
     seconds = limit(args.max_seconds)  # nan, inf, a negative number: refused before anything is imported
     # the budget counts from the command's start (before casadi and sympy are imported), less the exit's share;
@@ -60,8 +58,7 @@ def _derive(args: argparse.Namespace) -> int:
     guard = watchdog(seconds, f"derive of {args.design}", args.started_cpu) if args.own_process else nullcontext()
     with guard:
         d = _derive_within(args, seconds, args.started_cpu - reserve)
-    from .output import report
-    from .output.fsio import write_text_atomic
+    from .output import report, write_text_atomic
 
     print(report.json_text(d) if args.json else report.text(d))
     d.design.require_constraints()  # numbers that violate the report's conditions: an invalid spec, exit 2
@@ -72,10 +69,10 @@ def _derive(args: argparse.Namespace) -> int:
 
 def _derive_within(args: argparse.Namespace, seconds: float | None, started: float):  # noqa: ANN202 - a Derivation
     """The derive of ``adaptive-of derive``, its imports inside the budget."""
-    from .core.budget import budget
+    from .core import budget
 
     with budget(seconds, f"derive of {args.design}", started):
-        from .pipeline.steps import derive
+        from .pipeline import derive
 
     if args.report:
         where = Path(args.report)
@@ -103,14 +100,12 @@ def _derive_within(args: argparse.Namespace, seconds: float | None, started: flo
 def _codegen(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from .pipeline.loading import load_spec
-    from .pipeline.steps import derive
-    from .studies.fixedpoint import generate_c
+    from .pipeline import derive, load_spec
+    from .studies import generate_c
 
     out = Path(args.out)
     if args.no_verify:
-        from .pipeline.results import Derivation
-        from .pipeline.steps import build_design
+        from .pipeline import Derivation, build_design
 
         spec = load_spec(args.design)
         d = Derivation(spec, build_design(spec), {}, (), 0.0)
@@ -132,7 +127,7 @@ def _codegen(args: argparse.Namespace) -> int:
     for folder in code.write(out):
         print(f"wrote {folder}: {', '.join(sorted(n for n in code.files if n.startswith(folder.name + '/')))}")
     if f"{d.spec.name}_q31" in code.folder_names:
-        from .studies.fixedpoint import fixed_step
+        from .studies import fixed_step
 
         fx = fixed_step(d)
         print(f"q31: |command - exact law| <= {max(fx.errors['u_sat']):.3g} DAC counts a sample, proven over "
@@ -143,8 +138,8 @@ def _codegen(args: argparse.Namespace) -> int:
 
 
 def _fmu(args: argparse.Namespace) -> int:
-    from .output.fsio import made_folder
-    from .pipeline.steps import export_fmu
+    from .output import made_folder
+    from .pipeline import export_fmu
 
     with made_folder(args.out) as out:  # before the work: a folder that cannot be made is said at once
         paths = export_fmu(args.design, out, args.real, args.fmi, args.plant, args.unproven)
@@ -154,7 +149,7 @@ def _fmu(args: argparse.Namespace) -> int:
 
 
 def _print_runs(name: str, runs: list, summaries: list[dict]) -> None:
-    from .sim.requirements import counted
+    from .sim import counted
 
     for traj, s in zip(runs, summaries, strict=True):
         held = sum(c["status"] == "holds" for c in s["claims"])
@@ -180,7 +175,7 @@ def _verdicts(runs: list, summaries: list[dict], strict: bool = False) -> int:
     """Exit 1 with one line naming every mode that diverged, failed a requirement or contradicted a claim
     (``strict``: also a claim not yet met)."""
     from .core import messages
-    from .pipeline.steps import verdict
+    from .pipeline import verdict
 
     failing = [
         f"{traj.design} {traj.mode}: {why}"
@@ -200,7 +195,8 @@ def _step_errors(d: object, real: str) -> object:
     """The bounded errors of the step a target runs, for the certificate: the q31 step's proven ones (else None)."""
     if real != "q31":
         return None
-    from .studies.fixedpoint import fixed_step, step_errors
+    from .studies import fixed_step
+    from .studies import fixed_step_errors as step_errors
 
     return step_errors(fixed_step(d, real))
 
@@ -228,10 +224,10 @@ def _certificate(d: object, run_check: bool = True) -> object:
 
 
 def _simulate(args: argparse.Namespace) -> int:
-    from .output.files import run_files
-    from .pipeline.steps import derive, require_proof
-    from .sim.runs import MODES, check_t_end
-    from .studies.fixedpoint import simulate
+    from .output import run_files
+    from .pipeline import derive, require_proof
+    from .sim import MODES, check_t_end
+    from .studies import simulate
 
     if args.t_end is not None:
         check_t_end(args.t_end)
@@ -256,7 +252,7 @@ def _run_length(d: object, t_end: float | None) -> float:
     """The run's length: the one asked, else the design's own (printed, with why)."""
     if t_end is not None:
         return t_end
-    from .sim.horizon import run_length
+    from .sim import run_length
 
     rl = run_length(d.design)
     print(rl.text())
@@ -264,7 +260,7 @@ def _run_length(d: object, t_end: float | None) -> float:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .studies.comparison import compare
+    from .studies import compare
 
     with _output(args.out) as out:
         result = compare(args.design, args.t_end)
@@ -278,9 +274,9 @@ def _compare(args: argparse.Namespace) -> int:
 
 def _run(args: argparse.Namespace) -> int:
     """The main job: derive and prove, generate the C, simulate (continuous, discrete, C loop), plot."""
-    from .pipeline.steps import derive, require_proof
-    from .sim.runs import check_t_end
-    from .studies.fixedpoint import run_all
+    from .pipeline import derive, require_proof
+    from .sim import check_t_end
+    from .studies import run_all
 
     if args.t_end is not None:
         check_t_end(args.t_end)
@@ -304,7 +300,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .studies.benchmarks import bench, table
+    from .studies import bench, table
 
     results = bench()
     print(escape.json_text(results) if args.json else table(results), end="\n" if args.json else "")
@@ -312,7 +308,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _mcu(args: argparse.Namespace) -> int:
-    from .studies.mcu import run_mcu
+    from .studies import run_mcu
 
     report = run_mcu(args.design, cpu=args.cpu, t_end=args.t_end)
     print(escape.json_text(report.as_dict()) if args.json else report.text())
@@ -325,7 +321,7 @@ def _mcu(args: argparse.Namespace) -> int:
 
 
 def _misra(args: argparse.Namespace) -> int:
-    from .studies.misra import misra_report
+    from .studies import misra_report
 
     report = misra_report(args.design, args.real)
     print(escape.json_text(report.as_dict()) if args.json else report.text())
@@ -336,7 +332,8 @@ def _misra(args: argparse.Namespace) -> int:
 
 
 def _montecarlo(args: argparse.Namespace) -> int:
-    from .studies.montecarlo import CampaignSpec, parse_vary, run_campaign, text
+    from .studies import CampaignSpec, parse_vary, run_campaign
+    from .studies import campaign_text as text
 
     cs = CampaignSpec(
         args.design,
@@ -360,8 +357,8 @@ def _montecarlo(args: argparse.Namespace) -> int:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from .studies.montecarlo import parse_vary
-    from .studies.tuning import TuneSpec, text, tune
+    from .studies import TuneSpec, parse_vary, tune
+    from .studies import tuning_text as text
 
     ts = TuneSpec(args.design, args.runs, tuple(parse_vary(v) for v in args.vary), args.budget_s, args.t_end,
                   args.seed, args.workers, args.scheduler)  # fmt: skip
@@ -386,14 +383,13 @@ def _certify(args: argparse.Namespace) -> int:
         d = args.design
         errors = None
         if args.real == "q31":  # the fixed-point step's proven errors as bounded errors of the command and states
-            from .pipeline.steps import derive
+            from .pipeline import derive
 
             d = derive(args.design)
             errors = _step_errors(d, "q31")
         elif args.real in ("double", "float"):  # the C step's round-off bound, over prove-c's envelope
-            from .pipeline.steps import derive
-            from .studies import accuracy
-            from .studies.prove_c import envelope
+            from .pipeline import derive
+            from .studies import accuracy, envelope
 
             d = derive(args.design)
             errors = accuracy.roundoff(d, args.real, envelope(d), points=0, loop_points=0).step_errors()
@@ -417,7 +413,7 @@ def _certify(args: argparse.Namespace) -> int:
 def _prove_c(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from .pipeline.loading import load_spec
+    from .pipeline import load_spec
     from .studies import prove_c as c_proof  # the module (named as its function): its prove_c()
 
     spec = load_spec(args.design)

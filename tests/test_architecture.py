@@ -38,12 +38,43 @@ def _imports(module: str, path: Path, known: dict[str, Path]) -> list[tuple[str,
                 base = node.module or ""
             if not base.startswith("adaptive_of"):
                 continue
+            offered = _interface(base, known)
             for alias in node.names:
-                target = f"{base}.{alias.name}" if f"{base}.{alias.name}" in known else base
+                if f"{base}.{alias.name}" in known:
+                    target = f"{base}.{alias.name}"
+                elif alias.name in offered:  # a name of a package's interface: the module that defines it
+                    target = offered[alias.name]
+                else:
+                    target = base
                 out.append((target, [alias.name], node.lineno))
         elif isinstance(node, ast.Import):
             out += [(a.name, [], node.lineno) for a in node.names if a.name.startswith("adaptive_of")]
     return out
+
+
+def _interface(package: str, known: dict[str, Path]) -> dict[str, str]:
+    """A sub-package's interface: each name of its ``__all__`` and the module that defines it (read, not imported).
+
+    From ``__init__.py``: its ``_LAZY`` table (``name: "module"``, ``"=module"`` for a module offered as a name,
+    ``"module:attr"`` for a name offered apart) and its own ``from .module import name`` lines; a name defined in
+    ``__init__.py`` itself maps to the package."""
+    path = known.get(package)
+    if path is None or path.name != "__init__.py" or _package(package) != package:
+        return {}
+    tree = ast.parse(path.read_text())
+    out: dict[str, str] = {}
+    declared: list[str] = []
+    for node in tree.body:
+        if isinstance(node, ast.ImportFrom) and node.level == 1:
+            for a in node.names:
+                out[a.asname or a.name] = f"{package}.{node.module}" if node.module else package
+        elif isinstance(node, ast.Assign) and isinstance(node.targets[0], ast.Name):
+            if node.targets[0].id == "_LAZY":
+                for name, where in ast.literal_eval(node.value).items():
+                    out[name] = f"{package}.{where.lstrip('=').partition(':')[0]}"
+            elif node.targets[0].id == "__all__":
+                declared = list(ast.literal_eval(node.value))
+    return {name: out.get(name, package) for name in declared}
 
 
 def _graph(known: dict[str, Path]) -> dict[str, set[str]]:
@@ -157,7 +188,7 @@ def test_no_module_outside_plants_names_a_plant_class_or_its_symbols():
         if m.startswith("adaptive_of.plants"):
             continue
         tree = ast.parse(path.read_text())
-        docstrings = _docstrings(tree)
+        docstrings = _docstrings(tree) | _interface_strings(tree)
         for node in ast.walk(tree):
             texts = []
             if isinstance(node, ast.Constant) and isinstance(node.value, str):
@@ -182,6 +213,15 @@ def _names(text: str, word: str) -> bool:
     return re.search(rf"(?<![A-Za-z0-9]){re.escape(word)}(?![A-Za-z0-9])", text) is not None and (
         text == word or not re.search(r"\s", text)
     )
+
+
+def _interface_strings(tree: ast.Module) -> set[int]:
+    """The ids of the strings of a package's ``__all__`` and ``_LAZY``: names its modules define, re-exported."""
+    out = set()
+    for node in tree.body:
+        if isinstance(node, ast.Assign) and getattr(node.targets[0], "id", "") in {"__all__", "_LAZY"}:
+            out |= {id(c) for c in ast.walk(node.value) if isinstance(c, ast.Constant)}
+    return out
 
 
 def _docstrings(tree: ast.AST) -> set[int]:
@@ -217,3 +257,85 @@ def test_the_tests_mirror_the_layers():
     allowed = {"test_api.py", "test_architecture.py", "test_cli.py", "test_docs.py", "test_hostile.py",
                "test_robustness.py"}  # fmt: skip
     assert loose <= allowed, loose
+
+
+def _package(module: str) -> str | None:
+    """The sub-package a module belongs to (``adaptive_of.sim`` for ``adaptive_of.sim.runs``), None at the top."""
+    parts = module.split(".")
+    return ".".join(parts[:2]) if len(parts) > 1 and parts[1] in LAYERS else None
+
+
+def _deep_imports(known: dict[str, Path]) -> list[str]:
+    """Every import from outside a sub-package that reaches into one of its modules or names what it does not offer."""
+    found = []
+    for m, path in known.items():
+        mine = _package(m)
+        package = m if path.name == "__init__.py" else m.rsplit(".", 1)[0]
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                found += [f"{m}:{node.lineno} import {a.name}" for a in node.names
+                          if _package(a.name) not in (None, mine) and a.name != _package(a.name)]  # fmt: skip
+                continue
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            if node.level:
+                parts = package.split(".")
+                base = ".".join(parts[: len(parts) - node.level + 1] + ([node.module] if node.module else []))
+            else:
+                base = node.module or ""
+            other = _package(base)
+            if other is None or other == mine:
+                continue
+            where = f"{m}:{node.lineno}"
+            if base != other:
+                found.append(f"{where} from {base} import ...: reaches into {other}")
+                continue
+            offered = _interface(other, known)
+            found += [f"{where} from {other} import {a.name}: not in its __all__" for a in node.names
+                      if a.name not in offered]  # fmt: skip
+    return sorted(found)
+
+
+def test_every_cross_package_import_goes_through_the_package_interface():
+    """``from adaptive_of.sim.runs import x`` from outside ``sim`` fails; ``from adaptive_of.sim import x`` with x
+    in ``sim.__all__`` passes (tests aside: they may test a module's insides)."""
+    assert _deep_imports(_modules()) == []
+
+
+def test_the_top_level_names_come_through_the_package_interfaces():
+    tree = ast.parse((PACKAGE / "__init__.py").read_text())
+    lazy = next(n.value for n in tree.body if isinstance(n, ast.Assign) and getattr(n.targets[0], "id", "") == "_LAZY")
+    deep = {name: module for name, (module, _) in ast.literal_eval(lazy).items() if "." in module}
+    assert deep == {}
+
+
+def test_the_interface_check_fails_on_a_planted_deep_import(tmp_path):
+    pkg = tmp_path / "adaptive_of"
+    for sub in ("core", "sim"):
+        (pkg / sub).mkdir(parents=True)
+    (pkg / "__init__.py").write_text("")
+    (pkg / "core" / "__init__.py").write_text('_LAZY = {"f": "tools"}\n__all__ = ["f"]\n')
+    (pkg / "core" / "tools.py").write_text("def f():\n    pass\n\n\ndef g():\n    pass\n")
+    (pkg / "sim" / "__init__.py").write_text("")
+    (pkg / "sim" / "ok.py").write_text("from ..core import f\n")
+    (pkg / "sim" / "deep.py").write_text("def h():\n    from ..core.tools import f\n")
+    (pkg / "sim" / "hidden.py").write_text("from adaptive_of.core import g\n")
+    (pkg / "sim" / "plain.py").write_text("import adaptive_of.core.tools\n")
+    known = _modules(pkg)
+    found = _deep_imports(known)
+    assert [line.split(" ", 1)[0] for line in found] == [
+        "adaptive_of.sim.deep:2", "adaptive_of.sim.hidden:1", "adaptive_of.sim.plain:1"], found  # fmt: skip
+    assert "reaches into adaptive_of.core" in found[0] and "not in its __all__" in found[1]
+    # the graph follows an interface's name to the module that defines it
+    assert "adaptive_of.core.tools" in _graph(known)["adaptive_of.sim.ok"]
+
+
+@pytest.mark.parametrize("layer", LAYERS)
+def test_every_package_declares_its_interface_one_line_per_name(layer):
+    import importlib
+
+    package = importlib.import_module(f"adaptive_of.{layer}")
+    doc = package.__doc__ or ""
+    for name in getattr(package, "__all__", []):
+        getattr(package, name)  # resolves (imported on first use)
+        assert f"``{name}``:" in doc, f"adaptive_of.{layer}: no line for {name} in its docstring"

@@ -19,9 +19,8 @@ from fractions import Fraction
 
 import sympy as sp
 
-from ..core.roles import Role
-from ..core.sympy_bridge import constant, to_sympy
-from ..design.model import Design
+from ..core import Role, constant, to_sympy
+from ..design import Design
 from .step import BIG, INPUTS, OUTPUTS, Step, _realizable_estimates
 
 

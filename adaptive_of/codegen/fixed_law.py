@@ -31,9 +31,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..core.errors import AdaptiveOfError
-from ..proof.enclosure import Box, Instruction, Program, ranges
-from ..proof.roundoff import propagate
+from ..core import AdaptiveOfError
+from ..proof import Box, Instruction, Program, propagate, ranges
 from . import elementary, fixed_ops
 
 MARGIN = 2.0**-16  # relative headroom of every format over its proven range

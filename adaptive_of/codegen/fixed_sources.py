@@ -12,7 +12,7 @@ import re
 from string import Template
 
 from ..core import escape
-from ..spec.model import Spec
+from ..spec import Spec
 from . import layout
 from .fixed_law import FixedLaw, Node, Term
 from .fixed_step import FRAC_BITS, FixedStep

@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from ..proof.enclosure import Box
+from ..proof import Box
 from . import fixed_ops
 from .fixed_eval import evaluate
 from .fixed_law import MARGIN, FixedLaw, FixedPointError, frac_for, lower

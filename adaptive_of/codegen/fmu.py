@@ -23,11 +23,9 @@ from pathlib import Path
 
 import casadi as ca
 
-from ..core import escape
-from ..core.errors import require
-from ..core.version import __version__
-from ..plants.protocol import PlantModel
-from ..spec.model import Spec
+from ..core import __version__, escape, require
+from ..plants import PlantModel
+from ..spec import Spec
 from .flags import HARNESS, strict
 from .sources import TEMPLATES, banner, c_literal, generate, nu_macro, render
 from .step import Step
@@ -314,7 +312,7 @@ class Fmu:
 
     def write(self, folder: str | Path) -> Path:
         """Write ``folder/<name>`` atomically (the folder is created; a link there is replaced, never followed)."""
-        from ..core.fsops import made_folder, write_file_atomic
+        from ..core import made_folder, write_file_atomic
 
         with made_folder(folder) as where:
             return write_file_atomic(where / self.name, self.data)

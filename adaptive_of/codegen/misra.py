@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..core.errors import MissingToolError
+from ..core import MissingToolError
 
 #: What the "before" of a report analyses: the generated files with the law as CasADi wrote it.
 BEFORE = "CasADi's law file as CasADi writes it, beside the same step"

@@ -12,11 +12,9 @@ from string import Template
 import casadi as ca
 import numpy as np
 
-from ..core import escape
-from ..core.constants import numeric
-from ..core.version import __version__
-from ..plants.protocol import PlantModel
-from ..spec.model import Spec
+from ..core import __version__, escape, numeric
+from ..plants import PlantModel
+from ..spec import Spec
 from . import layout
 from .step import FLUSH, INPUTS, OUTPUTS, Step
 

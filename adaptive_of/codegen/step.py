@@ -20,10 +20,8 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..core.constants import numeric
-from ..core.errors import SpecError
-from ..core.roles import Role
-from ..design.model import Design
+from ..core import Role, SpecError, numeric
+from ..design import Design
 from .shared_exp import share_exp
 
 #: Names of the step Function's inputs and outputs: these are the C API of the law.

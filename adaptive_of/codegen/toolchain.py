@@ -17,8 +17,7 @@ import shutil
 import subprocess
 from pathlib import Path
 
-from ..core.errors import AdaptiveOfError, MachineError, MissingToolError
-from ..core.fsops import os_operation, stale, temporary_name
+from ..core import AdaptiveOfError, MachineError, MissingToolError, os_operation, stale, temporary_name
 from .flags import HARNESS
 from .sources import Generated
 

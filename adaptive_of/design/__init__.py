@@ -1,1 +1,94 @@
-"""The symbolic design: named CasADi definitions, the closed-loop field, the claims, and the I&I construction."""
+r"""The symbolic design: named CasADi definitions, the closed-loop field, the claims, and the I&I construction.
+
+The interface other packages import (``from adaptive_of.design import NAME``; the architecture test forbids reaching
+into a module from outside):
+
+- ``build_references``: Add the spec's reference to the design.
+- ``claims_with``: The Lyapunov and estimate claims of a design, with what a robust modification adds to them.
+- ``Constraint``: One of the report's parameter conditions, evaluated on the spec's numbers.
+- ``Decay``: A vanishing signal: ``d/dt signal == -rate * signal`` along the closed loop.
+- ``Design``: A complete symbolic design, ready for verification, printing and code generation.
+- ``DesignBuilder``: Builds a Design step by step: symbols, definitions, the closed-loop field, claims.
+- ``EstimateClaim``: ``d/dt estimate == needed`` along the closed loop: what the Lyapunov argument requires.
+- ``integrability_obstacle``: Why no beta(x1) with :math:`\partial\beta/\partial x_1 = g` exists, or None if one
+  does.
+- ``Lyapunov``: V, the claimed closed form of V-dot, and the decaying perturbation terms, if any.
+- ``NegSquare``: The term ``-coef * |vec|^2``; nonpositive when coef > 0 over the known bounds.
+- ``QuadForm``: The term ``-xi^T (A kron I_n) xi`` with xi = blocks stacked; A must be positive definite.
+- ``REALIZABLE_KINDS``: Kinds the realizable check requires to be free of unmeasured signals.
+- ``References``: r1..r4 as SX (placeholders, states or zeros) and their chain rule for the split.
+- ``robust_constraints``: The discretisation condition of a sigma-modification: sigma T < 0.5 at the target's rate.
+- ``scalar_split``: Split :math:`N = \frac{d}{dt}(\hat\theta + \beta)` for a scalar position x1.
+- ``Sector``: The term ``-gain * s * (g(A) + g(B))`` with ``A + B == slope * s``; g is tanh unless given.
+- ``sign_as_abs``: Write :math:`\operatorname{sign} u` as :math:`|u|/u`, so that :math:`u \operatorname{sign} u`
+  (from :math:`(u|u|/2)' = |u|`) cancels to :math:`|u|`.
+- ``target_gains``: Solve for the gains of the passivity-based target loop.
+- ``tidy``: Expand, then collect on the transcendental atoms, for printing.
+- ``zero_by_exponentials``: Is ``expr`` (with trigonometric or hyperbolic atoms) identically 0 once they are written
+  as exponentials?
+"""
+
+# --- the interface: each name imported from its module on first use (PEP 562), so importing the package
+# costs nothing and no import cycle can form through it; not cached, so a test's monkeypatch is seen
+_LAZY = {
+    "Constraint": "model",
+    "Decay": "model",
+    "Design": "model",
+    "DesignBuilder": "model",
+    "EstimateClaim": "model",
+    "Lyapunov": "model",
+    "NegSquare": "model",
+    "QuadForm": "model",
+    "REALIZABLE_KINDS": "model",
+    "References": "reference",
+    "Sector": "model",
+    "build_references": "reference",
+    "claims_with": "model",
+    "integrability_obstacle": "split",
+    "robust_constraints": "model",
+    "scalar_split": "split",
+    "sign_as_abs": "split",
+    "target_gains": "gains",
+    "tidy": "split",
+    "zero_by_exponentials": "split",
+}
+
+
+def __getattr__(name: str):  # noqa: ANN202 - the interface's names on demand
+    import importlib
+
+    where = _LAZY.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    if where.startswith("="):  # a module of the package offered as a name
+        return importlib.import_module(f"{__name__}.{where[1:]}")
+    module, _, attr = where.partition(":")  # "module:attr": a name two modules define, offered apart
+    return getattr(importlib.import_module(f"{__name__}.{module}"), attr or name)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
+
+__all__ = [
+    "Constraint",
+    "Decay",
+    "Design",
+    "DesignBuilder",
+    "EstimateClaim",
+    "Lyapunov",
+    "NegSquare",
+    "QuadForm",
+    "REALIZABLE_KINDS",
+    "References",
+    "Sector",
+    "build_references",
+    "claims_with",
+    "integrability_obstacle",
+    "robust_constraints",
+    "scalar_split",
+    "sign_as_abs",
+    "target_gains",
+    "tidy",
+    "zero_by_exponentials",
+]

@@ -9,12 +9,9 @@ from types import MappingProxyType
 import casadi as ca
 import sympy as sp
 
-from ..core.constants import numeric
-from ..core.errors import DesignError, SpecError
-from ..core.expr import parse_casadi
-from ..core.roles import Role, SymbolTable, element_names
-from ..core.sympy_bridge import symbol, to_casadi, to_sympy1
-from ..spec.model import Spec, Unknown, true_value
+from ..core import DesignError, Role, SpecError, SymbolTable, element_names, numeric, parse_casadi, symbol, to_sympy1
+from ..core import sympy_to_casadi as to_casadi
+from ..spec import Spec, Unknown, true_value
 
 #: Kinds of definitions that are laws: printed by derive, overridable in [laws].
 LAW_KINDS = ("signal", "gain", "filter", "beta", "update", "control")

@@ -8,9 +8,7 @@ from dataclasses import dataclass
 import casadi as ca
 import sympy as sp
 
-from ..core.constants import numeric
-from ..core.errors import SpecError
-from ..core.expr import (
+from ..core import (
     BINARY,
     CONSTANTS,
     SYMPY_FUNCTIONS,
@@ -20,12 +18,14 @@ from ..core.expr import (
     Name,
     Neg,
     Num,
+    Role,
+    SpecError,
+    numeric,
     parse,
     parse_casadi,
     postorder,
+    symbol,
 )
-from ..core.roles import Role
-from ..core.sympy_bridge import symbol
 from .model import DesignBuilder
 
 NAMES = ("r1", "r2", "r3", "r4")

@@ -16,8 +16,7 @@ from dataclasses import dataclass
 import mpmath
 import sympy as sp
 
-from ..core.errors import DesignError
-from ..core.sympy_bridge import lncosh
+from ..core import DesignError, lncosh
 
 # Antiderivatives of h(q*e + c) in e, divided by q afterwards.
 _ANTIDERIVATIVES = {

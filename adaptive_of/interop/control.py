@@ -19,13 +19,10 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
-from ..codegen.sources import plant_substeps
-from ..codegen.step import Controller, Step, build_step, initial_value
-from ..core.errors import DesignError, require
-from ..core.quantize import dac
-from ..core.roles import Role
-from ..design.model import Design
-from ..sim.twin import PlantSim, encoder, wrap32
+from ..codegen import Controller, Step, build_step, initial_value, plant_substeps
+from ..core import DesignError, Role, dac, require
+from ..design import Design
+from ..sim import PlantSim, encoder, wrap32
 
 
 def _signal(name: str) -> str:

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..core.errors import require
+from ..core import require
 
 
 class _Instance:

@@ -15,12 +15,9 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from ..core import escape
-from ..core.roles import Role
-from ..core.sympy_bridge import latex_name, symbol, to_latex, to_sympy1, to_text
-from ..design.model import NegSquare, QuadForm, Sector
-from ..design.split import tidy
-from ..proof.prover import prove_zero
+from ..core import Role, escape, latex_name, symbol, to_latex, to_sympy1, to_text
+from ..design import NegSquare, QuadForm, Sector, tidy
+from ..proof import prove_zero
 
 #: Terms of an expression beyond which it is described, not printed.
 MAX_TERMS = 40

@@ -8,9 +8,8 @@ from typing import Any
 import numpy as np
 
 from ..core import escape
+from ..sim import Trajectory, summarize, to_csv
 from ..sim import figures as plots
-from ..sim.summary import summarize
-from ..sim.trajectory import Trajectory, to_csv
 
 
 def _relative(value: float, base: float) -> float:

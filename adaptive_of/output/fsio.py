@@ -22,8 +22,9 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO
 
-from ..core.errors import MachineError, SpecError
-from ..core.fsops import (
+from ..core import (
+    MachineError,
+    SpecError,
     ensure_folder,
     made_folder,
     missing_folders,

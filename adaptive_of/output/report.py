@@ -8,10 +8,7 @@ import casadi as ca
 import sympy as sp
 
 from .. import plants
-from ..core import escape
-from ..core.roles import Role
-from ..core.sympy_bridge import latex_name, to_latex, to_sympy, to_text
-from ..core.version import __version__
+from ..core import Role, __version__, escape, latex_name, to_latex, to_sympy, to_text
 from . import explain
 
 

@@ -29,9 +29,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ..core.errors import SpecError
-from ..spec.model import AutoValue, Spec
-from ..spec.tables import AUTO, NOMINAL
+from ..core import SpecError
+from ..spec import AUTO, NOMINAL, AutoValue, Spec
 
 FROZEN_GAMMA = 1e-12  # the estimates held still in the nominal run that measures the regressors
 SETTLE_SHARE = 3.0  # the rate asked: this many time constants within the requirements' time scale
@@ -63,7 +62,7 @@ def _set(data: dict, table: str, slots: list[tuple[str, int]], values: list[Any]
 def _nominal_data(data: Mapping[str, Any], source: str) -> dict:
     """The spec's tables with every unknown's true value replaced by its nominal one (the engineer's plant), read
     from its own [unknowns] table (the user's unknowns, whatever combinations the design estimates)."""
-    from ..spec.tables import unknown
+    from ..spec import unknown
 
     out = copy.deepcopy(dict(data))
     for key, value in (out.get("unknowns") or {}).items():
@@ -86,7 +85,7 @@ def _nominal_data(data: Mapping[str, Any], source: str) -> dict:
 
 def _estimate_states(design: Any) -> list[ca.SX]:
     """The adapted state theta_hat_i of each scalar estimate, in the order of the run's ``est_i`` columns."""
-    from ..sim.runs import estimates
+    from ..sim import estimates
 
     adapted = {s for s, law in design.states if design.definition(law).kind == "update"}
     out = []
@@ -101,7 +100,7 @@ def _estimate_states(design: Any) -> list[ca.SX]:
 
 def _k(design: Any) -> float | None:
     """The decay rate of s off the certificate of V-dot (the least ``-coef s^2`` coefficient), None if none."""
-    from ..design.model import NegSquare, QuadForm
+    from ..design import NegSquare, QuadForm
 
     rates = []
     for term in design.certificate:
@@ -116,7 +115,7 @@ def _k(design: Any) -> float | None:
 
 def _evaluate(design: Any, exprs: list[ca.SX], cols: dict[str, np.ndarray]) -> np.ndarray:
     """Expressions of the design's symbols along a run's columns: one row per expression."""
-    from ..sim.runs import symbol_columns
+    from ..sim import symbol_columns
 
     e = design.numeric(ca.vertcat(*exprs))
     inputs = ca.symvar(e)
@@ -130,8 +129,8 @@ def _evaluate(design: Any, exprs: list[ca.SX], cols: dict[str, np.ndarray]) -> n
 
 def _settle_time(cols: dict[str, np.ndarray], velocity: bool) -> float | None:
     """When the nominal run's error (the velocity error of a velocity reference) is within 2 % of its peak for good."""
-    from ..core.signals import true_position_error, velocity_error
-    from ..sim.summary import settling_time
+    from ..core import true_position_error, velocity_error
+    from ..sim import settling_time
 
     e = velocity_error(cols) if velocity else true_position_error(cols)
     return settling_time(cols["t"], e)
@@ -168,7 +167,7 @@ def _with(design: Any, names: list[str], rates: list[float], slots: list, initia
 def _rates(design_n: Any, names: list[str], rate_slots: list, est_slots: list,
            theta0: list[float]) -> tuple[list[float], list[str]]:  # fmt: skip
     """The learning rates of every estimate, and why (see the module's docstring)."""
-    from ..sim.runs import continuous, estimates
+    from ..sim import continuous, estimates
 
     spec_n = design_n.spec
     # the nominal loop, estimates held at their initial values
@@ -215,7 +214,7 @@ def resolve(data: Mapping[str, Any], source: str, sha256: str, read: Reader) -> 
         When an unknown has no nominal value, or a regressor vanishes along the nominal loop.
     """
     from .. import plants
-    from ..sim.runs import estimates, initial_states, truth
+    from ..sim import estimates, initial_states, truth
 
     spec = read(data, source, sha256)
     rate_keys, estimate_keys = plants.get(spec.plant_class).learning(spec)

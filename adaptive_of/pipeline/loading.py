@@ -12,9 +12,8 @@ from typing import Any
 import numpy as np
 
 from .. import plants
-from ..core.errors import SpecError
-from ..spec.model import Spec
-from ..spec.reader import read_spec, resolve_path, shown_name
+from ..core import SpecError
+from ..spec import Spec, read_spec, resolve_path, shown_name
 
 
 def _read_class(name: str):  # noqa: ANN202 - the class's read hook
@@ -32,7 +31,7 @@ _RESOLVED: dict[str, Spec] = {}
 
 def _leaves_numbers(data: Mapping[str, Any]) -> bool:
     """Does the spec leave a learning rate or an initial estimate to the tool?"""
-    from ..spec.tables import AUTO, NOMINAL
+    from ..spec import AUTO, NOMINAL
 
     words = {AUTO, NOMINAL}
     for table in ("design", "initial"):
@@ -64,7 +63,7 @@ def holding_command(spec: Spec) -> list[float] | None:
     plant cannot say (no true values, a command that does not enter one per position)."""
     import casadi as ca
 
-    from ..core.errors import AdaptiveOfError
+    from ..core import AdaptiveOfError
 
     ref = spec.reference
     try:

@@ -6,12 +6,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ..codegen.sources import Generated
-from ..core.errors import AdaptiveOfError, MachineError
-from ..design.model import Design
-from ..output.fsio import MANIFEST, manifest_text, replace_dir_atomic
-from ..proof.prover import CheckResult
-from ..spec.model import Spec
+from ..codegen import Generated
+from ..core import AdaptiveOfError, MachineError
+from ..design import Design
+from ..output import MANIFEST, manifest_text, replace_dir_atomic
+from ..proof import CheckResult
+from ..spec import Spec
 
 
 class ProofError(AdaptiveOfError):

@@ -11,18 +11,12 @@ import casadi as ca
 import sympy as sp
 
 from .. import plants
-from ..codegen.fixed_sources import generate_fixed
-from ..codegen.fixed_step import FixedStep
-from ..codegen.sources import generate
-from ..codegen.step import build_step
-from ..core import escape
-from ..core.budget import budget, limit
-from ..core.errors import SpecError
-from ..core.sympy_bridge import to_sympy, to_text
-from ..design.model import Design
-from ..plants.authority import authority_constraint
-from ..proof.prover import verify
-from ..spec.model import Spec
+from ..codegen import FixedStep, build_step, generate, generate_fixed
+from ..core import SpecError, budget, escape, limit, to_sympy, to_text
+from ..design import Design
+from ..plants import authority_constraint
+from ..proof import verify
+from ..spec import Spec
 from .loading import as_spec
 from .results import Derivation, GeneratedCode, ProofError, RunResult
 
@@ -253,8 +247,8 @@ def export_fmu(
     >>> aof.export_fmu("pendulum", "fmus", plant=True)  # doctest: +SKIP
     [PosixPath('fmus/pendulum_controller.fmu'), PosixPath('fmus/pendulum_plant.fmu')]
     """
-    from ..codegen.fmu import FMI_VERSIONS, build_fmu
-    from ..core.errors import require
+    from ..codegen import FMI_VERSIONS, build_fmu
+    from ..core import require
 
     if real not in ("double", "float"):
         raise SpecError(f"real must be 'double' or 'float', got {real!r}")
@@ -301,7 +295,7 @@ def to_control(d: Derivation | Design | Spec | str | Path):  # noqa: ANN201 - a 
     >>> systems = aof.to_control("pendulum")  # doctest: +SKIP
     >>> systems.closed_loop  # doctest: +SKIP
     """
-    from ..interop.control import to_control as systems
+    from ..interop import to_control as systems
 
     if isinstance(d, Derivation):
         design = d.design
@@ -356,7 +350,7 @@ def simulate(  # noqa: ANN201 - a Trajectory
     >>> float(t["t"][-1])
     1.0
     """
-    from ..sim.runs import simulate as run_mode
+    from ..sim import simulate as run_mode
 
     d = as_derivation(d)
     if not unproven:
@@ -367,7 +361,7 @@ def simulate(  # noqa: ANN201 - a Trajectory
         raise SpecError("the spec's [target] real is q31: its step is planned over prove-c's envelope: use "
                         "aof.simulate, or pass fixed=aof.fixed_step(d)", d.spec.source, "target.real")  # fmt: skip
     if t_end is None:
-        from ..sim.horizon import run_length
+        from ..sim import run_length
 
         t_end = run_length(d.design).seconds
     traj = run_mode(d.design, mode, t_end, fixed=fixed if mode != "continuous" else None, measure=measure)
@@ -448,9 +442,8 @@ def run_all(
     With a ``certificate`` (``aof.certify(d)``): ``certificate.json``, a section of
     ``derivation.md``, and the quantised runs checked against it.
     """
-    from ..output import report
-    from ..output.files import run_files
-    from ..sim.runs import MODES, check_t_end
+    from ..output import report, run_files
+    from ..sim import MODES, check_t_end
 
     d = as_derivation(d)
     if t_end is not None:
@@ -458,7 +451,7 @@ def run_all(
     if not unproven:
         require_proof(d, "run")
     if t_end is None:
-        from ..sim.horizon import run_length
+        from ..sim import run_length
 
         t_end = run_length(d.design).seconds
     files: dict[str, str | bytes] = {"derivation.json": report.json_text(d) + "\n"}

@@ -22,12 +22,10 @@ from collections.abc import Callable
 import casadi as ca
 import sympy as sp
 
-from ..core.errors import SpecError
-from ..core.expr import parse_casadi
-from ..core.sympy_bridge import symbol, to_sympy
-from ..design.model import Constraint
-from ..proof.interval import interval
-from ..spec.model import Spec, Unknown
+from ..core import SpecError, parse_casadi, symbol, to_sympy
+from ..design import Constraint
+from ..proof import interval
+from ..spec import Spec, Unknown
 from .protocol import PlantModel
 
 LABEL = "authority"

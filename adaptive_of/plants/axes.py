@@ -37,14 +37,20 @@ from typing import Any
 
 import casadi as ca
 
-from ..core.errors import DesignError, SpecError
-from ..core.expr import parse_casadi
-from ..core.roles import Role
-from ..design.gains import target_gains
-from ..design.model import Decay, Design, DesignBuilder, EstimateClaim, Lyapunov, NegSquare, Sector, claims_with
-from ..design.reference import build_references
-from ..spec.model import Spec
-from ..spec.tables import Table, initial_estimates, learning_rates, positive
+from ..core import DesignError, Role, SpecError, parse_casadi
+from ..design import (
+    Decay,
+    Design,
+    DesignBuilder,
+    EstimateClaim,
+    Lyapunov,
+    NegSquare,
+    Sector,
+    build_references,
+    claims_with,
+    target_gains,
+)
+from ..spec import Spec, Table, initial_estimates, learning_rates, positive
 from .coupled import filter_laws, filter_states
 from .rotor_friction.procedure import constraints
 from .scalar import split_estimate

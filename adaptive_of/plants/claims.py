@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from ..core.signals import position_error_counts, positions, true_position_error, velocity_error
+from ..core import position_error_counts, positions, true_position_error, velocity_error
 from .protocol import Claim
 
 #: An error's envelope over the run's last quarter this much above the quarter before contradicts convergence.

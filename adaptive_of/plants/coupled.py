@@ -9,17 +9,30 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ..core.constants import numeric, value_of
-from ..core.errors import DesignError, SpecError
-from ..core.expr import parse_casadi
-from ..core.roles import Role
-from ..core.sympy_bridge import symbol, to_sympy
-from ..design.gains import target_gains
-from ..design.model import Constraint, Decay, Design, DesignBuilder, EstimateClaim, Lyapunov, QuadForm
-from ..design.split import integrability_obstacle
-from ..spec.model import Spec, true_value
-from ..spec.reader import is_builtin
-from ..spec.tables import Table, expressions, initial_estimates, learning_rates, matrix, positive, unknown_list
+from ..core import DesignError, Role, SpecError, numeric, parse_casadi, symbol, to_sympy, value_of
+from ..design import (
+    Constraint,
+    Decay,
+    Design,
+    DesignBuilder,
+    EstimateClaim,
+    Lyapunov,
+    QuadForm,
+    integrability_obstacle,
+    target_gains,
+)
+from ..spec import (
+    Spec,
+    Table,
+    expressions,
+    initial_estimates,
+    is_builtin,
+    learning_rates,
+    matrix,
+    positive,
+    true_value,
+    unknown_list,
+)
 from .claims import asymptotic, claim_estimates_settle, claim_regulated
 from .protocol import Claim, PlantModel, SimplePlantClass
 

@@ -15,9 +15,8 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 import casadi as ca
 
 if TYPE_CHECKING:  # annotations only: the protocol module stays a leaf
-    from ..design.model import Design
-    from ..spec.model import Spec
-    from ..spec.tables import Table
+    from ..design import Design
+    from ..spec import Spec, Table
 
 #: The figures a class may name a report figure for: one run's overview, and the modes compared.
 FIGURES = ("run", "modes")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from ..core.errors import SpecError
+from ..core import SpecError
 from .coupled import PLANT_CLASS as _COUPLED
 from .equations import PLANT_CLASS as _EQUATIONS
 from .protocol import HOOKS, Claim, PlantClass

@@ -13,25 +13,21 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from ..core.constants import numeric
-from ..core.errors import DesignError, SpecError
-from ..core.expr import parse_casadi
-from ..core.roles import Role
-from ..core.sympy_bridge import symbol, to_casadi, to_sympy1
-from ..design.gains import target_gains
-from ..design.model import (
+from ..core import DesignError, Role, SpecError, numeric, parse_casadi, symbol, to_sympy1
+from ..core import sympy_to_casadi as to_casadi
+from ..design import (
     Constraint,
     Design,
     DesignBuilder,
     NegSquare,
+    References,
+    build_references,
     claims_with,
     robust_constraints,
+    scalar_split,
+    target_gains,
 )
-from ..design.reference import References, build_references
-from ..design.split import scalar_split
-from ..spec.model import Spec, true_value
-from ..spec.reader import is_builtin
-from ..spec.tables import Table, one_position
+from ..spec import Spec, Table, is_builtin, one_position, true_value
 from .claims import claim_estimates_settle, claim_regulated, claims_tracking_converges
 from .protocol import Claim, PlantModel, SimplePlantClass
 

@@ -1,1 +1,116 @@
-"""The prover: every claim of a design checked symbolically over exact numbers, with a numeric second path."""
+"""The prover: every claim of a design checked symbolically over exact numbers, with a numeric second path.
+
+The interface other packages import (``from adaptive_of.proof import NAME``; the architecture test forbids reaching
+into a module from outside):
+
+- ``Box``: Intervals ``[lo, hi]`` with float endpoints, elementwise over arrays of one shape (many boxes at once).
+- ``CheckResult``: The verdict of one named check, with the reason.
+- ``compile_sympy``: A Python function ``f(*arbs) -> [arb, ...]`` evaluating ``exprs`` in Arb at :data:`PRECISION`
+  bits.
+- ``enclose``: Enclosures of every output of ``program`` over the input boxes.
+- ``enclose_boxes``: Bounds of ``m.G`` over boxes ``[lo, hi]`` (rows: s then u; one column per box); see the module.
+- ``FloatModel``: IEEE binary arithmetic, round to nearest, no fused multiply-add, and a libm within stated ulps.
+- ``Instruction``: One instruction of an SX Function.
+- ``interval``: An enclosure ``[lo, hi]`` of ``expr`` over ``box`` by exact interval arithmetic; None if
+  unsupported.
+- ``InvariantMap``: ``G`` and what the prover needs of it (see the module): the set's shape and the inputs' ranges.
+- ``lemma_odd_nondecreasing``: ``g`` is odd and non-decreasing on the reals: the sector step of Ch.
+- ``LIBM``: frozenset of roundoff
+- ``modal_blocks``: See the module.
+- ``PRECISION``: Working precision in bits (a double has 53): errors of 1e-30 relative are resolved.
+- ``producers``: Per instruction, the index of the instruction that produced each argument slot.
+- ``Program``: The instructions of one SX Function, with the sizes of its work vector, inputs and outputs.
+- ``Proof``: The outcome of :func:`prove`: proven or not, the radii, the boxes that cover the set.
+- ``propagate``: Bound ``|computed - exact|`` of every output of ``program`` over the boxes.
+- ``prove``: Prove the set of radii (at least ``r0``, at most ``r_max``) invariant under ``m``; see the module.
+- ``prove_zero``: Decide ``expr == 0`` identically by expansion, then over a common denominator.
+- ``ranges``: The enclosure of every computing instruction's value over the boxes, by instruction index.
+- ``recheck``: Re-evaluate boxes ``[lo, hi]`` (rows: s then u, the inputs as the proof had them, remainders
+  included) of the proof of ``m`` with radii ``r``, every operation in Arb; ``columns``: which boxes (default all).
+- ``TaylorFlow``: The order-K Taylor flow of ``dx/dt = rhs(x, p)``; see the module.
+- ``to_arb``: An exact SymPy number (rational, pi, log 2, products of them) or a double as an arb ball.
+- ``up``: A float at or above every real whose round-to-nearest is ``x`` (NaN for x = -inf).
+- ``verify``: Run every check on a design, in the order of :data:`CHECKS`, then :data:`BOUND_CHECK` if robust.
+- ``walk``: The program's outputs in Arb at :data:`PRECISION` bits: inputs as arbs, ``constants`` by instruction
+  index.
+"""
+
+# --- the interface: each name imported from its module on first use (PEP 562), so importing the package
+# costs nothing and no import cycle can form through it; not cached, so a test's monkeypatch is seen
+_LAZY = {
+    "Box": "enclosure",
+    "CheckResult": "prover",
+    "FloatModel": "roundoff",
+    "Instruction": "enclosure",
+    "InvariantMap": "invariance",
+    "LIBM": "roundoff",
+    "PRECISION": "balls",
+    "Program": "enclosure",
+    "Proof": "invariance",
+    "TaylorFlow": "flow",
+    "compile_sympy": "balls",
+    "enclose": "enclosure",
+    "enclose_boxes": "invariance",
+    "lemma_odd_nondecreasing": "prover",
+    "modal_blocks": "coordinates",
+    "producers": "roundoff",
+    "propagate": "roundoff",
+    "prove": "invariance",
+    "prove_zero": "prover",
+    "ranges": "enclosure",
+    "recheck": "second_evaluator",
+    "to_arb": "balls",
+    "up": "elementary",
+    "verify": "prover",
+    "walk": "balls",
+}
+
+
+def __getattr__(name: str):  # noqa: ANN202 - the interface's names on demand
+    import importlib
+
+    where = _LAZY.get(name)
+    if where is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    if where.startswith("="):  # a module of the package offered as a name
+        return importlib.import_module(f"{__name__}.{where[1:]}")
+    module, _, attr = where.partition(":")  # "module:attr": a name two modules define, offered apart
+    return getattr(importlib.import_module(f"{__name__}.{module}"), attr or name)
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_LAZY))
+
+
+# names that are also a sub-module's name: bound now, since a loaded sub-module would shadow a lazy
+# name (the module itself stays importable by its full path)
+from .interval import interval  # noqa: E402
+
+__all__ = [
+    "Box",
+    "CheckResult",
+    "FloatModel",
+    "Instruction",
+    "InvariantMap",
+    "LIBM",
+    "PRECISION",
+    "Program",
+    "Proof",
+    "TaylorFlow",
+    "compile_sympy",
+    "enclose",
+    "enclose_boxes",
+    "interval",
+    "lemma_odd_nondecreasing",
+    "modal_blocks",
+    "producers",
+    "propagate",
+    "prove",
+    "prove_zero",
+    "ranges",
+    "recheck",
+    "to_arb",
+    "up",
+    "verify",
+    "walk",
+]

@@ -14,7 +14,7 @@ from collections.abc import Callable, Mapping, Sequence
 
 import sympy as sp
 
-from ..core.sympy_bridge import lncosh
+from ..core import lncosh
 from .enclosure import Program
 
 #: Working precision in bits (a double has 53): errors of 1e-30 relative are resolved.

@@ -6,7 +6,7 @@ from fractions import Fraction
 
 import sympy as sp
 
-from ..core.errors import VerificationError
+from ..core import VerificationError
 
 #: A monomial: (atom index, non-zero integer exponent) pairs sorted by index; () is 1.
 Monomial = tuple[tuple[int, int], ...]

@@ -11,12 +11,9 @@ import casadi as ca
 import numpy as np
 import sympy as sp
 
-from ..core.budget import check as spent
-from ..core.constants import nearest_double, value_of
-from ..core.roles import Role
-from ..core.sympy_bridge import lncosh, symbol, to_sympy, to_text
-from ..design.model import REALIZABLE_KINDS, Design, NegSquare, QuadForm, Sector
-from ..design.split import sign_as_abs, zero_by_exponentials
+from ..core import Role, lncosh, nearest_double, symbol, to_sympy, to_text, value_of
+from ..core import check as spent
+from ..design import REALIZABLE_KINDS, Design, NegSquare, QuadForm, Sector, sign_as_abs, zero_by_exponentials
 from .interval import Interval, interval
 from .laurent import Expander, NotExpandableError
 

@@ -18,8 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..core.errors import AdaptiveOfError
-from ..core.signals import positions, reference, stacked
+from ..core import AdaptiveOfError, positions, reference, stacked
 from . import requirements
 
 MIN_RUN_S = 20.0  # the shortest default run (the report's figures are 20 s) ...

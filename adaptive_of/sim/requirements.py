@@ -15,8 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core.signals import position_error_counts, positions, reference, stacked, velocity_error
-from ..spec.model import REQUIREMENT_KEYS
+from ..core import position_error_counts, positions, reference, stacked, velocity_error
+from ..spec import REQUIREMENT_KEYS
 
 #: Without a [requirements] table and without a class default: the position within 2 counts, no saturation.
 DEFAULT_BAND_COUNTS = 2.0

@@ -15,16 +15,10 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
-from ..codegen.fixed_sources import generate_fixed
-from ..codegen.fixed_step import FixedStep
-from ..codegen.sources import generate
-from ..codegen.step import Step, build_step, initial_value
-from ..codegen.toolchain import build_loop
-from ..core.errors import AdaptiveOfError, SpecError
-from ..core.messages import solver_output as quiet_solver
-from ..core.progress import Progress
-from ..core.roles import Role
-from ..design.model import Design, EstimateClaim
+from ..codegen import FixedStep, Step, build_loop, build_step, generate, generate_fixed, initial_value
+from ..core import AdaptiveOfError, Progress, Role, SpecError
+from ..core import solver_output as quiet_solver
+from ..design import Design, EstimateClaim
 from . import requirements
 from . import twin as loop
 from .requirements import Measures, SampleMonitor

@@ -9,7 +9,7 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass, replace
 
-from ..core.errors import AdaptiveOfError
+from ..core import AdaptiveOfError
 
 _STATS = re.compile(
     r"stats: samples (\d+), every (\d+), saturated (\d+), max \|u\| (\S+), diverged (\d), diverged_at (\S+?)[,\n]"

@@ -8,9 +8,8 @@ from typing import Any
 import numpy as np
 
 from .. import plants
-from ..core.signals import map_positions, positions
-from ..plants.claims import not_yet, shrinking
-from ..plants.protocol import Claim
+from ..core import map_positions, positions
+from ..plants import Claim, not_yet, shrinking
 from . import requirements
 from .twin import DIVERGED
 

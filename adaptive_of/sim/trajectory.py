@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from ..spec.model import Spec
+from ..spec import Spec
 from .requirements import Measures
 from .schema import LoopStats
 

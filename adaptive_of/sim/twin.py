@@ -19,12 +19,10 @@ from typing import Protocol
 
 import numpy as np
 
-from ..codegen.fixed_step import FixedController, FixedStep
-from ..codegen.sources import SUBSTEPS, plant_function, plant_substeps
-from ..codegen.step import Controller, Step
-from ..core.quantize import beyond, dac
-from ..plants.protocol import PlantModel
-from ..spec.model import Spec, Target
+from ..codegen import SUBSTEPS, Controller, FixedController, FixedStep, Step, plant_function, plant_substeps
+from ..core import beyond, dac
+from ..plants import PlantModel
+from ..spec import Spec, Target
 from .schema import LoopStats, indexed, state_column
 
 DIVERGED = 1e12  # a state beyond this magnitude (or non-finite) ends the run as diverged

@@ -16,7 +16,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from ..core.errors import SpecError
+from ..core import SpecError
 from .model import (
     ENVELOPE_KEYS,
     POSITION_UNITS,
@@ -250,8 +250,7 @@ def _reference_range(ref: Reference, horizon: float) -> list[tuple[float, float]
         return None
     import casadi as ca
 
-    from ..core.constants import numeric
-    from ..core.expr import ExprError, parse_casadi
+    from ..core import ExprError, numeric, parse_casadi
 
     t = ca.SX.sym("t")
     out = []

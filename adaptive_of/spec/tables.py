@@ -12,7 +12,7 @@ from collections.abc import Mapping
 from types import MappingProxyType
 from typing import Any
 
-from ..core.errors import SpecError
+from ..core import SpecError
 from .model import Unknown
 
 

@@ -35,14 +35,9 @@ import numpy as np
 import sympy as sp
 
 from .. import plants
-from ..codegen.exact_step import LITERAL_ULPS, ExactStep, exact_step, literal_value
-from ..codegen.sources import generate
-from ..codegen.step import FLUSH, Step, build_step
-from ..codegen.toolchain import build_loop
-from ..core.errors import AdaptiveOfError
-from ..proof.balls import compile_sympy, to_arb, walk
-from ..proof.enclosure import Box, Program
-from ..proof.roundoff import LIBM, FloatModel, producers, propagate
+from ..codegen import FLUSH, LITERAL_ULPS, ExactStep, Step, build_loop, build_step, exact_step, generate, literal_value
+from ..core import AdaptiveOfError
+from ..proof import LIBM, Box, FloatModel, Program, compile_sympy, producers, propagate, to_arb, walk
 from .gappa import cross_check
 
 #: The libm contract: |f~(x) - f(x)| <= ULPS[f] ulp(f(x)) for the functions the step calls, in both precisions.
@@ -549,7 +544,7 @@ def sample(step: Step, env: Any, real: str, n: int, seed: int = 0) -> np.ndarray
 
 def loop_records(d: Any, step: Step, real: str, horizon_s: float, n: int) -> tuple[np.ndarray, np.ndarray]:
     """About ``n`` steps of the nominal C loop (``real``) over ``horizon_s``: their input records and results."""
-    from ..sim.runs import c_program
+    from ..sim import c_program
 
     exe = str(c_program(d.design, real, "loop"))
     res = subprocess.run([exe, "--t-end", repr(float(horizon_s)), "--every", "1", "--binary"], capture_output=True)
@@ -579,7 +574,7 @@ def errors_at(step: Step, law: ExactStep, records: np.ndarray, results: np.ndarr
     """|C - exact law| of every output at each record (the exact law in Arb at 160 bits)."""
     import flint
 
-    from ..proof.balls import PRECISION
+    from ..proof import PRECISION
 
     f = f if f is not None else _exact_law(law, step)
     nx, ny, nu = step.nx, step.ny, step.nu

@@ -19,20 +19,25 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from ..codegen import flags
-from ..codegen.flags import HARNESS
-from ..codegen.sources import Generated, banner, casadi_code, generate, plant_function, plant_substeps, target_header
-from ..codegen.step import build_step
-from ..codegen.toolchain import build_loop
-from ..core.errors import AdaptiveOfError, DesignError
-from ..core.sympy_bridge import symbol, to_sympy
-from ..pipeline.loading import load_spec, parse_spec
-from ..pipeline.steps import build_design, derive
+from ..codegen import (
+    HARNESS,
+    Generated,
+    banner,
+    build_loop,
+    build_step,
+    casadi_code,
+    flags,
+    generate,
+    plant_function,
+    plant_substeps,
+    target_header,
+)
+from ..core import AdaptiveOfError, DesignError, symbol, to_sympy
+from ..pipeline import build_design, derive, load_spec, parse_spec
 from ..plants import HEADLINE_DESIGN
 from ..plants import get as plant_class
-from ..sim.runs import simulate
-from ..sim.schema import state_column
-from ..spec.reader import builtin_names
+from ..sim import simulate, state_column
+from ..spec import builtin_names
 
 STEPS, REPS = 1_000_000, 7
 FINE_SUBSTEPS = 64  # the reference the loop's plant integration is measured against
@@ -263,7 +268,7 @@ def _derive_scaling(headline_s: float) -> dict[str, Any]:
     """Seconds of derive (all checks) of generated coupled plants of DERIVE_AXES axes, and the largest over
     ``headline_s``, the headline design's first derive in the same run (a derive beyond the CPU budget is
     recorded as its error)."""
-    from ..core.errors import AdaptiveOfError as Failed
+    from ..core import AdaptiveOfError as Failed
     from ..plants import scaling_spec_text
 
     out: dict[str, Any] = {}
@@ -327,7 +332,7 @@ def _with_substeps(g: Generated, step: Any, spec: Any, model: Any, substeps: int
 
 def _agreement(exe: Path, other: Path, cpu: float, seconds: float = 20.0) -> dict[str, float]:
     """Largest differences of position (counts), velocity and command between two loops (x1 times ``cpu``)."""
-    from ..sim.runs import run_c
+    from ..sim import run_c
 
     a, _ = run_c(exe, seconds, 1)
     b, _ = run_c(other, seconds, 1)

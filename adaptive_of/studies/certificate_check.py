@@ -19,11 +19,8 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
-from ..codegen.sources import Generated, banner, casadi_code, generate
-from ..codegen.step import build_step
-from ..codegen.toolchain import build_loop
-from ..core.constants import numeric
-from ..core.errors import AdaptiveOfError
+from ..codegen import Generated, banner, build_loop, build_step, casadi_code, generate
+from ..core import AdaptiveOfError, numeric
 from .certificate_proof import BoxProof, DesignProof
 
 

@@ -34,15 +34,11 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
-from ..codegen.step import FLUSH, Step, build_step
-from ..core.errors import DesignError
-from ..pipeline.steps import Derivation
-from ..proof.coordinates import modal_blocks
-from ..proof.elementary import up
-from ..proof.enclosure import Box, Program, enclose
-from ..proof.flow import TaylorFlow
-from ..proof.invariance import InvariantMap, Proof, prove
-from ..sim.schema import state_column
+from ..codegen import FLUSH, Step, build_step
+from ..core import DesignError
+from ..pipeline import Derivation
+from ..proof import Box, InvariantMap, Program, Proof, TaylorFlow, enclose, modal_blocks, prove, up
+from ..sim import state_column
 from .step_errors import StepErrors
 
 TAYLOR_ORDER = 4
@@ -302,7 +298,7 @@ def _reference_ranges(design: Any, horizon_s: float) -> dict[str, tuple[float, f
 
 
 def numeric_sx(expr: ca.SX) -> ca.SX:
-    from ..core.constants import numeric  # noqa: PLC0415
+    from ..core import numeric  # noqa: PLC0415
 
     return numeric(expr)
 
@@ -992,7 +988,7 @@ RECHECK_BOXES = 16  # boxes of the proof re-checked by the second evaluator in e
 def recheck_sample(pr: BoxProof, k: int = RECHECK_BOXES, seed: int = 0):  # noqa: ANN201 - a BallCheck
     """The second evaluator (Arb balls) on ``k`` of the proof's boxes: the worst by the first evaluator, and a few
     drawn at random."""
-    from ..proof.second_evaluator import recheck  # noqa: PLC0415
+    from ..proof import recheck  # noqa: PLC0415
 
     lo, hi = pr.raw.evaluated
     N = lo.shape[1]
@@ -1003,7 +999,7 @@ def recheck_sample(pr: BoxProof, k: int = RECHECK_BOXES, seed: int = 0):  # noqa
 
 
 def _bounds_of(pr: BoxProof) -> np.ndarray:
-    from ..proof.invariance import enclose_boxes  # noqa: PLC0415
+    from ..proof import enclose_boxes  # noqa: PLC0415
 
     lo, hi = pr.raw.evaluated
     return enclose_boxes(pr.imap, pr.r, lo, hi).bound

@@ -55,19 +55,15 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
-from ..codegen.sources import plant_function, plant_substeps
-from ..codegen.step import Step, build_step
-from ..core.errors import DesignError, SpecError
-from ..core.signals import map_positions
-from ..design.model import Design
-from ..pipeline.loading import as_spec
-from ..pipeline.steps import Derivation, derive
-from ..plants.registry import get as plant_class
+from ..codegen import Step, build_step, plant_function, plant_substeps
+from ..core import DesignError, SpecError, map_positions
+from ..design import Design
+from ..pipeline import Derivation, as_spec, derive
+from ..plants import get as plant_class
+from ..sim import c_program, loop_trajectory, run_c, state_column
+from ..sim import simulate as run_mode
 from ..sim import twin as loop
-from ..sim.runs import c_program, loop_trajectory, run_c
-from ..sim.runs import simulate as run_mode
-from ..sim.schema import state_column
-from ..spec.model import Spec
+from ..spec import Spec
 from .step_errors import StepErrors
 
 BOX_RUN_S = 3600.0  # seconds of the nominal C run whose estimates make the box (an hour of the C loop: ~1 s)

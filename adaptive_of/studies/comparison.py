@@ -9,16 +9,13 @@ from typing import Any
 import numpy as np
 
 from .. import plants
-from ..codegen.step import build_step
-from ..core import escape
-from ..core.errors import SpecError
-from ..core.progress import Progress
-from ..pipeline.results import Derivation
-from ..pipeline.steps import as_derivation, require_proof
+from ..codegen import build_step
+from ..core import Progress, SpecError, escape
+from ..pipeline import Derivation, as_derivation, require_proof
+from ..sim import png_bytes
+from ..sim import truth as estimate_truth
 from ..sim import twin as loop
-from ..sim.figures import png_bytes
-from ..sim.runs import truth as estimate_truth
-from ..spec.model import Spec
+from ..spec import Spec
 
 TRANSIENT_S = 20.0  # metrics are taken after this
 
@@ -133,8 +130,8 @@ def figure(runs: dict[str, dict[str, np.ndarray]], spec: Spec):  # noqa: ANN201 
     loop); each row's legend names its controller; the velocity error is clipped to +-25 of its unit
     (marked where data are left out) so that the band of the task stays readable.
     """
+    from ..sim import asked
     from ..sim import plotkit as kit
-    from ..sim.requirements import asked
 
     t_ = spec.target
     pu, uu = t_.position_unit, t_.u_unit

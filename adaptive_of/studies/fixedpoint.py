@@ -14,11 +14,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from ..codegen.fixed_step import WORDS, FixedStep, Ranges, error_table, plan
-from ..codegen.step import build_step
-from ..core.errors import SpecError
-from ..pipeline.results import Derivation
-from ..spec.model import Spec
+from ..codegen import WORDS, FixedStep, Ranges, build_step, error_table, plan
+from ..core import SpecError
+from ..pipeline import Derivation
+from ..spec import Spec
 
 _PLANS: dict[tuple, FixedStep] = {}
 
@@ -78,7 +77,7 @@ def error_report(fx: FixedStep, points: int = 100_000, seed: int = 0) -> ErrorRe
 
 # ----------------------------------------------------------------------------------- the library's face
 def _derived(d: Derivation | Spec | str | Path) -> Derivation:
-    from ..pipeline.steps import derive
+    from ..pipeline import derive
 
     return d if isinstance(d, Derivation) else derive(d)
 
@@ -128,7 +127,7 @@ def generate_c(
     >>> "pendulum_float/pendulum.c" in code.files
     True
     """
-    from ..pipeline.steps import generate_c as generate
+    from ..pipeline import generate_c as generate
 
     d = _derived(d)
     return generate(d, real, unproven, plant, fixed=_fixed_for(d, real))
@@ -172,7 +171,7 @@ def simulate(
     >>> float(t["t"][-1])
     1.0
     """
-    from ..pipeline.steps import simulate as run
+    from ..pipeline import simulate as run
 
     d = _derived(d)
     fixed = _fixed_for(d, None) if mode != "continuous" else None
@@ -210,7 +209,7 @@ def run_all(
     >>> [traj.mode for traj in run.runs]  # doctest: +SKIP
     ['continuous', 'discrete', 'c']
     """
-    from ..pipeline.steps import run_all as run
+    from ..pipeline import run_all as run
 
     d = _derived(d)
     return run(d, t_end, unproven, certificate, _fixed_for(d, None))

@@ -21,9 +21,8 @@ from typing import Any
 
 import numpy as np
 
-from ..codegen.step import Step
-from ..proof.enclosure import Box, Program
-from ..proof.roundoff import FloatModel, producers, propagate
+from ..codegen import Step
+from ..proof import Box, FloatModel, Program, producers, propagate
 
 #: The operations Gappa is given: rounded ones, and those that are exact in binary floating point.
 ROUNDED = {"add": "+", "sub": "-", "mul": "*"}

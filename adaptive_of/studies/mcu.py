@@ -18,9 +18,8 @@ from typing import Any
 
 import numpy as np
 
-from ..codegen import flags
-from ..codegen.fixed_step import WORDS
-from ..core.errors import AdaptiveOfError, MissingToolError, SpecError
+from ..codegen import WORDS, flags
+from ..core import AdaptiveOfError, MissingToolError, SpecError
 
 HARNESS = flags.HARNESS / "mcu"
 HARNESS_FILES = (
@@ -551,10 +550,8 @@ def run_mcu(design: Any, cpu: str = "cortex-m4f", t_end: float = 20.0) -> McuRep
     >>> report.bitexact  # doctest: +SKIP
     True
     """
-    from ..codegen.sources import generate
-    from ..codegen.step import build_step
-    from ..pipeline.loading import as_spec
-    from ..pipeline.steps import as_derivation
+    from ..codegen import build_step, generate
+    from ..pipeline import as_derivation, as_spec
 
     target, spec = _checked_inputs(design, cpu, t_end, as_spec)
     cpu = ALIASES.get(cpu, cpu)
@@ -565,7 +562,7 @@ def run_mcu(design: Any, cpu: str = "cortex-m4f", t_end: float = 20.0) -> McuRep
     step = build_step(proved.design)
     fx = None
     if target.real in WORDS:  # the fixed-point step over prove-c's envelope, and its own loop's counts
-        from ..codegen.fixed_sources import generate_fixed
+        from ..codegen import generate_fixed
         from .fixedpoint import fixed_step
 
         fx = fixed_step(proved, target.real)
@@ -654,7 +651,7 @@ def _write_sources(d: Path, files: dict[str, str], step: Any, counts: np.ndarray
     for name in HARNESS_FILES:
         shutil.copyfile(HARNESS / name, d / name)
     shutil.copyfile(flags.HARNESS / "strict.flags", d / "strict.flags")  # the host loop's flags, read by make
-    from ..codegen.sources import nu_macro
+    from ..codegen import nu_macro
 
     binding = string.Template((HARNESS / "controller.h.tmpl").read_text())
     binding = binding.substitute(prefix=step.prefix, PREFIX=step.prefix.upper(), NU=nu_macro(step))
@@ -820,7 +817,7 @@ def _report(  # noqa: PLR0913 - the one place the outputs meet
 
 def _twin_commands(fixed: Any, counts: np.ndarray) -> np.ndarray:
     """The Python twin's raw commands for the recorded counters, sample by sample."""
-    from ..codegen.fixed_step import FixedController
+    from ..codegen import FixedController
 
     ctl = FixedController.start(fixed)
     rows = np.asarray(counts).reshape(len(counts), -1)

@@ -7,8 +7,7 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ..codegen.misra import MisraReport, check_files
-from ..codegen.sources import casadi_as_written, controller_files
+from ..codegen import MisraReport, casadi_as_written, check_files, controller_files
 
 
 def misra_report(design: Any, real: str | None = None) -> MisraReport:
@@ -45,8 +44,8 @@ def misra_report(design: Any, real: str | None = None) -> MisraReport:
     >>> report.passed  # doctest: +SKIP
     True
     """
-    from ..codegen.step import build_step
-    from ..pipeline.steps import as_derivation, generate_c
+    from ..codegen import build_step
+    from ..pipeline import as_derivation, generate_c
 
     d = as_derivation(design)
     code = generate_c(d, real, plant=False)

@@ -20,11 +20,10 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
-from ..core import escape
-from ..core.errors import AdaptiveOfError, SpecError
+from ..core import AdaptiveOfError, SpecError, escape
+from ..sim import LoopStats
 from ..sim import twin as loop
-from ..sim.schema import LoopStats
-from ..spec.model import Spec
+from ..spec import Spec
 from .sketch import QuantileSketch
 
 TASKS_PER_WORKER = 4  # chunks per worker: few enough that a task's overhead is small, enough for a progress bar
@@ -188,7 +187,7 @@ def _built(spec: Spec, cls: Any) -> dict[str, Any]:
     """The design, step and truth function of a spec, built once per worker process."""
     key = spec.sha256 + spec.source
     if key not in _WORKER_CACHE:
-        from ..codegen.step import build_step
+        from ..codegen import build_step
 
         design = cls.build(spec)
         _WORKER_CACHE[key] = {
@@ -206,7 +205,7 @@ def _truth_function(design: Any, model: Any) -> ca.Function:
     (``c/b`` of the rotor's b and c, ``theta_1 = k/m`` of a user's m and k); an unknown it does
     not map keeps the spec's true value.
     """
-    from ..sim.runs import estimates
+    from ..sim import estimates
 
     claims = estimates(design)
     exprs = [design.numeric(c.truth, model.unknowns) for c in claims]
@@ -232,7 +231,7 @@ def _run_c_binary(exe: str, t_end: float, every: int, args: list[str]) -> tuple[
                          capture_output=True)  # fmt: skip
     err = res.stderr.decode(errors="replace")
     if res.returncode != 0:
-        from ..sim.runs import exit_status
+        from ..sim import exit_status
 
         raise AdaptiveOfError(f"the C loop failed ({exit_status(res.returncode)}): {err.strip()[:200] or 'no message'}")
     header, _, body = res.stdout.partition(b"\n")
@@ -255,7 +254,7 @@ def _baseline_columns(step: Any, cols: dict[str, np.ndarray]) -> dict[str, np.nd
 
 def _one(ctx: dict[str, Any], p: list[float], noise_seed: int) -> tuple[Any, float]:
     """One run: its Trajectory (the sampled truth for the estimates) and the loop's wall time."""
-    from ..sim.runs import c_program, loop_trajectory, trajectory
+    from ..sim import c_program, loop_trajectory, trajectory
 
     spec: Spec = ctx["spec"]
     cls = ctx["plant_class"]  # sent with the task: a class registered only in the client works in a worker too
@@ -320,7 +319,7 @@ def metrics(traj: Any, summary: dict[str, Any]) -> dict[str, Any]:
     failure score (inf when diverged); ``pass``: not diverged and every claim of the plant class
     holds.
     """
-    from ..sim.summary import settling_time
+    from ..sim import settling_time
 
     t = traj.columns["t"]
     _, sig, e2 = _settle_signal(traj)
@@ -377,7 +376,7 @@ def verdict_columns(claims: list[dict[str, Any]], reqs: list[dict[str, Any]], di
 
 def _fast_row(ctx: dict[str, Any], truth: list[float], rec: np.ndarray) -> dict[str, Any]:
     """:func:`metrics` of a run from its batch record: the same numbers, measured in C on the same rows."""
-    from ..sim.twin import DIVERGED
+    from ..sim import DIVERGED
 
     v = dict(zip(BATCH_FIELDS, (float(x) for x in rec[: len(BATCH_FIELDS)]), strict=True))
     peak = v["peak_u_counts"] * ctx["u_per_dac"]
@@ -409,7 +408,7 @@ def _fast_row(ctx: dict[str, Any], truth: list[float], rec: np.ndarray) -> dict[
 def _batch_requirements(numbers: dict[str, Any]) -> list[dict[str, Any]]:
     """The requirements a batch record measures (the fast path takes only specs asking these): the velocity band
     over the last second, the peak command, no saturation; as :func:`adaptive_of.sim.requirements.evaluate`."""
-    from ..sim.requirements import RequirementResult
+    from ..sim import RequirementResult
 
     out = []
     wanted = numbers["requirements"]
@@ -447,7 +446,7 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
     AdaptiveOfError
         When the batch fails.
     """
-    from ..sim.runs import c_program
+    from ..sim import c_program
 
     want = (not ctx["fast"]) if want is None else want
     wanted = [bool(want) if isinstance(want, bool) else index in want for index, _, _ in items]
@@ -464,7 +463,7 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
         args += ["--delay-samples", str(ctx["delay_samples"])]
     res = subprocess.run([exe, *args], input=payload, capture_output=True)
     if res.returncode != 0:
-        from ..sim.runs import exit_status
+        from ..sim import exit_status
 
         why = res.stderr.decode(errors="replace").strip()[:200] or "no message"
         raise AdaptiveOfError(f"the C batch failed ({exit_status(res.returncode)}): {why}")
@@ -536,7 +535,7 @@ def _chunk(ctx: dict[str, Any], items: list[tuple[int, list[float], int]]) -> li
 
 def _chunk_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]]) -> list[dict[str, Any]]:
     """A task of the design's runs in one C batch process: rows built from its metrics (or its rows)."""
-    from ..sim.runs import loop_trajectory
+    from ..sim import loop_trajectory
 
     cls = ctx["plant_class"]
     if cls.name not in plants.names():
@@ -606,7 +605,7 @@ def _check(spec: CampaignSpec) -> None:
 
 def _validate(cs: CampaignSpec, spec: Spec) -> Any:
     """The options against the spec, before anything is derived or started; the plant model."""
-    from ..sim.runs import check_t_end
+    from ..sim import check_t_end
 
     if spec.target is None:
         raise SpecError("a Monte Carlo campaign runs the target loop: the spec needs a [target] table",
@@ -624,7 +623,7 @@ def _validate(cs: CampaignSpec, spec: Spec) -> Any:
 
 def _context(cs: CampaignSpec, d: Any) -> dict[str, Any]:
     """What every task needs (small and picklable): the spec, the loop, the options."""
-    from ..sim.runs import c_program
+    from ..sim import c_program
 
     spec: Spec = d.spec
     model = _validate(cs, spec)
@@ -666,10 +665,8 @@ def _batch_options(design: Any, ctx: dict[str, Any]) -> dict[str, Any]:
     (``campaign_claims``) and the reference is not an expression of t, so that no run's rows are
     read; otherwise every run's rows come back and the metrics are computed from them.
     """
-    from ..codegen.step import build_step
-    from ..sim import requirements
-    from ..sim.runs import tracking_of, units_of
-    from ..sim.summary import SETTLING_BAND
+    from ..codegen import build_step
+    from ..sim import SETTLING_BAND, requirements, tracking_of, units_of
 
     spec: Spec = design.spec
     step = build_step(design)
@@ -961,9 +958,8 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
     """
     import tempfile
 
-    from ..core.progress import Progress
-    from ..pipeline.loading import as_spec
-    from ..pipeline.steps import as_derivation, require_proof
+    from ..core import Progress
+    from ..pipeline import as_derivation, as_spec, require_proof
 
     refuse_in_worker_start("run_campaign")
     _check(cs)
@@ -973,7 +969,7 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
     require_proof(d, "run a Monte Carlo campaign of")
     t_end_from = "--t-end"
     if cs.t_end is None:  # the design's own run length, as run uses
-        from ..sim.horizon import run_length
+        from ..sim import run_length
 
         rl = run_length(d.design)
         cs, t_end_from = replace(cs, t_end=rl.seconds), rl.text()
@@ -1028,7 +1024,7 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
     }
     files: dict[str, str | bytes] = {"runs.csv": runs_text} if runs_text is not None else {}
     files["summary.json"] = escape.json_text(summary, default=str) + "\n"
-    from ..sim.runs import estimates as design_estimates
+    from ..sim import estimates as design_estimates
 
     meanings = [c.shown for c in design_estimates(d.design)]
     files.update(figures(stream, summary, d.spec.name, metric_axes(d.spec, stream.claims, meanings)))
@@ -1180,8 +1176,8 @@ def metric_axes(spec: Spec, claims: list[str], meanings: list[str]) -> dict[str,
     requirements' settling time and velocity band; the 1 % of the estimates' convergence claim
     (which applies only under persistent excitation) on their relative errors.
     """
+    from ..sim import DEFAULT_BAND_COUNTS, asked
     from ..sim import plotkit as kit
-    from ..sim.requirements import DEFAULT_BAND_COUNTS, asked
 
     t = spec.target
     pu, uu = t.position_unit, t.u_unit

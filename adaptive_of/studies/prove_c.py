@@ -43,16 +43,25 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
-from ..codegen.fixed_sources import generate_fixed
-from ..codegen.fixed_step import FixedStep, Ranges, error_table, outward_ranges, plan
-from ..codegen.sources import banner, generate, nu_macro, render
-from ..codegen.step import Step, build_step
-from ..core.errors import AdaptiveOfError, DesignError, MissingToolError, SpecError
-from ..pipeline.loading import as_spec
-from ..pipeline.steps import Derivation, derive, require_proof
-from ..sim.runs import simulate as run_mode
-from ..sim.schema import state_column
-from ..spec.model import Spec
+from ..codegen import (
+    FixedStep,
+    Ranges,
+    Step,
+    banner,
+    build_step,
+    error_table,
+    generate,
+    generate_fixed,
+    nu_macro,
+    outward_ranges,
+    plan,
+    render,
+)
+from ..core import AdaptiveOfError, DesignError, MissingToolError, SpecError
+from ..pipeline import Derivation, as_spec, derive, require_proof
+from ..sim import simulate as run_mode
+from ..sim import state_column
+from ..spec import Spec
 from . import accuracy
 from .translation import prove_law
 

@@ -37,12 +37,20 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from ..codegen.exact_step import ExactStep, exact_step, literal_value
-from ..codegen.sources import banner, c_literal, law_files, render
-from ..codegen.step import OUTPUTS, Step, build_step
-from ..codegen.toolchain import cache_root
-from ..core.errors import AdaptiveOfError
-from ..core.sympy_bridge import lncosh
+from ..codegen import (
+    OUTPUTS,
+    ExactStep,
+    Step,
+    banner,
+    build_step,
+    c_literal,
+    cache_root,
+    exact_step,
+    law_files,
+    literal_value,
+    render,
+)
+from ..core import AdaptiveOfError, lncosh
 
 #: The provers asked, in turn, after Qed (those why3 finds on the machine: Debian's cvc4 and z3).
 PROVERS = ("cvc4", "z3")

@@ -25,11 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core import escape
-from ..core.errors import AdaptiveOfError, DesignError, SpecError
-from ..core.progress import Progress
-from ..spec.model import Spec
-from ..spec.reader import DESIGNS_DIR
+from ..core import AdaptiveOfError, DesignError, Progress, SpecError, escape
+from ..spec import DESIGNS_DIR, Spec
 
 MAX_EVALUATIONS = 10_000
 INFEASIBLE = 1e6  # the cost of a candidate that does not derive, violates a condition or diverges
@@ -171,10 +168,9 @@ def evaluate(data: dict[str, Any], source: str, p_sets: list[list[float]], t_end
         ``feasible``, ``why`` (when not), ``cost``, ``passed`` (runs meeting every requirement),
         and the nominal run's requirements (``requirements``).
     """
-    from ..pipeline.loading import spec_from_dict
-    from ..pipeline.steps import derive
+    from ..pipeline import derive, spec_from_dict
+    from ..sim import decimation
     from ..sim import runs as sim_runs
-    from ..sim.twin import decimation
 
     try:
         spec = spec_from_dict(data, source)
@@ -184,7 +180,7 @@ def evaluate(data: dict[str, Any], source: str, p_sets: list[list[float]], t_end
         return {"feasible": False, "why": str(exc), "cost": INFEASIBLE, "passed": 0}
     if not d.passed:
         return {"feasible": False, "why": f"fails {', '.join(d.failed)}", "cost": INFEASIBLE, "passed": 0}
-    from ..codegen.step import build_step
+    from ..codegen import build_step
 
     step = build_step(d.design)
     exe = sim_runs.c_program(d.design)
@@ -244,7 +240,7 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
     import cma
 
     from .. import plants
-    from ..pipeline.loading import as_spec
+    from ..pipeline import as_spec
     from .montecarlo import connect, refuse_in_worker_start, sample
 
     refuse_in_worker_start("tune")
@@ -333,8 +329,8 @@ def _run_length(spec: Spec, t_end: float | None) -> tuple[float, str]:
     """Each C-loop run's seconds and where the number comes from: --t-end, else the design's own run length."""
     if t_end is not None:
         return t_end, "--t-end"
-    from ..pipeline.steps import derive
-    from ..sim.horizon import run_length
+    from ..pipeline import derive
+    from ..sim import run_length
 
     rl = run_length(derive(spec).design)
     return rl.seconds, rl.text()

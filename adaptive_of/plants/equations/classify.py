@@ -11,13 +11,22 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from ...core.constants import exact
-from ...core.errors import ExprError, SpecError
-from ...core.expr import FUNCTIONS, Neg, Node, names_in, parse, to_casadi
-from ...core.sympy_bridge import symbol, to_sympy, to_text
-from ...proof.prover import lemma_odd_nondecreasing
-from ...spec.model import Unknown
-from ...spec.tables import Table, unknown
+from ...core import (
+    FUNCTIONS,
+    ExprError,
+    Neg,
+    Node,
+    SpecError,
+    exact,
+    names_in,
+    parse,
+    symbol,
+    to_casadi,
+    to_sympy,
+    to_text,
+)
+from ...proof import lemma_odd_nondecreasing
+from ...spec import Table, Unknown, unknown
 from .obstruction import INPUT, LINEAR_PARAMETERS, NO_DRIFT, Problem
 from .syntax import factors, product, substitute_constants, sum_terms, written
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from ...core.errors import DesignError
+from ...core import DesignError
 
 LINEAR_VELOCITY = "the method needs velocity to enter linearly (report Ch. 3 assumption W(x2) = M x2, conclusion)"
 SCALAR_VELOCITY = (

@@ -8,10 +8,9 @@ from dataclasses import dataclass, field
 
 import sympy as sp
 
-from ...core.errors import SpecError
-from ...core.sympy_bridge import to_text
-from ...proof.interval import interval
-from ...spec.model import Unknown
+from ...core import SpecError, to_text
+from ...proof import interval
+from ...spec import Unknown
 from .classify import Plant, Term, classify_terms, eq_name, input_gains, sector_form
 from .obstruction import AXIS_SECTOR, GAIN_CH4, INPUT, LINEAR_VELOCITY, SCALAR_VELOCITY, Problem
 from .syntax import ast_text, sum_nodes

@@ -30,14 +30,10 @@ from typing import Any
 import casadi as ca
 import sympy as sp
 
-from ...core.constants import exact, numeric
-from ...core.errors import DesignError, SpecError
-from ...core.expr import parse, to_casadi
-from ...core.sympy_bridge import to_text
-from ...design.model import Design
-from ...proof.prover import verify
-from ...spec.model import Spec, Unknown
-from ...spec.tables import Table, one_position
+from ...core import DesignError, SpecError, exact, numeric, parse, to_casadi, to_text
+from ...design import Design
+from ...proof import verify
+from ...spec import Spec, Table, Unknown, one_position
 from .. import axes, coupled, scalar
 from ..claims import claim_estimates_bounded
 from ..protocol import LEARNING, Claim, PlantModel, SimplePlantClass
@@ -76,7 +72,7 @@ def _build_gain(spec: Spec) -> Design:
 
 def _parse_in(spec: Spec, text: str, name: str, x: ca.SX) -> ca.SX:
     """A regressor's text in one variable (x1 for a position regressor, x2 for a friction's g) as SX of ``x``."""
-    from ...core.expr import parse_casadi
+    from ...core import parse_casadi
 
     try:
         return parse_casadi(text, {name: x}, "plant.x2_dot")

@@ -17,8 +17,7 @@ from typing import Any
 
 import sympy as sp
 
-from ...core.errors import DesignError
-from ...core.sympy_bridge import to_text
+from ...core import DesignError, to_text
 from .classify import Plant, eq_name
 
 

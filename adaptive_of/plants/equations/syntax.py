@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from fractions import Fraction
 
-from ...core.expr import BinOp, Call, Const, Name, Neg, Node, Num, postorder
+from ...core import BinOp, Call, Const, Name, Neg, Node, Num, postorder
 
 # Syntax trees ----------------------------------------------------------------------------------
 

@@ -24,12 +24,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ...core.constants import numeric
-from ...core.errors import SpecError
-from ...core.roles import Role
-from ...design.model import Constraint, Decay, Design, DesignBuilder, Lyapunov, NegSquare
-from ...spec.model import Spec, true_value
-from ...spec.tables import Table, positive, unknown
+from ...core import Role, SpecError, numeric
+from ...design import Constraint, Decay, Design, DesignBuilder, Lyapunov, NegSquare
+from ...spec import Spec, Table, positive, true_value, unknown
 from ..claims import asymptotic, claim_no_saturation
 from ..protocol import Claim, PlantModel, SimplePlantClass
 from .quaternion import adjugate, conj, matrix, pure, qmul, vec

@@ -21,9 +21,9 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from ...core.quantize import dac
-from ...design.model import Design
-from ...spec.model import Spec
+from ...core import dac
+from ...design import Design
+from ...spec import Spec
 from ..protocol import Baseline as Comparison
 
 K_POS, K_S = 4.0, 8.0  # s = e2 + 4 e1 decays at 8 /s: poles -4, -8 as the target loop's

@@ -9,22 +9,19 @@ from typing import Any
 
 import casadi as ca
 
-from ...core.errors import SpecError
-from ...core.roles import Role
-from ...design.gains import target_gains
-from ...design.model import (
+from ...core import Role, SpecError
+from ...design import (
     Constraint,
     Design,
     DesignBuilder,
     NegSquare,
     Sector,
+    build_references,
     claims_with,
     robust_constraints,
+    target_gains,
 )
-from ...design.reference import build_references
-from ...spec.model import Spec, true_value
-from ...spec.reader import is_builtin
-from ...spec.tables import Table, one_position
+from ...spec import Spec, Table, is_builtin, one_position, true_value
 from ..claims import claim_no_saturation, claims_velocity_step, velocity_step_claims
 from ..protocol import Claim, PlantModel, SimplePlantClass
 from ..scalar import split_estimate
