@@ -217,19 +217,7 @@ def build_step(design: Design, exogenous: Sequence[ca.SX] = ()) -> Step:
     hi = [BIG] * len(states)
     box = spec.design.get("projection")
     if box is not None:
-        # Projection (beyond the report): the law uses each estimate clipped to its box,
-        # Theta_i = clip(theta_hat_i + beta_i, lo_i, hi_i), and theta_hat_i is clamped after its
-        # Euler step to keep theta_hat_i + beta_i (this sample's beta) in the box: no wind-up
-        # while the actuator saturates.
-        idx = [states.index(f"theta_hat_{i + 1}") for i in range(len(box))]
-        clipped = [
-            ca.fmin(ca.fmax(state_sx[j] + beta[i], b_lo), b_hi)
-            for i, (j, (b_lo, b_hi)) in enumerate(zip(idx, box, strict=True))
-        ]
-        u = ca.substitute([u], [state_sx[j] for j in idx], [c - beta[i] for i, c in enumerate(clipped)])[0]
-        est = ca.vertcat(*clipped)
-        for i, (j, (b_lo, b_hi)) in enumerate(zip(idx, box, strict=True)):
-            lo[j], hi[j] = b_lo - beta[i], b_hi - beta[i]
+        u, est = _projection(box, states, state_sx, u, beta, lo, hi)
     u_per_dac = target.u_per_dac_count
     if u_per_dac != 1.0:
         u = u * (1.0 / u_per_dac)  # to DAC counts
@@ -258,6 +246,24 @@ def build_step(design: Design, exogenous: Sequence[ca.SX] = ()) -> Step:
         box is not None, domain_counts(design.domain, cpu), None if nu == ny else nu,
         None if target.symmetric else float(target.dac_min), graph,
     )  # fmt: skip
+
+
+def _projection(box: Sequence[tuple[float, float]], states: list[str], state_sx: list[ca.SX], u: ca.SX,
+                beta: ca.SX, lo: list, hi: list) -> tuple[ca.SX, ca.SX]:  # fmt: skip
+    """The law with each estimate clipped to its box, and the states' clamps that keep it there (``lo``, ``hi``).
+
+    Projection (beyond the report): the law uses Theta_i = clip(theta_hat_i + beta_i, lo_i, hi_i), and
+    theta_hat_i is clamped after its Euler step to keep theta_hat_i + beta_i (this sample's beta) in the box:
+    no wind-up while the actuator saturates. Returns the command and the estimates in use."""
+    idx = [states.index(f"theta_hat_{i + 1}") for i in range(len(box))]
+    clipped = [
+        ca.fmin(ca.fmax(state_sx[j] + beta[i], b_lo), b_hi)
+        for i, (j, (b_lo, b_hi)) in enumerate(zip(idx, box, strict=True))
+    ]
+    u = ca.substitute([u], [state_sx[j] for j in idx], [c - beta[i] for i, c in enumerate(clipped)])[0]
+    for i, (j, (b_lo, b_hi)) in enumerate(zip(idx, box, strict=True)):
+        lo[j], hi[j] = b_lo - beta[i], b_hi - beta[i]
+    return u, ca.vertcat(*clipped)
 
 
 #: A domain's missing end, in counts: beyond any position a run reaches, within int64 without warnings.
