@@ -290,23 +290,7 @@ def build(spec: Spec) -> Design:
         "filtered control (3.64)",
         vector=True,
     )
-    for j in range(q):
-        law = (
-            -k[j] * Wt[j]
-            + sum((th_hat[i] * (Mx[j] @ Uf[i]) for i in range(p)), ca.SX.zeros(n))
-            + sum((ph_hat[i] * (Mx[j] @ (Mx[i] @ ydot)) for i in range(q)), ca.SX.zeros(n))
-            + Mx[j] @ uf
-        )
-        ph_law = b.define(f"W_hat_{j + 1}_dot", "update", law, "W_f estimate update (3.65)", vector=True)
-        b.dynamics(f"W_hat_{j + 1}", ph_law, f"W_hat_{j + 1}_dot")
-    for i in range(p):
-        law = gam[i] * (ca.dot(s, Uf[i]) - sum((ca.dot(Wt[j], Mx[j] @ Uf[i]) for j in range(q)), ca.SX(0)))
-        b.define(f"theta_hat_{i + 1}_dot", "update", law, "update law (3.66)")
-        b.dynamics(f"theta_hat_{i + 1}", b.placeholder(f"theta_hat_{i + 1}_dot"), f"theta_hat_{i + 1}_dot")
-    for i in range(q):
-        law = gamp[i] * (ca.dot(s, W_hat[i]) - sum((ca.dot(Wt[j], Mx[j] @ (Mx[i] @ ydot)) for j in range(q)), ca.SX(0)))
-        b.define(f"phi_hat_{i + 1}_dot", "update", law, "update law (3.67)")
-        b.dynamics(f"phi_hat_{i + 1}", b.placeholder(f"phi_hat_{i + 1}_dot"), f"phi_hat_{i + 1}_dot")
+    _update_laws(b, (n, p, q), (k, gam, gamp), s, Uf, W_hat, Wt, Mx, ydot, th_hat, ph_hat, uf)
     u = b.define("u", "control", b.D(uf) + nu * uf, "control u = uf' + nu uf, velocity-free (3.69-3.71)", vector=True)
     b.dynamics("x1", x2)
     b.dynamics(
@@ -372,6 +356,31 @@ def build(spec: Spec) -> Design:
     certificate = (QuadForm(tuple(tuple(r) for r in A), tuple(Wt) + (s,), "3.49-3.54"),)
     monitors = tuple((f"W_tilde_{j + 1}", Wt[j]) for j in range(q))  # W_hat_f - W_f, for the runs' plots
     return b.finish(lyap, estimates, certificate, constraints(spec), monitors=monitors)
+
+
+def _update_laws(b: DesignBuilder, sizes: tuple[int, int, int], gains: tuple[list, list, list], s: ca.SX, Uf: list,
+                 W_hat: list, Wt: list, Mx: list, ydot: ca.SX, th_hat: list, ph_hat: list,
+                 uf: ca.SX) -> None:  # fmt: skip
+    """The update laws of the W_f estimates (3.65), of theta_hat (3.66) and of phi_hat (3.67), with their dynamics."""
+    n, p, q = sizes
+    k, gam, gamp = gains
+    for j in range(q):
+        law = (
+            -k[j] * Wt[j]
+            + sum((th_hat[i] * (Mx[j] @ Uf[i]) for i in range(p)), ca.SX.zeros(n))
+            + sum((ph_hat[i] * (Mx[j] @ (Mx[i] @ ydot)) for i in range(q)), ca.SX.zeros(n))
+            + Mx[j] @ uf
+        )
+        ph_law = b.define(f"W_hat_{j + 1}_dot", "update", law, "W_f estimate update (3.65)", vector=True)
+        b.dynamics(f"W_hat_{j + 1}", ph_law, f"W_hat_{j + 1}_dot")
+    for i in range(p):
+        law = gam[i] * (ca.dot(s, Uf[i]) - sum((ca.dot(Wt[j], Mx[j] @ Uf[i]) for j in range(q)), ca.SX(0)))
+        b.define(f"theta_hat_{i + 1}_dot", "update", law, "update law (3.66)")
+        b.dynamics(f"theta_hat_{i + 1}", b.placeholder(f"theta_hat_{i + 1}_dot"), f"theta_hat_{i + 1}_dot")
+    for i in range(q):
+        law = gamp[i] * (ca.dot(s, W_hat[i]) - sum((ca.dot(Wt[j], Mx[j] @ (Mx[i] @ ydot)) for j in range(q)), ca.SX(0)))
+        b.define(f"phi_hat_{i + 1}_dot", "update", law, "update law (3.67)")
+        b.dynamics(f"phi_hat_{i + 1}", b.placeholder(f"phi_hat_{i + 1}_dot"), f"phi_hat_{i + 1}_dot")
 
 
 def _estimate_claims(
