@@ -212,19 +212,11 @@ def _fresh(p: Plant, base: str, meaning: sp.Expr) -> str:
     return name
 
 
-def _plan_axes(
-    p: Plant, gains: list[sp.Expr], terms: list[Term], order: list[sp.Symbol]
-) -> tuple[_Plan | None, list[Problem]]:
-    """Several axes with input gains b_i of known sign: Ch. 3's filtered states divided by b_i per axis (``axes``).
-
-    Axis i takes its own damping ``-c_i x2[i]`` and position terms of any axis's position; a
-    velocity of another axis in equation i is named (it would need Ch. 3's estimate of a filtered
-    velocity, whose update holds the unknown gains). Odd non-decreasing terms of the axis's own
-    velocity, ``-f g(x2[i])``, take Ch. 4's sector step per axis: the design is then Ch. 4's I&I
-    split on every axis (``mode`` direct, no filters: a filter of g(x2) would need the velocity),
-    which needs every axis's position terms to be of its own position (the split's beta of axis i
-    meets d beta/d x1[k] x2[k] otherwise); where they are not, the friction terms are named.
-    """
+def _axes_problems(
+    p: Plant, gains: list[sp.Expr], terms: list[Term]
+) -> tuple[list[Problem], list[dict[sp.Expr, sp.Expr]], bool]:
+    """What procedure axes cannot take (each term named), each axis's frictions g(x2[i]) -> f, and whether the
+    design is Ch. 4's split on every axis (``direct``: some axis has a friction)."""
     problems: list[Problem] = []
     for i, g in enumerate(gains):
         if _derived(p, "b", g).sign is None:
@@ -263,6 +255,23 @@ def _plan_axes(
                         )
                         problems.append(Problem(u.eq, u.text(), reason, AXIS_SECTOR, True))
                 break
+    return problems, sectors, direct
+
+
+def _plan_axes(
+    p: Plant, gains: list[sp.Expr], terms: list[Term], order: list[sp.Symbol]
+) -> tuple[_Plan | None, list[Problem]]:
+    """Several axes with input gains b_i of known sign: Ch. 3's filtered states divided by b_i per axis (``axes``).
+
+    Axis i takes its own damping ``-c_i x2[i]`` and position terms of any axis's position; a
+    velocity of another axis in equation i is named (it would need Ch. 3's estimate of a filtered
+    velocity, whose update holds the unknown gains). Odd non-decreasing terms of the axis's own
+    velocity, ``-f g(x2[i])``, take Ch. 4's sector step per axis: the design is then Ch. 4's I&I
+    split on every axis (``mode`` direct, no filters: a filter of g(x2) would need the velocity),
+    which needs every axis's position terms to be of its own position (the split's beta of axis i
+    meets d beta/d x1[k] x2[k] otherwise); where they are not, the friction terms are named.
+    """
+    problems, sectors, direct = _axes_problems(p, gains, terms)
     p.derived.clear()
     if problems:
         return None, problems
