@@ -191,19 +191,7 @@ def build_divided(
     w = b_.define("w", "signal", kp * e1 + kz * zdot - r3, f"regressor of theta_{N}: kp e1 + kz zdot - r3")
     s = b_.define("s", "signal", x2 - r2 + alpha * e1 - zdot, "auxiliary variable s = e2 + alpha e1 - zdot (4.17)")
     g_of = [(lambda v, a=a: ca.tanh(a * v)) if a is not None else fr.g for fr, a in zip(frictions, slopes, strict=True)]
-    regressors: list[ca.SX] = []
-    th_star: list[ca.SX] = []
-    if has_c:
-        regressors.append(sbar)
-        th_star.append(c / b)
-    for k in range(len(frictions)):
-        regressors.append(g_of[k](sbar))
-        th_star.append(f[k] / b)
-    for j, r in enumerate(rho_sx):
-        regressors.append(r)
-        th_star.append(kap[j] / b)
-    regressors.append(w)
-    th_star.append(1 / b)
+    regressors, th_star = _regressors(has_c, sbar, g_of, f, c, b, rho_sx, kap, w)
     needed = [gam[i] * sgn_b * s * regressors[i] for i in range(N)]
     betas = [split_estimate(b_, str(i + 1), needed[i], refs, zdot) for i in range(N)]
     law = -sum((th_hat[i] + betas[i]) * regressors[i] for i in range(N))
@@ -237,16 +225,8 @@ def build_divided(
     claimed = -(eta - alpha + c) * s**2
     claimed_text = f"V' = -(eta - alpha + {cn}) s^2" if has_c else "V' = -(eta - alpha) s^2"
     certificate: tuple = (NegSquare(eta - alpha + c, s),)
-    var = ca.SX.sym("x")
-    for k, (fr, a) in enumerate(zip(frictions, slopes, strict=True)):
-        claimed = claimed - f[k] * s * (g_of[k](sbar) + g_of[k](x2))
-        if a is not None:
-            name = "a" if len(frictions) == 1 else f"a_{k + 1}"
-            claimed_text += f" - {fr.unknown} s (tanh({name} sbar) + tanh({name} x2))"
-            certificate += (Sector(f[k], s, a * sbar, a * x2, a),)
-        else:
-            claimed_text += f" - {fr.unknown} s (g(sbar) + g(x2)), g(x2) = {fr.text}"
-            certificate += (Sector(f[k], s, sbar, x2, ca.SX(1), fr.g(var), var),)
+    claimed, claimed_text, certificate = _sector_terms(frictions, slopes, f, g_of, s, sbar, x2, claimed, claimed_text,
+                                                       certificate)  # fmt: skip
     lyap, estimates = claims_with(
         rob,
         V,
@@ -259,6 +239,43 @@ def build_divided(
     )
     design = b_.finish(lyap, estimates, certificate, constraints(spec) + robust_constraints(spec), rob)
     return design if gain is None else dataclasses.replace(design, domain=gain.domain)
+
+
+def _regressors(has_c: bool, sbar: ca.SX, g_of: list, f: list, c: ca.SX, b: ca.SX, rho_sx: list, kap: list,
+                w: ca.SX) -> tuple[list[ca.SX], list[ca.SX]]:  # fmt: skip
+    """Each estimate's regressor and the value it estimates: c/b of sbar, f_k/b of g_k(sbar), kappa_j/b of rho_j,
+    1/b of w, in this order (report 4.14-4.16)."""
+    regressors: list[ca.SX] = []
+    th_star: list[ca.SX] = []
+    if has_c:
+        regressors.append(sbar)
+        th_star.append(c / b)
+    for k in range(len(f)):
+        regressors.append(g_of[k](sbar))
+        th_star.append(f[k] / b)
+    for j, r in enumerate(rho_sx):
+        regressors.append(r)
+        th_star.append(kap[j] / b)
+    regressors.append(w)
+    th_star.append(1 / b)
+    return regressors, th_star
+
+
+def _sector_terms(frictions: tuple[Friction, ...], slopes: list, f: list, g_of: list, s: ca.SX, sbar: ca.SX,
+                  x2: ca.SX, claimed: ca.SX, claimed_text: str,
+                  certificate: tuple) -> tuple[ca.SX, str, tuple]:  # fmt: skip
+    """V-dot's sector term -f_k s (g_k(sbar) + g_k(x2)) of each friction, its text and its certificate (4.30-4.31)."""
+    var = ca.SX.sym("x")
+    for k, (fr, a) in enumerate(zip(frictions, slopes, strict=True)):
+        claimed = claimed - f[k] * s * (g_of[k](sbar) + g_of[k](x2))
+        if a is not None:
+            name = "a" if len(frictions) == 1 else f"a_{k + 1}"
+            claimed_text += f" - {fr.unknown} s (tanh({name} sbar) + tanh({name} x2))"
+            certificate += (Sector(f[k], s, a * sbar, a * x2, a),)
+        else:
+            claimed_text += f" - {fr.unknown} s (g(sbar) + g(x2)), g(x2) = {fr.text}"
+            certificate += (Sector(f[k], s, sbar, x2, ca.SX(1), fr.g(var), var),)
+    return claimed, claimed_text, certificate
 
 
 def model(spec: Spec) -> PlantModel:
