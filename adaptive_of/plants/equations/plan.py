@@ -354,6 +354,38 @@ def _known_gain(p: Plant, name: str, g: sp.Expr) -> Unknown:
     return Unknown(name, v, v, v, 1 if v > 0 else -1)
 
 
+def _rotor_terms(p: Plant, terms: list[Term]) -> tuple[sp.Expr, dict[sp.Expr, sp.Expr]]:
+    """The plant's damping c (x2' = -c x2 ...) and its frictions g(x2) -> weight f (x2' = ... - f g(x2))."""
+    c = sp.S.Zero
+    sectors: dict[sp.Expr, sp.Expr] = {}
+    for t in terms:
+        if t.kind == "velocity":
+            c -= t.param * (t.state / p.x2[0])
+        elif t.kind == "sector":
+            k, shape = sector_form(t.state, p.x2[0])
+            sectors[shape] = sectors.get(shape, sp.S.Zero) + t.param * k
+    return c, sectors
+
+
+def _measured_gain(p: Plant, g: sp.Expr) -> tuple[tuple | None, list[str], list[Problem]]:
+    """The domain of x1 where the measured input gain h(x1) is non-zero and finite, the plan's line saying so,
+    or the problem that there is none (no gain measured: no domain, no line)."""
+    if p.measured_gain is None:
+        return None, [], []
+    h = p.measured_gain
+    domain = gain_domain(h, p.x1[0])
+    if domain is None:
+        reason = f"has the measured input gain {to_text(h)}, which vanishes or is singular at x1 = 0"
+        return None, [], [Problem(0, to_text(g * h * p.u[0]), reason, INPUT, False)]
+    where = " < ".join(t for t in (_end(domain[0]), "x1", _end(domain[1])) if t)
+    line = (
+        f"measured input gain h(x1) = {to_text(h)}: designed in v = h(x1) u, commanded u = v/h(x1) on the domain "
+        f"{where} where h is non-zero and finite (assumed: the loop stays there; the C latches a fault outside); "
+        "relaxes report eq 4.6's constant input gain b"
+    )
+    return domain, [line], []
+
+
 def _plan_rotor(
     p: Plant, g: sp.Expr, terms: list[Term], order: list[sp.Symbol], drift: list[Term] | None = None
 ) -> tuple[_Plan | None, list[Problem]]:
@@ -364,14 +396,7 @@ def _plan_rotor(
     A known term with an unknown gain is among ``terms``: one more position regressor, its
     coefficient kappa known, kappa/b unknown.
     """
-    c = sp.S.Zero
-    sectors: dict[sp.Expr, sp.Expr] = {}  # g(x2) -> its weight f (x2' = ... - f g(x2))
-    for t in terms:
-        if t.kind == "velocity":
-            c -= t.param * (t.state / p.x2[0])
-        elif t.kind == "sector":
-            k, shape = sector_form(t.state, p.x2[0])
-            sectors[shape] = sectors.get(shape, sp.S.Zero) + t.param * k
+    c, sectors = _rotor_terms(p, terms)
     taken = set(p.unknowns) | set(p.constants)
 
     def nm(base: str, meaning: sp.Expr) -> str:
@@ -464,20 +489,10 @@ def _plan_rotor(
     k += 1
     lines.append(f"theta_{k} = 1/{B} = {to_text(sp.simplify(1 / g))} of w = kp e1 + kz zdot - r3")
     names.append(to_text(sp.simplify(1 / g)))
-    domain = None
-    if p.measured_gain is not None:
-        h = p.measured_gain
-        found = gain_domain(h, p.x1[0])
-        if found is None:
-            reason = f"has the measured input gain {to_text(h)}, which vanishes or is singular at x1 = 0"
-            return None, [Problem(0, to_text(g * h * p.u[0]), reason, INPUT, False)]
-        domain = found
-        where = " < ".join(t for t in (_end(domain[0]), "x1", _end(domain[1])) if t)
-        lines.append(
-            f"measured input gain h(x1) = {to_text(h)}: designed in v = h(x1) u, commanded u = v/h(x1) on the domain "
-            f"{where} where h is non-zero and finite (assumed: the loop stays there; the C latches a fault outside); "
-            "relaxes report eq 4.6's constant input gain b"
-        )
+    domain, gain_lines, gain_problems = _measured_gain(p, g)
+    if gain_problems:
+        return None, gain_problems
+    lines += gain_lines
     plant = {
         "measured_gain": None if p.measured_gain is None else to_text(p.measured_gain),
         "domain": domain,
