@@ -98,16 +98,7 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
       int64_t noise = o->sigma > 0.0 ? (int64_t)floor(o->sigma * gauss(&rng) + 0.5) : 0;
       raw[i] = read_encoder(x[i], noise, &counts[i], 0xFFFFFFFFu, 0);
     }
-    r1 = AOF_R1_VALUE(&ctl);
-    r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + AOF_XC_VALUE(&ctl, AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0) : 0.0;
-    for (i = 0; i < AOF_NX; ++i) xc[i] = AOF_XC_VALUE(&ctl, i);
-    AOF_STEP(&ctl, raw, cmd);
-    for (i = 0; i < NU; ++i) {
-      double un = fabs(AOF_U_UNSAT(&ctl, i));
-      u[i] = write_dac(AOF_CMD_VALUE(cmd[i])) * AOF_U_PER_DAC;
-      if (beyond_dac(AOF_U_UNSAT(&ctl, i))) ++saturated;
-      if (un > max_u) max_u = un;
-    }
+    controller_sample(&ctl, raw, cmd, u, xc, &r1, &r2, &saturated, &max_u);
     if (o->delay > 0) {
       double *slot = pending + (size_t)(k % o->delay) * NU;
       for (i = 0; i < NU; ++i) {

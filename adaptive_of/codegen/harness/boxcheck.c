@@ -51,6 +51,7 @@ int main(int argc, char **argv) {
   (void)beyond_dac;
   (void)output_row; /* the loop's CSV row and header: this harness writes its own record */
   (void)output_header;
+  (void)controller_sample; /* the loop's sample: this harness counts no saturation */
   for (i = 1; i < argc; ++i) {
     char *end = NULL;
     if (strcmp(argv[i], "--t-end") == 0 && i + 1 < argc) {

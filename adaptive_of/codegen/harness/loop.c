@@ -116,17 +116,7 @@ int main(int argc, char **argv) {
       int64_t noise = sigma > 0.0 ? (int64_t)floor(sigma * gauss(&rng) + 0.5) : 0;
       raw[i] = read_encoder(x[i], noise, &counts[i], mask, offset);
     }
-    /* the sample's reference and states, before the step advances them */
-    r1 = AOF_R1_VALUE(&ctl);
-    r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + AOF_XC_VALUE(&ctl, AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0) : 0.0;
-    for (i = 0; i < AOF_NX; ++i) xc[i] = AOF_XC_VALUE(&ctl, i);
-    AOF_STEP(&ctl, raw, cmd);
-    for (i = 0; i < NU; ++i) {
-      double un = fabs(AOF_U_UNSAT(&ctl, i));
-      u[i] = write_dac(AOF_CMD_VALUE(cmd[i])) * AOF_U_PER_DAC;
-      if (beyond_dac(AOF_U_UNSAT(&ctl, i))) ++saturated;
-      if (un > max_u) max_u = un;
-    }
+    controller_sample(&ctl, raw, cmd, u, xc, &r1, &r2, &saturated, &max_u);
     if (delay > 0) { /* the plant gets the command of sample k - delay (0 before the first) */
       double *slot = pending + (size_t)(k % delay) * NU;
       for (i = 0; i < NU; ++i) {

@@ -56,6 +56,24 @@ static int beyond_dac(double u) { return u > (double)AOF_DAC_MAX || u < (double)
 #define AOF_COL_COUNTS 1                          /* the first encoder count (integers, printed so) */
 #define AOF_COL_FAULT (AOF_NCOL - AOF_NX - 3)     /* the fault flags (an unsigned integer) */
 
+/* One sample of the controller, written once for loop.c and batch.c: the reference and states before the
+ * step advances them (r1, r2, xc), the step, and the commands through the DAC (u, in the plant's unit);
+ * counts the samples whose unsaturated command is beyond the DAC and keeps the peak |u_unsat|. */
+static void controller_sample(aof_state *ctl, const int32_t raw[NY], aof_real cmd[NU], double u[NU], double xc[],
+                              double *r1, double *r2, long *saturated, double *max_u) {
+  int i;
+  *r1 = AOF_R1_VALUE(ctl);
+  *r2 = AOF_R2_INDEX >= 0 ? AOF_R2_OFFSET + AOF_XC_VALUE(ctl, AOF_R2_INDEX >= 0 ? AOF_R2_INDEX : 0) : 0.0;
+  for (i = 0; i < AOF_NX; ++i) xc[i] = AOF_XC_VALUE(ctl, i);
+  AOF_STEP(ctl, raw, cmd);
+  for (i = 0; i < NU; ++i) {
+    double un = fabs(AOF_U_UNSAT(ctl, i));
+    u[i] = write_dac(AOF_CMD_VALUE(cmd[i])) * AOF_U_PER_DAC;
+    if (beyond_dac(AOF_U_UNSAT(ctl, i))) ++*saturated;
+    if (un > *max_u) *max_u = un;
+  }
+}
+
 /* One column name, or n numbered ones (x1_1, x1_2, ...), after a comma. */
 static void header(const char *name, int n) {
   int i;
