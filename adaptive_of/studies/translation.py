@@ -28,6 +28,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import subprocess
 import time
 from dataclasses import dataclass, field
@@ -55,6 +56,10 @@ from ..core import AdaptiveOfError, lncosh
 #: The provers asked, in turn, after Qed (those why3 finds on the machine: Debian's cvc4 and z3).
 PROVERS = ("cvc4", "z3")
 TIMEOUT_S = (10, 10, 30)  # each prover, each goal: per attempt (as written, negated, split)
+#: Wall seconds of one attempt (None: bounded by the per-goal timeouts alone). The split attempt can make
+#: hundreds of parts (cmg_rotor_robust's took 33 min on a loaded machine); what is still open at the limit
+#: stays listed as unproven.
+WALL_S: tuple[float | None, ...] = (None, None, 240.0)
 #: WP options that keep Qed's simplification fast (measured: 14 s -> 5 s a goal on cmg_rotor's law).
 WP_OPTIONS = ("-wp-no-pruning", "-wp-no-core", "-wp-no-ground")
 HARNESS = "wp_harness.c.tmpl"
@@ -396,8 +401,8 @@ _RESULT = re.compile(r"^\[wp\] \[(?P<who>[^\]]+)\] Goal typed_real_aof_wp_check_
                      r"(?= |$)(?: : (?P<status>\w+))?(?P<rest>.*)$", re.M)  # fmt: skip
 
 
-def _run(folder: Path, files: list[str], inline: list[str], goals: list[str], found: tuple[str, ...],
-         split: bool, config: Path, timeout: int) -> tuple[dict[str, tuple[bool, str, str]], str]:  # fmt: skip
+def _run(folder: Path, files: list[str], inline: list[str], goals: list[str], found: tuple[str, ...], split: bool,
+         config: Path, timeout: int, wall: float | None) -> tuple[dict[str, tuple[bool, str, str]], str]:  # fmt: skip
     cmd = ["frama-c", "-wp", "-wp-model", "real", "-wp-prover", ",".join(("qed", *found))]
     cmd += ["-wp-timeout", str(timeout), "-wp-par", "2", *WP_OPTIONS, "-inline-calls", ",".join(inline)]
     cmd += ["-wp-fct", "aof_wp"]
@@ -406,10 +411,19 @@ def _run(folder: Path, files: list[str], inline: list[str], goals: list[str], fo
     if goals:
         cmd += ["-wp-prop", ",".join(goals)]
     cmd += files
-    res = subprocess.run([frama_c(), *cmd[1:]], cwd=folder, capture_output=True, text=True,
-                         env={**os.environ, "PWD": str(folder.resolve()), "WHY3CONFIG": str(config)})  # fmt: skip
-    log = res.stdout + res.stderr
-    if res.returncode != 0 or "[kernel] User Error" in log or "Plug-in wp aborted" in log:
+    # its own process group, so that the limit stops the provers why3 started as well
+    proc = subprocess.Popen([frama_c(), *cmd[1:]], cwd=folder, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True,
+                            env={**os.environ, "PWD": str(folder.resolve()), "WHY3CONFIG": str(config)})  # fmt: skip
+    try:
+        stdout, stderr = proc.communicate(timeout=wall)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        note = f"open: the attempt stopped at its {wall:g} s limit"
+        return {g: (False, "", note) for g in goals}, " ".join(cmd)
+    log = stdout + stderr
+    if proc.returncode != 0 or "[kernel] User Error" in log or "Plug-in wp aborted" in log:
         last = next((ln for ln in reversed(log.splitlines()) if ln.strip()), "no output")
         raise WPError(f"frama-c -wp failed on {folder}: {last.strip()}")
     parts: dict[str, list[tuple[bool, str, str]]] = {}
@@ -478,8 +492,8 @@ def prove_law(d: Any, real: str, folder: str | Path, law_c: str | None = None, g
     result: dict[str, tuple[bool, str, str, str]] = {}
     command = ""
     # attempts: as written; the odd and even functions' arguments negated; then split on the cases
-    tries = list(zip(ATTEMPTS, TIMEOUT_S, strict=True))[: attempts or len(ATTEMPTS)]
-    for (attempt, flip, split), limit in tries:
+    tries = list(zip(ATTEMPTS, TIMEOUT_S, WALL_S, strict=True))[: attempts or len(ATTEMPTS)]
+    for (attempt, flip, split), limit, wall in tries:
         todo = [g for g in names if not result.get(g, (False,))[0]]
         if not todo:
             break
@@ -487,7 +501,7 @@ def prove_law(d: Any, real: str, folder: str | Path, law_c: str | None = None, g
         cmd_files = [harness_c, f"{p}_law.c"]
         (folder / harness_c).write_text(harness(step, law, real, spec, shared, set(todo) if flip else set(),
                                                 "see the report's wp.command"), encoding="utf-8")  # fmt: skip
-        got, command = _run(folder, cmd_files, inline, todo, found, split, config, timeout or limit)
+        got, command = _run(folder, cmd_files, inline, todo, found, split, config, timeout or limit, wall)
         for g in todo:
             ok, who, note = got.get(g, (False, "", "not scheduled"))
             if ok or g not in result:

@@ -8,7 +8,10 @@ goal on the unmutated C is proven, so a failure is the mutant's.
 
 from __future__ import annotations
 
+import os
 import shutil
+import subprocess
+from pathlib import Path
 
 import pytest
 
@@ -51,6 +54,36 @@ def test_two_states_swapped_fail_the_goal(pendulum, tmp_path):
     swapped = code.replace("a10=arg[1][0];", "a10=arg[1][@];").replace("a01=arg[1][1];", "a01=arg[1][0];")
     goal = _goal(d, tmp_path, swapped.replace("a10=arg[1][@];", "a10=arg[1][1];"))
     assert not goal.proved
+
+
+def test_an_attempt_stopped_at_its_wall_limit_leaves_the_goal_open_and_no_prover_running(pendulum, tmp_path,
+                                                                                        monkeypatch):  # fmt: skip
+    d, _ = pendulum
+    monkeypatch.setattr(translation, "WALL_S", (0.05, 0.05, 0.05))
+    goal = translation.prove_law(d, "double", tmp_path, goals=["dxc_0"], attempts=1, timeout=4).goals[0]
+    assert not goal.proved and "limit" in goal.note, goal  # the same goal is proven without the limit (above)
+    assert not _working_in(tmp_path)
+
+
+def _working_in(folder):
+    """The processes whose current folder is ``folder`` (frama-c and the provers run there)."""
+    found = []
+    for proc in Path("/proc").glob("[0-9]*"):
+        try:
+            if Path(os.readlink(proc / "cwd")).resolve() == folder.resolve():
+                found.append((proc.name, (proc / "cmdline").read_bytes()[:80]))
+        except OSError:
+            continue
+    return found
+
+
+def test_the_process_check_sees_a_process_in_the_folder(tmp_path):
+    child = subprocess.Popen(["sleep", "30"], cwd=tmp_path)
+    try:
+        assert _working_in(tmp_path)
+    finally:
+        child.kill()
+        child.wait()
 
 
 def test_the_literals_are_read_as_the_numbers_they_round(pendulum):
