@@ -224,7 +224,12 @@ def _table(name: str, word: int, frac: int, lo: int, hi: int) -> elementary.Tabl
         f_mag = float(np.nanmax(np.abs(_NUMPY[name](np.clip(np.linspace(x_lo, x_hi, 257), -700, 700)))))
     out_frac = frac_for(max(f_mag, 2.0**-30) * 1.5, word)
     target = 2.0 ** -(out_frac - TABLE_SLACK_BITS)
-    return elementary.build_table(name, word, frac, lo, hi, target)
+    try:
+        return elementary.build_table(name, word, frac, lo, hi, target)
+    except elementary.ApproximationError as exc:  # the design's range, not the tool's fault: a refusal
+        raise FixedPointError(f"no fixed-point table: {exc} (a table needs a short argument range; "
+                              f"this design's step is for real = \"double\" or \"float\")",
+                              node=name, value_range=(x_lo, x_hi)) from exc  # fmt: skip
 
 
 def expressions(f: ca.Function, names: Sequence[Sequence[str]]) -> list[str]:

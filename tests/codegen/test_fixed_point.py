@@ -144,6 +144,19 @@ def test_a_value_beyond_32_bits_is_refused_naming_its_instruction_and_range():
     assert err.value.value_range == (pytest.approx(-3e12, rel=1e-3), pytest.approx(4.5e12, rel=1e-3))
 
 
+def test_a_function_over_a_range_no_table_reaches_is_refused_naming_it():
+    """sin over [-180, 780] (scalar_tracking's time-driven reference) needs more segments than a table has."""
+    y, x = ca.SX.sym("y"), ca.SX.sym("x")
+    f = ca.Function("s", [y, x], [ca.sin(x) * y], ["y", "x"], ["u"])
+    with pytest.raises(FixedPointError) as err:
+        lower(f, [Box.of(np.array([[-1.0]]), np.array([[1.0]])), Box.of(np.array([[-180.0]]), np.array([[780.0]]))],
+              [[30], [20]], [[0.0], [0.0]])  # fmt: skip
+    assert "no fixed-point table: sin over" in str(err.value) and err.value.node == "sin"
+    # the same law over one period has its table
+    lower(f, [Box.of(np.array([[-1.0]]), np.array([[1.0]])), Box.of(np.array([[-3.0]]), np.array([[3.0]]))],
+          [[30], [28]], [[0.0], [0.0]])  # fmt: skip
+
+
 def test_an_operation_without_a_kernel_is_refused_by_name():
     y, x = ca.SX.sym("y"), ca.SX.sym("x")
     f = ca.Function("g", [y, x], [ca.if_else(x > 0, y, -y)], ["y", "x"], ["u"])

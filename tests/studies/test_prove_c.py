@@ -63,12 +63,12 @@ theta_hat = [1.0, 0.0]
 [target]
 rate_hz = 1000.0
 position_unit = "m"
-counts_per_unit = 1.0
+counts_per_unit = 100.0   # the 0.3 m task is 30 counts: one the encoder sees (under 16 is refused)
 u_max = 200.0
 dac_max = 2047
 
 [envelope]
-position_counts = [-10.0, 1000.0]
+position_counts = [-1000.0, 100000.0]   # -10 m to 1000 m: exp overflows
 horizon_s = 5.0
 """
 
@@ -244,7 +244,7 @@ def test_an_overflowing_law_reports_its_alarm_and_exits_1(tmp_path, capsys):
     exp_lines = [a for a in report["alarms"] if "exp" in a["text"] and a["kind"] == "precondition"]
     assert exp_lines and all("exp(" in law[a["line"] - 1] for a in exp_lines)
     # more precision was tried, never a smaller envelope: the declared position range is the one proven
-    assert report["envelope"]["position_counts"] == [[-10, 1000]]
+    assert report["envelope"]["position_counts"] == [[-1000, 100000]]
     assert len(report["precision"]["attempts"]) > 1
 
 
