@@ -396,12 +396,17 @@ def test_kill_9_at_random_moments_of_the_write_leaves_the_old_folder_or_the_new_
     rng = random.Random(28)
     seen = {"old": 0, "new": 0}
     left = 0
-    for _ in range(20):
+    # 20 kills at random moments of the write; then, while the kills have not yet landed both before and
+    # after the swap (the write's time varies from run to run), more, earlier or later: at most 60
+    for i in range(60):
+        if i >= 20 and seen["old"] and seen["new"]:
+            break
         fsio.write_files(out, old)
         proc = writer()
         proc.stdin.write("\n")
         proc.stdin.flush()
-        time.sleep(rng.uniform(0.0, span))
+        low, high = (0.0, span) if i < 20 else ((0.0, span / 4) if not seen["old"] else (span, 3 * span))
+        time.sleep(rng.uniform(low, high))
         proc.send_signal(signal.SIGKILL)
         proc.wait()
         assert fsio.verify(out) == [], fsio.verify(out)  # whole: every file as its manifest says, nothing else
@@ -411,7 +416,8 @@ def test_kill_9_at_random_moments_of_the_write_leaves_the_old_folder_or_the_new_
     fsio.write_files(out, new)  # the next run removes what the killed ones left beside the folder
     assert sorted(p.name for p in tmp_path.iterdir()) == ["new.pickle", "out"]
     assert seen["old"] and seen["new"]  # the kills did land before and after the swap
-    print(f"kill -9 at 20 moments of a {span:.3f} s write: {seen}, {left} staging folders left (then removed)")
+    print(f"kill -9 at {sum(seen.values())} moments of a {span:.3f} s write: {seen}, {left} staging folders left "
+          "(then removed)")  # fmt: skip
 
 
 # --- budgets that hold ----------------------------------------------------------------------------------
