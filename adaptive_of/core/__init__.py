@@ -10,6 +10,7 @@ into a module from outside):
 - ``BinOp``: BinOp(op: 'str', left: 'Node', right: 'Node')
 - ``budget``: Run the block within ``seconds`` of CPU time, else raise SpecError ("too expensive: ...").
 - ``Call``: Call(func: 'str', arg: 'Node')
+- ``lazy_names``: The module ``__getattr__`` and ``__dir__`` that offer ``table``'s names of ``package``.
 - ``check``: Raise the SpecError of this thread's innermost budget if it is spent; nothing without one.
 - ``Const``: A named constant of the syntax, such as ``pi``.
 - ``constant``: An exact rational for a double: the decimal CasADi would print (shortest round trip).
@@ -162,20 +163,9 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):  # noqa: ANN202 - the interface's names on demand
-    import importlib
+from .interface import lazy_names  # noqa: E402 - after the table it serves
 
-    where = _LAZY.get(name)
-    if where is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    if where.startswith("="):  # a module of the package offered as a name
-        return importlib.import_module(f"{__name__}.{where[1:]}")
-    module, _, attr = where.partition(":")  # "module:attr": a name two modules define, offered apart
-    return getattr(importlib.import_module(f"{__name__}.{module}"), attr or name)
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 
 
 # names that are also a sub-module's name: bound now, since a loaded sub-module would shadow a lazy
@@ -183,6 +173,7 @@ def __dir__() -> list[str]:
 from .budget import budget  # noqa: E402
 
 __all__ = [
+    "lazy_names",
     "AdaptiveOfError",
     "BINARY",
     "BinOp",

@@ -30,20 +30,9 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str):  # noqa: ANN202 - the interface's names on demand
-    import importlib
+from ..core import lazy_names  # noqa: E402 - after the table it serves
 
-    where = _LAZY.get(name)
-    if where is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    if where.startswith("="):  # a module of the package offered as a name
-        return importlib.import_module(f"{__name__}.{where[1:]}")
-    module, _, attr = where.partition(":")  # "module:attr": a name two modules define, offered apart
-    return getattr(importlib.import_module(f"{__name__}.{module}"), attr or name)
-
-
-def __dir__() -> list[str]:
-    return sorted(set(globals()) | set(_LAZY))
+__getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 
 
 __all__ = [
