@@ -182,19 +182,8 @@ def _short(c: float, bits: int) -> tuple[int | None, int]:
     return m, -e
 
 
-_NUMPY = {
-    "exp": np.exp,
-    "expm1": np.expm1,
-    "log": np.log,
-    "log1p": np.log1p,
-    "sqrt": np.sqrt,
-    "tanh": np.tanh,
-    "sin": np.sin,
-    "cos": np.cos,
-    "atan": np.arctan,
-    "sinh": np.sinh,
-    "cosh": np.cosh,
-}
+# the law's elementary functions, as the tables know them (1/x is a division of the law, not a call)
+_NUMPY = {name: f for name, f in elementary._NUMPY.items() if name != "inv"}
 _FUNCS = frozenset(_NUMPY)
 
 
