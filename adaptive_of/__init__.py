@@ -13,8 +13,9 @@ SymPy bridge), ``spec`` (the spec as data and its reader), ``design`` (the symbo
 the I&I construction), ``proof`` (the prover), ``plants`` (the plugin protocol, the registry and
 the built-in classes), ``codegen`` (the controller step, C, the toolchain, FMUs), ``sim`` (runs
 and their summaries and figures), ``interop`` (FMUs in FMPy, python-control systems), ``output``
-(reports and files), ``pipeline`` (the library's steps) and ``studies`` (comparison, Monte Carlo,
-benchmarks, the microcontroller). No module imports one of a layer above it.
+(reports and files), ``pipeline`` (the library's steps), ``verify`` (the sampled-data certificate,
+prove-c, round-off and fixed-point bounds, MISRA, the microcontroller) and ``experiments`` (comparison,
+Monte Carlo, tuning, benchmarks). No module imports one of a layer above it.
 """
 
 from .core import AdaptiveOfError, DesignError, ExprError, MachineError, SpecError, VerificationError, __version__
@@ -30,14 +31,14 @@ _LAZY = {
     "ProofError": ("pipeline", "ProofError"),
     "RunResult": ("pipeline", "RunResult"),
     "derive": ("pipeline", "derive"),
-    "generate_c": ("studies", "generate_c"),  # pipeline.steps.generate_c, and q31 over the envelope
+    "generate_c": ("verify", "generate_c"),  # pipeline.steps.generate_c, and q31 over the envelope
     "export_fmu": ("pipeline", "export_fmu"),
     "to_control": ("pipeline", "to_control"),
     "ControlSystems": ("interop", "ControlSystems"),
     "MissingExtraError": ("core", "MissingExtraError"),
-    "run_all": ("studies", "run_all"),  # the loops running the spec's [target] real, q31 included
-    "simulate": ("studies", "simulate"),
-    "fixed_step": ("studies", "fixed_step"),
+    "run_all": ("verify", "run_all"),  # the loops running the spec's [target] real, q31 included
+    "simulate": ("verify", "simulate"),
+    "fixed_step": ("verify", "fixed_step"),
     "FixedPointError": ("codegen", "FixedPointError"),
     "verdict": ("pipeline", "verdict"),
     "Claim": ("plants", "Claim"),
@@ -50,17 +51,17 @@ _LAZY = {
     "Spec": ("spec", "Spec"),
     "builtin_names": ("spec", "builtin_names"),
     "designs_path": ("spec", "resolve_path"),
-    "bench": ("studies", "bench"),
-    "compare": ("studies", "compare"),
-    "CampaignSpec": ("studies", "CampaignSpec"),
-    "certify": ("studies", "certify.certify"),
-    "StepErrors": ("studies", "StepErrors"),
-    "prove_c": ("studies", "prove_c.prove_c"),
-    "run_campaign": ("studies", "run_campaign"),
-    "run_mcu": ("studies", "run_mcu"),
-    "misra_report": ("studies", "misra_report"),
-    "TuneSpec": ("studies", "TuneSpec"),
-    "tune": ("studies", "tune"),
+    "bench": ("experiments", "bench"),
+    "compare": ("experiments", "compare"),
+    "CampaignSpec": ("experiments", "CampaignSpec"),
+    "certify": ("verify", "certify.certify"),
+    "StepErrors": ("verify", "StepErrors"),
+    "prove_c": ("verify", "prove_c.prove_c"),
+    "run_campaign": ("experiments", "run_campaign"),
+    "run_mcu": ("verify", "run_mcu"),
+    "misra_report": ("verify", "misra_report"),
+    "TuneSpec": ("experiments", "TuneSpec"),
+    "tune": ("experiments", "tune"),
 }
 
 

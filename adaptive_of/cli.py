@@ -101,7 +101,7 @@ def _codegen(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from .pipeline import derive, load_spec
-    from .studies import generate_c
+    from .verify import generate_c
 
     out = Path(args.out)
     if args.no_verify:
@@ -127,7 +127,7 @@ def _codegen(args: argparse.Namespace) -> int:
     for folder in code.write(out):
         print(f"wrote {folder}: {', '.join(sorted(n for n in code.files if n.startswith(folder.name + '/')))}")
     if f"{d.spec.name}_q31" in code.folder_names:
-        from .studies import fixed_step
+        from .verify import fixed_step
 
         fx = fixed_step(d)
         print(f"q31: |command - exact law| <= {max(fx.errors['u_sat']):.3g} DAC counts a sample, proven over "
@@ -195,8 +195,8 @@ def _step_errors(d: object, real: str) -> object:
     """The bounded errors of the step a target runs, for the certificate: the q31 step's proven ones (else None)."""
     if real != "q31":
         return None
-    from .studies import fixed_step
-    from .studies import fixed_step_errors as step_errors
+    from .verify import fixed_step
+    from .verify import fixed_step_errors as step_errors
 
     return step_errors(fixed_step(d, real))
 
@@ -205,7 +205,7 @@ def _certificate(d: object, run_check: bool = True) -> object:
     """The design's certificate for its quantised runs, or None (no target, or a loop that does not settle).
 
     ``run_check=False`` (simulate: its claim uses the bounds only) skips the runs on the grid of periods."""
-    from .studies import certify as certification  # the module (named as its function): its certify()
+    from .verify import certify as certification  # the module (named as its function): its certify()
 
     if d.spec.target is None or not d.passed:
         return None
@@ -227,7 +227,7 @@ def _simulate(args: argparse.Namespace) -> int:
     from .output import run_files
     from .pipeline import derive, require_proof
     from .sim import MODES, check_t_end
-    from .studies import simulate
+    from .verify import simulate
 
     if args.t_end is not None:
         check_t_end(args.t_end)
@@ -260,7 +260,7 @@ def _run_length(d: object, t_end: float | None) -> float:
 
 
 def _compare(args: argparse.Namespace) -> int:
-    from .studies import compare
+    from .experiments import compare
 
     with _output(args.out) as out:
         result = compare(args.design, args.t_end)
@@ -276,7 +276,7 @@ def _run(args: argparse.Namespace) -> int:
     """The main job: derive and prove, generate the C, simulate (continuous, discrete, C loop), plot."""
     from .pipeline import derive, require_proof
     from .sim import check_t_end
-    from .studies import run_all
+    from .verify import run_all
 
     if args.t_end is not None:
         check_t_end(args.t_end)
@@ -300,7 +300,7 @@ def _run(args: argparse.Namespace) -> int:
 
 
 def _bench(args: argparse.Namespace) -> int:
-    from .studies import bench, table
+    from .experiments import bench, table
 
     results = bench()
     print(escape.json_text(results) if args.json else table(results), end="\n" if args.json else "")
@@ -308,7 +308,7 @@ def _bench(args: argparse.Namespace) -> int:
 
 
 def _mcu(args: argparse.Namespace) -> int:
-    from .studies import run_mcu
+    from .verify import run_mcu
 
     report = run_mcu(args.design, cpu=args.cpu, t_end=args.t_end)
     print(escape.json_text(report.as_dict()) if args.json else report.text())
@@ -321,7 +321,7 @@ def _mcu(args: argparse.Namespace) -> int:
 
 
 def _misra(args: argparse.Namespace) -> int:
-    from .studies import misra_report
+    from .verify import misra_report
 
     report = misra_report(args.design, args.real)
     print(escape.json_text(report.as_dict()) if args.json else report.text())
@@ -332,8 +332,8 @@ def _misra(args: argparse.Namespace) -> int:
 
 
 def _montecarlo(args: argparse.Namespace) -> int:
-    from .studies import CampaignSpec, parse_vary, run_campaign
-    from .studies import campaign_text as text
+    from .experiments import CampaignSpec, parse_vary, run_campaign
+    from .experiments import campaign_text as text
 
     cs = CampaignSpec(
         args.design,
@@ -357,8 +357,8 @@ def _montecarlo(args: argparse.Namespace) -> int:
 
 
 def _tune(args: argparse.Namespace) -> int:
-    from .studies import TuneSpec, parse_vary, tune
-    from .studies import tuning_text as text
+    from .experiments import TuneSpec, parse_vary, tune
+    from .experiments import tuning_text as text
 
     ts = TuneSpec(args.design, args.runs, tuple(parse_vary(v) for v in args.vary), args.budget_s, args.t_end,
                   args.seed, args.workers, args.scheduler)  # fmt: skip
@@ -374,7 +374,7 @@ def _tune(args: argparse.Namespace) -> int:
 def _certify(args: argparse.Namespace) -> int:
     from contextlib import nullcontext
 
-    from .studies import certify as certification  # the module (named as its function): its certify()
+    from .verify import certify as certification  # the module (named as its function): its certify()
 
     if not (args.horizon > 0 and math.isfinite(args.horizon)):
         _say(f"--horizon must be a positive number of seconds, got {args.horizon!r}")
@@ -389,7 +389,7 @@ def _certify(args: argparse.Namespace) -> int:
             errors = _step_errors(d, "q31")
         elif args.real in ("double", "float"):  # the C step's round-off bound, over prove-c's envelope
             from .pipeline import derive
-            from .studies import accuracy, envelope
+            from .verify import accuracy, envelope
 
             d = derive(args.design)
             errors = accuracy.roundoff(d, args.real, envelope(d), points=0, loop_points=0).step_errors()
@@ -414,7 +414,7 @@ def _prove_c(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     from .pipeline import load_spec
-    from .studies import prove_c as c_proof  # the module (named as its function): its prove_c()
+    from .verify import prove_c as c_proof  # the module (named as its function): its prove_c()
 
     spec = load_spec(args.design)
     if spec.target is None:  # before any derive: an invalid input (exit 2) ...

@@ -39,7 +39,7 @@ def test_derivation_shows_itself():
 
 def test_the_cli_runs_the_library_function_behind_bench(cli, monkeypatch):
     """aof.bench is a function of the benchmarks module, which the CLI calls (no module shares its name)."""
-    from adaptive_of.studies import benchmarks as bench_module
+    from adaptive_of.experiments import benchmarks as bench_module
 
     assert aof.bench is bench_module.bench
     monkeypatch.setattr(bench_module, "bench", lambda progress=True: {"stub": 1})

@@ -13,7 +13,8 @@ import adaptive_of as aof
 
 PACKAGE = Path(aof.__file__).parent
 #: Sub-packages, bottom to top: a module may import its own layer or a lower one.
-LAYERS = ("core", "spec", "design", "proof", "plants", "codegen", "sim", "interop", "output", "pipeline", "studies")
+LAYERS = ("core", "spec", "design", "proof", "plants", "codegen", "sim", "interop", "output", "pipeline", "verify",
+          "experiments")  # fmt: skip
 TOP = ("__init__", "__main__", "cli")  # the library's face and the command line, above every layer
 
 
@@ -145,15 +146,32 @@ def test_the_cycle_check_can_fail(tmp_path):
     assert _cycles(_graph(_modules(pkg))) == [["adaptive_of.a.x", "adaptive_of.a.y"]]
 
 
-def test_every_module_is_in_a_layer_and_imports_no_layer_above_it():
-    known = _modules()
-    assert {m.split(".")[1] for m in known if m.count(".") >= 1} <= set(LAYERS) | set(TOP) | {"designs"}
+def _upward(known: dict[str, Path]) -> list[str]:
+    """Every import of a module of a later layer (``LAYERS``) than the importer's."""
     upward = []
     for m, path in known.items():
         for target, _, line in _imports(m, path, known):
             if target != "adaptive_of" and _layer(target) > _layer(m):
-                upward.append(f"{path.relative_to(PACKAGE)}:{line} imports {target}")
-    assert upward == []
+                upward.append(f"{m}:{line} imports {target}")
+    return upward
+
+
+def test_every_module_is_in_a_layer_and_imports_no_layer_above_it():
+    known = _modules()
+    assert {m.split(".")[1] for m in known if m.count(".") >= 1} <= set(LAYERS) | set(TOP) | {"designs"}
+    assert _upward(known) == []
+
+
+def test_the_layer_check_fails_on_a_planted_upward_import(tmp_path):
+    """verify sits below experiments: a campaign may replay on the MCU, a certificate may not run a campaign."""
+    pkg = tmp_path / "adaptive_of"
+    for sub in ("verify", "experiments"):
+        (pkg / sub).mkdir(parents=True)
+        (pkg / sub / "__init__.py").write_text("")
+    (pkg / "__init__.py").write_text("")
+    (pkg / "experiments" / "runs.py").write_text("def f():\n    from ..verify import proof\n")
+    (pkg / "verify" / "proof.py").write_text("def g():\n    from ..experiments import runs\n")
+    assert _upward(_modules(pkg)) == ["adaptive_of.verify.proof:2 imports adaptive_of.experiments.runs"]
 
 
 def test_no_module_imports_a_private_name_of_another_package():

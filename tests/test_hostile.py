@@ -557,7 +557,7 @@ def _stream(runs: int, tmp_path: Path):
     """
     import gc
 
-    from adaptive_of.studies.montecarlo import MAX_TASK_RUNS, RunStream
+    from adaptive_of.experiments.montecarlo import MAX_TASK_RUNS, RunStream
 
     rng = np.random.default_rng(runs)
     gc.collect()
@@ -599,7 +599,7 @@ def test_the_campaign_stream_holds_constant_memory_and_its_sketch_the_percentile
 
 
 def test_a_task_draws_its_own_plants_the_numbers_of_one_draw_of_all():
-    from adaptive_of.studies.montecarlo import MAX_TASK_RUNS, sample, sample_range
+    from adaptive_of.experiments.montecarlo import MAX_TASK_RUNS, sample, sample_range
 
     ctx = {"p_names": ("a", "b", "c"), "p_values": (1.0, 2.0, 3.0), "sampling": ((("b", 30.0), ("c", 10.0)), 5000, 7)}
     p, seeds = sample(ctx["p_names"], ctx["p_values"], *ctx["sampling"][0:1], 5000, 7)

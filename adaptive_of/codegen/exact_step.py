@@ -97,7 +97,7 @@ def literal_value(value: float) -> sp.Expr:
     Tried: the simplest rational and the shortest decimal near ``value``, ``ln 2`` (the ln cosh form's
     constant) and short rationals times pi, 1/pi, pi^2 or 1/pi^2 (the counts per radian); the shortest
     wins. A literal matching nothing shorter than its own 17 digits is read as its own value (the
-    numerical identity check of :mod:`adaptive_of.studies.accuracy` then tells whether that is right).
+    numerical identity check of :mod:`adaptive_of.verify.accuracy` then tells whether that is right).
     """
     if value == 0.0 or not math.isfinite(value):
         return sp.Integer(0) if value == 0.0 else sp.nan

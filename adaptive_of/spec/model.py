@@ -203,7 +203,7 @@ class Envelope:
     ``(lo, hi)``; ``position_counts`` is the position, or the position error of a velocity
     reference, in encoder counts; ``speed`` bounds ``|x2|`` in x1's unit per second (it sets the
     encoder's per-sample change); ``horizon_s`` is how long the derived part of the envelope's
-    nominal C run lasts. What is not declared is derived (:func:`adaptive_of.studies.prove_c.envelope`).
+    nominal C run lasts. What is not declared is derived (:func:`adaptive_of.verify.prove_c.envelope`).
     """
 
     states: Mapping[str, tuple[float, float]]

@@ -8,7 +8,7 @@ import pytest
 
 from adaptive_of.codegen import misra
 from adaptive_of.codegen.misra import MisraToolError, check_files, load_deviations
-from adaptive_of.studies.misra import misra_report
+from adaptive_of.verify.misra import misra_report
 
 REPO = Path(__file__).resolve().parents[2]
 GEN = REPO / "generated"

@@ -6,7 +6,7 @@ import casadi as ca
 import numpy as np
 
 from adaptive_of.codegen.shared_exp import share_exp, shared_pairs
-from adaptive_of.studies.benchmarks import op_counts
+from adaptive_of.experiments.benchmarks import op_counts
 
 
 def lncosh(x):

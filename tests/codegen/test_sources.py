@@ -307,7 +307,7 @@ def test_valgrind_reports_nothing_over_60_s(loops):
 
 def test_op_counts_match_the_generated_c():
     """bench's transcendental count (from CasADi's instructions) against the calls in the C text."""
-    from adaptive_of.studies.benchmarks import op_counts
+    from adaptive_of.experiments.benchmarks import op_counts
 
     counts = op_counts(build_step(build_design(load_spec("cmg_rotor"))).function)["transcendental_calls"]
     code = (GEN / "cmg_rotor_double" / "cmg_rotor_law.c").read_text()

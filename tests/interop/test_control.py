@@ -18,7 +18,7 @@ from adaptive_of.codegen.step import build_step  # noqa: E402
 from adaptive_of.core.errors import MissingExtraError  # noqa: E402
 from adaptive_of.pipeline.steps import build_design  # noqa: E402
 from adaptive_of.sim import runs, twin  # noqa: E402
-from adaptive_of.studies.certify import loop_map  # noqa: E402
+from adaptive_of.verify.certify import loop_map  # noqa: E402
 
 
 def _design(name: str):

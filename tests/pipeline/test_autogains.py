@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import adaptive_of as aof
-from adaptive_of.studies import tuning
+from adaptive_of.experiments import tuning
 
 from ..conftest import spec_text
 

@@ -13,8 +13,8 @@ import pytest
 
 import adaptive_of as aof
 from adaptive_of.core.errors import SpecError
-from adaptive_of.studies.montecarlo import CampaignSpec
-from adaptive_of.studies.tuning import TuneSpec
+from adaptive_of.experiments.montecarlo import CampaignSpec
+from adaptive_of.experiments.tuning import TuneSpec
 
 NO_TARGET = "scalar_stabilization"
 TARGET = "pendulum"

@@ -160,7 +160,7 @@ def test_the_python_twin_agrees_with_the_c_loop_to_the_last_bit(loops):
 
 
 def test_monte_carlo_over_thirty_percent_of_each_principal_inertia_passes(derived):
-    from adaptive_of.studies import montecarlo
+    from adaptive_of.experiments import montecarlo
 
     vary = (("J_11", 30.0), ("J_22", 30.0), ("J_33", 30.0))
     cs = montecarlo.CampaignSpec(NAME, 24, vary, t_end=SLEW_T, workers=1, seed=3)
@@ -176,7 +176,7 @@ def test_monte_carlo_over_thirty_percent_of_each_principal_inertia_passes(derive
 def test_the_controller_runs_bit_exact_on_an_emulated_cortex_m(cpu):
     import shutil
 
-    from adaptive_of.studies import mcu
+    from adaptive_of.verify import mcu
 
     missing = [t for t in ("arm-none-eabi-gcc", "qemu-system-arm", "gcc") if shutil.which(t) is None]
     if missing:
@@ -194,7 +194,7 @@ def test_a_run_shorter_than_the_slew_is_not_yet_met_not_failed(derived):
 
 
 def test_a_sample_of_several_commands_is_bit_exact_only_when_all_of_them_are():
-    from adaptive_of.studies.mcu import compare
+    from adaptive_of.verify.mcu import compare
 
     host = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]).view(np.uint64)
     target = np.array([1.0, 2.0, 3.0, 4.0, 5.5, 6.0]).view(np.uint64)
@@ -304,7 +304,7 @@ def test_prove_c_finds_no_alarm_over_the_envelope_of_the_c_run(derived, tmp_path
     import shutil
 
     from adaptive_of.sim import runs
-    from adaptive_of.studies.prove_c import envelope, prove_c
+    from adaptive_of.verify.prove_c import envelope, prove_c
 
     env = envelope(derived)
     assert "certify" in env.sources["certificate"] and "x1'" in env.sources["change_1"]

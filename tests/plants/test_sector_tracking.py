@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from adaptive_of.studies.benchmarks import TRACKING_SECTORS, derive_cpu_seconds, sector_tracking_spec_text
+from adaptive_of.experiments.benchmarks import TRACKING_SECTORS, derive_cpu_seconds, sector_tracking_spec_text
 
 #: The issue's target is 5 CPU seconds (measured 1.7 to 3.2 s with imports on this machine, from 19 to 225 s
 #: before): the test's bound is generous, for a loaded machine's slower caches, and still far below before.

@@ -13,9 +13,9 @@ import pytest
 from matplotlib.figure import Figure
 
 import adaptive_of as aof
+from adaptive_of.experiments import comparison
 from adaptive_of.sim import figures as plots
 from adaptive_of.sim import plotkit as kit
-from adaptive_of.studies import comparison
 
 from ..conftest import ALL_BUILTINS
 from ..figure_checks import legend_texts, overlaps, problems, threshold_kinds
@@ -139,7 +139,7 @@ def test_the_checks_can_fail():
 
 
 def test_the_tuning_cost_is_never_negative_and_its_figure_says_what_it_is():
-    from adaptive_of.studies import tuning
+    from adaptive_of.experiments import tuning
 
     def summary(*pairs):
         reqs = [

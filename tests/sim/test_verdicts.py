@@ -210,7 +210,7 @@ def test_a_slow_estimate_of_an_excited_tracking_loop_is_not_yet_met_and_the_run_
 def test_run_with_an_uncertified_loop_exits_1_naming_the_requirement_not_3(cli, tmp_path, monkeypatch):
     """A certificate with infinite bounds (what certify gives a loop whose linearisation does not settle) goes
     into derivation.md and the runs as not applicable; the run fails on the requirement it misses."""
-    from adaptive_of.studies import certify as certify_module
+    from adaptive_of.verify import certify as certify_module
 
     def uncertified(d, **kwargs):
         return certify_module.Certificate(

@@ -15,7 +15,7 @@
  * loop's counts reference over AOF_COUNTS_PER_UNIT, else xc[I]) --r2-index J --r2-offset X
  * (-1: r2 is the loop's, else X + xc[J]) --band B (settling band, a fraction of the peak)
  * --tail S (seconds of the final error).
- * The metrics are those adaptive_of/studies/montecarlo.py computes from a run's rows (kept rows,
+ * The metrics are those adaptive_of/experiments/montecarlo.py computes from a run's rows (kept rows,
  * k % every == 0); the same operations on the same doubles, so the numbers agree exactly. */
 #include "aof_controller.h"
 

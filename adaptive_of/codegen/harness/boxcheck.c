@@ -3,7 +3,7 @@
  *
  * Hand-written and plant-agnostic, like loop.c, whose sample it repeats operation for operation (encoder, the step
  * through aof_controller.h, DAC, plant; loop_io.h). The set is the generated monitor (aof_monitor, CasADi C from
- * adaptive_of/studies/certificate_check.py): from the plant's state, the controller's states and its position
+ * adaptive_of/verify/certificate_check.py): from the plant's state, the controller's states and its position
  * reference it gives AOF_NM numbers, the first AOF_NM_SET of them each below 1 inside the set (the rest: measures of
  * the run, such as the position error in counts).
  *

@@ -1,7 +1,7 @@
 # Build the Cortex-M replay image and its host twin around a generated controller, with the strict flags.
 #   make PREFIX=cmg_rotor REAL=float CPU_FLAGS="-mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard"
 # run in a folder holding the controller (<PREFIX>.c, <PREFIX>_law.c, its headers), this folder's files,
-# strict.flags, replay_controller.h and replay_counts.{c,h} (adaptive-of mcu writes them: studies/mcu.py).
+# strict.flags, replay_controller.h and replay_counts.{c,h} (adaptive-of mcu writes them: verify/mcu.py).
 #   host_replay, replay.elf      the replay on the host and on the board (-fstack-usage: <PREFIX>*.su)
 #   host_libm, libm.elf          the same with every libm call logged (WRAP: -Wl,--wrap=f ..., libm_wrap_list.h)
 PREFIX ?= controller

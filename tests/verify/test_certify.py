@@ -15,7 +15,7 @@ import adaptive_of as aof
 from adaptive_of.codegen.step import build_step
 from adaptive_of.sim import runs
 from adaptive_of.spec.reader import builtin_names
-from adaptive_of.studies.certify import certify
+from adaptive_of.verify.certify import certify
 
 from ..conftest import SCOPE_BUILTINS, spec_text
 
@@ -219,7 +219,7 @@ def test_the_linear_limit_is_where_the_frozen_loop_loses_stability(name, certs, 
     """Just below the linearised limit every box point's one-period Jacobian has spectral radius < 1 (computed
     here point by point, not by the certificate's batched walk), just above one has not; the certified period
     is at most that limit."""
-    from adaptive_of.studies.certify import _Frozen, _grid, loop_map  # noqa: PLC0415 - internals under test
+    from adaptive_of.verify.certify import _Frozen, _grid, loop_map  # noqa: PLC0415 - internals under test
 
     cert = certs(name)
     t_lin = cert.details["linear_max_period_s"]
@@ -290,8 +290,8 @@ def test_an_input_that_cannot_move_does_not_hold_the_impulse_sum_open(monkeypatc
     half-width that drives only a mode too slow to decay within the sum's budget (a sigma modification's): the bound
     stays the closed form (before, such a column made every bound infinite); the same input with a width counts,
     its tail beyond the budget too (q2/(1 - slow))."""
-    from adaptive_of.studies import certify as module  # noqa: PLC0415 - internal under test
-    from adaptive_of.studies.certify import _impulse_bounds  # noqa: PLC0415
+    from adaptive_of.verify import certify as module  # noqa: PLC0415 - internal under test
+    from adaptive_of.verify.certify import _impulse_bounds  # noqa: PLC0415
 
     monkeypatch.setattr(module, "IMPULSE_MAX", 20_000)  # the budget, small so that the test is fast
     a, slow, q, q2 = 0.5, 1.0 - 1e-5, 0.25, 1e-3

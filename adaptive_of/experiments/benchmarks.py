@@ -386,7 +386,7 @@ def _montecarlo(loop_steps_per_s: float, runs: int = 2400, t_end: float = 10.0) 
 
 def _mcu() -> dict[str, Any]:
     """insns_per_step and flash_bytes_controller of the headline design in float on Cortex-M4F (None without QEMU)."""
-    from .mcu import run_mcu
+    from ..verify import run_mcu
 
     try:
         r = run_mcu(HEADLINE_DESIGN, "cortex-m4f", 20.0)

@@ -5,9 +5,9 @@ import json
 import numpy as np
 import pytest
 
+from adaptive_of.experiments.montecarlo import CampaignSpec, run_campaign
 from adaptive_of.plants.rigid_body.procedure import attitude_error
 from adaptive_of.sim.horizon import RunLength, nice_ceil, settled_at
-from adaptive_of.studies.montecarlo import CampaignSpec, run_campaign
 
 from ..conftest import spec_text
 from . import test_montecarlo

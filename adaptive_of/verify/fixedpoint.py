@@ -1,7 +1,7 @@
 """A design's fixed-point step over prove-c's envelope: planned once per spec, its error bound measured.
 
 The integer step's formats come from the ranges prove-c proves the floating-point step over
-(:func:`adaptive_of.studies.prove_c.envelope`: the nominal C loop, the certificate's box, the
+(:func:`adaptive_of.verify.prove_c.envelope`: the nominal C loop, the certificate's box, the
 projection box, widened), each bound rounded outward to three significant digits so that the
 last bits of a simulation on another machine do not change the generated C. This module is the
 one place that joins the two; the code generator, the loops and the MCU replay take the

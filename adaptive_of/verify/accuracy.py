@@ -41,7 +41,7 @@ from ..proof import LIBM, Box, FloatModel, Program, compile_sympy, producers, pr
 from .gappa import cross_check
 
 #: The libm contract: |f~(x) - f(x)| <= ULPS[f] ulp(f(x)) for the functions the step calls, in both precisions.
-#: glibc's documented maxima on x86-64 are within these; tests/studies/test_accuracy.py measures glibc and newlib
+#: glibc's documented maxima on x86-64 are within these; tests/verify/test_accuracy.py measures glibc and newlib
 #: where the built-ins' steps call them (measured: glibc at most 0.78 ulp, newlib's cosf 1.04 ulp, hence 2 for
 #: sin and cos).
 LIBM_ULPS = {"expm1": 1.0, "log1p": 1.0, "exp": 1.0, "log": 1.0, "sin": 2.0, "cos": 2.0, "tan": 2.0, "tanh": 2.0,
@@ -106,7 +106,7 @@ class Roundoff:
     libm_ulps: dict[str, float] = field(default_factory=lambda: dict(LIBM_ULPS))
     #: per libm function, the range of the arguments the C passes it over the envelope (where the contract is needed)
     libm_arguments: dict[str, tuple[float, float]] = field(default_factory=dict)
-    #: Gappa's bound beside ours on the law's polynomial outputs (:mod:`adaptive_of.studies.gappa`), or why none
+    #: Gappa's bound beside ours on the law's polynomial outputs (:mod:`adaptive_of.verify.gappa`), or why none
     gappa: tuple[Any, ...] | str = ()
 
     @property
@@ -396,7 +396,7 @@ def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float
 def libm_arguments(program: Program, prop: Any) -> dict[str, tuple[float, float]]:
     """Per libm function the step calls, the range of the arguments the C passes it (exact range widened by its error).
 
-    The contract of :data:`LIBM_ULPS` is needed there only; tests/studies/test_libm_contract.py measures it there.
+    The contract of :data:`LIBM_ULPS` is needed there only; tests/verify/test_libm_contract.py measures it there.
     """
     made_by = producers(program)
     out: dict[str, tuple[float, float]] = {}

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import adaptive_of as aof
-from adaptive_of.studies.comparison import TRANSIENT_S, metrics
+from adaptive_of.experiments.comparison import TRANSIENT_S, metrics
 
 
 def test_metrics_against_closed_forms():
@@ -27,7 +27,7 @@ def test_a_class_without_baselines_is_refused():
 
 def test_a_design_whose_command_holds_one_code_gets_a_headline_not_a_division_by_zero(monkeypatch):
     """The design's DAC code constant after the transient (chatter 0): compare said ZeroDivisionError."""
-    from adaptive_of.studies import comparison
+    from adaptive_of.experiments import comparison
 
     t = np.arange(0.0, 22.0, 0.001)
 

@@ -2,7 +2,7 @@
 
 The measurement is independent of the bound: the step compiled with the strict flags
 (codegen/harness/points.c) at random points of prove-c's envelope and along the 600 s C loop,
-against the proof's SymPy law evaluated in Arb at 160 bits (studies/accuracy.errors_at); the
+against the proof's SymPy law evaluated in Arb at 160 bits (verify/accuracy.errors_at); the
 bound is the interval propagation over CasADi's instructions (proof/roundoff). Each must hold the
 other: measured <= bound for every output, and the command's bound within 100x of what it bounds.
 """
@@ -17,7 +17,7 @@ import sympy
 
 import adaptive_of as aof
 from adaptive_of.codegen.step import build_step
-from adaptive_of.studies import accuracy, prove_c
+from adaptive_of.verify import accuracy, prove_c
 
 CASES = [("cmg_rotor", "double", 100_000), ("cmg_rotor", "float", 100_000), ("pendulum", "double", 30_000),
          ("pendulum", "float", 30_000)]  # fmt: skip
@@ -88,7 +88,7 @@ def test_the_certificate_with_the_float_round_off_keeps_its_period_and_box_and_i
 ):
     # the float step's round-off enters the certificate as bounded errors of the command and the next states
     from adaptive_of.sim import runs
-    from adaptive_of.studies.certify import certify
+    from adaptive_of.verify.certify import certify
 
     d, env = designs["cmg_rotor"]
     errors = results[("cmg_rotor", "float")].step_errors()
@@ -184,7 +184,7 @@ def _run_libm(real: str, args: dict[str, np.ndarray], folder, board: bool) -> st
     import subprocess
     from pathlib import Path
 
-    from adaptive_of.studies import mcu
+    from adaptive_of.verify import mcu
 
     src = Path(folder) / "libm_ulp.c"
     src.write_text(_libm_program(real, args))

@@ -15,8 +15,8 @@ import adaptive_of as aof
 from adaptive_of.core.errors import AdaptiveOfError, SpecError
 from adaptive_of.pipeline.loading import load_spec
 from adaptive_of.pipeline.steps import build_design
-from adaptive_of.studies import mcu
-from adaptive_of.studies.mcu import HARNESS, HARNESS_FILES, McuError, ToolchainError, compare, run_mcu
+from adaptive_of.verify import mcu
+from adaptive_of.verify.mcu import HARNESS, HARNESS_FILES, McuError, ToolchainError, compare, run_mcu
 
 T_END = 2.0  # 2001 samples: the start-up transient, where the libm arguments vary most
 TOOLS = ("arm-none-eabi-gcc", "arm-none-eabi-size", "arm-none-eabi-nm", "qemu-system-arm", "gcc")

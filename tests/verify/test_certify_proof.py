@@ -19,9 +19,9 @@ import pytest
 import adaptive_of as aof
 from adaptive_of.proof.flow import TaylorFlow
 from adaptive_of.sim import runs
-from adaptive_of.studies.certificate_check import run_from_box
-from adaptive_of.studies.certificate_proof import INSIDE, prove_at
-from adaptive_of.studies.certify import certify
+from adaptive_of.verify.certificate_check import run_from_box
+from adaptive_of.verify.certificate_proof import INSIDE, prove_at
+from adaptive_of.verify.certify import certify
 
 from ..conftest import spec_text
 
@@ -260,7 +260,7 @@ def test_the_declared_range_is_named_as_it_is_checked():
     sign), and is named so: an estimate sitting at 0 is refused with '< 0' in the message, not '<= 0'."""
     from types import SimpleNamespace
 
-    from adaptive_of.studies.certificate_proof import _declared_text  # noqa: PLC0415 - the message's text
+    from adaptive_of.verify.certificate_proof import _declared_text  # noqa: PLC0415 - the message's text
 
     def info(lower=None, upper=None, sign=None):
         return SimpleNamespace(lower=lower, upper=upper, sign=sign)

@@ -858,7 +858,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, s
         Bounds of the step's own errors (round-off, a fixed-point format) on its command and next states, beyond
         the quantisers: every bound and the proof hold for every such error (see :class:`StepErrors`).
     prove : bool
-        The interval proof (``proof``, :mod:`adaptive_of.studies.certificate_proof`); False: the linearised
+        The interval proof (``proof``, :mod:`adaptive_of.verify.certificate_proof`); False: the linearised
         analysis alone (seconds; what ``simulate``'s claim and ``prove-c``'s envelope use).
     horizon_s : float
         The horizon of the estimates' statement (and, through ``box_run_s``, a bound on the work).

@@ -22,7 +22,7 @@ from adaptive_of.codegen.fixed_sources import generate_fixed
 from adaptive_of.codegen.fixed_step import FixedController
 from adaptive_of.sim import runs
 from adaptive_of.sim.summary import summarize
-from adaptive_of.studies.fixedpoint import error_report, step_errors
+from adaptive_of.verify.fixedpoint import error_report, step_errors
 
 DESIGNS = ("cmg_rotor", "pendulum")
 

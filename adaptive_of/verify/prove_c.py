@@ -12,7 +12,7 @@ value (``-warn-special-float non-finite``, Eva's default).
 
 The envelope is the hull of the spec's initial state, the nominal C loop over ``horizon_s``
 seconds, the certificate's estimate box and operating point with its bounds
-(:func:`adaptive_of.studies.certify.certify`, when it applies) and the projection box, widened
+(:func:`adaptive_of.verify.certify.certify`, when it applies) and the projection box, widened
 on each side by :data:`MARGIN_RANGE` of its range plus :data:`MARGIN_MAGNITUDE` of its magnitude;
 any range the spec declares in ``[envelope]`` replaces the derived one. When Eva raises alarms
 the analysis is repeated with more precision (``-eva-precision``,
@@ -193,9 +193,9 @@ class CProof:
     notes: tuple[str, ...] = field(default=())
     #: q31: the fixed-point step's formats and its error bounds against the exact law beside the measured ones
     fixed_point: dict[str, Any] | None = None
-    #: ``--roundoff``: the round-off bound and its measurement (:class:`adaptive_of.studies.accuracy.Roundoff`) ...
+    #: ``--roundoff``: the round-off bound and its measurement (:class:`adaptive_of.verify.accuracy.Roundoff`) ...
     roundoff: Any = None
-    #: ... and WP's translation validation (:class:`adaptive_of.studies.translation.LawProof`)
+    #: ... and WP's translation validation (:class:`adaptive_of.verify.translation.LawProof`)
     wp: Any = None
 
     @property
@@ -673,11 +673,11 @@ def prove_c(
         ``aof.fixed_step`` does; ``env`` is what Eva draws from either way).
     roundoff : bool
         Also bound the step's round-off against the exact law over the envelope and measure it
-        (:mod:`adaptive_of.studies.accuracy`), and prove with WP that the C computes the law
-        (:mod:`adaptive_of.studies.translation`, in ``out/wp``).
+        (:mod:`adaptive_of.verify.accuracy`), and prove with WP that the C computes the law
+        (:mod:`adaptive_of.verify.translation`, in ``out/wp``).
     points, loop_points, boxes : int, optional
         The round-off's measurement (envelope points, C-loop steps) and its sub-boxes (defaults of
-        :mod:`adaptive_of.studies.accuracy`).
+        :mod:`adaptive_of.verify.accuracy`).
 
     Returns
     -------

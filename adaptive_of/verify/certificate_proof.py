@@ -5,7 +5,7 @@ The one-period map is built symbolically from what the C runs, in the loop's err
 the position error formed in integer counts, forward Euler, the saturation, the projection's
 clamp), the quantisers and the step's own errors as bounded inputs (the floor encoder's
 ``q_enc`` in [0, 1] count, the rounding DAC's ``q_dac`` in [-1/2, 1/2] code,
-:class:`~adaptive_of.studies.certify.StepErrors` on the command and the next states, the C's
+:class:`~adaptive_of.verify.certify.StepErrors` on the command and the next states, the C's
 flush of tiny states), every true plant parameter in its declared range, a tracked reference as
 a bounded exogenous input (its value and derivatives in their ranges over the horizon, the
 next sample's by Taylor's theorem), and the plant over one period by its order-K Taylor

@@ -21,7 +21,7 @@ from adaptive_of.core.errors import SpecError
 from adaptive_of.sim import runs
 from adaptive_of.sim.schema import state_column
 from adaptive_of.spec.model import Envelope as SpecEnvelope
-from adaptive_of.studies.prove_c import CONTRACTS, envelope, harness, prove_c, sub_boxes
+from adaptive_of.verify.prove_c import CONTRACTS, envelope, harness, prove_c, sub_boxes
 
 FRAMA_C = shutil.which("frama-c")
 needs_frama_c = pytest.mark.skipif(FRAMA_C is None, reason="frama-c not installed (apt-get install -y frama-c-base)")

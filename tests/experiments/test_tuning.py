@@ -6,7 +6,7 @@ import tomllib
 import pytest
 
 import adaptive_of as aof
-from adaptive_of.studies.tuning import TuneSpec, tuned_toml
+from adaptive_of.experiments.tuning import TuneSpec, tuned_toml
 
 from ..conftest import spec_text
 

@@ -18,7 +18,7 @@ import pytest
 import adaptive_of as aof
 from adaptive_of.codegen.sources import law_files
 from adaptive_of.codegen.step import build_step
-from adaptive_of.studies import translation
+from adaptive_of.verify import translation
 
 pytestmark = pytest.mark.skipif(shutil.which("frama-c") is None, reason="Frama-C is not installed (frama-c-base)")
 

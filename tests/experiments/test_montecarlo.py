@@ -13,10 +13,10 @@ import adaptive_of as aof
 from adaptive_of import plants
 from adaptive_of.cli import main
 from adaptive_of.codegen.step import build_step
+from adaptive_of.experiments import montecarlo
 from adaptive_of.sim import twin as loop
 from adaptive_of.sim.runs import c_program, run_c
 from adaptive_of.sim.summary import settling_time
-from adaptive_of.studies import montecarlo
 
 # a dashboard port taken by another cluster on this machine is only a warning (the HTTP server moves)
 pytestmark = [pytest.mark.slow, pytest.mark.filterwarnings("ignore:Port .* is already in use")]

@@ -800,7 +800,7 @@ class RunStream:
 
     Tasks may finish in any order; a finished task waits until those before it are written, so the
     file is the same whatever the order (at most the tasks in flight wait). Each metric goes into
-    a :class:`~adaptive_of.studies.sketch.QuantileSketch` (every run) and, for the first
+    a :class:`~adaptive_of.experiments.sketch.QuantileSketch` (every run) and, for the first
     :data:`SAMPLE_RUNS` runs, into a column kept in memory.
 
     Parameters
