@@ -33,12 +33,12 @@ _LAZY = {
     "envelope": "prove_c",
     "fixed_step": "fixedpoint",
     "fixed_step_errors": "fixedpoint:step_errors",
-    "generate_c": "fixedpoint",
+    "generate_c": "jobs",
     "misra_report": "misra",
     "prove_c": "=prove_c",
-    "run_all": "fixedpoint",
+    "run_all": "jobs",
     "run_mcu": "mcu",
-    "simulate": "fixedpoint",
+    "simulate": "jobs",
 }
 
 
