@@ -303,7 +303,7 @@ def _bench(args: argparse.Namespace) -> int:
     from .experiments import bench, table
 
     results = bench()
-    print(escape.json_text(results) if args.json else table(results), end="\n" if args.json else "")
+    print(escape.json_text(results.as_dict()) if args.json else table(results), end="\n" if args.json else "")
     return 0
 
 

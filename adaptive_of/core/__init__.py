@@ -10,6 +10,10 @@ into a module from outside):
 - ``BinOp``: BinOp(op: 'str', left: 'Node', right: 'Node')
 - ``budget``: Run the block within ``seconds`` of CPU time, else raise SpecError ("too expensive: ...").
 - ``Call``: Call(func: 'str', arg: 'Node')
+- ``JSONObject``: A JSON object (``--json``, ``summary.json``): the only string-keyed mapping a result hands out.
+- ``JSONValue``: A value JSON can write.
+- ``plain``: A value as JSON data: results by their ``as_dict``, mappings with string keys, tuples as lists.
+- ``Result``: What every typed result offers: ``as_dict()`` (its JSON), ``_repr_markdown_()``, ``to_pandas()``.
 - ``lazy_names``: The module ``__getattr__`` and ``__dir__`` that offer ``table``'s names of ``package``.
 - ``check``: Raise the SpecError of this thread's innermost budget if it is spent; nothing without one.
 - ``Const``: A named constant of the syntax, such as ``pi``.
@@ -103,6 +107,8 @@ _LAZY = {
     "DesignError": "errors",
     "ExprError": "errors",
     "FUNCTIONS": "expr",
+    "JSONObject": "result",
+    "JSONValue": "result",
     "MachineError": "errors",
     "MissingExtraError": "errors",
     "MissingToolError": "errors",
@@ -111,6 +117,7 @@ _LAZY = {
     "Node": "expr",
     "Num": "expr",
     "Progress": "progress",
+    "Result": "result",
     "Role": "roles",
     "SYMPY_FUNCTIONS": "expr",
     "SpecError": "errors",
@@ -138,6 +145,7 @@ _LAZY = {
     "os_operation": "fsops",
     "parse": "expr",
     "parse_casadi": "expr",
+    "plain": "result",
     "position_error_counts": "signals",
     "positions": "signals",
     "postorder": "expr",
@@ -174,6 +182,10 @@ from .budget import budget  # noqa: E402
 
 __all__ = [
     "lazy_names",
+    "JSONObject",
+    "JSONValue",
+    "Result",
+    "plain",
     "AdaptiveOfError",
     "BINARY",
     "BinOp",

@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from typing import Any
 
 
 def lazy_names(package: str, table: dict[str, str],
-               namespace: dict[str, Any]) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:  # fmt: skip
+               namespace: Mapping[str, object]) -> tuple[Callable[[str], Any], Callable[[], list[str]]]:  # fmt: skip
     """The module ``__getattr__`` and ``__dir__`` that offer ``table``'s names of ``package``.
 
     ``table`` maps a name to the module defining it (``"module"``), to ``"=module"`` for a module of the

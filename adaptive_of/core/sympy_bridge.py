@@ -28,7 +28,7 @@ class lncosh(sp.Function):  # noqa: N801 - a SymPy function is named as it print
     nargs = 1
 
     @classmethod
-    def eval(cls, arg):  # noqa: ANN001, ANN206 - SymPy protocol
+    def eval(cls, arg: sp.Expr) -> sp.Expr | None:  # SymPy protocol: None leaves lncosh(arg) as it is
         if arg.is_zero:
             return sp.S.Zero
         if arg.could_extract_minus_sign():

@@ -3,6 +3,7 @@
 The interface other packages import (``from adaptive_of.experiments import NAME``; the architecture test forbids
 reaching into a module from outside):
 
+- ``Bench``: Every measurement of ``adaptive-of bench``, in the order ``--json`` writes them.
 - ``bench``: Every measurement of ``adaptive-of bench`` (about a minute on 2 cores).
 - ``campaign_text``: The campaign's few lines for a terminal.
 - ``CampaignSpec``: What a campaign runs.
@@ -18,6 +19,7 @@ reaching into a module from outside):
 # --- the interface: each name imported from its module on first use (PEP 562), so importing the package
 # costs nothing and no import cycle can form through it; not cached, so a test's monkeypatch is seen
 _LAZY = {
+    "Bench": "benchmarks",
     "CampaignSpec": "montecarlo",
     "TuneSpec": "tuning",
     "bench": "benchmarks",
@@ -37,6 +39,7 @@ __getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 
 
 __all__ = [
+    "Bench",
     "CampaignSpec",
     "TuneSpec",
     "bench",

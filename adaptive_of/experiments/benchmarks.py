@@ -13,8 +13,10 @@ import subprocess
 import tempfile
 import time
 from collections import Counter
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeAlias
 
 import casadi as ca
 import sympy as sp
@@ -32,7 +34,7 @@ from ..codegen import (
     plant_substeps,
     target_header,
 )
-from ..core import AdaptiveOfError, DesignError, symbol, to_sympy
+from ..core import AdaptiveOfError, DesignError, JSONObject, Result, symbol, to_sympy
 from ..pipeline import build_design, derive, load_spec, parse_spec
 from ..plants import HEADLINE_DESIGN
 from ..plants import get as plant_class
@@ -112,7 +114,74 @@ def _stack(su_files: list[Path], names: tuple[str, ...]) -> dict[str, int]:
     return out
 
 
-def bench(progress: bool = True) -> dict[str, Any]:
+Numbers: TypeAlias = Mapping[str, float]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Bench(Result):
+    """Every measurement of ``adaptive-of bench``, in the order ``--json`` writes them (:meth:`as_dict`).
+
+    Times are seconds (``_s``) or nanoseconds (``_ns``), the ratios plain numbers; ``derive_scaling`` maps each
+    number of axes to its derive's seconds (or the error that stopped it); the Cortex-M numbers are None, with
+    ``mcu_skipped`` saying why, without the cross toolchain or QEMU. Shown in a notebook as :func:`table`.
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> b = aof.bench(progress=False)  # doctest: +SKIP
+    >>> b.step_ns_double, b.ratios["float_over_double"]  # doctest: +SKIP
+    (22.1, 1.02)
+    """
+
+    machine: Mapping[str, str | int | None]
+    derive_s: Numbers
+    derive_scaling: Mapping[str, float | str | None]
+    derive_tracking_cpu_s: Numbers
+    step_ops: Mapping[str, int | Mapping[str, int]]
+    codegen_compile_s: float
+    stack_bytes: Mapping[str, Mapping[str, int]]
+    step_ns_double: float
+    static_ram_bytes_double: int
+    step_ns_float: float
+    static_ram_bytes_float: int
+    casadi_function_ns: float
+    casadi_vm_ns: float | None
+    sympy_lambdify_ns: float
+    realtime_factor: float
+    realtime_factor_cpu: float
+    plant_substeps: Numbers
+    accuracy_vs_fine_20s: Numbers
+    realtime_factor_4_substeps: float
+    machine_scaling_2_processes: float
+    mc_steps_per_s_per_core: float
+    mc_over_single_loop: float
+    mc_runs_per_s_1_worker: float
+    mc_runs_per_s_2_workers: float
+    mc_scaling_2_workers: float
+    mc_steps_per_batch_cpu_s: float
+    mc_load_average: float
+    mc_campaign: str
+    mc_cpu_over_single_loop_cpu: float
+    insns_per_step: Numbers | None
+    flash_bytes_controller: int | None
+    mcu_ram_bytes: int | None = None
+    mcu_u_bitexact: bool | None = None
+    mcu_skipped: str | None = None
+    ratios: Mapping[str, float | None]
+
+    def as_dict(self) -> JSONObject:
+        """The JSON of ``adaptive-of bench --json``: the Cortex-M keys of the case measured (ran or skipped)."""
+        out = super().as_dict()
+        for key in ("mcu_ram_bytes", "mcu_u_bitexact", "mcu_skipped"):
+            if out[key] is None:
+                del out[key]
+        return out
+
+    def _repr_markdown_(self) -> str:
+        return table(self)
+
+
+def bench(progress: bool = True) -> Bench:
     """Every measurement of ``adaptive-of bench`` (about a minute on 2 cores).
 
     Examples
@@ -222,7 +291,7 @@ def bench(progress: bool = True) -> dict[str, Any]:
         "sympy_lambdify_over_generated": round(results["sympy_lambdify_ns"] / base, 1),
         "float_over_double": round(results["step_ns_float"] / base, 2),
     }
-    return results
+    return Bench(**results)
 
 
 #: The odd non-decreasing velocity terms of derive_tracking_cpu_s: Norrbin's yaw damping, quadratic drag, atan.
@@ -427,55 +496,55 @@ def _lambdify_ns(step: Any, point: list[float]) -> float:
     return round(_median_ns(lambda: f(*point), 5000), 1)
 
 
-def table(r: dict[str, Any]) -> str:
+def table(r: Bench) -> str:
     """The README table."""
-    m = r["machine"]
-    ratios = r["ratios"]
-    vm = "skipped (no g++ or no CasADi headers)" if r["casadi_vm_ns"] is None else f"{r['casadi_vm_ns']:.1f} ns"
-    ops = r["step_ops"]
+    m = r.machine
+    ratios = r.ratios
+    vm = "skipped (no g++ or no CasADi headers)" if r.casadi_vm_ns is None else f"{r.casadi_vm_ns:.1f} ns"
+    ops = r.step_ops
     trans = ", ".join(f"{k} {v}" for k, v in sorted(ops["transcendental_calls"].items()))
     trans = f"{ops['operations']} / {ops['transcendentals']} ({trans})"
-    fn = f"{r['casadi_function_ns']:.0f} ns ({ratios['casadi_function_over_generated']}x)"
-    lam = f"{r['sympy_lambdify_ns']:.0f} ns ({ratios['sympy_lambdify_over_generated']}x)"
+    fn = f"{r.casadi_function_ns:.0f} ns ({ratios['casadi_function_over_generated']}x)"
+    lam = f"{r.sympy_lambdify_ns:.0f} ns ({ratios['sympy_lambdify_over_generated']}x)"
     rows = [
-        ("generated C step, double (-O2, 10^6 steps, median of 7)", f"{r['step_ns_double']:.1f} ns"),
-        ("generated C step, float", f"{r['step_ns_float']:.1f} ns ({ratios['float_over_double']}x double)"),
+        ("generated C step, double (-O2, 10^6 steps, median of 7)", f"{r.step_ns_double:.1f} ns"),
+        ("generated C step, float", f"{r.step_ns_float:.1f} ns ({ratios['float_over_double']}x double)"),
         ("casadi.Function called from Python (x slower than the generated step)", fn),
         ("CasADi virtual machine from C++ (libcasadi)", f"{vm} ({ratios['casadi_vm_over_generated']}x)"),
         ("SymPy lambdify (math module)", lam),
         ("step: operations / transcendental calls", trans),
-        (f"closed-loop C real-time factor (1 kHz, plant of {r['plant_substeps']['n']} RK4 substep(s), no per-step "
-         "output; wall / CPU time)", f"{r['realtime_factor']:.0f} / {r['realtime_factor_cpu']:.0f}"),
+        (f"closed-loop C real-time factor (1 kHz, plant of {r.plant_substeps['n']} RK4 substep(s), no per-step "
+         "output; wall / CPU time)", f"{r.realtime_factor:.0f} / {r.realtime_factor_cpu:.0f}"),
         (f"its accuracy: largest x1 difference to {FINE_SUBSTEPS} substeps over 20 s (bound from step doubling)",
-         f"{r['accuracy_vs_fine_20s']['max_abs_x1_counts']:.2g} counts "
-         f"(<= {r['plant_substeps']['bound_counts_20s']:.2g})"),
-        ("the same loop with the former fixed 4 RK4 substeps (wall)", f"{r['realtime_factor_4_substeps']:.0f}"),
+         f"{r.accuracy_vs_fine_20s['max_abs_x1_counts']:.2g} counts "
+         f"(<= {r.plant_substeps['bound_counts_20s']:.2g})"),
+        ("the same loop with the former fixed 4 RK4 substeps (wall)", f"{r.realtime_factor_4_substeps:.0f}"),
         ("Monte Carlo (C batch per Dask task, metrics and claims in C): closed-loop steps/s per core "
-         "(x the single loop's); per CPU second of the batch", f"{r['mc_steps_per_s_per_core']:.3g} "
-         f"({r['mc_over_single_loop']:.2f}x); {r['mc_steps_per_batch_cpu_s']:.3g} "
-         f"({r['mc_cpu_over_single_loop_cpu']:.2f}x)"),
+         "(x the single loop's); per CPU second of the batch", f"{r.mc_steps_per_s_per_core:.3g} "
+         f"({r.mc_over_single_loop:.2f}x); {r.mc_steps_per_batch_cpu_s:.3g} "
+         f"({r.mc_cpu_over_single_loop_cpu:.2f}x)"),
         ("Monte Carlo throughput, 2 workers over 1 (this machine's own: 2 C loops at once over 1; load average)",
-         f"{r['mc_scaling_2_workers']:.2f}x ({r['machine_scaling_2_processes']:.2f}x; "
-         f"load {r['mc_load_average']:.1f})"),
-        ("derive of generated coupled plants, n = " + ", ".join(k for k in r["derive_scaling"] if k.isdigit())
+         f"{r.mc_scaling_2_workers:.2f}x ({r.machine_scaling_2_processes:.2f}x; "
+         f"load {r.mc_load_average:.1f})"),
+        ("derive of generated coupled plants, n = " + ", ".join(k for k in r.derive_scaling if k.isdigit())
          + f" (n = {DERIVE_AXES[-1]} over {HEADLINE_DESIGN}'s derive)",
-         ", ".join(f"{v:.1f} s" if isinstance(v, float) else "over budget" for k, v in r["derive_scaling"].items()
-                   if k.isdigit()) + f" ({r['derive_scaling'][f'n{DERIVE_AXES[-1]}_over_headline']}x)"),
+         ", ".join(f"{v:.1f} s" if isinstance(v, float) else "over budget" for k, v in r.derive_scaling.items()
+                   if k.isdigit()) + f" ({r.derive_scaling[f'n{DERIVE_AXES[-1]}_over_headline']}x)"),
         (f"{HEADLINE_DESIGN} float on Cortex-M4F (QEMU): instructions per step min / median / max",
-         "skipped" if r.get("insns_per_step") is None else
-         " / ".join(f"{r['insns_per_step'][k]:.0f}" for k in ("min", "median", "max"))),
+         "skipped" if r.insns_per_step is None else
+         " / ".join(f"{r.insns_per_step[k]:.0f}" for k in ("min", "median", "max"))),
         (f"{HEADLINE_DESIGN} float on Cortex-M4F: controller flash",
-         "skipped" if r.get("flash_bytes_controller") is None else f"{r['flash_bytes_controller']} bytes"),
+         "skipped" if r.flash_bytes_controller is None else f"{r.flash_bytes_controller} bytes"),
         ("derive CPU time (user + sys, imports included) of set-point tracking with an odd non-decreasing "
-         "friction: " + ", ".join(r["derive_tracking_cpu_s"]), ", ".join(f"{v:.1f} s" for v in
-                                                                        r["derive_tracking_cpu_s"].values())),
-        ("derive, all checks: " + ", ".join(f"{k} {v:.2f} s" for k, v in r["derive_s"].items() if k != "total"),
-         f"{r['derive_s']['total']:.2f} s total"),
-        ("codegen (double + float) plus gcc -O2 -c", f"{r['codegen_compile_s']:.2f} s"),
+         "friction: " + ", ".join(r.derive_tracking_cpu_s), ", ".join(f"{v:.1f} s" for v in
+                                                                        r.derive_tracking_cpu_s.values())),
+        ("derive, all checks: " + ", ".join(f"{k} {v:.2f} s" for k, v in r.derive_s.items() if k != "total"),
+         f"{r.derive_s['total']:.2f} s total"),
+        ("codegen (double + float) plus gcc -O2 -c", f"{r.codegen_compile_s:.2f} s"),
         ("static RAM of the controller state (double / float)",
-         f"{r['static_ram_bytes_double']} / {r['static_ram_bytes_float']} bytes"),
+         f"{r.static_ram_bytes_double} / {r.static_ram_bytes_float} bytes"),
         ("stack of step + law (double / float, -fstack-usage; CasADi's f0 is inlined)",
-         f"{r['stack_bytes']['double']['call_chain']} / {r['stack_bytes']['float']['call_chain']} bytes"),
+         f"{r.stack_bytes['double']['call_chain']} / {r.stack_bytes['float']['call_chain']} bytes"),
     ]  # fmt: skip
     out = [f"Measured on {m['cpu']}, {m['cores']} cores, {m['gcc']}, Python {m['python']}, casadi {m['casadi']}.", "",
            "| measurement | result |", "|---|---|"]  # fmt: skip

@@ -328,36 +328,3 @@ def auto_markdown(auto: tuple[Any, ...]) -> list[str]:
            "| key | value | how |", "|---|---|---|"]  # fmt: skip
     out += [f"| `{a.key}` | {a.value:.6g} | {a.why} |" for a in auto]
     return [*out, ""]
-
-
-def _g(value: Any, spec: str) -> str:
-    """A certificate's number as JSON has it: a float, or the strings "inf", "-inf", "nan" of a non-finite one."""
-    return format(value, spec) if isinstance(value, (int, float)) else str(value)
-
-
-def certificate_markdown(cert: dict[str, Any]) -> str:
-    """The section of ``derivation.md`` on the sampled, quantised loop (``adaptive-of certify``)."""
-    b = cert["bounds"]
-    unit = cert["region"].get("velocity_unit", "unit/s")
-    box = ", ".join(f"{k} [{_g(v[0], '.6g')}, {_g(v[1], '.6g')}]" for k, v in cert["estimate_box"]["bounds"].items())
-    rows = [
-        "",
-        "## The sampled, quantised loop (certificate)",
-        "",
-        f"- period {_g(cert['period_s'], '.6g')} s, certified up to **{_g(cert['max_period_s'], '.6g')} s** "
-        f"(margin {_g(cert['margin'], '.3g')})",
-        f"- ultimate bounds the encoder and the DAC leave: position {_g(b['position_counts'], '.4g')} counts, "
-        f"velocity {_g(b['velocity'], '.4g')} {unit}, command {_g(b['command'], '.4g')} "
-        f"{cert['region'].get('command_unit', '(the unit of u)')}",
-        f"- estimate box: {box} ({cert['estimate_box']['from']})",
-        "- marginal estimate directions: "
-        + (
-            ", ".join(f"{m} (drift at most {_g(cert['drift_per_hour'][m], '.3g')} per hour)" for m in cert["marginal"])
-            or "none (every estimate direction decays)"
-        ),  # fmt: skip
-        f"- region: {cert['region']['kind']}",
-        f"- method: {cert['method']}",
-        f"- verdict: {'certified' if cert['passed'] else 'NOT certified: ' + cert['reason']}",
-        "",
-    ]
-    return "\n".join(rows)

@@ -13,7 +13,7 @@ import numpy as np
 
 from .. import plants
 from ..core import SpecError
-from ..spec import Spec, read_spec, resolve_path, shown_name
+from ..spec import Spec, TomlDocument, read_spec, resolve_path, shown_name
 
 
 def _read_class(name: str):  # noqa: ANN202 - the class's read hook
@@ -148,7 +148,7 @@ def parse_spec(text: str, source: str = "<string>") -> Spec:
     return _read(data, source, hashlib.sha256(text.encode()).hexdigest())
 
 
-def spec_from_dict(data: Mapping[str, Any], source: str = "<dict>", sha256: str | None = None) -> Spec:
+def spec_from_dict(data: TomlDocument, source: str = "<dict>", sha256: str | None = None) -> Spec:
     """Validate a spec given as a dict (the parsed TOML tables) into a Spec.
 
     Parameters

@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import sympy as sp
@@ -19,6 +19,10 @@ from ..proof import verify
 from ..spec import Spec
 from .loading import as_spec
 from .results import Derivation, GeneratedCode, ProofError, RunResult
+
+if TYPE_CHECKING:  # annotations only: python-control and the runs are imported when used
+    from ..interop import ControlSystems
+    from ..sim import CertificateCheck, Trajectory
 
 
 def build_design(spec: Spec) -> Design:
@@ -267,7 +271,7 @@ def export_fmu(
     return [build_fmu(step, d.spec, model, k, real, fmi, verdict_).write(out) for k in kinds]
 
 
-def to_control(d: Derivation | Design | Spec | str | Path):  # noqa: ANN201 - a ControlSystems
+def to_control(d: Derivation | Design | Spec | str | Path) -> ControlSystems:
     """The design's loop as python-control systems: plant, continuous controller, closed loop, sampled controller.
 
     Parameters
@@ -306,15 +310,15 @@ def to_control(d: Derivation | Design | Spec | str | Path):  # noqa: ANN201 - a 
     return systems(design)
 
 
-def simulate(  # noqa: ANN201 - a Trajectory
+def simulate(
     d: Derivation | Spec | str | Path,
     mode: str = "continuous",
     t_end: float | None = None,
     unproven: bool = False,
-    certificate: dict[str, Any] | None = None,
+    certificate: CertificateCheck | None = None,
     fixed: FixedStep | None = None,
     measure: bool = True,
-):
+) -> Trajectory:
     """Simulate the closed loop: ``continuous`` (CVODES), ``discrete`` (Python twin) or ``c`` (the C loop).
 
     Parameters
@@ -328,7 +332,7 @@ def simulate(  # noqa: ANN201 - a Trajectory
         long enough for its nominal loop to settle).
     unproven : bool
         Simulate a design that fails a check (its outputs are labelled unproven).
-    certificate : dict, optional
+    certificate : CertificateCheck, optional
         ``aof.certify(d).check()``: a quantised run (``discrete``, ``c``) is then also checked
         against the certified bounds (a claim of its summary).
     fixed : FixedStep, optional
@@ -468,6 +472,6 @@ def run_all(
     files.update(sim_files)
     markdown = report.markdown(d, sorted(k for k in sim_files if k.endswith(".png")))
     if certificate is not None:
-        markdown += report.certificate_markdown(certificate.as_dict())
+        markdown += certificate.markdown()
     files["derivation.md"] = markdown
     return RunResult(d, files, runs, summaries)

@@ -16,7 +16,7 @@ import casadi as ca
 
 if TYPE_CHECKING:  # annotations only: the protocol module stays a leaf
     from ..design import Design
-    from ..spec import Spec, Table
+    from ..spec import ClassTables, Spec, Table
 
 #: The figures a class may name a report figure for: one run's overview, and the modes compared.
 FIGURES = ("run", "modes")
@@ -162,7 +162,7 @@ class PlantClass(Protocol):
     name: str
     description: str
 
-    def read(self, root: Table, plant: Table) -> tuple[dict, dict, dict, dict]:
+    def read(self, root: Table, plant: Table) -> ClassTables:
         """Consume the class's keys: returns (plant data, unknowns, design numbers, initial values)."""
 
     def build(self, spec: Spec) -> Design:

@@ -11,10 +11,14 @@ Every result is a rigorous ball: its midpoint is the value to far more digits th
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING
 
 import sympy as sp
 
 from ..core import lncosh
+
+if TYPE_CHECKING:  # annotations only: flint is imported when a ball is made
+    import flint
 from .enclosure import Program
 
 #: Working precision in bits (a double has 53): errors of 1e-30 relative are resolved.
@@ -171,7 +175,7 @@ def compile_sympy(args: Sequence[sp.Symbol], exprs: Sequence[sp.Expr]) -> Callab
     return f
 
 
-def to_arb(value: sp.Expr | float | int):  # noqa: ANN201 - a flint.arb
+def to_arb(value: sp.Expr | float | int) -> flint.arb:
     """An exact SymPy number (rational, pi, log 2, products of them) or a double as an arb ball."""
     flint = _flint()
     if isinstance(value, (int, float)):

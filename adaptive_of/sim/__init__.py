@@ -6,6 +6,7 @@ into a module from outside):
 - ``asked``: The requirements that apply to a spec's runs, and where they come from.
 - ``c_program``: The built C target loop (or ``program="batch"``: the Monte Carlo batch) of a design, compiled once
   and cached.
+- ``CertificateCheck``: What a quantised run is checked against: a certificate's bounds and operating point.
 - ``check_t_end``: A run length the tool can carry out: positive, finite, below MAX_T_END, at least one sample.
 - ``continuous``: Integrate the closed loop (plant with the true parameters, filters, laws, reference).
 - ``counted``: (held, failed, neither) of a run's requirement dicts: not applicable and not measured count as
@@ -64,6 +65,7 @@ into a module from outside):
 _LAZY = {
     "DEFAULT_BAND_COUNTS": "requirements",
     "DIVERGED": "twin",
+    "CertificateCheck": "schema",
     "LoopStats": "schema",
     "MODES": "runs",
     "PlantSim": "twin",
@@ -112,6 +114,7 @@ __getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 from .runs import trajectory  # noqa: E402
 
 __all__ = [
+    "CertificateCheck",
     "DEFAULT_BAND_COUNTS",
     "DIVERGED",
     "LoopStats",

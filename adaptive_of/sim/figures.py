@@ -156,9 +156,9 @@ def _control(ax: Axes, traj: Any, summary: dict[str, Any]) -> None:
         kit.threshold(ax, [peak["limit"], -peak["limit"]], "requirement",
                       f"requirement |u| <= {kit.number(peak['limit'], uu)}")  # fmt: skip
     cert = traj.certificate
-    if cert is not None and "u_operating" in cert and len(_series(c, "u")) == 1:
+    if cert is not None and len(_series(c, "u")) == 1:
         late = t >= t[-1] - 0.25 * (t[-1] - t[0])  # where the certificate's claim measures
-        b, op = cert["bounds"]["command"], cert["u_operating"][0]
+        b, op = cert.bounds["command"], cert.u_operating[0]
         kit.band(ax, -b, b, "certified", f"certified |u - u*| <= {kit.number(b, uu)} (last quarter)",
                  center=np.full(int(np.sum(late)), op), t=t[late])  # fmt: skip
     kit.label(ax, x=("t", "s"), y=("control u", uu))

@@ -455,7 +455,7 @@ def monitor(design: Design, every: int = 1) -> SampleMonitor:
     return SampleMonitor(wanted, t.counts_per_position_unit if t else 1.0, (t.u_low, t.u_max) if t else None, every)
 
 
-def loop_trajectory(design: Design, step: Step, mode: str, raw: dict, stats: LoopStats,
+def loop_trajectory(design: Design, step: Step, mode: str, raw: dict[str, np.ndarray], stats: LoopStats,
                     every_sample: Measures | None = None) -> Trajectory:  # fmt: skip
     """A run of the quantised loop (the C one or its twin) from its raw columns and its statistics."""
     cols = _loop_columns(design, step, raw)

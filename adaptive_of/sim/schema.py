@@ -7,9 +7,10 @@ terms; the C loop prints the statistics as one ``stats:`` line on stderr (``--st
 from __future__ import annotations
 
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
-from ..core import AdaptiveOfError
+from ..core import AdaptiveOfError, Result
 
 _STATS = re.compile(
     r"stats: samples (\d+), every (\d+), saturated (\d+), max \|u\| (\S+), diverged (\d), diverged_at (\S+?)[,\n]"
@@ -80,3 +81,29 @@ def state_column(state: str) -> str:
 def indexed(base: str, i: int, n: int) -> str:
     """The column of entry i of a signal with n entries: ``u`` for one, ``u_1 .. u_n`` for several."""
     return base if n == 1 else f"{base}_{i + 1}"
+
+
+@dataclass(frozen=True)
+class CertificateCheck(Result):
+    """What a quantised run is checked against (``Trajectory.certificate``): a certificate's bounds and operating point.
+
+    ``bounds`` holds ``position_counts``, ``velocity`` and ``command``: the ultimate bounds on the deviations from
+    the operating point (``pos_operating`` in counts of each axis, as :func:`adaptive_of.core.map_positions` maps
+    the position, ``x2_operating``, ``u_operating``); a certificate that did not pass (``certified`` False, with
+    its ``reason``) bounds nothing a run could break. ``Certificate.check()`` makes one.
+
+    Examples
+    --------
+    >>> from adaptive_of.sim import CertificateCheck
+    >>> c = CertificateCheck({"position_counts": 2.3, "velocity": 1e-3, "command": 0.1}, (1000.0,), (0.0,), (0.0,))
+    >>> c.certified, c.as_dict()["pos_operating"]
+    (True, [1000.0])
+    """
+
+    bounds: Mapping[str, float | None]
+    pos_operating: tuple[float, ...]
+    x2_operating: tuple[float, ...]
+    u_operating: tuple[float, ...]
+    pos_relative_to_r1: bool = False
+    certified: bool = True
+    reason: str = ""

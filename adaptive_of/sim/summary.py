@@ -107,25 +107,25 @@ def certificate_claim(traj: Any) -> Claim:
     late = t >= t[-1] - 0.25 * (t[-1] - t[0])
     c, cpu = traj.columns, traj.counts_per_unit
     claim = "the quantised loop stays within its certified bounds (measured / certified, over the last quarter)"
-    positions = map_positions(c, cpu, bool(cert.get("pos_relative_to_r1")))
-    pos = np.max(np.vstack([np.abs(p - cert["pos_operating"][i]) for i, p in enumerate(positions)]), axis=0)
-    vel = np.max(np.vstack([np.abs(x - cert["x2_operating"][i]) for i, x in enumerate(traj.series("x2"))]), axis=0)
-    cmd = np.max(np.vstack([np.abs(u - cert["u_operating"][i]) for i, u in enumerate(traj.series("u"))]), axis=0)
-    if not cert.get("certified", True):  # its operating point and bounds are those of a loop it could not certify
-        return Claim(claim, False, f"the loop is not certified ({cert.get('reason') or 'no reason given'}): nothing "
+    positions = map_positions(c, cpu, cert.pos_relative_to_r1)
+    pos = np.max(np.vstack([np.abs(p - cert.pos_operating[i]) for i, p in enumerate(positions)]), axis=0)
+    vel = np.max(np.vstack([np.abs(x - cert.x2_operating[i]) for i, x in enumerate(traj.series("x2"))]), axis=0)
+    cmd = np.max(np.vstack([np.abs(u - cert.u_operating[i]) for i, u in enumerate(traj.series("u"))]), axis=0)
+    if not cert.certified:  # its operating point and bounds are those of a loop it could not certify
+        return Claim(claim, False, f"the loop is not certified ({cert.reason or 'no reason given'}): nothing "
                      "to check the run against", "not applicable")  # fmt: skip
-    bounds = {k: _bound(v) for k, v in cert["bounds"].items()}
+    bounds = {k: _bound(v) for k, v in cert.bounds.items()}
     measured = {"position_counts": pos, "velocity": vel, "command": cmd}
     finite = {k: b for k, b in bounds.items() if b is not None and math.isfinite(b)}
     if not finite:
-        shown = ", ".join(f"{k} {v}" for k, v in cert["bounds"].items())
+        shown = ", ".join(f"{k} {v}" for k, v in cert.bounds.items())
         return Claim(claim, False, f"no finite certified bound ({shown}): nothing to check the run against",
                      "not applicable")  # fmt: skip
     parts, over = [], []
     for key, series in measured.items():
         m = float(np.max(series[late]))
         if key not in finite:
-            parts.append(f"{key} {m:.4g} / {cert['bounds'].get(key)} (not applicable)")
+            parts.append(f"{key} {m:.4g} / {cert.bounds.get(key)} (not applicable)")
             continue
         parts.append(f"{key} {m:.4g} / {finite[key]:.4g}")
         if not m <= finite[key]:

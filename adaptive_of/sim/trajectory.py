@@ -10,7 +10,7 @@ import numpy as np
 
 from ..spec import Spec
 from .requirements import Measures
-from .schema import LoopStats
+from .schema import CertificateCheck, LoopStats
 
 
 @dataclass(frozen=True, eq=False)
@@ -45,7 +45,7 @@ class Trajectory:
     labels: dict[str, str] = field(default_factory=dict)  # est_1 -> what it estimates (c/b)
     monitors: tuple[str, ...] = ()  # columns of the design's error signals (Ch. 3's W estimate error)
     excitation: dict[str, float | None] = field(default_factory=dict)  # see adaptive_of.sim.runs.excitation
-    certificate: dict[str, Any] | None = None  # certify's bounds and operating point, to check the run against
+    certificate: CertificateCheck | None = None  # certify's bounds and operating point, to check the run against
     every_sample: Measures | None = None  # what every sample gave the requirements (sim.requirements.SampleMonitor)
     u_min: float | None = None  # the actuator's lower end (None with u_max: -u_max, a symmetric actuator)
 

@@ -21,7 +21,10 @@ into a module from outside):
 - ``REQUIREMENT_KEYS``: The keys of [requirements], each in the spec's own units.
 - ``resolve_path``: The spec file for a built-in design name or a path to a TOML file.
 - ``shown_name``: How messages name a spec file: a built-in by its file name, any other by its path.
+- ``ClassTables``: What a plant class's reader returns: (its plant numbers, unknowns, design numbers, initial
+  values).
 - ``Spec``: A validated design spec.
+- ``TomlDocument``: A parsed TOML document (``tomllib.loads(text)``) or a table of one.
 - ``Table``: A TOML table being consumed key by key; leftovers are unknown keys.
 - ``Target``: The embedded target: loop rate, encoder, actuator limit and DAC, in the plant's own units.
 - ``true_value``: The true value of an unknown (``theta_1``, ``b``, ``phi_2``), which simulation needs.
@@ -38,7 +41,9 @@ _LAZY = {
     "DESIGNS_DIR": "reader",
     "NOMINAL": "tables",
     "REQUIREMENT_KEYS": "model",
+    "ClassTables": "model",
     "Spec": "model",
+    "TomlDocument": "model",
     "Table": "tables",
     "Target": "model",
     "Unknown": "model",
@@ -70,8 +75,10 @@ __all__ = [
     "DESIGNS_DIR",
     "NOMINAL",
     "REQUIREMENT_KEYS",
+    "ClassTables",
     "Spec",
     "Table",
+    "TomlDocument",
     "Target",
     "Unknown",
     "builtin_names",

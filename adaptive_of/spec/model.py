@@ -5,9 +5,16 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from datetime import date, datetime, time
+from typing import Any, TypeAlias, Union
 
 from ..core import SpecError
+
+#: A value of a parsed TOML file (``tomllib``): what the spec reader takes, the one boundary where tables come in
+#: as mappings.
+TomlValue: TypeAlias = Union[str, int, float, bool, datetime, date, time, list["TomlValue"], "TomlDocument"]
+#: A parsed TOML document (``tomllib.loads(text)``) or a table of one.
+TomlDocument: TypeAlias = Mapping[str, TomlValue]
 
 
 @dataclass(frozen=True)
@@ -257,3 +264,13 @@ def true_value(spec: Spec, name: str) -> float:
                     raise SpecError(f"simulation needs the true value of {name}", spec.source, f"unknowns.{where}.true")
                 return u.true
     raise KeyError(name)
+
+
+#: What a plant class's reader returns, each table keyed by the spec's own key: (the class's plant numbers, its
+#: unknowns, the design numbers, the initial values); the plant numbers are the class's own (read by it alone).
+ClassTables: TypeAlias = tuple[
+    Mapping[str, object],
+    Mapping[str, "Unknown | tuple[Unknown, ...]"],
+    Mapping[str, object],
+    Mapping[str, object],
+]

@@ -26,18 +26,19 @@ from .model import (
     STEP_MAX_ORDER,
     STEP_MIN_ORDER,
     U_UNIT_UNNAMED,
+    ClassTables,
     Envelope,
     Reference,
     Requirements,
     Spec,
     Target,
+    TomlDocument,
 )
 from .tables import Table, vector
 
 DESIGNS_DIR = Path(__file__).resolve().parents[1] / "designs"
 
 #: What a plant class's ``read`` returns: (plant data, unknowns, design numbers, initial values).
-ClassTables = tuple[dict, dict, dict, dict]
 
 _C_IDENTIFIER = re.compile(r"[A-Za-z][A-Za-z0-9_]{0,47}")
 #: The prefix of the target loop's and the FMU glue's own C names (``aof_state``, ``AOF_STEP``): no design's.
@@ -404,7 +405,7 @@ def _envelope(t: Table | None) -> Envelope | None:
 
 
 def read_spec(
-    data: Mapping[str, Any],
+    data: TomlDocument,
     source: str,
     sha256: str,
     read_class: Callable[[str], Callable[[Table, Table], ClassTables]],

@@ -256,7 +256,9 @@ def robust(t: Table, n: int) -> Mapping[str, Any]:
     return MappingProxyType(out)
 
 
-def one_position(root: Table, names: tuple[str, ...]) -> tuple[dict, dict, dict]:
+def one_position(
+    root: Table, names: tuple[str, ...]
+) -> tuple[Mapping[str, Unknown], Mapping[str, object], Mapping[str, object]]:
     """[unknowns], [design] and [initial] of a plant with one position and len(names) estimates."""
     unknowns_t = root.table("unknowns")
     unknowns = {n: unknown(n, unknowns_t.raw(n), root.source, f"unknowns.{n}") for n in names}

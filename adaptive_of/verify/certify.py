@@ -60,7 +60,7 @@ from ..core import DesignError, SpecError, map_positions
 from ..design import Design
 from ..pipeline import Derivation, as_spec, derive
 from ..plants import get as plant_class
-from ..sim import c_program, loop_trajectory, run_c, state_column
+from ..sim import CertificateCheck, c_program, loop_trajectory, run_c, state_column
 from ..sim import simulate as run_mode
 from ..sim import twin as loop
 from ..spec import Spec
@@ -182,19 +182,45 @@ class Certificate:
             "  claims: " + ", ".join(f"{k} {v}" for k, v in self.claims.items()),
         ]
 
-    def check(self) -> dict[str, Any]:
+    def check(self) -> CertificateCheck:
         """What a run is checked against (``Trajectory.certificate``): the bounds and the operating point."""
         op = self.region["operating_point"]
         n = len(self.details["u_operating"])
-        return {
-            "bounds": dict(self.bounds),
-            "pos_operating": [op[f"pos_{i + 1}"] if f"pos_{i + 1}" in op else 0.0 for i in range(n)],
-            "x2_operating": list(self.details["x2_operating"]),
-            "u_operating": list(self.details["u_operating"]),
-            "pos_relative_to_r1": bool(self.details.get("pos_relative_to_r1", False)),
-            "certified": bool(self.passed),  # a certificate that did not pass bounds nothing a run could break
-            "reason": self.reason,
-        }
+        return CertificateCheck(
+            bounds=dict(self.bounds),
+            pos_operating=tuple(float(op.get(f"pos_{i + 1}", 0.0)) for i in range(n)),
+            x2_operating=tuple(map(float, self.details["x2_operating"])),
+            u_operating=tuple(map(float, self.details["u_operating"])),
+            pos_relative_to_r1=bool(self.details.get("pos_relative_to_r1", False)),
+            certified=bool(self.passed),  # a certificate that did not pass bounds nothing a run could break
+            reason=self.reason,
+        )
+
+    def markdown(self) -> str:
+        """The section of ``derivation.md`` on the sampled, quantised loop (``adaptive-of certify``)."""
+        b, region = self.bounds, self.region
+        unit = region.get("velocity_unit", "unit/s")
+        box = ", ".join(f"{k} [{v[0]:.6g}, {v[1]:.6g}]" for k, v in self.estimate_box["bounds"].items())
+        drifts = ", ".join(f"{m} (drift at most {self.drift_per_hour[m]:.3g} per hour)" for m in self.marginal)
+        rows = [
+            "",
+            "## The sampled, quantised loop (certificate)",
+            "",
+            f"- period {self.period_s:.6g} s, certified up to **{self.max_period_s:.6g} s** (margin {self.margin:.3g})",
+            f"- ultimate bounds the encoder and the DAC leave: position {b['position_counts']:.4g} counts, "
+            f"velocity {b['velocity']:.4g} {unit}, command {b['command']:.4g} "
+            f"{region.get('command_unit', '(the unit of u)')}",
+            f"- estimate box: {box} ({self.estimate_box['from']})",
+            "- marginal estimate directions: " + (drifts or "none (every estimate direction decays)"),
+            f"- region: {region['kind']}",
+            f"- method: {self.method}",
+            f"- verdict: {'certified' if self.passed else 'NOT certified: ' + self.reason}",
+            "",
+        ]
+        return "\n".join(rows)
+
+    def _repr_markdown_(self) -> str:
+        return self.markdown()
 
     def text(self) -> str:
         """A few lines for the terminal."""

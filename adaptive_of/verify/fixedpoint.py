@@ -12,12 +12,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from ..codegen import WORDS, FixedStep, Ranges, build_step, error_table, plan
 from ..core import SpecError
 from ..pipeline import Derivation
 from ..spec import Spec
+
+if TYPE_CHECKING:  # annotations only
+    from .step_errors import StepErrors
 
 _PLANS: dict[tuple, FixedStep] = {}
 
@@ -75,7 +78,7 @@ def error_report(fx: FixedStep, points: int = 100_000, seed: int = 0) -> ErrorRe
     return ErrorReport(fx.step.prefix, fx.real, points, error_table(fx, points, seed))
 
 
-def step_errors(fx: FixedStep) -> Any:  # a certify.StepErrors
+def step_errors(fx: FixedStep) -> StepErrors:
     """The fixed-point step's proven bounds as the certificate's bounded errors of the command and the next states.
 
     The command's bound is that of the saturated command (DAC codes, before the DAC rounds it);

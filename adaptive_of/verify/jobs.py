@@ -8,12 +8,16 @@ prove-c's envelope (this package), so the library's face joins the two here: the
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING
 
 from ..codegen import WORDS, FixedStep
-from ..pipeline import Derivation
+from ..pipeline import Derivation, GeneratedCode, RunResult
+from ..sim import CertificateCheck, Trajectory
 from ..spec import Spec
 from .fixedpoint import fixed_step
+
+if TYPE_CHECKING:  # annotations only: certify imports the package's jobs
+    from .certify import Certificate
 
 
 def _derived(d: Derivation | Spec | str | Path) -> Derivation:
@@ -33,7 +37,7 @@ def _fixed_for(d: Derivation, real: str | None) -> FixedStep | None:
 
 def generate_c(
     d: Derivation | Spec | str | Path, real: str | None = None, unproven: bool = False, plant: bool = True
-) -> Any:  # a GeneratedCode
+) -> GeneratedCode:
     """Generate the controller's C (verified first): :func:`adaptive_of.pipeline.steps.generate_c`, q31 included.
 
     Parameters
@@ -78,8 +82,8 @@ def simulate(
     mode: str = "continuous",
     t_end: float | None = None,
     unproven: bool = False,
-    certificate: dict[str, Any] | None = None,
-) -> Any:  # a Trajectory
+    certificate: CertificateCheck | None = None,
+) -> Trajectory:
     """Simulate the closed loop: ``continuous`` (CVODES), ``discrete`` (Python twin) or ``c`` (the C loop).
 
     The loop modes run the controller of the spec's ``[target] real``: the fixed-point step for
@@ -95,7 +99,7 @@ def simulate(
         Simulated seconds; by default the design's own run length (long enough for its nominal loop to settle).
     unproven : bool
         Simulate a design that fails a check (its outputs are labelled unproven).
-    certificate : dict, optional
+    certificate : CertificateCheck, optional
         ``aof.certify(d).check()``: a quantised run (``discrete``, ``c``) is then also checked
         against the certified bounds (a claim of its summary).
 
@@ -119,8 +123,11 @@ def simulate(
 
 
 def run_all(
-    d: Derivation | Spec | str | Path, t_end: float | None = None, unproven: bool = False, certificate: Any = None
-) -> Any:  # a RunResult
+    d: Derivation | Spec | str | Path,
+    t_end: float | None = None,
+    unproven: bool = False,
+    certificate: Certificate | None = None,
+) -> RunResult:
     """The main job: derive and prove, generate the C, simulate every mode the spec allows, plot.
 
     :func:`adaptive_of.pipeline.steps.run_all`, with the q31 step planned (and generated and run in

@@ -1,5 +1,6 @@
 """The main job's verdict agrees with the loop (issue 29): each defect measured, against the loop's own samples."""
 
+import dataclasses
 import json
 import math
 
@@ -7,19 +8,19 @@ import numpy as np
 import pytest
 
 import adaptive_of as aof
-from adaptive_of.output import report
 from adaptive_of.pipeline.steps import verdict
 from adaptive_of.plants import claims as helpers
-from adaptive_of.sim import runs
+from adaptive_of.sim import CertificateCheck, runs
 from adaptive_of.sim.summary import certificate_claim
 from adaptive_of.sim.trajectory import Trajectory
+from adaptive_of.verify.certify import Certificate
 
 from ..conftest import spec_text
 
 pytestmark = pytest.mark.filterwarnings("ignore:Port .* is already in use")
 
 
-def _sitting(cert: dict, cpu: float = 1.0e4, at: float = 0.1) -> Trajectory:
+def _sitting(cert: CertificateCheck, cpu: float = 1.0e4, at: float = 0.1) -> Trajectory:
     """A quantised set-point run sitting exactly at its set-point ``at`` (x1 in m, ``cpu`` counts per m)."""
     t = np.linspace(0.0, 4.0, 401)
     x1 = np.full_like(t, at)
@@ -32,25 +33,23 @@ def _sitting(cert: dict, cpu: float = 1.0e4, at: float = 0.1) -> Trajectory:
 def test_the_certified_bounds_are_measured_from_the_operating_point_once():
     """A 0.1 m set-point at 1e4 counts/m sitting at 0 counts of error: the certificate's operating point is the
     absolute 1000 counts (r1 is a state of the law, not tracked in counts), so the deviation is 0, not 1000."""
-    cert = {"bounds": {"position_counts": 2.29, "velocity": 1e-3, "command": 0.1}, "pos_operating": [1000.0],
-            "x2_operating": [0.0], "u_operating": [0.0]}  # fmt: skip
+    cert = CertificateCheck({"position_counts": 2.29, "velocity": 1e-3, "command": 0.1}, (1000.0,), (0.0,), (0.0,))
     claim = certificate_claim(_sitting(cert))
     assert claim.status == "holds" and "position_counts 0 / 2.29" in claim.value, claim
 
 
 def test_an_infinite_or_absent_bound_is_no_claim_and_the_report_prints_it():
-    infinite = {"bounds": {"position_counts": "inf", "velocity": "inf", "command": "inf"}, "pos_operating": [1000.0],
-                "x2_operating": [0.0], "u_operating": [0.0]}  # fmt: skip
+    inf = math.inf
+    infinite = CertificateCheck({"position_counts": inf, "velocity": inf, "command": inf}, (1000.0,), (0.0,), (0.0,))
     claim = certificate_claim(_sitting(infinite))
     assert claim.status == "not applicable" and "no finite certified bound" in claim.value
-    part = dict(infinite, bounds={"position_counts": 2.0, "velocity": "inf", "command": None})
+    part = dataclasses.replace(infinite, bounds={"position_counts": 2.0, "velocity": inf, "command": None})
     claim = certificate_claim(_sitting(part))
     assert claim.status == "holds" and "velocity 0 / inf (not applicable)" in claim.value, claim
-    box = {"bounds": {"theta_hat_1": [0.0, "inf"]}, "from": "x"}
-    cert = {"bounds": infinite["bounds"], "region": {"kind": "local", "velocity_unit": "m/s"}, "period_s": 0.001,
-            "max_period_s": "inf", "margin": "inf", "estimate_box": box, "marginal": [], "drift_per_hour": {},
-            "method": "m", "passed": False, "reason": "r"}  # fmt: skip
-    text = report.certificate_markdown(cert)
+    box = {"bounds": {"theta_hat_1": [0.0, inf]}, "from": "x"}
+    cert = Certificate("d", 0.001, inf, inf, dict(infinite.bounds), {"kind": "local", "velocity_unit": "m/s"}, box,
+                       (), {}, "m", 0.0, False, "r")  # fmt: skip
+    text = cert.markdown()
     assert "position inf counts" in text and "certified up to **inf s**" in text
 
 
@@ -254,14 +253,14 @@ def test_the_quadrotor_s_certified_bounds_are_met_on_its_own_c_loop_and_a_tighte
 
     d = aof.derive(aof.parse_spec(_quad(setpoint=1.0)))
     hold = 0.7 * 9.81 + 0.05 * 1.0  # N: the true m g + w r at r = 1 m
-    check = {"bounds": {"position_counts": 2.76, "velocity": 0.0198, "command": 0.208}, "pos_operating": [1000.0],
-             "x2_operating": [0.0], "u_operating": [hold], "pos_relative_to_r1": False, "certified": True}  # fmt: skip
+    check = CertificateCheck({"position_counts": 2.76, "velocity": 0.0198, "command": 0.208}, (1000.0,), (0.0,),
+                             (hold,), pos_relative_to_r1=False, certified=True)  # fmt: skip
     s = aof.simulate(d, "c", 20.0, certificate=check).summary()
     claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
     assert claim["status"] == "holds" and verdict(s) is None, claim
     pos = float(claim["value"].split("position_counts ")[1].split(" /")[0])
     assert 0.0 < pos <= 2.76  # within a few counts of 1000, not 1000 counts off
-    tight = dict(check, bounds=dict(check["bounds"], position_counts=0.5))
+    tight = dataclasses.replace(check, bounds={**check.bounds, "position_counts": 0.5})
     s = aof.simulate(d, "c", 20.0, certificate=tight).summary()
     claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
     assert claim["status"] == "fails" and "beyond: position_counts" in claim["value"], claim

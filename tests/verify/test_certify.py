@@ -264,7 +264,7 @@ def test_the_main_job_writes_the_certificate_and_checks_its_runs_against_it(cli,
 def test_a_run_beyond_a_certified_bound_fails_its_claim(certs, derivations):
     d = derivations["pendulum"]
     check = certs("pendulum").check()
-    check["bounds"] = {k: v / 1000.0 for k, v in check["bounds"].items()}  # a certificate the run must break
+    check = replace(check, bounds={k: v / 1000.0 for k, v in check.bounds.items()})  # one it must break
     s = aof.simulate(d, "c", 10.0, certificate=check).summary()
     claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
     assert claim["status"] == "fails" and "beyond" in claim["value"]
