@@ -214,6 +214,7 @@ def exact_step(design: Design, step: Step) -> ExactStep:
     if box is not None:
         idx = [states.index(f"theta_hat_{i + 1}") for i in range(len(box))]
         th = [xc[j] for j in idx]
+        beta = beta or [sp.Integer(0)] * len(box)  # no I&I terms (procedure axes): theta_hat itself is clipped
         clipped = [
             sp.Min(sp.Max(xc[j] + beta[i], exact_number(b_lo)), exact_number(b_hi))
             for i, (j, (b_lo, b_hi)) in enumerate(zip(idx, box, strict=True))

@@ -216,8 +216,8 @@ def build_step(design: Design, exogenous: Sequence[ca.SX] = ()) -> Step:
     lo = [-BIG] * len(states)
     hi = [BIG] * len(states)
     box = spec.design.get("projection")
-    if box is not None:
-        u, est = _projection(box, states, state_sx, u, beta, lo, hi)
+    if box is not None:  # a design without I&I terms (procedure axes' filtered states) clips theta_hat itself
+        u, est = _projection(box, states, state_sx, u, beta if beta.numel() else ca.SX.zeros(len(box)), lo, hi)
     u_per_dac = target.u_per_dac_count
     if u_per_dac != 1.0:
         u = u * (1.0 / u_per_dac)  # to DAC counts

@@ -14,6 +14,12 @@ into a module from outside):
   does.
 - ``Lyapunov``: V, the claimed closed form of V-dot, and the decaying perturbation terms, if any.
 - ``NegSquare``: The term ``-coef * |vec|^2``; nonpositive when coef > 0 over the known bounds.
+- ``Projected``: The term :math:`\sum_k w_k \tilde\theta_k (\operatorname{Proj}_k - \tau_k)` of V-dot; nonpositive
+  when each true value lies in its inner box and each weight is positive over the known bounds.
+- ``PROJECTION_LAYER``: The projection's transition layer, as a share of the box's width on each side inside it.
+- ``projected``: Proj(theta, tau) onto [lo, hi] (a parameter projection, beyond the report).
+- ``projection_layer``: The inner box (a + delta, b - delta) and delta of the box [lo, hi].
+- ``projection_term``: The laws Proj(estimate_k, tau_k) onto ``box`` and their term in V-dot.
 - ``QuadForm``: The term ``-xi^T (A kron I_n) xi`` with xi = blocks stacked; A must be positive definite.
 - ``REALIZABLE_KINDS``: Kinds the realizable check requires to be free of unmeasured signals.
 - ``References``: r1..r4 as SX (placeholders, states or zeros) and their chain rule for the split.
@@ -38,6 +44,8 @@ _LAZY = {
     "EstimateClaim": "model",
     "Lyapunov": "model",
     "NegSquare": "model",
+    "PROJECTION_LAYER": "projection:LAYER",
+    "Projected": "projection",
     "QuadForm": "model",
     "REALIZABLE_KINDS": "model",
     "References": "reference",
@@ -45,6 +53,9 @@ _LAZY = {
     "build_references": "reference",
     "claims_with": "model",
     "integrability_obstacle": "split",
+    "projected": "projection",
+    "projection_layer": "projection:layer",
+    "projection_term": "projection",
     "robust_constraints": "model",
     "scalar_split": "split",
     "sign_as_abs": "split",
@@ -67,6 +78,8 @@ __all__ = [
     "EstimateClaim",
     "Lyapunov",
     "NegSquare",
+    "PROJECTION_LAYER",
+    "Projected",
     "QuadForm",
     "REALIZABLE_KINDS",
     "References",
@@ -74,6 +87,9 @@ __all__ = [
     "build_references",
     "claims_with",
     "integrability_obstacle",
+    "projected",
+    "projection_layer",
+    "projection_term",
     "robust_constraints",
     "scalar_split",
     "sign_as_abs",

@@ -39,6 +39,7 @@ import casadi as ca
 
 from ..core import DesignError, Role, SpecError, parse_casadi
 from ..design import (
+    PROJECTION_LAYER,
     Decay,
     Design,
     DesignBuilder,
@@ -48,9 +49,11 @@ from ..design import (
     Sector,
     build_references,
     claims_with,
+    projected,
+    projection_term,
     target_gains,
 )
-from ..spec import Spec, Table, initial_estimates, learning_rates, positive
+from ..spec import Spec, Table, initial_estimates, learning_rates, positive, projection
 from .coupled import filter_laws, filter_states
 from .rotor_friction.procedure import constraints
 from .scalar import split_estimate
@@ -65,6 +68,7 @@ def read_numbers(root: Table, n: int, regressors: int, estimates: int, direct: b
     design["gamma"] = learning_rates(design_t, "gamma", estimates)
     for k, v in design.items():
         positive(design_t, k, v)
+    projection(design_t, design, estimates)
     design_t.done()
     init_t = root.table("initial")
     initial: dict[str, Any] = {k: init_t.numbers(k, n) for k in ("x1", "x2", "z") + (() if direct else ("y",))}
@@ -159,8 +163,20 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
         "uf", "signal", uf, "filtered control: u_f[i] = -theta_hat_i' phi_i (3.64 divided by b_i)", vector=True
     )
     needed = [gam[k] * sgn[axis_of[k]] * s[axis_of[k]] * phi[k] for k in range(N)]
+    abs_b = [sgn[i] * gains[i] for i in range(n)]
+    box = spec.design.get("projection")
+    proj = None
+    laws, doc = needed, "update law gamma sgn(b_i) s_i phi (4.32 on ydot)"
+    if box is not None:  # the laws projected onto the box, in the law itself: u = uf' + nu uf sees the projected rate
+        proj = projection_term([abs_b[axis_of[k]] / gam[k] for k in range(N)], th_hat, star, needed, box)
+        laws, doc = list(proj.laws), doc + ", projected onto the box (beyond the report)"
+        b.notes.append(
+            "projection (beyond the report): each update law Proj(theta_hat, tau) fades outward updates to 0 across "
+            f"the inner {PROJECTION_LAYER:g} of its box, so theta_hat stays in it; V-dot gains sum_k w_k "
+            "theta_tilde_k (Proj_k - tau_k) <= 0 while each true value is in the inner box"
+        )
     for k in range(N):
-        b.define(f"theta_hat_{k + 1}_dot", "update", needed[k], "update law gamma sgn(b_i) s_i phi (4.32 on ydot)")
+        b.define(f"theta_hat_{k + 1}_dot", "update", laws[k], doc)
         b.dynamics(f"theta_hat_{k + 1}", b.placeholder(f"theta_hat_{k + 1}_dot"), f"theta_hat_{k + 1}_dot")
     u = b.define("u", "control", b.D(uf) + nu * uf, "control u = uf' + nu uf, velocity-free (3.69-3.71)", vector=True)
     b.dynamics("x1", x2)
@@ -180,26 +196,31 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
         r += len(ax["rho"])
         eps_rows.append((x2[i] - nu * ydot[i]) - filtered + damp[i] * ydot[i] - gains[i] * uf[i])
     eps = b.define("eps", "analysis", ca.vertcat(*eps_rows), "filter transient: y'' - model", vector=True)
-    abs_b = [sgn[i] * gains[i] for i in range(n)]
     V = 0.5 * sum((s[i] ** 2 for i in range(n)), ca.SX(0)) + 0.5 * sum(
         (abs_b[axis_of[k]] * tilde[k] ** 2 / gam[k] for k in range(N)), ca.SX(0)
     )
-    claimed = -sum(((eta - alpha + damp[i]) * s[i] ** 2 for i in range(n)), ca.SX(0))
+    nominal = -sum(((eta - alpha + damp[i]) * s[i] ** 2 for i in range(n)), ca.SX(0))
     lyap = Lyapunov(
         V=V,
-        claimed=claimed,
+        claimed=nominal + (proj.part if proj is not None else 0),
         perturbation=ca.dot(s, eps),
         decays=(Decay("eps' = -nu eps (3.16-3.18 with the input gains, the filter transient)", eps, nu),),
         V_text="V = sum_i (s_i^2 + |b_i| sum_(k of axis i) theta_tilde_k^2 / gamma_k) / 2   (3.42 with 4.24)",
-        claimed_text="V' = -sum_i (eta - alpha + c_i) s_i^2 + s'eps   (3.47 with 4.30)",
+        claimed_text="V' = -sum_i (eta - alpha + c_i) s_i^2 + s'eps"
+        + (" + sum_k |b_i|/gamma_k theta_tilde_k (Proj_k - tau_k)" if proj is not None else "")
+        + "   (3.47 with 4.30)",
     )
     V0 = 0.5 * ca.dot(s, s)
-    need = _needed(b, V0, claimed + lyap.perturbation, th_hat, star, [abs_b[axis_of[k]] / gam[k] for k in range(N)])
+    need = _needed(b, V0, nominal + lyap.perturbation, th_hat, star, [abs_b[axis_of[k]] / gam[k] for k in range(N)])
+    if proj is not None:  # what V-dot needs, projected: the law is Proj of it
+        need = [projected(th_hat[k], need[k], *box[k]) for k in range(N)]
+    source = "4.32-4.34 on the filtered plant" + (", projected" if proj is not None else "")
     estimates = tuple(
-        EstimateClaim(f"theta_{k + 1}", th_hat[k], need[k], "4.32-4.34 on the filtered plant", star[k], meanings[k])
-        for k in range(N)
+        EstimateClaim(f"theta_{k + 1}", th_hat[k], need[k], source, star[k], meanings[k]) for k in range(N)
     )
-    certificate = tuple(NegSquare(eta - alpha + damp[i], s[i], f"s[{i + 1}]") for i in range(n))
+    certificate: tuple = tuple(NegSquare(eta - alpha + damp[i], s[i], f"s[{i + 1}]") for i in range(n))
+    if proj is not None:
+        certificate = (*certificate, proj)
     return b.finish(lyap, estimates, certificate, constraints(spec))
 
 

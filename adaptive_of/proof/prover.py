@@ -13,7 +13,17 @@ import sympy as sp
 
 from ..core import Role, lncosh, nearest_double, symbol, to_sympy, to_text, value_of
 from ..core import check as spent
-from ..design import REALIZABLE_KINDS, Design, NegSquare, QuadForm, Sector, sign_as_abs, zero_by_exponentials
+from ..design import (
+    REALIZABLE_KINDS,
+    Design,
+    NegSquare,
+    Projected,
+    QuadForm,
+    Sector,
+    projection_layer,
+    sign_as_abs,
+    zero_by_exponentials,
+)
 from .interval import Interval, interval
 from .laurent import Expander, NotExpandableError
 
@@ -481,6 +491,10 @@ def check_sign(design: Design, prover: Prover) -> CheckResult:
             ok, reason, part = _quadform(design, prover, term)
             total += part
             reasons.append(reason)
+        elif isinstance(term, Projected):
+            ok, reason, part = _projected(design, prover, term)
+            total += part
+            reasons.append(reason)
         ok_all &= ok
     same, residual = prove_zero(claimed - total)
     if not same:
@@ -489,6 +503,55 @@ def check_sign(design: Design, prover: Prover) -> CheckResult:
     if not design.lyapunov.leakage.is_zero():  # structurally: no robust term (a proof is not needed to label it)
         head = "V-dot = (certified terms <= 0) + the leakage term, which has no sign (lyapunov_bound bounds it): "
     return CheckResult("lyapunov_sign", ok_all, head + "; ".join(reasons))
+
+
+@cache
+def lemma_projection() -> bool:
+    r"""The projection's term :math:`\tilde\theta(\operatorname{Proj} - \tau) = -\tilde\theta(h_+ \max(\tau, 0) + h_-
+    \min(\tau, 0))` is :math:`\le 0` for the true value in :math:`[a_\circ, b_\circ]`, decided by SymPy's assumptions
+    on each of the three regions of the estimate (:math:`h_\pm \in [0, 1]`; above :math:`b_\circ` only :math:`h_+`
+    can be non-zero, below :math:`a_\circ` only :math:`h_-`, between both are 0)."""
+    p, q, t, h = sp.symbols("p q t h", nonnegative=True)
+    upper = (p + q) * -(h * t)  # theta_hat = b_in + p, theta* = b_in - q, max(tau, 0) = t, h_- = 0
+    lower = (-p - q) * -(h * -t)  # theta_hat = a_in - p, theta* = a_in + q, min(tau, 0) = -t, h_+ = 0
+    return bool(sp.expand(upper).is_nonpositive and sp.expand(lower).is_nonpositive)
+
+
+def _projected(design: Design, prover: Prover, term: Projected) -> tuple[bool, str, sp.Expr]:
+    """The projection's term in V-dot: each law is Proj of its tau (rebuilt here from the box), the lemma, each
+    weight > 0 over the known bounds, and each true value in its inner box (from the declared bounds, or, where
+    they are wider, the assumption named and the spec's true value checked)."""
+    part = sp.S.Zero
+    ok, why = lemma_projection(), []
+    known = _known_values(design)
+    for k, (lo, hi) in enumerate(term.box):
+        (th,) = prover.sym(term.estimates[k])
+        (tau,) = prover.sym(term.taus[k])
+        (law,) = prover.sym(term.laws[k])
+        (w,) = prover.sym(term.weights[k])
+        (truth,) = prover.sym(term.truths[k])
+        part += w * (th - truth) * (law - tau)
+        a_in, b_in, delta = (sp.Rational(repr(v)) for v in projection_layer(lo, hi))
+        h_up = sp.Min(sp.Max((th - b_in) / delta, 0), 1)
+        h_lo = sp.Min(sp.Max((a_in - th) / delta, 0), 1)
+        form, _ = prove_zero(law - (tau - h_up * sp.Max(tau, 0) - h_lo * sp.Min(tau, 0)))
+        low, why_w = _lower_bound(design, w)
+        box, missing = _unknown_box(design, [truth])
+        hull = interval(truth.subs(known), box) if not missing else None
+        inside = hull is not None and a_in <= hull[0] and hull[1] <= b_in
+        value = float(ca.evalf(design.numeric(term.truths[k]))) if not inside else math.nan
+        assumed = not inside and float(a_in) <= value <= float(b_in)
+        good = form and low is not None and low > 0 and (inside or assumed)
+        ok &= good
+        where = (f"theta*_{k + 1} in [{float(hull[0]):.6g}, {float(hull[1]):.6g}] by the declared bounds" if inside
+                 else f"theta*_{k + 1} in the inner box ASSUMED (the declared bounds do not confine it), its true "
+                      f"value {value:.6g} {'is' if assumed else 'is NOT'} inside")  # fmt: skip
+        why.append(f"{k + 1}: box [{lo:g}, {hi:g}], inner [{float(a_in):.6g}, {float(b_in):.6g}], law "
+                   f"{'= Proj(tau)' if form else 'NOT Proj(tau)'}, weight >= {low if low is None else f'{low:.6g}'}"
+                   f"{'' if low is not None else f' ({why_w})'}, {where}")  # fmt: skip
+    reason = (f"sum_k w_k (theta_hat_k - theta*_k)(Proj_k - tau_k) <= 0: lemma (h_+ > 0 only above the inner box, h_- "
+              f"only below) {'proved' if lemma_projection() else 'FAILS'}; " + "; ".join(why))  # fmt: skip
+    return ok, reason, part
 
 
 def _quadform(design: Design, prover: Prover, term: QuadForm) -> tuple[bool, str, sp.Expr]:

@@ -17,6 +17,7 @@ into a module from outside):
 - ``NOMINAL``: ``theta_hat = "nominal"``: each initial estimate from the unknowns' nominal values.
 - ``one_position``: [unknowns], [design] and [initial] of a plant with one position and len(names) estimates.
 - ``positive``: function of tables
+- ``projection``: Optional ``projection = [[lo, hi], ...]``: a box per estimate, beyond the report.
 - ``read_spec``: Validate the tables of a spec into a Spec; the class's own tables are read by ``read_class(name)``.
 - ``REQUIREMENT_KEYS``: The keys of [requirements], each in the spec's own units.
 - ``resolve_path``: The spec file for a built-in design name or a path to a TOML file.
@@ -55,6 +56,7 @@ _LAZY = {
     "matrix": "tables",
     "one_position": "tables",
     "positive": "tables",
+    "projection": "tables",
     "read_spec": "reader",
     "resolve_path": "reader",
     "shown_name": "reader",
@@ -89,6 +91,7 @@ __all__ = [
     "matrix",
     "one_position",
     "positive",
+    "projection",
     "read_spec",
     "resolve_path",
     "shown_name",
