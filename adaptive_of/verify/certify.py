@@ -1031,6 +1031,9 @@ def _expression_run(d: Derivation, step: Step, run_s: float, settle: float) -> d
     return {"run": {k: np.asarray(v)[keep] for k, v in cols.items()}, "box_rate": d.spec.target.rate_hz}
 
 
+TRACKING_TAIL = 0.02  # a tracking loop's estimate box: from the last this share of its settled run (see _proof_start)
+
+
 def _proof_start(extras: dict[str, Any], step: Step, tracking: bool) -> tuple[np.ndarray, dict, dict]:
     """The proof's first guess of the fixed point (error coordinates), the settled estimates, the settled columns."""
     cols = extras["run"]
@@ -1040,6 +1043,11 @@ def _proof_start(extras: dict[str, Any], step: Step, tracking: bool) -> tuple[np
     settled = {s: np.asarray(cols[state_column(s)]) for s in step.state_names if state_column(s) in cols}
     other = [s for s in step.state_names if s not in adapted and s != "t"]
     if tracking:
+        # the reference excites the estimates: they converge over the run (the pendulum tracking 0.05 sin t:
+        # theta_1 from 10.6 at 360 s to 17.8 at 3600 s), so their box is where the run ends, not their transient
+        # (the set is a claim about the loop started in it; the box check starts it there)
+        tail = cols["t"] >= cols["t"][-1] - TRACKING_TAIL * (cols["t"][-1] - cols["t"][0])
+        settled = {s: v[tail] if s in adapted else v for s, v in settled.items()}
         pos = [(cols[_col(cols, "x1", i, n)][-1] - cols[_col(cols, "r1", i, n)][-1]) * cpu for i in range(n)]
         vel = [cols[_col(cols, "x2", i, n)][-1] - cols[_col(cols, "r2", i, n)][-1] for i in range(n)]
         start = np.array([*pos, *vel, *[float(settled[s][-1]) for s in other]])
