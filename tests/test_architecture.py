@@ -357,3 +357,32 @@ def test_every_package_declares_its_interface_one_line_per_name(layer):
     for name in getattr(package, "__all__", []):
         getattr(package, name)  # resolves (imported on first use)
         assert f"``{name}``:" in doc, f"adaptive_of.{layer}: no line for {name} in its docstring"
+
+
+MAX_FUNCTION_LINES = 120  # issue 30: a longer function is parts without names
+
+
+def _long_functions(root: Path = PACKAGE, limit: int = MAX_FUNCTION_LINES) -> list[str]:
+    """Every function or method of the package longer than ``limit`` lines (its signature, docstring and body)."""
+    found = []
+    for f in sorted(root.rglob("*.py")):
+        for node in ast.walk(ast.parse(f.read_text())):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                first = min([node.lineno] + [d.lineno for d in node.decorator_list])
+                lines = node.end_lineno - first + 1
+                if lines > limit:
+                    found.append(f"{f.relative_to(root.parent)}:{node.lineno} {node.name} ({lines} lines)")
+    return found
+
+
+def test_no_function_is_over_120_lines():
+    assert _long_functions() == []
+
+
+def test_the_length_check_fails_on_a_planted_long_function(tmp_path):
+    pkg = tmp_path / "adaptive_of"
+    pkg.mkdir()
+    (pkg / "ok.py").write_text("def fits():\n" + "".join(f"    x{i} = {i}\n" for i in range(MAX_FUNCTION_LINES - 1)))
+    long_method = "".join(f"        x{i} = {i}\n" for i in range(MAX_FUNCTION_LINES))  # with its def: one too many
+    (pkg / "long.py").write_text("class C:\n    def method(self):\n" + long_method)
+    assert _long_functions(pkg) == [f"adaptive_of/long.py:2 method ({MAX_FUNCTION_LINES + 1} lines)"]

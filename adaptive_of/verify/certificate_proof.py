@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -495,70 +496,40 @@ def _inverse_error(V: np.ndarray, W: np.ndarray) -> float:
     return float(up(np.array(rho / (1.0 - rho))) * 1.01)
 
 
-def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.ndarray, np.ndarray],
-             hold: np.ndarray | None = None, budget_s: float = 60.0, max_boxes: int = 20000,
-             start: np.ndarray | None = None, crowded: int = 3000, frozen: bool = False) -> BoxProof:  # fmt: skip
-    """Prove a set of ``lm``'s loop at period ``T`` invariant (see the module).
+@dataclass(frozen=True, eq=False)
+class _Frame:
+    """The proof's coordinates about the loop's fixed point: the modes, the estimates' slow coordinates, which of
+    those are held (coordinates of the set) and which free (parameters of the proof)."""
 
-    ``theta0``: the estimates the centre is taken at; ``theta_box``: the estimates' range the proof covers;
-    ``hold``: per estimate, True to prove it stays in its range (a projection, a sigma modification: a coordinate
-    of the set), False to let it be a parameter of the proof (its increment per sample bounded instead).
-    ``crowded``: boxes from which a tight set grows rather than be cut finer (small: a faster proof of a larger
-    set, what a search of the largest period needs). ``frozen``: every estimate its own slow coordinate and the
-    error's modes those of the loop with the estimates held (see :func:`_coordinates`).
-    """
-    t0 = time.perf_counter()
-    n_e, n_th = len(lm.names), len(lm.est_names)
-    hold = np.zeros(n_th, dtype=bool) if hold is None else np.asarray(hold, dtype=bool)
-    F = lm.function(T)
-    inp = lm.inputs
-    u_c = inp.mid.copy()
-    u_c[inp.index("q_enc")] = 0.5
-    u_c[inp.index("q_dac")] = 0.0
-    for k in inp.index("p"):
-        u_c[k] = lm.p0[inp.index("p").index(k)]
-    u_c[inp.index("R")] = 0.0
-    xe0 = np.zeros(n_e) if start is None else np.asarray(start, dtype=float)
-    c = _newton(F, xe0, theta0, u_c)
+    c_full: np.ndarray  # the fixed point (error state, then the estimates at theta0)
+    V_s: np.ndarray  # (error state and estimates) per mode: real ones, then each disc's pair
+    V_m: np.ndarray  # per estimate's slow coordinate
+    W: np.ndarray  # (error, estimates) -> (modes, slow coordinates)
+    C_p: np.ndarray  # the equilibrium's shift with the plant's parameters
+    theta0: np.ndarray
+    th_c: np.ndarray  # the centre of the estimates' box
+    sel: np.ndarray  # the estimates of the slow coordinates
+    held: np.ndarray  # slow coordinates proven to stay in their box (projection, sigma)
+    free: np.ndarray  # slow coordinates that are parameters of the proof (the horizon)
+    n_real_e: int  # real error modes
+    n_disc: int  # discs (complex pairs)
 
-    def fail(why: str, rho: float = math.nan) -> BoxProof:
-        z = np.zeros(0)
-        return BoxProof(T, False, why, np.zeros(n_e), np.zeros((n_e, 0)), z, 0, 0, theta0, theta_box,
-                        np.zeros(n_th, dtype=bool), np.full(n_th, np.inf), (z, z), (z, z), (z, z), rho, 0, 0,
-                        time.perf_counter() - t0)  # fmt: skip
+    @property
+    def n_real(self) -> int:
+        """The set's real coordinates: the real error modes, then the held estimates."""
+        return self.n_real_e + self.held.size
 
-    if c is None:
-        return fail("no fixed point of the loop at the mean quantisation error")
-    xe, th, u = ca.SX.sym("xe", n_e), ca.SX.sym("th", n_th), ca.SX.sym("u", len(inp.names))
-    out = F(xe, th, u)
-    jac = ca.Function("J", [xe, th, u], [ca.jacobian(out[0], xe), ca.jacobian(out[0], th), ca.jacobian(out[0], u),
-                                         ca.jacobian(out[1], xe), ca.jacobian(out[1], th)])  # fmt: skip
-    A, A_th, B, Tx, Tth = (np.asarray(m) for m in jac(c, theta0, u_c))
-    eye = np.eye(n_e)
-    try:
-        V_s, V_m, W, reals, discs, M_s, rho, sel = _coordinates(A, A_th, Tx, Tth, T, frozen)
-    except (ValueError, np.linalg.LinAlgError) as exc:
-        return fail(f"no modal coordinates of the loop ({exc})")
-    if rho >= 1.0:
-        return fail(f"the linearised loop does not contract at this period (spectral radius {rho:.6g})", rho)
-    kappa = _inverse_error(np.hstack([V_s, V_m]), W)
-    if not math.isfinite(kappa):
-        return fail("the modal basis is ill-conditioned (repeated eigenvalues)", rho)
+
+def _normalised_map(lm: LoopModel, F: ca.Function, fr: _Frame) -> tuple[ca.Function, ca.Function, Program]:
+    """The normalised map G(s, r, v) (v: the free estimates' slow coordinates, the inputs): each coordinate of the
+    next state over its radius, then (increments, estimates, error state, command, estimates' states); the next
+    modal coordinates Y(s, r, v); and the plant's input over a sample (what the flow's remainder needs)."""
+    inp, n_e, n_th = lm.inputs, len(lm.names), len(lm.est_names)
+    c_full, V_s, V_m, W, C_p, theta0, th_c = fr.c_full, fr.V_s, fr.V_m, fr.W, fr.C_p, fr.theta0, fr.th_c
+    sel, held, free, n_real_e, n_disc, n_real = fr.sel, fr.held, fr.free, fr.n_real_e, fr.n_disc, fr.n_real
     p_idx = inp.index("p")
-    B_p = B[:, p_idx] if p_idx else np.zeros((n_e, 0))
-    C_p = np.linalg.solve(eye - A, B_p) if p_idx else np.zeros((n_e, 0))  # the equilibrium's shift with p
-    n_real_e, n_disc = len(reals), len(discs)
     m_e = V_s.shape[1]  # the modes' coordinates (the error's, and the estimates' that are not slow)
-    slow = np.zeros(n_th, dtype=bool)
-    slow[sel] = True
-    held = np.flatnonzero(hold & slow)  # slow coordinates proven to stay in their box (projection, sigma)
-    free = np.flatnonzero(~hold & slow)  # slow coordinates that are parameters of the proof (the horizon)
-    th_lo, th_hi = np.asarray(theta_box[0], float), np.asarray(theta_box[1], float)
-    th_c = 0.5 * (th_lo + th_hi)
-    c_full = np.concatenate([c, theta0])
     sel_pos = {int(j): q for q, j in enumerate(sel)}
-    # ---- the normalised map G(s, r, v): v = (the free estimates' slow coordinates, the inputs)
-    n_real = n_real_e + held.size
     s = ca.SX.sym("s", n_real + 2 * n_disc)
     r = ca.SX.sym("r", n_real + n_disc)
     vin = ca.SX.sym("v", free.size + len(inp.names))
@@ -596,27 +567,30 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     G = ca.Function("G", [s, r, vin], [ca.vertcat(*check), extra])
     Yf = ca.Function("Y", [s, r, vin], [yn, th_mn])
     pre = Program.of(ca.Function("pre", [s, r, vin], [x_pl, ca.vertcat(u_pl, p_sym)]))
-    v_lo = np.concatenate([th_lo[free], inp.lo])
-    v_hi = np.concatenate([th_hi[free], inp.hi])
-    cut = tuple([True] * free.size + list(inp.cut))
-    grow = tuple([True] * n_real_e + [True] * held.size + [True] * n_disc)
-    imap = InvariantMap(G, n_real, n_disc, v_lo, v_hi, cut, grow)
-    # ---- the start: the linear loop's smallest invariant set (each mode's drive over its contraction)
-    # a floor for a coordinate the quantisers do not drive (a reference generator's): far above the rounding of
-    # the map's values in it (|W| |c|), far below anything physical
-    Wc = np.abs(W[:m_e]) @ (np.abs(c_full) + 1.0)
-    floor_e = 1e-7 * np.concatenate(
+    return G, Yf, pre
+
+
+def _radius_floor(fr: _Frame) -> np.ndarray:
+    """A floor per radius for a coordinate the quantisers do not drive (a reference generator's): far above the
+    rounding of the map's values in it (|W| |c|), far below anything physical."""
+    n_real_e, n_disc = fr.n_real_e, fr.n_disc
+    Wc = np.abs(fr.W[: fr.V_s.shape[1]]) @ (np.abs(fr.c_full) + 1.0)
+    return 1e-7 * np.concatenate(
         [
             Wc[:n_real_e],
-            np.zeros(held.size),
+            np.zeros(fr.held.size),
             [max(Wc[n_real_e + 2 * b], Wc[n_real_e + 2 * b + 1]) for b in range(n_disc)],
         ]
     )
-    r0 = _linear_radii(Yf, n_real_e, held, n_disc, reals, discs, v_lo, v_hi, theta_box, floor_e, M_s)
-    r_max = r0 * R_MAX_FACTOR
-    r_max[n_real_e:n_real] = 2.0 * r0[n_real_e:n_real]  # a held box: its clamp range, some room for the fast part
-    R_rows = [free.size + k for k in inp.index("R")]
-    ns = n_real + 2 * n_disc
+
+
+_Batch = tuple[np.ndarray, np.ndarray]  # a batch of boxes: lower and upper bounds, one column a box
+
+
+def _flow_remainder(lm: LoopModel, pre: Program, T: float, ns: int,
+                    R_rows: list[int]) -> Callable[[np.ndarray, np.ndarray, np.ndarray], _Batch]:  # fmt: skip
+    """The prover's remainder hook: the flow's Taylor remainder over a sample, enclosed over a batch of boxes and
+    written into their rows of the remainder inputs (``R_rows``; ``ns``: the set's coordinates before the inputs)."""
 
     def remainder(lo: np.ndarray, hi: np.ndarray, rr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         N = lo.shape[1]
@@ -628,6 +602,100 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
         hi[[ns + k for k in R_rows]] = R.hi
         return lo, hi
 
+    return remainder
+
+
+def _hulls(proof: Proof, lm: LoopModel, sel: np.ndarray, n_est: int) -> tuple:
+    """From the proof's enclosure of the map's extra outputs: each estimate's largest increment per sample (inf
+    unless proven), and the hulls over the set of the estimates in use, the error state, the command and the
+    estimates' states."""
+    n_e, n_th, nu = len(lm.names), len(lm.est_names), lm.step.nu
+    nx_ = proof.extra
+    k = 0
+    inc = np.full(n_th, np.inf)
+    if proof.proven:
+        inc_sel = np.maximum(np.abs(nx_.lo[: len(sel)]), np.abs(nx_.hi[: len(sel)]))
+        inc[:] = 0.0  # an estimate in the modes: no drift of its own
+        inc[sel] = inc_sel
+    k += len(sel)
+    est_hull = (nx_.lo[k : k + n_est], nx_.hi[k : k + n_est])
+    k += n_est
+    state_hull = (nx_.lo[k : k + n_e], nx_.hi[k : k + n_e])
+    k += n_e
+    u_hull = (nx_.lo[k : k + nu], nx_.hi[k : k + nu])
+    k += nu
+    th_hull = (nx_.lo[k : k + n_th], nx_.hi[k : k + n_th])  # the estimates' states over the set
+    return inc, est_hull, state_hull, u_hull, th_hull
+
+
+def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.ndarray, np.ndarray],
+             hold: np.ndarray | None = None, budget_s: float = 60.0, max_boxes: int = 20000,
+             start: np.ndarray | None = None, crowded: int = 3000, frozen: bool = False) -> BoxProof:  # fmt: skip
+    """Prove a set of ``lm``'s loop at period ``T`` invariant (see the module).
+
+    ``theta0``: the estimates the centre is taken at; ``theta_box``: the estimates' range the proof covers;
+    ``hold``: per estimate, True to prove it stays in its range (a projection, a sigma modification: a coordinate
+    of the set), False to let it be a parameter of the proof (its increment per sample bounded instead).
+    ``crowded``: boxes from which a tight set grows rather than be cut finer (small: a faster proof of a larger
+    set, what a search of the largest period needs). ``frozen``: every estimate its own slow coordinate and the
+    error's modes those of the loop with the estimates held (see :func:`_coordinates`).
+    """
+    t0 = time.perf_counter()
+    n_e, n_th = len(lm.names), len(lm.est_names)
+    hold = np.zeros(n_th, dtype=bool) if hold is None else np.asarray(hold, dtype=bool)
+    F = lm.function(T)
+    inp = lm.inputs
+    u_c = _centre_inputs(lm)
+    xe0 = np.zeros(n_e) if start is None else np.asarray(start, dtype=float)
+    c = _newton(F, xe0, theta0, u_c)
+
+    def fail(why: str, rho: float = math.nan) -> BoxProof:
+        z = np.zeros(0)
+        return BoxProof(T, False, why, np.zeros(n_e), np.zeros((n_e, 0)), z, 0, 0, theta0, theta_box,
+                        np.zeros(n_th, dtype=bool), np.full(n_th, np.inf), (z, z), (z, z), (z, z), rho, 0, 0,
+                        time.perf_counter() - t0)  # fmt: skip
+
+    if c is None:
+        return fail("no fixed point of the loop at the mean quantisation error")
+    xe, th, u = ca.SX.sym("xe", n_e), ca.SX.sym("th", n_th), ca.SX.sym("u", len(inp.names))
+    out = F(xe, th, u)
+    jac = ca.Function("J", [xe, th, u], [ca.jacobian(out[0], xe), ca.jacobian(out[0], th), ca.jacobian(out[0], u),
+                                         ca.jacobian(out[1], xe), ca.jacobian(out[1], th)])  # fmt: skip
+    A, A_th, B, Tx, Tth = (np.asarray(m) for m in jac(c, theta0, u_c))
+    eye = np.eye(n_e)
+    try:
+        V_s, V_m, W, reals, discs, M_s, rho, sel = _coordinates(A, A_th, Tx, Tth, T, frozen)
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        return fail(f"no modal coordinates of the loop ({exc})")
+    if rho >= 1.0:
+        return fail(f"the linearised loop does not contract at this period (spectral radius {rho:.6g})", rho)
+    kappa = _inverse_error(np.hstack([V_s, V_m]), W)
+    if not math.isfinite(kappa):
+        return fail("the modal basis is ill-conditioned (repeated eigenvalues)", rho)
+    p_idx = inp.index("p")
+    B_p = B[:, p_idx] if p_idx else np.zeros((n_e, 0))
+    C_p = np.linalg.solve(eye - A, B_p) if p_idx else np.zeros((n_e, 0))  # the equilibrium's shift with p
+    n_real_e, n_disc = len(reals), len(discs)
+    slow = np.zeros(n_th, dtype=bool)
+    slow[sel] = True
+    held = np.flatnonzero(hold & slow)  # slow coordinates proven to stay in their box (projection, sigma)
+    free = np.flatnonzero(~hold & slow)  # slow coordinates that are parameters of the proof (the horizon)
+    th_lo, th_hi = np.asarray(theta_box[0], float), np.asarray(theta_box[1], float)
+    th_c = 0.5 * (th_lo + th_hi)
+    c_full = np.concatenate([c, theta0])
+    frame = _Frame(c_full, V_s, V_m, W, C_p, theta0, th_c, sel, held, free, n_real_e, n_disc)
+    n_real = frame.n_real
+    G, Yf, pre = _normalised_map(lm, F, frame)
+    v_lo = np.concatenate([th_lo[free], inp.lo])
+    v_hi = np.concatenate([th_hi[free], inp.hi])
+    cut = tuple([True] * free.size + list(inp.cut))
+    grow = tuple([True] * n_real_e + [True] * held.size + [True] * n_disc)
+    imap = InvariantMap(G, n_real, n_disc, v_lo, v_hi, cut, grow)
+    # ---- the start: the linear loop's smallest invariant set (each mode's drive over its contraction)
+    r0 = _linear_radii(Yf, n_real_e, held, n_disc, reals, discs, v_lo, v_hi, theta_box, _radius_floor(frame), M_s)
+    r_max = r0 * R_MAX_FACTOR
+    r_max[n_real_e:n_real] = 2.0 * r0[n_real_e:n_real]  # a held box: its clamp range, some room for the fast part
+    remainder = _flow_remainder(lm, pre, T, n_real + 2 * n_disc, [free.size + k for k in inp.index("R")])
     cuts = {n_real + 2 * b + 1: 8 for b in range(n_disc)}
     contraction = np.array([abs(x) for x in reals] + [0.0] * held.size + [m for m, _ in discs])
     proof = prove(
@@ -648,22 +716,7 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     slack = kappa * (float(np.max(worst_y)) if worst_y.size else 0.0)
     proven = proof.proven and bool(np.all(worst_y + slack < proof.r[np.r_[0:n_real_e, n_real : n_real + n_disc]]))
     why = proof.why if not proof.proven else ("" if proven else "the modal inverse's error leaves no margin")
-    nx_ = proof.extra
-    k = 0
-    inc = np.full(n_th, np.inf)
-    if proof.proven:
-        inc_sel = np.maximum(np.abs(nx_.lo[: len(sel)]), np.abs(nx_.hi[: len(sel)]))
-        inc[:] = 0.0  # an estimate in the modes: no drift of its own
-        inc[sel] = inc_sel
-    k += len(sel)
-    n_est = F.nnz_out(4)
-    est_hull = (nx_.lo[k : k + n_est], nx_.hi[k : k + n_est])
-    k += n_est
-    state_hull = (nx_.lo[k : k + n_e], nx_.hi[k : k + n_e])
-    k += n_e
-    u_hull = (nx_.lo[k : k + lm.step.nu], nx_.hi[k : k + lm.step.nu])
-    k += lm.step.nu
-    th_hull = (nx_.lo[k : k + n_th], nx_.hi[k : k + n_th])  # the estimates' states over the set
+    inc, est_hull, state_hull, u_hull, th_hull = _hulls(proof, lm, sel, F.nnz_out(4))
     inv = np.zeros(n_th, dtype=bool)
     inv[held] = proven
     inv[~slow] = proven  # an estimate in the modes is in the invariant set itself

@@ -647,6 +647,160 @@ def _to_faces(th0: np.ndarray, v: np.ndarray, box: list[tuple[float, float]]) ->
     return [max(lo), min(hi)] if lo else []
 
 
+@dataclass(frozen=True, eq=False)
+class _NominalRun:
+    """The settled nominal C run the linearised certificate starts from, and the frozen loop's fixed point there."""
+
+    rate_hz: float  # the spec's rate, or FALLBACK_RATE_HZ when the spec's loop does not settle
+    last: np.ndarray  # the run's last state (the map's order: positions, velocities, the step's states)
+    estimates: dict[str, np.ndarray]  # each estimate over the settled part of the run
+    columns: dict[str, np.ndarray]  # every column over the settled part of the run
+    w: np.ndarray  # the frozen loop's free states at the fixed point of the run's last estimates
+
+
+def _nominal_run(d: Derivation, lm: LoopMap, fr: _Frozen, box_run_s: float, settle_s: float) -> _NominalRun:
+    """The nominal C run at the spec's rate, or at FALLBACK_RATE_HZ when that loop does not settle (a period beyond
+    the certified one): the box and the operating point come from it."""
+    spec = d.spec
+    rates = [spec.target.rate_hz] + ([FALLBACK_RATE_HZ] if spec.target.rate_hz < FALLBACK_RATE_HZ else [])
+    for box_rate in rates:
+        design = d.design
+        if box_rate != spec.target.rate_hz:
+            design = replace(d.design, spec=replace(spec, target=replace(spec.target, rate_hz=box_rate)))
+        try:
+            last, est_settled, run_cols = _settled(design, lm, box_run_s, settle_s)
+        except DesignError:
+            continue
+        T_fp = 1.0 / box_rate  # the fixed point does not depend on the period; Newton at one that settles
+        w_settled = fr.fixed_point(np.array([last[j] for j in fr.free]), last[list(lm.est_index)], T_fp)
+        if w_settled is not None:
+            return _NominalRun(box_rate, last, est_settled, run_cols, w_settled)
+    raise DesignError(f"certify: the nominal C loop does not settle at {' or '.join(f'{r:g}' for r in rates)} Hz")
+
+
+def _estimate_box(est_names: list[str], settled: dict[str, np.ndarray]) -> list[tuple[float, float]]:
+    """Each estimate's settled range, widened on each side by BOX_MARGIN of its magnitude plus the range."""
+    box = []
+    for name in est_names:
+        v = settled[name]
+        lo_, hi_ = float(np.min(v)), float(np.max(v))
+        pad = BOX_MARGIN * max(abs(lo_), abs(hi_)) + (hi_ - lo_)
+        box.append((lo_ - pad, hi_ + pad))
+    return box
+
+
+def _frozen_periods(fr: _Frozen, w_settled: np.ndarray, box: list[tuple[float, float]], T_fp: float,
+                    T0: float) -> tuple[list[list[float]], list[float], list[float]]:  # fmt: skip
+    """The largest period of the frozen-estimate loop at each point of the box's grid: (the points without a fixed
+    point, each point's largest period (0 where none), the spectral radii at the spec's period)."""
+    failed_points, Ws, THs = [], [], []
+    for th in _grid(box):
+        w = fr.fixed_point(w_settled, th, T_fp)
+        if w is None:
+            failed_points.append(th.tolist())
+        else:
+            Ws.append(w)
+            THs.append(th)
+    periods, radii = [0.0] * len(failed_points), []
+    if Ws:
+        W, TH = np.array(Ws), np.array(THs)
+        radii = fr.radii(W, TH, np.full(len(W), T0)).tolist()
+        periods += _max_periods(fr, W, TH, T0).tolist()
+    return failed_points, periods, radii
+
+
+def _full_analyses(full: _Full, fr: _Frozen, X0: np.ndarray, w_settled: np.ndarray, T_fp: float, est_names: list[str],
+                   box: list[tuple[float, float]]) -> tuple[list[_Analysis], list[list[float]]]:  # fmt: skip
+    """The full adaptive loop (estimates free) analysed at the operating point, then along its marginal directions
+    to the box's faces (the bounds and drifts are the largest over these points); and the face points at which the
+    frozen loop has no fixed point."""
+    first = full.analyse(X0, est_names, box)
+    points, failed = [X0], []
+    for v in first.directions:
+        th0 = X0[list(full.lm.est_index)]
+        for c in _to_faces(th0, v, box):
+            th = th0 + c * v
+            w = fr.fixed_point(w_settled, th, T_fp)
+            if w is None:
+                failed.append(th.tolist())
+                continue
+            X = X0.copy()
+            X[list(full.lm.est_index)] = th
+            X[fr.free] = w
+            points.append(X)
+    return [first] + [full.analyse(X, est_names, box) for X in points[1:]], failed
+
+
+def _refusals(lm: LoopMap, X0: np.ndarray, target: Any, failed_points: list, runs: dict[str, Any] | None,
+              max_period: float, bounds: dict[str, float], unstable: list) -> list[str]:  # fmt: skip
+    """Why the linearised certificate does not hold (empty: it holds)."""
+    T0, n = lm.step.dt, lm.ny
+    reasons = []
+    if failed_points:
+        reasons.append(f"no fixed point of the frozen loop at {len(failed_points)} box points")
+    if runs and runs["first_failure"] and runs["first_failure"]["period_s"] == T0:
+        reasons.append(f"the loop from the spec's initial state does not settle at its own period "
+                       f"({runs['first_failure']['why']})")  # fmt: skip
+    elif T0 > max_period:
+        reasons.append(f"the period {T0:.6g} s exceeds the certified {max_period:.6g} s")
+    if not all(math.isfinite(v) for v in bounds.values()):
+        reasons.append("a quantisation bound is infinite (the linearised loop does not settle)")
+    if unstable:
+        reasons.append(f"the adaptive loop has {len(unstable)} growing modes")
+    # the map saturates the command as the step does, to [u_min, u_max]; linearised at a saturated command the
+    # loop would be certified without the authority that the proof and the bounds assume
+    u_lo, u_hi = target.u_low, target.u_max
+    u_op = [float(v) for v in np.asarray(lm.u(X0, ca.DM.zeros(2 * n, 1))).ravel()]
+    if any(not u_lo < v < u_hi for v in u_op):
+        reasons.append(f"the operating command {', '.join(f'{v:.6g}' for v in u_op)} is not inside the actuator's "
+                       f"range [{u_lo:g}, {u_hi:g}]")  # fmt: skip
+    return reasons
+
+
+def _dac_notes(lm: LoopMap, X0: np.ndarray) -> list[str]:
+    """The DAC's resolution against the command change one count of position asks for, per axis too coarse."""
+    n, code = lm.ny, lm.step.u_per_dac
+    notes = []
+    Xs = ca.SX.sym("X", len(X0))
+    gain = np.abs(np.array(ca.evalf(ca.substitute(ca.jacobian(lm.u(Xs, ca.DM.zeros(2 * n, 1)), Xs[:n]), Xs,
+                                                  ca.DM(X0)))))  # fmt: skip
+    for i in range(n):
+        per_count = float(gain[i, i])  # d u / d pos, pos in counts: the command one count of position asks for
+        if per_count < code:
+            notes.append(
+                f"the DAC is too coarse for the task: one code is {code:.4g} (u's unit) but one count of position "
+                f"asks for a command change of {per_count:.4g}: the command moves in steps of more than a count's "
+                "worth, and the bounds above carry it"
+            )
+    return notes
+
+
+def _method(box_dims: int, run_check: bool) -> str:
+    """The linearised certificate's method, in one sentence."""
+    return ("CasADi one-period map of the generated step + RK4 ZOH plant, quantisers as additive errors; "
+            f"max period: frozen-estimate Jacobian spectral radius on the box's 3^{box_dims} grid, geometric grid "
+            + (f"+ bisection, then the largest of its 1/{RUN_GRID} steps up to which the C loop settles from the "
+               f"spec's initial state ({RUN_S:g} s runs)" if run_check else "+ bisection (no run check)")
+            + "; bounds: l1 norm of the full loop's linearised impulse response "
+            "(marginal modes removed); "
+            "drift: second-order update of the marginal modes on those bounds")  # fmt: skip
+
+
+def _checked_by_runs(d: Derivation, lm: LoopMap, linear_max_period: float,
+                     X0: np.ndarray) -> tuple[float, dict[str, Any]]:  # fmt: skip
+    """The largest period up to which the loop's own runs settle, on a grid of the linear limit, and those runs.
+
+    The linearisation is local and the estimates are not frozen; from the spec's own initial state the loop can
+    leave the box near the linear limit (saturation, estimates swept away), so the certified period is also one
+    up to which the loop's own runs settle."""
+    T0 = lm.step.dt
+    runs = {"periods_run": [], "first_failure": None, "run_s": RUN_S}
+    if linear_max_period < T0:
+        return linear_max_period, runs
+    run_limit, runs = _run_limit(d.design, lm, T0, linear_max_period, X0[: lm.ny])
+    return min(linear_max_period, run_limit), runs
+
+
 def _linearised(d: Derivation, box_run_s: float, settle_s: float, run_check: bool,
                 step_errors: StepErrors | None) -> tuple[Certificate, dict[str, Any]]:  # fmt: skip
     """The certificate of the loop linearised about its operating point (the measured part), and the nominal run's
@@ -691,75 +845,23 @@ def _linearised(d: Derivation, box_run_s: float, settle_s: float, run_check: boo
     T0 = step.dt
     n = lm.ny
     fr = _Frozen(lm)
-    # the box and the operating point come from the loop at the spec's rate; when that loop does
-    # not settle (a period beyond the certified one), from the loop at FALLBACK_RATE_HZ
-    rates = [spec.target.rate_hz] + ([FALLBACK_RATE_HZ] if spec.target.rate_hz < FALLBACK_RATE_HZ else [])
-    for box_rate in rates:
-        design = d.design
-        if box_rate != spec.target.rate_hz:
-            design = replace(d.design, spec=replace(spec, target=replace(spec.target, rate_hz=box_rate)))
-        try:
-            last, est_settled, run_cols = _settled(design, lm, box_run_s, settle_s)
-        except DesignError:
-            continue
-        T_fp = 1.0 / box_rate  # the fixed point does not depend on the period; Newton at one that settles
-        w_settled = fr.fixed_point(np.array([last[j] for j in fr.free]), last[list(lm.est_index)], T_fp)
-        if w_settled is not None:
-            break
-    else:
-        raise DesignError(f"certify: the nominal C loop does not settle at {' or '.join(f'{r:g}' for r in rates)} Hz")
+    op = _nominal_run(d, lm, fr, box_run_s, settle_s)
+    last, est_settled, run_cols, w_settled, box_rate = op.last, op.estimates, op.columns, op.w, op.rate_hz
+    T_fp = 1.0 / box_rate  # the fixed point does not depend on the period; Newton at one that settles
     est_names = [lm.names[j] for j in lm.est_index]
-    box = []
-    for name in est_names:
-        v = est_settled[name]
-        lo_, hi_ = float(np.min(v)), float(np.max(v))
-        pad = BOX_MARGIN * max(abs(lo_), abs(hi_)) + (hi_ - lo_)
-        box.append((lo_ - pad, hi_ + pad))
-    # --- largest period, frozen estimates over the box grid
-    failed_points, Ws, THs = [], [], []
-    for th in _grid(box):
-        w = fr.fixed_point(w_settled, th, T_fp)
-        if w is None:
-            failed_points.append(th.tolist())
-        else:
-            Ws.append(w)
-            THs.append(th)
-    periods, radii = [0.0] * len(failed_points), []
-    if Ws:
-        W, TH = np.array(Ws), np.array(THs)
-        radii = fr.radii(W, TH, np.full(len(W), T0)).tolist()
-        periods += _max_periods(fr, W, TH, T0).tolist()
+    box = _estimate_box(est_names, est_settled)
+    failed_points, periods, radii = _frozen_periods(fr, w_settled, box, T_fp, T0)
     linear_max_period = float(min(periods))
-    # --- the run check: the linearisation is local and the estimates are not frozen; from the spec's own initial
-    # state the loop can leave the box near the linear limit (saturation, estimates swept away), so the certified
-    # period is also one up to which the loop's own runs settle, on a grid of the linear one
     X0 = last.copy()  # the operating point
-    for k, j in enumerate(fr.free):
-        X0[j] = w_settled[k]
+    X0[fr.free] = w_settled
     max_period, runs = linear_max_period, None
     if run_check:
-        runs = {"periods_run": [], "first_failure": None, "run_s": RUN_S}
-        if linear_max_period >= T0:
-            run_limit, runs = _run_limit(d.design, lm, T0, linear_max_period, X0[:n])
-            max_period = min(linear_max_period, run_limit)
+        max_period, runs = _checked_by_runs(d, lm, linear_max_period, X0)
     # --- the full adaptive loop (estimates free) at the settled operating point, then along its
     # marginal directions to the box's faces: the bounds and drifts are the largest over these points
-    full = _Full(lm, T0, errors)
-    first = full.analyse(X0, est_names, box)
-    points = [X0]
-    for v in first.directions:
-        th0 = X0[list(lm.est_index)]
-        for c in _to_faces(th0, v, box):
-            th = th0 + c * v
-            w = fr.fixed_point(w_settled, th, T_fp)
-            if w is None:
-                failed_points.append(th.tolist())
-                continue
-            X = X0.copy()
-            X[list(lm.est_index)] = th
-            X[fr.free] = w
-            points.append(X)
-    results = [first] + [full.analyse(X, est_names, box) for X in points[1:]]
+    results, unreached = _full_analyses(_Full(lm, T0, errors), fr, X0, w_settled, T_fp, est_names, box)
+    failed_points += unreached
+    first = results[0]
     state_bound = np.max([r.state_bound for r in results], axis=0)
     bounds = {
         "position_counts": float(np.max(state_bound[:n])),
@@ -776,40 +878,8 @@ def _linearised(d: Derivation, box_run_s: float, settle_s: float, run_check: boo
     modes = first.modes
     x2_op = X0[n : 2 * n]
     q0 = np.zeros(2 * n)
-    # --- verdict
-    reasons = []
-    if failed_points:
-        reasons.append(f"no fixed point of the frozen loop at {len(failed_points)} box points")
-    if runs and runs["first_failure"] and runs["first_failure"]["period_s"] == T0:
-        reasons.append(f"the loop from the spec's initial state does not settle at its own period "
-                       f"({runs['first_failure']['why']})")  # fmt: skip
-    elif T0 > max_period:
-        reasons.append(f"the period {T0:.6g} s exceeds the certified {max_period:.6g} s")
-    if not all(math.isfinite(v) for v in bounds.values()):
-        reasons.append("a quantisation bound is infinite (the linearised loop does not settle)")
-    if unstable:
-        reasons.append(f"the adaptive loop has {len(unstable)} growing modes")
-    # the map saturates the command as the step does, to [u_min, u_max]; linearised at a saturated command the
-    # loop would be certified without the authority that the proof and the bounds assume
-    u_lo, u_hi = spec.target.u_low, spec.target.u_max
-    u_op = [float(v) for v in np.asarray(lm.u(X0, ca.DM.zeros(2 * n, 1))).ravel()]
-    if any(not u_lo < v < u_hi for v in u_op):
-        reasons.append(f"the operating command {', '.join(f'{v:.6g}' for v in u_op)} is not inside the actuator's "
-                       f"range [{u_lo:g}, {u_hi:g}]")  # fmt: skip
-    # the DAC's resolution against the command change one count of position asks for
-    notes = []
-    Xs = ca.SX.sym("X", len(X0))
-    gain = np.abs(np.array(ca.evalf(ca.substitute(ca.jacobian(lm.u(Xs, ca.DM.zeros(2 * n, 1)), Xs[:n]), Xs,
-                                                  ca.DM(X0)))))  # fmt: skip
-    code = step.u_per_dac
-    for i in range(n):
-        per_count = float(gain[i, i])  # d u / d pos, pos in counts: the command one count of position asks for
-        if per_count < code:
-            notes.append(
-                f"the DAC is too coarse for the task: one code is {code:.4g} (u's unit) but one count of position "
-                f"asks for a command change of {per_count:.4g}: the command moves in steps of more than a count's "
-                "worth, and the bounds above carry it"
-            )
+    reasons = _refusals(lm, X0, spec.target, failed_points, runs, max_period, bounds, unstable)
+    notes = _dac_notes(lm, X0)
     region = {
         "kind": "local: the loop linearised about its operating point (initial errors small enough for the "
         "linearisation), estimates in estimate_box; bounds are ultimate (after the transients decay), at the samples",
@@ -836,13 +906,7 @@ def _linearised(d: Derivation, box_run_s: float, settle_s: float, run_check: boo
         # the operating point's positions: counts of the position, less r1's counts where the step tracks r1
         "pos_relative_to_r1": bool(step.r1_tracked),
     }
-    method = ("CasADi one-period map of the generated step + RK4 ZOH plant, quantisers as additive errors; "
-              f"max period: frozen-estimate Jacobian spectral radius on the box's 3^{len(box)} grid, geometric grid "
-              + (f"+ bisection, then the largest of its 1/{RUN_GRID} steps up to which the C loop settles from the "
-                 f"spec's initial state ({RUN_S:g} s runs)" if run_check else "+ bisection (no run check)")
-              + "; bounds: l1 norm of the full loop's linearised impulse response "
-              "(marginal modes removed); "
-              "drift: second-order update of the marginal modes on those bounds")  # fmt: skip
+    method = _method(len(box), run_check)
     cert = Certificate(
         spec.name, T0, max_period, max_period / T0, bounds, region,
         {"bounds": {nm: [a, b] for nm, (a, b) in zip(est_names, box, strict=True)},
@@ -912,8 +976,9 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, s
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> cert = aof.certify("pendulum")  # doctest: +SKIP
-    >>> print(cert.text())  # doctest: +SKIP
+    >>> cert = aof.certify("pendulum", prove=False, run_check=False)  # the linearised analysis alone: seconds
+    >>> print(cert.text().splitlines()[0])
+    pendulum: period 0.001 s, certified up to 0.0... s (margin ...)
     """
     t_start = time.perf_counter()
     if not isinstance(d, Derivation):
