@@ -386,3 +386,38 @@ def test_the_length_check_fails_on_a_planted_long_function(tmp_path):
     long_method = "".join(f"        x{i} = {i}\n" for i in range(MAX_FUNCTION_LINES))  # with its def: one too many
     (pkg / "long.py").write_text("class C:\n    def method(self):\n" + long_method)
     assert _long_functions(pkg) == [f"adaptive_of/long.py:2 method ({MAX_FUNCTION_LINES + 1} lines)"]
+
+
+_DIRECTIVE = re.compile(r"^\s*#\s*(include|define|undef|ifn?def|if|elif|else|endif)\b")
+
+
+def _c_headers_in_strings(root: Path = PACKAGE) -> list[str]:
+    """Every string of the package (an f-string's literal parts joined) holding two or more lines of C preprocessor
+    directives: a header written in Python rather than in a template file."""
+    found = []
+    for f in sorted(root.rglob("*.py")):
+        tree = ast.parse(f.read_text())
+        parts = {id(v) for n in ast.walk(tree) if isinstance(n, ast.JoinedStr) for v in n.values}
+        for node in ast.walk(tree):
+            if isinstance(node, ast.JoinedStr):
+                text = "".join(v.value if isinstance(v, ast.Constant) else "X" for v in node.values)
+            elif isinstance(node, ast.Constant) and isinstance(node.value, str) and id(node) not in parts:
+                text = node.value
+            else:
+                continue
+            if sum(1 for line in text.splitlines() if _DIRECTIVE.match(line)) >= 2:
+                found.append(f"{f.relative_to(root.parent)}:{node.lineno}")
+    return found
+
+
+def test_no_c_header_is_written_in_a_python_string():
+    """C belongs in template files (codegen/templates, codegen/harness); a one-line ``#define`` built per item aside."""
+    assert _c_headers_in_strings() == []
+
+
+def test_the_c_header_check_fails_on_a_planted_header(tmp_path):
+    pkg = tmp_path / "adaptive_of"
+    pkg.mkdir()
+    (pkg / "ok.py").write_text('LINE = "#define A 1"\nRE = r"^#define (\\w+)$"\n')
+    (pkg / "bad.py").write_text('p = "x"\nH = f"#ifndef H\\n#define H\\n#include \\"{p}.h\\"\\n#endif\\n"\n')
+    assert _c_headers_in_strings(pkg) == ["adaptive_of/bad.py:2"]

@@ -371,7 +371,7 @@ def api_header_fixed(fx: FixedStep, spec: Spec) -> str:
         ny=step.ny,
         xc_doc=escape.c_comment(", ".join(step.state_names)),
         ny_doc="measured positions (encoder counters)" + (" and commands" if step.nu == step.ny else ""),
-        nu_define="" if step.nu == step.ny else f"#define {P}_NU {step.nu}          /* commands */",
+        nu_define="" if step.nu == step.ny else render("nu_define.h.tmpl", P=P, nu=step.nu).rstrip("\n"),
         nest=len(step.est_names),
         nbeta=step.function.size1_out("beta"),
         rate_int=int(round(target.rate_hz)) if float(target.rate_hz).is_integer() else f"/* {target.rate_hz!r} */ 0",

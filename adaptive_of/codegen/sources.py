@@ -374,7 +374,7 @@ def api_header(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
         ny=step.ny,
         ny_doc="measured positions (encoder counters)" + (" and commands" if step.nu == step.ny else ""),
         NU=nu_macro(step),
-        nu_define="" if step.nu == step.ny else f"#define {P}_NU {step.nu}          /* commands */",
+        nu_define="" if step.nu == step.ny else render("nu_define.h.tmpl", P=P, nu=step.nu).rstrip("\n"),
         nest=len(step.est_names),
         nbeta=step.function.size1_out("beta"),
         dt=c_literal(step.dt, real),
@@ -640,7 +640,7 @@ def binding_header(step: Step, spec: Spec, real: str, fixed: object = None) -> s
     nv = len(x2_0) if isinstance(x2_0, tuple) else 1
     shape = ""  # the loop's defaults are one command and one velocity per position
     if (step.nu, nv) != (step.ny, step.ny):
-        shape = f"#define AOF_NU {nu_macro(step)} /* commands */\n#define AOF_NV {nv} /* velocities of the plant */"
+        shape = render("loop_shape.h.tmpl", NU=nu_macro(step), nv=nv).rstrip("\n")
     return render(
         "binding.h.tmpl",
         banner=banner(spec, real),

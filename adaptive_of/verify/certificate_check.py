@@ -19,7 +19,7 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
-from ..codegen import Generated, banner, build_loop, build_step, casadi_code, generate
+from ..codegen import Generated, banner, build_loop, build_step, casadi_code, generate, render
 from ..core import AdaptiveOfError, numeric
 from .certificate_proof import BoxProof, DesignProof
 
@@ -176,12 +176,8 @@ def program(dp: DesignProof, pr: BoxProof) -> tuple[Any, tuple[str, ...]]:
     files = dict(gen.files)
     files[f"sim/{p}_monitor.c"] = ban + code
     files[f"sim/{p}_monitor.h"] = ban + header
-    files["sim/aof_monitor.h"] = (
-        f'#ifndef AOF_MONITOR_H\n#define AOF_MONITOR_H\n#include "{p}_monitor.h"\n#define aof_monitor {p}_monitor\n'
-        f"#define AOF_NM {len(labels)}\n#define AOF_NM_SET {n_set}\n#define AOF_MONITOR_SZ_ARG {fun.sz_arg()}\n"
-        f"#define AOF_MONITOR_SZ_RES "
-        f"{fun.sz_res()}\n#define AOF_MONITOR_SZ_IW {fun.sz_iw()}\n#define AOF_MONITOR_SZ_W {fun.sz_w()}\n#endif\n"
-    )
+    files["sim/aof_monitor.h"] = render("monitor.h.tmpl", p=p, nm=len(labels), nm_set=n_set, sz_arg=fun.sz_arg(),
+                                        sz_res=fun.sz_res(), sz_iw=fun.sz_iw(), sz_w=fun.sz_w())  # fmt: skip
     return build_loop(Generated(gen.folder, files), program="boxcheck"), labels
 
 
