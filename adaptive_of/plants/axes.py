@@ -142,21 +142,7 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
                     vector=True)  # fmt: skip
     w = b.define("w", "signal", f.kp * e + f.kz * f.zdot - yr_ddot, "regressor of 1/b_i: kp e + kz zdot - yrddot",
                  vector=True)  # fmt: skip
-    phi: list[ca.SX] = []  # the regressors, axis by axis
-    star: list[ca.SX] = []
-    axis_of: list[int] = []
-    r = 0
-    for i, ax in enumerate(axes):
-        if ax["c"] is not None:
-            phi.append(sbar[i])
-            star.append(damp[i] / gains[i])
-        for j in range(len(ax["rho"])):
-            phi.append(Uf[r])
-            star.append(kap[i][j] / gains[i])
-            r += 1
-        phi.append(w[i])
-        star.append(1 / gains[i])
-        axis_of += [i] * counts[i]
+    phi, star, axis_of = _regressors(axes, counts, sbar, Uf, w, (damp, kap, gains))
     uf = ca.vertcat(*[-sum((th_hat[k] * phi[k] for k in range(N) if axis_of[k] == i), ca.SX(0))
                       - sum((K * g for j, K, g in Ks if j == i), ca.SX(0)) for i in range(n)])  # fmt: skip
     uf = b.define(
@@ -165,19 +151,7 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
     needed = [gam[k] * sgn[axis_of[k]] * s[axis_of[k]] * phi[k] for k in range(N)]
     abs_b = [sgn[i] * gains[i] for i in range(n)]
     box = spec.design.get("projection")
-    proj = None
-    laws, doc = needed, "update law gamma sgn(b_i) s_i phi (4.32 on ydot)"
-    if box is not None:  # the laws projected onto the box, in the law itself: u = uf' + nu uf sees the projected rate
-        proj = projection_term([abs_b[axis_of[k]] / gam[k] for k in range(N)], th_hat, star, needed, box)
-        laws, doc = list(proj.laws), doc + ", projected onto the box (beyond the report)"
-        b.notes.append(
-            "projection (beyond the report): each update law Proj(theta_hat, tau) fades outward updates to 0 across "
-            f"the inner {PROJECTION_LAYER:g} of its box, so theta_hat stays in it; V-dot gains sum_k w_k "
-            "theta_tilde_k (Proj_k - tau_k) <= 0 while each true value is in the inner box"
-        )
-    for k in range(N):
-        b.define(f"theta_hat_{k + 1}_dot", "update", laws[k], doc)
-        b.dynamics(f"theta_hat_{k + 1}", b.placeholder(f"theta_hat_{k + 1}_dot"), f"theta_hat_{k + 1}_dot")
+    proj = _update_laws(b, box, th_hat, star, needed, [abs_b[axis_of[k]] / gam[k] for k in range(N)])
     u = b.define("u", "control", b.D(uf) + nu * uf, "control u = uf' + nu uf, velocity-free (3.69-3.71)", vector=True)
     b.dynamics("x1", x2)
     positions = [sum((kap[i][j] * rho[sum(len(a["rho"]) for a in axes[:i]) + j] for j in range(len(ax["rho"]))),
@@ -222,6 +196,50 @@ def build(spec: Spec, meanings: tuple[str, ...]) -> Design:
     if proj is not None:
         certificate = (*certificate, proj)
     return b.finish(lyap, estimates, certificate, constraints(spec))
+
+
+def _regressors(axes: list[dict], counts: list[int], sbar: ca.SX, Uf: ca.SX, w: ca.SX,
+                unknowns: tuple) -> tuple[list[ca.SX], list[ca.SX], list[int]]:  # fmt: skip
+    """Axis by axis, each estimate's regressor (sbar_i for c_i, the filtered position regressors, w_i for 1/b_i),
+    the value it stands for (c_i/b_i, kappa_ij/b_i, 1/b_i) and its axis."""
+    damp, kap, gains = unknowns
+    phi: list[ca.SX] = []
+    star: list[ca.SX] = []
+    axis_of: list[int] = []
+    r = 0
+    for i, ax in enumerate(axes):
+        if ax["c"] is not None:
+            phi.append(sbar[i])
+            star.append(damp[i] / gains[i])
+        for j in range(len(ax["rho"])):
+            phi.append(Uf[r])
+            star.append(kap[i][j] / gains[i])
+            r += 1
+        phi.append(w[i])
+        star.append(1 / gains[i])
+        axis_of += [i] * counts[i]
+    return phi, star, axis_of
+
+
+def _update_laws(b: DesignBuilder, box: Any, th_hat: list[ca.SX], star: list[ca.SX], needed: list[ca.SX],
+                 weights: list[ca.SX]) -> Any:  # fmt: skip
+    """Each estimate's update law, ``needed`` (gamma_k sgn(b_i) s_i phi_k), projected onto ``box`` when the spec asks
+    for one (``weights``: V's |b_i| / gamma_k); the projection's term, else None."""
+    N = len(th_hat)
+    proj = None
+    laws, doc = needed, "update law gamma sgn(b_i) s_i phi (4.32 on ydot)"
+    if box is not None:  # the laws projected onto the box, in the law itself: u = uf' + nu uf sees the projected rate
+        proj = projection_term(weights, th_hat, star, needed, box)
+        laws, doc = list(proj.laws), doc + ", projected onto the box (beyond the report)"
+        b.notes.append(
+            "projection (beyond the report): each update law Proj(theta_hat, tau) fades outward updates to 0 across "
+            f"the inner {PROJECTION_LAYER:g} of its box, so theta_hat stays in it; V-dot gains sum_k w_k "
+            "theta_tilde_k (Proj_k - tau_k) <= 0 while each true value is in the inner box"
+        )
+    for k in range(N):
+        b.define(f"theta_hat_{k + 1}_dot", "update", laws[k], doc)
+        b.dynamics(f"theta_hat_{k + 1}", b.placeholder(f"theta_hat_{k + 1}_dot"), f"theta_hat_{k + 1}_dot")
+    return proj
 
 
 def _needed(
