@@ -3,6 +3,8 @@
 import re
 from pathlib import Path
 
+import pytest
+
 import adaptive_of as aof
 
 README = Path(__file__).resolve().parents[1] / "README.md"
@@ -57,38 +59,47 @@ def _examples(obj: object) -> str:
     return m.group(1) if m else ""
 
 
-def test_every_public_name_has_an_examples_section_that_runs_under_doctest():
-    """Each exported function and class shows its use; the examples run (a costly call says ``+SKIP``)."""
-    import doctest
+#: what a name's example needs beyond the package's own dependencies: programs on PATH, modules importable
+_NEEDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
+    "prove_c": (("frama-c",), ()),
+    "misra_report": (("cppcheck",), ()),
+    "run_mcu": (("arm-none-eabi-gcc", "qemu-system-arm"), ()),
+    "export_fmu": ((), ("fmpy",)),
+    "to_control": ((), ("control",)),
+    "ControlSystems": ((), ("control",)),
+}
+_CALLABLE = [name for name in aof.__all__ if name != "__version__"]  # by name: collecting imports nothing
+#: the one example that does not run here, and why: its job is a minute of measurements on 2 cores (every
+#: design's derive, a simulated hour of the C loop, Dask clusters of 1 and 2 workers, the Cortex-M), and it has
+#: no argument that makes it shorter
+_NOT_RUN = {"bench": "a minute of measurements by design"}
 
-    missing, failed = [], []
-    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
-    parser = doctest.DocTestParser()
-    for name in aof.__all__:
-        obj = getattr(aof, name)
-        if not callable(obj):
-            continue  # __version__
-        text = _examples(obj)
-        if ">>>" not in text:
-            missing.append(name)
-            continue
-        test = parser.get_doctest(text, {"aof": aof}, f"aof.{name}", None, 0)
-        runner.run(test, out=lambda s: failed.append(s))
+
+def test_every_public_name_has_an_examples_section_and_none_is_skipped():
+    """Each exported function and class shows its use, and no example opts out of the doctest run (one aside)."""
+    missing = [name for name in _CALLABLE if ">>>" not in _examples(getattr(aof, name))]
+    skipped = [name for name in _CALLABLE if "+SKIP" in _examples(getattr(aof, name))]
     assert missing == [], f"no Examples section with >>> in: {missing}"
-    assert failed == [], "\n".join(failed)
+    assert skipped == sorted(_NOT_RUN, key=_CALLABLE.index), f"examples that do not run: {skipped}"
 
 
-def test_the_examples_check_sees_a_failing_example():
+@pytest.mark.parametrize("name", _CALLABLE)
+def test_the_examples_run_under_doctest(name, tmp_path, monkeypatch):
+    """Each public name's example runs and prints what it shows (a missing tool skips it, naming the tool)."""
     import doctest
+    import importlib.util
+    import shutil
 
-    def f():
-        """Do nothing.
-
-        Examples
-        --------
-        >>> 1 + 1
-        3
-        """
-
-    test = doctest.DocTestParser().get_doctest(_examples(f), {}, "f", None, 0)
-    assert doctest.DocTestRunner().run(test, out=lambda s: None).failed == 1
+    if name in _NOT_RUN:
+        pytest.skip(f"aof.{name}'s example: {_NOT_RUN[name]}")
+    programs, modules = _NEEDS.get(name, ((), ()))
+    absent = [p for p in programs if shutil.which(p) is None]
+    absent += [m for m in modules if importlib.util.find_spec(m) is None]
+    if absent:
+        pytest.skip(f"aof.{name}'s example needs {', '.join(absent)}")
+    monkeypatch.chdir(tmp_path)  # an example that writes a file writes it here
+    failed: list[str] = []
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    test = doctest.DocTestParser().get_doctest(_examples(getattr(aof, name)), {"aof": aof}, f"aof.{name}", None, 0)
+    runner.run(test, out=failed.append)
+    assert failed == [], "\n".join(failed)

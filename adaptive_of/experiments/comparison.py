@@ -41,8 +41,11 @@ def compare(d: Derivation | Spec | str | Path, t_end: float = 300.0) -> Comparis
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> result = aof.compare("cmg_rotor", t_end=60.0)  # doctest: +SKIP
-    >>> print(result.table)  # doctest: +SKIP
+    >>> result = aof.compare("cmg_rotor", t_end=21.0)  # the shortest run: the transient's 20 s and one more
+    >>> print(result.table)
+    | controller (1000 Hz, floor encoder, DAC +-32767, 21 s) | rms x2 - r2 after 20 s [counts/s] | ...
+    |---|---|---|---|---|
+    | velocity_free (this design) | ...
     """
     if not (isinstance(t_end, (int, float)) and TRANSIENT_S < t_end < 1e5):
         raise SpecError(f"--t-end must be more than {TRANSIENT_S:g} s (the transient) and below 1e5, got {t_end!r}")

@@ -953,8 +953,12 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> cs = aof.CampaignSpec("cmg_rotor", runs=20, vary=(("theta_1", 10.0),), workers=2)
-    >>> campaign = aof.run_campaign(cs)  # doctest: +SKIP
+    >>> cs = aof.CampaignSpec("pendulum", runs=4, vary=(("theta_1", 10.0),), t_end=1.0)
+    >>> from distributed import Client  # here an in-process one; by default a local cluster of cs.workers processes
+    >>> with Client(processes=False, n_workers=1, dashboard_address=None) as client:
+    ...     campaign = aof.run_campaign(cs, client=client, progress=False)
+    >>> campaign.summary["runs"], len(campaign.runs)
+    (4, 4)
     """
     import tempfile
 

@@ -233,8 +233,10 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> tuning = aof.tune(aof.TuneSpec("cmg_rotor", budget_s=60.0))  # doctest: +SKIP
-    >>> tuning.met  # doctest: +SKIP
+    >>> from distributed import Client  # here an in-process one; by default a local cluster of ts.workers processes
+    >>> with Client(processes=False, n_workers=1, dashboard_address=None) as client:
+    ...     tuning = aof.tune(aof.TuneSpec("pendulum", budget_s=1.0), client=client, progress=False)
+    >>> tuning.met
     True
     """
     import cma

@@ -46,15 +46,16 @@ class ControlSystems:
         Discrete time, ``dt = 1 / rate_hz`` (None without [target]): the generated step's twin
         (raw ``counts`` in, ``u`` in DAC counts out) and the RK4 plant behind DAC and encoder.
     sampled_loop : control.InterconnectedSystem or None
-        Their interconnection (outputs ``counts``, ``u``, ``x1``, ``x2``).
+        Their interconnection (outputs ``counts``, ``u``).
     sampled_x0 : numpy.ndarray or None
         Its initial state.
 
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> systems = aof.to_control("pendulum")  # doctest: +SKIP
-    >>> systems.sampled_loop  # doctest: +SKIP
+    >>> systems = aof.to_control("pendulum")
+    >>> systems.sampled_loop.output_labels
+    ['counts', 'u']
     """
 
     plant: Any

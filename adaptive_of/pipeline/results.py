@@ -170,8 +170,8 @@ class RunResult:
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> run = aof.run_all("pendulum", t_end=10.0)  # doctest: +SKIP
-    >>> sorted(run.files)[:2]  # doctest: +SKIP
+    >>> run = aof.run_all("scalar_stabilization", t_end=1.0)
+    >>> sorted(run.files)[:2]
     ['derivation.json', 'derivation.md']
     """
 

@@ -248,8 +248,10 @@ def export_fmu(
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> aof.export_fmu("pendulum", "fmus", plant=True)  # doctest: +SKIP
-    [PosixPath('fmus/pendulum_controller.fmu'), PosixPath('fmus/pendulum_plant.fmu')]
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as folder:
+    ...     [path.name for path in aof.export_fmu("pendulum", folder, plant=True)]
+    ['pendulum_controller.fmu', 'pendulum_plant.fmu']
     """
     from ..codegen import FMI_VERSIONS, build_fmu
     from ..core import require
@@ -296,8 +298,9 @@ def to_control(d: Derivation | Design | Spec | str | Path) -> ControlSystems:
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> systems = aof.to_control("pendulum")  # doctest: +SKIP
-    >>> systems.closed_loop  # doctest: +SKIP
+    >>> systems = aof.to_control("pendulum")
+    >>> systems.closed_loop
+    <InterconnectedSystem closed_loop: [] -> ['y', 'u']>
     """
     from ..interop import to_control as systems
 

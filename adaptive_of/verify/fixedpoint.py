@@ -45,8 +45,9 @@ def fixed_step(d: Derivation | Spec | str | Path, real: str = "q31") -> FixedSte
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> fx = aof.fixed_step("cmg_rotor")  # doctest: +SKIP
-    >>> max(fx.errors["u_sat"])  # doctest: +SKIP
+    >>> fx = aof.fixed_step("pendulum")
+    >>> fx.real, max(fx.errors["u_sat"]) < 1e-4  # the command's proven error, in DAC codes
+    ('q31', True)
     """
     from .prove_c import _derivation
 
@@ -87,9 +88,11 @@ def step_errors(fx: FixedStep) -> StepErrors:
 
     Examples
     --------
-    >>> import adaptive_of as aof  # doctest: +SKIP
-    >>> d = aof.derive("cmg_rotor")  # doctest: +SKIP
-    >>> aof.certify(d, step_errors=step_errors(aof.fixed_step(d)))  # doctest: +SKIP
+    >>> import adaptive_of as aof
+    >>> from adaptive_of.verify import fixed_step_errors
+    >>> errors = fixed_step_errors(aof.fixed_step("pendulum"))  # aof.certify(..., step_errors=errors) takes them
+    >>> sorted(errors.states)
+    ['theta_hat_1', 'theta_hat_2', 'z']
     """
     from .certify import StepErrors
 

@@ -152,8 +152,8 @@ def run_all(
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> run = aof.run_all("pendulum", t_end=10.0)  # doctest: +SKIP
-    >>> [traj.mode for traj in run.runs]  # doctest: +SKIP
+    >>> run = aof.run_all("pendulum", t_end=1.0)
+    >>> [traj.mode for traj in run.runs]
     ['continuous', 'discrete', 'c']
     """
     from ..pipeline import run_all as run

@@ -546,9 +546,9 @@ def run_mcu(design: Any, cpu: str = "cortex-m4f", t_end: float = 20.0) -> McuRep
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> report = aof.run_mcu("cmg_rotor", cpu="cortex-m4f", t_end=2.0)  # doctest: +SKIP
-    >>> report.bitexact  # doctest: +SKIP
-    True
+    >>> report = aof.run_mcu("pendulum", cpu="cortex-m0", t_end=0.2)  # the q31 step on a Cortex-M0
+    >>> report.real, report.bitexact
+    ('q31', True)
     """
     from ..codegen import build_step, generate
     from ..pipeline import as_derivation, as_spec

@@ -40,8 +40,8 @@ def misra_report(design: Any, real: str | None = None) -> MisraReport:
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> report = aof.misra_report("cmg_rotor", real="float")  # doctest: +SKIP
-    >>> report.passed  # doctest: +SKIP
+    >>> report = aof.misra_report("pendulum", real="float")
+    >>> report.passed
     True
     """
     from ..codegen import build_step

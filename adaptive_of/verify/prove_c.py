@@ -695,8 +695,8 @@ def prove_c(
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> proof = aof.prove_c("cmg_rotor", real="float")  # doctest: +SKIP
-    >>> proof.alarms  # doctest: +SKIP
+    >>> proof = aof.prove_c("pendulum", real="float")
+    >>> proof.alarms
     ()
     """
     if real not in ("double", "float", "q31"):
