@@ -103,3 +103,37 @@ def test_the_examples_run_under_doctest(name, tmp_path, monkeypatch):
     test = doctest.DocTestParser().get_doctest(_examples(getattr(aof, name)), {"aof": aof}, f"aof.{name}", None, 0)
     runner.run(test, out=failed.append)
     assert failed == [], "\n".join(failed)
+
+
+#: an interface example that does not run here, and why (the same as :data:`_NOT_RUN`'s)
+_NOT_RUN_INTERFACE = {"experiments.Bench": "aof.bench's result: the same minute of measurements"}
+
+
+def test_the_interface_examples_run_under_doctest(tmp_path, monkeypatch):
+    """The examples on the sub-packages' interface names (``adaptive_of.X.__all__``, aof's own aside) run too."""
+    import doctest
+    import importlib
+
+    from .test_architecture import LAYERS
+
+    monkeypatch.chdir(tmp_path)
+    public = {id(getattr(aof, name)) for name in _CALLABLE}
+    ran, skipped, failed = [], [], []
+    runner = doctest.DocTestRunner(optionflags=doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE)
+    for layer in LAYERS:
+        package = importlib.import_module(f"adaptive_of.{layer}")
+        for name in package.__all__:
+            obj = getattr(package, name)
+            text = _examples(obj) if callable(obj) and id(obj) not in public else ""
+            if ">>>" not in text:
+                continue
+            key = f"{layer}.{name}"
+            if "+SKIP" in text:
+                skipped.append(key)
+                continue
+            globs = {**vars(importlib.import_module(obj.__module__)), "aof": aof}  # as a module's doctest sees it
+            test = doctest.DocTestParser().get_doctest(text, globs, f"adaptive_of.{key}", None, 0)
+            runner.run(test, out=failed.append)
+            ran.append(key)
+    assert skipped == sorted(_NOT_RUN_INTERFACE), f"examples that do not run: {skipped}"
+    assert len(ran) >= 5 and failed == [], "\n".join(failed)
