@@ -38,6 +38,8 @@ reaching into a module from outside):
   patched.
 - ``LITERAL_ULPS``: How far (in units in the last place) a literal of the C may be from the exact number it is read
   as: CasADi folds constants in double, a few roundings each (a product of two rounded numbers, rounded again).
+- ``law_numbers``: The rationals the exact law holds (their magnitudes): the numbers a literal CasADi folded may stand
+  for.
 - ``literal_value``: The exact number a literal of the step's C stands for: the shortest within :data:`LITERAL_ULPS`
   ulps.
 - ``MisraReport``: The addon's findings on a set of files, counted per rule, each rule with its deviation or none.
@@ -93,6 +95,7 @@ _LAZY = {
     "generate_fixed": "fixed_sources",
     "initial_value": "step",
     "law_files": "sources",
+    "law_numbers": "exact_step",
     "literal_value": "exact_step",
     "nu_macro": "sources",
     "outward_ranges": "fixed_step",
@@ -147,6 +150,7 @@ __all__ = [
     "generate_fixed",
     "initial_value",
     "law_files",
+    "law_numbers",
     "literal_value",
     "nu_macro",
     "outward_ranges",

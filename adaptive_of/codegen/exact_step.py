@@ -91,18 +91,32 @@ def _length(q: Fraction) -> int:
     return fraction
 
 
-def literal_value(value: float) -> sp.Expr:
+def law_numbers(law: ExactStep) -> frozenset[sp.Rational]:
+    """The rationals the exact law holds (their magnitudes): the numbers a literal CasADi folded may stand for."""
+    return frozenset(abs(a) for es in law.outputs.values() for e in es for a in sp.sympify(e).atoms(sp.Rational)
+                     if a != 0)  # fmt: skip
+
+
+def literal_value(value: float, numbers: frozenset[sp.Rational] | tuple = ()) -> sp.Expr:
     """The exact number a literal of the step's C stands for: the shortest within :data:`LITERAL_ULPS` ulps.
 
-    Tried: the simplest rational and the shortest decimal near ``value``, ``ln 2`` (the ln cosh form's
-    constant) and short rationals times pi, 1/pi, pi^2 or 1/pi^2 (the counts per radian); the shortest
-    wins. A literal matching nothing shorter than its own 17 digits is read as its own value (the
-    numerical identity check of :mod:`adaptive_of.verify.accuracy` then tells whether that is right).
+    First a number of the law itself (``numbers``, :func:`law_numbers`) within those ulps, the nearest:
+    a float-derived number of the law (a set-point quaternion's cosine over the counts per unit) that
+    CasADi folded into one double has no short spelling. Then tried: the simplest rational and the
+    shortest decimal near ``value``, ``ln 2`` (the ln cosh form's constant) and short rationals times
+    pi, 1/pi, pi^2 or 1/pi^2 (the counts per radian); the shortest wins. A literal matching nothing
+    shorter than its own 17 digits is read as its own value (the numerical identity check of
+    :mod:`adaptive_of.verify.accuracy` then tells whether that is right).
     """
     if value == 0.0 or not math.isfinite(value):
         return sp.Integer(0) if value == 0.0 else sp.nan
     k = Fraction(value)
     w = Fraction(LITERAL_ULPS) * Fraction(math.ulp(value))
+    near = [(abs(Fraction(int(n.p), int(n.q)) - abs(k)), n) for n in numbers]
+    near = [(dist, n) for dist, n in near if dist <= w]
+    if near:
+        n = min(near, key=lambda t: (t[0], _length(Fraction(int(t[1].p), int(t[1].q)))))[1]
+        return n if value > 0 else -n
     if abs(value - math.log(2.0)) <= float(w):
         return sp.log(2)
     best, size = sp.Rational(k.numerator, k.denominator), 10**9
@@ -244,4 +258,4 @@ def exact_step(design: Design, step: Step) -> ExactStep:
     return ExactStep(y, xc, outputs, numbers)
 
 
-__all__ = ["LITERAL_ULPS", "ExactStep", "counts_per_unit", "exact_number", "exact_step", "literal_value"]
+__all__ = ["LITERAL_ULPS", "ExactStep", "counts_per_unit", "exact_number", "exact_step", "law_numbers", "literal_value"]

@@ -19,6 +19,8 @@ into a module from outside):
 - ``modal_blocks``: See the module.
 - ``PRECISION``: Working precision in bits (a double has 53): errors of 1e-30 relative are resolved.
 - ``producers``: Per instruction, the index of the instruction that produced each argument slot.
+- ``program_sympy``: The program's outputs as exact SymPy expressions: inputs as given, each ``const`` as
+  ``constants[index]``.
 - ``Program``: The instructions of one SX Function, with the sizes of its work vector, inputs and outputs.
 - ``Proof``: The outcome of :func:`prove`: proven or not, the radii, the boxes that cover the set.
 - ``propagate``: Bound ``|computed - exact|`` of every output of ``program`` over the boxes.
@@ -46,6 +48,7 @@ _LAZY = {
     "LIBM": "roundoff",
     "PRECISION": "balls",
     "Program": "enclosure",
+    "program_sympy": "balls",
     "Proof": "invariance",
     "TaylorFlow": "flow",
     "compile_sympy": "balls",
@@ -84,6 +87,7 @@ __all__ = [
     "LIBM",
     "PRECISION",
     "Program",
+    "program_sympy",
     "Proof",
     "TaylorFlow",
     "compile_sympy",

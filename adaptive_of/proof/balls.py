@@ -246,4 +246,71 @@ def walk(program: Program, inputs: Sequence[Sequence], constants: Mapping[int, o
         flint.ctx.prec = old
 
 
-__all__ = ["PRECISION", "compile_sympy", "to_arb", "walk"]
+def _truth(cond: sp.Basic) -> sp.Expr:
+    return sp.Piecewise((sp.Integer(1), cond), (sp.Integer(0), True))
+
+
+_SYMPY = {
+    "add": lambda a, b: a + b,
+    "sub": lambda a, b: a - b,
+    "mul": lambda a, b: a * b,
+    "div": lambda a, b: a / b,
+    "fmin": sp.Min,
+    "fmax": sp.Max,
+    "neg": lambda a: -a,
+    "twice": lambda a: 2 * a,
+    "sq": lambda a: a**2,
+    "assign": lambda a: a,
+    "fabs": sp.Abs,
+    "sign": sp.sign,
+    "inv": lambda a: 1 / a,
+    "exp": sp.exp,
+    "expm1": lambda a: sp.exp(a) - 1,
+    "log": sp.log,
+    "log1p": lambda a: sp.log(1 + a),
+    "sqrt": sp.sqrt,
+    "sin": sp.sin,
+    "cos": sp.cos,
+    "tan": sp.tan,
+    "tanh": sp.tanh,
+    "atan": sp.atan,
+    "asinh": sp.asinh,
+    "sinh": sp.sinh,
+    "cosh": sp.cosh,
+    "constpow": lambda a, b: a ** sp.Integer(int(b)),
+    "le": lambda a, b: _truth(sp.Le(a, b)),
+    "lt": lambda a, b: _truth(sp.Lt(a, b)),
+    "eq": lambda a, b: _truth(sp.Eq(a, b)),
+    "ne": lambda a, b: _truth(sp.Ne(a, b)),
+    "not": lambda a: _truth(sp.Eq(a, 0)),
+    "and": lambda a, b: _truth(sp.And(sp.Ne(a, 0), sp.Ne(b, 0))),
+    "or": lambda a, b: _truth(sp.Or(sp.Ne(a, 0), sp.Ne(b, 0))),
+    "if_else_zero": lambda c, x: sp.Piecewise((x, sp.Ne(c, 0)), (sp.Integer(0), True)),
+}
+
+
+def program_sympy(program: Program, inputs: Sequence[Sequence[sp.Expr]], constants: Mapping[int, sp.Expr]
+                  ) -> list[list[sp.Expr]]:  # fmt: skip
+    """The program's outputs as exact SymPy expressions: inputs as given, each ``const`` as ``constants[index]``.
+
+    A ``const`` not in ``constants`` is its double read exactly (a binary rational). The expressions
+    are the graph's own operations, unsimplified: what the C computes in real arithmetic with those
+    literals. Returns one list per output.
+    """
+    work: list = [None] * program.n_work
+    outs = [[sp.Integer(0)] * n for n in program.output_sizes]
+    for ins in program.instructions:
+        name = ins.name
+        if name == "input":
+            work[ins.out[0]] = inputs[ins.args[0]][ins.args[1]]
+        elif name == "output":
+            outs[ins.out[0]][ins.out[1]] = work[ins.args[0]]
+        elif name == "const":
+            c = constants.get(ins.index)
+            work[ins.out[0]] = sp.Rational(ins.const) if c is None else c
+        else:
+            work[ins.out[0]] = _SYMPY[name](*[work[s] for s in ins.args])
+    return outs
+
+
+__all__ = ["PRECISION", "compile_sympy", "program_sympy", "to_arb", "walk"]

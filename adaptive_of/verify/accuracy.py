@@ -15,11 +15,16 @@ Outputs: ``u`` (each command the step returns, DAC codes before the DAC rounds i
 (after ``floor(u + 0.5)``), each controller state's next value, and ``r1`` (the position
 reference of a velocity loop, counts).
 
-The bound (:func:`bound`) is :func:`adaptive_of.proof.roundoff.propagate` on the law's
-program over the envelope split into sub-boxes, the literals' distances to the exact numbers
-they stand for (:func:`~adaptive_of.codegen.exact_step.literal_value`) and the inputs' errors
-(the conversion of y, the compensation), followed by the update's few operations bounded by
-hand below. :func:`measure` evaluates the exact law in Arb (160 bits) against the compiled
+The bound (:func:`bound`) has two terms. The round-off: :func:`adaptive_of.proof.roundoff.propagate`
+on the law's program over the envelope split into sub-boxes, against the same program with each
+literal read as its double exactly (what the C computes in real arithmetic), with the inputs'
+errors (the conversion of y, the compensation), followed by the update's few operations bounded
+by hand below. The representation of the law's numbers (:func:`representation`): that program's
+distance to the proven law, from each literal's distance to the number it stands for
+(:func:`~adaptive_of.codegen.exact_step.literal_value`) and, where no reading of the literals
+gives the law (a float-derived number of the law CasADi folded, a coefficient that is not the
+law's), the difference of the two expressions enclosed in Arb. Their sum on each sub-box bounds
+|C - proven law|. :func:`measure` evaluates the exact law in Arb (160 bits) against the compiled
 step (:file:`codegen/harness/points.c`) at random points of the envelope and along the C loop.
 """
 
@@ -28,16 +33,28 @@ from __future__ import annotations
 import math
 import subprocess
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
 import sympy as sp
 
 from .. import plants
-from ..codegen import FLUSH, LITERAL_ULPS, ExactStep, Step, build_loop, build_step, exact_step, generate, literal_value
+from ..codegen import (
+    FLUSH,
+    LITERAL_ULPS,
+    OUTPUTS,
+    ExactStep,
+    Step,
+    build_loop,
+    build_step,
+    exact_step,
+    generate,
+    law_numbers,
+    literal_value,
+)
 from ..core import AdaptiveOfError
-from ..proof import LIBM, Box, FloatModel, Program, compile_sympy, producers, propagate, to_arb, walk
+from ..proof import LIBM, Box, FloatModel, Program, compile_sympy, producers, program_sympy, propagate, to_arb, walk
 from .gappa import cross_check
 
 #: The libm contract: |f~(x) - f(x)| <= ULPS[f] ulp(f(x)) for the functions the step calls, in both precisions.
@@ -60,23 +77,31 @@ ASSUMPTIONS = (
     "the libm within LIBM_ULPS ulps of the exact function (measured for the host glibc and for newlib)",
     "the inputs in prove-c's envelope: states, Kahan compensations within 2 eps |state|, positions, "
     "encoder changes, r1_frac in [0, 1)",
-    f"each literal of the C read as the exact number it stands for (within {LITERAL_ULPS} ulps, "
-    "checked against the law at 160 bits); its distance to that number is in the bound",
+    "the round-off is against the step's graph with each literal read as its double, exactly (float: the "
+    "double's rounding to float is charged); that graph's distance to the proven law is the representation term, "
+    f"added: each literal's distance to the law's number it stands for (within {LITERAL_ULPS} ulps, the readings "
+    "checked at 160 bits), and where no reading makes the graph the law, their difference enclosed in Arb",
 )
 
 
 class AccuracyError(AdaptiveOfError):
-    """The round-off could not be bounded (the step's numbers do not match the law, a range not finite)."""
+    """The round-off could not be bounded (a range not finite, a difference from the law with no enclosure)."""
 
 
 @dataclass(frozen=True)
 class OutputError:
-    """One output's bound of |C - exact law| over the envelope, its measured maximum and unit."""
+    """One output's bound of |C - exact law| over the envelope, its measured maximum and unit.
+
+    ``bound`` is at most ``roundoff + representation`` (their sum on each sub-box, at its largest).
+    """
 
     bound: float
     unit: str
     measured: float | None = None
     dominant: tuple[str, ...] = ()
+    #: the bound's two terms: |C - graph with its literals' doubles exact| and |that graph - proven law|
+    roundoff: float | None = None
+    representation: float | None = None
 
     @property
     def ratio(self) -> float | None:
@@ -87,6 +112,7 @@ class OutputError:
 
     def as_dict(self) -> dict[str, Any]:
         return {"bound": self.bound, "measured": self.measured, "unit": self.unit, "ratio": self.ratio,
+                "roundoff": self.roundoff, "representation": self.representation,
                 "dominant": list(self.dominant)}  # fmt: skip
 
 
@@ -149,6 +175,9 @@ class Roundoff:
             m = "not measured" if o.measured is None else f"measured {o.measured:.3g}"
             r = "" if o.ratio is None else f" (bound/measured {o.ratio:.3g})"
             rows.append(f"    {k}: bound {o.bound:.3g} {o.unit}, {m}{r}")
+            if o.roundoff is not None and o.representation is not None:
+                rows.append(f"      round-off {o.roundoff:.3g} + representation of the law's numbers "
+                            f"{o.representation:.3g} {o.unit}")  # fmt: skip
         if isinstance(self.gappa, str):
             rows.append(f"    Gappa cross-check: none ({self.gappa})")
         elif self.gappa:
@@ -168,11 +197,21 @@ def c_value(value: float, real: str) -> float:
     return float(np.float32(value)) if real == "float" else float(value)
 
 
-def constants(program: Program, real: str) -> tuple[dict[int, float], list[dict[str, Any]], dict[int, Any]]:
-    """Per literal of the program: its error bound, a table row, and the exact number as an arb (by index)."""
+def constants(program: Program, real: str, numbers: frozenset = frozenset()
+              ) -> tuple[dict[int, float], list[dict[str, Any]], dict[int, Any], dict[int, float]]:  # fmt: skip
+    """Per literal (by instruction index): the round-off's error, a table row, the law's number, its distance.
+
+    The round-off is bounded against the step's graph with each literal read as its double, exactly:
+    the first map is the distance from the literal the C holds (in float, the double rounded to
+    float) to that double (0 in double). The law's number is what the literal stands for
+    (:func:`~adaptive_of.codegen.exact_step.literal_value`, a number of the law's own ``numbers`` first; an arb);
+    the last map is the double's
+    distance to it, which the representation term carries (:func:`representation`).
+    """
     import flint
 
     errors: dict[int, float] = {}
+    reading: dict[int, float] = {}
     table: dict[float, dict[str, Any]] = {}
     exact: dict[int, Any] = {}
     old = flint.ctx.prec
@@ -182,46 +221,148 @@ def constants(program: Program, real: str) -> tuple[dict[int, float], list[dict[
             if ins.name != "const":
                 continue
             k = ins.const
-            c = literal_value(k)
+            c = literal_value(k, numbers)
             ball = to_arb(c)
             exact[ins.index] = ball
-            d = abs(flint.arb(c_value(k, real)) - ball)
-            err = float(np.nextafter(float(d.upper()), np.inf)) if d.upper() > 0 else 0.0
-            errors[ins.index] = err
-            table.setdefault(k, {"literal": repr(c_value(k, real)), "exact": sp.sstr(c), "error": err})
+            errors[ins.index] = _upper(abs(flint.arb(c_value(k, real)) - flint.arb(k)))
+            reading[ins.index] = _upper(abs(flint.arb(k) - ball))
+            table.setdefault(k, {"literal": repr(c_value(k, real)), "exact": sp.sstr(c),
+                                 "error": errors[ins.index], "representation": reading[ins.index]})  # fmt: skip
     finally:
         flint.ctx.prec = old
-    return errors, list(table.values()), exact
+    return errors, list(table.values()), exact, reading
+
+
+def _upper(d: Any) -> float:
+    """A float at or above a non-negative arb."""
+    return float(np.nextafter(float(d.upper()), np.inf)) if d.upper() > 0 else 0.0
+
+
+#: The step Function's outputs the identity compares (the others hold constants only), and their index in it.
+_COMPARED = ("u", "u_sat", "dxc", "est", "beta", "dr1", "xc_lo", "xc_hi")
 
 
 def identity(program: Program, law: ExactStep, exact_constants: dict[int, Any], points: int = 6,
-             seed: int = 3) -> dict[str, Any]:  # fmt: skip
+             seed: int = 3, clamped: bool = False) -> dict[str, Any]:  # fmt: skip
     """The program with its literals read as exact numbers against the exact law at random points, 160 bits.
 
     A literal read wrongly (or a law that is not the program's) shows as a relative difference near
-    1e-16 or more; agreement to 1e-30 says the reading is right. Returns the worst relative difference.
+    1e-16 or more; agreement to 1e-30 says the reading is right. Returns the worst relative difference,
+    overall and per output element (``"dxc[2]"``), and the elements that differ (``differ``). The
+    clamp's bounds are compared only for a ``clamped`` step (otherwise the C never reads them).
     """
     import flint
 
-    outs = [e for name in ("u", "dxc", "est", "beta", "dr1") for e in law.outputs[name]]
+    compared = _COMPARED if clamped else _COMPARED[:-2]
+    outs = [e for name in compared for e in law.outputs[name]]
     f = compile_sympy(law.inputs, outs)
     sizes = program.input_sizes
     rng = np.random.default_rng(seed)
-    worst = 0.0
-    offsets = {"u": 0, "dxc": 2, "est": 3, "beta": 4, "dr1": 5}
+    worst: dict[str, float] = {}
+    offsets = {name: OUTPUTS.index(name) for name in compared}
     for _ in range(points):
         vals = [float(v) for v in rng.uniform(-3.0, 3.0, sum(sizes))]
         args = [flint.arb(v) for v in vals]
         ref = f(*args)
         got = walk(program, [args[: sizes[0]], args[sizes[0] :]], exact_constants)
         k = 0
-        for name in ("u", "dxc", "est", "beta", "dr1"):
+        for name in compared:
             for j in range(len(law.outputs[name])):
                 a, b = ref[k], got[offsets[name]][j]
                 k += 1
                 scale = max(abs(float(a.mid())), 1e-300)
-                worst = max(worst, float(abs(a - b).upper()) / scale)
-    return {"points": points, "worst_relative": worst, "ok": worst < 1e-30}
+                key = f"{name}[{j}]"
+                worst[key] = max(worst.get(key, 0.0), float(abs(a - b).upper()) / scale)
+    top = max(worst.values(), default=0.0)
+    return {"points": points, "worst_relative": top, "ok": top < IDENTICAL, "outputs": worst,
+            "differ": sorted(k for k, v in worst.items() if not v < IDENTICAL)}  # fmt: skip
+
+
+#: Relative agreement at 160 bits below which the program (literals read as the law's numbers) is the law.
+IDENTICAL = 1e-30
+
+
+# ------------------------------------------------------------------------------------------- the representation
+@dataclass(frozen=True)
+class _Exact:
+    """No arithmetic error: :func:`propagate` then carries the literals' distances alone."""
+
+    name: str = "exact"
+
+    def bound(self, ins: Any, args: Any, value: Box) -> np.ndarray:
+        return np.zeros_like(value.magnitude)
+
+
+def representation(program: Program, step: Step, law: ExactStep, ident: dict[str, Any], reading: dict[int, float],
+                   lo: np.ndarray, hi: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, Any]]:  # fmt: skip
+    """The representation term: |graph with the C's literals exact - the proven law| on each box, per output.
+
+    In two parts, both sound over the boxes. (1) Each literal's distance to the number of the law it
+    stands for (``reading``), carried through the graph by :func:`propagate` with every operation
+    exact (first order and the remainder, over the perturbed ranges). (2) Where the graph with the
+    literals read as those numbers is still not the law (``ident["differ"]``: a number of the law
+    CasADi folded into a literal that no reading recovers, or a literal that is not the law's at
+    all), the difference itself: the graph as an exact SymPy expression minus the law, expanded
+    (a saturated command through its saturation, which is 1-Lipschitz), enclosed in Arb on each box.
+    Elsewhere (2) is 0, as the identity check at 160 bits (and WP) says.
+    """
+    t0 = time.perf_counter()
+    ny = step.ny
+    lo, hi = np.nextafter(lo, -np.inf), np.nextafter(hi, np.inf)
+    inputs = [Box(lo[:ny], hi[:ny]), Box(lo[ny:], hi[ny:])]
+    prop = propagate(program, inputs, _Exact(), None, reading)
+    per = {name: prop.bounds[OUTPUTS.index(name)].copy() for name in ("u_sat", "dxc", "dr1", "xc_lo", "xc_hi")}
+    # a command that differs differs saturated too (the identity's points may all saturate it)
+    differ = sorted({k.replace("u[", "u_sat[") if k.startswith("u[") else k for k in ident["differ"]})
+    differ = [k for k in differ if k.split("[")[0] in per]
+    if differ:
+        for key, b in _residual(program, law, differ, lo, hi).items():
+            name, j = key
+            per[name][j] = per[name][j] + b
+    out: dict[str, np.ndarray] = {}
+    names = ["u"] if step.nu == 1 else [f"u[{i + 1}]" for i in range(step.nu)]
+    for i, key in enumerate(names):
+        out[key] = out[key.replace("u", "u_dac", 1)] = per["u_sat"][i]
+    for j, name in enumerate(step.state_names):  # clamp(x + dxc, lo, hi) is 1-Lipschitz in each argument
+        e = per["dxc"][j]
+        out[name] = np.maximum(np.maximum(e, per["xc_lo"][j]), per["xc_hi"][j]) if step.clamped else e
+    if step.r1_tracked:
+        out["r1"] = per["dr1"][0]
+    info = {"literals": "each literal's double, read exactly, against the number of the law it stands for",
+            "residual": differ, "seconds": time.perf_counter() - t0}  # fmt: skip
+    return {k: _up_arr(v) for k, v in out.items()}, info
+
+
+def _residual(program: Program, law: ExactStep, differ: list[str], lo: np.ndarray, hi: np.ndarray
+              ) -> dict[tuple[str, int], np.ndarray]:  # fmt: skip
+    """Per differing output element: a bound on each box of |graph (literals as the law's numbers) - law|."""
+    import flint
+
+    numbers = law_numbers(law)
+    readings = {ins.index: literal_value(ins.const, numbers) for ins in program.instructions if ins.name == "const"}
+    sizes = program.input_sizes
+    graph = program_sympy(program, [law.inputs[: sizes[0]], law.inputs[sizes[0] :]], readings)
+    keys, diffs = [], []
+    for key in differ:
+        name, j = key.split("[")[0], int(key[key.index("[") + 1 : -1])
+        g, w = graph[OUTPUTS.index(name)][j], law.outputs[name][j]
+        if name == "u_sat":  # both saturate their command alike: the difference of the commands bounds it
+            gu, wu = graph[OUTPUTS.index("u")][j], law.outputs["u"][j]
+            lim = law.numbers["u_max"]
+            if g == sp.Min(sp.Max(gu, -lim), lim) and w == sp.Min(sp.Max(wu, -lim), lim):
+                g, w = gu, wu
+        keys.append((name, j))
+        diffs.append(sp.expand(g - w))
+    try:
+        f = compile_sympy(law.inputs, diffs)
+    except ValueError as err:
+        raise AccuracyError(f"the representation of {', '.join(differ)} has no Arb enclosure: {err}") from None
+    out = {k: np.empty(lo.shape[1]) for k in keys}
+    for b in range(lo.shape[1]):
+        args = [flint.arb(float(a)).union(flint.arb(float(c))) for a, c in zip(lo[:, b], hi[:, b], strict=True)]
+        for k, v in zip(keys, f(*args), strict=True):
+            out[k][b] = _upper(abs(v)) if v.is_finite() else np.inf
+    return out
 
 
 # ------------------------------------------------------------------------------------------- the bound
@@ -317,30 +458,31 @@ def _sensitivity(program: Program, step: Step, lo_hi: list[tuple[float, float]],
     return out
 
 
-def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float] | None = None
-          ) -> tuple[dict[str, OutputError], dict[str, Any]]:  # fmt: skip
+def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float] | None = None,
+          step: Step | None = None) -> tuple[dict[str, OutputError], dict[str, Any]]:  # fmt: skip
     """The sound bound of every output (see the module's description) and what it rests on.
 
     The envelope is cut into a grid (the axes that lower the bounds most cut most), then the boxes
     whose bound is within :data:`REFINE` of an output's largest are halved, round after round, until
-    ``boxes`` boxes have been evaluated or the largest bounds stop falling. Each output's bound is its
-    largest over the final boxes, which cover the envelope.
+    ``boxes`` boxes have been evaluated or the largest bounds stop falling. On each final box (they
+    cover the envelope) the round-off, |C - graph with its literals' doubles exact|, and the
+    representation term, |that graph - the proven law| (:func:`representation`), are added; each
+    output's bound is the largest sum, a bound of |C - proven law|.
+
+    ``step`` is the step the C is generated from (default: the design's own); the law is the design's.
 
     Raises
     ------
     AccuracyError
-        When the literals do not match the exact law, or a bound is not finite.
+        When a bound is not finite.
     """
     t0 = time.perf_counter()
-    step = build_step(d.design)
+    step = step if step is not None else build_step(d.design)
     program = Program.of(step.function)
     law = exact_step(d.design, step)
     model = model_of(real, ulps)
-    const_err, table, exact_consts = constants(program, real)
-    ident = identity(program, law, exact_consts)
-    if not ident["ok"]:
-        raise AccuracyError(f"{d.spec.name}: the step's literals, read as exact numbers, differ from the law by "
-                            f"{ident['worst_relative']:.3g} (relative): the step does not compute the law")  # fmt: skip
+    const_err, table, exact_consts, reading = constants(program, real, law_numbers(law))
+    ident = identity(program, law, exact_consts, clamped=step.clamped)
     lo_hi, names = _ranges(step, env, real)
     sens = _sensitivity(program, step, lo_hi, model, const_err, real)
     pieces = _pieces(sens, max(1, boxes // 4))
@@ -378,18 +520,22 @@ def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float
         if fell < 1e-3 and rounds > 3:
             break
     dominant = _dominant(program, prop, {n: i for i, n in enumerate(step.function.name_out())}, step)
+    rep, rep_info = representation(program, step, law, ident, reading, lo, hi)
     outputs = {}
     for k, v in per.items():
-        b = _up(float(np.max(v)))
+        b = _up(float(np.max(v + rep[k])))
+        r, p = _up(float(np.max(v))), _up(float(np.max(rep[k])))
         if k.startswith("u_dac"):
             b = float(math.ceil(b)) if b > 0 else 0.0
         if not math.isfinite(b):
-            raise AccuracyError(f"{d.spec.name} ({real}): the round-off of {k} is not bounded over the envelope")
-        outputs[k] = OutputError(b, _unit(k), dominant=dominant.get(_source(k, step), ()))
+            what = "round-off" if not math.isfinite(r) else "representation of the law's numbers"
+            raise AccuracyError(f"{d.spec.name} ({real}): the {what} of {k} is not bounded over the envelope")
+        outputs[k] = OutputError(b, _unit(k), dominant=dominant.get(_source(k, step), ()), roundoff=r,
+                                 representation=p)  # fmt: skip
     info = {"boxes": int(lo.shape[1]), "evaluated": int(evaluated), "rounds": rounds,
             "pieces": dict(zip(names, pieces, strict=True)), "constants": table, "identity": ident,
-            "libm_arguments": arguments, "gappa": cross_check(program, step, lo_hi, model, real),
-            "seconds": time.perf_counter() - t0}  # fmt: skip
+            "representation": rep_info, "libm_arguments": arguments,
+            "gappa": cross_check(program, step, lo_hi, model, real), "seconds": time.perf_counter() - t0}  # fmt: skip
     return outputs, info
 
 
@@ -627,11 +773,15 @@ def errors_at(step: Step, law: ExactStep, records: np.ndarray, results: np.ndarr
 
 
 def measure(d: Any, real: str, env: Any, points: int = POINTS, loop_points: int = LOOP_POINTS,
-            seed: int = 0) -> tuple[dict[str, float], dict[str, int], float]:  # fmt: skip
-    """The largest |C - exact law| of each output at ``points`` envelope points and ``loop_points`` loop steps."""
+            seed: int = 0, step: Step | None = None) -> tuple[dict[str, float], dict[str, int], float]:  # fmt: skip
+    """The largest |C - exact law| of each output at ``points`` envelope points and ``loop_points`` loop steps.
+
+    ``step``: the step whose C is measured (default the design's own), against the design's law.
+    """
     t0 = time.perf_counter()
-    step = build_step(d.design)
-    law = exact_step(d.design, step)
+    own = build_step(d.design)
+    law = exact_step(d.design, own)
+    step = step if step is not None else own
     f = _exact_law(law, step)
     worst: dict[str, float] = {}
     counts = {"envelope": 0, "loop": 0}
@@ -655,15 +805,19 @@ def measure(d: Any, real: str, env: Any, points: int = POINTS, loop_points: int 
 
 
 def roundoff(d: Any, real: str, env: Any, boxes: int = BOXES, points: int = POINTS,
-             loop_points: int = LOOP_POINTS, ulps: dict[str, float] | None = None) -> Roundoff:  # fmt: skip
-    """The bound of every output beside its measured maximum (``points = loop_points = 0``: the bound only)."""
-    outputs, info = bound(d, real, env, boxes, ulps)
+             loop_points: int = LOOP_POINTS, ulps: dict[str, float] | None = None,
+             step: Step | None = None) -> Roundoff:  # fmt: skip
+    """The bound of every output beside its measured maximum (``points = loop_points = 0``: the bound only).
+
+    ``step``: the step the C is generated from (default the design's; the loop is measured for that one only).
+    """
+    outputs, info = bound(d, real, env, boxes, ulps, step)
     seconds = {"bound": info["seconds"]}
     counts = {"envelope": 0, "loop": 0}
     if points or loop_points:
-        worst, counts, secs = measure(d, real, env, points, loop_points)
+        worst, counts, secs = measure(d, real, env, points, 0 if step is not None else loop_points, step=step)
         seconds["measure"] = secs
-        outputs = {k: OutputError(o.bound, o.unit, worst.get(k), o.dominant) for k, o in outputs.items()}
+        outputs = {k: replace(o, measured=worst.get(k)) for k, o in outputs.items()}
     return Roundoff(d.spec.name, real, outputs, info["boxes"], tuple(info["constants"]), info["identity"],
                     seconds, counts, ASSUMPTIONS, dict(LIBM_ULPS if ulps is None else ulps),
                     info["libm_arguments"], info["gappa"])  # fmt: skip

@@ -48,6 +48,7 @@ from ..codegen import (
     cache_root,
     exact_step,
     law_files,
+    law_numbers,
     literal_value,
     render,
 )
@@ -156,8 +157,8 @@ def spell(c: sp.Expr) -> str:
     return f"({num}*{pis})" if power > 0 else f"({num}/({pis}))"
 
 
-def literal_table(step: Step, real: str) -> dict[str, sp.Expr]:
-    """Each literal of the law's C (its text) -> the exact number it stands for.
+def literal_table(step: Step, real: str, numbers: frozenset = frozenset()) -> dict[str, sp.Expr]:
+    """Each literal of the law's C (its text) -> the exact number it stands for (a number of the law's first).
 
     The literals come from the step Function's constants (double: CasADi's 17 digits; float: that
     double rounded to float); literals the C adds (the sign helper's 0 and 1) are their own value.
@@ -168,7 +169,7 @@ def literal_table(step: Step, real: str) -> dict[str, sp.Expr]:
         if f.instruction_id(k) != ca.OP_CONST:
             continue
         v = abs(float(f.instruction_constant(k)))  # the C writes a negative literal as - and the number
-        exact = literal_value(v)
+        exact = literal_value(v, numbers)
         for text in filter(None, _texts(v, real)):
             if text in table and table[text] != exact:
                 raise WPError(f"the literal {text} stands for both {table[text]} and {exact}")
@@ -475,7 +476,7 @@ def prove_law(d: Any, real: str, folder: str | Path, law_c: str | None = None, g
     spec = d.spec
     gen = law_files(step.function, spec, real)
     text = gen.code if law_c is None else law_c
-    wp_c, literals = wp_copy(text, literal_table(step, real))
+    wp_c, literals = wp_copy(text, literal_table(step, real, law_numbers(law)))
     p = step.prefix
     f = step.function
     (folder / f"{p}_law.c").write_text(wp_c, encoding="utf-8")

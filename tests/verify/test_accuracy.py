@@ -71,16 +71,117 @@ def test_the_loop_keeps_the_compensations_the_bound_assumes(designs):
         assert np.any(comp != 0.0)  # the compensation is in use (the check is not vacuous)
 
 
-def test_a_literal_read_as_the_wrong_number_is_refused(designs, monkeypatch):
+def test_a_literal_read_as_the_wrong_number_is_charged_to_the_representation_not_refused(designs, monkeypatch):
     d, env = designs["pendulum"]
     true = accuracy.literal_value
 
-    def off(value):  # 40 (the filter's lambda) read as 40.4: the law is no longer the step's
-        return true(value) * (sympy.Rational(101, 100) if value == 40.0 else 1)
+    def off(value, numbers=()):  # 40 (the filter's lambda) read as 40.4: the graph so read is no longer the law
+        return true(value, numbers) * (sympy.Rational(101, 100) if value == 40.0 else 1)
 
     monkeypatch.setattr(accuracy, "literal_value", off)
-    with pytest.raises(accuracy.AccuracyError, match="does not compute the law"):
-        accuracy.bound(d, "double", env, boxes=16)
+    outputs, info = accuracy.bound(d, "double", env, boxes=16)
+    assert info["identity"]["differ"] and info["representation"]["residual"]
+    monkeypatch.undo()
+    right, _ = accuracy.bound(d, "double", env, boxes=16)
+    for key, o in outputs.items():  # the wrong reading costs (both ways: 0.4 out, then back), never unsound
+        assert o.bound >= right[key].bound, key
+    worst, _, _ = accuracy.measure(d, "double", env, points=2_000, loop_points=0)
+    assert all(worst[k] <= o.bound for k, o in outputs.items())
+
+
+# ------------------------------------------------------------------------------------------- the representation
+# attitude_ratefree's law holds float-derived numbers (q_d's cosines over the counts per unit) that CasADi folds
+# into literals with no short spelling: the bound is against the graph with the C's literals exact, plus the
+# representation term (the literals' distances to the law's numbers, read from the law itself)
+
+
+def _attitude(kp_factor: float = 1.0):
+    import dataclasses
+
+    s = aof.load_spec("attitude_ratefree")
+    return aof.derive(dataclasses.replace(s, design={**s.design, "kp": s.design["kp"] * kp_factor}))
+
+
+@pytest.fixture(scope="module")
+def attitude():
+    d = _attitude()
+    return d, prove_c.envelope(d)
+
+
+def _graph_against_law(program, law, ranges, n: int, seed: int = 11) -> np.ndarray:
+    """|graph with its literals' doubles exact - law| of each command (Arb, 160 bits) at random points of the box."""
+    import flint
+
+    from adaptive_of.proof import compile_sympy, walk
+
+    f = compile_sympy(law.inputs, list(law.outputs["u_sat"]))
+    rng = np.random.default_rng(seed)
+    ny = program.input_sizes[0]
+    out = np.zeros(len(law.outputs["u_sat"]))
+    for _ in range(n):
+        args = [flint.arb(float(rng.uniform(a, b))) for a, b in ranges]
+        got = walk(program, [args[:ny], args[ny:]], {})  # every literal its double, exactly
+        for i, (g, w) in enumerate(zip(got[1], f(*args), strict=True)):
+            out[i] = max(out[i], float(abs(g - w).upper()))
+    return out
+
+
+@pytest.mark.parametrize("real", ["double", "float"])
+def test_attitude_ratefree_gets_a_sound_tight_bound_with_its_representation_term(attitude, real):
+    from adaptive_of.proof import Program
+
+    d, env = attitude
+    r = accuracy.roundoff(d, real, env, boxes=256, points=10_000, loop_points=2_000)
+    assert not r.identity["differ"]  # read as the law's own numbers (law_numbers), the literals give the law
+    for key, o in r.outputs.items():
+        assert o.measured <= o.bound, (key, o)
+        assert o.representation > 0.0, key
+        if not key.startswith("u_dac"):  # the DAC's code difference is the sum rounded up to whole codes
+            assert o.bound <= o.roundoff + o.representation, (key, o)
+    for i in range(3):
+        u = r.outputs[f"u[{i + 1}]"]
+        assert 0.0 < u.measured and u.bound <= 100.0 * u.measured, (u.measured, u.bound)
+    if real == "double":  # the term against an independent computation: the graph walked in Arb against the law
+        step = build_step(d.design)
+        program = Program.of(step.function)
+        ranges, _ = accuracy._ranges(step, env, real)
+        seen = _graph_against_law(program, accuracy.exact_step(d.design, step), ranges, 300)
+        for i in range(3):
+            p = r.outputs[f"u[{i + 1}]"].representation
+            assert 0.0 < seen[i] <= p <= 100.0 * seen[i], (i, seen[i], p)
+
+
+def test_a_c_with_a_perturbed_coefficient_is_bounded_and_its_representation_is_the_perturbation(attitude):
+    # the C built with kp 1e-6 larger than the law's: |C - law| is then mostly the perturbation, and the
+    # bound must still hold it; the term is checked against the two laws' difference, from SymPy (exact_step
+    # of both designs, not the C's literals), at the vertices of the position box (it is linear in y)
+    import itertools
+
+    import flint
+
+    from adaptive_of.proof import compile_sympy
+
+    d, env = attitude
+    d2 = _attitude(1.0 + 1e-6)
+    step, step2 = build_step(d.design), build_step(d2.design)
+    r = accuracy.roundoff(d, "double", env, boxes=128, points=10_000, step=step2)
+    assert r.points["loop"] == 0  # the loop is the design's own: only the perturbed step is measured
+    assert r.identity["differ"] == ["u[0]", "u[1]", "u[2]", "u_sat[0]", "u_sat[1]", "u_sat[2]"]  # kp is in u alone
+    for key, o in r.outputs.items():
+        assert o.measured <= o.bound, (key, o.measured, o.bound)
+    law, law2 = accuracy.exact_step(d.design, step), accuracy.exact_step(d2.design, step2)
+    f = compile_sympy(law.inputs, [a - b for a, b in zip(law2.outputs["u"], law.outputs["u"], strict=True)])
+    ranges, _ = accuracy._ranges(step, env, "double")
+    mid = [flint.arb(0.5 * (a + b)) for a, b in ranges[step.ny :]]
+    exact = np.zeros(3)
+    for corner in itertools.product(*ranges[: step.ny]):
+        vals = f(*[flint.arb(float(c)) for c in corner], *mid)
+        exact = np.maximum(exact, [float(abs(v).mid()) for v in vals])
+    for i in range(3):
+        o = r.outputs[f"u[{i + 1}]"]
+        assert exact[i] > 1e3 * r.outputs["u[1]"].roundoff  # the perturbation dominates the round-off
+        assert exact[i] <= o.representation <= 1.01 * exact[i], (i, exact[i], o.representation)
+        assert 0.5 * exact[i] <= o.measured <= o.bound, (i, exact[i], o.measured)
 
 
 def test_the_certificate_with_the_float_round_off_keeps_its_period_and_box_and_its_bounds_hold_the_float_loop(
