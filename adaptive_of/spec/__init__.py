@@ -18,6 +18,8 @@ into a module from outside):
 - ``one_position``: [unknowns], [design] and [initial] of a plant with one position and len(names) estimates.
 - ``positive``: function of tables
 - ``projection``: Optional ``projection = [[lo, hi], ...]``: a box per estimate, beyond the report.
+- ``PrecisionError``: A step asked in a precision the design's [target] does not declare (exit 1: the design refuses
+  it).
 - ``read_spec``: Validate the tables of a spec into a Spec; the class's own tables are read by ``read_class(name)``.
 - ``REQUIREMENT_KEYS``: The keys of [requirements], each in the spec's own units.
 - ``resolve_path``: The spec file for a built-in design name or a path to a TOML file.
@@ -41,6 +43,7 @@ _LAZY = {
     "AutoValue": "model",
     "DESIGNS_DIR": "reader",
     "NOMINAL": "tables",
+    "PrecisionError": "model",
     "REQUIREMENT_KEYS": "model",
     "ClassTables": "model",
     "Spec": "model",
@@ -76,6 +79,7 @@ __all__ = [
     "AutoValue",
     "DESIGNS_DIR",
     "NOMINAL",
+    "PrecisionError",
     "REQUIREMENT_KEYS",
     "ClassTables",
     "Spec",

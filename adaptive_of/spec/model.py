@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from datetime import date, datetime, time
 from typing import Any, TypeAlias, Union
 
-from ..core import SpecError
+from ..core import AdaptiveOfError, SpecError
 
 #: A value of a parsed TOML file (``tomllib``): what the spec reader takes, the one boundary where tables come in
 #: as mappings.
@@ -111,6 +111,15 @@ U_UNIT_UNNAMED = "unit of u"
 REALS = ("double", "float", "q31")
 
 
+class PrecisionError(AdaptiveOfError):
+    """A step asked in a precision the design's [target] does not declare (exit 1: the design refuses it)."""
+
+    def __init__(self, real: str, precisions: tuple[str, ...], name: str):
+        self.real, self.precisions, self.name = real, precisions, name
+        super().__init__(f"{name}: [target] precisions = [{', '.join(precisions)}] does not include {real!r}: "
+                         f"the design does not support the {real} step")  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Target:
     """The embedded target: loop rate, encoder, actuator limit and DAC, in the plant's own units.
@@ -124,7 +133,10 @@ class Target:
     actuator's range (None: ``-u_max``, a symmetric actuator; ``0`` for a thrust or a V^2 that cannot be
     negative), reached at DAC code :attr:`dac_min`; the DAC keeps the rule code * u_per_dac_count = u.
     ``real`` is the controller the target runs, in the loops and on the microcontroller: ``double``
-    (default), ``float``, or ``q31`` (the fixed-point step: integers only).
+    (default), ``float``, or ``q31`` (the fixed-point step: integers only). ``precisions`` are the
+    steps the design supports (default all of :data:`REALS`); one it leaves out (``q31`` for a law
+    whose function arguments grow without bound, which no fixed-point table covers) is refused by
+    name wherever it is asked for (:meth:`require`).
     """
 
     rate_hz: float
@@ -136,6 +148,12 @@ class Target:
     u_unit: str = "counts"
     u_min: float | None = None
     real: str = "double"
+    precisions: tuple[str, ...] = REALS
+
+    def require(self, real: str, name: str) -> None:
+        """Refuse a precision the spec's [target] does not declare (:class:`PrecisionError`, one line)."""
+        if real not in self.precisions:
+            raise PrecisionError(real, self.precisions, name)
 
     @property
     def u_low(self) -> float:

@@ -194,11 +194,29 @@ def _target(t: Table | None) -> Target | None:
     real = t.string("real", required=False) or "double"
     if real not in REALS:
         raise t.err("real", f"expected one of {', '.join(REALS)}, got {real!r}")
+    precisions = _precisions(t, real)
     t.done()
-    target = Target(rate, cpr, u_max, unit, cpu, dac, u_unit, u_min, real)
+    target = Target(rate, cpr, u_max, unit, cpu, dac, u_unit, u_min, real, precisions)
     if not target.symmetric and target.dac_min * target.u_per_dac_count > u_max:
         raise t.err("u_min", f"{u_min!r} leaves no DAC code below u_max = {u_max!r}")
     return target
+
+
+def _precisions(t: Table, real: str) -> tuple[str, ...]:
+    """``precisions = ["double", "float"]``: the steps the design supports (default all), its ``real`` among them."""
+    value = t.raw("precisions", required=False)
+    if value is None:
+        return REALS
+    if not isinstance(value, list) or not value or not all(isinstance(v, str) for v in value):
+        raise t.err("precisions", f"expected a non-empty list of strings from {', '.join(REALS)}, got {value!r}")
+    for v in value:
+        if v not in REALS:
+            raise t.err("precisions", f"expected each of {', '.join(REALS)}, got {v!r}")
+    if len(set(value)) != len(value):
+        raise t.err("precisions", f"lists a precision twice: {value!r}")
+    if real not in value:
+        raise t.err("precisions", f"{value!r} leaves out the target's own real = {real!r}")
+    return tuple(r for r in REALS if r in value)
 
 
 def _u_range(t: Table) -> tuple[float | None, float]:

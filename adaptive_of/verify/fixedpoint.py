@@ -55,6 +55,8 @@ def fixed_step(d: Derivation | Spec | str | Path, real: str = "q31") -> FixedSte
         raise SpecError(f"a fixed-point real is one of {', '.join(WORDS)}, got {real!r}")
     d = _derivation(d)
     spec = d.spec
+    if spec.target is not None:
+        spec.target.require(real, spec.name)
     key = (spec.sha256, spec.source, repr(spec), real)
     if key not in _PLANS:
         _PLANS[key] = plan(build_step(d.design), ranges(d), real)

@@ -74,6 +74,8 @@ def generate_c(
     from ..pipeline import generate_c as generate
 
     d = _derived(d)
+    if real is not None and d.spec.target is not None:
+        d.spec.target.require(real, d.spec.name)
     return generate(d, real, unproven, plant, fixed=_fixed_for(d, real))
 
 

@@ -705,6 +705,7 @@ def prove_c(
         raise SpecError("roundoff is for the float and double step; q31 reports its error bounds already")
     exe = frama_c()  # before any derive: a missing analyser is said at once
     d = _derivation(d)
+    d.spec.target.require(real, d.spec.name)  # _derivation refuses a spec without [target]
     require_proof(d, "prove the C of")
     version = analyzer_version()
     step = build_step(d.design)

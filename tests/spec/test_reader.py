@@ -10,6 +10,7 @@ import pytest
 from adaptive_of.core.errors import SpecError
 from adaptive_of.pipeline.loading import load_spec, parse_spec
 from adaptive_of.pipeline.steps import simulate
+from adaptive_of.spec import PrecisionError
 from adaptive_of.spec.reader import DESIGNS_DIR, builtin_names
 
 from ..conftest import ALL_BUILTINS, BUILTINS, EXIT_1_BUILTINS, spec_text
@@ -241,3 +242,32 @@ def test_u_min_and_u_range_give_a_one_sided_actuator_and_are_checked():
     assert "target.u_min" in bad("mass_spring_damper", "u_max = 50.0", "u_min = 50.0\nu_max = 50.0")
     assert "target.u_max" in bad("mass_spring_damper", "u_max = 50.0", "u_range = [0.0, 50.0]\nu_max = 50.0")
     assert "target.u_range" in bad("mass_spring_damper", "u_max = 50.0", "u_range = [5.0]")
+
+
+# [target] precisions: the steps a design supports, declared and checked ------------------------------------
+
+
+def test_a_target_supports_every_precision_unless_it_declares_which():
+    assert load_spec("pendulum").target.precisions == ("double", "float", "q31")
+    assert load_spec("scalar_tracking").target.precisions == ("double", "float")
+    spec = parse_spec(spec_text("pendulum", {"[target]": '[target]\nprecisions = ["float", "double"]'}), "ok.toml")
+    assert spec.target.precisions == ("double", "float")  # in the tool's order
+    spec.target.require("float", "p")  # declared: no refusal
+    with pytest.raises(PrecisionError, match=r"^p: \[target\] precisions = \[double, float\] does not include 'q31'"):
+        spec.target.require("q31", "p")
+
+
+@pytest.mark.parametrize(
+    "value, fragment",
+    [
+        ('"double"', "target.precisions: expected a non-empty list of strings"),
+        ("[]", "target.precisions: expected a non-empty list of strings"),
+        ('["double", 3]', "target.precisions: expected a non-empty list of strings"),
+        ('["double", "q15"]', "target.precisions: expected each of double, float, q31, got 'q15'"),
+        ('["double", "double"]', "target.precisions: lists a precision twice"),
+        ('["float"]', "target.precisions: ['float'] leaves out the target's own real = 'double'"),
+    ],
+)
+def test_a_bad_precisions_list_is_refused_naming_it(value, fragment):
+    message = bad("pendulum", "[target]", f"[target]\nprecisions = {value}")
+    assert message.startswith("bad.toml") and fragment in message and "\n" not in message

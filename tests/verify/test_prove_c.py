@@ -272,6 +272,17 @@ def test_a_missing_analyser_is_one_line_and_exit_4(monkeypatch, capsys):
     assert "frama-c-base" in err and len(err.strip().splitlines()) == 1
 
 
+@needs_frama_c
+def test_a_precision_the_target_does_not_declare_is_refused_in_one_line_with_exit_1(capsys):
+    # scalar_tracking declares precisions = ["double", "float"] (its sin of the time has no q31 table)
+    assert main(["prove-c", "scalar_tracking", "--real", "q31"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err
+    assert "scalar_tracking: [target] precisions = [double, float] does not include 'q31'" in err
+    assert main(["codegen", "scalar_tracking", "--real", "q31", "--out", "unused"]) == 1  # before any file
+    assert "does not include 'q31'" in capsys.readouterr().err
+
+
 def test_a_spec_without_target_exits_2(capsys):
     assert main(["prove-c", "scalar_stabilization"]) == 2
     assert "target" in capsys.readouterr().err
