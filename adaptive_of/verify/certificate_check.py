@@ -158,8 +158,13 @@ def _starts(dp: DesignProof, pr: BoxProof, count: int, seed: int) -> np.ndarray:
     return np.array(out)
 
 
-def program(dp: DesignProof, pr: BoxProof) -> tuple[Any, tuple[str, ...]]:
-    """The boxcheck executable of the design's loop at the proof's period, with the set's monitor (built once)."""
+def program(dp: DesignProof, pr: BoxProof, real: str = "double") -> tuple[Any, tuple[str, ...]]:
+    """The boxcheck executable of the design's loop at the proof's period, with the set's monitor (built once).
+
+    ``real``: the step's precision (``double`` or ``float``: the float C loop, for a proof with its round-off).
+    """
+    if real not in ("double", "float"):
+        raise AdaptiveOfError(f"the box check runs the double or the float step, not {real!r}")
     d = dp.lm.d
     spec = d.spec
     rate = 1.0 / pr.T
@@ -167,7 +172,7 @@ def program(dp: DesignProof, pr: BoxProof) -> tuple[Any, tuple[str, ...]]:
         spec.target, rate_hz=rate)))  # fmt: skip
     step = build_step(design)
     model = plants.get(spec.plant_class).model(design.spec)
-    gen = generate(step, design.spec, "double", model)
+    gen = generate(step, design.spec, real, model)
     p = step.prefix
     fun, labels = monitor_function(dp, pr, f"{p}_monitor")
     n_set = len(labels) - step.ny
@@ -182,13 +187,13 @@ def program(dp: DesignProof, pr: BoxProof) -> tuple[Any, tuple[str, ...]]:
 
 
 def run_from_box(dp: DesignProof, pr: BoxProof | None = None, count: int = 50, t_end: float = 600.0,
-                 tail: float = 60.0, seed: int = 0) -> BoxRuns:  # fmt: skip
-    """``count`` runs of the quantised C loop at the proof's period from random states inside its set, ``t_end``
-    seconds each, in one process; every sample measured against the set."""
+                 tail: float = 60.0, seed: int = 0, real: str = "double") -> BoxRuns:  # fmt: skip
+    """``count`` runs of the quantised C loop (``real``: its step's precision) at the proof's period from random
+    states inside its set, ``t_end`` seconds each, in one process; every sample measured against the set."""
     pr = pr or dp.at_spec
     if not pr.proven:
         raise AdaptiveOfError(f"the proof at {pr.T:g} s did not succeed ({pr.why}); no set to check")
-    exe, labels = program(dp, pr)
+    exe, labels = program(dp, pr, real)
     starts = _starts(dp, pr, count, seed)
     res = subprocess.run([str(exe), "--t-end", repr(float(t_end)), "--tail", repr(float(tail))],
                          input=starts.astype(np.float64).tobytes(), capture_output=True)  # fmt: skip

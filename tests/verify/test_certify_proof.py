@@ -204,6 +204,30 @@ def test_step_errors_widen_the_proven_box(certs):
     assert wide.proof["inputs"]["step_errors"]["e_cmd[0]"] == [-1.0, 1.0]
 
 
+def test_the_float_round_off_is_proven_in_and_the_float_c_loop_stays_in_that_box(certs):
+    """certify --real float: the float step's round-off bound enters the proof as a bounded error of the command and
+    the next states; the box is the same or slightly wider, and the float C loop itself (its own step, not the
+    double's) from random states of that box stays in it at every sample."""
+    from adaptive_of.verify import accuracy, envelope
+
+    d = aof.derive("pendulum")
+    errors = accuracy.roundoff(d, "float", envelope(d), boxes=256, points=0, loop_points=0).step_errors()
+    assert 0.0 < errors.command[0] < 0.01  # measured 7.4e-4 DAC codes at 2048 boxes
+    cert = certify(d, run_check=False, search=False, step_errors=errors)
+    assert cert.proof["proven"] and cert.proof["inputs"]["step_errors"]["e_cmd[0]"] == [-errors.command[0],
+                                                                                         errors.command[0]]  # fmt: skip
+    lo, hi = cert.proof["box_counts"]["pos_1"]
+    base = certs("pendulum").proof["box_counts"]["pos_1"]
+    assert lo <= base[0] and base[1] <= hi and hi - lo <= 1.05 * (base[1] - base[0]), (base, (lo, hi))
+    dp = cert.proven_sets
+    box = run_from_box(dp, dp.at_spec, count=10, t_end=60.0, real="float")
+    assert not np.any(box.stopped) and np.all(box.samples == round(60.0 / dp.at_spec.T) + 1)
+    assert not box.left, dict(zip(box.names, np.max(box.worst[:, : box.n_set], axis=0), strict=False))
+    # the float loop is not the double one: the same starts in double give other worst values
+    double = run_from_box(dp, dp.at_spec, count=10, t_end=60.0)
+    assert not np.array_equal(box.worst, double.worst)
+
+
 def test_the_box_check_sees_a_run_that_leaves_the_set(certs):
     """The check against the loop can fail: the same C loop, from states of the proven set shrunk to 0.3 of its
     radii, leaves that smaller set in every run, and the harness reports the sample at which it does."""

@@ -60,6 +60,12 @@ $(BUILD)/$(DESIGN)_boxcheck: $(BOXCHECK) $(LOOP_IO) $(wildcard $(DOUBLE_DIR)/* $
 	  $(DOUBLE_DIR)/$(DESIGN).c $(DOUBLE_DIR)/$(DESIGN)_law.c $(DOUBLE_DIR)/sim/$(DESIGN)_plant.c \
 	  $(DOUBLE_DIR)/sim/$(DESIGN)_monitor.c $(LDLIBS)
 
+# ... around the float step (the monitor stays double): the check of a proof that took the float round-off in
+$(BUILD)/$(DESIGN)_boxcheck_float: $(BOXCHECK) $(LOOP_IO) $(wildcard $(FLOAT_DIR)/* $(FLOAT_DIR)/sim/*) | $(BUILD)
+	$(CC) $(STRICT) -Wdouble-promotion $(CFLAGS) -I$(FLOAT_DIR) -I$(FLOAT_DIR)/sim -o $@ $(BOXCHECK) \
+	  $(FLOAT_DIR)/$(DESIGN).c $(FLOAT_DIR)/$(DESIGN)_law.c $(FLOAT_DIR)/sim/$(DESIGN)_plant.c \
+	  $(FLOAT_DIR)/sim/$(DESIGN)_monitor.c $(LDLIBS)
+
 clean:
 	rm -rf $(BUILD)
 

@@ -7,7 +7,7 @@
  * reference it gives AOF_NM numbers, the first AOF_NM_SET of them each below 1 inside the set (the rest: measures of
  * the run, such as the position error in counts).
  *
- * A floating-point (double) step only: the states are written as numbers. Input (stdin), per run: NY + NV doubles
+ * A floating-point step (double or float) only: the states are written as numbers. Input (stdin), per run: NY + NV doubles
  * (the plant's state), AOF_NX doubles (the controller's states). Output
  * (stdout), per run, native doubles: the samples run, the first sample outside the set (-1: none), whether the
  * plant left the finite range, then per monitor output its largest value over the run, then its largest value
@@ -75,7 +75,7 @@ int main(int argc, char **argv) {
     aof_init(&ctl);
     for (i = 0; i < AOF_NX; ++i) ctl.xc[i] = (aof_real)xc0[i];
     for (i = 0; i < NY; ++i) ctl.position[i] = (int64_t)floor(x[i] * AOF_COUNTS_PER_UNIT);
-    for (i = 0; i < AOF_NM; ++i) worst[i] = late[i] = -INFINITY;
+    for (i = 0; i < AOF_NM; ++i) worst[i] = late[i] = -HUGE_VAL;
     for (k = 0; k <= n_samples; ++k) {
       int64_t counts[NY];
       int32_t raw[NY];
@@ -85,8 +85,8 @@ int main(int argc, char **argv) {
       /* the state at the sample, before the step: the proof's state */
       monitor(x, &ctl, out);
       for (j = 0; j < AOF_NM; ++j) {
-        if (!(out[j] <= worst[j])) worst[j] = out[j] == out[j] ? out[j] : INFINITY;
-        if (k >= tail_from && !(out[j] <= late[j])) late[j] = out[j] == out[j] ? out[j] : INFINITY;
+        if (!(out[j] <= worst[j])) worst[j] = out[j] == out[j] ? out[j] : HUGE_VAL;
+        if (k >= tail_from && !(out[j] <= late[j])) late[j] = out[j] == out[j] ? out[j] : HUGE_VAL;
         if (first_out < 0 && j < AOF_NM_SET && !(out[j] < 1.0)) first_out = k;
       }
       for (i = 0; i < NY; ++i) raw[i] = read_encoder(x[i], 0, &counts[i], 0xFFFFFFFFu, 0);
