@@ -19,7 +19,7 @@ The bound (:func:`bound`) has two terms. The round-off: :func:`adaptive_of.proof
 on the law's program over the envelope split into sub-boxes, against the same program with each
 literal read as its double exactly (what the C computes in real arithmetic), with the inputs'
 errors (the conversion of y, the compensation), followed by the update's few operations bounded
-by hand below. The representation of the law's numbers (:func:`representation`): that program's
+by hand below. The representation of the law's numbers (:func:`_representation`): that program's
 distance to the proven law, from each literal's distance to the number it stands for
 (:func:`~adaptive_of.codegen.exact_step.literal_value`) and, where no reading of the literals
 gives the law (a float-derived number of the law CasADi folded, a coefficient that is not the
@@ -198,20 +198,19 @@ def c_value(value: float, real: str) -> float:
 
 
 def constants(program: Program, real: str, numbers: frozenset = frozenset()
-              ) -> tuple[dict[int, float], list[dict[str, Any]], dict[int, Any], dict[int, float]]:  # fmt: skip
-    """Per literal (by instruction index): the round-off's error, a table row, the law's number, its distance.
+              ) -> tuple[dict[int, float], list[dict[str, Any]], dict[int, Any]]:  # fmt: skip
+    """Per literal (by instruction index): the round-off's error, a table row, and the law's number as an arb.
 
     The round-off is bounded against the step's graph with each literal read as its double, exactly:
     the first map is the distance from the literal the C holds (in float, the double rounded to
     float) to that double (0 in double). The law's number is what the literal stands for
-    (:func:`~adaptive_of.codegen.exact_step.literal_value`, a number of the law's own ``numbers`` first; an arb);
-    the last map is the double's
-    distance to it, which the representation term carries (:func:`representation`).
+    (:func:`~adaptive_of.codegen.exact_step.literal_value`, a number of the law's own ``numbers``
+    first); the double's distance to it (the row's ``representation``, :func:`_reading_errors`) is
+    what the representation term carries (:func:`_representation`).
     """
     import flint
 
     errors: dict[int, float] = {}
-    reading: dict[int, float] = {}
     table: dict[float, dict[str, Any]] = {}
     exact: dict[int, Any] = {}
     old = flint.ctx.prec
@@ -225,12 +224,24 @@ def constants(program: Program, real: str, numbers: frozenset = frozenset()
             ball = to_arb(c)
             exact[ins.index] = ball
             errors[ins.index] = _upper(abs(flint.arb(c_value(k, real)) - flint.arb(k)))
-            reading[ins.index] = _upper(abs(flint.arb(k) - ball))
-            table.setdefault(k, {"literal": repr(c_value(k, real)), "exact": sp.sstr(c),
-                                 "error": errors[ins.index], "representation": reading[ins.index]})  # fmt: skip
+            table.setdefault(k, {"literal": repr(c_value(k, real)), "exact": sp.sstr(c), "error": errors[ins.index],
+                                 "representation": _upper(abs(flint.arb(k) - ball))})  # fmt: skip
     finally:
         flint.ctx.prec = old
-    return errors, list(table.values()), exact, reading
+    return errors, list(table.values()), exact
+
+
+def _reading_errors(program: Program, exact: dict[int, Any]) -> dict[int, float]:
+    """Per literal: the distance from its double, read exactly, to the law's number it stands for (``exact``)."""
+    import flint
+
+    old = flint.ctx.prec
+    flint.ctx.prec = 200
+    try:
+        return {i.index: _upper(abs(flint.arb(i.const) - exact[i.index])) for i in program.instructions
+                if i.name == "const"}  # fmt: skip
+    finally:
+        flint.ctx.prec = old
 
 
 def _upper(d: Any) -> float:
@@ -293,8 +304,8 @@ class _Exact:
         return np.zeros_like(value.magnitude)
 
 
-def representation(program: Program, step: Step, law: ExactStep, ident: dict[str, Any], reading: dict[int, float],
-                   lo: np.ndarray, hi: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, Any]]:  # fmt: skip
+def _representation(program: Program, step: Step, law: ExactStep, ident: dict[str, Any], reading: dict[int, float],
+                    lo: np.ndarray, hi: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, Any]]:  # fmt: skip
     """The representation term: |graph with the C's literals exact - the proven law| on each box, per output.
 
     In two parts, both sound over the boxes. (1) Each literal's distance to the number of the law it
@@ -466,7 +477,7 @@ def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float
     whose bound is within :data:`REFINE` of an output's largest are halved, round after round, until
     ``boxes`` boxes have been evaluated or the largest bounds stop falling. On each final box (they
     cover the envelope) the round-off, |C - graph with its literals' doubles exact|, and the
-    representation term, |that graph - the proven law| (:func:`representation`), are added; each
+    representation term, |that graph - the proven law| (:func:`_representation`), are added; each
     output's bound is the largest sum, a bound of |C - proven law|.
 
     ``step`` is the step the C is generated from (default: the design's own); the law is the design's.
@@ -481,7 +492,8 @@ def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float
     program = Program.of(step.function)
     law = exact_step(d.design, step)
     model = model_of(real, ulps)
-    const_err, table, exact_consts, reading = constants(program, real, law_numbers(law))
+    const_err, table, exact_consts = constants(program, real, law_numbers(law))
+    reading = _reading_errors(program, exact_consts)
     ident = identity(program, law, exact_consts, clamped=step.clamped)
     lo_hi, names = _ranges(step, env, real)
     sens = _sensitivity(program, step, lo_hi, model, const_err, real)
@@ -520,7 +532,7 @@ def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float
         if fell < 1e-3 and rounds > 3:
             break
     dominant = _dominant(program, prop, {n: i for i, n in enumerate(step.function.name_out())}, step)
-    rep, rep_info = representation(program, step, law, ident, reading, lo, hi)
+    rep, rep_info = _representation(program, step, law, ident, reading, lo, hi)
     outputs = {}
     for k, v in per.items():
         b = _up(float(np.max(v + rep[k])))
