@@ -10,8 +10,12 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .core import AdaptiveOfError, DesignError, MachineError, SpecError, VerificationError, __version__, escape
+
+if TYPE_CHECKING:  # annotations only: the commands import what they run when they run
+    from .sim import RunSummary
 
 #: Seconds of the budget (at most a tenth of it) kept for the exit after a derive stopped at its limit
 #: (unwinding SymPy, the interpreter's shutdown with casadi and sympy loaded: 0.6 to 0.9 s measured),
@@ -148,30 +152,30 @@ def _fmu(args: argparse.Namespace) -> int:
     return 0
 
 
-def _print_runs(name: str, runs: list, summaries: list[dict]) -> None:
+def _print_runs(name: str, runs: list, summaries: list[RunSummary]) -> None:
     from .sim import counted
 
     for traj, s in zip(runs, summaries, strict=True):
-        held = sum(c["status"] == "holds" for c in s["claims"])
-        open_claims = sum(c["status"] == "not applicable" for c in s["claims"])
-        label = " (UNPROVEN design)" if s.get("unproven") else ""
-        met, failed, neither = counted(s["requirements"])
-        unit = s.get("units", {}).get("control", "")
+        held = sum(c.status == "holds" for c in s.claims)
+        open_claims = sum(c.status == "not applicable" for c in s.claims)
+        label = " (UNPROVEN design)" if s.unproven else ""
+        met, failed, neither = counted(s.requirements)
+        unit = s.units.control
         print(
-            f"{name} {traj.mode}{label}: {s['samples']} rows to t = {s['t_end']:g} s, peak |u| {s['peak_abs_u']:.6g}"
-            f"{' ' + unit if unit and unit != '-' else ''}, saturated {s['saturated_samples']}, requirements met "
+            f"{name} {traj.mode}{label}: {s.samples} rows to t = {s.t_end:g} s, peak |u| {s.peak_abs_u:.6g}"
+            f"{' ' + unit if unit and unit != '-' else ''}, saturated {s.saturated_samples}, requirements met "
             f"{met}/{met + failed}"
             + (f" ({neither} not applicable)" if neither else "")
-            + f", claims held {held}/{len(s['claims']) - open_claims}"
+            + f", claims held {held}/{len(s.claims) - open_claims}"
             + (f" ({open_claims} not applicable)" if open_claims else "")
         )
-        for r in s["requirements"]:
-            print(f"  requirement {r['text']}")
-        for c in s["claims"]:
-            print(f"  {c['status'].upper() if c['status'] == 'fails' else c['status']}: {c['claim']}: {c['value']}")
+        for r in s.requirements:
+            print(f"  requirement {r.text}")
+        for c in s.claims:
+            print(f"  {c.status.upper() if c.status == 'fails' else c.status}: {c.claim}: {c.value}")
 
 
-def _verdicts(runs: list, summaries: list[dict], strict: bool = False) -> int:
+def _verdicts(runs: list, summaries: list[RunSummary], strict: bool = False) -> int:
     """Exit 1 with one line naming every mode that diverged, failed a requirement or contradicted a claim
     (``strict``: also a claim not yet met)."""
     from .core import messages

@@ -477,7 +477,7 @@ def test_gamma_1e12_stops_every_built_in_in_seconds_naming_the_divergence():
         times[name] = time.monotonic() - t0
         why = verdict(traj.summary()) or ""
         if name == "attitude_ratefree":
-            assert not traj.summary()["diverged"], why
+            assert not traj.summary().diverged, why
             continue
         assert "diverged" in why and ("stiff or blowing up" in why or "beyond 1e12" in why), (name, why)
         assert times[name] < 20.0, (name, times[name])

@@ -18,6 +18,7 @@ reaching into a module from outside):
   alongside).
 - ``Controller``: The embedded step in Python, integer arithmetic included: the C wrapper's twin.
 - ``controller_files``: function of sources
+- ``OutputBounds``: One output of the fixed-point step: its proven bound per element beside the measured maximum.
 - ``error_table``: Per output, the proven ``bound`` of |fixed - exact law| over the envelope beside the ``measured``
   maximum.
 - ``exact_step``: The outputs of ``step`` (built from ``design``) as exact SymPy expressions of its inputs.
@@ -90,6 +91,7 @@ _LAZY = {
     "check_files": "misra",
     "controller_files": "sources",
     "error_table": "fixed_step",
+    "OutputBounds": "fixed_step",
     "flags": "=flags",
     "generate": "sources",
     "generate_fixed": "fixed_sources",
@@ -144,6 +146,7 @@ __all__ = [
     "check_files",
     "controller_files",
     "error_table",
+    "OutputBounds",
     "exact_step",
     "flags",
     "generate",

@@ -25,10 +25,10 @@ import itertools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
+from ..core import JSONObject, Result
 from ..proof import Box
 from . import fixed_ops
 from .fixed_eval import evaluate
@@ -145,8 +145,8 @@ class FixedStep:
         k = OUTPUTS.index(name)
         return tuple(0 if o is None else o.frac for o in self.law.outputs[k])
 
-    def summary(self) -> dict[str, Any]:
-        """JSON-ready: formats, tables and error bounds."""
+    def summary(self) -> JSONObject:
+        """prove-c's JSON section of the step: formats, tables and error bounds."""
         t = self.law.tables
         return {
             "real": self.real,
@@ -479,7 +479,18 @@ def measure(fx: FixedStep, n: int = 100_000, seed: int = 0) -> dict[str, tuple[f
     return result
 
 
-def error_table(fx: FixedStep, points: int = 100_000, seed: int = 0) -> dict[str, dict[str, Any]]:
+@dataclass(frozen=True)
+class OutputBounds(Result):
+    """One output of the fixed-point step: the proven bound of |fixed - exact law| per element beside the measured
+    maximum, their ratio (None where nothing was measured) and the output's unit."""
+
+    bound: tuple[float, ...]
+    measured: tuple[float, ...]
+    ratio: tuple[float | None, ...]
+    unit: str
+
+
+def error_table(fx: FixedStep, points: int = 100_000, seed: int = 0) -> dict[str, OutputBounds]:
     """Per output, the proven ``bound`` of |fixed - exact law| over the envelope beside the ``measured`` maximum.
 
     ``measured`` is :func:`measure` at ``points`` random envelope points; ``ratio`` is bound over measured
@@ -490,12 +501,8 @@ def error_table(fx: FixedStep, points: int = 100_000, seed: int = 0) -> dict[str
     out = {}
     for name, bounds in fx.errors.items():
         m = measured[name]
-        out[name] = {
-            "bound": list(bounds),
-            "measured": list(m),
-            "ratio": [b / v if v > 0 else None for b, v in zip(bounds, m, strict=True)],
-            "unit": units.get(name, ""),
-        }
+        ratio = tuple(b / v if v > 0 else None for b, v in zip(bounds, m, strict=True))
+        out[name] = OutputBounds(tuple(bounds), tuple(m), ratio, units.get(name, ""))
     return out
 
 

@@ -4,13 +4,14 @@ from __future__ import annotations
 
 import csv
 import io
+import json
 import math
 import os
 import resource
 import subprocess
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
@@ -20,8 +21,9 @@ import casadi as ca
 import numpy as np
 
 from .. import plants
-from ..core import AdaptiveOfError, SpecError, escape
-from ..sim import LoopStats
+from ..core import AdaptiveOfError, JSONObject, Result, SpecError, escape, plain
+from ..plants import Claim
+from ..sim import LoopStats, RequirementResult, RunSummary, Trajectory
 from ..sim import twin as loop
 from ..spec import Spec
 from .sketch import QuantileSketch
@@ -94,11 +96,12 @@ class CampaignSpec:
 
 
 @dataclass(frozen=True)
-class Campaign:
-    """A finished campaign: one dict per run, the summary, the files to write (``runs.csv`` ...).
+class Campaign(Result):
+    """A finished campaign: one row per run, the summary, the files to write (``runs.csv`` ...).
 
     A campaign streamed into a folder (``run_campaign(..., folder=...)``) has written ``runs.csv``
-    there and keeps no run in memory: ``runs`` is empty and ``files`` holds the rest.
+    there and keeps no run in memory: ``runs`` is empty and ``files`` holds the rest. :meth:`as_dict` is
+    ``summary.json``, :meth:`to_pandas` the runs (``runs.csv``'s rows).
     """
 
     spec: CampaignSpec
@@ -107,7 +110,15 @@ class Campaign:
     files: dict[str, str | bytes] = field(repr=False)
     context: dict[str, Any] = field(repr=False, default_factory=dict)
 
-    def trajectory(self, index: int):  # noqa: ANN201 - a simulate.Trajectory
+    def as_dict(self) -> JSONObject:
+        """The campaign's summary.json (as written: non-finite numbers null, other values as text)."""
+        return json.loads(escape.json_text(self.summary, default=str))
+
+    def rows(self) -> list[JSONObject]:
+        """One row per run, as runs.csv has them."""
+        return [plain(r) for r in self.runs]
+
+    def trajectory(self, index: int) -> Trajectory:
         """Run ``index`` again in this process (deterministic) and return its Trajectory."""
         if not 0 <= index < self.spec.runs:
             raise IndexError(f"run {index} is not in a campaign of {self.spec.runs} runs")
@@ -309,7 +320,7 @@ def _settle_signal(traj: Any) -> tuple[str, np.ndarray, np.ndarray]:
     return "x1", x1, x2
 
 
-def metrics(traj: Any, summary: dict[str, Any]) -> dict[str, Any]:
+def metrics(traj: Any, summary: RunSummary) -> dict[str, Any]:
     """The per-run numbers of a campaign, from a run and its summary.
 
     ``settling_time_s`` is :func:`adaptive_of.sim.summary.settling_time` of the velocity error for a
@@ -325,26 +336,26 @@ def metrics(traj: Any, summary: dict[str, Any]) -> dict[str, Any]:
     _, sig, e2 = _settle_signal(traj)
     settle = settling_time(t, sig)
     after = None if settle is None else float(np.max(np.abs(e2[t >= settle])))
-    diverged = bool(summary["diverged"])
+    diverged = bool(summary.diverged)
     tail = t >= t[-1] - TAIL_S
     final = math.inf if diverged else float(np.max(np.abs(sig[tail])))
     out: dict[str, Any] = {
-        "peak_abs_u": float(summary["peak_abs_u"]),
-        "saturated_samples": int(summary["saturated_samples"]),
+        "peak_abs_u": float(summary.peak_abs_u),
+        "saturated_samples": int(summary.saturated_samples),
         "settling_time_s": settle,
         "max_abs_e_after_settling": after,
         "final_error": final,
         "diverged": diverged,
     }
-    for k, v in summary["final_estimates"].items():
-        out[k] = v["estimate"]
-        out[f"{k}_true"] = v["true"]
-        out[f"{k}_rel_error"] = v["rel_error"]
-    out.update(verdict_columns(summary["claims"], summary["requirements"], diverged, out["saturated_samples"]))
+    for k, v in summary.final_estimates.items():
+        out[k] = v.estimate
+        out[f"{k}_true"] = v.true
+        out[f"{k}_rel_error"] = v.rel_error
+    out.update(verdict_columns(summary.claims, summary.requirements, diverged, out["saturated_samples"]))
     return out
 
 
-def verdict_columns(claims: list[dict[str, Any]], reqs: list[dict[str, Any]], diverged: bool,
+def verdict_columns(claims: Sequence[Claim], reqs: Sequence[RequirementResult], diverged: bool,
                     saturated: int) -> dict[str, Any]:  # fmt: skip
     """A run's verdict as campaign columns: ``claim_i`` (1 held, 0 not, empty: not applicable), ``claims_failed``,
     ``pass`` and ``fail_reason``.
@@ -356,9 +367,9 @@ def verdict_columns(claims: list[dict[str, Any]], reqs: list[dict[str, Any]], di
     """
     out: dict[str, Any] = {}
     for i, c in enumerate(claims):
-        out[f"claim_{i + 1}"] = None if c["status"] == "not applicable" else c["status"] == "holds"
-    open_ = [c["claim"] for c in claims if c["status"] not in ("holds", "not applicable")]
-    failed = [r["requirement"] for r in reqs if r.get("status") == "fails"]
+        out[f"claim_{i + 1}"] = None if c.status == "not applicable" else c.status == "holds"
+    open_ = [c.claim for c in claims if c.status not in ("holds", "not applicable")]
+    failed = [r.requirement for r in reqs if r.status == "fails"]
     out["claims_failed"] = len(open_)
     out["pass"] = not diverged and not open_ and not failed
     why = ""
@@ -366,7 +377,7 @@ def verdict_columns(claims: list[dict[str, Any]], reqs: list[dict[str, Any]], di
         why = "diverged"
     elif failed:
         why = ("saturated; " if saturated else "") + "requirement " + ", ".join(failed)
-    elif any(c["status"] == "fails" for c in claims):
+    elif any(c.status == "fails" for c in claims):
         why = "claim contradicted"
     elif open_:
         why = "not settled within the horizon"
@@ -399,24 +410,22 @@ def _fast_row(ctx: dict[str, Any], truth: list[float], rec: np.ndarray) -> dict[
                    crossings=v["crossings"], tail_abs_e2=v["tail_abs_e2"])  # fmt: skip
     claims = plants.get(ctx["spec"].plant_class).campaign_claims(ctx["spec"], numbers)
     reqs = _batch_requirements(numbers)
-    out.update(verdict_columns([c.as_dict() for c in claims], reqs, diverged, out["saturated_samples"]))
+    out.update(verdict_columns(claims, reqs, diverged, out["saturated_samples"]))
     out["samples"] = int(v["samples"])
     out["_claims"] = [c.claim for c in claims]
     return out
 
 
-def _batch_requirements(numbers: dict[str, Any]) -> list[dict[str, Any]]:
+def _batch_requirements(numbers: dict[str, Any]) -> list[RequirementResult]:
     """The requirements a batch record measures (the fast path takes only specs asking these): the velocity band
     over the last second, the peak command, no saturation; as :func:`adaptive_of.sim.requirements.evaluate`."""
-    from ..sim import RequirementResult
-
     out = []
     wanted = numbers["requirements"]
 
     def put(key: str, limit: float, unit: str, measured: float) -> None:
         status = "holds" if measured <= limit else "fails"
         text = f"{key} <= {limit:g} {unit}: measured {measured:.4g} {unit}"
-        out.append(RequirementResult(key, limit, unit, measured, status, text).as_dict())
+        out.append(RequirementResult(key, limit, unit, measured, status, text))
 
     if "velocity_band" in wanted:
         put("velocity_band", wanted["velocity_band"], numbers["velocity_unit"], float(numbers["tail_abs_e2"]))
@@ -528,7 +537,7 @@ def _chunk(ctx: dict[str, Any], items: list[tuple[int, list[float], int]]) -> li
         row.update(metrics(traj, summary))
         row["samples"] = int(traj.stats.samples)
         row["_loop_s"] = wall
-        row["_claims"] = [c["claim"] for c in summary["claims"]]
+        row["_claims"] = [c.claim for c in summary.claims]
         out.append(row)
     return out
 
@@ -562,7 +571,7 @@ def _chunk_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]])
             summary = traj.summary()
             row.update(metrics(traj, summary))
             row["samples"] = int(traj.stats.samples)
-            row["_claims"] = [c["claim"] for c in summary["claims"]]
+            row["_claims"] = [c.claim for c in summary.claims]
         samples = row.pop("samples")
         claims = row.pop("_claims")
         row["samples"] = samples

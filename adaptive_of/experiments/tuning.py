@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+import json
 import math
 import re
 import time
@@ -25,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from ..core import AdaptiveOfError, DesignError, Progress, SpecError, escape
+from ..core import AdaptiveOfError, DesignError, JSONObject, Progress, Result, SpecError, escape
+from ..sim import RunSummary
 from ..spec import DESIGNS_DIR, Spec
 
 MAX_EVALUATIONS = 10_000
@@ -76,14 +78,19 @@ class TuneSpec:
 
 
 @dataclass(frozen=True)
-class Tuning:
-    """A finished search: the best numbers, before/after per requirement, the files to write."""
+class Tuning(Result):
+    """A finished search: the best numbers, before/after per requirement, the files to write (:meth:`as_dict`:
+    tuning.json)."""
 
     spec: TuneSpec
     met: bool
     numbers: dict[str, float | list[float]]
     summary: dict[str, Any]
     files: dict[str, str | bytes] = field(repr=False)
+
+    def as_dict(self) -> JSONObject:
+        """tuning.json (as written: non-finite numbers null, other values as text)."""
+        return json.loads(escape.json_text(self.summary, default=str))
 
 
 def _tunable(spec: Spec) -> list[tuple[str, int | None, float]]:
@@ -130,31 +137,31 @@ COST_DEFINITION = (
 )
 
 
-def _cost(summaries: list[dict[str, Any]]) -> tuple[float, int]:
+def _cost(summaries: list[RunSummary]) -> tuple[float, int]:
     """The sum over runs of each requirement's shortfall (log of measured over limit, where above), and
     how many runs meet every requirement; a tie-break of 1e-3 min(measured/limit, 1) pulls below the
     limits and keeps the cost non-negative (:data:`COST_DEFINITION`)."""
     total, passed = 0.0, 0
     for s in summaries:
-        if s["diverged"]:
+        if s.diverged:
             total += INFEASIBLE / 10
             continue
         ok = True
-        for r in s["requirements"]:
-            limit, measured = r["limit"], r["measured"]
-            if r.get("status") in ("not applicable", "not measured"):  # counts neither way
+        for r in s.requirements:
+            limit, measured = r.limit, r.measured
+            if r.status in ("not applicable", "not measured"):  # counts neither way
                 continue
             if measured is None:  # never settled
                 total += 10.0
                 ok = False
                 continue
-            if r["requirement"] == "no_saturation":
+            if r.requirement == "no_saturation":
                 total += math.log1p(measured)
                 ok &= measured == 0
                 continue
             ratio = (measured + 1e-12) / max(limit, 1e-12)
             total += max(0.0, math.log(ratio)) + 1e-3 * min(ratio, 1.0)
-            ok &= r["held"]
+            ok &= bool(r.held)
         passed += ok
     return total, passed
 
@@ -191,8 +198,9 @@ def evaluate(data: dict[str, Any], source: str, p_sets: list[list[float]], t_end
         # the requirements on every sample, as run measures them
         summaries.append(sim_runs.measured_c_run(d.design, step, exe, t_end, every, *args).summary())
     cost, passed = _cost(summaries)
-    return {"feasible": True, "cost": cost, "passed": passed, "requirements": summaries[0]["requirements"],
-            "claims": summaries[0]["claims"]}  # fmt: skip
+    nominal = summaries[0].as_dict()  # the tuning's record (JSON, sent back from the worker)
+    return {"feasible": True, "cost": cost, "passed": passed, "requirements": nominal["requirements"],
+            "claims": nominal["claims"]}  # fmt: skip
 
 
 def _check(ts: TuneSpec) -> None:

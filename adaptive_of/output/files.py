@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 import math
-from typing import Any
 
 import numpy as np
 
-from ..core import escape
-from ..sim import Trajectory, summarize, to_csv
+from ..core import JSONObject, escape
+from ..sim import RunSummary, Trajectory, summarize, to_csv
 from ..sim import figures as plots
 
 
@@ -21,24 +20,22 @@ def _relative(value: float, base: float) -> float:
     return float(rel) if math.isfinite(rel) else math.inf
 
 
-def agreement(runs: list[Trajectory], summaries: list[dict[str, Any]]) -> dict[str, Any]:
-    """How far the modes are apart: peaks and final estimates relative to the first (continuous) run."""
+def agreement(runs: list[Trajectory], summaries: list[RunSummary]) -> JSONObject:
+    """agreement.json: how far the modes are apart, peaks and final estimates relative to the first (continuous) run."""
     base = summaries[0]
-    out: dict[str, Any] = {"reference_mode": runs[0].mode, "modes": {}}
+    modes: JSONObject = {}
     for traj, s in zip(runs[1:], summaries[1:], strict=True):
-        est = {
-            k: _relative(v["estimate"], base["final_estimates"][k]["estimate"]) for k, v in s["final_estimates"].items()
+        est: JSONObject = {
+            k: _relative(v.estimate, base.final_estimates[k].estimate) for k, v in s.final_estimates.items()
         }
-        out["modes"][traj.mode] = {
-            "peak_abs_u_rel_diff": _relative(s["peak_abs_u"], base["peak_abs_u"]),
-            "final_estimate_rel_diff": est,
-        }
-    return out
+        modes[traj.mode] = {"peak_abs_u_rel_diff": _relative(s.peak_abs_u, base.peak_abs_u),
+                            "final_estimate_rel_diff": est}  # fmt: skip
+    return {"reference_mode": runs[0].mode, "modes": modes}
 
 
 def run_files(
     runs: list[Trajectory], prefix: str = "", always_folders: bool = False
-) -> tuple[dict[str, str | bytes], list[dict[str, Any]]]:
+) -> tuple[dict[str, str | bytes], list[RunSummary]]:
     """Every output file of the runs, by path, and their summaries.
 
     One run writes ``trajectory.csv``, ``summary.json`` and the PNGs at the top; several runs
@@ -49,7 +46,7 @@ def run_files(
     for traj, summary in zip(runs, summaries, strict=True):
         where = prefix if len(runs) == 1 and not always_folders else f"{prefix}{traj.mode}/"
         files[f"{where}trajectory.csv"] = to_csv(traj)
-        files[f"{where}summary.json"] = escape.json_text(summary) + "\n"
+        files[f"{where}summary.json"] = escape.json_text(summary.as_dict()) + "\n"
         for name, png in plots.pngs(traj, summary).items():
             files[where + name] = png
     if len(runs) > 1:

@@ -8,7 +8,7 @@ import casadi as ca
 import sympy as sp
 
 from .. import plants
-from ..core import Role, __version__, escape, latex_name, to_latex, to_sympy, to_text
+from ..core import JSONObject, Role, __version__, escape, latex_name, to_latex, to_sympy, to_text
 from . import explain
 
 
@@ -85,7 +85,7 @@ def text(d: Any) -> str:
     return "\n".join(lines)
 
 
-def as_json(d: Any) -> dict[str, Any]:
+def as_json(d: Any) -> JSONObject:
     """The machine-readable report of ``derive --json``.
 
     A plant class may add a ``classification`` (the equations class: procedure, regressors).

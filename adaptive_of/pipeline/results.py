@@ -4,13 +4,13 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 from ..codegen import Generated
-from ..core import AdaptiveOfError, MachineError
+from ..core import AdaptiveOfError, JSONObject, MachineError
 from ..design import Design
 from ..output import MANIFEST, manifest_text, replace_dir_atomic
 from ..proof import CheckResult
+from ..sim import RunSummary, Trajectory
 from ..spec import Spec
 
 
@@ -87,7 +87,7 @@ class Derivation:
 
         return report.markdown(self)
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
         """The JSON object of ``adaptive-of derive --json``."""
         from ..output import report
 
@@ -177,5 +177,5 @@ class RunResult:
 
     derivation: Derivation
     files: dict[str, str | bytes]
-    runs: list[Any] = field(default_factory=list)
-    summaries: list[dict[str, Any]] = field(default_factory=list)
+    runs: list[Trajectory] = field(default_factory=list)
+    summaries: list[RunSummary] = field(default_factory=list)

@@ -22,7 +22,7 @@ from .results import Derivation, GeneratedCode, ProofError, RunResult
 
 if TYPE_CHECKING:  # annotations only: python-control and the runs are imported when used
     from ..interop import ControlSystems
-    from ..sim import CertificateCheck, Trajectory
+    from ..sim import CertificateCheck, RunSummary, Trajectory
 
 
 def build_design(spec: Spec) -> Design:
@@ -375,7 +375,7 @@ def simulate(
     return replace(traj, unproven=not d.passed, certificate=certificate if mode != "continuous" else None)
 
 
-def verdict(summary: dict[str, Any], strict: bool = False) -> str | None:
+def verdict(summary: RunSummary, strict: bool = False) -> str | None:
     """One line saying why a run failed, or None if it did not.
 
     A run fails when it diverged (a plant or controller state, or the command, non-finite or
@@ -393,10 +393,10 @@ def verdict(summary: dict[str, Any], strict: bool = False) -> str | None:
     None
     """
     reasons = []
-    if summary.get("diverged"):
-        what, why = summary.get("diverged_signal"), summary.get("diverged_reason")
+    if summary.diverged:
+        what, why = summary.diverged_signal, summary.diverged_reason
         reasons.append(
-            f"the run diverged at t = {summary.get('diverged_at')} s"
+            f"the run diverged at t = {summary.diverged_at} s"
             + (
                 f" ({why})"
                 if why
@@ -406,32 +406,27 @@ def verdict(summary: dict[str, Any], strict: bool = False) -> str | None:
             )  # fmt: skip
         )
     bad = ("fails", "not measured") if strict else ("fails",)
-    failed = [r for r in summary.get("requirements", ()) if _status(r) in bad]
+    failed = [r for r in summary.requirements if r.status in bad]
     if failed:
         reasons.append(
             f"{len(failed)} requirement(s) not met: "
             + "; ".join(
-                f"{r['requirement']} {r['limit']:g} {r['unit']}, measured {r['measured']:.4g} {r['unit']}"
-                if r["measured"] is not None
-                else f"{r['requirement']} {r['limit']:g} {r['unit']}, "
-                + ("never met" if _status(r) == "fails" else "not measured")
+                f"{r.requirement} {r.limit:g} {r.unit}, measured {r.measured:.4g} {r.unit}"
+                if r.measured is not None
+                else f"{r.requirement} {r.limit:g} {r.unit}, "
+                + ("never met" if r.status == "fails" else "not measured")
                 for r in failed
             )  # fmt: skip
         )
-    claims = summary.get("claims", ())
-    contradicted = [c["claim"] for c in claims if _status(c) == "fails"]
+    claims = summary.claims
+    contradicted = [c.claim for c in claims if c.status == "fails"]
     if contradicted:
         reasons.append(f"{len(contradicted)} claim(s) contradicted by the run: " + "; ".join(contradicted))
     if strict:
-        pending = [c["claim"] for c in claims if _status(c) == "not yet met"]
+        pending = [c.claim for c in claims if c.status == "not yet met"]
         if pending:
             reasons.append(f"{len(pending)} claim(s) not yet met (--strict): " + "; ".join(pending))
     return "; ".join(reasons) if reasons else None
-
-
-def _status(item: dict[str, Any]) -> str:
-    """A requirement's or a claim's status (``holds`` / ``fails`` from ``held`` where it has none)."""
-    return item.get("status") or ("holds" if item.get("held") else "fails")
 
 
 def run_all(

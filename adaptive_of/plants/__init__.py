@@ -19,13 +19,14 @@ into a module from outside):
 - ``PlantModel``: The plant's own equations for simulation: :math:`\dot x_1 = x_2,\ \dot x_2 = a(x_1, x_2, u, p)`.
 - ``register_plant_class``: Make a plant class available to specs by its ``name``; returns it (usable as a
   decorator).
+- ``RunNumbers``: What a plant class's claims read of a run's summary (:class:`adaptive_of.sim.RunSummary` is one).
 - ``scaling_spec_text``: A generated spec of ``n`` coupled axes (the Ch.
 - ``shrinking``: Is the error's envelope shrinking: its largest value over the last quarter of the run at least 2 %
   below that over the quarter before?
 - ``SimplePlantClass``: A plant class made of plain functions (the built-in classes are instances).
 """
 
-from .protocol import FIGURES, HOOKS, Claim, PlantClass, PlantModel, SimplePlantClass
+from .protocol import FIGURES, HOOKS, Claim, PlantClass, PlantModel, RunNumbers, SimplePlantClass
 from .registry import HEADLINE_DESIGN, claims_of, get, names, register_plant_class
 
 
@@ -57,6 +58,7 @@ __all__ = [
     "HOOKS",
     "PlantClass",
     "PlantModel",
+    "RunNumbers",
     "SimplePlantClass",
     "authority_constraint",
     "claims_of",

@@ -19,20 +19,20 @@ from typing import Any
 import numpy as np
 
 from ..core import position_error_counts, positions, true_position_error, velocity_error
-from .protocol import Claim
+from .protocol import Claim, RunNumbers
 
 #: An error's envelope over the run's last quarter this much above the quarter before contradicts convergence.
 GROWTH = 1.10
 TAIL_S = 1.0  # a claim's band is measured over the run's last second (half the run at most)
 
 
-def _band_counts(traj: Any, summary: dict[str, Any]) -> float | None:
+def _band_counts(traj: Any, summary: RunNumbers) -> float | None:
     """The position band the run is held to, in counts: the requirement's, else two counts of a [target]."""
-    for r in summary.get("requirements", ()):
-        if r["requirement"] == "position_band_counts":
-            return float(r["limit"])
-        if r["requirement"] == "position_band":
-            return float(r["limit"]) * traj.counts_per_unit
+    for r in summary.requirements:
+        if r.requirement == "position_band_counts":
+            return float(r.limit)
+        if r.requirement == "position_band":
+            return float(r.limit) * traj.counts_per_unit
     return 2.0 if traj.spec is not None and traj.spec.target is not None else None
 
 
@@ -126,7 +126,7 @@ def _converges(claim: str, t: np.ndarray, err: np.ndarray, band: float, unit: st
     return asymptotic(claim, t, err, band, unit, value, worst <= band, V)
 
 
-def _position_claim(traj: Any, summary: dict[str, Any], claim: str) -> Claim:
+def _position_claim(traj: Any, summary: RunNumbers, claim: str) -> Claim:
     """Measured as the controller sees it in the loops (the encoder's counts), in x1's unit for the true state of
     the continuous run (the band as the counts it spans)."""
     c, t = traj.columns, traj.columns["t"]
@@ -142,9 +142,9 @@ def _position_claim(traj: Any, summary: dict[str, Any], claim: str) -> Claim:
     return _converges(claim, t, err, 1e-2 * x0 if x0 > 0 else 1e-9, traj.units[0], "", c.get("V"))
 
 
-def excited(summary: dict[str, Any]) -> tuple[bool, str]:
+def excited(summary: RunNumbers) -> tuple[bool, str]:
     """Is the run persistently exciting, by the measure of its summary, and the numbers saying so."""
-    pe = summary.get("excitation") or {}
+    pe = summary.excitation
     measure, threshold = pe.get("measure"), pe.get("threshold")
     if measure is None:
         return False, "no regressor measure for this design"
@@ -156,7 +156,7 @@ def excited(summary: dict[str, Any]) -> tuple[bool, str]:
     return measure > threshold, text
 
 
-def claim_estimates_converge(traj: Any, summary: dict[str, Any], where: str) -> Claim:
+def claim_estimates_converge(traj: Any, summary: RunNumbers, where: str) -> Claim:
     """Under persistent excitation the estimates converge to the true values; not applicable without it.
 
     The run contradicts it only when, excited, the largest relative estimate error grows; an error that
@@ -174,7 +174,7 @@ def claim_estimates_converge(traj: Any, summary: dict[str, Any], where: str) -> 
     return asymptotic(claim, t, worst, 0.01, "(relative)", value, final < 0.01, c.get("V"))
 
 
-def claims_tracking_converges(traj: Any, summary: dict[str, Any], where: str) -> list[Claim]:
+def claims_tracking_converges(traj: Any, summary: RunNumbers, where: str) -> list[Claim]:
     """The position error goes to zero (within the position band) and, under persistent excitation, the
     estimates to the true values."""
     return [
@@ -183,7 +183,7 @@ def claims_tracking_converges(traj: Any, summary: dict[str, Any], where: str) ->
     ]
 
 
-def claim_regulated(traj: Any, summary: dict[str, Any], where: str) -> Claim:
+def claim_regulated(traj: Any, summary: RunNumbers, where: str) -> Claim:
     """The states are regulated to zero: the position within the band (2 counts with a target; 1 % of the
     initial state without), the true velocity reported in its unit."""
     what = "the positions track their references" if traj.tracking else "the states are regulated to zero"
@@ -193,10 +193,10 @@ def claim_regulated(traj: Any, summary: dict[str, Any], where: str) -> Claim:
     return Claim(out.claim, out.holds, f"{out.value}; final {what} {v:.3g} {traj.units[1]} (true)", out.status)
 
 
-def claim_estimates_settle(traj: Any, summary: dict[str, Any], where: str) -> Claim:
+def claim_estimates_settle(traj: Any, summary: RunNumbers, where: str) -> Claim:
     """The estimates stay bounded and settle (without excitation, to constants that need not be the truth)."""
     c, t = traj.columns, traj.columns["t"]
-    final_rel = {k: v["rel_error"] for k, v in summary["final_estimates"].items()}
+    final_rel = {k: v.rel_error for k, v in summary.final_estimates.items()}
     names = [k for k in c if k.startswith("est_")]
     if not names:
         return Claim(f"{where}: the estimates stay bounded and settle", False, "no estimates", "not applicable")
@@ -229,12 +229,12 @@ def claim_estimates_bounded(traj: Any, where: str) -> Claim:
     return Claim(claim, bool(rise <= 1 + V_RISE), value)
 
 
-def claim_no_saturation(summary: dict[str, Any], where: str, unit: str = "") -> Claim:
-    sat = summary["saturated_samples"]
+def claim_no_saturation(saturated: int, peak_abs_u: float, where: str, unit: str = "") -> Claim:
+    """No sample of the run saturated the DAC (the full-rate count, and the peak unsaturated command)."""
     return Claim(
         f"{where}: no control saturation",
-        sat == 0,
-        f"{sat} saturated samples, peak |u| {summary['peak_abs_u']:.6g}{' ' + unit if unit else ''}",
+        saturated == 0,
+        f"{saturated} saturated samples, peak |u| {peak_abs_u:.6g}{' ' + unit if unit else ''}",
     )
 
 

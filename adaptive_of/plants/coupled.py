@@ -34,7 +34,7 @@ from ..spec import (
     unknown_list,
 )
 from .claims import asymptotic, claim_estimates_settle, claim_regulated
-from .protocol import Claim, PlantModel, SimplePlantClass
+from .protocol import Claim, PlantModel, RunNumbers, SimplePlantClass
 
 
 def _columns(spec: Spec, key: str, var: str, sx: ca.SX) -> list[ca.SX]:
@@ -435,7 +435,7 @@ def model(spec: Spec) -> PlantModel:
     return PlantModel(x1, x2, u, p, numeric(acc), names, values, {k: p[i] for i, k in enumerate(names)})
 
 
-def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+def claims(run: Any, summary: RunNumbers) -> list[Claim]:
     """Report §3.6: the states and the W_f estimate error go to zero; the estimates settle."""
     c = run.columns
     out = [claim_regulated(run, summary, "report §3.6")]

@@ -8,11 +8,13 @@ their defaults.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import casadi as ca
+
+from ..core import JSONObject, Result
 
 if TYPE_CHECKING:  # annotations only: the protocol module stays a leaf
     from ..design import Design
@@ -86,7 +88,7 @@ class PlantModel:
 
 
 @dataclass(frozen=True)
-class Claim:
+class Claim(Result):
     """One claim of a run (the report's, or the user's), its verdict and the number behind it.
 
     ``status`` is one of :data:`STATUSES`: ``holds``; ``fails`` (the run contradicts the claim: the
@@ -118,7 +120,7 @@ class Claim:
         """Does the run contradict the claim?"""
         return self.status == "fails"
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
         return {"claim": self.claim, "holds": bool(self.holds), "status": self.status, "value": self.value}
 
 
@@ -139,6 +141,50 @@ class Baseline:
 
     title: str
     controller: Callable[[], Any]
+
+
+class RunRequirement(Protocol):
+    """A requirement measured on a run, as a claim reads it (:class:`adaptive_of.sim.RequirementResult` is one)."""
+
+    @property
+    def requirement(self) -> str: ...
+
+    @property
+    def limit(self) -> float: ...
+
+
+class RunEstimate(Protocol):
+    """An estimate at a run's end, as a claim reads it (:class:`adaptive_of.sim.FinalEstimate` is one)."""
+
+    @property
+    def rel_error(self) -> float: ...
+
+
+class RunNumbers(Protocol):
+    """What a plant class's claims read of a run's summary (:class:`adaptive_of.sim.RunSummary` is one).
+
+    ``requirements`` as measured on the run, ``excitation`` its measure of persistent excitation (``measure``,
+    ``threshold``, ``window_s``), ``final_estimates`` by estimate column, the full-rate ``saturated_samples`` and
+    ``peak_abs_u``, and when the run diverged (``diverged_at``, None if it did not or no time is known).
+    """
+
+    @property
+    def requirements(self) -> Sequence[RunRequirement]: ...
+
+    @property
+    def excitation(self) -> Mapping[str, float | str | None]: ...
+
+    @property
+    def final_estimates(self) -> Mapping[str, RunEstimate]: ...
+
+    @property
+    def saturated_samples(self) -> int: ...
+
+    @property
+    def peak_abs_u(self) -> float: ...
+
+    @property
+    def diverged_at(self) -> float | None: ...
 
 
 @runtime_checkable
@@ -171,7 +217,7 @@ class PlantClass(Protocol):
     def model(self, spec: Spec) -> PlantModel:
         """The plant's equations with its parameters, for the simulated target."""
 
-    def claims(self, run: Any, summary: dict[str, Any]) -> list[Claim]:
+    def claims(self, run: Any, summary: RunNumbers) -> list[Claim]:
         """The claims a run is measured against (may be empty)."""
 
     def figure_ref(self, spec: Spec, figure: str) -> str | None:
@@ -180,14 +226,14 @@ class PlantClass(Protocol):
     def baselines(self, design: Design) -> Mapping[str, Baseline]:
         """Comparison controllers by identifier (``observer``, ...); empty when the class has none."""
 
-    def classification(self, spec: Spec) -> dict[str, Any] | None:
-        """A JSON-ready classification of the spec's plant for reports, or None."""
+    def classification(self, spec: Spec) -> JSONObject | None:
+        """A JSON-ready classification of the spec's plant for reports (written as it is), or None."""
 
     def requirements(self, spec: Spec) -> Mapping[str, float]:
         """The class's default requirements of a spec without ``[requirements]`` (keys of that table)."""
 
 
-def _no_claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+def _no_claims(run: Any, summary: RunNumbers) -> list[Claim]:
     return []
 
 
@@ -195,11 +241,11 @@ def _no_figure(spec: Any, figure: str) -> str | None:
     return None
 
 
-def _no_baselines(design: Any) -> dict[str, Any]:
+def _no_baselines(design: Any) -> Mapping[str, Baseline]:
     return {}
 
 
-def _no_classification(spec: Any) -> dict[str, Any] | None:
+def _no_classification(spec: Any) -> JSONObject | None:
     return None
 
 

@@ -7,7 +7,7 @@ from typing import Any
 from ..core import SpecError
 from .coupled import PLANT_CLASS as _COUPLED
 from .equations import PLANT_CLASS as _EQUATIONS
-from .protocol import HOOKS, Claim, PlantClass
+from .protocol import HOOKS, Claim, PlantClass, RunNumbers
 from .rigid_body import PLANT_CLASS as _RIGID_BODY
 from .rotor_friction import PLANT_CLASS as _ROTOR_FRICTION
 from .scalar import PLANT_CLASS as _SCALAR
@@ -74,11 +74,11 @@ def get(name: str) -> PlantClass:
     return _REGISTRY[name]
 
 
-def claims_of(spec: Any, run: Any, summary: dict[str, Any]) -> list[Claim]:
+def claims_of(spec: Any, run: Any, summary: RunNumbers) -> list[Claim]:
     """The claims of a run, from its plant class; a run that ended at its first sample has one, failed."""
     t = run.columns["t"]
     if len(t) < 2:  # the integrator failed at once: no trend, no tail to measure a class's claims on
-        at = float(t[0]) if len(t) else summary.get("diverged_at")
+        at = float(t[0]) if len(t) else summary.diverged_at
         why = "the integrator failed at the first step: a finite-time escape or a non-finite field"
         return [Claim("the run gets past its first sample", False, f"it ended at t = {at} ({why})")]
     return list(get(spec.plant_class).claims(run, summary))

@@ -29,7 +29,7 @@ from ..design import (
 )
 from ..spec import Spec, Table, is_builtin, one_position, true_value
 from .claims import claim_estimates_settle, claim_regulated, claims_tracking_converges
-from .protocol import Claim, PlantModel, SimplePlantClass
+from .protocol import Claim, PlantModel, RunNumbers, SimplePlantClass
 
 
 def split_estimate(
@@ -217,7 +217,7 @@ def model(spec: Spec) -> PlantModel:
     return PlantModel(x1, x2, u, p, numeric(acc), names, values, {n: p[i] for i, n in enumerate(names)})
 
 
-def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+def claims(run: Any, summary: RunNumbers) -> list[Claim]:
     """Report §2.3-2.4: tracking errors and (excited) estimates converge; or regulation and settling."""
     where = "report §2.4.2" if run.tracking else "report §2.4.1"
     if run.tracking:

@@ -36,6 +36,8 @@ into a module from outside):
   of text.
 - ``requirements``: The user's requirements measured on every sample of a run, in the spec's own units: held, failed
   or not applicable.
+- ``RunSummary``: The numbers of one run: peaks, saturation, settling, final errors and estimates, requirements
+  and claims.
 - ``run_c``: Run a built C loop; its CSV columns (read from a file, not held as text) and its stats.
 - ``run_length``: The design's own run length (see the module's docstring).
 - ``runs``: Closed-loop simulation: continuous (CVODES on the proven field), discrete (the Python twin), c
@@ -70,6 +72,7 @@ _LAZY = {
     "MODES": "runs",
     "PlantSim": "twin",
     "RequirementResult": "requirements",
+    "RunSummary": "summary",
     "SETTLING_BAND": "summary",
     "Trajectory": "trajectory",
     "asked": "requirements",
@@ -121,6 +124,7 @@ __all__ = [
     "MODES",
     "PlantSim",
     "RequirementResult",
+    "RunSummary",
     "SETTLING_BAND",
     "Trajectory",
     "asked",

@@ -15,9 +15,11 @@ from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
 from .. import plants
+from ..plants import Claim
 from . import plotkit as kit
 from .plotkit import png_bytes  # noqa: F401 - the figures' PNG, where the studies take it from
 from .requirements import TAIL_S, asked
+from .summary import RunSummary
 
 MODE_STYLE = {"continuous": ("C0", "-"), "discrete": ("C1", "--"), "c": ("C2", ":")}
 SPEC_UNITS = "spec units"  # an estimate of a ratio of unknowns: no unit of its own is declared
@@ -61,7 +63,7 @@ def _figure_ref(traj: Any, figure: str) -> str | None:
     return plants.get(traj.spec.plant_class).figure_ref(traj.spec, figure)
 
 
-def _summary(traj: Any, summary: dict[str, Any] | None) -> dict[str, Any]:
+def _summary(traj: Any, summary: RunSummary | None) -> RunSummary:
     return summary if summary is not None else traj.summary()
 
 
@@ -78,39 +80,40 @@ def _head(traj: Any, what: str) -> str:
     return f"{traj.design} ({_mode(traj)}): {what}{unproven}"
 
 
-def _requirements(summary: dict[str, Any]) -> dict[str, dict[str, Any]]:
-    return {r["requirement"]: r for r in summary.get("requirements", ())}
+def _requirements(summary: RunSummary) -> dict[str, float]:
+    """The limit of each requirement asked of the run, by name."""
+    return {r.requirement: r.limit for r in summary.requirements}
 
 
-def _window(traj: Any, summary: dict[str, Any]) -> np.ndarray:
+def _window(traj: Any, summary: RunSummary) -> np.ndarray:
     """The samples a band requirement is measured on: from settling_time on, else the run's last second."""
     t = traj.columns["t"]
-    start = _requirements(summary).get("settling_time", {}).get("limit")
+    start = _requirements(summary).get("settling_time")
     if start is not None:
         return t >= start
     return t >= t[-1] - min(TAIL_S, 0.5 * (t[-1] - t[0]))
 
 
-def _position_band(traj: Any, summary: dict[str, Any]) -> tuple[float, str] | None:
+def _position_band(traj: Any, summary: RunSummary) -> tuple[float, str] | None:
     """The position band asked of the run in x1's unit, and its text (with the counts it is)."""
     req = _requirements(summary)
     pu, cpu = traj.units[0], traj.counts_per_unit
     if "position_band" in req:
-        v = req["position_band"]["limit"]
+        v = req["position_band"]
         return v, f"requirement |x1 - r1| <= {kit.number(v, pu)}"
     if "position_band_counts" in req:
-        n = req["position_band_counts"]["limit"]
+        n = req["position_band_counts"]
         v = n / cpu
         extra = f" = {n:g} counts" if pu != "counts" else ""
         return v, f"requirement |x1 - r1| <= {kit.number(v, pu)}{extra}"
     return None
 
 
-def _status_line(claim: dict[str, Any]) -> str:
-    return f"{claim['claim']}: {claim.get('status', 'holds' if claim['holds'] else 'fails')}"
+def _status_line(claim: Claim) -> str:
+    return f"{claim.claim}: {claim.status}"
 
 
-def _draw_band(ax: Axes, traj: Any, summary: dict[str, Any], limit: float, text: str) -> None:
+def _draw_band(ax: Axes, traj: Any, summary: RunSummary, limit: float, text: str) -> None:
     t = traj.columns["t"]
     win = _window(traj, summary)
     if np.any(win):
@@ -145,7 +148,7 @@ def _states(ax_pos: Axes, ax_vel: Axes, traj: Any) -> None:
     kit.legend(ax_vel)
 
 
-def _control(ax: Axes, traj: Any, summary: dict[str, Any]) -> None:
+def _control(ax: Axes, traj: Any, summary: RunSummary) -> None:
     c, t = traj.columns, traj.columns["t"]
     uu = traj.units[2]
     for name, v in _series(c, "u"):
@@ -153,8 +156,7 @@ def _control(ax: Axes, traj: Any, summary: dict[str, Any]) -> None:
     _saturation(ax, traj)
     peak = _requirements(summary).get("peak_command")
     if peak is not None:
-        kit.threshold(ax, [peak["limit"], -peak["limit"]], "requirement",
-                      f"requirement |u| <= {kit.number(peak['limit'], uu)}")  # fmt: skip
+        kit.threshold(ax, [peak, -peak], "requirement", f"requirement |u| <= {kit.number(peak, uu)}")  # fmt: skip
     cert = traj.certificate
     if cert is not None and len(_series(c, "u")) == 1:
         late = t >= t[-1] - 0.25 * (t[-1] - t[0])  # where the certificate's claim measures
@@ -165,12 +167,12 @@ def _control(ax: Axes, traj: Any, summary: dict[str, Any]) -> None:
     kit.legend(ax)
 
 
-def _excitation_note(summary: dict[str, Any]) -> str | None:
+def _excitation_note(summary: RunSummary) -> str | None:
     """What the run's claims say of the estimates' convergence where it is not expected (no excitation)."""
-    for claim in summary.get("claims", ()):
-        if claim.get("status") == "not applicable" and "estimate" in claim["claim"]:
-            return f"{_status_line(claim)}: {claim['value']}"
-    pe = summary.get("excitation") or {}
+    for claim in summary.claims:
+        if claim.status == "not applicable" and "estimate" in claim.claim:
+            return f"{_status_line(claim)}: {claim.value}"
+    pe = summary.excitation
     if pe.get("measure") is not None and pe.get("threshold") is not None and pe["measure"] <= pe["threshold"]:
         return (f"no persistent excitation: {pe['measure']:.3g} <= {pe['threshold']:.3g} over the last "
                 f"{pe['window_s']:.3g} s (the run's measure): the estimates settle where the error vanished and "
@@ -178,7 +180,7 @@ def _excitation_note(summary: dict[str, Any]) -> str | None:
     return None
 
 
-def _estimates(axes: list[Axes], traj: Any, summary: dict[str, Any]) -> None:
+def _estimates(axes: list[Axes], traj: Any, summary: RunSummary) -> None:
     c, t = traj.columns, traj.columns["t"]
     labels = estimate_labels(traj)
     for ax, (name, true) in zip(axes, traj.truth.items(), strict=False):
@@ -192,13 +194,13 @@ def _estimates(axes: list[Axes], traj: Any, summary: dict[str, Any]) -> None:
         kit.note(axes[0], why)
 
 
-def states_figure(traj: Any, summary: dict[str, Any] | None = None) -> Figure:
+def states_figure(traj: Any, summary: RunSummary | None = None) -> Figure:
     fig, axes = kit.figure(8, 6, 2, 1, sharex=True)
     _states(axes[0, 0], axes[1, 0], traj)
     return kit.title(fig, _head(traj, "position and velocity" + (" against their references" if traj.tracking else "")))
 
 
-def errors_figure(traj: Any, summary: dict[str, Any] | None = None) -> Figure:
+def errors_figure(traj: Any, summary: RunSummary | None = None) -> Figure:
     summary = _summary(traj, summary)
     errs = traj.errors()
     fig, axes = kit.figure(8, 2.4 * len(errs), len(errs), 1, sharex=True)
@@ -215,12 +217,12 @@ def errors_figure(traj: Any, summary: dict[str, Any] | None = None) -> Figure:
             _draw_band(ax, traj, summary, pos_band[0], pos_band[1])
             keep.append(pos_band[0])
         if not position and "velocity_band" in req:
-            v = req["velocity_band"]["limit"]
+            v = req["velocity_band"]
             _draw_band(ax, traj, summary, v, f"requirement |x2 - r2| <= {kit.number(v, vu)}")
             keep.append(v)
         if "settling_time" in req:
-            kit.threshold(ax, req["settling_time"]["limit"], "requirement",
-                          f"requirement: settled by {req['settling_time']['limit']:g} s", axis="x")  # fmt: skip
+            kit.threshold(ax, req["settling_time"], "requirement",
+                          f"requirement: settled by {req['settling_time']:g} s", axis="x")  # fmt: skip
         what = {"e1": "position error e1 = x1 - r1", "e2": "velocity error e2 = x2 - r2"}.get(name, name)
         kit.label(ax, y=(what, unit))
         kit.limits_after_transient(ax, t, [e], unit, keep)
@@ -230,14 +232,14 @@ def errors_figure(traj: Any, summary: dict[str, Any] | None = None) -> Figure:
     return kit.title(fig, _head(traj, f"{what} and the requirements, from where they are measured"))
 
 
-def control_figure(traj: Any, summary: dict[str, Any] | None = None) -> Figure:
+def control_figure(traj: Any, summary: RunSummary | None = None) -> Figure:
     summary = _summary(traj, summary)
     fig, axes = kit.figure(8, 3.5)
     _control(axes[0, 0], traj, summary)
     return kit.title(fig, _head(traj, "command and its limits"))
 
 
-def estimates_figure(traj: Any, summary: dict[str, Any] | None = None) -> Figure:
+def estimates_figure(traj: Any, summary: RunSummary | None = None) -> Figure:
     summary = _summary(traj, summary)
     n = len(traj.truth)
     fig, axes = kit.figure(8, 2.4 * n, n, 1, sharex=True)
@@ -246,7 +248,7 @@ def estimates_figure(traj: Any, summary: dict[str, Any] | None = None) -> Figure
     return kit.title(fig, _head(traj, f"estimates (theta_hat + beta) of {names} against their true values"))
 
 
-def lyapunov_figure(traj: Any, summary: dict[str, Any] | None = None) -> Figure:
+def lyapunov_figure(traj: Any, summary: RunSummary | None = None) -> Figure:
     summary = _summary(traj, summary)
     fig, axes = kit.figure(8, 3.5)
     ax = axes[0, 0]
@@ -256,15 +258,15 @@ def lyapunov_figure(traj: Any, summary: dict[str, Any] | None = None) -> Figure:
         ax.set_yscale("log")
     kit.label(ax, x=("t", "s"), y=("V with the true parameters", f"({traj.units[1]})^2"))
     kit.legend(ax)
-    if traj.mode != "continuous" and not summary.get("V_monotone", True):
-        rise = summary["V_max_increase"]
+    if traj.mode != "continuous" and not summary.V_monotone:
+        rise = summary.V_max_increase
         kit.note(ax, f"V-dot <= 0 is proven for the continuous loop; in the sampled loop with the encoder and the "
                      f"DAC V can rise (here by up to {rise:.3g} in one sample): the quantisation and the zero-order "
                      "hold are not in that proof (adaptive-of certify bounds their effect)")  # fmt: skip
     return kit.title(fig, _head(traj, "Lyapunov function V(t)"))
 
 
-def report_figure(traj: Any, summary: dict[str, Any] | None = None) -> Figure:
+def report_figure(traj: Any, summary: RunSummary | None = None) -> Figure:
     """The counterpart of the report's figure for this design: states, estimates, control, last panel."""
     summary = _summary(traj, summary)
     fig, axes = kit.figure(11, 7, 2, 2, sharex=True)
@@ -315,7 +317,7 @@ def _tracks_velocity(traj: Any) -> bool:
     return "velocity_band" in wanted and not {"position_band", "position_band_counts"} & set(wanted)
 
 
-def modes_figure(runs: list[Any], summaries: list[dict[str, Any]] | None = None) -> Figure:
+def modes_figure(runs: list[Any], summaries: list[RunSummary] | None = None) -> Figure:
     """Continuous, discrete-quantised and C runs on one plot: the tracked signal, its error and the command."""
     fig, axes = kit.figure(9, 8, 3, 1, sharex=True)
     axes = axes[:, 0]
@@ -350,7 +352,7 @@ def modes_figure(runs: list[Any], summaries: list[dict[str, Any]] | None = None)
     keep: list[float] = []
     req = _requirements(summary)
     if velocity and "velocity_band" in req:
-        v = req["velocity_band"]["limit"]
+        v = req["velocity_band"]
         _draw_band(axes[1], quantised, summary, v, f"requirement |x2 - r2| <= {kit.number(v, vu)}")
         keep.append(v)
     elif not velocity:
@@ -389,13 +391,13 @@ def _makers(traj: Any) -> dict[str, Any]:
     return {name: make for name, make in FIGURES.items() if traj.truth or name != "estimates.png"}
 
 
-def figures(traj: Any, summary: dict[str, Any] | None = None) -> dict[str, Figure]:
+def figures(traj: Any, summary: RunSummary | None = None) -> dict[str, Figure]:
     """Every figure of one run, by file name (its summary computed once, or the one given)."""
     summary = _summary(traj, summary)
     return {name: make(traj, summary) for name, make in _makers(traj).items()}
 
 
-def pngs(traj: Any, summary: dict[str, Any] | None = None) -> dict[str, bytes]:
+def pngs(traj: Any, summary: RunSummary | None = None) -> dict[str, bytes]:
     """Every figure of one run as PNG bytes, rendered one at a time (a long run's figures are large)."""
     summary = _summary(traj, summary)
     return {name: kit.png_bytes(make(traj, summary)) for name, make in _makers(traj).items()}

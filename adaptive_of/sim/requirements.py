@@ -10,12 +10,13 @@ is measured on its kept rows, and says so.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from ..core import position_error_counts, positions, reference, stacked, velocity_error
+from ..core import JSONObject, Result, position_error_counts, positions, reference, stacked, velocity_error
 from ..spec import REQUIREMENT_KEYS
 
 #: Without a [requirements] table and without a class default: the position within 2 counts, no saturation.
@@ -244,7 +245,7 @@ def measures_of(traj: Any, wanted: dict[str, float]) -> Measures:
 
 
 @dataclass(frozen=True)
-class RequirementResult:
+class RequirementResult(Result):
     """One requirement on one run: its limit and unit, the measured value, the verdict, one line of text."""
 
     requirement: str
@@ -263,15 +264,15 @@ class RequirementResult:
         """True when it holds, False when it fails, None when neither (not applicable, not measured)."""
         return {"holds": True, "fails": False}.get(self.status)
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
         return {"requirement": self.requirement, "limit": self.limit, "unit": self.unit, "measured": self.measured,
                 "status": self.status, "held": self.held, "text": self.text}  # fmt: skip
 
 
-def counted(results: list[dict[str, Any]]) -> tuple[int, int, int]:
-    """(held, failed, neither) of a run's requirement dicts: not applicable and not measured count as neither."""
-    held = sum(r.get("status") == "holds" for r in results)
-    failed = sum(r.get("status") == "fails" for r in results)
+def counted(results: Sequence[RequirementResult]) -> tuple[int, int, int]:
+    """(held, failed, neither) of a run's requirements: not applicable and not measured count as neither."""
+    held = sum(r.status == "holds" for r in results)
+    failed = sum(r.status == "fails" for r in results)
     return held, failed, len(results) - held - failed
 
 
@@ -348,9 +349,10 @@ def overshoot_percent(sp: SetPoint) -> float | None:
     return worst
 
 
-def evaluate(traj: Any, summary: dict[str, Any], wanted: dict[str, float], saturation: bool) -> list[dict[str, Any]]:
-    """Each requirement on one run (:meth:`RequirementResult.as_dict`), measured on every sample where the run
-    measured them (:class:`SampleMonitor`), else on its kept rows.
+def evaluate(traj: Any, peak_abs_u: float, saturated_samples: int, wanted: dict[str, float],
+             saturation: bool) -> list[RequirementResult]:  # fmt: skip
+    """Each requirement on one run, measured on every sample where the run measured them (:class:`SampleMonitor`),
+    else on its kept rows; ``peak_abs_u`` and ``saturated_samples`` are the run's full-rate ones.
 
     Bands are measured from ``settling_time`` on when it is given, else over the run's last second
     (half the run at most); ``settling_time`` itself is when the position error (the velocity error,
@@ -392,7 +394,7 @@ def evaluate(traj: Any, summary: dict[str, Any], wanted: dict[str, float], satur
         what = "the position error" if position else "the velocity error"
         put("settling_time", wanted["settling_time"], "s", settled, held, f"({what} entering its band for good)")
     if "peak_command" in wanted:
-        peak = float(summary["peak_abs_u"])
+        peak = float(peak_abs_u)
         put("peak_command", wanted["peak_command"], u_unit, peak, peak <= wanted["peak_command"], "over the run")
     if "overshoot" in wanted:
         sp, why = set_point(traj, m)
@@ -405,6 +407,6 @@ def evaluate(traj: Any, summary: dict[str, Any], wanted: dict[str, float], satur
             of = "" if sp.of == "position" else " (of the velocity)"
             put("overshoot", wanted["overshoot"], "%", over, over <= wanted["overshoot"], f"of the step{of}")
     if saturation and traj.u_max is not None:
-        sat = int(summary["saturated_samples"])
+        sat = int(saturated_samples)
         put("no_saturation", 0, "samples", float(sat), sat == 0, "saturated")
-    return [r.as_dict() for r in out]
+    return out

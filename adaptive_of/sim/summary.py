@@ -3,14 +3,17 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
 
 from .. import plants
-from ..core import map_positions, positions
+from ..core import JSONObject, Result, escape, map_positions, positions
 from ..plants import Claim, not_yet, shrinking
 from . import requirements
+from .requirements import RequirementResult
 from .twin import DIVERGED
 
 SETTLING_BAND = 0.02  # settled: stays within 2 % of the signal's peak from then on
@@ -28,7 +31,100 @@ def settling_time(t: np.ndarray, e: np.ndarray, band: float = SETTLING_BAND) -> 
     return None if last == len(t) - 1 else float(t[last + 1])
 
 
-def summarize(traj: Any) -> dict[str, Any]:
+@dataclass(frozen=True)
+class FinalEstimate(Result):
+    """An estimate at the run's end, its true value and their relative error."""
+
+    estimate: float
+    true: float
+    rel_error: float
+
+
+@dataclass(frozen=True)
+class RunUnits(Result):
+    """The units of a run's position, velocity and control."""
+
+    position: str
+    velocity: str
+    control: str
+
+
+@dataclass(frozen=True)
+class Decimation(Result):
+    """Every how many samples a row was kept, and what that means for the numbers."""
+
+    every: int
+    note: str
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunSummary(Result):
+    """The numbers of one run: peaks, saturation, settling, final errors and estimates, requirements and claims.
+
+    :meth:`as_dict` is the run's ``summary.json`` (``diverged_signal`` only when a state or the command diverged
+    after the loop's own check); the settling times and final errors are keyed by error signal (``e1``, ``e2`` ..),
+    the final estimates by estimate column (``est_1`` ..). ``requirements`` and ``claims`` are typed
+    (:class:`RequirementResult`, :class:`~adaptive_of.plants.Claim`).
+
+    Examples
+    --------
+    >>> import adaptive_of as aof
+    >>> s = aof.simulate("scalar_stabilization", t_end=1.0).summary()
+    >>> s.mode, s.samples > 0, s.as_dict()["units"]["position"] == s.units.position
+    ('continuous', True, True)
+    """
+
+    design: str
+    mode: str
+    t_end: float
+    samples: int
+    peak_abs_u: float
+    saturated_samples: int
+    u_max: float | None
+    u_min: float | None
+    settling_time_s: Mapping[str, float | None]
+    settling_band: float
+    final_errors: Mapping[str, float]
+    final_estimates: Mapping[str, FinalEstimate]
+    V_initial: float
+    V_final: float
+    V_monotone: bool
+    V_max_increase: float
+    units: RunUnits
+    decimation: Decimation
+    diverged: bool
+    diverged_at: float | None
+    diverged_reason: str | None
+    excitation: Mapping[str, float | str | None]
+    unproven: bool
+    diverged_signal: str | None = None
+    requirements_source: str = ""
+    requirements: tuple[RequirementResult, ...] = ()
+    claims: tuple[Claim, ...] = ()
+
+    def as_dict(self) -> JSONObject:
+        """summary.json of the run."""
+        out = super().as_dict()
+        if self.diverged_signal is None:
+            del out["diverged_signal"]
+        return out
+
+    def rows(self) -> list[JSONObject]:
+        """One row per requirement and claim (``kind``, ``name``, ``status``, ``value``): the run's verdicts."""
+        rows: list[JSONObject] = [{"kind": "requirement", "name": r.requirement, "status": r.status,
+                                   "value": r.measured} for r in self.requirements]  # fmt: skip
+        return rows + [{"kind": "claim", "name": c.claim, "status": c.status, "value": c.value} for c in self.claims]
+
+    def _repr_markdown_(self) -> str:
+        md = escape.markdown
+        lines = [f"**{md(self.design)}** ({md(self.mode)}{', UNPROVEN' if self.unproven else ''}): "
+                 f"{self.samples} samples to t = {self.t_end:g} s, peak \\|u\\| {self.peak_abs_u:.6g}", "",
+                 "| claim | holds | value |", "|---|---|---|"]  # fmt: skip
+        lines += [f"| {md(c.claim)} | {'yes' if c.holds else 'NO'} | {md(c.value)} |" for c in self.claims]
+        return "\n".join(lines)
+
+
+def summarize(traj: Any) -> RunSummary:
     """summary.json of a run."""
     c, t = traj.columns, traj.columns["t"]
     us = traj.series("u")
@@ -50,46 +146,45 @@ def summarize(traj: Any) -> dict[str, Any]:
     finals = {}
     for k, true in traj.truth.items():
         est = float(c[k][-1])
-        finals[k] = {"estimate": est, "true": true, "rel_error": abs(est - true) / max(abs(true), 1e-300)}
-    summary: dict[str, Any] = {
-        "design": traj.design,
-        "mode": traj.mode,
-        "t_end": float(t[-1]),
-        "samples": len(t),
-        "peak_abs_u": peak_u,
-        "saturated_samples": saturated,
-        "u_max": traj.u_max,
-        "u_min": None if traj.u_range is None else traj.u_range[0],
-        "settling_time_s": {k: settling_time(t, v) for k, v in errs.items()},
-        "settling_band": SETTLING_BAND,
-        "final_errors": {k: float(v[-1]) for k, v in errs.items()},
-        "final_estimates": finals,
-        "V_initial": float(V[0]),
-        "V_final": float(V[-1]),
-        "V_monotone": bool(np.all(dV <= 1e-9 * scale)),
-        "V_max_increase": float(max(np.max(dV), 0.0)) if dV.size else 0.0,  # one row: a run that failed at once
-        "units": {"position": traj.units[0], "velocity": traj.units[1], "control": traj.units[2]},
-        "decimation": {
-            "every": traj.every,
-            "note": "one row kept every `every` samples; peak |u| and saturated samples are counted at the full rate"
+        finals[k] = FinalEstimate(est, true, abs(est - true) / max(abs(true), 1e-300))
+    summary = RunSummary(
+        design=traj.design,
+        mode=traj.mode,
+        t_end=float(t[-1]),
+        samples=len(t),
+        peak_abs_u=peak_u,
+        saturated_samples=saturated,
+        u_max=traj.u_max,
+        u_min=None if traj.u_range is None else traj.u_range[0],
+        settling_time_s={k: settling_time(t, v) for k, v in errs.items()},
+        settling_band=SETTLING_BAND,
+        final_errors={k: float(v[-1]) for k, v in errs.items()},
+        final_estimates=finals,
+        V_initial=float(V[0]),
+        V_final=float(V[-1]),
+        V_monotone=bool(np.all(dV <= 1e-9 * scale)),
+        V_max_increase=float(max(np.max(dV), 0.0)) if dV.size else 0.0,  # one row: a run that failed at once
+        units=RunUnits(*traj.units),
+        decimation=Decimation(
+            traj.every,
+            "one row kept every `every` samples; peak |u| and saturated samples are counted at the full rate"
             if traj.every > 1
             else "every sample kept",
-        },
-        "diverged": bool(stats is not None and stats.diverged),
-        "diverged_at": None if stats is None else stats.diverged_at,
-        "diverged_reason": None if stats is None else stats.why,  # a stop that is not a state beyond 1e12
-        "excitation": dict(traj.excitation),
-        "unproven": traj.unproven,
-    }
-    _divergence(traj, summary)
+        ),
+        diverged=bool(stats is not None and stats.diverged),
+        diverged_at=None if stats is None else stats.diverged_at,
+        diverged_reason=None if stats is None else stats.why,  # a stop that is not a state beyond 1e12
+        excitation=dict(traj.excitation),
+        unproven=traj.unproven,
+    )
+    summary = _divergence(traj, summary)
     wanted, source, saturation = requirements.asked_of(traj.spec)
-    summary["requirements_source"] = source
-    summary["requirements"] = requirements.evaluate(traj, summary, wanted, saturation)
+    summary = replace(summary, requirements_source=source, requirements=tuple(
+        requirements.evaluate(traj, summary.peak_abs_u, summary.saturated_samples, wanted, saturation)))  # fmt: skip
     claims = plants.claims_of(traj.spec, traj, summary)
     if traj.certificate is not None and positions(traj.columns)[1]:  # the quantised loops: what was certified
         claims.append(certificate_claim(traj))
-    summary["claims"] = [c.as_dict() for c in claims]
-    return summary
+    return replace(summary, claims=tuple(claims))
 
 
 def certificate_claim(traj: Any) -> Claim:
@@ -153,12 +248,12 @@ def _bound(v: Any) -> float | None:
         return None
 
 
-def _divergence(traj: Any, summary: dict[str, Any]) -> None:
+def _divergence(traj: Any, summary: RunSummary) -> RunSummary:
     """A run diverged when a state, of the plant or of the controller, or the command is non-finite or
     beyond 1e12 (the loops stop on the plant's; a command of 5e230 behind a saturated DAC counts too)."""
-    if summary["diverged"]:
-        return
-    peak = summary["peak_abs_u"]
+    if summary.diverged:
+        return summary
+    peak = summary.peak_abs_u
     bad = [k for k, v in traj.columns.items() if k != "V" and not np.all(np.isfinite(v) & (np.abs(v) <= DIVERGED))]
     if not math.isfinite(peak) or peak > DIVERGED or bad:
         what = bad[0] if bad else "the unsaturated command"
@@ -168,6 +263,5 @@ def _divergence(traj: Any, summary: dict[str, Any]) -> None:
             if bad
             else None
         )
-        summary["diverged"] = True
-        summary["diverged_at"] = at
-        summary["diverged_signal"] = what
+        return replace(summary, diverged=True, diverged_at=at, diverged_signal=what)
+    return summary

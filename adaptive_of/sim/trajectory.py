@@ -4,13 +4,18 @@ from __future__ import annotations
 
 import io
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..spec import Spec
 from .requirements import Measures
 from .schema import CertificateCheck, LoopStats
+
+if TYPE_CHECKING:  # annotations only: the summary and the figures import this module
+    from matplotlib.figure import Figure
+
+    from .summary import RunSummary
 
 
 @dataclass(frozen=True, eq=False)
@@ -101,25 +106,20 @@ class Trajectory:
                 out[name if name in c else f"{name}_{i + 1}"] = v
         return out
 
-    def summary(self) -> dict[str, Any]:
+    def summary(self) -> RunSummary:
         """summary.json of the run (peaks, settling, estimates, claims)."""
         from .summary import summarize
 
         return summarize(self)
 
-    def plot(self) -> dict[str, Any]:
+    def plot(self) -> dict[str, Figure]:
         """The run's figures, by file name (matplotlib Figures, no pyplot state)."""
         from .figures import figures
 
         return figures(self)
 
     def _repr_markdown_(self) -> str:
-        s = self.summary()
-        lines = [f"**{self.design}** ({self.mode}{', UNPROVEN' if self.unproven else ''}): "
-                 f"{s['samples']} samples to t = {s['t_end']:g} s, peak |u| {s['peak_abs_u']:.6g}", "",
-                 "| claim | holds | value |", "|---|---|---|"]  # fmt: skip
-        lines += [f"| {c['claim']} | {'yes' if c['holds'] else 'NO'} | {c['value']} |" for c in s["claims"]]
-        return "\n".join(lines)
+        return self.summary()._repr_markdown_()
 
 
 def to_csv(traj: Trajectory) -> str:

@@ -215,7 +215,7 @@ def initial_estimates(t: Table, name: str, length: int | None, required: bool = 
     return _numbers_or(t, name, length, NOMINAL, required)
 
 
-def projection(t: Table, design: dict, n: int) -> None:
+def projection(t: Table, design: dict[str, object], n: int) -> None:
     """Optional ``projection = [[lo, hi], ...]``: a box per estimate, beyond the report."""
     value = t.raw("projection", required=False)
     if value is None:

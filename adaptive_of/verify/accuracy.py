@@ -53,7 +53,7 @@ from ..codegen import (
     law_numbers,
     literal_value,
 )
-from ..core import AdaptiveOfError
+from ..core import AdaptiveOfError, JSONObject
 from ..proof import LIBM, Box, FloatModel, Program, compile_sympy, producers, program_sympy, propagate, to_arb, walk
 from .gappa import cross_check
 
@@ -143,7 +143,7 @@ class Roundoff:
     def as_dict(self) -> dict[str, Any]:
         return {k: v.as_dict() for k, v in self.outputs.items()}
 
-    def model(self) -> dict[str, Any]:
+    def model(self) -> JSONObject:
         """How the bound was made: assumptions, libm contract, sub-boxes, the literals, the identity check, times."""
         return {"real": self.real, "assumptions": list(self.assumptions), "libm_ulps": self.libm_ulps,
                 "libm_arguments": {k: list(v) for k, v in self.libm_arguments.items()},
@@ -469,8 +469,26 @@ def _sensitivity(program: Program, step: Step, lo_hi: list[tuple[float, float]],
     return out
 
 
+@dataclass(frozen=True)
+class BoundBasis:
+    """What a round-off bound rests on (:func:`bound`): the boxes evaluated and kept, the pieces per input, the
+    literals, the identity check, the representation term, the arguments libm is called with, Gappa's
+    cross-check and the time taken."""
+
+    boxes: int
+    evaluated: int
+    rounds: int
+    pieces: dict[str, int]
+    constants: tuple[dict[str, str | float], ...]
+    identity: dict[str, object]
+    representation: dict[str, object]
+    libm_arguments: dict[str, tuple[float, float]]
+    gappa: tuple[object, ...] | str
+    seconds: float
+
+
 def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float] | None = None,
-          step: Step | None = None) -> tuple[dict[str, OutputError], dict[str, Any]]:  # fmt: skip
+          step: Step | None = None) -> tuple[dict[str, OutputError], BoundBasis]:  # fmt: skip
     """The sound bound of every output (see the module's description) and what it rests on.
 
     The envelope is cut into a grid (the axes that lower the bounds most cut most), then the boxes
@@ -544,10 +562,9 @@ def bound(d: Any, real: str, env: Any, boxes: int = BOXES, ulps: dict[str, float
             raise AccuracyError(f"{d.spec.name} ({real}): the {what} of {k} is not bounded over the envelope")
         outputs[k] = OutputError(b, _unit(k), dominant=dominant.get(_source(k, step), ()), roundoff=r,
                                  representation=p)  # fmt: skip
-    info = {"boxes": int(lo.shape[1]), "evaluated": int(evaluated), "rounds": rounds,
-            "pieces": dict(zip(names, pieces, strict=True)), "constants": table, "identity": ident,
-            "representation": rep_info, "libm_arguments": arguments,
-            "gappa": cross_check(program, step, lo_hi, model, real), "seconds": time.perf_counter() - t0}  # fmt: skip
+    gappa = cross_check(program, step, lo_hi, model, real)
+    info = BoundBasis(int(lo.shape[1]), int(evaluated), rounds, dict(zip(names, pieces, strict=True)), tuple(table),
+                      ident, rep_info, arguments, gappa, time.perf_counter() - t0)  # fmt: skip
     return outputs, info
 
 
@@ -824,15 +841,25 @@ def roundoff(d: Any, real: str, env: Any, boxes: int = BOXES, points: int = POIN
     ``step``: the step the C is generated from (default the design's; the loop is measured for that one only).
     """
     outputs, info = bound(d, real, env, boxes, ulps, step)
-    seconds = {"bound": info["seconds"]}
+    seconds = {"bound": info.seconds}
     counts = {"envelope": 0, "loop": 0}
     if points or loop_points:
         worst, counts, secs = measure(d, real, env, points, 0 if step is not None else loop_points, step=step)
         seconds["measure"] = secs
         outputs = {k: replace(o, measured=worst.get(k)) for k, o in outputs.items()}
-    return Roundoff(d.spec.name, real, outputs, info["boxes"], tuple(info["constants"]), info["identity"],
+    return Roundoff(d.spec.name, real, outputs, info.boxes, info.constants, info.identity,
                     seconds, counts, ASSUMPTIONS, dict(LIBM_ULPS if ulps is None else ulps),
-                    info["libm_arguments"], info["gappa"])  # fmt: skip
+                    info.libm_arguments, info.gappa)  # fmt: skip
 
 
-__all__ = ["ASSUMPTIONS", "LIBM_ULPS", "AccuracyError", "OutputError", "Roundoff", "bound", "measure", "roundoff"]
+__all__ = [
+    "ASSUMPTIONS",
+    "LIBM_ULPS",
+    "AccuracyError",
+    "BoundBasis",
+    "OutputError",
+    "Roundoff",
+    "bound",
+    "measure",
+    "roundoff",
+]

@@ -56,7 +56,7 @@ import numpy as np
 
 from .. import plants
 from ..codegen import Step, build_step, plant_function, plant_substeps
-from ..core import DesignError, SpecError, map_positions
+from ..core import DesignError, JSONObject, Result, SpecError, map_positions
 from ..design import Design
 from ..pipeline import Derivation, as_spec, derive
 from ..plants import get as plant_class
@@ -87,7 +87,7 @@ RUN_SPEED_FRACTION = 0.01  # (a velocity set-point: |x2 - r2| within this fracti
 
 
 @dataclass(frozen=True)
-class Certificate:
+class Certificate(Result):
     """A design's sampled-data certificate; :meth:`as_dict` is ``certify --json``.
 
     Parameters
@@ -141,7 +141,7 @@ class Certificate:
     #: the proof's objects (certificate_proof.DesignProof): its sets, for a check by runs; not part of the JSON
     proven_sets: Any = field(default=None, repr=False, compare=False)
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
         """JSON-ready (infinite numbers as the string ``"inf"``)."""
         extra = {} if self.proof is None else {"proof": self.proof, "claims": self.claims}
         return _json_ready({

@@ -10,12 +10,13 @@ resulting :class:`adaptive_of.codegen.fixed_step.FixedStep`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
-from ..codegen import WORDS, FixedStep, Ranges, build_step, error_table, plan
-from ..core import SpecError
+from ..codegen import WORDS, FixedStep, OutputBounds, Ranges, build_step, error_table, plan
+from ..core import Result, SpecError
 from ..pipeline import Derivation
 from ..spec import Spec
 
@@ -64,16 +65,13 @@ def fixed_step(d: Derivation | Spec | str | Path, real: str = "q31") -> FixedSte
 
 
 @dataclass(frozen=True)
-class ErrorReport:
+class ErrorReport(Result):
     """The fixed-point step's proven error bound beside the largest error measured at random envelope points."""
 
     design: str
     real: str
     points: int
-    outputs: dict[str, dict[str, Any]]
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"design": self.design, "real": self.real, "points": self.points, "outputs": self.outputs}
+    outputs: Mapping[str, OutputBounds]
 
 
 def error_report(fx: FixedStep, points: int = 100_000, seed: int = 0) -> ErrorReport:

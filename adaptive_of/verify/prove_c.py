@@ -57,7 +57,7 @@ from ..codegen import (
     plan,
     render,
 )
-from ..core import AdaptiveOfError, DesignError, MissingToolError, SpecError
+from ..core import AdaptiveOfError, DesignError, MissingToolError, SpecError, plain
 from ..pipeline import Derivation, as_spec, derive, require_proof
 from ..sim import simulate as run_mode
 from ..sim import state_column
@@ -619,7 +619,8 @@ def parse_alarms(log: str) -> list[Alarm]:
     return [out[k] for k in sorted(out)]
 
 
-def parse_coverage(log: str) -> dict[str, Any]:
+def parse_coverage(log: str) -> dict[str, int | float]:
+    """Eva's coverage line as numbers (functions and statements reached, of the total); empty without one."""
     m = _COVERAGE.search(log)
     if m is None:
         return {}
@@ -760,7 +761,7 @@ def prove_c(
         LIBM_ASSUMPTIONS if fixed is None else (),
         () if fixed is None else (f"integers only: Eva's default integer alarms and {', '.join(FIXED_WARNINGS)}",),
         None if fixed is None else {**fixed.summary(), "points": FIXED_POINTS,
-                                    "errors": error_table(fixed, FIXED_POINTS)},
+                                    "errors": plain(error_table(fixed, FIXED_POINTS))},
         **extra,
     )  # fmt: skip
 

@@ -23,43 +23,6 @@ PACKAGES = ("adaptive_of", *(f"adaptive_of.{p}" for p in LAYERS))
 EXEMPT_METHODS = frozenset({"as_dict", "from_dict"})
 MAPPINGS = frozenset({"dict", "Dict", "Mapping", "MutableMapping"})
 
-#: Offenders not converted yet, each ``module.qualname: where``; the test fails on any other, and on an entry that
-#: is no longer an offender (the list only shrinks).
-KNOWN: frozenset[str] = frozenset({
-    "adaptive_of.codegen.fixed_step.FixedStep.summary: return dict[str, Any]",
-    "adaptive_of.codegen.fixed_step.error_table: return dict[str, dict[str, Any]]",
-    "adaptive_of.output.files.run_files: return tuple[dict[str, str | bytes], list[dict[str, Any]]]",
-    "adaptive_of.output.report.as_json: return dict[str, Any]",
-    "adaptive_of.pipeline.steps.verdict: param summary: dict[str, Any]",
-    "adaptive_of.plants.protocol.PlantClass.claims: param summary: dict[str, Any]",
-    "adaptive_of.plants.protocol.PlantClass.classification: return dict[str, Any] | None",
-    "adaptive_of.plants.protocol._no_baselines: return dict[str, Any]",
-    "adaptive_of.plants.protocol._no_claims: param summary: dict[str, Any]",
-    "adaptive_of.plants.protocol._no_classification: return dict[str, Any] | None",
-    "adaptive_of.plants.registry.claims_of: param summary: dict[str, Any]",
-    "adaptive_of.sim.figures.control_figure: param summary: dict[str, Any] | None",
-    "adaptive_of.sim.figures.errors_figure: param summary: dict[str, Any] | None",
-    "adaptive_of.sim.figures.estimates_figure: param summary: dict[str, Any] | None",
-    "adaptive_of.sim.figures.figures: param summary: dict[str, Any] | None",
-    "adaptive_of.sim.figures.lyapunov_figure: param summary: dict[str, Any] | None",
-    "adaptive_of.sim.figures.modes_figure: param summaries: list[dict[str, Any]] | None",
-    "adaptive_of.sim.figures.pngs: param summary: dict[str, Any] | None",
-    "adaptive_of.sim.figures.report_figure: param summary: dict[str, Any] | None",
-    "adaptive_of.sim.figures.states_figure: param summary: dict[str, Any] | None",
-    "adaptive_of.sim.requirements.counted: param results: list[dict[str, Any]]",
-    "adaptive_of.sim.requirements.evaluate: param summary: dict[str, Any]",
-    "adaptive_of.sim.requirements.evaluate: return list[dict[str, Any]]",
-    "adaptive_of.sim.summary.summarize: return dict[str, Any]",
-    "adaptive_of.sim.trajectory.Trajectory.plot: return dict[str, Any]",
-    "adaptive_of.sim.trajectory.Trajectory.summary: return dict[str, Any]",
-    "adaptive_of.verify.accuracy.Roundoff.model: return dict[str, Any]",
-    "adaptive_of.verify.accuracy.bound: return tuple[dict[str, OutputError], dict[str, Any]]",
-    "adaptive_of.verify.accuracy.constants: return tuple[dict[int, float], list[dict[str, Any]], dict[int, Any]]",
-    "adaptive_of.verify.accuracy.identity: param exact_constants: dict[int, Any]",
-    "adaptive_of.verify.accuracy.identity: return dict[str, Any]",
-    "adaptive_of.verify.prove_c.parse_coverage: return dict[str, Any]",
-})  # fmt: skip
-
 
 def _name(node: ast.AST) -> str | None:
     return node.id if isinstance(node, ast.Name) else node.attr if isinstance(node, ast.Attribute) else None
@@ -148,9 +111,9 @@ def public_offences(packages: tuple[str, ...] = PACKAGES) -> set[str]:
         module = importlib.import_module(package)
         for name in module.__all__:
             obj = getattr(module, name)
-            if isinstance(obj, types.ModuleType):
-                members = [v for k, v in vars(obj).items() if not k.startswith("_")
-                           and getattr(v, "__module__", None) == obj.__name__]  # fmt: skip
+            if isinstance(obj, types.ModuleType):  # a module offered as a name: its own __all__, else its names
+                names = getattr(obj, "__all__", [k for k in vars(obj) if not k.startswith("_")])
+                members = [v for k in names if getattr(v := getattr(obj, k), "__module__", None) == obj.__name__]
             else:
                 members = [obj]
             for m in members:
@@ -159,9 +122,7 @@ def public_offences(packages: tuple[str, ...] = PACKAGES) -> set[str]:
 
 
 def test_no_public_function_takes_or_returns_a_string_keyed_dict_of_any():
-    found = public_offences()
-    assert found - KNOWN == set(), "untyped public signatures (use a Result dataclass or a typed mapping)"
-    assert KNOWN - found == set(), "converted: remove them from KNOWN"
+    assert public_offences() == set(), "untyped public signatures: use a Result dataclass or a typed mapping"
 
 
 def test_the_signature_check_fails_on_planted_offenders(tmp_path, monkeypatch):
@@ -268,3 +229,41 @@ def test_bench_is_typed_and_writes_the_keys_of_its_json_in_order(mcu_ran):
         Bench(**{k: v for k, v in numbers.items() if k != "ratios"})
     with pytest.raises(TypeError):
         Bench(**numbers, extra=1.0)
+
+
+def test_every_kind_of_result_is_a_result_dataclass():
+    """Run summary, claim, requirement, certificate, campaign, tuning and bench: frozen dataclasses with as_dict,
+    a notebook view and a table (the one mixin)."""
+    from adaptive_of.experiments import Bench
+    from adaptive_of.experiments.montecarlo import Campaign
+    from adaptive_of.experiments.tuning import Tuning
+    from adaptive_of.sim import CertificateCheck, RequirementResult, RunSummary
+    from adaptive_of.verify.certify import Certificate
+
+    for kind in (RunSummary, aof.Claim, RequirementResult, Certificate, CertificateCheck, Campaign, Tuning, Bench):
+        assert issubclass(kind, Result) and dataclasses.is_dataclass(kind), kind
+        assert kind.__dataclass_params__.frozen, kind
+
+
+def test_a_run_summary_is_its_summary_json(tmp_path):
+    """The typed summary writes summary.json: its fields in order (``diverged_signal`` only when a run diverged
+    past the loop's own check), requirements and claims as their JSON; the file the CLI writes is that JSON."""
+    from adaptive_of.core import escape
+    from adaptive_of.output import run_files
+
+    run = aof.simulate("scalar_stabilization", t_end=1.0)
+    s = run.summary()
+    d = s.as_dict()
+    names = [f.name for f in dataclasses.fields(s)]
+    assert list(d) == [n for n in names if n != "diverged_signal"] and not s.diverged
+    assert d["claims"] == [c.as_dict() for c in s.claims] and d["requirements"] == [r.as_dict() for r in s.requirements]
+    assert d["final_estimates"] == {k: {"estimate": v.estimate, "true": v.true, "rel_error": v.rel_error}
+                                    for k, v in s.final_estimates.items()}  # fmt: skip
+    files, summaries = run_files([run])
+    assert files["summary.json"] == escape.json_text(d) + "\n" and escape.json_text(
+        summaries[0].as_dict()
+    ) == escape.json_text(d)
+    assert "| claim | holds | value |" in s._repr_markdown_() == run._repr_markdown_()
+    gone = dataclasses.replace(s, diverged=True, diverged_at=1.0, diverged_signal="x2")
+    assert list(gone.as_dict())[names.index("diverged_signal")] == "diverged_signal"
+    assert aof.verdict(gone).startswith("the run diverged at t = 1.0 s (x2 non-finite or beyond 1e12)")

@@ -137,7 +137,7 @@ def test_the_nominal_run_is_the_c_simulation(rotor, client):
     camp = montecarlo.run_campaign(montecarlo.CampaignSpec("cmg_rotor", 2, t_end=3.0), client=client,
                                    progress=False, derivation=rotor)  # fmt: skip
     ref = aof.simulate(rotor, "c", 3.0)
-    s = ref.summary()
+    s = ref.summary().as_dict()
     traj = camp.trajectory(0)
     assert list(traj.columns) == list(ref.columns)
     for name in ref.columns:
@@ -294,7 +294,7 @@ def _python_metrics(ctx, p, seed):
     traj, _ = montecarlo._one(ctx, p, seed)
     summary = traj.summary()
     out = montecarlo.metrics(traj, summary)
-    return out, [c["claim"] for c in summary["claims"]], int(traj.stats.samples)
+    return out, [c.claim for c in summary.claims], int(traj.stats.samples)
 
 
 @pytest.mark.parametrize("options", [{"noise_counts": 1.5, "delay_samples": 3}, {}])

@@ -29,7 +29,7 @@ def slow(tmp_path_factory):
 
 def test_the_slow_design_misses_its_band(slow):
     t = aof.simulate(str(slow), "c", 6.0)
-    held = {r["requirement"]: r["held"] for r in t.summary()["requirements"]}
+    held = {r["requirement"]: r["held"] for r in t.summary().as_dict()["requirements"]}
     assert held == {"position_band_counts": False, "settling_time": False}
 
 

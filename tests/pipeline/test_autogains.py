@@ -101,7 +101,7 @@ def test_built_ins_with_auto_numbers_still_meet_their_requirements(name):
         text = spec_text(name, auto)
     d = aof.derive(aof.parse_spec(text, f"{name}_auto.toml"))
     assert d.spec.auto
-    s = aof.simulate(d, "c").summary()
+    s = aof.simulate(d, "c").summary().as_dict()
     assert s["requirements"] and all(r["status"] == "holds" for r in s["requirements"]), s["requirements"]
 
 

@@ -102,7 +102,7 @@ def test_a_friction_per_axis_derives_5_of_5_with_the_sector_step_per_axis(derive
 
 @pytest.mark.parametrize("name", sorted(FRICTION))
 def test_a_friction_per_axis_c_loop_meets_its_requirements(derived, name):
-    s = aof.simulate(derived[name], "c", FRICTION[name][1]).summary()
+    s = aof.simulate(derived[name], "c", FRICTION[name][1]).summary().as_dict()
     assert s["requirements"] and all(r["held"] for r in s["requirements"]), s["requirements"]
 
 

@@ -30,7 +30,7 @@ def test_a_set_point_of_the_pendulum_runs_to_exit_0_and_its_estimates_claim_is_n
 
 def test_an_exciting_reference_makes_the_claim_applicable_and_it_holds():
     t = aof.simulate("scalar_tracking", "continuous", 60.0)  # r1 = sin t: x1 and x2 in quadrature
-    s = t.summary()
+    s = t.summary().as_dict()
     pe = next(c for c in s["claims"] if "persistent excitation" in c["claim"])
     assert s["excitation"]["measure"] > s["excitation"]["threshold"] and pe["status"] == "holds", pe
     # the estimates did converge: by the run's own columns, within 1 % of the truth

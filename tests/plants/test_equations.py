@@ -178,7 +178,7 @@ def test_mass_spring_damper_designs_and_its_c_loop_runs():
     assert any("extended by this tool to position regressors" in n for n in notes)
     assert any("b = 1/m" in n for n in notes) and any("-k of rho_1 = x1" in n for n in notes)
     t = aof.simulate(d, "c", 20.0)
-    s = t.summary()
+    s = t.summary().as_dict()
     assert all(c["holds"] for c in s["claims"]), s["claims"]
     assert abs(float(t["x1"][-1])) < 1e-4 and s["saturated_samples"] == 0
 

@@ -28,7 +28,7 @@ def test_a_furuta_link_s_known_ratio_is_a_known_term_one_estimate_fewer(cli, tmp
     rc, _, err = cli("derive", str(path))
     assert rc == 2 and "design.gamma: expected 2 values, got 3 (one per estimate:" in err, err
     # and the loop with the known term in the law meets its requirements (the cancellation is right)
-    s = aof.simulate(d, "c", 5.0).summary()
+    s = aof.simulate(d, "c", 5.0).summary().as_dict()
     assert s["requirements"] and all(r["held"] for r in s["requirements"]), s["requirements"]
 
 

@@ -47,16 +47,16 @@ def test_a_literature_loop_that_meets_its_requirements_passes_and_one_that_misse
     d = derived[name]
     run = aof.simulate(d, "c")
     s = run.summary()
-    hand = _by_hand(d, s["t_end"])
-    got = {r["requirement"]: r for r in s["requirements"]}
+    hand = _by_hand(d, s.t_end)
+    got = {r.requirement: r for r in s.requirements}
     for key, value in hand.items():
-        assert got[key]["measured"] == pytest.approx(value, rel=1e-12, abs=1e-15), (key, got[key], value)
-    assert all(r["status"] == "holds" for r in s["requirements"]) and verdict(s) is None, s["requirements"]
+        assert got[key].measured == pytest.approx(value, rel=1e-12, abs=1e-15), (key, got[key], value)
+    assert all(r.status == "holds" for r in s.requirements) and verdict(s) is None, s.requirements
     # the same loop held to a band half what it reaches: the verdict names it with the number measured
     from dataclasses import replace
 
     tight = replace(d.spec.requirements, position_band=0.5 * hand["position_band"])
     spec = replace(d.spec, requirements=tight)
-    s = aof.simulate(replace(d, spec=spec, design=replace(d.design, spec=spec)), "c", s["t_end"]).summary()
+    s = aof.simulate(replace(d, spec=spec, design=replace(d.design, spec=spec)), "c", s.t_end).summary()
     why = verdict(s)
     assert why is not None and f"position_band {tight.position_band:g} m, measured {hand['position_band']:.4g} m" in why

@@ -97,7 +97,7 @@ def test_the_c_loop_never_commands_below_u_min_where_the_law_asks_for_less():
     asked_below = int(np.sum(raw["u_unsat"] < 0.0))
     assert asked_below > 0 and stats.saturated >= asked_below  # the range is what is exercised
     assert float(np.min(raw["u_cmd"])) >= 0.0 and float(np.min(raw["u"])) >= 0.0  # codes and thrust
-    s = aof.simulate(d, "c", 10.0).summary()
+    s = aof.simulate(d, "c", 10.0).summary().as_dict()
     assert s["requirements"] and all(r["held"] for r in s["requirements"]), s["requirements"]
     # the same law with a symmetric DAC commands negative codes there: the one-sided range is what stops them
     sym = aof.derive(aof.parse_spec(_quad(x0=0.15, actuator="u_max = 10.0")))
@@ -112,4 +112,4 @@ def test_the_twin_and_the_continuous_loop_saturate_at_the_same_range(mode):
     assert t.u_range == (0.0, 10.0)
     if mode == "discrete":  # u is what the DAC applies (the continuous run's u is the law's, saturated after)
         assert float(np.min(t["u"])) >= 0.0 and float(np.max(t["u"])) <= 10.0
-    assert t.summary()["saturated_samples"] > 0
+    assert t.summary().as_dict()["saturated_samples"] > 0

@@ -84,7 +84,7 @@ def test_a_toy_class_derives_generates_and_simulates(toy, tmp_path):
     assert t["t"][-1] == 3.0 and len(t["t"]) == 1501
     # the position in metres, quantised at 20000 counts per metre
     assert np.all(t["counts"] == np.floor(t["x1"] * 20000.0))
-    claims = t.summary()["claims"]
+    claims = t.summary().as_dict()["claims"]
     assert claims[0]["claim"] == "the toy spring comes to rest" and claims[0]["holds"], claims
     c = aof.simulate(d, mode="c", t_end=3.0)
     assert np.max(np.abs(c["x1"] - t["x1"])) <= 1e-12

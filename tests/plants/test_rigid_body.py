@@ -149,7 +149,7 @@ def test_the_c_loop_slews_and_settles_within_ten_star_tracker_counts_without_sat
     u = np.column_stack([c[f"u_unsat_{i}"] for i in range(1, 4)])
     assert np.max(np.abs(u)) <= spec.design["kp"] + spec.design["kd"] < spec.target.u_max
     assert loops["c"].stats.saturated == 0
-    assert all(s["status"] == "holds" for s in loops["c"].summary()["claims"])
+    assert all(s["status"] == "holds" for s in loops["c"].summary().as_dict()["claims"])
 
 
 def test_the_python_twin_agrees_with_the_c_loop_to_the_last_bit(loops):
@@ -188,7 +188,7 @@ def test_the_controller_runs_bit_exact_on_an_emulated_cortex_m(cpu):
 
 def test_a_run_shorter_than_the_slew_is_not_yet_met_not_failed(derived):
     run = aof.simulate(derived, "discrete", t_end=20.0)
-    first = run.summary()["claims"][0]
+    first = run.summary().as_dict()["claims"][0]
     # the slew swings back through the set-point at 10 s (the error grows again) while V keeps falling: on its way
     assert first["status"] == "not yet met" and "envelope" in first["value"] and "would have met it" in first["value"]
 

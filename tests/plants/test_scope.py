@@ -163,7 +163,7 @@ def test_an_input_gain_of_unknown_sign_is_still_named():
 def test_scope_builtin_derives_and_its_c_loop_meets_its_requirements(name):
     d = aof.derive(name)
     assert d.passed and len(d.checks) == 5, d.failed
-    s = aof.simulate(d, "c", 20.0).summary()
+    s = aof.simulate(d, "c", 20.0).summary().as_dict()
     assert s["requirements"] and all(r["held"] for r in s["requirements"]), s["requirements"]
 
 

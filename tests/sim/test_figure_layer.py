@@ -8,12 +8,15 @@ the compare title named the last baseline only, maglev's two estimates had one l
 read "[plant unit]".
 """
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 from matplotlib.figure import Figure
 
 import adaptive_of as aof
 from adaptive_of.experiments import comparison
+from adaptive_of.sim import RequirementResult
 from adaptive_of.sim import figures as plots
 from adaptive_of.sim import plotkit as kit
 
@@ -55,7 +58,7 @@ def test_every_figure_of_every_built_in_reads_in_its_units(runs, name):
             labels = [ax.get_ylabel() for ax in u_axes]
             assert all(lab.endswith(f"[{target.u_unit}]") for lab in labels), labels
             assert "saturation" in threshold_kinds(figs["control.png"])
-        asked = {r["requirement"] for r in summary["requirements"]}
+        asked = {r.requirement for r in summary.requirements}
         if asked & {"position_band", "position_band_counts", "velocity_band", "settling_time"}:
             assert "requirement" in threshold_kinds(figs["errors.png"]), (traj.mode, asked)
         if "peak_command" in asked:
@@ -83,7 +86,7 @@ def test_a_run_without_excitation_says_why_its_estimates_do_not_converge(runs):
     # where the error vanished; the estimates' panel says so, in the run's numbers
     _, trajs = runs["pendulum"]
     traj, summary = trajs[-1]
-    pe = summary["excitation"]
+    pe = summary.excitation
     assert pe["measure"] <= pe["threshold"]
     fig = plots.estimates_figure(traj, summary)
     notes = [t.get_text().replace("\n", " ") for ax in fig.axes for t in ax.texts if t.get_gid() == "note"]
@@ -142,10 +145,9 @@ def test_the_tuning_cost_is_never_negative_and_its_figure_says_what_it_is():
     from adaptive_of.experiments import tuning
 
     def summary(*pairs):
-        reqs = [
-            {"requirement": "position_band_counts", "limit": lim, "measured": m, "held": m <= lim} for lim, m in pairs
-        ]
-        return {"diverged": False, "requirements": reqs}
+        reqs = tuple(RequirementResult("position_band_counts", lim, "counts", m, "holds" if m <= lim else "fails", "")
+                     for lim, m in pairs)  # fmt: skip
+        return SimpleNamespace(diverged=False, requirements=reqs)
 
     # below the limit: only the tie-break 1e-3 measured/limit (on main: 1e-3 ln(0.5) < 0); above: ln(ratio) + 1e-3
     assert tuning._cost([summary((2.0, 1.0))]) == (pytest.approx(1e-3 * 0.5), 1)

@@ -31,13 +31,15 @@ class _Run:
 def test_bands_and_settling_time_by_hand():
     counts = np.concatenate([np.linspace(40.0, 3.0, 150), np.full(100, 3.0), np.full(51, 1.0)])  # 3.01 s at 100 Hz
     run = _Run(counts)
-    summary = {"peak_abs_u": 7.0, "saturated_samples": 0}
-    out = {r["requirement"]: r for r in requirements.evaluate(run, summary, {"position_band_counts": 2.0}, True)}
+    summary = (7.0, 0)  # peak |u|, saturated samples
+    out = {
+        r.requirement: r.as_dict() for r in requirements.evaluate(run, *summary, {"position_band_counts": 2.0}, True)
+    }
     # over the last second (t >= 2.0 s): counts 3 until 2.5 s, then 1: the worst is 3
     assert out["position_band_counts"]["measured"] == 3.0 and not out["position_band_counts"]["held"]
     assert out["no_saturation"]["held"]
     wanted = {"position_band_counts": 3.0, "settling_time": 1.6, "peak_command": 5.0}
-    out = {r["requirement"]: r for r in requirements.evaluate(run, summary, wanted, False)}
+    out = {r.requirement: r.as_dict() for r in requirements.evaluate(run, *summary, wanted, False)}
     first_in = float(run.columns["t"][np.argmax(counts <= 3.0)])  # enters the 3-count band for good here
     assert out["settling_time"]["measured"] == pytest.approx(first_in) and out["settling_time"]["held"]
     assert out["position_band_counts"]["held"]  # from 1.6 s on, at most 3 counts
@@ -48,7 +50,7 @@ def test_bands_and_settling_time_by_hand():
 def test_overshoot_of_a_regulation_by_hand():
     x = np.concatenate([np.linspace(100.0, -8.0, 50), np.linspace(-8.0, 0.0, 50)])
     run = _Run(x)
-    out = requirements.evaluate(run, {"peak_abs_u": 0.0, "saturated_samples": 0}, {"overshoot": 5.0}, False)
+    out = [r.as_dict() for r in requirements.evaluate(run, 0.0, 0, {"overshoot": 5.0}, False)]
     assert out[0]["measured"] == pytest.approx(8.0) and not out[0]["held"]  # 8 past 0 of a 100-count step
 
 
@@ -107,9 +109,9 @@ def test_a_command_that_runs_away_behind_the_dac_is_a_divergence(cli, tmp_path):
 def test_a_settling_time_beyond_the_run_leaves_the_bands_unmeasured_not_an_error():
     counts = np.concatenate([np.linspace(40.0, 1.0, 150), np.full(151, 1.0)])  # 3.01 s at 100 Hz
     run = _Run(counts)
-    summary = {"peak_abs_u": 7.0, "saturated_samples": 0}
+    summary = (7.0, 0)  # peak |u|, saturated samples
     wanted = {"position_band_counts": 2.0, "velocity_band": 1.0, "settling_time": 40.0}
-    out = {r["requirement"]: r for r in requirements.evaluate(run, summary, wanted, False)}
+    out = {r.requirement: r.as_dict() for r in requirements.evaluate(run, *summary, wanted, False)}
     for key in ("position_band_counts", "velocity_band"):
         assert out[key]["measured"] is None and "not measured" in out[key]["text"] and "40 s" in out[key]["text"]
     # settling_time itself is measured: in the 2-count band for good from where the ramp reaches 2

@@ -24,7 +24,7 @@ def test_a_signal_that_never_settles_has_no_settling_time():
 def test_decimated_runs_report_full_rate_peaks_and_saturation():
     t = aof.simulate("cmg_rotor", "c", 100.0)
     full = aof.simulate("cmg_rotor", "c", 20.0)
-    s, f = t.summary(), full.summary()
+    s, f = t.summary().as_dict(), full.summary().as_dict()
     assert t.every > 1 and s["decimation"]["every"] == t.every
     # the peak command happens in the first 20 s, so the decimated 100 s run must report the same
     assert s["peak_abs_u"] == f["peak_abs_u"] == pytest.approx(float(np.max(np.abs(full["u_unsat"]))))

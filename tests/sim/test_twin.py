@@ -122,7 +122,7 @@ def test_long_runs_are_decimated_and_the_full_rate_figures_kept():
     assert loop.decimation(3600.0, 1000.0) == 145  # 3,600,001 samples to about 25,000 rows
     t = aof.simulate("cmg_rotor", "c", 100.0)
     assert t.every == 5 and len(t["t"]) == 100_000 // 5 + 1
-    s = t.summary()
+    s = t.summary().as_dict()
     assert s["decimation"]["every"] == 5 and s["saturated_samples"] == 0 and 15000 < s["peak_abs_u"] < 17000
 
 

@@ -10,7 +10,7 @@ import pytest
 import adaptive_of as aof
 from adaptive_of.pipeline.steps import verdict
 from adaptive_of.plants import claims as helpers
-from adaptive_of.sim import CertificateCheck, runs
+from adaptive_of.sim import CertificateCheck, RequirementResult, runs
 from adaptive_of.sim.summary import certificate_claim
 from adaptive_of.sim.trajectory import Trajectory
 from adaptive_of.verify.certify import Certificate
@@ -90,7 +90,10 @@ def test_settling_is_measured_on_every_sample_whatever_the_run_length(tmp_path):
     d = aof.derive(_pendulum(tmp_path, "\n[requirements]\nsettling_time = 3.0\nposition_band_counts = 2\n"))
     short, long = (aof.simulate(d, "c", t) for t in (5.0, 170.0))
     assert long.every == 7 and short.every == 1
-    got = [next(r for r in tr.summary()["requirements"] if r["requirement"] == "settling_time") for tr in (short, long)]
+    got = [
+        next(r for r in tr.summary().as_dict()["requirements"] if r["requirement"] == "settling_time")
+        for tr in (short, long)
+    ]
     cols = _every_sample(d, 5.0)
     err = np.abs(cols["counts"] - np.floor(cols["r1"] * d.spec.target.counts_per_position_unit)
                  if "r1" in cols else cols["counts"])  # fmt: skip
@@ -108,7 +111,7 @@ def test_settling_at_40_khz_is_the_same_sample_for_1_s_and_20_s():
     d = aof.derive(aof.parse_spec(text, "hdd_1_count.toml"))
     runs_ = [aof.simulate(d, "c", t) for t in (1.0, 20.0)]
     assert [r.every for r in runs_] == [2, 33]
-    got = [next(q for q in r.summary()["requirements"] if q["requirement"] == "settling_time") for r in runs_]
+    got = [next(q for q in r.summary().as_dict()["requirements"] if q["requirement"] == "settling_time") for r in runs_]
     cols = _every_sample(d, 0.05)
     err = np.abs(cols["counts"] - np.floor(cols["r1"] * 5.0e8))
     last_out = int(np.nonzero(err > 1.0)[0][-1])
@@ -134,7 +137,7 @@ def test_overshoot_of_a_step_is_measured_on_a_short_run(tmp_path, reference, x2_
     path = tmp_path / "msd_step.toml"
     path.write_text(text)
     d = aof.derive(str(path))
-    over = aof.simulate(d, "c", 5.0).summary()["requirements"][0]
+    over = aof.simulate(d, "c", 5.0).summary().as_dict()["requirements"][0]
     cols = _every_sample(d, 5.0)
     goal = 0.01e5 if "step" in reference else float(cols["r1"][-1] * 1e5)
     by_hand = 100.0 * max(float(np.max(cols["counts"])) - goal, 0.0) / goal
@@ -233,14 +236,14 @@ def test_run_with_an_uncertified_loop_exits_1_naming_the_requirement_not_3(cli, 
 
 def test_a_loop_that_meets_its_requirements_exits_0_and_verdicts_name_what_fails():
     """The verdict line: only failed requirements, divergence and contradicted claims; not applicable never."""
-    base = {"diverged": False, "requirements": [], "claims": []}
-    na = dict(base, requirements=[{"requirement": "overshoot", "limit": 5.0, "unit": "%", "measured": None,
-                                   "status": "not applicable", "held": None}])  # fmt: skip
+    base = dataclasses.replace(aof.simulate("scalar_stabilization", t_end=0.1).summary(), requirements=(), claims=())
+    assert not base.diverged and verdict(base) is None
+    na = dataclasses.replace(base, requirements=(RequirementResult("overshoot", 5.0, "%", None, "not applicable", ""),))
     assert verdict(na) is None
-    pending = dict(base, claims=[{"claim": "c", "status": "not yet met", "holds": False}])
+    pending = dataclasses.replace(base, claims=(aof.Claim("c", False, "", "not yet met"),))
     assert verdict(pending) is None and "not yet met" in verdict(pending, strict=True)
-    failed = dict(base, requirements=[{"requirement": "position_band", "limit": 0.001, "unit": "m",
-                                       "measured": 0.0042, "status": "fails", "held": False}])  # fmt: skip
+    failed = dataclasses.replace(base, requirements=(RequirementResult("position_band", 0.001, "m", 0.0042, "fails",
+                                                                       ""),))  # fmt: skip
     assert verdict(failed) == "1 requirement(s) not met: position_band 0.001 m, measured 0.0042 m"
 
 
@@ -256,14 +259,14 @@ def test_the_quadrotor_s_certified_bounds_are_met_on_its_own_c_loop_and_a_tighte
     check = CertificateCheck({"position_counts": 2.76, "velocity": 0.0198, "command": 0.208}, (1000.0,), (0.0,),
                              (hold,), pos_relative_to_r1=False, certified=True)  # fmt: skip
     s = aof.simulate(d, "c", 20.0, certificate=check).summary()
-    claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
-    assert claim["status"] == "holds" and verdict(s) is None, claim
-    pos = float(claim["value"].split("position_counts ")[1].split(" /")[0])
+    claim = next(c for c in s.claims if "certified bounds" in c.claim)
+    assert claim.status == "holds" and verdict(s) is None, claim
+    pos = float(claim.value.split("position_counts ")[1].split(" /")[0])
     assert 0.0 < pos <= 2.76  # within a few counts of 1000, not 1000 counts off
     tight = dataclasses.replace(check, bounds={**check.bounds, "position_counts": 0.5})
     s = aof.simulate(d, "c", 20.0, certificate=tight).summary()
-    claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
-    assert claim["status"] == "fails" and "beyond: position_counts" in claim["value"], claim
+    claim = next(c for c in s.claims if "certified bounds" in c.claim)
+    assert claim.status == "fails" and "beyond: position_counts" in claim.value, claim
     assert "1 claim(s) contradicted" in verdict(s)
 
 
@@ -286,7 +289,7 @@ def test_a_settled_set_point_excites_nothing_whatever_the_run_length():
 
     d = aof.derive(str(LITERATURE / "mems_comb_drive.toml"))
     for t_end in (0.05, 1.0):
-        s = aof.simulate(d, "c", t_end).summary()
+        s = aof.simulate(d, "c", t_end).summary().as_dict()
         pe = next(c for c in s["claims"] if "persistent excitation" in c["claim"])
         assert pe["status"] == "not applicable", (t_end, pe)
         assert s["excitation"]["window_s"] == pytest.approx(0.25 * t_end, rel=0.01)

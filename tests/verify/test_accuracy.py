@@ -80,7 +80,7 @@ def test_a_literal_read_as_the_wrong_number_is_charged_to_the_representation_not
 
     monkeypatch.setattr(accuracy, "literal_value", off)
     outputs, info = accuracy.bound(d, "double", env, boxes=16)
-    assert info["identity"]["differ"] and info["representation"]["residual"]
+    assert info.identity["differ"] and info.representation["residual"]
     monkeypatch.undo()
     right, _ = accuracy.bound(d, "double", env, boxes=16)
     for key, o in outputs.items():  # the wrong reading costs (both ways: 0.4 out, then back), never unsound

@@ -266,8 +266,8 @@ def test_a_run_beyond_a_certified_bound_fails_its_claim(certs, derivations):
     check = certs("pendulum").check()
     check = replace(check, bounds={k: v / 1000.0 for k, v in check.bounds.items()})  # one it must break
     s = aof.simulate(d, "c", 10.0, certificate=check).summary()
-    claim = next(c for c in s["claims"] if "certified bounds" in c["claim"])
-    assert claim["status"] == "fails" and "beyond" in claim["value"]
+    claim = next(c for c in s.claims if "certified bounds" in c.claim)
+    assert claim.status == "fails" and "beyond" in claim.value
     assert "certified bounds" in aof.verdict(s)
 
 

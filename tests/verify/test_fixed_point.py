@@ -37,9 +37,9 @@ def test_the_command_is_within_its_bound_of_the_exact_law_at_1e5_points(case):
     d, fx = case
     rep = error_report(fx, 100_000, seed=1)
     for name, row in rep.outputs.items():
-        for b, m in zip(row["bound"], row["measured"], strict=True):
+        for b, m in zip(row.bound, row.measured, strict=True):
             assert m <= b, (name, m, b)
-    b, m = rep.outputs["u_sat"]["bound"][0], rep.outputs["u_sat"]["measured"][0]
+    b, m = rep.outputs["u_sat"].bound[0], rep.outputs["u_sat"].measured[0]
     assert m <= b <= 100 * m
     if d.spec.name == "cmg_rotor":
         assert b < 2.0  # DAC codes
@@ -134,8 +134,8 @@ def test_the_q31_loop_is_its_twin_and_meets_the_requirements_of_the_double_loop(
         assert np.array_equal(c.columns[k], twin.columns[k]), k
     q31 = summarize(runs.simulate(d.design, "c", 20.0, fixed=fx))
     double = summarize(runs.simulate(d.design, "c", 20.0))
-    assert [r["requirement"] for r in q31["requirements"]] == [r["requirement"] for r in double["requirements"]]
-    assert all(r["held"] for r in q31["requirements"]) and all(r["held"] for r in double["requirements"])
+    assert [r.requirement for r in q31.requirements] == [r.requirement for r in double.requirements]
+    assert all(r.held for r in q31.requirements) and all(r.held for r in double.requirements)
 
 
 def test_the_generated_controller_has_no_floating_point(case):

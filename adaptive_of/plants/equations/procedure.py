@@ -36,7 +36,7 @@ from ...proof import verify
 from ...spec import Spec, Table, Unknown, one_position
 from .. import axes, coupled, scalar
 from ..claims import claim_estimates_bounded
-from ..protocol import LEARNING, Claim, PlantModel, SimplePlantClass
+from ..protocol import LEARNING, Claim, PlantModel, RunNumbers, SimplePlantClass
 from ..rotor_friction import procedure as rotor_friction
 from . import subsystem
 from .classify import eq_name, read_plant
@@ -424,7 +424,7 @@ def model(spec: Spec) -> PlantModel:
                       domain=None if domain is None else tuple(domain))  # fmt: skip
 
 
-def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+def claims(run: Any, summary: RunNumbers) -> list[Claim]:
     """The claims of the built-in class of the procedure (the scalar class's for the extended Ch. 4)."""
     procedure = run.spec.plant["procedure"]
     inner = {"gain": "scalar", "axes": "coupled"}.get(procedure, procedure)  # the filtered states' claims for axes

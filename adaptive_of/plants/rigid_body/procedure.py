@@ -28,7 +28,7 @@ from ...core import Role, SpecError, numeric
 from ...design import Constraint, Decay, Design, DesignBuilder, Lyapunov, NegSquare
 from ...spec import Spec, Table, positive, true_value, unknown
 from ..claims import asymptotic, claim_no_saturation
-from ..protocol import Claim, PlantModel, SimplePlantClass
+from ..protocol import Claim, PlantModel, RunNumbers, SimplePlantClass
 from .quaternion import adjugate, conj, matrix, pure, qmul, vec
 
 #: The inertia's unknowns: principal moments, then products, in kg m^2.
@@ -198,7 +198,7 @@ def attitude_error(spec: Spec, q: np.ndarray) -> np.ndarray:
     return np.vstack([e0, ev])
 
 
-def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+def claims(run: Any, summary: RunNumbers) -> list[Claim]:
     """The attitude error settles within ten star-tracker counts; no saturation; the wheels' torque margin."""
     spec, t = run.spec, run.columns["t"]
     q = np.vstack(run.series("x1"))
@@ -220,7 +220,14 @@ def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
         asymptotic(claim, t, np.linalg.norm(err[1:], axis=0), band, "(|q~_v|)", value, worst <= band, run.columns["V"])
     ]
     if run.u_max is not None:
-        out.append(claim_no_saturation(summary, "Tayebi's law within the wheels' limit", spec.target.u_unit))
+        out.append(
+            claim_no_saturation(
+                summary.saturated_samples,
+                summary.peak_abs_u,
+                "Tayebi's law within the wheels' limit",
+                spec.target.u_unit,
+            )
+        )
     return out
 
 

@@ -23,7 +23,7 @@ from ...design import (
 )
 from ...spec import Spec, Table, is_builtin, one_position, true_value
 from ..claims import claim_no_saturation, claims_velocity_step, velocity_step_claims
-from ..protocol import Claim, PlantModel, SimplePlantClass
+from ..protocol import Claim, PlantModel, RunNumbers, SimplePlantClass
 from ..scalar import split_estimate
 from . import baselines
 
@@ -289,11 +289,15 @@ def model(spec: Spec) -> PlantModel:
     return PlantModel(x1, x2, u, p, accel, names, tuple(values), {"b": b, "c": c, "f": f})
 
 
-def claims(run: Any, summary: dict[str, Any]) -> list[Claim]:
+def claims(run: Any, summary: RunNumbers) -> list[Claim]:
     """Report §4.4-4.5: no saturation, a non-oscillatory response, the velocity tracks."""
-    out = [claim_no_saturation(summary, "report §4.4", run.units[2])] if run.u_max is not None else []
+    out = (
+        [claim_no_saturation(summary.saturated_samples, summary.peak_abs_u, "report §4.4", run.units[2])]
+        if run.u_max is not None
+        else []
+    )
     if run.tracking and run.spec.reference.velocity:
-        band = next((r["limit"] for r in summary.get("requirements", ()) if r["requirement"] == "velocity_band"), None)
+        band = next((r.limit for r in summary.requirements if r.requirement == "velocity_band"), None)
         first, second = claims_velocity_step(run, "report §4.4", band=VELOCITY_BAND if band is None else band)
         out += [first, dataclasses.replace(second, claim=second.claim.replace("§4.4", "§4.5"))]
     return out
@@ -306,7 +310,11 @@ def campaign_claims(spec: Spec, numbers: dict[str, Any]) -> list[Claim]:
     asked of the spec's runs), ``saturated_samples``, ``peak_abs_u``, ``overshoot``, ``crossings`` and
     ``tail_abs_e2`` (see :func:`adaptive_of.plants.claims.velocity_step_claims`).
     """
-    out = [claim_no_saturation(numbers, "report §4.4")] if numbers["u_max"] is not None else []
+    out = (
+        [claim_no_saturation(numbers["saturated_samples"], numbers["peak_abs_u"], "report §4.4")]
+        if numbers["u_max"] is not None
+        else []
+    )
     if numbers["tracking"] and spec.reference.velocity:
         band = numbers["requirements"].get("velocity_band", VELOCITY_BAND)
         first, second = velocity_step_claims("report §4.4", numbers["overshoot"], int(numbers["crossings"]),
