@@ -388,12 +388,12 @@ def test_the_length_check_fails_on_a_planted_long_function(tmp_path):
     assert _long_functions(pkg) == [f"adaptive_of/long.py:2 method ({MAX_FUNCTION_LINES + 1} lines)"]
 
 
-_DIRECTIVE = re.compile(r"^\s*#\s*(include|define|undef|ifn?def|if|elif|else|endif)\b")
+_DIRECTIVE = re.compile(r"^\s*(#\s*(include|define|undef|ifn?def|if|elif|else|endif)\b|typedef\s+struct\b|\}\s*\w+;)")
 
 
 def _c_headers_in_strings(root: Path = PACKAGE) -> list[str]:
     """Every string of the package (an f-string's literal parts joined) holding two or more lines of C preprocessor
-    directives: a header written in Python rather than in a template file."""
+    directives or of a struct's frame: a header written in Python rather than in a template file."""
     found = []
     for f in sorted(root.rglob("*.py")):
         tree = ast.parse(f.read_text())

@@ -26,6 +26,7 @@ from .sources import (
     plant_function,
     plant_substeps,
     render,
+    struct_text,
     target_header,
 )
 from .step import OUTPUTS
@@ -391,7 +392,7 @@ def api_header_fixed(fx: FixedStep, spec: Spec) -> str:
         f"{1.0 / step.u_per_dac!r} per unit of u. */",
         xc_index="\n".join(f"#define {P}_XC_{_macro(n)} {i}" for i, n in enumerate(step.state_names)),
         fault_domain=fault_domain,
-        state_struct=layout.struct_text(_state_fields(fx), f"{p}_state"),
+        state_struct=struct_text(_state_fields(fx), f"{p}_state"),
         work_struct=_work_text(fx),
     )
 

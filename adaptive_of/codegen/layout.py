@@ -74,9 +74,9 @@ def size_of(fields: list[Field], abi: Abi, typedefs: dict[str, str] | None = Non
     return (offset + largest - 1) // largest * largest
 
 
-def struct_text(fields: list[Field], name: str) -> str:
-    """``typedef struct { ... } name;`` with each member's comment aligned after it."""
+def members_text(fields: list[Field]) -> str:
+    """A struct's members, one a line, each comment aligned after its member (``templates/struct.h.tmpl`` holds the
+    struct around them)."""
     decls = [f.declaration() for f in fields]
     width = max(len(d) for d in decls) + 1
-    body = "\n".join(f"  {d:<{width}}/* {f.comment} */" for d, f in zip(decls, fields, strict=True))
-    return f"typedef struct {{\n{body}\n}} {name};"
+    return "\n".join(f"  {d:<{width}}/* {f.comment} */" for d, f in zip(decls, fields, strict=True))

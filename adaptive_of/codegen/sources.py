@@ -170,6 +170,11 @@ def render(template: str, **values: object) -> str:
     return Template("".join(lines)).substitute({k: str(v) for k, v in values.items()})
 
 
+def struct_text(fields: list[layout.Field], name: str) -> str:
+    """``typedef struct { ... } name;`` (``templates/struct.h.tmpl``) with each member's comment aligned after it."""
+    return render("struct.h.tmpl", members=layout.members_text(fields), name=name).rstrip("\n")
+
+
 def _block(template: str, **values: object) -> str:
     """An optional block of C from its own template file, to fill a placeholder line of another."""
     return render(template, **values).rstrip("\n")
@@ -387,8 +392,8 @@ def api_header(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
         f"{1.0 / step.u_per_dac!r} per unit of u. */",
         xc_index=idx,
         xc_doc=escape.c_comment(", ".join(step.state_names)),
-        state_struct=layout.struct_text(_state_fields(step), f"{p}_state"),
-        work_struct=layout.struct_text(_work_fields(step, sizes), f"{p}_work"),
+        state_struct=struct_text(_state_fields(step), f"{p}_state"),
+        work_struct=struct_text(_work_fields(step, sizes), f"{p}_work"),
         state_lp64=bytes_[lp64.name]["state"],
         state_ilp32=bytes_[ilp32.name]["state"],
         work_lp64=bytes_[lp64.name]["work"],

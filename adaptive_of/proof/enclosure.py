@@ -126,38 +126,36 @@ class Box:
         return float(np.min(self.lo)), float(np.max(self.hi))
 
 
+# The hot operations of the walk: NumPy's floating-point warnings are off for the whole walk (:func:`enclose`), and
+# a NaN end (inf - inf, 0 * inf) is handled where it can arise.
 def _down(x: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore", over="ignore"):
-        d = elementary.down(x)
-    return np.where(np.isnan(d), -_INF, d)  # +inf - inf: an overflowed end, no lower bound
+    d = elementary.down(x)
+    return np.where(d != d, -_INF, d)  # +inf - inf: an overflowed end, no lower bound
 
 
 def _up(x: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore", over="ignore"):
-        u = elementary.up(x)
-    return np.where(np.isnan(u), _INF, u)
+    u = elementary.up(x)
+    return np.where(u != u, _INF, u)
 
 
 def _nan_to_whole(lo: np.ndarray, hi: np.ndarray) -> Box:
-    bad = np.isnan(lo) | np.isnan(hi)
+    bad = (lo != lo) | (hi != hi)
     return Box(np.where(bad, -_INF, lo), np.where(bad, _INF, hi))
 
 
 def _add(a: Box, b: Box) -> Box:
-    with np.errstate(invalid="ignore", over="ignore"):
-        return _nan_to_whole(_down(a.lo + b.lo), _up(a.hi + b.hi))
+    return _nan_to_whole(_down(a.lo + b.lo), _up(a.hi + b.hi))
 
 
 def _sub(a: Box, b: Box) -> Box:
-    with np.errstate(invalid="ignore", over="ignore"):
-        return _nan_to_whole(_down(a.lo - b.hi), _up(a.hi - b.lo))
+    return _nan_to_whole(_down(a.lo - b.hi), _up(a.hi - b.lo))
 
 
 def _products(a: Box, b: Box) -> tuple[np.ndarray, np.ndarray]:
-    with np.errstate(invalid="ignore", over="ignore"):
-        p = np.stack([a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi])
-    p = np.where(np.isnan(p), 0.0, p)  # 0 * inf: the exact 0 end of a closed interval times any real is 0
-    return p.min(axis=0), p.max(axis=0)
+    p1, p2, p3, p4 = a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi
+    # fmin/fmax skip a NaN (0 * inf: the exact 0 end of a closed interval times any real is 0, and a 0 end gives a
+    # 0 product among the others); all four NaN stays NaN, which the outward rounding makes the whole line
+    return np.fmin(np.fmin(p1, p2), np.fmin(p3, p4)), np.fmax(np.fmax(p1, p2), np.fmax(p3, p4))
 
 
 def _exact(a: Box) -> np.ndarray:
@@ -401,6 +399,11 @@ def enclose(
     >>> lo <= -1.0 and hi >= 3.0
     True
     """
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore", under="ignore"):
+        return _enclose(program, inputs, record)
+
+
+def _enclose(program: Program, inputs: Sequence[Box], record: Callable[[Instruction, Box], None] | None) -> list[Box]:
     shape = np.broadcast_shapes(*(b.lo.shape[1:] for b in inputs)) if inputs else ()
     work: list[Box | None] = [None] * program.n_work
     outs_lo = [np.full((n, *shape), np.nan) for n in program.output_sizes]

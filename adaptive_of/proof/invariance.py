@@ -13,7 +13,16 @@ caller wants (an estimate's increment per sample).
 The method: the set times the inputs' box is covered by boxes; on each, ``G`` is enclosed by its
 mean-value form ``G(m) + J(B) (B - m)`` (``J`` the interval walk of CasADi's Jacobian of the
 :func:`~adaptive_of.proof.derivatives.clarke_form`), intersected with the natural interval
-walk of ``G``. A box whose enclosure sticks out is split where the form's overestimate comes
+walk of ``G`` and, on a box where every switch of ``G`` is decided (``G`` smooth there), with
+its second-order Taylor form (:class:`SecondOrder`): ``G(m) + G'(m) (B - m)`` at the point ``m``
+(the map's own linear part, exact up to rounding) plus ``1/2 |G''(B)| rad rad`` (the curvature
+alone overestimated), in coordinates where the map is nearly linear (each disc's point in
+Cartesian coordinates, turned to the box's middle angle; a disc bounded by the largest singular
+value of its own block over its arc, not its box's corner). Measured on the CMG rotor's loop:
+the interval walk of ``J`` over a box was 20 to 60 times wider than its true range (the walk
+loses the correlation of its entries, and the modal change of coordinates amplifies that), so
+the mean-value form needed more than 20000 boxes; the second-order form proves it in 24.
+A box whose enclosure sticks out is split where the form's overestimate comes
 from; where the linear part of the image itself sticks out, the radius grows (the set takes
 the map's own shape). Proven: every box inside. Every bound is outward-rounded
 (:mod:`adaptive_of.proof.enclosure`), and a box on which a jump of ``G`` (a comparison,
@@ -30,7 +39,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from .derivatives import continuous_signs, jacobian_function, switches
+from .derivatives import JUMPS, clarke_form, continuous_signs, jacobian_function, switches
 from .elementary import down, up
 from .enclosure import Box, Program, enclose
 
@@ -45,6 +54,10 @@ CROWDED_GROWTH = 1.5  # ... by at most this factor a round
 SPILL = False
 MAX_BOXES = 20000
 MAX_ROUNDS = 80
+#: An input of G whose range is narrower than this (relative) enters the second-order form by its mean-value term
+#: alone (the step's round-off, a remainder): the Hessian is over the set's coordinates and the wide inputs.
+NARROW = 1e-9
+FAINT = 1e-6  # ... and a coordinate or input that moves no check by more than this over the domain
 
 
 def _keep_heap() -> None:
@@ -75,6 +88,9 @@ class InvariantMap:
         Per input: may the prover split its range (a parameter the image depends on nonlinearly).
     grow : tuple of bool
         Per radius: may it grow (False: a fixed box, an estimate's projection box).
+    Gc : casadi.Function, optional
+        ``G`` with each disc's pair of ``s`` in Cartesian coordinates (the point ``(a, b)`` of the unit disc, not
+        ``(rho, psi)``): what the second-order form expands the discs in (without it, only the real coordinates).
     """
 
     G: ca.Function
@@ -84,6 +100,7 @@ class InvariantMap:
     u_hi: np.ndarray
     cut: tuple[bool, ...]
     grow: tuple[bool, ...]
+    Gc: ca.Function | None = None
     value: Program = field(init=False)
     jac: Program = field(init=False)
     jumps: tuple[int, ...] = field(init=False)
@@ -101,10 +118,22 @@ class InvariantMap:
         object.__setattr__(self, "jumps", tuple(bad))
         if self.G.nnz_in(0) != ns or self.G.nnz_in(1) != self.n_real + self.n_disc:
             raise ValueError("G's inputs do not match the set's shape")
+        object.__setattr__(self, "_second", [])  # the second-order form, built at its first use (its radii)
 
     @property
     def ns(self) -> int:
         return self.n_real + 2 * self.n_disc
+
+    @property
+    def second(self) -> SecondOrder | None:
+        """The second-order form, once :meth:`second_order` built it."""
+        return self._second[0] if self._second else None
+
+    def second_order(self, r: np.ndarray) -> SecondOrder:
+        """The second-order form (built once, its coordinates chosen at these radii: see :class:`SecondOrder`)."""
+        if not self._second:
+            self._second.append(SecondOrder.of(self, r))
+        return self._second[0]
 
     @property
     def nu(self) -> int:
@@ -115,6 +144,204 @@ class InvariantMap:
         lo = np.concatenate([-np.ones(self.n_real), np.tile([0.0, -np.pi], self.n_disc), self.u_lo])
         hi = np.concatenate([np.ones(self.n_real), np.tile([1.0, np.pi], self.n_disc), self.u_hi])
         return lo, hi
+
+
+@dataclass(frozen=True, eq=False)
+class SecondOrder:
+    """The second-order Taylor form of an :class:`InvariantMap`'s check outputs (see the module), in coordinates
+    ``t`` where the map's image is nearly linear: the real coordinates, and each disc's point in Cartesian
+    coordinates turned by the box's own middle angle (``rot = (c, s)`` per disc, so that the two are radial and
+    tangential there: a thin box in the tangential one), from ``Gc`` (the map with Cartesian discs).
+
+    ``point(t, r, u, rot)``: the outputs and their gradient in ``z = (t, u[wide])`` (walked at a box's middle);
+    ``hessian``: each output's Hessian in ``z`` (walked over the box, the narrow inputs at their middle);
+    ``smooth``: the outputs in Clarke form, whose switches (:data:`~adaptive_of.proof.derivatives.JUMPS`, ``fabs``)
+    ``kinks`` lists: a box on which one is undecided takes no second-order form (a kink inside: no Hessian bounds
+    it). ``discs``: whether the discs take it (the map came with ``Gc``).
+    """
+
+    wide: np.ndarray  # rows of (s, u) in z, in order
+    point: Program
+    hessian: Program
+    smooth: Program
+    kinks: tuple[tuple[int, str], ...]  # (instruction index in ``smooth``, its operation)
+    discs: bool
+
+    @classmethod
+    def of(cls, m: InvariantMap, r: np.ndarray) -> SecondOrder:
+        ns, nr, nd = m.ns, m.n_real, m.n_disc
+        width = m.u_hi - m.u_lo
+        big = NARROW * np.maximum(1.0, np.abs(m.u_lo) + np.abs(m.u_hi))
+        wide = np.isfinite(width) & (width > big)
+        # a real coordinate or an input along which the Jacobian at the middle of the domain changes by less than
+        # FAINT over its range (a central difference; linear in it, as a reference generator's coordinate is): narrow
+        # too, its part the mean-value term (exact for a linear one), and a smaller Hessian
+        lo, hi = m.domain()
+        ok = np.isfinite(lo) & np.isfinite(hi)
+        mid = np.where(ok, 0.5 * (lo + hi), 0.0)
+        rad = np.where(ok, 0.5 * (hi - lo), 0.0)
+        sx = m.G.sx_in()
+        jf = ca.Function("j", sx, [ca.densify(ca.jacobian(m.G.call(sx)[0], ca.vertcat(sx[0], sx[2])))])
+        faint = np.zeros(lo.size, dtype=bool)
+        for k in list(range(nr)) + list(range(ns, lo.size)):
+            if not ok[k] or rad[k] == 0.0:
+                faint[k] = ok[k]
+                continue
+            a_, b_ = mid.copy(), mid.copy()
+            a_[k] -= rad[k]
+            b_[k] += rad[k]
+            d = np.abs(np.asarray(jf(b_[:ns], r, b_[ns:])) - np.asarray(jf(a_[:ns], r, a_[ns:]))) * 0.5
+            faint[k] = bool(np.all(np.isfinite(d))) and float(np.max(d @ np.where(ok, rad, 0.0))) < FAINT
+        keep_s = np.ones(ns, dtype=bool)
+        keep_s[:nr] = ~faint[:nr]
+        wide_u = np.flatnonzero(wide & ~faint[ns:])
+        wide = np.concatenate([np.flatnonzero(keep_s), ns + wide_u]).astype(int)
+        t_in = np.flatnonzero(keep_s)
+        base = m.Gc if m.Gc is not None else m.G
+        g = clarke_form(base)
+        s, r, u = g.sx_in()
+        t = ca.SX.sym("t", ns)
+        ts = ca.SX.sym("ts", t_in.size)  # the coordinates differentiated; the faint ones enter as parameters
+        t = ca.vertcat(*[ts[int(np.flatnonzero(t_in == i)[0])] if keep_s[i] else ca.SX.sym(f"f{i}") for i in
+                         range(ns)])  # fmt: skip
+        faint_s = [t[i] for i in range(ns) if not keep_s[i]]
+        rot = ca.SX.sym("rot", 2 * nd)
+        parts = [t[i] for i in range(nr)]
+        for b in range(nd):
+            ur, ut, c_, s_ = t[nr + 2 * b], t[nr + 2 * b + 1], rot[2 * b], rot[2 * b + 1]
+            parts += [c_ * ur - s_ * ut, s_ * ur + c_ * ut]
+        y = g.call([ca.vertcat(*parts), r, u])[0]
+        z = ca.vertcat(ts, u[wide_u.tolist()]) if wide_u.size else ts
+        t_all = ca.vertcat(*[t[i] for i in range(ns)])  # the programs' first input: every coordinate
+        del faint_s
+        grad = ca.densify(ca.jacobian(y, z))
+        hess = ca.cse(ca.vec(ca.densify(ca.jacobian(ca.vec(grad), z))))  # one graph: the outputs share their work
+        point = Program.of(ca.Function("second_point", [t_all, r, u, rot], [y, ca.vec(grad)]))
+        hessian = Program.of(ca.Function("second_hessian", [t_all, r, u, rot], [hess]))
+        smooth = Program.of(ca.Function("second_smooth", [t_all, r, u, rot], [y]))
+        kinks = tuple((ins.index, ins.name) for ins in smooth.instructions if ins.name in JUMPS or ins.name == "fabs")
+        return cls(wide, point, hessian, smooth, kinks, m.Gc is not None or nd == 0)
+
+
+def second_order_box(m: InvariantMap, lo: np.ndarray, hi: np.ndarray, mid: np.ndarray,
+                     rad: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+    """The boxes in :class:`SecondOrder`'s coordinates ``t`` (rows: t, then u; u as given): each disc's polar
+    piece ``rho in [rho0, rho1], psi in psi_m +- h`` turned by ``psi_m``: radial in ``[rho0 cos h, rho1]``,
+    tangential in ``+- rho1 sin h`` (widened by 1e-14 for the turn's rounded cosine and sine); and ``rot``."""
+    ns, nr, nd = m.ns, m.n_real, m.n_disc
+    t_lo, t_hi = lo.copy(), hi.copy()
+    rot = np.zeros((2 * nd, lo.shape[1]))
+    for b in range(nd):
+        i_r, i_p = nr + 2 * b, nr + 2 * b + 1
+        rho0, rho1 = np.maximum(lo[i_r], 0.0), hi[i_r]
+        phi = mid[i_p]
+        h = up(up(np.maximum(phi - lo[i_p], hi[i_p] - phi)) * (1 + 1e-14) + 1e-14)
+        small = h < 0.5 * np.pi
+        hs = np.where(small, h, 0.0)
+        cos_h, sin_h = np.cos(hs) - 1e-15, np.minimum(np.sin(hs) + 1e-15, 1.0)
+        r_lo = np.where(small, down(down(rho0 * cos_h) * (1 - 1e-14)), -up(rho1 * (1 + 1e-14)))
+        r_hi = up(rho1 * (1 + 1e-14))
+        t_half = np.where(small, up(up(rho1 * sin_h) * (1 + 1e-14)), r_hi)
+        t_lo[i_r], t_hi[i_r] = np.minimum(r_lo, r_hi), r_hi
+        t_lo[i_p], t_hi[i_p] = -t_half, t_half
+        rot[2 * b], rot[2 * b + 1] = np.cos(phi), np.sin(phi)
+    del ns
+    t_mid = 0.5 * (t_lo + t_hi)
+    t_mid = np.where(np.isfinite(t_mid), t_mid, mid)
+    t_rad = np.where(np.isfinite(t_lo) & np.isfinite(t_hi), up(np.maximum(t_mid - t_lo, t_hi - t_mid)), rad)
+    return t_lo, t_hi, np.stack([t_mid, t_rad]), rot
+
+
+def _second_order(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray, mid: np.ndarray,
+                  rad: np.ndarray, Jl: np.ndarray, Jh: np.ndarray) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+    """The second-order bound of every check over every box (inf where a switch is undecided) and, per dimension,
+    the share of its curvature term (where a cut would help): see :class:`SecondOrder`."""
+    so = m.second_order(r)
+    ns, nr, nd, N = m.ns, m.n_real, m.n_disc, lo.shape[1]
+    nout, nz, n = nr + 2 * nd, so.wide.size, lo.shape[0]
+    rb = Box.of(np.broadcast_to(r[:, None], (len(r), N)))
+    t_lo, t_hi, (t_mid, t_rad), rot = second_order_box(m, lo, hi, mid, rad)
+    rb_rot = Box.of(rot)
+    kinked = np.zeros(N, dtype=bool)
+    kinks = dict(so.kinks)
+
+    def watch(ins, v: Box) -> None:  # noqa: ANN001
+        nonlocal kinked
+        name = kinks.get(ins.index)
+        if name == "fabs":  # |x| over a box whose x holds 0 inside: its value's low end is 0, its high end not
+            kinked |= (v.lo <= 0.0) & (v.hi > 0.0)
+        elif name is not None:
+            kinked |= v.lo != v.hi
+
+    enclose(so.smooth, [Box(t_lo[:ns], t_hi[:ns]), rb, Box(t_lo[ns:], t_hi[ns:]), rb_rot], watch)
+    narrow = np.setdiff1d(np.arange(n), so.wide)
+    h_lo, h_hi = t_lo.copy(), t_hi.copy()
+    h_lo[narrow], h_hi[narrow] = mid[narrow], mid[narrow]  # their part is the mean-value term below
+    y_m, g_m = enclose(so.point, [Box.of(t_mid[:ns]), rb, Box.of(t_mid[ns:]), rb_rot])
+    H = enclose(so.hessian, [Box(h_lo[:ns], h_hi[:ns]), rb, Box(h_lo[ns:], h_hi[ns:]), rb_rot])[0]
+    rz = t_rad[so.wide]
+    with np.errstate(invalid="ignore", over="ignore"):
+        Hm = _mag(H.lo, H.hi).reshape(nz, nz, nout, N).transpose(2, 1, 0, 3)  # (o, k, j): d2 y_o / dz_k dz_j
+        Hm = np.where(np.isnan(Hm), np.inf, Hm)
+        Gl = g_m.lo.reshape(nz, nout, N).transpose(1, 0, 2)
+        Gh = g_m.hi.reshape(nz, nout, N).transpose(1, 0, 2)
+        Gm = np.where(np.isnan(_mag(Gl, Gh)), np.inf, _mag(Gl, Gh))
+        # (outputs, z, boxes): dimension k's share of the curvature term; a sum of at most a few dozen non-negative
+        # terms is within a relative 1e-14 of its exact value
+        curv = up(0.5 * np.einsum("okjn,kn,jn->okn", Hm, rz, rz) * (1 + 1e-14))
+        curv = np.where(np.isnan(curv), np.inf, curv)
+        e = up(np.sum(curv, axis=1) * (1 + 1e-14))
+        lin = up(np.sum(up(Gm * rz[None]), axis=1) * (1 + 1e-14))
+        if narrow.size:  # the narrow inputs: |d G / d u_k| over the box times their radius
+            rest = up(np.sum(up(_mag(Jl[:, narrow], Jh[:, narrow]) * rad[narrow][None]), axis=1) * (1 + 1e-14))
+            rest = np.where(np.isnan(rest), np.inf, rest)
+        else:
+            rest = np.zeros((nout, N))
+        bound = np.empty((nr + nd, N))
+        bound[:nr] = up(up(up(_mag(y_m.lo[:nr], y_m.hi[:nr]) + lin[:nr]) + e[:nr]) + rest[:nr])
+        for b in range(nd):
+            ia, ib = nr + 2 * b, nr + 2 * b + 1
+            ym_a, ym_b = (y_m.lo[ia], y_m.hi[ia]), (y_m.lo[ib], y_m.hi[ib])
+            ca_ = _imul(ym_a, (Gl[ia], Gh[ia]))
+            cb_ = _imul(ym_b, (Gl[ib], Gh[ib]))
+            cross = _mag(down(ca_[0] + cb_[0]), up(ca_[1] + cb_[1]))
+            base = up(up(_mag(*ym_a) ** 2) + up(_mag(*ym_b) ** 2))
+            lsq = up(base + up(2.0 * up(np.sum(up(cross * rz), axis=0) * (1 + 1e-14))) + up(lin[ia] ** 2)
+                     + up(lin[ib] ** 2))  # fmt: skip
+            err = up(np.sqrt(up(up(up(e[ia] + rest[ia]) ** 2) + up(up(e[ib] + rest[ib]) ** 2))) * (1 + 1e-15))
+            q = up(up(up(np.sqrt(lsq) * (1 + 1e-15)) + err) ** 2)
+            # the norm form: the disc's own part J_own u over the piece (|u| <= rho1, not the box's corner), by the
+            # largest singular value of J_own, plus the rest of the linear part at its own worst vertex
+            i_r, i_p = nr + 2 * b, nr + 2 * b + 1
+            k_r, k_t = (int(np.flatnonzero(so.wide == i)[0]) for i in (i_r, i_p))
+            own = [(Gl[o, k], Gh[o, k]) for o in (ia, ib) for k in (k_r, k_t)]  # p, q (row a), r, s (row b)
+            sq = [_imul(v, v) for v in own]
+            frob = up(up(up(sq[0][1] + sq[1][1]) + sq[2][1]) + sq[3][1])
+            ps, qr = _imul(own[0], own[3]), _imul(own[1], own[2])
+            det_lo, det_hi = down(ps[0] - qr[1]), up(ps[1] - qr[0])
+            det_min = np.where((det_lo <= 0.0) & (det_hi >= 0.0), 0.0, np.minimum(np.abs(det_lo), np.abs(det_hi)))
+            disc_ = np.maximum(up(frob**2) - down(4.0 * down(det_min**2)), 0.0)
+            sigma = up(np.sqrt(up(0.5 * up(frob + up(np.sqrt(up(disc_)) * (1 + 1e-15))))) * (1 + 1e-15))
+            rho1 = up(np.maximum(np.abs(lo[i_r]), np.abs(hi[i_r])) * (1 + 1e-13))
+            u_m = (t_mid[i_r], t_mid[i_p])
+            others = np.ones(nz, dtype=bool)
+            others[[k_r, k_t]] = False
+            drive = []
+            for o in (ia, ib):  # c0 = G(m) - J_own u_m, then the other coordinates' and inputs' linear part
+                c0 = (y_m.lo[o], y_m.hi[o])
+                for k, um in ((k_r, u_m[0]), (k_t, u_m[1])):
+                    t_ = _imul((Gl[o, k], Gh[o, k]), (um, um))
+                    c0 = (down(c0[0] - t_[1]), up(c0[1] - t_[0]))
+                rest_o = up(np.sum(up(Gm[o][others] * rz[others]), axis=0) * (1 + 1e-14))
+                drive.append(up(up(_mag(*c0) + rest_o) + up(e[o] + rest[o])))
+            norm_form = up(up(up(sigma * rho1) + up(np.sqrt(up(up(drive[0] ** 2) + up(drive[1] ** 2))) * (1 + 1e-15)))
+                           ** 2)  # fmt: skip
+            q = np.minimum(q, norm_form)
+            bound[nr + b] = q if so.discs else np.inf
+        bound = np.where(np.isnan(bound) | kinked[None], np.inf, bound)
+    share = np.zeros((n, N))
+    share[so.wide] = np.where(np.isfinite(curv), curv, 0.0).sum(axis=0)
+    return bound, share
 
 
 @dataclass(frozen=True)
@@ -148,14 +375,16 @@ def _mag(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 
 def enclose_boxes(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray,
-                  extra_inputs: Callable | None = None, want_extra: bool = False) -> Enclosure:  # fmt: skip
+                  extra_inputs: Callable | None = None, want_extra: bool = False,
+                  only_above: float = -np.inf) -> Enclosure:  # fmt: skip
     """Bounds of ``m.G`` over boxes ``[lo, hi]`` (rows: s then u; one column per box); see the module.
 
     A real coordinate: the mean-value form ``G(m) + J (B - m)`` intersected with the natural walk. A disc, whose
     pair (a, b) G gives: ``|G(m) + J d|^2 <= |G(m)|^2 + 2 sum_k |(G(m)^T J)_k| rad_k + sum_i (|J_i| rad)^2``, a
     second-order form in which a rotation's tangential motion cancels (the natural walk's rectangle is its other
     bound). ``extra_inputs(lo, hi, r) -> (lo, hi)`` may replace input rows per box (a remainder that depends on
-    the box).
+    the box). ``only_above``: the second-order form only on boxes whose mean-value bound is not below it (a disc:
+    its square), the others keep the mean-value bound.
     """
     ns, N, nr, nd = m.ns, lo.shape[1], m.n_real, m.n_disc
     if extra_inputs is not None:
@@ -204,10 +433,25 @@ def enclose_boxes(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray
             bound[nr + b] = np.minimum(form, rect)
         bound = np.where(np.isnan(bound), np.inf, bound)
         lin = np.abs(0.5 * (Jl + Jh)) * rad[None]  # (out, dims, boxes)
+    second = share = None
+    if m.Gc is not None or not m.n_disc:  # the second-order form where the mean-value form does not prove the box
+        limit = np.concatenate([np.full(nr, only_above), np.full(nd, only_above**2)])[:, None]
+        cols = np.flatnonzero(np.any(~(bound < limit), axis=0))
+        second, share = np.full_like(bound, np.inf), np.zeros((n, N))
+        if cols.size:
+            second[:, cols], share[:, cols] = _second_order(
+                m, r, lo[:, cols], hi[:, cols], mid[:, cols], rad[:, cols], Jl[:, :, cols], Jh[:, :, cols]
+            )
+    with np.errstate(invalid="ignore", over="ignore"):
         # each dimension's share of what cutting it would remove: the form's overestimate, and for a parameter its
         # whole spread
         score = np.sum(np.where(np.isfinite(Jh - Jl), (Jh - Jl), 0.0) * np.where(np.isfinite(rad), rad, 0.0)[None]
                        + np.where(cut[None, :, None] & np.isfinite(lin), lin, 0.0), axis=0)  # fmt: skip
+        if second is not None:
+            # where the second-order form is the tighter, its excess is its curvature term: cut where that is
+            better = np.any(second < bound, axis=0)
+            bound = np.minimum(bound, second)
+            score = np.where(better[None], share, score)
         # the map itself at the vertex that its linear part says is the worst for each output, up and down: a value
         # the image takes (if it leaves the set there, the set must grow; else the excess is the form's)
         sgn = np.where(np.isfinite(Jl + Jh), np.sign(0.5 * (Jl + Jh)), 0.0)
@@ -279,6 +523,8 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
     Returns the proof, or where it stopped and why.
     """
     _keep_heap()
+    if m.Gc is not None or not m.n_disc:
+        m.second_order(np.asarray(r0, float))  # built once, before the clock of the rounds starts
     t0 = time.perf_counter()
     lo, hi = m.domain()
     lo, hi = lo[:, None], hi[:, None]
@@ -291,8 +537,10 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
     widened = np.zeros(m.n_real + m.n_disc, dtype=bool)
     why = ""
     enc = None
+    fresh = None  # the boxes' enclosure at these radii, kept over a round that only cuts (only new boxes walked)
     for rounds in range(1, max_rounds + 1):
-        enc = enclose_boxes(m, r, lo, hi, extra_inputs)
+        enc = fresh if fresh is not None else enclose_boxes(m, r, lo, hi, extra_inputs, only_above=inside)
+        fresh = None
         mag = enc.bound
         ok = np.all(mag < np.where(disc, inside**2, inside)[:, None], axis=0) & ~enc.jump
         if np.all(ok):
@@ -355,6 +603,8 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
         lo_b[dims, np.arange(fail.size)] = mid
         lo = np.hstack([lo[:, keep], lo_a, lo_b])
         hi = np.hstack([hi[:, keep], hi_a, hi_b])
+        new = enclose_boxes(m, r, np.hstack([lo_a, lo_b]), np.hstack([hi_a, hi_b]), extra_inputs, only_above=inside)
+        fresh = _joined(_taken(enc, keep), new)
     else:
         why = f"not proven in {max_rounds} rounds"
     worst = np.max(enc.bound, axis=1) if enc is not None else r * np.inf
@@ -362,10 +612,23 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
                  rounds, time.perf_counter() - t0, why)  # fmt: skip
 
 
+def _taken(e: Enclosure, cols: np.ndarray) -> Enclosure:
+    return Enclosure(e.bound[:, cols], e.sampled[:, cols], Box(e.extra.lo[:, cols], e.extra.hi[:, cols]), e.jump[cols],
+                     e.score[:, cols], e.lo[:, cols], e.hi[:, cols])  # fmt: skip
+
+
+def _joined(a: Enclosure, b: Enclosure) -> Enclosure:
+    """Two enclosures' boxes side by side (the same radii)."""
+    cat = np.hstack
+    extra = Box(cat([a.extra.lo, b.extra.lo]), cat([a.extra.hi, b.extra.hi]))
+    return Enclosure(cat([a.bound, b.bound]), cat([a.sampled, b.sampled]), extra, np.concatenate([a.jump, b.jump]),
+                     cat([a.score, b.score]), cat([a.lo, b.lo]), cat([a.hi, b.hi]))  # fmt: skip
+
+
 def _extra(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray, extra_inputs: Callable | None) -> Box:
     if not m.G.nnz_out(1):
         return Box.of(np.zeros(0))
-    enc = enclose_boxes(m, r, lo, hi, extra_inputs, want_extra=True)
+    enc = enclose_boxes(m, r, lo, hi, extra_inputs, want_extra=True, only_above=np.inf)  # the extra outputs alone
     return Box(np.min(enc.extra.lo, axis=1), np.max(enc.extra.hi, axis=1))
 
 

@@ -160,9 +160,11 @@ _BINARY: dict[str, Callable] = {
 }
 
 
-def walk(program: Program, inputs: Sequence[Sequence], jumps: frozenset[int] = frozenset()) -> list[list]:
+def walk(program: Program, inputs: Sequence[Sequence], jumps: frozenset[int] = frozenset(),
+         kinks: dict[int, str] | None = None) -> list[list] | None:  # fmt: skip
     """The outputs of ``program`` (lists of (lo, hi) intervals, dense) for inputs given as such lists; a jump
-    instruction (an index of ``jumps``) whose value is not exact makes every output the whole line."""
+    instruction (an index of ``jumps``) whose value is not exact makes every output the whole line; a kink (an
+    index of ``kinks``: a switch, or an ``fabs`` whose value's low end is 0 and high end not) undecided: None."""
     flint = _arb()
     old = flint.ctx.prec
     flint.ctx.prec = _PREC
@@ -185,6 +187,10 @@ def walk(program: Program, inputs: Sequence[Sequence], jumps: frozenset[int] = f
                 raise NotImplementedError(f"operation {name} has no Arb evaluation here")
             if ins.index in jumps and work[ins.out[0]][0] != work[ins.out[0]][1]:
                 return [[_WHOLE] * n for n in program.output_sizes]
+            if kinks and ins.index in kinks:
+                v = work[ins.out[0]]
+                if (v[0] <= 0.0 < v[1]) if kinks[ins.index] == "fabs" else v[0] != v[1]:
+                    return None
         return outs
     finally:
         flint.ctx.prec = old
@@ -254,9 +260,93 @@ def recheck(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray, insi
                 rect = _hi(_a(mag(c_nat[ia])) ** 2 + _a(mag(c_nat[ib])) ** 2)
                 bounds.append(min(form, rect))
             bounds = np.array([x if x == x else np.inf for x in bounds])
+            limits = np.concatenate([np.full(nr, inside), np.full(nd, inside**2)])
+            if m.second is not None and not np.all(bounds < limits):
+                bounds = np.minimum(bounds, _second_order(m, rb, box, mid_f, rad, J))
             worst = np.maximum(worst, bounds)
             limits = np.concatenate([np.full(nr, inside), np.full(nd, inside**2)])
             ok = ok and bool(np.all(bounds < limits))
         return BallCheck(len(cols), ok, worst)
     finally:
         flint.ctx.prec = old
+
+
+def _second_order(m: InvariantMap, rb: list, box: list, mid_f: list, rad: list, J: list) -> np.ndarray:
+    """The second-order bound of one box (see :class:`~adaptive_of.proof.invariance.SecondOrder`), every operation
+    in Arb: the box in the turned coordinates, the walks of the outputs (kinks undecided: no bound), their gradient
+    at the middle and their Hessian over the box, the real coordinates' and the discs' two forms."""
+    so = m.second
+    ns, nr, nd = m.ns, m.n_real, m.n_disc
+    nout, nz, n = nr + 2 * nd, so.wide.size, len(box)
+    a = _a
+    t_box = list(box)
+    rot = []
+    for b in range(nd):
+        i_r, i_p = nr + 2 * b, nr + 2 * b + 1
+        rho0, rho1 = max(box[i_r][0], 0.0), box[i_r][1]
+        phi = mid_f[i_p]
+        h = a(max(phi - box[i_p][0], box[i_p][1] - phi)) + a(1e-14)  # the turn's rounded cosine and sine: 1e-14
+        c, s_ = float(a(phi).cos().mid()), float(a(phi).sin().mid())
+        k2 = a(c) ** 2 + a(s_) ** 2  # (c, s) = k (cos phi*, sin phi*), |phi* - phi| < 1e-15
+        if _hi(h) < 1.5:
+            ur = (_lo(a(rho0) * h.cos() / k2.sqrt()), _hi(a(rho1) / k2.sqrt()))
+            th = _hi(a(rho1) * h.sin() / k2.sqrt())
+        else:
+            ur, th = (-_hi(a(rho1) / k2.sqrt()), _hi(a(rho1) / k2.sqrt())), _hi(a(rho1) / k2.sqrt())
+        t_box[i_r], t_box[i_p] = (min(ur), max(ur)), (-th, th)
+        rot += [_pt(c), _pt(s_)]
+    t_mid = [0.5 * (lo + hi) if np.isfinite(lo) and np.isfinite(hi) else mid_f[k] for k, (lo, hi) in enumerate(t_box)]
+    t_rad = [_hi(a(max(t_mid[k] - t_box[k][0], t_box[k][1] - t_mid[k]))) for k in range(n)]
+    wide = [int(k) for k in so.wide]
+    narrow = [k for k in range(n) if k not in set(wide)]
+    h_box = [(_pt(mid_f[k]) if k in narrow else t_box[k]) for k in range(n)]
+    if walk(so.smooth, [t_box[:ns], rb, t_box[ns:], rot], kinks=dict(so.kinks)) is None:
+        return np.full(nr + nd, np.inf)
+    pts = [_pt(x) for x in t_mid]
+    y_m, g_m = walk(so.point, [pts[:ns], rb, pts[ns:], rot])
+    H = walk(so.hessian, [h_box[:ns], rb, h_box[ns:], rot])[0]
+
+    def mag(v: tuple[float, float]) -> float:
+        return max(abs(v[0]), abs(v[1]))
+
+    rz = [a(t_rad[k]) for k in wide]
+    e, lin, rest = [], [], []
+    for o in range(nout):
+        acc = a(0)
+        for ki in range(nz):
+            for ji in range(nz):
+                acc = acc + a(mag(H[ji * nout * nz + ki * nout + o])) * rz[ki] * rz[ji]
+        e.append(acc / 2)
+        lin.append(sum((a(mag(g_m[ki * nout + o])) * rz[ki] for ki in range(nz)), a(0)))
+        rest.append(sum((a(mag(J[k * (nr + 2 * nd) + o])) * a(rad[k]) for k in narrow), a(0)))
+    out = [a(mag(y_m[o])) + lin[o] + e[o] + rest[o] for o in range(nr)]
+    for b in range(nd):
+        ia, ib = nr + 2 * b, nr + 2 * b + 1
+        cross = a(0)
+        for ki in range(nz):
+            t_ = _add(_mul(y_m[ia], g_m[ki * nout + ia]), _mul(y_m[ib], g_m[ki * nout + ib]))
+            cross = cross + a(mag(t_)) * rz[ki]
+        lsq = a(mag(y_m[ia])) ** 2 + a(mag(y_m[ib])) ** 2 + 2 * cross + lin[ia] ** 2 + lin[ib] ** 2
+        err = ((e[ia] + rest[ia]) ** 2 + (e[ib] + rest[ib]) ** 2).sqrt()
+        q = (lsq.sqrt() + err) ** 2
+        # the norm form
+        i_r, i_p = nr + 2 * b, nr + 2 * b + 1
+        k_r, k_t = wide.index(i_r), wide.index(i_p)
+        own = [g_m[k * nout + o] for o in (ia, ib) for k in (k_r, k_t)]
+        ab = [a(v[0]).union(a(v[1])) for v in own]
+        frob = sum((x**2 for x in ab), a(0))
+        det = ab[0] * ab[3] - ab[1] * ab[2]
+        det_min = 0.0 if _lo(det) <= 0.0 <= _hi(det) else min(abs(_lo(det)), abs(_hi(det)))
+        disc_hi = max(_hi(frob**2 - 4 * a(det_min) ** 2), 0.0)
+        sigma = a(_hi(((a(_hi(frob)) + a(disc_hi).sqrt()) / 2).sqrt()))
+        rho1 = a(max(abs(box[i_r][0]), abs(box[i_r][1]))) * a(1 + 1e-13)
+        drive = []
+        for o in (ia, ib):
+            c0 = a(y_m[o][0]).union(a(y_m[o][1])) - (a(g_m[k_r * nout + o][0]).union(a(g_m[k_r * nout + o][1]))
+                                                    * a(t_mid[i_r])) - (a(g_m[k_t * nout + o][0]).union(
+                                                        a(g_m[k_t * nout + o][1])) * a(t_mid[i_p]))  # fmt: skip
+            r_o = sum((a(mag(g_m[ki * nout + o])) * rz[ki] for ki in range(nz) if ki not in (k_r, k_t)), a(0))
+            drive.append(a(max(abs(_lo(c0)), abs(_hi(c0)))) + r_o + e[o] + rest[o])
+        norm_form = (sigma * rho1 + (drive[0] ** 2 + drive[1] ** 2).sqrt()) ** 2
+        out.append(a(min(_hi(q), _hi(norm_form))) if so.discs else a(_INF))
+    return np.array([_hi(x) if x.is_finite() else _INF for x in out])

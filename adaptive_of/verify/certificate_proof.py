@@ -47,6 +47,8 @@ TAYLOR_ORDER = 4
 #: 1e-12 or so, which the margin covers; see _inverse_error).
 INSIDE = 1.0 - 1e-9
 START = 1.25  # the first set: this many times the linear loop's smallest invariant one (a margin for the nonlinearity)
+TIGHTEN = (0.95, 0.95)  # at the spec's period, the proven set shrunk by these factors in turn while proven ...
+TIGHTEN_S = 10.0  # ... each attempt within this many seconds
 R_MAX_FACTOR = 1.0e4  # a radius may grow to this many times its linear start before the proof gives up
 REFERENCE_NAMES = ("r1", "r2", "r3", "r4")
 #: The estimates' coordinates theta_hat + beta (True) or the states theta_hat (False). Measured: theta_hat + beta
@@ -520,9 +522,11 @@ class _Frame:
         return self.n_real_e + self.held.size
 
 
-def _normalised_map(lm: LoopModel, F: ca.Function, fr: _Frame) -> tuple[ca.Function, ca.Function, Program]:
+def _normalised_map(lm: LoopModel, F: ca.Function,
+                    fr: _Frame) -> tuple[ca.Function, ca.Function, ca.Function, Program]:  # fmt: skip
     """The normalised map G(s, r, v) (v: the free estimates' slow coordinates, the inputs): each coordinate of the
-    next state over its radius, then (increments, estimates, error state, command, estimates' states); the next
+    next state over its radius, then (increments, estimates, error state, command, estimates' states); the same
+    with each disc's point in Cartesian coordinates (Gc: the prover's second-order form expands in them); the next
     modal coordinates Y(s, r, v); and the plant's input over a sample (what the flow's remainder needs)."""
     inp, n_e, n_th = lm.inputs, len(lm.names), len(lm.est_names)
     c_full, V_s, V_m, W, C_p, theta0, th_c = fr.c_full, fr.V_s, fr.V_m, fr.W, fr.C_p, fr.theta0, fr.th_c
@@ -541,12 +545,14 @@ def _normalised_map(lm: LoopModel, F: ca.Function, fr: _Frame) -> tuple[ca.Funct
     th_m = ca.vertcat(*th_s) if len(sel) else ca.SX.zeros(0, 1)  # the slow coordinates (estimates of ``sel``)
     theta0_sel = theta0[sel]
     uu = vin[free.size :]
-    y = [r[i] * s[i] for i in range(n_real_e)]
+    y_polar = [r[i] * s[i] for i in range(n_real_e)]
+    y_cart = list(y_polar)  # the same with each disc's point in Cartesian coordinates (the prover's Gc)
     for b in range(n_disc):
         rho_b, psi = s[n_real + 2 * b], s[n_real + 2 * b + 1]
         rad = r[n_real + b] * rho_b
-        y += [rad * ca.cos(psi), rad * ca.sin(psi)]
-    y = ca.vertcat(*y)
+        y_polar += [rad * ca.cos(psi), rad * ca.sin(psi)]
+        y_cart += [r[n_real + b] * rho_b, r[n_real + b] * psi]
+    y = ca.SX.sym("y", len(y_polar))
     p_sym = uu[p_idx] if p_idx else ca.SX.zeros(0, 1)
     p_shift = ca.vertcat(ca.mtimes(ca.DM(C_p), p_sym - lm.p0), ca.SX.zeros(n_th, 1)) if p_idx else ca.SX.zeros(
         n_e + n_th, 1)  # fmt: skip
@@ -564,10 +570,13 @@ def _normalised_map(lm: LoopModel, F: ca.Function, fr: _Frame) -> tuple[ca.Funct
         check += [yn[n_real_e + 2 * b] / r[n_real + b], yn[n_real_e + 2 * b + 1] / r[n_real + b]]
     incr = th_mn - th_m if len(sel) else ca.SX.zeros(0, 1)
     extra = ca.vertcat(incr, est, x_e, u_pl, th_state)
-    G = ca.Function("G", [s, r, vin], [ca.vertcat(*check), extra])
-    Yf = ca.Function("Y", [s, r, vin], [yn, th_mn])
-    pre = Program.of(ca.Function("pre", [s, r, vin], [x_pl, ca.vertcat(u_pl, p_sym)]))
-    return G, Yf, pre
+    outs = [ca.vertcat(*check), extra, yn, th_mn, x_pl, ca.vertcat(u_pl, p_sym)]
+    polar = ca.substitute(outs, [y], [ca.vertcat(*y_polar)])
+    G = ca.Function("G", [s, r, vin], polar[:2])
+    Gc = ca.Function("Gc", [s, r, vin], ca.substitute(outs[:2], [y], [ca.vertcat(*y_cart)]))
+    Yf = ca.Function("Y", [s, r, vin], polar[2:4])
+    pre = Program.of(ca.Function("pre", [s, r, vin], polar[4:]))
+    return G, Gc, Yf, pre
 
 
 def _radius_floor(fr: _Frame) -> np.ndarray:
@@ -630,7 +639,8 @@ def _hulls(proof: Proof, lm: LoopModel, sel: np.ndarray, n_est: int) -> tuple:
 
 def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.ndarray, np.ndarray],
              hold: np.ndarray | None = None, budget_s: float = 60.0, max_boxes: int = 20000,
-             start: np.ndarray | None = None, crowded: int = 3000, frozen: bool = False) -> BoxProof:  # fmt: skip
+             start: np.ndarray | None = None, crowded: int = 3000, frozen: bool = False,
+             tighten: tuple[float, ...] = ()) -> BoxProof:  # fmt: skip
     """Prove a set of ``lm``'s loop at period ``T`` invariant (see the module).
 
     ``theta0``: the estimates the centre is taken at; ``theta_box``: the estimates' range the proof covers;
@@ -638,7 +648,8 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     of the set), False to let it be a parameter of the proof (its increment per sample bounded instead).
     ``crowded``: boxes from which a tight set grows rather than be cut finer (small: a faster proof of a larger
     set, what a search of the largest period needs). ``frozen``: every estimate its own slow coordinate and the
-    error's modes those of the loop with the estimates held (see :func:`_coordinates`).
+    error's modes those of the loop with the estimates held (see :func:`_coordinates`). ``tighten``: once proven,
+    factors by which the error's radii are shrunk in turn and the smaller set proven again (:func:`_tightened`).
     """
     t0 = time.perf_counter()
     n_e, n_th = len(lm.names), len(lm.est_names)
@@ -685,12 +696,12 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     c_full = np.concatenate([c, theta0])
     frame = _Frame(c_full, V_s, V_m, W, C_p, theta0, th_c, sel, held, free, n_real_e, n_disc)
     n_real = frame.n_real
-    G, Yf, pre = _normalised_map(lm, F, frame)
+    G, Gc, Yf, pre = _normalised_map(lm, F, frame)
     v_lo = np.concatenate([th_lo[free], inp.lo])
     v_hi = np.concatenate([th_hi[free], inp.hi])
     cut = tuple([True] * free.size + list(inp.cut))
     grow = tuple([True] * n_real_e + [True] * held.size + [True] * n_disc)
-    imap = InvariantMap(G, n_real, n_disc, v_lo, v_hi, cut, grow)
+    imap = InvariantMap(G, n_real, n_disc, v_lo, v_hi, cut, grow, Gc)
     # ---- the start: the linear loop's smallest invariant set (each mode's drive over its contraction)
     r0 = _linear_radii(Yf, n_real_e, held, n_disc, reals, discs, v_lo, v_hi, theta_box, _radius_floor(frame), M_s)
     r_max = r0 * R_MAX_FACTOR
@@ -710,6 +721,7 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
         contraction=contraction,
         crowded=crowded,
     )
+    proof = _tightened(imap, proof, tighten, frame, (cuts, remainder, contraction), budget_s)
     # the modal inverse: W is a float matrix near V^-1; the true coordinates differ by kappa |W z|
     worst_y = np.concatenate([proof.worst[:n_real_e] * proof.r[:n_real_e],
                               np.sqrt(np.maximum(proof.worst[n_real:], 0.0)) * proof.r[n_real:]])  # fmt: skip
@@ -723,6 +735,28 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     return BoxProof(T, proven, why, c, V_s, proof.r, n_real, n_disc, np.asarray(theta0, float), (th_lo, th_hi), inv,
                     inc, state_hull, est_hull, u_hull, rho, proof.boxes, proof.rounds, time.perf_counter() - t0, V_m,
                     C_p, proof, G, imap, W, th_hull, sel, frozen)  # fmt: skip
+
+
+def _tightened(imap: InvariantMap, proof: Proof, factors: tuple[float, ...], fr: _Frame, how: tuple,
+               budget_s: float) -> Proof:  # fmt: skip
+    """The proof of the same set's shape shrunk by each factor in turn (the error's radii; a held box stays), proven
+    afresh without growth, while it is proven: the prover grows a set until its forms fit (by AIM of the margin),
+    so the first set it proves can be looser than one it can. ``how``: the cuts, remainder and contractions."""
+    cuts, remainder, contraction = how
+    n_real_e, n_real = fr.n_real_e, fr.n_real
+    for f in factors:
+        if not proof.proven:
+            break
+        small = proof.r.copy()
+        small[:n_real_e] *= f
+        small[n_real:] *= f
+        again = prove(imap, small, small, cuts, remainder, max_boxes=max(4 * proof.boxes, 400),
+                      budget_s=min(TIGHTEN_S, budget_s), inside=INSIDE, contraction=contraction,
+                      crowded=1 << 40)  # fmt: skip
+        if not again.proven:
+            break
+        proof = again
+    return proof
 
 
 def _linear_radii(Y: ca.Function, n_real_e: int, held: np.ndarray, n_disc: int, reals: list[float],
@@ -773,7 +807,8 @@ PROOF_RANGE = 0.25  # ... plus a quarter of that range
 BISECTION_PROOFS = 6  # proofs at most in the search of the largest period
 BISECTION_RATIO = 1.03  # ... which stops when the bracket is this narrow
 SEARCH_BOXES = 4000  # a search proof's boxes at most (the largest period needs proven, not small)
-SEARCH_BUDGET_S = 10.0
+RECHECK_S = 8.0  # seconds kept for the second evaluator's re-check within the design's budget
+SEARCH_BUDGET_S = 15.0  # measured: the rotor at 45 ms, 348 boxes, 25 s on a loaded 2-core machine
 
 
 @dataclass(frozen=True)
@@ -993,7 +1028,7 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
                 hi[k] = proj[i][1] - float(np.min(b)) + pad
             held[k] = "projection"
     hold = held != ""
-    at_spec = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start)
+    at_spec = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start, tighten=TIGHTEN)
     if not at_spec.proven and len(lm.est_names):  # the other coordinates of the estimates
         other = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start, frozen=True)
         if other.proven:
@@ -1006,8 +1041,8 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
         a, b = T0, t_lin
         c_guess = at_spec.centre
         for _ in range(BISECTION_PROOFS):
-            if b / a <= BISECTION_RATIO:
-                break
+            if b / a <= BISECTION_RATIO or time.perf_counter() - t0 + SEARCH_BUDGET_S > budget_s - RECHECK_S:
+                break  # precise enough, or no time for another search proof within the design's budget
             mid = 0.5 * (a + b) if len(searched) else b * 0.995  # first: just below the linear limit
             pr = prove_at(lm, mid, theta0, (lo, hi), hold, budget_s=SEARCH_BUDGET_S, max_boxes=SEARCH_BOXES,
                           start=c_guess, crowded=300, frozen=at_spec.frozen)  # fmt: skip
@@ -1035,7 +1070,8 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
                        time.perf_counter() - t0, checked)  # fmt: skip
 
 
-RECHECK_BOXES = 16  # boxes of the proof re-checked by the second evaluator in every certificate (the tests: all)
+RECHECK_BOXES = 8  # boxes re-checked by the second evaluator in every certificate (the tests: all); its second-order
+# form walks the Hessian in Arb, about a second a box
 
 
 def recheck_sample(pr: BoxProof, k: int = RECHECK_BOXES, seed: int = 0):  # noqa: ANN201 - a BallCheck

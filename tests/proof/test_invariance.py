@@ -114,3 +114,46 @@ def test_the_flow_remainder_holds_the_true_solution_of_a_pendulum():
                         atol=1e-13)  # fmt: skip
         dev = sol.y[:, -1] - np.asarray(poly(xs, [us, th])).ravel()
         assert np.all(R.lo[:, j] - 1e-11 <= dev) and np.all(dev <= R.hi[:, j] + 1e-11), (j, dev, R.lo[:, j])
+
+
+def _slow(rho: float = 0.99, cartesian: bool = True):
+    """A slow loop like the CMG rotor's: a disc turned by 0.01 rad and scaled by rho, a real mode scaled by 0.995, an
+    input q in [-1, 1] and curvatures between them; ``cartesian``: with the map of the Cartesian disc (Gc)."""
+    s, r, u = ca.SX.sym("s", 3), ca.SX.sym("r", 2), ca.SX.sym("u", 1)
+    c, d = np.cos(0.01), np.sin(0.01)
+
+    def images(y0, a, b):
+        y0n = 0.995 * y0 + 0.01 * u[0] + 1e-4 * a * b
+        an = rho * (c * a - d * b) + 0.01 * u[0] + 2e-4 * y0 * y0
+        bn = rho * (d * a + c * b) + 1e-4 * a * y0
+        return ca.vertcat(y0n / r[0], an / r[1], bn / r[1]), ca.vertcat(y0n)
+
+    polar = images(r[0] * s[0], r[1] * s[1] * ca.cos(s[2]), r[1] * s[1] * ca.sin(s[2]))
+    G = ca.Function("G", [s, r, u], list(polar))
+    Gc = ca.Function("Gc", [s, r, u], list(images(r[0] * s[0], r[1] * s[1], r[1] * s[2]))) if cartesian else None
+    return InvariantMap(G, 1, 1, np.array([-1.0]), np.array([1.0]), (False,), (True, True), Gc)
+
+
+def test_the_second_order_form_bounds_the_map_and_proves_a_slow_loop_the_mean_value_form_cannot():
+    """A loop whose modes contract by 0.5 % and 1 % a step (the rotor's kind): with the second-order forms it is
+    proven in few boxes; every bound holds the map's own values at 200 random points of each box (an independent
+    check of the forms), the Arb evaluator agrees, and a set a fifth smaller is not proven; the mean-value form
+    alone does not prove it in the same number of boxes."""
+    from adaptive_of.proof.invariance import enclose_boxes  # noqa: PLC0415
+
+    r0, r_max, kw = np.array([2.5, 1.2]), np.array([100.0, 100.0]), {"contraction": np.array([0.995, 0.99])}
+    m = _slow()
+    pr = prove(m, r0, r_max, {2: 8}, max_boxes=400, **kw)
+    assert pr.proven, pr.why
+    lo, hi = pr.evaluated
+    enc = enclose_boxes(m, pr.r, lo, hi)
+    rng = np.random.default_rng(0)
+    f = m.G.map(200)
+    for j in range(lo.shape[1]):
+        pts = lo[:, j : j + 1] + (hi - lo)[:, j : j + 1] * rng.uniform(size=(lo.shape[0], 200))
+        v = np.asarray(f(pts[:3], np.tile(pr.r[:, None], (1, 200)), pts[3:])[0])
+        assert np.all(np.abs(v[0]) <= enc.bound[0, j]) and np.all(v[1] ** 2 + v[2] ** 2 <= enc.bound[1, j])
+    assert recheck(m, pr.r, lo, hi, 1.0).inside
+    assert not recheck(m, pr.r * 0.8, lo, hi, 1.0).inside
+    mv = prove(_slow(cartesian=False), pr.r, pr.r, {2: 8}, max_boxes=4 * lo.shape[1], **kw)
+    assert not mv.proven, mv.boxes

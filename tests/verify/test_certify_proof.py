@@ -25,9 +25,10 @@ from adaptive_of.verify.certify import certify
 
 from ..conftest import spec_text
 
-#: Built-ins whose proof succeeds here and whose C loop is checked against it in the suite: the two fastest (the
-#: issue's others are measured in docs/guide/certify.md: maglev and ship_heading proven, maglev's box check alone
-#: 80 s here; cmg_rotor, scalar_tracking and the two-axis built-ins not, each with the step that fails).
+#: Built-ins whose proof succeeds here and whose C loop is checked against it in the suite: the two fastest, and
+#: cmg_rotor in a test of its own (the issue's others are measured in docs/guide/certify.md: maglev and ship_heading
+#: proven, maglev's box check alone 80 s here; scalar_tracking and the two-axis built-ins not, each with the step that
+#: fails).
 PROVEN = ("pendulum", "mass_spring_damper")
 #: ... and one whose proof does not, with the measured reason (docs/guide/certify.md, "What is not proven").
 NOT_PROVEN = {
@@ -148,6 +149,30 @@ def test_the_box_is_within_10_times_the_error_the_loop_holds_from_its_states(nam
     extent = max(max(abs(a), abs(b)) for a, b in cert.proof["box_counts"].values())
     print(f"\n{name}: box {extent:.4g} counts, settled error {box.settled_error_counts:.4g} counts")
     assert extent <= max(10.0 * box.settled_error_counts, 10.0), (extent, box.settled_error_counts)
+
+
+def test_the_cmg_rotor_is_proven_sound_and_not_vacuous(certs):
+    """The report's flagship loop (Chapter 4, 1 kHz, 6667 counts/rev): its box is proven at the spec's period (the
+    second-order forms: the mean-value form alone needed more than 20000 boxes), the C loop from 50 random states of
+    it stays in it for 600 s, the box is within 10 x the error those runs settle to (or 10 counts), the proven period
+    is at least a third of the measured onset, and at 1.2 x the onset no box is proven."""
+    cert = certs("cmg_rotor")
+    dp = cert.proven_sets
+    assert cert.passed and dp.at_spec.proven, cert.reason
+    assert cert.proof["checked_by"]["inside"] and cert.proof["seconds"] < 60.0
+    box = run_from_box(dp, dp.at_spec, count=CHECK_RUNS, t_end=CHECK_S)
+    worst = np.max(box.worst[:, : box.n_set], axis=0)
+    extent = max(max(abs(a), abs(b)) for a, b in cert.proof["box_counts"].values())
+    measured = onset(aof.load_spec("cmg_rotor"), cert.max_period_s)
+    print(f"\ncmg_rotor: worst {dict(zip(box.names, np.round(worst, 4), strict=False))}; box {extent:.4g} counts, "
+          f"settled error {box.settled_error_counts:.4g} counts; proven up to {cert.max_period_s:.6g} s, onset "
+          f"{measured:.6g} s, proof {cert.proof['seconds']:.1f} s, {dp.at_spec.boxes} boxes")  # fmt: skip
+    assert not np.any(box.stopped) and not box.left, dict(zip(box.names, worst, strict=False))
+    assert extent <= max(10.0 * box.settled_error_counts, 10.0), (extent, box.settled_error_counts)
+    assert cert.max_period_s >= measured / 3.0
+    late = prove_at(dp.lm, 1.2 * measured, dp.at_spec.theta0, dp.at_spec.theta_box, dp.held != "", budget_s=20.0,
+                    max_boxes=4000, start=dp.at_spec.centre, crowded=300)  # fmt: skip
+    assert not late.proven, late
 
 
 def test_a_second_evaluator_rechecks_every_box_and_fails_a_smaller_set(certs):
