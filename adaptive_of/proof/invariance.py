@@ -178,8 +178,9 @@ class SecondOrder:
         # too, its part the mean-value term (exact for a linear one), and a smaller Hessian
         lo, hi = m.domain()
         ok = np.isfinite(lo) & np.isfinite(hi)
-        mid = np.where(ok, 0.5 * (lo + hi), 0.0)
-        rad = np.where(ok, 0.5 * (hi - lo), 0.0)
+        with np.errstate(invalid="ignore", over="ignore"):
+            mid = np.where(ok, 0.5 * (lo + hi), 0.0)
+            rad = np.where(ok, 0.5 * (hi - lo), 0.0)
         sx = m.G.sx_in()
         jf = ca.Function("j", sx, [ca.densify(ca.jacobian(m.G.call(sx)[0], ca.vertcat(sx[0], sx[2])))])
         faint = np.zeros(lo.size, dtype=bool)
@@ -246,9 +247,10 @@ def second_order_box(m: InvariantMap, lo: np.ndarray, hi: np.ndarray, mid: np.nd
         t_lo[i_p], t_hi[i_p] = -t_half, t_half
         rot[2 * b], rot[2 * b + 1] = np.cos(phi), np.sin(phi)
     del ns
-    t_mid = 0.5 * (t_lo + t_hi)
-    t_mid = np.where(np.isfinite(t_mid), t_mid, mid)
-    t_rad = np.where(np.isfinite(t_lo) & np.isfinite(t_hi), up(np.maximum(t_mid - t_lo, t_hi - t_mid)), rad)
+    with np.errstate(invalid="ignore", over="ignore"):  # an unbounded row (inf - inf) keeps the box's own middle
+        t_mid = 0.5 * (t_lo + t_hi)
+        t_mid = np.where(np.isfinite(t_mid), t_mid, mid)
+        t_rad = np.where(np.isfinite(t_lo) & np.isfinite(t_hi), up(np.maximum(t_mid - t_lo, t_hi - t_mid)), rad)
     return t_lo, t_hi, np.stack([t_mid, t_rad]), rot
 
 
