@@ -299,9 +299,12 @@ def test_the_modes_agreement_of_a_run_that_diverged_at_once_is_json_not_a_zero_d
     from types import SimpleNamespace
 
     from adaptive_of.output.files import agreement
+    from adaptive_of.sim.summary import FinalEstimate
 
-    zero = {"peak_abs_u": 0.0, "final_estimates": {"est_1": {"estimate": 0.0}}}
-    other = {"peak_abs_u": 3.0, "final_estimates": {"est_1": {"estimate": 0.0}}}
+    # only the two fields agreement() reads: a RunSummary's peak and its final estimates
+    est = {"est_1": FinalEstimate(estimate=0.0, true=1.0, rel_error=1.0)}
+    zero = SimpleNamespace(peak_abs_u=0.0, final_estimates=est)
+    other = SimpleNamespace(peak_abs_u=3.0, final_estimates=est)
     runs = [SimpleNamespace(mode="continuous"), SimpleNamespace(mode="c")]
     got = agreement(runs, [zero, other])["modes"]["c"]
     assert got["peak_abs_u_rel_diff"] == float("inf") and got["final_estimate_rel_diff"]["est_1"] == 0.0
