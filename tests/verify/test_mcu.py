@@ -145,8 +145,8 @@ def test_instruction_counts_are_plausible(report):
     assert math.isclose(report.fraction_of_1ms_at_168mhz["median"], ins["median"] / 168000)
 
 
-def test_counts_from_the_python_twin_outside_a_checkout(toolchain, monkeypatch):
-    """Where the C loop cannot be built the counts come from its Python twin, and still replay bit-exactly."""
+def _without_c_loop(monkeypatch) -> None:
+    """Make mode ``c`` fail as it does where no C compiler is found; the other modes run as before."""
     sim = importlib.import_module("adaptive_of.sim.runs")  # the module, whatever the package re-exports
     real_simulate = sim.simulate
 
@@ -156,6 +156,11 @@ def test_counts_from_the_python_twin_outside_a_checkout(toolchain, monkeypatch):
         return real_simulate(design, mode, t_end, every=every)
 
     monkeypatch.setattr(sim, "simulate", no_c_loop)
+
+
+def test_counts_from_the_python_twin_outside_a_checkout(toolchain, monkeypatch):
+    """Where the C loop cannot be built the counts come from its Python twin, and still replay bit-exactly."""
+    _without_c_loop(monkeypatch)
     r = run_mcu("cmg_rotor", "cortex-m4f", 0.5)
     assert "Python twin" in r.counts_source
     assert r.steps == 501 and r.u_bitexact_steps == r.steps
@@ -172,14 +177,7 @@ def test_the_replayed_counts_are_every_sample_where_a_simulation_decimates(mode,
     decimated = sim.simulate(design, mode, t_end).columns["counts"]
     assert len(decimated) == 143  # ceil(1001 / 7): what the replay refused before
     if mode == "discrete":
-        real_simulate = sim.simulate
-
-        def no_c_loop(design, mode, t_end, every=None):
-            if mode == "c":
-                raise AdaptiveOfError("mode c needs make and a C compiler")
-            return real_simulate(design, mode, t_end, every=every)
-
-        monkeypatch.setattr(sim, "simulate", no_c_loop)
+        _without_c_loop(monkeypatch)
     counts, source = mcu._counts(design, t_end)
     assert len(counts) == 1001 and ("Python twin" in source) == (mode == "discrete")
     assert np.array_equal(counts[::7], decimated)
