@@ -38,7 +38,7 @@ from .. import plants
 from ..codegen import FLUSH, Step, build_step
 from ..core import DesignError
 from ..pipeline import Derivation
-from ..proof import Box, InvariantMap, Program, Proof, TaylorFlow, enclose, modal_blocks, prove, up
+from ..proof import Box, InvariantMap, Program, Proof, TaylorFlow, enclose, enclose_boxes, modal_blocks, prove, up
 from ..sim import state_column
 from .step_errors import StepErrors
 
@@ -392,6 +392,9 @@ class BoxProof:
     theta_states: tuple[np.ndarray, np.ndarray] | None = None  # the estimates' states (theta_hat) over the set
     slow: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))  # the estimates of the slow coordinates
     frozen: bool = False  # the coordinates of _coordinates(frozen=True)
+    #: per slow coordinate (``slow``): the I&I estimate's step over the set (lo, hi), b = theta_hat + beta - th_m over
+    #: the set (lo, hi) and over its reach one increment on (lo, hi); None without a beta (telescoped_horizon)
+    telescoped: tuple | None = None
 
 
 def _newton(F: ca.Function, xe0: np.ndarray, th: np.ndarray, u: np.ndarray) -> np.ndarray | None:
@@ -569,7 +572,7 @@ def _normalised_map(lm: LoopModel, F: ca.Function,
     for b in range(n_disc):  # each disc's pair: the prover bounds its squared norm
         check += [yn[n_real_e + 2 * b] / r[n_real + b], yn[n_real_e + 2 * b + 1] / r[n_real + b]]
     incr = th_mn - th_m if len(sel) else ca.SX.zeros(0, 1)
-    extra = ca.vertcat(incr, est, x_e, u_pl, th_state)
+    extra = ca.vertcat(incr, est, x_e, u_pl, th_state, *_telescoped(lm, sel, th_m, x_e, th_state, xn, thn, uu))
     outs = [ca.vertcat(*check), extra, yn, th_mn, x_pl, ca.vertcat(u_pl, p_sym)]
     polar = ca.substitute(outs, [y], [ca.vertcat(*y_polar)])
     G = ca.Function("G", [s, r, vin], polar[:2])
@@ -577,6 +580,21 @@ def _normalised_map(lm: LoopModel, F: ca.Function,
     Yf = ca.Function("Y", [s, r, vin], polar[2:4])
     pre = Program.of(ca.Function("pre", [s, r, vin], polar[4:]))
     return G, Gc, Yf, pre
+
+
+def _telescoped(lm: LoopModel, sel: np.ndarray, th_m: ca.SX, x_e: ca.SX, th_state: ca.SX, xn: ca.SX, thn: ca.SX,
+                uu: ca.SX) -> list[ca.SX]:  # fmt: skip
+    """The slow coordinates' terms of the telescoped horizon (:func:`telescoped_horizon`): per slow coordinate
+    ``th_m`` of estimate ``j``, the step of ``theta_hat_j + beta_j`` (the I&I estimate, beta at the true position,
+    unclipped: slow where ``theta_hat_j`` alone follows beta's fast motion) and ``b = theta_hat_j + beta_j - th_m``
+    (the rest of th_m); none without a beta of the measured signals (an r1(t) loop, estimates in their own
+    coordinates: the per-sample increment alone)."""
+    if not len(sel) or lm._parts.get("beta") is None or lm.tilde:
+        return []
+    idx = [int(j) for j in sel]
+    b_now, b_next = lm.beta(x_e, uu)[idx], lm.beta(xn, uu)[idx]
+    full_now = th_state[idx] + b_now
+    return [thn[idx] + b_next - full_now, full_now - th_m]
 
 
 def _radius_floor(fr: _Frame) -> np.ndarray:
@@ -634,7 +652,12 @@ def _hulls(proof: Proof, lm: LoopModel, sel: np.ndarray, n_est: int) -> tuple:
     u_hull = (nx_.lo[k : k + nu], nx_.hi[k : k + nu])
     k += nu
     th_hull = (nx_.lo[k : k + n_th], nx_.hi[k : k + n_th])  # the estimates' states over the set
-    return inc, est_hull, state_hull, u_hull, th_hull
+    k += n_th
+    tele = None  # the telescoped terms (_telescoped): the I&I estimates' step, and b, over the set
+    if nx_.lo.size >= k + 2 * len(sel) and len(sel):
+        m = len(sel)
+        tele = (nx_.lo[k : k + m], nx_.hi[k : k + m], nx_.lo[k + m : k + 2 * m], nx_.hi[k + m : k + 2 * m])
+    return inc, est_hull, state_hull, u_hull, th_hull, tele
 
 
 def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.ndarray, np.ndarray],
@@ -722,19 +745,43 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
         crowded=crowded,
     )
     proof = _tightened(imap, proof, tighten, frame, (cuts, remainder, contraction), budget_s)
-    # the modal inverse: W is a float matrix near V^-1; the true coordinates differ by kappa |W z|
+    inc, est_hull, state_hull, u_hull, th_hull, tele = _hulls(proof, lm, sel, F.nnz_out(4))
+    # the modal inverse: W is a float matrix near V^-1; the true coordinates differ by kappa |W z|, the norm over the
+    # modes and the slow coordinates (th_m' - theta0: they reach their box's far end and an increment on)
     worst_y = np.concatenate([proof.worst[:n_real_e] * proof.r[:n_real_e],
                               np.sqrt(np.maximum(proof.worst[n_real:], 0.0)) * proof.r[n_real:]])  # fmt: skip
-    slack = kappa * (float(np.max(worst_y)) if worst_y.size else 0.0)
+    reach = np.zeros(0)
+    if proof.proven and sel.size:
+        reach = np.maximum(np.abs(th_lo[sel] - theta0[sel]), np.abs(th_hi[sel] - theta0[sel])) + inc[sel]
+    slack = kappa * max(float(np.max(worst_y, initial=0.0)), float(np.max(reach, initial=0.0)))
     proven = proof.proven and bool(np.all(worst_y + slack < proof.r[np.r_[0:n_real_e, n_real : n_real + n_disc]]))
     why = proof.why if not proof.proven else ("" if proven else "the modal inverse's error leaves no margin")
-    inc, est_hull, state_hull, u_hull, th_hull = _hulls(proof, lm, sel, F.nnz_out(4))
+    if proven and sel.size:
+        inc[sel] = up(inc[sel] + slack)  # a slow coordinate's own error from W
+        if tele is not None:
+            tele = _telescope_reach(imap, proof, frame, remainder, tele, inc[sel])
     inv = np.zeros(n_th, dtype=bool)
     inv[held] = proven
     inv[~slow] = proven  # an estimate in the modes is in the invariant set itself
     return BoxProof(T, proven, why, c, V_s, proof.r, n_real, n_disc, np.asarray(theta0, float), (th_lo, th_hi), inv,
                     inc, state_hull, est_hull, u_hull, rho, proof.boxes, proof.rounds, time.perf_counter() - t0, V_m,
-                    C_p, proof, G, imap, W, th_hull, sel, frozen)  # fmt: skip
+                    C_p, proof, G, imap, W, th_hull, sel, frozen, tele)  # fmt: skip
+
+
+def _telescope_reach(imap: InvariantMap, proof: Proof, fr: _Frame, remainder: Callable, tele: tuple,
+                     inc: np.ndarray) -> tuple:  # fmt: skip
+    """The telescoped terms with b's range also over the set whose free slow coordinates reach one increment beyond
+    their box (where the next state is, while this one is in the set): (step lo, hi, b lo, hi, b's reach lo, hi)."""
+    lo, hi = proof.lo.copy(), proof.hi.copy()
+    ns = imap.ns
+    pos = {int(j): q for q, j in enumerate(fr.sel)}
+    for k, j in enumerate(fr.free):
+        lo[ns + k] -= inc[pos[int(j)]]
+        hi[ns + k] += inc[pos[int(j)]]
+    enc = enclose_boxes(imap, proof.r, lo, hi, remainder, want_extra=True, only_above=np.inf)
+    m = len(fr.sel)
+    b_lo, b_hi = np.min(enc.extra.lo[-m:], axis=1), np.max(enc.extra.hi[-m:], axis=1)
+    return (*tele, np.minimum(b_lo, tele[2]), np.maximum(b_hi, tele[3]))
 
 
 def _tightened(imap: InvariantMap, proof: Proof, factors: tuple[float, ...], fr: _Frame, how: tuple,
@@ -1057,10 +1104,7 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
     if at_spec.proven:
         free = ~hold & np.isin(np.arange(len(lm.est_names)), at_spec.slow)
         if np.any(free):
-            inc = at_spec.increment[free]
-            room = np.minimum(s_lo - lo, hi - s_hi)[free]
-            steps = np.where(inc > 0, np.floor(room / np.maximum(inc, 1e-300)), np.inf)
-            horizon = float(np.min(steps)) * T0
+            horizon = float(np.min(horizon_samples(at_spec, (s_lo, s_hi))[free])) * T0
     else:
         horizon = 0.0
     checked = {"evaluator": "none (not proven)"}
@@ -1068,6 +1112,49 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
         checked = recheck_sample(at_spec).as_dict()
     return DesignProof(lm, at_spec, tuple(searched), max_period, t_lin, (s_lo, s_hi), horizon, held, (),
                        time.perf_counter() - t0, checked)  # fmt: skip
+
+
+def _samples(room: np.ndarray, first: np.ndarray, per: np.ndarray, extra: int = 0) -> np.ndarray:
+    """The most samples N with ``first + (N - extra) * per <= room`` (per side and estimate), 0 if none, inf if
+    ``per <= 0``; outward: the room rounded down, the steps up."""
+    left = (room - first) * (1.0 - 1e-12) - 1e-300
+    with np.errstate(divide="ignore", invalid="ignore"):
+        n = np.where(per > 0.0, np.floor(left / np.maximum(up(per), 1e-300)) + extra, np.inf)
+    return np.where(left >= 0.0, n, 0.0)
+
+
+def horizon_samples(pr: BoxProof, start: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Per estimate: the samples for which a state started in the set with the free slow coordinates in ``start``
+    stays in the set, their box ``pr.theta_box`` (inf for an estimate that is not a free slow coordinate).
+
+    By induction, while x_0 .. x_k are in the set (so the proof covers them), a slow coordinate's motion is bounded
+    three ways, and the least bound holds: (1) the per-sample increment summed, ``(k + 1) inc``; telescoped
+    through the I&I estimate ``theta_full = th_m + b`` (b = theta_hat + beta - th_m, :func:`_telescoped`), slow
+    where th_m follows beta's fast motion: ``th_m(x_{k+1}) - th_m(x_0) = sum_i dtheta_full(x_i) - (b(x_{k+1}) -
+    b(x_0))``, (2) with b's range over the set one increment on (where x_{k+1} is): ``(k + 1) D + w'``, (3) to x_k
+    with b's range over the set and the last sample by its increment: ``k D + w + inc`` (D the step's enclosure
+    over the set, per side; w, w' b's widths). Each bound grows with k, so the samples kept are the largest of
+    the three, per estimate and side; the least over both sides is returned. Sound for any b: clipping in the C's
+    estimate in use does not enter (b is beta at the true position, unclipped, and only its range is used)."""
+    n_th = len(pr.theta0)
+    lo, hi = (np.asarray(v, float) for v in pr.theta_box)
+    s_lo, s_hi = (np.asarray(v, float) for v in start)
+    out = np.full(n_th, np.inf)
+    sel = np.asarray(pr.slow, dtype=int)
+    if not pr.proven or not sel.size:
+        return out if pr.proven else np.zeros(n_th)
+    inc = pr.increment[sel]
+    rooms = (hi - s_hi)[sel], (s_lo - lo)[sel]  # up, down
+    best = [_samples(r, np.zeros_like(r), inc) for r in rooms]
+    if pr.telescoped is not None:
+        d_lo, d_hi, b_lo, b_hi, bx_lo, bx_hi = pr.telescoped
+        w, wx = up(b_hi - b_lo), up(bx_hi - bx_lo)
+        for side, per in ((0, d_hi), (1, -d_lo)):
+            reach = _samples(rooms[side], wx, per)
+            last = _samples(rooms[side], up(w + inc), per, extra=1)
+            best[side] = np.maximum(best[side], np.maximum(reach, last))
+    out[sel] = np.minimum(best[0], best[1])
+    return out
 
 
 RECHECK_BOXES = 8  # boxes re-checked by the second evaluator in every certificate (the tests: all); its second-order

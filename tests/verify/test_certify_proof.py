@@ -319,3 +319,51 @@ def test_the_declared_range_is_named_as_it_is_checked():
     assert _declared_text(info(lower=0.5, upper=4.0, sign=1), "m") == "m >= 0.5 and m <= 4"
     assert _declared_text(info(lower=0.0), "k") == "k >= 0"
     assert _declared_text(None, "c") == "c free"
+
+
+def test_the_horizon_s_bounds_hold_on_the_map_iterated_from_the_set(certs):
+    """The estimates' horizon, checked on the map itself (not on the prover's enclosures): the pendulum's map iterated
+    point by point with random quantisation errors from 30 random states of the proven set, 400 samples each; at
+    every sample the slow coordinates' step is within the proven increment (the per-sample horizon), and the I&I
+    estimate's step (theta_hat + beta) and b = theta_hat + beta - th_m within theirs (the telescoped horizon), so
+    both sums hold on every run. The checks can fail: b reaches about half its bound (a bound ten times smaller is
+    violated), the increment 7 % of its; the I&I step only about 1/1000 of its enclosure (measured: the mean-value
+    form of that difference is that loose, which is why the telescoped horizon loses to the per-sample one here)."""
+    dp = certs("pendulum").proven_sets
+    pr, lm = dp.at_spec, dp.lm
+    assert pr.telescoped is not None
+    d_lo, d_hi, b_lo, b_hi = pr.telescoped[:4]
+    sel, m_e, inp = np.asarray(pr.slow), pr.V.shape[1], lm.inputs
+    F, beta, n_e = lm.function(pr.T), lm._parts["beta"], len(lm.names)
+    rng = np.random.default_rng(7)
+    lo, hi = pr.imap.domain()
+    lo, hi = np.where(np.isfinite(lo), lo, 0.0), np.where(np.isfinite(hi), hi, 0.0)
+    peak = {"inc": 0.0, "d": 0.0, "b": 0.0}
+    u = inp.mid.copy()
+    u[inp.index("p")] = lm.p0
+    u[inp.index("R")] = 0.0
+
+    def coords(xe: np.ndarray, th: np.ndarray) -> np.ndarray:  # the slow coordinates of a state
+        return pr.theta0[sel] + (pr.W @ (np.concatenate([xe, th]) - np.concatenate([pr.centre, pr.theta0])))[m_e:]
+
+    for _ in range(30):
+        p = lo + (hi - lo) * rng.uniform(size=lo.shape)
+        ex = np.asarray(pr.G(p[: pr.imap.ns], pr.r, p[pr.imap.ns :])[1]).ravel()
+        k = len(sel) + F.nnz_out(4)  # the extra outputs: increments, estimates in use, error state, command, theta_hat
+        xe, th = ex[k : k + n_e], ex[k + n_e + lm.step.nu : k + n_e + lm.step.nu + len(lm.est_names)]
+        thm, full = coords(xe, th), th[sel] + np.asarray(beta(xe, u)).ravel()[sel]
+        for _ in range(400):
+            u[inp.index("q_enc")] = rng.uniform(0.0, 1.0, len(inp.index("q_enc")))
+            u[inp.index("q_dac")] = rng.uniform(-0.5, 0.5, len(inp.index("q_dac")))
+            xn, thn = (np.asarray(v).ravel() for v in F(xe, th, u)[:2])
+            thm_n, full_n = coords(xn, thn), thn[sel] + np.asarray(beta(xn, u)).ravel()[sel]
+            inc, dfull, b = thm_n - thm, full_n - full, full_n - thm_n
+            assert np.all(np.abs(inc) <= pr.increment[sel]), (inc, pr.increment[sel])
+            assert np.all((d_lo <= dfull) & (dfull <= d_hi)), (dfull, d_lo, d_hi)
+            assert np.all((b_lo <= b) & (b <= b_hi)), (b, b_lo, b_hi)
+            peak["inc"] = max(peak["inc"], float(np.max(np.abs(inc) / pr.increment[sel])))
+            peak["d"] = max(peak["d"], float(np.max(np.maximum(dfull / d_hi, dfull / d_lo))))
+            peak["b"] = max(peak["b"], float(np.max(np.maximum(b / b_hi, b / b_lo))))
+            xe, th, thm, full = xn, thn, thm_n, full_n
+    print(f"\npendulum: the largest share of each proven bound reached: {peak}")
+    assert peak["b"] > 0.1 and peak["inc"] > 0.05, peak
