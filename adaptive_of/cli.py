@@ -306,8 +306,9 @@ def _run(args: argparse.Namespace) -> int:
 def _bench(args: argparse.Namespace) -> int:
     from .experiments import bench, table
 
-    results = bench()
-    print(escape.json_text(results.as_dict()) if args.json else table(results), end="\n" if args.json else "")
+    results = bench(only=tuple(args.only) if args.only else None)
+    shown = table(results) if args.only is None else results._repr_markdown_() + "\n"
+    print(escape.json_text(results.as_dict()) if args.json else shown, end="\n" if args.json else "")
     return 0
 
 
@@ -355,7 +356,7 @@ def _montecarlo(args: argparse.Namespace) -> int:
         result = run_campaign(cs, argv=sys.argv[1:], folder=out.path)  # runs.csv streamed into the staged folder
         out.write(result.files)
         out.commit()
-    print(escape.json_text(result.summary) if args.json else text(result) + f"\nwrote {args.out}: "
+    print(escape.json_text(result.summary.as_dict()) if args.json else text(result) + f"\nwrote {args.out}: "
           + ", ".join(sorted({"runs.csv", *result.files})))  # fmt: skip
     return 0
 
@@ -370,7 +371,7 @@ def _tune(args: argparse.Namespace) -> int:
         result = tune(ts, progress=sys.stderr.isatty())
         out.write(result.files)
         out.commit()
-    print(escape.json_text(result.summary) if args.json else text(result) + f"\nwrote {args.out}: "
+    print(escape.json_text(result.summary.as_dict()) if args.json else text(result) + f"\nwrote {args.out}: "
           + ", ".join(sorted(result.files)))  # fmt: skip
     return 0 if result.met else 1
 
@@ -558,6 +559,10 @@ def _args_run(r: argparse.ArgumentParser) -> None:
 
 def _args_bench(b: argparse.ArgumentParser) -> None:
     b.add_argument("--json", action="store_true", help="print one JSON object")
+    # the parts of experiments.benchmarks.PARTS (tests/test_api.py checks that this help names each)
+    b.add_argument("--only", action="append", metavar="PART",
+                   help="measure this part alone (repeatable): derive, step (the generated C step: seconds), "
+                        "alternatives, loop, montecarlo or mcu; default: every part (about a minute)")  # fmt: skip
 
 
 def _args_mcu(m: argparse.ArgumentParser) -> None:

@@ -1,6 +1,7 @@
 """The public API: the README's example runs as written, exports are documented, the backend is untouched."""
 
 import re
+import types
 from pathlib import Path
 
 import pytest
@@ -44,10 +45,20 @@ def test_the_cli_runs_the_library_function_behind_bench(cli, monkeypatch):
     from adaptive_of.experiments import benchmarks as bench_module
 
     assert aof.bench is bench_module.bench
-    monkeypatch.setattr(bench_module, "bench", lambda progress=True: {"stub": 1})
+    asked = []
+    stub = types.SimpleNamespace(as_dict=lambda: {"s": 1}, _repr_markdown_=lambda: "| s | 1 |")
+    parts = bench_module.parts_of  # the real check of --only's parts, before the (stubbed) measurements
+    monkeypatch.setattr(bench_module, "bench", lambda progress=True, only=None: asked.append(parts(only)) or stub)
     monkeypatch.setattr(bench_module, "table", lambda r: "table\n")
     rc, out, err = cli("bench")
-    assert rc == 0 and out == "table\n", err
+    assert rc == 0 and out == "table\n" and asked == [tuple(bench_module.PARTS)], err
+    monkeypatch.setattr(bench_module, "table", lambda r: pytest.fail("a part's result is no README table"))
+    rc, out, err = cli("bench", "--only", "mcu", "--only", "alternatives", "--json")  # the step too: measured first
+    assert rc == 0 and asked[-1] == ("step", "alternatives", "mcu"), err
+    rc, out, err = cli("bench", "--help")
+    assert all(part in " ".join(out.split()) for part in bench_module.PARTS), out  # the help names every part
+    rc, out, err = cli("bench", "--only", "nope")
+    assert rc == 2 and "nope" in err and "step" in err and len(err.strip().splitlines()) == 1
 
 
 def _examples(obj: object) -> str:
@@ -69,14 +80,12 @@ _NEEDS: dict[str, tuple[tuple[str, ...], tuple[str, ...]]] = {
     "ControlSystems": ((), ("control",)),
 }
 _CALLABLE = [name for name in aof.__all__ if name != "__version__"]  # by name: collecting imports nothing
-#: the one example that does not run here, and why: its job is a minute of measurements on 2 cores (every
-#: design's derive, a simulated hour of the C loop, Dask clusters of 1 and 2 workers, the Cortex-M), and it has
-#: no argument that makes it shorter
-_NOT_RUN = {"bench": "a minute of measurements by design"}
+#: an example that does not run here, and why (none now: bench's measures one part, ``only=("step",)``)
+_NOT_RUN: dict[str, str] = {}
 
 
 def test_every_public_name_has_an_examples_section_and_none_is_skipped():
-    """Each exported function and class shows its use, and no example opts out of the doctest run (one aside)."""
+    """Each exported function and class shows its use, and no example opts out of the doctest run."""
     missing = [name for name in _CALLABLE if ">>>" not in _examples(getattr(aof, name))]
     skipped = [name for name in _CALLABLE if "+SKIP" in _examples(getattr(aof, name))]
     assert missing == [], f"no Examples section with >>> in: {missing}"
@@ -106,7 +115,7 @@ def test_the_examples_run_under_doctest(name, tmp_path, monkeypatch):
 
 
 #: an interface example that does not run here, and why (the same as :data:`_NOT_RUN`'s)
-_NOT_RUN_INTERFACE = {"experiments.Bench": "aof.bench's result: the same minute of measurements"}
+_NOT_RUN_INTERFACE: dict[str, str] = {}
 
 
 def test_the_interface_examples_run_under_doctest(tmp_path, monkeypatch):

@@ -13,6 +13,7 @@ import re
 import shutil
 import subprocess
 import time
+import types
 import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
@@ -593,7 +594,7 @@ def test_the_campaign_stream_holds_constant_memory_and_its_sketch_the_percentile
     assert len(data) == 100_000 and np.array_equal(data[:, 0], np.arange(100_000))  # complete, in run order
     for j, m in enumerate(cols[1:], start=1):
         vals = data[:, j][np.isfinite(data[:, j])]
-        got = big.percentiles(m)
+        got = big.percentiles(m).as_dict()
         assert got["runs_with_value"] == len(vals) and got["p0"] == vals.min() and got["p100"] == vals.max()
         for q in (5, 50, 95):
             lo, hi = np.percentile(vals, q, method="lower"), np.percentile(vals, q, method="higher")
@@ -604,8 +605,9 @@ def test_the_campaign_stream_holds_constant_memory_and_its_sketch_the_percentile
 def test_a_task_draws_its_own_plants_the_numbers_of_one_draw_of_all():
     from adaptive_of.experiments.montecarlo import MAX_TASK_RUNS, sample, sample_range
 
-    ctx = {"p_names": ("a", "b", "c"), "p_values": (1.0, 2.0, 3.0), "sampling": ((("b", 30.0), ("c", 10.0)), 5000, 7)}
-    p, seeds = sample(ctx["p_names"], ctx["p_values"], *ctx["sampling"][0:1], 5000, 7)
+    ctx = types.SimpleNamespace(p_names=("a", "b", "c"), p_values=(1.0, 2.0, 3.0),
+                                sampling=((("b", 30.0), ("c", 10.0)), 5000, 7))  # fmt: skip
+    p, seeds = sample(ctx.p_names, ctx.p_values, *ctx.sampling[0:1], 5000, 7)
     for start, stop in ((0, 1), (0, 1700), (1700, 4100), (MAX_TASK_RUNS + 3, MAX_TASK_RUNS + 4), (4999, 5000)):
         got = sample_range(ctx, start, stop)
         assert [i for i, _, _ in got] == list(range(start, stop))

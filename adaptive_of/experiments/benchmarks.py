@@ -13,10 +13,10 @@ import subprocess
 import tempfile
 import time
 from collections import Counter
-from collections.abc import Mapping
-from dataclasses import dataclass
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, fields
 from pathlib import Path
-from typing import Any, TypeAlias
+from typing import TYPE_CHECKING, Any, TypeAlias
 
 import casadi as ca
 import sympy as sp
@@ -34,12 +34,17 @@ from ..codegen import (
     plant_substeps,
     target_header,
 )
-from ..core import AdaptiveOfError, DesignError, JSONObject, Result, symbol, to_sympy
+from ..core import AdaptiveOfError, DesignError, JSONObject, Result, SpecError, symbol, to_sympy
 from ..pipeline import build_design, derive, load_spec, parse_spec
 from ..plants import HEADLINE_DESIGN
 from ..plants import get as plant_class
 from ..sim import simulate, state_column
 from ..spec import builtin_names
+
+if TYPE_CHECKING:
+    from ..codegen import Step
+    from ..design import Design
+    from ..spec import Spec
 
 STEPS, REPS = 1_000_000, 7
 FINE_SUBSTEPS = 64  # the reference the loop's plant integration is measured against
@@ -124,13 +129,14 @@ class Bench(Result):
     Times are seconds (``_s``) or nanoseconds (``_ns``), the ratios plain numbers; ``derive_scaling`` maps each
     number of axes to its derive's seconds (or the error that stopped it); the Cortex-M numbers are None, with
     ``mcu_skipped`` saying why, without the cross toolchain or QEMU. Shown in a notebook as :func:`table`.
+    ``measured``: the parts of :data:`PARTS` measured (``bench(only=...)``); the fields of the others are None
+    and left out of the JSON.
 
     Examples
     --------
-    >>> import adaptive_of as aof
-    >>> b = aof.bench(progress=False)  # doctest: +SKIP
-    >>> b.step_ns_double, b.ratios["float_over_double"]  # doctest: +SKIP
-    (22.1, 1.02)
+    >>> from adaptive_of.experiments import Bench
+    >>> Bench.measured  # the parts of a whole bench; aof.bench(only=("step",)) measures one (see bench)
+    ('derive', 'step', 'alternatives', 'loop', 'montecarlo', 'mcu')
     """
 
     machine: Mapping[str, str | int | None]
@@ -168,27 +174,91 @@ class Bench(Result):
     mcu_u_bitexact: bool | None = None
     mcu_skipped: str | None = None
     ratios: Mapping[str, float | None]
+    measured: tuple[str, ...] = ("derive", "step", "alternatives", "loop", "montecarlo", "mcu")
+
+    @classmethod
+    def of(cls, parts: Sequence[str], **numbers: object) -> Bench:
+        """The measurements of ``parts``: exactly their fields (and ``machine``), the others None.
+
+        Raises
+        ------
+        TypeError
+            For a measurement of these parts missing, or one that is not theirs.
+        """
+        own = {"machine", *(n for p in parts for n in PARTS[p])}
+        optional = {f.name for f in fields(cls) if f.default is None}
+        if not (own - optional <= set(numbers) <= own):
+            missing, extra = sorted(own - optional - set(numbers)), sorted(set(numbers) - own)
+            raise TypeError(f"bench of {', '.join(parts)}: missing {missing or 'none'}, not theirs {extra or 'none'}")
+        rest = {f.name: None for f in fields(cls) if f.name not in own and f.name != "measured"}
+        return cls(**numbers, **rest, measured=tuple(parts))  # type: ignore[arg-type]
 
     def as_dict(self) -> JSONObject:
-        """The JSON of ``adaptive-of bench --json``: the Cortex-M keys of the case measured (ran or skipped)."""
+        """The JSON of ``adaptive-of bench --json``: the parts measured, the Cortex-M keys of the case measured
+        (ran or skipped)."""
         out = super().as_dict()
+        del out["measured"]
         for key in ("mcu_ram_bytes", "mcu_u_bitexact", "mcu_skipped"):
-            if out[key] is None:
+            if key in out and out[key] is None:
                 del out[key]
+        for part, names in PARTS.items():
+            if part not in self.measured:
+                for key in names:
+                    out.pop(key, None)
         return out
 
     def _repr_markdown_(self) -> str:
-        return table(self)
+        return table(self) if set(self.measured) == set(PARTS) else super()._repr_markdown_()
 
 
-def bench(progress: bool = True) -> Bench:
-    """Every measurement of ``adaptive-of bench`` (about a minute on 2 cores).
+#: bench's parts, in the order it measures them, and Bench's fields each one measures (``machine``: always).
+PARTS: Mapping[str, tuple[str, ...]] = {
+    "derive": ("derive_s", "derive_scaling", "derive_tracking_cpu_s"),
+    "step": ("step_ops", "codegen_compile_s", "stack_bytes", "step_ns_double", "static_ram_bytes_double",
+             "step_ns_float", "static_ram_bytes_float", "casadi_function_ns"),
+    "alternatives": ("casadi_vm_ns", "sympy_lambdify_ns", "ratios"),
+    "loop": ("realtime_factor", "realtime_factor_cpu", "plant_substeps", "accuracy_vs_fine_20s",
+             "realtime_factor_4_substeps", "machine_scaling_2_processes"),
+    "montecarlo": ("mc_steps_per_s_per_core", "mc_over_single_loop", "mc_runs_per_s_1_worker",
+                   "mc_runs_per_s_2_workers", "mc_scaling_2_workers", "mc_steps_per_batch_cpu_s", "mc_load_average",
+                   "mc_campaign", "mc_cpu_over_single_loop_cpu"),
+    "mcu": ("insns_per_step", "flash_bytes_controller", "mcu_ram_bytes", "mcu_u_bitexact", "mcu_skipped"),
+}  # fmt: skip
+#: What a part needs measured first: a campaign's rate is compared with the single loop's.
+NEEDS = {"alternatives": ("step",), "montecarlo": ("loop",)}
+
+
+def parts_of(only: Sequence[str] | None) -> tuple[str, ...]:
+    """The parts ``only`` names (every part when None) and those they need, in bench's order.
+
+    Raises
+    ------
+    SpecError
+        Naming an unknown part and the known ones.
+    """
+    if only is None:
+        return tuple(PARTS)
+    unknown = [p for p in only if p not in PARTS]
+    if unknown or not only:
+        raise SpecError(f"bench --only {', '.join(unknown) or '(none)'}: expected some of {', '.join(PARTS)}")
+    wanted = set(only) | {n for p in only for n in NEEDS.get(p, ())}
+    return tuple(p for p in PARTS if p in wanted)
+
+
+def bench(progress: bool = True, only: Sequence[str] | None = None) -> Bench:
+    """Every measurement of ``adaptive-of bench`` (about a minute on 2 cores), or those of the parts ``only``
+    names (:data:`PARTS`: ``derive``, ``step``, ``alternatives``, ``loop``, ``montecarlo``, ``mcu``; a part
+    another needs is measured too: the alternatives are compared with the generated step, the campaigns' rate
+    with the loop's).
 
     Examples
     --------
     >>> import adaptive_of as aof
-    >>> results = aof.bench(progress=False)  # doctest: +SKIP
+    >>> b = aof.bench(progress=False, only=("step",))  # the generated step alone: seconds, not a minute
+    >>> b.measured, b.step_ns_double < b.casadi_function_ns, b.derive_s is None, "ratios" in b.as_dict()
+    (('step',), True, True, False)
     """
+    parts = parts_of(only)
     if shutil.which("gcc") is None or shutil.which("make") is None:
         raise AdaptiveOfError("bench needs gcc and make")
 
@@ -197,28 +267,72 @@ def bench(progress: bool = True) -> Bench:
             print(f"bench: {msg}", file=__import__("sys").stderr, flush=True)
 
     results: dict[str, Any] = {"machine": machine()}
-    say("derive, with all checks, per design")
-    results["derive_s"] = {}
-    for name in builtin_names():
-        try:
-            results["derive_s"][name] = round(derive(name).seconds, 3)
-        except DesignError:  # a built-in that names the term the method cannot treat (attitude, ...)
-            continue
-    results["derive_s"]["total"] = round(sum(results["derive_s"].values()), 3)
-    say(f"derive of generated coupled plants of {', '.join(map(str, DERIVE_AXES))} axes")
-    results["derive_scaling"] = _derive_scaling(results["derive_s"][HEADLINE_DESIGN])
-    say(f"derive CPU time of set-point tracking with {', '.join(TRACKING_SECTORS)} (a fresh process each)")
-    results["derive_tracking_cpu_s"] = {g: round(derive_cpu_seconds(sector_tracking_spec_text(g)), 2)
-                                        for g in TRACKING_SECTORS}  # fmt: skip
-
+    if "derive" in parts:
+        results |= _bench_derive(say)
     name = HEADLINE_DESIGN
     spec = load_spec(name)
     design = build_design(spec)
     step = build_step(design)
-    results["step_ops"] = op_counts(step.function)
-    say("the operating point: 20 s of the closed loop")
-    d = simulate(design, "c", 20.0).columns
-    point = [float(d["counts"][-1] - d["r1"][-1])] + [float(d[state_column(n)][-1]) for n in step.state_names]
+    model = plant_class(spec.plant_class).model(spec)
+    if "step" in parts:
+        say("the operating point: 20 s of the closed loop")
+        d = simulate(design, "c", 20.0).columns
+        point = [float(d["counts"][-1] - d["r1"][-1])] + [float(d[state_column(n)][-1]) for n in step.state_names]
+        results |= _bench_step(say, spec, design, step, point)
+    if "alternatives" in parts:
+        results |= _bench_alternatives(say, step, point, results)
+    if "loop" in parts:
+        say("closed-loop real-time factor of the C loop (one simulated hour)")
+        exe = build_loop(generate(step, spec, "double", model))
+        results["realtime_factor"], results["realtime_factor_cpu"] = _realtime_factor(exe)
+        sub = plant_substeps(model, spec)
+        results["plant_substeps"] = {"n": sub.n, "bound_counts_20s": sub.bound_counts, "local_counts": sub.local_counts}
+        say(f"the plant's {sub.n} RK4 substeps against a fine reference of {FINE_SUBSTEPS} (20 s)")
+        fine = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, FINE_SUBSTEPS))
+        results["accuracy_vs_fine_20s"] = _agreement(exe, fine, spec.target.counts_per_position_unit)
+        say("the C loop with the former fixed 4 RK4 substeps")
+        exe4 = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, 4))
+        results["realtime_factor_4_substeps"], _ = _realtime_factor(exe4)
+        say("two loops at once against one")
+        results["machine_scaling_2_processes"] = _machine_scaling(exe)
+    if "montecarlo" in parts:
+        say("Monte Carlo batch runner on Dask: 1 worker, then 2")
+        results.update(_montecarlo(results["realtime_factor"] * spec.target.rate_hz))
+        # per CPU second, batch over single loop: what the other jobs on a shared machine do not change
+        results["mc_cpu_over_single_loop_cpu"] = round(
+            results["mc_steps_per_batch_cpu_s"] / (results["realtime_factor_cpu"] * spec.target.rate_hz), 3
+        )
+    if "mcu" in parts:
+        say("the float controller on a Cortex-M4F under QEMU (20 s replayed)")
+        results.update(_mcu())
+    return Bench.of(parts, **results)
+
+
+def _bench_derive(say: Callable[[str], None]) -> dict[str, Any]:
+    """derive's seconds per built-in design, of generated coupled plants, of set-point tracking (fresh processes)."""
+    out: dict[str, Any] = {}
+    say("derive, with all checks, per design")
+    out["derive_s"] = {}
+    for name in builtin_names():
+        try:
+            out["derive_s"][name] = round(derive(name).seconds, 3)
+        except DesignError:  # a built-in that names the term the method cannot treat (attitude, ...)
+            continue
+    out["derive_s"]["total"] = round(sum(out["derive_s"].values()), 3)
+    say(f"derive of generated coupled plants of {', '.join(map(str, DERIVE_AXES))} axes")
+    out["derive_scaling"] = _derive_scaling(out["derive_s"][HEADLINE_DESIGN])
+    say(f"derive CPU time of set-point tracking with {', '.join(TRACKING_SECTORS)} (a fresh process each)")
+    out["derive_tracking_cpu_s"] = {g: round(derive_cpu_seconds(sector_tracking_spec_text(g)), 2)
+                                    for g in TRACKING_SECTORS}  # fmt: skip
+    return out
+
+
+def _bench_step(say: Callable[[str], None], spec: Spec, design: Design, step: Step,
+                point: list[float]) -> dict[str, Any]:  # fmt: skip
+    """The generated step at ``point``: its operations, codegen and compile, stack, ns per step (double, float) in
+    a tight C loop, and casadi.Function called from Python."""
+    name = spec.name
+    results: dict[str, Any] = {"step_ops": op_counts(step.function)}
     args = [repr(v) for v in point]
     src = HARNESS
     with tempfile.TemporaryDirectory() as tmp_:
@@ -257,41 +371,29 @@ def bench(progress: bool = True) -> Bench:
         fun = step.function
         xc = ca.DM(point[1:])  # prebuilt: the fastest way to call it, fair to the alternative
         results["casadi_function_ns"] = round(_median_ns(lambda: fun(point[0], xc), 20000), 1)
-        say("CasADi's virtual machine from C++")
-        results["casadi_vm_ns"] = _vm(fun, tmp, src, args)
-        say("SymPy lambdify")
-        results["sympy_lambdify_ns"] = _lambdify_ns(step, point)
-        say("closed-loop real-time factor of the C loop (one simulated hour)")
-        model = plant_class(spec.plant_class).model(spec)
-        exe = build_loop(generate(step, spec, "double", model))
-        results["realtime_factor"], results["realtime_factor_cpu"] = _realtime_factor(exe)
-        sub = plant_substeps(model, spec)
-        results["plant_substeps"] = {"n": sub.n, "bound_counts_20s": sub.bound_counts, "local_counts": sub.local_counts}
-        say(f"the plant's {sub.n} RK4 substeps against a fine reference of {FINE_SUBSTEPS} (20 s)")
-        fine = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, FINE_SUBSTEPS))
-        results["accuracy_vs_fine_20s"] = _agreement(exe, fine, spec.target.counts_per_position_unit)
-        say("the C loop with the former fixed 4 RK4 substeps")
-        exe4 = build_loop(_with_substeps(generate(step, spec, "double", model), step, spec, model, 4))
-        results["realtime_factor_4_substeps"], _ = _realtime_factor(exe4)
-    say("Monte Carlo batch runner on Dask: 1 worker, then 2")
-    results["machine_scaling_2_processes"] = _machine_scaling(exe)
-    results.update(_montecarlo(results["realtime_factor"] * spec.target.rate_hz))
-    # per CPU second, batch over single loop: what the other jobs on a shared machine do not change
-    results["mc_cpu_over_single_loop_cpu"] = round(
-        results["mc_steps_per_batch_cpu_s"] / (results["realtime_factor_cpu"] * spec.target.rate_hz), 3
-    )
-    say("the float controller on a Cortex-M4F under QEMU (20 s replayed)")
-    results.update(_mcu())
-    base = results["step_ns_double"]
+    return results
+
+
+def _bench_alternatives(say: Callable[[str], None], step: Step, point: list[float],
+                        measured: Mapping[str, Any]) -> dict[str, Any]:  # fmt: skip
+    """CasADi's virtual machine from C++ and SymPy's lambdify at ``point``, and every alternative's ns over the
+    generated step's (the ``step`` part's ``measured`` numbers)."""
+    results: dict[str, Any] = {}
+    base = measured["step_ns_double"]
+    say("CasADi's virtual machine from C++")
+    with tempfile.TemporaryDirectory() as tmp:
+        results["casadi_vm_ns"] = _vm(step.function, Path(tmp), HARNESS, [repr(v) for v in point])
+    say("SymPy lambdify")
+    results["sympy_lambdify_ns"] = _lambdify_ns(step, point)
     results["ratios"] = {
-        "casadi_function_over_generated": round(results["casadi_function_ns"] / base, 1),
+        "casadi_function_over_generated": round(measured["casadi_function_ns"] / base, 1),
         "casadi_vm_over_generated": None
         if results["casadi_vm_ns"] is None
         else round(results["casadi_vm_ns"] / base, 1),
         "sympy_lambdify_over_generated": round(results["sympy_lambdify_ns"] / base, 1),
-        "float_over_double": round(results["step_ns_float"] / base, 2),
+        "float_over_double": round(measured["step_ns_float"] / base, 2),
     }
-    return Bench(**results)
+    return results
 
 
 #: The odd non-decreasing velocity terms of derive_tracking_cpu_s: Norrbin's yaw damping, quadratic drag, atan.
@@ -437,17 +539,17 @@ def _montecarlo(loop_steps_per_s: float, runs: int = 2400, t_end: float = 10.0) 
             warm = CampaignSpec(HEADLINE_DESIGN, 2 * n, t_end=5.0)
             run_campaign(warm, client=client, progress=False, derivation=d)
             # the best of MC_REPEATS: on a machine shared with other jobs, the least disturbed one
-            tries = [run_campaign(cs, client=client, progress=False, derivation=d).summary["timing"]
+            tries = [run_campaign(cs, client=client, progress=False, derivation=d).summary.timing
                      for _ in range(MC_REPEATS)]  # fmt: skip
-            rate[n] = max(tries, key=lambda t: t["runs_per_s"])
-    per_core = rate[1]["steps_per_s_per_worker"]
+            rate[n] = max(tries, key=lambda t: t.runs_per_s)
+    per_core = rate[1].steps_per_s_per_worker
     return {
         "mc_steps_per_s_per_core": round(per_core, 1),
         "mc_over_single_loop": round(per_core / loop_steps_per_s, 3),
-        "mc_runs_per_s_1_worker": rate[1]["runs_per_s"],
-        "mc_runs_per_s_2_workers": rate[2]["runs_per_s"],
-        "mc_scaling_2_workers": round(rate[2]["runs_per_s"] / rate[1]["runs_per_s"], 3),
-        "mc_steps_per_batch_cpu_s": rate[1]["steps_per_batch_cpu_s"],  # what the machine's load does not change
+        "mc_runs_per_s_1_worker": rate[1].runs_per_s,
+        "mc_runs_per_s_2_workers": rate[2].runs_per_s,
+        "mc_scaling_2_workers": round(rate[2].runs_per_s / rate[1].runs_per_s, 3),
+        "mc_steps_per_batch_cpu_s": rate[1].steps_per_batch_cpu_s,  # what the machine's load does not change
         "mc_load_average": round(os.getloadavg()[0], 2),
         "mc_campaign": f"{runs} runs of {t_end:g} s, +-30 % on {', '.join(n for n, _ in vary)}",
     }

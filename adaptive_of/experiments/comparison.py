@@ -4,13 +4,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from .. import plants
 from ..codegen import build_step
-from ..core import Progress, SpecError, escape
+from ..core import JSONObject, Progress, Result, SpecError, escape
 from ..pipeline import Derivation, as_derivation, require_proof
 from ..sim import png_bytes
 from ..sim import truth as estimate_truth
@@ -21,13 +20,34 @@ TRANSIENT_S = 20.0  # metrics are taken after this
 
 
 @dataclass(frozen=True)
-class Comparison:
-    """The comparison's metrics per controller, its Markdown table, one headline and the files."""
+class ControllerMetrics(Result):
+    """One controller's numbers after the transient: rms velocity error and chatter, saturated samples, estimate
+    drift (None: the controller has no estimates)."""
 
-    rows: dict[str, dict[str, Any]]
+    rms_velocity_error: float
+    chatter_rms_du: float
+    saturated_samples: int
+    estimate_drift: float | None
+
+
+@dataclass(frozen=True)
+class Comparison(Result):
+    """The comparison's metrics per controller (the design first), its Markdown table, one headline and the files
+    (:meth:`as_dict`: comparison.json; :meth:`to_pandas`: a row per controller)."""
+
+    controllers: dict[str, ControllerMetrics]
     table: str
     headline: str
     files: dict[str, str | bytes]
+    t_end: float
+
+    def as_dict(self) -> JSONObject:
+        """comparison.json: the run's length and each controller's metrics."""
+        return {"t_end": self.t_end, "controllers": {k: m.as_dict() for k, m in self.controllers.items()}}
+
+    def rows(self) -> list[JSONObject]:
+        """One row per controller: its name and its metrics."""
+        return [{"controller": k, **m.as_dict()} for k, m in self.controllers.items()]
 
 
 def compare(d: Derivation | Spec | str | Path, t_end: float = 300.0) -> Comparison:
@@ -62,18 +82,19 @@ def compare(d: Derivation | Spec | str | Path, t_end: float = 300.0) -> Comparis
     rows = {name: metrics(cols, truth, float(spec.target.dac_max)) for name, cols in runs.items()}
     table = table_markdown(rows, t_end, spec)
     names = list(rows)
-    free, worst = rows[names[0]]["chatter_rms_du"], max(names[1:], key=lambda n: rows[n]["chatter_rms_du"])
+    free, worst = rows[names[0]].chatter_rms_du, max(names[1:], key=lambda n: rows[n].chatter_rms_du)
     if free > 0:
-        headline = f"chatter of {worst} / this design: {rows[worst]['chatter_rms_du'] / free:.3g}"
+        headline = f"chatter of {worst} / this design: {rows[worst].chatter_rms_du / free:.3g}"
     else:  # the design's DAC code never changed after the transient: no ratio to give
-        headline = (f"chatter of {worst}: {rows[worst]['chatter_rms_du']:.3g} counts rms; this design: 0 "
+        headline = (f"chatter of {worst}: {rows[worst].chatter_rms_du:.3g} counts rms; this design: 0 "
                     f"(its command holds one DAC code after the {TRANSIENT_S:g} s transient)")  # fmt: skip
+    json_of = Comparison(rows, table, headline, {}, t_end)
     files = {
         "comparison.md": table,
-        "comparison.json": escape.json_text({"t_end": t_end, "controllers": rows}) + "\n",
+        "comparison.json": escape.json_text(json_of.as_dict()) + "\n",
         "comparison.png": png_bytes(figure(runs, spec)),
     }
-    return Comparison(rows, table, headline, files)
+    return Comparison(rows, table, headline, files, t_end)
 
 
 def controller_runs(d: Derivation, t_end: float, progress: bool = True) -> dict[str, dict[str, np.ndarray]]:
@@ -90,7 +111,7 @@ def controller_runs(d: Derivation, t_end: float, progress: bool = True) -> dict[
     return runs
 
 
-def metrics(cols: dict[str, np.ndarray], truth: list[float], u_max: float) -> dict[str, float | int | None]:
+def metrics(cols: dict[str, np.ndarray], truth: list[float], u_max: float) -> ControllerMetrics:
     """rms velocity error and chatter after the transient, saturated samples, estimate drift."""
     t = cols["t"]
     late = t >= TRANSIENT_S
@@ -101,15 +122,15 @@ def metrics(cols: dict[str, np.ndarray], truth: list[float], u_max: float) -> di
     if ests:
         i0 = int(np.argmax(late))
         drift = max(abs(float(cols[k][-1] - cols[k][i0])) / abs(tr) for k, tr in zip(ests, truth, strict=True))
-    return {
-        "rms_velocity_error": float(np.sqrt(np.mean(e**2))),
-        "chatter_rms_du": float(np.sqrt(np.mean(du**2))),
-        "saturated_samples": int(np.sum(np.abs(cols["u_unsat"]) > u_max)),
-        "estimate_drift": drift,
-    }
+    return ControllerMetrics(
+        rms_velocity_error=float(np.sqrt(np.mean(e**2))),
+        chatter_rms_du=float(np.sqrt(np.mean(du**2))),
+        saturated_samples=int(np.sum(np.abs(cols["u_unsat"]) > u_max)),
+        estimate_drift=drift,
+    )
 
 
-def table_markdown(rows: dict[str, dict[str, float | int | None]], t_end: float, spec: Spec) -> str:
+def table_markdown(rows: dict[str, ControllerMetrics], t_end: float, spec: Spec) -> str:
     """The comparison table (Markdown)."""
     t = spec.target
     loop_text = f"{t.rate_hz:g} Hz, floor encoder, DAC +-{t.dac_max}, {t_end:g} s"
@@ -120,8 +141,8 @@ def table_markdown(rows: dict[str, dict[str, float | int | None]], t_end: float,
         "|---|---|---|---|---|",
     ]
     for name, m in rows.items():
-        drift = "n/a (no estimates)" if m["estimate_drift"] is None else f"{m['estimate_drift']:.3g}"
-        rms, chatter, sat = m["rms_velocity_error"], m["chatter_rms_du"], m["saturated_samples"]
+        drift = "n/a (no estimates)" if m.estimate_drift is None else f"{m.estimate_drift:.3g}"
+        rms, chatter, sat = m.rms_velocity_error, m.chatter_rms_du, m.saturated_samples
         out.append(f"| {name} | {rms:.3g} | {chatter:.3g} | {sat} | {drift} |")
     return "\n".join(out) + "\n"
 

@@ -11,22 +11,27 @@ import resource
 import subprocess
 import sys
 import time
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
 from .. import plants
-from ..core import AdaptiveOfError, JSONObject, Result, SpecError, escape, plain
+from ..core import AdaptiveOfError, JSONObject, Result, SpecError, escape
 from ..plants import Claim
-from ..sim import LoopStats, RequirementResult, RunSummary, Trajectory
+from ..sim import FinalEstimate, LoopStats, RequirementResult, RunSummary, Trajectory
 from ..sim import twin as loop
 from ..spec import Spec
 from .sketch import QuantileSketch
+
+if TYPE_CHECKING:
+    from ..design import Design
+    from ..pipeline import Derivation
+    from ..plants import PlantClass
 
 TASKS_PER_WORKER = 4  # chunks per worker: few enough that a task's overhead is small, enough for a progress bar
 TASK_S = 0.5  # a task is at least about this much work (the batch's own start and Dask's per-task cost are ~ms)
@@ -83,7 +88,7 @@ class CampaignSpec:
     (20, 'design')
     """
 
-    design: Any  # str | Path | Spec | Derivation
+    design: str | Path | Spec | Derivation
     runs: int
     vary: tuple[tuple[str, float], ...] = ()
     noise_counts: float = 0.0
@@ -96,6 +101,173 @@ class CampaignSpec:
 
 
 @dataclass(frozen=True)
+class RunContext:
+    """What every task of a campaign needs (small and picklable): the spec, the loop, the options.
+
+    ``exe`` and ``batch_exe`` are the design's C loop and batch (empty for a baseline); ``batch_args``,
+    ``fast``, ``numbers``, ``u_per_dac``, ``n_est``, ``truth`` and ``band`` how the batch measures the
+    runs (:func:`_batch_options`); ``baseline`` and ``title`` the baseline controller run instead.
+    """
+
+    spec: Spec
+    plant_class: PlantClass
+    p_names: tuple[str, ...]
+    p_values: tuple[float, ...]
+    controller: str
+    t_end: float
+    every: int
+    noise_counts: float
+    delay_samples: int
+    sampling: tuple[tuple[tuple[str, float], ...], int, int]  # (vary, runs, seed): a task draws its own plants
+    t_end_from: str = "--t-end"
+    exe: str = ""
+    batch_exe: str = ""
+    batch_args: tuple[str, ...] = ()
+    fast: bool = False
+    numbers: Mapping[str, object] = field(default_factory=dict)  # what the class's campaign_claims reads
+    u_per_dac: float = 1.0
+    n_est: int = 0
+    truth: ca.Function | None = None
+    band: float = 0.0
+    baseline: str | None = None
+    title: str = ""
+
+
+@dataclass(frozen=True)
+class CampaignRun(Result):
+    """One run of a campaign: its plant, its metrics, its estimates and its verdict (:meth:`as_dict`: its
+    row of runs.csv, the columns in the file's order)."""
+
+    run: int
+    noise_seed: int
+    parameters: dict[str, float]  # the sampled plant, by parameter name (columns p_<name>)
+    peak_abs_u: float
+    saturated_samples: int
+    settling_time_s: float | None
+    max_abs_e_after_settling: float | None
+    final_error: float
+    diverged: bool
+    estimates: dict[str, FinalEstimate]  # by column name (<name>, <name>_true, <name>_rel_error)
+    claims: tuple[bool | None, ...]  # claim_1 ...: held, not, None when not applicable
+    claims_failed: int
+    passed: bool  # column pass
+    fail_reason: str
+    samples: int
+
+    def as_dict(self) -> JSONObject:
+        """The run's row of runs.csv."""
+        row: JSONObject = {"run": self.run, "noise_seed": self.noise_seed}
+        row |= {f"p_{n}": v for n, v in self.parameters.items()}
+        row |= {k: getattr(self, k) for k in METRICS[:4]}
+        row |= {"final_error": self.final_error, "diverged": self.diverged}
+        for k, e in self.estimates.items():
+            row |= {k: e.estimate, f"{k}_true": e.true, f"{k}_rel_error": e.rel_error}
+        row |= {f"claim_{i + 1}": c for i, c in enumerate(self.claims)}
+        row |= {"claims_failed": self.claims_failed, "pass": self.passed, "fail_reason": self.fail_reason}
+        return row | {"samples": self.samples}
+
+    @classmethod
+    def from_row(cls, row: Mapping[str, object], p_names: Sequence[str], estimates: Sequence[str],
+                 n_claims: int) -> CampaignRun:  # fmt: skip
+        """The run of a row of the campaign's tasks: its plant ``p_names``, its ``estimates``, ``n_claims``
+        claims."""
+        est = {k: FinalEstimate(row[k], row[f"{k}_true"], row[f"{k}_rel_error"]) for k in estimates}
+        return cls(row["run"], row["noise_seed"], {n: row[f"p_{n}"] for n in p_names}, row["peak_abs_u"],
+                   row["saturated_samples"], row["settling_time_s"], row["max_abs_e_after_settling"],
+                   row["final_error"], row["diverged"], est, tuple(row[f"claim_{i + 1}"] for i in range(n_claims)),
+                   row["claims_failed"], row["pass"], row["fail_reason"], row["samples"])  # fmt: skip
+
+
+@dataclass(frozen=True)
+class Percentiles(Result):
+    """A metric over a campaign's runs: how many runs have a value, its percentiles (None: not asked or no value)."""
+
+    runs_with_value: int
+    p0: float | None = None
+    p5: float | None = None
+    p50: float | None = None
+    p95: float | None = None
+    p100: float | None = None
+
+    def as_dict(self) -> JSONObject:
+        """``runs_with_value`` and the percentiles given."""
+        return {f.name: v for f in fields(self) if (v := getattr(self, f.name)) is not None}
+
+
+@dataclass(frozen=True)
+class ClaimRate(Result):
+    """How often one claim of the plant class held over a campaign's runs (None: applicable in none)."""
+
+    column: str
+    claim: str
+    applicable_runs: int
+    held_fraction: float | None
+
+
+@dataclass(frozen=True)
+class CampaignTiming(Result):
+    """Where a campaign's time went (seconds, rates; this process's peak memory)."""
+
+    wall_s: float
+    cluster_start_s: float
+    runs_s: float
+    client_cpu_s: float  # this process (client, and the scheduler of a local cluster) meanwhile
+    runs_per_s: float
+    steps_per_s: float
+    steps_per_s_per_worker: float
+    loop_s_median: float
+    batch_cpu_s: float
+    client_peak_rss_mb: float  # Linux: independent of --runs when streamed into a folder
+    steps_per_batch_cpu_s: float | None
+    note: str
+
+
+@dataclass(frozen=True)
+class CampaignOptions(Result):
+    """A campaign's options as summary.json records them: the design by name or path, ``vary`` as ``P%``."""
+
+    design: str
+    runs: int
+    vary: dict[str, str]
+    noise_counts: float
+    delay_samples: int
+    controller: str
+    seed: int
+    t_end: float | None
+    workers: int | None
+    scheduler: str | None
+
+
+@dataclass(frozen=True)
+class CampaignSummary(Result):
+    """summary.json of a campaign (:meth:`as_dict`, fields in the file's order)."""
+
+    design: str
+    controller: str
+    loop: str
+    runs: int
+    passed: int
+    pass_fraction: float
+    diverged: int
+    seed: int
+    options: CampaignOptions
+    command_line: tuple[str, ...] | None
+    nominal: dict[str, float]
+    percentiles: dict[str, Percentiles]
+    percentile_method: str
+    rank_correlation_with_final_error: dict[str, float]
+    rank_correlation_runs: int
+    workers: int
+    runs_per_task: int
+    claims: tuple[ClaimRate, ...]
+    t_end: float
+    t_end_from: str
+    failures: dict[str, int]
+    likeliest_failure: str | None
+    timing: CampaignTiming
+
+
+@dataclass(frozen=True)
 class Campaign(Result):
     """A finished campaign: one row per run, the summary, the files to write (``runs.csv`` ...).
 
@@ -105,23 +277,25 @@ class Campaign(Result):
     """
 
     spec: CampaignSpec
-    runs: list[dict[str, Any]]
-    summary: dict[str, Any]
+    runs: tuple[CampaignRun, ...]
+    summary: CampaignSummary
     files: dict[str, str | bytes] = field(repr=False)
-    context: dict[str, Any] = field(repr=False, default_factory=dict)
+    context: RunContext | None = field(repr=False, default=None)
 
     def as_dict(self) -> JSONObject:
         """The campaign's summary.json (as written: non-finite numbers null, other values as text)."""
-        return json.loads(escape.json_text(self.summary, default=str))
+        return json.loads(escape.json_text(self.summary.as_dict(), default=str))
 
     def rows(self) -> list[JSONObject]:
         """One row per run, as runs.csv has them."""
-        return [plain(r) for r in self.runs]
+        return [r.as_dict() for r in self.runs]
 
     def trajectory(self, index: int) -> Trajectory:
         """Run ``index`` again in this process (deterministic) and return its Trajectory."""
         if not 0 <= index < self.spec.runs:
             raise IndexError(f"run {index} is not in a campaign of {self.spec.runs} runs")
+        if self.context is None:
+            raise AdaptiveOfError("this campaign has no run context to replay its runs from")
         ((_, p, seed),) = sample_range(self.context, index, index + 1)
         traj, _ = _one(self.context, p, seed)
         return traj
@@ -263,45 +437,45 @@ def _baseline_columns(step: Any, cols: dict[str, np.ndarray]) -> dict[str, np.nd
     return out
 
 
-def _one(ctx: dict[str, Any], p: list[float], noise_seed: int) -> tuple[Any, float]:
+def _one(ctx: RunContext, p: list[float], noise_seed: int) -> tuple[Any, float]:
     """One run: its Trajectory (the sampled truth for the estimates) and the loop's wall time."""
     from ..sim import c_program, loop_trajectory, trajectory
 
-    spec: Spec = ctx["spec"]
-    cls = ctx["plant_class"]  # sent with the task: a class registered only in the client works in a worker too
+    spec: Spec = ctx.spec
+    cls = ctx.plant_class  # sent with the task: a class registered only in the client works in a worker too
     if cls.name not in plants.names():
         plants.register_plant_class(cls)
     built = _built(spec, cls)
     design, step = built["design"], built["step"]
-    seed = noise_seed if ctx["noise_counts"] > 0 else 0
+    seed = noise_seed if ctx.noise_counts > 0 else 0
     t0 = time.perf_counter()
-    if ctx["controller"] == "design":
-        exe = ctx["exe"]
+    if ctx.controller == "design":
+        exe = ctx.exe
         if not Path(exe).is_file():  # a worker on another file system: build it there (cached)
             exe = str(c_program(design))
         args = ["--p", ",".join(repr(float(v)) for v in p)]
-        if ctx["noise_counts"] > 0:
-            args += ["--noise-counts", repr(float(ctx["noise_counts"])), "--seed", str(seed)]
-        if ctx["delay_samples"] > 0:
-            args += ["--delay-samples", str(ctx["delay_samples"])]
-        raw, stats = _run_c_binary(exe, ctx["t_end"], ctx["every"], args)
+        if ctx.noise_counts > 0:
+            args += ["--noise-counts", repr(float(ctx.noise_counts)), "--seed", str(seed)]
+        if ctx.delay_samples > 0:
+            args += ["--delay-samples", str(ctx.delay_samples)]
+        raw, stats = _run_c_binary(exe, ctx.t_end, ctx.every, args)
         wall = time.perf_counter() - t0
         traj = loop_trajectory(design, step, "c", raw, stats)
     else:
-        baseline = cls.baselines(design)[ctx["baseline"]]
+        baseline = cls.baselines(design)[ctx.baseline]
         model = cls.model(spec)
-        disturbance = loop.Disturbance(tuple(p), ctx["noise_counts"], ctx["delay_samples"], seed)
+        disturbance = loop.Disturbance(tuple(p), ctx.noise_counts, ctx.delay_samples, seed)
         with loop.disturbed(disturbance):
-            cols, _ = loop.run(baseline.controller(), model, spec, ctx["t_end"], every=1)
+            cols, _ = loop.run(baseline.controller(), model, spec, ctx.t_end, every=1)
         wall = time.perf_counter() - t0
         dac_max, dac_min = float(spec.target.dac_max), float(spec.target.dac_min)
         saturated = int(np.sum((cols["u_unsat"] > dac_max) | (cols["u_unsat"] < dac_min)))
         unsat = np.abs(cols["u_unsat"])
-        n = int(math.floor(ctx["t_end"] * spec.target.rate_hz + 0.5)) + 1
+        n = int(math.floor(ctx.t_end * spec.target.rate_hz + 0.5)) + 1
         diverged = len(cols["t"]) < n
         stats = LoopStats(len(cols["t"]), 1, saturated, float(np.max(unsat)) * step.u_per_dac,
                           diverged, float(cols["t"][-1]) if diverged else None)  # fmt: skip
-        traj = trajectory(design, f"python {ctx['controller']}", _baseline_columns(step, cols), stats=stats)
+        traj = trajectory(design, f"python {ctx.controller}", _baseline_columns(step, cols), stats=stats)
     truth = dict(zip(traj.truth, _truth(built, p), strict=True))
     return replace(traj, truth={k: v for k, v in truth.items() if k in traj.columns}), wall
 
@@ -385,12 +559,12 @@ def verdict_columns(claims: Sequence[Claim], reqs: Sequence[RequirementResult], 
     return out
 
 
-def _fast_row(ctx: dict[str, Any], truth: list[float], rec: np.ndarray) -> dict[str, Any]:
+def _fast_row(ctx: RunContext, truth: list[float], rec: np.ndarray) -> dict[str, Any]:
     """:func:`metrics` of a run from its batch record: the same numbers, measured in C on the same rows."""
     from ..sim import DIVERGED
 
     v = dict(zip(BATCH_FIELDS, (float(x) for x in rec[: len(BATCH_FIELDS)]), strict=True))
-    peak = v["peak_u_counts"] * ctx["u_per_dac"]
+    peak = v["peak_u_counts"] * ctx.u_per_dac
     diverged = bool(v["stopped"]) or not (math.isfinite(peak) and peak <= DIVERGED) or bool(v["bad"])
     settle = None if math.isnan(v["settle"]) else v["settle"]
     out: dict[str, Any] = {
@@ -406,13 +580,14 @@ def _fast_row(ctx: dict[str, Any], truth: list[float], rec: np.ndarray) -> dict[
         out[f"est_{i + 1}"] = est
         out[f"est_{i + 1}_true"] = true
         out[f"est_{i + 1}_rel_error"] = abs(est - true) / max(abs(true), 1e-300)
-    numbers = dict(ctx["numbers"], saturated_samples=int(v["saturated"]), peak_abs_u=peak, overshoot=v["overshoot"],
+    numbers = dict(ctx.numbers, saturated_samples=int(v["saturated"]), peak_abs_u=peak, overshoot=v["overshoot"],
                    crossings=v["crossings"], tail_abs_e2=v["tail_abs_e2"])  # fmt: skip
-    claims = plants.get(ctx["spec"].plant_class).campaign_claims(ctx["spec"], numbers)
+    claims = plants.get(ctx.spec.plant_class).campaign_claims(ctx.spec, numbers)
     reqs = _batch_requirements(numbers)
     out.update(verdict_columns(claims, reqs, diverged, out["saturated_samples"]))
     out["samples"] = int(v["samples"])
     out["_claims"] = [c.claim for c in claims]
+    out["_estimates"] = [f"est_{i + 1}" for i in range(len(truth))]
     return out
 
 
@@ -436,7 +611,7 @@ def _batch_requirements(numbers: dict[str, Any]) -> list[RequirementResult]:
     return out
 
 
-def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], want: bool | set[int] | None = None,
+def run_batch(ctx: RunContext, items: list[tuple[int, list[float], int]], want: bool | set[int] | None = None,
               ) -> list[tuple[np.ndarray, dict[str, np.ndarray] | None]]:  # fmt: skip
     """The runs of one task in one process of harness/batch.c: per run its record and (when wanted) its rows.
 
@@ -457,19 +632,19 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
     """
     from ..sim import c_program
 
-    want = (not ctx["fast"]) if want is None else want
+    want = (not ctx.fast) if want is None else want
     wanted = [bool(want) if isinstance(want, bool) else index in want for index, _, _ in items]
-    exe = ctx["batch_exe"]
+    exe = ctx.batch_exe
     if not Path(exe).is_file():  # a worker on another file system: build it there (cached)
-        exe = str(c_program(_built(ctx["spec"], ctx["plant_class"])["design"], program="batch"))
+        exe = str(c_program(_built(ctx.spec, ctx.plant_class)["design"], program="batch"))
     payload = b"".join(np.asarray(p, dtype=np.float64).tobytes() + np.array([seed, w], dtype=np.uint64).tobytes()
                        for (_, p, seed), w in zip(items, wanted, strict=True))  # fmt: skip
-    args = ["--t-end", repr(ctx["t_end"]), "--every", str(ctx["every"]), "--band", repr(ctx["band"]),
-            *ctx["batch_args"]]  # fmt: skip
-    if ctx["noise_counts"] > 0:
-        args += ["--noise-counts", repr(float(ctx["noise_counts"]))]
-    if ctx["delay_samples"] > 0:
-        args += ["--delay-samples", str(ctx["delay_samples"])]
+    args = ["--t-end", repr(ctx.t_end), "--every", str(ctx.every), "--band", repr(ctx.band),
+            *ctx.batch_args]  # fmt: skip
+    if ctx.noise_counts > 0:
+        args += ["--noise-counts", repr(float(ctx.noise_counts))]
+    if ctx.delay_samples > 0:
+        args += ["--delay-samples", str(ctx.delay_samples)]
     res = subprocess.run([exe, *args], input=payload, capture_output=True)
     if res.returncode != 0:
         from ..sim import exit_status
@@ -479,7 +654,7 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
     header, _, body = res.stdout.partition(b"\n")
     names = header.decode().split(",")
     data = np.frombuffer(body, dtype=np.float64)
-    n_rec = len(BATCH_FIELDS) + ctx["n_est"]
+    n_rec = len(BATCH_FIELDS) + ctx.n_est
     out, at = [], 0
     for w in wanted:
         rec = data[at : at + n_rec]
@@ -494,13 +669,13 @@ def run_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]], wa
     return out
 
 
-def sample_range(ctx: dict[str, Any], start: int, stop: int) -> list[tuple[int, list[float], int]]:
+def sample_range(ctx: RunContext, start: int, stop: int) -> list[tuple[int, list[float], int]]:
     """The runs ``start:stop`` of a campaign (index, plant, noise seed): :func:`sample`'s numbers, drawn here.
 
     The uniform draws are reached by advancing the generator; the noise seeds (bounded draws of
     variable length) by drawing those before ``start``, a block at a time: milliseconds a task.
     """
-    vary, runs, seed = ctx["sampling"]
+    vary, runs, seed = ctx.sampling
     k = len(vary)
     draws = np.random.default_rng(seed)
     draws.bit_generator.advance(start * k)
@@ -510,47 +685,48 @@ def sample_range(ctx: dict[str, Any], start: int, stop: int) -> list[tuple[int, 
     for at in range(0, start, MAX_TASK_RUNS):  # the draws before this task's, not kept
         seeds.integers(0, 2**63 - 1, size=min(MAX_TASK_RUNS, start - at), dtype=np.int64)
     mine = seeds.integers(0, 2**63 - 1, size=stop - start, dtype=np.int64)
-    p = _plants(ctx["p_values"], ctx["p_names"], vary, u)
+    p = _plants(ctx.p_values, ctx.p_names, vary, u)
     return [(start + i, [float(v) for v in p[i]], int(mine[i])) for i in range(stop - start)]
 
 
-def _chunk_range(ctx: dict[str, Any], start: int, stop: int) -> list[dict[str, Any]]:
+def _chunk_range(ctx: RunContext, start: int, stop: int) -> list[dict[str, Any]]:
     """A Dask task given by its runs' range: the arguments stay a few bytes whatever the task's size (the
     distributed client kept every task's arguments: 0.75 MB a task of 2000 runs as lists)."""
     return _chunk(ctx, sample_range(ctx, start, stop))
 
 
-def _chunk(ctx: dict[str, Any], items: list[tuple[int, list[float], int]]) -> list[dict[str, Any]]:
+def _chunk(ctx: RunContext, items: list[tuple[int, list[float], int]]) -> list[dict[str, Any]]:
     """A Dask task: several runs one after the other, so that a task's overhead is spread over them.
 
     The design's runs go to one process of the C batch (harness/batch.c) that returns per-run
     metrics; a baseline's runs through the Python loop, one after the other.
     """
-    if ctx["controller"] == "design":
+    if ctx.controller == "design":
         return _chunk_batch(ctx, items)
     out = []
     for index, p, noise_seed in items:
         traj, wall = _one(ctx, p, noise_seed)
         row: dict[str, Any] = {"run": index, "noise_seed": noise_seed}
-        row.update({f"p_{n}": v for n, v in zip(ctx["p_names"], p, strict=True)})
+        row.update({f"p_{n}": v for n, v in zip(ctx.p_names, p, strict=True)})
         summary = traj.summary()
         row.update(metrics(traj, summary))
         row["samples"] = int(traj.stats.samples)
         row["_loop_s"] = wall
         row["_claims"] = [c.claim for c in summary.claims]
+        row["_estimates"] = list(summary.final_estimates)
         out.append(row)
     return out
 
 
-def _chunk_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]]) -> list[dict[str, Any]]:
+def _chunk_batch(ctx: RunContext, items: list[tuple[int, list[float], int]]) -> list[dict[str, Any]]:
     """A task of the design's runs in one C batch process: rows built from its metrics (or its rows)."""
     from ..sim import loop_trajectory
 
-    cls = ctx["plant_class"]
+    cls = ctx.plant_class
     if cls.name not in plants.names():
         plants.register_plant_class(cls)
     # the measured runs need only the truth Function (sent with the task); the rows' path the design
-    built = {"truth": ctx["truth"]} if ctx["fast"] else _built(ctx["spec"], cls)
+    built = {"truth": ctx.truth} if ctx.fast else _built(ctx.spec, cls)
     t0 = time.perf_counter()
     cpu0 = resource.getrusage(resource.RUSAGE_CHILDREN)
     results = run_batch(ctx, items)
@@ -561,7 +737,7 @@ def _chunk_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]])
     truths = _truths(built, [p for _, p, _ in items])
     for (index, p, noise_seed), (rec, raw), true in zip(items, results, truths, strict=True):
         row: dict[str, Any] = {"run": index, "noise_seed": noise_seed}
-        row.update({f"p_{n}": v for n, v in zip(ctx["p_names"], p, strict=True)})
+        row.update({f"p_{n}": v for n, v in zip(ctx.p_names, p, strict=True)})
         if raw is None:
             row.update(_fast_row(ctx, true, rec))
         else:
@@ -572,6 +748,7 @@ def _chunk_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]])
             row.update(metrics(traj, summary))
             row["samples"] = int(traj.stats.samples)
             row["_claims"] = [c.claim for c in summary.claims]
+            row["_estimates"] = list(summary.final_estimates)
         samples = row.pop("samples")
         claims = row.pop("_claims")
         row["samples"] = samples
@@ -582,11 +759,11 @@ def _chunk_batch(ctx: dict[str, Any], items: list[tuple[int, list[float], int]])
     return out
 
 
-def _batch_stats(ctx: dict[str, Any], rec: np.ndarray) -> LoopStats:
+def _batch_stats(ctx: RunContext, rec: np.ndarray) -> LoopStats:
     """The full-rate statistics of a batch run, as the C loop's ``--stats`` line gives them."""
     v = dict(zip(BATCH_FIELDS, (float(x) for x in rec[: len(BATCH_FIELDS)]), strict=True))
     stopped = bool(v["stopped"])
-    return LoopStats(int(v["samples"]), ctx["every"], int(v["saturated"]), v["peak_u_counts"], stopped,
+    return LoopStats(int(v["samples"]), ctx.every, int(v["saturated"]), v["peak_u_counts"], stopped,
                      v["stopped_at"] if stopped else None)  # fmt: skip
 
 
@@ -630,41 +807,37 @@ def _validate(cs: CampaignSpec, spec: Spec) -> Any:
     return model
 
 
-def _context(cs: CampaignSpec, d: Any) -> dict[str, Any]:
+def _context(cs: CampaignSpec, d: Derivation, t_end_from: str = "--t-end") -> RunContext:
     """What every task needs (small and picklable): the spec, the loop, the options."""
     from ..sim import c_program
 
     spec: Spec = d.spec
     model = _validate(cs, spec)
-    ctx: dict[str, Any] = {
+    common = {
         "spec": spec,
         "plant_class": plants.get(spec.plant_class),
         "p_names": tuple(model.p_names),
         "p_values": tuple(float(v) for v in model.p_values),
         "controller": cs.controller,
         "t_end": float(cs.t_end),
+        "t_end_from": t_end_from,
         "every": loop.decimation(cs.t_end, spec.target.rate_hz),
         "noise_counts": float(cs.noise_counts),
         "delay_samples": int(cs.delay_samples),
         "sampling": (tuple(cs.vary), int(cs.runs), int(cs.seed)),  # a task draws its own plants (sample_range)
-        "exe": "",
-        "baseline": None,
     }
     if cs.controller == "design":
-        ctx["exe"] = str(c_program(d.design))
-        ctx["batch_exe"] = str(c_program(d.design, program="batch"))
-        ctx.update(_batch_options(d.design, ctx))
-        return ctx
+        return RunContext(**common, exe=str(c_program(d.design)), batch_exe=str(c_program(d.design, program="batch")),
+                          **_batch_options(d.design))  # fmt: skip
     names = [k for k in plants.get(spec.plant_class).baselines(d.design) if k != "design"]
     if cs.controller not in names:
         raise SpecError(f"--controller {cs.controller}: expected design or one of the class's baselines: "
                         f"{', '.join(names) or 'none'}")  # fmt: skip
-    ctx["baseline"] = cs.controller
-    ctx["title"] = plants.get(spec.plant_class).baselines(d.design)[cs.controller].title
-    return ctx
+    title = plants.get(spec.plant_class).baselines(d.design)[cs.controller].title
+    return RunContext(**common, baseline=cs.controller, title=title)
 
 
-def _batch_options(design: Any, ctx: dict[str, Any]) -> dict[str, Any]:
+def _batch_options(design: Design) -> dict[str, object]:
     """How harness/batch.c measures a design's runs: its options, and whether the claims come from its numbers.
 
     The settling signal is the velocity error of a velocity step, the position error of other
@@ -698,7 +871,7 @@ def _batch_options(design: Any, ctx: dict[str, Any]) -> dict[str, Any]:
     # the batch's numbers measure these requirements too (the velocity over the last second, the peak command)
     measured = set(wanted) <= {"velocity_band", "peak_command"}
     return {
-        "batch_args": args,
+        "batch_args": tuple(args),
         "fast": hook is not None and known and spec.reference.kind != "expression" and measured,
         "numbers": {
             "tracking": tracking,
@@ -826,6 +999,7 @@ class RunStream:
         self.names: list[str] | None = None
         self.rows: list[dict[str, Any]] = []
         self.claims: list[str] = []
+        self.estimates: list[str] = []
         self.n = self.passed = self.diverged = self.samples = 0
         self.held: list[int] = []
         self.applicable: list[int] = []  # runs where each claim applies (not applicable counts neither way)
@@ -855,6 +1029,7 @@ class RunStream:
         loop_s = [r.pop("_loop_s") for r in rows]
         self.cpu_s += sum(r.pop("_cpu_s", 0.0) for r in rows)  # the C batch processes' CPU time (the design's runs)
         claims = [r.pop("_claims") for r in rows][0]  # the plant class's claims, the same for every run
+        self.estimates = [r.pop("_estimates", []) for r in rows][0]  # their columns' names, the same too
         if self.names is None:
             self.names = list(rows[0])
             self.writer.writerow(self.names)
@@ -890,10 +1065,10 @@ class RunStream:
             self.rows.extend(rows)
 
     @classmethod
-    def of(cls, rows: list[dict[str, Any]], claims: list[str]) -> RunStream:
-        """A stream of finished rows (a campaign's ``runs``), summarised again: its sketches, sample and counts."""
+    def of(cls, runs: Sequence[CampaignRun], claims: list[str]) -> RunStream:
+        """A stream of finished runs (a campaign's ``runs``), summarised again: its sketches, sample and counts."""
         stream = cls(io.StringIO(), keep=False)
-        stream.add(0, [dict(r, _loop_s=0.0, _claims=claims) for r in rows])
+        stream.add(0, [dict(r.as_dict(), _loop_s=0.0, _claims=claims, _estimates=list(r.estimates)) for r in runs])
         return stream
 
     @property
@@ -912,16 +1087,15 @@ class RunStream:
         """Every run is in the sample: percentiles and correlations are the exact ones."""
         return self.n <= SAMPLE_RUNS
 
-    def percentiles(self, m: str, qs: tuple[int, ...] = (0, 5, 50, 95, 100)) -> dict[str, Any]:
+    def percentiles(self, m: str, qs: tuple[int, ...] = (0, 5, 50, 95, 100)) -> Percentiles:
         """``runs_with_value`` and the percentiles ``p<q>`` of metric ``m`` (finite values only)."""
         sk = self.sketches[m]
-        out: dict[str, Any] = {"runs_with_value": sk.count}
         if not sk.count:
-            return out
+            return Percentiles(sk.count)
         if self.exact:
             vals = self.sample[m][np.isfinite(self.sample[m])]
-            return out | {f"p{q}": float(np.percentile(vals, q)) for q in qs}
-        return out | {f"p{q}": sk.quantile(q / 100.0) for q in qs}
+            return Percentiles(sk.count, **{f"p{q}": float(np.percentile(vals, q)) for q in qs})
+        return Percentiles(sk.count, **{f"p{q}": sk.quantile(q / 100.0) for q in qs})
 
 
 def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, argv: list[str] | None = None,
@@ -949,7 +1123,8 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
     Returns
     -------
     Campaign
-        ``.runs`` (one dict per run, by run index; empty with ``folder``), ``.summary``, ``.files``
+        ``.runs`` (one CampaignRun per run, by run index; empty with ``folder``), ``.summary`` (a
+        CampaignSummary: summary.json), ``.files``
         (runs.csv unless streamed, summary.json, histograms.png, pass_fail.png).
 
     Raises
@@ -966,7 +1141,7 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
     >>> from distributed import Client  # here an in-process one; by default a local cluster of cs.workers processes
     >>> with Client(processes=False, n_workers=1, dashboard_address=None) as client:
     ...     campaign = aof.run_campaign(cs, client=client, progress=False)
-    >>> campaign.summary["runs"], len(campaign.runs)
+    >>> campaign.summary.runs, len(campaign.runs)
     (4, 4)
     """
     import tempfile
@@ -986,8 +1161,7 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
 
         rl = run_length(d.design)
         cs, t_end_from = replace(cs, t_end=rl.seconds), rl.text()
-    ctx = _context(cs, d)
-    ctx["t_end_from"] = t_end_from
+    ctx = _context(cs, d, t_end_from)
     own = client is None
     t0 = time.perf_counter()
     cluster = None
@@ -1017,34 +1191,34 @@ def run_campaign(cs: CampaignSpec, client: Any = None, progress: bool = True, ar
                 cluster.close()
         if scratch is not None:
             scratch.cleanup()
-    summary = _summary(cs, ctx, stream, n_workers, size, argv)
-    summary["timing"] = {
-        "wall_s": round(time.perf_counter() - t_start, 3),
-        "cluster_start_s": round(t_cluster, 3),
-        "runs_s": round(t_runs, 3),
-        "client_cpu_s": round(c_runs, 3),  # this process (client, and the scheduler of a local cluster) meanwhile
-        "runs_per_s": round(cs.runs / t_runs, 3),
-        "steps_per_s": round(stream.samples / t_runs, 1),
-        "steps_per_s_per_worker": round(stream.samples / t_runs / n_workers, 1),
-        "loop_s_median": round(float(stream.percentiles("_loop_s", (50,))["p50"]), 6),
-        "batch_cpu_s": round(stream.cpu_s, 3),
-        # this process's peak resident memory (Linux: kB): independent of --runs when streamed into a folder
-        "client_peak_rss_mb": round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
-        "steps_per_batch_cpu_s": round(stream.samples / stream.cpu_s, 1) if stream.cpu_s > 0 else None,
-        "note": "the Python loop with the baseline law: much slower than the compiled C loop of the design"
+    timing = CampaignTiming(
+        wall_s=round(time.perf_counter() - t_start, 3),
+        cluster_start_s=round(t_cluster, 3),
+        runs_s=round(t_runs, 3),
+        client_cpu_s=round(c_runs, 3),
+        runs_per_s=round(cs.runs / t_runs, 3),
+        steps_per_s=round(stream.samples / t_runs, 1),
+        steps_per_s_per_worker=round(stream.samples / t_runs / n_workers, 1),
+        loop_s_median=round(float(stream.percentiles("_loop_s", (50,)).p50), 6),
+        batch_cpu_s=round(stream.cpu_s, 3),
+        client_peak_rss_mb=round(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, 1),
+        steps_per_batch_cpu_s=round(stream.samples / stream.cpu_s, 1) if stream.cpu_s > 0 else None,
+        note="the Python loop with the baseline law: much slower than the compiled C loop of the design"
         if cs.controller != "design"
         else "the compiled C batch (harness/batch.c): one process per task, metrics in C",
-    }
+    )
+    summary = _summary(cs, ctx, stream, n_workers, size, argv, timing)
     files: dict[str, str | bytes] = {"runs.csv": runs_text} if runs_text is not None else {}
-    files["summary.json"] = escape.json_text(summary, default=str) + "\n"
+    files["summary.json"] = escape.json_text(summary.as_dict(), default=str) + "\n"
     from ..sim import estimates as design_estimates
 
     meanings = [c.shown for c in design_estimates(d.design)]
     files.update(figures(stream, summary, d.spec.name, metric_axes(d.spec, stream.claims, meanings)))
-    return Campaign(cs, stream.rows, summary, files, ctx)
+    runs = tuple(CampaignRun.from_row(r, ctx.p_names, stream.estimates, len(stream.claims)) for r in stream.rows)
+    return Campaign(cs, runs, summary, files, ctx)
 
 
-def _stream_tasks(client: Any, ctx: dict[str, Any], runs: int, size: int, workers: int, stream: RunStream,
+def _stream_tasks(client: Any, ctx: RunContext, runs: int, size: int, workers: int, stream: RunStream,
                   bar: Any) -> None:  # fmt: skip
     """Submit the tasks a few at a time and stream each result as it finishes.
 
@@ -1123,51 +1297,46 @@ def _finite(values: list[Any]) -> np.ndarray:
     return np.array([v for v in values if v is not None and math.isfinite(v)], dtype=float)
 
 
-def _summary(cs: CampaignSpec, ctx: dict[str, Any], stream: RunStream, workers: int, chunk: int,
-             argv: list[str] | None) -> dict[str, Any]:  # fmt: skip
+def _summary(cs: CampaignSpec, ctx: RunContext, stream: RunStream, workers: int, chunk: int,
+             argv: list[str] | None, timing: CampaignTiming) -> CampaignSummary:  # fmt: skip
     n = stream.n
     measured = [m for m in stream.sketches if not m.startswith("_")]
-    pct = {m: stream.percentiles(m) for m in measured}
     score = np.array(stream.sample["final_error"], dtype=float)
     influence = {name: round(rank_correlation(np.array(stream.sample[f"p_{name}"]), score), 6) for name, _ in cs.vary}
-    options = {f.name: getattr(cs, f.name) for f in fields(cs)}
-    options["design"] = ctx["spec"].source if not isinstance(cs.design, str | Path) else str(cs.design)
-    options["vary"] = {k: f"{v:g}%" for k, v in cs.vary}
-    return {
-        "design": ctx["spec"].name,
-        "controller": cs.controller,
-        "loop": "compiled C target loop" if cs.controller == "design" else f"Python loop, baseline {ctx['title']}",
-        "runs": n,
-        "passed": int(stream.passed),
-        "pass_fraction": stream.passed / n,
-        "diverged": int(stream.diverged),
-        "seed": cs.seed,
-        "options": options,
-        "command_line": argv,
-        "nominal": dict(zip(ctx["p_names"], ctx["p_values"], strict=True)),
-        "percentiles": pct,
-        "percentile_method": "exact (every run)"
-        if stream.exact
-        else f"streaming sketch of every run, within {100 * QuantileSketch().accuracy:g} % of the exact value (p0 and "
-        "p100 exact)",
-        "rank_correlation_with_final_error": influence,
-        "rank_correlation_runs": len(score),
-        "workers": workers,
-        "runs_per_task": chunk,
-        "claims": [
-            {
-                "column": f"claim_{i + 1}",
-                "claim": c,
-                "applicable_runs": stream.applicable[i],
-                "held_fraction": stream.held[i] / stream.applicable[i] if stream.applicable[i] else None,
-            }
-            for i, c in enumerate(stream.claims)
-        ],  # fmt: skip
-        "t_end": ctx["t_end"],
-        "t_end_from": ctx.get("t_end_from", "--t-end"),
-        "failures": dict(stream.reasons),
-        "likeliest_failure": likeliest_failure(stream.reasons, n, ctx["t_end"]),
-    }
+    design = ctx.spec.source if not isinstance(cs.design, str | Path) else str(cs.design)
+    options = CampaignOptions(design, cs.runs, {k: f"{v:g}%" for k, v in cs.vary}, cs.noise_counts, cs.delay_samples,
+                              cs.controller, cs.seed, cs.t_end, cs.workers, cs.scheduler)  # fmt: skip
+    method = "exact (every run)" if stream.exact else (
+        f"streaming sketch of every run, within {100 * QuantileSketch().accuracy:g} % of the exact value (p0 and "
+        "p100 exact)")  # fmt: skip
+    claims = tuple(ClaimRate(f"claim_{i + 1}", c, stream.applicable[i],
+                             stream.held[i] / stream.applicable[i] if stream.applicable[i] else None)
+                   for i, c in enumerate(stream.claims))  # fmt: skip
+    return CampaignSummary(
+        design=ctx.spec.name,
+        controller=cs.controller,
+        loop="compiled C target loop" if cs.controller == "design" else f"Python loop, baseline {ctx.title}",
+        runs=n,
+        passed=int(stream.passed),
+        pass_fraction=stream.passed / n,
+        diverged=int(stream.diverged),
+        seed=cs.seed,
+        options=options,
+        command_line=None if argv is None else tuple(argv),
+        nominal=dict(zip(ctx.p_names, ctx.p_values, strict=True)),
+        percentiles={m: stream.percentiles(m) for m in measured},
+        percentile_method=method,
+        rank_correlation_with_final_error=influence,
+        rank_correlation_runs=len(score),
+        workers=workers,
+        runs_per_task=chunk,
+        claims=claims,
+        t_end=ctx.t_end,
+        t_end_from=ctx.t_end_from,
+        failures=dict(stream.reasons),
+        likeliest_failure=likeliest_failure(stream.reasons, n, ctx.t_end),
+        timing=timing,
+    )
 
 
 def runs_csv(rows: list[dict[str, Any]]) -> str:
@@ -1227,7 +1396,7 @@ def metric_axes(spec: Spec, claims: list[str], meanings: list[str]) -> dict[str,
     return out
 
 
-def figures(stream: RunStream, summary: dict[str, Any], name: str,
+def figures(stream: RunStream, summary: CampaignSummary, name: str,
             axes_info: dict[str, tuple[str, str, list]] | None = None) -> dict[str, bytes]:  # fmt: skip
     """histograms.png of the metrics (every run, from the sketches; each in its unit, its thresholds drawn) and
     pass_fail.png over the two most influential varied parameters (the sampled runs)."""
@@ -1237,7 +1406,7 @@ def figures(stream: RunStream, summary: dict[str, Any], name: str,
     return {"histograms.png": kit.png_bytes(hist), "pass_fail.png": kit.png_bytes(scatter)}
 
 
-def campaign_figures(stream: RunStream, summary: dict[str, Any], name: str,
+def campaign_figures(stream: RunStream, summary: CampaignSummary, name: str,
                      axes_info: dict[str, tuple[str, str, list]] | None = None) -> tuple[Any, Any]:  # fmt: skip
     """The two figures of a campaign, as matplotlib Figures: the metrics' histograms and pass / fail."""
     from ..sim import plotkit as kit
@@ -1257,13 +1426,13 @@ def campaign_figures(stream: RunStream, summary: dict[str, Any], name: str,
         kit.histogram(ax, counts, edges, quantity, unit, thresholds, missing=n - sk.count)
     for ax in axes[len(shown) :]:
         ax.set_visible(False)
-    kit.title(fig, f"{name}: {summary['runs']} sampled runs ({summary['controller']}), pass fraction "
-                   f"{summary['pass_fraction']:.3g}: each metric over the runs, with what a run is judged by",
+    kit.title(fig, f"{name}: {summary.runs} sampled runs ({summary.controller}), pass fraction "
+                   f"{summary.pass_fraction:.3g}: each metric over the runs, with what a run is judged by",
               "A run passes when it does not diverge and every claim of its plant class holds (the final error "
               "within the claims' band, no saturation where that is claimed); requirements as the spec asks "
               "them.")  # fmt: skip
     hist = fig
-    infl = summary["rank_correlation_with_final_error"]
+    infl = summary.rank_correlation_with_final_error
     top = sorted(infl, key=lambda k: -abs(infl[k]))[:2]
     fig, axes = kit.figure(6.5, 5)
     ax = axes[0, 0]
@@ -1290,26 +1459,25 @@ def campaign_figures(stream: RunStream, summary: dict[str, Any], name: str,
 
 def text(c: Campaign) -> str:
     """The campaign's few lines for a terminal."""
-    s, t = c.summary, c.summary["timing"]
+    s, t = c.summary, c.summary.timing
     lines = [
-        f"{s['design']} montecarlo ({s['loop']}): {s['runs']} runs of {s['t_end']:g} s ({s['t_end_from']}), "
-        f"pass {s['passed']}/{s['runs']} ({100 * s['pass_fraction']:.1f} %), diverged {s['diverged']}, "
-        f"seed {s['seed']}",
-        f"wall {t['wall_s']:.1f} s (cluster {t['cluster_start_s']:.1f} s), {t['runs_per_s']:.3g} runs/s, "
-        f"{t['steps_per_s_per_worker']:.3g} steps/s per worker on {s['workers']} workers; {t['note']}",
+        f"{s.design} montecarlo ({s.loop}): {s.runs} runs of {s.t_end:g} s ({s.t_end_from}), "
+        f"pass {s.passed}/{s.runs} ({100 * s.pass_fraction:.1f} %), diverged {s.diverged}, seed {s.seed}",
+        f"wall {t.wall_s:.1f} s (cluster {t.cluster_start_s:.1f} s), {t.runs_per_s:.3g} runs/s, "
+        f"{t.steps_per_s_per_worker:.3g} steps/s per worker on {s.workers} workers; {t.note}",
     ]
     for m in ("peak_abs_u", "settling_time_s", "max_abs_e_after_settling", "final_error"):
-        q = s["percentiles"][m]
-        if "p50" in q:
-            lines.append(f"  {m}: median {q['p50']:.4g}, 5-95 % {q['p5']:.4g} .. {q['p95']:.4g}")
-    for c in s.get("claims", []):
-        if c["held_fraction"] is None:
-            lines.append(f"    not applicable in any run: {c['claim']}")
+        q = s.percentiles[m]
+        if q.p50 is not None:
+            lines.append(f"  {m}: median {q.p50:.4g}, 5-95 % {q.p5:.4g} .. {q.p95:.4g}")
+    for c in s.claims:
+        if c.held_fraction is None:
+            lines.append(f"    not applicable in any run: {c.claim}")
         else:
-            lines.append(f"  {100 * c['held_fraction']:5.1f} % of {c['applicable_runs']} runs: {c['claim']}")
-    if s.get("likeliest_failure"):
-        lines.append(f"  {s['likeliest_failure']}")
-    if s["rank_correlation_with_final_error"]:
-        infl = ", ".join(f"{k} {v:+.2f}" for k, v in s["rank_correlation_with_final_error"].items())
+            lines.append(f"  {100 * c.held_fraction:5.1f} % of {c.applicable_runs} runs: {c.claim}")
+    if s.likeliest_failure:
+        lines.append(f"  {s.likeliest_failure}")
+    if s.rank_correlation_with_final_error:
+        infl = ", ".join(f"{k} {v:+.2f}" for k, v in s.rank_correlation_with_final_error.items())
         lines.append(f"  rank correlation with the final error: {infl}")
     return "\n".join(lines)

@@ -22,13 +22,16 @@ import time
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from ..core import AdaptiveOfError, DesignError, JSONObject, Progress, Result, SpecError, escape
-from ..sim import RunSummary
+from ..sim import RequirementResult, RunSummary
 from ..spec import DESIGNS_DIR, Spec
+
+if TYPE_CHECKING:
+    from ..pipeline import Derivation
 
 MAX_EVALUATIONS = 10_000
 INFEASIBLE = 1e6  # the cost of a candidate that does not derive, violates a condition or diverges
@@ -67,7 +70,7 @@ class TuneSpec:
     60.0
     """
 
-    design: Any  # str | Path | Spec | Derivation
+    design: str | Path | Spec | Derivation
     runs: int = 0
     vary: tuple[tuple[str, float], ...] = ()
     budget_s: float = 120.0
@@ -78,6 +81,45 @@ class TuneSpec:
 
 
 @dataclass(frozen=True)
+class TuningStep(Result):
+    """One evaluated candidate of a search: its cost, whether it derived and proved, whether it met every
+    requirement on the nominal plant."""
+
+    evaluation: int
+    cost: float
+    feasible: bool
+    met: bool
+
+
+@dataclass(frozen=True)
+class TuningSummary(Result):
+    """tuning.json: the search's outcome, the numbers before and after, the requirements and the cost's history
+    (:meth:`as_dict`, fields in the file's order)."""
+
+    design: str
+    met_on_nominal: bool
+    pass_fraction: float
+    plants: int
+    evaluations: int
+    feasible_evaluations: int
+    wall_s: float
+    workers: int
+    optimizer: str
+    numbers_before: dict[str, float | list[float]]
+    numbers_after: dict[str, float | list[float]]
+    chosen_by_the_tool: tuple[str, ...]  # the numbers the tool chose (gamma = "auto"), design.<key>
+    search: str
+    t_end: float
+    t_end_from: str
+    requirements_before: tuple[RequirementResult, ...]  # on the nominal plant
+    requirements_after: tuple[RequirementResult, ...]
+    cost_before: float
+    cost_after: float
+    cost_definition: str
+    history: tuple[TuningStep, ...]
+
+
+@dataclass(frozen=True)
 class Tuning(Result):
     """A finished search: the best numbers, before/after per requirement, the files to write (:meth:`as_dict`:
     tuning.json)."""
@@ -85,12 +127,12 @@ class Tuning(Result):
     spec: TuneSpec
     met: bool
     numbers: dict[str, float | list[float]]
-    summary: dict[str, Any]
+    summary: TuningSummary
     files: dict[str, str | bytes] = field(repr=False)
 
     def as_dict(self) -> JSONObject:
         """tuning.json (as written: non-finite numbers null, other values as text)."""
-        return json.loads(escape.json_text(self.summary, default=str))
+        return json.loads(escape.json_text(self.summary.as_dict(), default=str))
 
 
 def _tunable(spec: Spec) -> list[tuple[str, int | None, float]]:
@@ -329,7 +371,7 @@ def tune(ts: TuneSpec, client: Any = None, progress: bool = True) -> Tuning:
                        t_end_from)  # fmt: skip
     files = {
         "tuned.toml": tuned,
-        "tuning.json": escape.json_text(summary, default=str) + "\n",
+        "tuning.json": escape.json_text(summary.as_dict(), default=str) + "\n",
         "convergence.png": _figure(summary),
     }
     return Tuning(ts, met, {k: design[k] for k, _, _ in names}, summary, files)
@@ -346,37 +388,40 @@ def _run_length(spec: Spec, t_end: float | None) -> tuple[float, str]:
     return rl.seconds, rl.text()
 
 
+def _requirements(record: dict[str, Any]) -> tuple[RequirementResult, ...]:
+    """The nominal run's requirements of a candidate's record (their JSON, sent back from the worker)."""
+    return tuple(RequirementResult(r["requirement"], r["limit"], r["unit"], r["measured"], r["status"], r["text"])
+                 for r in record.get("requirements", []))  # fmt: skip
+
+
 def _summary(spec: Spec, names: list, base: dict[str, Any], design: dict[str, Any], start: dict[str, Any],
              best: dict[str, Any], history: list[dict[str, Any]], n_plants: int, met: bool, wall: float,
-             n_workers: int, t_end: float, t_end_from: str) -> dict[str, Any]:  # fmt: skip
+             n_workers: int, t_end: float, t_end_from: str) -> TuningSummary:  # fmt: skip
     """tuning.json: the search's outcome, the numbers before and after, the requirements and the cost's history."""
-    return {
-        "design": spec.name,
-        "met_on_nominal": met,
-        "pass_fraction": best["passed"] / n_plants if best["feasible"] else 0.0,
-        "plants": n_plants,
-        "evaluations": len(history),
-        "feasible_evaluations": sum(h["feasible"] for h in history),
-        "wall_s": round(wall, 3),
-        "workers": n_workers,
-        "optimizer": "CMA-ES (cma) over log(design numbers), every candidate derived and proved",
-        "numbers_before": {k: base[k] for k, _, _ in names},
-        "numbers_after": {k: design[k] for k, _, _ in names},
-        "chosen_by_the_tool": sorted(a.key for a in spec.auto if a.key.startswith("design.")),
-        "search": f"CMA-ES in ln of each number: within a factor {FACTOR:g} of the spec's, within "
+    return TuningSummary(
+        design=spec.name,
+        met_on_nominal=met,
+        pass_fraction=best["passed"] / n_plants if best["feasible"] else 0.0,
+        plants=n_plants,
+        evaluations=len(history),
+        feasible_evaluations=sum(h["feasible"] for h in history),
+        wall_s=round(wall, 3),
+        workers=n_workers,
+        optimizer="CMA-ES (cma) over log(design numbers), every candidate derived and proved",
+        numbers_before={k: base[k] for k, _, _ in names},
+        numbers_after={k: design[k] for k, _, _ in names},
+        chosen_by_the_tool=tuple(sorted(a.key for a in spec.auto if a.key.startswith("design."))),
+        search=f"CMA-ES in ln of each number: within a factor {FACTOR:g} of the spec's, within "
         f"{AUTO_DECADES:g} decades of a number the tool chose (its first step a decade)",
-        "t_end": t_end,
-        "t_end_from": t_end_from,
-        "requirements_before": start.get("requirements", []),
-        "requirements_after": best.get("requirements", []),
-        "cost_before": start["cost"],
-        "cost_after": best["cost"],
-        "cost_definition": COST_DEFINITION,
-        "history": [
-            {"evaluation": i, "cost": h["cost"], "feasible": h["feasible"], "met": _met(h, 1)}
-            for i, h in enumerate(history)
-        ],  # fmt: skip
-    }
+        t_end=t_end,
+        t_end_from=t_end_from,
+        requirements_before=_requirements(start),
+        requirements_after=_requirements(best),
+        cost_before=start["cost"],
+        cost_after=best["cost"],
+        cost_definition=COST_DEFINITION,
+        history=tuple(TuningStep(i, h["cost"], h["feasible"], _met(h, 1)) for i, h in enumerate(history)),
+    )
 
 
 def _spec_text(spec: Spec) -> str:
@@ -459,36 +504,36 @@ def _changed(lines: list[str], same: list[str], name: str, before: float, after:
     lines.append(f"  {name}: {before:.4g}{' (auto)' if auto else ''} -> {after:.4g} (x{after / before:.3g})")
 
 
-def _figure(summary: dict[str, Any]) -> bytes:
+def _figure(summary: TuningSummary) -> bytes:
     from ..sim import plotkit as kit
 
     return kit.png_bytes(convergence_figure(summary))
 
 
-def convergence_figure(summary: dict[str, Any]):  # noqa: ANN201 - a Figure
+def convergence_figure(summary: TuningSummary):  # noqa: ANN201 - a Figure
     """convergence.png: each candidate's cost, those meeting every requirement marked, the best so far."""
     from ..sim import plotkit as kit
 
     fig, axes = kit.figure(7, 4)
     ax = axes[0, 0]
-    hist = summary["history"]
+    hist = summary.history
     best, run = [], math.inf
     for h in hist:
-        run = min(run, h["cost"])
+        run = min(run, h.cost)
         best.append(run)
-    for label, color, keep in (("candidate (feasible)", "C0", lambda h: h["feasible"] and not h.get("met")),
-                               ("candidate meeting every requirement", "C2", lambda h: h.get("met"))):  # fmt: skip
-        pts = [(h["evaluation"], h["cost"]) for h in hist if keep(h)]
+    for label, color, keep in (("candidate (feasible)", "C0", lambda h: h.feasible and not h.met),
+                               ("candidate meeting every requirement", "C2", lambda h: h.met)):  # fmt: skip
+        pts = [(h.evaluation, h.cost) for h in hist if keep(h)]
         if pts:
             ax.scatter(*zip(*pts, strict=True), s=12, c=color, label=label)
     ax.plot(range(len(best)), best, "C3-", label="best so far")
-    costs = [h["cost"] for h in hist]
+    costs = [h.cost for h in hist]
     if costs and min(costs) > 0 and max(costs) / min(costs) > 1e3:  # decades apart: a log axis, with its numbers
         ax.set_yscale("log")
     kit.label(ax, x=("evaluation", "count"), y=("cost", "1"))
     kit.legend(ax)
-    title = (f"{summary['design']}: tuning the design numbers on the quantised C loop, {summary['evaluations']} "
-             f"evaluations in {summary['wall_s']:.0f} s")  # fmt: skip
+    title = (f"{summary.design}: tuning the design numbers on the quantised C loop, {summary.evaluations} "
+             f"evaluations in {summary.wall_s:.0f} s")  # fmt: skip
     return kit.title(fig, title, COST_DEFINITION)
 
 
@@ -496,14 +541,14 @@ def text(result: Tuning) -> str:
     """The tuning's few lines for a terminal: the numbers and each requirement before and after."""
     s = result.summary
     lines = [
-        f"{s['design']} tune: {'meets' if result.met else 'does NOT meet'} every requirement on the nominal plant; "
-        f"pass {s['pass_fraction']:.3g} of {s['plants']} plants; {s['evaluations']} evaluations "
-        f"({s['feasible_evaluations']} feasible) in {s['wall_s']:.1f} s on {s['workers']} workers",
+        f"{s.design} tune: {'meets' if result.met else 'does NOT meet'} every requirement on the nominal plant; "
+        f"pass {s.pass_fraction:.3g} of {s.plants} plants; {s.evaluations} evaluations "
+        f"({s.feasible_evaluations} feasible) in {s.wall_s:.1f} s on {s.workers} workers",
     ]
-    chosen = set(s.get("chosen_by_the_tool", ()))
+    chosen = set(s.chosen_by_the_tool)
     same = []
-    for k, v in s["numbers_after"].items():
-        old = s["numbers_before"][k]
+    for k, v in s.numbers_after.items():
+        old = s.numbers_before[k]
         if isinstance(v, list):
             for i, (a, b) in enumerate(zip(old, v, strict=True)):
                 name = f"{k}[{i + 1}]"
@@ -512,12 +557,12 @@ def text(result: Tuning) -> str:
             _changed(lines, same, k, old, v, f"design.{k}" in chosen)
     if same:
         lines.append(f"  unchanged: {', '.join(same)}")
-    lines.append(f"  each run {s['t_end']:g} s ({s['t_end_from']}); {s['search']}")
-    before = {r["requirement"]: r for r in s["requirements_before"]}
-    for r in s["requirements_after"]:
-        b = before.get(r["requirement"])
-        was = "n/a" if b is None or b["measured"] is None else f"{b['measured']:.4g}"
-        now = "n/a" if r["measured"] is None else f"{r['measured']:.4g}"
-        verdict = "holds" if r["held"] else "FAILS"
-        lines.append(f"  {r['requirement']} <= {r['limit']:g} {r['unit']}: {was} -> {now} ({verdict})")
+    lines.append(f"  each run {s.t_end:g} s ({s.t_end_from}); {s.search}")
+    before = {r.requirement: r for r in s.requirements_before}
+    for r in s.requirements_after:
+        b = before.get(r.requirement)
+        was = "n/a" if b is None or b.measured is None else f"{b.measured:.4g}"
+        now = "n/a" if r.measured is None else f"{r.measured:.4g}"
+        verdict = "holds" if r.held else "FAILS"
+        lines.append(f"  {r.requirement} <= {r.limit:g} {r.unit}: {was} -> {now} ({verdict})")
     return "\n".join(lines)

@@ -13,7 +13,7 @@ encoder of the C loop) it makes the quantised loop of ``simulate --mode discrete
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
@@ -23,6 +23,9 @@ from ..codegen import Controller, Step, build_step, initial_value, plant_substep
 from ..core import DesignError, Role, dac, require
 from ..design import Design
 from ..sim import PlantSim, encoder, wrap32
+
+if TYPE_CHECKING:
+    from control import InputOutputSystem  # python-control: an optional extra, imported where it is used
 
 
 def _signal(name: str) -> str:
@@ -58,13 +61,13 @@ class ControlSystems:
     ['counts', 'u']
     """
 
-    plant: Any
-    controller: Any
-    closed_loop: Any
+    plant: InputOutputSystem
+    controller: InputOutputSystem
+    closed_loop: InputOutputSystem
     x0: np.ndarray
-    sampled_controller: Any = None
-    sampled_plant: Any = None
-    sampled_loop: Any = None
+    sampled_controller: InputOutputSystem | None = None
+    sampled_plant: InputOutputSystem | None = None
+    sampled_loop: InputOutputSystem | None = None
     sampled_x0: np.ndarray | None = None
 
 

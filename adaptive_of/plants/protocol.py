@@ -18,7 +18,7 @@ from ..core import JSONObject, Result
 
 if TYPE_CHECKING:  # annotations only: the protocol module stays a leaf
     from ..design import Design
-    from ..spec import ClassTables, Spec, Table
+    from ..spec import ClassTables, Spec, Table, TomlDocument
 
 #: The figures a class may name a report figure for: one run's overview, and the modes compared.
 FIGURES = ("run", "modes")
@@ -292,18 +292,18 @@ class SimplePlantClass:
 
     name: str
     description: str
-    read: Callable[..., tuple[dict, dict, dict, dict]]
-    build: Callable[..., Any]
+    read: Callable[..., ClassTables]
+    build: Callable[..., Design]
     model: Callable[..., PlantModel]
     claims: Callable[..., list[Claim]] = field(default=_no_claims)
     figure_ref: Callable[..., str | None] = field(default=_no_figure)
     baselines: Callable[..., Mapping[str, Baseline]] = field(default=_no_baselines)
-    classification: Callable[..., dict[str, Any] | None] = field(default=_no_classification)
+    classification: Callable[..., JSONObject | None] = field(default=_no_classification)
     requirements: Callable[..., Mapping[str, float]] = field(default=_no_requirements)
     campaign_claims: Callable[..., list[Claim]] | None = None
     #: ``spec -> (tables, notes) | None``: an underactuated plant's actuated subsystem as the tables of a spec
     #: of its own and the notes saying what it leaves out (``derive --subsystem``); None: the class has none
-    subsystem: Callable[..., tuple[dict[str, Any], tuple[str, ...]] | None] | None = None
+    subsystem: Callable[..., tuple[TomlDocument, tuple[str, ...]] | None] | None = None
     learning: Callable[..., tuple[tuple[str, ...], tuple[str, ...]]] = field(default=lambda spec: LEARNING)
 
 

@@ -19,6 +19,7 @@ into a module from outside):
 - ``estimates``: The scalar parameter estimates of a design (those with a true value), in the order of ``est_1 ..``.
 - ``exit_status``: A process's exit status in words: ``exit 2``, or the signal that killed it (``killed by
   SIGSEGV``).
+- ``FinalEstimate``: An estimate at the run's end, its true value and their relative error.
 - ``figures``: Figures of simulated runs (PNG): states, errors, control, estimates, V(t), the report's figures, the
   modes.
 - ``initial_states``: The closed loop's state at t = 0 by state name (``x1``, ``x2[2]``, ``z``, ``theta_hat_1``,
@@ -68,6 +69,7 @@ _LAZY = {
     "DEFAULT_BAND_COUNTS": "requirements",
     "DIVERGED": "twin",
     "CertificateCheck": "schema",
+    "FinalEstimate": "summary",
     "LoopStats": "schema",
     "MODES": "runs",
     "PlantSim": "twin",
@@ -120,6 +122,7 @@ __all__ = [
     "CertificateCheck",
     "DEFAULT_BAND_COUNTS",
     "DIVERGED",
+    "FinalEstimate",
     "LoopStats",
     "MODES",
     "PlantSim",

@@ -26,6 +26,7 @@ into a module from outside):
 - ``shown_name``: How messages name a spec file: a built-in by its file name, any other by its path.
 - ``ClassTables``: What a plant class's reader returns: (its plant numbers, unknowns, design numbers, initial
   values).
+- ``PlantTable``: A spec's [plant] table as its plant class read it: the class's own keys and values.
 - ``Spec``: A validated design spec.
 - ``TomlDocument``: A parsed TOML document (``tomllib.loads(text)``) or a table of one.
 - ``Table``: A TOML table being consumed key by key; leftovers are unknown keys.
@@ -46,6 +47,7 @@ _LAZY = {
     "PrecisionError": "model",
     "REQUIREMENT_KEYS": "model",
     "ClassTables": "model",
+    "PlantTable": "model",
     "Spec": "model",
     "TomlDocument": "model",
     "Table": "tables",
@@ -82,6 +84,7 @@ __all__ = [
     "PrecisionError",
     "REQUIREMENT_KEYS",
     "ClassTables",
+    "PlantTable",
     "Spec",
     "Table",
     "TomlDocument",

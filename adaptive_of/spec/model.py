@@ -6,7 +6,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from datetime import date, datetime, time
-from typing import Any, TypeAlias, Union
+from typing import TypeAlias, Union
 
 from ..core import AdaptiveOfError, SpecError
 
@@ -15,6 +15,9 @@ from ..core import AdaptiveOfError, SpecError
 TomlValue: TypeAlias = Union[str, int, float, bool, datetime, date, time, list["TomlValue"], "TomlDocument"]
 #: A parsed TOML document (``tomllib.loads(text)``) or a table of one.
 TomlDocument: TypeAlias = Mapping[str, TomlValue]
+#: A spec's [plant] table as its plant class read it: the class's own keys and values (numbers, vectors,
+#: expressions, what the class derived from them), read by that class alone; other layers never index it.
+PlantTable: TypeAlias = Mapping[str, object]
 
 
 @dataclass(frozen=True)
@@ -254,7 +257,7 @@ class Spec:
     source: str
     sha256: str
     plant_class: str
-    plant: Mapping[str, Any]
+    plant: PlantTable
     unknowns: Mapping[str, Unknown | tuple[Unknown, ...]]
     design: Mapping[str, float | tuple[float, ...]]
     initial: Mapping[str, float | tuple[float, ...] | tuple[tuple[float, ...], ...]]
@@ -287,7 +290,7 @@ def true_value(spec: Spec, name: str) -> float:
 #: What a plant class's reader returns, each table keyed by the spec's own key: (the class's plant numbers, its
 #: unknowns, the design numbers, the initial values); the plant numbers are the class's own (read by it alone).
 ClassTables: TypeAlias = tuple[
-    Mapping[str, object],
+    PlantTable,
     Mapping[str, "Unknown | tuple[Unknown, ...]"],
     Mapping[str, object],
     Mapping[str, object],

@@ -1,5 +1,6 @@
 """Monte Carlo campaigns: encoder noise and command delay in both loops, sampling, metrics, Dask (local only)."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -146,13 +147,14 @@ def test_the_nominal_run_is_the_c_simulation(rotor, client):
     e2 = ref["x2"] - ref["r2"]
     settle = settling_time(ref["t"], e2)
     for row in camp.runs:
-        assert row["peak_abs_u"] == s["peak_abs_u"] and row["saturated_samples"] == s["saturated_samples"]
-        assert row["settling_time_s"] == settle == s["settling_time_s"]["e2"]
-        assert row["max_abs_e_after_settling"] == np.max(np.abs(e2[ref["t"] >= settle]))
-        assert row["final_error"] == np.max(np.abs(e2[ref["t"] >= 2.0]))
+        assert row.peak_abs_u == s["peak_abs_u"] and row.saturated_samples == s["saturated_samples"]
+        assert row.settling_time_s == settle == s["settling_time_s"]["e2"]
+        assert row.max_abs_e_after_settling == np.max(np.abs(e2[ref["t"] >= settle]))
+        assert row.final_error == np.max(np.abs(e2[ref["t"] >= 2.0]))
         for k, v in s["final_estimates"].items():
-            assert row[k] == v["estimate"] and row[f"{k}_true"] == pytest.approx(v["true"], rel=1e-14)
-        assert row["pass"] == all(c["holds"] for c in s["claims"]) and not row["diverged"]
+            assert row.estimates[k].estimate == v["estimate"]
+            assert row.estimates[k].true == pytest.approx(v["true"], rel=1e-14)
+        assert row.passed == all(c["holds"] for c in s["claims"]) and not row.diverged
 
 
 def test_a_campaign_is_reproducible_and_writes_its_files(rotor, client, tmp_path):
@@ -164,20 +166,21 @@ def test_a_campaign_is_reproducible_and_writes_its_files(rotor, client, tmp_path
     lines = one.files["runs.csv"].splitlines()
     assert len(lines) == 6 and lines[0].startswith("run,noise_seed,p_a,p_b,p_c,p_f,peak_abs_u")
     s = json.loads(one.files["summary.json"])
-    assert s["runs"] == 5 and s["pass_fraction"] == np.mean([r["pass"] for r in one.runs]) and s["seed"] == 3
+    assert s["runs"] == 5 and s["pass_fraction"] == np.mean([r.passed for r in one.runs]) and s["seed"] == 3
     assert set(s["percentiles"]["peak_abs_u"]) >= {"p5", "p50", "p95"} and set(s["rank_correlation_with_final_error"])
     assert all(one.files[f][:8] == b"\x89PNG\r\n\x1a\n" for f in ("histograms.png", "pass_fail.png"))
     claims = [c["column"] for c in s["claims"]]
-    assert len(claims) == 3 and all(r["pass"] == all(r[k] for k in claims) for r in one.runs)
+    assert len(claims) == 3 and all(r.passed == all(r.claims) and len(r.claims) == 3 for r in one.runs)
+    assert [r.as_dict() for r in one.runs] == one.rows() and list(one.rows()[0]) == lines[0].split(",")
     # run 2 again by hand: the C loop with its sampled plant, its noise seed and the delay
     row = one.runs[2]
-    p = ",".join(repr(row[f"p_{n}"]) for n in "abcf")
+    p = ",".join(repr(row.parameters[n]) for n in "abcf")
     _, stats = run_c(c_program(rotor.design), 2.0, 1, "--p", p, "--noise-counts", "1.0", "--seed",
-                     str(row["noise_seed"]), "--delay-samples", "2")  # fmt: skip
-    assert row["peak_abs_u"] == stats.peak_abs_u
+                     str(row.noise_seed), "--delay-samples", "2")  # fmt: skip
+    assert row.peak_abs_u == stats.peak_abs_u
     # the estimates are measured against the sampled plant: theta* = (c/b, f/b, 1/b)
-    assert row["est_3_true"] == pytest.approx(1 / row["p_b"], rel=1e-12)
-    assert row["est_2_true"] == pytest.approx(row["p_f"] / row["p_b"], rel=1e-12)
+    assert row.estimates["est_3"].true == pytest.approx(1 / row.parameters["b"], rel=1e-12)
+    assert row.estimates["est_2"].true == pytest.approx(row.parameters["f"] / row.parameters["b"], rel=1e-12)
     other = montecarlo.run_campaign(cs.__class__(**{**cs.__dict__, "seed": 4}), client=client, progress=False,
                                     derivation=rotor)  # fmt: skip
     assert other.files["runs.csv"] != one.files["runs.csv"]
@@ -190,8 +193,8 @@ def test_the_campaign_figures_carry_units_titles_and_pass_thresholds(rotor, clie
 
     cs = montecarlo.CampaignSpec("cmg_rotor", 6, (("b", 30.0), ("f", 30.0)), seed=5, t_end=2.0)
     camp = montecarlo.run_campaign(cs, client=client, progress=False, derivation=rotor)
-    info = montecarlo.metric_axes(rotor.spec, [c["claim"] for c in camp.summary["claims"]], ["c/b", "f/b", "1/b"])
-    stream = montecarlo.RunStream.of(camp.runs, [c["claim"] for c in camp.summary["claims"]])
+    info = montecarlo.metric_axes(rotor.spec, [c.claim for c in camp.summary.claims], ["c/b", "f/b", "1/b"])
+    stream = montecarlo.RunStream.of(camp.runs, [c.claim for c in camp.summary.claims])
     hist, scatter = montecarlo.campaign_figures(stream, camp.summary, "cmg_rotor", info)
     assert problems(hist) == [] and problems(scatter) == []
     labels = {ax.get_xlabel() for ax in hist.axes if ax.get_visible()}
@@ -210,16 +213,16 @@ def test_a_baseline_campaign_runs_the_python_loop_with_the_sampled_plant(rotor, 
     cs = montecarlo.CampaignSpec("cmg_rotor", 2, (("b", 20.0),), controller="backward_difference", seed=2,
                                  t_end=2.0, noise_counts=0.5)  # fmt: skip
     camp = montecarlo.run_campaign(cs, client=client, progress=False, derivation=rotor)
-    assert "slower" in camp.summary["timing"]["note"] and "backward difference" in camp.summary["loop"]
+    assert "slower" in camp.summary.timing.note and "backward difference" in camp.summary.loop
     spec = rotor.spec
     model = plants.get(spec.plant_class).model(spec)
     for row in camp.runs:
-        p = [row[f"p_{n}"] for n in "abcf"]
+        p = [row.parameters[n] for n in "abcf"]
         cols, _ = loop.run(InLoop(CE(spec, "backward"), spec), model, spec, 2.0, every=1, p=p, noise_counts=0.5,
-                           seed=row["noise_seed"])  # fmt: skip
-        assert row["peak_abs_u"] == np.max(np.abs(cols["u_unsat"]))
-        assert row["est_1"] == cols["est_1"][-1] and row["samples"] == 2001
-    assert camp.runs[0]["p_b"] != camp.runs[1]["p_b"]
+                           seed=row.noise_seed)  # fmt: skip
+        assert row.peak_abs_u == np.max(np.abs(cols["u_unsat"]))
+        assert row.estimates["est_1"].estimate == cols["est_1"][-1] and row.samples == 2001
+    assert camp.runs[0].parameters["b"] != camp.runs[1].parameters["b"]
 
 
 def _wait_for(path: Path, seconds: float) -> None:
@@ -283,10 +286,10 @@ def test_an_equations_campaign_reports_the_sampled_truth_of_every_estimate(desig
     cs = aof.CampaignSpec(design, runs=4, vary=vary, t_end=1.0, workers=1, seed=5)
     result = aof.run_campaign(cs, progress=False)
     for row in result.runs:
-        p = {name: row[f"p_{name}"] for name, _ in vary}
+        p = {name: row.parameters[name] for name, _ in vary}
         for est, truth in truths.items():
-            assert row[f"{est}_true"] == pytest.approx(truth(p), rel=1e-12), (est, p)
-    assert len({row["p_" + vary[0][0]] for row in result.runs}) == 4  # the parameters were sampled
+            assert row.estimates[est].true == pytest.approx(truth(p), rel=1e-12), (est, p)
+    assert len({row.parameters[vary[0][0]] for row in result.runs}) == 4  # the parameters were sampled
 
 
 def _python_metrics(ctx, p, seed):
@@ -303,8 +306,8 @@ def test_the_c_batch_metrics_are_the_python_metrics_of_the_full_trajectory(rotor
     cs = montecarlo.CampaignSpec("cmg_rotor", 4, (("b", 40.0), ("c", 60.0), ("f", 40.0)), seed=11, t_end=3.0,
                                  **options)  # fmt: skip
     ctx = montecarlo._context(cs, rotor)
-    assert ctx["fast"]  # the rotor's claims come from the batch's numbers: no rows are read
-    p, seeds = montecarlo.sample(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed)
+    assert ctx.fast  # the rotor's claims come from the batch's numbers: no rows are read
+    p, seeds = montecarlo.sample(ctx.p_names, ctx.p_values, cs.vary, cs.runs, cs.seed)
     items = [(i, [float(v) for v in p[i]], int(seeds[i])) for i in range(cs.runs)]
     rows = montecarlo._chunk(ctx, items)
     for (_, pi, seed), row in zip(items, rows, strict=True):
@@ -313,7 +316,7 @@ def test_the_c_batch_metrics_are_the_python_metrics_of_the_full_trajectory(rotor
         for k, v in want.items():
             assert row[k] == v, (k, row[k], v)
     # the rows of the batch are the loop's: the trajectory path of the batch gives the same numbers
-    slow = montecarlo._chunk(dict(ctx, fast=False), items)
+    slow = montecarlo._chunk(dataclasses.replace(ctx, fast=False), items)
     assert [{k: v for k, v in r.items() if k not in ("_loop_s", "_cpu_s")} for r in slow] == [
         {k: v for k, v in r.items() if k not in ("_loop_s", "_cpu_s")} for r in rows
     ]
@@ -323,7 +326,7 @@ def test_the_c_batch_metrics_are_the_python_metrics_of_the_full_trajectory(rotor
     assert all(np.array_equal(a[0], b[0], equal_nan=True) for a, b in same)  # NaN: a run that never settles
     raw = montecarlo.run_batch(ctx, items[:1], want=True)[0][1]
     ref, _ = montecarlo._run_c_binary(
-        ctx["exe"],
+        ctx.exe,
         3.0,
         1,
         ["--p", ",".join(repr(v) for v in items[0][1])]
@@ -348,8 +351,8 @@ def test_a_class_without_campaign_claims_reads_the_batch_rows_and_gets_the_pytho
     cs = montecarlo.CampaignSpec("mass_spring_damper", 2, (("m", 30.0), ("k", 20.0)), seed=4, t_end=2.0,
                                  noise_counts=0.8, delay_samples=1)  # fmt: skip
     ctx = montecarlo._context(cs, d)
-    assert not ctx["fast"]
-    p, seeds = montecarlo.sample(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed)
+    assert not ctx.fast
+    p, seeds = montecarlo.sample(ctx.p_names, ctx.p_values, cs.vary, cs.runs, cs.seed)
     items = [(i, [float(v) for v in p[i]], int(seeds[i])) for i in range(cs.runs)]
     for (_, pi, seed), row in zip(items, montecarlo._chunk(ctx, items), strict=True):
         want, claims, samples = _python_metrics(ctx, pi, seed)
@@ -364,7 +367,7 @@ def test_the_batch_runs_a_plant_with_other_numbers_of_commands_and_velocities_th
     cs = montecarlo.CampaignSpec("attitude_ratefree", 2, (("J_11", 20.0), ("J_23", 30.0)), seed=3, t_end=20.0,
                                  noise_counts=0.7, delay_samples=2)  # fmt: skip
     ctx = montecarlo._context(cs, d)
-    p, seeds = montecarlo.sample(ctx["p_names"], ctx["p_values"], cs.vary, cs.runs, cs.seed)
+    p, seeds = montecarlo.sample(ctx.p_names, ctx.p_values, cs.vary, cs.runs, cs.seed)
     items = [(i, [float(v) for v in p[i]], int(seeds[i])) for i in range(cs.runs)]
     for (_, pi, seed), row in zip(items, montecarlo._chunk(ctx, items), strict=True):
         want, claims, samples = _python_metrics(ctx, pi, seed)
@@ -373,7 +376,7 @@ def test_the_batch_runs_a_plant_with_other_numbers_of_commands_and_velocities_th
     raw = montecarlo.run_batch(ctx, items[:1], want=True)[0][1]
     args = ["--p", ",".join(repr(v) for v in items[0][1]), "--noise-counts", "0.7", "--seed", str(items[0][2]),
             "--delay-samples", "2"]  # fmt: skip
-    ref, _ = montecarlo._run_c_binary(ctx["exe"], 20.0, 1, args)
+    ref, _ = montecarlo._run_c_binary(ctx.exe, 20.0, 1, args)
     assert {"counts_4", "x2_3", "u_3", "u_unsat_3"} <= set(ref) and "x2_4" not in ref and "u_4" not in ref
     assert list(raw) == list(ref) and all(np.array_equal(raw[k], ref[k]) for k in ref)
 
@@ -386,7 +389,7 @@ def test_a_plain_script_without_the_main_guard_runs_its_campaign_once(tmp_path):
         'print("top of the script", flush=True)\n'
         "import adaptive_of as aof\n"
         'c = aof.run_campaign(aof.CampaignSpec("pendulum", runs=2, t_end=0.5, workers=2), progress=False)\n'
-        'print("runs", c.summary["runs"], flush=True)\n'
+        'print("runs", c.summary.runs, flush=True)\n'
     )
     res = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, cwd=tmp_path, timeout=300)
     assert res.returncode == 0, res.stderr[-3000:]

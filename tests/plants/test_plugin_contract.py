@@ -100,8 +100,9 @@ def test_a_toy_class_runs_a_campaign_with_the_sampled_truth(toy):
     cs = aof.CampaignSpec("toy.toml", runs=4, vary=(("stiffness", 20.0),), t_end=2.0, workers=1, seed=3)
     result = aof.run_campaign(cs, derivation=toy, progress=False)
     for row in result.runs:
-        assert row["est_1_true"] == row["p_stiffness"] and row["est_2_true"] == row["p_damping"]
-    assert len({row["p_stiffness"] for row in result.runs}) == 4
+        assert row.estimates["est_1"].true == row.parameters["stiffness"]
+        assert row.estimates["est_2"].true == row.parameters["damping"]
+    assert len({row.parameters["stiffness"] for row in result.runs}) == 4
 
 
 def test_a_class_without_a_hook_is_refused_naming_it():

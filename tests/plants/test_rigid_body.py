@@ -165,11 +165,11 @@ def test_monte_carlo_over_thirty_percent_of_each_principal_inertia_passes(derive
     vary = (("J_11", 30.0), ("J_22", 30.0), ("J_33", 30.0))
     cs = montecarlo.CampaignSpec(NAME, 24, vary, t_end=SLEW_T, workers=1, seed=3)
     camp = montecarlo.run_campaign(cs, progress=False, derivation=derived)
-    p = np.array([[r[f"p_{n}"] for n in ("J_11", "J_22", "J_33")] for r in camp.runs])
+    p = np.array([[r.parameters[n] for n in ("J_11", "J_22", "J_33")] for r in camp.runs])
     nominal = np.array([0.05, 0.06, 0.04])
     assert np.all(np.abs(p / nominal - 1) <= 0.3) and np.max(np.abs(p / nominal - 1)) > 0.2  # the band is used
-    assert camp.summary["pass_fraction"] >= 0.95
-    assert all(r["saturated_samples"] == 0 and not r["diverged"] for r in camp.runs)
+    assert camp.summary.pass_fraction >= 0.95
+    assert all(r.saturated_samples == 0 and not r.diverged for r in camp.runs)
 
 
 @pytest.mark.parametrize("cpu", ["cortex-m4f", "cortex-m7d"])
