@@ -1,7 +1,7 @@
 """The law in integers: the step's instruction list lowered to fixed-point operations, its formats and errors proven.
 
 :func:`lower` walks the decoded instructions of the step's SX Function
-(:class:`adaptive_of.proof.enclosure.Program`: the statements CasADi's C writes) and gives every
+(:class:`adaptive_of.proof.program.Program`: the statements CasADi's C writes) and gives every
 value a Q format (a 32-bit word and a number of fraction bits) from its proven range over the
 input boxes: the enclosure of the exact value (:func:`adaptive_of.proof.enclosure.ranges`)
 widened by a sound bound of the fixed-point error carried to it. Each instruction becomes one
@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import AdaptiveOfError
-from ..proof import Box, Instruction, Program, propagate, ranges
+from ..proof import Box, Instruction, Program, propagate, ranges, run_program
 from . import elementary, fixed_ops
 
 MARGIN = 2.0**-16  # relative headroom of every format over its proven range
@@ -224,9 +224,7 @@ def _table(name: str, word: int, frac: int, lo: int, hi: int) -> elementary.Tabl
 def expressions(f: ca.Function, names: Sequence[Sequence[str]]) -> list[str]:
     """A short text of each instruction's value in terms of the inputs (for the messages)."""
     syms = [[ca.SX.sym(n) for n in row] for row in names]
-    work: dict[int, ca.SX] = {}
-    out = []
-    unary = {
+    ops = {
         "neg": lambda a: -a,
         "sq": lambda a: a * a,
         "twice": lambda a: 2 * a,
@@ -235,8 +233,6 @@ def expressions(f: ca.Function, names: Sequence[Sequence[str]]) -> list[str]:
         "assign": lambda a: a,
         "sign": ca.sign,
         **{n: getattr(ca, n) for n in _FUNCS},
-    }
-    binary = {
         "add": lambda a, b: a + b,
         "sub": lambda a, b: a - b,
         "mul": lambda a, b: a * b,
@@ -244,26 +240,18 @@ def expressions(f: ca.Function, names: Sequence[Sequence[str]]) -> list[str]:
         "fmin": ca.fmin,
         "fmax": ca.fmax,
     }
-    for ins in Program.of(f).instructions:
-        text = ""
-        if ins.name == "input":
-            work[ins.out[0]] = syms[ins.args[0]][ins.args[1]]
-        elif ins.name == "const":
-            work[ins.out[0]] = ca.SX(ins.const)
-        elif ins.name == "output":
-            pass
-        elif ins.name in binary and all(a in work for a in ins.args):
-            work[ins.out[0]] = binary[ins.name](work[ins.args[0]], work[ins.args[1]])
-        elif ins.name in unary and ins.args[0] in work:
-            work[ins.out[0]] = unary[ins.name](work[ins.args[0]])
-        else:  # an operation the messages need not spell out: a name of its own
-            work[ins.out[0]] = ca.SX.sym(f"{ins.name}_{ins.index}")
-        if ins.name not in ("output", "input", "const") and ins.out[0] in work:
-            text = str(work[ins.out[0]])
-            if len(text) > 72:
-                text = text[:69] + "..."
-        out.append(text)
-    return out
+    texts: dict[int, str] = {}
+
+    def apply(ins: Instruction, args: list[ca.SX]) -> ca.SX:
+        # an operation the messages need not spell out: a name of its own
+        v = ops[ins.name](*args) if ins.name in ops else ca.SX.sym(f"{ins.name}_{ins.index}")
+        text = str(v)
+        texts[ins.index] = text[:69] + "..." if len(text) > 72 else text
+        return v
+
+    program = Program.of(f)
+    run_program(program, syms, lambda ins: ca.SX(ins.const), apply, ca.SX(0))
+    return [texts.get(ins.index, "") for ins in program.instructions]
 
 
 # ----------------------------------------------------------------------------------- the walk

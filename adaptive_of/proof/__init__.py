@@ -30,6 +30,8 @@ into a module from outside):
 - ``recheck``: Re-evaluate boxes ``[lo, hi]`` (rows: s then u, the inputs as the proof had them, remainders
   included) of the proof of ``m`` with radii ``r``, every operation in Arb; ``columns``: which boxes (default all).
 - ``TaylorFlow``: The order-K Taylor flow of ``dx/dt = rhs(x, p)``; see the module.
+- ``run_program``: The outputs of ``program`` over one algebra: the instruction stream interpreted once for every
+  analysis.
 - ``to_arb``: An exact SymPy number (rational, pi, log 2, products of them) or a double as an arb ball.
 - ``up``: A float at or above every real whose round-to-nearest is ``x`` (NaN for x = -inf).
 - ``verify``: Run every check on a design, in the order of :data:`CHECKS`, then :data:`BOUND_CHECK` if robust.
@@ -43,11 +45,11 @@ _LAZY = {
     "Box": "enclosure",
     "CheckResult": "prover",
     "FloatModel": "roundoff",
-    "Instruction": "enclosure",
+    "Instruction": "program",
     "InvariantMap": "invariance",
     "LIBM": "roundoff",
     "PRECISION": "balls",
-    "Program": "enclosure",
+    "Program": "program",
     "program_sympy": "balls",
     "Proof": "invariance",
     "TaylorFlow": "flow",
@@ -62,6 +64,7 @@ _LAZY = {
     "prove_zero": "prover",
     "ranges": "enclosure",
     "recheck": "second_evaluator",
+    "run_program": "program",
     "to_arb": "balls",
     "up": "elementary",
     "verify": "prover",
@@ -102,6 +105,7 @@ __all__ = [
     "prove_zero",
     "ranges",
     "recheck",
+    "run_program",
     "to_arb",
     "up",
     "verify",

@@ -3,7 +3,7 @@
 :func:`compile_sympy` turns expressions into one straight-line Python function over
 ``flint.arb`` (common subexpressions shared, exact rationals and pi as balls of the working
 precision), for references many thousands of points long. :func:`walk` evaluates a
-:class:`~adaptive_of.proof.enclosure.Program` with chosen constants (the exact numbers its
+:class:`~adaptive_of.proof.program.Program` with chosen constants (the exact numbers its
 literals stand for), to compare a generated step with its law far below any rounding.
 Every result is a rigorous ball: its midpoint is the value to far more digits than a double has.
 """
@@ -19,7 +19,7 @@ from ..core import lncosh
 
 if TYPE_CHECKING:  # annotations only: flint is imported when a ball is made
     import flint
-from .enclosure import Program
+from .program import Instruction, Program, run_program
 
 #: Working precision in bits (a double has 53): errors of 1e-30 relative are resolved.
 PRECISION = 160
@@ -223,25 +223,20 @@ def walk(program: Program, inputs: Sequence[Sequence], constants: Mapping[int, o
     A ``const`` instruction not in ``constants`` takes its double. Returns one list per output.
     """
     flint = _flint()
+    constants = constants or {}
+
+    def constant(ins: Instruction) -> flint.arb:
+        c = constants.get(ins.index)
+        return flint.arb(ins.const) if c is None else c
+
+    def apply(ins: Instruction, args: list) -> flint.arb:
+        fun = _WALK.get(ins.name)
+        return fun(*args) if fun is not None else getattr(args[0], _FUNCS[ins.name])()
+
     old = flint.ctx.prec
     flint.ctx.prec = PRECISION
     try:
-        work: list = [None] * program.n_work
-        outs = [[flint.arb(0)] * n for n in program.output_sizes]
-        for ins in program.instructions:
-            name = ins.name
-            if name == "input":
-                work[ins.out[0]] = inputs[ins.args[0]][ins.args[1]]
-            elif name == "output":
-                outs[ins.out[0]][ins.out[1]] = work[ins.args[0]]
-            elif name == "const":
-                c = (constants or {}).get(ins.index)
-                work[ins.out[0]] = flint.arb(ins.const) if c is None else c
-            else:
-                args = [work[s] for s in ins.args]
-                fun = _WALK.get(name)
-                work[ins.out[0]] = fun(*args) if fun is not None else getattr(args[0], _FUNCS[name])()
-        return outs
+        return run_program(program, inputs, constant, apply, flint.arb(0))
     finally:
         flint.ctx.prec = old
 
@@ -297,20 +292,12 @@ def program_sympy(program: Program, inputs: Sequence[Sequence[sp.Expr]], constan
     are the graph's own operations, unsimplified: what the C computes in real arithmetic with those
     literals. Returns one list per output.
     """
-    work: list = [None] * program.n_work
-    outs = [[sp.Integer(0)] * n for n in program.output_sizes]
-    for ins in program.instructions:
-        name = ins.name
-        if name == "input":
-            work[ins.out[0]] = inputs[ins.args[0]][ins.args[1]]
-        elif name == "output":
-            outs[ins.out[0]][ins.out[1]] = work[ins.args[0]]
-        elif name == "const":
-            c = constants.get(ins.index)
-            work[ins.out[0]] = sp.Rational(ins.const) if c is None else c
-        else:
-            work[ins.out[0]] = _SYMPY[name](*[work[s] for s in ins.args])
-    return outs
+
+    def constant(ins: Instruction) -> sp.Expr:
+        c = constants.get(ins.index)
+        return sp.Rational(ins.const) if c is None else c
+
+    return run_program(program, inputs, constant, lambda ins, args: _SYMPY[ins.name](*args), sp.Integer(0))
 
 
 __all__ = ["PRECISION", "compile_sympy", "program_sympy", "to_arb", "walk"]

@@ -22,7 +22,7 @@ from collections.abc import Sequence
 
 import casadi as ca
 
-from .enclosure import OP_NAMES
+from .program import OP_NAMES, Instruction, Program, run_program
 
 _SWITCHED = {
     "fmin": lambda a, b: b + (a - b) * (a <= b),
@@ -37,25 +37,14 @@ def clarke_form(f: ca.Function) -> ca.Function:
     if not f.is_a("SXFunction"):
         f = f.expand()
     ins = [f.sx_in(i) for i in range(f.n_in())]
-    work: list[ca.SX | None] = [None] * f.sz_w()
-    outs = [[ca.SX(0)] * f.nnz_out(i) for i in range(f.n_out())]
-    for k in range(f.n_instructions()):
-        op = f.instruction_id(k)
-        name = OP_NAMES.get(op, "?")
-        i = f.instruction_input(k)
-        o = f.instruction_output(k)
-        if name == "input":
-            work[o[0]] = ca.vec(ins[i[0]])[i[1]]
-        elif name == "output":
-            outs[o[0]][o[1]] = work[i[0]]
-        elif name == "const":
-            work[o[0]] = ca.SX(float(f.instruction_constant(k)))
-        elif name in _SWITCHED:
-            work[o[0]] = _SWITCHED[name](work[i[0]], work[i[1]])
-        elif len(i) == 1:
-            work[o[0]] = ca.SX.unary(op, work[i[0]])
-        else:
-            work[o[0]] = ca.SX.binary(op, work[i[0]], work[i[1]])
+
+    def apply(op: Instruction, args: list[ca.SX]) -> ca.SX:
+        if op.name in _SWITCHED:
+            return _SWITCHED[op.name](*args)
+        return ca.SX.unary(op.op, args[0]) if len(args) == 1 else ca.SX.binary(op.op, *args)
+
+    inputs = [[ca.vec(x)[j] for j in range(x.nnz())] for x in ins]
+    outs = run_program(Program.of(f), inputs, lambda op: ca.SX(op.const), apply, ca.SX(0))
     res = []
     for j in range(f.n_out()):
         sp = f.sparsity_out(j)

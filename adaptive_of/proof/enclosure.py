@@ -1,9 +1,8 @@
 """Sound enclosures of a CasADi SX Function over boxes: its instructions walked in outward-rounded intervals.
 
-A :class:`Program` is the decoded instruction list of an SX Function: the very sequence of
-operations CasADi's C generator writes, one statement per instruction, so an analysis of the
-program is an analysis of the generated step (round-off, fixed-point formats, ranges) as well
-as of the function. :func:`enclose` evaluates a program over boxes in interval arithmetic
+:func:`enclose` evaluates a :class:`~adaptive_of.proof.program.Program` (the decoded
+instruction list of an SX Function, interpreted by :func:`~adaptive_of.proof.program.run_program`)
+over boxes in interval arithmetic
 whose endpoints are floats rounded outward: ``+ - * /`` are rounded to nearest and then moved
 outward by more than an ulp (a correctly rounded result is within half an ulp of the exact one;
 :func:`adaptive_of.proof.elementary.down`), and ``exp expm1 log log1p sqrt tanh sin cos`` are
@@ -21,77 +20,12 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import casadi as ca
 import numpy as np
 
 from . import elementary
+from .program import Instruction, Program, run_program
 
 _INF = np.inf
-
-#: CasADi's operation codes by name (``OP_MUL`` -> 3), read once from the module.
-OP_NAMES: dict[int, str] = {getattr(ca, n): n[3:].lower() for n in dir(ca) if n.startswith("OP_")}
-
-
-@dataclass(frozen=True)
-class Instruction:
-    """One instruction of an SX Function.
-
-    ``op`` is CasADi's code and ``name`` its lower-case name (``mul``, ``expm1``). ``out`` is
-    the work slot written (for ``output``: the pair (output, nonzero)); ``args`` are the work
-    slots read (for ``input``: the pair (input, nonzero)); ``const`` is the value of a
-    ``const`` instruction, the double the C writes.
-    """
-
-    index: int
-    op: int
-    name: str
-    out: tuple[int, ...]
-    args: tuple[int, ...]
-    const: float | None = None
-
-
-#: The operations :func:`enclose` knows; any other makes :meth:`Program.of` refuse the function.
-SUPPORTED = frozenset(
-    "input output const add sub mul div neg sq twice fabs sign fmin fmax exp expm1 log log1p sqrt "
-    "sin cos tan tanh atan asinh sinh cosh inv le lt eq ne not and or if_else_zero assign constpow".split()
-)
-
-
-@dataclass(frozen=True)
-class Program:
-    """The instructions of one SX Function, with the sizes of its work vector, inputs and outputs."""
-
-    name: str
-    instructions: tuple[Instruction, ...]
-    n_work: int
-    input_sizes: tuple[int, ...]
-    output_sizes: tuple[int, ...]
-
-    @classmethod
-    def of(cls, f: ca.Function) -> Program:
-        """Decode ``f`` (an SX Function).
-
-        Raises
-        ------
-        NotImplementedError
-            If ``f`` holds an operation outside :data:`SUPPORTED` (named in the message).
-        """
-        if not f.is_a("SXFunction"):
-            f = f.expand()
-        code = []
-        for k in range(f.n_instructions()):
-            op = f.instruction_id(k)
-            name = OP_NAMES.get(op, str(op))
-            if name not in SUPPORTED:
-                raise NotImplementedError(f"operation {name} in {f.name()} has no interval enclosure")
-            const = float(f.instruction_constant(k)) if name == "const" else None
-            code.append(Instruction(k, op, name, tuple(f.instruction_output(k)), tuple(f.instruction_input(k)), const))
-        return cls(f.name(), tuple(code), f.sz_w(), tuple(f.nnz_in(i) for i in range(f.n_in())),
-                   tuple(f.nnz_out(i) for i in range(f.n_out())))  # fmt: skip
-
-    def operations(self) -> list[Instruction]:
-        """The instructions that compute (neither input, output, const nor assign)."""
-        return [i for i in self.instructions if i.name not in ("input", "output", "const", "assign")]
 
 
 @dataclass(frozen=True)
@@ -405,37 +339,27 @@ def enclose(
 
 def _enclose(program: Program, inputs: Sequence[Box], record: Callable[[Instruction, Box], None] | None) -> list[Box]:
     shape = np.broadcast_shapes(*(b.lo.shape[1:] for b in inputs)) if inputs else ()
-    work: list[Box | None] = [None] * program.n_work
-    outs_lo = [np.full((n, *shape), np.nan) for n in program.output_sizes]
-    outs_hi = [np.full((n, *shape), np.nan) for n in program.output_sizes]
-    for ins in program.instructions:
-        name = ins.name
-        if name == "input":
-            src = inputs[ins.args[0]]
-            work[ins.out[0]] = Box(
-                np.broadcast_to(src.lo[ins.args[1]], shape), np.broadcast_to(src.hi[ins.args[1]], shape)
-            )
-            continue
-        if name == "output":
-            v = work[ins.args[0]]
-            outs_lo[ins.out[0]][ins.out[1]] = v.lo
-            outs_hi[ins.out[0]][ins.out[1]] = v.hi
-            continue
-        if name == "const":
-            work[ins.out[0]] = Box.of(np.full(shape, ins.const))
-            continue
-        if name in BINARY:
-            v = BINARY[name](work[ins.args[0]], work[ins.args[1]])
-        else:
-            v = UNARY[name](work[ins.args[0]])
-        work[ins.out[0]] = v
+
+    def apply(ins: Instruction, args: list[Box]) -> Box:
+        v = BINARY[ins.name](*args) if ins.name in BINARY else UNARY[ins.name](*args)
         if record is not None:
             record(ins, v)
+        return v
+
+    boxes = [[Box(np.broadcast_to(b.lo[j], shape), np.broadcast_to(b.hi[j], shape)) for j in range(b.lo.shape[0])]
+             for b in inputs]  # fmt: skip
+    outs = run_program(program, boxes, lambda ins: Box.of(np.full(shape, ins.const)), apply, None)
     # a structural zero of an output is never written: exactly 0
-    return [
-        Box(np.where(np.isnan(lo), 0.0, lo), np.where(np.isnan(hi), 0.0, hi))
-        for lo, hi in zip(outs_lo, outs_hi, strict=True)
-    ]
+    return [_stacked(out, shape) for out in outs]
+
+
+def _stacked(values: list[Box | None], shape: tuple[int, ...]) -> Box:
+    """One output's nonzeros as one Box (first axis the nonzeros); a structural zero (None, or a NaN end) is 0."""
+    lo, hi = np.full((len(values), *shape), np.nan), np.full((len(values), *shape), np.nan)
+    for j, v in enumerate(values):
+        if v is not None:
+            lo[j], hi[j] = v.lo, v.hi
+    return Box(np.where(np.isnan(lo), 0.0, lo), np.where(np.isnan(hi), 0.0, hi))
 
 
 def ranges(program: Program, inputs: Sequence[Box]) -> dict[int, Box]:

@@ -1,7 +1,7 @@
 """Sound bounds of a program's evaluation error over boxes (floating or fixed point): one error propagation for all.
 
 The C that CasADi writes for an SX Function performs the instructions of its
-:class:`~adaptive_of.proof.enclosure.Program` one by one. Each computing instruction ``k``
+:class:`~adaptive_of.proof.program.Program` one by one. Each computing instruction ``k``
 returns the exact operation of the values it was given plus a **local error** ``eta_k``
 (IEEE binary arithmetic: ``fl(a op b) = (a op b)(1 + d) + e``; a libm call: within its ulp
 contract; a fixed-point format: its rounding step), each constant carries the distance from its

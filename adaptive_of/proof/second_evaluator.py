@@ -7,6 +7,11 @@ endpoint intervals whose every operation Arb computes (its rigorous arithmetic a
 functions, 106 bits) before the ends are rounded outward, the mean-value bound of a real
 coordinate and the second-order bound of a disc are formed again, and the result is compared
 with the threshold the proof used. A proof is checked when every box re-checked is inside again.
+
+It shares with the prover only the instruction dispatch, :func:`~adaptive_of.proof.program.run_program`
+(which slot an input, a constant or a result goes to, which an operation reads): no arithmetic, so an
+error of the prover's intervals or series cannot pass through it, and the dispatch itself is tested on
+its own against CasADi's numeric evaluation of random programs.
 """
 
 from __future__ import annotations
@@ -16,8 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .enclosure import Program
 from .invariance import InvariantMap
+from .program import Instruction, Program, run_program
 
 
 def _arb():  # noqa: ANN202 - the flint module
@@ -160,38 +165,51 @@ _BINARY: dict[str, Callable] = {
 }
 
 
+class _Decided(Exception):  # noqa: N818 - the walk's early answer, not an error
+    """A walk decided before its end: ``result`` is what :func:`walk` returns."""
+
+    def __init__(self, result: list[list] | None) -> None:
+        super().__init__()
+        self.result = result
+
+
 def walk(program: Program, inputs: Sequence[Sequence], jumps: frozenset[int] = frozenset(),
          kinks: dict[int, str] | None = None) -> list[list] | None:  # fmt: skip
     """The outputs of ``program`` (lists of (lo, hi) intervals, dense) for inputs given as such lists; a jump
     instruction (an index of ``jumps``) whose value is not exact makes every output the whole line; a kink (an
-    index of ``kinks``: a switch, or an ``fabs`` whose value's low end is 0 and high end not) undecided: None."""
+    index of ``kinks``: a switch, or an ``fabs`` whose value's low end is 0 and high end not) undecided: None.
+
+    Shared with the prover: only the instruction dispatch,
+    :func:`~adaptive_of.proof.program.run_program` (which slot an input, a constant or an operation's
+    result goes to, which slots an operation reads, which slot an output is). Every value it moves is
+    made here: the operations are this module's own intervals, each end from Arb, with nothing of the
+    prover's interval arithmetic or Taylor series. The dispatch is checked on its own against CasADi's
+    numeric evaluation of random programs (``tests/proof/test_program.py``), so an error in it cannot
+    hide behind the two evaluators agreeing.
+    """
     flint = _arb()
+    kinks = kinks or {}
+
+    def apply(ins: Instruction, args: list) -> tuple[float, float]:
+        name = ins.name
+        if name in _BINARY:
+            v = _BINARY[name](args[0], args[1])
+        elif name in _UNARY:
+            v = _UNARY[name](args[0])
+        else:
+            raise NotImplementedError(f"operation {name} has no Arb evaluation here")
+        if ins.index in jumps and v[0] != v[1]:
+            raise _Decided([[_WHOLE] * n for n in program.output_sizes])
+        if ins.index in kinks and ((v[0] <= 0.0 < v[1]) if kinks[ins.index] == "fabs" else v[0] != v[1]):
+            raise _Decided(None)
+        return v
+
     old = flint.ctx.prec
     flint.ctx.prec = _PREC
     try:
-        work: list = [None] * program.n_work
-        outs = [[(0.0, 0.0)] * n for n in program.output_sizes]
-        for ins in program.instructions:
-            name = ins.name
-            if name == "input":
-                work[ins.out[0]] = inputs[ins.args[0]][ins.args[1]]
-            elif name == "output":
-                outs[ins.out[0]][ins.out[1]] = work[ins.args[0]]
-            elif name == "const":
-                work[ins.out[0]] = (ins.const, ins.const)
-            elif name in _BINARY:
-                work[ins.out[0]] = _BINARY[name](work[ins.args[0]], work[ins.args[1]])
-            elif name in _UNARY:
-                work[ins.out[0]] = _UNARY[name](work[ins.args[0]])
-            else:
-                raise NotImplementedError(f"operation {name} has no Arb evaluation here")
-            if ins.index in jumps and work[ins.out[0]][0] != work[ins.out[0]][1]:
-                return [[_WHOLE] * n for n in program.output_sizes]
-            if kinks and ins.index in kinks:
-                v = work[ins.out[0]]
-                if (v[0] <= 0.0 < v[1]) if kinks[ins.index] == "fabs" else v[0] != v[1]:
-                    return None
-        return outs
+        return run_program(program, inputs, lambda ins: (ins.const, ins.const), apply, (0.0, 0.0))
+    except _Decided as stop:
+        return stop.result
     finally:
         flint.ctx.prec = old
 

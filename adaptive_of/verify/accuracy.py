@@ -2,7 +2,7 @@
 
 What is bounded. One call of ``NAME_step`` from a state of prove-c's envelope, as compiled:
 the position error formed in integers and converted (``(real)e - r1_frac``), CasADi's law
-(every instruction of :class:`~adaptive_of.proof.enclosure.Program`, in the C type: float
+(every instruction of :class:`~adaptive_of.proof.program.Program`, in the C type: float
 literals are the double ones rounded to float, the float libm functions), the Kahan update of
 each state, the projection's clamp, the flush of tiny states, the position reference's
 advance, and the DAC's rounding ``floor(u + 0.5)`` outside the step. The exact law is
