@@ -4,6 +4,9 @@ The interface other packages import (``from adaptive_of.proof import NAME``; the
 into a module from outside):
 
 - ``Box``: Intervals ``[lo, hi]`` with float endpoints, elementwise over arrays of one shape (many boxes at once).
+- ``box_extent``: The smallest radii of the set of intervals and balls ``blocks`` (row indices of the coordinates)
+  invariant under the linear loop by the block-norm condition, and its half-extent along each row of ``c``; inf where
+  that condition does not contract (see the module).
 - ``CheckResult``: The verdict of one named check, with the reason.
 - ``compile_sympy``: A Python function ``f(*arbs) -> [arb, ...]`` evaluating ``exprs`` in Arb at :data:`PRECISION`
   bits.
@@ -16,6 +19,8 @@ into a module from outside):
 - ``InvariantMap``: ``G`` and what the prover needs of it (see the module): the set's shape and the inputs' ranges.
 - ``lemma_odd_nondecreasing``: ``g`` is odd and non-decreasing on the reals: the sector step of Ch.
 - ``LIBM``: frozenset of roundoff
+- ``minimal_extent``: The minimal invariant set's half-extent along each row of ``c`` (see the module): ``sum_j |c
+  M^j D| half`` up to the step where the terms and ``M^j`` fall below :data:`TAIL` (or ``max_steps``).
 - ``modal_blocks``: See the module.
 - ``PRECISION``: Working precision in bits (a double has 53): errors of 1e-30 relative are resolved.
 - ``producers``: Per instruction, the index of the instruction that produced each argument slot.
@@ -57,6 +62,8 @@ _LAZY = {
     "enclose": "enclosure",
     "enclose_boxes": "invariance",
     "lemma_odd_nondecreasing": "prover",
+    "minimal_extent": "set_shapes",
+    "box_extent": "set_shapes",
     "modal_blocks": "coordinates",
     "producers": "roundoff",
     "propagate": "roundoff",
@@ -83,6 +90,7 @@ from .interval import interval  # noqa: E402
 
 __all__ = [
     "Box",
+    "box_extent",
     "CheckResult",
     "FloatModel",
     "Instruction",
@@ -98,6 +106,7 @@ __all__ = [
     "enclose_boxes",
     "interval",
     "lemma_odd_nondecreasing",
+    "minimal_extent",
     "modal_blocks",
     "producers",
     "propagate",

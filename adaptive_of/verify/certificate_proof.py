@@ -38,7 +38,19 @@ from .. import plants
 from ..codegen import FLUSH, Step, build_step
 from ..core import DesignError
 from ..pipeline import Derivation
-from ..proof import Box, InvariantMap, Program, Proof, TaylorFlow, enclose, enclose_boxes, modal_blocks, prove, up
+from ..proof import (
+    Box,
+    InvariantMap,
+    Program,
+    Proof,
+    TaylorFlow,
+    enclose,
+    enclose_boxes,
+    minimal_extent,
+    modal_blocks,
+    prove,
+    up,
+)
 from ..sim import state_column
 from .step_errors import StepErrors
 
@@ -395,6 +407,7 @@ class BoxProof:
     #: per slow coordinate (``slow``): the I&I estimate's step over the set (lo, hi), b = theta_hat + beta - th_m over
     #: the set (lo, hi) and over its reach one increment on (lo, hi); None without a beta (telescoped_horizon)
     telescoped: tuple | None = None
+    least_extent: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per axis: see _least_extent
 
 
 def _newton(F: ca.Function, xe0: np.ndarray, th: np.ndarray, u: np.ndarray) -> np.ndarray | None:
@@ -694,8 +707,9 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     xe, th, u = ca.SX.sym("xe", n_e), ca.SX.sym("th", n_th), ca.SX.sym("u", len(inp.names))
     out = F(xe, th, u)
     jac = ca.Function("J", [xe, th, u], [ca.jacobian(out[0], xe), ca.jacobian(out[0], th), ca.jacobian(out[0], u),
-                                         ca.jacobian(out[1], xe), ca.jacobian(out[1], th)])  # fmt: skip
-    A, A_th, B, Tx, Tth = (np.asarray(m) for m in jac(c, theta0, u_c))
+                                         ca.jacobian(out[1], xe), ca.jacobian(out[1], th),
+                                         ca.jacobian(out[1], u)])  # fmt: skip
+    A, A_th, B, Tx, Tth, B_th = (np.asarray(m) for m in jac(c, theta0, u_c))
     eye = np.eye(n_e)
     try:
         V_s, V_m, W, reals, discs, M_s, rho, sel = _coordinates(A, A_th, Tx, Tth, T, frozen)
@@ -710,6 +724,7 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     B_p = B[:, p_idx] if p_idx else np.zeros((n_e, 0))
     C_p = np.linalg.solve(eye - A, B_p) if p_idx else np.zeros((n_e, 0))  # the equilibrium's shift with p
     n_real_e, n_disc = len(reals), len(discs)
+    least = _least_extent(V_s, W, np.vstack([B, B_th]), M_s, inp, lm.step.ny)
     slow = np.zeros(n_th, dtype=bool)
     slow[sel] = True
     held = np.flatnonzero(hold & slow)  # slow coordinates proven to stay in their box (projection, sigma)
@@ -765,7 +780,14 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     inv[~slow] = proven  # an estimate in the modes is in the invariant set itself
     return BoxProof(T, proven, why, c, V_s, proof.r, n_real, n_disc, np.asarray(theta0, float), (th_lo, th_hi), inv,
                     inc, state_hull, est_hull, u_hull, rho, proof.boxes, proof.rounds, time.perf_counter() - t0, V_m,
-                    C_p, proof, G, imap, W, th_hull, sel, frozen, tele)  # fmt: skip
+                    C_p, proof, G, imap, W, th_hull, sel, frozen, tele, least_extent=least)  # fmt: skip
+
+
+def _least_extent(V_s: np.ndarray, W: np.ndarray, B: np.ndarray, M_s: np.ndarray, inp: Inputs, n: int) -> np.ndarray:
+    """Per axis, the position half-extent (counts) of the linear loop's minimal invariant set in the modes (the
+    quantisers and the other bounded inputs as its drive): no invariant set of any shape is smaller."""
+    half = np.where(np.isfinite(inp.hi - inp.lo), 0.5 * (inp.hi - inp.lo), 0.0)
+    return minimal_extent(M_s, W[: V_s.shape[1]] @ B, half, V_s[:n])
 
 
 def _telescope_reach(imap: InvariantMap, proof: Proof, fr: _Frame, remainder: Callable, tele: tuple,

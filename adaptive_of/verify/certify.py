@@ -1192,6 +1192,7 @@ def _proof_dict(dp: Any, step: Step, horizon_s: float) -> dict[str, Any]:
             "discs": int(a.n_disc),
             "radii": [float(r) for r in a.r],
             "spectral_radius": a.spectral_radius,
+            "least_position_extent_counts": [float(x) for x in a.least_extent],  # any invariant set's, linearised
             "boxes": a.boxes,
             "rounds": a.rounds,
         },
