@@ -87,6 +87,11 @@ def test_the_json_carries_the_proof_and_marks_every_claim_proven_or_measured(cer
     assert data["max_period_s"] == proof["max_period_s"] == max(p["period_s"] for p in proof["periods_proven"]
                                                                 if p["proven"])  # fmt: skip
     assert proof["horizon_requested_s"] == 3600.0 and proof["horizon_met"] == (proof["horizon_s"] >= 3600.0)
+    # the linearised loop's least invariant set (any invariant set holds it): inside the box about its centre
+    lo, hi = proof["box_counts"]["pos_1"]
+    centre = proof["set"]["centre"]["pos_1"]
+    least = proof["set"]["least_position_extent_counts"]
+    assert len(least) == 1 and 0.0 < least[0] <= min(centre - lo, hi - centre)
 
 
 def test_the_command_line_prints_the_proof_and_takes_a_horizon(cli, tmp_path):
