@@ -16,19 +16,7 @@ from ..spec import Spec
 from . import layout
 from .fixed_law import FixedLaw, Node, Term
 from .fixed_step import FRAC_BITS, FixedStep
-from .sources import (
-    TEMPLATES,
-    Generated,
-    banner,
-    binding_header,
-    casadi_code,
-    nu_macro,
-    plant_function,
-    plant_substeps,
-    render,
-    struct_text,
-    target_header,
-)
+from .sources import TEMPLATES, Generated, banner, nu_macro, render, sim_files, struct_text
 from .step import OUTPUTS
 
 _STATEMENTS: dict[str, Template] | None = None
@@ -496,12 +484,5 @@ def generate_fixed(fx: FixedStep, spec: Spec, model=None) -> Generated:  # noqa:
         f"{p}.c": api_source_fixed(fx, spec),
     }
     if model is not None:
-        sub = plant_substeps(model, spec)
-        plant = plant_function(model, f"{p}_plant", substeps=sub.n)
-        pcode, pheader = casadi_code(plant, "double")
-        pban = banner(spec, "plant, double").replace(" * generated;", f" * {sub.text()}.\n * generated;")
-        files[f"sim/{p}_plant.c"] = pban + pcode
-        files[f"sim/{p}_plant.h"] = pban + pheader
-        files[f"sim/{p}_target.h"] = target_header(fx.step, spec, model, plant)
-        files["sim/aof_controller.h"] = binding_header(fx.step, spec, fx.real, fx)
+        files.update(sim_files(fx.step, spec, model, fx.real, fx))
     return Generated(f"{p}_{fx.real}", files)

@@ -33,7 +33,7 @@ from ..proof import Box
 from . import fixed_ops
 from .fixed_eval import evaluate
 from .fixed_law import MARGIN, FixedLaw, FixedPointError, frac_for, lower
-from .step import OUTPUTS, Step
+from .step import OUTPUTS, Step, read_counters
 
 WORDS = {"q31": 32}
 #: Significant decimal digits the envelope's bounds are rounded outward to (:func:`outward_ranges`).
@@ -354,18 +354,8 @@ class FixedController:
 
     def step(self, counts: int | Sequence[int]) -> float | list[float]:
         """One sample, as the C: unwrap, form y, law, update; the commands in DAC counts."""
-        one = isinstance(counts, (int, np.integer))
-        raw = [int(counts)] if one else [int(c) for c in counts]
         s = self.fx.step
-        if self.started:
-            mask = self.counter_mask
-            for i, c in enumerate(raw):
-                d = (c - self.last_counts[i]) & mask
-                self.position[i] += d - (mask + 1) if d > mask >> 1 else d
-        self.started = True
-        self.last_counts = raw
-        if s.domain is not None and not s.domain[0] <= self.position[0] <= s.domain[1]:
-            self.fault = True
+        one = read_counters(self, s, counts)
         if self.fault:
             self.raw_u = [0] * s.nu
             return self._out(one)

@@ -683,12 +683,21 @@ def generate(step: Step, spec: Spec, real: str, model: PlantModel | None = None)
         f"{p}.c": api_source(step, spec, real, law.sizes),
     }
     if model is not None:
-        sub = plant_substeps(model, spec)
-        plant = plant_function(model, f"{p}_plant", substeps=sub.n)
-        pcode, pheader = casadi_code(plant, "double")
-        pban = banner(spec, "plant, double").replace(" * generated;", f" * {sub.text()}.\n * generated;")
-        files[f"sim/{p}_plant.c"] = pban + pcode
-        files[f"sim/{p}_plant.h"] = pban + pheader
-        files[f"sim/{p}_target.h"] = target_header(step, spec, model, plant)
-        files["sim/aof_controller.h"] = binding_header(step, spec, real)
+        files.update(sim_files(step, spec, model, real))
     return Generated(f"{p}_{real}", files)
+
+
+def sim_files(step: Step, spec: Spec, model: PlantModel, real: str, fixed: object = None) -> dict[str, str]:
+    """The target loop's files, under ``sim/``: the simulated plant (CasADi's C, in double), the target's
+    numbers and the generic binding (``fixed``: a fixed-point step's, see :func:`binding_header`)."""
+    p = step.prefix
+    sub = plant_substeps(model, spec)
+    plant = plant_function(model, f"{p}_plant", substeps=sub.n)
+    pcode, pheader = casadi_code(plant, "double")
+    pban = banner(spec, "plant, double").replace(" * generated;", f" * {sub.text()}.\n * generated;")
+    return {
+        f"sim/{p}_plant.c": pban + pcode,
+        f"sim/{p}_plant.h": pban + pheader,
+        f"sim/{p}_target.h": target_header(step, spec, model, plant),
+        "sim/aof_controller.h": binding_header(step, spec, real, fixed),
+    }

@@ -16,6 +16,7 @@ import math
 import re
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import casadi as ca
 import numpy as np
@@ -307,6 +308,37 @@ def integrate(
     return xn, cn
 
 
+class Counting(Protocol):
+    """What :func:`read_counters` keeps of a controller twin (the C wrapper's counter state)."""
+
+    position: list[int]
+    last_counts: list[int]
+    started: bool
+    fault: bool
+    counter_mask: int
+
+
+def read_counters(ctl: Counting, step: Step, counts: int | Sequence[int]) -> bool:
+    """One sample's counters into ``ctl.position`` as the C wrapper does; True when ``counts`` is one number.
+
+    Once started, each counter's change since the last sample, wrapped at the counter's width
+    (``counter_mask``: a 16- or 32-bit hardware counter), is added to its position; a position
+    outside the step's domain (a measured input gain's, where u = v / h(x1) is not defined)
+    latches the fault (command 0, as the C)."""
+    one = isinstance(counts, (int, np.integer))
+    raw = [int(counts)] if one else [int(c) for c in counts]
+    if ctl.started:
+        mask = ctl.counter_mask
+        for i, c in enumerate(raw):
+            d = (c - ctl.last_counts[i]) & mask
+            ctl.position[i] += d - (mask + 1) if d > mask >> 1 else d
+    ctl.started = True
+    ctl.last_counts = raw
+    if step.domain is not None and not step.domain[0] <= ctl.position[0] <= step.domain[1]:
+        ctl.fault = True
+    return one
+
+
 @dataclass
 class Controller:
     """The embedded step in Python, integer arithmetic included: the C wrapper's twin.
@@ -347,18 +379,8 @@ class Controller:
 
     def step(self, counts: int | Sequence[int]) -> float | list[float]:
         """One sample: unwrap the hardware counters, form e1 in integers, evaluate, Euler update."""
-        one = isinstance(counts, (int, np.integer))
-        raw = [int(counts)] if one else [int(c) for c in counts]
-        if self.started:
-            mask = self.counter_mask
-            for i, c in enumerate(raw):
-                d = (c - self.last_counts[i]) & mask
-                self.position[i] += d - (mask + 1) if d > mask >> 1 else d
-        self.started = True
-        self.last_counts = raw
         s = self.step_
-        if s.domain is not None and not s.domain[0] <= self.position[0] <= s.domain[1]:
-            self.fault = True  # outside the domain of u = v / h(x1): latched, command 0 (as the C)
+        one = read_counters(self, s, counts)
         if s.r1_tracked:
             y = [float(self.position[0] - self.r1_int) - self.r1_frac]
         else:

@@ -322,40 +322,20 @@ def simulate(
     fixed: FixedStep | None = None,
     measure: bool = True,
 ) -> Trajectory:
-    """Simulate the closed loop: ``continuous`` (CVODES), ``discrete`` (Python twin) or ``c`` (the C loop).
+    """Simulate the closed loop with the step it is given: :func:`adaptive_of.simulate` without the q31 planning.
+
+    ``d``, ``mode``, ``t_end``, ``unproven`` and ``certificate`` are :func:`adaptive_of.simulate`'s
+    (documented there once; that function plans the fixed-point step and calls this one), and so is
+    the returned :class:`~adaptive_of.sim.Trajectory`.
 
     Parameters
     ----------
-    d : Derivation, Spec or str
-        A derivation, or what :func:`derive` accepts.
-    mode : str
-        ``continuous``, ``discrete`` or ``c``.
-    t_end : float, optional
-        Simulated seconds; by default the design's own run length (:func:`adaptive_of.sim.horizon.run_length`:
-        long enough for its nominal loop to settle).
-    unproven : bool
-        Simulate a design that fails a check (its outputs are labelled unproven).
-    certificate : CertificateCheck, optional
-        ``aof.certify(d).check()``: a quantised run (``discrete``, ``c``) is then also checked
-        against the certified bounds (a claim of its summary).
     fixed : FixedStep, optional
         The fixed-point step the loop modes run when the spec's ``[target] real`` is q31
         (``aof.simulate`` plans it over prove-c's envelope).
     measure : bool
         Measure the requirements on every sample as the run goes (``.every_sample``), whatever rows it
         keeps (the default); False: on the kept rows only.
-
-    Returns
-    -------
-    Trajectory
-        Columns as numpy arrays (``t["x1"]``), ``.to_csv()``, ``.summary()``, ``.plot()``.
-
-    Examples
-    --------
-    >>> import adaptive_of as aof
-    >>> t = aof.simulate("scalar_stabilization", t_end=1.0)
-    >>> float(t["t"][-1])
-    1.0
     """
     from ..sim import simulate as run_mode
 

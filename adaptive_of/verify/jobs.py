@@ -98,7 +98,8 @@ def simulate(
     mode : str
         ``continuous``, ``discrete`` or ``c``.
     t_end : float, optional
-        Simulated seconds; by default the design's own run length (long enough for its nominal loop to settle).
+        Simulated seconds; by default the design's own run length (:func:`adaptive_of.sim.horizon.run_length`:
+        long enough for its nominal loop to settle).
     unproven : bool
         Simulate a design that fails a check (its outputs are labelled unproven).
     certificate : CertificateCheck, optional

@@ -95,18 +95,10 @@ static void run(const options *o, const double *p, uint64_t rng, int want, doubl
     double u[NU], xc[AOF_NX], r1, r2;
     int bad = 0, keep;
     for (i = 0; i < NY; ++i) {
-      int64_t noise = o->sigma > 0.0 ? (int64_t)floor(o->sigma * gauss(&rng) + 0.5) : 0;
-      raw[i] = read_encoder(x[i], noise, &counts[i], 0xFFFFFFFFu, 0);
+      raw[i] = read_encoder(x[i], encoder_noise(o->sigma, &rng), &counts[i], 0xFFFFFFFFu, 0);
     }
     controller_sample(&ctl, raw, cmd, u, xc, &r1, &r2, &saturated, &max_u);
-    if (o->delay > 0) {
-      double *slot = pending + (size_t)(k % o->delay) * NU;
-      for (i = 0; i < NU; ++i) {
-        double late = slot[i];
-        slot[i] = u[i];
-        u[i] = late;
-      }
-    }
+    delay_commands(pending, k, o->delay, u);
     ++samples;
     keep = k == next_row;
     if (keep) next_row = o->every > LONG_MAX - next_row ? LONG_MAX : next_row + o->every;

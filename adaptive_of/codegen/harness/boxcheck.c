@@ -47,7 +47,8 @@ int main(int argc, char **argv) {
   double t_end = 600.0, tail = 60.0;
   double p[] = AOF_PLANT_P;
   int i;
-  (void)gauss; /* loop_io.h's noise and saturation count: not measured here */
+  (void)encoder_noise; /* loop_io.h's noise, delay and saturation count: not measured here */
+  (void)delay_commands;
   (void)beyond_dac;
   (void)output_row; /* the loop's CSV row and header: this harness writes its own record */
   (void)output_header;

@@ -113,18 +113,10 @@ int main(int argc, char **argv) {
     double u[NU], xc[AOF_NX], r1, r2;
     int bad = 0;
     for (i = 0; i < NY; ++i) {
-      int64_t noise = sigma > 0.0 ? (int64_t)floor(sigma * gauss(&rng) + 0.5) : 0;
-      raw[i] = read_encoder(x[i], noise, &counts[i], mask, offset);
+      raw[i] = read_encoder(x[i], encoder_noise(sigma, &rng), &counts[i], mask, offset);
     }
     controller_sample(&ctl, raw, cmd, u, xc, &r1, &r2, &saturated, &max_u);
-    if (delay > 0) { /* the plant gets the command of sample k - delay (0 before the first) */
-      double *slot = pending + (size_t)(k % delay) * NU;
-      for (i = 0; i < NU; ++i) {
-        double late = slot[i];
-        slot[i] = u[i];
-        u[i] = late;
-      }
-    }
+    delay_commands(pending, k, delay, u);
     ++samples;
     if (NY == 1 && stats_after >= 0.0 && t >= stats_after && fabs(x[NY] - r2) > max_err) max_err = fabs(x[NY] - r2);
     /* a row every `every` samples (k % every == 0) by the index of the next row: no division a sample */

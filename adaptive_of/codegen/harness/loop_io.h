@@ -1,6 +1,7 @@
 /* The simulated target's I/O, shared by loop.c (one run) and batch.c (a Monte Carlo task's runs):
- * the encoder noise generator, the encoder, the DAC and one sample of the plant. One copy, so a
- * batch run is the very run `loop --binary` makes; adaptive_of/sim/twin.py is their Python twin.
+ * the encoder noise generator, the encoder, the command delay, the DAC and one sample of the plant.
+ * One copy, so a batch run is the very run `loop --binary` makes; adaptive_of/sim/twin.py is their
+ * Python twin.
  * Include after aof_controller.h and <math.h>, <stdint.h>. */
 #ifndef AOF_LOOP_IO_H
 #define AOF_LOOP_IO_H
@@ -42,6 +43,26 @@ static double gauss(uint64_t *state) {
 static int32_t read_encoder(double x1, int64_t noise, int64_t *counts, uint32_t mask, int64_t offset) {
   *counts = (int64_t)floor(x1 * AOF_COUNTS_PER_UNIT) + noise;
   return (int32_t)((uint32_t)((uint64_t)(*counts + offset)) & mask);
+}
+
+/* The reading's noise in whole counts: a normal draw of standard deviation sigma, rounded half up (0 for
+ * sigma 0, no draw). */
+static int64_t encoder_noise(double sigma, uint64_t *rng) {
+  return sigma > 0.0 ? (int64_t)floor(sigma * gauss(rng) + 0.5) : 0;
+}
+
+/* The command delay: the plant gets the command of sample k - delay (0 before the first); pending, the
+ * last delay samples' commands, a ring indexed by k % delay. */
+static void delay_commands(double *pending, long k, long delay, double u[NU]) {
+  int i;
+  double *slot;
+  if (delay <= 0) return;
+  slot = pending + (size_t)(k % delay) * NU;
+  for (i = 0; i < NU; ++i) {
+    double late = slot[i];
+    slot[i] = u[i];
+    u[i] = late;
+  }
 }
 
 /* The DAC (aof_dac.h: the rule written once) on the target's codes. */
