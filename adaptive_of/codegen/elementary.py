@@ -18,6 +18,7 @@ rounding, which the fixed-point plan accounts for.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -259,6 +260,18 @@ def _estimate(name: str, mid: np.ndarray, w: float, coeffs: np.ndarray) -> float
     return float(np.max(np.abs(p - f)))
 
 
+def _split(a: int, b: int, left: Callable[[int], bool]) -> tuple[int, int]:
+    """Bisection on the integers of [a, b]: each midpoint m becomes the left end where ``left(m)``, else the right
+    end; the adjacent pair the search ends on (for a predicate true up to a point: its last true and first false)."""
+    while b - a > 1:
+        m = (a + b) // 2
+        if left(m):
+            a = m
+        else:
+            b = m
+    return a, b
+
+
 def _tails(name: str, lo: int, hi: int, x_frac: int, eps: float) -> tuple[int, int, float]:
     """Raw [A, B] within [lo, hi] past which the (monotone) function moves by at most ``eps``; and that move."""
     if name not in MONOTONE:
@@ -275,22 +288,8 @@ def _tails(name: str, lo: int, hi: int, x_frac: int, eps: float) -> tuple[int, i
     A, B = lo, hi
     # the lowest A with |f(lo) - f(A)| <= eps: bisect on the raw integers
     if move(lo, hi) > eps:
-        a, b = lo, hi
-        while b - a > 1:
-            m = (a + b) // 2
-            if move(lo, m) <= eps:
-                a = m
-            else:
-                b = m
-        A = a
-        a, b = A, hi
-        while b - a > 1:
-            m = (a + b) // 2
-            if move(m, hi) <= eps:
-                b = m
-            else:
-                a = m
-        B = b
+        A = _split(lo, hi, lambda m: move(lo, m) <= eps)[0]
+        B = _split(A, hi, lambda m: move(m, hi) > eps)[1]
     else:
         A = B = lo  # flat over the whole range: a single value
     tail = max(move(lo, A), move(B, hi))

@@ -310,23 +310,8 @@ def _plan_axes(
                 f"non-decreasing ({F} = {to_text(f)} of -g(x2[{ax}]), the sector step of Ch. 4 on axis {ax})"
             )
             names.append(to_text(sp.simplify(f / g)))
-        rho, kappas, rho_known = [], [], []
-        for e, ts in _grouped([t for t in terms if t.eq == i], ("position",), order):
-            state = to_text(sum((t.state for t in ts), sp.S.Zero))
-            ratio = known_ratio(e, g)
-            if ratio is not None:  # kappa/b_i a number: a known term of axis i's law
-                rho_known.append((ast_text(sum_nodes([t.node for t in ts])), float(ratio)))
-                lines.append(_known_line(f"rho = {state} of axis {ax}", e, g, ratio))
-                continue
-            j = len(rho) + 1
-            k += 1
-            rho.append(ast_text(sum_nodes([t.node for t in ts])))
-            K = _fresh(p, f"kappa_{ax}_{j}", e)
-            kappas.append(K)
-            unknowns[K] = _derived(p, K, e)
-            where = f"rho = {state}" if direct else f"the filtered regressor of rho = {state}"
-            lines.append(f"theta_{k} = {K}/{B} = {to_text(sp.simplify(e / g))} of {where} (position only)")
-            names.append(to_text(sp.simplify(e / g)))
+        positions = _grouped([t for t in terms if t.eq == i], ("position",), order)
+        rho, kappas, rho_known, k = _position_regressors(p, positions, g, B, k, (lines, names, unknowns), ax, direct)
         k += 1
         w = f"kp e1[{ax}] + kz zdot[{ax}] - r3[{ax}]" if direct else f"kp y[{ax}] + kz zdot[{ax}]"
         lines.append(f"theta_{k} = 1/{B} = {to_text(sp.simplify(1 / g))} of w[{ax}] = {w}")
@@ -397,16 +382,8 @@ def _plan_rotor(
     coefficient kappa known, kappa/b unknown.
     """
     c, sectors = _rotor_terms(p, terms)
-    taken = set(p.unknowns) | set(p.constants)
 
-    def nm(base: str, meaning: sp.Expr) -> str:
-        """The procedure's name of a parameter, with a _ added where it would read as a user's other unknown."""
-        name = base
-        while name in taken and p.syms.get(name) != meaning:
-            name += "_"
-        return name
-
-    B = nm("b", g)
+    B = _fresh(p, "b", g)
     b = _derived(p, B, g)
     if g == 1:
         b = Unknown(B, 1.0, 1.0, 1.0, 1)
@@ -423,9 +400,9 @@ def _plan_rotor(
     positions = _grouped(terms, ("position",), order)
     shapes = sorted(sectors, key=sp.default_sort_key)
     slope = [_tanh_slope(shape, p.x2[0]) for shape in shapes]
-    C = nm("c", c)
+    C = _fresh(p, "c", c)
     single = "f" if len(shapes) == 1 else None
-    ours = (B, C, nm("f", sp.expand(sectors[shapes[0]])) if single else None) == ("b", "c", single)
+    ours = (B, C, _fresh(p, "f", sp.expand(sectors[shapes[0]])) if single else None) == ("b", "c", single)
     if not positions and len(shapes) == 1 and slope[0] is not None and c != 0 and ours:
         a, f = slope[0], sp.expand(sectors[shapes[0]])
         unknowns = {"b": b, "c": _derived(p, "c", c), "f": _derived(p, "f", f)}
@@ -459,7 +436,7 @@ def _plan_rotor(
     for j, shape in enumerate(shapes, start=1):
         k += 1
         f = sp.expand(sectors[shape])
-        name = nm("f" if len(shapes) == 1 else f"f_{j}", f)
+        name = _fresh(p, "f" if len(shapes) == 1 else f"f_{j}", f)
         unknowns[name] = _derived(p, name, f)
         a = slope[j - 1]
         if a is not None:
@@ -470,22 +447,7 @@ def _plan_rotor(
             what = f"g(sbar), g(x2) = {to_text(shape)} odd and non-decreasing ({name} = {to_text(f)} of -g(x2))"
         lines.append(f"theta_{k} = {name}/{B} = {to_text(sp.simplify(f / g))} of {what}")
         names.append(to_text(sp.simplify(f / g)))
-    rho, kappas, rho_known = [], [], []
-    for e, ts in positions:
-        state = to_text(sum((t.state for t in ts), sp.S.Zero))
-        ratio = known_ratio(e, g)
-        if ratio is not None:  # kappa/b a number: the unknowns cancel, a known term of the law
-            rho_known.append((ast_text(sum_nodes([t.node for t in ts])), float(ratio)))
-            lines.append(_known_line(f"rho = {state}", e, g, ratio))
-            continue
-        j = len(rho) + 1
-        k += 1
-        rho.append(ast_text(sum_nodes([t.node for t in ts])))
-        K = nm(f"kappa_{j}", e)
-        kappas.append(K)
-        unknowns[K] = _derived(p, K, e)
-        lines.append(f"theta_{k} = {K}/{B} = {to_text(sp.simplify(e / g))} of rho_{j} = {state} (position only)")
-        names.append(to_text(sp.simplify(e / g)))
+    rho, kappas, rho_known, k = _position_regressors(p, positions, g, B, k, (lines, names, unknowns))
     k += 1
     lines.append(f"theta_{k} = 1/{B} = {to_text(sp.simplify(1 / g))} of w = kp e1 + kz zdot - r3")
     names.append(to_text(sp.simplify(1 / g)))
@@ -505,6 +467,48 @@ def _plan_rotor(
         "names": {"b": B, "c": C, "kappa": tuple(kappas)},
     }
     return _Plan("gain", plant, unknowns, lines, names), []
+
+
+def _position_regressors(
+    p: Plant,
+    positions: list[tuple[sp.Expr, list[Term]]],
+    g: sp.Expr,
+    B: str,
+    k: int,
+    out: tuple[list[str], list[str], dict[str, Unknown]],
+    axis: int | None = None,
+    direct: bool = True,
+) -> tuple[list[str], list[str], list[tuple[str, float]], int]:
+    """The position terms of one gain ``g`` (``B``), grouped by coefficient: (rho, kappas, rho_known, last theta).
+
+    A group whose coefficient over the gain is a number (the unknowns cancel: :func:`known_ratio`)
+    is a known term of the law; any other an unknown kappa_j (kappa_<axis>_j on an axis) estimated
+    through ``kappa/b`` with the group as its regressor rho_j (``direct`` False: its filtered
+    regressor). ``out``: the plan's lines, estimate names and unknowns, extended in place."""
+    lines, names, unknowns = out
+    rho: list[str] = []
+    kappas: list[str] = []
+    rho_known: list[tuple[str, float]] = []
+    for e, ts in positions:
+        state = to_text(sum((t.state for t in ts), sp.S.Zero))
+        ratio = known_ratio(e, g)
+        if ratio is not None:  # kappa/b a number: the unknowns cancel, a known term of the law
+            rho_known.append((ast_text(sum_nodes([t.node for t in ts])), float(ratio)))
+            lines.append(_known_line(f"rho = {state}" + (f" of axis {axis}" if axis is not None else ""), e, g, ratio))
+            continue
+        j = len(rho) + 1
+        k += 1
+        rho.append(ast_text(sum_nodes([t.node for t in ts])))
+        K = _fresh(p, f"kappa_{axis}_{j}" if axis is not None else f"kappa_{j}", e)
+        kappas.append(K)
+        unknowns[K] = _derived(p, K, e)
+        if axis is None:
+            where = f"rho_{j} = {state}"
+        else:
+            where = f"rho = {state}" if direct else f"the filtered regressor of rho = {state}"
+        lines.append(f"theta_{k} = {K}/{B} = {to_text(sp.simplify(e / g))} of {where} (position only)")
+        names.append(to_text(sp.simplify(e / g)))
+    return rho, kappas, rho_known, k
 
 
 def known_ratio(e: sp.Expr, g: sp.Expr) -> sp.Expr | None:
