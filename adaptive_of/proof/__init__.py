@@ -3,6 +3,8 @@
 The interface other packages import (``from adaptive_of.proof import NAME``; the architecture test forbids reaching
 into a module from outside):
 
+- ``BallCheck``: The outcome of :func:`recheck`: how many boxes were re-checked, whether all are inside, the largest
+  bound.
 - ``Box``: Intervals ``[lo, hi]`` with float endpoints, elementwise over arrays of one shape (many boxes at once).
 - ``box_extent``: The smallest radii of the set of intervals and balls ``blocks`` (row indices of the coordinates)
   invariant under the linear loop by the block-norm condition, and its half-extent along each row of ``c``; inf where
@@ -47,6 +49,7 @@ into a module from outside):
 # --- the interface: each name imported from its module on first use (PEP 562), so importing the package
 # costs nothing and no import cycle can form through it; not cached, so a test's monkeypatch is seen
 _LAZY = {
+    "BallCheck": "second_evaluator",
     "Box": "enclosure",
     "CheckResult": "prover",
     "FloatModel": "roundoff",
@@ -89,6 +92,7 @@ __getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 from .interval import interval  # noqa: E402
 
 __all__ = [
+    "BallCheck",
     "Box",
     "box_extent",
     "CheckResult",

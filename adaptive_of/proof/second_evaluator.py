@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..core import JSONObject, Result
 from .invariance import InvariantMap
 from .program import Instruction, Program, run_program
 
@@ -215,7 +216,7 @@ def walk(program: Program, inputs: Sequence[Sequence], jumps: frozenset[int] = f
 
 
 @dataclass(frozen=True)
-class BallCheck:
+class BallCheck(Result):
     """The outcome of :func:`recheck`: how many boxes were re-checked, whether all are inside, the largest bound."""
 
     boxes: int
@@ -223,7 +224,8 @@ class BallCheck:
     worst: np.ndarray  # per set coordinate: the largest bound found (|image| / r, or its square for a disc)
     evaluator: str = "Arb (python-flint): every operation on the exact endpoints at 106 bits, rounded outward"
 
-    def as_dict(self) -> dict:
+    def as_dict(self) -> JSONObject:
+        """JSON-ready: the evaluator, the boxes re-checked, inside or not, the worst bound per coordinate."""
         return {"evaluator": self.evaluator, "boxes": self.boxes, "inside": self.inside,
                 "worst": [float(w) for w in self.worst]}  # fmt: skip
 

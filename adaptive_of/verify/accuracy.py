@@ -53,9 +53,10 @@ from ..codegen import (
     law_numbers,
     literal_value,
 )
-from ..core import AdaptiveOfError, JSONObject
+from ..core import AdaptiveOfError, JSONObject, Result, plain
 from ..proof import LIBM, Box, FloatModel, Program, compile_sympy, producers, program_sympy, propagate, to_arb, walk
-from .gappa import cross_check
+from .gappa import GappaBound, cross_check
+from .step_errors import StepErrors
 
 #: The libm contract: |f~(x) - f(x)| <= ULPS[f] ulp(f(x)) for the functions the step calls, in both precisions.
 #: glibc's documented maxima on x86-64 are within these; tests/verify/test_accuracy.py measures glibc and newlib
@@ -89,7 +90,7 @@ class AccuracyError(AdaptiveOfError):
 
 
 @dataclass(frozen=True)
-class OutputError:
+class OutputError(Result):
     """One output's bound of |C - exact law| over the envelope, its measured maximum and unit.
 
     ``bound`` is at most ``roundoff + representation`` (their sum on each sub-box, at its largest).
@@ -110,22 +111,57 @@ class OutputError:
             return None
         return self.bound / self.measured
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
+        """JSON-ready (the ratio included)."""
         return {"bound": self.bound, "measured": self.measured, "unit": self.unit, "ratio": self.ratio,
                 "roundoff": self.roundoff, "representation": self.representation,
                 "dominant": list(self.dominant)}  # fmt: skip
 
 
 @dataclass(frozen=True)
-class Roundoff:
+class LiteralReading(Result):
+    """One literal of the step: the number the C holds (``repr``), the law's number it stands for (SymPy text),
+    the round-off's error of that literal and its double's distance to the law's number (the representation)."""
+
+    literal: str
+    exact: str
+    error: float
+    representation: float
+
+
+@dataclass(frozen=True)
+class IdentityCheck(Result):
+    """The program, its literals read as the law's numbers, against the exact law at ``points`` random points:
+    the worst relative difference overall and per output element, whether it is below :data:`IDENTICAL`, and the
+    elements that differ."""
+
+    points: int
+    worst_relative: float
+    ok: bool
+    outputs: dict[str, float]  # output element ("dxc[2]") -> worst relative difference
+    differ: tuple[str, ...]
+
+
+@dataclass(frozen=True)
+class Representation(Result):
+    """How the representation term was made: what the literals are read against, the output elements whose graph
+    still differs from the law (bounded in Arb), the time taken."""
+
+    literals: str
+    residual: tuple[str, ...]
+    seconds: float
+
+
+@dataclass(frozen=True)
+class Roundoff(Result):
     """The round-off of a design's step in one precision: :meth:`as_dict` is ``prove-c --roundoff``'s ``roundoff``."""
 
     design: str
     real: str
     outputs: dict[str, OutputError]
     boxes: int
-    constants: tuple[dict[str, Any], ...]
-    identity: dict[str, Any]
+    constants: tuple[LiteralReading, ...]
+    identity: IdentityCheck
     seconds: dict[str, float]
     points: dict[str, int] = field(default_factory=dict)
     assumptions: tuple[str, ...] = ASSUMPTIONS
@@ -133,14 +169,15 @@ class Roundoff:
     #: per libm function, the range of the arguments the C passes it over the envelope (where the contract is needed)
     libm_arguments: dict[str, tuple[float, float]] = field(default_factory=dict)
     #: Gappa's bound beside ours on the law's polynomial outputs (:mod:`adaptive_of.verify.gappa`), or why none
-    gappa: tuple[Any, ...] | str = ()
+    gappa: tuple[GappaBound, ...] | str = ()
 
     @property
     def sound(self) -> bool:
         """Every measured error within its bound."""
         return all(o.measured is None or o.measured <= o.bound for o in self.outputs.values())
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
+        """JSON-ready: per output, its bound, measurement and terms (:meth:`model`: how it was made)."""
         return {k: v.as_dict() for k, v in self.outputs.items()}
 
     def model(self) -> JSONObject:
@@ -148,18 +185,16 @@ class Roundoff:
         return {"real": self.real, "assumptions": list(self.assumptions), "libm_ulps": self.libm_ulps,
                 "libm_arguments": {k: list(v) for k, v in self.libm_arguments.items()},
                 "gappa": self.gappa if isinstance(self.gappa, str) else [g.as_dict() for g in self.gappa],
-                "boxes": self.boxes, "constants": list(self.constants), "identity": self.identity,
+                "boxes": self.boxes, "constants": plain(self.constants), "identity": self.identity.as_dict(),
                 "points": self.points, "seconds": self.seconds}  # fmt: skip
 
-    def step_errors(self) -> Any:  # a certify.StepErrors
+    def step_errors(self) -> StepErrors:
         """The bounds as the certificate's bounded errors: each command before the DAC, each state's next value.
 
         ``aof.certify(d, step_errors=aof.prove_c(d, "float", roundoff=True).roundoff.step_errors())``
         certifies the float C. The position reference's advance (``r1``, a velocity loop's) has no slot
         there: its bound is in the report only.
         """
-        from .certify import StepErrors
-
         nu = sum(1 for k in self.outputs if k == "u" or k.startswith("u["))
         command = (self.outputs["u"].bound,) if nu == 1 else tuple(self.outputs[f"u[{i + 1}]"].bound
                                                                     for i in range(nu))  # fmt: skip
@@ -198,7 +233,7 @@ def c_value(value: float, real: str) -> float:
 
 
 def constants(program: Program, real: str, numbers: frozenset = frozenset()
-              ) -> tuple[dict[int, float], list[dict[str, Any]], dict[int, Any]]:  # fmt: skip
+              ) -> tuple[dict[int, float], list[LiteralReading], dict[int, Any]]:  # fmt: skip
     """Per literal (by instruction index): the round-off's error, a table row, and the law's number as an arb.
 
     The round-off is bounded against the step's graph with each literal read as its double, exactly:
@@ -211,7 +246,7 @@ def constants(program: Program, real: str, numbers: frozenset = frozenset()
     import flint
 
     errors: dict[int, float] = {}
-    table: dict[float, dict[str, Any]] = {}
+    table: dict[float, LiteralReading] = {}
     exact: dict[int, Any] = {}
     old = flint.ctx.prec
     flint.ctx.prec = 200
@@ -224,8 +259,10 @@ def constants(program: Program, real: str, numbers: frozenset = frozenset()
             ball = to_arb(c)
             exact[ins.index] = ball
             errors[ins.index] = _upper(abs(flint.arb(c_value(k, real)) - flint.arb(k)))
-            table.setdefault(k, {"literal": repr(c_value(k, real)), "exact": sp.sstr(c), "error": errors[ins.index],
-                                 "representation": _upper(abs(flint.arb(k) - ball))})  # fmt: skip
+            if k not in table:
+                table[k] = LiteralReading(
+                    repr(c_value(k, real)), sp.sstr(c), errors[ins.index], _upper(abs(flint.arb(k) - ball))
+                )
     finally:
         flint.ctx.prec = old
     return errors, list(table.values()), exact
@@ -254,7 +291,7 @@ _COMPARED = ("u", "u_sat", "dxc", "est", "beta", "dr1", "xc_lo", "xc_hi")
 
 
 def identity(program: Program, law: ExactStep, exact_constants: dict[int, Any], points: int = 6,
-             seed: int = 3, clamped: bool = False) -> dict[str, Any]:  # fmt: skip
+             seed: int = 3, clamped: bool = False) -> IdentityCheck:  # fmt: skip
     """The program with its literals read as exact numbers against the exact law at random points, 160 bits.
 
     A literal read wrongly (or a law that is not the program's) shows as a relative difference near
@@ -285,8 +322,8 @@ def identity(program: Program, law: ExactStep, exact_constants: dict[int, Any], 
                 key = f"{name}[{j}]"
                 worst[key] = max(worst.get(key, 0.0), float(abs(a - b).upper()) / scale)
     top = max(worst.values(), default=0.0)
-    return {"points": points, "worst_relative": top, "ok": top < IDENTICAL, "outputs": worst,
-            "differ": sorted(k for k, v in worst.items() if not v < IDENTICAL)}  # fmt: skip
+    return IdentityCheck(points, top, top < IDENTICAL, worst, tuple(sorted(k for k, v in worst.items()
+                                                                           if not v < IDENTICAL)))  # fmt: skip
 
 
 #: Relative agreement at 160 bits below which the program (literals read as the law's numbers) is the law.
@@ -304,8 +341,8 @@ class _Exact:
         return np.zeros_like(value.magnitude)
 
 
-def _representation(program: Program, step: Step, law: ExactStep, ident: dict[str, Any], reading: dict[int, float],
-                    lo: np.ndarray, hi: np.ndarray) -> tuple[dict[str, np.ndarray], dict[str, Any]]:  # fmt: skip
+def _representation(program: Program, step: Step, law: ExactStep, ident: IdentityCheck, reading: dict[int, float],
+                    lo: np.ndarray, hi: np.ndarray) -> tuple[dict[str, np.ndarray], Representation]:  # fmt: skip
     """The representation term: |graph with the C's literals exact - the proven law| on each box, per output.
 
     In two parts, both sound over the boxes. (1) Each literal's distance to the number of the law it
@@ -324,7 +361,7 @@ def _representation(program: Program, step: Step, law: ExactStep, ident: dict[st
     prop = propagate(program, inputs, _Exact(), None, reading)
     per = {name: prop.bounds[OUTPUTS.index(name)].copy() for name in ("u_sat", "dxc", "dr1", "xc_lo", "xc_hi")}
     # a command that differs differs saturated too (the identity's points may all saturate it)
-    differ = sorted({k.replace("u[", "u_sat[") if k.startswith("u[") else k for k in ident["differ"]})
+    differ = sorted({k.replace("u[", "u_sat[") if k.startswith("u[") else k for k in ident.differ})
     differ = [k for k in differ if k.split("[")[0] in per]
     if differ:
         for key, b in _residual(program, law, differ, lo, hi).items():
@@ -339,8 +376,11 @@ def _representation(program: Program, step: Step, law: ExactStep, ident: dict[st
         out[name] = np.maximum(np.maximum(e, per["xc_lo"][j]), per["xc_hi"][j]) if step.clamped else e
     if step.r1_tracked:
         out["r1"] = per["dr1"][0]
-    info = {"literals": "each literal's double, read exactly, against the number of the law it stands for",
-            "residual": differ, "seconds": time.perf_counter() - t0}  # fmt: skip
+    info = Representation(
+        "each literal's double, read exactly, against the number of the law it stands for",
+        tuple(differ),
+        time.perf_counter() - t0,
+    )
     return {k: _up_arr(v) for k, v in out.items()}, info
 
 
@@ -479,11 +519,11 @@ class BoundBasis:
     evaluated: int
     rounds: int
     pieces: dict[str, int]
-    constants: tuple[dict[str, str | float], ...]
-    identity: dict[str, object]
-    representation: dict[str, object]
+    constants: tuple[LiteralReading, ...]
+    identity: IdentityCheck
+    representation: Representation
     libm_arguments: dict[str, tuple[float, float]]
-    gappa: tuple[object, ...] | str
+    gappa: tuple[GappaBound, ...] | str
     seconds: float
 
 

@@ -39,6 +39,7 @@ from ..codegen import FLUSH, Step, build_step
 from ..core import DesignError
 from ..pipeline import Derivation
 from ..proof import (
+    BallCheck,
     Box,
     InvariantMap,
     Program,
@@ -894,7 +895,7 @@ class DesignProof:
     held: np.ndarray  # per estimate: "projection", "sigma" or ""
     crossings: tuple[str, ...]  # declared bounds an estimate crosses (refusals, each naming the remedy)
     seconds: float
-    checked_by: dict[str, Any] = field(default_factory=dict)
+    checked_by: BallCheck | None = None  # the second evaluator's re-check (None: not proven, none ran)
 
 
 def estimate_box(settled: dict[str, np.ndarray], names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -1129,9 +1130,7 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
             horizon = float(np.min(horizon_samples(at_spec, (s_lo, s_hi))[free])) * T0
     else:
         horizon = 0.0
-    checked = {"evaluator": "none (not proven)"}
-    if at_spec.proven:
-        checked = recheck_sample(at_spec).as_dict()
+    checked = recheck_sample(at_spec) if at_spec.proven else None
     return DesignProof(lm, at_spec, tuple(searched), max_period, t_lin, (s_lo, s_hi), horizon, held, (),
                        time.perf_counter() - t0, checked)  # fmt: skip
 
@@ -1183,7 +1182,7 @@ RECHECK_BOXES = 8  # boxes re-checked by the second evaluator in every certifica
 # form walks the Hessian in Arb, about a second a box
 
 
-def recheck_sample(pr: BoxProof, k: int = RECHECK_BOXES, seed: int = 0):  # noqa: ANN201 - a BallCheck
+def recheck_sample(pr: BoxProof, k: int = RECHECK_BOXES, seed: int = 0) -> BallCheck:
     """The second evaluator (Arb balls) on ``k`` of the proof's boxes: the worst by the first evaluator, and a few
     drawn at random."""
     from ..proof import recheck  # noqa: PLC0415

@@ -49,14 +49,14 @@ import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field, replace
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 
 from .. import plants
 from ..codegen import Step, build_step, plant_function, plant_substeps
-from ..core import DesignError, JSONObject, Result, SpecError, map_positions
+from ..core import DesignError, JSONObject, Result, SpecError, map_positions, plain
 from ..design import Design
 from ..pipeline import Derivation, as_spec, derive
 from ..plants import get as plant_class
@@ -64,7 +64,25 @@ from ..sim import CertificateCheck, c_program, loop_trajectory, run_c, state_col
 from ..sim import simulate as run_mode
 from ..sim import twin as loop
 from ..spec import Spec
+from .certificate_parts import (
+    CertificateProof,
+    EstimateBox,
+    LinearisedDetails,
+    MarginalMode,
+    ProofEstimate,
+    ProofInputs,
+    ProofRun,
+    ProvenPeriod,
+    ProvenSet,
+    Region,
+    RunCheck,
+    RunFailure,
+    TrackedDetails,
+)
 from .step_errors import StepErrors
+
+if TYPE_CHECKING:
+    from .certificate_proof import DesignProof
 
 BOX_RUN_S = 3600.0  # seconds of the nominal C run whose estimates make the box (an hour of the C loop: ~1 s)
 SETTLE_S = 360.0  # the estimates from then on make the box (sigma-modified ones settle in ~1/sigma = 333 s)
@@ -96,19 +114,19 @@ class Certificate(Result):
         The spec's name.
     period_s, max_period_s, margin : float
         The spec's period, the largest certified one, their ratio ``max_period_s / period_s``.
-    bounds : dict
+    bounds : dict of str to float
         ``position_counts``, ``velocity`` (position unit / s), ``command`` (the plant's u):
         the ultimate bounds on the deviations from the operating point that the quantisers
         leave (``inf`` when the linearised loop does not settle).
-    region : dict
+    region : Region
         Where the bounds hold (a local argument: the kind, the operating point, the box).
-    estimate_box : dict
-        Estimate name -> ``[lo, hi]`` of the controller state theta_hat_i, and how it was made.
+    estimate_box : EstimateBox
+        Estimate name -> ``(lo, hi)`` of the controller state theta_hat_i, and how it was made.
     marginal : tuple of str
         The estimates with a component in an unexcited (eigenvalue 1) direction.
     drift_per_hour : dict
         Estimate name -> bound on how far the quantisation moves it in an hour: the drift of its marginal
-        modes plus twice its bounded fluctuation about them (``details["state_bounds"]``).
+        modes plus twice its bounded fluctuation about them (``details.state_bounds``).
     method : str
         One line.
     seconds : float
@@ -117,8 +135,9 @@ class Certificate(Result):
         The spec's period is within the certified one and every bound is finite.
     reason : str
         Why not (empty when passed).
-    details : dict
-        The operating point, spectral radii, marginal eigenvalues and directions.
+    details : LinearisedDetails or TrackedDetails or None
+        The operating point, spectral radii, marginal eigenvalues and directions (None: refused before any
+        analysis).
     """
 
     design: str
@@ -126,25 +145,25 @@ class Certificate(Result):
     max_period_s: float
     margin: float
     bounds: dict[str, float]
-    region: dict[str, Any]
-    estimate_box: dict[str, Any]
+    region: Region
+    estimate_box: EstimateBox
     marginal: tuple[str, ...]
     drift_per_hour: dict[str, float]
     method: str
     seconds: float
     passed: bool
     reason: str = ""
-    details: dict[str, Any] = field(default_factory=dict)
+    details: LinearisedDetails | TrackedDetails | None = None
     notes: tuple[str, ...] = ()
-    proof: dict[str, Any] | None = None  # the interval proof (None: not run)
+    proof: CertificateProof | None = None  # the interval proof (None: not run)
     claims: dict[str, str] = field(default_factory=dict)  # key -> "proven" or "measured"
     #: the proof's objects (certificate_proof.DesignProof): its sets, for a check by runs; not part of the JSON
-    proven_sets: Any = field(default=None, repr=False, compare=False)
+    proven_sets: DesignProof | None = field(default=None, repr=False, compare=False)
 
     def as_dict(self) -> JSONObject:
         """JSON-ready (infinite numbers as the string ``"inf"``)."""
         extra = {} if self.proof is None else {"proof": self.proof, "claims": self.claims}
-        return _json_ready({
+        return _json_ready(plain({
             **extra,
             "design": self.design,
             "period_s": self.period_s,
@@ -160,38 +179,38 @@ class Certificate(Result):
             "passed": self.passed,
             "reason": self.reason,
             "notes": list(self.notes),
-            "details": self.details,
-        })  # fmt: skip
+            "details": {} if self.details is None else self.details,
+        }))  # fmt: skip
 
     def _proof_lines(self) -> list[str]:
         p = self.proof
         if p is None:
             return []
-        if not p["proven"]:
-            return [f"  proof: NOT proven at the spec's period ({p['why']})"]
-        box = ", ".join(f"{k} [{v[0]:.4g}, {v[1]:.4g}]" for k, v in p["box"].items())
-        h = p["horizon_s"]
-        horizon = ("indefinitely (" + ", ".join(sorted({e["kept_by"] for e in p["estimates"].values()})) + ")"
+        if not p.proven or p.proven_set is None:
+            return [f"  proof: NOT proven at the spec's period ({p.why})"]
+        box = ", ".join(f"{k} [{v[0]:.4g}, {v[1]:.4g}]" for k, v in p.box.items())
+        h = p.horizon_s
+        horizon = ("indefinitely (" + ", ".join(sorted({e.kept_by for e in p.estimates.values()})) + ")"
                    if not math.isfinite(h) else f"{h:.4g} s")  # fmt: skip
         return [
-            f"  proof (outward-rounded intervals, {p['set']['boxes']} boxes, {p['seconds']:.1f} s): the box {box} is "
-            f"invariant at {p['period_s']:.6g} s; proven up to {p['max_period_s']:.6g} s (linearised limit "
-            f"{p['linear_limit_s']:.6g} s)",
-            f"  estimates stay in their box for {horizon} (requested {p['horizon_requested_s']:g} s: "
-            f"{'proven' if p['horizon_met'] else 'the rest measured'})",
+            f"  proof (outward-rounded intervals, {p.proven_set.boxes} boxes, {p.seconds:.1f} s): the box {box} is "
+            f"invariant at {p.period_s:.6g} s; proven up to {p.max_period_s:.6g} s (linearised limit "
+            f"{p.linear_limit_s:.6g} s)",
+            f"  estimates stay in their box for {horizon} (requested {p.horizon_requested_s:g} s: "
+            f"{'proven' if p.horizon_met else 'the rest measured'})",
             "  claims: " + ", ".join(f"{k} {v}" for k, v in self.claims.items()),
         ]
 
     def check(self) -> CertificateCheck:
         """What a run is checked against (``Trajectory.certificate``): the bounds and the operating point."""
-        op = self.region["operating_point"]
-        n = len(self.details["u_operating"])
+        op, details = self.region.operating_point, self.details  # details None: refused before any analysis
+        u_op, x2_op = ((), ()) if details is None else (details.u_operating, details.x2_operating)
         return CertificateCheck(
             bounds=dict(self.bounds),
-            pos_operating=tuple(float(op.get(f"pos_{i + 1}", 0.0)) for i in range(n)),
-            x2_operating=tuple(map(float, self.details["x2_operating"])),
-            u_operating=tuple(map(float, self.details["u_operating"])),
-            pos_relative_to_r1=bool(self.details.get("pos_relative_to_r1", False)),
+            pos_operating=tuple(float(op.get(f"pos_{i + 1}", 0.0)) for i in range(len(u_op))),
+            x2_operating=tuple(map(float, x2_op)),
+            u_operating=tuple(map(float, u_op)),
+            pos_relative_to_r1=details is not None and details.pos_relative_to_r1,
             certified=bool(self.passed),  # a certificate that did not pass bounds nothing a run could break
             reason=self.reason,
         )
@@ -199,8 +218,8 @@ class Certificate(Result):
     def markdown(self) -> str:
         """The section of ``derivation.md`` on the sampled, quantised loop (``adaptive-of certify``)."""
         b, region = self.bounds, self.region
-        unit = region.get("velocity_unit", "unit/s")
-        box = ", ".join(f"{k} [{v[0]:.6g}, {v[1]:.6g}]" for k, v in self.estimate_box["bounds"].items())
+        unit = "unit/s" if region.velocity_unit is None else region.velocity_unit
+        box = ", ".join(f"{k} [{v[0]:.6g}, {v[1]:.6g}]" for k, v in self.estimate_box.bounds.items())
         drifts = ", ".join(f"{m} (drift at most {self.drift_per_hour[m]:.3g} per hour)" for m in self.marginal)
         rows = [
             "",
@@ -209,10 +228,10 @@ class Certificate(Result):
             f"- period {self.period_s:.6g} s, certified up to **{self.max_period_s:.6g} s** (margin {self.margin:.3g})",
             f"- ultimate bounds the encoder and the DAC leave: position {b['position_counts']:.4g} counts, "
             f"velocity {b['velocity']:.4g} {unit}, command {b['command']:.4g} "
-            f"{region.get('command_unit', '(the unit of u)')}",
-            f"- estimate box: {box} ({self.estimate_box['from']})",
+            f"{'(the unit of u)' if region.command_unit is None else region.command_unit}",
+            f"- estimate box: {box} ({self.estimate_box.made_from})",
             "- marginal estimate directions: " + (drifts or "none (every estimate direction decays)"),
-            f"- region: {region['kind']}",
+            f"- region: {region.kind}",
             f"- method: {self.method}",
             f"- verdict: {'certified' if self.passed else 'NOT certified: ' + self.reason}",
             "",
@@ -229,16 +248,16 @@ class Certificate(Result):
             f"{self.design}: period {self.period_s:.6g} s, certified up to {self.max_period_s:.6g} s "
             f"(margin {self.margin:.3g})",
             f"  quantisation bounds: position {b['position_counts']:.4g} counts, velocity {b['velocity']:.4g} "
-            f"{self.region.get('velocity_unit', 'unit/s')}, command {b['command']:.4g} "
-            f"{self.region.get('command_unit', '')}".rstrip(),
+            f"{'unit/s' if self.region.velocity_unit is None else self.region.velocity_unit}, command "
+            f"{b['command']:.4g} {self.region.command_unit or ''}".rstrip(),
             "  estimate box (theta_hat): "
-            + ", ".join(f"{k} [{v[0]:.6g}, {v[1]:.6g}]" for k, v in self.estimate_box["bounds"].items()),
+            + ", ".join(f"{k} [{v[0]:.6g}, {v[1]:.6g}]" for k, v in self.estimate_box.bounds.items()),
             "  marginal: "
             + (
                 ", ".join(f"{m} (drift <= {self.drift_per_hour[m]:.3g} per hour)" for m in self.marginal)
                 or "none (every estimate direction decays)"
             ),  # fmt: skip
-            f"  region: {self.region['kind']}",
+            f"  region: {self.region.kind}",
             *self._proof_lines(),
             f"  method: {self.method}",
             *(f"  note: {n}" for n in self.notes),
@@ -372,7 +391,7 @@ def _settles(design: Design, lm: LoopMap, period_s: float, pos_op: np.ndarray,
     return True, ""
 
 
-def _run_limit(design: Design, lm: LoopMap, T0: float, t_lin: float, pos_op: np.ndarray) -> tuple[float, dict]:
+def _run_limit(design: Design, lm: LoopMap, T0: float, t_lin: float, pos_op: np.ndarray) -> tuple[float, RunCheck]:
     """The largest period of the run grid up to which every grid run settles (0 when the spec's own does not)."""
     first = math.ceil(RUN_FROM * RUN_GRID - 1e-9)
     # t_lin * (k / RUN_GRID): the last is t_lin itself, bit for bit
@@ -392,10 +411,10 @@ def _run_limit(design: Design, lm: LoopMap, T0: float, t_lin: float, pos_op: np.
     ok_to, failure = 0.0, None
     for T, (ok, why) in zip(grid, results, strict=True):
         if not ok:
-            failure = {"period_s": T, "why": why}
+            failure = RunFailure(T, why)
             break
         ok_to = T
-    return ok_to, {"periods_run": grid, "first_failure": failure, "run_s": RUN_S}
+    return ok_to, RunCheck(tuple(grid), failure, RUN_S)
 
 
 def _settled(design: Design, lm: LoopMap, t_end: float,
@@ -561,7 +580,7 @@ class _Analysis:
     marginal: list[str]
     drift: dict[str, float]
     unstable: list[complex]
-    modes: list[dict[str, Any]]
+    modes: list[MarginalMode]
     directions: list[np.ndarray]  # theta_hat parts of the marginal right eigenvectors (real, unit)
 
 
@@ -607,8 +626,8 @@ class _Full:
             names |= {est_names[k] for k in range(len(est)) if scaled[k] > 1e-6 * np.max(scaled)}
             d = v[est] / (np.linalg.norm(v[est]) or 1.0)
             directions.append(d)
-            modes.append({"eigenvalue": [float(lam[i].real), float(lam[i].imag)], "rate_per_s": float(rate[i]),
-                          "direction": {k: float(x) for k, x in zip(est_names, d, strict=True)}})  # fmt: skip
+            modes.append(MarginalMode((float(lam[i].real), float(lam[i].imag)), float(rate[i]),
+                                      {k: float(x) for k, x in zip(est_names, d, strict=True)}))  # fmt: skip
         keep = [i for i in range(len(lam)) if i not in set(marg)]
         P = np.real(V[:, keep] @ W[keep, :])  # projector onto the decaying modes (commutes with A)
         # the quantisers, the command's error (StepErrors) on the DAC's input, the states' errors on the next
@@ -731,16 +750,16 @@ def _full_analyses(full: _Full, fr: _Frozen, X0: np.ndarray, w_settled: np.ndarr
     return [first] + [full.analyse(X, est_names, box) for X in points[1:]], failed
 
 
-def _refusals(lm: LoopMap, X0: np.ndarray, target: Any, failed_points: list, runs: dict[str, Any] | None,
+def _refusals(lm: LoopMap, X0: np.ndarray, target: Any, failed_points: list, runs: RunCheck | None,
               max_period: float, bounds: dict[str, float], unstable: list) -> list[str]:  # fmt: skip
     """Why the linearised certificate does not hold (empty: it holds)."""
     T0, n = lm.step.dt, lm.ny
     reasons = []
     if failed_points:
         reasons.append(f"no fixed point of the frozen loop at {len(failed_points)} box points")
-    if runs and runs["first_failure"] and runs["first_failure"]["period_s"] == T0:
+    if runs and runs.first_failure and runs.first_failure.period_s == T0:
         reasons.append(f"the loop from the spec's initial state does not settle at its own period "
-                       f"({runs['first_failure']['why']})")  # fmt: skip
+                       f"({runs.first_failure.why})")  # fmt: skip
     elif T0 > max_period:
         reasons.append(f"the period {T0:.6g} s exceeds the certified {max_period:.6g} s")
     if not all(math.isfinite(v) for v in bounds.values()):
@@ -787,14 +806,14 @@ def _method(box_dims: int, run_check: bool) -> str:
 
 
 def _checked_by_runs(d: Derivation, lm: LoopMap, linear_max_period: float,
-                     X0: np.ndarray) -> tuple[float, dict[str, Any]]:  # fmt: skip
+                     X0: np.ndarray) -> tuple[float, RunCheck]:  # fmt: skip
     """The largest period up to which the loop's own runs settle, on a grid of the linear limit, and those runs.
 
     The linearisation is local and the estimates are not frozen; from the spec's own initial state the loop can
     leave the box near the linear limit (saturation, estimates swept away), so the certified period is also one
     up to which the loop's own runs settle."""
     T0 = lm.step.dt
-    runs = {"periods_run": [], "first_failure": None, "run_s": RUN_S}
+    runs = RunCheck((), None, RUN_S)
     if linear_max_period < T0:
         return linear_max_period, runs
     run_limit, runs = _run_limit(d.design, lm, T0, linear_max_period, X0[: lm.ny])
@@ -880,40 +899,35 @@ def _linearised(d: Derivation, box_run_s: float, settle_s: float, run_check: boo
     q0 = np.zeros(2 * n)
     reasons = _refusals(lm, X0, spec.target, failed_points, runs, max_period, bounds, unstable)
     notes = _dac_notes(lm, X0)
-    region = {
-        "kind": "local: the loop linearised about its operating point (initial errors small enough for the "
+    region = Region(
+        "local: the loop linearised about its operating point (initial errors small enough for the "
         "linearisation), estimates in estimate_box; bounds are ultimate (after the transients decay), at the samples",
-        "operating_point": {nm: float(v) for nm, v in zip(lm.names, X0, strict=True)},
-        "velocity_unit": f"{spec.target.position_unit}/s",
-        "command_unit": spec.target.u_unit,
-        "actuator_range": [spec.target.u_low, spec.target.u_max],  # the saturation of the map and of the step
-    }
-    details = {
-        "spectral_radius_frozen_at_period": [
-            float(min(radii)) if radii else math.nan,
-            float(max(radii)) if radii else math.nan,
-        ],
-        "max_period_per_box_point_s": [float(min(periods)), float(max(periods))],
-        "linear_max_period_s": linear_max_period,
-        "drift_marginal_per_hour": drift_marginal,  # the marginal modes' part of drift_per_hour alone
-        "run_check": runs,  # None: not run (run_check=False)
-        "box_points": len(periods),
-        "marginal_modes": modes,
-        "state_bounds": {nm: float(v) for nm, v in zip(lm.names, state_bound, strict=True)},
-        "x2_operating": [float(v) for v in x2_op],
-        "u_operating": [float(v) for v in np.asarray(lm.u(X0, q0)).ravel()],
-        "step_errors": errors.as_dict(),
-        # the operating point's positions: counts of the position, less r1's counts where the step tracks r1
-        "pos_relative_to_r1": bool(step.r1_tracked),
-    }
+        {nm: float(v) for nm, v in zip(lm.names, X0, strict=True)},
+        f"{spec.target.position_unit}/s",
+        spec.target.u_unit,
+        (spec.target.u_low, spec.target.u_max),  # the saturation of the map and of the step
+    )
+    details = LinearisedDetails(
+        spectral_radius_frozen_at_period=(float(min(radii)) if radii else math.nan,
+                                          float(max(radii)) if radii else math.nan),
+        max_period_per_box_point_s=(float(min(periods)), float(max(periods))),
+        linear_max_period_s=linear_max_period,
+        drift_marginal_per_hour=drift_marginal,
+        run_check=runs,  # None: not run (run_check=False)
+        box_points=len(periods),
+        marginal_modes=tuple(modes),
+        state_bounds={nm: float(v) for nm, v in zip(lm.names, state_bound, strict=True)},
+        x2_operating=tuple(float(v) for v in x2_op),
+        u_operating=tuple(float(v) for v in np.asarray(lm.u(X0, q0)).ravel()),
+        step_errors=errors,
+        pos_relative_to_r1=bool(step.r1_tracked),
+    )  # fmt: skip
     method = _method(len(box), run_check)
     cert = Certificate(
         spec.name, T0, max_period, max_period / T0, bounds, region,
-        {"bounds": {nm: [a, b] for nm, (a, b) in zip(est_names, box, strict=True)},
-         "rate_hz": box_rate,
-         "from": f"theta_hat held by the nominal quantised C loop at {box_rate:g} Hz from {settle_s:g} s to "
-                 f"{box_run_s:g} s, widened on "
-                 f"each side by {BOX_MARGIN:.0%} of its magnitude plus its range"},
+        EstimateBox({nm: (a, b) for nm, (a, b) in zip(est_names, box, strict=True)}, box_rate,
+                    f"theta_hat held by the nominal quantised C loop at {box_rate:g} Hz from {settle_s:g} s to "
+                    f"{box_run_s:g} s, widened on each side by {BOX_MARGIN:.0%} of its magnitude plus its range"),
         tuple(marginal_names), drift, method, time.perf_counter() - t_start, not reasons, "; ".join(reasons), details,
         tuple(notes),
     )  # fmt: skip
@@ -1125,7 +1139,7 @@ def _proof_start(extras: dict[str, Any], step: Step, tracking: bool) -> tuple[np
     return start, settled, cols
 
 
-def _proof_dict(dp: Any, step: Step, horizon_s: float) -> dict[str, Any]:
+def _proof_section(dp: DesignProof, step: Step, horizon_s: float) -> CertificateProof:
     """The ``proof`` section of the certificate (see docs/guide/certify.md)."""
     lm, a = dp.lm, dp.at_spec
     cpu = step.counts_per_unit
@@ -1135,91 +1149,90 @@ def _proof_dict(dp: Any, step: Step, horizon_s: float) -> dict[str, Any]:
         for k, name in enumerate(lm.names):
             lo, hi = float(a.state_hull[0][k]), float(a.state_hull[1][k])
             if name.startswith("pos_"):
-                counts[name] = [lo, hi]
+                counts[name] = (lo, hi)
                 label = name.replace("pos_", "x1_") + ("" if lm.kind == "absolute" else " - r1")
-                box[f"{label} [{unit}]"] = [lo / cpu, hi / cpu]
+                box[f"{label} [{unit}]"] = (lo / cpu, hi / cpu)
             elif name.startswith("x2_"):
-                box[f"{name}{' - r2' if lm.kind == 'expression' else ''} [{unit}/s]"] = [lo, hi]
+                box[f"{name}{' - r2' if lm.kind == 'expression' else ''} [{unit}/s]"] = (lo, hi)
             else:
-                box[name] = [lo, hi]
+                box[name] = (lo, hi)
         for k, name in enumerate(lm.est_names):
-            box[name] = [float(a.theta_box[0][k]), float(a.theta_box[1][k])]
+            box[name] = (float(a.theta_box[0][k]), float(a.theta_box[1][k]))
     estimates = {}
     for k, name in enumerate(lm.est_names):
         held = dp.held[k]
-        estimates[name] = {
-            "start": [float(dp.theta_start[0][k]), float(dp.theta_start[1][k])],
-            "bound": [float(a.theta_box[0][k]), float(a.theta_box[1][k])],
-            "increment_per_sample": float(a.increment[k]) if a.proven else math.inf,
-            "kept_by": {"projection": "the projection (the C clamps it)", "sigma": "the sigma modification"}.get(
+        estimates[name] = ProofEstimate(
+            start=(float(dp.theta_start[0][k]), float(dp.theta_start[1][k])),
+            bound=(float(a.theta_box[0][k]), float(a.theta_box[1][k])),
+            increment_per_sample=float(a.increment[k]) if a.proven else math.inf,
+            kept_by={"projection": "the projection (the C clamps it)", "sigma": "the sigma modification"}.get(
                 held, "the horizon (a marginal estimate: its increment per sample, summed)"
             )
             if held and a.proven
             else "the horizon (its increment per sample, summed)",
-        }
-    periods = [{"period_s": p.T, "proven": p.proven, "seconds": p.seconds, "boxes": p.boxes, "why": p.why}
-               for p in (a, *dp.searched)]  # fmt: skip
-    p_box = {nm: [float(lm.inputs.lo[j]), float(lm.inputs.hi[j])] for nm, j in
+        )
+    periods = tuple(ProvenPeriod(p.T, p.proven, p.seconds, p.boxes, p.why) for p in (a, *dp.searched))
+    p_box = {nm: (float(lm.inputs.lo[j]), float(lm.inputs.hi[j])) for nm, j in
              zip(lm.p_names, lm.inputs.index("p"), strict=True)}  # fmt: skip
-    return {
-        "method": "the one-period map of the generated step (its CasADi instructions, the saturation and projection "
+    return CertificateProof(
+        method="the one-period map of the generated step (its CasADi instructions, the saturation and projection "
         "included) and the plant's order-4 Taylor flow plus a Lagrange remainder on a Picard box, in the "
         "loop's error coordinates; the quantisers, the step's own errors, the flush of tiny states, the "
         "plant parameters and the reference as bounded inputs; a set proven invariant by mean-value forms "
         "over sub-boxes in the frozen loop's block-modal coordinates (intervals and discs), the centre "
         "following the estimates' equilibria, in outward-rounded interval arithmetic",
-        "proven": a.proven,
-        "why": a.why,
-        "period_s": a.T,
-        "box": box,
-        "box_counts": counts,
-        "estimates": estimates,
-        "estimate_in_use": {
-            lbl: [float(x), float(y)] for lbl, x, y in zip(step.est_names, a.est_hull[0], a.est_hull[1], strict=False)
+        proven=a.proven,
+        why=a.why,
+        period_s=a.T,
+        box=box,
+        box_counts=counts,
+        estimates=estimates,
+        estimate_in_use={
+            lbl: (float(x), float(y)) for lbl, x, y in zip(step.est_names, a.est_hull[0], a.est_hull[1], strict=False)
         }
         if a.proven
         else {},
-        "command": [float(np.min(a.u_hull[0])), float(np.max(a.u_hull[1]))] if a.proven else [],
-        "horizon_s": dp.horizon_s,
-        "horizon_requested_s": float(horizon_s),
-        "horizon_met": bool(dp.horizon_s >= horizon_s),
-        "periods_proven": periods,
-        "max_period_s": dp.max_period_s,
-        "linear_limit_s": dp.linear_limit_s,
-        "set": {
-            "centre": {nm: float(v) for nm, v in zip(lm.names, a.centre, strict=True)},
-            "real_coordinates": int(a.n_real),
-            "discs": int(a.n_disc),
-            "radii": [float(r) for r in a.r],
-            "spectral_radius": a.spectral_radius,
-            "least_position_extent_counts": [float(x) for x in a.least_extent],  # any invariant set's, linearised
-            "boxes": a.boxes,
-            "rounds": a.rounds,
-        },
-        "inputs": {
-            "q_enc_counts": [0.0, 1.0],
-            "q_dac_codes": [-0.5, 0.5],
-            "step_errors": {
-                nm: [float(lm.inputs.lo[j]), float(lm.inputs.hi[j])]
+        command=(float(np.min(a.u_hull[0])), float(np.max(a.u_hull[1]))) if a.proven else (),
+        horizon_s=dp.horizon_s,
+        horizon_requested_s=float(horizon_s),
+        horizon_met=bool(dp.horizon_s >= horizon_s),
+        periods_proven=periods,
+        max_period_s=dp.max_period_s,
+        linear_limit_s=dp.linear_limit_s,
+        proven_set=ProvenSet(
+            centre={nm: float(v) for nm, v in zip(lm.names, a.centre, strict=True)},
+            real_coordinates=int(a.n_real),
+            discs=int(a.n_disc),
+            radii=tuple(float(r) for r in a.r),
+            spectral_radius=a.spectral_radius,
+            least_position_extent_counts=tuple(float(x) for x in a.least_extent),  # any invariant set's, linearised
+            boxes=a.boxes,
+            rounds=a.rounds,
+        ),
+        inputs=ProofInputs(
+            q_enc_counts=(0.0, 1.0),
+            q_dac_codes=(-0.5, 0.5),
+            step_errors={
+                nm: (float(lm.inputs.lo[j]), float(lm.inputs.hi[j]))
                 for j, nm in enumerate(lm.inputs.names)
                 if nm.startswith("e_")
             },
-            "plant_parameters": p_box,
-            "parameters_from": dict(lm.p_why),
-            "reference": {k: list(v) for k, v in lm.w_ranges.items()},
-        },  # fmt: skip
-        "checked_by": dp.checked_by,
-        "seconds": dp.seconds,
-    }
+            plant_parameters=p_box,
+            parameters_from=dict(lm.p_why),
+            reference={k: tuple(v) for k, v in lm.w_ranges.items()},
+        ),  # fmt: skip
+        checked_by="none (not proven)" if dp.checked_by is None else dp.checked_by,
+        seconds=dp.seconds,
+    )
 
 
-def _assemble(d: Derivation, step: Step, base: Certificate | None, extras: dict[str, Any], dp: Any,
+def _assemble(d: Derivation, step: Step, base: Certificate | None, extras: dict[str, Any], dp: DesignProof,
               refusals: list[str], run_check: bool, horizon_s: float, seconds: float, run_s: float,
               settle: float) -> Certificate:  # fmt: skip
     """The certificate from the linearised part (None for a tracked r1(t)) and the proof."""
     spec = d.spec
     T0 = step.dt
-    proof = _proof_dict(dp, step, horizon_s)
+    proof = _proof_section(dp, step, horizon_s)
     a = dp.at_spec
     reasons = []
     if not a.proven:
@@ -1234,49 +1247,47 @@ def _assemble(d: Derivation, step: Step, base: Certificate | None, extras: dict[
         "margin": "proven" if a.proven else "measured",
         "proof.box": "proven" if a.proven else "measured",
         "proof.horizon_s": "proven" if a.proven else "measured",
-        f"estimates within their box for {horizon_s:g} s": "proven" if proof["horizon_met"] else "measured",
+        f"estimates within their box for {horizon_s:g} s": "proven" if proof.horizon_met else "measured",
     }
     if base is not None:
         claims.update({"bounds": "measured", "estimate_box": "measured", "marginal": "measured",
                        "drift_per_hour": "measured"})  # fmt: skip
         reasons += [r for r in base.reason.split("; ") if r and "exceeds the certified" not in r
                     and "does not settle at its own period" not in r]  # fmt: skip
-        details = dict(base.details)
-        details["run_check"] = runs
-        details["linearised_max_period_s"] = base.max_period_s
+        assert isinstance(base.details, LinearisedDetails)  # the linearised certificate's
+        details = replace(base.details, run_check=runs, linearised_max_period_s=base.max_period_s)
         return replace(base, max_period_s=max_period, margin=max_period / T0, passed=not reasons,
                        reason="; ".join(reasons), seconds=seconds, details=details, proof=proof, claims=claims,
                        method=base.method + "; max_period_s: bisection on the interval proof (see proof)",
                        proven_sets=dp)  # fmt: skip
     # r1(t): the bounds and the estimates' figures come from the proof itself
     claims.update({"bounds": "proven" if a.proven else "measured", "estimate_box": "proven" if a.proven else
-                   "measured", "marginal": "proven", "drift_per_hour": "proven" if proof["horizon_met"] else
+                   "measured", "marginal": "proven", "drift_per_hour": "proven" if proof.horizon_met else
                    "measured"})  # fmt: skip
-    counts = proof["box_counts"]
-    vel = [v for k, v in proof["box"].items() if k.startswith("x2_")]
-    u = proof["command"]
+    counts = proof.box_counts
+    vel = [v for k, v in proof.box.items() if k.startswith("x2_")]
+    u = proof.command
     bounds = {
         "position_counts": max((max(abs(lo), abs(hi)) for lo, hi in counts.values()), default=math.inf),
         "velocity": max((max(abs(lo), abs(hi)) for lo, hi in vel), default=math.inf),
         "command": max(abs(u[0]), abs(u[1])) if u else math.inf,
     }
-    free = [nm for nm, e in proof["estimates"].items() if "horizon" in e["kept_by"]]
-    drift = {nm: proof["estimates"][nm]["increment_per_sample"] * 3600.0 / T0 for nm in free}
-    region = {
-        "kind": "proven: the set of proof.box is invariant for every reference value and derivative in their ranges, "
+    free = [nm for nm, e in proof.estimates.items() if "horizon" in e.kept_by]
+    drift = {nm: proof.estimates[nm].increment_per_sample * 3600.0 / T0 for nm in free}
+    region = Region(
+        "proven: the set of proof.box is invariant for every reference value and derivative in their ranges, "
         "every quantisation error and every estimate in its box (the error is the position less r1)",
-        "operating_point": proof["set"]["centre"],
-        "velocity_unit": f"{spec.target.position_unit}/s",
-        "command_unit": "u (the plant's unit)",
-    }
+        {} if proof.proven_set is None else dict(proof.proven_set.centre),
+        f"{spec.target.position_unit}/s",
+        "u (the plant's unit)",
+    )
     n = step.ny
-    details = {"run_check": runs, "u_operating": [0.0] * step.nu, "x2_operating": [0.0] * n,
-               "step_errors": extras.get("step_errors", {})}  # fmt: skip
-    est_box = {
-        "bounds": {nm: e["bound"] for nm, e in proof["estimates"].items()},
-        "rate_hz": spec.target.rate_hz,
-        "from": f"theta_hat held by the nominal quantised C loop from {settle:g} s to {run_s:g} s, widened",
-    }
+    details = TrackedDetails(runs, (0.0,) * step.nu, (0.0,) * n)
+    est_box = EstimateBox(
+        {nm: e.bound for nm, e in proof.estimates.items()},
+        spec.target.rate_hz,
+        f"theta_hat held by the nominal quantised C loop from {settle:g} s to {run_s:g} s, widened",
+    )
     return Certificate(spec.name, T0, max_period, max_period / T0, bounds, region, est_box, tuple(free), drift,
                        "the interval proof (see proof)", seconds, not reasons, "; ".join(reasons), details, (), proof,
                        claims, dp)  # fmt: skip
@@ -1285,19 +1296,18 @@ def _assemble(d: Derivation, step: Step, base: Certificate | None, extras: dict[
 def _refused(d: Derivation, step: Step, base: Certificate | None, refusals: list[str], seconds: float,
              horizon_s: float) -> Certificate:  # fmt: skip
     """The certificate of a loop whose estimates cross their declared bounds: not certified, no proof run."""
-    proof = {"method": "not run: the estimates cross their declared bounds", "proven": False, "why": refusals[0],
-             "period_s": step.dt, "box": {}, "box_counts": {}, "estimates": {}, "horizon_s": 0.0,
-             "horizon_requested_s": float(horizon_s), "horizon_met": False, "periods_proven": [], "max_period_s": 0.0,
-             "linear_limit_s": math.nan, "checked_by": {"evaluator": "none (no proof)"}, "seconds": 0.0}  # fmt: skip
+    proof = CertificateProof("not run: the estimates cross their declared bounds", False, refusals[0], step.dt, {},
+                             {}, {}, 0.0, float(horizon_s), False, (), 0.0, math.nan, "none (no proof)",
+                             0.0)  # fmt: skip
     claims = {"proof.box": "measured", "max_period_s": "measured"}
     if base is not None:
         return replace(base, passed=False, reason="; ".join(refusals), seconds=seconds, proof=proof, claims=claims)
     return Certificate(d.spec.name, step.dt, 0.0, 0.0, {"position_counts": math.inf, "velocity": math.inf,
-                       "command": math.inf}, {"kind": "refused", "operating_point": {}}, {"bounds": {}}, (), {},
-                       "refused", seconds, False, "; ".join(refusals), {}, (), proof, claims)  # fmt: skip
+                       "command": math.inf}, Region("refused", {}), EstimateBox({}), (), {},
+                       "refused", seconds, False, "; ".join(refusals), None, (), proof, claims)  # fmt: skip
 
 
-def _run_at(d: Derivation, dp: Any, period_s: float) -> dict[str, Any]:
+def _run_at(d: Derivation, dp: DesignProof, period_s: float) -> ProofRun:
     """The check of the proof by a run: the C loop from the spec's initial state at ``period_s`` for RUN_S s, its
     error over the last tenth against the proven box (a run that enters the box stays in it)."""
     spec = d.spec
@@ -1305,12 +1315,7 @@ def _run_at(d: Derivation, dp: Any, period_s: float) -> dict[str, Any]:
     traj = run_mode(design, "c", RUN_S)
     cols = traj.columns
     if traj.stats is not None and traj.stats.diverged:
-        return {
-            "period_s": period_s,
-            "run_s": RUN_S,
-            "settles": False,
-            "why": f"diverges at {traj.stats.diverged_at:g} s",
-        }
+        return ProofRun(period_s, RUN_S, False, why=f"diverges at {traj.stats.diverged_at:g} s")
     t = cols["t"]
     late = t >= 0.9 * t[-1]
     step = dp.lm.step
@@ -1321,12 +1326,7 @@ def _run_at(d: Derivation, dp: Any, period_s: float) -> dict[str, Any]:
         if "r1" in cols or f"r1_{i + 1}" in cols:
             x1 = x1 - cols[_col(cols, "r1", i, n)] * step.counts_per_unit
         worst = max(worst, float(np.max(np.abs(x1[late] - dp.at_spec.centre[i]))))
-    return {
-        "period_s": period_s,
-        "run_s": RUN_S,
-        "settles": bool(np.isfinite(worst)),
-        "late_position_error_counts": worst,
-    }
+    return ProofRun(period_s, RUN_S, bool(np.isfinite(worst)), late_position_error_counts=worst)
 
 
 def _col(cols: dict[str, np.ndarray], name: str, i: int, n: int) -> str:

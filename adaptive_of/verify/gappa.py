@@ -22,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from ..codegen import Step
+from ..core import JSONObject, Result
 from ..proof import Box, FloatModel, Program, producers, propagate
 
 #: The operations Gappa is given: rounded ones, and those that are exact in binary floating point.
@@ -32,7 +33,7 @@ TIMEOUT_S = 60.0
 
 
 @dataclass(frozen=True)
-class GappaBound:
+class GappaBound(Result):
     """One polynomial output: Gappa's bound and proof/roundoff's of the same operations over the same box."""
 
     output: str
@@ -46,7 +47,8 @@ class GappaBound:
         """ours / gappa."""
         return self.ours / self.gappa if self.gappa > 0 else float("inf")
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
+        """JSON-ready (the ratio included)."""
         return {"output": self.output, "operations": self.operations, "gappa": self.gappa, "ours": self.ours,
                 "ratio": self.ratio, "seconds": self.seconds}  # fmt: skip
 

@@ -45,6 +45,7 @@ import numpy as np
 from .. import plants
 from ..codegen import (
     FixedStep,
+    OutputBounds,
     Ranges,
     Step,
     banner,
@@ -57,13 +58,13 @@ from ..codegen import (
     plan,
     render,
 )
-from ..core import AdaptiveOfError, DesignError, MissingToolError, SpecError, plain
+from ..core import AdaptiveOfError, DesignError, JSONObject, MissingToolError, Result, SpecError, plain
 from ..pipeline import Derivation, as_spec, derive, require_proof
 from ..sim import simulate as run_mode
 from ..sim import state_column
 from ..spec import Spec
 from . import accuracy
-from .translation import prove_law
+from .translation import LawProof, prove_law
 
 ANALYZER = "Frama-C Eva"
 DEBIAN_PACKAGE = "frama-c-base"
@@ -93,7 +94,7 @@ class AnalyzerMissingError(AnalyzerError, MissingToolError):
 
 
 @dataclass(frozen=True)
-class Envelope:
+class Envelope(Result):
     """The set of step inputs the proof covers.
 
     Parameters
@@ -119,7 +120,7 @@ class Envelope:
     sources: dict[str, str]
     horizon_s: float
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
         """JSON-ready."""
         return {
             "states": {k: [lo, hi] for k, (lo, hi) in self.states.items()},
@@ -140,7 +141,7 @@ class Envelope:
 
 
 @dataclass(frozen=True)
-class Alarm:
+class Alarm(Result):
     """One alarm of Eva: where, what kind (``nan_or_infinite``, ``precondition``, ...), and its text."""
 
     file: str
@@ -148,12 +149,58 @@ class Alarm:
     kind: str
     text: str
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
+        """JSON-ready."""
         return {"file": self.file, "line": self.line, "kind": self.kind, "text": self.text}
 
 
 @dataclass(frozen=True)
-class CProof:
+class Coverage(Result):
+    """Eva's coverage line: functions analysed and statements reached, of the totals, and the share reached."""
+
+    functions_analyzed: int
+    functions_total: int
+    statements_reached: int
+    statements_total: int
+    statements_percent: float
+
+
+@dataclass(frozen=True)
+class EvaAttempt(Result):
+    """One analysis of the step: Eva's precision, its non-linear subdivision, the sub-boxes, the alarms left."""
+
+    eva_precision: int
+    subdivide_non_linear: int
+    boxes: int
+    alarms: int
+
+
+@dataclass(frozen=True)
+class EvaPrecision(Result):
+    """The settings of the last analysis (those of ``attempts[-1]``) and every attempt made, in order."""
+
+    eva_precision: int
+    subdivide_non_linear: int
+    boxes: int
+    attempts: tuple[EvaAttempt, ...]
+
+
+@dataclass(frozen=True)
+class FixedPointCheck(Result):
+    """The q31 step's formats and proven error bounds (``step.summary()``) and, per output, its proven bound
+    against the exact law beside the error measured at ``points`` envelope points."""
+
+    step: FixedStep = field(repr=False, compare=False)
+    points: int
+    errors: dict[str, OutputBounds]
+
+    def as_dict(self) -> JSONObject:
+        """JSON-ready: the step's summary, then ``points`` and ``errors``."""
+        return {**self.step.summary(), "points": self.points, "errors": plain(self.errors)}
+
+
+@dataclass(frozen=True)
+class CProof(Result):
     """The outcome of ``prove-c``; :meth:`as_dict` is ``prove-c --json``.
 
     Parameters
@@ -166,15 +213,15 @@ class CProof:
         The inputs the proof covers.
     alarms : tuple of Alarm
         Every alarm of the last analysis (none: the step is free of run-time errors there).
-    coverage : dict
-        Eva's functions and statements reached, out of those in the files.
+    coverage : Coverage or None
+        Eva's functions and statements reached, out of those in the files (None: no coverage line).
     seconds : float
         Wall-clock time of the analyses.
     harness : str
         The harness's path (in the output folder, beside the generated files).
     command : str
         The ``frama-c -eva`` command that reproduces the last analysis, run in the harness's folder.
-    precision : dict
+    precision : EvaPrecision
         ``eva_precision``, ``subdivide_non_linear`` and ``boxes`` of the last analysis, and the attempts made.
     """
 
@@ -184,26 +231,26 @@ class CProof:
     version: str
     envelope: Envelope
     alarms: tuple[Alarm, ...]
-    coverage: dict[str, Any]
+    coverage: Coverage | None
     seconds: float
     harness: str
     command: str
-    precision: dict[str, Any]
+    precision: EvaPrecision
     libm_assumptions: tuple[str, ...] = LIBM_ASSUMPTIONS
     notes: tuple[str, ...] = field(default=())
     #: q31: the fixed-point step's formats and its error bounds against the exact law beside the measured ones
-    fixed_point: dict[str, Any] | None = None
+    fixed_point: FixedPointCheck | None = None
     #: ``--roundoff``: the round-off bound and its measurement (:class:`adaptive_of.verify.accuracy.Roundoff`) ...
-    roundoff: Any = None
+    roundoff: accuracy.Roundoff | None = None
     #: ... and WP's translation validation (:class:`adaptive_of.verify.translation.LawProof`)
-    wp: Any = None
+    wp: LawProof | None = None
 
     @property
     def passed(self) -> bool:
         """No alarm, and (with the round-off) no measured error above its bound."""
         return not self.alarms and (self.roundoff is None or self.roundoff.sound)
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
         """JSON-ready."""
         return {
             "design": self.design,
@@ -212,14 +259,14 @@ class CProof:
             "version": self.version,
             "envelope": self.envelope.as_dict(),
             "alarms": [a.as_dict() for a in self.alarms],
-            "coverage": self.coverage,
+            "coverage": {} if self.coverage is None else self.coverage.as_dict(),
             "seconds": self.seconds,
             "harness": self.harness,
             "command": self.command,
-            "precision": self.precision,
+            "precision": self.precision.as_dict(),
             "libm_assumptions": list(self.libm_assumptions),
             "notes": list(self.notes),
-            **({"fixed_point": self.fixed_point} if self.fixed_point is not None else {}),
+            **({"fixed_point": self.fixed_point.as_dict()} if self.fixed_point is not None else {}),
             "passed": self.passed,
             **({} if self.roundoff is None else {"roundoff": self.roundoff.as_dict(),
                                                  "roundoff_model": self.roundoff.model()}),
@@ -232,12 +279,12 @@ class CProof:
         cov = self.coverage
         lines = [
             f"{self.design} ({self.real}): {self.analyzer} {self.version}, {len(self.alarms)} alarm(s), "
-            f"{self.precision['boxes']} sub-box(es) at -eva-precision {self.precision['eva_precision']}, "
+            f"{self.precision.boxes} sub-box(es) at -eva-precision {self.precision.eva_precision}, "
             f"{self.seconds:.2f} s",
             "  envelope: " + ", ".join(f"{k} [{lo:.6g}, {hi:.6g}]" for k, (lo, hi) in env.states.items()),
             "  position (counts): " + ", ".join(f"[{a}, {b}]" for a, b in env.position)
             + "; change per sample <= " + ", ".join(str(m) for m in env.max_change),
-            f"  coverage: {cov.get('statements_reached')} of {cov.get('statements_total')} statements reached",
+            f"  coverage: {cov and cov.statements_reached} of {cov and cov.statements_total} statements reached",
             *(f"  libm assumption: {a}" for a in self.libm_assumptions),
             *(f"  note: {n}" for n in self.notes),
             *_fixed_lines(self.fixed_point),
@@ -250,13 +297,13 @@ class CProof:
         return "\n".join(lines)
 
 
-def _fixed_lines(fp: dict[str, Any] | None) -> list[str]:
+def _fixed_lines(fp: FixedPointCheck | None) -> list[str]:
     """The fixed-point step's command bound against the exact law, as prove-c prints it."""
     if fp is None:
         return []
-    e = fp["errors"]["u_sat"]
-    return [f"  fixed point: |command - exact law| <= {max(e['bound']):.3g} {e['unit']} proven over the envelope; "
-            f"measured {max(e['measured']):.3g} at {fp['points']} envelope points"]  # fmt: skip
+    e = fp.errors["u_sat"]
+    return [f"  fixed point: |command - exact law| <= {max(e.bound):.3g} {e.unit} proven over the envelope; "
+            f"measured {max(e.measured):.3g} at {fp.points} envelope points"]  # fmt: skip
 
 
 def api_names(step: Step) -> dict[str, str]:
@@ -391,9 +438,10 @@ def envelope(d: Derivation | Spec | str | Path, horizon_s: float | None = None) 
     except DesignError as exc:
         notes.append(f"no certificate ({exc})")
     else:
-        for name, (lo, hi) in cert.estimate_box["bounds"].items():
+        for name, (lo, hi) in cert.estimate_box.bounds.items():
             take(name, [lo, hi], "the certificate's estimate box")
-        op, bound = cert.region["operating_point"], cert.details["state_bounds"]
+        op = cert.region.operating_point
+        bound = {} if cert.details is None else cert.details.state_bounds  # type: ignore[union-attr]
         for name, x in op.items():
             b = bound.get(name, math.inf)
             if name in hull and math.isfinite(b):
@@ -619,14 +667,13 @@ def parse_alarms(log: str) -> list[Alarm]:
     return [out[k] for k in sorted(out)]
 
 
-def parse_coverage(log: str) -> dict[str, int | float]:
-    """Eva's coverage line as numbers (functions and statements reached, of the total); empty without one."""
+def parse_coverage(log: str) -> Coverage | None:
+    """Eva's coverage line as numbers (functions and statements reached, of the total); None without one."""
     m = _COVERAGE.search(log)
     if m is None:
-        return {}
+        return None
     fa, ft, sr, st = (int(g) for g in m.groups())
-    return {"functions_analyzed": fa, "functions_total": ft, "statements_reached": sr, "statements_total": st,
-            "statements_percent": round(100.0 * sr / st, 1) if st else 0.0}  # fmt: skip
+    return Coverage(fa, ft, sr, st, round(100.0 * sr / st, 1) if st else 0.0)
 
 
 #: Envelope points at which prove-c measures the fixed-point step against the exact law.
@@ -743,26 +790,25 @@ def prove_c(
             last = next((ln for ln in reversed(log.splitlines()) if ln.strip()), "no output")
             raise AnalyzerError(f"frama-c failed on {folder / harness_name}: {last.strip()}")
         alarms = parse_alarms(log)
-        tried.append({"eva_precision": precision, "subdivide_non_linear": subdivide,
-                      "boxes": len(sub_boxes(env, pieces)), "alarms": len(alarms)})  # fmt: skip
+        tried.append(EvaAttempt(precision, subdivide, len(sub_boxes(env, pieces)), len(alarms)))
         if not alarms:
             break
     seconds = time.perf_counter() - t0
     last = tried[-1]
-    extra: dict[str, Any] = {}
+    bound, wp = None, None
     if roundoff:
         sizes = {k: v for k, v in (("points", points), ("loop_points", loop_points), ("boxes", boxes)) if v is not None}
-        extra = {"roundoff": accuracy.roundoff(d, real, env, **sizes), "wp": prove_law(d, real, folder / "wp")}
+        bound, wp = accuracy.roundoff(d, real, env, **sizes), prove_law(d, real, folder / "wp")
     return CProof(
         d.spec.name, real, ANALYZER, version, env, tuple(alarms), parse_coverage(log), seconds,
         str(folder / harness_name),
-        " ".join(_command(files, last["eva_precision"], last["subdivide_non_linear"], fixed is not None)),
-        {**{k: last[k] for k in ("eva_precision", "subdivide_non_linear", "boxes")}, "attempts": tried},
+        " ".join(_command(files, last.eva_precision, last.subdivide_non_linear, fixed is not None)),
+        EvaPrecision(last.eva_precision, last.subdivide_non_linear, last.boxes, tuple(tried)),
         LIBM_ASSUMPTIONS if fixed is None else (),
         () if fixed is None else (f"integers only: Eva's default integer alarms and {', '.join(FIXED_WARNINGS)}",),
-        None if fixed is None else {**fixed.summary(), "points": FIXED_POINTS,
-                                    "errors": plain(error_table(fixed, FIXED_POINTS))},
-        **extra,
+        None if fixed is None else FixedPointCheck(fixed, FIXED_POINTS, error_table(fixed, FIXED_POINTS)),
+        bound,
+        wp,
     )  # fmt: skip
 
 

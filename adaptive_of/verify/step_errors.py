@@ -5,13 +5,14 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
 
+from ..core import JSONObject, Result
+
 
 @dataclass(frozen=True)
-class StepErrors:
+class StepErrors(Result):
     """Bounded additive errors of the controller step's outputs: how a round-off or fixed-point bound enters.
 
     The certificate's map is the step in exact arithmetic (the CasADi Function the C is generated
@@ -59,7 +60,8 @@ class StepErrors:
             raise ValueError(f"step_errors.states names {unknown}; the step's states are {', '.join(names)}")
         return np.array([_bound("states", n, self.states.get(n, 0.0)) for n in names])
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
+        """JSON-ready: the command bounds, the states' bounds, the source."""
         return {"command": list(self.command), "states": dict(self.states), "source": self.source}
 
 

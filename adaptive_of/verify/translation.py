@@ -52,7 +52,7 @@ from ..codegen import (
     literal_value,
     render,
 )
-from ..core import AdaptiveOfError, lncosh
+from ..core import AdaptiveOfError, JSONObject, Result, lncosh
 
 #: The provers asked, in turn, after Qed (those why3 finds on the machine: Debian's cvc4 and z3).
 PROVERS = ("cvc4", "z3")
@@ -74,7 +74,7 @@ class WPError(AdaptiveOfError):
 
 
 @dataclass(frozen=True)
-class Goal:
+class Goal(Result):
     """One equality goal: its name (``u_0``, ``dxc_3``), what it states, its status and the prover that closed it."""
 
     name: str
@@ -85,13 +85,14 @@ class Goal:
     attempt: str = ""
     note: str = ""
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
+        """JSON-ready."""
         return {"name": self.name, "states": self.states, "proved": self.proved, "prover": self.prover,
                 "seconds": self.seconds, "attempt": self.attempt, "note": self.note}  # fmt: skip
 
 
 @dataclass(frozen=True)
-class LawProof:
+class LawProof(Result):
     """WP's verdict on the law: :meth:`as_dict` is ``prove-c --roundoff``'s ``wp``."""
 
     design: str
@@ -113,7 +114,8 @@ class LawProof:
     def unproven(self) -> list[str]:
         return [g.name for g in self.goals if not g.proved]
 
-    def as_dict(self) -> dict[str, Any]:
+    def as_dict(self) -> JSONObject:
+        """JSON-ready: the goals' counts and status, the harness and its command."""
         return {
             "goals": len(self.goals),
             "proved": self.proved,

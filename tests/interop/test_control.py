@@ -90,7 +90,7 @@ def test_linearised_closed_loop_has_the_certificates_eigenvalues(name):
     """
     d = aof.derive(name)
     cert = aof.certify(d, run_check=False, prove=False)  # the operating point alone
-    op = cert.region["operating_point"]
+    op = cert.region.operating_point
     lm = loop_map(d)
     T0 = lm.step.dt
     X, T = ca.SX.sym("X", len(lm.names)), ca.SX.sym("T")

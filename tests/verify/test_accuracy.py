@@ -80,7 +80,7 @@ def test_a_literal_read_as_the_wrong_number_is_charged_to_the_representation_not
 
     monkeypatch.setattr(accuracy, "literal_value", off)
     outputs, info = accuracy.bound(d, "double", env, boxes=16)
-    assert info.identity["differ"] and info.representation["residual"]
+    assert info.identity.differ and info.representation.residual
     monkeypatch.undo()
     right, _ = accuracy.bound(d, "double", env, boxes=16)
     for key, o in outputs.items():  # the wrong reading costs (both ways: 0.4 out, then back), never unsound
@@ -132,7 +132,7 @@ def test_attitude_ratefree_gets_a_sound_tight_bound_with_its_representation_term
 
     d, env = attitude
     r = accuracy.roundoff(d, real, env, boxes=256, points=10_000, loop_points=2_000)
-    assert not r.identity["differ"]  # read as the law's own numbers (law_numbers), the literals give the law
+    assert not r.identity.differ  # read as the law's own numbers (law_numbers), the literals give the law
     for key, o in r.outputs.items():
         assert o.measured <= o.bound, (key, o)
         assert o.representation > 0.0, key
@@ -166,7 +166,7 @@ def test_a_c_with_a_perturbed_coefficient_is_bounded_and_its_representation_is_t
     step, step2 = build_step(d.design), build_step(d2.design)
     r = accuracy.roundoff(d, "double", env, boxes=128, points=10_000, step=step2)
     assert r.points["loop"] == 0  # the loop is the design's own: only the perturbed step is measured
-    assert r.identity["differ"] == ["u[0]", "u[1]", "u[2]", "u_sat[0]", "u_sat[1]", "u_sat[2]"]  # kp is in u alone
+    assert r.identity.differ == ("u[0]", "u[1]", "u[2]", "u_sat[0]", "u_sat[1]", "u_sat[2]")  # kp is in u alone
     for key, o in r.outputs.items():
         assert o.measured <= o.bound, (key, o.measured, o.bound)
     law, law2 = accuracy.exact_step(d.design, step), accuracy.exact_step(d2.design, step2)
@@ -196,13 +196,13 @@ def test_the_certificate_with_the_float_round_off_keeps_its_period_and_box_and_i
     assert errors.command == (results[("cmg_rotor", "float")].outputs["u"].bound,) and 0.0 < errors.command[0] < 1.0
     exact = certify(d, run_check=False, prove=False)  # the linearised part: its bounds are the claim of a run
     cert = certify(d, run_check=False, prove=False, step_errors=errors)
-    assert cert.details["step_errors"]["source"].startswith("the round-off of the float C step")
+    assert cert.details.step_errors.source.startswith("the round-off of the float C step")
     assert cert.max_period_s <= exact.max_period_s and cert.max_period_s >= 0.9 * exact.max_period_s
-    assert cert.estimate_box["bounds"] == exact.estimate_box["bounds"]
+    assert cert.estimate_box.bounds == exact.estimate_box.bounds
     for key, b in cert.bounds.items():  # wider by the round-off's response, and by little: it is under one code
         assert exact.bounds[key] < b <= 1.25 * exact.bounds[key], (key, exact.bounds[key], b)
     # the round-off was bounded over prove-c's envelope: the wider certificate still lies inside it
-    op, sb = cert.region["operating_point"], cert.details["state_bounds"]
+    op, sb = cert.region.operating_point, cert.details.state_bounds
     for name, (lo, hi) in env.states.items():
         if name in op and name in sb:
             assert lo <= op[name] - sb[name] and op[name] + sb[name] <= hi, name

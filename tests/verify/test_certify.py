@@ -59,10 +59,10 @@ def derivations():
 
 def errors(t: aof.Trajectory, cert, since: float) -> dict[str, float]:
     """The run's largest deviations from the certificate's operating point from ``since`` on (all rows, all axes)."""
-    op = cert.region["operating_point"]
+    op = cert.region.operating_point
     cpu = t.counts_per_unit
     m = t["t"] >= since
-    n = len(cert.details["u_operating"])
+    n = len(cert.details.u_operating)
 
     def col(name: str, i: int) -> np.ndarray:
         return t[name if n == 1 else f"{name}_{i + 1}"]
@@ -75,7 +75,7 @@ def errors(t: aof.Trajectory, cert, since: float) -> dict[str, float]:
         dev = {
             "position_counts": np.max(np.abs(pos[m] - op[f"pos_{i + 1}"])),
             "velocity": np.max(np.abs(vel[m])),
-            "command": np.max(np.abs(col("u", i)[m] - cert.details["u_operating"][i])),
+            "command": np.max(np.abs(col("u", i)[m] - cert.details.u_operating[i])),
         }
         out = {k: max(out[k], float(dev[k])) for k in out}
     return out
@@ -172,7 +172,7 @@ def test_from_another_start_the_loop_holds_an_error_within_10_times_of_the_posit
     t = runs.loop_trajectory(d.design, build_step(d.design), "c", raw, stats)
     cert = certs(name)
     late = t["t"] >= 360.0  # the box's own settling time
-    for est, (lo, hi) in cert.estimate_box["bounds"].items():
+    for est, (lo, hi) in cert.estimate_box.bounds.items():
         assert lo <= t[f"xc_{est}"][late].min() and t[f"xc_{est}"][late].max() <= hi, est
     held = errors(t, cert, SETTLE)
     assert all(held[k] <= v for k, v in cert.bounds.items()), (held, cert.bounds)
@@ -182,7 +182,7 @@ def test_from_another_start_the_loop_holds_an_error_within_10_times_of_the_posit
 
 @pytest.mark.parametrize("name", TARGETS)
 def test_the_box_holds_the_estimates_of_a_two_hour_run(name, certs):
-    box = certs(name).estimate_box["bounds"]
+    box = certs(name).estimate_box.bounds
     t = aof.simulate(name, mode="c", t_end=7200.0)
     m = t["t"] >= 360.0  # the box's own settling time (SETTLE_S)
     for est, (lo, hi) in box.items():
@@ -222,12 +222,12 @@ def test_the_linear_limit_is_where_the_frozen_loop_loses_stability(name, certs, 
     from adaptive_of.verify.certify import _Frozen, _grid, loop_map  # noqa: PLC0415 - internals under test
 
     cert = certs(name)
-    t_lin = cert.details["linear_max_period_s"]
+    t_lin = cert.details.linear_max_period_s
     assert cert.max_period_s <= t_lin
     lm = loop_map(derivations[name])
     fr = _Frozen(lm)
-    box = list(cert.estimate_box["bounds"].values())
-    op = np.array(list(cert.region["operating_point"].values()))
+    box = list(cert.estimate_box.bounds.values())
+    op = np.array(list(cert.region.operating_point.values()))
     w0 = op[fr.free]
     below, above = [], []
     for th in _grid([tuple(b) for b in box]):
@@ -278,7 +278,7 @@ def test_step_errors_widen_the_bounds_and_a_bad_one_is_refused_naming_it(derivat
     base = certify(d, run_check=False, prove=False)
     wide = certify(d, run_check=False, prove=False, step_errors=aof.StepErrors(command=(0.5,), source="test"))
     assert wide.bounds["position_counts"] > 1.5 * base.bounds["position_counts"]
-    assert wide.details["step_errors"]["command"] == [0.5]
+    assert wide.details.step_errors.command == (0.5,)
     for bad, what in ((aof.StepErrors(states={"q": 1.0}), "'q'"), (aof.StepErrors(command=(1.0, 2.0)), "2 bounds"),
                       (aof.StepErrors(command=(-1.0,)), "finite bound")):  # fmt: skip
         with pytest.raises(ValueError, match=what):

@@ -136,9 +136,9 @@ def test_the_proof_is_not_vacuous_and_fails_beyond_the_measured_onset(name, cert
     spec = aof.load_spec(name)
     measured = onset(spec, cert.max_period_s)
     print(f"\n{name}: proven up to {cert.max_period_s:.6g} s, measured onset {measured:.6g} s, proof "
-          f"{cert.proof['seconds']:.1f} s")  # fmt: skip
+          f"{cert.proof.seconds:.1f} s")  # fmt: skip
     assert cert.max_period_s >= measured / 3.0
-    assert cert.proof["seconds"] < 60.0  # the issue's bound on this machine (the whole proof, the search included)
+    assert cert.proof.seconds < 60.0  # the issue's bound on this machine (the whole proof, the search included)
     # at 1.2 x the onset no box is proven
     late = prove_at(dp.lm, 1.2 * measured, dp.at_spec.theta0, dp.at_spec.theta_box, dp.held != "", budget_s=20.0,
                     max_boxes=4000, start=dp.at_spec.centre, crowded=300)  # fmt: skip
@@ -151,7 +151,7 @@ def test_the_box_is_within_10_times_the_error_the_loop_holds_from_its_states(nam
     the box (over the runs' last minute), or 10 counts."""
     cert = certs(name)
     box = run_from_box(cert.proven_sets, count=CHECK_RUNS, t_end=CHECK_S, seed=1)
-    extent = max(max(abs(a), abs(b)) for a, b in cert.proof["box_counts"].values())
+    extent = max(max(abs(a), abs(b)) for a, b in cert.proof.box_counts.values())
     print(f"\n{name}: box {extent:.4g} counts, settled error {box.settled_error_counts:.4g} counts")
     assert extent <= max(10.0 * box.settled_error_counts, 10.0), (extent, box.settled_error_counts)
 
@@ -164,14 +164,14 @@ def test_the_cmg_rotor_is_proven_sound_and_not_vacuous(certs):
     cert = certs("cmg_rotor")
     dp = cert.proven_sets
     assert cert.passed and dp.at_spec.proven, cert.reason
-    assert cert.proof["checked_by"]["inside"] and cert.proof["seconds"] < 60.0
+    assert cert.proof.checked_by.inside and cert.proof.seconds < 60.0
     box = run_from_box(dp, dp.at_spec, count=CHECK_RUNS, t_end=CHECK_S)
     worst = np.max(box.worst[:, : box.n_set], axis=0)
-    extent = max(max(abs(a), abs(b)) for a, b in cert.proof["box_counts"].values())
+    extent = max(max(abs(a), abs(b)) for a, b in cert.proof.box_counts.values())
     measured = onset(aof.load_spec("cmg_rotor"), cert.max_period_s)
     print(f"\ncmg_rotor: worst {dict(zip(box.names, np.round(worst, 4), strict=False))}; box {extent:.4g} counts, "
           f"settled error {box.settled_error_counts:.4g} counts; proven up to {cert.max_period_s:.6g} s, onset "
-          f"{measured:.6g} s, proof {cert.proof['seconds']:.1f} s, {dp.at_spec.boxes} boxes")  # fmt: skip
+          f"{measured:.6g} s, proof {cert.proof.seconds:.1f} s, {dp.at_spec.boxes} boxes")  # fmt: skip
     assert not np.any(box.stopped) and not box.left, dict(zip(box.names, worst, strict=False))
     assert extent <= max(10.0 * box.settled_error_counts, 10.0), (extent, box.settled_error_counts)
     assert cert.max_period_s >= measured / 3.0
@@ -193,7 +193,7 @@ def test_a_second_evaluator_rechecks_every_box_and_fails_a_smaller_set(certs):
 def test_a_loop_the_proof_does_not_take_is_not_certified_and_says_why(name):
     cert = certify(name, run_check=False, search=False, budget_s=8.0)
     assert NOT_PROVEN[name] in cert.reason
-    assert not cert.passed and not cert.proof["proven"]
+    assert not cert.passed and not cert.proof.proven
     assert cert.claims["max_period_s"] == "measured" and cert.max_period_s == 0.0
     assert "invariance proof fails" in cert.reason
 
@@ -206,7 +206,7 @@ def _with_reference(r1: str) -> aof.Spec:
 def test_a_constant_expression_set_point_certifies_with_the_reference_as_an_input():
     cert = certify(_with_reference("0.1"), run_check=False, search=False)
     assert cert.passed, cert.reason
-    assert cert.proof["inputs"]["reference"]["r1"] == [0.1, 0.1] and cert.claims["bounds"] == "proven"
+    assert cert.proof.inputs.reference["r1"] == (0.1, 0.1) and cert.claims["bounds"] == "proven"
     box = run_from_box(cert.proven_sets, count=10, t_end=120.0)
     assert not box.left
 
@@ -220,18 +220,18 @@ def test_estimates_that_cross_their_declared_bounds_are_refused_and_certify_with
     projected = bounded.replace("gamma = [2.0, 0.5]", "gamma = [2.0, 0.5]\nprojection = [[15.0, 25.0], [-1.0, 0.5]]")
     cert = certify(aof.parse_spec(projected, "projected.toml"), run_check=False, search=False)
     assert cert.passed, cert.reason
-    assert not math.isfinite(cert.proof["horizon_s"])  # the projection holds them: indefinitely
-    assert all("projection" in e["kept_by"] for e in cert.proof["estimates"].values())
-    used = cert.proof["estimate_in_use"]
+    assert not math.isfinite(cert.proof.horizon_s)  # the projection holds them: indefinitely
+    assert all("projection" in e.kept_by for e in cert.proof.estimates.values())
+    used = cert.proof.estimate_in_use
     assert 15.0 <= used["theta_1"][0] and used["theta_1"][1] <= 25.0
 
 
 def test_step_errors_widen_the_proven_box(certs):
     wide = certify("pendulum", run_check=False, search=False, step_errors=aof.StepErrors(command=(1.0,)))
-    base = certs("pendulum").proof["box_counts"]["pos_1"]
-    assert wide.proof["proven"]
-    assert wide.proof["box_counts"]["pos_1"][1] - wide.proof["box_counts"]["pos_1"][0] > 1.3 * (base[1] - base[0])
-    assert wide.proof["inputs"]["step_errors"]["e_cmd[0]"] == [-1.0, 1.0]
+    base = certs("pendulum").proof.box_counts["pos_1"]
+    assert wide.proof.proven
+    assert wide.proof.box_counts["pos_1"][1] - wide.proof.box_counts["pos_1"][0] > 1.3 * (base[1] - base[0])
+    assert wide.proof.inputs.step_errors["e_cmd[0]"] == (-1.0, 1.0)
 
 
 def test_the_float_round_off_is_proven_in_and_the_float_c_loop_stays_in_that_box(certs):
@@ -244,10 +244,9 @@ def test_the_float_round_off_is_proven_in_and_the_float_c_loop_stays_in_that_box
     errors = accuracy.roundoff(d, "float", envelope(d), boxes=256, points=0, loop_points=0).step_errors()
     assert 0.0 < errors.command[0] < 0.01  # measured 7.4e-4 DAC codes at 2048 boxes
     cert = certify(d, run_check=False, search=False, step_errors=errors)
-    assert cert.proof["proven"] and cert.proof["inputs"]["step_errors"]["e_cmd[0]"] == [-errors.command[0],
-                                                                                         errors.command[0]]  # fmt: skip
-    lo, hi = cert.proof["box_counts"]["pos_1"]
-    base = certs("pendulum").proof["box_counts"]["pos_1"]
+    assert cert.proof.proven and cert.proof.inputs.step_errors["e_cmd[0]"] == (-errors.command[0], errors.command[0])
+    lo, hi = cert.proof.box_counts["pos_1"]
+    base = certs("pendulum").proof.box_counts["pos_1"]
     assert lo <= base[0] and base[1] <= hi and hi - lo <= 1.05 * (base[1] - base[0]), (base, (lo, hi))
     dp = cert.proven_sets
     box = run_from_box(dp, dp.at_spec, count=10, t_end=60.0, real="float")

@@ -32,8 +32,8 @@ def tracking():
 
 def test_a_pendulum_tracking_a_sinusoid_certifies_with_the_reference_as_a_bounded_input(tracking):
     cert = tracking
-    assert cert.passed and cert.proof["proven"], cert.reason
-    ref = cert.proof["inputs"]["reference"]
+    assert cert.passed and cert.proof.proven, cert.reason
+    ref = cert.proof.inputs.reference
     # |A sin t| <= A and its derivatives' bounds, by interval evaluation (enclosures: at least the true range)
     for key in ("r1", "r2", "r3"):
         lo, hi = ref[key]
