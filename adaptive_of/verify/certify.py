@@ -229,7 +229,8 @@ class Certificate(Result):
             f"- ultimate bounds the encoder and the DAC leave: position {b['position_counts']:.4g} counts, "
             f"velocity {b['velocity']:.4g} {unit}, command {b['command']:.4g} "
             f"{'(the unit of u)' if region.command_unit is None else region.command_unit}",
-            f"- estimate box: {box} ({self.estimate_box.made_from})",
+            f"- estimate box: {box}"
+            + ("" if self.estimate_box.made_from is None else f" ({self.estimate_box.made_from})"),
             "- marginal estimate directions: " + (drifts or "none (every estimate direction decays)"),
             f"- region: {region.kind}",
             f"- method: {self.method}",
