@@ -26,6 +26,7 @@ clamps them, a sigma modification pulls them back: proven indefinitely).
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -409,6 +410,7 @@ class BoxProof:
     #: the set (lo, hi) and over its reach one increment on (lo, hi); None without a beta (telescoped_horizon)
     telescoped: tuple | None = None
     least_extent: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per axis: see _least_extent
+    remainder: Callable | None = None  # the prover's hook for the flow's remainder (what re-enclosing a box needs)
 
 
 def _newton(F: ca.Function, xe0: np.ndarray, th: np.ndarray, u: np.ndarray) -> np.ndarray | None:
@@ -677,7 +679,7 @@ def _hulls(proof: Proof, lm: LoopModel, sel: np.ndarray, n_est: int) -> tuple:
 def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.ndarray, np.ndarray],
              hold: np.ndarray | None = None, budget_s: float = 60.0, max_boxes: int = 20000,
              start: np.ndarray | None = None, crowded: int = 3000, frozen: bool = False,
-             tighten: tuple[float, ...] = ()) -> BoxProof:  # fmt: skip
+             tighten: tuple[float, ...] = (), goal: np.ndarray | None = None) -> BoxProof:  # fmt: skip
     """Prove a set of ``lm``'s loop at period ``T`` invariant (see the module).
 
     ``theta0``: the estimates the centre is taken at; ``theta_box``: the estimates' range the proof covers;
@@ -687,6 +689,8 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     set, what a search of the largest period needs). ``frozen``: every estimate its own slow coordinate and the
     error's modes those of the loop with the estimates held (see :func:`_coordinates`). ``tighten``: once proven,
     factors by which the error's radii are shrunk in turn and the smaller set proven again (:func:`_tightened`).
+    ``goal``: per estimate, the increment per sample its horizon asks for; once proven, the free slow coordinates'
+    increments are enclosed again over finer boxes while above it (:func:`_refined_increment`).
     """
     t0 = time.perf_counter()
     n_e, n_th = len(lm.names), len(lm.est_names)
@@ -762,6 +766,9 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     )
     proof = _tightened(imap, proof, tighten, frame, (cuts, remainder, contraction), budget_s)
     inc, est_hull, state_hull, u_hull, th_hull, tele = _hulls(proof, lm, sel, F.nnz_out(4))
+    if proof.proven and goal is not None and free.size:
+        aim = np.where(hold, np.inf, np.asarray(goal, float))[sel]  # a held estimate needs no horizon
+        inc[sel] = np.minimum(inc[sel], _refined_increment(imap, proof, remainder, aim))
     # the modal inverse: W is a float matrix near V^-1; the true coordinates differ by kappa |W z|, the norm over the
     # modes and the slow coordinates (th_m' - theta0: they reach their box's far end and an increment on)
     worst_y = np.concatenate([proof.worst[:n_real_e] * proof.r[:n_real_e],
@@ -774,14 +781,17 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     why = proof.why if not proof.proven else ("" if proven else "the modal inverse's error leaves no margin")
     if proven and sel.size:
         inc[sel] = up(inc[sel] + slack)  # a slow coordinate's own error from W
-        if tele is not None:
+        if tele is not None and np.any(np.minimum(tele[1], -tele[0]) < inc[sel]):
             tele = _telescope_reach(imap, proof, frame, remainder, tele, inc[sel])
+        elif tele is not None:  # the I&I estimate's step is no slower: the telescoped bound cannot win, not widened
+            tele = (*tele, np.full(sel.size, -np.inf), np.full(sel.size, np.inf))
     inv = np.zeros(n_th, dtype=bool)
     inv[held] = proven
     inv[~slow] = proven  # an estimate in the modes is in the invariant set itself
     return BoxProof(T, proven, why, c, V_s, proof.r, n_real, n_disc, np.asarray(theta0, float), (th_lo, th_hi), inv,
                     inc, state_hull, est_hull, u_hull, rho, proof.boxes, proof.rounds, time.perf_counter() - t0, V_m,
-                    C_p, proof, G, imap, W, th_hull, sel, frozen, tele, least_extent=least)  # fmt: skip
+                    C_p, proof, G, imap, W, th_hull, sel, frozen, tele, least_extent=least,
+                    remainder=remainder)  # fmt: skip
 
 
 def _least_extent(V_s: np.ndarray, W: np.ndarray, B: np.ndarray, M_s: np.ndarray, inp: Inputs, n: int) -> np.ndarray:
@@ -789,6 +799,77 @@ def _least_extent(V_s: np.ndarray, W: np.ndarray, B: np.ndarray, M_s: np.ndarray
     quantisers and the other bounded inputs as its drive): no invariant set of any shape is smaller."""
     half = np.where(np.isfinite(inp.hi - inp.lo), 0.5 * (inp.hi - inp.lo), 0.0)
     return minimal_extent(M_s, W[: V_s.shape[1]] @ B, half, V_s[:n])
+
+
+#: the increments' finer enclosure (_refined_increment): seconds at most (a cap: the boxes are the limit) ...
+REFINE_S = 20.0
+REFINE_BOXES = 3000  # ... and boxes at most (maglev reaches its hour in 140)
+REFINE_PICK = 128  # boxes cut per round
+_REFINE_DEBUG = bool(os.environ.get("AOF_REFINE_DEBUG"))
+
+
+def _refined_increment(imap: InvariantMap, proof: Proof, remainder: Callable, goal: np.ndarray) -> np.ndarray:
+    """The slow coordinates' largest |increment| per sample over the proven set, enclosed again by branch and bound
+    on its supremum: the boxes that carry a coordinate's largest bound are halved along the side where the
+    gradient's spread times the half-width is largest (the mean-value form's excess, of second order in a box's
+    size) and enclosed afresh, while a bound is above its ``goal`` (inf: none), within REFINE_S and REFINE_BOXES;
+    not at all, or no further, once an increment at a box's middle (a value it takes) is above its goal: no
+    enclosure gives that horizon then. Sound: the boxes always cover the set."""
+    t0 = time.perf_counter()
+    m, ns = goal.size, imap.ns
+    d_lo, d_hi = imap.domain()
+    width = np.where(np.isfinite(d_hi - d_lo) & (d_hi > d_lo), d_hi - d_lo, 0.0)
+    n = d_lo.size
+
+    def bound(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Per box: each increment's bound, its value at the middle, and per side the spread of its gradient
+        over the box times the side's half-width (the mean-value form's excess: where a cut helps)."""
+        enc = enclose_boxes(imap, proof.r, lo, hi, remainder, want_extra=True, only_above=np.inf)
+        ok = np.isfinite(lo + hi)
+        mid = np.where(ok, 0.5 * (lo + hi), 0.0)
+        N = lo.shape[1]
+        rb = np.broadcast_to(proof.r[:, None], (proof.r.size, N))
+        at = np.asarray(imap.G.map(N)(mid[:ns], rb, mid[ns:])[1])[:m]
+        box_s, box_u = Box(enc.lo[:ns], enc.hi[:ns]), Box(enc.lo[ns:], enc.hi[ns:])
+        J = enclose(imap._jac_extra, [box_s, Box.of(np.array(rb)), box_u])[0]
+        nx = imap.G.nnz_out(1)
+        spread = (J.hi - J.lo).reshape(n, nx, N)[:, :m]  # (side, increment, box)
+        rad = np.where(ok, 0.5 * (hi - lo), 0.0)
+        excess = np.where(np.isfinite(spread), spread, 0.0) * rad[:, None, :]
+        return np.maximum(np.abs(enc.extra.lo[:m]), np.abs(enc.extra.hi[:m])), np.abs(at), excess
+
+    lo, hi = proof.lo, proof.hi
+    mid = np.where(np.isfinite(lo + hi), 0.5 * (lo + hi), 0.0)
+    rb = np.broadcast_to(proof.r[:, None], (proof.r.size, lo.shape[1]))
+    seen = np.max(np.abs(np.asarray(imap.G.map(lo.shape[1])(mid[:ns], rb, mid[ns:])[1])[:m]), axis=1)
+    aimed = np.isfinite(goal)
+    if not np.any(aimed) or np.any(aimed & (seen > goal)):
+        return np.full(m, np.inf)  # a value an increment takes is above its goal: no enclosure gives the horizon
+    U, at, X = bound(lo, hi)
+    while time.perf_counter() - t0 < REFINE_S and lo.shape[1] < REFINE_BOXES:
+        top = np.max(U, axis=1)
+        want = top > goal
+        if not np.any(want) or np.any(aimed & (seen > goal)):
+            break
+        hot = np.flatnonzero(np.any(want[:, None] & (U >= 0.9 * top[:, None]), axis=0))
+        pick = hot[np.argsort(-np.max(U[:, hot] / np.maximum(top[:, None], 1e-300), axis=0))][:REFINE_PICK]
+        share = np.sum(X[:, want][:, :, pick] / np.maximum(top[want], 1e-300)[None, :, None], axis=1)
+        rel = np.where(width[:, None] > 0, (hi[:, pick] - lo[:, pick]) / np.maximum(width[:, None], 1e-300), 0.0)
+        share = np.where(rel > 0, share, -1.0)
+        row = np.where(np.max(share, axis=0) > 0, np.argmax(share, axis=0), np.argmax(rel, axis=0))
+        cols = np.arange(pick.size)
+        a_lo, a_hi, b_lo, b_hi = lo[:, pick].copy(), hi[:, pick].copy(), lo[:, pick].copy(), hi[:, pick].copy()
+        cut = 0.5 * (a_lo[row, cols] + a_hi[row, cols])
+        a_hi[row, cols], b_lo[row, cols] = cut, cut
+        U_new, at_new, X_new = bound(np.hstack([a_lo, b_lo]), np.hstack([a_hi, b_hi]))
+        keep = np.setdiff1d(np.arange(lo.shape[1]), pick)
+        lo, hi = np.hstack([lo[:, keep], a_lo, b_lo]), np.hstack([hi[:, keep], a_hi, b_hi])
+        U, X = np.hstack([U[:, keep], U_new]), np.concatenate([X[:, :, keep], X_new], axis=2)
+        seen = np.maximum(seen, np.max(at_new, axis=1))
+        if _REFINE_DEBUG:
+            print(f"refine: {lo.shape[1]} boxes, bound {np.max(U, axis=1)}, goal {goal}, seen {seen}, "
+                  f"{time.perf_counter() - t0:.1f} s")  # fmt: skip
+    return np.max(U, axis=1)
 
 
 def _telescope_reach(imap: InvariantMap, proof: Proof, fr: _Frame, remainder: Callable, tele: tuple,
@@ -1098,9 +1179,11 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
                 hi[k] = proj[i][1] - float(np.min(b)) + pad
             held[k] = "projection"
     hold = held != ""
-    at_spec = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start, tighten=TIGHTEN)
+    # the increment per sample that would give the requested horizon (what _refined_increment aims at)
+    goal = np.minimum(s_lo - lo, hi - s_hi) / max(math.floor(horizon_s / T0), 1) * (1.0 - 1e-3)
+    at_spec = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start, tighten=TIGHTEN, goal=goal)
     if not at_spec.proven and len(lm.est_names):  # the other coordinates of the estimates
-        other = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start, frozen=True)
+        other = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start, frozen=True, goal=goal)
         if other.proven:
             at_spec = other
     searched: list[BoxProof] = []

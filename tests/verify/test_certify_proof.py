@@ -20,7 +20,7 @@ import adaptive_of as aof
 from adaptive_of.proof.flow import TaylorFlow
 from adaptive_of.sim import runs
 from adaptive_of.verify.certificate_check import run_from_box
-from adaptive_of.verify.certificate_proof import INSIDE, prove_at
+from adaptive_of.verify.certificate_proof import INSIDE, horizon_samples, prove_at
 from adaptive_of.verify.certify import certify
 
 from ..conftest import spec_text
@@ -333,9 +333,14 @@ def test_the_horizon_s_bounds_hold_on_the_map_iterated_from_the_set(certs):
     both sums hold on every run. The checks can fail: b reaches about half its bound (a bound ten times smaller is
     violated), the increment 7 % of its; the I&I step only about 1/1000 of its enclosure (measured: the mean-value
     form of that difference is that loose, which is why the telescoped horizon loses to the per-sample one here)."""
+    from adaptive_of.verify.certificate_proof import _refined_increment  # noqa: PLC0415 - its bound checked here
+
     dp = certs("pendulum").proven_sets
     pr, lm = dp.at_spec, dp.lm
     assert pr.telescoped is not None
+    # the increments enclosed again over finer boxes (what gives maglev its hour), aiming at a third of the bound
+    refined = _refined_increment(pr.imap, pr.raw, pr.remainder, pr.increment[pr.slow] / 3.0)
+    assert np.all(refined < pr.increment[pr.slow]), (refined, pr.increment[pr.slow])
     d_lo, d_hi, b_lo, b_hi = pr.telescoped[:4]
     sel, m_e, inp = np.asarray(pr.slow), pr.V.shape[1], lm.inputs
     F, beta, n_e = lm.function(pr.T), lm._parts["beta"], len(lm.names)
@@ -362,12 +367,16 @@ def test_the_horizon_s_bounds_hold_on_the_map_iterated_from_the_set(certs):
             xn, thn = (np.asarray(v).ravel() for v in F(xe, th, u)[:2])
             thm_n, full_n = coords(xn, thn), thn[sel] + np.asarray(beta(xn, u)).ravel()[sel]
             inc, dfull, b = thm_n - thm, full_n - full, full_n - thm_n
-            assert np.all(np.abs(inc) <= pr.increment[sel]), (inc, pr.increment[sel])
+            assert np.all(np.abs(inc) <= refined), (inc, refined)
             assert np.all((d_lo <= dfull) & (dfull <= d_hi)), (dfull, d_lo, d_hi)
             assert np.all((b_lo <= b) & (b <= b_hi)), (b, b_lo, b_hi)
-            peak["inc"] = max(peak["inc"], float(np.max(np.abs(inc) / pr.increment[sel])))
+            peak["inc"] = max(peak["inc"], float(np.max(np.abs(inc) / refined)))
             peak["d"] = max(peak["d"], float(np.max(np.maximum(dfull / d_hi, dfull / d_lo))))
             peak["b"] = max(peak["b"], float(np.max(np.maximum(b / b_hi, b / b_lo))))
             xe, th, thm, full = xn, thn, thm_n, full_n
     print(f"\npendulum: the largest share of each proven bound reached: {peak}")
     assert peak["b"] > 0.1 and peak["inc"] > 0.05, peak
+    # the JSON's horizon is these bounds' (the larger of the per-sample and telescoped ones, least over the estimates)
+    free = (dp.held == "") & np.isin(np.arange(len(lm.est_names)), sel)
+    samples = horizon_samples(pr, dp.theta_start)[free]
+    assert certs("pendulum").proof["horizon_s"] == dp.horizon_s == float(np.min(samples)) * pr.T
