@@ -542,11 +542,13 @@ class _Frame:
 
 
 def _normalised_map(lm: LoopModel, F: ca.Function,
-                    fr: _Frame) -> tuple[ca.Function, ca.Function, ca.Function, Program]:  # fmt: skip
+                    fr: _Frame) -> tuple[ca.Function, ca.Function, ca.Function, Program,
+                                         ca.Function | None]:  # fmt: skip
     """The normalised map G(s, r, v) (v: the free estimates' slow coordinates, the inputs): each coordinate of the
     next state over its radius, then (increments, estimates, error state, command, estimates' states); the same
     with each disc's point in Cartesian coordinates (Gc: the prover's second-order form expands in them); the next
-    modal coordinates Y(s, r, v); and the plant's input over a sample (what the flow's remainder needs)."""
+    modal coordinates Y(s, r, v); the plant's input over a sample (what the flow's remainder needs); and the map of
+    the telescoped horizon's terms (None without them)."""
     inp, n_e, n_th = lm.inputs, len(lm.names), len(lm.est_names)
     c_full, V_s, V_m, W, C_p, theta0, th_c = fr.c_full, fr.V_s, fr.V_m, fr.W, fr.C_p, fr.theta0, fr.th_c
     sel, held, free, n_real_e, n_disc, n_real = fr.sel, fr.held, fr.free, fr.n_real_e, fr.n_disc, fr.n_real
@@ -588,14 +590,20 @@ def _normalised_map(lm: LoopModel, F: ca.Function,
     for b in range(n_disc):  # each disc's pair: the prover bounds its squared norm
         check += [yn[n_real_e + 2 * b] / r[n_real + b], yn[n_real_e + 2 * b + 1] / r[n_real + b]]
     incr = th_mn - th_m if len(sel) else ca.SX.zeros(0, 1)
-    extra = ca.vertcat(incr, est, x_e, u_pl, th_state, *_telescoped(lm, sel, th_m, x_e, th_state, xn, thn, uu))
+    extra = ca.vertcat(incr, est, x_e, u_pl, th_state)
     outs = [ca.vertcat(*check), extra, yn, th_mn, x_pl, ca.vertcat(u_pl, p_sym)]
     polar = ca.substitute(outs, [y], [ca.vertcat(*y_polar)])
     G = ca.Function("G", [s, r, vin], polar[:2])
     Gc = ca.Function("Gc", [s, r, vin], ca.substitute(outs[:2], [y], [ca.vertcat(*y_cart)]))
     Yf = ca.Function("Y", [s, r, vin], polar[2:4])
     pre = Program.of(ca.Function("pre", [s, r, vin], polar[4:]))
-    return G, Gc, Yf, pre
+    # the telescoped horizon's terms: a map of their own (s as its check), walked once the proof is done and not in
+    # its rounds (a third more instructions on the rotor)
+    tele = _telescoped(lm, sel, th_m, x_e, th_state, xn, thn, uu)
+    Gt = None
+    if tele:
+        Gt = ca.Function("Gt", [s, r, vin], ca.substitute([s, ca.vertcat(*tele)], [y], [ca.vertcat(*y_polar)]))
+    return G, Gc, Yf, pre, Gt
 
 
 def _telescoped(lm: LoopModel, sel: np.ndarray, th_m: ca.SX, x_e: ca.SX, th_state: ca.SX, xn: ca.SX, thn: ca.SX,
@@ -668,12 +676,7 @@ def _hulls(proof: Proof, lm: LoopModel, sel: np.ndarray, n_est: int) -> tuple:
     u_hull = (nx_.lo[k : k + nu], nx_.hi[k : k + nu])
     k += nu
     th_hull = (nx_.lo[k : k + n_th], nx_.hi[k : k + n_th])  # the estimates' states over the set
-    k += n_th
-    tele = None  # the telescoped terms (_telescoped): the I&I estimates' step, and b, over the set
-    if nx_.lo.size >= k + 2 * len(sel) and len(sel):
-        m = len(sel)
-        tele = (nx_.lo[k : k + m], nx_.hi[k : k + m], nx_.lo[k + m : k + 2 * m], nx_.hi[k + m : k + 2 * m])
-    return inc, est_hull, state_hull, u_hull, th_hull, tele
+    return inc, est_hull, state_hull, u_hull, th_hull
 
 
 def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.ndarray, np.ndarray],
@@ -739,7 +742,7 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     c_full = np.concatenate([c, theta0])
     frame = _Frame(c_full, V_s, V_m, W, C_p, theta0, th_c, sel, held, free, n_real_e, n_disc)
     n_real = frame.n_real
-    G, Gc, Yf, pre = _normalised_map(lm, F, frame)
+    G, Gc, Yf, pre, Gt = _normalised_map(lm, F, frame)
     v_lo = np.concatenate([th_lo[free], inp.lo])
     v_hi = np.concatenate([th_hi[free], inp.hi])
     cut = tuple([True] * free.size + list(inp.cut))
@@ -765,7 +768,7 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
         crowded=crowded,
     )
     proof = _tightened(imap, proof, tighten, frame, (cuts, remainder, contraction), budget_s)
-    inc, est_hull, state_hull, u_hull, th_hull, tele = _hulls(proof, lm, sel, F.nnz_out(4))
+    inc, est_hull, state_hull, u_hull, th_hull = _hulls(proof, lm, sel, F.nnz_out(4))
     if proof.proven and goal is not None and free.size:
         aim = np.where(hold, np.inf, np.asarray(goal, float))[sel]  # a held estimate needs no horizon
         inc[sel] = np.minimum(inc[sel], _refined_increment(imap, proof, remainder, aim))
@@ -779,12 +782,12 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     slack = kappa * max(float(np.max(worst_y, initial=0.0)), float(np.max(reach, initial=0.0)))
     proven = proof.proven and bool(np.all(worst_y + slack < proof.r[np.r_[0:n_real_e, n_real : n_real + n_disc]]))
     why = proof.why if not proof.proven else ("" if proven else "the modal inverse's error leaves no margin")
+    tele = None
     if proven and sel.size:
         inc[sel] = up(inc[sel] + slack)  # a slow coordinate's own error from W
-        if tele is not None and np.any(np.minimum(tele[1], -tele[0]) < inc[sel]):
-            tele = _telescope_reach(imap, proof, frame, remainder, tele, inc[sel])
-        elif tele is not None:  # the I&I estimate's step is no slower: the telescoped bound cannot win, not widened
-            tele = (*tele, np.full(sel.size, -np.inf), np.full(sel.size, np.inf))
+        if Gt is not None:
+            tele = _telescope_terms(InvariantMap(Gt, n_real, n_disc, v_lo, v_hi, cut, grow), proof, frame, remainder,
+                                    inc[sel])  # fmt: skip
     inv = np.zeros(n_th, dtype=bool)
     inv[held] = proven
     inv[~slow] = proven  # an estimate in the modes is in the invariant set itself
@@ -872,20 +875,26 @@ def _refined_increment(imap: InvariantMap, proof: Proof, remainder: Callable, go
     return np.max(U, axis=1)
 
 
-def _telescope_reach(imap: InvariantMap, proof: Proof, fr: _Frame, remainder: Callable, tele: tuple,
-                     inc: np.ndarray) -> tuple:  # fmt: skip
-    """The telescoped terms with b's range also over the set whose free slow coordinates reach one increment beyond
-    their box (where the next state is, while this one is in the set): (step lo, hi, b lo, hi, b's reach lo, hi)."""
+def _telescope_terms(imt: InvariantMap, proof: Proof, fr: _Frame, remainder: Callable, inc: np.ndarray) -> tuple:
+    """The telescoped horizon's terms over the proof's boxes (``imt``: the map of :func:`_telescoped`'s outputs):
+    the I&I estimate's step (lo, hi), b over the set (lo, hi), and b over the set whose free slow coordinates reach
+    one increment beyond their box, where the next state is while this one is in the set (lo, hi; not walked, and
+    unbounded, where that step is no slower than the increment: the telescoped bound cannot win there)."""
+    m = len(fr.sel)
+    e = enclose_boxes(imt, proof.r, proof.lo, proof.hi, remainder, want_extra=True, only_above=np.inf).extra
+    d_lo, d_hi = np.min(e.lo[:m], axis=1), np.max(e.hi[:m], axis=1)
+    b_lo, b_hi = np.min(e.lo[m:], axis=1), np.max(e.hi[m:], axis=1)
+    if not np.any(np.minimum(d_hi, -d_lo) < inc):
+        return d_lo, d_hi, b_lo, b_hi, np.full(m, -np.inf), np.full(m, np.inf)
     lo, hi = proof.lo.copy(), proof.hi.copy()
-    ns = imap.ns
+    ns = imt.ns
     pos = {int(j): q for q, j in enumerate(fr.sel)}
     for k, j in enumerate(fr.free):
         lo[ns + k] -= inc[pos[int(j)]]
         hi[ns + k] += inc[pos[int(j)]]
-    enc = enclose_boxes(imap, proof.r, lo, hi, remainder, want_extra=True, only_above=np.inf)
-    m = len(fr.sel)
-    b_lo, b_hi = np.min(enc.extra.lo[-m:], axis=1), np.max(enc.extra.hi[-m:], axis=1)
-    return (*tele, np.minimum(b_lo, tele[2]), np.maximum(b_hi, tele[3]))
+    e = enclose_boxes(imt, proof.r, lo, hi, remainder, want_extra=True, only_above=np.inf).extra
+    bx_lo, bx_hi = np.min(e.lo[m:], axis=1), np.max(e.hi[m:], axis=1)
+    return d_lo, d_hi, b_lo, b_hi, np.minimum(bx_lo, b_lo), np.maximum(bx_hi, b_hi)
 
 
 def _tightened(imap: InvariantMap, proof: Proof, factors: tuple[float, ...], fr: _Frame, how: tuple,
