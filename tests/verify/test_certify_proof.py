@@ -379,4 +379,4 @@ def test_the_horizon_s_bounds_hold_on_the_map_iterated_from_the_set(certs):
     # the JSON's horizon is these bounds' (the larger of the per-sample and telescoped ones, least over the estimates)
     free = (dp.held == "") & np.isin(np.arange(len(lm.est_names)), sel)
     samples = horizon_samples(pr, dp.theta_start)[free]
-    assert certs("pendulum").proof["horizon_s"] == dp.horizon_s == float(np.min(samples)) * pr.T
+    assert certs("pendulum").proof.horizon_s == dp.horizon_s == float(np.min(samples)) * pr.T
