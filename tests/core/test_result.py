@@ -107,17 +107,24 @@ def public_offences(packages: tuple[str, ...] = PACKAGES) -> set[str]:
             if inspect.isfunction(member):
                 function(member)
 
+    for m in _public_members(packages):
+        klass(m) if inspect.isclass(m) else function(m) if callable(m) else None
+    return out
+
+
+def _public_members(packages: tuple[str, ...]) -> list[object]:
+    """The names of each package's ``__all__``; for a module offered as a name, its own ``__all__`` (else its
+    public names) defined in it."""
+    out = []
     for package in packages:
         module = importlib.import_module(package)
         for name in module.__all__:
             obj = getattr(module, name)
-            if isinstance(obj, types.ModuleType):  # a module offered as a name: its own __all__, else its names
+            if isinstance(obj, types.ModuleType):
                 names = getattr(obj, "__all__", [k for k in vars(obj) if not k.startswith("_")])
-                members = [v for k in names if getattr(v := getattr(obj, k), "__module__", None) == obj.__name__]
+                out += [v for k in names if getattr(v := getattr(obj, k), "__module__", None) == obj.__name__]
             else:
-                members = [obj]
-            for m in members:
-                klass(m) if inspect.isclass(m) else function(m) if callable(m) else None
+                out.append(obj)
     return out
 
 
@@ -125,14 +132,8 @@ def test_no_public_function_takes_or_returns_a_string_keyed_dict_of_any():
     assert public_offences() == set(), "untyped public signatures: use a Result dataclass or a typed mapping"
 
 
-def test_the_signature_check_fails_on_planted_offenders(tmp_path, monkeypatch):
-    pkg = tmp_path / "planted"
-    (pkg / "sub").mkdir(parents=True)
-    (pkg / "__init__.py").write_text("__all__ = []\n")
-    (pkg / "sub" / "__init__.py").write_text(
-        "from .mod import Box, good, takes, gives, nested, bare, quoted, unannotated\n"
-        "__all__ = ['Box', 'good', 'takes', 'gives', 'nested', 'bare', 'quoted', 'unannotated']\n")  # fmt: skip
-    (pkg / "sub" / "mod.py").write_text(textwrap.dedent("""
+def test_the_signature_check_fails_on_planted_offenders(plant):
+    plant("planted", ["Box", "good", "takes", "gives", "nested", "bare", "quoted", "unannotated"], """
         from __future__ import annotations
         from typing import Any, Dict, Mapping
         def good(x: dict[str, float], y: Mapping[str, int]) -> list[str]: ...
@@ -149,8 +150,7 @@ def test_the_signature_check_fails_on_planted_offenders(tmp_path, monkeypatch):
             @property
             def table(self) -> dict[str, Any]: ...
             def _private(self) -> dict[str, Any]: ...
-        """))  # fmt: skip
-    monkeypatch.syspath_prepend(str(tmp_path))
+        """)  # fmt: skip
     found = {line.replace("planted.sub.mod.", "") for line in public_offences(("planted", "planted.sub"))}
     assert found == {
         "takes: param summary: dict[str, Any]",
@@ -162,8 +162,134 @@ def test_the_signature_check_fails_on_planted_offenders(tmp_path, monkeypatch):
         "Box.read: param d: dict[str, Any]",
         "Box.table: return dict[str, Any]",
     }
-    for name in [m for m in sys.modules if m.split(".")[0] == "planted"]:
-        monkeypatch.delitem(sys.modules, name)
+
+
+@pytest.fixture
+def plant(tmp_path, monkeypatch):
+    """``plant(root, names, source)``: a package ``root`` whose ``root.sub`` offers ``names`` of the module
+    ``source``, importable during the test and gone from sys.modules after it."""
+    roots = []
+
+    def make(root: str, names: list[str], source: str) -> None:
+        pkg = tmp_path / root
+        (pkg / "sub").mkdir(parents=True)
+        (pkg / "__init__.py").write_text("__all__ = []\n")
+        (pkg / "sub" / "__init__.py").write_text(f"from .mod import {', '.join(names)}\n__all__ = {names!r}\n")
+        (pkg / "sub" / "mod.py").write_text(textwrap.dedent(source))
+        roots.append(root)
+
+    monkeypatch.syspath_prepend(str(tmp_path))
+    yield make
+    for name in [m for m in sys.modules if m.split(".")[0] in roots]:
+        del sys.modules[name]
+
+
+def untyped_field(annotation: object) -> str | None:
+    """What is untyped in a dataclass field's annotation: what :func:`untyped` finds, or ``Any`` as the whole type
+    (or a member of its union); None when typed."""
+    text = annotation if isinstance(annotation, str) else getattr(annotation, "__name__", repr(annotation))
+    node = ast.parse(text, mode="eval").body
+    if found := untyped(node):
+        return found
+    members = [node]
+    while members and isinstance(members[-1], ast.BinOp):  # X | Y | Any
+        last = members.pop()
+        members += [last.left, last.right]
+    if any(_name(m) == "Any" for m in members):
+        return f"{text} (Any)"
+    return None
+
+
+def _names(annotation: str) -> set[str]:
+    """The names an annotation's text mentions (``dict[str, CampaignRun]``: dict, str, CampaignRun)."""
+    return {n.id for n in ast.walk(ast.parse(annotation, mode="eval").body) if isinstance(n, ast.Name)}
+
+
+def public_field_offences(packages: tuple[str, ...] = PACKAGES) -> set[str]:
+    """Every untyped field of every public dataclass: those offered in a package's ``__all__`` (or by a module so
+    offered), those a public function's or method's signature names, and, transitively, those a field's type
+    names (each name looked up in the module that defines the class or function)."""
+    root = packages[0].split(".")[0]
+    seen: set[int] = set()
+    out: set[str] = set()
+
+    def named(annotations: list[object], module: str | None) -> None:
+        scope = vars(sys.modules[module]) if module in sys.modules else {}
+        for a in annotations:
+            if isinstance(a, str):
+                for n in _names(a):
+                    if n in scope:
+                        visit(scope[n])
+            elif inspect.isclass(a):
+                visit(a)
+
+    def signature(f: object) -> None:
+        f = inspect.unwrap(f)  # type: ignore[arg-type]
+        if inspect.isfunction(f) and _own(f, root):
+            named(list(f.__annotations__.values()), f.__module__)
+
+    def visit(c: object) -> None:
+        if not inspect.isclass(c) or id(c) in seen or not _own(c, root):
+            return
+        seen.add(id(c))
+        for name, member in vars(c).items():
+            if not name.startswith("_") or name == "__init__":
+                signature(getattr(member, "__func__", getattr(member, "fget", member)))
+        if not dataclasses.is_dataclass(c):
+            return
+        for f in dataclasses.fields(c):
+            if u := untyped_field(f.type):
+                out.add(f"{c.__module__}.{c.__qualname__}.{f.name}: {u}")
+        named([f.type for f in dataclasses.fields(c)], c.__module__)
+
+    for m in _public_members(packages):
+        visit(m) if inspect.isclass(m) else signature(m)
+    return out
+
+
+def test_no_public_dataclass_has_an_untyped_field():
+    assert public_field_offences() == set(), "untyped fields of public dataclasses: name their types"
+
+
+def test_the_field_check_fails_on_planted_offenders(plant):
+    plant("plantedf", ["Run", "Good", "campaign"], """
+        from __future__ import annotations
+        from dataclasses import dataclass
+        from typing import Any, Callable, Mapping
+        @dataclass(frozen=True)
+        class Inner:  # reached only through Run.inner
+            table: Mapping[str, Any]
+            fine: dict[str, float]
+        @dataclass(frozen=True)
+        class Summary:  # reached only through campaign's return type
+            rows: list[dict[str, Any]]
+            raw: dict
+            anything: Any
+            maybe: int | Any
+            call: object = None
+        class Campaign:  # not a dataclass: its method's types are followed
+            def summary(self) -> Summary: ...
+        @dataclass(frozen=True)
+        class Run:
+            inner: Inner
+            summary: dict[str, Any]
+            ok: tuple[float, ...] = ()
+        @dataclass(frozen=True)
+        class Good:
+            n: int
+            names: Mapping[str, float]
+            f: Callable[[], Any] | None = None  # a callable returning anything is not an untyped field
+        def campaign() -> Campaign: ...
+        """)  # fmt: skip
+    found = {line.replace("plantedf.sub.mod.", "") for line in public_field_offences(("plantedf", "plantedf.sub"))}
+    assert found == {
+        "Inner.table: Mapping[str, Any]",
+        "Summary.rows: list[dict[str, Any]]",
+        "Summary.raw: dict (a bare dict)",
+        "Summary.anything: Any (Any)",
+        "Summary.maybe: int | Any (Any)",
+        "Run.summary: dict[str, Any]",
+    }
 
 
 @dataclasses.dataclass(frozen=True)
@@ -235,12 +361,28 @@ def test_every_kind_of_result_is_a_result_dataclass():
     """Run summary, claim, requirement, certificate, campaign, tuning and bench: frozen dataclasses with as_dict,
     a notebook view and a table (the one mixin)."""
     from adaptive_of.experiments import Bench
-    from adaptive_of.experiments.montecarlo import Campaign
-    from adaptive_of.experiments.tuning import Tuning
+    from adaptive_of.experiments.comparison import Comparison, ControllerMetrics
+    from adaptive_of.experiments.montecarlo import Campaign, CampaignRun, CampaignSummary
+    from adaptive_of.experiments.tuning import Tuning, TuningSummary
     from adaptive_of.sim import CertificateCheck, RequirementResult, RunSummary
     from adaptive_of.verify.certify import Certificate
 
-    for kind in (RunSummary, aof.Claim, RequirementResult, Certificate, CertificateCheck, Campaign, Tuning, Bench):
+    kinds = (
+        RunSummary,
+        aof.Claim,
+        RequirementResult,
+        Certificate,
+        CertificateCheck,
+        Campaign,
+        CampaignRun,
+        CampaignSummary,
+        Tuning,
+        TuningSummary,
+        Comparison,
+        ControllerMetrics,
+        Bench,
+    )
+    for kind in kinds:
         assert issubclass(kind, Result) and dataclasses.is_dataclass(kind), kind
         assert kind.__dataclass_params__.frozen, kind
 

@@ -172,6 +172,8 @@ def test_a_campaign_is_reproducible_and_writes_its_files(rotor, client, tmp_path
     claims = [c["column"] for c in s["claims"]]
     assert len(claims) == 3 and all(r.passed == all(r.claims) and len(r.claims) == 3 for r in one.runs)
     assert [r.as_dict() for r in one.runs] == one.rows() and list(one.rows()[0]) == lines[0].split(",")
+    assert montecarlo.runs_csv(one.rows()) == one.files["runs.csv"]  # the typed runs write the streamed file
+    assert one.as_dict() == s  # the typed summary is summary.json
     # run 2 again by hand: the C loop with its sampled plant, its noise seed and the delay
     row = one.runs[2]
     p = ",".join(repr(row.parameters[n]) for n in "abcf")
