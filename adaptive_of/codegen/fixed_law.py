@@ -32,7 +32,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import AdaptiveOfError
-from ..proof import Box, Instruction, Program, propagate, ranges, run_program
+from ..proof import OPERATORS, Box, Instruction, Program, propagate, ranges, run_program
 from . import elementary, fixed_ops
 
 MARGIN = 2.0**-16  # relative headroom of every format over its proven range
@@ -225,18 +225,11 @@ def expressions(f: ca.Function, names: Sequence[Sequence[str]]) -> list[str]:
     """A short text of each instruction's value in terms of the inputs (for the messages)."""
     syms = [[ca.SX.sym(n) for n in row] for row in names]
     ops = {
-        "neg": lambda a: -a,
+        **OPERATORS,
         "sq": lambda a: a * a,
-        "twice": lambda a: 2 * a,
         "fabs": ca.fabs,
-        "inv": lambda a: 1 / a,
-        "assign": lambda a: a,
         "sign": ca.sign,
         **{n: getattr(ca, n) for n in _FUNCS},
-        "add": lambda a, b: a + b,
-        "sub": lambda a, b: a - b,
-        "mul": lambda a, b: a * b,
-        "div": lambda a, b: a / b,
         "fmin": ca.fmin,
         "fmax": ca.fmax,
     }

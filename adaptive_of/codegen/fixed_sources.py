@@ -16,7 +16,7 @@ from ..spec import Spec
 from . import layout
 from .fixed_law import FixedLaw, Node, Term
 from .fixed_step import FRAC_BITS, FixedStep
-from .sources import TEMPLATES, Generated, banner, nu_macro, render, sim_files, struct_text
+from .sources import TEMPLATES, Generated, abi_sizes, banner, nu_macro, render, sim_files, struct_text
 from .step import OUTPUTS
 
 _STATEMENTS: dict[str, Template] | None = None
@@ -332,7 +332,6 @@ def api_header_fixed(fx: FixedStep, spec: Spec) -> str:
     P, p = step.prefix.upper(), step.prefix
     target = spec.target
     sizes = struct_sizes_fixed(fx)
-    lp64, ilp32 = layout.LP64, layout.ILP32
     fault_domain = ""
     if step.domain is not None:
         fault_domain = render("domain_fault.h.tmpl", P=P, lo=step.domain[0], hi=step.domain[1]).rstrip("\n")
@@ -350,12 +349,7 @@ def api_header_fixed(fx: FixedStep, spec: Spec) -> str:
         y_clamp="; ".join(f"{a}, {b}" for a, b in fx.y_clamp),
         u_bound=f"{max(fx.errors['u_sat']):.3g}",
         dxc_bounds=escape.c_comment(", ".join(f"{n} {b:.3g}" for n, b in zip(step.state_names, dxc, strict=True))),
-        state_lp64=sizes[lp64.name]["state"],
-        state_ilp32=sizes[ilp32.name]["state"],
-        work_lp64=sizes[lp64.name]["work"],
-        work_ilp32=sizes[ilp32.name]["work"],
-        lp64_machines=lp64.machines,
-        ilp32_machines=ilp32.machines,
+        **abi_sizes(sizes),
         nx=step.nx,
         ny=step.ny,
         xc_doc=escape.c_comment(", ".join(step.state_names)),

@@ -356,6 +356,20 @@ def struct_sizes(step: Step, real: str, sizes: dict[str, int]) -> dict[str, dict
     }
 
 
+def abi_sizes(sizes: dict[str, dict[str, int]]) -> dict[str, object]:
+    """A header's template arguments for the state and work structs' sizes on LP64 and ILP32 (``sizes``: bytes by
+    data model, then by struct) and the machines of each data model."""
+    lp64, ilp32 = layout.LP64, layout.ILP32
+    return {
+        "state_lp64": sizes[lp64.name]["state"],
+        "state_ilp32": sizes[ilp32.name]["state"],
+        "work_lp64": sizes[lp64.name]["work"],
+        "work_ilp32": sizes[ilp32.name]["work"],
+        "lp64_machines": lp64.machines,
+        "ilp32_machines": ilp32.machines,
+    }
+
+
 def api_header(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
     """``<design>.h``: the embedded API (state and work structs, init, step), the structs' sizes in its comment."""
     P, p = step.prefix.upper(), step.prefix
@@ -363,7 +377,6 @@ def api_header(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
         raise ValueError(f"CasADi's work sizes {sizes} hold fewer than the law's inputs and outputs")
     idx = "\n".join(f"#define {P}_XC_{_macro(n)} {i}" for i, n in enumerate(step.state_names))
     bytes_ = struct_sizes(step, real, sizes)
-    lp64, ilp32 = layout.LP64, layout.ILP32
     target = spec.target
     fault_domain = ""
     if step.domain is not None:  # a measured input gain: its domain in counts (ny = 1)
@@ -394,12 +407,7 @@ def api_header(step: Step, spec: Spec, real: str, sizes: dict[str, int]) -> str:
         xc_doc=escape.c_comment(", ".join(step.state_names)),
         state_struct=struct_text(_state_fields(step), f"{p}_state"),
         work_struct=struct_text(_work_fields(step, sizes), f"{p}_work"),
-        state_lp64=bytes_[lp64.name]["state"],
-        state_ilp32=bytes_[ilp32.name]["state"],
-        work_lp64=bytes_[lp64.name]["work"],
-        work_ilp32=bytes_[ilp32.name]["work"],
-        lp64_machines=lp64.machines,
-        ilp32_machines=ilp32.machines,
+        **abi_sizes(bytes_),
         **{f"sz_{k}": v for k, v in sizes.items()},
     )
 

@@ -23,6 +23,8 @@ into a module from outside):
 - ``LIBM``: frozenset of roundoff
 - ``minimal_extent``: The minimal invariant set's half-extent along each row of ``c`` (see the module): ``sum_j |c
   M^j D| half`` up to the step where the terms and ``M^j`` fall below :data:`TAIL` (or ``max_steps``).
+- ``OPERATORS``: The operations any algebra with Python's arithmetic operators computes alike (Arb balls, SymPy,
+  CasADi SX).
 - ``modal_blocks``: See the module.
 - ``PRECISION``: Working precision in bits (a double has 53): errors of 1e-30 relative are resolved.
 - ``producers``: Per instruction, the index of the instruction that produced each argument slot.
@@ -56,6 +58,7 @@ _LAZY = {
     "Instruction": "program",
     "InvariantMap": "invariance",
     "LIBM": "roundoff",
+    "OPERATORS": "program",
     "PRECISION": "balls",
     "Program": "program",
     "program_sympy": "balls",
@@ -100,6 +103,7 @@ __all__ = [
     "Instruction",
     "InvariantMap",
     "LIBM",
+    "OPERATORS",
     "PRECISION",
     "Program",
     "program_sympy",

@@ -19,7 +19,7 @@ from ..core import lncosh
 
 if TYPE_CHECKING:  # annotations only: flint is imported when a ball is made
     import flint
-from .program import Instruction, Program, run_program
+from .program import OPERATORS, Instruction, Program, run_program
 
 #: Working precision in bits (a double has 53): errors of 1e-30 relative are resolved.
 PRECISION = 160
@@ -198,19 +198,12 @@ def to_arb(value: sp.Expr | float | int) -> flint.arb:
 
 
 _WALK = {
-    "add": lambda a, b: a + b,
-    "sub": lambda a, b: a - b,
-    "mul": lambda a, b: a * b,
-    "div": lambda a, b: a / b,
+    **OPERATORS,
     "fmin": _min,
     "fmax": _max,
-    "neg": lambda a: -a,
-    "twice": lambda a: 2 * a,
     "sq": lambda a: a * a,
-    "assign": lambda a: a,
     "fabs": abs,
     "sign": _sgn,
-    "inv": lambda a: 1 / a,
     "expm1": lambda a: a.expm1() if hasattr(a, "expm1") else a.exp() - 1,
     "log1p": lambda a: a.log1p(),
     "constpow": lambda a, b: a ** int(b.mid()),
@@ -246,19 +239,12 @@ def _truth(cond: sp.Basic) -> sp.Expr:
 
 
 _SYMPY = {
-    "add": lambda a, b: a + b,
-    "sub": lambda a, b: a - b,
-    "mul": lambda a, b: a * b,
-    "div": lambda a, b: a / b,
+    **OPERATORS,
     "fmin": sp.Min,
     "fmax": sp.Max,
-    "neg": lambda a: -a,
-    "twice": lambda a: 2 * a,
     "sq": lambda a: a**2,
-    "assign": lambda a: a,
     "fabs": sp.Abs,
     "sign": sp.sign,
-    "inv": lambda a: 1 / a,
     "exp": sp.exp,
     "expm1": lambda a: sp.exp(a) - 1,
     "log": sp.log,

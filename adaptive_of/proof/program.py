@@ -48,6 +48,20 @@ SUPPORTED = frozenset(
 )
 
 
+#: The operations any algebra with Python's arithmetic operators computes alike (Arb balls, SymPy, CasADi SX):
+#: one table, which each algebra's own operation table extends.
+OPERATORS: dict[str, Callable] = {
+    "add": lambda a, b: a + b,
+    "sub": lambda a, b: a - b,
+    "mul": lambda a, b: a * b,
+    "div": lambda a, b: a / b,
+    "neg": lambda a: -a,
+    "twice": lambda a: 2 * a,
+    "inv": lambda a: 1 / a,
+    "assign": lambda a: a,
+}
+
+
 @dataclass(frozen=True)
 class Program:
     """The instructions of one SX Function, with the sizes of its work vector, inputs and outputs."""
@@ -136,4 +150,4 @@ def run_program(program: Program, inputs: Sequence[Sequence[T]], constant: Calla
     return outs
 
 
-__all__ = ["OP_NAMES", "SUPPORTED", "Instruction", "Program", "run_program"]
+__all__ = ["OPERATORS", "OP_NAMES", "SUPPORTED", "Instruction", "Program", "run_program"]
