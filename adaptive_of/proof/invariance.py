@@ -288,14 +288,14 @@ def _second_order(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray
         Gl = g_m.lo.reshape(nz, nout, N).transpose(1, 0, 2)
         Gh = g_m.hi.reshape(nz, nout, N).transpose(1, 0, 2)
         Gm = np.where(np.isnan(_mag(Gl, Gh)), np.inf, _mag(Gl, Gh))
-        # (outputs, z, boxes): dimension k's share of the curvature term; a sum of at most a few dozen non-negative
-        # terms is within a relative 1e-14 of its exact value
-        curv = up(0.5 * np.einsum("okjn,kn,jn->okn", Hm, rz, rz) * (1 + 1e-14))
+        # (outputs, z, boxes): dimension k's share of the curvature term; nz products of three non-negative
+        # factors (two roundings each) summed: within a relative (nz + 2) u of the exact value, 2 (nz + 3) u covers it
+        curv = up(0.5 * np.einsum("okjn,kn,jn->okn", Hm, rz, rz) * (1.0 + 2.0 * (nz + 3) * 2.0**-53))
         curv = np.where(np.isnan(curv), np.inf, curv)
-        e = up(np.sum(curv, axis=1) * (1 + 1e-14))
-        lin = up(np.sum(up(Gm * rz[None]), axis=1) * (1 + 1e-14))
+        e = _sum_up(curv, 1)
+        lin = _sum_up(up(Gm * rz[None]), 1)
         if narrow.size:  # the narrow inputs: |d G / d u_k| over the box times their radius
-            rest = up(np.sum(up(_mag(Jl[:, narrow], Jh[:, narrow]) * rad[narrow][None]), axis=1) * (1 + 1e-14))
+            rest = _sum_up(up(_mag(Jl[:, narrow], Jh[:, narrow]) * rad[narrow][None]), 1)
             rest = np.where(np.isnan(rest), np.inf, rest)
         else:
             rest = np.zeros((nout, N))
@@ -304,12 +304,7 @@ def _second_order(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray
         for b in range(nd):
             ia, ib = nr + 2 * b, nr + 2 * b + 1
             ym_a, ym_b = (y_m.lo[ia], y_m.hi[ia]), (y_m.lo[ib], y_m.hi[ib])
-            ca_ = _imul(ym_a, (Gl[ia], Gh[ia]))
-            cb_ = _imul(ym_b, (Gl[ib], Gh[ib]))
-            cross = _mag(down(ca_[0] + cb_[0]), up(ca_[1] + cb_[1]))
-            base = up(up(_mag(*ym_a) ** 2) + up(_mag(*ym_b) ** 2))
-            lsq = up(base + up(2.0 * up(np.sum(up(cross * rz), axis=0) * (1 + 1e-14))) + up(lin[ia] ** 2)
-                     + up(lin[ib] ** 2))  # fmt: skip
+            lsq = _disc_square(ym_a, ym_b, (Gl[ia], Gh[ia]), (Gl[ib], Gh[ib]), rz, lin[ia], lin[ib])
             err = up(np.sqrt(up(up(up(e[ia] + rest[ia]) ** 2) + up(up(e[ib] + rest[ib]) ** 2))) * (1 + 1e-15))
             q = up(up(up(np.sqrt(lsq) * (1 + 1e-15)) + err) ** 2)
             # the norm form: the disc's own part J_own u over the piece (|u| <= rho1, not the box's corner), by the
@@ -334,7 +329,7 @@ def _second_order(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray
                 for k, um in ((k_r, u_m[0]), (k_t, u_m[1])):
                     t_ = _imul((Gl[o, k], Gh[o, k]), (um, um))
                     c0 = (down(c0[0] - t_[1]), up(c0[1] - t_[0]))
-                rest_o = up(np.sum(up(Gm[o][others] * rz[others]), axis=0) * (1 + 1e-14))
+                rest_o = _sum_up(up(Gm[o][others] * rz[others]), 0)
                 drive.append(up(up(_mag(*c0) + rest_o) + up(e[o] + rest[o])))
             norm_form = up(up(up(sigma * rho1) + up(np.sqrt(up(up(drive[0] ** 2) + up(drive[1] ** 2))) * (1 + 1e-15)))
                            ** 2)  # fmt: skip
@@ -416,7 +411,7 @@ def enclose_boxes(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray
     cut = np.concatenate([np.zeros(ns, dtype=bool), np.array(m.cut, dtype=bool)])
     with np.errstate(invalid="ignore", over="ignore"):
         Jm = _mag(Jl, Jh)
-        spread = up(np.sum(up(Jm * rad[None]), axis=1) * (1 + 1e-15))  # (out, boxes): sum_k |J_k| rad_k, outward
+        spread = _sum_up(up(Jm * rad[None]), 1)  # (out, boxes): sum_k |J_k| rad_k, outward
         bound = np.empty((nr + nd, N))
         # real coordinates
         lo_mv, hi_mv = down(c_mid.lo[:nr] - spread[:nr]), up(c_mid.hi[:nr] + spread[:nr])
@@ -425,12 +420,7 @@ def enclose_boxes(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray
         for b in range(nd):
             ia, ib = nr + 2 * b, nr + 2 * b + 1
             ym_a, ym_b = (c_mid.lo[ia], c_mid.hi[ia]), (c_mid.lo[ib], c_mid.hi[ib])
-            # (G(m)^T J)_k as an interval: ym_a J_ak + ym_b J_bk
-            ca_ = _imul(ym_a, (Jl[ia], Jh[ia]))
-            cb_ = _imul(ym_b, (Jl[ib], Jh[ib]))
-            cross = _mag(down(ca_[0] + cb_[0]), up(ca_[1] + cb_[1]))
-            base = up(up(_mag(*ym_a) ** 2) + up(_mag(*ym_b) ** 2))
-            form = up(base + up(2.0 * up(np.sum(up(cross * rad), axis=0))) + up(spread[ia] ** 2) + up(spread[ib] ** 2))
+            form = _disc_square(ym_a, ym_b, (Jl[ia], Jh[ia]), (Jl[ib], Jh[ib]), rad, spread[ia], spread[ib])
             rect = up(up(_mag(c_nat.lo[ia], c_nat.hi[ia]) ** 2) + up(_mag(c_nat.lo[ib], c_nat.hi[ib]) ** 2))
             bound[nr + b] = np.minimum(form, rect)
         bound = np.where(np.isnan(bound), np.inf, bound)
@@ -477,9 +467,29 @@ def enclose_boxes(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray
         Jx = enclose(m._jac_extra, [box_s, rb, box_u])[0]
         nx = m.G.nnz_out(1)
         mx = _mag(Jx.lo, Jx.hi).reshape(n, nx, N).transpose(1, 0, 2)
-        sx = up(np.sum(up(mx * rad[None]), axis=1) * (1 + 1e-15))
+        sx = _sum_up(up(mx * rad[None]), 1)
         extra = Box(np.maximum(down(x_mid.lo - sx), x_nat.lo), np.minimum(up(x_mid.hi + sx), x_nat.hi))
     return Enclosure(bound, sampled, extra, undecided, score, lo, hi)
+
+
+def _sum_up(x: np.ndarray, axis: int) -> np.ndarray:
+    """An upper bound on the exact sum of non-negative ``x`` along ``axis``: numpy's float sum of n terms is within
+    a relative (n - 1) u / (1 - (n - 1) u) of it (u = 2**-53, pairwise or not), so 2 n u more, rounded up, covers it."""
+    n = x.shape[axis]
+    return up(np.sum(x, axis=axis) * (1.0 + 2.0 * (n + 1) * 2.0**-53))
+
+
+def _disc_square(ym_a: tuple[np.ndarray, np.ndarray], ym_b: tuple[np.ndarray, np.ndarray],
+                 g_a: tuple[np.ndarray, np.ndarray], g_b: tuple[np.ndarray, np.ndarray], rad: np.ndarray,
+                 lin_a: np.ndarray, lin_b: np.ndarray) -> np.ndarray:  # fmt: skip
+    """An upper bound on a disc's squared radius |y(m) + J d|^2 over |d_k| <= rad_k: |y(m)|^2, plus twice
+    sum_k |(y(m)^T J)_k| rad_k, plus each row's linear spread (``lin``: sum_k |J_ik| rad_k) squared; ``ym``: the
+    disc's pair at the middle, ``g``: the pair's rows of J (intervals, shape (inputs, boxes))."""
+    ca_ = _imul(ym_a, g_a)
+    cb_ = _imul(ym_b, g_b)
+    cross = _mag(down(ca_[0] + cb_[0]), up(ca_[1] + cb_[1]))
+    base = up(up(_mag(*ym_a) ** 2) + up(_mag(*ym_b) ** 2))
+    return up(up(up(base + up(2.0 * _sum_up(up(cross * rad), 0))) + up(lin_a**2)) + up(lin_b**2))
 
 
 def _imul(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
