@@ -23,8 +23,8 @@ def test_montecarlo_of_the_rate_free_attitude_with_defaults_passes(client):
     """The slew settles at about 117 s: the default horizon is the design's own run length, and it says so."""
     c = run_campaign(CampaignSpec("attitude_ratefree", 20, VARY), client=client, progress=False)
     s = c.summary
-    assert s["pass_fraction"] >= 0.95, s
-    assert s["t_end"] >= 150 and "run length" in s["t_end_from"] and "settles by" in s["t_end_from"]
+    assert s.pass_fraction >= 0.95, s
+    assert s.t_end >= 150 and "run length" in s.t_end_from and "settles by" in s.t_end_from
     # independently of the verdict: a run's own attitude error over its last tenth, in star-tracker counts
     traj = c.trajectory(0)
     t = traj["t"]
@@ -35,8 +35,8 @@ def test_montecarlo_of_the_rate_free_attitude_with_defaults_passes(client):
 def test_a_campaign_that_fails_every_run_names_the_likeliest_reason(client):
     c = run_campaign(CampaignSpec("attitude_ratefree", 4, VARY, t_end=20.0), client=client, progress=False)
     s = c.summary
-    assert s["passed"] == 0 and s["t_end_from"] == "--t-end"
-    assert "not settled within the horizon in 4 of 4 runs" in s["likeliest_failure"], s["likeliest_failure"]
+    assert s.passed == 0 and s.t_end_from == "--t-end"
+    assert "not settled within the horizon in 4 of 4 runs" in s.likeliest_failure, s.likeliest_failure
 
 
 def test_a_set_point_campaign_is_not_scored_by_a_claim_that_does_not_apply(client, tmp_path):
@@ -48,9 +48,9 @@ def test_a_set_point_campaign_is_not_scored_by_a_claim_that_does_not_apply(clien
     s = run_campaign(
         CampaignSpec(str(path), 4, (("theta_1", 10.0),), t_end=30.0), client=client, progress=False
     ).summary
-    pe = next(c for c in s["claims"] if "persistent excitation" in c["claim"])
-    assert pe["applicable_runs"] == 0 and pe["held_fraction"] is None
-    assert s["pass_fraction"] == 1.0, (s["failures"], s["passed"], s["claims"])
+    pe = next(c for c in s.claims if "persistent excitation" in c.claim)
+    assert pe.applicable_runs == 0 and pe.held_fraction is None
+    assert s.pass_fraction == 1.0, (s.failures, s.passed, s.claims)
 
 
 def test_tune_with_a_requirement_that_does_not_apply_exits_0(cli, tmp_path):

@@ -153,8 +153,8 @@ def test_the_tuning_cost_is_never_negative_and_its_figure_says_what_it_is():
     assert tuning._cost([summary((2.0, 1.0))]) == (pytest.approx(1e-3 * 0.5), 1)
     assert tuning._cost([summary((2.0, 4.0))]) == (pytest.approx(np.log(2.0) + 1e-3), 0)
     assert tuning._cost([summary((2.0, 0.0))])[0] >= 0.0
-    history = [{"evaluation": i, "cost": c, "feasible": True, "met": c < 0.01} for i, c in enumerate((3.0, 0.7, 0.002))]
-    fig = tuning.convergence_figure({"design": "slow", "evaluations": 3, "wall_s": 4.0, "history": history})
+    history = tuple(tuning.TuningStep(i, c, True, c < 0.01) for i, c in enumerate((3.0, 0.7, 0.002)))
+    fig = tuning.convergence_figure(SimpleNamespace(design="slow", evaluations=3, wall_s=4.0, history=history))
     assert problems(fig) == []
     assert "cost = sum over the runs and requirements of max(0, ln(measured/limit))" in fig._supxlabel.get_text()
     assert fig.axes[0].get_ylabel() == "cost [1]"

@@ -13,6 +13,7 @@ from adaptive_of.plants import claims as helpers
 from adaptive_of.sim import CertificateCheck, RequirementResult, runs
 from adaptive_of.sim.summary import certificate_claim
 from adaptive_of.sim.trajectory import Trajectory
+from adaptive_of.verify.certificate_parts import EstimateBox, Region, TrackedDetails
 from adaptive_of.verify.certify import Certificate
 
 from ..conftest import spec_text
@@ -46,8 +47,8 @@ def test_an_infinite_or_absent_bound_is_no_claim_and_the_report_prints_it():
     part = dataclasses.replace(infinite, bounds={"position_counts": 2.0, "velocity": inf, "command": None})
     claim = certificate_claim(_sitting(part))
     assert claim.status == "holds" and "velocity 0 / inf (not applicable)" in claim.value, claim
-    box = {"bounds": {"theta_hat_1": [0.0, inf]}, "from": "x"}
-    cert = Certificate("d", 0.001, inf, inf, dict(infinite.bounds), {"kind": "local", "velocity_unit": "m/s"}, box,
+    box = EstimateBox({"theta_hat_1": (0.0, inf)}, made_from="x")
+    cert = Certificate("d", 0.001, inf, inf, dict(infinite.bounds), Region("local", {}, velocity_unit="m/s"), box,
                        (), {}, "m", 0.0, False, "r")  # fmt: skip
     text = cert.markdown()
     assert "position inf counts" in text and "certified up to **inf s**" in text
@@ -217,10 +218,10 @@ def test_run_with_an_uncertified_loop_exits_1_naming_the_requirement_not_3(cli, 
     def uncertified(d, **kwargs):
         return certify_module.Certificate(
             d.spec.name, 0.001, math.inf, math.inf, {"position_counts": math.inf, "velocity": math.inf,
-            "command": math.inf}, {"kind": "local", "operating_point": {"pos_1": 0.0}, "velocity_unit": "rad/s"},
-            {"bounds": {"theta_hat_1": [0.0, math.inf]}, "from": "the test"}, (), {}, "none", 0.0, False,
+            "command": math.inf}, Region("local", {"pos_1": 0.0}, velocity_unit="rad/s"),
+            EstimateBox({"theta_hat_1": (0.0, math.inf)}, made_from="the test"), (), {}, "none", 0.0, False,
             "a quantisation bound is infinite (the linearised loop does not settle)",
-            {"u_operating": [0.0], "x2_operating": [0.0]})  # fmt: skip
+            TrackedDetails(None, (0.0,), (0.0,)))  # fmt: skip
 
     monkeypatch.setattr(certify_module, "certify", uncertified)
     path = _pendulum(tmp_path, "\n[requirements]\nposition_band_counts = 0.5\nsettling_time = 0.5\n")
