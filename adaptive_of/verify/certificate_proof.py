@@ -1134,10 +1134,12 @@ def crossings(d: Derivation, ranges: dict[str, tuple[float, float]], where: str)
             continue
         a, b, what = declared[label]
         for value, bound, side in ((lo, a, "lower"), (hi, b, "upper")):
-            crossed = value < bound if side == "lower" else value > bound
+            # against the range's closure: a strict sign's bound is 1e-300 for the walk's sake (1/b keeps its
+            # sign), and an estimate held at 0 by a projection box [0, ...] is on the truth's closure, not past it
+            shown = 0.0 if abs(bound) < 1e-200 else bound
+            crossed = value < shown if side == "lower" else value > shown
             if not crossed or not math.isfinite(bound):
                 continue
-            shown = 0.0 if abs(bound) < 1e-200 else bound
             remedy = ("add a projection box ([design] projection = [[lo, hi], ...], one per estimate, within the "
                       "declared bounds) so that the C keeps the estimate inside" if box is None else
                       "narrow the projection box to the declared bounds")  # fmt: skip

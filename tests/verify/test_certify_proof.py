@@ -226,6 +226,21 @@ def test_estimates_that_cross_their_declared_bounds_are_refused_and_certify_with
     assert 15.0 <= used["theta_1"][0] and used["theta_1"][1] <= 25.0
 
 
+def test_an_estimate_held_at_a_strict_sign_bound_is_on_the_declared_range_not_past_it():
+    """pendulum_gravity_known's theta_1 = c_/b, c_ declared positive: its range is (0, inf) for the walk (a bound of
+    1e-300 keeps 1/b's sign) but a projection box [0, ...] holds the estimate at 0, on the range's closure; the
+    refusal is for an estimate below 0, and it names the bound as 0."""
+    from adaptive_of.verify.certificate_proof import crossings, declared_ranges  # noqa: PLC0415 - the refusal alone
+
+    d = aof.derive("pendulum_gravity_known")
+    lo, _, what = declared_ranges(d)["theta_1"]
+    assert 0.0 < lo < 1e-200 and "> 0" in what  # strict, as the walk needs it
+    assert crossings(d, {"theta_1": (0.0, 0.1)}, "in the run") == []
+    (refusal,) = crossings(d, {"theta_1": (-1e-9, 0.1)}, "in the run")
+    assert re.search(r"theta_1 .* reaches -1e-09 in the run, beyond its declared lower bound 0: add a projection",
+                     refusal)  # fmt: skip
+
+
 def test_step_errors_widen_the_proven_box(certs):
     wide = certify("pendulum", run_check=False, search=False, step_errors=aof.StepErrors(command=(1.0,)))
     base = certs("pendulum").proof.box_counts["pos_1"]
