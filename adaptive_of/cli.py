@@ -384,6 +384,13 @@ def _certify(args: argparse.Namespace) -> int:
     if not (args.horizon > 0 and math.isfinite(args.horizon)):
         _say(f"--horizon must be a positive number of seconds, got {args.horizon!r}")
         return 2
+    work, cap = _count(args.work), _seconds(args.cap_s)
+    if work is None or work < 1:
+        _say(f"--work must be a whole number of boxes, at least 1, got {args.work!r}")
+        return 2
+    if cap is None or not cap > 0:
+        _say(f"--cap-s must be a positive number of seconds, got {args.cap_s!r}")
+        return 2
     with _output(args.out) if args.out else nullcontext() as out:
         d = args.design
         errors = None
@@ -401,7 +408,7 @@ def _certify(args: argparse.Namespace) -> int:
             print(f"step errors: {errors.source}: command <= " + ", ".join(f"{c:.3g}" for c in errors.command)
                   + " DAC codes; states " + ", ".join(f"{k} <= {v:.3g}" for k, v in errors.states.items()),
                   file=sys.stderr if args.json else sys.stdout)  # fmt: skip
-        cert = certification.certify(d, step_errors=errors, horizon_s=args.horizon)
+        cert = certification.certify(d, step_errors=errors, horizon_s=args.horizon, work=work, budget_s=cap)
         body = escape.json_text(cert.as_dict())
         if out is not None:
             out.write({"certificate.json": body + "\n", "certificate.txt": cert.text() + "\n"})
@@ -445,6 +452,23 @@ def _prove_c(args: argparse.Namespace) -> int:
         _say(f"prove-c: {spec.name} ({args.real}): WP left {len(result.wp.unproven)} goal(s) unproven: "
              + ", ".join(result.wp.unproven))  # fmt: skip
     return 0
+
+
+def _count(text: str) -> int | None:
+    """``text`` as a whole number, or None."""
+    try:
+        return int(text)
+    except ValueError:
+        return None
+
+
+def _seconds(text: str) -> float | None:
+    """``text`` as a number of seconds (inf allowed), or None (not a number, NaN)."""
+    try:
+        value = float(text)
+    except ValueError:
+        return None
+    return None if math.isnan(value) else value
 
 
 def _positive_int(text: str) -> int:
@@ -622,6 +646,14 @@ def _args_certify(f: argparse.ArgumentParser) -> None:
                    "(prove-c --roundoff's), or the q31 step with its proven errors")  # fmt: skip
     f.add_argument("--horizon", type=float, default=3600.0, metavar="S",
                    help="the estimates' horizon and the nominal run's longest (default 3600 s)")  # fmt: skip
+    # the defaults are certificate_proof.WORK and CAP_S (not imported here: the parser stays light; a test compares)
+    f.add_argument("--work", default="6000", metavar="N",
+                   help="the proof's work budget in boxes enclosed: each proof stops after N, the period search "
+                   "starts none once the proofs have enclosed N (default 6000; the same result on any "
+                   "machine)")  # fmt: skip
+    f.add_argument("--cap-s", default="600", metavar="S",
+                   help="the proof's outer wall-clock cap (default 600 s; if hit, the certificate says so: its "
+                   "result then depends on the machine's load)")  # fmt: skip
 
 
 def _args_prove_c(pc: argparse.ArgumentParser) -> None:

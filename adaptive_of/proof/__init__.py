@@ -44,6 +44,8 @@ into a module from outside):
 - ``to_arb``: An exact SymPy number (rational, pi, log 2, products of them) or a double as an arb ball.
 - ``up``: A float at or above every real whose round-to-nearest is ``x`` (NaN for x = -inf).
 - ``verify``: Run every check on a design, in the order of :data:`CHECKS`, then :data:`BOUND_CHECK` if robust.
+- ``WallClockCap``: An outer safety cap on the wall clock of a proof: the work budgets (counts) make every
+  decision, this only stops a proof the machine's load slowed past it, and says so.
 - ``walk``: The program's outputs in Arb at :data:`PRECISION` bits: inputs as arbs, ``constants`` by instruction
   index.
 """
@@ -81,6 +83,7 @@ _LAZY = {
     "to_arb": "balls",
     "up": "elementary",
     "verify": "prover",
+    "WallClockCap": "invariance",
     "walk": "balls",
 }
 
@@ -127,4 +130,5 @@ __all__ = [
     "up",
     "verify",
     "walk",
+    "WallClockCap",
 ]

@@ -54,6 +54,9 @@ CROWDED_GROWTH = 1.5  # ... by at most this factor a round
 SPILL = False
 MAX_BOXES = 20000
 MAX_ROUNDS = 80
+#: Boxes enclosed at most by one proof (summed over its rounds): its work budget. A count, so that a proof decides
+#: the same on a loaded machine as on a quiet one (the wall clock is only the outer :class:`WallClockCap`).
+MAX_WORK = 20000
 #: An input of G whose range is narrower than this (relative) enters the second-order form by its mean-value term
 #: alone (the step's round-off, a remainder): the Hessian is over the set's coordinates and the wide inputs.
 NARROW = 1e-9
@@ -500,6 +503,30 @@ def _imul(a: tuple[np.ndarray, np.ndarray], b: tuple[np.ndarray, np.ndarray]) ->
     )
 
 
+class WallClockCap:
+    """An outer safety cap on the wall clock of a proof: the work budgets (counts) make every decision, this only
+    stops a proof the machine's load slowed past it, once tripped for good, and its :attr:`why` says the result
+    then depends on the load."""
+
+    def __init__(self, seconds: float = float("inf")) -> None:
+        self.seconds = float(seconds)
+        self.started = time.perf_counter()
+        self.tripped = False
+
+    def spent(self) -> bool:
+        """True once the cap's seconds have passed since it was made (and from then on)."""
+        if not self.tripped and time.perf_counter() - self.started > self.seconds:
+            self.tripped = True
+        return self.tripped
+
+    @property
+    def why(self) -> str:
+        return f"stopped by the wall-clock cap at {self.seconds:g} s (a load-dependent result)"
+
+    def __repr__(self) -> str:
+        return f"WallClockCap({self.seconds:g} s{', tripped' if self.tripped else ''})"
+
+
 @dataclass(frozen=True)
 class Proof:
     """The outcome of :func:`prove`: proven or not, the radii, the boxes that cover the set."""
@@ -514,6 +541,7 @@ class Proof:
     seconds: float
     why: str = ""
     evaluated: tuple[np.ndarray, np.ndarray] | None = None  # the final boxes with their per-box inputs (a re-check's)
+    work: int = 0  # boxes enclosed over the rounds (what max_work bounds)
 
     @property
     def boxes(self) -> int:
@@ -522,8 +550,8 @@ class Proof:
 
 def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict[int, int] | None = None,
           extra_inputs: Callable | None = None, max_boxes: int = MAX_BOXES, max_rounds: int = MAX_ROUNDS,
-          budget_s: float = 60.0, inside: float = 1.0, contraction: np.ndarray | None = None,
-          crowded: int = CROWDED) -> Proof:  # fmt: skip
+          max_work: int = MAX_WORK, inside: float = 1.0, contraction: np.ndarray | None = None,
+          crowded: int = CROWDED, cap: WallClockCap | None = None) -> Proof:  # fmt: skip
     """Prove the set of radii (at least ``r0``, at most ``r_max``) invariant under ``m``; see the module.
 
     ``initial_cuts``: row -> pieces the domain is cut into along that row before the first round (a disc's angle,
@@ -531,7 +559,8 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
     ``contraction``: per radius, the factor its coordinate's linear part shrinks by in one step (|lambda|), so
     that a radius grows at once to where its drive takes :data:`AIM` of that contraction's margin; ``crowded``: from
     this many boxes on, a tight coordinate grows rather than the boxes being split further (a larger set, a
-    faster proof).
+    faster proof); ``max_work``: the boxes it may enclose over its rounds (a count: the same proof on any machine);
+    ``cap``: the outer wall-clock cap (its stop is reported as such).
     Returns the proof, or where it stopped and why.
     """
     _keep_heap()
@@ -550,16 +579,22 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
     why = ""
     enc = None
     fresh = None  # the boxes' enclosure at these radii, kept over a round that only cuts (only new boxes walked)
+    work = 0
     for rounds in range(1, max_rounds + 1):
+        if fresh is None:
+            work += lo.shape[1]
         enc = fresh if fresh is not None else enclose_boxes(m, r, lo, hi, extra_inputs, only_above=inside)
         fresh = None
         mag = enc.bound
         ok = np.all(mag < np.where(disc, inside**2, inside)[:, None], axis=0) & ~enc.jump
         if np.all(ok):
             return Proof(True, r, lo, hi, np.max(mag, axis=1), _extra(m, r, lo, hi, extra_inputs), rounds,
-                         time.perf_counter() - t0, "", (enc.lo, enc.hi))  # fmt: skip
-        if time.perf_counter() - t0 > budget_s:
-            why = f"out of time ({budget_s:g} s)"
+                         time.perf_counter() - t0, "", (enc.lo, enc.hi), work)  # fmt: skip
+        if work >= max_work:
+            why = f"out of work ({work} boxes enclosed, the budget {max_work})"
+            break
+        if cap is not None and cap.spent():
+            why = cap.why
             break
         # the map itself leaving the set (at a vertex): the set grows (its radius, in that coordinate); else the
         # enclosure's excess is the mean-value form's, and the box is split where that comes from
@@ -616,12 +651,13 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
         lo = np.hstack([lo[:, keep], lo_a, lo_b])
         hi = np.hstack([hi[:, keep], hi_a, hi_b])
         new = enclose_boxes(m, r, np.hstack([lo_a, lo_b]), np.hstack([hi_a, hi_b]), extra_inputs, only_above=inside)
+        work += 2 * fail.size
         fresh = _joined(_taken(enc, keep), new)
     else:
         why = f"not proven in {max_rounds} rounds"
     worst = np.max(enc.bound, axis=1) if enc is not None else r * np.inf
     return Proof(False, r, lo, hi, worst, Box.of(np.full(m.G.nnz_out(1), -np.inf), np.full(m.G.nnz_out(1), np.inf)),
-                 rounds, time.perf_counter() - t0, why)  # fmt: skip
+                 rounds, time.perf_counter() - t0, why, work=work)  # fmt: skip
 
 
 def _taken(e: Enclosure, cols: np.ndarray) -> Enclosure:

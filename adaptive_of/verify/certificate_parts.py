@@ -219,6 +219,9 @@ class CertificateProof(Result):
     command: tuple[float, ...] | None = None  # () when not proven
     proven_set: ProvenSet | None = None
     inputs: ProofInputs | None = None
+    work: int = 0  # boxes the proofs enclosed (the work budget's measure: the same on any machine)
+    #: the outer wall-clock cap's reason when it stopped a proof ("": it did not; else the result depends on the load)
+    wall_clock_cap: str = ""
 
     def as_dict(self) -> JSONObject:
         """JSON-ready, in the section's order."""
@@ -230,5 +233,5 @@ class CertificateProof(Result):
             out[k] = v
         order = ("method", "proven", "why", "period_s", "box", "box_counts", "estimates", "estimate_in_use",
                  "command", "horizon_s", "horizon_requested_s", "horizon_met", "periods_proven", "max_period_s",
-                 "linear_limit_s", "set", "inputs", "checked_by", "seconds")  # fmt: skip
+                 "linear_limit_s", "set", "inputs", "checked_by", "work", "wall_clock_cap", "seconds")  # fmt: skip
         return {k: out[k] for k in order if k in out}

@@ -46,6 +46,7 @@ from ..proof import (
     Program,
     Proof,
     TaylorFlow,
+    WallClockCap,
     enclose,
     enclose_boxes,
     minimal_extent,
@@ -61,8 +62,14 @@ TAYLOR_ORDER = 4
 #: 1e-12 or so, which the margin covers; see _inverse_error).
 INSIDE = 1.0 - 1e-9
 START = 1.25  # the first set: this many times the linear loop's smallest invariant one (a margin for the nonlinearity)
-TIGHTEN = (0.95, 0.95)  # at the spec's period, the proven set shrunk by these factors in turn while proven ...
-TIGHTEN_S = 10.0  # ... each attempt within this many seconds
+TIGHTEN = (0.95, 0.95)  # at the spec's period, the proven set shrunk by these factors in turn while proven
+#: The work budget, in boxes enclosed (a count: the same certificate on a loaded machine as on a quiet one): every
+#: proof (each coordinate choice, tightening, search proof, the increments' refinement) stops after enclosing this
+#: many, and the period search starts no proof once the design's have enclosed this many together. Measured quiet
+#: (load about 1): it gives the certificates the wall-clock budgets gave (cmg_rotor's search: 3988 boxes before its
+#: fifth proof, 6759 before a sixth, which 60 s did not start; no other proof of a built-in above 2771).
+WORK = 6000
+CAP_S = 600.0  # the outer wall-clock cap of a certificate's proofs (seconds): reported when hit, else no decision
 R_MAX_FACTOR = 1.0e4  # a radius may grow to this many times its linear start before the proof gives up
 REFERENCE_NAMES = ("r1", "r2", "r3", "r4")
 #: The estimates' coordinates theta_hat + beta (True) or the states theta_hat (False). Measured: theta_hat + beta
@@ -411,6 +418,7 @@ class BoxProof:
     telescoped: tuple | None = None
     least_extent: np.ndarray = field(default_factory=lambda: np.zeros(0))  # per axis: see _least_extent
     remainder: Callable | None = None  # the prover's hook for the flow's remainder (what re-enclosing a box needs)
+    work: int = 0  # boxes enclosed by this period's proofs (the prover's, the tightening's, the refinement's)
 
 
 def _newton(F: ca.Function, xe0: np.ndarray, th: np.ndarray, u: np.ndarray) -> np.ndarray | None:
@@ -680,9 +688,10 @@ def _hulls(proof: Proof, lm: LoopModel, sel: np.ndarray, n_est: int) -> tuple:
 
 
 def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.ndarray, np.ndarray],
-             hold: np.ndarray | None = None, budget_s: float = 60.0, max_boxes: int = 20000,
+             hold: np.ndarray | None = None, work: int = WORK, max_boxes: int = 20000,
              start: np.ndarray | None = None, crowded: int = 3000, frozen: bool = False,
-             tighten: tuple[float, ...] = (), goal: np.ndarray | None = None) -> BoxProof:  # fmt: skip
+             tighten: tuple[float, ...] = (), goal: np.ndarray | None = None,
+             cap: WallClockCap | None = None) -> BoxProof:  # fmt: skip
     """Prove a set of ``lm``'s loop at period ``T`` invariant (see the module).
 
     ``theta0``: the estimates the centre is taken at; ``theta_box``: the estimates' range the proof covers;
@@ -693,7 +702,8 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     error's modes those of the loop with the estimates held (see :func:`_coordinates`). ``tighten``: once proven,
     factors by which the error's radii are shrunk in turn and the smaller set proven again (:func:`_tightened`).
     ``goal``: per estimate, the increment per sample its horizon asks for; once proven, the free slow coordinates'
-    increments are enclosed again over finer boxes while above it (:func:`_refined_increment`).
+    increments are enclosed again over finer boxes while above it (:func:`_refined_increment`). ``work``: the
+    boxes each of these proofs may enclose (see :data:`WORK`); ``cap``: the outer wall-clock cap.
     """
     t0 = time.perf_counter()
     n_e, n_th = len(lm.names), len(lm.est_names)
@@ -755,23 +765,17 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     remainder = _flow_remainder(lm, pre, T, n_real + 2 * n_disc, [free.size + k for k in inp.index("R")])
     cuts = {n_real + 2 * b + 1: 8 for b in range(n_disc)}
     contraction = np.array([abs(x) for x in reals] + [0.0] * held.size + [m for m, _ in discs])
-    proof = prove(
-        imap,
-        r0,
-        r_max,
-        cuts,
-        remainder,
-        max_boxes=max_boxes,
-        budget_s=budget_s,
-        inside=INSIDE,
-        contraction=contraction,
-        crowded=crowded,
-    )
-    proof = _tightened(imap, proof, tighten, frame, (cuts, remainder, contraction), budget_s)
+    proof = prove(imap, r0, r_max, cuts, remainder, max_boxes=max_boxes, max_work=work, inside=INSIDE,
+                  contraction=contraction, crowded=crowded, cap=cap)  # fmt: skip
+    spent = proof.work
+    proof, more = _tightened(imap, proof, tighten, frame, (cuts, remainder, contraction), work, cap)
+    spent += more
     inc, est_hull, state_hull, u_hull, th_hull = _hulls(proof, lm, sel, F.nnz_out(4))
     if proof.proven and goal is not None and free.size:
         aim = np.where(hold, np.inf, np.asarray(goal, float))[sel]  # a held estimate needs no horizon
-        inc[sel] = np.minimum(inc[sel], _refined_increment(imap, proof, remainder, aim))
+        refined, more = _refined_increment(imap, proof, remainder, aim, work, cap)
+        inc[sel] = np.minimum(inc[sel], refined)
+        spent += more
     # the modal inverse: W is a float matrix near V^-1; the true coordinates differ by kappa |W z|, the norm over the
     # modes and the slow coordinates (th_m' - theta0: they reach their box's far end and an increment on)
     worst_y = np.concatenate([proof.worst[:n_real_e] * proof.r[:n_real_e],
@@ -794,7 +798,7 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     return BoxProof(T, proven, why, c, V_s, proof.r, n_real, n_disc, np.asarray(theta0, float), (th_lo, th_hi), inv,
                     inc, state_hull, est_hull, u_hull, rho, proof.boxes, proof.rounds, time.perf_counter() - t0, V_m,
                     C_p, proof, G, imap, W, th_hull, sel, frozen, tele, least_extent=least,
-                    remainder=remainder)  # fmt: skip
+                    remainder=remainder, work=spent)  # fmt: skip
 
 
 def _least_extent(V_s: np.ndarray, W: np.ndarray, B: np.ndarray, M_s: np.ndarray, inp: Inputs, n: int) -> np.ndarray:
@@ -804,20 +808,20 @@ def _least_extent(V_s: np.ndarray, W: np.ndarray, B: np.ndarray, M_s: np.ndarray
     return minimal_extent(M_s, W[: V_s.shape[1]] @ B, half, V_s[:n])
 
 
-#: the increments' finer enclosure (_refined_increment): seconds at most (a cap: the boxes are the limit) ...
-REFINE_S = 20.0
-REFINE_BOXES = 3000  # ... and boxes at most (maglev reaches its hour in 140)
+REFINE_BOXES = 3000  # the increments' finer enclosure (_refined_increment): boxes at most (maglev's hour: 140)
 REFINE_PICK = 128  # boxes cut per round
 _REFINE_DEBUG = bool(os.environ.get("AOF_REFINE_DEBUG"))
 
 
-def _refined_increment(imap: InvariantMap, proof: Proof, remainder: Callable, goal: np.ndarray) -> np.ndarray:
+def _refined_increment(imap: InvariantMap, proof: Proof, remainder: Callable, goal: np.ndarray, work: int = WORK,
+                       cap: WallClockCap | None = None) -> tuple[np.ndarray, int]:  # fmt: skip
     """The slow coordinates' largest |increment| per sample over the proven set, enclosed again by branch and bound
     on its supremum: the boxes that carry a coordinate's largest bound are halved along the side where the
     gradient's spread times the half-width is largest (the mean-value form's excess, of second order in a box's
-    size) and enclosed afresh, while a bound is above its ``goal`` (inf: none), within REFINE_S and REFINE_BOXES;
-    not at all, or no further, once an increment at a box's middle (a value it takes) is above its goal: no
-    enclosure gives that horizon then. Sound: the boxes always cover the set."""
+    size) and enclosed afresh, while a bound is above its ``goal`` (inf: none), within ``work`` boxes enclosed and
+    REFINE_BOXES; not at all, or no further, once an increment at a box's middle (a value it takes) is above its
+    goal: no enclosure gives that horizon then. Sound: the boxes always cover the set. Returns the bounds and the
+    boxes enclosed."""
     t0 = time.perf_counter()
     m, ns = goal.size, imap.ns
     d_lo, d_hi = imap.domain()
@@ -847,9 +851,10 @@ def _refined_increment(imap: InvariantMap, proof: Proof, remainder: Callable, go
     seen = np.max(np.abs(np.asarray(imap.G.map(lo.shape[1])(mid[:ns], rb, mid[ns:])[1])[:m]), axis=1)
     aimed = np.isfinite(goal)
     if not np.any(aimed) or np.any(aimed & (seen > goal)):
-        return np.full(m, np.inf)  # a value an increment takes is above its goal: no enclosure gives the horizon
+        return np.full(m, np.inf), 0  # a value an increment takes is above its goal: no enclosure gives the horizon
     U, at, X = bound(lo, hi)
-    while time.perf_counter() - t0 < REFINE_S and lo.shape[1] < REFINE_BOXES:
+    spent = lo.shape[1]
+    while spent < work and lo.shape[1] < REFINE_BOXES and not (cap is not None and cap.spent()):
         top = np.max(U, axis=1)
         want = top > goal
         if not np.any(want) or np.any(aimed & (seen > goal)):
@@ -865,6 +870,7 @@ def _refined_increment(imap: InvariantMap, proof: Proof, remainder: Callable, go
         cut = 0.5 * (a_lo[row, cols] + a_hi[row, cols])
         a_hi[row, cols], b_lo[row, cols] = cut, cut
         U_new, at_new, X_new = bound(np.hstack([a_lo, b_lo]), np.hstack([a_hi, b_hi]))
+        spent += 2 * pick.size
         keep = np.setdiff1d(np.arange(lo.shape[1]), pick)
         lo, hi = np.hstack([lo[:, keep], a_lo, b_lo]), np.hstack([hi[:, keep], a_hi, b_hi])
         U, X = np.hstack([U[:, keep], U_new]), np.concatenate([X[:, :, keep], X_new], axis=2)
@@ -872,7 +878,7 @@ def _refined_increment(imap: InvariantMap, proof: Proof, remainder: Callable, go
         if _REFINE_DEBUG:
             print(f"refine: {lo.shape[1]} boxes, bound {np.max(U, axis=1)}, goal {goal}, seen {seen}, "
                   f"{time.perf_counter() - t0:.1f} s")  # fmt: skip
-    return np.max(U, axis=1)
+    return np.max(U, axis=1), spent
 
 
 def _telescope_terms(imt: InvariantMap, proof: Proof, fr: _Frame, remainder: Callable, inc: np.ndarray) -> tuple:
@@ -898,25 +904,27 @@ def _telescope_terms(imt: InvariantMap, proof: Proof, fr: _Frame, remainder: Cal
 
 
 def _tightened(imap: InvariantMap, proof: Proof, factors: tuple[float, ...], fr: _Frame, how: tuple,
-               budget_s: float) -> Proof:  # fmt: skip
+               work: int, cap: WallClockCap | None) -> tuple[Proof, int]:  # fmt: skip
     """The proof of the same set's shape shrunk by each factor in turn (the error's radii; a held box stays), proven
     afresh without growth, while it is proven: the prover grows a set until its forms fit (by AIM of the margin),
-    so the first set it proves can be looser than one it can. ``how``: the cuts, remainder and contractions."""
+    so the first set it proves can be looser than one it can. ``how``: the cuts, remainder and contractions.
+    Returns the proof and the boxes the attempts enclosed."""
     cuts, remainder, contraction = how
     n_real_e, n_real = fr.n_real_e, fr.n_real
+    spent = 0
     for f in factors:
         if not proof.proven:
             break
         small = proof.r.copy()
         small[:n_real_e] *= f
         small[n_real:] *= f
-        again = prove(imap, small, small, cuts, remainder, max_boxes=max(4 * proof.boxes, 400),
-                      budget_s=min(TIGHTEN_S, budget_s), inside=INSIDE, contraction=contraction,
-                      crowded=1 << 40)  # fmt: skip
+        again = prove(imap, small, small, cuts, remainder, max_boxes=max(4 * proof.boxes, 400), max_work=work,
+                      inside=INSIDE, contraction=contraction, crowded=1 << 40, cap=cap)  # fmt: skip
+        spent += again.work
         if not again.proven:
             break
         proof = again
-    return proof
+    return proof, spent
 
 
 def _linear_radii(Y: ca.Function, n_real_e: int, held: np.ndarray, n_disc: int, reals: list[float],
@@ -967,8 +975,6 @@ PROOF_RANGE = 0.25  # ... plus a quarter of that range
 BISECTION_PROOFS = 6  # proofs at most in the search of the largest period
 BISECTION_RATIO = 1.03  # ... which stops when the bracket is this narrow
 SEARCH_BOXES = 4000  # a search proof's boxes at most (the largest period needs proven, not small)
-RECHECK_S = 8.0  # seconds kept for the second evaluator's re-check within the design's budget
-SEARCH_BUDGET_S = 15.0  # measured: the rotor at 45 ms, 348 boxes, 25 s on a loaded 2-core machine
 
 
 @dataclass(frozen=True)
@@ -986,6 +992,8 @@ class DesignProof:
     crossings: tuple[str, ...]  # declared bounds an estimate crosses (refusals, each naming the remedy)
     seconds: float
     checked_by: BallCheck | None = None  # the second evaluator's re-check (None: not proven, none ran)
+    work: int = 0  # boxes enclosed by all the proofs above
+    capped: str = ""  # the outer wall-clock cap's reason when it stopped a proof here (the result is load-dependent)
 
 
 def estimate_box(settled: dict[str, np.ndarray], names: tuple[str, ...]) -> tuple[np.ndarray, np.ndarray]:
@@ -1150,14 +1158,17 @@ def crossings(d: Derivation, ranges: dict[str, tuple[float, float]], where: str)
 
 def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarray, beta: dict[str, np.ndarray],
                  step_errors: Any = None, horizon_s: float = 3600.0, parameters: str = "true",
-                 search: bool = True, budget_s: float = 60.0,
-                 theta_box: tuple[np.ndarray, np.ndarray] | None = None,
-                 cols: dict[str, np.ndarray] | None = None) -> DesignProof:  # fmt: skip
+                 search: bool = True, work: int = WORK, budget_s: float = CAP_S,
+                 theta_box: tuple[np.ndarray, np.ndarray] | None = None, cols: dict[str, np.ndarray] | None = None,
+                 cap: WallClockCap | None = None) -> DesignProof:  # fmt: skip
     """The proof of ``d``'s loop (see the module): ``settled`` the estimates' states over the settled part of the
     nominal C run (name -> values), ``start`` a guess of the error state's fixed point, ``beta`` the run's I&I terms
     (label -> values; the projection box of theta_hat is the estimate's less beta); ``theta_box``: the estimates'
-    box instead of :func:`estimate_box`'s."""
+    box instead of :func:`estimate_box`'s. ``work``: the work budget (boxes enclosed, :data:`WORK`), which makes
+    every decision; ``budget_s``: the outer wall-clock cap (or ``cap``, one shared with other proofs), reported in
+    ``capped`` when it stops a proof."""
     t0 = time.perf_counter()
+    cap = WallClockCap(budget_s) if cap is None else cap
     lm = loop_model(d, step_errors, horizon_s, parameters)
     T0 = lm.step.dt
     if lm.tilde and cols is not None:
@@ -1192,9 +1203,11 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
     hold = held != ""
     # the increment per sample that would give the requested horizon (what _refined_increment aims at)
     goal = np.minimum(s_lo - lo, hi - s_hi) / max(math.floor(horizon_s / T0), 1) * (1.0 - 1e-3)
-    at_spec = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start, tighten=TIGHTEN, goal=goal)
+    at_spec = prove_at(lm, T0, theta0, (lo, hi), hold, work=work, start=start, tighten=TIGHTEN, goal=goal, cap=cap)
+    spent = at_spec.work
     if not at_spec.proven and len(lm.est_names):  # the other coordinates of the estimates
-        other = prove_at(lm, T0, theta0, (lo, hi), hold, budget_s=budget_s, start=start, frozen=True, goal=goal)
+        other = prove_at(lm, T0, theta0, (lo, hi), hold, work=work, start=start, frozen=True, goal=goal, cap=cap)
+        spent += other.work
         if other.proven:
             at_spec = other
     searched: list[BoxProof] = []
@@ -1205,11 +1218,12 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
         a, b = T0, t_lin
         c_guess = at_spec.centre
         for _ in range(BISECTION_PROOFS):
-            if b / a <= BISECTION_RATIO or time.perf_counter() - t0 + SEARCH_BUDGET_S > budget_s - RECHECK_S:
-                break  # precise enough, or no time for another search proof within the design's budget
+            if b / a <= BISECTION_RATIO or spent >= work or cap.spent():
+                break  # precise enough, or the design's work budget spent (or the outer cap)
             mid = 0.5 * (a + b) if len(searched) else b * 0.995  # first: just below the linear limit
-            pr = prove_at(lm, mid, theta0, (lo, hi), hold, budget_s=SEARCH_BUDGET_S, max_boxes=SEARCH_BOXES,
-                          start=c_guess, crowded=300, frozen=at_spec.frozen)  # fmt: skip
+            pr = prove_at(lm, mid, theta0, (lo, hi), hold, work=work, max_boxes=SEARCH_BOXES, start=c_guess,
+                          crowded=300, frozen=at_spec.frozen, cap=cap)  # fmt: skip
+            spent += pr.work
             searched.append(pr)
             if pr.proven:
                 a = mid
@@ -1226,7 +1240,7 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
         horizon = 0.0
     checked = recheck_sample(at_spec) if at_spec.proven else None
     return DesignProof(lm, at_spec, tuple(searched), max_period, t_lin, (s_lo, s_hi), horizon, held, (),
-                       time.perf_counter() - t0, checked)  # fmt: skip
+                       time.perf_counter() - t0, checked, spent, cap.why if cap.tripped else "")  # fmt: skip
 
 
 def _samples(room: np.ndarray, first: np.ndarray, per: np.ndarray, extra: int = 0) -> np.ndarray:

@@ -186,13 +186,15 @@ class Certificate(Result):
         p = self.proof
         if p is None:
             return []
+        capped = [f"  {p.wall_clock_cap}: the work budget did not decide"] if p.wall_clock_cap else []
         if not p.proven or p.proven_set is None:
-            return [f"  proof: NOT proven at the spec's period ({p.why})"]
+            return [*capped, f"  proof: NOT proven at the spec's period ({p.why})"]
         box = ", ".join(f"{k} [{v[0]:.4g}, {v[1]:.4g}]" for k, v in p.box.items())
         h = p.horizon_s
         horizon = ("indefinitely (" + ", ".join(sorted({e.kept_by for e in p.estimates.values()})) + ")"
                    if not math.isfinite(h) else f"{h:.4g} s")  # fmt: skip
         return [
+            *capped,
             f"  proof (outward-rounded intervals, {p.proven_set.boxes} boxes, {p.seconds:.1f} s): the box {box} is "
             f"invariant at {p.period_s:.6g} s; proven up to {p.max_period_s:.6g} s (linearised limit "
             f"{p.linear_limit_s:.6g} s)",
@@ -944,7 +946,7 @@ BOX_RUN_SAMPLES = 4_000_000  # the nominal run is at most this many samples (abo
 def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, settle_s: float = SETTLE_S,
             run_check: bool = True, step_errors: StepErrors | None = None, prove: bool = True,
             horizon_s: float = HORIZON_S, parameters: str = "true", search: bool = True,
-            budget_s: float = 60.0) -> Certificate:  # fmt: skip
+            work: int | None = None, budget_s: float | None = None) -> Certificate:  # fmt: skip
     """The sampled-data certificate of a design's quantised target loop.
 
     Parameters
@@ -972,8 +974,14 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, s
     search : bool
         Search the largest proven period (bisection on proofs); False: the spec's period alone (``max_period_s``
         is then the spec's, when proven).
-    budget_s : float
-        Seconds the proof at the spec's period may take (each coordinate choice; the search's proofs take less).
+    work : int, optional
+        The proof's work budget, in boxes enclosed (default :data:`~adaptive_of.verify.certificate_proof.WORK`):
+        each proof stops after enclosing this many, and the period search starts no proof once the design's have
+        enclosed this many together. A count, so the certificate is the same on a loaded machine as on a quiet one.
+    budget_s : float, optional
+        The outer wall-clock cap of the proof, seconds (default
+        :data:`~adaptive_of.verify.certificate_proof.CAP_S`): only a safety net; when it stops a proof,
+        ``proof.wall_clock_cap`` says so (the result then depends on the machine's load).
 
     Returns
     -------
@@ -996,6 +1004,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, s
     pendulum: period 0.001 s, certified up to 0.0... s (margin ...)
     """
     t_start = time.perf_counter()
+    _check_budgets(work, budget_s)
     if not isinstance(d, Derivation):
         spec = as_spec(d)
         if spec.target is None:
@@ -1028,7 +1037,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, s
         base, extras = _linearised(d, run_s, settle, run_check and not prove, errors)
     if not prove:
         return base
-    from .certificate_proof import crossings, prove_design  # noqa: PLC0415 - the proof's module needs certify's types
+    from .certificate_proof import CAP_S, WORK, WallClockCap, crossings, prove_design  # noqa: PLC0415 - needs our types
 
     start, settled, cols = _proof_start(extras, step, tracking)
     beta = {f"theta_{k + 1}": cols[f"beta_{k + 1}"] for k in range(len(step.est_names)) if f"beta_{k + 1}" in cols}
@@ -1042,10 +1051,13 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, s
     refusals = crossings(d, est_ranges, f"in the nominal C loop's run from {settle:g} s to {run_s:g} s")
     if refusals:
         return _refused(d, step, base, refusals, time.perf_counter() - t_start, horizon_s)
-    dp = prove_design(
-        d, settled, start, beta, errors, horizon_s, parameters, cols=cols, search=search, budget_s=budget_s
-    )
-    dp = _size_estimates(d, dp, settled, start, beta, errors, horizon_s, parameters, cols, search)
+    cap = WallClockCap(CAP_S if budget_s is None else budget_s)  # one cap over all the proofs of this certificate
+    work = WORK if work is None else work
+    dp = prove_design(d, settled, start, beta, errors, horizon_s, parameters, cols=cols, search=search, work=work,
+                      cap=cap)  # fmt: skip
+    dp = _size_estimates(d, dp, settled, start, beta, errors, horizon_s, parameters, cols, search, work, cap)
+    if cap.tripped:  # a proof it stopped (a sizing round's too) makes the certificate load-dependent: said
+        dp = replace(dp, capped=cap.why)
     return _assemble(d, step, base, extras, dp, refusals, run_check, horizon_s, time.perf_counter() - t_start,
                      run_s, settle)  # fmt: skip
 
@@ -1057,8 +1069,18 @@ SIZING_ROUNDS = 2
 _SIZING_DEBUG = bool(os.environ.get("AOF_PROOF_DEBUG"))
 
 
+def _check_budgets(work: int | None, budget_s: float | None) -> None:
+    """certify's work budget and wall-clock cap, each None or positive (a ValueError naming it)."""
+    if work is not None and not (isinstance(work, int) and not isinstance(work, bool) and work > 0):
+        raise ValueError(f"work must be a positive whole number of boxes, got {work!r}")
+    if budget_s is not None and not (isinstance(budget_s, (int, float)) and not isinstance(budget_s, bool)
+                                     and budget_s > 0 and not math.isnan(budget_s)):  # fmt: skip
+        raise ValueError(f"budget_s must be a positive number of seconds, got {budget_s!r}")
+
+
 def _size_estimates(d: Derivation, dp: Any, settled: dict, start: np.ndarray, beta: dict, errors: StepErrors,
-                    horizon_s: float, parameters: str, cols: dict, search: bool = True) -> Any:  # fmt: skip
+                    horizon_s: float, parameters: str, cols: dict, search: bool = True, work: int | None = None,
+                    cap: Any = None) -> Any:  # fmt: skip
     """The estimates' box, measured: the C loop run from states of the proven set (SIZING_RUNS for SIZING_S); an
     estimate that leaves its box widens it by one and a half times its excursion, and the set is proven again (at
     most SIZING_ROUNDS times). A marginal estimate's box is not proven to hold beyond the horizon; this makes the
@@ -1092,6 +1114,8 @@ def _size_estimates(d: Derivation, dp: Any, settled: dict, start: np.ndarray, be
             theta_box=(lo - add, hi + add),
             cols=cols,
             search=search,
+            **({} if work is None else {"work": work}),
+            cap=cap,
         )
         if _SIZING_DEBUG:
             print(f"sizing round {k}: over {over}, widened by {add}: proven {dp2.at_spec.proven} {dp2.at_spec.why}")
@@ -1224,6 +1248,8 @@ def _proof_section(dp: DesignProof, step: Step, horizon_s: float) -> Certificate
         ),  # fmt: skip
         checked_by="none (not proven)" if dp.checked_by is None else dp.checked_by,
         seconds=dp.seconds,
+        work=dp.work,
+        wall_clock_cap=dp.capped,
     )
 
 

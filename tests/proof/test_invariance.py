@@ -55,7 +55,7 @@ def test_a_mutation_the_linearisation_does_not_see_makes_the_proof_fail():
     disc needs r1 >= 10 (0.1 + r0^2) and the real mode r0 >= 5 (0.1 + 0.01 r1^2): no solution), and the prover,
     given room to grow a thousandfold, does not prove one; unmutated, the same call proves."""
     args = (np.array([0.6, 1.2]), np.array([600.0, 1200.0]), {2: 8})
-    kw = {"contraction": np.array([0.8, 0.9]), "max_rounds": 40, "budget_s": 20.0}
+    kw = {"contraction": np.array([0.8, 0.9]), "max_rounds": 40}
     assert prove(_toy(0.9, 0.8), *args, **kw).proven
     pr = prove(_toy(0.9, 0.8, back=1.0), *args, **kw)
     assert not pr.proven and pr.why

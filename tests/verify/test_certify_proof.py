@@ -140,7 +140,7 @@ def test_the_proof_is_not_vacuous_and_fails_beyond_the_measured_onset(name, cert
     assert cert.max_period_s >= measured / 3.0
     assert cert.proof.seconds < 60.0  # the issue's bound on this machine (the whole proof, the search included)
     # at 1.2 x the onset no box is proven
-    late = prove_at(dp.lm, 1.2 * measured, dp.at_spec.theta0, dp.at_spec.theta_box, dp.held != "", budget_s=20.0,
+    late = prove_at(dp.lm, 1.2 * measured, dp.at_spec.theta0, dp.at_spec.theta_box, dp.held != "",
                     max_boxes=4000, start=dp.at_spec.centre, crowded=300)  # fmt: skip
     assert not late.proven, late
 
@@ -175,7 +175,7 @@ def test_the_cmg_rotor_is_proven_sound_and_not_vacuous(certs):
     assert not np.any(box.stopped) and not box.left, dict(zip(box.names, worst, strict=False))
     assert extent <= max(10.0 * box.settled_error_counts, 10.0), (extent, box.settled_error_counts)
     assert cert.max_period_s >= measured / 3.0
-    late = prove_at(dp.lm, 1.2 * measured, dp.at_spec.theta0, dp.at_spec.theta_box, dp.held != "", budget_s=20.0,
+    late = prove_at(dp.lm, 1.2 * measured, dp.at_spec.theta0, dp.at_spec.theta_box, dp.held != "",
                     max_boxes=4000, start=dp.at_spec.centre, crowded=300)  # fmt: skip
     assert not late.proven, late
 
@@ -191,7 +191,7 @@ def test_a_second_evaluator_rechecks_every_box_and_fails_a_smaller_set(certs):
 
 @pytest.mark.parametrize("name", sorted(NOT_PROVEN))
 def test_a_loop_the_proof_does_not_take_is_not_certified_and_says_why(name):
-    cert = certify(name, run_check=False, search=False, budget_s=8.0)
+    cert = certify(name, run_check=False, search=False)
     assert NOT_PROVEN[name] in cert.reason
     assert not cert.passed and not cert.proof.proven
     assert cert.claims["max_period_s"] == "measured" and cert.max_period_s == 0.0
@@ -296,7 +296,7 @@ def test_a_mutated_map_makes_the_proof_fail(certs):
     times beyond the proven set's position range while the true map, with the same errors, stays within it."""
     dp = certs("pendulum").proven_sets
     pr, lm = dp.at_spec, dp.lm
-    kw = {"budget_s": 20.0, "max_boxes": 4000, "start": pr.centre, "crowded": 300}
+    kw = {"max_boxes": 4000, "start": pr.centre, "crowded": 300}
     assert prove_at(lm, pr.T, pr.theta0, pr.theta_box, dp.held != "", **kw).proven
     rng = np.random.default_rng(3)
     for gain in (0.5, -1.0):
@@ -354,7 +354,7 @@ def test_the_horizon_s_bounds_hold_on_the_map_iterated_from_the_set(certs):
     pr, lm = dp.at_spec, dp.lm
     assert pr.telescoped is not None
     # the increments enclosed again over finer boxes (what gives maglev its hour), aiming at a third of the bound
-    refined = _refined_increment(pr.imap, pr.raw, pr.remainder, pr.increment[pr.slow] / 3.0)
+    refined, _ = _refined_increment(pr.imap, pr.raw, pr.remainder, pr.increment[pr.slow] / 3.0)
     assert np.all(refined < pr.increment[pr.slow]), (refined, pr.increment[pr.slow])
     d_lo, d_hi, b_lo, b_hi = pr.telescoped[:4]
     sel, m_e, inp = np.asarray(pr.slow), pr.V.shape[1], lm.inputs
