@@ -13,6 +13,16 @@ f(E, P)`` lies inside ``E``, every solution from ``X`` stays in ``E`` over the s
 remainder is then bounded by the interval walk of :math:`f^{[K+1]}` over ``E``. The polynomial
 is returned symbolically (to be part of a map that is differentiated and walked); the
 remainder is an interval per box, an additive input of that map.
+
+A right-hand side with a kink (``x2*abs(x2)``, a min or max) is not smooth: the Lagrange
+remainder needs ``x`` to be ``K + 1`` times differentiable over the step, and CasADi's
+derivative of ``|x|`` (``sign``) drops the jump's Dirac term. So the order is capped
+(:func:`smooth_order`) at the last ``K`` whose Lie derivatives up to ``f^{[K]}`` have no jump
+(only kinks: Lipschitz, so ``x^{(K)}`` is Lipschitz along the trajectory and the remainder in
+integral form is bounded by the walk of ``f^{[K+1]}``, whose ``sign`` is ``[-1, 1]`` on a box
+that straddles it). Measured: the order-4 flow of ``x2' = -(2/3) x2 |x2| - 5`` from ``x2 = 5e-4``
+over 10 ms (a zero crossing inside) misses the true velocity by 1.1e-5 with a remainder of
+7.4e-10; at order 1 it is inside.
 """
 
 from __future__ import annotations
@@ -23,9 +33,12 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from .derivatives import JUMPS, continuous_signs
 from .elementary import down, up
 from .enclosure import Box, Program, enclose
 
+#: operations whose value is continuous but whose derivative is not (kinks), besides the jumps
+KINKS = frozenset({"fabs", "fmin", "fmax"})
 PICARD_ITERATIONS = 40
 PICARD_INFLATE = 0.1  # each failed Picard step widens E by this share of its width (and 1e-12 of its size)
 
@@ -53,7 +66,9 @@ class TaylorFlow:
 
     @classmethod
     def of(cls, x: ca.SX, p: ca.SX, rhs: ca.SX, order: int = 4) -> TaylorFlow:
-        flow = cls(x, p, rhs, order)
+        """The flow of order ``order``, or less where the right-hand side is not smooth (:func:`smooth_order`)."""
+        flow = cls(x, p, rhs, smooth_order(x, p, rhs, order))
+        order = flow.order
         object.__setattr__(flow, "_lie", flow._lie_derivatives(order + 1))
         f = ca.Function("rhs", [x, p], [rhs])
         object.__setattr__(flow, "_rhs", Program.of(f))
@@ -112,6 +127,35 @@ class TaylorFlow:
         lo, hi = r.lo, r.hi
         bad = ~ok | ~np.isfinite(lo) | ~np.isfinite(hi)
         return Box(np.where(bad, -np.inf, lo), np.where(bad, np.inf, hi))
+
+
+def _rough(f: ca.Function, ops: frozenset[str]) -> bool:
+    """Has ``f`` an operation of ``ops`` other than the shared tanh's sign and |x| (continuous_signs: analytic)?"""
+    from .program import OP_NAMES  # noqa: PLC0415
+
+    good = continuous_signs(f)
+    tanh_args = {f.instruction_input(k)[0] for k in good}
+    for k in range(f.n_instructions()):
+        op = OP_NAMES.get(f.instruction_id(k), "?")
+        if op not in ops or k in good:
+            continue
+        if op == "fabs" and f.instruction_input(k)[0] in tanh_args:
+            continue  # the |x| of a tanh's expm1(-2 |x|)
+        return True
+    return False
+
+
+def smooth_order(x: ca.SX, p: ca.SX, rhs: ca.SX, order: int) -> int:
+    """``order``, for a right-hand side without kinks or jumps; else the largest ``K <= order`` whose Lie
+    derivatives ``f^{[1]} .. f^{[K]}`` have no jump (0 when ``f`` itself jumps): see the module."""
+    if not _rough(ca.Function("rhs", [x, p], [rhs]), KINKS | JUMPS):
+        return order
+    lie = x
+    for k in range(1, order + 1):
+        lie = ca.mtimes(ca.jacobian(lie, x), rhs)
+        if _rough(ca.Function("lie", [x, p], [lie]), JUMPS):
+            return k - 1
+    return order
 
 
 def _stack(P: Sequence[Box], shape: tuple[int, ...]) -> Box:

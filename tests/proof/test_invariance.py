@@ -116,6 +116,44 @@ def test_the_flow_remainder_holds_the_true_solution_of_a_pendulum():
         assert np.all(R.lo[:, j] - 1e-11 <= dev) and np.all(dev <= R.hi[:, j] + 1e-11), (j, dev, R.lo[:, j])
 
 
+def test_a_kinked_plant_takes_the_flow_order_its_smoothness_allows_and_its_remainder_holds_across_the_kink():
+    """x2' = -k x2 |x2| + u (quadratic drag): x2 is only twice differentiable where it crosses 0, and CasADi's
+    derivative of |x2| (sign) drops the jump, so an order-4 Lagrange remainder does not hold there (measured: 1.1e-5
+    off with a remainder of 7.4e-10); the order is capped where the Lie derivatives start to jump (1: the second
+    holds sign(x2)), and the remainder holds the true solution over steps that cross 0 (an independent integrator)."""
+    from adaptive_of.proof.flow import smooth_order  # noqa: PLC0415
+
+    x, p = ca.SX.sym("x", 2), ca.SX.sym("p", 1)
+    drag = ca.vertcat(x[1], -(2.0 / 3.0) * x[1] * ca.fabs(x[1]) + p[0])
+    assert smooth_order(x, p, drag, 4) == 1
+    assert smooth_order(x, p, ca.vertcat(x[1], -ca.sign(x[1]) + p[0]), 4) == 0  # a jump in f itself
+    assert smooth_order(x, p, ca.vertcat(x[1], -ca.sin(x[0]) + p[0]), 4) == 4  # smooth: as asked
+    assert smooth_order(x, p, ca.vertcat(x[1], -ca.tanh(5 * x[1]) + p[0]), 4) == 4  # the tanh's |x| is analytic
+    flow = TaylorFlow.of(x, p, drag, 4)
+    assert flow.order == 1
+    T = 0.01
+    x0, pp = ca.SX.sym("x0", 2), ca.SX.sym("pp", 1)
+    poly = ca.Function("poly", [x0, pp], [flow.polynomial(x0, pp, T)])
+    rough = TaylorFlow(x, p, drag, 4)  # the uncapped order, built by hand: the remainder it would give
+    object.__setattr__(rough, "_lie", rough._lie_derivatives(5))
+    object.__setattr__(rough, "_rhs", flow._rhs)
+    object.__setattr__(rough, "_top", Program.of(ca.Function("top", [x, p], [rough._lie[5]])))
+    poly4 = ca.Function("poly4", [x0, pp], [rough.polynomial(x0, pp, T)])
+    missed = 0
+    for x20, u in ((5e-4, -5.0), (0.02, -5.0), (-0.01, 3.0), (0.0, 1.0), (-3e-3, 0.4)):
+        xs = np.array([0.1, x20])
+        sol = solve_ivp(lambda t, y, u=u: [y[1], -(2.0 / 3.0) * y[1] * abs(y[1]) + u], [0, T], xs, rtol=1e-13,
+                        atol=1e-15, max_step=T / 2000)  # fmt: skip
+        point = [Box(xs[:, None].copy(), xs[:, None].copy()), [Box(np.array([[u]]), np.array([[u]]))]]
+        R = flow.remainder(point[0], point[1], T)
+        dev = sol.y[:, -1] - np.asarray(poly(xs, [u])).ravel()
+        assert np.all(R.lo[:, 0] - 1e-12 <= dev) and np.all(dev <= R.hi[:, 0] + 1e-12), (x20, u, dev, R.lo, R.hi)
+        R4 = rough.remainder(point[0], point[1], T)
+        dev4 = sol.y[:, -1] - np.asarray(poly4(xs, [u])).ravel()
+        missed += int(not np.all((R4.lo[:, 0] <= dev4) & (dev4 <= R4.hi[:, 0])))
+    assert missed >= 3  # the uncapped order misses the crossings: the check above can fail
+
+
 def _slow(rho: float = 0.99, cartesian: bool = True):
     """A slow loop like the CMG rotor's: a disc turned by 0.01 rad and scaled by rho, a real mode scaled by 0.995, an
     input q in [-1, 1] and curvatures between them; ``cartesian``: with the map of the Cartesian disc (Gc)."""
