@@ -29,7 +29,7 @@ import math
 import os
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import casadi as ca
@@ -96,6 +96,18 @@ class Inputs:
 
 
 @dataclass(frozen=True, eq=False)
+class _LoopParts:
+    """The symbols a loop's map is built over (its error state, estimates' coordinates, bounded inputs), the
+    reference values its step reads, and beta at the true position (None: the design has none)."""
+
+    xe: ca.SX
+    th: ca.SX
+    u: ca.SX
+    ref_used: tuple[str, ...]
+    beta: ca.Function | None = None
+
+
+@dataclass(frozen=True, eq=False)
 class LoopModel:
     """The loop of one design as the proof sees it: error state, estimates, bounded inputs, the map per period.
 
@@ -115,7 +127,7 @@ class LoopModel:
     p_why: dict[str, str]
     w_ranges: dict[str, tuple[float, float]]
     flow: TaylorFlow
-    _parts: dict[str, Any] = field(repr=False)
+    _parts: _LoopParts = field(repr=False)
 
     @property
     def n(self) -> int:
@@ -125,11 +137,11 @@ class LoopModel:
     def tilde(self) -> bool:
         """The estimates' coordinates are ``theta_hat + beta`` at the true position (the estimates in use, slow),
         not the states theta_hat (which follow beta's fast motion with the error)."""
-        return TILDE and self._parts.get("beta") is not None
+        return TILDE and self._parts.beta is not None
 
     def beta(self, xe: ca.SX, u: ca.SX) -> ca.SX:
         """The I&I terms beta_i at the true position (no quantisation), one per estimate."""
-        return self._parts["beta"](xe, u)
+        return self._parts.beta(xe, u)
 
     def function(self, T: float) -> ca.Function:
         """``F(xe, th, u) -> (xe_next, th_next, u_plant, x_plant, est)`` at period ``T``; ``th`` is the estimates'
@@ -138,7 +150,7 @@ class LoopModel:
         if not self.tilde:
             return F
         P = self._parts
-        xe, th, u = P["xe"], P["th"], P["u"]
+        xe, th, u = P.xe, P.th, P.u
         state = th - self.beta(xe, u)
         xn, thn, u_pl, x_pl, est = F(xe, state, u)
         return ca.Function("loop", [xe, th, u], [xn, thn + self.beta(xn, u), u_pl, x_pl, est],
@@ -148,7 +160,7 @@ class LoopModel:
         """``F(xe, th, u) -> (xe_next, th_next, u_plant, x_plant, est)`` at period ``T``, ``th`` the states."""
         P = self._parts
         step, n, nu, cpu = self.step, self.n, self.step.nu, self.step.counts_per_unit
-        xe, th, u = P["xe"], P["th"], P["u"]
+        xe, th, u = P.xe, P.th, P.u
         pos, v = xe[:n], xe[n : 2 * n]
         ui = self.inputs.index
         qe, qd = u[ui("q_enc")], u[ui("q_dac")]
@@ -170,7 +182,7 @@ class LoopModel:
             w = {k: u[ui(k)] for k in ("r1", "r2", "r3", "r4", "rho_a", "rho_b")}
             r1, r2 = w["r1"], w["r2"]
             y = pos + r1 * cpu - qe
-            out = step.function(y, xc, ca.vertcat(*[w[k] for k in REFERENCE_NAMES if k in P["ref_used"]]))
+            out = step.function(y, xc, ca.vertcat(*[w[k] for k in REFERENCE_NAMES if k in P.ref_used]))
             x_plant = ca.vertcat(pos / cpu + r1, v + r2)
         else:
             y = pos - qe
@@ -276,19 +288,20 @@ def loop_model(d: Derivation, step_errors: Any = None, horizon_s: float = 3600.0
     new = [x[:n], x[n:], up_[: step.nu]] + ([up_[step.nu :]] if model.p.numel() else [])
     rhs = ca.substitute([ca.vertcat(model.x2, model.accel)], old, new)[0]
     flow = TaylorFlow.of(x, up_, rhs, TAYLOR_ORDER)
-    parts = {"xe": ca.SX.sym("xe", len(names)), "th": ca.SX.sym("th", len(est_names)),
-             "u": ca.SX.sym("u", len(rows)), "ref_used": tuple(ref_used), "beta": None}  # fmt: skip
-    parts["beta"] = _beta_function(step, kind, names, est_names, parts) if kind != "expression" else None
+    parts = _LoopParts(ca.SX.sym("xe", len(names)), ca.SX.sym("th", len(est_names)), ca.SX.sym("u", len(rows)),
+                       tuple(ref_used))  # fmt: skip
+    if kind != "expression":
+        parts = replace(parts, beta=_beta_function(step, names, est_names, parts))
     p0 = np.array(model.p_values, dtype=float)
     return LoopModel(d, step, kind, names, est_names, inputs, tuple(model.p_names), p0, p_why, w_ranges, flow, parts)
 
 
 def _beta_function(
-    step: Step, kind: str, names: tuple[str, ...], est_names: tuple[str, ...], parts: dict[str, Any]
+    step: Step, names: tuple[str, ...], est_names: tuple[str, ...], parts: _LoopParts
 ) -> ca.Function | None:
     """beta_i at the true position, as ``(xe, u) -> beta`` (None when the design has none, one per estimate)."""
     n = step.ny
-    xe, u = parts["xe"], parts["u"]
+    xe, u = parts.xe, parts.u
     xc = [ca.SX(0.0)] * step.nx
     for k, s_ in enumerate(names[2 * n :]):
         xc[step.state_names.index(s_)] = xe[2 * n + k]
@@ -621,7 +634,7 @@ def _telescoped(lm: LoopModel, sel: np.ndarray, th_m: ca.SX, x_e: ca.SX, th_stat
     unclipped: slow where ``theta_hat_j`` alone follows beta's fast motion) and ``b = theta_hat_j + beta_j - th_m``
     (the rest of th_m); none without a beta of the measured signals (an r1(t) loop, estimates in their own
     coordinates: the per-sample increment alone)."""
-    if not len(sel) or lm._parts.get("beta") is None or lm.tilde:
+    if not len(sel) or lm._parts.beta is None or lm.tilde:
         return []
     idx = [int(j) for j in sel]
     b_now, b_next = lm.beta(x_e, uu)[idx], lm.beta(xn, uu)[idx]
@@ -1072,7 +1085,7 @@ def tilde_settled(
     others = [np.asarray(cols[state_column(s)])[rows] for s in lm.names[2 * n :]]
     XE = np.vstack([*pos, *vel, *others])
     U = np.tile(_centre_inputs(lm)[:, None], (1, XE.shape[1]))
-    B = np.asarray(lm._parts["beta"].map(XE.shape[1])(XE, U))
+    B = np.asarray(lm._parts.beta.map(XE.shape[1])(XE, U))
     out = dict(settled)
     for k, name in enumerate(lm.est_names):
         out[name] = np.asarray(cols[state_column(name)])[rows] + B[k]

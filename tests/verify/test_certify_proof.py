@@ -358,7 +358,7 @@ def test_the_horizon_s_bounds_hold_on_the_map_iterated_from_the_set(certs):
     assert np.all(refined < pr.increment[pr.slow]), (refined, pr.increment[pr.slow])
     d_lo, d_hi, b_lo, b_hi = pr.telescoped[:4]
     sel, m_e, inp = np.asarray(pr.slow), pr.V.shape[1], lm.inputs
-    F, beta, n_e = lm.function(pr.T), lm._parts["beta"], len(lm.names)
+    F, beta, n_e = lm.function(pr.T), lm._parts.beta, len(lm.names)
     rng = np.random.default_rng(7)
     lo, hi = pr.imap.domain()
     lo, hi = np.where(np.isfinite(lo), lo, 0.0), np.where(np.isfinite(hi), hi, 0.0)
