@@ -291,9 +291,9 @@ def _second_order(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray
         Gl = g_m.lo.reshape(nz, nout, N).transpose(1, 0, 2)
         Gh = g_m.hi.reshape(nz, nout, N).transpose(1, 0, 2)
         Gm = np.where(np.isnan(_mag(Gl, Gh)), np.inf, _mag(Gl, Gh))
-        # (outputs, z, boxes): dimension k's share of the curvature term; nz products of three non-negative
-        # factors (two roundings each) summed: within a relative (nz + 2) u of the exact value, 2 (nz + 3) u covers it
-        curv = up(0.5 * np.einsum("okjn,kn,jn->okn", Hm, rz, rz) * (1.0 + 2.0 * (nz + 3) * 2.0**-53))
+        # (outputs, z, boxes): dimension k's share of the curvature term, 1/2 sum_j |H_okj| rz_k rz_j, each product
+        # rounded up and summed by the one outward rule (the halving exact, then up for an underflow)
+        curv = up(0.5 * _sum_up(up(up(Hm * rz[None, :, None, :]) * rz[None, None, :, :]), 2))
         curv = np.where(np.isnan(curv), np.inf, curv)
         e = _sum_up(curv, 1)
         lin = _sum_up(up(Gm * rz[None]), 1)
