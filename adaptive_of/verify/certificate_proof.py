@@ -1017,6 +1017,39 @@ def estimate_box(settled: dict[str, np.ndarray], names: tuple[str, ...]) -> tupl
     return lo, hi, lo - pad, hi + pad
 
 
+CORNERS = 256  # projection boxes' corners at most whose frozen loops are measured (8 held estimates)
+
+
+def _corner_verdict(lm: LoopModel, T: float, box: tuple[np.ndarray, np.ndarray], projected: np.ndarray,
+                    theta0: np.ndarray, start: np.ndarray) -> str:  # fmt: skip
+    """Why a failed proof over a projection box cannot succeed, when that is so: the corner of the box (the projected
+    estimates at their bounds, the others at ``theta0``) at which the loop with the estimates frozen has no fixed
+    point or does not contract. A set held over the whole box must contain each frozen loop's behaviour, so such a
+    corner rules out every set; "" when every corner's frozen loop contracts (the failure is the proof's)."""
+    idx = np.flatnonzero(projected)[: int(math.log2(CORNERS))]
+    F = lm.function(T)
+    u_c = _centre_inputs(lm)
+    n_e, n_th = len(lm.names), len(lm.est_names)
+    xe, th, u = ca.SX.sym("xe", n_e), ca.SX.sym("th", n_th), ca.SX.sym("u", len(lm.inputs.names))
+    A = ca.Function("A", [xe, th, u], [ca.jacobian(F(xe, th, u)[0], xe)])
+    worst, at = 0.0, None
+    for bits in range(2**idx.size):
+        corner = np.array(theta0, dtype=float)
+        for q, k in enumerate(idx):
+            corner[k] = box[1][k] if bits >> q & 1 else box[0][k]
+        c = _newton(F, np.asarray(start, dtype=float), corner, u_c)
+        rho = math.inf if c is None else float(np.max(np.abs(np.linalg.eigvals(np.asarray(A(c, corner, u_c))))))
+        if rho > worst:
+            worst, at = rho, corner
+    if at is None or worst < 1.0:
+        return ""
+    where = ", ".join(f"{lm.est_names[k]} = {at[k]:.6g}" for k in idx)
+    what = "has no fixed point" if math.isinf(worst) else f"does not contract (spectral radius {worst:.6g} a sample)"
+    return (f"; at the corner {where} of the projected estimates' box (the projection box, padded by beta's motion) "
+            f"the loop with the estimates frozen {what}, so no set over the box is invariant: narrow the projection "
+            f"box about the true values")  # fmt: skip
+
+
 def linear_limit(lm: LoopModel, theta0: np.ndarray, start: np.ndarray, T0: float) -> float:
     """The period at which the linearised loop about its centre (estimates moving, A - V_th dtheta'/dx) reaches a
     spectral radius of 1: a geometric search from T0 then bisection (no box can be proven beyond)."""
@@ -1223,6 +1256,14 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
         spent += other.work
         if other.proven:
             at_spec = other
+    if not at_spec.proven and np.any(held == "projection"):
+        at_spec = replace(
+            at_spec,
+            why=at_spec.why
+            + _corner_verdict(
+                lm, T0, (lo, hi), held == "projection", theta0, at_spec.centre if start is None else start
+            ),
+        )
     searched: list[BoxProof] = []
     max_period = T0 if at_spec.proven else 0.0
     t_lin = math.nan

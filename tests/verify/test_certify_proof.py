@@ -241,6 +241,37 @@ def test_an_estimate_held_at_a_strict_sign_bound_is_on_the_declared_range_not_pa
                      refusal)  # fmt: skip
 
 
+def test_a_projection_box_with_an_unstable_corner_is_refused_naming_the_corner():
+    """pendulum_gravity_known with a projection box as wide as its declared bounds: at one corner the loop with the
+    estimates frozen does not contract, so no set held over the box can be invariant; the refusal names that corner.
+    Checked on both sides: that corner's Jacobian by central differences of the map (not CasADi's derivative) has a
+    spectral radius above 1, and a box narrow about the truth gets no such verdict."""
+    from adaptive_of.verify.certificate_proof import _centre_inputs, _corner_verdict, _newton, loop_model  # noqa: PLC0415
+
+    wide = spec_text("pendulum_gravity_known").replace(
+        "gamma = [0.05, 0.5, 0.05]", "gamma = [0.05, 0.5, 0.05]\nprojection = [[0.0, 1.0], [0.1, 1.0], [0.1, 1.0]]"
+    )
+    cert = certify(aof.parse_spec(wide, "wide.toml"), run_check=False, search=False)
+    assert not cert.passed
+    m = re.search(r"at the corner theta_hat_1 = (\S+), theta_hat_2 = (\S+), theta_hat_3 = (\S+) of the projected "
+                  r"estimates' box .* does not contract \(spectral radius ([0-9.]+) a sample\).*narrow the projection",
+                  cert.reason)  # fmt: skip
+    assert m, cert.reason
+    corner, rho = np.array([float(v) for v in m.groups()[:3]]), float(m.group(4))
+    assert rho > 1.0
+    lm = loop_model(aof.derive(aof.parse_spec(wide, "wide.toml")))
+    F, T = lm.function(lm.step.dt), lm.step.dt
+    u_c = _centre_inputs(lm)
+    c = _newton(F, np.zeros(len(lm.names)), corner, u_c)
+    h = 1e-6 * (1.0 + np.abs(c))
+    cols = [(np.asarray(F(c + h[i] * e, corner, u_c)[0]).ravel() - np.asarray(F(c - h[i] * e, corner, u_c)[0]).ravel())
+            / (2 * h[i]) for i, e in enumerate(np.eye(len(c)))]  # fmt: skip
+    assert np.max(np.abs(np.linalg.eigvals(np.array(cols).T))) > 1.0 + 0.5 * (rho - 1.0)
+    truth = np.array([0.05, 0.25, 0.25])
+    narrow = (truth - [0.02, 0.01, 0.01], truth + [0.02, 0.01, 0.01])
+    assert _corner_verdict(lm, T, narrow, np.ones(3, dtype=bool), truth, np.zeros(len(lm.names))) == ""
+
+
 def test_step_errors_widen_the_proven_box(certs):
     wide = certify("pendulum", run_check=False, search=False, step_errors=aof.StepErrors(command=(1.0,)))
     base = certs("pendulum").proof.box_counts["pos_1"]
