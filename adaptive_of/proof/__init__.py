@@ -26,11 +26,19 @@ into a module from outside):
 - ``OPERATORS``: The operations any algebra with Python's arithmetic operators computes alike (Arb balls, SymPy,
   CasADi SX).
 - ``modal_blocks``: See the module.
+- ``StepModel``: One cell's linear model of the loop over a sample: ``x+ in A x + D e + f0 + [-rho, rho]``.
 - ``PRECISION``: Working precision in bits (a double has 53): errors of 1e-30 relative are resolved.
 - ``producers``: Per instruction, the index of the instruction that produced each argument slot.
 - ``program_sympy``: The program's outputs as exact SymPy expressions: inputs as given, each ``const`` as
   ``constants[index]``.
 - ``Program``: The instructions of one SX Function, with the sizes of its work vector, inputs and outputs.
+- ``jacobian_function``: ``(inputs of f) -> d out / d [inputs wrt]``, dense, column-major, from the Clarke form.
+- ``KStep``: The outcome of :func:`kstep_check`: whether ``Z_k`` is inside ``B`` in every cell, with the bound per
+  coordinate.
+- ``kstep_basis``: A basis ``P`` whose k-step union is small along a row (Nelder-Mead): a choice, not a proof.
+- ``kstep_check``: ``Z_k`` inside ``B = {P e: |e_i| <= r_i}`` for every cell's linear model with its remainder.
+- ``kstep_extent``: Upper bounds of ``max l x`` and ``max -l x`` over the union of ``Z_j`` (j < k) and the cells.
+- ``kstep_radii``: The smallest radii with ``K r + d <= r`` in every cell (in floats: :func:`kstep_check` proves).
 - ``Proof``: The outcome of :func:`prove`: proven or not, the radii, the boxes that cover the set.
 - ``propagate``: Bound ``|computed - exact|`` of every output of ``program`` over the boxes.
 - ``prove``: Prove the set of radii (at least ``r0``, at most ``r_max``) invariant under ``m``; see the module.
@@ -59,12 +67,19 @@ _LAZY = {
     "FloatModel": "roundoff",
     "Instruction": "program",
     "InvariantMap": "invariance",
+    "jacobian_function": "derivatives",
+    "KStep": "multistep",
+    "kstep_basis": "multistep",
+    "kstep_check": "multistep",
+    "kstep_extent": "multistep",
+    "kstep_radii": "multistep",
     "LIBM": "roundoff",
     "OPERATORS": "program",
     "PRECISION": "balls",
     "Program": "program",
     "program_sympy": "balls",
     "Proof": "invariance",
+    "StepModel": "multistep",
     "TaylorFlow": "flow",
     "compile_sympy": "balls",
     "enclose": "enclosure",
@@ -98,6 +113,7 @@ __getattr__, __dir__ = lazy_names(__name__, _LAZY, globals())
 from .interval import interval  # noqa: E402
 
 __all__ = [
+    "StepModel",
     "BallCheck",
     "Box",
     "box_extent",
@@ -105,6 +121,12 @@ __all__ = [
     "FloatModel",
     "Instruction",
     "InvariantMap",
+    "jacobian_function",
+    "KStep",
+    "kstep_basis",
+    "kstep_check",
+    "kstep_extent",
+    "kstep_radii",
     "LIBM",
     "OPERATORS",
     "PRECISION",

@@ -100,6 +100,11 @@ def monitor_function(dp: DesignProof, pr: BoxProof, name: str) -> tuple[ca.Funct
         mid, half = 0.5 * (lo[k] + hi[k]), 0.5 * (hi[k] - lo[k])
         g.append(ca.fabs(th_slow[q] - mid) / half)
         labels.append(lm.est_names[k])
+    if pr.multistep is not None:  # the k-step union's hull of each error state
+        for i, nm in enumerate(lm.names):
+            lo_i, hi_i = float(pr.multistep.state_lo[i]), float(pr.multistep.state_hi[i])
+            g.append(ca.fabs(xe[i] - 0.5 * (lo_i + hi_i)) / (0.5 * (hi_i - lo_i)))
+            labels.append(f"k-step {nm}")
     # measures of the run (not of the set): each axis's position error from its set-point, in counts
     target = _setpoint(lm) * cpu
     for i in range(n):
@@ -116,6 +121,26 @@ def _setpoint(lm: Any) -> float:
     return float(ref.value)
 
 
+def _set_point(pr: BoxProof, n_real_e: int, rng: np.random.Generator) -> list[float]:
+    """A random point of the set's modes (y): of the one-step set, or of its intersection with the k-step union
+    (points of the union, until one is in the one-step set too)."""
+    ms = pr.multistep
+    for _ in range(100_000 if ms is not None else 0):
+        s = ms.sample(rng, 1)[0]
+        discs = [np.hypot(s[n_real_e + 2 * b], s[n_real_e + 2 * b + 1]) for b in range(pr.n_disc)]
+        if np.all(np.abs(s[:n_real_e]) <= 0.98) and np.all(np.array(discs) <= 0.98):
+            rr = np.concatenate([pr.r[:n_real_e], np.repeat(pr.r[pr.n_real :], 2)])
+            return list(s * rr)
+    if ms is not None:
+        raise AdaptiveOfError("no point of the k-step union inside the one-step set in 100000 draws")
+    y = list(rng.uniform(-0.98, 0.98, n_real_e) * pr.r[:n_real_e])
+    for b in range(pr.n_disc):
+        rho = 0.98 * np.sqrt(rng.uniform()) * pr.r[pr.n_real + b]
+        psi = rng.uniform(-np.pi, np.pi)
+        y += [rho * np.cos(psi), rho * np.sin(psi)]
+    return y
+
+
 def _starts(dp: DesignProof, pr: BoxProof, count: int, seed: int) -> np.ndarray:
     """``count`` states inside the set (estimates in their start box; held ones in their whole box): the plant's
     state and the controller's states, as the C loop holds them."""
@@ -127,11 +152,7 @@ def _starts(dp: DesignProof, pr: BoxProof, count: int, seed: int) -> np.ndarray:
     ref, ti = _references(dp)
     out = []
     for _ in range(count):
-        y = list(rng.uniform(-0.98, 0.98, n_real_e) * pr.r[:n_real_e])
-        for b in range(pr.n_disc):
-            rho = 0.98 * np.sqrt(rng.uniform()) * pr.r[pr.n_real + b]
-            psi = rng.uniform(-np.pi, np.pi)
-            y += [rho * np.cos(psi), rho * np.sin(psi)]
+        y = _set_point(pr, n_real_e, rng)
         th = np.empty(len(pr.slow))
         for q, k in enumerate(pr.slow):
             a, b_ = (

@@ -1171,8 +1171,11 @@ def _proof_section(dp: DesignProof, step: Step, horizon_s: float) -> Certificate
     unit = dp.lm.d.spec.target.position_unit
     box, counts = {}, {}
     if a.proven:
+        s_lo, s_hi = a.state_hull
+        if a.multistep is not None:  # the set is the intersection of the one-step set and the k-step union
+            s_lo, s_hi = np.maximum(s_lo, a.multistep.state_lo), np.minimum(s_hi, a.multistep.state_hi)
         for k, name in enumerate(lm.names):
-            lo, hi = float(a.state_hull[0][k]), float(a.state_hull[1][k])
+            lo, hi = float(s_lo[k]), float(s_hi[k])
             if name.startswith("pos_"):
                 counts[name] = (lo, hi)
                 label = name.replace("pos_", "x1_") + ("" if lm.kind == "absolute" else " - r1")
@@ -1205,7 +1208,13 @@ def _proof_section(dp: DesignProof, step: Step, horizon_s: float) -> Certificate
         "loop's error coordinates; the quantisers, the step's own errors, the flush of tiny states, the "
         "plant parameters and the reference as bounded inputs; a set proven invariant by mean-value forms "
         "over sub-boxes in the frozen loop's block-modal coordinates (intervals and discs), the centre "
-        "following the estimates' equilibria, in outward-rounded interval arithmetic",
+        "following the estimates' equilibria, in outward-rounded interval arithmetic"
+        + (
+            ""
+            if a.multistep is None
+            else f"; within it a {a.multistep.k}-sample set (F^k(B) in B, the union of F^j(B), j < k, as zonotope "
+            "sums of the linearised map with its remainder bounded over the union: proof/multistep.py)"
+        ),
         proven=a.proven,
         why=a.why,
         period_s=a.T,
