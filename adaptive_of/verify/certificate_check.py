@@ -100,7 +100,7 @@ def monitor_function(dp: DesignProof, pr: BoxProof, name: str) -> tuple[ca.Funct
         mid, half = 0.5 * (lo[k] + hi[k]), 0.5 * (hi[k] - lo[k])
         g.append(ca.fabs(th_slow[q] - mid) / half)
         labels.append(lm.est_names[k])
-    if pr.multistep is not None:  # the k-step union's hull of each error state
+    if pr.multistep is not None and np.array_equal(pr.multistep.radii, pr.r):  # the k-step union's hull
         for i, nm in enumerate(lm.names):
             lo_i, hi_i = float(pr.multistep.state_lo[i]), float(pr.multistep.state_hi[i])
             g.append(ca.fabs(xe[i] - 0.5 * (lo_i + hi_i)) / (0.5 * (hi_i - lo_i)))
@@ -125,6 +125,8 @@ def _set_point(pr: BoxProof, n_real_e: int, rng: np.random.Generator) -> list[fl
     """A random point of the set's modes (y): of the one-step set, or of its intersection with the k-step union
     (points of the union, until one is in the one-step set too)."""
     ms = pr.multistep
+    if ms is not None and not np.array_equal(ms.radii, pr.r):
+        ms = None  # a set of other radii (a check's shrunk copy): the k-step set is not about it
     for _ in range(100_000 if ms is not None else 0):
         s = ms.sample(rng, 1)[0]
         discs = [np.hypot(s[n_real_e + 2 * b], s[n_real_e + 2 * b + 1]) for b in range(pr.n_disc)]

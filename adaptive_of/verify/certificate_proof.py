@@ -1297,7 +1297,7 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
     else:
         horizon = 0.0
     if at_spec.proven:
-        at_spec = _with_multistep(at_spec, lm, held, budget_s - (time.perf_counter() - t0) - RECHECK_S)
+        at_spec = _with_multistep(at_spec, lm, held)
     checked = recheck_sample(at_spec) if at_spec.proven else None
     return DesignProof(lm, at_spec, tuple(searched), max_period, t_lin, (s_lo, s_hi), horizon, held, (),
                        time.perf_counter() - t0, checked, spent, cap.why if cap.tripped else "")  # fmt: skip
@@ -1306,18 +1306,18 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
 #: the k-step set is tried where the one-step set's position extent (counts, about its centre) is above this ...
 KSTEP_ABOVE_COUNTS = 10.0
 KSTEP_ABOVE_LEAST = 2.0  # ... and above this many times the least extent of any invariant set (room to gain)
-KSTEP_MIN_S = 10.0  # ... and at least this many seconds are left of the design's budget
 
 
-def _with_multistep(pr: BoxProof, lm: LoopModel, held: np.ndarray, left_s: float) -> BoxProof:
-    """``pr`` with the k-step set of :func:`multistep_set` where it is tried and smaller (see the constants)."""
+def _with_multistep(pr: BoxProof, lm: LoopModel, held: np.ndarray) -> BoxProof:
+    """``pr`` with the k-step set of :func:`multistep_set` where it is tried and smaller (see the constants): its
+    work bounded by counts (about 20 s for maglev), not by what is left of the design's budget."""
     pos = [i for i, n in enumerate(lm.names) if n.startswith("pos_")]
     ext = np.maximum(pr.centre[pos] - pr.state_hull[0][pos], pr.state_hull[1][pos] - pr.centre[pos])
     least = pr.least_extent if pr.least_extent.size == len(pos) else np.zeros(len(pos))
-    if left_s < KSTEP_MIN_S or not np.any((ext > KSTEP_ABOVE_COUNTS) & (ext > KSTEP_ABOVE_LEAST * least)):
+    if not np.any((ext > KSTEP_ABOVE_COUNTS) & (ext > KSTEP_ABOVE_LEAST * least)):
         return pr
     kappa = _inverse_error(np.hstack([pr.V, pr.V_th]), pr.W)
-    ms = multistep_set(pr, lm, held, kappa, budget_s=left_s)
+    ms = multistep_set(pr, lm, held, kappa)
     return pr if ms is None else replace(pr, multistep=ms)
 
 

@@ -20,7 +20,7 @@ import itertools
 import math
 import os
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
@@ -62,6 +62,7 @@ class MultiStepSet:
     worst: np.ndarray  # Z_k's largest |(P^-1 x)_i| over the cells (below r)
     seconds: float
     inputs: tuple[tuple[np.ndarray, np.ndarray], ...] = ()  # per model: its inputs' range (the cell's), lo and hi
+    radii: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the one-step set's radii s is normalised by
 
     def sample(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """``count`` points of the union (normalised coordinates s): a point of B run through a cell's linear model
@@ -94,8 +95,21 @@ def _polar(lo: np.ndarray, hi: np.ndarray, n_real: int, n_disc: int) -> tuple[np
     return plo, phi
 
 
+def _cells(imap: object, nfree: int, k: int, inc: np.ndarray, count: int) -> list[tuple]:
+    """The cells of the free slow coordinates (about ``count`` of them in all), each widened by ``k`` increments:
+    per cell, (lo, hi) per free coordinate."""
+    per = max(1, int(math.floor(count ** (1.0 / nfree) + 1e-9))) if nfree else 1
+    ranges = []
+    for q in range(nfree):
+        e = np.linspace(imap.u_lo[q], imap.u_hi[q], per + 1)
+        w = float(up(np.array(k * inc[q])))
+        ranges.append([(-float(up(np.array(w - a))), float(up(np.array(b + w))))
+                       for a, b in zip(e[:-1], e[1:], strict=True)])  # fmt: skip
+    return list(itertools.product(*ranges)) if nfree else [()]
+
+
 def _cell_model(J: ca.Function, Jp: Program, Fp: Program, r: np.ndarray, dom: np.ndarray, v_lo: np.ndarray,
-                v_hi: np.ndarray, frame_slack: np.ndarray) -> StepModel:  # fmt: skip
+                v_hi: np.ndarray, frame_slack: np.ndarray, sub_boxes: int) -> StepModel:  # fmt: skip
     """The linear model of one cell (inputs in [v_lo, v_hi]) with its remainder over |s| <= dom."""
     ns, nv = dom.size, v_lo.size
     v_c = 0.5 * (v_lo + v_hi)
@@ -105,7 +119,7 @@ def _cell_model(J: ca.Function, Jp: Program, Fp: Program, r: np.ndarray, dom: np
     half = up(np.maximum(v_hi - v_c, v_c - v_lo))
     D = B * half[None, :]
     D = D[:, np.any(D != 0.0, axis=0)]
-    split = max(1, int(math.floor(SUB_BOXES ** (1.0 / ns) + 1e-9)))
+    split = max(1, int(math.floor(sub_boxes ** (1.0 / ns) + 1e-9)))
     edges = [np.linspace(-d, d, split + 1) for d in dom]
     cells = np.array(list(itertools.product(range(split), repeat=ns))).T  # (ns, N)
     N = cells.shape[1]
@@ -138,10 +152,11 @@ def Fp_value(Fp: Program, s: np.ndarray, r: np.ndarray, v: np.ndarray) -> np.nda
     return 0.5 * (np.asarray(out.lo).ravel() + np.asarray(out.hi).ravel())
 
 
-def multistep_set(pr: object, lm: object, held: np.ndarray, kappa: float,
-                  budget_s: float = 30.0) -> MultiStepSet | None:  # fmt: skip
+def multistep_set(pr: object, lm: object, held: np.ndarray, kappa: float) -> MultiStepSet | None:
     """The k-step set of the proven one-period set ``pr`` (see the module), or None when none is proven or it is
-    not smaller along the position than the one-step set. ``kappa``: the modal inverse's error of ``pr``'s basis."""
+    not smaller along the position than the one-step set. ``kappa``: the modal inverse's error of ``pr``'s basis.
+    Its work is bounded by counts, not by time (a loaded machine gives the same set): K_STEPS windows, at most
+    DOMAIN_ROUNDS domains, CELLS models of SUB_BOXES sub-boxes each, the basis search's evaluations."""
     t0 = time.perf_counter()
     imap, r = pr.imap, pr.r
     if not pr.proven or imap is None or imap.Gc is None or np.any(held != "") or imap.jumps:
@@ -171,21 +186,10 @@ def multistep_set(pr: object, lm: object, held: np.ndarray, kappa: float,
     inc = pr.increment[pr.slow] if pr.slow.size else np.zeros(0)
     best = None
     for k in K_STEPS:
-        if time.perf_counter() - t0 > budget_s:
-            break
-        cell_ranges = []
-        per = max(1, int(math.floor(CELLS ** (1.0 / nfree) + 1e-9))) if nfree else 1
-        for q in range(nfree):
-            e = np.linspace(imap.u_lo[q], imap.u_hi[q], per + 1)
-            w = float(up(np.array(k * inc[q])))
-            cell_ranges.append([(-float(up(np.array(w - a))), float(up(np.array(b + w))))
-                                for a, b in zip(e[:-1], e[1:], strict=True)])  # fmt: skip
-        combos = list(itertools.product(*cell_ranges)) if nfree else [()]
+        combos = _cells(imap, nfree, k, inc, CELLS)
         dom = np.ones(ns)
         models = P = rad = None
         for _ in range(DOMAIN_ROUNDS):
-            if time.perf_counter() - t0 > budget_s:
-                break
             plo, phi = _polar(-dom, dom, n_real, n_disc)
             rlo, rhi = pr.remainder(np.concatenate([plo, imap.u_lo])[:, None],
                                     np.concatenate([phi, imap.u_hi])[:, None], r)  # fmt: skip
@@ -197,7 +201,7 @@ def multistep_set(pr: object, lm: object, held: np.ndarray, kappa: float,
                 v_lo, v_hi = v_lo_all.copy(), v_hi_all.copy()
                 for q, (a, b) in enumerate(combo):
                     v_lo[q], v_hi[q] = a, b
-                models.append(_cell_model(J, Jp, Fp, r, dom, v_lo, v_hi, slack))
+                models.append(_cell_model(J, Jp, Fp, r, dom, v_lo, v_hi, slack, SUB_BOXES))
                 ranges.append((v_lo, v_hi))
             mid = models[len(models) // 2]
             # the basis chosen with this domain's remainder (the first from the identity, then from the last)
@@ -231,12 +235,14 @@ def multistep_set(pr: object, lm: object, held: np.ndarray, kappa: float,
         state_hi = up(pr.centre + up(hi + extra))
         state_lo = -up(-pr.centre + up(lo + extra))
         ext = float(np.max(np.maximum(state_hi[pos] - pr.centre[pos], pr.centre[pos] - state_lo[pos])))
+        if _DEBUG:
+            print(f"kstep k={k}: position half-extent {ext:.4g} counts (one-step {one_step:.4g})")
         if ext < one_step and (best is None or ext < best[0]):
             best = (ext, MultiStepSet(k, P, rad, tuple(models), dom, state_lo, state_hi, kq.worst, 0.0, tuple(ranges)))
     if best is None:
         return None
     ms = best[1]
-    return replace(ms, seconds=time.perf_counter() - t0)
+    return replace(ms, seconds=time.perf_counter() - t0, radii=np.array(r, dtype=float))
 
 
 def _basis_error(P: np.ndarray, Q: np.ndarray) -> float:
