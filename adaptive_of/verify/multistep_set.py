@@ -44,6 +44,8 @@ SUB_BOXES = 10_000  # sub-boxes of the domain where the remainder is bounded (10
 CELLS = 16  # ... and cells of the free slow coordinates (all of them together), per model
 BASIS_STARTS, BASIS_EVALUATIONS = 2, 2000  # the basis search: Nelder-Mead starts and evaluations each
 DOMAIN_ROUNDS = 6
+DIVERGES = 4.0  # a round whose union is this many times its domain (in a coordinate): given up
+SCREEN_SUB_BOXES = 1296  # the screen's sub-boxes (_worth_trying)
 DOMAIN_PAD = 1.05
 _DEBUG = bool(os.environ.get("AOF_KSTEP_DEBUG"))
 
@@ -106,6 +108,29 @@ def _cells(imap: object, nfree: int, k: int, inc: np.ndarray, count: int) -> lis
         ranges.append([(-float(up(np.array(w - a))), float(up(np.array(b + w))))
                        for a, b in zip(e[:-1], e[1:], strict=True)])  # fmt: skip
     return list(itertools.product(*ranges)) if nfree else [()]
+
+
+def _worth_trying(J: ca.Function, Jp: Program, Fp: Program, r: np.ndarray, imap: object, n_real: int, n_disc: int,
+                  cell: tuple) -> bool:  # fmt: skip
+    """Whether the remainder over the one-step set (one cell, coarse sub-boxes) leaves each mode some of its
+    contraction per sample (``1 - |lambda|``): where it eats all of it, no k-step set closes (a screen, cheap)."""
+    ns = imap.ns
+    v_lo, v_hi = imap.u_lo.copy(), imap.u_hi.copy()
+    for q, (a, b) in enumerate(cell):
+        v_lo[q], v_hi[q] = a, b
+    R = np.array([q for q in range(v_lo.size) if not np.isfinite(v_lo[q] + v_hi[q])], dtype=int)
+    v_lo[R], v_hi[R] = 0.0, 0.0
+    m = _cell_model(J, Jp, Fp, r, np.ones(ns), v_lo, v_hi, np.zeros(ns), SCREEN_SUB_BOXES)
+    margin = np.empty(ns)
+    for i in range(n_real):
+        margin[i] = 1.0 - abs(m.A[i, i])
+    for b in range(n_disc):
+        i = n_real + 2 * b
+        margin[i : i + 2] = 1.0 - math.sqrt(abs(float(np.linalg.det(m.A[i : i + 2, i : i + 2]))))
+    ok = bool(np.all(np.isfinite(m.rho)) and np.all(m.rho < margin))
+    if _DEBUG:
+        print(f"kstep screen: rho {m.rho} against the modes' margins {margin}: {'try' if ok else 'skip'}")
+    return ok
 
 
 def _cell_model(J: ca.Function, Jp: Program, Fp: Program, r: np.ndarray, dom: np.ndarray, v_lo: np.ndarray,
@@ -185,6 +210,8 @@ def multistep_set(pr: object, lm: object, held: np.ndarray, kappa: float) -> Mul
     # the free slow coordinates' cells, each widened by what they move in k samples
     inc = pr.increment[pr.slow] if pr.slow.size else np.zeros(0)
     best = None
+    if not _worth_trying(J, Jp, Fp, r, imap, n_real, n_disc, _cells(imap, nfree, 0, inc, 1)[0]):
+        return None
     for k in K_STEPS:
         combos = _cells(imap, nfree, k, inc, CELLS)
         dom = np.ones(ns)
@@ -222,6 +249,9 @@ def multistep_set(pr: object, lm: object, held: np.ndarray, kappa: float) -> Mul
                 print(f"kstep k={k}: dom {dom}, hull {hull}, rho {mid.rho}, {time.perf_counter() - t0:.1f} s")
             if np.all(hull <= dom):
                 break
+            if float(np.max(hull / dom)) > DIVERGES:
+                models = None
+                break  # the remainder feeds the domain faster than the loop contracts it: no set
             dom = up(np.maximum(dom, hull * DOMAIN_PAD))
             models = None
         if models is None:
