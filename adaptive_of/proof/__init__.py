@@ -44,6 +44,14 @@ into a module from outside):
 - ``prove``: Prove the set of radii (at least ``r0``, at most ``r_max``) invariant under ``m``; see the module.
 - ``prove_zero``: Decide ``expr == 0`` identically by expansion, then over a common denominator.
 - ``ranges``: The enclosure of every computing instruction's value over the boxes, by instruction index.
+- ``RemainderCheck``: The outcome of :func:`recheck_remainder`: the sub-boxes re-checked, whether every one's Arb
+  bound is within the remainder the k-step proof used, the largest ratio of the two, and the sentence the certificate
+  shows.
+- ``remainder_bound``: Per output, an Arb bound of ``|f(s, v) - f0 - A s - B (v - v_c)|`` over the sub-box ``s in
+  [lo, hi]``, ``v in [v_lo, v_hi]`` (``J0 = [A B]``, ``v_c`` the inputs' float middle): the mean-value form about
+  ``(m, v_c)``, ``m`` the sub-box's float middle, ``|f(m, v_c) - f0 - A m| + |J(sub-box) - J0| w`` (``w`` the
+  half-widths about that point), with ``f`` and ``J`` walked on endpoint intervals and every sum and product done in
+  Arb.
 - ``recheck``: Re-evaluate boxes ``[lo, hi]`` (rows: s then u, the inputs as the proof had them, remainders
   included) of the proof of ``m`` with radii ``r``, every operation in Arb; ``columns``: which boxes (default all).
 - ``TaylorFlow``: The order-K Taylor flow of ``dx/dt = rhs(x, p)``; see the module.
@@ -94,6 +102,8 @@ _LAZY = {
     "prove_zero": "prover",
     "ranges": "enclosure",
     "recheck": "second_evaluator",
+    "remainder_bound": "second_evaluator",
+    "RemainderCheck": "second_evaluator",
     "run_program": "program",
     "to_arb": "balls",
     "up": "elementary",
@@ -147,6 +157,8 @@ __all__ = [
     "prove_zero",
     "ranges",
     "recheck",
+    "remainder_bound",
+    "RemainderCheck",
     "run_program",
     "to_arb",
     "up",

@@ -216,6 +216,23 @@ def walk(program: Program, inputs: Sequence[Sequence], jumps: frozenset[int] = f
 
 
 @dataclass(frozen=True)
+class RemainderCheck(Result):
+    """The outcome of :func:`recheck_remainder`: the sub-boxes re-checked, whether every one's Arb bound is within
+    the remainder the k-step proof used, the largest ratio of the two, and the sentence the certificate shows."""
+
+    sub_boxes: int
+    inside: bool
+    worst_ratio: float  # the largest Arb bound / the bound the proof used, over the sub-boxes and coordinates
+    summary: str = ""
+    evaluator: str = "Arb (python-flint): every operation on the exact endpoints at 106 bits, rounded outward"
+
+    def as_dict(self) -> JSONObject:
+        """JSON-ready: the sentence, the sub-boxes, inside or not, the worst ratio."""
+        return {"summary": self.summary, "evaluator": self.evaluator, "sub_boxes": self.sub_boxes,
+                "inside": self.inside, "worst_ratio": float(self.worst_ratio)}  # fmt: skip
+
+
+@dataclass(frozen=True)
 class BallCheck(Result):
     """The outcome of :func:`recheck`: how many boxes were re-checked, whether all are inside, the largest bound."""
 
@@ -223,11 +240,16 @@ class BallCheck(Result):
     inside: bool
     worst: np.ndarray  # per set coordinate: the largest bound found (|image| / r, or its square for a disc)
     evaluator: str = "Arb (python-flint): every operation on the exact endpoints at 106 bits, rounded outward"
+    remainder: RemainderCheck | None = None  # the k-step set's remainder re-checked (None: no k-step set was made)
 
     def as_dict(self) -> JSONObject:
-        """JSON-ready: the evaluator, the boxes re-checked, inside or not, the worst bound per coordinate."""
-        return {"evaluator": self.evaluator, "boxes": self.boxes, "inside": self.inside,
-                "worst": [float(w) for w in self.worst]}  # fmt: skip
+        """JSON-ready: the evaluator, the boxes re-checked, inside or not, the worst bound per coordinate (and the
+        k-step remainder's re-check, ``k_step_remainder``, where a k-step set was made)."""
+        out: JSONObject = {"evaluator": self.evaluator, "boxes": self.boxes, "inside": self.inside,
+                           "worst": [float(w) for w in self.worst]}  # fmt: skip
+        if self.remainder is not None:
+            out["k_step_remainder"] = self.remainder.as_dict()
+        return out
 
 
 def recheck(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray, inside: float,
@@ -370,3 +392,44 @@ def _second_order(m: InvariantMap, rb: list, box: list, mid_f: list, rad: list, 
         norm_form = (sigma * rho1 + (drive[0] ** 2 + drive[1] ** 2).sqrt()) ** 2
         out.append(a(min(_hi(q), _hi(norm_form))) if so.discs else a(_INF))
     return np.array([_hi(x) if x.is_finite() else _INF for x in out])
+
+
+def remainder_bound(value: Program, jac: Program, lo: Sequence[float], hi: Sequence[float], r: Sequence[float],
+                    v_lo: Sequence[float], v_hi: Sequence[float], f0: np.ndarray,
+                    J0: np.ndarray) -> np.ndarray:  # fmt: skip
+    """Per output, an Arb bound of ``|f(s, v) - f0 - A s - B (v - v_c)|`` over the sub-box ``s in [lo, hi]``, ``v in
+    [v_lo, v_hi]`` (``J0 = [A B]``, ``v_c`` the inputs' float middle): the mean-value form about ``(m, v_c)``, ``m``
+    the sub-box's float middle, ``|f(m, v_c) - f0 - A m| + |J(sub-box) - J0| w`` (``w`` the half-widths about that
+    point), with ``f`` and ``J`` walked on endpoint intervals and every sum and product done in Arb."""
+    flint = _arb()
+    old = flint.ctx.prec
+    flint.ctx.prec = _PREC
+    try:
+        a = _a
+        ns, nv = len(lo), len(v_lo)
+        mid = [0.5 * (x + y) for x, y in zip(lo, hi, strict=True)]
+        v_c = [0.5 * (x + y) for x, y in zip(v_lo, v_hi, strict=True)]
+        w = [max(_hi(a(mid[k]) - a(lo[k])), _hi(a(hi[k]) - a(mid[k]))) for k in range(ns)]
+        w += [max(_hi(a(v_c[q]) - a(v_lo[q])), _hi(a(v_hi[q]) - a(v_c[q]))) for q in range(nv)]
+        rb = [_pt(float(x)) for x in r]
+        fm = walk(value, [[_pt(x) for x in mid], rb, [_pt(x) for x in v_c]])[0]
+        Jb = walk(jac, [list(zip(lo, hi, strict=True)), rb, list(zip(v_lo, v_hi, strict=True))])[0]
+        nout = len(fm)
+        out = np.empty(nout)
+        for i in range(nout):
+            lin = a(float(f0[i])) + sum((a(float(J0[i, k])) * a(mid[k]) for k in range(ns)), a(0))
+            if not _ok(fm[i]):
+                out[i] = _INF
+                continue
+            acc = a(max(_hi(abs(a(fm[i][0]) - lin)), _hi(abs(a(fm[i][1]) - lin))))
+            for k in range(ns + nv):
+                e = Jb[k * nout + i]  # column-major: entry (i, k) at k * nout + i
+                if not _ok(e):
+                    acc = None
+                    break
+                dev = max(_hi(abs(a(e[0]) - a(float(J0[i, k])))), _hi(abs(a(e[1]) - a(float(J0[i, k])))))
+                acc = acc + a(dev) * a(w[k])
+            out[i] = _INF if acc is None else _hi(acc)
+        return out
+    finally:
+        flint.ctx.prec = old

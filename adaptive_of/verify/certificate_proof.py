@@ -45,6 +45,7 @@ from ..proof import (
     InvariantMap,
     Program,
     Proof,
+    RemainderCheck,
     TaylorFlow,
     WallClockCap,
     enclose,
@@ -55,7 +56,7 @@ from ..proof import (
     up,
 )
 from ..sim import state_column
-from .multistep_set import MultiStepSet, multistep_set
+from .multistep_set import MultiStepSet, multistep_set, recheck_remainder
 from .step_errors import StepErrors
 
 TAYLOR_ORDER = 4
@@ -1296,9 +1297,14 @@ def prove_design(d: Derivation, settled: dict[str, np.ndarray], start: np.ndarra
             horizon = float(np.min(horizon_samples(at_spec, (s_lo, s_hi))[free])) * T0
     else:
         horizon = 0.0
+    remainder = None
     if at_spec.proven:
         at_spec = _with_multistep(at_spec, lm, held)
+        if at_spec.multistep is not None:
+            at_spec, remainder = _rechecked_multistep(at_spec)
     checked = recheck_sample(at_spec) if at_spec.proven else None
+    if checked is not None and remainder is not None:
+        checked = replace(checked, remainder=remainder)
     return DesignProof(lm, at_spec, tuple(searched), max_period, t_lin, (s_lo, s_hi), horizon, held, (),
                        time.perf_counter() - t0, checked, spent, cap.why if cap.tripped else "")  # fmt: skip
 
@@ -1319,6 +1325,16 @@ def _with_multistep(pr: BoxProof, lm: LoopModel, held: np.ndarray) -> BoxProof:
     kappa = _inverse_error(np.hstack([pr.V, pr.V_th]), pr.W)
     ms = multistep_set(pr, lm, held, kappa)
     return pr if ms is None else replace(pr, multistep=ms)
+
+
+def _rechecked_multistep(pr: BoxProof) -> tuple[BoxProof, RemainderCheck]:
+    """``pr`` with its k-step set where the second evaluator finds its remainder within the bound the proof used
+    (:func:`recheck_remainder`), else without it (the one-step set claimed, the check's sentence saying why)."""
+    rc = recheck_remainder(pr, pr.multistep)
+    if rc.inside:
+        return pr, rc
+    why = "; so the k-step set is not claimed: the certificate's set is the one-step set"
+    return replace(pr, multistep=None), replace(rc, summary=rc.summary + why)
 
 
 def _samples(room: np.ndarray, first: np.ndarray, per: np.ndarray, extra: int = 0) -> np.ndarray:

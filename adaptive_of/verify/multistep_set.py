@@ -28,6 +28,7 @@ import numpy as np
 from ..proof import (
     Box,
     Program,
+    RemainderCheck,
     StepModel,
     enclose,
     jacobian_function,
@@ -35,6 +36,7 @@ from ..proof import (
     kstep_check,
     kstep_extent,
     kstep_radii,
+    remainder_bound,
     up,
 )
 
@@ -65,6 +67,8 @@ class MultiStepSet:
     seconds: float
     inputs: tuple[tuple[np.ndarray, np.ndarray], ...] = ()  # per model: its inputs' range (the cell's), lo and hi
     radii: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the one-step set's radii s is normalised by
+    slack: np.ndarray = field(default_factory=lambda: np.zeros(0))  # the modal inverse's share of every model's rho
+    heaviest: tuple[np.ndarray, ...] = ()  # per model, per coordinate: the sub-box whose remainder is its rho
 
     def sample(self, rng: np.random.Generator, count: int) -> np.ndarray:
         """``count`` points of the union (normalised coordinates s): a point of B run through a cell's linear model
@@ -120,7 +124,7 @@ def _worth_trying(J: ca.Function, Jp: Program, Fp: Program, r: np.ndarray, imap:
         v_lo[q], v_hi[q] = a, b
     R = np.array([q for q in range(v_lo.size) if not np.isfinite(v_lo[q] + v_hi[q])], dtype=int)
     v_lo[R], v_hi[R] = 0.0, 0.0
-    m = _cell_model(J, Jp, Fp, r, np.ones(ns), v_lo, v_hi, np.zeros(ns), SCREEN_SUB_BOXES)
+    m, _ = _cell_model(J, Jp, Fp, r, np.ones(ns), v_lo, v_hi, np.zeros(ns), SCREEN_SUB_BOXES)
     margin = np.empty(ns)
     for i in range(n_real):
         margin[i] = 1.0 - abs(m.A[i, i])
@@ -144,13 +148,8 @@ def _cell_model(J: ca.Function, Jp: Program, Fp: Program, r: np.ndarray, dom: np
     half = up(np.maximum(v_hi - v_c, v_c - v_lo))
     D = B * half[None, :]
     D = D[:, np.any(D != 0.0, axis=0)]
-    split = max(1, int(math.floor(sub_boxes ** (1.0 / ns) + 1e-9)))
-    edges = [np.linspace(-d, d, split + 1) for d in dom]
-    cells = np.array(list(itertools.product(range(split), repeat=ns))).T  # (ns, N)
-    N = cells.shape[1]
-    lo = np.array([edges[i][cells[i]] for i in range(ns)])
-    hi = np.array([edges[i][cells[i] + 1] for i in range(ns)])
-    lo[:, :], hi[:, :] = np.minimum(lo, hi), np.maximum(lo, hi)
+    lo, hi = sub_boxes_of(dom, sub_boxes)
+    N = lo.shape[1]
     rb = Box.of(np.broadcast_to(r[:, None], (r.size, N)))
     Vb = Box(np.broadcast_to(v_lo[:, None], (nv, N)).copy(), np.broadcast_to(v_hi[:, None], (nv, N)).copy())
     Ji = enclose(Jp, [Box(lo, hi), rb, Vb])[0]
@@ -166,8 +165,20 @@ def _cell_model(J: ca.Function, Jp: Program, Fp: Program, r: np.ndarray, dom: np
     lin_err = up(2.0 * (ns + 3) * 2.0**-53 * (np.abs(f0)[:, None] + np.abs(A) @ np.abs(mid)))
     off = up(np.maximum(np.abs(fh - lin), np.abs(lin - fl)) + lin_err)
     within = up(np.einsum("ikn,kn->in", dJ, w) * (1.0 + 2.0 * (ns + nv + 2) * 2.0**-53))
-    rho = up(np.max(up(off + within), axis=1) + frame_slack)
-    return StepModel(A, D, f0, rho)
+    each = up(off + within)
+    rho = up(np.max(each, axis=1) + frame_slack)
+    return StepModel(A, D, f0, rho), np.argmax(each, axis=1)
+
+
+def sub_boxes_of(dom: np.ndarray, sub_boxes: int) -> tuple[np.ndarray, np.ndarray]:
+    """The sub-boxes of ``|s| <= dom`` the remainder is bounded over (``sub_boxes`` of them, about): lo, hi (ns, N)."""
+    ns = dom.size
+    split = max(1, int(math.floor(sub_boxes ** (1.0 / ns) + 1e-9)))
+    edges = [np.linspace(-d, d, split + 1) for d in dom]
+    cells = np.array(list(itertools.product(range(split), repeat=ns))).T  # (ns, N)
+    lo = np.array([edges[i][cells[i]] for i in range(ns)])
+    hi = np.array([edges[i][cells[i] + 1] for i in range(ns)])
+    return np.minimum(lo, hi), np.maximum(lo, hi)
 
 
 def Fp_value(Fp: Program, s: np.ndarray, r: np.ndarray, v: np.ndarray) -> np.ndarray:  # noqa: N802
@@ -223,12 +234,14 @@ def multistep_set(pr: object, lm: object, held: np.ndarray, kappa: float) -> Mul
             v_lo_all, v_hi_all = rlo[ns:, 0], rhi[ns:, 0]
             slack = up(kappa * max(float(np.max(dom * np.concatenate([r[:n_real], np.repeat(r[n_real:], 2)]))),
                                    reach) / rr)  # fmt: skip
-            models, ranges = [], []
+            models, ranges, heaviest = [], [], []
             for combo in combos:
                 v_lo, v_hi = v_lo_all.copy(), v_hi_all.copy()
                 for q, (a, b) in enumerate(combo):
                     v_lo[q], v_hi[q] = a, b
-                models.append(_cell_model(J, Jp, Fp, r, dom, v_lo, v_hi, slack, SUB_BOXES))
+                m_, at = _cell_model(J, Jp, Fp, r, dom, v_lo, v_hi, slack, SUB_BOXES)
+                models.append(m_)
+                heaviest.append(at)
                 ranges.append((v_lo, v_hi))
             mid = models[len(models) // 2]
             # the basis chosen with this domain's remainder (the first from the identity, then from the last)
@@ -268,11 +281,55 @@ def multistep_set(pr: object, lm: object, held: np.ndarray, kappa: float) -> Mul
         if _DEBUG:
             print(f"kstep k={k}: position half-extent {ext:.4g} counts (one-step {one_step:.4g})")
         if ext < one_step and (best is None or ext < best[0]):
-            best = (ext, MultiStepSet(k, P, rad, tuple(models), dom, state_lo, state_hi, kq.worst, 0.0, tuple(ranges)))
+            best = (ext, MultiStepSet(k, P, rad, tuple(models), dom, state_lo, state_hi, kq.worst, 0.0, tuple(ranges),
+                                      slack=slack, heaviest=tuple(heaviest)))  # fmt: skip
     if best is None:
         return None
     ms = best[1]
     return replace(ms, seconds=time.perf_counter() - t0, radii=np.array(r, dtype=float))
+
+
+#: sub-boxes of the k-step remainder re-checked by the second evaluator: in every cell, per coordinate, the one whose
+#: bound is the cell's remainder, and this many more drawn at random (cell and sub-box)
+RECHECK_RANDOM = 32
+
+
+def recheck_remainder(pr: object, ms: MultiStepSet, extra: int = RECHECK_RANDOM, seed: int = 0) -> RemainderCheck:
+    """The second evaluator (Arb, :func:`~adaptive_of.proof.remainder_bound`) on sub-boxes of the k-step set's
+    remainder: in every cell, per coordinate, the sub-box whose bound is the cell's ``rho``, and ``extra`` drawn at
+    random; each one's Arb bound must be within what the proof used for it, ``rho - slack`` (the modal inverse's
+    share is added to every sub-box alike). The linear model's ``[A B]`` is the prover's (CasADi's float Jacobian at
+    the cell's middle, which any float matrix may be: the remainder is what is checked)."""
+    imap, r = pr.imap, pr.r
+    J = jacobian_function(imap.Gc, [0, 2], out=0)
+    sx = imap.Gc.sx_in()
+    value = Program.of(ca.Function("kstep_f", sx, [imap.Gc.call(sx)[0]]))
+    jac = Program.of(J)
+    ns = imap.ns
+    lo, hi = sub_boxes_of(ms.domain, SUB_BOXES)
+    heavy = list(dict.fromkeys((c, int(j)) for c, at in enumerate(ms.heaviest) for j in at))
+    rng = np.random.default_rng(seed)
+    drawn = [(int(rng.integers(len(ms.models))), int(rng.integers(lo.shape[1]))) for _ in range(extra)]
+    picks = list(dict.fromkeys(heavy + drawn))
+    worst, ok = 0.0, True
+    for c, j in picks:
+        m, (v_lo, v_hi) = ms.models[c], ms.inputs[c]
+        v_c = 0.5 * (v_lo + v_hi)
+        J0 = np.asarray(J(np.zeros(ns), r, v_c))
+        if not np.array_equal(J0[:, :ns], m.A):
+            raise AssertionError("the k-step model's A is not the map's Jacobian at the cell's middle")
+        bound = remainder_bound(value, jac, lo[:, j], hi[:, j], r, v_lo, v_hi, m.f0, J0)
+        used = -up(-(m.rho - ms.slack) + 4.0 * 2.0**-53 * m.rho)  # rounded down
+        ok = ok and bool(np.all(bound <= used))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            worst = max(worst, float(np.max(np.where(used > 0, bound / used, np.inf))))
+    verdict = "each within" if ok else "not all within"
+    summary = (f"the k-step set's remainder re-checked on {len(picks)} of its {len(ms.models)} x {lo.shape[1]} "
+               f"sub-boxes (in each cell the one whose bound is its remainder, per coordinate: {len(heavy)}; and "
+               f"{len(picks) - len(heavy)} at random) by the second evaluator (Arb "
+               f"at 106 bits: the map at the sub-box's middle and its Jacobian over it, the mean-value form formed "
+               f"again): {verdict} the bound the proof used (worst {worst:.6f} of it)")  # fmt: skip
+    return RemainderCheck(len(picks), ok, worst, summary)
 
 
 def _basis_error(P: np.ndarray, Q: np.ndarray) -> float:
@@ -288,4 +345,4 @@ def _basis_error(P: np.ndarray, Q: np.ndarray) -> float:
     return float(up(np.array(rho / (1.0 - rho))) * 1.01)
 
 
-__all__ = ["MultiStepSet", "multistep_set"]
+__all__ = ["MultiStepSet", "multistep_set", "recheck_remainder", "sub_boxes_of"]

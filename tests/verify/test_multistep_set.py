@@ -139,3 +139,27 @@ def test_the_check_fails_for_a_smaller_set_and_so_does_the_map_iterated_point_by
     proven, shrunk = run(ms.r), run(small)
     print(f"\nrow {i}: |(Q x_k)_i| / r_i = {proven:.4f} from the proven set, {shrunk:.4f} from 0.9 of it")
     assert proven <= 1.0 < shrunk
+
+
+def test_the_remainder_is_rechecked_by_the_second_evaluator_and_the_check_can_fail(maglev):
+    """The k-step remainder re-checked in Arb (the map at each sub-box's middle, its Jacobian over it, the mean-value
+    form formed again) is within the bound the proof used, and it is in the certificate's ``checked_by``; with that
+    bound halved the re-check rejects, and the certificate falls back to the one-step set, saying why."""
+    import time  # noqa: PLC0415
+
+    from adaptive_of.verify.certificate_proof import _rechecked_multistep  # noqa: PLC0415
+    from adaptive_of.verify.multistep_set import recheck_remainder  # noqa: PLC0415
+
+    cert, pr, ms = maglev
+    rc = cert.proof.checked_by.remainder
+    assert rc is not None and rc.inside and rc.sub_boxes >= pr.imap.ns and rc.worst_ratio <= 1.0
+    assert "k_step_remainder" in cert.proof.as_dict()["checked_by"] and "second evaluator (Arb" in rc.summary
+    t0 = time.perf_counter()
+    again = recheck_remainder(pr, ms)
+    seconds = time.perf_counter() - t0
+    print(f"\nre-check: {again.summary}; {seconds:.2f} s")
+    assert again.inside and again.worst_ratio == rc.worst_ratio
+    halved = replace(ms, models=tuple(replace(m, rho=0.5 * m.rho) for m in ms.models))
+    assert not recheck_remainder(pr, halved).inside
+    back, why = _rechecked_multistep(replace(pr, multistep=halved))
+    assert back.multistep is None and not why.inside and "not claimed" in why.summary
