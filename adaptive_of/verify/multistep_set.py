@@ -328,7 +328,7 @@ def recheck_remainder(pr: object, ms: MultiStepSet, extra: int = RECHECK_RANDOM,
                f"sub-boxes (in each cell the one whose bound is its remainder, per coordinate: {len(heavy)}; and "
                f"{len(picks) - len(heavy)} at random) by the second evaluator (Arb "
                f"at 106 bits: the map at the sub-box's middle and its Jacobian over it, the mean-value form formed "
-               f"again): {verdict} the bound the proof used (worst {worst:.6f} of it)")  # fmt: skip
+               f"again): {verdict} the bound the proof used (worst {worst:.10g} of it)")  # fmt: skip
     return RemainderCheck(len(picks), ok, worst, summary)
 
 
