@@ -167,6 +167,7 @@ def _stack(P: Sequence[Box], shape: tuple[int, ...]) -> Box:
 
 
 def _mul(a: Box, b: Box) -> Box:
-    p = np.stack([a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi])
+    with np.errstate(invalid="ignore"):  # 0 * inf: 0, below (an exact zero times an unbounded interval)
+        p = np.stack([a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi])
     p = np.where(np.isnan(p), 0.0, p)
     return Box(down(p.min(axis=0)), up(p.max(axis=0)))

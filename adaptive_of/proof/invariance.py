@@ -390,9 +390,9 @@ def enclose_boxes(m: InvariantMap, r: np.ndarray, lo: np.ndarray, hi: np.ndarray
     if extra_inputs is not None:
         lo, hi = extra_inputs(lo, hi, r)
     finite = np.isfinite(lo) & np.isfinite(hi)
-    mid = np.where(finite, 0.5 * (lo + hi), 0.0)
-    mid = np.minimum(np.maximum(mid, lo), hi)
-    with np.errstate(invalid="ignore"):
+    with np.errstate(invalid="ignore"):  # an unbounded input's -inf + inf: not used (where), no warning
+        mid = np.where(finite, 0.5 * (lo + hi), 0.0)
+        mid = np.minimum(np.maximum(mid, lo), hi)
         rad = np.where(finite, up(np.maximum(mid - lo, hi - mid)), np.inf)
     rb = Box.of(np.broadcast_to(r[:, None], (len(r), N)))
     box_s, box_u = Box(lo[:ns], hi[:ns]), Box(lo[ns:], hi[ns:])
