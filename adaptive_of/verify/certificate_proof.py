@@ -1029,8 +1029,10 @@ def _corner_verdict(lm: LoopModel, T: float, box: tuple[np.ndarray, np.ndarray],
                     theta0: np.ndarray, start: np.ndarray) -> str:  # fmt: skip
     """Why a failed proof over a projection box cannot succeed, when that is so: the corner of the box (the projected
     estimates at their bounds, the others at ``theta0``) at which the loop with the estimates frozen has no fixed
-    point or does not contract. A set held over the whole box must contain each frozen loop's behaviour, so such a
-    corner rules out every set; "" when every corner's frozen loop contracts (the failure is the proof's)."""
+    point or does not contract: a measured verdict, not a proof. A frozen linear loop that does not contract has no
+    bounded set invariant under the quantisers (they drive its growing mode), and a held estimate pinned at a
+    corner by its clamp moves little, so the proof's one-sample sets, which must hold for every estimate in the box,
+    do not close there; "" when every corner's frozen loop contracts (the failure is then the proof's)."""
     idx = np.flatnonzero(projected)[: int(math.log2(CORNERS))]
     F = lm.function(T)
     u_c = _centre_inputs(lm)
@@ -1051,8 +1053,8 @@ def _corner_verdict(lm: LoopModel, T: float, box: tuple[np.ndarray, np.ndarray],
     where = ", ".join(f"{lm.est_names[k]} = {at[k]:.6g}" for k in idx)
     what = "has no fixed point" if math.isinf(worst) else f"does not contract (spectral radius {worst:.6g} a sample)"
     return (f"; at the corner {where} of the projected estimates' box (the projection box, padded by beta's motion) "
-            f"the loop with the estimates frozen {what}, so no set over the box is invariant: narrow the projection "
-            f"box about the true values")  # fmt: skip
+            f"the loop with the estimates frozen {what}, which a set held over the whole box would have to contain: "
+            f"narrow the projection box about the true values")  # fmt: skip
 
 
 def linear_limit(lm: LoopModel, theta0: np.ndarray, start: np.ndarray, T0: float) -> float:

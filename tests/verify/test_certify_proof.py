@@ -243,7 +243,7 @@ def test_an_estimate_held_at_a_strict_sign_bound_is_on_the_declared_range_not_pa
 
 def test_a_projection_box_with_an_unstable_corner_is_refused_naming_the_corner():
     """pendulum_gravity_known with a projection box as wide as its declared bounds: at one corner the loop with the
-    estimates frozen does not contract, so no set held over the box can be invariant; the refusal names that corner.
+    estimates frozen does not contract, so the proof's sets cannot close over the box; the refusal names that corner.
     Checked on both sides: that corner's Jacobian by central differences of the map (not CasADi's derivative) has a
     spectral radius above 1, and a box narrow about the truth gets no such verdict."""
     from adaptive_of.verify.certificate_proof import _centre_inputs, _corner_verdict, _newton, loop_model  # noqa: PLC0415
