@@ -18,6 +18,8 @@ into a module from outside):
 - ``Instruction``: One instruction of an SX Function.
 - ``interval``: An enclosure ``[lo, hi]`` of ``expr`` over ``box`` by exact interval arithmetic; None if
   unsupported.
+- ``inverse_error``: ``kappa`` with ``|V^-1 z - W z| <= kappa |W z|_inf`` for every ``z``, ``W`` a float inverse of
+  ``V``.
 - ``InvariantMap``: ``G`` and what the prover needs of it (see the module): the set's shape and the inputs' ranges.
 - ``lemma_odd_nondecreasing``: ``g`` is odd and non-decreasing on the reals: the sector step of Ch.
 - ``LIBM``: frozenset of roundoff
@@ -96,6 +98,7 @@ _LAZY = {
     "minimal_extent": "set_shapes",
     "box_extent": "set_shapes",
     "modal_blocks": "coordinates",
+    "inverse_error": "coordinates",
     "producers": "roundoff",
     "propagate": "roundoff",
     "prove": "invariance",
@@ -148,6 +151,7 @@ __all__ = [
     "enclose",
     "enclose_boxes",
     "interval",
+    "inverse_error",
     "lemma_odd_nondecreasing",
     "minimal_extent",
     "modal_blocks",

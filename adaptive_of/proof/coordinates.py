@@ -13,10 +13,13 @@ invariant; a well-damped pair (``rho (|cos| + |sin|)`` well below 1) is kept as 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+
+from .elementary import up
 
 CLUSTER_TOL = 1e-7  # eigenvalues closer than this (relative to 1) are one cluster
 BOX_PAIRS = True  # a well-damped pair as two intervals (measured: no faster than its disc)
@@ -164,3 +167,25 @@ def _inside_cluster(T: np.ndarray) -> tuple[list, list, list, list]:
 
 
 __all__ = ["Blocks", "modal_blocks"]
+
+
+def inverse_error(V: np.ndarray, W: np.ndarray) -> float:
+    """``kappa`` with ``|V^-1 z - W z| <= kappa |W z|_inf`` for every ``z``, ``W`` a float inverse of ``V``.
+
+    From ``rho = ||I - W V||_inf``, each entry of ``W V`` enclosed with its float products' error; inf when
+    ``rho >= 1/2`` (the basis too ill-conditioned for its float inverse to be corrected).
+    """
+    n = V.shape[0]
+    lo = np.zeros((n, n))
+    hi = np.zeros((n, n))
+    for i in range(n):
+        for j in range(n):
+            prods = W[i, :] * V[:, j]
+            s = float(np.sum(prods))
+            err = float(np.sum(np.abs(prods))) * (n + 2) * 2.0**-52 + 1e-300
+            lo[i, j], hi[i, j] = s - err, s + err
+    eye = np.eye(n)
+    rho = float(np.max(np.sum(np.maximum(np.abs(eye - lo), np.abs(eye - hi)), axis=1)))
+    if rho >= 0.5:
+        return math.inf
+    return float(up(np.array(rho / (1.0 - rho))) * 1.01)

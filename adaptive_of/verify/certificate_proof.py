@@ -50,6 +50,7 @@ from ..proof import (
     WallClockCap,
     enclose,
     enclose_boxes,
+    inverse_error,
     minimal_extent,
     modal_blocks,
     prove,
@@ -61,7 +62,7 @@ from .step_errors import StepErrors
 
 TAYLOR_ORDER = 4
 #: The proof succeeds when every normalised image is below this (the inverse of V is enclosed within a relative
-#: 1e-12 or so, which the margin covers; see _inverse_error).
+#: 1e-12 or so, which the margin covers; see proof.inverse_error).
 INSIDE = 1.0 - 1e-9
 START = 1.25  # the first set: this many times the linear loop's smallest invariant one (a margin for the nonlinearity)
 TIGHTEN = (0.95, 0.95)  # at the spec's period, the proven set shrunk by these factors in turn while proven
@@ -525,24 +526,6 @@ def _coordinates(A: np.ndarray, A_th: np.ndarray, Tx: np.ndarray, Tth: np.ndarra
     return V_s, V_m, W, list(blocks.real), list(blocks.discs), M_s, blocks.spectral_radius, sel
 
 
-def _inverse_error(V: np.ndarray, W: np.ndarray) -> float:
-    """kappa with |V^-1 z - W z| <= kappa |W z|_inf for every z: from rho = ||I - W V||_inf, rigorously bounded."""
-    n = V.shape[0]
-    lo = np.zeros((n, n))
-    hi = np.zeros((n, n))
-    for i in range(n):
-        for j in range(n):
-            prods = W[i, :] * V[:, j]
-            s = float(np.sum(prods))
-            err = float(np.sum(np.abs(prods))) * (n + 2) * 2.0**-52 + 1e-300
-            lo[i, j], hi[i, j] = s - err, s + err
-    eye = np.eye(n)
-    rho = float(np.max(np.sum(np.maximum(np.abs(eye - lo), np.abs(eye - hi)), axis=1)))
-    if rho >= 0.5:
-        return math.inf
-    return float(up(np.array(rho / (1.0 - rho))) * 1.01)
-
-
 @dataclass(frozen=True, eq=False)
 class _Frame:
     """The proof's coordinates about the loop's fixed point: the modes, the estimates' slow coordinates, which of
@@ -753,7 +736,7 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
         return fail(f"no modal coordinates of the loop ({exc})")
     if rho >= 1.0:
         return fail(f"the linearised loop does not contract at this period (spectral radius {rho:.6g})", rho)
-    kappa = _inverse_error(np.hstack([V_s, V_m]), W)
+    kappa = inverse_error(np.hstack([V_s, V_m]), W)
     if not math.isfinite(kappa):
         return fail("the modal basis is ill-conditioned (repeated eigenvalues)", rho)
     p_idx = inp.index("p")
@@ -1324,7 +1307,7 @@ def _with_multistep(pr: BoxProof, lm: LoopModel, held: np.ndarray) -> BoxProof:
     least = pr.least_extent if pr.least_extent.size == len(pos) else np.zeros(len(pos))
     if not np.any((ext > KSTEP_ABOVE_COUNTS) & (ext > KSTEP_ABOVE_LEAST * least)):
         return pr
-    kappa = _inverse_error(np.hstack([pr.V, pr.V_th]), pr.W)
+    kappa = inverse_error(np.hstack([pr.V, pr.V_th]), pr.W)
     ms = multistep_set(pr, lm, held, kappa)
     return pr if ms is None else replace(pr, multistep=ms)
 

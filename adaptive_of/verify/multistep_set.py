@@ -31,6 +31,7 @@ from ..proof import (
     RemainderCheck,
     StepModel,
     enclose,
+    inverse_error,
     jacobian_function,
     kstep_basis,
     kstep_check,
@@ -269,7 +270,7 @@ def multistep_set(pr: object, lm: object, held: np.ndarray, kappa: float) -> Mul
             models = None
         if models is None:
             continue
-        kq = kstep_check(models, P, Q, _basis_error(P, Q), rad, k)
+        kq = kstep_check(models, P, Q, inverse_error(P, Q), rad, k)
         if _DEBUG:
             print(f"kstep k={k}: holds {kq.holds}, worst/r {kq.worst / rad}")
         if not kq.holds:
@@ -301,10 +302,7 @@ def recheck_remainder(pr: object, ms: MultiStepSet, extra: int = RECHECK_RANDOM,
     share is added to every sub-box alike). The linear model's ``[A B]`` is the prover's (CasADi's float Jacobian at
     the cell's middle, which any float matrix may be: the remainder is what is checked)."""
     imap, r = pr.imap, pr.r
-    J = jacobian_function(imap.Gc, [0, 2], out=0)
-    sx = imap.Gc.sx_in()
-    value = Program.of(ca.Function("kstep_f", sx, [imap.Gc.call(sx)[0]]))
-    jac = Program.of(J)
+    J, jac, value = _programs(imap)
     ns = imap.ns
     lo, hi = sub_boxes_of(ms.domain, SUB_BOXES)
     heavy = list(dict.fromkeys((c, int(j)) for c, at in enumerate(ms.heaviest) for j in at))
@@ -330,19 +328,6 @@ def recheck_remainder(pr: object, ms: MultiStepSet, extra: int = RECHECK_RANDOM,
                f"at 106 bits: the map at the sub-box's middle and its Jacobian over it, the mean-value form formed "
                f"again): {verdict} the bound the proof used (worst {worst:.10g} of it)")  # fmt: skip
     return RemainderCheck(len(picks), ok, worst, summary)
-
-
-def _basis_error(P: np.ndarray, Q: np.ndarray) -> float:
-    """kappa with |P^-1 z - Q z| <= kappa |Q z|_inf: from ||I - Q P||_inf, its float products bounded."""
-    n = P.shape[0]
-    prods = Q[:, :, None] * P[None, :, :]  # (i, l, j): Q_il P_lj
-    s = np.sum(prods, axis=1)
-    err = np.sum(np.abs(prods), axis=1) * (n + 2) * 2.0**-52 + 1e-300
-    dev = np.abs(np.eye(n) - s) + err
-    rho = float(up(np.max(np.sum(dev, axis=1))))
-    if rho >= 0.5:
-        return math.inf
-    return float(up(np.array(rho / (1.0 - rho))) * 1.01)
 
 
 __all__ = ["MultiStepSet", "multistep_set", "recheck_remainder", "sub_boxes_of"]
