@@ -771,6 +771,11 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     spent = proof.work
     proof, more = _tightened(imap, proof, tighten, frame, (cuts, remainder, contraction), work, cap)
     spent += more
+    if held.size:  # a held coordinate's radius may grow past its box's half-width (to r_max): the set is th_c +- r
+        r_h = proof.r[n_real_e:n_real]
+        th_lo, th_hi = th_lo.copy(), th_hi.copy()
+        th_lo[held] = np.minimum(th_lo[held], -up(r_h - th_c[held]))  # rounded down
+        th_hi[held] = np.maximum(th_hi[held], up(th_c[held] + r_h))
     inc, est_hull, state_hull, u_hull, th_hull = _hulls(proof, lm, sel, F.nnz_out(4))
     if proof.proven and goal is not None and free.size:
         aim = np.where(hold, np.inf, np.asarray(goal, float))[sel]  # a held estimate needs no horizon
