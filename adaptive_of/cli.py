@@ -408,7 +408,9 @@ def _certify(args: argparse.Namespace) -> int:
             print(f"step errors: {errors.source}: command <= " + ", ".join(f"{c:.3g}" for c in errors.command)
                   + " DAC codes; states " + ", ".join(f"{k} <= {v:.3g}" for k, v in errors.states.items()),
                   file=sys.stderr if args.json else sys.stdout)  # fmt: skip
-        cert = certification.certify(d, step_errors=errors, horizon_s=args.horizon, work=work, budget_s=cap)
+        cert = certification.certify(
+            d, step_errors=errors, horizon_s=args.horizon, work=work, budget_s=cap, witness=args.witness
+        )
         body = escape.json_text(cert.as_dict())
         if out is not None:
             out.write({"certificate.json": body + "\n", "certificate.txt": cert.text() + "\n"})
@@ -654,6 +656,9 @@ def _args_certify(f: argparse.ArgumentParser) -> None:
     f.add_argument("--cap-s", default="600", metavar="S",
                    help="the proof's outer wall-clock cap (default 600 s; if hit, the certificate says so: its "
                    "result then depends on the machine's load)")  # fmt: skip
+    f.add_argument("--witness", action="store_true",
+                   help="also seek quantisation errors within range that drive a marginal estimate out of its box: "
+                   "a measured upper bracket on the proven horizon (seconds more)")  # fmt: skip
 
 
 def _args_prove_c(pc: argparse.ArgumentParser) -> None:

@@ -15,6 +15,7 @@ from ..core import JSONObject, Result, plain
 
 if TYPE_CHECKING:
     from ..proof import BallCheck
+    from .horizon_witness import HorizonWitness
     from .step_errors import StepErrors
 
 
@@ -222,6 +223,8 @@ class CertificateProof(Result):
     work: int = 0  # boxes the proofs enclosed (the work budget's measure: the same on any machine)
     #: the outer wall-clock cap's reason when it stopped a proof ("": it did not; else the result depends on the load)
     wall_clock_cap: str = ""
+    #: the horizon's measured upper bracket (verify/horizon_witness.py; None: not sought, ``certify(witness=True)``)
+    horizon_witness: HorizonWitness | None = None
 
     def as_dict(self) -> JSONObject:
         """JSON-ready, in the section's order."""
@@ -233,5 +236,6 @@ class CertificateProof(Result):
             out[k] = v
         order = ("method", "proven", "why", "period_s", "box", "box_counts", "estimates", "estimate_in_use",
                  "command", "horizon_s", "horizon_requested_s", "horizon_met", "periods_proven", "max_period_s",
-                 "linear_limit_s", "set", "inputs", "checked_by", "work", "wall_clock_cap", "seconds")  # fmt: skip
+                 "linear_limit_s", "horizon_witness", "set", "inputs", "checked_by", "work", "wall_clock_cap",
+                 "seconds")  # fmt: skip
         return {k: out[k] for k in order if k in out}

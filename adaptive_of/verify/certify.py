@@ -200,8 +200,25 @@ class Certificate(Result):
             f"{p.linear_limit_s:.6g} s)",
             f"  estimates stay in their box for {horizon} (requested {p.horizon_requested_s:g} s: "
             f"{'proven' if p.horizon_met else 'the rest measured'})",
+            *self._witness_lines(),
             "  claims: " + ", ".join(f"{k} {v}" for k, v in self.claims.items()),
         ]
+
+    def _witness_lines(self) -> list[str]:
+        w = None if self.proof is None else self.proof.horizon_witness
+        if w is None:
+            return []
+        T = self.period_s
+        if not w.estimate:
+            return [f"  horizon witness (measured): no quantisation sequence of {w.runs} runs drove an estimate out of "
+                    f"its box in {w.searched_samples * T:.4g} s: a better argument may prove more there"]  # fmt: skip
+        if w.left_set:
+            return [f"  horizon witness (measured): CONTRADICTS THE PROOF: the state left the proven set at "
+                    f"{w.seconds:.6g} s with the estimates in their box"]  # fmt: skip
+        return [f"  horizon witness (measured): estimates proven for {self.proof.horizon_s:.4g} s; a quantisation "
+                f"sequence within range ({w.policy}, driving {w.driven}) drives {w.estimate} out of its box (its "
+                f"{w.bound} bound) in {w.seconds:.6g} s, so no argument with free quantisation errors proves more "
+                f"than {w.seconds:.6g} s; the remedy: projection or sigma"]  # fmt: skip
 
     def check(self) -> CertificateCheck:
         """What a run is checked against (``Trajectory.certificate``): the bounds and the operating point."""
@@ -946,7 +963,7 @@ BOX_RUN_SAMPLES = 4_000_000  # the nominal run is at most this many samples (abo
 def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, settle_s: float = SETTLE_S,
             run_check: bool = True, step_errors: StepErrors | None = None, prove: bool = True,
             horizon_s: float = HORIZON_S, parameters: str = "true", search: bool = True,
-            work: int | None = None, budget_s: float | None = None) -> Certificate:  # fmt: skip
+            work: int | None = None, budget_s: float | None = None, witness: bool = False) -> Certificate:  # fmt: skip
     """The sampled-data certificate of a design's quantised target loop.
 
     Parameters
@@ -982,6 +999,8 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, s
         The outer wall-clock cap of the proof, seconds (default
         :data:`~adaptive_of.verify.certificate_proof.CAP_S`): only a safety net; when it stops a proof,
         ``proof.wall_clock_cap`` says so (the result then depends on the machine's load).
+    witness : bool
+        Also seek ``proof.horizon_witness`` (measured, :mod:`~adaptive_of.verify.horizon_witness`; seconds more).
 
     Returns
     -------
@@ -1059,7 +1078,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, s
     if cap.tripped:  # a proof it stopped (a sizing round's too) makes the certificate load-dependent: said
         dp = replace(dp, capped=cap.why)
     return _assemble(d, step, base, extras, dp, refusals, run_check, horizon_s, time.perf_counter() - t_start,
-                     run_s, settle)  # fmt: skip
+                     run_s, settle, witness)  # fmt: skip
 
 
 SIZING_RUNS = 16  # the C loop from this many states of the proven set sizes the estimates' box ...
@@ -1164,7 +1183,7 @@ def _proof_start(extras: dict[str, Any], step: Step, tracking: bool) -> tuple[np
     return start, settled, cols
 
 
-def _proof_section(dp: DesignProof, step: Step, horizon_s: float) -> CertificateProof:
+def _proof_section(dp: DesignProof, step: Step, horizon_s: float, witness: Any = None) -> CertificateProof:
     """The ``proof`` section of the certificate (see docs/guide/certify.md)."""
     lm, a = dp.lm, dp.at_spec
     cpu = step.counts_per_unit
@@ -1259,16 +1278,25 @@ def _proof_section(dp: DesignProof, step: Step, horizon_s: float) -> Certificate
         seconds=dp.seconds,
         work=dp.work,
         wall_clock_cap=dp.capped,
+        horizon_witness=witness,
     )
 
 
 def _assemble(d: Derivation, step: Step, base: Certificate | None, extras: dict[str, Any], dp: DesignProof,
               refusals: list[str], run_check: bool, horizon_s: float, seconds: float, run_s: float,
-              settle: float) -> Certificate:  # fmt: skip
-    """The certificate from the linearised part (None for a tracked r1(t)) and the proof."""
+              settle: float, witness: bool = False) -> Certificate:  # fmt: skip
+    """The certificate from the linearised part (None for a tracked r1(t)) and the proof (``witness``: seek the
+    horizon's measured upper bracket, :func:`~adaptive_of.verify.horizon_witness.horizon_witness`)."""
     spec = d.spec
     T0 = step.dt
-    proof = _proof_section(dp, step, horizon_s)
+    wit = None
+    if witness and dp.at_spec.proven and math.isfinite(dp.horizon_s):
+        from .horizon_witness import horizon_witness  # noqa: PLC0415 - numpy/casadi roll-outs, only when asked
+
+        t_w = time.perf_counter()
+        wit = horizon_witness(dp, horizon_s)
+        seconds += time.perf_counter() - t_w  # the certificate's seconds include the witness's
+    proof = _proof_section(dp, step, horizon_s, wit)
     a = dp.at_spec
     reasons = []
     if not a.proven:
@@ -1285,6 +1313,8 @@ def _assemble(d: Derivation, step: Step, base: Certificate | None, extras: dict[
         "proof.horizon_s": "proven" if a.proven else "measured",
         f"estimates within their box for {horizon_s:g} s": "proven" if proof.horizon_met else "measured",
     }
+    if wit is not None:
+        claims["proof.horizon_witness"] = "measured"
     if base is not None:
         claims.update({"bounds": "measured", "estimate_box": "measured", "marginal": "measured",
                        "drift_per_hour": "measured"})  # fmt: skip
