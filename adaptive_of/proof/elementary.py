@@ -166,13 +166,16 @@ def expm1_points(x: np.ndarray) -> Pair:
     x = np.asarray(x, dtype=float)
     c = _constants()
     small = np.abs(x) <= 0.35
-    xs = np.where(small, x, 0.0)
-    r = (xs, xs)
-    poly = mul(_horner(r, [c[f"f{j + 1}"] for j in range(EXP_TERMS - 1)]), r)  # x (1 + x/2 + ...)
-    rem = _up(_pow_up(np.abs(xs), EXP_TERMS) * c[f"f{EXP_TERMS}"][1] * 2.0)
-    near = _widen(poly, rem)
-    e = exp_points(np.where(small, 0.0, x))
-    far = _dn(e[0] - 1.0), _up(e[1] - 1.0)
+    near = far = (x, x)  # each branch evaluated only where some point takes it: the other's values are not read
+    if np.any(small):
+        xs = np.where(small, x, 0.0)
+        r = (xs, xs)
+        poly = mul(_horner(r, [c[f"f{j + 1}"] for j in range(EXP_TERMS - 1)]), r)  # x (1 + x/2 + ...)
+        rem = _up(_pow_up(np.abs(xs), EXP_TERMS) * c[f"f{EXP_TERMS}"][1] * 2.0)
+        near = _widen(poly, rem)
+    if not np.all(small):
+        e = exp_points(np.where(small, 0.0, x))
+        far = _dn(e[0] - 1.0), _up(e[1] - 1.0)
     lo = np.where(small, near[0], np.maximum(far[0], -1.0))
     hi = np.where(small, near[1], far[1])
     return lo, hi
@@ -218,13 +221,16 @@ def log1p_points(x: np.ndarray) -> Pair:
     """An interval holding log(1 + x) (x > -1): 2 atanh(x / (2 + x)) near 0, log(1 + x) elsewhere."""
     x = np.asarray(x, dtype=float)
     small = np.abs(x) <= 0.25
-    xs = np.where(small, x, 0.0)
-    s = div((xs, xs), (_dn(2.0 + xs), _up(2.0 + xs)))
-    near = _atanh_series(s)
-    # 1 + x rounded: an interval [1 + x]; log is increasing
-    xo = np.where(small, 1.0, x)
-    onep = _dn(1.0 + xo), _up(1.0 + xo)
-    a, b = log_points(onep[0]), log_points(onep[1])
+    near = onep = a = b = (x, x)  # each branch evaluated only where some point takes it (as in expm1_points)
+    if np.any(small):
+        xs = np.where(small, x, 0.0)
+        s = div((xs, xs), (_dn(2.0 + xs), _up(2.0 + xs)))
+        near = _atanh_series(s)
+    if not np.all(small):
+        # 1 + x rounded: an interval [1 + x]; log is increasing
+        xo = np.where(small, 1.0, x)
+        onep = _dn(1.0 + xo), _up(1.0 + xo)
+        a, b = log_points(onep[0]), log_points(onep[1])
     lo = np.where(small, near[0], np.where(onep[0] > 0.0, a[0], -_INF))
     hi = np.where(small, near[1], b[1])
     bad = np.isnan(x) | (x <= -1.0)

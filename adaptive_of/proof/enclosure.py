@@ -9,7 +9,11 @@ outward by more than an ulp (a correctly rounded result is within half an ulp of
 bounded by the rigorous Taylor series of :mod:`adaptive_of.proof.elementary` (vectorised; the
 tests check them against Arb), the other elementary functions at the endpoints in Arb ball
 arithmetic (python-flint), whose rigorous balls are then rounded outward. Many boxes are
-evaluated at once: every endpoint is a NumPy array.
+evaluated at once: every endpoint is a NumPy array. The walk goes by levels: the operations of one
+kind whose arguments are all known are evaluated in one NumPy call over their stacked arguments
+(every operation is elementwise, so each value is the one the walk in instruction order gives, to
+the bit; a test compares the two), which takes the Python overhead per instruction off a program
+of 10^4 instructions over a few boxes.
 
 An enclosure that is not finite (a division by an interval holding 0, ``log`` of one reaching
 0, an overflow) is returned as such: a caller reads it as "not proven", never as a value.
@@ -339,6 +343,32 @@ def enclose(
 
 def _enclose(program: Program, inputs: Sequence[Box], record: Callable[[Instruction, Box], None] | None) -> list[Box]:
     shape = np.broadcast_shapes(*(b.lo.shape[1:] for b in inputs)) if inputs else ()
+    sched = _schedule(program)
+    size = int(np.prod(shape, dtype=np.int64))
+    if record is not None and sched.n_slots * size > _BATCH_FLOATS:  # a watch sees whole arrays: not cut in chunks
+        return _enclose_in_order(program, inputs, record, shape)
+    level0 = [np.empty((sched.n_level0, size)), np.empty((sched.n_level0, size))]
+    for k, js, rows in sched.inputs:
+        for side, ends in zip(level0, (inputs[k].lo, inputs[k].hi), strict=True):
+            side[rows] = np.broadcast_to(ends[list(js)], (len(js), *shape)).reshape(len(js), size)
+    for side in level0:
+        side[sched.const_rows] = sched.const_values[:, None]
+    chunk = max(1, _BATCH_FLOATS // max(sched.n_slots, 1))
+    parts = [_walk_levels(sched, level0[0][:, a : a + chunk], level0[1][:, a : a + chunk], shape, record)
+             for a in range(0, max(size, 1), chunk)]  # fmt: skip
+    outs = []
+    for o, n in enumerate(program.output_sizes):
+        lo = np.concatenate([part[o][0] for part in parts], axis=1)
+        hi = np.concatenate([part[o][1] for part in parts], axis=1)
+        # a structural zero of an output is never written: exactly 0
+        outs.append(Box(np.where(np.isnan(lo), 0.0, lo).reshape(n, *shape),
+                        np.where(np.isnan(hi), 0.0, hi).reshape(n, *shape)))  # fmt: skip
+    return outs
+
+
+def _enclose_in_order(program: Program, inputs: Sequence[Box], record: Callable[[Instruction, Box], None] | None,
+                      shape: tuple[int, ...]) -> list[Box]:  # fmt: skip
+    """The walk one instruction at a time (the batched walk's reference, and a watched walk too large to batch)."""
 
     def apply(ins: Instruction, args: list[Box]) -> Box:
         v = BINARY[ins.name](*args) if ins.name in BINARY else UNARY[ins.name](*args)
@@ -351,6 +381,130 @@ def _enclose(program: Program, inputs: Sequence[Box], record: Callable[[Instruct
     outs = run_program(program, boxes, lambda ins: Box.of(np.full(shape, ins.const)), apply, None)
     # a structural zero of an output is never written: exactly 0
     return [_stacked(out, shape) for out in outs]
+
+
+#: The batched walk's work arrays hold at most this many floats per end (a larger set of boxes is walked in chunks).
+_BATCH_FLOATS = 1 << 22
+
+
+@dataclass(frozen=True, eq=False)
+class _Schedule:
+    """A program's instructions grouped by level (the longest chain of operations behind each value) and operation:
+    every operation of a group reads values of lower levels only, so the group is one elementwise NumPy evaluation
+    over the stacked arguments. Each value has a row of the work arrays, reused once its last reader has run."""
+
+    n_slots: int
+    n_level0: int  # the inputs and constants: rows 0 .. n_level0 - 1
+    inputs: tuple[tuple[int, tuple[int, ...], np.ndarray], ...]  # (input, its nonzeros, their rows)
+    const_rows: np.ndarray
+    const_values: np.ndarray
+    groups: tuple[tuple[str, tuple[Instruction, ...], tuple[np.ndarray, ...], np.ndarray], ...]  # name, ins, args, out
+    outputs: tuple[tuple[np.ndarray, np.ndarray], ...]  # per output: the nonzeros written and their rows
+    output_sizes: tuple[int, ...]
+
+
+_SCHEDULES: dict[int, tuple[Program, _Schedule]] = {}
+
+
+def _schedule(program: Program) -> _Schedule:
+    hit = _SCHEDULES.get(id(program))
+    if hit is not None and hit[0] is program:
+        return hit[1]
+    if len(_SCHEDULES) > 256:
+        _SCHEDULES.clear()
+    sched = _make_schedule(program)
+    _SCHEDULES[id(program)] = (program, sched)
+    return sched
+
+
+def _make_schedule(program: Program) -> _Schedule:
+    level: list[int] = []  # per value
+    where: dict[int, int] = {}  # work slot -> the value it holds
+    inputs: dict[int, list[tuple[int, int]]] = {}  # input -> (nonzero, value)
+    consts: list[tuple[int, float]] = []
+    ops: list[tuple[Instruction, tuple[int, ...], int]] = []  # (instruction, argument values, its value)
+    outs: list[dict[int, int]] = [{} for _ in program.output_sizes]
+    for ins in program.instructions:
+        if ins.name == "output":
+            outs[ins.out[0]][ins.out[1]] = where[ins.args[0]]
+            continue
+        v = len(level)
+        if ins.name == "input":
+            inputs.setdefault(ins.args[0], []).append((ins.args[1], v))
+            level.append(0)
+        elif ins.name == "const":
+            consts.append((v, float(ins.const)))
+            level.append(0)
+        else:
+            args = tuple(where[s] for s in ins.args)
+            ops.append((ins, args, v))
+            level.append(1 + max((level[a] for a in args), default=0))
+        where[ins.out[0]] = v
+    # the groups, in level order; constpow alone (its exponent is checked over the whole array)
+    keyed: dict[tuple, list[tuple[Instruction, tuple[int, ...], int]]] = {}
+    for op in ops:
+        ins = op[0]
+        keyed.setdefault((level[op[2]], ins.name, ins.index if ins.name == "constpow" else -1), []).append(op)
+    order = sorted(keyed, key=lambda k: (k[0], keyed[k][0][0].index))
+    last = {}  # value -> the last group that reads it
+    for g, key in enumerate(order):
+        for _, args, _ in keyed[key]:
+            for a in args:
+                last[a] = g
+    kept = {v for out in outs for v in out.values()}
+    row: dict[int, int] = {}
+    level0 = [v for v in range(len(level)) if level[v] == 0]
+    for v in level0:
+        row[v] = len(row)
+    free: list[int] = [row[v] for v in level0 if v not in kept and v not in last]
+    n_slots = len(row)
+    groups = []
+    for g, key in enumerate(order):
+        members = keyed[key]
+        out_rows = []
+        for _, _, v in members:
+            if free:
+                row[v] = free.pop()
+            else:
+                row[v] = n_slots
+                n_slots += 1
+            out_rows.append(row[v])
+        args = tuple(np.array([row[m[1][i]] for m in members]) for i in range(len(members[0][1])))
+        groups.append((key[1], tuple(m[0] for m in members), args, np.array(out_rows)))
+        done = {a for _, args, _ in members for a in args if last[a] == g}
+        done |= {v for _, _, v in members if v not in last}  # read by nothing
+        free += sorted(row[a] for a in done if a not in kept)
+    return _Schedule(
+        n_slots,
+        len(level0),
+        tuple((k, tuple(j for j, _ in pairs), np.array([row[v] for _, v in pairs])) for k, pairs in inputs.items()),
+        np.array([row[v] for v, _ in consts], dtype=int),
+        np.array([c for _, c in consts], dtype=float),
+        tuple(groups),
+        tuple((np.array(list(o.keys()), dtype=int), np.array([row[v] for v in o.values()], dtype=int)) for o in outs),
+        program.output_sizes,
+    )
+
+
+def _walk_levels(sched: _Schedule, lo0: np.ndarray, hi0: np.ndarray, shape: tuple[int, ...],
+                 record: Callable[[Instruction, Box], None] | None) -> list[tuple[np.ndarray, np.ndarray]]:  # fmt: skip
+    """The schedule's groups over columns of boxes (level-0 rows given); per output, its ends (NaN: not written)."""
+    width = lo0.shape[1]
+    lo, hi = np.empty((sched.n_slots, width)), np.empty((sched.n_slots, width))
+    lo[: sched.n_level0], hi[: sched.n_level0] = lo0, hi0
+    for name, members, args, out in sched.groups:
+        fun = BINARY[name] if name in BINARY else UNARY[name]
+        v = fun(*[Box(lo[a], hi[a]) for a in args])
+        lo[out], hi[out] = v.lo, v.hi
+        if record is not None:
+            for j, ins in enumerate(members):
+                record(ins, Box(v.lo[j].reshape(shape), v.hi[j].reshape(shape)))
+    outs = []
+    for (nz, rows), n in zip(sched.outputs, sched.output_sizes, strict=True):
+        o_lo, o_hi = np.full((n, width), np.nan), np.full((n, width), np.nan)
+        o_lo[nz], o_hi[nz] = lo[rows], hi[rows]
+        outs.append((o_lo, o_hi))
+    return outs
 
 
 def _stacked(values: list[Box | None], shape: tuple[int, ...]) -> Box:

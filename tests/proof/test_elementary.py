@@ -86,3 +86,17 @@ def test_outward_rounding_moves_every_end_past_the_exact_value():
         assert arb(float(s_lo[0])) < exact.lower() and exact.upper() < arb(float(s_hi[0]))
     finally:
         ctx.prec = old
+
+
+@pytest.mark.parametrize("name", ["expm1", "log1p", "tanh"])
+def test_an_array_of_points_near_and_far_gives_each_points_own_enclosure_bit_for_bit(name):
+    """expm1 and log1p evaluate a branch (the series near 0, or exp/log) only where some point takes it: a point alone
+    (one branch evaluated) and the same point among others of the other branch (both) get the same bits."""
+    points = _points(np.random.default_rng(5))
+    points = np.concatenate([points, [np.nan, np.inf, -np.inf, -1.0, -2.0]])
+    with np.errstate(all="ignore"):
+        together = CASES[name][0](points)
+        alone = [CASES[name][0](points[i : i + 1]) for i in range(points.size)]
+    for side in (0, 1):
+        one_by_one = np.concatenate([a[side] for a in alone])
+        assert np.array_equal(together[side].view(np.int64), one_by_one.view(np.int64)), name

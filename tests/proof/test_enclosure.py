@@ -86,3 +86,67 @@ def test_an_unknown_operation_is_refused_naming_it():
     x = ca.SX.sym("x")
     with pytest.raises(NotImplementedError, match="erf"):
         Program.of(ca.Function("f", [x], [ca.erf(x)]))
+
+
+def _bits(b: Box) -> tuple:
+    return b.lo.shape, b.lo.view(np.int64).tobytes(), b.hi.view(np.int64).tobytes()
+
+
+def _every_operation() -> ca.Function:
+    """A function using each operation the walk knows, an output nonzero no instruction writes, and outputs that are an
+    input and a constant."""
+    x = ca.SX.sym("x", 3)
+    a, b, c = x[0], x[1], x[2]
+    chain = a
+    for k in range(12):  # a long chain next to short ones: many levels, groups of several sizes
+        chain = chain * b + ca.sin(chain) / (1 + k) - c
+    y = [
+        chain,
+        ca.exp(a) * ca.expm1(b) - ca.log(ca.fabs(c) + 1) + ca.log1p(ca.fabs(a)) + ca.sqrt(ca.fabs(b)),
+        ca.tanh(a * c) + ca.atan(b) + ca.asinh(c) + ca.sinh(a) * ca.cosh(b) + ca.cos(c) * ca.tan(0.3 * a),
+        a / b + 1 / c + ca.sign(a) * ca.fmin(a, b) - ca.fmax(b, c) + ca.constpow(a, 3) + ca.constpow(b, 2) + a**2,
+        ca.if_else(a <= b, a, c) + ca.if_else(ca.logic_and(a < c, b != c), b, 2 * a) - ca.if_else(a == b, 1, -a),
+        ca.if_else(ca.logic_or(ca.logic_not(a < 0), c > 1), -b, c) + (a - b) * (b - c) * (c - a),
+    ]
+    out = ca.SX(8, 1)
+    for i, v in enumerate(y):
+        out[i] = v
+    return ca.Function("every", [x], [out, x[1], ca.SX(2.5)])
+
+
+@pytest.mark.parametrize("name", ["cmg_rotor", None])
+def test_the_walk_by_levels_gives_the_walk_in_order_bit_for_bit(name, monkeypatch):
+    """The batched walk (one NumPy evaluation per level and operation) against the reference walk one instruction at
+    a time: every output and every recorded range identical to the bit, over boxes wide and narrow, some through 0
+    (divisions with no bound), some unbounded, in one piece and cut in chunks."""
+    from adaptive_of.proof import enclosure
+
+    if name is None:
+        f = _every_operation()
+        centre = np.array([0.3, -0.2, 0.9])
+    else:
+        step = build_step(aof.derive(name).design)
+        f = step.function
+        centre = np.concatenate([np.array(step.position0, float) + 3.0, np.array(step.x0, float) + 0.1])
+    p = Program.of(f)
+    sizes = [f.nnz_in(i) for i in range(f.n_in())]
+    rng = np.random.default_rng(3)
+    n, shape = int(sum(sizes)), (6, 7)
+    mid = centre[:, None, None] * (1 + rng.normal(size=(n, *shape)))
+    rad = np.abs(centre)[:, None, None] * 10.0 ** rng.uniform(-12, 0.3, size=(n, *shape))
+    lo, hi = mid - rad, mid + rad
+    lo[0, 0, 0], hi[-1, 1, 1] = -np.inf, np.inf
+    cuts = np.cumsum([0, *sizes])
+    boxes = [Box.of(lo[a:b], hi[a:b]) for a, b in zip(cuts[:-1], cuts[1:], strict=True)]
+    with np.errstate(all="ignore"):
+        want = enclosure._enclose_in_order(p, boxes, None, shape)
+        want_ranges: dict[int, Box] = {}
+        enclosure._enclose_in_order(p, boxes, lambda ins, v: want_ranges.__setitem__(ins.index, v), shape)
+    got = enclose(p, boxes)
+    assert [_bits(b) for b in got] == [_bits(b) for b in want]
+    got_ranges = ranges(p, boxes)
+    assert set(got_ranges) == set(want_ranges)
+    assert all(_bits(got_ranges[k]) == _bits(Box.of(want_ranges[k].lo, want_ranges[k].hi)) for k in want_ranges)
+    assert any(not np.all(np.isfinite(b.lo)) for b in got)  # the unbounded cases were reached
+    monkeypatch.setattr(enclosure, "_BATCH_FLOATS", 5 * enclosure._schedule(p).n_slots)  # chunks of 5 boxes
+    assert [_bits(b) for b in enclose(p, boxes)] == [_bits(b) for b in want]
