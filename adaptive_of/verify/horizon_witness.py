@@ -25,9 +25,9 @@ from ..core import Result
 
 #: Samples per compiled roll-out call (a CasADi ``mapaccum``); the exit is found to the sample within a chunk.
 CHUNK = 10_000
-#: Samples a certificate's witness may roll out at most, over all its runs (the work bound; an hour at 1 kHz is
-#: 3.6e6 a run).
-MAX_SAMPLES = 40_000_000
+#: Samples a certificate's witness may roll out at most, over all its runs (the work bound): 1.1 h at 1 kHz for each of
+#: the 12 runs of three free slow coordinates (3.96e6 a run; 40e6 had cut mass_spring_damper's runs to 3333 s).
+MAX_SAMPLES = 48_000_000
 POLICIES = ("constant", "greedy")
 #: The set's coordinates are checked against 1 + this: the float map and its float modal inverse differ from the
 #: proof's enclosures by rounding, far below it.
