@@ -209,6 +209,8 @@ class Certificate(Result):
         if w is None:
             return []
         T = self.period_s
+        rate = abs(w.drift_per_sample)
+        need = rate * self.proof.horizon_requested_s / T  # the room the requested horizon needs at that rate
         if not w.estimate:
             return [f"  horizon witness (measured): no quantisation sequence of {w.runs} runs drove an estimate out of "
                     f"its box in {w.searched_samples * T:.4g} s: a better argument may prove more there"]  # fmt: skip
@@ -218,7 +220,9 @@ class Certificate(Result):
         return [f"  horizon witness (measured): estimates proven for {self.proof.horizon_s:.4g} s; a quantisation "
                 f"sequence within range ({w.policy}, driving {w.driven}) drives {w.estimate} out of its box (its "
                 f"{w.bound} bound) in {w.seconds:.6g} s, so no argument with free quantisation errors proves more "
-                f"than {w.seconds:.6g} s; the remedy: projection or sigma"]  # fmt: skip
+                f"than {w.seconds:.6g} s; the remedy: projection or sigma (or, at its mean rate of "
+                f"{rate:.3g} a sample, a box with room for {need:.3g} over "
+                f"{self.proof.horizon_requested_s:g} s, where this one leaves {w.room:.3g})"]  # fmt: skip
 
     def check(self) -> CertificateCheck:
         """What a run is checked against (``Trajectory.certificate``): the bounds and the operating point."""

@@ -48,6 +48,7 @@ class HorizonWitness(Result):
     policy: str  # a name of POLICIES
     driven: str  # the slow coordinate the policy drives and the way, e.g. "theta_hat_1 up"
     drift_per_sample: float  # the leaving coordinate's mean motion per sample to the exit
+    room: float  # the leaving coordinate's distance from its start to the bound it crosses
     left_set: bool  # the rest of the state left the proven set first (a contradiction of the proof)
     searched_samples: int  # each run's length at most (the work bound)
     runs: int  # runs rolled out (free slow coordinates x 2 ways x POLICIES)
@@ -188,7 +189,7 @@ def horizon_witness(dp: Any, horizon_s: float, max_samples: int = MAX_SAMPLES) -
     found = _roll(_rolls(step, len(runs), n, len(adv), False), np.array(starts).T, args, limit)
     names = tuple(inp.names[i] for i in adv)
     if found is None:
-        return HorizonWitness("", "", math.inf, 0, "", "", 0.0, False, limit, len(runs), names)
+        return HorizonWitness("", "", math.inf, 0, "", "", 0.0, 0.0, False, limit, len(runs), names)
     k, r = found
     policy, j, side = runs[r]
     one = tuple(a[:, r : r + 1] for a in args)
@@ -201,10 +202,12 @@ def horizon_witness(dp: Any, horizon_s: float, max_samples: int = MAX_SAMPLES) -
         raise RuntimeError(f"horizon witness: the run alone is inside at sample {k}, where the batch left")
     f = int(np.argmax(np.maximum(fr.lo - t, t - fr.hi)))
     q = int(fr.free[f])
+    bound = fr.hi[f] if t[f] > fr.th_c[q] else fr.lo[f]
     left = bool(np.all((t >= fr.lo) & (t <= fr.hi)))
     return HorizonWitness(lm.est_names[int(sel[q])], "upper" if t[f] > fr.th_c[q] else "lower", k * pr.T, k,
                           policy, f"{lm.est_names[int(sel[j])]} {'up' if side > 0 else 'down'}",
-                          float((th_all[q] - ths[r][q]) / k), left, limit, len(runs), names, starts[r],
+                          float((th_all[q] - ths[r][q]) / k), float(abs(bound - ths[r][q])), left, limit, len(runs),
+                          names, starts[r],
                           one[2].T.astype(bool) if policy == "constant" else corners)  # fmt: skip
 
 

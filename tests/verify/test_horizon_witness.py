@@ -75,6 +75,7 @@ def test_no_witness_exits_before_the_proven_horizon_and_the_replay_leaves_where_
     j = sel.index(cert.proven_sets.lm.est_names.index(w.estimate))
     bound = pr.theta_box[1 if w.bound == "upper" else 0][sel[j]]
     assert (th[j] > bound) if w.bound == "upper" else (th[j] < bound)
+    assert 0.0 < w.room < abs(w.drift_per_sample) * w.samples  # it crossed the room it names
 
 
 def test_the_json_carries_the_witness_marked_measured(certs):
