@@ -15,6 +15,8 @@ work: a sample count, not a clock.
 from __future__ import annotations
 
 import math
+import os
+import tempfile
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -133,10 +135,11 @@ def _step(lm: Any, pr: Any, fr: _Frame, adv: list[int], u_c: np.ndarray) -> tupl
     return step, ca.Function("witness_gradient", [X, row], [g])
 
 
-def _rolls(step: ca.Function, runs: int, n: int, n_adv: int, full: bool) -> ca.Function:
+def _rolls(step: ca.Function, runs: int, n: int, n_adv: int, full: bool, jit_dir: str) -> ca.Function:
     """CHUNK samples of ``runs`` runs at once: ``(X, rows, greedy, fixed) -> (X_last, outside)`` (and, ``full``,
     every state and the corners chosen), compiled by the C compiler when there is one (the same IEEE arithmetic,
-    contraction off: the VM's results, about seven times faster), else CasADi's VM."""
+    contraction off: the VM's results, about seven times faster), else CasADi's VM. The compiler's source and
+    objects go to ``jit_dir`` (CasADi's default is the working directory, the user's folder)."""
     acc = step.map(runs).mapaccum("witness_rolls", CHUNK)
     X, rows = ca.MX.sym("X", n, runs), ca.MX.sym("rows", n, runs)
     greedy, fixed = ca.MX.sym("greedy", 1, runs), ca.MX.sym("fixed", n_adv, runs)
@@ -145,7 +148,8 @@ def _rolls(step: ca.Function, runs: int, n: int, n_adv: int, full: bool) -> ca.F
     try:
         return ca.Function("witness_chunk", [X, rows, greedy, fixed], outs,
                            {"jit": True, "compiler": "shell", "jit_cleanup": True,
-                            "jit_options": {"flags": ["-O2", "-ffp-contract=off"], "verbose": False}})  # fmt: skip
+                            "jit_options": {"flags": ["-O2", "-ffp-contract=off"], "verbose": False,
+                                            "directory": jit_dir + os.sep}})  # fmt: skip
     except RuntimeError:  # no C compiler: the VM, slower
         return ca.Function("witness_chunk", [X, rows, greedy, fixed], outs)
 
@@ -186,14 +190,15 @@ def horizon_witness(dp: Any, horizon_s: float, max_samples: int = MAX_SAMPLES) -
         ths.append(th)
     n = fr.c.size
     args = (np.array(rows).T, np.array(flags)[None, :], np.array(fixed).T)
-    found = _roll(_rolls(step, len(runs), n, len(adv), False), np.array(starts).T, args, limit)
     names = tuple(inp.names[i] for i in adv)
-    if found is None:
-        return HorizonWitness("", "", math.inf, 0, "", "", 0.0, 0.0, False, limit, len(runs), names)
-    k, r = found
-    policy, j, side = runs[r]
-    one = tuple(a[:, r : r + 1] for a in args)
-    final, corners = _record(_rolls(step, 1, n, len(adv), True), starts[r], one, k)
+    with tempfile.TemporaryDirectory(prefix="adaptive-of-witness-") as jit_dir:
+        found = _roll(_rolls(step, len(runs), n, len(adv), False, jit_dir), np.array(starts).T, args, limit)
+        if found is None:
+            return HorizonWitness("", "", math.inf, 0, "", "", 0.0, 0.0, False, limit, len(runs), names)
+        k, r = found
+        policy, j, side = runs[r]
+        one = tuple(a[:, r : r + 1] for a in args)
+        final, corners = _record(_rolls(step, 1, n, len(adv), True, jit_dir), starts[r], one, k)
     th_all = fr.slow(final)
     t = th_all[fr.free]
     X = ca.SX.sym("X", n)
