@@ -588,7 +588,8 @@ def _args_bench(b: argparse.ArgumentParser) -> None:
     # the parts of experiments.benchmarks.PARTS (tests/test_api.py checks that this help names each)
     b.add_argument("--only", action="append", metavar="PART",
                    help="measure this part alone (repeatable): derive, step (the generated C step: seconds), "
-                        "alternatives, loop, montecarlo or mcu; default: every part (about a minute)")  # fmt: skip
+                        "alternatives, loop, montecarlo, mcu or proof (certify's proof of each built-in: seconds "
+                        "and boxes enclosed); default: every part (a few minutes)")  # fmt: skip
 
 
 def _args_mcu(m: argparse.ArgumentParser) -> None:

@@ -26,6 +26,12 @@ ALL_BUILTINS = (
 )
 EXIT_1_BUILTINS = ("attitude", "two_link_arm")  # equations the method does not cover: the term is named
 SPECS = Path(__file__).parent / "specs"
+#: The work (boxes enclosed by all of a certificate's proofs, ``proof.work``: a count, the same on any machine) that
+#: issue 32's "the proof for each built-in under 60 s on this machine" stands for in the tests, which assert no
+#: seconds (the machine is shared): cmg_rotor, the heaviest per box of the built-ins, encloses 6759 in 18.9 s of
+#: proof at load 2.6 (``bench --only proof`` prints every built-in's seconds), so 60 s is about 21,000 boxes there;
+#: this count leaves 1.8 x for a machine twice as loaded.
+PROOF_WORK_60S = 12_000
 
 
 def spec_text(name: str, replace: dict[str, str] | None = None, laws: dict | None = None) -> str:

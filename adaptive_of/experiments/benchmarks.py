@@ -136,7 +136,7 @@ class Bench(Result):
     --------
     >>> from adaptive_of.experiments import Bench
     >>> Bench.measured  # the parts of a whole bench; aof.bench(only=("step",)) measures one (see bench)
-    ('derive', 'step', 'alternatives', 'loop', 'montecarlo', 'mcu')
+    ('derive', 'step', 'alternatives', 'loop', 'montecarlo', 'mcu', 'proof')
     """
 
     machine: Mapping[str, str | int | None]
@@ -173,8 +173,12 @@ class Bench(Result):
     mcu_ram_bytes: int | None = None
     mcu_u_bitexact: bool | None = None
     mcu_skipped: str | None = None
+    proof_s: Numbers | None = None
+    proof_work: Mapping[str, int] | None = None
+    proof_over_60s: Numbers | None = None
+    proof_load_average: float | None = None
     ratios: Mapping[str, float | None]
-    measured: tuple[str, ...] = ("derive", "step", "alternatives", "loop", "montecarlo", "mcu")
+    measured: tuple[str, ...] = ("derive", "step", "alternatives", "loop", "montecarlo", "mcu", "proof")
 
     @classmethod
     def of(cls, parts: Sequence[str], **numbers: object) -> Bench:
@@ -198,7 +202,7 @@ class Bench(Result):
         (ran or skipped)."""
         out = super().as_dict()
         del out["measured"]
-        for key in ("mcu_ram_bytes", "mcu_u_bitexact", "mcu_skipped"):
+        for key in ("mcu_ram_bytes", "mcu_u_bitexact", "mcu_skipped", *PARTS["proof"]):  # proof: a Bench by hand
             if key in out and out[key] is None:
                 del out[key]
         for part, names in PARTS.items():
@@ -223,6 +227,7 @@ PARTS: Mapping[str, tuple[str, ...]] = {
                    "mc_runs_per_s_2_workers", "mc_scaling_2_workers", "mc_steps_per_batch_cpu_s", "mc_load_average",
                    "mc_campaign", "mc_cpu_over_single_loop_cpu"),
     "mcu": ("insns_per_step", "flash_bytes_controller", "mcu_ram_bytes", "mcu_u_bitexact", "mcu_skipped"),
+    "proof": ("proof_s", "proof_work", "proof_over_60s", "proof_load_average"),
 }  # fmt: skip
 #: What a part needs measured first: a campaign's rate is compared with the single loop's.
 NEEDS = {"alternatives": ("step",), "montecarlo": ("loop",)}
@@ -247,7 +252,7 @@ def parts_of(only: Sequence[str] | None) -> tuple[str, ...]:
 
 def bench(progress: bool = True, only: Sequence[str] | None = None) -> Bench:
     """Every measurement of ``adaptive-of bench`` (about a minute on 2 cores), or those of the parts ``only``
-    names (:data:`PARTS`: ``derive``, ``step``, ``alternatives``, ``loop``, ``montecarlo``, ``mcu``; a part
+    names (:data:`PARTS`: ``derive``, ``step``, ``alternatives``, ``loop``, ``montecarlo``, ``mcu``, ``proof``; a part
     another needs is measured too: the alternatives are compared with the generated step, the campaigns' rate
     with the loop's).
 
@@ -305,7 +310,31 @@ def bench(progress: bool = True, only: Sequence[str] | None = None) -> Bench:
     if "mcu" in parts:
         say("the float controller on a Cortex-M4F under QEMU (20 s replayed)")
         results.update(_mcu())
+    if "proof" in parts:
+        results |= _bench_proof(say)
     return Bench.of(parts, **results)
+
+
+def _bench_proof(say: Callable[[str], None]) -> dict[str, Any]:
+    """certify's proof of each built-in that has one: its seconds (numbers to compare in one run; the tests assert
+    counts, never seconds), the work its budget counts (boxes enclosed: the same on any machine), and its seconds
+    over issue 32's line of 60 s; the load average over the part."""
+    from ..verify import certify as certification  # the module (its function has the same name)
+
+    say("certify's proof of each built-in (no box check)")
+    seconds: dict[str, float] = {}
+    work: dict[str, int] = {}
+    load = os.getloadavg()[0]
+    for name in builtin_names():
+        try:
+            proof = certification.certify(name, run_check=False).proof
+        except AdaptiveOfError:  # out of certify's scope (it names the step that fails): no proof to time
+            continue
+        if proof is not None:
+            seconds[name], work[name] = round(proof.seconds, 2), int(proof.work)
+    return {"proof_s": seconds, "proof_work": work,
+            "proof_over_60s": {k: round(v / 60.0, 3) for k, v in seconds.items()},
+            "proof_load_average": round(0.5 * (load + os.getloadavg()[0]), 2)}  # fmt: skip
 
 
 def _bench_derive(say: Callable[[str], None]) -> dict[str, Any]:
@@ -648,6 +677,10 @@ def table(r: Bench) -> str:
         ("stack of step + law (double / float, -fstack-usage; CasADi's f0 is inlined)",
          f"{r.stack_bytes['double']['call_chain']} / {r.stack_bytes['float']['call_chain']} bytes"),
     ]  # fmt: skip
+    if r.proof_s is not None:
+        each = [f"{k} {v:.1f} s ({r.proof_work[k]}; {r.proof_over_60s[k]:.2f})" for k, v in r.proof_s.items()]
+        rows.append((f"certify's proof per built-in: seconds (boxes enclosed; seconds over 60 s), load "
+                     f"{r.proof_load_average}", ", ".join(each)))  # fmt: skip
     out = [f"Measured on {m['cpu']}, {m['cores']} cores, {m['gcc']}, Python {m['python']}, casadi {m['casadi']}.", "",
            "| measurement | result |", "|---|---|"]  # fmt: skip
     out += [f"| {a} | {b} |" for a, b in rows]

@@ -321,6 +321,9 @@ def _bench_numbers(mcu_ran: bool) -> dict[str, object]:
     mcu = ({"insns_per_step": {"min": 900.0, "median": 910.0, "max": 950.0}, "flash_bytes_controller": 4000,
             "mcu_ram_bytes": 300, "mcu_u_bitexact": True} if mcu_ran else
            {"insns_per_step": None, "flash_bytes_controller": None, "mcu_skipped": "no qemu-system-arm"})  # fmt: skip
+    # the proof part measured in one case, in the other not (a Bench made by hand: its keys left out)
+    proof = ({"proof_s": {"pendulum": 5.5}, "proof_work": {"pendulum": 125}, "proof_over_60s": {"pendulum": 0.092},
+              "proof_load_average": 2.6} if mcu_ran else {})  # fmt: skip
     return {
         "machine": {"cpu": "x", "cores": 2, "python": "3.11", "casadi": "3.6", "gcc": "gcc 12"},
         "derive_s": {"cmg_rotor": 1.0, "total": 1.0}, "derive_scaling": {"4": 1.0, "32": "SpecError after 30 s",
@@ -334,7 +337,7 @@ def _bench_numbers(mcu_ran: bool) -> dict[str, object]:
         "machine_scaling_2_processes": 1.9, "mc_steps_per_s_per_core": 1e6, "mc_over_single_loop": 1.1,
         "mc_runs_per_s_1_worker": 5.0, "mc_runs_per_s_2_workers": 9.0, "mc_scaling_2_workers": 1.8,
         "mc_steps_per_batch_cpu_s": 1e6, "mc_load_average": 2.0, "mc_campaign": "2400 runs",
-        "mc_cpu_over_single_loop_cpu": 1.0, **mcu,
+        "mc_cpu_over_single_loop_cpu": 1.0, **mcu, **proof,
         "ratios": {"casadi_function_over_generated": 450.0, "casadi_vm_over_generated": None,
                    "sympy_lambdify_over_generated": 150.0, "float_over_double": 1.05},
     }  # fmt: skip
@@ -351,6 +354,7 @@ def test_bench_is_typed_and_writes_the_keys_of_its_json_in_order(mcu_ran):
     assert list(b.as_dict()) == list(numbers) and b.as_dict() == numbers
     assert b._repr_markdown_() == table(b) and "| generated C step, double" in table(b)
     assert ("4000 bytes" in table(b)) is mcu_ran
+    assert ("pendulum 5.5 s (125; 0.09)" in table(b)) is mcu_ran
     with pytest.raises(TypeError):
         Bench(**{k: v for k, v in numbers.items() if k != "ratios"})
     with pytest.raises(TypeError):

@@ -23,7 +23,7 @@ from adaptive_of.verify.certificate_check import run_from_box
 from adaptive_of.verify.certificate_proof import INSIDE, horizon_samples, prove_at
 from adaptive_of.verify.certify import certify
 
-from ..conftest import spec_text
+from ..conftest import PROOF_WORK_60S, spec_text
 
 #: Built-ins whose proof succeeds here and whose C loop is checked against it in the suite: the two fastest, and
 #: cmg_rotor in a test of its own (the issue's others are measured in docs/guide/certify.md: maglev and ship_heading
@@ -138,7 +138,9 @@ def test_the_proof_is_not_vacuous_and_fails_beyond_the_measured_onset(name, cert
     print(f"\n{name}: proven up to {cert.max_period_s:.6g} s, measured onset {measured:.6g} s, proof "
           f"{cert.proof.seconds:.1f} s")  # fmt: skip
     assert cert.max_period_s >= measured / 3.0
-    assert cert.proof.seconds < 60.0  # the bound on this machine (the whole proof, the search included)
+    # the 60 s, as counts (no timed test): decided by the work budget, not cut by the wall-clock cap, and
+    # within the work that stands for 60 s here (the whole proof, the search included)
+    assert cert.proof.wall_clock_cap == "" and 0 < cert.proof.work <= PROOF_WORK_60S, cert.proof.work
     # at 1.2 x the onset no box is proven
     late = prove_at(dp.lm, 1.2 * measured, dp.at_spec.theta0, dp.at_spec.theta_box, dp.held != "",
                     max_boxes=4000, start=dp.at_spec.centre, crowded=300)  # fmt: skip
@@ -164,7 +166,8 @@ def test_the_cmg_rotor_is_proven_sound_and_not_vacuous(certs):
     cert = certs("cmg_rotor")
     dp = cert.proven_sets
     assert cert.passed and dp.at_spec.proven, cert.reason
-    assert cert.proof.checked_by.inside and cert.proof.seconds < 60.0
+    assert cert.proof.checked_by.inside
+    assert cert.proof.wall_clock_cap == "" and 0 < cert.proof.work <= PROOF_WORK_60S, cert.proof.work  # the 60 s
     box = run_from_box(dp, dp.at_spec, count=CHECK_RUNS, t_end=CHECK_S)
     worst = np.max(box.worst[:, : box.n_set], axis=0)
     extent = max(max(abs(a), abs(b)) for a, b in cert.proof.box_counts.values())

@@ -16,6 +16,8 @@ from adaptive_of.proof import StepModel, kstep_check, kstep_extent, kstep_radii
 from adaptive_of.verify.certificate_check import run_from_box
 from adaptive_of.verify.certify import certify
 
+from ..conftest import PROOF_WORK_60S
+
 #: the C loop's check in the suite (its budget): fewer and shorter runs than the 50 x 600 s measured for the docs
 RUNS, RUN_S = 12, 200.0
 
@@ -40,7 +42,7 @@ def _generators(m: StepModel, P: np.ndarray, r: np.ndarray, k: int) -> list[tupl
     return out
 
 
-def test_the_box_is_within_ten_times_the_settled_error_and_the_proof_under_a_minute(maglev):
+def test_the_box_is_within_ten_times_the_settled_error_and_the_proof_within_its_work(maglev):
     cert, pr, ms = maglev
     lo, hi = cert.proof.box_counts["pos_1"]
     extent = max(abs(lo), abs(hi))
@@ -49,7 +51,8 @@ def test_the_box_is_within_ten_times_the_settled_error_and_the_proof_under_a_min
           f"settled error {box.settled_error_counts:.4g} counts, proof {cert.proof.seconds:.1f} s")  # fmt: skip
     assert extent <= max(10.0 * box.settled_error_counts, 10.0)
     assert extent < max(abs(pr.state_hull[0][0]), abs(pr.state_hull[1][0]))  # smaller than the one-step set
-    assert cert.proof.seconds < 60.0
+    # the 60 s, as counts (no timed test): the work budget decided, within the work that stands for 60 s
+    assert cert.proof.wall_clock_cap == "" and 0 < cert.proof.work <= PROOF_WORK_60S, cert.proof.work
     assert "300-sample set" in cert.proof.method
     # sound (a check, not the proof): the C loop from states of the set (the union within the one-step set) never
     # leaves the one-step set nor the union's hull
