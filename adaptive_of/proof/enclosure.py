@@ -76,24 +76,42 @@ def _up(x: np.ndarray) -> np.ndarray:
     return np.where(u != u, _INF, u)
 
 
-def _nan_to_whole(lo: np.ndarray, hi: np.ndarray) -> Box:
-    bad = (lo != lo) | (hi != hi)
-    return Box(np.where(bad, -_INF, lo), np.where(bad, _INF, hi))
+def _outward(x: np.ndarray, lower: bool) -> np.ndarray:
+    """``_down(x)`` (``lower``) or ``_up(x)`` written over ``x``, a fresh array of the caller's: the same operations
+    (elementary.down's and up's) with one temporary instead of five, for the walk's large arrays."""
+    if not isinstance(x, np.ndarray) or x.ndim == 0:  # a NumPy scalar: not writable
+        return _down(x) if lower else _up(x)
+    t = np.abs(x)
+    t *= elementary.ULP2
+    t += elementary.TINY
+    if lower:
+        np.subtract(x, t, out=x)
+    else:
+        np.add(x, t, out=x)
+    np.copyto(x, -_INF if lower else _INF, where=x != x)
+    return x
 
 
 def _add(a: Box, b: Box) -> Box:
-    return _nan_to_whole(_down(a.lo + b.lo), _up(a.hi + b.hi))
+    # _down and _up leave no NaN end: the sum is an interval as it stands
+    return Box(_outward(a.lo + b.lo, True), _outward(a.hi + b.hi, False))
 
 
 def _sub(a: Box, b: Box) -> Box:
-    return _nan_to_whole(_down(a.lo - b.hi), _up(a.hi - b.lo))
+    return Box(_outward(a.lo - b.hi, True), _outward(a.hi - b.lo, False))
 
 
 def _products(a: Box, b: Box) -> tuple[np.ndarray, np.ndarray]:
     p1, p2, p3, p4 = a.lo * b.lo, a.lo * b.hi, a.hi * b.lo, a.hi * b.hi
     # fmin/fmax skip a NaN (0 * inf: the exact 0 end of a closed interval times any real is 0, and a 0 end gives a
     # 0 product among the others); all four NaN stays NaN, which the outward rounding makes the whole line
-    return np.fmin(np.fmin(p1, p2), np.fmin(p3, p4)), np.fmax(np.fmax(p1, p2), np.fmax(p3, p4))
+    if not (isinstance(p1, np.ndarray) and p1.ndim):  # NumPy scalars
+        return np.fmin(np.fmin(p1, p2), np.fmin(p3, p4)), np.fmax(np.fmax(p1, p2), np.fmax(p3, p4))
+    lo = np.fmin(p1, p2)
+    np.fmin(lo, np.fmin(p3, p4), out=lo)
+    np.fmax(p1, p2, out=p1)  # the maxima over the products' own arrays
+    np.fmax(p3, p4, out=p3)
+    return lo, np.fmax(p1, p3, out=p1)
 
 
 def _exact(a: Box) -> np.ndarray:
@@ -102,7 +120,7 @@ def _exact(a: Box) -> np.ndarray:
 
 def _mul(a: Box, b: Box) -> Box:
     lo, hi = _products(a, b)
-    return Box(_down(lo), _up(hi))
+    return Box(_outward(lo, True), _outward(hi, False))
 
 
 def _div(a: Box, b: Box) -> Box:

@@ -150,3 +150,36 @@ def test_the_walk_by_levels_gives_the_walk_in_order_bit_for_bit(name, monkeypatc
     assert any(not np.all(np.isfinite(b.lo)) for b in got)  # the unbounded cases were reached
     monkeypatch.setattr(enclosure, "_BATCH_FLOATS", 5 * enclosure._schedule(p).n_slots)  # chunks of 5 boxes
     assert [_bits(b) for b in enclose(p, boxes)] == [_bits(b) for b in want]
+
+
+def test_the_walks_sum_difference_and_product_are_the_outward_rounding_of_elementary_to_the_bit():
+    """_add, _sub and _mul (written in place, over the walk's large arrays) against elementary's outward rounding of
+    the same float operations, NaN ends made the whole line: the same bits, ends infinite and zero included."""
+    from adaptive_of.proof import elementary as el
+    from adaptive_of.proof.enclosure import _add, _mul, _sub
+
+    rng = np.random.default_rng(11)
+    ends = np.concatenate([rng.normal(0, 10, 400) * 10.0 ** rng.integers(-300, 300, 400),
+                           [0.0, -0.0, np.inf, -np.inf, 1e308, -1e308, 5e-324, -5e-324]])  # fmt: skip
+    a_lo, a_hi, b_lo, b_hi = (rng.choice(ends, size=(3, 500)) for _ in range(4))
+    a_lo, a_hi = np.minimum(a_lo, a_hi), np.maximum(a_lo, a_hi)
+    b_lo, b_hi = np.minimum(b_lo, b_hi), np.maximum(b_lo, b_hi)
+
+    def whole(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return np.where(lo != lo, -np.inf, lo), np.where(hi != hi, np.inf, hi)
+
+    with np.errstate(all="ignore"):
+        p = [a_lo * b_lo, a_lo * b_hi, a_hi * b_lo, a_hi * b_hi]
+        want = {
+            "add": whole(el.down(a_lo + b_lo), el.up(a_hi + b_hi)),
+            "sub": whole(el.down(a_lo - b_hi), el.up(a_hi - b_lo)),
+            "mul": whole(el.down(np.fmin(np.fmin(p[0], p[1]), np.fmin(p[2], p[3]))),
+                         el.up(np.fmax(np.fmax(p[0], p[1]), np.fmax(p[2], p[3])))),
+        }  # fmt: skip
+        a, b = Box(a_lo, a_hi), Box(b_lo, b_hi)
+        for name, fun in (("add", _add), ("sub", _sub), ("mul", _mul)):
+            got = fun(a, b)
+            assert _bits(got) == _bits(Box(*want[name])), name
+            one = fun(Box(a_lo[0, 0], a_hi[0, 0]), Box(b_lo[0, 0], b_hi[0, 0]))  # NumPy scalars
+            assert one.lo.view(np.int64) == want[name][0][0, 0].view(np.int64), name
+    assert np.array_equal(a.lo, a_lo) and np.array_equal(b.hi, b_hi)  # the operands untouched
