@@ -82,6 +82,25 @@ def monitor_function(dp: DesignProof, pr: BoxProof, name: str) -> tuple[ca.Funct
     others = [xc[names.index(s)] for s in lm.names[2 * n :]]
     xe = ca.vertcat(pos, vel, *others)
     th = ca.vertcat(*[xc[names.index(s)] for s in lm.est_names]) if lm.est_names else ca.SX.zeros(0, 1)
+    g, labels = set_measures(dp, pr, xe, th)
+    if pr.multistep is not None and np.array_equal(pr.multistep.radii, pr.r):  # the k-step union's hull
+        for i, nm in enumerate(lm.names):
+            lo_i, hi_i = float(pr.multistep.state_lo[i]), float(pr.multistep.state_hi[i])
+            g.append(ca.fabs(xe[i] - 0.5 * (lo_i + hi_i)) / (0.5 * (hi_i - lo_i)))
+            labels.append(f"k-step {nm}")
+    # measures of the run (not of the set): each axis's position error from its set-point, in counts
+    target = _setpoint(lm) * cpu
+    for i in range(n):
+        g.append(ca.fabs(pos[i] - target))
+        labels.append(f"|position error {i + 1}| (counts)")
+    return ca.Function(name, [x, xc, r1c], [ca.vertcat(*g)]), tuple(labels)
+
+
+def set_measures(dp: DesignProof, pr: BoxProof, xe: ca.SX, th: ca.SX) -> tuple[list[ca.SX], list[str]]:
+    """The proven set at the error state ``xe`` and the estimates' states ``th``: each real mode's |y| and each disc's
+    norm over its radius, then each slow coordinate's distance from its box's middle over its half-width (in the order
+    of ``pr.slow``), every one below 1 inside; and their labels. The one definition of the set's membership, for the
+    C loop's monitor and the horizon witness's roll-out."""
     m_e = pr.V.shape[1]
     coords = ca.mtimes(ca.DM(pr.W), ca.vertcat(xe, th) - ca.DM(np.concatenate([pr.centre, pr.theta0])))
     y = coords[:m_e]
@@ -99,18 +118,8 @@ def monitor_function(dp: DesignProof, pr: BoxProof, name: str) -> tuple[ca.Funct
     for q, k in enumerate(pr.slow):
         mid, half = 0.5 * (lo[k] + hi[k]), 0.5 * (hi[k] - lo[k])
         g.append(ca.fabs(th_slow[q] - mid) / half)
-        labels.append(lm.est_names[k])
-    if pr.multistep is not None and np.array_equal(pr.multistep.radii, pr.r):  # the k-step union's hull
-        for i, nm in enumerate(lm.names):
-            lo_i, hi_i = float(pr.multistep.state_lo[i]), float(pr.multistep.state_hi[i])
-            g.append(ca.fabs(xe[i] - 0.5 * (lo_i + hi_i)) / (0.5 * (hi_i - lo_i)))
-            labels.append(f"k-step {nm}")
-    # measures of the run (not of the set): each axis's position error from its set-point, in counts
-    target = _setpoint(lm) * cpu
-    for i in range(n):
-        g.append(ca.fabs(pos[i] - target))
-        labels.append(f"|position error {i + 1}| (counts)")
-    return ca.Function(name, [x, xc, r1c], [ca.vertcat(*g)]), tuple(labels)
+        labels.append(dp.lm.est_names[k])
+    return g, labels
 
 
 def _setpoint(lm: Any) -> float:
@@ -227,4 +236,4 @@ def run_from_box(dp: DesignProof, pr: BoxProof | None = None, count: int = 50, t
     return BoxRuns(pr.T, labels, rec[:, 0], rec[:, 1], rec[:, 2], rec[:, 3 : 3 + nm], rec[:, 3 + nm :], starts)
 
 
-__all__ = ["BoxRuns", "monitor_function", "run_from_box"]
+__all__ = ["BoxRuns", "monitor_function", "run_from_box", "set_measures"]

@@ -24,6 +24,7 @@ import casadi as ca
 import numpy as np
 
 from ..core import Result
+from .certificate_check import set_measures
 
 #: Samples per compiled roll-out call (a CasADi ``mapaccum``); the exit is found to the sample within a chunk.
 CHUNK = 10_000
@@ -64,17 +65,16 @@ class HorizonWitness(Result):
 
 @dataclass(frozen=True, eq=False)
 class _Frame:
-    """What the roll-out checks: the set about ``c`` in the coordinates ``W``, the free slow coordinates' box."""
+    """The roll-out's view of the set about ``c`` in the coordinates ``W``: which slow coordinates are free (the
+    horizon's) and which held, and the free ones' box."""
 
     c: np.ndarray
     W: np.ndarray
     m_e: int  # the modes' coordinates
     n_re: int  # real error modes
-    n_held: int
     n_disc: int
-    r: np.ndarray
     th0: np.ndarray  # theta0 of the slow coordinates
-    th_c: np.ndarray  # the held slow coordinates' box centres
+    th_c: np.ndarray  # the slow coordinates' box centres
     free: np.ndarray  # positions in ``sel`` of the free slow coordinates
     held: np.ndarray
     lo: np.ndarray  # the free slow coordinates' box
@@ -91,33 +91,30 @@ def _frame(pr: Any) -> _Frame:
     free, held = np.flatnonzero(~inv), np.flatnonzero(inv)
     lo, hi = (np.asarray(v, float)[sel] for v in pr.theta_box)
     c = np.concatenate([pr.centre, pr.theta0])
-    return _Frame(c, np.asarray(pr.W), pr.V.shape[1], pr.n_real - held.size, held.size, pr.n_disc,
-                  np.asarray(pr.r), np.asarray(pr.theta0, float)[sel], 0.5 * (lo + hi), free, held, lo[free],
-                  hi[free])  # fmt: skip
+    return _Frame(c, np.asarray(pr.W), pr.V.shape[1], pr.n_real - held.size, pr.n_disc,
+                  np.asarray(pr.theta0, float)[sel], 0.5 * (lo + hi), free, held, lo[free], hi[free])  # fmt: skip
 
 
-def _outside(fr: _Frame, X: ca.SX) -> ca.SX:
-    """How far ``X`` is outside (positive: outside): the largest of the set's normalised coordinates less 1 + SET_SLACK
-    and of the free slow coordinates' distances past their box over its width."""
-    Z = ca.mtimes(ca.DM(fr.W), X - ca.DM(fr.c))
-    th = ca.DM(fr.th0) + Z[fr.m_e :]
-    parts = [ca.fabs(Z[i]) / fr.r[i] for i in range(fr.n_re)]
-    parts += [ca.fabs(th[int(q)] - fr.th_c[int(q)]) / fr.r[fr.n_re + k] for k, q in enumerate(fr.held)]
-    for b in range(fr.n_disc):
-        y0, y1 = Z[fr.n_re + 2 * b], Z[fr.n_re + 2 * b + 1]
-        parts.append(ca.sqrt(y0 * y0 + y1 * y1) / fr.r[fr.n_re + fr.n_held + b])
-    worst = ca.mmax(ca.vertcat(*parts)) - (1.0 + SET_SLACK) if parts else ca.SX(-1.0)
-    for k, q in enumerate(fr.free):
-        w = float(fr.hi[k] - fr.lo[k])
-        worst = ca.fmax(worst, ca.fmax(fr.lo[k] - th[int(q)], th[int(q)] - fr.hi[k]) / w)
+def _outside(dp: Any, fr: _Frame, X: ca.SX) -> ca.SX:
+    """How far ``X`` is outside (positive: outside): the largest of the set's measures (modes, discs, held slow
+    coordinates: :func:`~adaptive_of.verify.certificate_check.set_measures`, the C monitor's) less 1 + SET_SLACK, and
+    of the free slow coordinates' less 1 (their box, the horizon's, is what the run is to leave)."""
+    n_e = len(dp.lm.names)
+    g, _ = set_measures(dp, dp.at_spec, X[:n_e], X[n_e:])
+    base = fr.n_re + fr.n_disc  # the slow coordinates' measures follow, in the order of ``sel``
+    inside = g[:base] + [g[base + int(q)] for q in fr.held]
+    worst = ca.mmax(ca.vertcat(*inside)) - (1.0 + SET_SLACK) if inside else ca.SX(-1.0)
+    for q in fr.free:
+        worst = ca.fmax(worst, g[base + int(q)] - 1.0)
     return worst
 
 
-def _step(lm: Any, pr: Any, fr: _Frame, adv: list[int], u_c: np.ndarray) -> tuple[ca.Function, ca.Function]:
+def _step(dp: Any, fr: _Frame, adv: list[int], u_c: np.ndarray) -> tuple[ca.Function, ca.Function]:
     """One sample of a run, ``(X, row, greedy, fixed) -> (X_next, corners, outside)``: the errors at the corners
     ``fixed`` (constant), or (greedy) at those by the sign of the gradient of ``row @ X_next`` at the errors'
     middle, and :func:`_outside` of the next state; and that gradient as a function of ``(X, row)`` (the constant
     policy's corners, at the centre)."""
+    lm, pr = dp.lm, dp.at_spec
     inp = lm.inputs
     n_e = len(lm.names)
     X, row = ca.SX.sym("X", fr.c.size), ca.SX.sym("row", fr.c.size)
@@ -131,7 +128,7 @@ def _step(lm: Any, pr: Any, fr: _Frame, adv: list[int], u_c: np.ndarray) -> tupl
     pick = ca.vertcat(*[ca.if_else(greedy > 0.5, ca.if_else(g[i] > 0.0, 1.0, 0.0), fixed[i]) for i in range(len(adv))])
     e_at = ca.DM(lo) + pick * ca.DM(hi - lo)
     Xn = ca.substitute(Xn, e, e_at)
-    step = ca.Function("witness_step", [X, row, greedy, fixed], [Xn, pick, _outside(fr, Xn)])
+    step = ca.Function("witness_step", [X, row, greedy, fixed], [Xn, pick, _outside(dp, fr, Xn)])
     return step, ca.Function("witness_gradient", [X, row], [g])
 
 
@@ -173,7 +170,7 @@ def horizon_witness(dp: Any, horizon_s: float, max_samples: int = MAX_SAMPLES) -
     sel = np.asarray(pr.slow, dtype=int)
     inp = lm.inputs
     adv = [i for i, nm in enumerate(inp.names) if nm.split("[")[0] in ADVERSARY_INPUTS and inp.hi[i] > inp.lo[i]]
-    step, grad = _step(lm, pr, fr, adv, _centre_inputs(lm))
+    step, grad = _step(dp, fr, adv, _centre_inputs(lm))
     proven = dp.horizon_s if math.isfinite(dp.horizon_s) else 0.0
     runs = [(policy, int(j), side) for policy in POLICIES for j in fr.free for side in (1.0, -1.0)]
     limit = min(math.ceil(1.1 * max(float(horizon_s), proven) / pr.T), max_samples // len(runs))
@@ -203,7 +200,7 @@ def horizon_witness(dp: Any, horizon_s: float, max_samples: int = MAX_SAMPLES) -
     t = th_all[fr.free]
     X = ca.SX.sym("X", n)
     # the batch and the single run are the same arithmetic: a difference is a bug here
-    if float(ca.Function("outside", [X], [_outside(fr, X)])(final)) <= 0.0:
+    if float(ca.Function("outside", [X], [_outside(dp, fr, X)])(final)) <= 0.0:
         raise RuntimeError(f"horizon witness: the run alone is inside at sample {k}, where the batch left")
     f = int(np.argmax(np.maximum(fr.lo - t, t - fr.hi)))
     q = int(fr.free[f])
