@@ -325,6 +325,11 @@ class Design:
             if not c.holds and c.invalid_spec:
                 raise SpecError(f"constraint {c.label} violated: {c.text} with {c.values}", self.spec.source, c.keys)
 
+    @property
+    def adapted_states(self) -> tuple[str, ...]:
+        """The states an update law drives (the estimates' own states: theta_hat, phi_hat, W_hat, ...), in order."""
+        return tuple(s for s, law in self.states if self.definition(law).kind == "update")
+
     def definition(self, name: str) -> Definition:
         for d in self.definitions:
             if d.name == name:

@@ -87,7 +87,7 @@ def _estimate_states(design: Any) -> list[ca.SX]:
     """The adapted state theta_hat_i of each scalar estimate, in the order of the run's ``est_i`` columns."""
     from ..sim import estimates
 
-    adapted = {s for s, law in design.states if design.definition(law).kind == "update"}
+    adapted = set(design.adapted_states)
     out = []
     for claim in estimates(design):
         own = [v for v in ca.symvar(design.expand(claim.estimate)) if v.name() in adapted]

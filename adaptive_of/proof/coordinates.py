@@ -7,7 +7,11 @@ then invariant under it). The method is numerically robust where an eigenvector 
 not: the real Schur form (ordered, one cluster of equal eigenvalues at a time), the clusters
 decoupled by Sylvester equations, and inside a cluster (a Jordan block, repeated filter
 poles) the Schur form scaled by powers of a small ``eps`` so that its coupling is a fraction of
-the cluster's contraction margin. The coordinates are then where a box (and discs) can be
+the cluster's contraction margin. A cluster is the eigenvalues within each other's first-order
+perturbation radius (condition number x rounding x norm, of the balanced matrix): a Jordan block
+of size m comes out of the eigensolver split by about eps^(1/m) (a reference filter's triple pole:
+1e-6 apart), and its pieces separated by a Sylvester equation would give a basis of condition
+1e13; their radius, about their spread, joins them. The coordinates are then where a box (and discs) can be
 invariant; a well-damped pair (``rho (|cos| + |sin|)`` well below 1) is kept as two intervals.
 """
 
@@ -44,18 +48,39 @@ class Blocks:
         return float(np.max(np.abs(self.eigenvalues))) if self.eigenvalues.size else 0.0
 
 
-def _clusters(lam: np.ndarray) -> list[list[complex]]:
-    out: list[list[complex]] = []
-    for x in sorted(lam, key=lambda z: (-abs(z), z.real, z.imag)):
-        for c in out:
-            if abs(c[0] - x) <= CLUSTER_TOL * max(1.0, abs(x)) or abs(np.conj(c[0]) - x) <= CLUSTER_TOL * max(
-                1.0, abs(x)
-            ):
-                c.append(x)
-                break
-        else:
-            out.append([x])
-    return out
+def _perturbation_radii(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``A``'s eigenvalues and each one's first-order perturbation radius under rounding: its condition number
+    ``1 / |y^H x|`` (unit left and right eigenvectors) times ``eps ||A||_2``, of ``A`` balanced (the radius is
+    a similarity's, so the balancing, which changes only the units, is the fairer one)."""
+    Ab, _ = sla.matrix_balance(A, permute=False)
+    lam, vl, vr = sla.eig(Ab, left=True, right=True)
+    dots = np.abs(np.sum(vl.conj() * vr, axis=0))
+    kappa = 1.0 / np.maximum(dots, 1e-300)
+    return lam, kappa * 2.0**-52 * float(np.linalg.norm(Ab, 2))
+
+
+def _clusters(lam: np.ndarray, radius: np.ndarray | None = None) -> list[list[complex]]:
+    """``lam`` in clusters: two eigenvalues (or one and the other's conjugate) are in one when closer than
+    :data:`CLUSTER_TOL` (relative to 1) or than the sum of their ``radius`` (see :func:`_perturbation_radii`),
+    and the relation is closed transitively; the clusters by decreasing modulus."""
+    lam = np.asarray(lam, dtype=complex)
+    rad = np.zeros(lam.size) if radius is None else np.asarray(radius, dtype=float)
+    parent = list(range(lam.size))
+
+    def root(i: int) -> int:
+        while parent[i] != i:
+            i = parent[i]
+        return i
+
+    for i in range(lam.size):
+        for j in range(i + 1, lam.size):
+            tol = max(CLUSTER_TOL * max(1.0, abs(lam[i]), abs(lam[j])), rad[i] + rad[j])
+            if abs(lam[i] - lam[j]) <= tol or abs(np.conj(lam[i]) - lam[j]) <= tol:
+                parent[root(i)] = root(j)
+    groups: dict[int, list[complex]] = {}
+    for i in sorted(range(lam.size), key=lambda i: (-abs(lam[i]), lam[i].real, lam[i].imag)):
+        groups.setdefault(root(i), []).append(complex(lam[i]))
+    return list(groups.values())
 
 
 def modal_blocks(A: np.ndarray, box_pairs: bool = True) -> Blocks:
@@ -65,23 +90,22 @@ def modal_blocks(A: np.ndarray, box_pairs: bool = True) -> Blocks:
     lam = np.linalg.eigvals(A)
     if n == 0:
         return Blocks(np.zeros((0, 0)), (), (), lam)
-    V = np.eye(n)
-    M = A.copy()
     pieces: list[tuple[np.ndarray, np.ndarray]] = []  # (columns of V for a cluster, its block)
-    rest = list(range(n))
-    clusters = _clusters(lam)
+    found, radius = _perturbation_radii(A)
+    clusters = _clusters(found, radius)
+    # an eigenvalue of a later Schur block is its cluster's by the nearest of the first ones (they move by rounding)
+    every = np.array([z for c in clusters for z in c], dtype=complex)
+    owner = np.array([i for i, c in enumerate(clusters) for _ in c])
     Q_all = np.eye(n)
-    remaining = M
-    for c in clusters:
-        if remaining.shape[0] == len(c) or c is clusters[-1]:
+    remaining = A.copy()
+    for ci, c in enumerate(clusters):
+        if remaining.shape[0] == len(c) or ci == len(clusters) - 1:
             pieces.append((Q_all[:, :], remaining))
             break
-        centre = c[0]
-        tol = CLUSTER_TOL * max(1.0, abs(centre)) * 10
 
-        def pick(re: float, im: float = 0.0, centre: complex = centre, tol: float = tol) -> bool:
+        def pick(re: float, im: float = 0.0, ci: int = ci) -> bool:
             z = complex(re, im)
-            return abs(z - centre) <= tol or abs(z - np.conj(centre)) <= tol
+            return bool(owner[np.argmin(np.minimum(np.abs(every - z), np.abs(np.conj(every) - z)))] == ci)
 
         T, Z, k = sla.schur(remaining, output="real", sort=pick)
         if k == 0:  # not found (rounding): take the whole rest as one piece
@@ -94,7 +118,6 @@ def modal_blocks(A: np.ndarray, box_pairs: bool = True) -> Blocks:
         pieces.append((basis[:, :k], T11))
         Q_all = basis[:, k:]
         remaining = T22
-    del rest
     cols, real, discs, disc_cols = [], [], [], []
     for basis, block in pieces:
         cb, _, dc, dcols = _inside_cluster(block)

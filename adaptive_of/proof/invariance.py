@@ -94,6 +94,9 @@ class InvariantMap:
     Gc : casadi.Function, optional
         ``G`` with each disc's pair of ``s`` in Cartesian coordinates (the point ``(a, b)`` of the unit disc, not
         ``(rho, psi)``): what the second-order form expands the discs in (without it, only the real coordinates).
+    labels : tuple of str, optional
+        Per radius, what its coordinate is to a reader (an error mode, an estimate, a disc): what a failed proof
+        names (without them, its index).
     """
 
     G: ca.Function
@@ -104,6 +107,7 @@ class InvariantMap:
     cut: tuple[bool, ...]
     grow: tuple[bool, ...]
     Gc: ca.Function | None = None
+    labels: tuple[str, ...] = ()
     value: Program = field(init=False)
     jac: Program = field(init=False)
     jumps: tuple[int, ...] = field(init=False)
@@ -121,6 +125,8 @@ class InvariantMap:
         object.__setattr__(self, "jumps", tuple(bad))
         if self.G.nnz_in(0) != ns or self.G.nnz_in(1) != self.n_real + self.n_disc:
             raise ValueError("G's inputs do not match the set's shape")
+        if self.labels and len(self.labels) != self.n_real + self.n_disc:
+            raise ValueError(f"one label per radius ({self.n_real + self.n_disc}), got {len(self.labels)}")
         object.__setattr__(self, "_second", [])  # the second-order form, built at its first use (its radii)
 
     @property
@@ -141,6 +147,10 @@ class InvariantMap:
     @property
     def nu(self) -> int:
         return int(self.G.nnz_in(2))
+
+    def named(self, k: int) -> str:
+        """Radius ``k``'s coordinate as a failed proof names it: its index, and its label when there is one."""
+        return f"coordinate {k} ({self.labels[k]})" if self.labels else f"coordinate {k}"
 
     def domain(self) -> tuple[np.ndarray, np.ndarray]:
         """The whole set times the inputs' box, as one box (rows: s, then u)."""
@@ -623,11 +633,11 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
             new_r = np.where(grow & (worst >= inside), r * spill, r)
         if np.any(new_r > r_max):
             k = int(np.argmax(new_r / r_max))
-            why = f"coordinate {k} grows beyond its largest radius ({new_r[k]:.4g} > {r_max[k]:.4g})"
+            why = f"{m.named(k)} grows beyond its largest radius ({new_r[k]:.4g} > {r_max[k]:.4g})"
             break
         if np.any(~grow & (lin > 1.0)):
             k = int(np.flatnonzero(~grow & (lin > 1.0))[0])
-            why = f"coordinate {k} (a fixed radius) is left by its linear image ({lin[k]:.6g})"
+            why = f"{m.named(k)} (a fixed radius) is left by its linear image ({lin[k]:.6g})"
             break
         grew = np.any(new_r > r)
         r = new_r

@@ -146,7 +146,7 @@ def _regressor_function(design: Design) -> tuple[ca.Function, list[ca.SX], tuple
     if design in _REGRESSORS:
         return _REGRESSORS[design]
     claims = estimates(design)
-    adapted = {s for s, law in design.states if design.definition(law).kind == "update"}  # estimates' own states
+    adapted = set(design.adapted_states)
     states = []
     for claim in claims:
         own = [v for v in ca.symvar(design.expand(claim.estimate)) if v.name() in adapted]

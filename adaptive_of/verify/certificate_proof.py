@@ -261,7 +261,7 @@ def loop_model(d: Derivation, step_errors: Any = None, horizon_s: float = 3600.0
                 raise DesignError("certify: the plant depends on the position while the reference ramps; no "
                                   "operating point")  # fmt: skip
     n = step.ny
-    adapted = {s for s, law in design.states if design.definition(law).kind == "update"}
+    adapted = set(design.adapted_states)
     est_names = tuple(s for s in step.state_names if s in adapted)
     other = [s for s in step.state_names if s not in est_names and s != "t"]
     names = (*[f"pos_{i + 1}" for i in range(n)], *[f"x2_{i + 1}" for i in range(n)], *other)
@@ -477,9 +477,64 @@ def _slow_count(lam: np.ndarray, T: float, n_th: int) -> int:
     return k
 
 
+def _decoupled(M: np.ndarray, n_e: int) -> list[np.ndarray]:
+    """The parts of the loop that do not act on each other: the connected components of the one-period
+    Jacobian's nonzero pattern (either direction), each as its indices in order; one part when any has no error
+    state (an estimate alone is not a loop of its own)."""
+    link = (M != 0.0) | (M.T != 0.0)
+    part = np.full(M.shape[0], -1)
+    count = 0
+    for i in range(M.shape[0]):
+        if part[i] >= 0:
+            continue
+        part[i], todo = count, [i]
+        while todo:
+            for j in np.flatnonzero(link[todo.pop()] & (part < 0)):
+                part[j] = count
+                todo.append(int(j))
+        count += 1
+    parts = [np.flatnonzero(part == k) for k in range(count)]
+    return parts if all(np.any(p < n_e) for p in parts) else [np.arange(M.shape[0])]
+
+
 def _coordinates(A: np.ndarray, A_th: np.ndarray, Tx: np.ndarray, Tth: np.ndarray, T: float,
                  frozen: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, list, list, np.ndarray, float,
                                                 np.ndarray]:  # fmt: skip
+    """:func:`_connected_coordinates` of each part of the loop that the others do not act on (two axes with
+    their own estimates: each axis' modes in its own states, where the axes' equal poles, repeated across them,
+    would otherwise be one cluster mixing both), assembled: the real coordinates of every part, then their discs,
+    then the slow coordinates by estimate."""
+    n_e, n_th = A.shape[0], A_th.shape[1]
+    M = np.block([[A, A_th], [Tx, Tth]]) if n_th else A
+    parts = _decoupled(M, n_e)
+    if len(parts) == 1:
+        return _connected_coordinates(A, A_th, Tx, Tth, T, frozen)
+    n = M.shape[0]
+    real_cols, disc_cols, slow_cols, slow_est, reals, discs, rho = [], [], [], [], [], [], 0.0
+    for idx in parts:
+        e, t = idx[idx < n_e], idx[idx >= n_e] - n_e
+        blocks = (A[np.ix_(e, e)], A_th[np.ix_(e, t)], Tx[np.ix_(t, e)], Tth[np.ix_(t, t)])
+        V_s, V_m, _, re, di, _, r, sel = _connected_coordinates(*blocks, T, frozen)
+        full = np.zeros((n, V_s.shape[1] + V_m.shape[1]))
+        full[idx] = np.hstack([V_s, V_m])
+        real_cols.append(full[:, : len(re)])
+        disc_cols.append(full[:, len(re) : V_s.shape[1]])
+        slow_cols.append(full[:, V_s.shape[1] :])
+        slow_est += [int(x) for x in t[sel]]
+        reals += re
+        discs += di
+        rho = max(rho, r)
+    order = np.argsort(slow_est, kind="stable")
+    V_s = np.hstack(real_cols + disc_cols)
+    V_m = np.hstack(slow_cols)[:, order] if slow_est else np.zeros((n, 0))
+    W = np.linalg.inv(np.hstack([V_s, V_m]))
+    M_s = W[: V_s.shape[1]] @ M @ V_s
+    return V_s, V_m, W, reals, discs, M_s, rho, np.array(slow_est, dtype=int)[order]
+
+
+def _connected_coordinates(A: np.ndarray, A_th: np.ndarray, Tx: np.ndarray, Tth: np.ndarray, T: float,
+                           frozen: bool = False) -> tuple[np.ndarray, np.ndarray, np.ndarray, list, list, np.ndarray,
+                                                          float, np.ndarray]:  # fmt: skip
     """The loop's coordinates from its one-period Jacobian ``M = [[A, A_th], [Tx, Tth]]`` (error state, estimates).
 
     The slow invariant subspace (the eigenvalues whose decay rate is below :data:`SLOW_RATE`: the directions the
@@ -758,7 +813,10 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     v_hi = np.concatenate([th_hi[free], inp.hi])
     cut = tuple([True] * free.size + list(inp.cut))
     grow = tuple([True] * n_real_e + [True] * held.size + [True] * n_disc)
-    imap = InvariantMap(G, n_real, n_disc, v_lo, v_hi, cut, grow, Gc)
+    labels = (*[f"error mode {i + 1}, multiplier {x:.6g}" for i, x in enumerate(reals)],
+              *[f"the slow coordinate of {lm.est_names[k]}, held" for k in held],
+              *[f"error disc {b + 1}, modulus {mod:.6g}" for b, (mod, _) in enumerate(discs)])  # fmt: skip
+    imap = InvariantMap(G, n_real, n_disc, v_lo, v_hi, cut, grow, Gc, labels)
     # ---- the start: the linear loop's smallest invariant set (each mode's drive over its contraction)
     r0 = _linear_radii(Yf, n_real_e, held, n_disc, reals, discs, v_lo, v_hi, theta_box, _radius_floor(frame), M_s)
     r_max = r0 * R_MAX_FACTOR

@@ -369,7 +369,7 @@ def loop_map(d: Derivation) -> LoopMap:
     ufun = ca.Function("u", [X, q], [u_plant], ["X", "q"], ["u"])
     inc = ca.Function("inc", [X, q], [dxc], ["X", "q"], ["dxc"])
     names = (*[f"pos_{i + 1}" for i in range(n)], *[f"x2_{i + 1}" for i in range(n)], *step.state_names)
-    adapted = {s for s, law in d.design.states if d.design.definition(law).kind == "update"}  # the estimates' states
+    adapted = set(d.design.adapted_states)
     est_index = tuple(2 * n + i for i, s in enumerate(step.state_names) if s in adapted)
     return LoopMap(step, phi, ufun, inc, names, n, est_index, cpu)
 
@@ -1062,7 +1062,7 @@ def certify(d: Derivation | Spec | str | Path, box_run_s: float | None = None, s
         return base
     from .certificate_proof import CAP_S, WORK, WallClockCap, crossings, prove_design  # noqa: PLC0415 - needs our types
 
-    start, settled, cols = _proof_start(extras, step, tracking)
+    start, settled, cols = _proof_start(extras, step, tracking, frozenset(d.design.adapted_states))
     beta = {f"theta_{k + 1}": cols[f"beta_{k + 1}"] for k in range(len(step.est_names)) if f"beta_{k + 1}" in cols}
     # the estimates the loop takes (the C's own theta_hat + beta, clipped), against their declared bounds: a loop
     # whose estimates cross them is refused before any proof
@@ -1161,12 +1161,13 @@ def _expression_run(d: Derivation, step: Step, run_s: float, settle: float) -> d
 TRACKING_TAIL = 0.02  # a tracking loop's estimate box: from the last this share of its settled run (see _proof_start)
 
 
-def _proof_start(extras: dict[str, Any], step: Step, tracking: bool) -> tuple[np.ndarray, dict, dict]:
-    """The proof's first guess of the fixed point (error coordinates), the settled estimates, the settled columns."""
+def _proof_start(extras: dict[str, Any], step: Step, tracking: bool,
+                 adapted: frozenset[str]) -> tuple[np.ndarray, dict, dict]:  # fmt: skip
+    """The proof's first guess of the fixed point (error coordinates), the settled estimates, the settled columns;
+    ``adapted``: the estimates' states (the loop model's, which are not its error coordinates)."""
     cols = extras["run"]
     n = step.ny
     cpu = step.counts_per_unit
-    adapted = set(step.state_names) & {k for k in step.state_names if k.startswith("theta_hat")}
     settled = {s: np.asarray(cols[state_column(s)]) for s in step.state_names if state_column(s) in cols}
     other = [s for s in step.state_names if s not in adapted and s != "t"]
     if tracking:
@@ -1305,6 +1306,9 @@ def _assemble(d: Derivation, step: Step, base: Certificate | None, extras: dict[
     reasons = []
     if not a.proven:
         reasons.append(f"the invariance proof fails at the spec's period ({a.why})")
+    if wit is not None and wit.left_set:  # the map the proof encloses left the set it proved invariant
+        reasons.append(f"the horizon witness contradicts the proof: the loop's map left the proven set at "
+                       f"{wit.seconds:.6g} s with the estimates in their box")  # fmt: skip
     reasons += refusals
     max_period = dp.max_period_s
     runs = None

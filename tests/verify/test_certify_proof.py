@@ -33,6 +33,8 @@ PROVEN = ("pendulum", "mass_spring_damper")
 #: ... and one whose proof does not, with the measured reason (docs/guide/certify.md, "What is not proven").
 NOT_PROVEN = {
     "scalar_tracking": "grows beyond its largest radius",  # the reference excites the estimates: no fixed box
+    # the sigma pull is 10 x weaker than the disc's worst-phase push (docs): the failure names the estimate
+    "cmg_rotor_robust": "(the slow coordinate of theta_hat_3, held) grows beyond its largest radius",
 }
 CHECK_RUNS, CHECK_S = 50, 600.0
 

@@ -8,6 +8,7 @@ that leaves only through its own arithmetic, or a proof whose horizon a roll-out
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -95,3 +96,26 @@ def test_within_the_proven_horizon_no_sequence_leaves(certs):
     assert w is not None and w.searched_samples >= round(dp.horizon_s / dp.at_spec.T)
     assert w.estimate == "" and w.samples == 0 and w.seconds == float("inf")
     assert w.runs == 2 * 2 * len(dp.at_spec.slow)
+
+
+def test_a_witness_that_leaves_the_proven_set_fails_the_certificate(monkeypatch):
+    # a proof made unsound on purpose (its error modes' radii cut to a twentieth after the prover closed them): the
+    # witness's roll-out of the same map must leave that set with the estimates inside, and the verdict must say so
+    from adaptive_of.verify import certificate_proof
+
+    real = certificate_proof.prove_design
+
+    def shrunk(*args, **kwargs):
+        dp = real(*args, **kwargs)
+        pr = dp.at_spec
+        r = pr.r.copy()
+        n_err = pr.n_real - int(np.sum(dp.held[pr.slow] != ""))
+        r[:n_err] *= 0.05
+        r[pr.n_real :] *= 0.05
+        return replace(dp, at_spec=replace(pr, r=r))
+
+    monkeypatch.setattr(certificate_proof, "prove_design", shrunk)
+    cert = certify("pendulum", run_check=False, search=False, witness=True)
+    w = cert.proof.horizon_witness
+    assert w is not None and w.left_set
+    assert not cert.passed and "contradicts the proof" in cert.reason
