@@ -813,9 +813,9 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     v_hi = np.concatenate([th_hi[free], inp.hi])
     cut = tuple([True] * free.size + list(inp.cut))
     grow = tuple([True] * n_real_e + [True] * held.size + [True] * n_disc)
-    labels = (*[f"error mode {i + 1}, multiplier {x:.6g}" for i, x in enumerate(reals)],
+    labels = (*[f"mode {i + 1}, multiplier {x:.6g}" for i, x in enumerate(reals)],
               *[f"the slow coordinate of {lm.est_names[k]}, held" for k in held],
-              *[f"error disc {b + 1}, modulus {mod:.6g}" for b, (mod, _) in enumerate(discs)])  # fmt: skip
+              *[f"disc {b + 1}, modulus {mod:.6g}" for b, (mod, _) in enumerate(discs)])  # fmt: skip
     imap = InvariantMap(G, n_real, n_disc, v_lo, v_hi, cut, grow, Gc, labels)
     # ---- the start: the linear loop's smallest invariant set (each mode's drive over its contraction)
     r0 = _linear_radii(Yf, n_real_e, held, n_disc, reals, discs, v_lo, v_hi, theta_box, _radius_floor(frame), M_s)
