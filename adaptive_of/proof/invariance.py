@@ -552,6 +552,7 @@ class Proof:
     why: str = ""
     evaluated: tuple[np.ndarray, np.ndarray] | None = None  # the final boxes with their per-box inputs (a re-check's)
     work: int = 0  # boxes enclosed over the rounds (what max_work bounds)
+    exhausted: bool = False  # stopped by max_work: a larger budget may prove it
 
     @property
     def boxes(self) -> int:
@@ -587,6 +588,7 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
     disc = np.concatenate([np.zeros(m.n_real, dtype=bool), np.ones(m.n_disc, dtype=bool)])
     widened = np.zeros(m.n_real + m.n_disc, dtype=bool)
     why = ""
+    exhausted = False
     enc = None
     fresh = None  # the boxes' enclosure at these radii, kept over a round that only cuts (only new boxes walked)
     work = 0
@@ -602,6 +604,7 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
                          time.perf_counter() - t0, "", (enc.lo, enc.hi), work)  # fmt: skip
         if work >= max_work:
             why = f"out of work ({work} boxes enclosed, the budget {max_work})"
+            exhausted = True
             break
         if cap is not None and cap.spent():
             why = cap.why
@@ -667,7 +670,7 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
         why = f"not proven in {max_rounds} rounds"
     worst = np.max(enc.bound, axis=1) if enc is not None else r * np.inf
     return Proof(False, r, lo, hi, worst, Box.of(np.full(m.G.nnz_out(1), -np.inf), np.full(m.G.nnz_out(1), np.inf)),
-                 rounds, time.perf_counter() - t0, why, work=work)  # fmt: skip
+                 rounds, time.perf_counter() - t0, why, work=work, exhausted=exhausted)  # fmt: skip
 
 
 def _taken(e: Enclosure, cols: np.ndarray) -> Enclosure:

@@ -439,6 +439,11 @@ class BoxProof:
     #: their intersection
     multistep: MultiStepSet | None = None
 
+    @property
+    def exhausted(self) -> bool:
+        """Not proven because the prover ran out of its work budget (a larger one may prove it)."""
+        return not self.proven and self.raw is not None and self.raw.exhausted
+
 
 def _newton(F: ca.Function, xe0: np.ndarray, th: np.ndarray, u: np.ndarray) -> np.ndarray | None:
     xe = ca.SX.sym("xe", len(xe0))

@@ -1305,7 +1305,8 @@ def _assemble(d: Derivation, step: Step, base: Certificate | None, extras: dict[
     a = dp.at_spec
     reasons = []
     if not a.proven:
-        reasons.append(f"the invariance proof fails at the spec's period ({a.why})")
+        more = "; a larger work budget may prove it (--work N, certify(work=N))" if a.exhausted else ""
+        reasons.append(f"the invariance proof fails at the spec's period ({a.why}){more}")
     if wit is not None and wit.left_set:  # the map the proof encloses left the set it proved invariant
         reasons.append(f"the horizon witness contradicts the proof: the loop's map left the proven set at "
                        f"{wit.seconds:.6g} s with the estimates in their box")  # fmt: skip

@@ -85,3 +85,11 @@ def test_a_two_axis_coupled_loop_is_proven_and_its_c_loop_stays_in_the_set():
           f"{cert.proof.work} boxes enclosed")  # fmt: skip
     assert not np.any(box.stopped) and not box.left, dict(zip(box.names, worst, strict=False))
     assert extent <= max(10.0 * box.settled_error_counts, 10.0), (extent, box.settled_error_counts)
+
+
+def test_a_proof_that_runs_out_of_work_says_a_larger_budget_may_prove_it():
+    # the same loop with too small a budget: the verdict names the remedy (a radius that outgrows its bound, as in
+    # tests/verify/test_certify_proof.py's loops the proof does not take, does not)
+    cert = certify(SPECS / "coupled2_target.toml", run_check=False, search=False, work=300)
+    assert not cert.passed and cert.proven_sets.at_spec.exhausted
+    assert "out of work" in cert.reason and "a larger work budget may prove it (--work N" in cert.reason
