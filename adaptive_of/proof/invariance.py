@@ -624,7 +624,9 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
         # grow where the map leaves the set, or where it leaves less than a share of the contraction's margin (the
         # mean-value forms need room: a set whose image fills it is proven only with very many boxes)
         tight = need > kappa + TARGET * (1.0 - kappa)
-        roomy = tight & (lo.shape[1] >= crowded) & ~widened  # room for the forms, once per coordinate
+        # room for the forms, once per coordinate: when the boxes are crowded, or half the work is spent (a proof of
+        # many rounds spends its budget before its boxes crowd)
+        roomy = tight & ((lo.shape[1] >= crowded) | (2 * work >= max_work)) & ~widened
         new_r = np.where(grow & ((need > inside) | roomy), r * factor, r)
         widened |= roomy
         if SPILL and lo.shape[1] >= crowded and not np.any(new_r > r):

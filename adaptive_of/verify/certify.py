@@ -1351,7 +1351,9 @@ def _assemble(d: Derivation, step: Step, base: Certificate | None, extras: dict[
     drift = {nm: proof.estimates[nm].increment_per_sample * 3600.0 / T0 for nm in free}
     region = Region(
         "proven: the set of proof.box is invariant for every reference value and derivative in their ranges, "
-        "every quantisation error and every estimate in its box (the error is the position less r1)",
+        "every quantisation error and every estimate in its box (the error is the position less r1)"
+        if a.proven
+        else "none: the invariance proof failed (see proof), and a tracked reference has no linearised part",
         {} if proof.proven_set is None else dict(proof.proven_set.centre),
         f"{spec.target.position_unit}/s",
         "u (the plant's unit)",

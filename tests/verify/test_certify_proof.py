@@ -199,6 +199,7 @@ def test_a_loop_the_proof_does_not_take_is_not_certified_and_says_why(name):
     cert = certify(name, run_check=False, search=False)
     assert NOT_PROVEN[name] in cert.reason
     assert not cert.proven_sets.at_spec.exhausted and "larger work budget" not in cert.reason
+    assert not cert.region.kind.startswith("proven"), cert.region.kind  # nothing proven, nothing said proven
     assert not cert.passed and not cert.proof.proven
     assert cert.claims["max_period_s"] == "measured" and cert.max_period_s == 0.0
     assert "invariance proof fails" in cert.reason

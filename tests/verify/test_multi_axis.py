@@ -10,7 +10,7 @@ from adaptive_of.verify.certificate_check import run_from_box
 from adaptive_of.verify.certificate_proof import _coordinates
 from adaptive_of.verify.certify import certify
 
-from ..conftest import SPECS
+from ..conftest import PROOF_WORK_60S, SPECS
 
 T = 1e-3
 
@@ -70,13 +70,14 @@ def test_the_slow_coordinates_of_decoupled_axes_are_their_own_estimates_and_span
 def test_a_two_axis_coupled_loop_is_proven_and_its_c_loop_stays_in_the_set():
     """Report Ch. 3's coupled plant on two axes with a 4096-count encoder at 1 kHz: theta_hat and phi_hat are both
     estimates (the proof's first guess once took theta_hat alone, and the map refused its 19 entries for 18: an
-    internal error). Proven with a larger work budget (the default's 6000 boxes are not enough: 16,832 here), the
-    quantised C loop from 50 random states of the set stays in it for 600 s, and the box is within 10 x the error
-    those runs settle to (or 10 counts)."""
-    cert = certify(SPECS / "coupled2_target.toml", run_check=False, search=False, work=20000)
+    internal error). Proven within the default work budget (before the prover gave a tight coordinate room once
+    half its work was spent, it needed 16,832 boxes: more than the 6000), the quantised C loop from 50 random states
+    of the set stays in it for 600 s, and the box is within 10 x the error those runs settle to (or 10 counts)."""
+    cert = certify(SPECS / "coupled2_target.toml", run_check=False, search=False)
     dp = cert.proven_sets
     assert cert.passed and dp.at_spec.proven, cert.reason
     assert set(dp.lm.est_names) == {"theta_hat_1", "phi_hat_1"}
+    assert cert.proof.wall_clock_cap == "" and 0 < cert.proof.work <= PROOF_WORK_60S, cert.proof.work  # the 60 s
     box = run_from_box(dp, dp.at_spec, count=50, t_end=600.0)
     worst = np.max(box.worst[:, : box.n_set], axis=0)
     extent = max(max(abs(a), abs(b)) for a, b in cert.proof.box_counts.values())
