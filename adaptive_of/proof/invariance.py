@@ -562,7 +562,8 @@ class Proof:
 def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict[int, int] | None = None,
           extra_inputs: Callable | None = None, max_boxes: int = MAX_BOXES, max_rounds: int = MAX_ROUNDS,
           max_work: int = MAX_WORK, inside: float = 1.0, contraction: np.ndarray | None = None,
-          crowded: int = CROWDED, cap: WallClockCap | None = None) -> Proof:  # fmt: skip
+          crowded: int = CROWDED, cap: WallClockCap | None = None,
+          room_at_half_work: bool = True) -> Proof:  # fmt: skip
     """Prove the set of radii (at least ``r0``, at most ``r_max``) invariant under ``m``; see the module.
 
     ``initial_cuts``: row -> pieces the domain is cut into along that row before the first round (a disc's angle,
@@ -570,7 +571,8 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
     ``contraction``: per radius, the factor its coordinate's linear part shrinks by in one step (|lambda|), so
     that a radius grows at once to where its drive takes :data:`AIM` of that contraction's margin; ``crowded``: from
     this many boxes on, a tight coordinate grows rather than the boxes being split further (a larger set, a
-    faster proof); ``max_work``: the boxes it may enclose over its rounds (a count: the same proof on any machine);
+    faster proof), and also once half of ``max_work`` is spent unless ``room_at_half_work`` is False (a proof
+    without growth); ``max_work``: the boxes it may enclose over its rounds (a count: the same proof on any machine);
     ``cap``: the outer wall-clock cap (its stop is reported as such).
     Returns the proof, or where it stopped and why.
     """
@@ -626,7 +628,7 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
         tight = need > kappa + TARGET * (1.0 - kappa)
         # room for the forms, once per coordinate: when the boxes are crowded, or half the work is spent (a proof of
         # many rounds spends its budget before its boxes crowd)
-        roomy = tight & ((lo.shape[1] >= crowded) | (2 * work >= max_work)) & ~widened
+        roomy = tight & ((lo.shape[1] >= crowded) | (room_at_half_work and 2 * work >= max_work)) & ~widened
         new_r = np.where(grow & ((need > inside) | roomy), r * factor, r)
         widened |= roomy
         if SPILL and lo.shape[1] >= crowded and not np.any(new_r > r):

@@ -988,7 +988,8 @@ def _tightened(imap: InvariantMap, proof: Proof, factors: tuple[float, ...], fr:
         small[:n_real_e] *= f
         small[n_real:] *= f
         again = prove(imap, small, small, cuts, remainder, max_boxes=max(4 * proof.boxes, 400), max_work=work,
-                      inside=INSIDE, contraction=contraction, crowded=1 << 40, cap=cap)  # fmt: skip
+                      inside=INSIDE, contraction=contraction, crowded=1 << 40, cap=cap,
+                      room_at_half_work=False)  # fmt: skip
         spent += again.work
         if not again.proven:
             break
