@@ -327,7 +327,7 @@ class Design:
 
     @property
     def adapted_states(self) -> tuple[str, ...]:
-        """The states an update law drives (the estimates' own states: theta_hat, phi_hat, W_hat, ...), in order."""
+        """The states an update law drives (the estimates' own states: theta_hat, and phi_hat in Ch. 3), in order."""
         return tuple(s for s, law in self.states if self.definition(law).kind == "update")
 
     def definition(self, name: str) -> Definition:
