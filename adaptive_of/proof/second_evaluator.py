@@ -16,6 +16,7 @@ its own against CasADi's numeric evaluation of random programs.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
@@ -32,6 +33,9 @@ def _arb():  # noqa: ANN202 - the flint module
     return flint
 
 
+_ARB_TYPE: list = []  # flint.arb, once loaded: _a runs millions of times in a second-order re-check
+
+
 # An interval here is a pair of floats (lo, hi). Every operation is done in Arb on the exact endpoints at 106 bits
 # (a ball around the exact result), and the ball's ends are rounded outward to floats: endpoint intervals as tight
 # as NumPy's, with Arb's arithmetic and elementary functions as the authority.
@@ -42,17 +46,19 @@ _INF = float("inf")
 def _lo(b) -> float:  # noqa: ANN001 - a flint.arb
     if not b.is_finite():
         return -_INF
-    return float(np.nextafter(float(b.lower()), -_INF))
+    return math.nextafter(float(b.lower()), -_INF)
 
 
 def _hi(b) -> float:  # noqa: ANN001
     if not b.is_finite():
         return _INF
-    return float(np.nextafter(float(b.upper()), _INF))
+    return math.nextafter(float(b.upper()), _INF)
 
 
 def _a(x: float):  # noqa: ANN202
-    return _arb().arb(x)
+    if not _ARB_TYPE:
+        _ARB_TYPE.append(_arb().arb)
+    return _ARB_TYPE[0](x)
 
 
 def _pt(x: float) -> tuple[float, float]:
@@ -60,7 +66,7 @@ def _pt(x: float) -> tuple[float, float]:
 
 
 def _ok(*xs: tuple[float, float]) -> bool:
-    return all(np.isfinite(v[0]) and np.isfinite(v[1]) for v in xs)
+    return all(math.isfinite(v[0]) and math.isfinite(v[1]) for v in xs)
 
 
 _WHOLE = (-_INF, _INF)
@@ -81,7 +87,8 @@ def _sub(a, b):  # noqa: ANN001, ANN202
 def _mul(a, b):  # noqa: ANN001, ANN202
     if not _ok(a, b):
         return _WHOLE
-    ps = [_a(x) * _a(y) for x in a for y in b]
+    # a point's two ends are one number: its products with the other's ends are formed once (the same hull)
+    ps = [_a(x) * _a(y) for x in (a[:1] if a[0] == a[1] else a) for y in (b[:1] if b[0] == b[1] else b)]
     return min(_lo(p) for p in ps), max(_hi(p) for p in ps)
 
 
