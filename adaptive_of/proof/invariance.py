@@ -54,6 +54,11 @@ CROWDED_GROWTH = 1.5  # ... by at most this factor a round
 SPILL = False
 MAX_BOXES = 20000
 MAX_ROUNDS = 80
+# a failing coordinate whose excess over its bound is still above STALL_SHRINK of what it was STALL_ROUNDS rounds of
+# cutting before (shrunk by less than a fifth) is stalled: the excess is its drive's, not the boxes'. A stall of a
+# coordinate the caller allows room gives room to those, where it fits their largest radius
+STALL_ROUNDS = 3
+STALL_SHRINK = 0.8
 #: Boxes enclosed at most by one proof (summed over its rounds): its work budget. A count, so that a proof decides
 #: the same on a loaded machine as on a quiet one (the wall clock is only the outer :class:`WallClockCap`).
 MAX_WORK = 20000
@@ -563,7 +568,7 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
           extra_inputs: Callable | None = None, max_boxes: int = MAX_BOXES, max_rounds: int = MAX_ROUNDS,
           max_work: int = MAX_WORK, inside: float = 1.0, contraction: np.ndarray | None = None,
           crowded: int = CROWDED, cap: WallClockCap | None = None,
-          room_at_half_work: bool = True) -> Proof:  # fmt: skip
+          room_at_half_work: bool = True, room_when_stalled: bool | np.ndarray = True) -> Proof:  # fmt: skip
     """Prove the set of radii (at least ``r0``, at most ``r_max``) invariant under ``m``; see the module.
 
     ``initial_cuts``: row -> pieces the domain is cut into along that row before the first round (a disc's angle,
@@ -572,8 +577,10 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
     that a radius grows at once to where its drive takes :data:`AIM` of that contraction's margin; ``crowded``: from
     this many boxes on, a tight coordinate grows rather than the boxes being split further (a larger set, a
     faster proof), and also once half of ``max_work`` is spent unless ``room_at_half_work`` is False (a proof
-    without growth); ``max_work``: the boxes it may enclose over its rounds (a count: the same proof on any machine);
-    ``cap``: the outer wall-clock cap (its stop is reported as such).
+    without growth), and once cutting stalls (:data:`STALL_ROUNDS`) where ``room_when_stalled`` is True (per
+    radius, or one for all);
+    ``max_work``: the boxes it may enclose over its rounds (a count: the same proof on any machine); ``cap``: the
+    outer wall-clock cap (its stop is reported as such).
     Returns the proof, or where it stopped and why.
     """
     _keep_heap()
@@ -594,6 +601,8 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
     enc = None
     fresh = None  # the boxes' enclosure at these radii, kept over a round that only cuts (only new boxes walked)
     work = 0
+    cut_worst: list[np.ndarray] = []  # each coordinate's worst bound over the rounds of cutting at these radii
+    stall_room = np.broadcast_to(np.asarray(room_when_stalled, dtype=bool), r.shape)
     for rounds in range(1, max_rounds + 1):
         if fresh is None:
             work += lo.shape[1]
@@ -615,11 +624,7 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
         # enclosure's excess is the mean-value form's, and the box is split where that comes from
         lin = np.max(enc.sampled, axis=1)
         if _DEBUG:
-            print(
-                f"round {rounds}: boxes {lo.shape[1]}, r {np.array2string(r, precision=4)}, worst "
-                f"{np.array2string(np.max(mag, axis=1), precision=6)}, linear {np.array2string(lin, precision=6)}, "
-                f"jump {int(np.sum(enc.jump))}"
-            )
+            _say_round(rounds, lo.shape[1], r, mag, lin, enc.jump)
         need = np.where(disc, np.sqrt(np.maximum(lin, 0.0)), lin)  # a disc's check is a squared norm ratio
         kappa = np.zeros_like(r) if contraction is None else np.minimum(np.asarray(contraction, float), 1.0 - 1e-12)
         factor = np.maximum(GROWTH, (need - kappa) / (AIM * (1.0 - kappa)))
@@ -627,8 +632,11 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
         # mean-value forms need room: a set whose image fills it is proven only with very many boxes)
         tight = need > kappa + TARGET * (1.0 - kappa)
         # room for the forms, once per coordinate: when the boxes are crowded, or half the work is spent (a proof of
-        # many rounds spends its budget before its boxes crowd)
-        roomy = tight & ((lo.shape[1] >= crowded) | (room_at_half_work and 2 * work >= max_work)) & ~widened
+        # many rounds spends its budget before its boxes crowd), or the cuts stall (what sticks out is a drive)
+        cut_worst.append(np.max(mag, axis=1))
+        half = room_at_half_work and 2 * work >= max_work
+        stall = np.any(_stalled(cut_worst, np.where(disc, inside**2, inside)) & stall_room)
+        roomy = tight & ((lo.shape[1] >= crowded) | half | (stall & stall_room & (r * factor <= r_max))) & ~widened
         new_r = np.where(grow & ((need > inside) | roomy), r * factor, r)
         widened |= roomy
         if SPILL and lo.shape[1] >= crowded and not np.any(new_r > r):
@@ -649,6 +657,7 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
         grew = np.any(new_r > r)
         r = new_r
         if grew:
+            cut_worst = []
             continue
         # the form's overestimate: split the failing boxes where it comes from
         fail = np.flatnonzero(~ok)
@@ -675,6 +684,25 @@ def prove(m: InvariantMap, r0: np.ndarray, r_max: np.ndarray, initial_cuts: dict
     worst = np.max(enc.bound, axis=1) if enc is not None else r * np.inf
     return Proof(False, r, lo, hi, worst, Box.of(np.full(m.G.nnz_out(1), -np.inf), np.full(m.G.nnz_out(1), np.inf)),
                  rounds, time.perf_counter() - t0, why, work=work, exhausted=exhausted)  # fmt: skip
+
+
+def _say_round(rounds: int, boxes: int, r: np.ndarray, mag: np.ndarray, lin: np.ndarray, jump: np.ndarray) -> None:
+    """One round of :func:`prove`, printed (``AOF_PROOF_DEBUG``)."""
+    print(
+        f"round {rounds}: boxes {boxes}, r {np.array2string(r, precision=4)}, worst "
+        f"{np.array2string(np.max(mag, axis=1), precision=6)}, linear {np.array2string(lin, precision=6)}, "
+        f"jump {int(np.sum(jump))}"
+    )
+
+
+def _stalled(worst: list[np.ndarray], bound: np.ndarray) -> np.ndarray:
+    """Per coordinate, whether it still fails after :data:`STALL_ROUNDS` rounds of cutting at the same radii with
+    its excess over ``bound`` still above :data:`STALL_SHRINK` of what it was (``worst``: per round, each
+    coordinate's worst bound)."""
+    if len(worst) <= STALL_ROUNDS:
+        return np.zeros(bound.shape, dtype=bool)
+    now, then = worst[-1] - bound, worst[-1 - STALL_ROUNDS] - bound
+    return (now >= 0.0) & (now > STALL_SHRINK * then)
 
 
 def _taken(e: Enclosure, cols: np.ndarray) -> Enclosure:

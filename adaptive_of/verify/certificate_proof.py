@@ -830,7 +830,7 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
     cuts = {n_real + 2 * b + 1: 8 for b in range(n_disc)}
     contraction = np.array([abs(x) for x in reals] + [0.0] * held.size + [m for m, _ in discs])
     proof = prove(imap, r0, r_max, cuts, remainder, max_boxes=max_boxes, max_work=work, inside=INSIDE,
-                  contraction=contraction, crowded=crowded, cap=cap)  # fmt: skip
+                  contraction=contraction, crowded=crowded, cap=cap, room_when_stalled=_stall_room(frame))  # fmt: skip
     spent = proof.work
     proof, more = _tightened(imap, proof, tighten, frame, (cuts, remainder, contraction), work, cap)
     spent += more
@@ -868,6 +868,14 @@ def prove_at(lm: LoopModel, T: float, theta0: np.ndarray, theta_box: tuple[np.nd
                     inc, state_hull, est_hull, u_hull, rho, proof.boxes, proof.rounds, time.perf_counter() - t0, V_m,
                     C_p, proof, G, imap, W, th_hull, sel, frozen, tele, least_extent=least,
                     remainder=remainder, work=spent)  # fmt: skip
+
+
+def _stall_room(fr: _Frame) -> np.ndarray:
+    """Per radius of the set, whether a stall of the prover's cuts may give it room: the error's modes and discs,
+    not a held estimate's (its box is the clamp's: wider, it drives every other coordinate)."""
+    room = np.ones(fr.n_real + fr.n_disc, dtype=bool)
+    room[fr.n_real_e : fr.n_real] = False
+    return room
 
 
 def _least_extent(V_s: np.ndarray, W: np.ndarray, B: np.ndarray, M_s: np.ndarray, inp: Inputs, n: int) -> np.ndarray:
@@ -989,7 +997,7 @@ def _tightened(imap: InvariantMap, proof: Proof, factors: tuple[float, ...], fr:
         small[n_real:] *= f
         again = prove(imap, small, small, cuts, remainder, max_boxes=max(4 * proof.boxes, 400), max_work=work,
                       inside=INSIDE, contraction=contraction, crowded=1 << 40, cap=cap,
-                      room_at_half_work=False)  # fmt: skip
+                      room_at_half_work=False, room_when_stalled=False)  # fmt: skip
         spent += again.work
         if not again.proven:
             break
