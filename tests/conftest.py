@@ -22,16 +22,20 @@ ALL_BUILTINS = (
     "mass_spring_damper",
     "cmg_rotor_robust",
     "attitude_ratefree",
+    "coupled2",
     *SCOPE_BUILTINS,
 )
 EXIT_1_BUILTINS = ("attitude", "two_link_arm")  # equations the method does not cover: the term is named
 SPECS = Path(__file__).parent / "specs"
 #: The work (boxes enclosed by all of a certificate's proofs, ``proof.work``: a count, the same on any machine) that
 #: issue 32's "the proof for each built-in under 60 s on this machine" stands for in the tests, which assert no
-#: seconds (the machine is shared): cmg_rotor, the heaviest per box of the built-ins, encloses 6759 in 18.9 s of
-#: proof at load 2.6 (``bench --only proof`` prints every built-in's seconds), so 60 s is about 21,000 boxes there;
-#: this count leaves 1.8 x for a machine twice as loaded.
+#: seconds (the machine is shared): cmg_rotor, the heaviest per box of the one-axis built-ins, enclosed 6759 in
+#: 18.9 s of proof at load 2.6 (``bench --only proof`` prints every built-in's seconds), so 60 s is about 21,000
+#: boxes there; this count leaves 1.8 x for a machine twice as loaded.
 PROOF_WORK_60S = 12_000
+#: ... and per built-in whose boxes are heavier: coupled2's (two axes, 26 dimensions with the inputs) cost about three
+#: times cmg_rotor's, 8112 boxes in 48-60 s of proof at load 1-1.3 (``bench --only proof``).
+PROOF_WORK_60S_OF = {"coupled2": 9_000}
 
 
 def spec_text(name: str, replace: dict[str, str] | None = None, laws: dict | None = None) -> str:

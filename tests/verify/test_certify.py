@@ -20,7 +20,15 @@ from adaptive_of.verify.certify import certify
 from ..conftest import SCOPE_BUILTINS, spec_text
 
 #: Every built-in with a [target] that certify takes (attitude_ratefree's loop has more positions than velocities).
-TARGETS = ("pendulum", "pendulum_eq", "cmg_rotor", "cmg_rotor_robust", "mass_spring_damper", *SCOPE_BUILTINS)
+TARGETS = (
+    "pendulum",
+    "pendulum_eq",
+    "cmg_rotor",
+    "cmg_rotor_robust",
+    "mass_spring_damper",
+    "coupled2",
+    *SCOPE_BUILTINS,
+)
 DECLINED = {"attitude_ratefree"}
 TRACKED = {"scalar_tracking"}  # r1(t): certified by the proof alone (test_certify_proof.py)
 # Position bounds above the allowed 10 x measured (600 s run from the spec's initial state, after 60 s), kept as

@@ -23,13 +23,13 @@ from adaptive_of.verify.certificate_check import run_from_box
 from adaptive_of.verify.certificate_proof import INSIDE, horizon_samples, prove_at
 from adaptive_of.verify.certify import certify
 
-from ..conftest import PROOF_WORK_60S, spec_text
+from ..conftest import PROOF_WORK_60S, PROOF_WORK_60S_OF, spec_text
 
-#: Built-ins whose proof succeeds here and whose C loop is checked against it in the suite: the two fastest, and
-#: cmg_rotor in a test of its own (the issue's others are measured in docs/guide/certify.md: maglev and ship_heading
-#: proven, maglev's box check alone 80 s here; scalar_tracking and the two-axis built-ins not, each with the step that
-#: fails).
-PROVEN = ("pendulum", "mass_spring_damper")
+#: Built-ins whose proof succeeds here and whose C loop is checked against it in the suite: the two fastest, the
+#: two-axis coupled2, and cmg_rotor in a test of its own (the issue's others are measured in docs/guide/certify.md:
+#: maglev and ship_heading proven, maglev's box check alone 80 s here; scalar_tracking, two_mass_springs and
+#: attitude_ratefree not, each with the step that fails).
+PROVEN = ("pendulum", "mass_spring_damper", "coupled2")
 #: ... and one whose proof does not, with the measured reason (docs/guide/certify.md, "What is not proven").
 NOT_PROVEN = {
     "scalar_tracking": "grows beyond its largest radius",  # the reference excites the estimates: no fixed box
@@ -53,14 +53,15 @@ def certs():
 
 def converges(spec: aof.Spec, period_s: float, t_end: float = 200.0) -> bool:
     """The C loop with only its period changed settles: no divergence, and over the last tenth of the run every
-    position within 10 counts of the set-point (the old certificate's run criterion)."""
+    position (of every axis) within 10 counts of the set-point (the old certificate's run criterion)."""
     d = aof.derive(spec)
     design = replace(d.design, spec=replace(spec, target=replace(spec.target, rate_hz=1.0 / period_s)))
     t = runs.simulate(design, "c", t_end)
-    if t.stats.diverged or not np.all(np.isfinite(t["x1"])):
+    x1 = np.stack([t[n] for n in t.columns if n == "x1" or n.startswith("x1_")])  # every axis' position
+    if t.stats.diverged or not np.all(np.isfinite(x1)):
         return False
     m = t["t"] >= 0.9 * t_end
-    return bool(np.max(np.abs(t["x1"][m] * t.counts_per_unit)) <= 10.0)
+    return bool(np.max(np.abs(x1[:, m] * t.counts_per_unit)) <= 10.0)
 
 
 def onset(spec: aof.Spec, from_s: float) -> float:
@@ -142,7 +143,8 @@ def test_the_proof_is_not_vacuous_and_fails_beyond_the_measured_onset(name, cert
     assert cert.max_period_s >= measured / 3.0
     # the issue's 60 s, as counts (no timed test): decided by the work budget, not cut by the wall-clock cap, and
     # within the work that stands for 60 s here (the whole proof, the search included)
-    assert cert.proof.wall_clock_cap == "" and 0 < cert.proof.work <= PROOF_WORK_60S, cert.proof.work
+    limit = PROOF_WORK_60S_OF.get(name, PROOF_WORK_60S)
+    assert cert.proof.wall_clock_cap == "" and 0 < cert.proof.work <= limit, cert.proof.work
     # at 1.2 x the onset no box is proven
     late = prove_at(dp.lm, 1.2 * measured, dp.at_spec.theta0, dp.at_spec.theta_box, dp.held != "",
                     max_boxes=4000, start=dp.at_spec.centre, crowded=300)  # fmt: skip

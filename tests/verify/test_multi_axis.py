@@ -4,13 +4,12 @@ every kind are the proof's, and a two-axis loop is proven and checked against it
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import scipy.linalg as sla
 
-from adaptive_of.verify.certificate_check import run_from_box
-from adaptive_of.verify.certificate_proof import _coordinates
+from adaptive_of.proof import invariance
+from adaptive_of.verify.certificate_proof import _coordinates, prove_at
 from adaptive_of.verify.certify import certify
-
-from ..conftest import PROOF_WORK_60S, SPECS
 
 T = 1e-3
 
@@ -67,30 +66,58 @@ def test_the_slow_coordinates_of_decoupled_axes_are_their_own_estimates_and_span
     assert np.max(np.sum(np.abs(in_coords), axis=1)) < 1.0
 
 
-def test_a_two_axis_coupled_loop_is_proven_and_its_c_loop_stays_in_the_set():
-    """Report Ch. 3's coupled plant on two axes with a 4096-count encoder at 1 kHz: theta_hat and phi_hat are both
-    estimates (the proof's first guess once took theta_hat alone, and the map refused its 19 entries for 18: an
-    internal error). Proven within the default work budget (before the prover gave a tight coordinate room once
-    half its work was spent, it needed 16,832 boxes: more than the 6000), the quantised C loop from 50 random states
-    of the set stays in it for 600 s, and the box is within 10 x the error those runs settle to (or 10 counts)."""
-    cert = certify(SPECS / "coupled2_target.toml", run_check=False, search=False)
+@pytest.fixture(scope="module")
+def at_spec():
+    return certify("coupled2", run_check=False, search=False)
+
+
+def test_the_two_axis_built_in_takes_every_estimate_and_each_axis_position(at_spec):
+    """coupled2 (report Ch. 3's coupled plant on two axes, a 4096-count encoder, 1 kHz): theta_hat and phi_hat are
+    both estimates (the proof's first guess once took theta_hat alone, and the map refused its 19 entries for 18:
+    an internal error), and the box names each axis' position. Its C loop against the set, its periods against
+    the measured onset and its box against the settled error: tests/verify/test_certify_proof.py (PROVEN)."""
+    cert = at_spec
     dp = cert.proven_sets
     assert cert.passed and dp.at_spec.proven, cert.reason
     assert set(dp.lm.est_names) == {"theta_hat_1", "phi_hat_1"}
-    assert cert.proof.wall_clock_cap == "" and 0 < cert.proof.work <= PROOF_WORK_60S, cert.proof.work  # the 60 s
-    box = run_from_box(dp, dp.at_spec, count=50, t_end=600.0)
-    worst = np.max(box.worst[:, : box.n_set], axis=0)
-    extent = max(max(abs(a), abs(b)) for a, b in cert.proof.box_counts.values())
-    print(f"\ncoupled2_target: worst {dict(zip(box.names, np.round(worst, 4), strict=False))}; box {extent:.4g} "
-          f"counts, settled error {box.settled_error_counts:.4g} counts, proof {cert.proof.seconds:.1f} s, "
-          f"{cert.proof.work} boxes enclosed")  # fmt: skip
-    assert not np.any(box.stopped) and not box.left, dict(zip(box.names, worst, strict=False))
-    assert extent <= max(10.0 * box.settled_error_counts, 10.0), (extent, box.settled_error_counts)
+    assert set(cert.proof.box_counts) == {"pos_1", "pos_2"}
+
+
+def test_a_tight_coordinate_whose_cuts_stall_gets_room_and_the_proof_needs_far_fewer_boxes(at_spec, monkeypatch):
+    """coupled2's set at 1 kHz: a disc whose enclosure stays 0.2 % above its radius while its boxes are cut round
+    after round (its drive, not the boxes' size) got room only once half the work budget was spent; with room once
+    the cuts stall, the same loop is proven with less than half the boxes (the certificate's set, so made, is
+    checked against the C loop in test_certify_proof; a second-order re-check in Arb takes about 2 s a box here)."""
+    dp = at_spec.proven_sets
+    pr = dp.at_spec
+
+    def proof():
+        return prove_at(dp.lm, pr.T, pr.theta0, pr.theta_box, dp.held != "", start=pr.centre)
+
+    with_rule = proof()
+    monkeypatch.setattr(invariance, "STALL_ROUNDS", 10**6)  # cuts never stall: the rule off
+    without = proof()
+    print(f"\ncoupled2 at 1 kHz: {with_rule.work} boxes enclosed with room once the cuts stall, {without.work} without")
+    assert with_rule.proven and without.proven
+    assert with_rule.work < 0.5 * without.work, (with_rule.work, without.work)
+
+
+def test_cuts_stall_when_a_failing_coordinate_s_excess_shrinks_by_less_than_a_fifth_over_three_rounds():
+    bound = np.array([1.0, 1.0])
+    slow = [np.array([1.0030, 0.9]), np.array([1.0029, 0.9]), np.array([1.0028, 0.9]), np.array([1.0027, 0.9])]
+    assert invariance._stalled(slow, bound).tolist() == [True, False]
+    assert not np.any(invariance._stalled(slow[:3], bound))  # three rounds at these radii: too soon to tell
+    halving = [np.array([1.0 + 0.003 / 2**k, 0.9]) for k in range(4)]
+    assert not np.any(invariance._stalled(halving, bound))  # the cuts are working
+    steady = [np.array([1.00695, 0.9]), np.array([1.0047, 0.9]), np.array([1.0040, 0.9]), np.array([1.0037, 0.9])]
+    assert not np.any(invariance._stalled(steady, bound))  # 47 % off in three rounds (the projected pendulum's)
+    passed = [*slow[:3], np.array([0.999, 0.9])]
+    assert not np.any(invariance._stalled(passed, bound))  # no coordinate fails any more
 
 
 def test_a_proof_that_runs_out_of_work_says_a_larger_budget_may_prove_it():
     # the same loop with too small a budget: the verdict names the remedy (a radius that outgrows its bound, as in
     # tests/verify/test_certify_proof.py's loops the proof does not take, does not)
-    cert = certify(SPECS / "coupled2_target.toml", run_check=False, search=False, work=300)
+    cert = certify("coupled2", run_check=False, search=False, work=300)
     assert not cert.passed and cert.proven_sets.at_spec.exhausted
     assert "out of work" in cert.reason and "a larger work budget may prove it (--work N" in cert.reason
