@@ -1,5 +1,6 @@
 """Multi-axis loops in the proof: axes that do not act on each other get coordinates of their own, estimates of
-every kind are the proof's, and a two-axis loop is proven and checked against its quantised C loop."""
+every kind are the proof's, the two-axis built-in is proven (its C loop against the set: test_certify_proof.py), and
+the prover gives room once its cuts stall."""
 
 from __future__ import annotations
 
